@@ -1,0 +1,40 @@
+"""kinik: robot-arm kinematics on Pinocchio.
+
+DH tables to URDF, exact forward kinematics, frame Jacobians and kinematic
+Hessians, and Newton-family inverse kinematics.
+
+    import kinik
+    robot = kinik.load("kinova_j2n6s300")
+    T = robot.fk([0.0, 2.9, 1.3, 4.2, 1.4, 0.0])     # pinocchio.SE3
+"""
+
+from .errors import (
+    ConstraintError,
+    DHError,
+    InvalidInputError,
+    KinikError,
+    LockError,
+    RobotFileNotFoundError,
+    UnknownNameError,
+    URDFError,
+)
+from .loading import available_robots, load, load_urdf, load_urdf_string
+from .robot import Robot
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Robot",
+    "load",
+    "load_urdf",
+    "load_urdf_string",
+    "available_robots",
+    "KinikError",
+    "InvalidInputError",
+    "UnknownNameError",
+    "DHError",
+    "URDFError",
+    "RobotFileNotFoundError",
+    "LockError",
+    "ConstraintError",
+]

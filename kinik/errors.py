@@ -1,0 +1,71 @@
+"""kinik's exceptions: one base class, subclasses that also match the builtin a user expects.
+
+    try:
+        robot = kinik.load("pandaa")
+    except kinik.KinikError as err:   # or KeyError: UnknownNameError is both
+        print(err)                     # says what was wrong and lists the valid names
+"""
+
+from __future__ import annotations
+
+from typing import Iterable
+
+__all__ = [
+    "KinikError",
+    "InvalidInputError",
+    "UnknownNameError",
+    "DHError",
+    "URDFError",
+    "RobotFileNotFoundError",
+    "LockError",
+    "ConstraintError",
+]
+
+
+class KinikError(Exception):
+    """Base class of every error kinik raises on purpose."""
+
+
+class InvalidInputError(KinikError, ValueError):
+    """An argument has the wrong shape, type or value (q of the wrong size, NaN, ...)."""
+
+
+class UnknownNameError(KinikError, KeyError):
+    """A robot, frame, joint, method or residual name that does not exist.
+
+    The message lists the valid names.
+    """
+
+    def __init__(self, kind: str, name: object, valid: Iterable[str], hint: str = ""):
+        valid = list(valid)
+        shown = ", ".join(repr(v) for v in valid[:40])
+        if len(valid) > 40:
+            shown += f", ... ({len(valid)} in all)"
+        message = f"unknown {kind} {name!r}; valid {kind}s: {shown}"
+        if hint:
+            message += f". {hint}"
+        super().__init__(message)
+        self.kind, self.name, self.valid = kind, name, valid
+
+    def __str__(self) -> str:  # KeyError would print the message in quotes
+        return str(self.args[0])
+
+
+class DHError(KinikError, ValueError):
+    """A Denavit-Hartenberg table or file is malformed (missing field, bad value, ...)."""
+
+
+class URDFError(KinikError, ValueError):
+    """A URDF file or string is not XML, or is not a valid robot description."""
+
+
+class RobotFileNotFoundError(KinikError, FileNotFoundError):
+    """A robot description file (URDF, DH table) does not exist."""
+
+
+class LockError(KinikError, ValueError):
+    """Joints cannot be locked as asked (unknown joint, value outside limits, ...)."""
+
+
+class ConstraintError(KinikError, ValueError):
+    """A constraint is malformed (wrong shape, unknown frame, ...)."""

@@ -1,0 +1,403 @@
+"""`Robot`: a thin layer over a Pinocchio model, its data and its end-effector frame.
+
+Robot is the one place that turns a configuration q into poses, Jacobians and
+kinematic Hessians; everything is Pinocchio's analytic algorithms.
+
+How q is laid out: q is Pinocchio's configuration vector (size `nq`); its
+tangent (velocities, steps dq) has size `nv`. A revolute or prismatic joint
+with limits takes one entry of each, its angle (rad) or offset (m). A
+*continuous* joint (URDF type "continuous", no limits) takes two entries of q,
+(cos theta, sin theta), and one of v. So example-robot-data's kinova has
+nq = 9 and nv = 6. Convert with `q_from_angles` / `angles_from_q`, and move q
+with `pinocchio.integrate(model, q, dq)`, never `q + dq`.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InvalidInputError, LockError, UnknownNameError
+
+__all__ = ["Robot", "REFERENCE_FRAMES"]
+
+#: names accepted by ``reference=`` and the Pinocchio frames they stand for
+REFERENCE_FRAMES = {
+    "local_world_aligned": pin.LOCAL_WORLD_ALIGNED,  # origin at the frame, axes of the world
+    "local": pin.LOCAL,  # origin and axes of the frame
+    "world": pin.WORLD,  # origin and axes of the world
+}
+
+
+def _as_rng(rng: int | np.random.Generator | None) -> np.random.Generator:
+    """A numpy Generator from a seed, a Generator, or None (seed 0: repeatable by default)."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if rng is None:
+        return np.random.default_rng(0)
+    if isinstance(rng, (int, np.integer)):
+        return np.random.default_rng(int(rng))
+    raise InvalidInputError(f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}")
+
+
+class Robot:
+    """A kinematic model with an end-effector frame.
+
+    Attributes:
+        model: the `pinocchio.Model` (public; read it, do not resize it).
+        data: a `pinocchio.Data` for `model`, used by this object's methods.
+        visual_model, collision_model: `pinocchio.GeometryModel`s, or None.
+        name: a short name (the robot's, or the file's).
+        ee: name of the end-effector frame used when ``frame=None``.
+        lower, upper: configuration limits (size nq; rad or m per joint).
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        ee: str | None = None,
+        visual_model: pin.GeometryModel | None = None,
+        collision_model: pin.GeometryModel | None = None,
+        name: str | None = None,
+        source: str | None = None,
+        geometry_loader: Callable[[], tuple[pin.GeometryModel, pin.GeometryModel]] | None = None,
+    ):
+        if not isinstance(model, pin.Model):
+            raise InvalidInputError(f"model must be a pinocchio.Model, got {type(model).__name__}")
+        if model.nv == 0:
+            raise InvalidInputError(f"robot {name or model.name!r} has no movable joint (nv = 0)")
+        self.model = model
+        self.data = model.createData()
+        # geometry is loaded on first use (meshes take ~0.5 s; kinematics need none of it)
+        self._geometry = (visual_model, collision_model) if visual_model or collision_model else None
+        self._geometry_loader = geometry_loader
+        self.name = name or model.name
+        self.source = source
+        # frame name -> index; where a joint and a link share a name, the link (BODY frame) wins
+        self._frame_ids: dict[str, int] = {}
+        for i, f in enumerate(model.frames):
+            if f.name not in self._frame_ids or f.type == pin.FrameType.BODY:
+                self._frame_ids.setdefault(f.name, i)
+                if f.type == pin.FrameType.BODY:
+                    self._frame_ids[f.name] = i
+        self.ee = self.frame_name(default_ee_frame(model) if ee is None else ee)
+        self.lower = model.lowerPositionLimit.copy()
+        self.upper = model.upperPositionLimit.copy()
+        self._neutral = np.clip(pin.neutral(model), self.lower, self.upper)
+        # information about the joint kinds, used to check and convert q
+        self._continuous = [
+            j for j in range(1, model.njoints) if model.joints[j].nq == 2 and model.joints[j].nv == 1
+        ]
+        self._parent: tuple | None = None  # set by lock(): (parent Robot, q index map, parent q, locked values)
+
+    # --------------------------------------------------------------- geometry
+    @property
+    def visual_model(self) -> pin.GeometryModel | None:
+        """Visual geometry (meshes, primitives), loaded on first access; None if the robot has none."""
+        return self._load_geometry()[0]
+
+    @property
+    def collision_model(self) -> pin.GeometryModel | None:
+        """Collision geometry, loaded on first access; None if the robot has none."""
+        return self._load_geometry()[1]
+
+    def _load_geometry(self) -> tuple:
+        if self._geometry is None:
+            self._geometry = self._geometry_loader() if self._geometry_loader else (None, None)
+        return self._geometry
+
+    # ------------------------------------------------------------------ names
+    @property
+    def nq(self) -> int:
+        """Size of q."""
+        return self.model.nq
+
+    @property
+    def nv(self) -> int:
+        """Size of the tangent space (dq, velocities, Jacobian columns)."""
+        return self.model.nv
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the movable joints, in q order (the 'universe' joint excluded)."""
+        return list(self.model.names)[1:]
+
+    @property
+    def frame_names(self) -> list[str]:
+        """Names of every frame of the model (links, joints, fixed frames)."""
+        return [f.name for f in self.model.frames]
+
+    def frame_id(self, frame: str | int | None = None) -> int:
+        """Index of a frame given by name or index; None means the end effector."""
+        if frame is None:
+            frame = self.ee
+        if isinstance(frame, (int, np.integer)) and not isinstance(frame, bool):
+            if 0 <= frame < self.model.nframes:
+                return int(frame)
+            raise UnknownNameError("frame", frame, self.frame_names, f"indices go from 0 to {self.model.nframes - 1}")
+        if isinstance(frame, str) and frame in self._frame_ids:
+            return self._frame_ids[frame]
+        raise UnknownNameError("frame", frame, self.frame_names)
+
+    def frame_name(self, frame: str | int | None = None) -> str:
+        """The name of a frame given by name or index."""
+        return self.model.frames[self.frame_id(frame)].name
+
+    def joint_id(self, joint: str | int) -> int:
+        """Pinocchio's index (1 ... njoints-1) of a joint given by name or by its position in `joint_names`."""
+        names = self.joint_names
+        if isinstance(joint, (int, np.integer)) and not isinstance(joint, bool):
+            if 0 <= joint < len(names):
+                return int(joint) + 1
+            raise UnknownNameError("joint", joint, names, f"indices go from 0 to {len(names) - 1}")
+        if isinstance(joint, str) and joint in names:
+            return self.model.getJointId(joint)
+        raise UnknownNameError("joint", joint, names)
+
+    # ------------------------------------------------------------ configurations
+    def check_q(self, q: Sequence[float] | np.ndarray, name: str = "q") -> np.ndarray:
+        """q as a float array of size nq; raises InvalidInputError if it has the wrong size or is not finite."""
+        try:
+            arr = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"{name} must be a vector of {self.nq} numbers, got {q!r}") from None
+        if arr.shape != (self.nq,):
+            raise InvalidInputError(
+                f"{name} must have nq = {self.nq} entries for robot {self.name!r} (joints: "
+                f"{', '.join(self.joint_names)}), got shape {arr.shape}"
+                + (". Continuous joints take two entries (cos, sin): use robot.q_from_angles(angles)" if self._continuous else "")
+            )
+        if not np.all(np.isfinite(arr)):
+            raise InvalidInputError(f"{name} has NaN or inf entries: {arr}")
+        for j in self._continuous:
+            i = self.model.joints[j].idx_q
+            if abs(arr[i] ** 2 + arr[i + 1] ** 2 - 1.0) > 1e-6:
+                raise InvalidInputError(
+                    f"{name}[{i}:{i + 2}] = ({arr[i]}, {arr[i + 1]}) is not a unit (cos, sin) pair for continuous joint "
+                    f"{self.model.names[j]!r}; build q with robot.q_from_angles(angles)"
+                )
+        return arr
+
+    def neutral(self) -> np.ndarray:
+        """Pinocchio's neutral configuration, clipped into the joint limits."""
+        return self._neutral.copy()
+
+    def random_configuration(self, rng: int | np.random.Generator | None = None) -> np.ndarray:
+        """A configuration drawn uniformly within the joint limits (continuous joints: angle in [-pi, pi)).
+
+        rng: a seed or a `numpy.random.Generator`; the default (None) is seed 0, so calls repeat.
+        """
+        rng = _as_rng(rng)
+        q, dq = pin.neutral(self.model), np.zeros(self.nv)
+        for joint in self.model.joints[1:]:
+            iq, iv = joint.idx_q, joint.idx_v
+            if joint.nq == joint.nv:  # revolute, prismatic: uniform between the limits
+                lo, hi = self.lower[iq : iq + joint.nq], self.upper[iq : iq + joint.nq]
+                lo = np.where(np.isfinite(lo), lo, -np.pi)
+                hi = np.where(np.isfinite(hi), hi, np.pi)
+                q[iq : iq + joint.nq] = rng.uniform(lo, hi)
+            else:  # continuous joints: a uniform angle, applied on the circle
+                dq[iv : iv + joint.nv] = rng.uniform(-np.pi, np.pi, joint.nv)
+        return pin.integrate(self.model, q, dq)
+
+    def q_from_angles(self, angles: Sequence[float] | np.ndarray) -> np.ndarray:
+        """q from one plain value per degree of freedom (rad or m): q = integrate(q_zero, angles).
+
+        For revolute/prismatic joints the value is copied; a continuous joint's
+        angle theta becomes (cos theta, sin theta).
+        """
+        arr = np.asarray(angles, dtype=float)
+        if arr.shape != (self.nv,) or not np.all(np.isfinite(arr)):
+            raise InvalidInputError(f"angles must be {self.nv} finite numbers (one per joint), got {arr!r}")
+        return pin.integrate(self.model, pin.neutral(self.model), arr)
+
+    def angles_from_q(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
+        """One plain value per degree of freedom: difference(q_zero, q); continuous joints give atan2(sin, cos)."""
+        q = self.check_q(q)
+        return pin.difference(self.model, pin.neutral(self.model), q)
+
+    def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
+        """True if q lies within the joint limits (up to tol)."""
+        q = np.asarray(q, dtype=float)
+        return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
+
+    # ------------------------------------------------------------- kinematics
+    def fk(self, q: Sequence[float] | np.ndarray, frame: str | int | None = None) -> pin.SE3:
+        """Pose of a frame in the world (a copy): T = oMf(q). Translation in m."""
+        q = self.check_q(q)
+        fid = self.frame_id(frame)
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.SE3(pin.updateFramePlacement(self.model, self.data, fid))
+
+    def fk_all(self, q: Sequence[float] | np.ndarray) -> dict[str, pin.SE3]:
+        """Poses of every frame, by name."""
+        q = self.check_q(q)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return {f.name: pin.SE3(self.data.oMf[i]) for i, f in enumerate(self.model.frames)}
+
+    def position(self, q: Sequence[float] | np.ndarray, frame: str | int | None = None) -> np.ndarray:
+        """Position of a frame's origin in the world (m), a 3-vector."""
+        return self.fk(q, frame).translation.copy()
+
+    def jacobian(
+        self,
+        q: Sequence[float] | np.ndarray,
+        frame: str | int | None = None,
+        reference: str = "local_world_aligned",
+    ) -> np.ndarray:
+        """Frame Jacobian J (6 x nv): the frame's spatial velocity [v; w] = J dq.
+
+        reference: "local_world_aligned" (v of the frame origin, in world axes),
+        "local" (in the frame's own axes) or "world" (v of the point at the world origin).
+        """
+        q = self.check_q(q)
+        fid, rf = self.frame_id(frame), self._reference(reference)
+        return pin.computeFrameJacobian(self.model, self.data, q, fid, rf).copy()
+
+    def hessian(
+        self,
+        q: Sequence[float] | np.ndarray,
+        frame: str | int | None = None,
+        reference: str = "local_world_aligned",
+    ) -> np.ndarray:
+        """Kinematic Hessian H (6 x nv x nv) of a frame, H[:, :, k] = dJ/dq_k.
+
+        Pinocchio's `computeJointKinematicHessians` + `getFrameKinematicHessian`;
+        the derivative is along pinocchio.integrate(q, eps e_k).
+        """
+        q = self.check_q(q)
+        fid, rf = self.frame_id(frame), self._reference(reference)
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.computeJointKinematicHessians(self.model, self.data)
+        return frame_hessian(self.model, self.data, fid, rf)
+
+    # ---------------------------------------------------------------- locking
+    def lock(self, joints: Mapping[str | int, float]) -> "Robot":
+        """A Robot over the reduced model where the given joints are fixed ("broken").
+
+        joints: {joint name or index in `joint_names`: value}, the value being the
+        joint's angle (rad; for a continuous joint too, not its cos/sin pair) or
+        offset (m). Uses `pinocchio.buildReducedModel`; frames keep their names and
+        the geometry is reduced with the model. The returned robot takes and returns
+        its own (reduced) q; `expand` / `reduce` map to and from this robot's q.
+        """
+        if not isinstance(joints, Mapping) or not joints:
+            raise LockError("lock() takes a non-empty mapping {joint name: value}, e.g. {'joint_3': 0.4}")
+        q_ref = self.neutral()
+        ids: dict[int, str] = {}
+        for key, value in joints.items():
+            try:
+                jid = self.joint_id(key)
+            except UnknownNameError as err:
+                raise LockError(f"cannot lock: {err}") from None
+            name = self.model.names[jid]
+            if jid in ids:
+                raise LockError(f"joint {name!r} is locked twice (as {ids[jid]!r} and {key!r}); give each joint once")
+            ids[jid] = key
+            joint = self.model.joints[jid]
+            if joint.nv != 1:
+                raise LockError(f"joint {name!r} has {joint.nv} degrees of freedom; only 1-dof joints can be locked")
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                raise LockError(f"locked value for joint {name!r} must be a number, got {value!r}") from None
+            if not np.isfinite(value):
+                raise LockError(f"locked value for joint {name!r} must be finite, got {value}")
+            iq = joint.idx_q
+            if joint.nq == 1:
+                lo, hi = self.lower[iq], self.upper[iq]
+                if not lo - 1e-12 <= value <= hi + 1e-12:
+                    raise LockError(f"locked value {value} of joint {name!r} is outside its limits [{lo}, {hi}]")
+                q_ref[iq] = value
+            else:  # continuous: the angle becomes (cos, sin)
+                q_ref[iq : iq + 2] = np.cos(value), np.sin(value)
+        if len(ids) == self.model.njoints - 1:
+            raise LockError(f"cannot lock every joint of {self.name!r}: at least one must stay free")
+        locked_ids = sorted(ids)
+        reduced = pin.buildReducedModel(self.model, locked_ids, q_ref)
+
+        def geometry():
+            visual, collision = self.visual_model, self.collision_model
+            if visual is None or collision is None:
+                return visual, collision
+            _, geoms = pin.buildReducedModel(self.model, [visual, collision], locked_ids, q_ref)
+            return geoms[0], geoms[1]
+
+        arm = Robot(reduced, ee=self.ee, name=f"{self.name} (locked)", source=self.source, geometry_loader=geometry)
+        # which entries of this robot's q each entry of the reduced q is
+        q_map = []
+        for j in range(1, reduced.njoints):
+            full = self.model.joints[self.model.getJointId(reduced.names[j])]
+            q_map.extend(range(full.idx_q, full.idx_q + full.nq))
+        arm._parent = (self, np.array(q_map, dtype=int), q_ref, {self.model.names[j]: float(joints[k]) for j, k in ids.items()})
+        return arm
+
+    @property
+    def parent(self) -> "Robot | None":
+        """The robot this one was locked from (None for a robot that was not made by `lock`)."""
+        return self._parent[0] if self._parent else None
+
+    @property
+    def locked(self) -> dict[str, float]:
+        """{joint name: value} of the joints locked by `lock` (empty for an unlocked robot)."""
+        return dict(self._parent[3]) if self._parent else {}
+
+    def expand(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
+        """The parent robot's q from this (locked) robot's q: free joints copied, locked joints at their values."""
+        parent, q_map, q_ref, _ = self._require_parent("expand")
+        q_full = q_ref.copy()
+        q_full[q_map] = self.check_q(q)
+        return q_full
+
+    def reduce(self, q_full: Sequence[float] | np.ndarray) -> np.ndarray:
+        """This (locked) robot's q from the parent robot's q: the locked joints' entries are dropped."""
+        parent, q_map, _, _ = self._require_parent("reduce")
+        return parent.check_q(q_full, name="q_full")[q_map].copy()
+
+    def _require_parent(self, what: str) -> tuple:
+        if not self._parent:
+            raise LockError(f"{what}() needs a robot made by robot.lock(...); {self.name!r} has no locked joints")
+        return self._parent
+
+    @staticmethod
+    def _reference(reference: str) -> pin.ReferenceFrame:
+        try:
+            return REFERENCE_FRAMES[reference]
+        except (KeyError, TypeError):
+            raise UnknownNameError("reference", reference, REFERENCE_FRAMES) from None
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, ee={self.ee!r})"
+
+
+def frame_hessian(model: pin.Model, data: pin.Data, frame_id: int, rf: pin.ReferenceFrame) -> np.ndarray:
+    """`getFrameKinematicHessian` reordered so that H[:, :, k] = dJ/dq_k.
+
+    Pinocchio returns a (6, nv, nv) array over a buffer in Eigen's column-major
+    order; read in numpy's C order it is wrong (REFERENCE.md). Assumes
+    `computeJointKinematicHessians` has been run on `data`.
+    """
+    raw = pin.getFrameKinematicHessian(model, data, frame_id, rf)
+    return np.ascontiguousarray(raw.ravel("C").reshape((6, model.nv, model.nv), order="F"))
+
+
+def default_ee_frame(model: pin.Model) -> str:
+    """The last body of the longest kinematic chain: the BODY frame with the most
+    movable joints above it, ties broken by the most fixed frames above it.
+    Never a frame fixed to the root."""
+    best, best_key = None, None
+    for i, f in enumerate(model.frames):
+        if f.type != pin.FrameType.BODY or f.parentJoint == 0:
+            continue
+        depth, k = 0, i
+        while k != 0 and model.frames[k].parentFrame != k:  # walk up through fixed frames
+            k = model.frames[k].parentFrame
+            depth += 1
+        key = (len(model.supports[f.parentJoint]), depth)
+        if best_key is None or key > best_key:
+            best, best_key = f.name, key
+    if best is None:  # no body frame: the last joint's frame
+        return model.frames[model.getFrameId(model.names[model.njoints - 1])].name
+    return best
