@@ -20,11 +20,16 @@ from .errors import (
 )
 from .loading import available_robots, load, load_urdf, load_urdf_string
 from .robot import Robot
+from .residuals import make_residual
+from .solvers import IKResult, solve
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Robot",
+    "solve",
+    "IKResult",
+    "make_residual",
     "load",
     "load_urdf",
     "load_urdf_string",

@@ -90,6 +90,10 @@ class Robot:
         self._continuous = [
             j for j in range(1, model.njoints) if model.joints[j].nq == 2 and model.joints[j].nv == 1
         ]
+        # (q index, v index) of every coordinate of the vector-space joints (revolute, prismatic)
+        self._vector_q_to_v = np.array(
+            [(j.idx_q + k, j.idx_v + k) for j in model.joints[1:] if j.nq == j.nv for k in range(j.nq)], dtype=int
+        ).reshape(-1, 2)
         self._parent: tuple | None = None  # set by lock(): (parent Robot, q index map, parent q, locked values)
 
     # --------------------------------------------------------------- geometry

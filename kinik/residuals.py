@@ -1,0 +1,228 @@
+"""IK residuals F(q): what the solvers drive to zero (or minimise in least squares).
+
+Each residual knows its value, its exact Jacobian dF/dq (nv columns, along
+`pinocchio.integrate`), and — for the exact Newton method — its second-order
+term S(q) = sum_i F_i d2F_i/dq2, all from Pinocchio's frame Jacobians and
+kinematic Hessians. No finite differences.
+
+| name       | size | F(q)                                            |
+|------------|------|-------------------------------------------------|
+| "position" | 3    | p(q) - p_target (m, world axes)                 |
+| "pose"     | 6    | log6(T_target^-1 T(q)) (m and rad, frame axes)  |
+| "matrix"   | 12   | upper 3x4 of T(q) - T_target, row by row (the papers') |
+
+A residual holds a private `pinocchio.Data` and preallocated arrays: the
+arrays `evaluate` returns are overwritten by the next call (copy them to keep).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InvalidInputError, UnknownNameError
+from .robot import Robot, frame_hessian
+
+__all__ = ["Residual", "PositionResidual", "PoseResidual", "MatrixResidual", "RESIDUALS", "make_residual", "as_target"]
+
+
+def as_target(target) -> pin.SE3 | np.ndarray:
+    """A pose (`pinocchio.SE3`) from an SE3 or a 4x4 array, or a position (3-vector, m).
+
+    Raises InvalidInputError for any other shape, NaN/inf, or a 4x4 whose
+    rotation block is not a rotation.
+    """
+    if isinstance(target, pin.SE3):
+        if not (np.all(np.isfinite(target.rotation)) and np.all(np.isfinite(target.translation))):
+            raise InvalidInputError("target pose has NaN or inf entries")
+        return pin.SE3(target)
+    try:
+        arr = np.asarray(target, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"target must be a pinocchio.SE3, a 4x4 array or a 3-vector, got {target!r}") from None
+    if arr.shape not in ((3,), (4, 4)):
+        raise InvalidInputError(
+            f"target must be a pinocchio.SE3, a 4x4 homogeneous matrix or a 3-vector position (m); got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"target has NaN or inf entries: {arr.tolist()}")
+    if arr.shape == (3,):
+        return arr.copy()
+    R = arr[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0 or not np.allclose(arr[3], [0, 0, 0, 1]):
+        raise InvalidInputError("target 4x4 matrix is not a homogeneous transform (its 3x3 block must be a rotation, last row 0 0 0 1)")
+    return pin.SE3(pin.Quaternion(R).normalized().matrix(), arr[:3, 3].copy())
+
+
+class Residual:
+    """Base class: F(q) of `size` entries for one frame of one robot.
+
+    Subclasses implement `_evaluate(q, jacobian)` (fill self.r, self.J) and
+    `second_order(q)` (S = sum_i F_i d2F_i/dq2, nv x nv).
+    """
+
+    name = ""
+    size = 0
+
+    def __init__(self, robot: Robot, target, frame: str | int | None = None):
+        self.robot = robot
+        self.model = robot.model
+        self.data = robot.model.createData()  # private: the solver loop owns it
+        self.frame_id = robot.frame_id(frame)
+        self.target = target
+        self.r = np.zeros(self.size)
+        self.J = np.zeros((self.size, robot.nv))
+
+    def evaluate(self, q: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """(F(q), dF/dq) — arrays owned by the residual, overwritten next call."""
+        self._evaluate(q, jacobian)
+        return self.r, (self.J if jacobian else None)
+
+    def value(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
+        """F(q), a copy."""
+        return self.evaluate(self.robot.check_q(q), jacobian=False)[0].copy()
+
+    def jacobian(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
+        """dF/dq (size x nv), a copy."""
+        return self.evaluate(self.robot.check_q(q))[1].copy()
+
+    def second_order(self, q: np.ndarray) -> np.ndarray:
+        """S(q) = sum_i F_i(q) d2F_i/dq2 (nv x nv): the exact Newton term beyond J^T J."""
+        raise InvalidInputError(f"the {self.name!r} residual has no exact second derivatives")
+
+    def _frame_hessian(self, q: np.ndarray, rf) -> np.ndarray:
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.computeJointKinematicHessians(self.model, self.data)
+        return frame_hessian(self.model, self.data, self.frame_id, rf)
+
+    def _evaluate(self, q, jacobian):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class PositionResidual(Residual):
+    """F(q) = p(q) - p_target (3, m). J = the linear rows of the LOCAL_WORLD_ALIGNED frame Jacobian."""
+
+    name, size = "position", 3
+
+    def __init__(self, robot: Robot, target, frame=None):
+        target = as_target(target)
+        self.p_target = target.translation.copy() if isinstance(target, pin.SE3) else target
+        super().__init__(robot, target, frame)
+
+    def _evaluate(self, q, jacobian):
+        m, d, fid = self.model, self.data, self.frame_id
+        if jacobian:
+            pin.computeJointJacobians(m, d, q)
+        else:
+            pin.forwardKinematics(m, d, q)
+        oMf = pin.updateFramePlacement(m, d, fid)
+        np.subtract(oMf.translation, self.p_target, out=self.r)  # F = p(q) - p*
+        if jacobian:
+            self.J[:] = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[:3]  # dp/dq
+
+    def second_order(self, q):
+        self._evaluate(q, False)
+        H = self._frame_hessian(q, pin.LOCAL_WORLD_ALIGNED)
+        return np.einsum("i,ijk->jk", self.r, H[:3])  # S = sum_i F_i d2p_i/dq2
+
+
+class PoseResidual(Residual):
+    """F(q) = log6(T_target^-1 T(q)) (6: m then rad). J = Jlog6(T_target^-1 T) J_local.
+
+    Pinocchio gives no second derivative of log6, so this residual has no exact
+    Newton term: use "matrix" (or "position") with method="newton".
+    """
+
+    name, size = "pose", 6
+
+    def __init__(self, robot: Robot, target, frame=None):
+        target = as_target(target)
+        if not isinstance(target, pin.SE3):
+            raise InvalidInputError("the 'pose' residual needs a pose target (SE3 or 4x4), got a 3-vector position; "
+                                    "use residual='position'")
+        self.T_target = target
+        super().__init__(robot, target, frame)
+
+    def _evaluate(self, q, jacobian):
+        m, d, fid = self.model, self.data, self.frame_id
+        if jacobian:
+            pin.computeJointJacobians(m, d, q)
+        else:
+            pin.forwardKinematics(m, d, q)
+        M = self.T_target.actInv(pin.updateFramePlacement(m, d, fid))  # M = T*^-1 T(q)
+        self.r[:] = pin.log6(M).vector  # F = log6(M)
+        if jacobian:
+            J_local = pin.getFrameJacobian(m, d, fid, pin.LOCAL)
+            np.matmul(pin.Jlog6(M), J_local, out=self.J)  # dF/dq = Jlog6(M) J_local
+
+
+class MatrixResidual(Residual):
+    """F(q) = the 12 upper entries of T(q) - T_target, row by row (T11 T12 T13 T14 T21 ... T34), as in the papers.
+
+    With w_j, v_j the angular and linear columns of the LOCAL_WORLD_ALIGNED
+    Jacobian: dR/dq_j = [w_j]x R, dp/dq_j = v_j; second derivatives
+    d2R/dq_j dq_k = [dw_j/dq_k]x R + [w_j]x [w_k]x R, d2p/dq_j dq_k = dv_j/dq_k.
+    """
+
+    name, size = "matrix", 12
+
+    def __init__(self, robot: Robot, target, frame=None):
+        target = as_target(target)
+        if not isinstance(target, pin.SE3):
+            raise InvalidInputError("the 'matrix' residual needs a pose target (SE3 or 4x4), got a 3-vector position; "
+                                    "use residual='position'")
+        self.T_target = target
+        self._target34 = target.homogeneous[:3].copy()
+        super().__init__(robot, target, frame)
+
+    def _evaluate(self, q, jacobian):
+        m, d, fid = self.model, self.data, self.frame_id
+        if jacobian:
+            pin.computeJointJacobians(m, d, q)
+        else:
+            pin.forwardKinematics(m, d, q)
+        oMf = pin.updateFramePlacement(m, d, fid)
+        E = oMf.homogeneous[:3] - self._target34  # 3x4: T(q) - T*
+        self.r[:] = E.ravel()
+        if jacobian:
+            J = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
+            R, V, W = oMf.rotation, J[:3], J[3:]
+            dR = np.cross(W.T[:, None, :], R.T[None, :, :])  # dR[j, c] = w_j x R[:, c]  (nv x 3 x 3)
+            dT = np.empty((3, 4, self.model.nv))
+            dT[:, :3, :] = dR.transpose(2, 1, 0)  # dT[a, c, j] = dR_ac/dq_j
+            dT[:, 3, :] = V  # dp/dq_j
+            self.J[:] = dT.reshape(12, -1)
+
+    def second_order(self, q):
+        self._evaluate(q, False)
+        H = self._frame_hessian(q, pin.LOCAL_WORLD_ALIGNED)
+        J = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        E = self.r.reshape(3, 4)
+        R = self.data.oMf[self.frame_id].rotation
+        G = E[:, :3] @ R.T  # <E_R, X R> = <G, X> for any 3x3 X
+        w = np.array([G[2, 1] - G[1, 2], G[0, 2] - G[2, 0], G[1, 0] - G[0, 1]])  # <G, [a]x> = w . a
+        W = J[3:]
+        S = np.einsum("l,ljk->jk", w, H[3:])  # sum <E_R, [dw_j/dq_k]x R>
+        S += W.T @ G.T @ W - np.trace(G) * (W.T @ W)  # sum <E_R, [w_j]x [w_k]x R>, using [a]x[b]x = b a^T - (a.b) I
+        S += np.einsum("i,ijk->jk", E[:, 3], H[:3])  # sum e_p . d2p/dq_j dq_k
+        return 0.5 * (S + S.T)
+
+
+#: residual names and their classes
+RESIDUALS = {"position": PositionResidual, "pose": PoseResidual, "matrix": MatrixResidual}
+
+
+def make_residual(robot: Robot, target, residual: str | None = None, frame=None) -> Residual:
+    """The residual of the given name (default: "pose" for a pose target, "position" for a 3-vector)."""
+    target = as_target(target)
+    if residual is None:
+        residual = "pose" if isinstance(target, pin.SE3) else "position"
+    if isinstance(residual, Residual):
+        return residual
+    try:
+        cls = RESIDUALS[residual]
+    except (KeyError, TypeError):
+        raise UnknownNameError("residual", residual, RESIDUALS) from None
+    return cls(robot, target, frame)
