@@ -94,6 +94,9 @@ class Robot:
         self._vector_q_to_v = np.array(
             [(j.idx_q + k, j.idx_v + k) for j in model.joints[1:] if j.nq == j.nv for k in range(j.nq)], dtype=int
         ).reshape(-1, 2)
+        lo, hi = self.lower[self._vector_q_to_v[:, 0]], self.upper[self._vector_q_to_v[:, 0]]
+        self._sample_lower = np.where(np.isfinite(lo), lo, -np.pi)  # unbounded: sample [-pi, pi]
+        self._sample_upper = np.where(np.isfinite(hi), hi, np.pi)
         self._parent: tuple | None = None  # set by lock(): (parent Robot, q index map, parent q, locked values)
 
     # --------------------------------------------------------------- geometry
@@ -194,16 +197,14 @@ class Robot:
         rng: a seed or a `numpy.random.Generator`; the default (None) is seed 0, so calls repeat.
         """
         rng = _as_rng(rng)
-        q, dq = pin.neutral(self.model), np.zeros(self.nv)
-        for joint in self.model.joints[1:]:
-            iq, iv = joint.idx_q, joint.idx_v
-            if joint.nq == joint.nv:  # revolute, prismatic: uniform between the limits
-                lo, hi = self.lower[iq : iq + joint.nq], self.upper[iq : iq + joint.nq]
-                lo = np.where(np.isfinite(lo), lo, -np.pi)
-                hi = np.where(np.isfinite(hi), hi, np.pi)
-                q[iq : iq + joint.nq] = rng.uniform(lo, hi)
-            else:  # continuous joints: a uniform angle, applied on the circle
-                dq[iv : iv + joint.nv] = rng.uniform(-np.pi, np.pi, joint.nv)
+        vq, vv = self._vector_q_to_v[:, 0], self._vector_q_to_v[:, 1]
+        q = pin.neutral(self.model)
+        q[vq] = rng.uniform(self._sample_lower, self._sample_upper)  # revolute, prismatic: between the limits
+        if self.nq == self.nv:
+            return q
+        dq = np.zeros(self.nv)
+        other = np.setdiff1d(np.arange(self.nv), vv)
+        dq[other] = rng.uniform(-np.pi, np.pi, other.size)  # continuous joints: a uniform angle on the circle
         return pin.integrate(self.model, q, dq)
 
     def q_from_angles(self, angles: Sequence[float] | np.ndarray) -> np.ndarray:

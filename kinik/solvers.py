@@ -215,9 +215,10 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
     """One start: iterate the method's step from q until converged, stalled, max_iter or the deadline."""
     model, lower, upper, nv = robot.model, robot.lower, robot.upper, robot.nv
     q = q.copy()
-    eye = np.eye(nv)
+    tol2 = tol * tol
     r, J = res.evaluate(q)
     f = 0.5 * float(r @ r)
+    at_bound = _at_bound(q, lower, upper)  # look for active limits only where some joint sits on one
     path, errors = ([q.copy()], [np.sqrt(2 * f)]) if record_path else ([], [])
     increases, lam, mu = 0, np.zeros(0), 1.0
     best_f, best_it = f, 0  # progress watch: a start that stops improving is abandoned
@@ -231,17 +232,18 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             c, A = _stack(cons, q)
             if fixed is not None and fixed[3] == "zero-column":
                 A[:, fixed_v] = 0.0
-            if np.sqrt(2 * f) < tol and np.abs(c).max() < tol:
+            if 2 * f < tol2 and np.abs(c).max() < tol:
                 return _Run(q, f, it - 1, "converged", True, path, errors, lam, float(np.abs(c).max()))
-        elif np.sqrt(2 * f) < tol:
+        elif 2 * f < tol2:
             return _Run(q, f, it - 1, "converged", True, path, errors)
 
         # --- the step: dq from the method's model of f
-        active = _active_set(q, g, lower, upper, robot)
+        active = _active_set(q, g, lower, upper, robot) if at_bound else None
         if method == "newton-raphson":
             M = None
         elif method == "levenberg-marquardt":
-            M = J.T @ J + (0.01 * (2 * f) + 1e-9) * eye  # lambda = 0.01 |F|^2 + 1e-9
+            M = J.T @ J
+            M.flat[:: nv + 1] += 0.01 * (2 * f) + 1e-9  # J^T J + lambda I, lambda = 0.01 |F|^2 + 1e-9
         elif method == "gauss-newton":
             M = J.T @ J
         else:  # newton: J^T J + S, S = sum F_i d2F_i
@@ -259,13 +261,14 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             mu = max(mu, 1.1 * np.abs(lam_new).max() + 1e-3)
         else:
             dq = _unconstrained_step(method, M, J, r, g, active)
-            pushed = _pushed_out(q, dq, lower, upper, robot, active)
+            pushed = _pushed_out(q, dq, lower, upper, robot, active) if at_bound else None
             if pushed is not None:  # the step pushes a joint at a limit outward: freeze it too
                 active = pushed if active is None else np.union1d(active, pushed)
                 dq = _unconstrained_step(method, M, J, r, g, active)
-        if not np.all(np.isfinite(dq)):
+        dq2 = float(dq @ dq)
+        if not np.isfinite(dq2):
             return _Run(q, f, it - 1, "stalled: the step is not finite", False, path, errors)
-        if np.abs(dq).max() < 1e-14 and np.abs(g).max() < 1e-14:
+        if dq2 < 1e-28 and float(g @ g) < 1e-28:
             return _Run(q, f, it - 1, "stalled: the residual cannot be reduced further (local minimum)",
                         False, path, errors, *((lam, float(np.abs(c).max())) if cons else ()))
 
@@ -275,7 +278,7 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             slope = g @ dq - (mu * np.abs(c).sum() if cons else 0.0)
             alpha = min(1.0, _MAX_STEP / max(np.abs(dq).max(), 1e-300))  # start no longer than 1 rad
             for _ in range(_MAX_HALVINGS):
-                q_new = _step(model, q, alpha * dq, lower, upper, fixed)
+                q_new, at_bound = _step(model, q, alpha * dq, lower, upper, fixed)
                 r, J = res.evaluate(q_new)
                 f_new = 0.5 * float(r @ r)
                 phi = f_new + mu * np.abs(_stack(cons, q_new, jacobian=False)).sum() if cons else f_new
@@ -287,7 +290,7 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
                 return _Run(q, f, it - 1, "line search failed", False, path, errors,
                             *((lam, float(np.abs(c).max())) if cons else ()))
         else:
-            q_new = _step(model, q, dq, lower, upper, fixed)
+            q_new, at_bound = _step(model, q, dq, lower, upper, fixed)
             r, J = res.evaluate(q_new)
             f_new = 0.5 * float(r @ r)
             if f_new > f and not cons:
@@ -320,13 +323,21 @@ def _record(path, errors, q, f, record_path):
 
 
 def _step(model, q, dq, lower, upper, fixed):
-    """q <- clip(integrate(q, dq), lower, upper); locked entries reset ("overwrite")."""
+    """(q_new, at_bound): q_new = clip(integrate(q, dq), lower, upper), locked entries reset
+    ("overwrite"); at_bound tells whether some joint ended on a limit."""
     q_new = pin.integrate(model, q, dq)
-    np.maximum(q_new, lower, out=q_new)
-    np.minimum(q_new, upper, out=q_new)
+    at_bound = _at_bound(q_new, lower, upper)
+    if at_bound:
+        np.maximum(q_new, lower, out=q_new)
+        np.minimum(q_new, upper, out=q_new)
     if fixed is not None and fixed[3] == "overwrite":
         q_new[fixed[2]] = fixed[1][fixed[2]]  # the first paper's first treatment
-    return q_new
+    return q_new, at_bound
+
+
+def _at_bound(q, lower, upper) -> bool:
+    """True if some entry of q is on or beyond a limit."""
+    return not ((lower < q).all() and (q < upper).all())
 
 
 def _active_set(q, g, lower, upper, robot) -> np.ndarray | None:
