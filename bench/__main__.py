@@ -1,0 +1,62 @@
+"""python -m bench [--robot NAME ...] [-n N] [--seed S] [--budget SECONDS] [--peers a,b] [--out DIR] [--quick]
+python -m bench paper [--out DIR]
+python -m bench readme [--results DIR]   (quote results/*.md in bench/README.md)"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+
+from .ik import markdown_table, paper_case, run_robot, update_readme
+from .peers import PEER_GROUPS
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = "python -m bench " + " ".join(shlex.quote(a) for a in argv)
+    if argv[:1] == ["paper"]:
+        p = argparse.ArgumentParser(prog="python -m bench paper", description="The paper's position-only case.")
+        p.add_argument("--robot", default="kinova_j2n6s300")
+        p.add_argument("--repeats", type=int, default=30, help="timed repeats per solver (median)")
+        p.add_argument("--out", default=None, help="folder for paper.json / paper.md")
+        a = p.parse_args(argv[1:])
+        paper_case(a.robot, repeats=a.repeats, out=a.out, command=command)
+        return 0
+    if argv[:1] == ["readme"]:
+        p = argparse.ArgumentParser(prog="python -m bench readme", description="Quote results/*.md in bench/README.md.")
+        p.add_argument("--results", default="bench/results")
+        a = p.parse_args(argv[1:])
+        print("updated:", ", ".join(update_readme(a.results)) or "nothing")
+        return 0
+    p = argparse.ArgumentParser(prog="python -m bench", description="IK benchmark, TRAC-IK's protocol (see bench/README.md).")
+    p.add_argument("--robot", action="append", help="a kinik.load name or URDF path (repeatable); "
+                   "default: kinova_j2n6s300 and panda")
+    p.add_argument("-n", type=int, default=1000, help="random targets per robot (default 1000)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--budget", type=float, default=0.005, help="seconds per solve, spent on restarts (default 0.005)")
+    p.add_argument("--peers", default=",".join(PEER_GROUPS), help=f"comma-separated, from {','.join(PEER_GROUPS)}")
+    p.add_argument("--ikpy-n", type=int, default=100, help="ikpy runs on the first N targets only (it is slow)")
+    p.add_argument("--out", default="bench/results", help="folder for {robot}.json / {robot}.md ('' for none)")
+    p.add_argument("--quick", action="store_true", help="5 targets per robot, ikpy on 2 (a smoke test)")
+    a = p.parse_args(argv)
+    robots = a.robot or ["kinova_j2n6s300", "panda"]
+    n, ikpy_n = (5, 2) if a.quick else (a.n, a.ikpy_n)
+    peers = [s.strip() for s in a.peers.split(",") if s.strip()]
+    for name in robots:
+        print(f"{name}: {n} targets, seed {a.seed}, budget {a.budget * 1e3:g} ms, peers {', '.join(peers)}", flush=True)
+        res = run_robot(name, n=n, seed=a.seed, budget=a.budget, peers=peers, out=a.out or None,
+                        max_targets={"ikpy": ikpy_n}, command=command,
+                        log=lambda s: print(s, flush=True))
+        print()
+        print(markdown_table(res))
+        for k, v in res["single_call_us"].items():
+            print(f"  {k}: {v:.2f} us" if isinstance(v, float) else f"  {k}: {v}")
+        for k, v in res["us_per_iteration (time / iterations, whole run)"].items():
+            print(f"  one iteration of {k}: {v:.2f} us")
+        print(flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
