@@ -77,8 +77,10 @@ def available_robots() -> list[str]:
 
 def load(name: str | os.PathLike, ee: str | None = None) -> Robot:
     """A robot by name (see `available_robots`), or from a path to a .urdf or a DH .toml file."""
+    if not isinstance(name, (str, os.PathLike)):
+        raise UnknownNameError("robot", name, available_robots(), "give a robot name or a path to a .urdf or DH .toml file")
     path = Path(name)
-    if path.suffix in (".urdf", ".toml", ".xml") or path.exists():
+    if path.suffix in (".urdf", ".toml", ".xml") or path.is_file():  # a folder named like a robot is not a path
         if path.suffix == ".toml":
             return _load_dh_file(path, ee)
         return load_urdf(path, ee=ee)

@@ -167,6 +167,8 @@ class Robot:
     def check_q(self, q: Sequence[float] | np.ndarray, name: str = "q") -> np.ndarray:
         """q as a float array of size nq; raises InvalidInputError if it has the wrong size or is not finite."""
         try:
+            if np.iscomplexobj(q):  # asarray(dtype=float) would silently drop the imaginary part
+                raise TypeError
             arr = np.asarray(q, dtype=float)
         except (TypeError, ValueError):
             raise InvalidInputError(f"{name} must be a vector of {self.nq} numbers, got {q!r}") from None

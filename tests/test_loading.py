@@ -1,0 +1,281 @@
+"""Specification tests for kinik.loading: robots by name, URDF files, meshes, default end effector,
+the installed package's robots/ folder, and every bad input a user can hand the loaders."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import kinik
+from kinik.loading import ERD_ROBOTS, erd_share_dir, robots_dir
+
+REPO = Path(__file__).resolve().parents[1]
+Q0_PAPER = [0.0, 2.9, 1.3, 4.2, 1.4, 0.0]
+P0_PAPER = [-0.269895400271165, -0.232693755610215, 0.619562132325957]
+
+#: primitive geometry types (no mesh file behind them)
+PRIMITIVES = {"Box", "Sphere", "Cylinder", "Capsule", "Cone", "Ellipsoid", "Plane", "Halfspace"}
+
+
+def rz(t):
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+
+
+def tr(x, y, z):
+    T = np.eye(4)
+    T[:3, 3] = x, y, z
+    return T
+
+
+def _joint(name, kind, parent, child, xyz, limit=True):
+    lim = '<limit lower="-2" upper="2" effort="1" velocity="1"/>' if limit and kind == "revolute" else ""
+    axis = '<axis xyz="0 0 1"/>' if kind != "fixed" else ""
+    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="{xyz}" rpy="0 0 0"/>{axis}{lim}</joint>')
+
+
+def branched_urdf() -> str:
+    """base - j1 - l1 - j2 - l2 - j3 - l3 - (fixed) - tip   (long chain, 3 joints + a fixed tip)
+       base - jb - lb                                      (short branch, declared last)
+       base - (fixed) - stand                              (fixed to the root)"""
+    links = "".join(f'<link name="{n}"/>' for n in ["base", "l1", "l2", "l3", "tip", "lb", "stand"])
+    joints = "".join([
+        _joint("j1", "revolute", "base", "l1", "0 0 0.5"),
+        _joint("j2", "revolute", "l1", "l2", "0.4 0 0"),
+        _joint("j3", "revolute", "l2", "l3", "0.3 0 0"),
+        _joint("tip_joint", "fixed", "l3", "tip", "0.1 0 0"),
+        _joint("jb", "revolute", "base", "lb", "0 0.2 0"),
+        _joint("stand_joint", "fixed", "base", "stand", "0 0 -1"),
+    ])
+    return f'<?xml version="1.0"?><robot name="branchy">{links}{joints}</robot>'
+
+
+def branched_fk(q):
+    """Poses of the branched robot's links, by hand (q = j1, j2, j3, jb)."""
+    l1 = tr(0, 0, 0.5) @ rz(q[0])
+    l2 = l1 @ tr(0.4, 0, 0) @ rz(q[1])
+    l3 = l2 @ tr(0.3, 0, 0) @ rz(q[2])
+    return {"base": np.eye(4), "l1": l1, "l2": l2, "l3": l3, "tip": l3 @ tr(0.1, 0, 0),
+            "lb": tr(0, 0.2, 0) @ rz(q[3]), "stand": tr(0, 0, -1)}
+
+
+@pytest.fixture
+def branched(tmp_path) -> Path:
+    path = tmp_path / "branchy.urdf"
+    path.write_text(branched_urdf())
+    return path
+
+
+# --------------------------------------------------------------- by name
+def test_available_robots_lists_own_and_erd_robots():
+    names = kinik.available_robots()
+    assert names[0] == "kinova_j2n6s300"
+    assert set(ERD_ROBOTS) <= set(names)
+    assert len(names) == len(set(names))
+
+
+def test_paper_robot_loads_by_name_and_by_path():
+    by_name = kinik.load("kinova_j2n6s300")
+    assert (by_name.nq, by_name.nv) == (6, 6)
+    assert by_name.ee == "end_effector"
+    assert Path(by_name.source) == robots_dir() / "kinova_j2n6s300.urdf"
+    by_path = kinik.load(robots_dir() / "kinova_j2n6s300.urdf", ee="end_effector")
+    by_toml = kinik.load(robots_dir() / "kinova_j2n6s300.toml")
+    for r in (by_name, by_path, by_toml):
+        np.testing.assert_allclose(r.position(Q0_PAPER), P0_PAPER, atol=1e-12, rtol=0)
+
+
+def test_erd_kinova_has_continuous_joints():
+    r = kinik.load("kinova")
+    assert (r.nq, r.nv) == (9, 6)
+
+
+def test_panda_fingers_are_locked():
+    r = kinik.load("panda")
+    assert (r.nq, r.nv) == (7, 7)
+    assert r.locked == {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
+    assert not any("finger" in j for j in r.joint_names)
+
+
+@pytest.mark.parametrize("name", kinik.available_robots())
+def test_robot_loads_with_meshes(name):
+    r = kinik.load(name)
+    vm = r.visual_model
+    assert vm is not None and vm.ngeoms > 0
+    assert r.collision_model is not None
+    for g in vm.geometryObjects:
+        kind = type(g.geometry).__name__
+        if kind in PRIMITIVES:
+            continue
+        assert g.meshPath and os.path.isfile(g.meshPath), f"{name}: {g.name} mesh {g.meshPath!r} missing"
+    if name in ERD_ROBOTS:  # example-robot-data's arms are meshes, resolved through its share folder
+        meshes = [g.meshPath for g in vm.geometryObjects if type(g.geometry).__name__ not in PRIMITIVES]
+        assert meshes and all(Path(m).resolve().is_relative_to(erd_share_dir().resolve()) for m in meshes)
+
+
+# ----------------------------------------------------- default end effector
+def test_default_ee_is_last_link_of_longest_chain(branched):
+    r = kinik.load_urdf(branched)
+    assert r.ee == "tip"
+    assert (r.nq, r.nv) == (4, 4)
+    q = np.array([0.3, -0.7, 1.1, 0.5])
+    # q follows the joint order; check against the hand-computed poses
+    assert r.joint_names == ["j1", "j2", "j3", "jb"]
+    np.testing.assert_allclose(r.fk(q).homogeneous, branched_fk(q)["tip"], atol=1e-14)
+
+
+def test_default_ee_is_never_the_root():
+    # the root's only descendants through movable joints are one level deep; fixed frames hang off the root
+    urdf = ('<robot name="r"><link name="root"/><link name="a"/><link name="b"/><link name="c"/>'
+            + _joint("fa", "fixed", "root", "a", "0 0 1")
+            + _joint("fb", "fixed", "a", "b", "0 0 1")
+            + _joint("jc", "revolute", "root", "c", "1 0 0") + "</robot>")
+    r = kinik.load_urdf_string(urdf)
+    assert r.ee == "c"
+
+
+def test_default_ee_of_erd_ur5_is_deep():
+    path = erd_share_dir() / "example-robot-data" / "robots" / ERD_ROBOTS["ur5"].urdf
+    r = kinik.load_urdf(path)
+    assert r.ee in ("tool0", "ee_link")
+    fid = r.frame_id()
+    assert len(r.model.supports[r.model.frames[fid].parentJoint]) - 1 == 6  # all six joints above it
+
+
+def test_ee_override(branched):
+    r = kinik.load_urdf(branched, ee="lb")
+    assert r.ee == "lb"
+    q = np.array([0.3, -0.7, 1.1, 0.5])
+    np.testing.assert_allclose(r.fk(q).homogeneous, branched_fk(q)["lb"], atol=1e-14)
+    assert kinik.load("ur5", ee="wrist_2_link").ee == "wrist_2_link"
+    with pytest.raises(kinik.UnknownNameError, match=r"unknown frame 'nope'.*'tip'"):
+        kinik.load_urdf(branched, ee="nope")
+
+
+def test_fk_of_any_frame(branched):
+    r = kinik.load_urdf(branched)
+    q = np.array([-1.2, 0.4, 2.0, -0.9])
+    expected = branched_fk(q)
+    for link, T in expected.items():
+        np.testing.assert_allclose(r.fk(q, frame=link).homogeneous, T, atol=1e-14, err_msg=link)
+    # a joint's frame sits at its child link's origin
+    for joint, child in [("j1", "l1"), ("j2", "l2"), ("j3", "l3"), ("jb", "lb"), ("tip_joint", "tip")]:
+        np.testing.assert_allclose(r.fk(q, frame=joint).homogeneous, expected[child], atol=1e-14, err_msg=joint)
+    assert r.frame_name(r.frame_id("l2")) == "l2"
+
+
+def test_urdf_string_and_file_agree(branched):
+    a, b = kinik.load_urdf(branched), kinik.load_urdf_string(branched.read_text())
+    q = np.array([0.1, 0.2, 0.3, 0.4])
+    np.testing.assert_array_equal(a.fk(q).homogeneous, b.fk(q).homogeneous)
+
+
+# ------------------------------------------------- installed package layout
+def test_installed_layout_finds_robots(tmp_path):
+    """setuptools lays kinik out as installed (robots/ -> kinik/robots); that copy loads the paper's arm."""
+    pytest.importorskip("setuptools")
+    lib = tmp_path / "lib"
+    proc = subprocess.run([sys.executable, "-c", "import setuptools; setuptools.setup()", "-q", "build_py", "-d", str(lib)],
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert (lib / "kinik" / "robots" / "kinova_j2n6s300.urdf").is_file()
+    assert (lib / "kinik" / "robots" / "kinova_j2n6s300.toml").is_file()
+    script = ("import json, kinik; from kinik.loading import robots_dir; "
+              "r = kinik.load('kinova_j2n6s300'); "
+              "print(json.dumps([kinik.__file__, str(robots_dir()), r.source, r.position(%r).tolist()]))" % Q0_PAPER)
+    env = dict(os.environ, PYTHONPATH=str(lib))
+    out = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    init, rdir, source, p = json.loads(out.stdout.strip().splitlines()[-1])
+    assert Path(init).resolve().is_relative_to(lib.resolve()), "the copy under test was not the one imported"
+    assert Path(rdir).resolve() == (lib / "kinik" / "robots").resolve()
+    assert Path(source).resolve().is_relative_to(lib.resolve())
+    np.testing.assert_allclose(p, P0_PAPER, atol=1e-12)
+
+
+def _can_build_wheel() -> bool:
+    try:
+        import setuptools
+    except ImportError:
+        return False
+    major_minor = tuple(int(x) for x in setuptools.__version__.split(".")[:2])
+    return major_minor >= (70, 1) or importlib.util.find_spec("wheel") is not None
+
+
+@pytest.mark.skipif(not _can_build_wheel(), reason="no offline wheel builder: setuptools < 70.1 without the 'wheel' package")
+def test_wheel_contains_robots(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
+                           "-w", str(tmp_path), str(REPO)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    (wheel,) = tmp_path.glob("kinik-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    assert "kinik/robots/kinova_j2n6s300.urdf" in names
+    assert "kinik/robots/kinova_j2n6s300.toml" in names
+    assert "kinik/__init__.py" in names
+
+
+# -------------------------------------------------------------- bad input
+def test_urdf_path_that_does_not_exist(tmp_path):
+    missing = tmp_path / "nope.urdf"
+    with pytest.raises(kinik.RobotFileNotFoundError, match=r"nope\.urdf.*does not exist") as info:
+        kinik.load_urdf(missing)
+    assert isinstance(info.value, FileNotFoundError)
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        kinik.load(str(missing))
+
+
+def test_file_that_is_not_xml(tmp_path):
+    path = tmp_path / "junk.urdf"
+    path.write_text("this is { not xml")
+    with pytest.raises(kinik.URDFError, match=r"junk\.urdf is not XML") as info:
+        kinik.load_urdf(path)
+    assert isinstance(info.value, ValueError)
+
+
+def test_xml_that_is_not_a_urdf(tmp_path):
+    path = tmp_path / "scene.urdf"
+    path.write_text('<?xml version="1.0"?><sdf version="1.6"><model name="m"/></sdf>')
+    with pytest.raises(kinik.URDFError, match=r"not a URDF.*<sdf>.*<robot>") as info:
+        kinik.load_urdf(path)
+    assert isinstance(info.value, ValueError)
+
+
+def test_joint_with_missing_parent_link(tmp_path):
+    path = tmp_path / "broken.urdf"
+    path.write_text(branched_urdf().replace('<parent link="l2"/>', '<parent link="ghost_link"/>'))
+    with pytest.raises(kinik.URDFError, match=r"joint 'j3'.*parent link 'ghost_link'.*does not exist") as info:
+        kinik.load_urdf(path)
+    assert isinstance(info.value, ValueError)
+    with pytest.raises(ValueError, match="ghost_link"):
+        kinik.load_urdf_string(path.read_text())
+
+
+def test_unknown_robot_name_lists_known_ones():
+    with pytest.raises(kinik.UnknownNameError, match=r"unknown robot 'pandaa'.*'kinova_j2n6s300'.*'panda'.*'ur5'") as info:
+        kinik.load("pandaa")
+    assert isinstance(info.value, KeyError)
+
+
+def test_robot_name_not_shadowed_by_a_folder(tmp_path, monkeypatch):
+    """A folder called 'ur5' in the working directory must not turn load('ur5') into a path."""
+    (tmp_path / "ur5").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert kinik.load("ur5").nv == 6
+
+
+@pytest.mark.parametrize("bad", [5, None, 2.5])
+def test_robot_name_of_wrong_type(bad):
+    with pytest.raises(kinik.UnknownNameError, match=r"unknown robot .*'kinova_j2n6s300'") as info:
+        kinik.load(bad)
+    assert isinstance(info.value, KeyError)
