@@ -35,7 +35,7 @@ def as_target(target) -> pin.SE3 | np.ndarray:
     rotation block is not a rotation.
     """
     if isinstance(target, pin.SE3):
-        if not (np.all(np.isfinite(target.rotation)) and np.all(np.isfinite(target.translation))):
+        if not np.isfinite(target.homogeneous).all():
             raise InvalidInputError("target pose has NaN or inf entries")
         return pin.SE3(target)
     try:
@@ -46,7 +46,7 @@ def as_target(target) -> pin.SE3 | np.ndarray:
         raise InvalidInputError(
             f"target must be a pinocchio.SE3, a 4x4 homogeneous matrix or a 3-vector position (m); got shape {arr.shape}"
         )
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise InvalidInputError(f"target has NaN or inf entries: {arr.tolist()}")
     if arr.shape == (3,):
         return arr.copy()
@@ -69,11 +69,13 @@ class Residual:
     def __init__(self, robot: Robot, target, frame: str | int | None = None):
         self.robot = robot
         self.model = robot.model
-        self.data = robot.model.createData()  # private: the solver loop owns it
+        self.data = robot.ik_data  # the robot's second Data: robot.data stays the user's
         self.frame_id = robot.frame_id(frame)
         self.target = target
-        self.r = np.zeros(self.size)
-        self.J = np.zeros((self.size, robot.nv))
+        # one buffer [J | F]: the solver gets J^T J, J^T F and |F|^2 from a single product Jr^T Jr
+        self.Jr = np.zeros((self.size, robot.nv + 1))
+        self.J = self.Jr[:, :-1]
+        self.r = self.Jr[:, -1]
 
     def evaluate(self, q: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """(F(q), dF/dq) — arrays owned by the residual, overwritten next call."""
@@ -216,11 +218,11 @@ RESIDUALS = {"position": PositionResidual, "pose": PoseResidual, "matrix": Matri
 
 def make_residual(robot: Robot, target, residual: str | None = None, frame=None) -> Residual:
     """The residual of the given name (default: "pose" for a pose target, "position" for a 3-vector)."""
-    target = as_target(target)
-    if residual is None:
-        residual = "pose" if isinstance(target, pin.SE3) else "position"
     if isinstance(residual, Residual):
         return residual
+    if residual is None:
+        target = as_target(target)
+        residual = "pose" if type(target) is pin.SE3 else "position"
     try:
         cls = RESIDUALS[residual]
     except (KeyError, TypeError):

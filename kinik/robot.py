@@ -85,7 +85,11 @@ class Robot:
         self.ee = self.frame_name(default_ee_frame(model) if ee is None else ee)
         self.lower = model.lowerPositionLimit.copy()
         self.upper = model.upperPositionLimit.copy()
-        self._neutral = np.clip(pin.neutral(model), self.lower, self.upper)
+        # Pinocchio's neutral, where it lies within the limits; elsewhere the middle of the limits
+        neutral = pin.neutral(model)
+        outside = (neutral < self.lower) | (neutral > self.upper)
+        neutral[outside] = 0.5 * (self.lower[outside] + self.upper[outside])
+        self._neutral = neutral
         # information about the joint kinds, used to check and convert q
         self._continuous = [
             j for j in range(1, model.njoints) if model.joints[j].nq == 2 and model.joints[j].nv == 1
@@ -97,6 +101,8 @@ class Robot:
         lo, hi = self.lower[self._vector_q_to_v[:, 0]], self.upper[self._vector_q_to_v[:, 0]]
         self._sample_lower = np.where(np.isfinite(lo), lo, -np.pi)  # unbounded: sample [-pi, pi]
         self._sample_upper = np.where(np.isfinite(hi), hi, np.pi)
+        self._seed_tables: dict = {}  # frame id -> SeedTable, built on first use
+        self._ik_data: pin.Data | None = None
         self._parent: tuple | None = None  # set by lock(): (parent Robot, q index map, parent q, locked values)
 
     # --------------------------------------------------------------- geometry
@@ -178,7 +184,7 @@ class Robot:
                 f"{', '.join(self.joint_names)}), got shape {arr.shape}"
                 + (". Continuous joints take two entries (cos, sin): use robot.q_from_angles(angles)" if self._continuous else "")
             )
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():
             raise InvalidInputError(f"{name} has NaN or inf entries: {arr}")
         for j in self._continuous:
             i = self.model.joints[j].idx_q
@@ -190,7 +196,7 @@ class Robot:
         return arr
 
     def neutral(self) -> np.ndarray:
-        """Pinocchio's neutral configuration, clipped into the joint limits."""
+        """Pinocchio's neutral configuration; a joint whose neutral lies outside its limits is at their middle."""
         return self._neutral.copy()
 
     def random_configuration(self, rng: int | np.random.Generator | None = None) -> np.ndarray:
@@ -280,6 +286,24 @@ class Robot:
         pin.computeJointKinematicHessians(self.model, self.data)
         return frame_hessian(self.model, self.data, fid, rf)
 
+    # ------------------------------------------------------------- IK support
+    def seed_table(self, frame: str | int | None = None):
+        """The `kinik.seeds.SeedTable` of this robot and frame: FK samples for IK starts
+        (built on first use, about 0.1 s, then kept on this object)."""
+        from .seeds import SeedTable  # seeds imports this module
+
+        fid = self.frame_id(frame)
+        if fid not in self._seed_tables:
+            self._seed_tables[fid] = SeedTable(self, fid)
+        return self._seed_tables[fid]
+
+    @property
+    def ik_data(self) -> pin.Data:
+        """A second `pinocchio.Data`, for the IK solvers' residuals (so `robot.data` stays the user's)."""
+        if self._ik_data is None:
+            self._ik_data = self.model.createData()
+        return self._ik_data
+
     # ---------------------------------------------------------------- locking
     def lock(self, joints: Mapping[str | int, float]) -> "Robot":
         """A Robot over the reduced model where the given joints are fixed ("broken").
@@ -326,11 +350,12 @@ class Robot:
         reduced = pin.buildReducedModel(self.model, locked_ids, q_ref)
 
         def geometry():
-            visual, collision = self.visual_model, self.collision_model
-            if visual is None or collision is None:
-                return visual, collision
-            _, geoms = pin.buildReducedModel(self.model, [visual, collision], locked_ids, q_ref)
-            return geoms[0], geoms[1]
+            both = (self.visual_model, self.collision_model)
+            present = [g for g in both if g is not None]  # reduce each one there is (never hand one back unreduced)
+            if not present:
+                return None, None
+            reduced_geoms = iter(pin.buildReducedModel(self.model, present, locked_ids, q_ref)[1])
+            return tuple(next(reduced_geoms) if g is not None else None for g in both)
 
         arm = Robot(reduced, ee=self.ee, name=f"{self.name} (locked)", source=self.source, geometry_loader=geometry)
         # which entries of this robot's q each entry of the reduced q is

@@ -28,6 +28,7 @@ l1-merit line search phi = f + mu |c|_1.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
@@ -36,7 +37,9 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 
-from .errors import InvalidInputError, UnknownNameError
+from .errors import ConstraintError, InvalidInputError, UnknownNameError
+from . import fast_lm
+from .fast_lm import run_lm
 from .residuals import Residual, as_target, make_residual
 from .robot import Robot, _as_rng
 
@@ -49,6 +52,8 @@ LOCKING = ("reduced", "overwrite", "zero-column")
 
 _ARMIJO_C = 1e-4  # sufficient decrease: f(q + a dq) <= f + c a g.dq
 _MAX_HALVINGS = 30
+_LM_W, _LM_MIN = fast_lm.LM_W, fast_lm.LM_MIN  # Levenberg-Marquardt damping lambda = 0.01 |F|^2 + 1e-9
+_GENERIC_ONLY = False  # tests set this to check the lean loop against the generic one
 _MAX_STEP = 1.0  # rad (or m): the line search's first trial step is at most this long
 
 
@@ -107,6 +112,7 @@ class _Run:
     errors: list
     multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0))
     violation: float = 0.0
+    current: bool = False  # the residual object was last evaluated at q (no need to evaluate again)
 
 
 def solve(
@@ -159,24 +165,36 @@ def solve(
     if not isinstance(restarts, (int, np.integer)) or restarts < 0:
         raise InvalidInputError(f"restarts must be a non-negative integer, got {restarts!r}")
     target = as_target(target)
+    seeded = q0 is None  # no guess: start from the seed table's nearest sample (see below)
     q0 = robot.neutral() if q0 is None else robot.check_q(q0, "q0")
 
+    arm = None
+    if locked:  # broken joints: the reduced robot (kept on `robot`) checks them and gives every treatment
+        arm = _locked_arm(robot, locked)  # the same start: q0 at the locked values, or the arm's nearest seed
+        if seeded:
+            q0 = arm.expand(arm.seed_table(robot.frame_name(frame)).nearest(target))
+        else:
+            q0 = _with_locked(robot, q0, arm.locked)
+
     if locked and locking == "reduced":  # solve over the reduced robot, answer in full q
-        arm = robot.lock(locked)
-        res = solve(arm, target, q0=arm.reduce(_with_locked(robot, q0, arm.locked)), method=method,
+        if isinstance(residual, Residual):  # a residual object of the full robot: the same one on the arm
+            residual = type(residual)(arm, residual.target, residual.robot.frame_name(residual.frame_id))
+        res = solve(arm, target, q0=arm.reduce(q0), method=method,
                     residual=residual, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
                     rng=rng, frame=robot.frame_name(frame), constraints=_rebind(constraints, arm),
                     record_path=record_path)
         res.q = arm.expand(res.q)
-        res.path = np.array([arm.expand(q) for q in res.path]) if len(res.path) else res.path
+        res.path = np.array([arm.expand(q) for q in res.path]) if len(res.path) else np.zeros((0, robot.nq))
         res.time = time.perf_counter() - start_time
         return res
 
-    fixed = None
+    fixed, arm_values = None, None
     if locked:  # "overwrite" or "zero-column": hold these entries of q and v
-        arm_values = robot.lock(locked).locked  # validates names, values, limits
-        q0 = _with_locked(robot, q0, arm_values)
+        arm_values = arm.locked
         fixed = (_fixed_v(robot, arm_values), q0.copy(), _fixed_q(robot, arm_values), locking)
+
+    elif seeded:  # the nearest of the robot's precomputed FK samples: fewer iterations than from neutral
+        q0 = robot.seed_table(frame).nearest(target)
 
     res_obj = make_residual(robot, target, residual, frame)
     if method == "newton" and type(res_obj).second_order is Residual.second_order:
@@ -184,28 +202,34 @@ def solve(
             f"method 'newton' needs exact second derivatives, which the {res_obj.name!r} residual lacks "
             "(Pinocchio has no second derivative of log6); use residual='matrix' (the papers' 12 entries) "
             "or 'position', or method='gauss-newton'")
-    cons = list(constraints or [])
-    for c in cons:
-        if not hasattr(c, "evaluate"):
-            raise InvalidInputError(f"constraint {c!r} is not a kinik constraint (it needs evaluate(q) -> (c, A))")
+    cons = _bind_constraints(constraints, robot, q0)
 
-    rng = _as_rng(rng)
+    lean = method == "levenberg-marquardt" and not cons and fixed is None and not _GENERIC_ONLY
     deadline = None if timeout is None else start_time + timeout
     best: _Run | None = None
     total, starts = 0, 0
     q_start = q0
     while True:
         starts += 1
-        run = _run(robot, res_obj, cons, method, q_start, tol, max_iter, deadline, fixed, record_path,
-                   can_abandon=starts <= restarts)
+        if lean:  # the default's lean loop (kinik.fast_lm): the same iterates, fewer calls
+            run = _Run(*run_lm(robot, res_obj, q_start, tol, max_iter, deadline, record_path, starts <= restarts),
+                       current=True)
+        else:
+            run = _run(robot, res_obj, cons, method, q_start, tol, max_iter, deadline, fixed, record_path,
+                       can_abandon=starts <= restarts)
         total += run.iterations
         if best is None or (run.converged, -run.violation, -run.f) > (best.converged, -best.violation, -best.f):
             best = run
+        elif best.current:
+            best.current = False  # a later run moved the residual's state
         if best.converged or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
             break
-        q_start = robot.random_configuration(rng)
-        if fixed is not None:
-            q_start = _with_locked(robot, q_start, robot.lock(locked).locked)
+        if not isinstance(rng, np.random.Generator):
+            rng = _as_rng(rng)  # made on first restart: a Generator costs ~10 us
+        if fixed is None:
+            q_start = robot.random_configuration(rng)
+        else:  # the reduced robot's draw: every treatment restarts from the same configurations
+            q_start = arm.expand(arm.random_configuration(rng))
 
     return _result(robot, res_obj, target, best, total, starts, method, time.perf_counter() - start_time)
 
@@ -222,58 +246,80 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
     path, errors = ([q.copy()], [np.sqrt(2 * f)]) if record_path else ([], [])
     increases, lam, mu = 0, np.zeros(0), 1.0
     best_f, best_it = f, 0  # progress watch: a start that stops improving is abandoned
-    patience = 30 if method == "newton-raphson" else 15
+    patience, rel = (30 if method == "newton-raphson" else 15), 1e-3
+    if method == "levenberg-marquardt" and can_abandon:  # as in kinik.fast_lm
+        patience, rel = fast_lm.PATIENCE_RESTARTING, fast_lm.REL_RESTARTING
     fixed_v = fixed[0] if fixed is not None else None
     for it in range(1, max_iter + 1):
         if fixed is not None and fixed[3] == "zero-column":
             J[:, fixed_v] = 0.0  # the first paper's second treatment
-        g = J.T @ r  # gradient of f = 1/2 |F|^2
+        G = res.Jr.T @ res.Jr  # [[J^T J, J^T F], [F^T J, |F|^2]] in one product
+        g = G[:nv, nv]  # gradient of f = 1/2 |F|^2
         if cons:
             c, A = _stack(cons, q)
             if fixed is not None and fixed[3] == "zero-column":
                 A[:, fixed_v] = 0.0
-            if 2 * f < tol2 and np.abs(c).max() < tol:
+            if lam.size == 0:  # lambda_0 (the paper's step 1): the least-squares multipliers
+                lam = _multiplier_estimate(A, g)
+                rho, viol_best, viol_it = 0.0, np.inf, 0  # adaptive regularisation; infeasibility watch
+            if 2 * f < tol2 and np.abs(c).max() < _ctol(tol):
                 return _Run(q, f, it - 1, "converged", True, path, errors, lam, float(np.abs(c).max()))
         elif 2 * f < tol2:
             return _Run(q, f, it - 1, "converged", True, path, errors)
 
         # --- the step: dq from the method's model of f
-        active = _active_set(q, g, lower, upper, robot) if at_bound else None
+        active = None  # joints frozen on a limit this step (see _pushed_out)
         if method == "newton-raphson":
             M = None
         elif method == "levenberg-marquardt":
-            M = J.T @ J
-            M.flat[:: nv + 1] += 0.01 * (2 * f) + 1e-9  # J^T J + lambda I, lambda = 0.01 |F|^2 + 1e-9
+            G.ravel()[: nv * (nv + 2) : nv + 2] += _LM_W * (2 * f) + _LM_MIN  # lambda = 0.01 |F|^2 + 1e-9
+            M = G[:nv, :nv]  # J^T J + lambda I
         elif method == "gauss-newton":
-            M = J.T @ J
+            M = G[:nv, :nv]  # J^T J
         else:  # newton: J^T J + S, S = sum F_i d2F_i
-            M = J.T @ J + res.second_order(q)
+            M = G[:nv, :nv] + res.second_order(q)
             if cons:
                 M += sum(ci.second_order(q, li) for ci, li in zip(cons, _split(cons, lam)) if hasattr(ci, "second_order"))
+        if fixed is not None and fixed[3] == "zero-column" and M is not None:
+            M[fixed_v, :] = 0.0  # J's columns are zero: so are S's rows and columns (no curvature along
+            M[:, fixed_v] = 0.0  # a broken joint); 1 on the diagonal keeps M definite, the step there 0
+            M[fixed_v, fixed_v] = 1.0
         if cons:
-            dq, lam_new = _kkt_step(M if M is not None else J.T @ J, g, c, A, active, method)
-            if dq is None:
-                return _Run(q, f, it - 1, "stalled: constraints are contradictory or out of reach (singular KKT system)",
-                            False, path, errors, lam, float(np.abs(c).max()))
-            # termination of the paper's step 2.3: predicted decrease and complementarity are small
-            if abs(g @ dq) + np.abs(lam_new * c).sum() < tol**2 and np.abs(c).max() < tol:
-                return _Run(q, f, it - 1, "converged (KKT point)", True, path, errors, lam_new, float(np.abs(c).max()))
-            mu = max(mu, 1.1 * np.abs(lam_new).max() + 1e-3)
+            kkt = _kkt_step(J.T @ J if method in ("newton-raphson", "levenberg-marquardt") else M, g, c, A, q,
+                            robot, method, fixed_v, rho)
+            dq, lam_new = kkt.dq, kkt.lam
+            stop = _kkt_stop(kkt, tol)  # the paper's step 2.3, and more (see _kkt_stop)
+            # infeasibility watch: the violation stalls while the linearisation asks for long steps
+            if kkt.violation < viol_best * (1 - 1e-3) or not kkt.far:
+                viol_best, viol_it = min(viol_best, kkt.violation), it
+            elif stop is None and it - viol_it >= _STALL:
+                stop = (f"infeasible: the constraints look out of reach (max |c| stalled at {kkt.violation:.3g} "
+                        f"for {_STALL} iterations, and meeting them would take steps over {_MAX_STEP} rad)", False)
+            if stop is not None:
+                return _Run(q, f, it - 1, stop[0], stop[1], path, errors, lam_new, kkt.violation)
+            mu = max(mu, 1.1 * float(np.abs(lam_new).max(initial=0.0)) + 1e-3)
         else:
             dq = _unconstrained_step(method, M, J, r, g, active)
             pushed = _pushed_out(q, dq, lower, upper, robot, active) if at_bound else None
             if pushed is not None:  # the step pushes a joint at a limit outward: freeze it too
                 active = pushed if active is None else np.union1d(active, pushed)
                 dq = _unconstrained_step(method, M, J, r, g, active)
-        dq2 = float(dq @ dq)
-        if not np.isfinite(dq2):
-            return _Run(q, f, it - 1, "stalled: the step is not finite", False, path, errors)
-        if dq2 < 1e-28 and float(g @ g) < 1e-28:
+        if fixed is not None:  # broken joints take no step. "zero-column": it is 0 already (up to rounding);
+            dq[fixed_v] = 0.0  # "overwrite": the full J's step, its locked entries dropped (= reset after it),
+            #                    so that the line search's slope g.dq is that of the step actually taken
+        if float(g @ g) < 1e-28:
             return _Run(q, f, it - 1, "stalled: the residual cannot be reduced further (local minimum)",
                         False, path, errors, *((lam, float(np.abs(c).max())) if cons else ()))
 
         # --- globalisation: full step, or backtracking on f (l1 merit with constraints)
-        if method in ("gauss-newton", "newton"):
+        if cons:  # every method: backtracking on the l1 merit, with a second-order correction
+            ls = _merit_line_search(model, res, cons, q, dq, f, c, A, g, mu, kkt, lower, upper, fixed)
+            if ls is None:
+                r, J = res.evaluate(q)
+                why = "" if kkt.violation < _ctol(tol) else f" (max |c| = {kkt.violation:.3g}: out of reach or contradictory?)"
+                return _Run(q, f, it - 1, "line search failed" + why, False, path, errors, lam, kkt.violation)
+            q_new, at_bound, r, J, f_new, alpha, full = ls
+        elif method in ("gauss-newton", "newton"):
             phi0 = f + mu * np.abs(c).sum() if cons else f
             slope = g @ dq - (mu * np.abs(c).sum() if cons else 0.0)
             alpha = min(1.0, _MAX_STEP / max(np.abs(dq).max(), 1e-300))  # start no longer than 1 rad
@@ -293,26 +339,31 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             q_new, at_bound = _step(model, q, dq, lower, upper, fixed)
             r, J = res.evaluate(q_new)
             f_new = 0.5 * float(r @ r)
+            if not f_new < np.inf:  # NaN or inf: a singular step
+                r, J = res.evaluate(q)
+                return _Run(q, f, it - 1, "stalled: the step is not finite", False, path, errors,
+                            *((lam, float(np.abs(c).max())) if cons else ()))
             if f_new > f and not cons:
                 increases += 1
-                if method == "levenberg-marquardt" and increases >= 2 and can_abandon:
+                if method == "levenberg-marquardt" and increases >= fast_lm.ABANDON and can_abandon:
                     q, f = q_new, f_new
                     _record(path, errors, q, f, record_path)
                     return _Run(q, f, it, "stalled: error rose twice; restarting", False, path, errors)
-        if cons:
-            lam = lam_new
+        if cons:  # the paper's step 2.4: lambda_{k+1} = lambda_k + alpha (lambda~ - lambda_k)
+            lam = lam + alpha * (lam_new - lam)
+            rho = rho * 0.1 if full else min(max(10 * rho, 1e-6), 1.0)  # a refused full step: regularise more
         q, f = q_new, f_new
         _record(path, errors, q, f, record_path)
-        if f < best_f * (1 - 1e-3):
+        if f < best_f * (1 - rel):
             best_f, best_it = f, it
         elif it - best_it >= patience and not cons:
             return _Run(q, f, it, f"stalled: no progress in {patience} iterations", False, path, errors)
         if deadline is not None and time.perf_counter() > deadline:
             c_v = float(np.abs(_stack(cons, q, jacobian=False)).max()) if cons else 0.0
-            ok = np.sqrt(2 * f) < tol and c_v < tol if cons else np.sqrt(2 * f) < tol
+            ok = np.sqrt(2 * f) < tol and c_v < _ctol(tol) if cons else np.sqrt(2 * f) < tol
             return _Run(q, f, it, "converged" if ok else "timeout", ok, path, errors, lam, c_v)
     c_v = float(np.abs(_stack(cons, q, jacobian=False)).max()) if cons else 0.0
-    ok = np.sqrt(2 * f) < tol and c_v < tol
+    ok = np.sqrt(2 * f) < tol and c_v < (_ctol(tol) if cons else tol)
     return _Run(q, f, max_iter, "converged" if ok else "max_iter", ok, path, errors, lam, c_v)
 
 
@@ -330,14 +381,14 @@ def _step(model, q, dq, lower, upper, fixed):
     if at_bound:
         np.maximum(q_new, lower, out=q_new)
         np.minimum(q_new, upper, out=q_new)
-    if fixed is not None and fixed[3] == "overwrite":
-        q_new[fixed[2]] = fixed[1][fixed[2]]  # the first paper's first treatment
+    if fixed is not None:  # locked entries exactly at their values: "overwrite" (the first paper's first
+        q_new[fixed[2]] = fixed[1][fixed[2]]  # treatment); for "zero-column" this only removes rounding
     return q_new, at_bound
 
 
 def _at_bound(q, lower, upper) -> bool:
     """True if some entry of q is on or beyond a limit."""
-    return not ((lower < q).all() and (q < upper).all())
+    return bool(((q <= lower) | (q >= upper)).any())
 
 
 def _active_set(q, g, lower, upper, robot) -> np.ndarray | None:
@@ -392,30 +443,190 @@ def _make_positive_definite(M: np.ndarray) -> np.ndarray:
     return (V * np.maximum(np.abs(w), delta)) @ V.T
 
 
-def _kkt_step(M, g, c, A, active, method):
-    """Solve [[M, A^T], [A, 0]] [dq; lambda] = [-g; -c]; None if singular."""
-    nv, m = M.shape[0], c.size
-    if method == "newton":
-        M = _make_positive_definite(M)
-    M = M + 1e-10 * np.eye(nv)
-    if active is not None:
-        M = M.copy()
-        A = A.copy()
-        g = g.copy()
-        M[active, :] = 0.0
-        M[:, active] = 0.0
-        M[active, active] = 1.0
-        A[:, active] = 0.0
-        g[active] = 0.0
-    K = np.zeros((nv + m, nv + m))
-    K[:nv, :nv] = M
-    K[:nv, nv:] = A.T
-    K[nv:, :nv] = A
-    rhs = np.concatenate([-g, -c])
-    sol, *_ = np.linalg.lstsq(K, rhs, rcond=None)
-    if np.linalg.matrix_rank(A, tol=1e-10) < m:
-        return None, None
-    return sol[:nv], sol[nv:]
+_CTOL = 1e-10  # constraints: |c_i| must fall below min(tol, _CTOL) (their units: m for a Plane)
+_KKT_REG = 1.0
+_KKT_CAP = 1e-2
+_STALL = 8  # constraints: iterations without progress on the violation before "infeasible"
+
+
+def _ctol(tol: float) -> float:
+    return min(tol, _CTOL)
+
+
+@dataclass
+class _KKT:
+    """One KKT step at q and what the termination tests need."""
+
+    dq: np.ndarray  # the step (nv; zero on frozen joints)
+    lam: np.ndarray  # the new multipliers lambda~_{k+1} (L = f + lambda^T c)
+    grad_l: float  # |g + A^T lambda|_inf over the joints free to move: KKT stationarity
+    decrease: float  # the paper's step 2.3: |g.dq| + sum |lambda_i c_i|
+    violation: float  # max |c_i|
+    gradient_c: float  # |A^T c| over the free joints: 0 where the violation cannot be reduced
+    inconsistent: bool  # A dq = -c has no solution: A loses rank and c is not in its range
+    far: bool  # A dq = -c asks for more than _MAX_STEP: the normal step was shortened
+    rank: int  # rank of A over the free joints
+    correction: object  # c_new -> -A^+ c_new (nv): the second-order correction
+
+    def __post_init__(self):
+        self.m = self.lam.size
+
+
+def _multiplier_estimate(A: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """The least-squares multipliers argmin |g + A^T lambda| (lambda_0 of the paper's step 1)."""
+    return -np.linalg.lstsq(A.T, g, rcond=1e-10)[0]
+
+
+def _kkt_step(M, g, c, A, q, robot, method, frozen=None, rho: float = 0.0) -> _KKT:
+    """Solve the KKT system [[M, A^T], [A, 0]] [dq; lambda] = [-g; -c] (the paper's eq. 16, see below).
+
+    By the null-space method, over the joints free to move (locked joints and joints that the
+    step would push through a limit are frozen, the latter found by re-solving):
+    one SVD A = U S V^T gives rank r, Y = V[:, :r] and the null space Z = V[:, r:];
+    the normal step dn = -Y S^-1 U^T c meets the linearised constraints A dq = -c (least
+    squares when they are inconsistent: contradictory constraints); the tangential step
+    Z y minimises the model on A dq = -c, (Z^T M Z) y = -Z^T (g + M dn), solved by
+    eigenvalues: for "newton" their absolute values (M made positive definite on the null
+    space of A only, where the paper's step 2.1 asks for it), and the minimum-norm solution
+    where Z^T M Z is singular (a redundant arm). Then A^T lambda = -(g + M dq) in least squares.
+    No matrix_rank, no lstsq of the (nv+m) KKT matrix: the SVD of the m x nv matrix A.
+
+    The paper writes -grad_x L(x_k, lambda_k) = -(g + A^T lambda_k) on the right of eq. 16; with
+    that right-hand side the unknown is the increment lambda~ - lambda_k. The two forms are one
+    system; this one has -g on the right and the new multiplier lambda~ as unknown, which is what
+    the paper's step 2.4 interpolates: lambda_{k+1} = lambda_k + alpha (lambda~ - lambda_k).
+    """
+    nv = g.size
+    lower, upper = robot.lower, robot.upper
+    idx = robot._vector_q_to_v
+    qi, vi = idx[:, 0], idx[:, 1]
+    at_low, at_high = q[qi] <= lower[qi], q[qi] >= upper[qi]
+    frozen_mask = np.zeros(nv, dtype=bool)
+    if frozen is not None:
+        frozen_mask[frozen] = True
+    # the KKT error at q, with the least-squares multipliers: it sizes the regularisation
+    err = float(np.linalg.norm(g + A.T @ _multiplier_estimate(A, g)) + np.linalg.norm(c))
+    if method == "levenberg-marquardt":  # M = J^T J + lambda I, lambda from the KKT error, not from
+        M = M.copy()                       # |F|^2, which need not vanish on the constraint set
+        M.flat[:: nv + 1] += _LM_W * err + _LM_MIN
+    # + delta I on Z^T M Z, delta = min(err, 1e-3): near-singular directions (the arm's self-motion,
+    # singular poses) take no long steps; the rate stays quadratic, as delta ~ the error
+    delta = min(_KKT_REG * err, _KKT_CAP) if method != "levenberg-marquardt" else 0.0
+    while True:
+        free = ~frozen_mask
+        if not free.any():  # every joint locked or pushed against a limit: no step
+            return _KKT(dq=np.zeros(nv), lam=np.zeros(c.size), grad_l=0.0, decrease=0.0,
+                        violation=float(np.abs(c).max()), gradient_c=0.0, inconsistent=False, far=False, rank=0,
+                        correction=lambda c_new: np.zeros(nv))
+        Af, Mf, gf = A[:, free], M[np.ix_(free, free)], g[free]
+        U, s, Vt = np.linalg.svd(Af)
+        rank = int((s > 1e-10 * max(1.0, s[0] if s.size else 0.0)).sum())
+        Ur, sr, Y, Z = U[:, :rank], s[:rank], Vt[:rank].T, Vt[rank:].T
+        dn = -Y @ ((Ur.T @ c) / sr)
+        dn_norm = float(np.abs(dn).max(initial=0.0))
+        if dn_norm > _MAX_STEP:  # far from the constraint set (out of reach?): move toward it by at most
+            dn *= _MAX_STEP / dn_norm  # 1 rad, and let the tangential step optimise from there
+        Mz = Z.T @ Mf @ Z
+        y = _psd_solve(Mz, -(Z.T @ (gf + Mf @ dn)), modify=method == "newton", delta=delta, rho=rho)
+        dt = Z @ y
+        dt_norm = float(np.abs(dt).max(initial=0.0))
+        if dt_norm > _MAX_STEP and dn_norm > _MAX_STEP:  # the model is poor this far off: keep its direction
+            dt *= _MAX_STEP / dt_norm                          # but not a step longer than the normal one
+        dqf = dn + dt
+        dq = np.zeros(nv)
+        dq[free] = dqf
+        pushed = vi[(at_low & (dq[vi] < 0)) | (at_high & (dq[vi] > 0))]
+        if pushed.size == 0 or frozen_mask[pushed].all():
+            break
+        frozen_mask[pushed] = True  # a joint on its limit that the step pushes outward: frozen, solve again
+    lam = -Ur @ ((Y.T @ (gf + Mf @ dqf)) / sr)
+    grad_l = gf + Af.T @ lam
+
+    def correction(c_new, free=free, Ur=Ur, sr=sr, Y=Y):
+        d = np.zeros(nv)
+        d[free] = -Y @ ((Ur.T @ c_new) / sr)
+        return d
+
+    c_norm = float(np.linalg.norm(c))
+    # dependent rows of A whose values disagree (y = 0 and y = 0.1): no step can meet them
+    inconsistent = rank < c.size and float(np.linalg.norm(c - Ur @ (Ur.T @ c))) > max(_ctol(1.0), 1e-6 * c_norm)
+    return _KKT(dq=dq, lam=lam, grad_l=float(np.abs(grad_l).max()) if grad_l.size else 0.0,
+                decrease=abs(float(g @ dq)) + float(np.abs(lam * c).sum()), violation=float(np.abs(c).max()),
+                gradient_c=float(np.linalg.norm(Af.T @ c)), inconsistent=inconsistent, far=dn_norm > _MAX_STEP,
+                rank=rank, correction=correction)
+
+
+def _psd_solve(Mz: np.ndarray, b: np.ndarray, modify: bool, delta: float = 0.0, rho: float = 0.0) -> np.ndarray:
+    """(Mz + (delta + rho max eig) I)^+ b by eigenvalues (Mz symmetric); modify: |eigenvalues| (a modified Newton).
+    Eigenvalues below 1e-12 max(1, max) are dropped: the minimum-norm solution where Mz is singular."""
+    if Mz.size == 0:
+        return np.zeros(0)
+    w, V = np.linalg.eigh(0.5 * (Mz + Mz.T))
+    if modify:
+        w = np.abs(w)
+    w = w + (delta + rho * max(float(w.max()), 1e-12))
+    keep = w > 1e-12 * max(1.0, float(w.max()))
+    Vk = V[:, keep]
+    return Vk @ ((Vk.T @ b) / w[keep])
+
+
+def _kkt_stop(step: _KKT, tol: float):
+    """(message, success) when the run is over at this iterate, else None.
+
+    Success (a KKT point): max |c_i| < min(tol, 1e-10), the Lagrangian's gradient over the free
+    joints |g + A^T lambda|_inf < tol, and the paper's step 2.3, |g.dq| + sum |lambda_i c_i| < tol^2
+    (stricter than the paper's test alone, which a tiny step with a large M would pass).
+    Failure: the violation is stationary (|A^T c| ~ 0 with c != 0): the constraints cannot be met
+    from here (contradictory, or out of reach).
+    """
+    ctol = _ctol(tol)
+    if step.violation < ctol:
+        if step.grad_l < tol and step.decrease < tol * tol:
+            return "converged (KKT point)", True
+        return None
+    if step.gradient_c <= 1e-7 * step.violation or step.inconsistent:
+        if step.inconsistent and step.rank > 0:
+            why = "the constraints are contradictory (dependent constraints with different values)"
+        else:
+            why = "the constraints are out of reach (the violation is at a local minimum)"
+        return f"infeasible: {why}; max |c| = {step.violation:.3g}", False
+    return None
+
+
+def _merit_line_search(model, res, cons, q, dq, f, c, A, g, mu, step: _KKT, lower, upper, fixed):
+    """Backtracking on the l1 merit phi = f + mu |c|_1 (mu > max |lambda_i|: an exact penalty),
+    Armijo on the linearised decrease g.dq + mu (|c + A dq|_1 - |c|_1); when the full step is
+    refused, a second-order correction -A^+ c(q + dq) is tried before halving (it keeps the full
+    steps, hence Newton's quadratic rate, where the constraint's curvature would refuse them).
+
+    Returns (q_new, at_bound, r, J, f_new, alpha, full) with r, J evaluated at q_new (full: the first
+    trial was taken), or None."""
+    c1 = float(np.abs(c).sum())
+    phi0 = f + mu * c1
+    slope = min(float(g @ dq) + mu * (float(np.abs(c + A @ dq).sum()) - c1), 0.0)
+    slack = 1e-14 * max(1.0, phi0)  # rounding of phi
+    alpha = min(1.0, _MAX_STEP / max(np.abs(dq).max(), 1e-300))  # start no longer than 1 rad
+    first = True
+    for _ in range(_MAX_HALVINGS):
+        q_new, at_bound = _step(model, q, alpha * dq, lower, upper, fixed)
+        c_new = _stack(cons, q_new, jacobian=False)
+        r = res.evaluate(q_new, jacobian=False)[0]
+        f_new = 0.5 * float(r @ r)
+        if f_new + mu * np.abs(c_new).sum() <= phi0 + _ARMIJO_C * alpha * slope + slack:
+            break
+        if first and alpha == 1.0:  # second-order correction of the full step
+            q_soc, at_soc = _step(model, q_new, step.correction(c_new), lower, upper, fixed)
+            r = res.evaluate(q_soc, jacobian=False)[0]
+            f_soc = 0.5 * float(r @ r)
+            if f_soc + mu * np.abs(_stack(cons, q_soc, jacobian=False)).sum() <= phi0 + _ARMIJO_C * slope + slack:
+                q_new, at_bound, f_new = q_soc, at_soc, f_soc
+                break
+        first = False
+        alpha *= 0.5
+    else:
+        return None
+    r, J = res.evaluate(q_new)
+    return q_new, at_bound, r, J, f_new, alpha, first
 
 
 def _stack(cons, q, jacobian=True):
@@ -432,6 +643,22 @@ def _split(cons, lam):
         out.append(lam[k : k + n] if lam.size else np.zeros(n))
         k += n
     return out
+
+
+def _locked_arm(robot: Robot, locked: Mapping) -> Robot:
+    """robot.lock(locked), kept on the robot (the last 8 locks), so that repeated solves with the same
+    broken joints reuse one reduced model and its seed table."""
+    try:
+        key = tuple(locked.items())
+        hash(key)
+    except (AttributeError, TypeError):  # not a mapping, or unhashable: lock() checks (and raises)
+        return robot.lock(locked)
+    cache = robot.__dict__.setdefault("_locked_arms", {})
+    if key not in cache:
+        if len(cache) >= 8:
+            cache.pop(next(iter(cache)))
+        cache[key] = robot.lock(locked)  # validates names, values, limits
+    return cache[key]
 
 
 def _with_locked(robot: Robot, q: np.ndarray, values: Mapping[str, float]) -> np.ndarray:
@@ -458,24 +685,50 @@ def _fixed_q(robot: Robot, values: Mapping[str, float]) -> np.ndarray:
     return np.array(idx, dtype=int)
 
 
+def _bind_constraints(constraints, robot: Robot, q0: np.ndarray) -> list:
+    """The constraints bound to `robot` (c.bind(robot)) and checked once at q0: shapes (size,), (size, nv)."""
+    if constraints is None:
+        return []
+    if hasattr(constraints, "evaluate"):  # one constraint, not in a list
+        constraints = [constraints]
+    cons = []
+    for c in constraints:
+        if not hasattr(c, "evaluate") or not hasattr(c, "size"):
+            raise ConstraintError(f"constraint {c!r} is not a kinik constraint: pass kinik.Plane, kinik.Coordinate, "
+                                  "kinik.FunctionConstraint, or an object with size and evaluate(q) -> (c, A)")
+        c = c.bind(robot) if hasattr(c, "bind") else c
+        value, A = c.evaluate(q0)
+        value, A = np.asarray(value, dtype=float), np.asarray(A, dtype=float)
+        if value.shape != (c.size,) or A.shape != (c.size, robot.nv):
+            raise ConstraintError(f"constraint {c!r}: evaluate(q) must return c of shape ({c.size},) and A of shape "
+                                  f"({c.size}, {robot.nv}) (size x nv), got {value.shape} and {A.shape}")
+        cons.append(c)
+    return cons
+
+
 def _rebind(constraints, arm: Robot):
     """Constraints built on the full robot, rebuilt on the locked one (by frame name)."""
     if not constraints:
         return constraints
+    if hasattr(constraints, "evaluate"):
+        constraints = [constraints]
     return [c.rebind(arm) if hasattr(c, "rebind") else c for c in constraints]
 
 
 def _result(robot, res, target, run: _Run, total, starts, method, elapsed) -> IKResult:
-    T = robot.fk(run.q, res.frame_id)
+    r = res.r if run.current else res.evaluate(run.q, jacobian=False)[0]  # leaves the frame's pose in res.data
+    T = res.data.oMf[res.frame_id]
     if isinstance(target, pin.SE3):
-        pos_err = float(np.linalg.norm(T.translation - target.translation))
-        rot_err = float(np.linalg.norm(pin.log3(T.rotation.T @ target.rotation)))
+        d = T.translation - target.translation
+        if res.name == "pose":  # the angular part of log6(T*^-1 T) is log3(R*^T R)
+            rot_err = math.sqrt(float(r[3:] @ r[3:]))
+        else:
+            rot_err = float(np.linalg.norm(pin.log3(T.rotation.T @ target.rotation)))
     else:
-        pos_err, rot_err = float(np.linalg.norm(T.translation - target)), 0.0
-    r = res.evaluate(run.q, jacobian=False)[0]
+        d, rot_err = T.translation - target, 0.0
     return IKResult(
         q=run.q, success=bool(run.converged), iterations=run.iterations, iterations_total=total,
-        error=float(np.linalg.norm(r)), position_error=pos_err, orientation_error=rot_err,
+        error=math.sqrt(float(r @ r)), position_error=math.sqrt(float(d @ d)), orientation_error=rot_err,
         path=np.array(run.path) if run.path else np.zeros((0, robot.nq)), errors=np.array(run.errors),
         time=elapsed, method=method, residual=res.name, message=run.message, starts=starts,
         multipliers=np.asarray(run.multipliers), constraint_violation=float(run.violation),

@@ -1,0 +1,107 @@
+"""The default solver's lean loop: Levenberg-Marquardt, unconstrained, no locked joints.
+
+It computes exactly what `solvers._run` computes for method="levenberg-marquardt"
+(same damping, limits, active set and abandonment; a test checks that both give
+the same iterates), with fewer Python and numpy calls per iteration, because
+this is the path most users take:
+
+    G = [J F]^T [J F]                      (J^T J, J^T F and |F|^2 in one product)
+    dq = -(J^T J + lambda I)^-1 J^T F,      lambda = 0.01 |F|^2 + 1e-9
+    q <- clip(integrate(q, dq), lower, upper)
+
+A joint on a limit that the step would push further out is frozen, and the step
+solved again without it.
+"""
+
+from __future__ import annotations
+
+import time
+
+import eigenpy
+import numpy as np
+import pinocchio as pin
+
+__all__ = ["run_lm"]
+
+LM_W, LM_MIN = 0.01, 1e-9  # damping lambda = LM_W |F|^2 + LM_MIN
+#: a start stops after PATIENCE iterations that did not improve the best error by REL;
+#: while restarts remain, sooner (a fresh start is cheaper than a slow one), and after
+#: ABANDON error increases
+PATIENCE, REL = 15, 1e-3
+PATIENCE_RESTARTING, REL_RESTARTING = 3, 0.05
+ABANDON = 2
+
+
+def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, record_path: bool, can_abandon: bool):
+    """One start. Returns (q, f, iterations, message, converged, path, errors), f = 1/2 |F|^2."""
+    model, nv = robot.model, robot.nv
+    lower, upper = robot.lower, robot.upper
+    vq, vv = robot._vector_q_to_v[:, 0], robot._vector_q_to_v[:, 1]
+    plain = robot.nq == robot.nv  # q and v indices coincide
+    Jr = res.Jr
+    tol2 = tol * tol
+    q = q.copy()
+    res.evaluate(q)
+    at_bound = bool(((q <= lower) | (q >= upper)).any())
+    e2 = float(Jr[:, nv] @ Jr[:, nv])  # |F|^2
+    path, errors = ([q.copy()], [e2**0.5]) if record_path else (None, None)
+    increases, best_e2, best_it = 0, e2, 0
+    patience, rel = (PATIENCE_RESTARTING, REL_RESTARTING) if can_abandon else (PATIENCE, REL)
+    for it in range(1, max_iter + 1):
+        if e2 < tol2:
+            return q, 0.5 * e2, it - 1, "converged", True, path, errors
+        G = Jr.T @ Jr
+        G.ravel()[: nv * (nv + 2) : nv + 2] += LM_W * e2 + LM_MIN  # J^T J + lambda I
+        M, g = G[:nv, :nv], G[:nv, nv]
+        dq = eigenpy.LLT(M).solve(g)  # the step is -dq
+        if at_bound:  # joints on a limit that the step pushes outward are frozen, and the step solved again
+            out = _pushed_out(q, dq, lower, upper, vq, vv, plain, nv)
+            if out is not None:
+                _freeze(M, g, out)
+                dq = eigenpy.LLT(M).solve(g)
+        q_new = pin.integrate(model, q, -dq)
+        at_bound = bool(((q_new <= lower) | (q_new >= upper)).any())
+        if at_bound:
+            np.maximum(q_new, lower, out=q_new)
+            np.minimum(q_new, upper, out=q_new)
+        res.evaluate(q_new)
+        e2_new = float(Jr[:, nv] @ Jr[:, nv])
+        if not e2_new < np.inf:
+            res.evaluate(q)
+            return q, 0.5 * e2, it - 1, "stalled: the step is not finite", False, path, errors
+        q = q_new
+        if record_path:
+            path.append(q.copy())
+            errors.append(e2_new**0.5)
+        if e2_new > e2:
+            increases += 1
+            if increases >= ABANDON and can_abandon:
+                return q, 0.5 * e2_new, it, "stalled: error rose twice; restarting", False, path, errors
+        e2 = e2_new
+        if e2 < best_e2 * (1 - rel):
+            best_e2, best_it = e2, it
+        elif it - best_it >= patience:
+            return q, 0.5 * e2, it, f"stalled: no progress in {patience} iterations", False, path, errors
+        if deadline is not None and time.perf_counter() > deadline:
+            ok = e2 < tol2
+            return q, 0.5 * e2, it, "converged" if ok else "timeout", ok, path, errors
+    ok = e2 < tol2
+    return q, 0.5 * e2, max_iter, "converged" if ok else "max_iter", ok, path, errors
+
+
+def _pushed_out(q, d, lower, upper, vq, vv, plain, nv):
+    """Mask (size nv) of joints on a limit that the step -d would push outward, or None."""
+    if plain:
+        mask = ((q <= lower) & (d > 0)) | ((q >= upper) & (d < 0))
+    else:
+        mask = np.zeros(nv, dtype=bool)
+        mask[vv] = ((q[vq] <= lower[vq]) & (d[vv] > 0)) | ((q[vq] >= upper[vq]) & (d[vv] < 0))
+    return mask if mask.any() else None
+
+
+def _freeze(M, g, mask):
+    """Take the masked joints out of the step: their rows/columns of M become identity, their g zero."""
+    M[mask, :] = 0.0
+    M[:, mask] = 0.0
+    M[mask, mask] = 1.0
+    g[mask] = 0.0

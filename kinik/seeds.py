@@ -1,0 +1,76 @@
+"""A seed table: precomputed FK samples, searched for the pose nearest a target.
+
+IK from the nearest sample needs fewer iterations than from a fixed posture.
+The table holds `n` configurations drawn within the joint limits (seed 0, so
+it is the same every run) and their frame poses, grouped around `clusters`
+centres; a query scores the centres, then the members of the best one:
+
+    score(s) = -|p_s - p*|^2 - w (1 - |u_s . u*|)      (u: unit quaternions, w in m^2)
+
+(for a position target, the first term alone), so a query costs two small
+matrix-vector products, not a scan of the table.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .robot import Robot
+
+__all__ = ["SeedTable"]
+
+
+class SeedTable:
+    """Nearest-pose lookup over `n` random configurations of `robot` (frame poses in the world).
+
+    Attributes:
+        q: (n, nq) configurations, within the limits.
+        positions: (n, 3) frame positions (m); quaternions: (n, 4) (x, y, z, w).
+    """
+
+    def __init__(self, robot: Robot, frame: str | int | None = None, n: int = 8000, clusters: int = 64,
+                 orientation_weight: float = 0.05, seed: int = 0):
+        rng = np.random.default_rng(seed)
+        model, data = robot.model, robot.model.createData()
+        fid = robot.frame_id(frame)
+        self.q = np.array([robot.random_configuration(rng) for _ in range(n)])
+        self.positions = np.empty((n, 3))
+        self.quaternions = np.empty((n, 4))
+        for i, q in enumerate(self.q):
+            pin.forwardKinematics(model, data, q)
+            T = pin.updateFramePlacement(model, data, fid)
+            self.positions[i] = T.translation
+            self.quaternions[i] = pin.Quaternion(T.rotation).coeffs()
+        self.w = float(orientation_weight)
+        # score(s) = 2 p_s.p* - |p_s|^2 + w u_s.u*  (= -|p_s - p*|^2 - w (1 - u_s.u*) + const):
+        # one row per sample and quaternion sign (u and -u are the same rotation), so a query is X @ v
+        X = np.hstack([2 * self.positions, -np.einsum("ij,ij->i", self.positions, self.positions)[:, None],
+                       self.w * self.quaternions])
+        X = np.vstack([X, X * np.r_[1, 1, 1, 1, -1, -1, -1, -1]])
+        self._rows = np.r_[np.arange(n), np.arange(n)]  # row -> sample
+        # clusters: centres are random rows; each row joins the centre it scores best against
+        centres = rng.choice(2 * n, size=min(clusters, 2 * n), replace=False)
+        self._centres = X[centres]
+        V = np.hstack([X[:, :3] / 2, np.ones((2 * n, 1)), X[:, 4:] / self.w])  # each row's own query vector
+        label = np.argmax(V @ self._centres.T, axis=1)
+        self._members = [np.flatnonzero(label == k) for k in range(len(centres))]
+        self._X = [X[m] for m in self._members]
+
+    def nearest(self, target: pin.SE3 | np.ndarray) -> np.ndarray:
+        """The stored q whose pose is nearest the target (SE3), or whose position is nearest (3-vector)."""
+        v = self._query(target)
+        k = int(np.argmax(self._centres @ v))
+        best = int(np.argmax(self._X[k] @ v))
+        return self.q[self._rows[self._members[k][best]]].copy()
+
+    @staticmethod
+    def _query(target) -> np.ndarray:
+        v = np.zeros(8)
+        v[3] = 1.0
+        if isinstance(target, pin.SE3):
+            v[:3] = target.translation
+            v[4:] = pin.Quaternion(target.rotation).coeffs()
+        else:
+            v[:3] = target
+        return v
