@@ -33,7 +33,8 @@ ABANDON = 2
 
 
 def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, record_path: bool, can_abandon: bool):
-    """One start. Returns (q, f, iterations, message, converged, path, errors), f = 1/2 |F|^2."""
+    """One start. Returns (q, f, iterations, message, converged, path, errors, current): q is the
+    converged iterate, or else the best one; f = 1/2 |F(q)|^2; current: res was last evaluated at q."""
     model, nv = robot.model, robot.nv
     lower, upper = robot.lower, robot.upper
     vq, vv = robot._vector_q_to_v[:, 0], robot._vector_q_to_v[:, 1]
@@ -46,10 +47,11 @@ def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, rec
     e2 = float(Jr[:, nv] @ Jr[:, nv])  # |F|^2
     path, errors = ([q.copy()], [e2**0.5]) if record_path else (None, None)
     increases, best_e2, best_it = 0, e2, 0
+    min_q, min_e2 = q, e2  # the best iterate, returned when the start fails
     patience, rel = (PATIENCE_RESTARTING, REL_RESTARTING) if can_abandon else (PATIENCE, REL)
     for it in range(1, max_iter + 1):
         if e2 < tol2:
-            return q, 0.5 * e2, it - 1, "converged", True, path, errors
+            return q, 0.5 * e2, it - 1, "converged", True, path, errors, True
         G = Jr.T @ Jr
         G.ravel()[: nv * (nv + 2) : nv + 2] += LM_W * e2 + LM_MIN  # J^T J + lambda I
         M, g = G[:nv, :nv], G[:nv, nv]
@@ -67,26 +69,29 @@ def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, rec
         res.evaluate(q_new)
         e2_new = float(Jr[:, nv] @ Jr[:, nv])
         if not e2_new < np.inf:
-            res.evaluate(q)
-            return q, 0.5 * e2, it - 1, "stalled: the step is not finite", False, path, errors
+            return min_q, 0.5 * min_e2, it - 1, "stalled: the step is not finite", False, path, errors, False
         q = q_new
+        if e2_new < min_e2:
+            min_q, min_e2 = q, e2_new
         if record_path:
             path.append(q.copy())
             errors.append(e2_new**0.5)
         if e2_new > e2:
             increases += 1
             if increases >= ABANDON and can_abandon:
-                return q, 0.5 * e2_new, it, "stalled: error rose twice; restarting", False, path, errors
+                return min_q, 0.5 * min_e2, it, "stalled: error rose twice; restarting", False, path, errors, False
         e2 = e2_new
         if e2 < best_e2 * (1 - rel):
             best_e2, best_it = e2, it
         elif it - best_it >= patience:
-            return q, 0.5 * e2, it, f"stalled: no progress in {patience} iterations", False, path, errors
+            return min_q, 0.5 * min_e2, it, f"stalled: no progress in {patience} iterations", False, path, errors, False
         if deadline is not None and time.perf_counter() > deadline:
-            ok = e2 < tol2
-            return q, 0.5 * e2, it, "converged" if ok else "timeout", ok, path, errors
-    ok = e2 < tol2
-    return q, 0.5 * e2, max_iter, "converged" if ok else "max_iter", ok, path, errors
+            if e2 < tol2:
+                return q, 0.5 * e2, it, "converged", True, path, errors, True
+            return min_q, 0.5 * min_e2, it, "timeout", False, path, errors, False
+    if e2 < tol2:
+        return q, 0.5 * e2, max_iter, "converged", True, path, errors, True
+    return min_q, 0.5 * min_e2, max_iter, "max_iter", False, path, errors, False
 
 
 def _pushed_out(q, d, lower, upper, vq, vv, plain, nv):

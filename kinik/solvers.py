@@ -19,11 +19,21 @@ their circle: `pinocchio.integrate`); a joint held at a limit by the gradient
 is frozen for that step (a small active set). Random restarts within the
 limits follow until success, the restart count or the time budget.
 
-With constraints c(q) = 0 (`kinik.constraints`), each step solves the KKT
-system  [[M, A^T], [A, 0]] [dq; lambda] = [-g; -c]  (the second paper's eq. 16),
-A = dc/dq, M = J^T J (Gauss-Newton, Levenberg-Marquardt: + lambda I) or the
-Hessian of the Lagrangian J^T J + S + sum lambda_i d2c_i (Newton), with an
-l1-merit line search phi = f + mu |c|_1.
+With constraints c(q) = 0 (`kinik.constraints`), min f s.t. c = 0 with the
+Lagrangian L = f + lambda^T c (a KKT point: g + A^T lambda = 0, c = 0). Each step
+solves the KKT system  [[M, A^T], [A, 0]] [dq; lambda~] = [-g; -c]  (the second
+paper's eq. 16, whose right-hand side -grad L(x_k, lambda_k) makes the unknown the
+increment lambda~ - lambda_k: the same system), A = dc/dq, by the null-space method
+(one SVD of A; see `_kkt_step`), with M = J^T J (Gauss-Newton, Newton-Raphson),
+J^T J + lambda I (Levenberg-Marquardt, lambda from the KKT error), or the Hessian of
+the Lagrangian J^T J + S + sum lambda_i d2c_i/dq2 (Newton: kinematic Hessians, made
+positive definite on the null space of A only). Every method then backtracks on the
+l1 merit phi = f + mu |c|_1 (mu > max |lambda_i|) with a second-order correction;
+lambda_{k+1} = lambda_k + alpha (lambda~ - lambda_k) (the paper's step 2.4). Success
+is a KKT point: max |c_i| < min(tol, 1e-10), |g + A^T lambda|_inf < tol over the
+joints not held by a limit, and the paper's step 2.3, |g.dq| + sum |lambda_i c_i|
+< 1e-4 tol. Contradictory or unreachable constraints end the run with success
+False and a message that says so ("infeasible: ...").
 """
 
 from __future__ import annotations
@@ -140,8 +150,9 @@ def solve(
         q0: initial guess (size nq; what TRAC-IK calls the seed); default `robot.neutral()`.
         method: one of METHODS.
         residual: "position", "pose" (default for a pose), "matrix", or a Residual object.
-        tol: convergence when |F(q)| < tol (m for positions); with constraints, also |c| < tol
-            and the step's predicted decrease |g.dq| + sum |lambda_i c_i| < tol^2.
+        tol: convergence when |F(q)| < tol (m for positions). With constraints: max |c_i| <
+            min(tol, 1e-10) and either |F| < tol or a KKT point (see the module's docstring):
+            the distance to the target is then reported (`position_error`), it need not be 0.
         max_iter: iterations per start (default 100; 500 for newton-raphson).
         restarts: extra starts from random configurations within the limits, tried while
             unsuccessful; `timeout` (s) bounds the whole solve's time.
@@ -212,11 +223,13 @@ def solve(
     while True:
         starts += 1
         if lean:  # the default's lean loop (kinik.fast_lm): the same iterates, fewer calls
-            run = _Run(*run_lm(robot, res_obj, q_start, tol, max_iter, deadline, record_path, starts <= restarts),
-                       current=True)
+            run = _Run(*run_lm(robot, res_obj, q_start, tol, max_iter, deadline, record_path, starts <= restarts))
         else:
+            seen = [q_start, np.inf]  # the run's best iterate, returned when it fails (unconstrained)
             run = _run(robot, res_obj, cons, method, q_start, tol, max_iter, deadline, fixed, record_path,
-                       can_abandon=starts <= restarts)
+                       can_abandon=starts <= restarts, seen=seen)
+            if not run.converged and not cons and seen[1] < run.f:
+                run.q, run.f = seen[0], seen[1]
         total += run.iterations
         if best is None or (run.converged, -run.violation, -run.f) > (best.converged, -best.violation, -best.f):
             best = run
@@ -235,13 +248,15 @@ def solve(
 
 
 def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, tol: float, max_iter: int,
-         deadline: float | None, fixed, record_path: bool, can_abandon: bool) -> _Run:
-    """One start: iterate the method's step from q until converged, stalled, max_iter or the deadline."""
+         deadline: float | None, fixed, record_path: bool, can_abandon: bool, seen: list) -> _Run:
+    """One start: iterate the method's step from q until converged, stalled, max_iter or the deadline.
+    `seen` is kept at [best q, its f] over the iterates."""
     model, lower, upper, nv = robot.model, robot.lower, robot.upper, robot.nv
     q = q.copy()
     tol2 = tol * tol
     r, J = res.evaluate(q)
     f = 0.5 * float(r @ r)
+    seen[0], seen[1] = q, f
     at_bound = _at_bound(q, lower, upper)  # look for active limits only where some joint sits on one
     path, errors = ([q.copy()], [np.sqrt(2 * f)]) if record_path else ([], [])
     increases, lam, mu = 0, np.zeros(0), 1.0
@@ -307,7 +322,7 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
         if fixed is not None:  # broken joints take no step. "zero-column": it is 0 already (up to rounding);
             dq[fixed_v] = 0.0  # "overwrite": the full J's step, its locked entries dropped (= reset after it),
             #                    so that the line search's slope g.dq is that of the step actually taken
-        if float(g @ g) < 1e-28:
+        if float(g @ g) < 1e-28 and not cons:  # (with constraints: _kkt_stop tells)
             return _Run(q, f, it - 1, "stalled: the residual cannot be reduced further (local minimum)",
                         False, path, errors, *((lam, float(np.abs(c).max())) if cons else ()))
 
@@ -354,6 +369,8 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             rho = rho * 0.1 if full else min(max(10 * rho, 1e-6), 1.0)  # a refused full step: regularise more
         q, f = q_new, f_new
         _record(path, errors, q, f, record_path)
+        if f < seen[1]:
+            seen[0], seen[1] = q, f
         if f < best_f * (1 - rel):
             best_f, best_it = f, it
         elif it - best_it >= patience and not cons:
@@ -445,6 +462,7 @@ def _make_positive_definite(M: np.ndarray) -> np.ndarray:
 
 _CTOL = 1e-10  # constraints: |c_i| must fall below min(tol, _CTOL) (their units: m for a Plane)
 _KKT_REG = 1.0
+_PAPER_EPS = 1e-4  # the paper's step 2.3: |g.dq| + sum |lambda_i c_i| < _PAPER_EPS tol (units of f)
 _KKT_CAP = 1e-2
 _STALL = 8  # constraints: iterations without progress on the violation before "infeasible"
 
@@ -581,7 +599,7 @@ def _kkt_stop(step: _KKT, tol: float):
     """
     ctol = _ctol(tol)
     if step.violation < ctol:
-        if step.grad_l < tol and step.decrease < tol * tol:
+        if step.grad_l < tol and step.decrease < _PAPER_EPS * tol:
             return "converged (KKT point)", True
         return None
     if step.gradient_c <= 1e-7 * step.violation or step.inconsistent:

@@ -1,0 +1,135 @@
+"""The `kinik` command.
+
+    kinik paper [--plane | --free] [--broken joint_3=0.4] [--out DIR] [--json]
+    kinik urdf robots/kinova_j2n6s300.toml -o out.urdf
+    kinik view ROBOT [--paper] [--broken ...] [--plane] [--html FILE]
+    kinik robots
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Sequence
+
+from .errors import KinikError
+
+__all__ = ["main"]
+
+
+def _joint_value(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        if not sep:
+            raise ValueError
+        return name.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected JOINT=ANGLE (rad), e.g. joint_3=0.4; got {text!r}") from None
+
+
+def _cmd_paper(args) -> int:
+    from . import paper
+
+    plane = None if args.plane == "both" else args.plane == "plane"
+    runs = paper.run(plane=plane, broken=dict(args.broken or []), tol=args.tol)
+    if args.json:
+        print(paper.to_json(runs))
+        return 0
+    print("The papers' experiment: Kinova j2n6s300, q0 = [0, 2.9, 1.3, 4.2, 1.4, 0] rad -> target (-0.2, 0.6, 0.4) m")
+    print(paper.table(runs))
+    try:
+        tracked = None
+        if any(r.plane for r in runs):
+            from . import trajectory
+            from .constraints import Plane
+
+            robot = paper.load("kinova_j2n6s300")
+            if args.broken:
+                robot = robot.lock(dict(args.broken))
+            q0 = robot.reduce(paper.Q0) if args.broken else paper.Q0
+            traj = trajectory.line(robot, q0, paper.TARGET, steps=50,
+                                   constraints=[Plane(normal=(0, 1, 0), offset=runs[0].c)])
+            tracked = {"tracked line (50 waypoints)": traj.positions}
+        files = paper.plot(runs, args.out, tracked=tracked)
+        print("plots: " + ", ".join(str(f) for f in files))
+    except ImportError as err:
+        print(f"plots skipped: {err}")
+    return 0
+
+
+def _cmd_urdf(args) -> int:
+    from .dh import dh_to_urdf, load_dh
+
+    text = dh_to_urdf(load_dh(args.table))
+    if args.output in (None, "-"):
+        sys.stdout.write(text)
+    else:
+        with open(args.output, "w", encoding="utf-8") as f:
+            f.write(text)
+        print(f"wrote {args.output}")
+    return 0
+
+
+def _cmd_view(args) -> int:
+    try:
+        from .viewer import view_command
+    except ImportError as err:
+        print(err, file=sys.stderr)
+        return 2
+    return view_command(args.robot, paper=args.paper, broken=dict(args.broken or []) or None, plane=args.plane,
+                        html=args.html, dt=args.dt)
+
+
+def _cmd_robots(args) -> int:
+    from .loading import available_robots
+
+    print("\n".join(available_robots()))
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="kinik", description="Robot-arm kinematics and IK on Pinocchio.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("paper", help="the papers' experiment: Newton vs Gauss-Newton (and more) on the Kinova")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--plane", dest="plane", action="store_const", const="plane", default="both",
+                       help="only the runs constrained to the plane y = c")
+    group.add_argument("--free", dest="plane", action="store_const", const="free", help="only the unconstrained runs")
+    p.add_argument("--broken", type=_joint_value, action="append", metavar="JOINT=ANGLE",
+                   help="lock a joint at an angle (rad); repeat for several")
+    p.add_argument("--tol", type=float, default=1e-3, help="tolerance on the distance (m); the paper's: 0.001")
+    p.add_argument("--out", default="kinik-out", help="folder for the plots (default: kinik-out)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON, no table or plots")
+    p.set_defaults(func=_cmd_paper)
+
+    p = sub.add_parser("urdf", help="a URDF from a DH table (.toml)")
+    p.add_argument("table", help="DH table file, e.g. robots/kinova_j2n6s300.toml")
+    p.add_argument("-o", "--output", help="output file (default: standard output)")
+    p.set_defaults(func=_cmd_urdf)
+
+    p = sub.add_parser("view", help="show a robot in the browser (meshcat; pip install 'kinik[viewer]')")
+    p.add_argument("robot", help="a name from `kinik robots`, or a .urdf / .toml path")
+    p.add_argument("--paper", action="store_true", help="play the papers' experiment")
+    p.add_argument("--broken", type=_joint_value, action="append", metavar="JOINT=ANGLE")
+    p.add_argument("--plane", action="store_true", help="with --paper: the runs on the plane y = c")
+    p.add_argument("--html", help="write a self-contained HTML file instead of serving")
+    p.add_argument("--dt", type=float, default=0.05, help="seconds per frame")
+    p.set_defaults(func=_cmd_view)
+
+    p = sub.add_parser("robots", help="list the robot names `kinik.load` knows")
+    p.set_defaults(func=_cmd_robots)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except KinikError as err:
+        print(f"kinik: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

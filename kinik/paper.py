@@ -1,0 +1,200 @@
+"""The papers' experiment: Newton vs Gauss-Newton IK on the Kinova Jaco2 j2n6s300.
+
+From the start angles Q0 to the position TARGET, every kinik method, without
+and with the second paper's constraint y = c (c = the start's y), next to the
+paper's own figures. A user of the library like any other: it calls
+`kinik.solve` and `kinik.trajectory`, nothing private.
+
+    runs = kinik.paper.run(plane=True)
+    print(kinik.paper.table(runs))
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .constraints import Plane
+from .loading import load
+from .robot import Robot
+from .solvers import METHODS, IKResult, solve
+
+__all__ = ["Q0", "TARGET", "START", "PAPER", "PaperRun", "run", "table", "to_json", "plot"]
+
+#: the start joint angles of section 4.1 (rad, Kinova's joint angles)
+Q0 = np.array([0.0, 2.9, 1.3, 4.2, 1.4, 0.0])
+#: the target position (m)
+TARGET = np.array([-0.2, 0.6, 0.4])
+#: FK(Q0) as the paper prints it (m)
+START = np.array([-0.269895400271165, -0.232693755610215, 0.619562132325957])
+#: what the paper reports (its solvers stopped at the tolerance 0.001 without reaching the target)
+PAPER = {
+    "newton": {"iterations": 46, "time": 688.8872308731079,
+               "position": (-0.200734813393614, -0.232642445544987, 0.602854017242225)},
+    "gauss-newton": {"iterations": 23, "time": 397.81528997421265,
+                     "position": (-0.200512665156810, -0.232707102568481, 0.648695385511730)},
+}
+#: the paper's tolerance on the distance to the target (m)
+PAPER_TOL = 1e-3
+
+
+@dataclass
+class PaperRun:
+    """One solve of the experiment.
+
+    Attributes:
+        method: the kinik method name.
+        plane: True when the end effector was held on the plane y = c.
+        result: the `IKResult` (its `path` holds every iterate's q).
+        positions: end-effector position of every iterate (k x 3, m).
+        c: the plane's y (m), the start's y.
+        broken: the locked joints {name: angle}, if any.
+    """
+
+    method: str
+    plane: bool
+    result: IKResult
+    positions: np.ndarray
+    c: float
+    broken: dict = field(default_factory=dict)
+
+    @property
+    def distance(self) -> float:
+        """Distance from the final position to the target (m)."""
+        return float(np.linalg.norm(self.positions[-1] - TARGET))
+
+    @property
+    def plane_error(self) -> float:
+        """|y - c| at the final position (m)."""
+        return float(abs(self.positions[-1][1] - self.c))
+
+
+def run(
+    plane: bool | None = None,
+    broken: Mapping[str, float] | None = None,
+    methods: Sequence[str] = METHODS,
+    tol: float = PAPER_TOL,
+    robot: Robot | None = None,
+) -> list[PaperRun]:
+    """Solve the paper's case with every method: unconstrained (plane=False), on the
+    plane y = c (plane=True), or both (plane=None, the default)."""
+    robot = robot or load("kinova_j2n6s300")
+    c = float(robot.position(Q0)[1])
+    runs = []
+    for constrained in ((False, True) if plane is None else (bool(plane),)):
+        constraints = [Plane(normal=(0.0, 1.0, 0.0), offset=c)] if constrained else None
+        for method in methods:
+            res = solve(robot, TARGET, q0=Q0, method=method, residual="position", tol=tol,
+                        constraints=constraints, locked=dict(broken) if broken else None)
+            positions = np.array([robot.position(q) for q in res.path])
+            runs.append(PaperRun(method, constrained, res, positions, c, dict(broken or {})))
+    return runs
+
+
+def table(runs: Sequence[PaperRun]) -> str:
+    """A plain-text table of the runs beside the paper's figures."""
+    head = (f"{'method':<20} {'plane':<6} {'ok':<4} {'iter':>4} {'time ms':>8}  {'final position (m)':<28} "
+            f"{'to target':>9} {'|y-c|':>8}  {'paper: iter, time, final position':<}")
+    lines = [head, "-" * len(head)]
+    for r in runs:
+        p = r.positions[-1]
+        paper = PAPER.get(r.method)
+        ref = (f"{paper['iterations']}, {paper['time']:.1f} s, ({', '.join(f'{x:.4f}' for x in paper['position'])})"
+               if paper and r.plane else "")
+        lines.append(
+            f"{r.method:<20} {'y=c' if r.plane else '-':<6} {'yes' if r.result.success else 'NO':<4} "
+            f"{r.result.iterations:>4} {r.result.time * 1e3:>8.2f}  ({p[0]:+.4f}, {p[1]:+.4f}, {p[2]:+.4f})    "
+            f"{r.distance:>9.2e} {r.plane_error:>8.1e}  {ref}")
+    lines.append("")
+    lines.append(f"start FK(q0) = ({', '.join(f'{x:.6f}' for x in runs[0].positions[0])}), "
+                 f"target = ({', '.join(f'{x:g}' for x in TARGET)}), c = {runs[0].c:.6f} m")
+    lines.append("the paper ran in ROS on its own code; its times are for its whole runs, ours per solve. "
+                 "Its final positions lie on y = c, so it compares with the plane runs.")
+    if runs[0].broken:
+        lines.append("broken joints: " + ", ".join(f"{k} = {v:g} rad" for k, v in runs[0].broken.items()))
+    return "\n".join(lines)
+
+
+def to_json(runs: Sequence[PaperRun]) -> str:
+    """The runs as JSON (for scripts): one object per run, plus the paper's figures."""
+    out = {
+        "q0": Q0.tolist(), "target": TARGET.tolist(), "start": runs[0].positions[0].tolist() if runs else None,
+        "paper": PAPER,
+        "runs": [{
+            "method": r.method, "plane": r.plane, "c": r.c, "success": r.result.success,
+            "message": r.result.message, "iterations": r.result.iterations, "time_s": r.result.time,
+            "q": r.result.q.tolist(), "position": r.positions[-1].tolist(), "distance": r.distance,
+            "plane_error": r.plane_error, "errors": r.result.errors.tolist(),
+            "multipliers": r.result.multipliers.tolist(), "broken": r.broken,
+        } for r in runs],
+    }
+    return json.dumps(out, indent=2)
+
+
+def plot(runs: Sequence[PaperRun], out: str | Path, tracked: dict | None = None) -> list[Path]:
+    """Write the paper's figures 2, 3 and 5 for these runs, and the residual per iteration.
+
+    Paths of the iterates in blue, the straight start-target line in green: in
+    2-D (x-z, the plane y = c) and in 3-D; `tracked` maps a name to (k x 3)
+    positions of a tracked Cartesian line, drawn the same way. Needs matplotlib
+    (pip install "kinik[plot]").
+    """
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as err:
+        raise ImportError('plots need matplotlib: pip install "kinik[plot]" (or pip install matplotlib)') from err
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    start = runs[0].positions[0]
+    groups = [(name, [r for r in runs if r.plane == flag]) for name, flag in (("free", False), ("plane", True))]
+    groups = [(n, g) for n, g in groups if g]
+    for name, group in groups:
+        n = len(group) + (1 if tracked and name == "plane" else 0)
+        fig2, axes2 = plt.subplots(1, n, figsize=(4 * n, 4), squeeze=False)
+        fig3 = plt.figure(figsize=(4 * n, 4))
+        items = [(r.method, r.positions) for r in group]
+        if tracked and name == "plane":
+            items += list(tracked.items())
+        for k, (label, P) in enumerate(items):
+            ax = axes2[0, k]
+            ax.plot([start[0], TARGET[0]], [start[2], TARGET[2]], "g-", label="straight line")
+            ax.plot(P[:, 0], P[:, 2], "b.-", label="travelled")
+            ax.plot(*TARGET[[0, 2]], "r*", ms=10, label="target")
+            ax.set(title=label, xlabel="x (m)", ylabel="z (m)")
+            ax.axis("equal")
+            ax3 = fig3.add_subplot(1, n, k + 1, projection="3d")
+            ax3.plot(*np.c_[start, TARGET], "g-")
+            ax3.plot(P[:, 0], P[:, 1], P[:, 2], "b.-")
+            ax3.plot(*TARGET[:, None], "r*", ms=10)
+            ax3.set(title=label, xlabel="x", ylabel="y", zlabel="z")
+        axes2[0, 0].legend(fontsize=8)
+        suffix = "on the plane y = c" if name == "plane" else "unconstrained"
+        fig2.suptitle(f"End-effector path of the iterates, x-z ({suffix})")
+        fig3.suptitle(f"End-effector path of the iterates, 3-D ({suffix})")
+        for fig, kind in ((fig2, "2d"), (fig3, "3d")):
+            path = out / f"paths_{kind}_{name}.png"
+            fig.tight_layout()
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+            written.append(path)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for r in runs:
+        ax.semilogy(np.maximum(r.result.errors, 1e-17), ".-" if r.plane else ".--",
+                    label=f"{r.method}{' (y = c)' if r.plane else ''}")
+    ax.set(xlabel="iteration", ylabel="|p(q) - target| (m)", title="Residual norm per iteration")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    path = out / "residuals.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    written.append(path)
+    return written

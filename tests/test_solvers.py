@@ -1,0 +1,215 @@
+"""kinik.solve: every method on every residual, limits, convergence rates, results and bad input.
+
+Success is always judged here from the returned q with Pinocchio's FK, never from
+the solver's own claim.
+"""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import kinik
+import kinik.solvers as solvers
+from kinik import InvalidInputError, UnknownNameError
+
+METHODS = ["levenberg-marquardt", "gauss-newton", "newton", "newton-raphson"]
+RESIDUALS = ["position", "pose", "matrix"]
+TOL = 1e-8  # asked of the solver; the check below is 1e-6
+
+
+@pytest.fixture(scope="module")
+def robots():
+    return {name: kinik.load(name) for name in ("kinova_j2n6s300", "panda", "kinova")}
+
+
+def distance(robot, q, target, residual):
+    """Independent error: position distance (m), or |log6(T(q)^-1 T*)| for poses."""
+    T = robot.fk(q)
+    if residual == "position":
+        return float(np.linalg.norm(T.translation - target.translation))
+    return float(np.linalg.norm(pin.log6(T.actInv(target)).vector))
+
+
+def on_circle(robot, q):
+    """Continuous joints' (cos, sin) pairs are unit vectors."""
+    return all(abs(np.hypot(*q[robot.model.joints[j].idx_q:][:2]) - 1) < 1e-9 for j in robot._continuous)
+
+
+@pytest.mark.parametrize("robot_name,n", [("kinova_j2n6s300", 300), ("panda", 300), ("kinova", 60)])
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("residual", RESIDUALS)
+def test_every_method_and_residual_reaches_random_reachable_targets(robots, robot_name, n, method, residual):
+    if method == "newton" and residual == "pose":
+        pytest.skip("exact Newton has no second derivative of log6: see test_newton_on_pose_says_what_to_use")
+    robot = robots[robot_name]
+    ok, limits_kept, circles_kept = 0, True, True
+    for i in range(n):
+        target = robot.fk(robot.random_configuration(10_000 + i))
+        goal = target.translation if residual == "position" else target
+        res = kinik.solve(robot, goal, method=method, residual=residual, tol=TOL, restarts=100, rng=i)
+        ok += distance(robot, res.q, target, residual) < 1e-6
+        limits_kept &= all(robot.within_limits(q, tol=0.0) for q in res.path)
+        circles_kept &= all(on_circle(robot, q) for q in res.path)
+    assert ok >= 0.99 * n, f"{method}/{residual} on {robot_name}: {ok}/{n} reached"
+    assert limits_kept, "an iterate left the joint limits"
+    assert circles_kept, "a continuous joint left its circle"
+
+
+def test_newton_on_pose_says_what_to_use(robots):
+    robot = robots["panda"]
+    with pytest.raises(InvalidInputError, match="residual='matrix'"):
+        kinik.solve(robot, robot.fk(robot.random_configuration(1)), method="newton", residual="pose")
+
+
+def test_default_residual_is_pose_for_a_pose_and_position_for_a_point(robots):
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(2))
+    assert kinik.solve(robot, T).residual == "pose"
+    assert kinik.solve(robot, T.translation).residual == "position"
+    assert kinik.solve(robot, T.homogeneous).residual == "pose"
+
+
+def test_a_4x4_target_is_the_same_as_its_se3(robots):
+    robot = robots["kinova_j2n6s300"]
+    T = robot.fk(robot.random_configuration(3))
+    a = kinik.solve(robot, T, q0=robot.neutral())
+    b = kinik.solve(robot, T.homogeneous, q0=robot.neutral())
+    np.testing.assert_allclose(a.q, b.q, atol=1e-12)
+
+
+def _errors_to_solution(robot, path, q_star):
+    return np.array([np.linalg.norm(pin.difference(robot.model, q_star, q)) for q in path])
+
+
+def test_exact_newton_converges_quadratically_where_gauss_newton_is_linear(robots):
+    # a non-zero-residual problem: a pose the arm with two joints locked cannot reach;
+    # F = the papers' 12-entry matrix residual. Newton's Hessian has the term sum F_i d2F_i,
+    # which Gauss-Newton drops: near the solution Newton's error squares, Gauss-Newton's shrinks by a factor.
+    arm = robots["kinova_j2n6s300"].lock({"joint_5": 0.7, "joint_6": -0.3})
+    target = robots["kinova_j2n6s300"].fk(robots["kinova_j2n6s300"].random_configuration(3))
+    start = arm.random_configuration(5)
+    newton = kinik.solve(arm, target, q0=start, method="newton", residual="matrix", tol=1e-14, max_iter=200)
+    gn = kinik.solve(arm, target, q0=start, method="gauss-newton", residual="matrix", tol=1e-14, max_iter=200)
+    assert newton.error > 0.1 and abs(newton.error - gn.error) < 1e-6  # same local minimum, F != 0 there
+    e = _errors_to_solution(arm, newton.path, newton.q)
+    window = [k for k in range(len(e) - 1) if 1e-7 < e[k] < 1e-2]
+    assert len(window) >= 2
+    ratios = [e[k + 1] / e[k] ** 2 for k in window]
+    assert max(ratios) < 10, f"Newton: e_k+1 / e_k^2 = {ratios}"
+    e = _errors_to_solution(arm, gn.path, newton.q)
+    window = [k for k in range(len(e) - 1) if 1e-5 < e[k] < 1e-2]
+    linear = [e[k + 1] / e[k] for k in window]
+    assert len(linear) >= 3 and min(linear) > 0.05, f"Gauss-Newton: e_k+1 / e_k = {linear}"
+
+
+def test_unreachable_target_returns_best_iterate_and_says_so(robots):
+    robot = robots["kinova_j2n6s300"]
+    far = np.array([2.0, 0.0, 0.5])  # 2 m away: beyond the arm's ~1 m reach
+    for method in METHODS:
+        res = kinik.solve(robot, far, method=method, restarts=2, rng=0)
+        assert not res.success
+        assert res.message and res.message != "converged"
+        # the best iterate: no iterate of the returned run is better than the returned q
+        assert res.error <= min(res.errors) + 1e-9
+        assert res.position_error == pytest.approx(np.linalg.norm(robot.position(res.q) - far), abs=1e-12)
+        assert res.position_error > 0.9
+
+
+def test_result_fields_agree_with_an_independent_fk(robots):
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(11))
+    q0 = robot.neutral()
+    res = kinik.solve(robot, T, q0=q0, tol=1e-10)
+    assert res.success and res.message == "converged"
+    np.testing.assert_array_equal(res.path[0], q0)
+    np.testing.assert_array_equal(res.path[-1], res.q)
+    assert len(res.path) == res.iterations + 1 == len(res.errors)
+    Tq = robot.fk(res.q)
+    assert res.position_error == pytest.approx(np.linalg.norm(Tq.translation - T.translation), abs=1e-15)
+    assert res.orientation_error == pytest.approx(np.linalg.norm(pin.log3(Tq.rotation.T @ T.rotation)), abs=1e-12)
+    assert res.error < 1e-10 and res.time > 0 and res.method == "levenberg-marquardt" and res.residual == "pose"
+    assert res.iterations_total >= res.iterations and res.starts == 1
+
+
+def test_max_iter_stops_and_reports(robots):
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(12))
+    res = kinik.solve(robot, T, q0=robot.neutral(), max_iter=1)
+    assert not res.success and res.message == "max_iter" and res.iterations == 1
+
+
+def test_restarts_are_repeatable_and_bounded_by_timeout(robots):
+    robot = robots["kinova_j2n6s300"]
+    far = np.array([2.0, 0.0, 0.5])
+    a = kinik.solve(robot, far, restarts=5, rng=7)
+    b = kinik.solve(robot, far, restarts=5, rng=7)
+    c = kinik.solve(robot, far, restarts=5)  # default: seed 0, repeatable too
+    d = kinik.solve(robot, far, restarts=5)
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(c.q, d.q)
+    assert a.starts == 6
+    res = kinik.solve(robot, far, restarts=10**6, timeout=0.02)
+    assert res.starts > 1 and res.time < 0.5
+
+
+def test_the_lean_default_loop_follows_the_generic_loop(robots, monkeypatch):
+    # kinik.fast_lm is the default's fast path; solvers._run is the reference: same iterates
+    for name in ("panda", "kinova", "kinova_j2n6s300"):
+        robot = robots[name]
+        for i in range(20):
+            T = robot.fk(robot.random_configuration(300 + i))
+            q0 = robot.random_configuration(400 + i)
+            monkeypatch.setattr(solvers, "_GENERIC_ONLY", False)
+            lean = kinik.solve(robot, T, q0=q0, max_iter=30)
+            monkeypatch.setattr(solvers, "_GENERIC_ONLY", True)
+            ref = kinik.solve(robot, T, q0=q0, max_iter=30)
+            assert lean.message == ref.message
+            assert len(lean.path) == len(ref.path)
+            k = min(8, len(ref.path))
+            np.testing.assert_allclose(lean.path[:k], ref.path[:k], atol=1e-8)
+
+
+def test_q0_none_starts_from_the_seed_table(robots):
+    robot = robots["kinova_j2n6s300"]
+    T = robot.fk(robot.random_configuration(21))
+    res = kinik.solve(robot, T)
+    np.testing.assert_array_equal(res.path[0], robot.seed_table().nearest(T))
+    assert res.success
+
+
+def test_seed_table_finds_a_sample_near_the_target(robots):
+    robot = robots["panda"]
+    table = robot.seed_table()
+    for i in range(20):
+        T = robot.fk(robot.random_configuration(500 + i))
+        near = robot.fk(table.nearest(T))
+        # against the whole table's best position: the cluster search loses little
+        best = np.min(np.linalg.norm(table.positions - T.translation, axis=1))
+        assert np.linalg.norm(near.translation - T.translation) < best + 0.25
+
+
+@pytest.mark.parametrize("target", [
+    [np.nan, 0.0, 0.3], [0.1, np.inf, 0.3], [0.1, 0.2], np.eye(3), np.zeros((4, 4)), "up",
+])
+def test_bad_targets_are_refused(robots, target):
+    with pytest.raises(InvalidInputError, match="target"):
+        kinik.solve(robots["panda"], target)
+
+
+def test_bad_arguments_are_refused(robots):
+    robot = robots["panda"]
+    T = robot.fk(robot.neutral())
+    with pytest.raises(InvalidInputError, match="nq = 7"):
+        kinik.solve(robot, T, q0=np.zeros(6))
+    with pytest.raises(UnknownNameError, match="levenberg-marquardt"):
+        kinik.solve(robot, T, method="bfgs")
+    with pytest.raises(UnknownNameError, match="position"):
+        kinik.solve(robot, T, residual="angle")
+    with pytest.raises(InvalidInputError, match="pose target"):
+        kinik.solve(robot, T.translation, residual="pose")
+    with pytest.raises(InvalidInputError, match="tol"):
+        kinik.solve(robot, T, tol=-1)
+    with pytest.raises(InvalidInputError, match="restarts"):
+        kinik.solve(robot, T, restarts=-2)
+    with pytest.raises(UnknownNameError, match="panda_hand"):
+        kinik.solve(robot, T, frame="hand")
