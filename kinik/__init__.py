@@ -22,12 +22,18 @@ from .loading import available_robots, load, load_urdf, load_urdf_string
 from .robot import Robot
 from .residuals import make_residual
 from .solvers import IKResult, solve
+from .constraints import Coordinate, FunctionConstraint, Plane
+from . import trajectory
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Robot",
     "solve",
+    "Plane",
+    "Coordinate",
+    "FunctionConstraint",
+    "trajectory",
     "IKResult",
     "make_residual",
     "load",
