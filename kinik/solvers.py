@@ -461,9 +461,9 @@ def _make_positive_definite(M: np.ndarray) -> np.ndarray:
 
 
 _CTOL = 1e-10  # constraints: |c_i| must fall below min(tol, _CTOL) (their units: m for a Plane)
-_KKT_REG = 1.0
+_KKT_REG = 1.0  # tangential regularisation delta = min(_KKT_REG * KKT error, _KKT_CAP)
 _PAPER_EPS = 1e-4  # the paper's step 2.3: |g.dq| + sum |lambda_i c_i| < _PAPER_EPS tol (units of f)
-_KKT_CAP = 1e-2
+_KKT_CAP = 1e-2  # (m^2/rad^2, as J^T J): vanishes with the error, so the rate stays quadratic
 _STALL = 8  # constraints: iterations without progress on the violation before "infeasible"
 
 
@@ -508,6 +508,11 @@ def _kkt_step(M, g, c, A, q, robot, method, frozen=None, rho: float = 0.0) -> _K
     space of A only, where the paper's step 2.1 asks for it), and the minimum-norm solution
     where Z^T M Z is singular (a redundant arm). Then A^T lambda = -(g + M dq) in least squares.
     No matrix_rank, no lstsq of the (nv+m) KKT matrix: the SVD of the m x nv matrix A.
+    Z^T M Z gets + (delta + rho max eig) I: delta = min(KKT error, 1e-2) keeps near-singular
+    directions (the arm's self-motion, singular poses) from long steps and vanishes at the solution
+    (quadratic rate kept); rho grows tenfold after each refused full step and shrinks after an
+    accepted one (a Levenberg-Marquardt-like safeguard). Far from the constraint set (a normal step
+    over 1 rad) the normal and tangential steps are shortened to 1 rad each.
 
     The paper writes -grad_x L(x_k, lambda_k) = -(g + A^T lambda_k) on the right of eq. 16; with
     that right-hand side the unknown is the increment lambda~ - lambda_k. The two forms are one
