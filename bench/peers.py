@@ -162,10 +162,12 @@ class KinikPeer(Peer):
 
     RESIDUAL = {"newton": "matrix"}
 
-    def __init__(self, method: str = KINIK_METHODS[0], tol: float = 1e-6, residual: str | None = None):
+    def __init__(self, method: str = KINIK_METHODS[0], tol: float = 1e-6, residual: str | None = None,
+                 seeded: bool = False):
         self.residual = residual or self.RESIDUAL.get(method, "pose")
-        super().__init__(name=f"kinik {method}" + ("" if self.residual == "pose" else f" ({self.residual} residual)"))
-        self.method, self.tol = method, tol
+        super().__init__(name=f"kinik {method}" + ("" if self.residual == "pose" else f" ({self.residual} residual)")
+                         + (" default (seed table)" if seeded else ""))
+        self.method, self.tol, self.seeded = method, tol, seeded
 
     def setup(self, robot, start, budget, seed):
         import inspect
@@ -179,12 +181,15 @@ class KinikPeer(Peer):
         self.robot, self.start, self.budget = robot, start, budget
         self.rng = np.random.default_rng(seed)  # one Generator for the whole run: no per-call seeding
         self._solve = kinik.solve
-        self.kwargs = dict(q0=start, method=self.method, residual=self.residual, tol=self.tol,
-                           restarts=1_000_000, timeout=budget, rng=self.rng)
+        # seeded: kinik's default start (no q0: the nearest sample of the robot's seed table, built here, untimed)
+        self.kwargs = dict(q0=None if self.seeded else start, method=self.method, residual=self.residual,
+                           tol=self.tol, restarts=1_000_000, timeout=budget, rng=self.rng)
+        if self.seeded:
+            robot.seed_table()
         if "record_path" in inspect.signature(kinik.solve).parameters:
             self.kwargs["record_path"] = False  # the iterate history is for plots, not for speed
         self.settings = {k: v for k, v in self.kwargs.items() if k not in ("q0", "rng")}
-        self.settings.update(q0="start", rng=f"default_rng({seed}), one per row")
+        self.settings.update(q0="None (seed table)" if self.seeded else "start", rng=f"default_rng({seed}), one per row")
 
     def solve(self, T):
         res = self._solve(self.robot, T, **self.kwargs)
@@ -437,7 +442,7 @@ class IkpyPeer(Peer):
 
 # --------------------------------------------------------------------------- registry
 PEER_GROUPS = {
-    "kinik": lambda: [KinikPeer(m) for m in KINIK_METHODS],
+    "kinik": lambda: [KinikPeer(KINIK_METHODS[0], seeded=True)] + [KinikPeer(m) for m in KINIK_METHODS],
     "rtb": lambda: [RTBPeer("LM"), RTBPeer("NR"), RTBPeer("GN")],
     "tracik": lambda: [TracIKPeer(), TracIKPeer(eps=1e-5, label="tracik eps=1e-5")],
     "pink": lambda: [PinkPeer()],

@@ -30,6 +30,7 @@ LM_W, LM_MIN = 0.01, 1e-9  # damping lambda = LM_W |F|^2 + LM_MIN
 PATIENCE, REL = 15, 1e-3
 PATIENCE_RESTARTING, REL_RESTARTING = 3, 0.05
 ABANDON = 2
+FREEZE = 1e12  # added to the diagonal of a joint frozen on a limit (its step becomes ~1e-12 of the others')
 
 
 def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, record_path: bool, can_abandon: bool):
@@ -43,7 +44,9 @@ def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, rec
     tol2 = tol * tol
     q = q.copy()
     res.evaluate(q)
-    at_bound = bool(((q <= lower) | (q >= upper)).any())
+    low, high = q <= lower, q >= upper
+    at_bound = bool((low | high).any())
+    side = _side(low, high, vq, vv, plain, nv) if at_bound else None
     e2 = float(Jr[:, nv] @ Jr[:, nv])  # |F|^2
     path, errors = ([q.copy()], [e2**0.5]) if record_path else (None, None)
     increases, best_e2, best_it = 0, e2, 0
@@ -57,15 +60,19 @@ def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, rec
         M, g = G[:nv, :nv], G[:nv, nv]
         dq = eigenpy.LLT(M).solve(g)  # the step is -dq
         if at_bound:  # joints on a limit that the step pushes outward are frozen, and the step solved again
-            out = _pushed_out(q, dq, lower, upper, vq, vv, plain, nv)
-            if out is not None:
-                _freeze(M, g, out)
+            out = side * dq > 0  # side: +1 on a lower limit, -1 on an upper one (tangent indices)
+            if out.any():
+                G.ravel()[: nv * (nv + 2) : nv + 2] += FREEZE * out  # a huge diagonal: no step there
+                g[out] = 0.0
                 dq = eigenpy.LLT(M).solve(g)
+                dq[out] = 0.0  # exactly: a frozen joint stays on its limit
         q_new = pin.integrate(model, q, -dq)
-        at_bound = bool(((q_new <= lower) | (q_new >= upper)).any())
+        low, high = q_new <= lower, q_new >= upper
+        at_bound = bool((low | high).any())
         if at_bound:
             np.maximum(q_new, lower, out=q_new)
             np.minimum(q_new, upper, out=q_new)
+            side = _side(low, high, vq, vv, plain, nv)
         res.evaluate(q_new)
         e2_new = float(Jr[:, nv] @ Jr[:, nv])
         if not e2_new < np.inf:
@@ -94,19 +101,10 @@ def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, rec
     return min_q, 0.5 * min_e2, max_iter, "max_iter", False, path, errors, False
 
 
-def _pushed_out(q, d, lower, upper, vq, vv, plain, nv):
-    """Mask (size nv) of joints on a limit that the step -d would push outward, or None."""
+def _side(low, high, vq, vv, plain, nv) -> np.ndarray:
+    """Per tangent index: +1 for a joint on its lower limit, -1 on its upper limit, 0 elsewhere."""
     if plain:
-        mask = ((q <= lower) & (d > 0)) | ((q >= upper) & (d < 0))
-    else:
-        mask = np.zeros(nv, dtype=bool)
-        mask[vv] = ((q[vq] <= lower[vq]) & (d[vv] > 0)) | ((q[vq] >= upper[vq]) & (d[vv] < 0))
-    return mask if mask.any() else None
-
-
-def _freeze(M, g, mask):
-    """Take the masked joints out of the step: their rows/columns of M become identity, their g zero."""
-    M[mask, :] = 0.0
-    M[:, mask] = 0.0
-    M[mask, mask] = 1.0
-    g[mask] = 0.0
+        return low.astype(float) - high
+    side = np.zeros(nv)
+    side[vv] = low[vq].astype(float) - high[vq]
+    return side

@@ -1,8 +1,9 @@
 """A seed table: precomputed FK samples, searched for the pose nearest a target.
 
 IK from the nearest sample needs fewer iterations than from a fixed posture.
-The table holds `n` configurations drawn within the joint limits (seed 0, so
-it is the same every run) and their frame poses, grouped around `clusters`
+The table holds `n` configurations drawn within the joint limits (a fixed
+seed of its own, 0x6B696E696B, so it is the same every run, and is not the
+stream a user's `default_rng(0)` draws test targets from) and their frame poses, grouped around `clusters`
 centres; a query scores the centres, then the members of the best one:
 
     score(s) = -|p_s - p*|^2 - w (1 - |u_s . u*|)      (u: unit quaternions, w in m^2)
@@ -30,7 +31,7 @@ class SeedTable:
     """
 
     def __init__(self, robot: Robot, frame: str | int | None = None, n: int = 8000, clusters: int = 64,
-                 orientation_weight: float = 0.05, seed: int = 0):
+                 orientation_weight: float = 0.05, seed: int = 0x6B696E696B):
         rng = np.random.default_rng(seed)
         model, data = robot.model, robot.model.createData()
         fid = robot.frame_id(frame)
