@@ -1,0 +1,863 @@
+"""Watch a robot, its targets and its paths in the browser (meshcat), live or as one HTML file.
+
+    from kinik.viewer import Viewer
+    with Viewer(robot) as viewer:             # a meshcat server on 127.0.0.1; prints its URL
+        viewer.show(q)
+        viewer.show_target(target)            # a sphere for a position, a triad for a pose
+        viewer.show_path(points, color="green")
+        viewer.play(q_path, dt=0.05)          # iterates of a solver, or a trajectory
+        viewer.save_html("run.html")          # plays the last played path, offline
+
+Needs the optional extra: ``pip install 'kinik[viewer]'`` (meshcat). The robot is
+drawn by `pinocchio.visualize.MeshcatVisualizer` from its visual geometry
+(example-robot-data meshes, the primitives of a DH-generated URDF, or a stick
+figure when a URDF has no visuals). A locked robot (`Robot.lock`) is shown as it
+is: its reduced model with the locked joints fixed.
+
+Hygiene (see REFERENCE.md):
+
+* the server is kinik's own subprocess, bound to 127.0.0.1 only (meshcat's own
+  spawned server listens on every interface);
+* a taken port moves to the next free one (port=None) or fails with a clear
+  message (an explicit port);
+* the process ends with the viewer: `close()`, the context manager, atexit,
+  Ctrl-C during `play`, and a watchdog in the server that exits when its parent
+  process is gone (even after a SIGKILL);
+* every `save_html` uses a fresh server, so no earlier scene leaks into the file.
+
+Units: positions in metres, durations in seconds, angles in radians.
+"""
+
+from __future__ import annotations
+
+import atexit
+import collections
+import contextlib
+import io
+import os
+import queue
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InvalidInputError, KinikError
+from .robot import Robot
+
+__all__ = ["Viewer", "ViewerError", "view_command", "COLORS", "HOST"]
+
+#: the only interface the server listens on
+HOST = "127.0.0.1"
+
+#: colour names accepted wherever a colour is asked for (else 0xRRGGBB, "#rrggbb" or (r, g, b) in [0, 1])
+COLORS = {
+    "red": 0xE53935, "green": 0x2E9E3E, "blue": 0x1E63D6, "lightblue": 0x64A8F0, "navy": 0x0D2F7A,
+    "orange": 0xF08A24, "yellow": 0xF2C80F, "purple": 0x8E44AD, "gray": 0x808080, "grey": 0x808080,
+    "black": 0x000000, "white": 0xFFFFFF,
+}
+
+_INSTALL_HINT = "kinik's viewer needs meshcat: pip install 'kinik[viewer]' (or pip install meshcat)"
+
+#: seconds to wait for the server to start, and for it to answer one command
+_START_TIMEOUT = 20.0
+_REPLY_TIMEOUT_MS = 60_000
+
+
+class ViewerError(KinikError, RuntimeError):
+    """The meshcat server could not start, is gone, or does not answer."""
+
+
+def _meshcat():
+    """Import meshcat and Pinocchio's meshcat visualizer (lazily: ~1.4 s, and an optional extra)."""
+    try:
+        import meshcat
+        import meshcat.animation
+        import meshcat.geometry
+        import meshcat.transformations
+        from pinocchio.visualize import MeshcatVisualizer
+    except ImportError as err:
+        raise ImportError(f"{_INSTALL_HINT} ({err})") from err
+    return meshcat, MeshcatVisualizer
+
+
+# ---------------------------------------------------------------------------- the server process
+
+#: run as `python -c _SERVER_CODE HOST PORT PARENT_PID`: meshcat's server, listening on HOST only
+_SERVER_CODE = r"""
+import os, sys
+import tornado.ioloop
+from meshcat.servers import zmqserver
+
+host, port, parent = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+
+class LocalBridge(zmqserver.ZMQWebSocketBridge):
+    # meshcat binds zmq to `host` but its web server to every interface; bind both to `host`
+    def make_app(self):
+        app = super().make_app()
+        listen = app.listen
+        app.listen = lambda p, **kw: listen(p, address=host, **kw)
+        return app
+
+try:
+    bridge = LocalBridge(host=host, port=port or None)  # port 0: first free from 7000 (zmq: from 6000)
+except OSError as err:
+    print(f"error=cannot listen on {host}:{port}: {err.strerror or err}", flush=True)
+    sys.exit(3)
+print("zmq_url=" + bridge.zmq_url, flush=True)
+print("web_url=" + bridge.web_url, flush=True)
+# the watchdog: end with the parent process, however it ended
+tornado.ioloop.PeriodicCallback(lambda: os.getppid() != parent and os._exit(0), 500).start()
+try:
+    bridge.run()
+except KeyboardInterrupt:
+    pass
+"""
+
+
+class _Server:
+    """A meshcat server subprocess listening on 127.0.0.1: `zmq_url`, `web_url`, `pid`, `stop()`."""
+
+    def __init__(self, port: int | None = None, timeout: float = _START_TIMEOUT):
+        if port is not None and not (isinstance(port, int) and 0 < port < 65536):
+            raise InvalidInputError(f"port must be an int in 1..65535 or None (the first free one from 7000), got {port!r}")
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-u", "-c", _SERVER_CODE, HOST, str(port or 0), str(os.getpid())],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            env=env, text=True, start_new_session=True,  # a Ctrl-C reaches us, and we end it (not the terminal)
+        )
+        self.pid = self.proc.pid
+        self.log: collections.deque[str] = collections.deque(maxlen=50)  # its last lines, for error messages
+        lines: queue.Queue[str | None] = queue.Queue()
+        # one thread reads (and keeps draining) the server's output, so its pipe never fills up
+        threading.Thread(target=self._drain, args=(lines,), daemon=True, name=f"meshcat-server-{self.pid}").start()
+        atexit.register(self.stop)
+        urls: dict[str, str] = {}
+        deadline = time.monotonic() + timeout
+        try:
+            while len(urls) < 2:
+                try:
+                    line = lines.get(timeout=max(0.0, deadline - time.monotonic()))
+                except queue.Empty:
+                    raise ViewerError(f"the meshcat server did not start within {timeout:.0f} s{self._tail()}") from None
+                if line is None:
+                    raise ViewerError(f"the meshcat server exited (code {self.proc.wait()}){self._tail()}")
+                key, _, value = line.partition("=")
+                if key == "error":
+                    raise ViewerError(f"{value}; pass port=None to use the first free port from 7000")
+                if key in ("zmq_url", "web_url"):
+                    urls[key] = value
+        except BaseException:
+            self.stop()
+            raise
+        self.zmq_url, self.web_url = urls["zmq_url"], urls["web_url"]
+
+    def _drain(self, lines: "queue.Queue[str | None]") -> None:
+        for line in self.proc.stdout:
+            self.log.append(line.rstrip())
+            lines.put(line.strip())
+        lines.put(None)
+
+    def _tail(self) -> str:
+        return (":\n  " + "\n  ".join(self.log)) if self.log else ""
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self) -> None:
+        """End the process (SIGTERM, then SIGKILL after 3 s) and wait for it. Idempotent."""
+        atexit.unregister(self.stop)
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=3)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+def _check_server(zmq_url: str, timeout: float = 3.0) -> None:
+    """Raise ViewerError unless a meshcat server answers at `zmq_url` within `timeout` s
+    (meshcat's own client would wait forever)."""
+    import zmq
+
+    sock = zmq.Context.instance().socket(zmq.REQ)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.setsockopt(zmq.RCVTIMEO, int(timeout * 1000))
+    try:
+        sock.connect(zmq_url)
+        sock.send(b"url")
+        sock.recv()
+    except zmq.ZMQError as err:
+        raise ViewerError(f"no meshcat server answers at {zmq_url!r} ({err}); "
+                          "start one with meshcat-server, or leave zmq_url=None to let kinik start one") from None
+    finally:
+        sock.close()
+
+
+# ---------------------------------------------------------------------------- helpers
+
+
+def color_int(color: int | str | Sequence[float]) -> int:
+    """A colour as meshcat's 0xRRGGBB int, from a name in COLORS, 0xRRGGBB, "#rrggbb" or (r, g, b) in [0, 1]."""
+    if isinstance(color, (int, np.integer)) and not isinstance(color, bool) and 0 <= color <= 0xFFFFFF:
+        return int(color)
+    if isinstance(color, str):
+        name = color.strip().lower()
+        if name in COLORS:
+            return COLORS[name]
+        if name.startswith("#") and len(name) == 7:
+            try:
+                return int(name[1:], 16)
+            except ValueError:
+                pass
+        raise InvalidInputError(f"unknown colour {color!r}; use one of {', '.join(COLORS)}, '#rrggbb' or (r, g, b)")
+    try:
+        rgb = np.asarray(color, dtype=float)
+    except (TypeError, ValueError):
+        rgb = np.array([])
+    if rgb.shape not in ((3,), (4,)) or not np.all((rgb >= 0) & (rgb <= 1)):
+        raise InvalidInputError(f"a colour is a name, 0xRRGGBB, '#rrggbb' or (r, g, b) in [0, 1]; got {color!r}")
+    r, g, b = (int(round(255 * c)) for c in rgb[:3])
+    return (r << 16) | (g << 8) | b
+
+
+def _as_pose(target: Any) -> tuple[str, np.ndarray]:
+    """("position" | "pose", 4x4 homogeneous matrix) from a 3-vector, a pinocchio.SE3 or a 4x4 matrix."""
+    if isinstance(target, pin.SE3):
+        return "pose", target.homogeneous.copy()
+    try:
+        arr = np.asarray(target, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.array([])
+    if arr.shape == (3,) and np.all(np.isfinite(arr)):
+        T = np.eye(4)
+        T[:3, 3] = arr
+        return "position", T
+    if arr.shape == (4, 4) and np.all(np.isfinite(arr)) and np.allclose(arr[3], [0, 0, 0, 1]):
+        return "pose", arr.copy()
+    raise InvalidInputError(f"a target is a 3-vector position (m), a pinocchio.SE3 or a 4x4 pose; got {target!r}")
+
+
+def _as_points(points: Any) -> np.ndarray:
+    """A (k, 3) float array of positions (m), k >= 2."""
+    try:
+        arr = np.asarray(points, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.array([])
+    if arr.ndim != 2 or arr.shape[1] != 3 or len(arr) < 2 or not np.all(np.isfinite(arr)):
+        raise InvalidInputError(
+            f"a path is a (k, 3) array of k >= 2 positions (m), got shape {getattr(arr, 'shape', None)}; "
+            "for a path of configurations use viewer.ee_points(q_path)"
+        )
+    return arr
+
+
+def _tube(points: np.ndarray, radius: float, sides: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """A triangle mesh (vertices (n, 3), faces (m, 3)) of a tube of `radius` (m) along a polyline:
+    one open prism of `sides` faces per segment (zero-length segments skipped)."""
+    vertices, faces = [], []
+    angles = np.linspace(0.0, 2 * np.pi, sides, endpoint=False)
+    for a, b in zip(points[:-1], points[1:]):
+        d = b - a
+        length = np.linalg.norm(d)
+        if length < 1e-9:
+            continue
+        d /= length
+        u = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(d, u)
+        ring = radius * (np.cos(angles)[:, None] * u + np.sin(angles)[:, None] * v)
+        base = len(vertices) * 2 * sides
+        vertices.append(np.vstack([a + ring, b + ring]))
+        i = np.arange(sides)
+        j = (i + 1) % sides
+        faces.append(base + np.concatenate([np.stack([i, j, sides + i], 1), np.stack([j, sides + j, sides + i], 1)]))
+    if not vertices:  # every point the same: a speck
+        return _tube(np.array([points[0], points[0] + [radius, 0, 0]]), radius, sides)
+    return np.vstack(vertices), np.vstack(faces)
+
+
+def _stick_figure(model: pin.Model, ee_frame: int, radius: float = 0.02) -> pin.GeometryModel:
+    """A visual model for a robot with none: a sphere per joint, a cylinder per link, a sphere at the end effector."""
+    import coal
+
+    gm = pin.GeometryModel()
+    joint_color, link_color = np.array([0.95, 0.55, 0.15, 1.0]), np.array([0.55, 0.62, 0.75, 1.0])
+
+    def add(name: str, joint: int, placement: pin.SE3, shape, color) -> None:
+        obj = pin.GeometryObject(name, joint, placement, shape)
+        obj.meshColor = color
+        gm.addGeometryObject(obj)
+
+    def link(name: str, joint: int, to: np.ndarray) -> None:  # a cylinder from joint's origin to `to` (in joint's frame)
+        length = float(np.linalg.norm(to))
+        if length < 1e-6:
+            return
+        rotation = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), to / length).matrix()
+        add(name, joint, pin.SE3(rotation, to / 2), coal.Cylinder(radius * 0.6, length), link_color)
+
+    for j in range(1, model.njoints):
+        add(f"stick_joint_{j}", j, pin.SE3.Identity(), coal.Sphere(radius), joint_color)
+        link(f"stick_link_{j}", model.parents[j], model.jointPlacements[j].translation)
+    ee = model.frames[ee_frame]
+    add("stick_ee", ee.parentJoint, ee.placement, coal.Sphere(radius * 0.8), np.array([0.2, 0.75, 0.3, 1.0]))
+    link("stick_tool", ee.parentJoint, ee.placement.translation)
+    return gm
+
+
+# ---------------------------------------------------------------------------- the viewer
+
+
+class Viewer:
+    """A meshcat scene of one robot, with target markers and polylines, live or for export.
+
+    Args:
+        robot: the `Robot` to draw (a locked robot is drawn as its reduced model).
+        port: web port; None takes the first free one from 7000 (meshcat's default),
+            an int takes that one or raises ViewerError if it is taken.
+        zmq_url: connect to a meshcat server that is already running (e.g.
+            "tcp://127.0.0.1:6000") instead of starting one; close() leaves it running.
+        serve: False draws nothing live (no server): the scene is only recorded,
+            for `save_html` (what ``kinik view --html`` does).
+        open: open the page in the default web browser.
+        verbose: print the page's URL.
+
+    The scene is recorded as well as sent, so that `save_html` can rebuild it on
+    a fresh server. Scene paths: the robot under "robot/visuals/<geometry name>",
+    markers under "markers/<name>", polylines under "paths/<name>".
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        port: int | None = None,
+        zmq_url: str | None = None,
+        serve: bool = True,
+        open: bool = False,
+        verbose: bool = True,
+    ):
+        if not isinstance(robot, Robot):
+            raise InvalidInputError(f"Viewer needs a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
+        self._mc, self._MeshcatVisualizer = _meshcat()
+        self.robot = robot
+        visual = robot.visual_model
+        if visual is None or visual.ngeoms == 0:
+            visual = robot.collision_model
+        if visual is None or visual.ngeoms == 0:
+            visual = _stick_figure(robot.model, robot.frame_id())
+        self._visual_model = visual
+        self._scene: dict[str, tuple[Any, np.ndarray | None]] = {}  # path -> (meshcat object or None, transform)
+        self._properties: dict[tuple[str, str], Any] = {}  # (path, key) -> value, e.g. the grid's visibility
+        self._camera: tuple[np.ndarray, np.ndarray] = self._default_camera()
+        self.q = robot.neutral()  # the configuration shown now
+        self._last_played: tuple[np.ndarray, float] | None = None
+        self._server: _Server | None = None
+        self._vis = self._viz = None
+        self._closed = False
+        if serve:
+            try:
+                if zmq_url is None:
+                    self._server = _Server(port=port)
+                    zmq_url = self._server.zmq_url
+                else:
+                    _check_server(zmq_url)
+                self._vis, self._viz = self._connect(zmq_url)
+            except BaseException:
+                self.close()
+                raise
+            atexit.register(self.close)
+            if verbose:
+                pid = f" (server pid {self._server.pid})" if self._server else ""
+                print(f"kinik viewer: open {self.url} in a browser{pid}", flush=True)
+            if open:
+                self._vis.open()
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def url(self) -> str | None:
+        """The page to open in a browser (http://127.0.0.1:PORT/static/), or None if not serving."""
+        return self._vis.window.web_url if self._vis is not None else None
+
+    @property
+    def zmq_url(self) -> str | None:
+        """The server's command socket (tcp://127.0.0.1:PORT), or None if not serving."""
+        return self._vis.window.zmq_url if self._vis is not None else None
+
+    @property
+    def server_pid(self) -> int | None:
+        """Process id of the server this viewer started (None if it started none, or after close())."""
+        return self._server.pid if self._server is not None and self._server.alive() else None
+
+    # ------------------------------------------------------------------ connection
+    def _connect(self, zmq_url: str):
+        """A meshcat.Visualizer on `zmq_url` and Pinocchio's MeshcatVisualizer of the robot on it,
+        the robot loaded and shown at `self.q`, the camera set."""
+        import zmq
+
+        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself; we say it once
+            vis = self._mc.Visualizer(zmq_url=zmq_url)
+        sock = vis.window.zmq_socket
+        sock.setsockopt(zmq.RCVTIMEO, _REPLY_TIMEOUT_MS)  # a dead server raises instead of hanging forever
+        sock.setsockopt(zmq.LINGER, 0)
+        viz = self._MeshcatVisualizer(self.robot.model, None, self._visual_model)
+        self._call(viz.initViewer, viewer=vis)
+        self._call(viz.loadViewerModel, rootNodeName="robot")
+        self._call(viz.display, self.q)
+        self._send_camera(vis)
+        return vis, viz
+
+    def _call(self, fn, *args, **kwargs):
+        """Run a meshcat call; a server that does not answer becomes a ViewerError."""
+        import zmq
+
+        try:
+            return fn(*args, **kwargs)
+        except zmq.Again:
+            raise ViewerError(f"the meshcat server did not answer within {_REPLY_TIMEOUT_MS / 1000:.0f} s") from None
+
+    def _require_open(self) -> None:
+        if self._closed:
+            raise ViewerError("this viewer is closed; make a new Viewer(robot)")
+
+    # ------------------------------------------------------------------ the scene
+    def _put(self, path: str, obj: Any, transform: np.ndarray | None = None) -> None:
+        """Set (and record) a node: its object (None: keep it) and its transform (None: identity)."""
+        self._scene[path] = (obj, transform)
+        if self._vis is not None:
+            self._send(self._vis, path, obj, transform)
+
+    def _send(self, vis, path: str, obj: Any, transform: np.ndarray | None) -> None:
+        node = vis[path]
+        if obj is not None:
+            self._call(node.set_object, obj)
+        self._call(node.set_transform, np.eye(4) if transform is None else transform)
+
+    def delete(self, name: str) -> None:
+        """Remove a marker or path (by the name show_target / show_path returned), or a whole group
+        ("markers", "paths")."""
+        self._require_open()
+        def under(prefix: str) -> list[str]:
+            return [p for p in self._scene if p == prefix or p.startswith(prefix + "/")]
+
+        prefix = name.strip("/")
+        if not prefix.startswith(("markers", "paths")):
+            prefix = next((p for p in ("markers/" + prefix, "paths/" + prefix) if under(p)), prefix)
+        gone = under(prefix)
+        if not gone:
+            raise KeyError(f"nothing named {name!r} in the scene; it holds {sorted(self._scene)}")
+        for p in gone:
+            del self._scene[p]
+        if self._vis is not None:
+            self._call(self._vis[prefix].delete)
+
+    def show(self, q: Sequence[float] | np.ndarray) -> None:
+        """Place the robot at configuration q (size robot.nq; rad / m)."""
+        self._require_open()
+        self.q = self.robot.check_q(q).copy()
+        if self._viz is not None:
+            self._call(self._viz.display, self.q)
+
+    def show_target(
+        self,
+        target: Any,
+        name: str = "target",
+        color: int | str | Sequence[float] = "red",
+        size: float = 0.1,
+    ) -> str:
+        """Mark a target: a sphere (of `color`) for a 3-vector position (m), an x/y/z triad
+        (red/green/blue axes, a `color` dot at the origin) for a pose (pinocchio.SE3 or 4x4 matrix).
+
+        size: the triad's axis length (m); a sphere's radius is size / 4.
+        Returns the marker's name (for `delete`); showing the same name again replaces it.
+        """
+        self._require_open()
+        g = self._mc.geometry
+        kind, T = _as_pose(target)
+        if not size > 0:
+            raise InvalidInputError(f"size must be > 0 (m), got {size!r}")
+        path = f"markers/{name}"
+        with contextlib.suppress(KeyError):
+            self.delete(path)
+        if kind == "position":
+            self._put(f"{path}/sphere", g.Mesh(g.Sphere(size / 4), g.MeshLambertMaterial(color=color_int(color))))
+        else:
+            radius = size / 25
+            turn = {  # meshcat's cylinder lies along its y axis: turn it onto x, y or z, centred at size / 2
+                "x": (self._mc.transformations.rotation_matrix(-np.pi / 2, [0, 0, 1]), [size / 2, 0, 0], "red"),
+                "y": (np.eye(4), [0, size / 2, 0], "green"),
+                "z": (self._mc.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]), [0, 0, size / 2], "blue"),
+            }
+            for axis, (R, offset, axis_color) in turn.items():
+                local = R.copy()
+                local[:3, 3] = offset
+                cyl = g.Mesh(g.Cylinder(size, radius), g.MeshLambertMaterial(color=COLORS[axis_color]))
+                self._put(f"{path}/{axis}", cyl, local)
+            self._put(f"{path}/origin", g.Mesh(g.Sphere(radius * 1.8), g.MeshLambertMaterial(color=color_int(color))))
+        self._put(path, None, T)
+        return name
+
+    def show_path(
+        self,
+        points: Any,
+        color: int | str | Sequence[float] = "blue",
+        name: str | None = None,
+        dots: bool = False,
+        width: float = 0.006,
+        dot_size: float = 0.02,
+    ) -> str:
+        """Draw a polyline through `points` ((k, 3) positions, m), e.g. the straight start-target
+        line or the end effector's travelled path (see `ee_points`).
+
+        width: the line's thickness (m), drawn as a tube; 0 draws a 1-pixel line
+            (WebGL ignores line widths). dots: also draw a dot (dot_size, m) at each
+            point, e.g. one per solver iterate.
+        Returns its name (default "path0", "path1", ...); showing the same name again replaces it.
+        """
+        self._require_open()
+        g = self._mc.geometry
+        pts = _as_points(points)
+        c = color_int(color)
+        if not width >= 0:
+            raise InvalidInputError(f"width must be >= 0 (m), got {width!r}")
+        if name is None:
+            used = {p.split("/")[1] for p in self._scene if p.startswith("paths/")}
+            name = next(f"path{i}" for i in range(len(used) + 1) if f"path{i}" not in used)
+        path = f"paths/{name}"
+        with contextlib.suppress(KeyError):
+            self.delete(path)
+        if width > 0:
+            vertices, faces = _tube(pts, width / 2)
+            self._put(f"{path}/line", g.Mesh(g.TriangularMeshGeometry(vertices, faces), g.MeshLambertMaterial(color=c)))
+        else:
+            self._put(f"{path}/line", g.Line(g.PointsGeometry(pts.T.astype(np.float32)), g.LineBasicMaterial(color=c)))
+        if dots:
+            rgb = np.array([(c >> 16) & 255, (c >> 8) & 255, c & 255], dtype=np.float32) / 255
+            colors = np.repeat(rgb[:, None], len(pts), axis=1)
+            self._put(f"{path}/dots", g.Points(g.PointsGeometry(pts.T.astype(np.float32), colors),
+                                               g.PointsMaterial(size=dot_size)))
+        return name
+
+    def show_plane(
+        self,
+        normal: Sequence[float],
+        offset: float,
+        center: Sequence[float] | None = None,
+        size: float = 1.2,
+        color: int | str | Sequence[float] = "gray",
+        opacity: float = 0.25,
+        name: str = "plane",
+    ) -> str:
+        """Draw the plane {x : normal . x = offset} (normal need not be unit) as a translucent
+        size x size square (m) around `center` (projected onto the plane; default: the origin's projection)."""
+        self._require_open()
+        g = self._mc.geometry
+        n = np.asarray(normal, dtype=float)
+        if n.shape != (3,) or not np.linalg.norm(n) > 0:
+            raise InvalidInputError(f"normal must be a non-zero 3-vector, got {normal!r}")
+        norm = np.linalg.norm(n)
+        n, offset = n / norm, float(offset) / norm
+        c = np.zeros(3) if center is None else np.asarray(center, dtype=float)
+        c = c - (n @ c - offset) * n
+        T = np.eye(4)
+        T[:3, :3] = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), n).matrix()
+        T[:3, 3] = c
+        box = g.Box([size, size, 0.002])
+        self._put(f"markers/{name}", g.Mesh(box, g.MeshLambertMaterial(color=color_int(color), opacity=opacity)), T)
+        return name
+
+    def show_grid(self, visible: bool = True) -> None:
+        """Show or hide meshcat's ground grid (0.5 m squares) and world axes."""
+        self._require_open()
+        for node in ("/Grid", "/Axes"):
+            self._put_property(node, "visible", bool(visible))
+
+    def _put_property(self, path: str, key: str, value: Any) -> None:
+        self._properties[(path, key)] = value
+        if self._vis is not None:
+            self._call(self._vis[path].set_property, key, value)
+
+    def set_camera(self, position: Sequence[float], target: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+        """Put the camera at `position`, looking at (and orbiting about) `target` (world, m).
+
+        meshcat 0.3.2 has no camera-target command (setCameraPreset fails) and its
+        camera always looks at the scene's origin; so the scene (robot, markers, grid)
+        is shifted by -target under a fixed camera, and the camera is placed at
+        position - target in meshcat's y-up frame.
+        """
+        self._require_open()
+        pos, tgt = np.asarray(position, dtype=float), np.asarray(target, dtype=float)
+        if pos.shape != (3,) or tgt.shape != (3,) or np.allclose(pos, tgt):
+            raise InvalidInputError("set_camera needs two different 3-vectors (m): position and target")
+        self._camera = (pos, tgt)
+        if self._vis is not None:
+            self._send_camera(self._vis)
+
+    def _send_camera(self, vis) -> None:
+        pos, tgt = self._camera
+        shift = np.eye(4)
+        shift[:3, 3] = -tgt
+        for node in ("/meshcat", "/Grid", "/Axes"):  # "/meshcat" holds everything kinik draws
+            self._call(vis[node].set_transform, shift)
+        d = pos - tgt
+        # the camera node is turned +90 deg about x (three.js is y-up): world (x, y, z) is local (x, z, -y)
+        self._call(vis["/Cameras/default/rotated/<object>"].set_property, "position", [d[0], d[2], -d[1]])
+
+    def _default_camera(self) -> tuple[np.ndarray, np.ndarray]:
+        """A three-quarter view that frames the robot at its neutral configuration."""
+        model, data = self.robot.model, self.robot.data
+        pin.framesForwardKinematics(model, data, self.robot.neutral())
+        pts = np.array([data.oMi[j].translation for j in range(model.njoints)]
+                       + [data.oMf[self.robot.frame_id()].translation])
+        reach = max(float(np.max(np.linalg.norm(pts, axis=1))), 0.3)
+        target = np.array([0.0, 0.0, 0.35 * reach])
+        return target + reach * np.array([1.1, -0.9, 0.5]), target
+
+    # ------------------------------------------------------------------ motion
+    def ee_points(self, q_path: Any, frame: str | int | None = None) -> np.ndarray:
+        """Positions (m) of the end effector (or `frame`) along a path of configurations: (k, 3)."""
+        return np.array([self.robot.position(q, frame) for q in self._as_q_path(q_path)])
+
+    def _as_q_path(self, q_path: Any) -> np.ndarray:
+        """A (k, nq) array from an array, a list of q, or anything with a `.path` (an IKResult)."""
+        if hasattr(q_path, "path") and not isinstance(q_path, np.ndarray):
+            q_path = q_path.path
+        try:
+            arr = np.asarray(q_path, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"a path is a (k, nq) array of configurations, got {type(q_path).__name__}") from None
+        if arr.ndim == 1 and arr.shape == (self.robot.nq,):
+            arr = arr[None, :]
+        if arr.ndim != 2 or arr.shape[1] != self.robot.nq or len(arr) == 0:
+            raise InvalidInputError(
+                f"a path is a (k, nq) array with nq = {self.robot.nq} for robot {self.robot.name!r}, got shape {arr.shape}"
+                + (" (a path for the unlocked robot? use robot.reduce(q) per row)" if self.robot.locked else "")
+            )
+        for i, q in enumerate(arr):
+            self.robot.check_q(q, name=f"q_path[{i}]")
+        return arr
+
+    def play(self, q_path: Any, dt: float = 0.05) -> None:
+        """Show each configuration of a path in turn, dt seconds apart (0: as fast as possible).
+
+        q_path: (k, nq) array, or an IKResult (its .path). The path is kept for
+        `save_html`. Ctrl-C stops the playback and closes the viewer (its server ends).
+        """
+        self._require_open()
+        path = self._as_q_path(q_path)
+        if not (dt >= 0 and np.isfinite(dt)):
+            raise InvalidInputError(f"dt must be >= 0 (s), got {dt!r}")
+        self._last_played = (path, float(dt))
+        start = time.monotonic()
+        try:
+            for i, q in enumerate(path):
+                self.show(q)
+                if dt > 0 and self._vis is not None:
+                    time.sleep(max(0.0, start + (i + 1) * dt - time.monotonic()))
+        except KeyboardInterrupt:
+            self.close()
+            raise
+
+    def wait(self, seconds: float | None = None) -> None:
+        """Keep the server up until Ctrl-C (or `seconds` pass), then close the viewer."""
+        self._require_open()
+        try:
+            deadline = None if seconds is None else time.monotonic() + seconds
+            while deadline is None or time.monotonic() < deadline:
+                if self._server is not None and not self._server.alive():
+                    raise ViewerError("the meshcat server has ended")
+                time.sleep(0.2 if deadline is None else max(0.0, min(0.2, deadline - time.monotonic())))
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.close()
+
+    # ------------------------------------------------------------------ export
+    def save_html(
+        self,
+        filename: str | os.PathLike,
+        q_path: Any = None,
+        dt: float | None = None,
+        loop: bool = False,
+    ) -> Path:
+        """Write a self-contained HTML file (no network needed) that plays a path of configurations.
+
+        q_path: the path to play (default: the last one played; if none, the current
+        pose, still). dt: seconds per configuration (default: the last play's if > 0, else 0.05).
+        loop: repeat the animation forever (else it plays once and stays at the end).
+        The scene (robot, markers, paths, camera) is rebuilt on a fresh server, so no
+        older scene leaks into the file. Returns the file's path.
+        """
+        self._require_open()
+        if q_path is None and self._last_played is not None:
+            path, last_dt = self._last_played
+        else:
+            path = self._as_q_path(self.q if q_path is None else q_path)
+            last_dt = 0.05 if self._last_played is None else self._last_played[1]
+        dt = (last_dt or 0.05) if dt is None else dt  # a path played at dt = 0 exports at 0.05 s per frame
+        if not (dt > 0 and np.isfinite(dt)):
+            raise InvalidInputError(f"dt must be > 0 (s) for an exported animation, got {dt!r}")
+        out = Path(filename)
+        server, vis = _Server(), None
+        try:
+            vis, viz = self._connect(server.zmq_url)
+            self._call(viz.display, path[0])
+            for node, (obj, T) in self._scene.items():
+                self._send(vis, node, obj, T)
+            for (node, key), value in self._properties.items():
+                self._call(vis[node].set_property, key, value)
+            if len(path) > 1:
+                anim = self._mc.animation.Animation(default_framerate=1.0 / dt)
+                for i, q in enumerate(path):
+                    # let Pinocchio place the geometry (its node names, its mesh scaling), but into frame i
+                    viz.viewer = anim.at_frame(vis, i)
+                    viz.display(q)
+                viz.viewer = vis
+                self._call(vis.set_animation, anim, play=True, repetitions=(np.inf if loop else 1))
+            html = self._call(vis.static_html)
+        finally:
+            if vis is not None:
+                vis.window.zmq_socket.close(linger=0)
+            server.stop()
+        out.write_text(html, encoding="utf-8")
+        return out
+
+    # ------------------------------------------------------------------ lifetime
+    def close(self) -> None:
+        """Disconnect, and end the server if this viewer started it. Idempotent."""
+        atexit.unregister(self.close)
+        self._closed = True
+        if self._vis is not None:
+            with contextlib.suppress(Exception):
+                self._vis.window.zmq_socket.close(linger=0)
+        self._vis = self._viz = None
+        if self._server is not None:
+            self._server.stop()
+
+    def __enter__(self) -> "Viewer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        state = "closed" if self._closed else (self.url or "not serving")
+        return f"Viewer({self.robot.name!r}, {state})"
+
+
+# ---------------------------------------------------------------------------- kinik view
+
+#: colours of the methods' travelled paths in the paper scene (shades of blue)
+PATH_BLUES = [0x1E63D6, 0x0D2F7A, 0x64A8F0, 0x3F8FD2, 0x123E9C, 0x8CC4F7]
+
+
+def paper_scene(viewer: Viewer, runs: Sequence[Any], q0: Any, target: Sequence[float],
+                plane: bool = False, substeps: int = 10, hold: int = 20) -> np.ndarray:
+    """Draw the papers' experiment in `viewer` and return the path of configurations to play.
+
+    runs: `kinik.paper.run(...)` results (.method, .result.path in the viewer's
+    robot's q, or in its parent's q when the viewer shows a locked robot).
+    Draws the target (red sphere), the straight start-target line (green), each
+    method's travelled end-effector path (a shade of blue, a dot per iterate) and,
+    if `plane`, the plane y = the start's y. The returned path plays the methods one
+    after the other: `substeps` frames from one iterate to the next (interpolated
+    in joint space), then the last iterate held for `hold` frames.
+    """
+    robot = viewer.robot
+    q_start = _to_viewer_q(robot, q0)
+    start, goal = robot.position(q_start), np.asarray(target, dtype=float)
+    viewer.show_target(goal, name="target", color="red")
+    viewer.show_path([start, goal], color="green", name="straight")
+    if plane:
+        viewer.show_plane((0.0, 1.0, 0.0), start[1], center=(start + goal) / 2, size=1.0)
+    frames = [q_start[None, :]]
+    for i, run in enumerate(runs):
+        iterates = np.array([_to_viewer_q(robot, q) for q in run.result.path])
+        viewer.show_path(viewer.ee_points(iterates), color=PATH_BLUES[i % len(PATH_BLUES)], name=str(run.method), dots=True)
+        for a, b in zip(iterates[:-1], iterates[1:]):
+            frames.append([pin.interpolate(robot.model, a, b, t) for t in np.arange(1, substeps + 1) / substeps])
+        frames.append(np.repeat(iterates[-1:], hold, axis=0))
+        if i + 1 < len(runs):  # back to the start for the next method
+            frames.append(np.repeat(q_start[None, :], hold // 2, axis=0))
+    mid = (start + goal) / 2
+    viewer.set_camera(mid + np.array([0.75, -0.9, 0.35]), mid)
+    return np.vstack(frames)
+
+
+def _to_viewer_q(robot: Robot, q: Any) -> np.ndarray:
+    """q for `robot`: as is, or reduced if `robot` is locked and q is its parent's."""
+    q = np.asarray(q, dtype=float)
+    if q.shape == (robot.nq,):
+        return q
+    if robot.parent is not None and q.shape == (robot.parent.nq,):
+        return robot.reduce(q)
+    raise InvalidInputError(f"configuration of size {q.size} does not fit robot {robot.name!r} (nq = {robot.nq})")
+
+
+def view_command(
+    robot: str,
+    paper: bool = False,
+    broken: Mapping[str, float] | None = None,
+    plane: bool = False,
+    html: str | None = None,
+    dt: float = 0.05,
+) -> int:
+    """`kinik view ROBOT [--paper] [--broken J=V ...] [--plane] [--html FILE]`; returns the exit code.
+
+    robot: a built-in or example-robot-data name, or a URDF / DH .toml path.
+    paper: play the papers' experiment (kinova_j2n6s300 only): the target, the
+        straight line (green) and each method's travelled path (blue).
+    broken: {joint name: angle (rad)} joints to lock (the reduced robot is shown;
+        with paper, the solvers run with these joints locked).
+    plane: with paper, solve with the plane constraint y = start's y, and draw it.
+    html: write this self-contained HTML file instead of serving (no server left running).
+    dt: seconds per frame of the playback.
+    Serving runs until Ctrl-C.
+    """
+    from .loading import load
+
+    try:
+        full = load(robot)
+        shown = full.lock(dict(broken)) if broken else full
+        if (plane and not paper):
+            raise InvalidInputError("--plane is part of the paper experiment: use it with --paper")
+        if paper and full.name != "kinova_j2n6s300":
+            raise InvalidInputError(f"--paper replays the papers' experiment on kinova_j2n6s300, not {full.name!r}")
+        if paper:
+            from . import paper as paper_module
+
+            runs = paper_module.run(plane=plane, broken=dict(broken) if broken else None)
+        viewer = Viewer(shown, serve=html is None)
+    except (KinikError, ImportError) as err:
+        print(f"kinik view: {err}", file=sys.stderr)
+        return 2
+    try:
+        with viewer:
+            if paper:
+                q_path = paper_scene(viewer, runs, paper_module.Q0, paper_module.TARGET, plane=plane)
+                for i, run in enumerate(runs):
+                    blue = PATH_BLUES[i % len(PATH_BLUES)]
+                    print(f"  {run.method:<22} {run.result.iterations:>3} iterations  (blue #{blue:06x})")
+                viewer.show(q_path[0])
+            else:
+                q_path = None
+                viewer.show(shown.neutral())
+            if html is not None:
+                t0 = time.perf_counter()
+                out = viewer.save_html(html, q_path=q_path, dt=dt)
+                print(f"kinik view: wrote {out} ({out.stat().st_size / 1e6:.1f} MB, {time.perf_counter() - t0:.1f} s)")
+                return 0
+            print("kinik view: Ctrl-C to stop", flush=True)
+            while True:  # replay until Ctrl-C, so that a browser opened late sees it too
+                if q_path is not None:
+                    viewer.play(q_path, dt=dt)
+                time.sleep(2.0)
+    except KeyboardInterrupt:  # the way to stop serving; the viewer (and its server) is closed
+        print(file=sys.stderr)
+        return 0 if html is None else 130

@@ -1,0 +1,616 @@
+"""The meshcat viewer: a server on 127.0.0.1 only, that ends with the viewer; play; HTML export
+that plays offline and renders in a real (headless) browser; `kinik view`; the examples.
+
+Every server a test starts is stopped by the test (fixtures close their viewers;
+`no_stray_servers` checks that no meshcat server outlives a test).
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import io
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import kinik
+
+pytest.importorskip("meshcat", reason="the viewer extra is not installed: pip install 'kinik[viewer]'")
+
+import umsgpack  # noqa: E402  (comes with meshcat)
+
+from kinik.viewer import Viewer, ViewerError, color_int, view_command  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+Q0 = np.array([0.0, 2.9, 1.3, 4.2, 1.4, 0.0])  # the papers' start posture (rad)
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+# ---------------------------------------------------------------------------- helpers
+
+
+def child_pids(pid: int) -> set[int]:
+    """Processes whose parent is `pid` (from /proc)."""
+    kids = set()
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                stat = Path(f"/proc/{entry}/stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                kids.add(int(entry))
+    return kids
+
+
+def running(pid: int) -> bool:
+    """The process exists and is not a zombie."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def wait_gone(pid: int, timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while running(pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return not running(pid)
+
+
+def listening(pid: int) -> list[tuple[str, str, int]]:
+    """(family, address, port) of every TCP socket in LISTEN state that process `pid` holds."""
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            link = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if link.startswith("socket:["):
+            inodes.add(link[8:-1])
+    found = []
+    for family in ("tcp", "tcp6"):
+        for line in Path(f"/proc/net/{family}").read_text().splitlines()[1:]:
+            fields = line.split()
+            local, state, inode = fields[1], fields[3], fields[9]
+            if state == "0A" and inode in inodes:  # 0A: LISTEN
+                addr, port = local.split(":")
+                if family == "tcp":
+                    addr = socket.inet_ntoa(bytes.fromhex(addr)[::-1])
+                found.append((family, addr, int(port, 16)))
+    return found
+
+
+def html_commands(html: str) -> list[dict]:
+    """The meshcat commands a static HTML file replays (base64 msgpack blobs)."""
+    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+def geometry_placements(robot: kinik.Robot, visual: pin.GeometryModel, q: np.ndarray) -> dict[str, np.ndarray]:
+    """World position (m) of each visual geometry at q, by meshcat node path."""
+    data, gdata = robot.model.createData(), visual.createData()
+    pin.forwardKinematics(robot.model, data, q)
+    pin.updateGeometryPlacements(robot.model, data, visual, gdata)
+    return {f"/meshcat/robot/visuals/{g.name}": gdata.oMg[i].translation.copy()
+            for i, g in enumerate(visual.geometryObjects)}
+
+
+def straight_path(robot: kinik.Robot, n: int, seed: int = 3) -> np.ndarray:
+    q0, q1 = robot.neutral(), robot.random_configuration(seed)
+    return np.array([pin.interpolate(robot.model, q0, q1, t) for t in np.linspace(0, 1, n)])
+
+
+def run_python(code: str, timeout: float = 60, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT, **kwargs)
+
+
+def meshcat_servers() -> set[int]:
+    """Our meshcat server processes still running (children of this test process)."""
+    return {p for p in child_pids(os.getpid()) if running(p) and "zmqserver" in Path(f"/proc/{p}/cmdline").read_text()}
+
+
+@pytest.fixture(autouse=True)
+def no_stray_servers():
+    before = meshcat_servers()
+    yield
+    stray = meshcat_servers() - before
+    for pid in stray:  # stop them anyway, then fail
+        os.kill(pid, signal.SIGKILL)
+    assert not stray, f"meshcat server(s) {stray} outlived the test"
+
+
+@pytest.fixture(scope="module")
+def kinova() -> kinik.Robot:
+    return kinik.load("kinova_j2n6s300")
+
+
+@pytest.fixture(scope="module")
+def panda() -> kinik.Robot:
+    return kinik.load("panda")
+
+
+@pytest.fixture
+def viewer(kinova):
+    with Viewer(kinova, verbose=False) as v:
+        yield v
+
+
+# ---------------------------------------------------------------------------- import hygiene
+
+
+def test_import_kinik_does_not_import_meshcat():
+    out = run_python("""
+        import sys, kinik, kinik.viewer
+        heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('meshcat', 'zmq', 'tornado')
+                       or m.startswith('pinocchio.visualize'))
+        print(heavy)
+    """)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+def test_without_meshcat_viewer_says_which_pip_install():
+    out = run_python("""
+        import sys
+        sys.modules['meshcat'] = None           # as if the extra were not installed
+        import kinik
+        from kinik.viewer import Viewer
+        try:
+            Viewer(kinik.load('kinova_j2n6s300'))
+        except ImportError as err:
+            print('ImportError:', err)
+    """)
+    assert out.returncode == 0, out.stderr
+    assert "ImportError:" in out.stdout and "pip install 'kinik[viewer]'" in out.stdout
+    assert "pip install meshcat" in out.stdout
+
+
+# ---------------------------------------------------------------------------- the server
+
+
+def test_server_answers_on_loopback_only(viewer):
+    assert viewer.url.startswith("http://127.0.0.1:") and viewer.zmq_url.startswith("tcp://127.0.0.1:")
+    with urllib.request.urlopen(viewer.url, timeout=10) as page:
+        assert page.status == 200
+        assert b"meshcat" in page.read().lower()
+    web_port = int(viewer.url.split(":")[2].split("/")[0])
+    zmq_port = int(viewer.zmq_url.rsplit(":", 1)[1])
+    sockets = listening(viewer.server_pid)
+    assert {port for _, _, port in sockets} == {web_port, zmq_port}, sockets
+    assert all(family == "tcp" and addr == "127.0.0.1" for family, addr, _ in sockets), sockets
+    # another address of this host (127.0.0.2 is on lo too) is refused: the server is not on 0.0.0.0
+    for port in (web_port, zmq_port):
+        with pytest.raises(OSError), socket.create_connection(("127.0.0.2", port), timeout=2):
+            pass
+
+
+def test_taken_port_moves_to_a_free_one_or_fails_clearly(viewer, kinova):
+    with Viewer(kinova, verbose=False) as second:  # default port taken by `viewer`: moves on
+        assert second.url != viewer.url and second.zmq_url != viewer.zmq_url
+    taken = int(viewer.url.split(":")[2].split("/")[0])
+    with pytest.raises(ViewerError, match=f"cannot listen on 127.0.0.1:{taken}.*pass port=None"):
+        Viewer(kinova, port=taken, verbose=False)
+    with socket.socket() as busy:  # taken by someone else, on every interface
+        busy.bind(("0.0.0.0", 0))
+        busy.listen()
+        with pytest.raises(ViewerError, match="cannot listen"):
+            Viewer(kinova, port=busy.getsockname()[1], verbose=False)
+
+
+def test_connects_to_a_running_server(viewer, kinova):
+    with Viewer(kinova, zmq_url=viewer.zmq_url, verbose=False) as guest:
+        assert guest.server_pid is None and guest.url == viewer.url
+        guest.show(Q0)
+    assert running(viewer.server_pid)  # not the guest's to end
+    viewer.show(Q0)
+    with socket.socket() as s:  # a port where nothing answers
+        s.bind(("127.0.0.1", 0))
+        dead = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    start = time.monotonic()
+    with pytest.raises(ViewerError, match="no meshcat server answers"):
+        Viewer(kinova, zmq_url=dead, verbose=False)
+    assert time.monotonic() - start < 10
+
+
+def test_close_ends_the_server(kinova):
+    v = Viewer(kinova, verbose=False)
+    pid = v.server_pid
+    assert running(pid)
+    v.close()
+    assert not running(pid) and v.server_pid is None
+    v.close()  # idempotent
+    with pytest.raises(ViewerError, match="closed"):
+        v.show(Q0)
+    with Viewer(kinova, verbose=False) as v2:
+        pid2 = v2.server_pid
+    assert not running(pid2)
+
+
+@pytest.mark.parametrize("how", ["exit", "ctrl-c", "sigkill"])
+def test_server_ends_with_the_process(how):
+    """A script that never calls close(): its server ends on exit (atexit), on Ctrl-C during
+    play (KeyboardInterrupt), and on SIGKILL of the script (the server's watchdog)."""
+    code = textwrap.dedent(f"""
+        import numpy as np, sys, time, kinik
+        from kinik.viewer import Viewer
+        robot = kinik.load('kinova_j2n6s300')
+        v = Viewer(robot)
+        sys.stdout.flush()
+        if {how!r} == 'exit':
+            sys.exit(0)
+        v.play(np.tile(robot.neutral(), (10000, 1)), dt=0.05)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        line = proc.stdout.readline()
+        m = re.search(r"open (http://127\.0\.0\.1:\d+/static/) in a browser \(server pid (\d+)\)", line)
+        assert m, f"no URL line from the script: {line!r}"
+        server = int(m.group(2))
+        if how == "ctrl-c":
+            time.sleep(0.3)
+            proc.send_signal(signal.SIGINT)
+        elif how == "sigkill":
+            proc.kill()
+        proc.wait(timeout=20)
+        assert wait_gone(server, timeout=5), f"server {server} still running after the script ended ({how})"
+        if how == "ctrl-c":
+            assert "KeyboardInterrupt" in proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+# ---------------------------------------------------------------------------- drawing, playing
+
+
+def test_play_runs_a_50_frame_path(viewer, kinova):
+    q_path = straight_path(kinova, 50)
+    start = time.perf_counter()
+    viewer.play(q_path, dt=0.01)
+    elapsed = time.perf_counter() - start
+    assert 0.45 < elapsed < 10, elapsed  # paced at dt, not skipped
+    np.testing.assert_allclose(viewer.q, q_path[-1])
+    # the server holds the last frame: every geometry where Pinocchio puts it at q_path[-1]
+    scene = html_commands(viewer._vis.static_html())
+    placed = {c["path"]: np.array(c["matrix"]).reshape(4, 4, order="F")[:3, 3]
+              for c in scene if c["type"] == "set_transform" and c["path"].startswith("/meshcat/robot/visuals/")}
+    expected = geometry_placements(kinova, viewer._visual_model, q_path[-1])
+    assert set(placed) == set(expected) and len(expected) == 14
+    for path, p in expected.items():
+        np.testing.assert_allclose(placed[path], p, atol=1e-6)
+    with pytest.raises(kinik.InvalidInputError, match="nq = 6"):
+        viewer.play(np.zeros((5, 7)))
+
+
+def test_markers_paths_and_colors(viewer, kinova):
+    assert viewer.show_target([0.1, 0.2, 0.3]) == "target"
+    viewer.show_target(kinova.fk(Q0), name="pose")
+    viewer.show_target(kinova.fk(Q0).homogeneous, name="pose4x4")
+    assert viewer.show_path([[0, 0, 0], [0.1, 0, 0.2], [0.2, 0.1, 0.3]], color="green") == "path0"
+    assert viewer.show_path(viewer.ee_points(straight_path(kinova, 5)), color=(0, 0, 1), dots=True) == "path1"
+    viewer.show_plane((0, 1, 0), -0.23)
+    scene = set(viewer._scene)
+    assert {"markers/target/sphere", "markers/pose/x", "markers/pose/y", "markers/pose/z",
+            "markers/pose4x4/z", "paths/path0/line", "paths/path1/line", "paths/path1/dots",
+            "markers/plane"} <= scene
+    T = viewer._scene["markers/pose"][1]
+    np.testing.assert_allclose(T, kinova.fk(Q0).homogeneous)
+    viewer.delete("path0")
+    assert "paths/path0/line" not in viewer._scene
+    with pytest.raises(KeyError):
+        viewer.delete("no such thing")
+    with pytest.raises(kinik.InvalidInputError, match="3-vector"):
+        viewer.show_target([1, 2])
+    with pytest.raises(kinik.InvalidInputError, match=r"\(k, 3\)"):
+        viewer.show_path([[0, 0, 0]])
+    assert color_int("green") == 0x2E9E3E and color_int("#00ff00") == 0x00FF00
+    assert color_int((1, 0, 0)) == 0xFF0000 and color_int(0x123456) == 0x123456
+    with pytest.raises(kinik.InvalidInputError, match="colour"):
+        color_int("greenish")
+
+
+def test_locked_robot_is_shown_as_its_reduced_model(kinova):
+    arm = kinova.lock({"joint_3": 1.3})
+    q_path = straight_path(arm, 20)
+    with tempfile.TemporaryDirectory() as tmp, Viewer(arm, verbose=False) as v:
+        v.play(q_path, dt=0)
+        html = v.save_html(Path(tmp) / "locked.html").read_text()
+    anim = next(c for c in html_commands(html) if c["type"] == "set_animation")
+    last = {a["path"]: a["clip"]["tracks"][0]["keys"][-1]["value"] for a in anim["animations"]}
+    # the reduced arm's geometry, where the full robot (joint_3 at 1.3) puts it
+    expected = geometry_placements(kinova, kinova.visual_model, arm.expand(q_path[-1]))
+    assert set(last) == set(expected)
+    for path, p in expected.items():
+        np.testing.assert_allclose(last[path], p, atol=1e-6)
+
+
+def test_urdf_without_visuals_gets_a_stick_figure():
+    urdf = """<robot name="bare">
+      <link name="base"/><link name="l1"/><link name="l2"/>
+      <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+        <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+      <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.4"/>
+        <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+    </robot>"""
+    robot = kinik.load_urdf_string(urdf, ee="l2")
+    v = Viewer(robot, serve=False)
+    names = [g.name for g in v._visual_model.geometryObjects]
+    assert {"stick_joint_1", "stick_joint_2", "stick_link_2", "stick_ee"} <= set(names)
+    v.play(np.array([[0.0, 0.0], [0.5, 1.0]]))
+    with tempfile.TemporaryDirectory() as tmp:
+        html = v.save_html(Path(tmp) / "bare.html").read_text()
+    objects = {c["path"] for c in html_commands(html) if c["type"] == "set_object"}
+    assert "/meshcat/robot/visuals/stick_joint_2" in objects
+
+
+# ---------------------------------------------------------------------------- HTML export
+
+ALLOWED_URLS = {"http://www.w3.org/1999/xhtml", "ws://${location.host}"}  # an XML namespace; a template never used offline
+
+
+def test_save_html_holds_the_animation_and_no_external_urls(viewer, kinova, tmp_path):
+    q_path = straight_path(kinova, 50)
+    viewer.show_target(kinova.position(q_path[-1]), name="goal")
+    viewer.show_path(viewer.ee_points(q_path), color="blue", name="travelled")
+    viewer.play(q_path, dt=0)
+    # a stranger's object on the live server: it must not leak into the export (a fresh server)
+    import meshcat
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        stranger = meshcat.Visualizer(zmq_url=viewer.zmq_url)
+    stranger["stranger"].set_object(meshcat.geometry.Box([0.1, 0.1, 0.1]))
+    stranger.window.zmq_socket.close(linger=0)
+    assert "/meshcat/stranger" in {c.get("path") for c in html_commands(viewer._vis.static_html())}
+
+    start = time.perf_counter()
+    out = viewer.save_html(tmp_path / "run.html", dt=0.04)
+    took = time.perf_counter() - start
+    html = out.read_text()
+    print(f"kinova export: {out.stat().st_size / 1e6:.2f} MB in {took:.2f} s")
+    commands = html_commands(html)
+    paths = {c.get("path") for c in commands}
+    assert "/meshcat/stranger" not in paths
+    assert {"/meshcat/markers/goal/sphere", "/meshcat/paths/travelled/line"} <= paths
+    # the animation: one clip per geometry, 50 key frames at 25 fps, ending where Pinocchio says
+    (anim,) = [c for c in commands if c["type"] == "set_animation"]
+    expected = geometry_placements(kinova, viewer._visual_model, q_path[-1])
+    clips = {a["path"]: a["clip"] for a in anim["animations"]}
+    assert set(clips) == set(expected)
+    for path, clip in clips.items():
+        assert clip["fps"] == pytest.approx(25.0)
+        position = next(t for t in clip["tracks"] if t["name"] == ".position")
+        assert [k["time"] for k in position["keys"]] == list(range(50))
+        np.testing.assert_allclose(position["keys"][-1]["value"], expected[path], atol=1e-6)
+    # self-contained: meshcat's JavaScript inline, no URL to fetch
+    assert "new MeshCat.Viewer" in html and not re.search(r"<script[^>]*\ssrc\s*=", html)
+    urls = set(re.findall(r"(?:https?|wss?|ftp)://[^\s\"'`<>)]*", html))
+    assert urls <= ALLOWED_URLS, urls - ALLOWED_URLS
+    assert not re.search(r"""(?:src|href)\s*=\s*["'](?!data:|#)""", html)
+
+
+def test_save_html_defaults(kinova, tmp_path):
+    v = Viewer(kinova, serve=False)  # no server at all
+    assert v.url is None and v.server_pid is None and not meshcat_servers()
+    v.show(Q0)
+    still = html_commands(v.save_html(tmp_path / "still.html").read_text())
+    assert not [c for c in still if c["type"] == "set_animation"]  # nothing played: the current pose, still
+    v.play(straight_path(kinova, 7), dt=0.1)
+    (anim,) = [c for c in html_commands(v.save_html(tmp_path / "last.html").read_text()) if c["type"] == "set_animation"]
+    assert anim["animations"][0]["clip"]["fps"] == pytest.approx(10.0)  # the last played path, at its dt
+    assert len(anim["animations"][0]["clip"]["tracks"][0]["keys"]) == 7
+    assert anim["options"]["repetitions"] == 1
+    (anim,) = [c for c in html_commands(v.save_html(tmp_path / "loop.html", loop=True).read_text())
+               if c["type"] == "set_animation"]
+    assert anim["options"]["repetitions"] == float("inf")
+
+
+# ---------------------------------------------------------------------------- a real browser
+
+
+def screenshot(html: Path, png: Path) -> np.ndarray:
+    """Headless Chromium's screenshot of a file:// page (REFERENCE.md's flags; offline: every host
+    name unresolvable, a dead proxy), as an (h, w, 3) array."""
+    with tempfile.TemporaryDirectory() as profile:
+        subprocess.run(
+            [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+             "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update",
+             "--disable-sync", f"--user-data-dir={profile}", "--window-size=1024,768",
+             "--virtual-time-budget=10000", "--host-resolver-rules=MAP * ~NOTFOUND", "--proxy-server=127.0.0.1:9",
+             f"--screenshot={png}", html.resolve().as_uri()],
+            capture_output=True, timeout=60, check=True,
+        )
+    from PIL import Image
+
+    return np.asarray(Image.open(png).convert("RGB")).astype(int)
+
+
+def drawn_pixels(image: np.ndarray) -> int:
+    """Pixels that differ from the background: meshcat's background is a vertical gradient,
+    so each row's background is its left-most pixel (the top rows hold meshcat's menu)."""
+    diff = np.abs(image - image[:, :1, :]).max(axis=2)
+    return int((diff[30:] > 20).sum())
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (Debian: apt-get install chromium chromium-driver)")
+def test_chromium_renders_the_exported_html(kinova, panda, tmp_path):
+    counts = {}
+    for robot in (kinova, panda):
+        v = Viewer(robot, serve=False)
+        v.show_grid(False)  # a plain gradient background, so that what differs from it is the robot
+        v.play(straight_path(robot, 20), dt=0.05)
+        html = v.save_html(tmp_path / f"{robot.name}.html")
+        counts[robot.name] = drawn_pixels(screenshot(html, tmp_path / f"{robot.name}.png"))
+    # the control: the same page with the robot's geometry hidden is background only
+    blank = Viewer(kinova, serve=False)
+    blank.show_grid(False)
+    blank._put_property("/meshcat/robot", "visible", False)
+    counts["blank"] = drawn_pixels(screenshot(blank.save_html(tmp_path / "blank.html"), tmp_path / "blank.png"))
+    print("pixels that differ from the background:", counts)
+    assert counts["blank"] < 100, counts  # measured: 0
+    assert counts["kinova_j2n6s300"] > 2000 and counts["panda"] > 15000, counts  # measured: ~3800 and ~34800
+
+
+CHROMEDRIVER = shutil.which("chromedriver")
+
+
+@pytest.mark.skipif(CHROMIUM is None or CHROMEDRIVER is None,
+                    reason="Chromium or chromedriver is not installed (Debian: apt-get install chromium chromium-driver)")
+def test_chromium_follows_the_live_viewer(kinova):
+    """The live page over http://127.0.0.1: a browser (selenium) gets the robot and then each show()."""
+    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed: pip install selenium")
+    from selenium.webdriver.chrome.service import Service
+
+    node = 'viewer.scene_tree.find(["meshcat", "robot", "visuals", "end_effector_0"])'
+    with Viewer(kinova, verbose=False) as v, tempfile.TemporaryDirectory() as profile:
+        options = webdriver.ChromeOptions()
+        options.binary_location = CHROMIUM
+        for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-quic",
+                     "--no-first-run", "--disable-background-networking", "--disable-component-update",
+                     "--disable-sync", f"--user-data-dir={profile}", "--window-size=800,600"):
+            options.add_argument(flag)
+        driver = webdriver.Chrome(options=options, service=Service(CHROMEDRIVER))
+        try:
+            driver.get(v.url)
+
+            def tool_position(expected: np.ndarray, timeout: float = 15.0) -> list:
+                deadline = time.monotonic() + timeout
+                while True:
+                    got = driver.execute_script(f"let n = {node}; return n.children['<object>'] && "
+                                                f"n.children['<object>'].object.type == 'Mesh' ? n.object.position.toArray() : null")
+                    if (got is not None and np.allclose(got, expected, atol=1e-5)) or time.monotonic() > deadline:
+                        return got
+                    time.sleep(0.05)
+
+            expected = geometry_placements(kinova, v._visual_model, v.q)["/meshcat/robot/visuals/end_effector_0"]
+            np.testing.assert_allclose(tool_position(expected), expected, atol=1e-5)
+            v.show(Q0)  # a live update reaches the page
+            expected = geometry_placements(kinova, v._visual_model, Q0)["/meshcat/robot/visuals/end_effector_0"]
+            np.testing.assert_allclose(tool_position(expected), expected, atol=1e-5)
+        finally:
+            driver.quit()
+
+
+# ---------------------------------------------------------------------------- kinik view
+
+
+def test_view_command_writes_html(tmp_path, capsys):
+    out = tmp_path / "ur5.html"
+    assert view_command("ur5", html=str(out)) == 0
+    assert out.stat().st_size > 1_000_000  # the UR5's meshes
+    assert "wrote" in capsys.readouterr().out
+    assert view_command("ur5", broken={"elbow_joint": 0.5}, html=str(tmp_path / "locked.html")) == 0
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"robot": "no_such_robot"}, "unknown robot"),
+    ({"robot": "panda", "paper": True}, "kinova_j2n6s300"),
+    ({"robot": "kinova_j2n6s300", "plane": True}, "--paper"),
+    ({"robot": "kinova_j2n6s300", "broken": {"joint_9": 0.1}}, "joint_9"),
+])
+def test_view_command_errors(kwargs, message, capsys, tmp_path):
+    assert view_command(html=str(tmp_path / "x.html"), **kwargs) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_view_command_serves_until_ctrl_c():
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "import sys; from kinik.viewer import view_command; sys.exit(view_command('kinova_j2n6s300'))"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        m = re.search(r"open (\S+) in a browser \(server pid (\d+)\)", proc.stdout.readline())
+        assert m, proc.stderr.read() if proc.poll() is not None else "no URL printed"
+        with urllib.request.urlopen(m.group(1), timeout=10) as page:
+            assert page.status == 200
+        assert "Ctrl-C to stop" in proc.stdout.readline()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+        assert wait_gone(int(m.group(2)))
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+# ---------------------------------------------------------------------------- the paper's experiment
+
+
+@pytest.mark.parametrize("plane, broken", [(False, None), (True, None), (False, {"joint_3": 1.3})])
+def test_paper_playback(tmp_path, plane, broken, capsys):
+    """`kinik view kinova_j2n6s300 --paper [--plane] [--broken joint_3=1.3] --html FILE`."""
+    from kinik import paper
+
+    out = tmp_path / "paper.html"
+    assert view_command("kinova_j2n6s300", paper=True, plane=plane, broken=broken, html=str(out)) == 0
+    printed = capsys.readouterr().out
+    commands = html_commands(out.read_text())
+    objects = {c["path"] for c in commands if c["type"] == "set_object"}
+    assert {"/meshcat/markers/target/sphere", "/meshcat/paths/straight/line"} <= objects
+    for method in paper.METHODS:  # each method's travelled path, a dot per iterate
+        assert {f"/meshcat/paths/{method}/line", f"/meshcat/paths/{method}/dots"} <= objects
+        assert method in printed
+    assert ("/meshcat/markers/plane" in objects) == plane
+    (anim,) = [c for c in commands if c["type"] == "set_animation"]
+    assert len(anim["animations"]) == 14  # every geometry, of the locked robot too (its reduced model keeps them)
+    frames = len(anim["animations"][0]["clip"]["tracks"][0]["keys"])
+    runs = paper.run(plane=plane, broken=broken)
+    assert frames == 1 + sum(10 * (len(r.result.path) - 1) + 20 for r in runs) + 10 * (len(runs) - 1)
+    (line,) = [c for c in commands if c["type"] == "set_object" and c["path"] == "/meshcat/paths/straight/line"]
+    assert line["object"]["object"]["type"] == "Mesh"  # a tube, not a 1-pixel line
+    assert line["object"]["materials"][0]["color"] == 0x2E9E3E  # green
+    # the last frame: the end effector where the last method's last iterate puts it
+    robot = kinik.load("kinova_j2n6s300")
+    tool = next(a for a in anim["animations"] if a["path"].endswith("/end_effector_0"))
+    last = tool["clip"]["tracks"][0]["keys"][-1]["value"]
+    np.testing.assert_allclose(last, robot.position(runs[-1].result.path[-1]), atol=1e-6)
+
+
+def test_paper_example_runs(tmp_path):
+    out = tmp_path / "paper.html"
+    done = subprocess.run([sys.executable, str(EXAMPLES / "view_paper.py"), "--plane", "--html", str(out)],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert out.stat().st_size > 100_000 and "gauss-newton" in done.stdout
+
+
+# ---------------------------------------------------------------------------- the other examples
+
+
+@pytest.mark.parametrize("script, args", [
+    ("view_robot.py", ["ur5"]),
+    ("view_robot.py", ["kinova_j2n6s300"]),
+    ("view_broken_arm.py", []),
+])
+def test_examples_write_html(script, args, tmp_path):
+    out = tmp_path / "out.html"
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, str(EXAMPLES / script), *args, "--html", str(out)],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert time.perf_counter() - start < 30
+    assert [c for c in html_commands(out.read_text()) if c["type"] == "set_animation"]
+
+
+def test_example_serves_then_stops():
+    done = subprocess.run([sys.executable, str(EXAMPLES / "view_robot.py"), "kinova_j2n6s300", "--seconds", "0.5"],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    m = re.search(r"server pid (\d+)", done.stdout)
+    assert m and not running(int(m.group(1)))
