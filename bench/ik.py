@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .peers import KINIK_METHODS, Peer, PeerUnavailable, make_peers
+from .peers import DEFAULT_ROW, KINIK_METHODS, Peer, PeerUnavailable, make_peers
 
 __all__ = [
     "SUCCESS_TOL",
@@ -46,7 +46,7 @@ LIMIT_TOL = 1e-9  # rad or m outside a limit still counts as within (float round
 PAPER_Q0 = [0.0, 2.9, 1.3, 4.2, 1.4, 0.0]  # the papers' start, Kinova joint angles
 PAPER_TARGET = [-0.2, 0.6, 0.4]
 PAPER_REPORTED = {"newton": {"iterations": 46, "seconds": 688.9}, "gauss-newton": {"iterations": 23, "seconds": 397.8}}
-REFERENCE_ROW = f"kinik {KINIK_METHODS[0]}"
+REFERENCE_ROW = DEFAULT_ROW  # ratios are to kinik as a user calls it by default
 
 
 # --------------------------------------------------------------------------- targets and the check

@@ -44,6 +44,8 @@ __all__ = [
 
 #: every kinik method gets its own row; the first is the reference of the ratios
 KINIK_METHODS = ("levenberg-marquardt", "gauss-newton", "newton", "newton-raphson")
+#: kinik as a user calls it by default: kinik.solve(robot, T) -- LM from the seed table's nearest sample
+DEFAULT_ROW = "kinik default (LM, seed-table start)"
 
 FK_TOL = 1e-9  # a peer's FK must match Pinocchio's to this, or its numbers mean nothing
 
@@ -165,8 +167,8 @@ class KinikPeer(Peer):
     def __init__(self, method: str = KINIK_METHODS[0], tol: float = 1e-6, residual: str | None = None,
                  seeded: bool = False):
         self.residual = residual or self.RESIDUAL.get(method, "pose")
-        super().__init__(name=f"kinik {method}" + ("" if self.residual == "pose" else f" ({self.residual} residual)")
-                         + (" default (seed table)" if seeded else ""))
+        super().__init__(name=DEFAULT_ROW if seeded else f"kinik {method}" +
+                         ("" if self.residual == "pose" else f" ({self.residual} residual)"))
         self.method, self.tol, self.seeded = method, tol, seeded
 
     def setup(self, robot, start, budget, seed):

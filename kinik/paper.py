@@ -88,7 +88,7 @@ def run(
     for constrained in ((False, True) if plane is None else (bool(plane),)):
         constraints = [Plane(normal=(0.0, 1.0, 0.0), offset=c)] if constrained else None
         for method in methods:
-            res = solve(robot, TARGET, q0=Q0, method=method, residual="position", tol=tol,
+            res = solve(robot, TARGET, q0=Q0, method=method, residual="position", tol=tol, restarts=0,
                         constraints=constraints, locked=dict(broken) if broken else None)
             positions = np.array([robot.position(q) for q in res.path])
             runs.append(PaperRun(method, constrained, res, positions, c, dict(broken or {})))

@@ -133,7 +133,7 @@ def solve(
     residual: str | Residual | None = None,
     tol: float = 1e-6,
     max_iter: int | None = None,
-    restarts: int = 0,
+    restarts: int = 20,
     timeout: float | None = None,
     rng: int | np.random.Generator | None = None,
     frame: str | int | None = None,
@@ -147,7 +147,8 @@ def solve(
     Args:
         robot: the robot (a locked robot works like any other).
         target: `pinocchio.SE3` or 4x4 array (a pose), or a 3-vector (a position, m).
-        q0: initial guess (size nq; what TRAC-IK calls the seed); default `robot.neutral()`.
+        q0: initial guess (size nq; what TRAC-IK calls the seed); default: the nearest sample of
+            `robot.seed_table()` (with `locked`, of the reduced robot's).
         method: one of METHODS.
         residual: "position", "pose" (default for a pose), "matrix", or a Residual object.
         tol: convergence when |F(q)| < tol (m for positions). With constraints: max |c_i| <
@@ -155,7 +156,8 @@ def solve(
             the distance to the target is then reported (`position_error`), it need not be 0.
         max_iter: iterations per start (default 100; 500 for newton-raphson).
         restarts: extra starts from random configurations within the limits, tried while
-            unsuccessful; `timeout` (s) bounds the whole solve's time.
+            unsuccessful (default 20; 0 for a single run from q0); `timeout` (s) bounds the
+            whole solve's time.
         rng: seed or `numpy.random.Generator` for the restarts (default seed 0: repeatable).
         frame: the frame to place (default the robot's end effector).
         constraints: equality constraints c(q) = 0 (`kinik.Plane`, ...), solved by KKT steps.

@@ -166,7 +166,8 @@ def line(
     pose = isinstance(target, pin.SE3)
     if residual is None:
         residual = "pose" if pose else "position"
-    opts = dict(method=method, residual=residual, tol=tol, frame=fid, constraints=cons or None, max_iter=max_iter)
+    opts = dict(method=method, residual=residual, tol=tol, frame=fid, constraints=cons or None, max_iter=max_iter,
+                restarts=0)  # warm starts only: a random restart would make the joint path jump
 
     T0 = robot.fk(q0, fid)
     p_goal = target.translation if pose else target

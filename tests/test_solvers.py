@@ -88,8 +88,9 @@ def test_exact_newton_converges_quadratically_where_gauss_newton_is_linear(robot
     arm = robots["kinova_j2n6s300"].lock({"joint_5": 0.7, "joint_6": -0.3})
     target = robots["kinova_j2n6s300"].fk(robots["kinova_j2n6s300"].random_configuration(3))
     start = arm.random_configuration(5)
-    newton = kinik.solve(arm, target, q0=start, method="newton", residual="matrix", tol=1e-14, max_iter=200)
-    gn = kinik.solve(arm, target, q0=start, method="gauss-newton", residual="matrix", tol=1e-14, max_iter=200)
+    newton = kinik.solve(arm, target, q0=start, method="newton", residual="matrix", tol=1e-14, max_iter=200, restarts=0)
+    gn = kinik.solve(arm, target, q0=start, method="gauss-newton", residual="matrix", tol=1e-14, max_iter=200,
+                     restarts=0)
     assert newton.error > 0.1 and abs(newton.error - gn.error) < 1e-6  # same local minimum, F != 0 there
     e = _errors_to_solution(arm, newton.path, newton.q)
     window = [k for k in range(len(e) - 1) if 1e-7 < e[k] < 1e-2]
@@ -117,9 +118,10 @@ def test_unreachable_target_returns_best_iterate_and_says_so(robots):
 
 def test_result_fields_agree_with_an_independent_fk(robots):
     robot = robots["panda"]
-    T = robot.fk(robot.random_configuration(11))
-    q0 = robot.neutral()
-    res = kinik.solve(robot, T, q0=q0, tol=1e-10)
+    q_target = robot.random_configuration(11)
+    T = robot.fk(q_target)
+    q0 = np.clip(q_target + 0.1, robot.lower, robot.upper)  # near: one start converges
+    res = kinik.solve(robot, T, q0=q0, tol=1e-10, restarts=0)
     assert res.success and res.message == "converged"
     np.testing.assert_array_equal(res.path[0], q0)
     np.testing.assert_array_equal(res.path[-1], res.q)
