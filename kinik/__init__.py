@@ -29,6 +29,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Robot",
+    "Viewer",
     "solve",
     "Plane",
     "Coordinate",
@@ -49,3 +50,11 @@ __all__ = [
     "LockError",
     "ConstraintError",
 ]
+
+
+def __getattr__(name):  # kinik.Viewer without importing meshcat at `import kinik`
+    if name == "Viewer":
+        from .viewer import Viewer
+
+        return Viewer
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,114 @@
+"""The papers' experiment (kinik.paper) and the `kinik` command that shows it."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import kinik
+from kinik import paper
+from kinik.cli import main
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return paper.run()
+
+
+def test_the_start_is_the_papers(runs):
+    np.testing.assert_allclose(runs[0].positions[0], paper.START, atol=1e-12)
+
+
+def test_every_method_reaches_the_target_unconstrained(runs):
+    free = [r for r in runs if not r.plane]
+    assert {r.method for r in free} == set(kinik.solvers.METHODS)
+    for r in free:
+        assert r.result.success, r.result
+        assert r.distance < paper.PAPER_TOL  # the paper's tolerance on the distance
+        # independent: FK of the returned q
+        assert np.linalg.norm(kinik.load("kinova_j2n6s300").position(r.result.q) - paper.TARGET) == pytest.approx(
+            r.distance, abs=1e-12)
+
+
+def test_on_the_plane_every_method_reaches_the_projection_of_the_target(runs):
+    on_plane = [r for r in runs if r.plane]
+    c = paper.START[1]
+    projection = np.array([paper.TARGET[0], c, paper.TARGET[2]])
+    for r in on_plane:
+        assert r.result.success, r.result
+        assert r.plane_error < 1e-9
+        assert np.linalg.norm(r.positions[-1] - projection) < paper.PAPER_TOL
+        # every iterate after the first KKT step stays near the plane; the last is on it
+        assert abs(r.positions[-1][1] - c) < 1e-9
+
+
+def test_fewer_iterations_than_the_paper(runs):
+    for r in runs:
+        if r.plane and r.method in paper.PAPER:
+            assert r.result.iterations < paper.PAPER[r.method]["iterations"]
+
+
+def test_table_and_json_carry_the_papers_figures(runs):
+    text = paper.table(runs)
+    assert "46, 688.9 s" in text and "23, 397.8 s" in text
+    data = json.loads(paper.to_json(runs))
+    assert len(data["runs"]) == 8 and data["paper"]["newton"]["iterations"] == 46
+    assert all(len(r["errors"]) == r["iterations"] + 1 for r in data["runs"])
+
+
+def test_plots_are_written(runs, tmp_path):
+    pytest.importorskip("matplotlib")
+    files = paper.plot(runs, tmp_path)
+    names = {f.name for f in files}
+    assert {"paths_2d_free.png", "paths_3d_free.png", "paths_2d_plane.png", "paths_3d_plane.png",
+            "residuals.png"} <= names
+    assert all(f.stat().st_size > 10_000 for f in files)
+
+
+def test_broken_joint_runs_keep_the_joint(tmp_path):
+    runs = paper.run(plane=False, broken={"joint_3": 1.3}, methods=["levenberg-marquardt"])
+    assert runs[0].result.q[2] == 1.3 and runs[0].broken == {"joint_3": 1.3}
+
+
+def test_cli_paper_json(capsys):
+    assert main(["paper", "--json", "--free"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert {r["method"] for r in data["runs"]} == set(kinik.solvers.METHODS)
+    assert all(not r["plane"] for r in data["runs"])
+
+
+def test_cli_paper_table_and_plots(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    assert main(["paper", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "gauss-newton" in out and "plots:" in out
+    assert (tmp_path / "paths_2d_plane.png").exists()
+
+
+def test_cli_paper_rejects_a_broken_joint_outside_its_limits(capsys):
+    assert main(["paper", "--broken", "joint_3=0.4"]) == 2  # joint 3 turns in [pi - 2.65, pi + 2.65]
+    assert "outside its limits" in capsys.readouterr().err
+
+
+def test_cli_urdf_regenerates_the_committed_file(tmp_path):
+    out = tmp_path / "k.urdf"
+    assert main(["urdf", str(kinik.loading.robots_dir() / "kinova_j2n6s300.toml"), "-o", str(out)]) == 0
+    assert out.read_text() == (kinik.loading.robots_dir() / "kinova_j2n6s300.urdf").read_text()
+
+
+def test_cli_robots_lists_the_names(capsys):
+    assert main(["robots"]) == 0
+    names = capsys.readouterr().out.split()
+    assert "kinova_j2n6s300" in names and "panda" in names
+
+
+def test_cli_bad_input_is_an_error_message_not_a_traceback():
+    proc = subprocess.run([sys.executable, "-m", "kinik.cli", "urdf", "no/such/table.toml"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "kinik: error:" in proc.stderr and "Traceback" not in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "kinik.cli", "paper", "--broken", "joint_3"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "JOINT=ANGLE" in proc.stderr
