@@ -40,14 +40,17 @@ def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, rec
     lower, upper = robot.lower, robot.upper
     vq, vv = robot._vector_q_to_v[:, 0], robot._vector_q_to_v[:, 1]
     plain = robot.nq == robot.nv  # q and v indices coincide
-    Jr = res.Jr
+    Jr, JrT, r, evaluate = res.Jr, res.Jr.T, res.r, res._evaluate
+    G = np.empty((nv + 1, nv + 1))  # Jr^T Jr, written in place; M, g and the diagonal are views of it
+    M, g, diag = G[:nv, :nv], G[:nv, nv], G.ravel()[: nv * (nv + 2) : nv + 2]
+    integrate, LLT = pin.integrate, eigenpy.LLT
     tol2 = tol * tol
     q = q.copy()
-    res.evaluate(q)
+    evaluate(q, True)
     low, high = q <= lower, q >= upper
     at_bound = bool((low | high).any())
     side = _side(low, high, vq, vv, plain, nv) if at_bound else None
-    e2 = float(Jr[:, nv] @ Jr[:, nv])  # |F|^2
+    e2 = float(r @ r)  # |F|^2
     path, errors = ([q.copy()], [e2**0.5]) if record_path else (None, None)
     increases, best_e2, best_it = 0, e2, 0
     min_q, min_e2 = q, e2  # the best iterate, returned when the start fails
@@ -55,26 +58,25 @@ def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, rec
     for it in range(1, max_iter + 1):
         if e2 < tol2:
             return q, 0.5 * e2, it - 1, "converged", True, path, errors, True
-        G = Jr.T @ Jr
-        G.ravel()[: nv * (nv + 2) : nv + 2] += LM_W * e2 + LM_MIN  # J^T J + lambda I
-        M, g = G[:nv, :nv], G[:nv, nv]
-        dq = eigenpy.LLT(M).solve(g)  # the step is -dq
+        np.matmul(JrT, Jr, out=G)  # [[J^T J, J^T F], [F^T J, |F|^2]]
+        diag += LM_W * e2 + LM_MIN  # M = J^T J + lambda I
+        dq = LLT(M).solve(g)  # the step is -dq
         if at_bound:  # joints on a limit that the step pushes outward are frozen, and the step solved again
             out = side * dq > 0  # side: +1 on a lower limit, -1 on an upper one (tangent indices)
             if out.any():
-                G.ravel()[: nv * (nv + 2) : nv + 2] += FREEZE * out  # a huge diagonal: no step there
+                diag += FREEZE * out  # a huge diagonal: no step there
                 g[out] = 0.0
-                dq = eigenpy.LLT(M).solve(g)
+                dq = LLT(M).solve(g)
                 dq[out] = 0.0  # exactly: a frozen joint stays on its limit
-        q_new = pin.integrate(model, q, -dq)
+        q_new = integrate(model, q, -dq)
         low, high = q_new <= lower, q_new >= upper
         at_bound = bool((low | high).any())
         if at_bound:
             np.maximum(q_new, lower, out=q_new)
             np.minimum(q_new, upper, out=q_new)
             side = _side(low, high, vq, vv, plain, nv)
-        res.evaluate(q_new)
-        e2_new = float(Jr[:, nv] @ Jr[:, nv])
+        evaluate(q_new, True)
+        e2_new = float(r @ r)
         if not e2_new < np.inf:
             return min_q, 0.5 * min_e2, it - 1, "stalled: the step is not finite", False, path, errors, False
         q = q_new
