@@ -11,13 +11,16 @@ g = J^T F, each method is a step rule:
 | "newton-raphson"      | dq = -J^+ F          (the first paper)       | none: full step      |
 | "gauss-newton"        | dq = -(J^T J)^-1 g   (least squares)         | Armijo backtracking  |
 | "newton"              | dq = -(J^T J + S)^-1 g, S = sum F_i d2F_i    | Armijo backtracking  |
-| "levenberg-marquardt" | dq = -(J^T J + lambda I)^-1 g, lambda = 0.01 f*2 + 1e-9 | adaptive damping |
+| "levenberg-marquardt" | dq = -(J^T J + lambda I)^-1 g, lambda = 0.01 |F|^2 + 1e-9 | adaptive damping |
 
-The loop is written once: q <- clip(integrate(q, alpha dq), lower, upper) —
+The loop is written once (`_run`): q <- clip(integrate(q, alpha dq), lower, upper) —
 joint limits hold in every iterate by projection (continuous joints stay on
-their circle: `pinocchio.integrate`); a joint held at a limit by the gradient
-is frozen for that step (a small active set). Random restarts within the
-limits follow until success, the restart count or the time budget.
+their circle: `pinocchio.integrate`); a joint on a limit that the step would push
+further out is frozen and the step solved again (a small active set). Random
+restarts within the limits follow until success, the restart count or the time
+budget. The default (Levenberg-Marquardt, no constraints, no locked joints) runs
+the same iterations in `kinik.fast_lm`, a leaner copy of this loop for speed; a
+test checks that the two follow the same iterates.
 
 With constraints c(q) = 0 (`kinik.constraints`), min f s.t. c = 0 with the
 Lagrangian L = f + lambda^T c (a KKT point: g + A^T lambda = 0, c = 0). Each step
@@ -408,18 +411,6 @@ def _step(model, q, dq, lower, upper, fixed):
 def _at_bound(q, lower, upper) -> bool:
     """True if some entry of q is on or beyond a limit."""
     return bool(((q <= lower) | (q >= upper)).any())
-
-
-def _active_set(q, g, lower, upper, robot) -> np.ndarray | None:
-    """Tangent indices of joints at a limit that the descent direction -g pushes outward (frozen this step)."""
-    if robot.nq != robot.nv:  # map through the 1-dof vector joints only
-        idx = robot._vector_q_to_v
-        at_low = (q[idx[:, 0]] <= lower[idx[:, 0]]) & (g[idx[:, 1]] > 0)
-        at_high = (q[idx[:, 0]] >= upper[idx[:, 0]]) & (g[idx[:, 1]] < 0)
-        hit = idx[at_low | at_high, 1]
-    else:
-        hit = np.flatnonzero(((q <= lower) & (g > 0)) | ((q >= upper) & (g < 0)))
-    return hit if hit.size else None
 
 
 def _pushed_out(q, dq, lower, upper, robot, active) -> np.ndarray | None:
