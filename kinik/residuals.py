@@ -56,6 +56,14 @@ def as_target(target) -> pin.SE3 | np.ndarray:
     return pin.SE3(pin.Quaternion(R).normalized().matrix(), arr[:3, 3].copy())
 
 
+def _pose_target(target, residual: str) -> pin.SE3:
+    target = as_target(target)
+    if not isinstance(target, pin.SE3):
+        raise InvalidInputError(f"the {residual!r} residual needs a pose target (SE3 or 4x4), got a 3-vector "
+                                "position; use residual='position'")
+    return target
+
+
 class Residual:
     """Base class: F(q) of `size` entries for one frame of one robot.
 
@@ -94,6 +102,14 @@ class Residual:
         """S(q) = sum_i F_i(q) d2F_i/dq2 (nv x nv): the exact Newton term beyond J^T J."""
         raise InvalidInputError(f"the {self.name!r} residual has no exact second derivatives")
 
+    def _placement(self, q: np.ndarray, jacobian: bool) -> pin.SE3:
+        """The frame's pose after FK (with the joint Jacobians, for getFrameJacobian, if asked)."""
+        if jacobian:
+            pin.computeJointJacobians(self.model, self.data, q)
+        else:
+            pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, self.frame_id)
+
     def _frame_hessian(self, q: np.ndarray, rf) -> np.ndarray:
         pin.computeJointJacobians(self.model, self.data, q)
         pin.computeJointKinematicHessians(self.model, self.data)
@@ -114,15 +130,10 @@ class PositionResidual(Residual):
         super().__init__(robot, target, frame)
 
     def _evaluate(self, q, jacobian):
-        m, d, fid = self.model, self.data, self.frame_id
-        if jacobian:
-            pin.computeJointJacobians(m, d, q)
-        else:
-            pin.forwardKinematics(m, d, q)
-        oMf = pin.updateFramePlacement(m, d, fid)
+        oMf = self._placement(q, jacobian)
         np.subtract(oMf.translation, self.p_target, out=self.r)  # F = p(q) - p*
         if jacobian:
-            self.J[:] = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[:3]  # dp/dq
+            self.J[:] = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]  # dp/dq
 
     def second_order(self, q):
         self._evaluate(q, False)
@@ -140,23 +151,14 @@ class PoseResidual(Residual):
     name, size = "pose", 6
 
     def __init__(self, robot: Robot, target, frame=None):
-        target = as_target(target)
-        if not isinstance(target, pin.SE3):
-            raise InvalidInputError("the 'pose' residual needs a pose target (SE3 or 4x4), got a 3-vector position; "
-                                    "use residual='position'")
-        self.T_target = target
+        self.T_target = target = _pose_target(target, self.name)
         super().__init__(robot, target, frame)
 
     def _evaluate(self, q, jacobian):
-        m, d, fid = self.model, self.data, self.frame_id
-        if jacobian:
-            pin.computeJointJacobians(m, d, q)
-        else:
-            pin.forwardKinematics(m, d, q)
-        M = self.T_target.actInv(pin.updateFramePlacement(m, d, fid))  # M = T*^-1 T(q)
+        M = self.T_target.actInv(self._placement(q, jacobian))  # M = T*^-1 T(q)
         self.r[:] = pin.log6(M).vector  # F = log6(M)
         if jacobian:
-            J_local = pin.getFrameJacobian(m, d, fid, pin.LOCAL)
+            J_local = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL)
             np.matmul(pin.Jlog6(M), J_local, out=self.J)  # dF/dq = Jlog6(M) J_local
 
 
@@ -171,25 +173,16 @@ class MatrixResidual(Residual):
     name, size = "matrix", 12
 
     def __init__(self, robot: Robot, target, frame=None):
-        target = as_target(target)
-        if not isinstance(target, pin.SE3):
-            raise InvalidInputError("the 'matrix' residual needs a pose target (SE3 or 4x4), got a 3-vector position; "
-                                    "use residual='position'")
-        self.T_target = target
+        self.T_target = target = _pose_target(target, self.name)
         self._target34 = target.homogeneous[:3].copy()
         super().__init__(robot, target, frame)
 
     def _evaluate(self, q, jacobian):
-        m, d, fid = self.model, self.data, self.frame_id
-        if jacobian:
-            pin.computeJointJacobians(m, d, q)
-        else:
-            pin.forwardKinematics(m, d, q)
-        oMf = pin.updateFramePlacement(m, d, fid)
+        oMf = self._placement(q, jacobian)
         E = oMf.homogeneous[:3] - self._target34  # 3x4: T(q) - T*
         self.r[:] = E.ravel()
         if jacobian:
-            J = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
+            J = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
             R, V, W = oMf.rotation, J[:3], J[3:]
             dR = np.cross(W.T[:, None, :], R.T[None, :, :])  # dR[j, c] = w_j x R[:, c]  (nv x 3 x 3)
             dT = np.empty((3, 4, self.model.nv))
