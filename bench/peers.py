@@ -156,13 +156,10 @@ def _se3_error(M: np.ndarray, T: pin.SE3) -> float:
 
 # --------------------------------------------------------------------------- kinik
 class KinikPeer(Peer):
-    """kinik.solve, one method per row; restarts until the budget (kinik's own timeout).
+    """kinik.solve, one method per row, on the "pose" (log6) residual; restarts until the
+    budget (kinik's own timeout)."""
 
-    Exact Newton needs second derivatives of the residual, which the "pose" (log6) residual
-    has not: its row uses residual="matrix" (the papers' 12 entries of T(q) - T_target).
-    """
-
-    RESIDUAL = {"newton": "matrix"}
+    RESIDUAL: dict = {}  # method -> residual, where a row should not use "pose"
 
     def __init__(self, method: str = KINIK_METHODS[0], tol: float = 1e-6, residual: str | None = None,
                  seeded: bool = False):

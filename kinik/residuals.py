@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidInputError, UnknownNameError
+from .hyperdual import jlog6_derivatives
 from .robot import Robot, frame_hessian
 
 __all__ = ["Residual", "PositionResidual", "PoseResidual", "MatrixResidual", "RESIDUALS", "make_residual", "as_target"]
@@ -142,10 +143,12 @@ class PositionResidual(Residual):
 
 
 class PoseResidual(Residual):
-    """F(q) = log6(T_target^-1 T(q)) (6: m then rad). J = Jlog6(T_target^-1 T) J_local.
+    """F(q) = log6(T_target^-1 T(q)) (6: m then rad). J = Jlog6(M) J_local, M = T_target^-1 T(q).
 
-    Pinocchio gives no second derivative of log6, so this residual has no exact
-    Newton term: use "matrix" (or "position") with method="newton".
+    Newton term: S[:, k] = (dJ/dq_k)^T F with dJ/dq_k = D_k J_local + Jlog6(M) H_local[:, :, k],
+    H_local the kinematic Hessian and D_k the derivative of Jlog6 along the twist J_local e_k,
+    which Pinocchio lacks: `kinik.hyperdual` gives it exactly. (Within 1e-6 rad of a half-turn
+    orientation error, where log6 is not differentiable, the D_k term is left out.)
     """
 
     name, size = "pose", 6
@@ -160,6 +163,17 @@ class PoseResidual(Residual):
         if jacobian:
             J_local = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL)
             np.matmul(pin.Jlog6(M), J_local, out=self.J)  # dF/dq = Jlog6(M) J_local
+
+    def second_order(self, q):
+        M = self.T_target.actInv(self._placement(q, True))
+        F = pin.log6(M).vector
+        J_local = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL).copy()
+        H = self._frame_hessian(q, pin.LOCAL)
+        S = np.einsum("a,ajk->jk", pin.Jlog6(M).T @ F, H)  # sum_k H[:, :, k]^T Jlog6^T F
+        D = jlog6_derivatives(M, J_local)  # D[k] = d Jlog6 / dq_k
+        if D is not None:
+            S += J_local.T @ np.einsum("a,kab->bk", F, D)  # S[:, k] += J_local^T D_k^T F
+        return 0.5 * (S + S.T)
 
 
 class MatrixResidual(Residual):

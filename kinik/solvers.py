@@ -214,10 +214,8 @@ def solve(
 
     res_obj = make_residual(robot, target, residual, frame)
     if method == "newton" and type(res_obj).second_order is Residual.second_order:
-        raise InvalidInputError(
-            f"method 'newton' needs exact second derivatives, which the {res_obj.name!r} residual lacks "
-            "(Pinocchio has no second derivative of log6); use residual='matrix' (the papers' 12 entries) "
-            "or 'position', or method='gauss-newton'")
+        raise InvalidInputError(f"method 'newton' needs exact second derivatives, which the {res_obj.name!r} "
+                                "residual does not provide; use method='gauss-newton' or 'levenberg-marquardt'")
     cons = _bind_constraints(constraints, robot, q0)
 
     lean = method == "levenberg-marquardt" and not cons and fixed is None and not _GENERIC_ONLY

@@ -108,7 +108,7 @@ def test_evaluate_returns_value_and_jacobian_together():
 
 # ------------------------------------------------------------- Newton terms
 @pytest.mark.parametrize("seed", SEEDS)
-@pytest.mark.parametrize("kind", ["position", "matrix"])
+@pytest.mark.parametrize("kind", ["position", "pose", "matrix"])
 @pytest.mark.parametrize("name", ARMS)
 def test_second_order_matches_finite_differences_of_gradient(name, kind, seed):
     """Hessian of f = |F|^2 / 2 is J^T J + S: S = d(J^T F)/dq - J^T J."""
@@ -127,17 +127,20 @@ def test_second_order_matches_finite_differences_of_gradient(name, kind, seed):
     np.testing.assert_allclose(S, S_fd, atol=1e-6, rtol=0)
 
 
-@pytest.mark.parametrize("kind", ["position", "matrix"])
+@pytest.mark.parametrize("kind", ["position", "pose", "matrix"])
 def test_second_order_vanishes_at_the_target(kind):
     r = robot("kinova_j2n6s300")
     q = r.random_configuration(8)
     np.testing.assert_allclose(make(kind, r, r.fk(q)).second_order(q), 0.0, atol=1e-12)
 
 
-def test_pose_residual_has_no_second_order():
+def test_a_residual_without_second_order_says_so():
+    class Bare(PositionResidual):
+        second_order = kinik.residuals.Residual.second_order
+
     r, q, target = problem("panda", 0)
-    with pytest.raises(kinik.InvalidInputError, match="'pose' residual has no exact second derivatives") as info:
-        PoseResidual(r, target).second_order(q)
+    with pytest.raises(kinik.InvalidInputError, match="no exact second derivatives") as info:
+        Bare(r, target.translation).second_order(q)
     assert isinstance(info.value, ValueError)
 
 

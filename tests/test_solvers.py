@@ -39,8 +39,6 @@ def on_circle(robot, q):
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("residual", RESIDUALS)
 def test_every_method_and_residual_reaches_random_reachable_targets(robots, robot_name, n, method, residual):
-    if method == "newton" and residual == "pose":
-        pytest.skip("exact Newton has no second derivative of log6: see test_newton_on_pose_says_what_to_use")
     robot = robots[robot_name]
     ok, limits_kept, circles_kept = 0, True, True
     for i in range(n):
@@ -53,12 +51,6 @@ def test_every_method_and_residual_reaches_random_reachable_targets(robots, robo
     assert ok >= 0.99 * n, f"{method}/{residual} on {robot_name}: {ok}/{n} reached"
     assert limits_kept, "an iterate left the joint limits"
     assert circles_kept, "a continuous joint left its circle"
-
-
-def test_newton_on_pose_says_what_to_use(robots):
-    robot = robots["panda"]
-    with pytest.raises(InvalidInputError, match="residual='matrix'"):
-        kinik.solve(robot, robot.fk(robot.random_configuration(1)), method="newton", residual="pose")
 
 
 def test_default_residual_is_pose_for_a_pose_and_position_for_a_point(robots):
@@ -81,15 +73,17 @@ def _errors_to_solution(robot, path, q_star):
     return np.array([np.linalg.norm(pin.difference(robot.model, q_star, q)) for q in path])
 
 
-def test_exact_newton_converges_quadratically_where_gauss_newton_is_linear(robots):
+@pytest.mark.parametrize("residual", ["matrix", "pose"])
+def test_exact_newton_converges_quadratically_where_gauss_newton_is_linear(robots, residual):
     # a non-zero-residual problem: a pose the arm with two joints locked cannot reach;
-    # F = the papers' 12-entry matrix residual. Newton's Hessian has the term sum F_i d2F_i,
+    # F = the papers' 12-entry matrix residual, or log6. Newton's Hessian has the term sum F_i d2F_i,
     # which Gauss-Newton drops: near the solution Newton's error squares, Gauss-Newton's shrinks by a factor.
     arm = robots["kinova_j2n6s300"].lock({"joint_5": 0.7, "joint_6": -0.3})
     target = robots["kinova_j2n6s300"].fk(robots["kinova_j2n6s300"].random_configuration(3))
     start = arm.random_configuration(5)
-    newton = kinik.solve(arm, target, q0=start, method="newton", residual="matrix", tol=1e-14, max_iter=200, restarts=0)
-    gn = kinik.solve(arm, target, q0=start, method="gauss-newton", residual="matrix", tol=1e-14, max_iter=200,
+    newton = kinik.solve(arm, target, q0=start, method="newton", residual=residual, tol=1e-14, max_iter=200,
+                         restarts=0)
+    gn = kinik.solve(arm, target, q0=start, method="gauss-newton", residual=residual, tol=1e-14, max_iter=200,
                      restarts=0)
     assert newton.error > 0.1 and abs(newton.error - gn.error) < 1e-6  # same local minimum, F != 0 there
     e = _errors_to_solution(arm, newton.path, newton.q)
