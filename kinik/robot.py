@@ -289,7 +289,7 @@ class Robot:
     # ------------------------------------------------------------- IK support
     def seed_table(self, frame: str | int | None = None):
         """The `kinik.seeds.SeedTable` of this robot and frame: FK samples for IK starts
-        (built on first use, about 0.1 s, then kept on this object)."""
+        (built on first use, about 0.3 s, then kept on this object)."""
         from .seeds import SeedTable  # seeds imports this module
 
         fid = self.frame_id(frame)

@@ -30,8 +30,8 @@ class SeedTable:
         positions: (n, 3) frame positions (m); quaternions: (n, 4) (x, y, z, w).
     """
 
-    def __init__(self, robot: Robot, frame: str | int | None = None, n: int = 8000, clusters: int = 64,
-                 orientation_weight: float = 0.05, seed: int = 0x6B696E696B):
+    def __init__(self, robot: Robot, frame: str | int | None = None, n: int = 20000, clusters: int = 128,
+                 orientation_weight: float = 0.15, seed: int = 0x6B696E696B):
         rng = np.random.default_rng(seed)
         model, data = robot.model, robot.model.createData()
         fid = robot.frame_id(frame)
@@ -57,13 +57,13 @@ class SeedTable:
         label = np.argmax(V @ self._centres.T, axis=1)
         self._members = [np.flatnonzero(label == k) for k in range(len(centres))]
         self._X = [X[m] for m in self._members]
+        self._Q = [self.q[self._rows[m]] for m in self._members]  # each cluster's configurations
 
     def nearest(self, target: pin.SE3 | np.ndarray) -> np.ndarray:
         """The stored q whose pose is nearest the target (SE3), or whose position is nearest (3-vector)."""
         v = self._query(target)
         k = int(np.argmax(self._centres @ v))
-        best = int(np.argmax(self._X[k] @ v))
-        return self.q[self._rows[self._members[k][best]]].copy()
+        return self._Q[k][int(np.argmax(self._X[k] @ v))].copy()
 
     @staticmethod
     def _query(target) -> np.ndarray:

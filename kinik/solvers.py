@@ -743,7 +743,7 @@ def _result(robot, res, target, run: _Run, total, starts, method, elapsed) -> IK
     return IKResult(
         q=run.q, success=bool(run.converged), iterations=run.iterations, iterations_total=total,
         error=math.sqrt(float(r @ r)), position_error=math.sqrt(float(d @ d)), orientation_error=rot_err,
-        path=np.array(run.path) if run.path else np.zeros((0, robot.nq)), errors=np.array(run.errors),
+        path=np.array(run.path) if run.path else np.zeros((0, robot.nq)), errors=np.array(run.errors if run.errors is not None else [], dtype=float),
         time=elapsed, method=method, residual=res.name, message=run.message, starts=starts,
         multipliers=np.asarray(run.multipliers), constraint_violation=float(run.violation),
     )

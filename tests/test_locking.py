@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 METHODS = [  # (method, residual): every method with a residual it accepts
     ("levenberg-marquardt", "pose"), ("levenberg-marquardt", "matrix"), ("levenberg-marquardt", "position"),
     ("gauss-newton", "pose"), ("gauss-newton", "matrix"), ("gauss-newton", "position"),
-    ("newton", "matrix"), ("newton", "position"),
+    ("newton", "matrix"), ("newton", "position"), ("newton", "pose"),
     ("newton-raphson", "pose"), ("newton-raphson", "matrix"), ("newton-raphson", "position"),
 ]
 #: (robot, locked joints): the Panda's 7 joints down to 6 and 5, example-robot-data's kinova (continuous
@@ -124,13 +124,16 @@ def test_every_method_and_residual_on_a_locked_robot(name, lock, method, residua
     assert ok >= 11, f"{method}/{residual} on {name} locked {lock}: {ok}/12"
 
 
-def test_newton_with_pose_residual_still_refused_on_a_locked_robot():
+def test_newton_on_the_pose_residual_works_on_a_locked_robot():
     full = robot("panda")
-    with pytest.raises(InvalidInputError, match="matrix"):
-        kinik.solve(full.lock({"panda_joint3": 0.4}), full.fk(full.neutral()), method="newton", residual="pose")
-    with pytest.raises(InvalidInputError, match="matrix"):
-        kinik.solve(full, full.fk(full.neutral()), method="newton", residual="pose", locked={"panda_joint3": 0.4},
-                    locking="zero-column")
+    lock = {"panda_joint3": 0.4}
+    arm = full.lock(lock)
+    T = full.fk(arm.expand(arm.random_configuration(3)))
+    for res in (kinik.solve(arm, T, method="newton", residual="pose", restarts=50, rng=0),
+                kinik.solve(full, T, method="newton", residual="pose", locked=lock, locking="zero-column",
+                            restarts=50, rng=0)):
+        q = res.q if res.q.size == full.nq else arm.expand(res.q)
+        assert np.linalg.norm(pin.log6(full.fk(q).actInv(T)).vector) < 1e-6 and q[2] == 0.4
 
 
 # ------------------------------------------------------------------ the three treatments
