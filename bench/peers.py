@@ -441,7 +441,10 @@ class IkpyPeer(Peer):
 
 # --------------------------------------------------------------------------- registry
 PEER_GROUPS = {
-    "kinik": lambda: [KinikPeer(KINIK_METHODS[0], seeded=True)] + [KinikPeer(m) for m in KINIK_METHODS],
+    # exact Newton twice: on "pose" its Newton term (the hyper-dual Jlog6 derivative) costs ~0.4 ms an
+    # iteration, on "matrix" ~30 us, which matters inside a 5 ms budget
+    "kinik": lambda: ([KinikPeer(KINIK_METHODS[0], seeded=True)] + [KinikPeer(m) for m in KINIK_METHODS]
+                      + [KinikPeer("newton", residual="matrix")]),
     "rtb": lambda: [RTBPeer("LM"), RTBPeer("NR"), RTBPeer("GN")],
     "tracik": lambda: [TracIKPeer(), TracIKPeer(eps=1e-5, label="tracik eps=1e-5")],
     "pink": lambda: [PinkPeer()],

@@ -25,11 +25,10 @@ __all__ = ["log6", "jlog6_derivatives"]
 
 
 def _bilinear(op, x, y):
-    """The hyper-dual product rule for any bilinear op (multiply, matmul, cross)."""
-    return np.stack([op(x[0], y[0]),
-                     op(x[0], y[1]) + op(x[1], y[0]),
-                     op(x[0], y[2]) + op(x[2], y[0]),
-                     op(x[0], y[3]) + op(x[1], y[2]) + op(x[2], y[1]) + op(x[3], y[0])])
+    """The hyper-dual product rule for any bilinear op (multiply, cross, dot): every pair of parts
+    in one broadcast call, then (x0 y0, x0 y1 + x1 y0, x0 y2 + x2 y0, x0 y12 + x1 y2 + x2 y1 + x12 y0)."""
+    P = op(x[:, None], y[None, :])
+    return np.stack([P[0, 0], P[0, 1] + P[1, 0], P[0, 2] + P[2, 0], P[0, 3] + P[1, 2] + P[2, 1] + P[3, 0]])
 
 
 def _mul(x, y):
@@ -77,12 +76,19 @@ def _cos(x):
 
 
 def _poly(x, coeffs):
-    """sum_n coeffs[n] x^n (Horner)."""
-    out = np.zeros_like(x)
-    for c in reversed(coeffs):
-        out = _mul(out, x)
-        out[0] += c
-    return out
+    """sum_n coeffs[n] x^n, from the polynomial and its two derivatives at x0."""
+    P = np.polynomial.Polynomial(coeffs)
+    return _fun(x, P(x[0]), P.deriv(1)(x[0]), P.deriv(2)(x[0]))
+
+
+def _branch(mask, if_true, if_false):
+    """np.where(mask, if_true(), if_false()), computing only the branch that is needed
+    (in jlog6_derivatives every element shares one pose, so one branch)."""
+    if mask.all():
+        return if_true()
+    if not mask.any():
+        return if_false()
+    return np.where(mask, if_true(), if_false())
 
 
 def _scalar(x):  # broadcast a hyper-dual scalar over a trailing vector axis
@@ -104,22 +110,26 @@ def log6(R: np.ndarray, p: np.ndarray) -> np.ndarray:
     c[0] = np.clip(c[0] - 0.5, -1.0, 1.0)  # (a constant changes the value part only)
     with np.errstate(all="ignore"):
         s2 = _dot(a, a)  # sin(theta)^2
-        small = s2[0] < 1e-4
-        k_near = np.where(small, _poly(s2, _ASIN_OVER_S), 0.0)
-        s = _sqrt(s2)
-        k_far = _mul(_asin(s), _recip(s))  # theta / sin(theta), cos(theta) >= 0
-        theta = _acos(c)
-        k_obtuse = _mul(theta, _recip(_sin(theta)))  # cos(theta) < 0
-        k = np.where(c[0] >= 0, np.where(small, k_near, k_far), k_obtuse)
+
+        def k_acute():  # theta / sin(theta) = asin(s) / s while cos(theta) >= 0
+            return _branch(s2[0] < 1e-4, lambda: _poly(s2, _ASIN_OVER_S),
+                           lambda: _mul(_asin(_sqrt(s2)), _recip(_sqrt(s2))))
+
+        def k_obtuse():
+            theta = _acos(c)
+            return _mul(theta, _recip(_sin(theta)))
+
+        k = _branch(c[0] >= 0, k_acute, k_obtuse)
         omega = _mul(_scalar(k), a)
         t = _dot(omega, omega)  # theta^2
-        near = t[0] < 1e-2
-        half = 0.5 * _sqrt(t)
-        x_cot_x = _mul(half, _mul(_cos(half), _recip(_sin(half))))
-        x_cot_x[0] -= 1.0
-        g_far = -_mul(x_cot_x, _recip(t))  # (1 - x cot x) / theta^2
-        g_far[1:] = np.where(near, 0.0, g_far[1:])  # (unused where near: avoid 0 * inf)
-        g = np.where(near, _poly(t, _G_SERIES), g_far)
+
+        def g_far():  # (1 - x cot x) / theta^2, x = theta / 2
+            half = 0.5 * _sqrt(t)
+            x_cot_x = _mul(half, _mul(_cos(half), _recip(_sin(half))))
+            x_cot_x[0] -= 1.0
+            return -_mul(x_cot_x, _recip(t))
+
+        g = _branch(t[0] < 1e-2, lambda: _poly(t, _G_SERIES), g_far)
         wxp = _cross(omega, p)
         v = p - 0.5 * wxp + _mul(_scalar(g), _cross(omega, wxp))
     bad = (c[0] < 0) & (np.sqrt(np.maximum(1.0 - c[0] ** 2, 0.0)) < 1e-6)

@@ -79,9 +79,7 @@ class Robot:
         self._frame_ids: dict[str, int] = {}
         for i, f in enumerate(model.frames):
             if f.name not in self._frame_ids or f.type == pin.FrameType.BODY:
-                self._frame_ids.setdefault(f.name, i)
-                if f.type == pin.FrameType.BODY:
-                    self._frame_ids[f.name] = i
+                self._frame_ids[f.name] = i
         self.ee = self.frame_name(default_ee_frame(model) if ee is None else ee)
         self.lower = model.lowerPositionLimit.copy()
         self.upper = model.upperPositionLimit.copy()
