@@ -154,6 +154,14 @@ def run_solver(peer: Peer, targets: list[Target], check: Checker, warmup: list[T
     }
 
 
+CHUNK = 50  # targets per turn of each solver
+
+
+def _concat(a: dict, b: dict) -> dict:
+    """Two run_solver results, one after the other."""
+    return {k: (None if a[k] is None or b[k] is None else np.concatenate([a[k], b[k]])) for k in a}
+
+
 def _stats(x: np.ndarray | None) -> dict | None:
     if x is None or len(x) == 0:
         return None
@@ -286,25 +294,34 @@ def run_robot(robot_name: str, n: int = 1000, seed: int = 0, budget: float = 0.0
     warm = make_targets(robot, warmup, seed + 10_000)
     check = Checker(robot)
     adapters = make_peers(list(peers)) if peers and isinstance(next(iter(peers)), str) else list(peers)
-    rows, raws = [], {}
+    rows, raws, ready = [], {}, []
     for peer in adapters:
         row = {"name": peer.name, "available": True}
         try:
             peer.setup(robot, start.copy(), budget, seed)
         except PeerUnavailable as err:
             row.update(available=False, reason=str(err), settings=peer.settings)
-            rows.append(row)
             log(f"  {peer.name}: NOT AVAILABLE - {err}")
-            continue
-        limit = (max_targets or {}).get(peer.name.split()[0], peer.max_targets)
-        subset = targets[: limit] if limit else targets
-        t0 = time.perf_counter()
-        raw = run_solver(peer, subset, check, warm)
-        raws[peer.name] = raw
-        row.update(summarize(raw), name=peer.name, settings=peer.settings)
+        else:
+            limit = (max_targets or {}).get(peer.name.split()[0], peer.max_targets)
+            ready.append((peer, row, targets[: limit] if limit else targets))
+            for t in warm:  # first calls pay imports and caches: not recorded
+                peer.solve(peer.prepare(t.T))
         rows.append(row)
+    # the solvers take turns, CHUNK targets at a time, so that a change in the machine's speed
+    # during the run (a shared VM) falls on every row alike
+    seconds = {peer.name: 0.0 for peer, _, _ in ready}
+    for lo in range(0, n, CHUNK):
+        for peer, row, subset in ready:
+            if lo < len(subset):
+                t0 = time.perf_counter()
+                part = run_solver(peer, subset[lo: lo + CHUNK], check)
+                seconds[peer.name] += time.perf_counter() - t0
+                raws[peer.name] = part if peer.name not in raws else _concat(raws[peer.name], part)
+    for peer, row, subset in ready:
+        row.update(summarize(raws[peer.name]), name=peer.name, settings=peer.settings)
         log(f"  {peer.name}: {row['success_pct']:.1f} % on {len(subset)} targets, median "
-            f"{row['time_us']['median']:.0f} us ({time.perf_counter() - t0:.1f} s)")
+            f"{row['time_us']['median']:.0f} us ({seconds[peer.name]:.1f} s)")
     ref_raw = raws.get(REFERENCE_ROW)
     if ref_raw is None:  # no kinik row: the first row that ran is the reference
         ref_name = next((r["name"] for r in rows if r["available"]), None)
