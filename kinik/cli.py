@@ -129,6 +129,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KinikError as err:
         print(f"kinik: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into `head` and the like: stop quietly
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

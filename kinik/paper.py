@@ -68,6 +68,16 @@ class PaperRun:
         return float(np.linalg.norm(self.positions[-1] - TARGET))
 
     @property
+    def optimum(self) -> np.ndarray:
+        """The best position there is: the target, or on the plane its projection (-0.2, c, 0.4) (m)."""
+        return np.array([TARGET[0], self.c, TARGET[2]]) if self.plane else TARGET.copy()
+
+    @property
+    def to_optimum(self) -> float:
+        """Distance from the final position to `optimum` (m)."""
+        return float(np.linalg.norm(self.positions[-1] - self.optimum))
+
+    @property
     def plane_error(self) -> float:
         """|y - c| at the final position (m)."""
         return float(abs(self.positions[-1][1] - self.c))
@@ -98,7 +108,7 @@ def run(
 def table(runs: Sequence[PaperRun]) -> str:
     """A plain-text table of the runs beside the paper's figures."""
     head = (f"{'method':<20} {'plane':<6} {'ok':<4} {'iter':>4} {'time ms':>8}  {'final position (m)':<28} "
-            f"{'to target':>9} {'|y-c|':>8}  {'paper: iter, time, final position':<}")
+            f"{'to target':>9} {'to optimum':>10} {'|y-c|':>8}  {'paper: iter, time, final position':<}")
     lines = [head, "-" * len(head)]
     for r in runs:
         p = r.positions[-1]
@@ -108,10 +118,11 @@ def table(runs: Sequence[PaperRun]) -> str:
         lines.append(
             f"{r.method:<20} {'y=c' if r.plane else '-':<6} {'yes' if r.result.success else 'NO':<4} "
             f"{r.result.iterations:>4} {r.result.time * 1e3:>8.2f}  ({p[0]:+.4f}, {p[1]:+.4f}, {p[2]:+.4f})    "
-            f"{r.distance:>9.2e} {r.plane_error:>8.1e}  {ref}")
+            f"{r.distance:>9.2e} {r.to_optimum:>10.2e} {r.plane_error:>8.1e}  {ref}")
     lines.append("")
     lines.append(f"start FK(q0) = ({', '.join(f'{x:.6f}' for x in runs[0].positions[0])}), "
-                 f"target = ({', '.join(f'{x:g}' for x in TARGET)}), c = {runs[0].c:.6f} m")
+                 f"target = ({', '.join(f'{x:g}' for x in TARGET)}), c = {runs[0].c:.6f} m; "
+                 "the optimum on the plane is the target's projection (-0.2, c, 0.4)")
     lines.append("the paper ran in ROS on its own code; its times are for its whole runs, ours per solve. "
                  "Its final positions lie on y = c, so it compares with the plane runs.")
     if runs[0].broken:
@@ -128,7 +139,7 @@ def to_json(runs: Sequence[PaperRun]) -> str:
             "method": r.method, "plane": r.plane, "c": r.c, "success": r.result.success,
             "message": r.result.message, "iterations": r.result.iterations, "time_s": r.result.time,
             "q": r.result.q.tolist(), "position": r.positions[-1].tolist(), "distance": r.distance,
-            "plane_error": r.plane_error, "errors": r.result.errors.tolist(),
+            "plane_error": r.plane_error, "to_optimum": r.to_optimum, "errors": r.result.errors.tolist(),
             "multipliers": r.result.multipliers.tolist(), "broken": r.broken,
         } for r in runs],
     }

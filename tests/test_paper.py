@@ -40,6 +40,7 @@ def test_on_the_plane_every_method_reaches_the_projection_of_the_target(runs):
         assert r.result.success, r.result
         assert r.plane_error < 1e-9
         assert np.linalg.norm(r.positions[-1] - projection) < paper.PAPER_TOL
+        assert r.to_optimum == pytest.approx(np.linalg.norm(r.positions[-1] - projection), abs=1e-15)
         # every iterate after the first KKT step stays near the plane; the last is on it
         assert abs(r.positions[-1][1] - c) < 1e-9
 
