@@ -11,6 +11,7 @@ g = J^T F, each method is a step rule:
 | "newton-raphson"      | dq = -J^+ F          (the first paper)       | none: full step      |
 | "gauss-newton"        | dq = -(J^T J)^-1 g   (least squares)         | Armijo backtracking  |
 | "newton"              | dq = -(J^T J + S)^-1 g, S = sum F_i d2F_i    | Armijo backtracking  |
+|                       | (not positive definite: eigenvalues -> max(|l_i|, 1e-8 max|l|)) |     |
 | "levenberg-marquardt" | dq = -(J^T J + lambda I)^-1 g, lambda = 0.01 |F|^2 + 1e-9 | adaptive damping |
 
 The loop is written once (`_run`): q <- clip(integrate(q, alpha dq), lower, upper) —
