@@ -91,6 +91,10 @@ class Residual:
         self._evaluate(q, jacobian)
         return self.r, (self.J if jacobian else None)
 
+    def retarget(self, target) -> None:
+        """Aim at another target (already parsed by `as_target`), keeping the buffers."""
+        raise NotImplementedError
+
     def value(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
         """F(q), a copy."""
         return self.evaluate(self.robot.check_q(q), jacobian=False)[0].copy()
@@ -126,9 +130,13 @@ class PositionResidual(Residual):
     name, size = "position", 3
 
     def __init__(self, robot: Robot, target, frame=None):
-        target = as_target(target)
+        super().__init__(robot, None, frame)
+        self.retarget(as_target(target))
+
+    def retarget(self, target) -> None:
+        """Aim at another (already parsed: `as_target`) target, keeping the buffers."""
+        self.target = target
         self.p_target = target.translation.copy() if isinstance(target, pin.SE3) else target
-        super().__init__(robot, target, frame)
 
     def _evaluate(self, q, jacobian):
         oMf = self._placement(q, jacobian)
@@ -154,8 +162,12 @@ class PoseResidual(Residual):
     name, size = "pose", 6
 
     def __init__(self, robot: Robot, target, frame=None):
-        self.T_target = target = _pose_target(target, self.name)
-        super().__init__(robot, target, frame)
+        super().__init__(robot, None, frame)
+        self.retarget(_pose_target(target, self.name))
+
+    def retarget(self, target) -> None:
+        """Aim at another (already parsed: `as_target`) pose, keeping the buffers."""
+        self.target = self.T_target = target
 
     def _evaluate(self, q, jacobian):
         M = self.T_target.actInv(self._placement(q, jacobian))  # M = T*^-1 T(q)
@@ -187,9 +199,13 @@ class MatrixResidual(Residual):
     name, size = "matrix", 12
 
     def __init__(self, robot: Robot, target, frame=None):
-        self.T_target = target = _pose_target(target, self.name)
+        super().__init__(robot, None, frame)
+        self.retarget(_pose_target(target, self.name))
+
+    def retarget(self, target) -> None:
+        """Aim at another (already parsed: `as_target`) pose, keeping the buffers."""
+        self.target = self.T_target = target
         self._target34 = target.homogeneous[:3].copy()
-        super().__init__(robot, target, frame)
 
     def _evaluate(self, q, jacobian):
         oMf = self._placement(q, jacobian)
@@ -221,6 +237,22 @@ class MatrixResidual(Residual):
 
 #: residual names and their classes
 RESIDUALS = {"position": PositionResidual, "pose": PoseResidual, "matrix": MatrixResidual}
+
+
+def solver_residual(robot: Robot, target, residual: str | None = None, frame=None) -> Residual:
+    """The residual `solve` uses: one object per (kind, frame) kept on the robot and re-aimed
+    at each target (its buffers are reused). `target` is already parsed by `as_target`."""
+    if residual is None:
+        residual = "pose" if isinstance(target, pin.SE3) else "position"
+    key = (residual, robot.frame_id(frame))
+    res = robot._residuals.get(key)
+    if res is None:
+        res = robot._residuals[key] = make_residual(robot, target, residual, frame)
+    elif residual != "position" and not isinstance(target, pin.SE3):
+        _pose_target(target, residual)  # raises: this residual needs a pose
+    else:
+        res.retarget(target)
+    return res
 
 
 def make_residual(robot: Robot, target, residual: str | None = None, frame=None) -> Residual:

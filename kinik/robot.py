@@ -101,6 +101,7 @@ class Robot:
         self._sample_upper = np.where(np.isfinite(hi), hi, np.pi)
         self._seed_tables: dict = {}  # frame id -> SeedTable, built on first use
         self._ik_data: pin.Data | None = None
+        self._residuals: dict = {}  # (residual kind, frame id) -> the residual object solve() re-aims
         self._parent: tuple | None = None  # set by lock(): (parent Robot, q index map, parent q, locked values)
 
     # --------------------------------------------------------------- geometry

@@ -70,8 +70,8 @@ class SeedTable:
         v = np.zeros(8)
         v[3] = 1.0
         if isinstance(target, pin.SE3):
-            v[:3] = target.translation
-            v[4:] = pin.Quaternion(target.rotation).coeffs()
+            xyzquat = pin.SE3ToXYZQUAT(target)  # x y z, then the quaternion (x, y, z, w)
+            v[:3], v[4:] = xyzquat[:3], xyzquat[3:]
         else:
             v[:3] = target
         return v

@@ -54,7 +54,7 @@ import pinocchio as pin
 from .errors import ConstraintError, InvalidInputError, UnknownNameError
 from . import fast_lm
 from .fast_lm import run_lm
-from .residuals import Residual, as_target, make_residual
+from .residuals import Residual, as_target, solver_residual
 from .robot import Robot, _as_rng
 
 __all__ = ["solve", "IKResult", "METHODS", "LOCKING"]
@@ -213,7 +213,7 @@ def solve(
     elif seeded:  # the nearest of the robot's precomputed FK samples: fewer iterations than from neutral
         q0 = robot.seed_table(frame).nearest(target)
 
-    res_obj = make_residual(robot, target, residual, frame)
+    res_obj = residual if isinstance(residual, Residual) else solver_residual(robot, target, residual, frame)
     if method == "newton" and type(res_obj).second_order is Residual.second_order:
         raise InvalidInputError(f"method 'newton' needs exact second derivatives, which the {res_obj.name!r} "
                                 "residual does not provide; use method='gauss-newton' or 'levenberg-marquardt'")
@@ -227,7 +227,8 @@ def solve(
     while True:
         starts += 1
         if lean:  # the default's lean loop (kinik.fast_lm): the same iterates, fewer calls
-            run = _Run(*run_lm(robot, res_obj, q_start, tol, max_iter, deadline, record_path, starts <= restarts))
+            *fields, current = run_lm(robot, res_obj, q_start, tol, max_iter, deadline, record_path, starts <= restarts)
+            run = _Run(*fields, current=current)
         else:
             seen = [q_start, np.inf]  # the run's best iterate, returned when it fails (unconstrained)
             run = _run(robot, res_obj, cons, method, q_start, tol, max_iter, deadline, fixed, record_path,

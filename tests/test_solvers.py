@@ -125,6 +125,7 @@ def test_result_fields_agree_with_an_independent_fk(robots):
     assert res.orientation_error == pytest.approx(np.linalg.norm(pin.log3(Tq.rotation.T @ T.rotation)), abs=1e-12)
     assert res.error < 1e-10 and res.time > 0 and res.method == "levenberg-marquardt" and res.residual == "pose"
     assert res.iterations_total >= res.iterations and res.starts == 1
+    assert res.multipliers.shape == (0,) and res.constraint_violation == 0.0  # no constraints
 
 
 def test_max_iter_stops_and_reports(robots):
