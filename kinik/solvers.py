@@ -249,6 +249,8 @@ def solve(
         else:  # the reduced robot's draw: every treatment restarts from the same configurations
             q_start = arm.expand(arm.random_configuration(rng))
 
+    if not best.converged and starts > 1:
+        best.message = f"{best.message.split(';')[0]} (the best of {starts} starts)"
     return _result(robot, res_obj, target, best, total, starts, method, time.perf_counter() - start_time)
 
 

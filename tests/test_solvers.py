@@ -131,8 +131,10 @@ def test_result_fields_agree_with_an_independent_fk(robots):
 def test_max_iter_stops_and_reports(robots):
     robot = robots["panda"]
     T = robot.fk(robot.random_configuration(12))
-    res = kinik.solve(robot, T, q0=robot.neutral(), max_iter=1)
+    res = kinik.solve(robot, T, q0=robot.neutral(), max_iter=1, restarts=0)
     assert not res.success and res.message == "max_iter" and res.iterations == 1
+    res = kinik.solve(robot, T, q0=robot.neutral(), max_iter=1, restarts=3)
+    assert res.message == "max_iter (the best of 4 starts)" and res.starts == 4 and res.iterations_total == 4
 
 
 def test_restarts_are_repeatable_and_bounded_by_timeout(robots):
