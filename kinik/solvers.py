@@ -87,7 +87,8 @@ class IKResult:
         errors: residual norm of each iterate in `path`.
         time: wall time of the whole solve (s).
         method, residual: the names used.
-        message: why it stopped: "converged", "max_iter", "stalled: ...", "line search failed", "timeout".
+        message: why it stopped: "converged", "max_iter", "stalled: ...", "line search failed", "timeout",
+            "infeasible: ..." (constraints); a failure over several starts ends "(the best of N starts)".
         starts: how many starts were tried (1 + restarts used).
         multipliers: Lagrange multipliers at q (constraints only; else empty).
         constraint_violation: max |c_i(q)| (0.0 without constraints).
