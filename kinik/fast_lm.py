@@ -38,11 +38,10 @@ def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, rec
     converged iterate, or else the best one; f = 1/2 |F(q)|^2; current: res was last evaluated at q."""
     model, nv = robot.model, robot.nv
     lower, upper = robot.lower, robot.upper
-    vq, vv = robot._vector_q_to_v[:, 0], robot._vector_q_to_v[:, 1]
-    plain = robot.nq == robot.nv  # q and v indices coincide
-    Jr, JrT, r, evaluate = res.Jr, res.Jr.T, res.r, res._evaluate
-    G = np.empty((nv + 1, nv + 1))  # Jr^T Jr, written in place; M, g and the diagonal are views of it
-    M, g, diag = G[:nv, :nv], G[:nv, nv], G.ravel()[: nv * (nv + 2) : nv + 2]
+    vq, vv, plain = robot._vq, robot._vv, robot._plain  # plain: q and v indices coincide
+    Jr, r, evaluate = res.Jr, res.r, res._evaluate
+    G = res.G  # Jr^T Jr, written in place; M, g and the diagonal are views of it
+    M, g, diag, JrT = res.G_views
     integrate, LLT = pin.integrate, eigenpy.LLT
     tol2 = tol * tol
     q = q.copy()

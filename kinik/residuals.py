@@ -85,6 +85,10 @@ class Residual:
         self.Jr = np.zeros((self.size, robot.nv + 1))
         self.J = self.Jr[:, :-1]
         self.r = self.Jr[:, -1]
+        # ... and a buffer for that product, with its blocks and diagonal as views (kinik.fast_lm)
+        nv = robot.nv
+        self.G = np.empty((nv + 1, nv + 1))
+        self.G_views = (self.G[:nv, :nv], self.G[:nv, nv], self.G.ravel()[: nv * (nv + 2) : nv + 2], self.Jr.T)
 
     def evaluate(self, q: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """(F(q), dF/dq) — arrays owned by the residual, overwritten next call."""

@@ -96,6 +96,8 @@ class Robot:
         self._vector_q_to_v = np.array(
             [(j.idx_q + k, j.idx_v + k) for j in model.joints[1:] if j.nq == j.nv for k in range(j.nq)], dtype=int
         ).reshape(-1, 2)
+        self._vq, self._vv = self._vector_q_to_v[:, 0].copy(), self._vector_q_to_v[:, 1].copy()
+        self._plain = model.nq == model.nv  # q and v indices coincide
         lo, hi = self.lower[self._vector_q_to_v[:, 0]], self.upper[self._vector_q_to_v[:, 0]]
         self._sample_lower = np.where(np.isfinite(lo), lo, -np.pi)  # unbounded: sample [-pi, pi]
         self._sample_upper = np.where(np.isfinite(hi), hi, np.pi)
