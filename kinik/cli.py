@@ -37,19 +37,11 @@ def _cmd_paper(args) -> int:
         return 0
     print("The papers' experiment: Kinova j2n6s300, q0 = [0, 2.9, 1.3, 4.2, 1.4, 0] rad -> target (-0.2, 0.6, 0.4) m")
     print(paper.table(runs))
+    tracked = None
+    if any(r.plane for r in runs):  # the paper's figures also show the straight line tracked on the plane
+        traj = paper.track_line(runs[0].c, broken=dict(args.broken or []))
+        tracked = {f"tracked line ({len(traj.positions) - 1} segments)": traj.positions}
     try:
-        tracked = None
-        if any(r.plane for r in runs):
-            from . import trajectory
-            from .constraints import Plane
-
-            robot = paper.load("kinova_j2n6s300")
-            if args.broken:
-                robot = robot.lock(dict(args.broken))
-            q0 = robot.reduce(paper.Q0) if args.broken else paper.Q0
-            traj = trajectory.line(robot, q0, paper.TARGET, steps=50,
-                                   constraints=[Plane(normal=(0, 1, 0), offset=runs[0].c)])
-            tracked = {"tracked line (50 waypoints)": traj.positions}
         files = paper.plot(runs, args.out, tracked=tracked)
         print("plots: " + ", ".join(str(f) for f in files))
     except ImportError as err:

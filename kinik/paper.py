@@ -18,12 +18,13 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from . import trajectory
 from .constraints import Plane
 from .loading import load
 from .robot import Robot
 from .solvers import METHODS, IKResult, solve
 
-__all__ = ["Q0", "TARGET", "START", "PAPER", "PaperRun", "run", "table", "to_json", "plot"]
+__all__ = ["Q0", "TARGET", "START", "PAPER", "PaperRun", "run", "track_line", "table", "to_json", "plot"]
 
 #: the start joint angles of section 4.1 (rad, Kinova's joint angles)
 Q0 = np.array([0.0, 2.9, 1.3, 4.2, 1.4, 0.0])
@@ -103,6 +104,18 @@ def run(
             positions = np.array([robot.position(q) for q in res.path])
             runs.append(PaperRun(method, constrained, res, positions, c, dict(broken or {})))
     return runs
+
+
+def track_line(c: float, broken: Mapping[str, float] | None = None, steps: int = 50,
+               robot: Robot | None = None) -> "trajectory.Trajectory":
+    """The straight line from FK(Q0) to the target's projection on y = c, tracked on that plane
+    with warm-started IK (`kinik.trajectory.line`), with the broken joints locked."""
+    robot = robot or load("kinova_j2n6s300")
+    q0 = Q0
+    if broken:
+        robot = robot.lock(dict(broken))
+        q0 = robot.reduce(Q0)
+    return trajectory.line(robot, q0, TARGET, steps=steps, constraints=[Plane(normal=(0.0, 1.0, 0.0), offset=c)])
 
 
 def table(runs: Sequence[PaperRun]) -> str:

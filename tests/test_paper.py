@@ -113,3 +113,12 @@ def test_cli_bad_input_is_an_error_message_not_a_traceback():
     proc = subprocess.run([sys.executable, "-m", "kinik.cli", "paper", "--broken", "joint_3"],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "JOINT=ANGLE" in proc.stderr
+
+
+def test_the_tracked_line_stays_on_the_plane_and_ends_at_the_projection():
+    c = paper.START[1]
+    traj = paper.track_line(c, steps=20)
+    assert traj.success and len(traj.positions) == 21
+    assert np.abs(traj.positions[:, 1] - c).max() < 1e-9
+    np.testing.assert_allclose(traj.positions[-1], [paper.TARGET[0], c, paper.TARGET[2]], atol=1e-6)
+    np.testing.assert_allclose(traj.positions[0], paper.START, atol=1e-9)
