@@ -69,7 +69,8 @@ class Residual:
     """Base class: F(q) of `size` entries for one frame of one robot.
 
     Subclasses implement `_evaluate(q, jacobian)` (fill self.r, self.J) and
-    `second_order(q)` (S = sum_i F_i d2F_i/dq2, nv x nv).
+    `second_order(q)` (S = sum_i F_i d2F_i/dq2, nv x nv); `_parse` checks a target
+    and `retarget` stores it (solve re-aims one residual object per robot and frame).
     """
 
     name = ""
@@ -80,7 +81,6 @@ class Residual:
         self.model = robot.model
         self.data = robot.ik_data  # the robot's second Data: robot.data stays the user's
         self.frame_id = robot.frame_id(frame)
-        self.target = target
         # one buffer [J | F]: the solver gets J^T J, J^T F and |F|^2 from a single product Jr^T Jr
         self.Jr = np.zeros((self.size, robot.nv + 1))
         self.J = self.Jr[:, :-1]
@@ -89,6 +89,7 @@ class Residual:
         nv = robot.nv
         self.G = np.empty((nv + 1, nv + 1))
         self.G_views = (self.G[:nv, :nv], self.G[:nv, nv], self.G.ravel()[: nv * (nv + 2) : nv + 2], self.Jr.T)
+        self.retarget(self._parse(target))
 
     def evaluate(self, q: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """(F(q), dF/dq) — arrays owned by the residual, overwritten next call."""
@@ -97,7 +98,11 @@ class Residual:
 
     def retarget(self, target) -> None:
         """Aim at another target (already parsed by `as_target`), keeping the buffers."""
-        raise NotImplementedError
+        self.target = target
+
+    def _parse(self, target):
+        """The target this residual accepts, checked (`as_target`)."""
+        return as_target(target)
 
     def value(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
         """F(q), a copy."""
@@ -133,10 +138,6 @@ class PositionResidual(Residual):
 
     name, size = "position", 3
 
-    def __init__(self, robot: Robot, target, frame=None):
-        super().__init__(robot, None, frame)
-        self.retarget(as_target(target))
-
     def retarget(self, target) -> None:
         """Aim at another (already parsed: `as_target`) target, keeping the buffers."""
         self.target = target
@@ -165,9 +166,8 @@ class PoseResidual(Residual):
 
     name, size = "pose", 6
 
-    def __init__(self, robot: Robot, target, frame=None):
-        super().__init__(robot, None, frame)
-        self.retarget(_pose_target(target, self.name))
+    def _parse(self, target):
+        return _pose_target(target, self.name)
 
     def retarget(self, target) -> None:
         """Aim at another (already parsed: `as_target`) pose, keeping the buffers."""
@@ -202,9 +202,8 @@ class MatrixResidual(Residual):
 
     name, size = "matrix", 12
 
-    def __init__(self, robot: Robot, target, frame=None):
-        super().__init__(robot, None, frame)
-        self.retarget(_pose_target(target, self.name))
+    def _parse(self, target):
+        return _pose_target(target, self.name)
 
     def retarget(self, target) -> None:
         """Aim at another (already parsed: `as_target`) pose, keeping the buffers."""
