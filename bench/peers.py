@@ -441,7 +441,7 @@ class IkpyPeer(Peer):
 
 # --------------------------------------------------------------------------- registry
 PEER_GROUPS = {
-    # exact Newton twice: on "pose" its Newton term (the hyper-dual Jlog6 derivative) costs ~0.4 ms an
+    # exact Newton twice: on "pose" its Newton term (the hyper-dual Jlog6 derivative) costs ~0.45 ms an
     # iteration, on "matrix" ~30 us, which matters inside a 5 ms budget
     "kinik": lambda: ([KinikPeer(KINIK_METHODS[0], seeded=True)] + [KinikPeer(m) for m in KINIK_METHODS]
                       + [KinikPeer("newton", residual="matrix")]),

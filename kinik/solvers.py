@@ -291,7 +291,6 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             return _Run(q, f, it - 1, "converged", True, path, errors)
 
         # --- the step: dq from the method's model of f
-        active = None  # joints frozen on a limit this step (see _pushed_out)
         if method == "newton-raphson":
             M = None
         elif method == "levenberg-marquardt":
@@ -322,10 +321,9 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
                 return _Run(q, f, it - 1, stop[0], stop[1], path, errors, lam_new, kkt.violation)
             mu = max(mu, 1.1 * float(np.abs(lam_new).max(initial=0.0)) + 1e-3)
         else:
-            dq = _unconstrained_step(method, M, J, r, g, active)
-            pushed = _pushed_out(q, dq, lower, upper, robot, active) if at_bound else None
-            if pushed is not None:  # the step pushes a joint at a limit outward: freeze it too
-                active = pushed if active is None else np.union1d(active, pushed)
+            dq = _unconstrained_step(method, M, J, r, g, None)
+            active = _pushed_out(q, dq, lower, upper, robot) if at_bound else None
+            if active is not None:  # the step pushes joints on a limit outward: freeze them, solve again
                 dq = _unconstrained_step(method, M, J, r, g, active)
         if fixed is not None:  # broken joints take no step. "zero-column": it is 0 already (up to rounding);
             dq[fixed_v] = 0.0  # "overwrite": the full J's step, its locked entries dropped (= reset after it),
@@ -416,13 +414,10 @@ def _at_bound(q, lower, upper) -> bool:
     return bool(((q <= lower) | (q >= upper)).any())
 
 
-def _pushed_out(q, dq, lower, upper, robot, active) -> np.ndarray | None:
+def _pushed_out(q, dq, lower, upper, robot) -> np.ndarray | None:
     """Tangent indices of joints at a limit that the step dq would push outward."""
-    idx = robot._vector_q_to_v
-    qi, vi = idx[:, 0], idx[:, 1]
+    qi, vi = robot._vq, robot._vv
     hit = vi[((q[qi] <= lower[qi]) & (dq[vi] < 0)) | ((q[qi] >= upper[qi]) & (dq[vi] > 0))]
-    if active is not None:
-        hit = np.setdiff1d(hit, active)
     return hit if hit.size else None
 
 

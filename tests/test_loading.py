@@ -13,7 +13,6 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
 import kinik
