@@ -5,9 +5,11 @@ It computes exactly what `solvers._run` computes for method="levenberg-marquardt
 the same iterates), with fewer Python and numpy calls per iteration, because
 this is the path most users take:
 
-    G = [J F]^T [J F]                      (J^T J, J^T F and |F|^2 in one product)
+    G = [-J F]^T [-J F]                    (J^T J, -J^T F and |F|^2 in one product)
     dq = -(J^T J + lambda I)^-1 J^T F,      lambda = 0.01 |F|^2 + 1e-9
     q <- clip(integrate(q, dq), lower, upper)
+
+(J is the residual's `lm_evaluator` Jacobian, stored negated so that the solve gives dq itself.)
 
 A joint on a limit that the step would push further out is frozen, and the step
 solved again without it.
@@ -33,23 +35,23 @@ ABANDON = 2
 FREEZE = 1e12  # added to the diagonal of a joint frozen on a limit (its step becomes ~1e-12 of the others')
 
 
-def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, record_path: bool, can_abandon: bool):
-    """One start. Returns (q, f, iterations, message, converged, path, errors, current): q is the
-    converged iterate, or else the best one; f = 1/2 |F(q)|^2; current: res was last evaluated at q."""
+def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float | None, record_path: bool,
+           can_abandon: bool):
+    """One start. `evaluate` is `res.lm_evaluator(-1.0)`: it fills res.r = F(q) and res.J = -J_lm(q).
+    Returns (q, f, iterations, message, converged, path, errors, current): q is the converged
+    iterate, or else the best one; f = 1/2 |F(q)|^2; current: res.r was last evaluated at q."""
     model, nv = robot.model, robot.nv
     lower, upper = robot.lower, robot.upper
     vq, vv, plain = robot._vq, robot._vv, robot._plain  # plain: q and v indices coincide
-    Jr, r, evaluate = res.Jr, res.r, res._evaluate
-    G = res.G  # Jr^T Jr, written in place; M, g and the diagonal are views of it
+    Jr, G = res.Jr, res.G  # Jr = [-J_lm | F]; G = Jr^T Jr, written in place; M, g and the diagonal are views of it
     M, g, diag, JrT = res.G_views
-    integrate, LLT = pin.integrate, eigenpy.LLT
+    integrate, LLT, matmul, count, clock = pin.integrate, eigenpy.LLT, np.matmul, np.count_nonzero, time.perf_counter
     tol2 = tol * tol
-    q = q.copy()
-    evaluate(q, True)
-    low, high = q <= lower, q >= upper
-    at_bound = bool((low | high).any())
-    side = _side(low, high, vq, vv, plain, nv) if at_bound else None
-    e2 = float(r @ r)  # |F|^2
+    evaluate(q)
+    matmul(JrT, Jr, out=G)  # [[J^T J, -J^T F], [-F^T J, |F|^2]]
+    e2 = G[nv, nv]  # |F|^2
+    at_bound = count((q <= lower) | (q >= upper)) > 0  # (count_nonzero: cheaper than .any())
+    side = _side(q, lower, upper, vq, vv, plain, nv) if at_bound else None
     path, errors = ([q.copy()], [e2**0.5]) if record_path else (None, None)
     increases, best_e2, best_it = 0, e2, 0
     min_q, min_e2 = q, e2  # the best iterate, returned when the start fails
@@ -57,25 +59,24 @@ def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, rec
     for it in range(1, max_iter + 1):
         if e2 < tol2:
             return q, 0.5 * e2, it - 1, "converged", True, path, errors, True
-        np.matmul(JrT, Jr, out=G)  # [[J^T J, J^T F], [F^T J, |F|^2]]
         diag += LM_W * e2 + LM_MIN  # M = J^T J + lambda I
-        dq = LLT(M).solve(g)  # the step is -dq
+        dq = LLT(M).solve(g)  # the step: dq = -(J^T J + lambda I)^-1 J^T F, since g = -J^T F here
         if at_bound:  # joints on a limit that the step pushes outward are frozen, and the step solved again
-            out = side * dq > 0  # side: +1 on a lower limit, -1 on an upper one (tangent indices)
-            if out.any():
+            out = side * dq < 0  # side: +1 on a lower limit, -1 on an upper one (tangent indices)
+            if count(out):
                 diag += FREEZE * out  # a huge diagonal: no step there
                 g[out] = 0.0
                 dq = LLT(M).solve(g)
                 dq[out] = 0.0  # exactly: a frozen joint stays on its limit
-        q_new = integrate(model, q, -dq)
-        low, high = q_new <= lower, q_new >= upper
-        at_bound = bool((low | high).any())
-        if at_bound:
+        q_new = integrate(model, q, dq)
+        at_bound = count((q_new <= lower) | (q_new >= upper)) > 0
+        if at_bound:  # project onto the limits
             np.maximum(q_new, lower, out=q_new)
             np.minimum(q_new, upper, out=q_new)
-            side = _side(low, high, vq, vv, plain, nv)
-        evaluate(q_new, True)
-        e2_new = float(r @ r)
+            side = _side(q_new, lower, upper, vq, vv, plain, nv)
+        evaluate(q_new)
+        matmul(JrT, Jr, out=G)
+        e2_new = G[nv, nv]
         if not e2_new < np.inf:
             return min_q, 0.5 * min_e2, it - 1, "stalled: the step is not finite", False, path, errors, False
         q = q_new
@@ -93,7 +94,7 @@ def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, rec
             best_e2, best_it = e2, it
         elif it - best_it >= patience:
             return min_q, 0.5 * min_e2, it, f"stalled: no progress in {patience} iterations", False, path, errors, False
-        if deadline is not None and time.perf_counter() > deadline:
+        if deadline is not None and clock() > deadline:
             if e2 < tol2:
                 return q, 0.5 * e2, it, "converged", True, path, errors, True
             return min_q, 0.5 * min_e2, it, "timeout", False, path, errors, False
@@ -102,10 +103,10 @@ def run_lm(robot, res, q, tol: float, max_iter: int, deadline: float | None, rec
     return min_q, 0.5 * min_e2, max_iter, "max_iter", False, path, errors, False
 
 
-def _side(low, high, vq, vv, plain, nv) -> np.ndarray:
+def _side(q, lower, upper, vq, vv, plain, nv) -> np.ndarray:
     """Per tangent index: +1 for a joint on its lower limit, -1 on its upper limit, 0 elsewhere."""
     if plain:
-        return low.astype(float) - high
+        return (q <= lower).astype(float) - (q >= upper)
     side = np.zeros(nv)
-    side[vv] = low[vq].astype(float) - high[vq]
+    side[vv] = (q[vq] <= lower[vq]).astype(float) - (q[vq] >= upper[vq])
     return side

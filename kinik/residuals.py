@@ -36,9 +36,9 @@ def as_target(target) -> pin.SE3 | np.ndarray:
     rotation block is not a rotation.
     """
     if isinstance(target, pin.SE3):
-        if not np.isfinite(target.homogeneous).all():
+        if np.count_nonzero(np.isfinite(target.homogeneous)) < 16:  # (cheaper than .all(): solve's hot path)
             raise InvalidInputError("target pose has NaN or inf entries")
-        return pin.SE3(target)
+        return target.copy()
     try:
         arr = np.asarray(target, dtype=float)
     except (TypeError, ValueError):
@@ -116,6 +116,23 @@ class Residual:
         """S(q) = sum_i F_i(q) d2F_i/dq2 (nv x nv): the exact Newton term beyond J^T J."""
         raise InvalidInputError(f"the {self.name!r} residual has no exact second derivatives")
 
+    def lm_evaluator(self, sign: float = 1.0):
+        """A function of q that fills self.r = F(q) and self.J = sign * J_lm(q), for the current target.
+
+        J_lm is the Jacobian Levenberg-Marquardt steps with: the exact dF/dq, except for the pose
+        residual's (see PoseResidual). sign = -1 lets the lean loop solve for the step itself:
+        with J = -J_lm, J^T F = -g. Rebuild it after `retarget` (it binds the target).
+        """
+        _check_sign(sign)
+        evaluate, J = self._evaluate, self.J
+
+        def lm_evaluate(q):
+            evaluate(q, True)
+            if sign == -1.0:
+                np.negative(J, out=J)
+
+        return lm_evaluate
+
     def _placement(self, q: np.ndarray, jacobian: bool) -> pin.SE3:
         """The frame's pose after FK (with the joint Jacobians, for getFrameJacobian, if asked)."""
         if jacobian:
@@ -154,9 +171,27 @@ class PositionResidual(Residual):
         H = self._frame_hessian(q, pin.LOCAL_WORLD_ALIGNED)
         return np.einsum("i,ijk->jk", self.r, H[:3])  # S = sum_i F_i d2p_i/dq2
 
+    def lm_evaluator(self, sign: float = 1.0):
+        _check_sign(sign)
+        model, data, fid, r, J, p_target = self.model, self.data, self.frame_id, self.r, self.J, self.p_target
+        jacobians, placement, frame_jacobian, LWA = (pin.computeJointJacobians, pin.updateFramePlacement,
+                                                     pin.getFrameJacobian, pin.LOCAL_WORLD_ALIGNED)
+
+        def lm_evaluate(q):
+            jacobians(model, data, q)
+            np.subtract(placement(model, data, fid).translation, p_target, out=r)  # F = p(q) - p*
+            np.multiply(frame_jacobian(model, data, fid, LWA)[:3], sign, out=J)  # sign * dp/dq
+
+        return lm_evaluate
+
 
 class PoseResidual(Residual):
     """F(q) = log6(T_target^-1 T(q)) (6: m then rad). J = Jlog6(M) J_local, M = T_target^-1 T(q).
+
+    Levenberg-Marquardt (unconstrained) steps with J_lm = J_local, the frame Jacobian alone,
+    as Robotics Toolbox, TRAC-IK and pink do: Jlog6(M) = I + O(|F|), so the step differs from
+    the exact one by O(|F|^2) and the rate near the solution stays quadratic, while the loop
+    saves the Jlog6 call and a product (`lm_evaluator`). The solution F = 0 is the same.
 
     Newton term: S[:, k] = (dJ/dq_k)^T F with dJ/dq_k = D_k J_local + Jlog6(M) H_local[:, :, k],
     H_local the kinematic Hessian and D_k the derivative of Jlog6 along the twist J_local e_k,
@@ -179,6 +214,22 @@ class PoseResidual(Residual):
         if jacobian:
             J_local = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL)
             np.matmul(pin.Jlog6(M), J_local, out=self.J)  # dF/dq = Jlog6(M) J_local
+
+    def lm_evaluator(self, sign: float = 1.0):
+        _check_sign(sign)
+        model, data, fid, r, J, T_target = self.model, self.data, self.frame_id, self.r, self.J, self.T_target
+        jacobians, placement, frame_jacobian, log6, LOCAL = (pin.computeJointJacobians, pin.updateFramePlacement,
+                                                             pin.getFrameJacobian, pin.log6, pin.LOCAL)
+
+        def lm_evaluate(q):
+            jacobians(model, data, q)
+            r[:] = log6(T_target.actInv(placement(model, data, fid))).vector  # F = log6(T*^-1 T(q))
+            if sign == 1.0:
+                J[:] = frame_jacobian(model, data, fid, LOCAL)  # J_lm = J_local (Jlog6 = I + O(|F|))
+            else:
+                np.negative(frame_jacobian(model, data, fid, LOCAL), out=J)
+
+        return lm_evaluate
 
     def second_order(self, q):
         M = self.T_target.actInv(self._placement(q, True))
@@ -236,6 +287,11 @@ class MatrixResidual(Residual):
         S += W.T @ G.T @ W - np.trace(G) * (W.T @ W)  # sum <E_R, [w_j]x [w_k]x R>, using [a]x[b]x = b a^T - (a.b) I
         S += np.einsum("i,ijk->jk", E[:, 3], H[:3])  # sum e_p . d2p/dq_j dq_k
         return 0.5 * (S + S.T)
+
+
+def _check_sign(sign) -> None:
+    if sign not in (1.0, -1.0):
+        raise ValueError(f"lm_evaluator's sign must be 1 or -1, got {sign!r}")
 
 
 #: residual names and their classes

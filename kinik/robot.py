@@ -101,6 +101,7 @@ class Robot:
         lo, hi = self.lower[self._vector_q_to_v[:, 0]], self.upper[self._vector_q_to_v[:, 0]]
         self._sample_lower = np.where(np.isfinite(lo), lo, -np.pi)  # unbounded: sample [-pi, pi]
         self._sample_upper = np.where(np.isfinite(hi), hi, np.pi)
+        self._sample_span = self._sample_upper - self._sample_lower
         self._seed_tables: dict = {}  # frame id -> SeedTable, built on first use
         self._ik_data: pin.Data | None = None
         self._residuals: dict = {}  # (residual kind, frame id) -> the residual object solve() re-aims
@@ -206,9 +207,13 @@ class Robot:
         rng: a seed or a `numpy.random.Generator`; the default (None) is seed 0, so calls repeat.
         """
         rng = _as_rng(rng)
+        # revolute, prismatic: lower + (upper - lower) u, u uniform in [0, 1) (what rng.uniform computes, 5x faster)
+        values = self._sample_lower + self._sample_span * rng.random(self._sample_span.size)
+        if self._plain:
+            return values
         vq, vv = self._vector_q_to_v[:, 0], self._vector_q_to_v[:, 1]
         q = pin.neutral(self.model)
-        q[vq] = rng.uniform(self._sample_lower, self._sample_upper)  # revolute, prismatic: between the limits
+        q[vq] = values
         if self.nq == self.nv:
             return q
         dq = np.zeros(self.nv)
@@ -291,12 +296,13 @@ class Robot:
     def seed_table(self, frame: str | int | None = None):
         """The `kinik.seeds.SeedTable` of this robot and frame: FK samples for IK starts
         (built on first use, about 0.3 s, then kept on this object)."""
-        from .seeds import SeedTable  # seeds imports this module
-
         fid = self.frame_id(frame)
-        if fid not in self._seed_tables:
-            self._seed_tables[fid] = SeedTable(self, fid)
-        return self._seed_tables[fid]
+        table = self._seed_tables.get(fid)
+        if table is None:
+            from .seeds import SeedTable  # seeds imports this module
+
+            table = self._seed_tables[fid] = SeedTable(self, fid)
+        return table
 
     @property
     def ik_data(self) -> pin.Data:

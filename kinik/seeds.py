@@ -44,16 +44,16 @@ class SeedTable:
             self.positions[i] = T.translation
             self.quaternions[i] = pin.Quaternion(T.rotation).coeffs()
         self.w = float(orientation_weight)
-        # score(s) = 2 p_s.p* - |p_s|^2 + w u_s.u*  (= -|p_s - p*|^2 - w (1 - u_s.u*) + const):
-        # one row per sample and quaternion sign (u and -u are the same rotation), so a query is X @ v
-        X = np.hstack([2 * self.positions, -np.einsum("ij,ij->i", self.positions, self.positions)[:, None],
-                       self.w * self.quaternions])
-        X = np.vstack([X, X * np.r_[1, 1, 1, 1, -1, -1, -1, -1]])
+        # score(s) = 2 p_s.p* + w u_s.u* - |p_s|^2  (= -|p_s - p*|^2 - w (1 - u_s.u*) + const): one row per
+        # sample and quaternion sign (u and -u are the same rotation), so a query is X @ (p*, u*, 1)
+        X = np.hstack([2 * self.positions, self.w * self.quaternions,
+                       -np.einsum("ij,ij->i", self.positions, self.positions)[:, None]])
+        X = np.vstack([X, X * np.r_[1, 1, 1, -1, -1, -1, -1, 1]])
         self._rows = np.r_[np.arange(n), np.arange(n)]  # row -> sample
         # clusters: centres are random rows; each row joins the centre it scores best against
         centres = rng.choice(2 * n, size=min(clusters, 2 * n), replace=False)
         self._centres = X[centres]
-        V = np.hstack([X[:, :3] / 2, np.ones((2 * n, 1)), X[:, 4:] / self.w])  # each row's own query vector
+        V = np.hstack([X[:, :3] / 2, X[:, 3:7] / self.w, np.ones((2 * n, 1))])  # each row's own query vector
         label = np.argmax(V @ self._centres.T, axis=1)
         self._members = [np.flatnonzero(label == k) for k in range(len(centres))]
         self._X = [X[m] for m in self._members]
@@ -62,16 +62,16 @@ class SeedTable:
     def nearest(self, target: pin.SE3 | np.ndarray) -> np.ndarray:
         """The stored q whose pose is nearest the target (SE3), or whose position is nearest (3-vector)."""
         v = self._query(target)
-        k = int(np.argmax(self._centres @ v))
-        return self._Q[k][int(np.argmax(self._X[k] @ v))].copy()
+        k = (self._centres @ v).argmax()  # (the array methods: cheaper calls than np.argmax)
+        return self._Q[k][(self._X[k] @ v).argmax()].copy()
 
     @staticmethod
     def _query(target) -> np.ndarray:
+        """(p*, u*, 1): the target's position (m), unit quaternion (x, y, z, w; zero for a position), 1."""
         v = np.zeros(8)
-        v[3] = 1.0
         if isinstance(target, pin.SE3):
-            xyzquat = pin.SE3ToXYZQUAT(target)  # x y z, then the quaternion (x, y, z, w)
-            v[:3], v[4:] = xyzquat[:3], xyzquat[3:]
+            v[:7] = pin.SE3ToXYZQUAT(target)
         else:
             v[:3] = target
+        v[7] = 1.0
         return v

@@ -14,6 +14,11 @@ g = J^T F, each method is a step rule:
 |                       | (not positive definite: eigenvalues -> max(|l_i|, 1e-8 max|l|)) |     |
 | "levenberg-marquardt" | dq = -(J^T J + lambda I)^-1 g, lambda = 0.01 |F|^2 + 1e-9 | adaptive damping |
 
+Unconstrained Levenberg-Marquardt steps with the residual's `lm_evaluator` Jacobian:
+the exact one, except on the pose, where it is the frame Jacobian J_local (exact up to
+Jlog6 = I + O(|F|), as in RTB, TRAC-IK and pink; cheaper per iteration). The other
+methods, and LM with constraints, use the exact Jacobian.
+
 The loop is written once (`_run`): q <- clip(integrate(q, alpha dq), lower, upper) —
 joint limits hold in every iterate by projection (continuous joints stay on
 their circle: `pinocchio.integrate`); a joint on a limit that the step would push
@@ -184,7 +189,8 @@ def solve(
         raise InvalidInputError(f"restarts must be a non-negative integer, got {restarts!r}")
     target = as_target(target)
     seeded = q0 is None  # no guess: start from the seed table's nearest sample (see below)
-    q0 = robot.neutral() if q0 is None else robot.check_q(q0, "q0")
+    if not seeded:
+        q0 = robot.check_q(q0, "q0")
 
     arm = None
     if locked:  # broken joints: the reduced robot (kept on `robot`) checks them and gives every treatment
@@ -222,13 +228,16 @@ def solve(
 
     lean = method == "levenberg-marquardt" and not cons and fixed is None and not _GENERIC_ONLY
     deadline = None if timeout is None else start_time + timeout
+    if lean:
+        lm_evaluate = res_obj.lm_evaluator(-1.0)  # F and -J_lm (see fast_lm)
     best: _Run | None = None
     total, starts = 0, 0
     q_start = q0
     while True:
         starts += 1
         if lean:  # the default's lean loop (kinik.fast_lm): the same iterates, fewer calls
-            *fields, current = run_lm(robot, res_obj, q_start, tol, max_iter, deadline, record_path, starts <= restarts)
+            *fields, current = run_lm(robot, res_obj, lm_evaluate, q_start, tol, max_iter, deadline, record_path,
+                                      starts <= restarts)
             run = _Run(*fields, current=current)
         else:
             seen = [q_start, np.inf]  # the run's best iterate, returned when it fails (unconstrained)
@@ -262,7 +271,14 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
     model, lower, upper, nv = robot.model, robot.lower, robot.upper, robot.nv
     q = q.copy()
     tol2 = tol * tol
-    r, J = res.evaluate(q)
+    evaluate = res.evaluate
+    if method == "levenberg-marquardt" and not cons:  # LM steps with the residual's J_lm (see lm_evaluator)
+        lm_evaluate = res.lm_evaluator()
+
+        def evaluate(q):
+            lm_evaluate(q)
+            return res.r, res.J
+    r, J = evaluate(q)
     f = 0.5 * float(r @ r)
     seen[0], seen[1] = q, f
     at_bound = _at_bound(q, lower, upper)  # look for active limits only where some joint sits on one
@@ -336,7 +352,7 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
         if cons:  # every method: backtracking on the l1 merit, with a second-order correction
             ls = _merit_line_search(model, res, cons, q, dq, f, c, A, g, mu, kkt, lower, upper, fixed)
             if ls is None:
-                r, J = res.evaluate(q)
+                r, J = evaluate(q)
                 why = "" if kkt.violation < _ctol(tol) else f" (max |c| = {kkt.violation:.3g}: out of reach or contradictory?)"
                 return _Run(q, f, it - 1, "line search failed" + why, False, path, errors, lam, kkt.violation)
             q_new, at_bound, r, J, f_new, alpha, full = ls
@@ -346,22 +362,22 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             alpha = min(1.0, _MAX_STEP / max(np.abs(dq).max(), 1e-300))  # start no longer than 1 rad
             for _ in range(_MAX_HALVINGS):
                 q_new, at_bound = _step(model, q, alpha * dq, lower, upper, fixed)
-                r, J = res.evaluate(q_new)
+                r, J = evaluate(q_new)
                 f_new = 0.5 * float(r @ r)
                 phi = f_new + mu * np.abs(_stack(cons, q_new, jacobian=False)).sum() if cons else f_new
                 if phi <= phi0 + _ARMIJO_C * alpha * min(slope, 0.0):
                     break
                 alpha *= 0.5
             else:
-                r, J = res.evaluate(q)
+                r, J = evaluate(q)
                 return _Run(q, f, it - 1, "line search failed", False, path, errors,
                             *((lam, float(np.abs(c).max())) if cons else ()))
         else:
             q_new, at_bound = _step(model, q, dq, lower, upper, fixed)
-            r, J = res.evaluate(q_new)
+            r, J = evaluate(q_new)
             f_new = 0.5 * float(r @ r)
             if not f_new < np.inf:  # NaN or inf: a singular step
-                r, J = res.evaluate(q)
+                r, J = evaluate(q)
                 return _Run(q, f, it - 1, "stalled: the step is not finite", False, path, errors,
                             *((lam, float(np.abs(c).max())) if cons else ()))
             if f_new > f and not cons:
@@ -731,19 +747,21 @@ def _rebind(constraints, arm: Robot):
 
 def _result(robot, res, target, run: _Run, total, starts, method, elapsed) -> IKResult:
     r = res.r if run.current else res.evaluate(run.q, jacobian=False)[0]  # leaves the frame's pose in res.data
-    T = res.data.oMf[res.frame_id]
+    p = res.data.oMf[res.frame_id].translation
+    e = r.tolist()  # (Python floats: math's norms are cheaper than numpy's on 3 to 12 numbers)
     if isinstance(target, pin.SE3):
-        d = T.translation - target.translation
+        position_error = math.dist(p.tolist(), target.translation.tolist())
         if res.name == "pose":  # the angular part of log6(T*^-1 T) is log3(R*^T R)
-            rot_err = math.sqrt(float(r[3:] @ r[3:]))
+            rot_err = math.hypot(*e[3:])
         else:
-            rot_err = float(np.linalg.norm(pin.log3(T.rotation.T @ target.rotation)))
+            rot_err = float(np.linalg.norm(pin.log3(res.data.oMf[res.frame_id].rotation.T @ target.rotation)))
     else:
-        d, rot_err = T.translation - target, 0.0
+        position_error, rot_err = math.dist(p.tolist(), target.tolist()), 0.0
     return IKResult(
         q=run.q, success=bool(run.converged), iterations=run.iterations, iterations_total=total,
-        error=math.sqrt(float(r @ r)), position_error=math.sqrt(float(d @ d)), orientation_error=rot_err,
-        path=np.array(run.path) if run.path else np.zeros((0, robot.nq)), errors=np.array(run.errors if run.errors is not None else [], dtype=float),
+        error=math.hypot(*e), position_error=position_error, orientation_error=rot_err,
+        path=np.array(run.path) if run.path else np.empty((0, robot.nq)),
+        errors=np.array(run.errors, dtype=float) if run.errors else np.empty(0),
         time=elapsed, method=method, residual=res.name, message=run.message, starts=starts,
         multipliers=np.asarray(run.multipliers), constraint_violation=float(run.violation),
     )
