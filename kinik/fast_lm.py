@@ -5,11 +5,11 @@ It computes exactly what `solvers._run` computes for method="levenberg-marquardt
 the same iterates), with fewer Python and numpy calls per iteration, because
 this is the path most users take:
 
-    G = [-J F]^T [-J F]                    (J^T J, -J^T F and |F|^2 in one product)
+    G = [J -F]^T [J -F]                    (J^T J, -J^T F and |F|^2 in one product)
     dq = -(J^T J + lambda I)^-1 J^T F,      lambda = 0.01 |F|^2 + 1e-9
     q <- clip(integrate(q, dq), lower, upper)
 
-(J is the residual's `lm_evaluator` Jacobian, stored negated so that the solve gives dq itself.)
+(J is the residual's `lm_evaluator` Jacobian; F is stored negated so that the solve gives dq itself.)
 
 A joint on a limit that the step would push further out is frozen, and the step
 solved again without it.
@@ -37,13 +37,13 @@ FREEZE = 1e12  # added to the diagonal of a joint frozen on a limit (its step be
 
 def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float | None, record_path: bool,
            can_abandon: bool):
-    """One start. `evaluate` is `res.lm_evaluator(-1.0)`: it fills res.r = F(q) and res.J = -J_lm(q).
+    """One start. `evaluate` is `res.lm_evaluator(-1.0)`: it fills res.r = -F(q) and res.J = J_lm(q).
     Returns (q, f, iterations, message, converged, path, errors, current): q is the converged
     iterate, or else the best one; f = 1/2 |F(q)|^2; current: res.r was last evaluated at q."""
     model, nv = robot.model, robot.nv
     lower, upper = robot.lower, robot.upper
     vq, vv, plain = robot._vq, robot._vv, robot._plain  # plain: q and v indices coincide
-    Jr, G = res.Jr, res.G  # Jr = [-J_lm | F]; G = Jr^T Jr, written in place; M, g and the diagonal are views of it
+    Jr, G = res.Jr, res.G  # Jr = [J_lm | -F]; G = Jr^T Jr, written in place; M, g and the diagonal are views of it
     M, g, diag, JrT = res.G_views
     integrate, LLT, matmul, count, clock = pin.integrate, eigenpy.LLT, np.matmul, np.count_nonzero, time.perf_counter
     tol2 = tol * tol

@@ -117,19 +117,19 @@ class Residual:
         raise InvalidInputError(f"the {self.name!r} residual has no exact second derivatives")
 
     def lm_evaluator(self, sign: float = 1.0):
-        """A function of q that fills self.r = F(q) and self.J = sign * J_lm(q), for the current target.
+        """A function of q that fills self.r = sign * F(q) and self.J = J_lm(q), for the current target.
 
         J_lm is the Jacobian Levenberg-Marquardt steps with: the exact dF/dq, except for the pose
         residual's (see PoseResidual). sign = -1 lets the lean loop solve for the step itself:
-        with J = -J_lm, J^T F = -g. Rebuild it after `retarget` (it binds the target).
+        with r = -F, J^T r = -g. Rebuild it after `retarget` (it binds the target).
         """
         _check_sign(sign)
-        evaluate, J = self._evaluate, self.J
+        evaluate, r = self._evaluate, self.r
 
         def lm_evaluate(q):
             evaluate(q, True)
             if sign == -1.0:
-                np.negative(J, out=J)
+                np.multiply(r, -1.0, out=r)  # (not np.negative(r, out=r): numpy 2.4.6 gets it wrong on strided views)
 
         return lm_evaluate
 
@@ -179,8 +179,12 @@ class PositionResidual(Residual):
 
         def lm_evaluate(q):
             jacobians(model, data, q)
-            np.subtract(placement(model, data, fid).translation, p_target, out=r)  # F = p(q) - p*
-            np.multiply(frame_jacobian(model, data, fid, LWA)[:3], sign, out=J)  # sign * dp/dq
+            p = placement(model, data, fid).translation
+            if sign == 1.0:
+                np.subtract(p, p_target, out=r)  # F = p(q) - p*
+            else:
+                np.subtract(p_target, p, out=r)  # -F
+            J[:] = frame_jacobian(model, data, fid, LWA)[:3]  # dp/dq
 
         return lm_evaluate
 
@@ -217,17 +221,21 @@ class PoseResidual(Residual):
 
     def lm_evaluator(self, sign: float = 1.0):
         _check_sign(sign)
-        model, data, fid, r, J, T_target = self.model, self.data, self.frame_id, self.r, self.J, self.T_target
+        model, data, fid, r, J = self.model, self.data, self.frame_id, self.r, self.J
         jacobians, placement, frame_jacobian, log6, LOCAL = (pin.computeJointJacobians, pin.updateFramePlacement,
                                                              pin.getFrameJacobian, pin.log6, pin.LOCAL)
+        if sign == 1.0:
+            to_target = self.T_target.actInv  # F = log6(T*^-1 T(q))
+        else:
+            T_target = self.T_target  # -F = log6(T(q)^-1 T*): log6(M^-1) = -log6(M)
+
+            def to_target(oMf):
+                return oMf.actInv(T_target)
 
         def lm_evaluate(q):
             jacobians(model, data, q)
-            r[:] = log6(T_target.actInv(placement(model, data, fid))).vector  # F = log6(T*^-1 T(q))
-            if sign == 1.0:
-                J[:] = frame_jacobian(model, data, fid, LOCAL)  # J_lm = J_local (Jlog6 = I + O(|F|))
-            else:
-                np.negative(frame_jacobian(model, data, fid, LOCAL), out=J)
+            r[:] = log6(to_target(placement(model, data, fid))).vector  # sign * F
+            J[:] = frame_jacobian(model, data, fid, LOCAL)  # J_lm = J_local (Jlog6 = I + O(|F|))
 
         return lm_evaluate
 

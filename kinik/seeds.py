@@ -1,6 +1,8 @@
 """A seed table: precomputed FK samples, searched for the pose nearest a target.
 
-IK from the nearest sample needs fewer iterations than from a fixed posture.
+IK from the nearest sample needs fewer iterations than from a fixed posture;
+when it fails, the best samples of the next clusters (`candidates`) are better
+restarts than random configurations.
 The table holds `n` configurations drawn within the joint limits (a fixed
 seed of its own, 0x6B696E696B, so it is the same every run, and is not the
 stream a user's `default_rng(0)` draws test targets from) and their frame poses, grouped around `clusters`
@@ -64,6 +66,13 @@ class SeedTable:
         v = self._query(target)
         k = (self._centres @ v).argmax()  # (the array methods: cheaper calls than np.argmax)
         return self._Q[k][(self._X[k] @ v).argmax()].copy()
+
+    def candidates(self, target: pin.SE3 | np.ndarray, k: int = 5) -> list[np.ndarray]:
+        """The best sample of each of the k best-scoring clusters, best first (the first is `nearest`):
+        starts in other regions of the workspace, for restarts when the nearest one fails."""
+        v = self._query(target)
+        best = np.argsort(-(self._centres @ v), kind="stable")[:k]
+        return [self._Q[c][(self._X[c] @ v).argmax()].copy() for c in best]
 
     @staticmethod
     def _query(target) -> np.ndarray:

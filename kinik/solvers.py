@@ -74,6 +74,8 @@ _MAX_HALVINGS = 30
 _LM_W, _LM_MIN = fast_lm.LM_W, fast_lm.LM_MIN  # Levenberg-Marquardt damping lambda = 0.01 |F|^2 + 1e-9
 _GENERIC_ONLY = False  # tests set this to check the lean loop against the generic one
 _MAX_STEP = 1.0  # rad (or m): the line search's first trial step is at most this long
+#: with q0=None, the first restarts start from the seed table's next candidates (then random draws)
+SEED_RESTARTS = 4
 
 
 @dataclass
@@ -217,8 +219,10 @@ def solve(
         arm_values = arm.locked
         fixed = (_fixed_v(robot, arm_values), q0.copy(), _fixed_q(robot, arm_values), locking)
 
-    elif seeded:  # the nearest of the robot's precomputed FK samples: fewer iterations than from neutral
-        q0 = robot.seed_table(frame).nearest(target)
+    seeds = None  # restarts after the nearest seed: the next clusters' best samples, then random draws
+    if seeded and not locked:  # the nearest of the robot's precomputed FK samples: fewer iterations than from neutral
+        seeds = robot.seed_table(frame)
+        q0 = seeds.nearest(target)
 
     res_obj = residual if isinstance(residual, Residual) else solver_residual(robot, target, residual, frame)
     if method == "newton" and type(res_obj).second_order is Residual.second_order:
@@ -229,7 +233,7 @@ def solve(
     lean = method == "levenberg-marquardt" and not cons and fixed is None and not _GENERIC_ONLY
     deadline = None if timeout is None else start_time + timeout
     if lean:
-        lm_evaluate = res_obj.lm_evaluator(-1.0)  # F and -J_lm (see fast_lm)
+        lm_evaluate = res_obj.lm_evaluator(-1.0)  # -F and J_lm (see fast_lm)
     best: _Run | None = None
     total, starts = 0, 0
     q_start = q0
@@ -252,6 +256,12 @@ def solve(
             best.current = False  # a later run moved the residual's state
         if best.converged or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
             break
+        if seeds is not None:  # (a SeedTable until its candidates are drawn, then their list)
+            if not isinstance(seeds, list):
+                seeds = seeds.candidates(target, 1 + SEED_RESTARTS)[:0:-1]  # popped from the end: 2nd best first
+            if seeds:
+                q_start = seeds.pop()
+                continue
         if not isinstance(rng, np.random.Generator):
             rng = _as_rng(rng)  # made on first restart: a Generator costs ~10 us
         if fixed is None:

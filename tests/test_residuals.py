@@ -114,8 +114,8 @@ def test_lm_evaluator_is_the_exact_jacobian_for_position_and_matrix(name, kind):
     res = make(kind, r, target)
     for sign in (1.0, -1.0):
         res.lm_evaluator(sign)(q)
-        np.testing.assert_allclose(res.r, make(kind, r, target).value(q), atol=1e-14)
-        np.testing.assert_allclose(res.J, sign * fd(r, res.value, q), atol=1e-6, rtol=0)
+        np.testing.assert_allclose(res.r, sign * make(kind, r, target).value(q), atol=1e-14)
+        np.testing.assert_allclose(res.J, fd(r, make(kind, r, target).value, q), atol=1e-6, rtol=0)
 
 
 @pytest.mark.parametrize("name", ARMS)
@@ -128,10 +128,11 @@ def test_lm_evaluator_of_the_pose_is_the_frame_jacobian_which_is_exact_to_first_
     for scale in (1.0, 0.1, 0.01):
         aim = r.fk(q) * pin.exp6(-scale * twist)  # a target scale times as far from T(q)
         res.retarget(aim)
-        res.lm_evaluator(-1.0)(q)
-        np.testing.assert_allclose(res.r, PoseResidual(r, aim).value(q), atol=1e-14)
-        np.testing.assert_allclose(-res.J, r.jacobian(q, reference="local"), atol=1e-14)
-        gaps.append(np.abs(-res.J - fd(r, PoseResidual(r, aim).value, q)).max())
+        for sign in (1.0, -1.0):
+            res.lm_evaluator(sign)(q)
+            np.testing.assert_allclose(res.r, sign * PoseResidual(r, aim).value(q), atol=1e-12)
+            np.testing.assert_allclose(res.J, r.jacobian(q, reference="local"), atol=1e-14)
+        gaps.append(np.abs(res.J - fd(r, PoseResidual(r, aim).value, q)).max())
     assert gaps[0] > 1e-3  # a real approximation far away ...
     assert gaps[1] < 0.2 * gaps[0] and gaps[2] < 0.2 * gaps[1]  # ... first-order exact near the target
     with pytest.raises(ValueError, match="sign"):
