@@ -17,6 +17,7 @@ solved again without it.
 
 from __future__ import annotations
 
+import math
 import time
 
 import eigenpy
@@ -46,20 +47,23 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
     Jr, G = res.Jr, res.G  # Jr = [J_lm | -F]; G = Jr^T Jr, written in place; M, g and the diagonal are views of it
     M, g, diag, JrT = res.G_views
     integrate, LLT, matmul, count, clock = pin.integrate, eigenpy.LLT, np.matmul, np.count_nonzero, time.perf_counter
+    w, lam_min, inf, k = LM_W, LM_MIN, math.inf, nv * (nv + 2)  # G.item(k) = G[nv, nv] = |F|^2
     tol2 = tol * tol
+    if deadline is None:
+        deadline = inf
     evaluate(q)
     matmul(JrT, Jr, out=G)  # [[J^T J, -J^T F], [-F^T J, |F|^2]]
-    e2 = G[nv, nv]  # |F|^2
+    e2 = G.item(k)  # |F|^2, a Python float (cheaper arithmetic than numpy scalars)
     at_bound = count((q <= lower) | (q >= upper)) > 0  # (count_nonzero: cheaper than .any())
     side = _side(q, lower, upper, vq, vv, plain, nv) if at_bound else None
     path, errors = ([q.copy()], [e2**0.5]) if record_path else (None, None)
-    increases, best_e2, best_it = 0, e2, 0
+    increases, best_e2, best_it = 0, e2, 0  # best_e2: the last error that improved on the one before by REL
     min_q, min_e2 = q, e2  # the best iterate, returned when the start fails
-    patience, rel = (PATIENCE_RESTARTING, REL_RESTARTING) if can_abandon else (PATIENCE, REL)
+    patience, shrink = (PATIENCE_RESTARTING, 1 - REL_RESTARTING) if can_abandon else (PATIENCE, 1 - REL)
     for it in range(1, max_iter + 1):
         if e2 < tol2:
             return q, 0.5 * e2, it - 1, "converged", True, path, errors, True
-        diag += LM_W * e2 + LM_MIN  # M = J^T J + lambda I
+        diag += w * e2 + lam_min  # M = J^T J + lambda I
         dq = LLT(M).solve(g)  # the step: dq = -(J^T J + lambda I)^-1 J^T F, since g = -J^T F here
         if at_bound:  # joints on a limit that the step pushes outward are frozen, and the step solved again
             out = side * dq < 0  # side: +1 on a lower limit, -1 on an upper one (tangent indices)
@@ -76,25 +80,24 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
             side = _side(q_new, lower, upper, vq, vv, plain, nv)
         evaluate(q_new)
         matmul(JrT, Jr, out=G)
-        e2_new = G[nv, nv]
-        if not e2_new < np.inf:
+        e2_new = G.item(k)
+        if e2_new < min_e2:  # progress (the usual case)
+            min_q, min_e2 = q_new, e2_new
+            if e2_new < best_e2 * shrink:
+                best_e2, best_it = e2_new, it
+        elif not e2_new < inf:
             return min_q, 0.5 * min_e2, it - 1, "stalled: the step is not finite", False, path, errors, False
-        q = q_new
-        if e2_new < min_e2:
-            min_q, min_e2 = q, e2_new
         if record_path:
-            path.append(q.copy())
+            path.append(q_new.copy())
             errors.append(e2_new**0.5)
         if e2_new > e2:
             increases += 1
             if increases >= ABANDON and can_abandon:
                 return min_q, 0.5 * min_e2, it, "stalled: error rose twice; restarting", False, path, errors, False
-        e2 = e2_new
-        if e2 < best_e2 * (1 - rel):
-            best_e2, best_it = e2, it
-        elif it - best_it >= patience:
+        q, e2 = q_new, e2_new
+        if it - best_it >= patience:
             return min_q, 0.5 * min_e2, it, f"stalled: no progress in {patience} iterations", False, path, errors, False
-        if deadline is not None and clock() > deadline:
+        if clock() > deadline:
             if e2 < tol2:
                 return q, 0.5 * e2, it, "converged", True, path, errors, True
             return min_q, 0.5 * min_e2, it, "timeout", False, path, errors, False

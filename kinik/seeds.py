@@ -16,6 +16,8 @@ matrix-vector products, not a scan of the table.
 
 from __future__ import annotations
 
+from typing import Iterator
+
 import numpy as np
 import pinocchio as pin
 
@@ -67,12 +69,12 @@ class SeedTable:
         k = (self._centres @ v).argmax()  # (the array methods: cheaper calls than np.argmax)
         return self._Q[k][(self._X[k] @ v).argmax()].copy()
 
-    def candidates(self, target: pin.SE3 | np.ndarray, k: int = 5) -> list[np.ndarray]:
-        """The best sample of each of the k best-scoring clusters, best first (the first is `nearest`):
-        starts in other regions of the workspace, for restarts when the nearest one fails."""
+    def candidates(self, target: pin.SE3 | np.ndarray, k: int = 5) -> Iterator[np.ndarray]:
+        """The best sample of each of the k best-scoring clusters, best first (the first is `nearest`),
+        made one at a time: starts in other regions of the workspace, for restarts when the nearest fails."""
         v = self._query(target)
-        best = np.argsort(-(self._centres @ v), kind="stable")[:k]
-        return [self._Q[c][(self._X[c] @ v).argmax()].copy() for c in best]
+        for c in np.argsort(-(self._centres @ v))[:k]:
+            yield self._Q[c][(self._X[c] @ v).argmax()].copy()
 
     @staticmethod
     def _query(target) -> np.ndarray:

@@ -256,12 +256,14 @@ def solve(
             best.current = False  # a later run moved the residual's state
         if best.converged or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
             break
-        if seeds is not None:  # (a SeedTable until its candidates are drawn, then their list)
-            if not isinstance(seeds, list):
-                seeds = seeds.candidates(target, 1 + SEED_RESTARTS)[:0:-1]  # popped from the end: 2nd best first
-            if seeds:
-                q_start = seeds.pop()
+        if seeds is not None:  # (the SeedTable until its candidates are asked for, then their iterator)
+            if not hasattr(seeds, "__next__"):
+                seeds = seeds.candidates(target, 1 + SEED_RESTARTS)
+                next(seeds)  # the nearest: tried already
+            q_start = next(seeds, None)
+            if q_start is not None:
                 continue
+            seeds = None
         if not isinstance(rng, np.random.Generator):
             rng = _as_rng(rng)  # made on first restart: a Generator costs ~10 us
         if fixed is None:

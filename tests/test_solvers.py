@@ -176,6 +176,24 @@ def test_q0_none_starts_from_the_seed_table(robots):
     assert res.success
 
 
+def test_restarts_after_the_seed_try_the_next_clusters_then_random_draws(robots):
+    robot = robots["kinova_j2n6s300"]
+    table = robot.seed_table()
+    seen = set()
+    for i in range(60):
+        T = robot.fk(robot.random_configuration(700 + i))
+        candidates = list(table.candidates(T, 1 + solvers.SEED_RESTARTS))
+        np.testing.assert_array_equal(candidates[0], table.nearest(T))
+        assert len({c.tobytes() for c in candidates}) == len(candidates)  # one per cluster: all different
+        res = kinik.solve(robot, T, rng=0)
+        assert res.success
+        if res.starts > 1:  # the winning run began at the start-th candidate, or at a random draw after them
+            seen.add(res.starts <= len(candidates))
+            if res.starts <= len(candidates):
+                np.testing.assert_array_equal(res.path[0], candidates[res.starts - 1])
+    assert True in seen  # some target needed a restart from the table
+
+
 def test_seed_table_finds_a_sample_near_the_target(robots):
     robot = robots["panda"]
     table = robot.seed_table()
