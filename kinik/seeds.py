@@ -35,7 +35,7 @@ class SeedTable:
     """
 
     def __init__(self, robot: Robot, frame: str | int | None = None, n: int = 20000, clusters: int = 128,
-                 orientation_weight: float = 0.15, seed: int = 0x6B696E696B):
+                 orientation_weight: float = 0.5, seed: int = 0x6B696E696B):
         rng = np.random.default_rng(seed)
         model, data = robot.model, robot.model.createData()
         fid = robot.frame_id(frame)
@@ -79,10 +79,11 @@ class SeedTable:
     @staticmethod
     def _query(target) -> np.ndarray:
         """(p*, u*, 1): the target's position (m), unit quaternion (x, y, z, w; zero for a position), 1."""
-        v = np.zeros(8)
-        if isinstance(target, pin.SE3):
+        if type(target) is pin.SE3:
+            v = np.empty(8)
             v[:7] = pin.SE3ToXYZQUAT(target)
         else:
+            v = np.zeros(8)
             v[:3] = target
         v[7] = 1.0
         return v

@@ -132,7 +132,7 @@ class _Run:
     converged: bool
     path: list
     errors: list
-    multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    multipliers: np.ndarray | None = None  # (constraints only)
     violation: float = 0.0
     current: bool = False  # the residual object was last evaluated at q (no need to evaluate again)
 
@@ -775,5 +775,6 @@ def _result(robot, res, target, run: _Run, total, starts, method, elapsed) -> IK
         path=np.array(run.path) if run.path else np.empty((0, robot.nq)),
         errors=np.array(run.errors, dtype=float) if run.errors else np.empty(0),
         time=elapsed, method=method, residual=res.name, message=run.message, starts=starts,
-        multipliers=np.asarray(run.multipliers), constraint_violation=float(run.violation),
+        multipliers=np.zeros(0) if run.multipliers is None else np.asarray(run.multipliers),
+        constraint_violation=float(run.violation),
     )
