@@ -205,7 +205,7 @@ def solve(
     if locked and locking == "reduced":  # solve over the reduced robot, answer in full q
         if isinstance(residual, Residual):  # a residual object of the full robot: the same one on the arm
             residual = type(residual)(arm, residual.target, residual.robot.frame_name(residual.frame_id))
-        res = solve(arm, target, q0=arm.reduce(q0), method=method,
+        res = solve(arm, target, q0=None if seeded else arm.reduce(q0), method=method,  # (None: the arm's seeds)
                     residual=residual, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
                     rng=rng, frame=robot.frame_name(frame), constraints=_rebind(constraints, arm),
                     record_path=record_path)
@@ -220,7 +220,9 @@ def solve(
         fixed = (_fixed_v(robot, arm_values), q0.copy(), _fixed_q(robot, arm_values), locking)
 
     seeds = None  # restarts after the nearest seed: the next clusters' best samples, then random draws
-    if seeded and not locked:  # the nearest of the robot's precomputed FK samples: fewer iterations than from neutral
+    if seeded and locked:  # (q0 is the arm's nearest seed already)
+        seeds = arm.seed_table(robot.frame_name(frame))
+    elif seeded:  # the nearest of the robot's precomputed FK samples: fewer iterations than from neutral
         seeds = robot.seed_table(frame)
         q0 = seeds.nearest(target)
 
@@ -262,6 +264,8 @@ def solve(
                 next(seeds)  # the nearest: tried already
             q_start = next(seeds, None)
             if q_start is not None:
+                if fixed is not None:
+                    q_start = arm.expand(q_start)
                 continue
             seeds = None
         if not isinstance(rng, np.random.Generator):

@@ -170,10 +170,11 @@ def test_the_lean_default_loop_follows_the_generic_loop(robots, monkeypatch):
 
 def test_q0_none_starts_from_the_seed_table(robots):
     robot = robots["kinova_j2n6s300"]
-    T = robot.fk(robot.random_configuration(21))
-    res = kinik.solve(robot, T)
-    np.testing.assert_array_equal(res.path[0], robot.seed_table().nearest(T))
-    assert res.success
+    for i in range(5):
+        T = robot.fk(robot.random_configuration(21 + i))
+        res = kinik.solve(robot, T, restarts=0)  # one start: the nearest sample's
+        np.testing.assert_array_equal(res.path[0], robot.seed_table().nearest(T))
+        assert res.starts == 1 and len(res.path) > 1
 
 
 def test_restarts_after_the_seed_try_the_next_clusters_then_random_draws(robots):
