@@ -74,7 +74,8 @@ _MAX_HALVINGS = 30
 _LM_W, _LM_MIN = fast_lm.LM_W, fast_lm.LM_MIN  # Levenberg-Marquardt damping lambda = 0.01 |F|^2 + 1e-9
 _GENERIC_ONLY = False  # tests set this to check the lean loop against the generic one
 _MAX_STEP = 1.0  # rad (or m): the line search's first trial step is at most this long
-#: with q0=None, the first restarts start from the seed table's next candidates (then random draws)
+#: with q0=None, restarts begin at the seed table's next SEED_RESTARTS candidates; then every candidate
+#: again, never abandoned early (hard targets, near joint limits, need patience); then random draws
 SEED_RESTARTS = 4
 
 
@@ -238,17 +239,19 @@ def solve(
         lm_evaluate = res_obj.lm_evaluator(-1.0)  # -F and J_lm (see fast_lm)
     best: _Run | None = None
     total, starts = 0, 0
-    q_start = q0
+    q_start, patient = q0, False  # patient: this start is never abandoned early (see fast_lm)
+    plan = None  # with seeds: the table's candidates, each tried fast, then each again patiently
     while True:
         starts += 1
+        can_abandon = starts <= restarts and not patient
         if lean:  # the default's lean loop (kinik.fast_lm): the same iterates, fewer calls
             *fields, current = run_lm(robot, res_obj, lm_evaluate, q_start, tol, max_iter, deadline, record_path,
-                                      starts <= restarts)
+                                      can_abandon)
             run = _Run(*fields, current=current)
         else:
             seen = [q_start, np.inf]  # the run's best iterate, returned when it fails (unconstrained)
             run = _run(robot, res_obj, cons, method, q_start, tol, max_iter, deadline, fixed, record_path,
-                       can_abandon=starts <= restarts, seen=seen)
+                       can_abandon=can_abandon, seen=seen)
             if not run.converged and not cons and seen[1] < run.f:
                 run.q, run.f = seen[0], seen[1]
         total += run.iterations
@@ -258,16 +261,15 @@ def solve(
             best.current = False  # a later run moved the residual's state
         if best.converged or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
             break
-        if seeds is not None:  # (the SeedTable until its candidates are asked for, then their iterator)
-            if not hasattr(seeds, "__next__"):
-                seeds = seeds.candidates(target, 1 + SEED_RESTARTS)
-                next(seeds)  # the nearest: tried already
-            q_start = next(seeds, None)
-            if q_start is not None:
-                if fixed is not None:
-                    q_start = arm.expand(q_start)
-                continue
-            seeds = None
+        if seeds is not None and plan is None:  # first restart: the candidates (the nearest was start 1)
+            found = list(seeds.candidates(target, 1 + SEED_RESTARTS))
+            if fixed is not None:
+                found = [arm.expand(c) for c in found]
+            plan = ([(c, False) for c in found[1:]] + [(c, True) for c in found])[::-1]  # (start, patient), popped
+        if plan:
+            q_start, patient = plan.pop()
+            continue
+        patient = False
         if not isinstance(rng, np.random.Generator):
             rng = _as_rng(rng)  # made on first restart: a Generator costs ~10 us
         if fixed is None:
