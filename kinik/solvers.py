@@ -170,7 +170,8 @@ def solve(
         max_iter: iterations per start (default 100; 500 for newton-raphson).
         restarts: extra starts from random configurations within the limits, tried while
             unsuccessful (default 20; 0 for a single run from q0); `timeout` (s) bounds the
-            whole solve's time.
+            time from the first start on (a robot's first solve without q0 builds its seed
+            table, about 0.3 s, before the clock starts).
         rng: seed or `numpy.random.Generator` for the restarts (default seed 0: repeatable).
         frame: the frame to place (default the robot's end effector).
         constraints: equality constraints c(q) = 0 (`kinik.Plane`, ...), solved by KKT steps.
@@ -234,7 +235,7 @@ def solve(
     cons = _bind_constraints(constraints, robot, q0)
 
     lean = method == "levenberg-marquardt" and not cons and fixed is None and not _GENERIC_ONLY
-    deadline = None if timeout is None else start_time + timeout
+    deadline = None if timeout is None else time.perf_counter() + timeout  # after a first call's table build
     if lean:
         lm_evaluate = res_obj.lm_evaluator(-1.0)  # -F and J_lm (see fast_lm)
     best: _Run | None = None
