@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 import time
 
-import eigenpy
 import numpy as np
 import pinocchio as pin
 
@@ -46,7 +45,7 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
     vq, vv, plain = robot._vq, robot._vv, robot._plain  # plain: q and v indices coincide
     Jr, G = res.Jr, res.G  # Jr = [J_lm | -F]; G = Jr^T Jr, written in place; M, g and the diagonal are views of it
     M, g, diag, JrT = res.G_views
-    integrate, LLT, matmul, count, clock = pin.integrate, eigenpy.LLT, np.matmul, np.count_nonzero, time.perf_counter
+    integrate, llt, matmul, count, clock = pin.integrate, res.llt, np.matmul, np.count_nonzero, time.perf_counter
     w, lam_min, inf, k = LM_W, LM_MIN, math.inf, nv * (nv + 2)  # G.item(k) = G[nv, nv] = |F|^2
     tol2 = tol * tol
     if deadline is None:
@@ -64,13 +63,15 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
         if e2 < tol2:
             return q, 0.5 * e2, it - 1, "converged", True, path, errors, True
         diag += w * e2 + lam_min  # M = J^T J + lambda I
-        dq = LLT(M).solve(g)  # the step: dq = -(J^T J + lambda I)^-1 J^T F, since g = -J^T F here
+        llt.compute(M)
+        dq = llt.solve(g)  # the step: dq = -(J^T J + lambda I)^-1 J^T F, since g = -J^T F here
         if at_bound:  # joints on a limit that the step pushes outward are frozen, and the step solved again
             out = side * dq < 0  # side: +1 on a lower limit, -1 on an upper one (tangent indices)
             if count(out):
                 diag += FREEZE * out  # a huge diagonal: no step there
                 g[out] = 0.0
-                dq = LLT(M).solve(g)
+                llt.compute(M)
+                dq = llt.solve(g)
                 dq[out] = 0.0  # exactly: a frozen joint stays on its limit
         q_new = integrate(model, q, dq)
         at_bound = count((q_new <= lower) | (q_new >= upper)) > 0

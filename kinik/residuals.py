@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import eigenpy
 import numpy as np
 import pinocchio as pin
 
@@ -89,6 +90,7 @@ class Residual:
         nv = robot.nv
         self.G = np.empty((nv + 1, nv + 1))
         self.G_views = (self.G[:nv, :nv], self.G[:nv, nv], self.G.ravel()[: nv * (nv + 2) : nv + 2], self.Jr.T)
+        self.llt = eigenpy.LLT(np.eye(nv))  # one Cholesky object, refactored in place (half the cost of a new one)
         self.retarget(self._parse(target))
 
     def evaluate(self, q: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:

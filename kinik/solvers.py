@@ -263,12 +263,14 @@ def solve(
         if best.converged or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
             break
         if seeds is not None and plan is None:  # first restart: the candidates (the nearest was start 1)
-            found = list(seeds.candidates(target, 1 + SEED_RESTARTS))
-            if fixed is not None:
-                found = [arm.expand(c) for c in found]
-            plan = ([(c, False) for c in found[1:]] + [(c, True) for c in found])[::-1]  # (start, patient), popped
+            k = 1 + SEED_RESTARTS
+            drawn, found = seeds.candidates(target, k), []  # drawn lazily: most solves need one or two
+            plan = ([(i, False) for i in range(1, k)] + [(i, True) for i in range(k)])[::-1]  # popped from the end
         if plan:
-            q_start, patient = plan.pop()
+            i, patient = plan.pop()
+            while len(found) <= i:
+                found.append(next(drawn))
+            q_start = found[i] if fixed is None else arm.expand(found[i])
             continue
         patient = False
         if not isinstance(rng, np.random.Generator):
