@@ -30,7 +30,7 @@ LM_W, LM_MIN = 0.01, 1e-9  # damping lambda = LM_W |F|^2 + LM_MIN
 #: while restarts remain, sooner (a fresh start is cheaper than a slow one), and after
 #: ABANDON error increases
 PATIENCE, REL = 15, 1e-3
-PATIENCE_RESTARTING, REL_RESTARTING = 3, 0.05
+PATIENCE_RESTARTING, REL_RESTARTING = 2, 0.05
 ABANDON = 2
 FREEZE = 1e12  # added to the diagonal of a joint frozen on a limit (its step becomes ~1e-12 of the others')
 
@@ -53,8 +53,9 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
     evaluate(q)
     matmul(JrT, Jr, out=G)  # [[J^T J, -J^T F], [-F^T J, |F|^2]]
     e2 = G.item(k)  # |F|^2, a Python float (cheaper arithmetic than numpy scalars)
-    at_bound = count((q <= lower) | (q >= upper)) > 0  # (count_nonzero: cheaper than .any())
-    side = _side(q, lower, upper, vq, vv, plain, nv) if at_bound else None
+    low, high = q <= lower, q >= upper
+    at_bound = count(low | high) > 0  # (count_nonzero: cheaper than .any())
+    side = (low.astype(float) - high if plain else _side(low, high, vq, vv, nv)) if at_bound else None
     path, errors = ([q.copy()], [e2**0.5]) if record_path else (None, None)
     increases, best_e2, best_it = 0, e2, 0  # best_e2: the last error that improved on the one before by REL
     min_q, min_e2 = q, e2  # the best iterate, returned when the start fails
@@ -74,11 +75,12 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
                 dq = llt.solve(g)
                 dq[out] = 0.0  # exactly: a frozen joint stays on its limit
         q_new = integrate(model, q, dq)
-        at_bound = count((q_new <= lower) | (q_new >= upper)) > 0
+        low, high = q_new <= lower, q_new >= upper
+        at_bound = count(low | high) > 0
         if at_bound:  # project onto the limits
             np.maximum(q_new, lower, out=q_new)
             np.minimum(q_new, upper, out=q_new)
-            side = _side(q_new, lower, upper, vq, vv, plain, nv)
+            side = low.astype(float) - high if plain else _side(low, high, vq, vv, nv)
         evaluate(q_new)
         matmul(JrT, Jr, out=G)
         e2_new = G.item(k)
@@ -107,10 +109,9 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
     return min_q, 0.5 * min_e2, max_iter, "max_iter", False, path, errors, False
 
 
-def _side(q, lower, upper, vq, vv, plain, nv) -> np.ndarray:
-    """Per tangent index: +1 for a joint on its lower limit, -1 on its upper limit, 0 elsewhere."""
-    if plain:
-        return (q <= lower).astype(float) - (q >= upper)
+def _side(low, high, vq, vv, nv) -> np.ndarray:
+    """Per tangent index: +1 for a joint on its lower limit, -1 on its upper limit, 0 elsewhere
+    (low, high: q <= lower, q >= upper; vq, vv: q and v indices of the vector-space joints)."""
     side = np.zeros(nv)
-    side[vv] = (q[vq] <= lower[vq]).astype(float) - (q[vq] >= upper[vq])
+    side[vv] = low[vq].astype(float) - high[vq]
     return side

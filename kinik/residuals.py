@@ -226,19 +226,20 @@ class PoseResidual(Residual):
         model, data, fid, r, J = self.model, self.data, self.frame_id, self.r, self.J
         jacobians, placement, frame_jacobian, log6, LOCAL = (pin.computeJointJacobians, pin.updateFramePlacement,
                                                              pin.getFrameJacobian, pin.log6, pin.LOCAL)
-        if sign == 1.0:
-            to_target = self.T_target.actInv  # F = log6(T*^-1 T(q))
-        else:
-            T_target = self.T_target  # -F = log6(T(q)^-1 T*): log6(M^-1) = -log6(M)
-
-            def to_target(oMf):
-                return oMf.actInv(T_target)
+        T_target = self.T_target
 
         def lm_evaluate(q):
             jacobians(model, data, q)
-            r[:] = log6(to_target(placement(model, data, fid))).vector  # sign * F
+            r[:] = log6(T_target.actInv(placement(model, data, fid))).vector  # F = log6(T*^-1 T(q))
             J[:] = frame_jacobian(model, data, fid, LOCAL)  # J_lm = J_local (Jlog6 = I + O(|F|))
 
+        def lm_evaluate_negated(q):
+            jacobians(model, data, q)
+            r[:] = log6(placement(model, data, fid).actInv(T_target)).vector  # -F = log6(T(q)^-1 T*) (log6(M^-1) = -log6(M))
+            J[:] = frame_jacobian(model, data, fid, LOCAL)
+
+        if sign == -1.0:
+            return lm_evaluate_negated
         return lm_evaluate
 
     def second_order(self, q):

@@ -47,6 +47,7 @@ False and a message that says so ("infeasible: ...").
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -781,9 +782,17 @@ def _result(robot, res, target, run: _Run, total, starts, method, elapsed) -> IK
     return IKResult(
         q=run.q, success=bool(run.converged), iterations=run.iterations, iterations_total=total,
         error=math.hypot(*e), position_error=position_error, orientation_error=rot_err,
-        path=np.array(run.path) if run.path else np.empty((0, robot.nq)),
-        errors=np.array(run.errors, dtype=float) if run.errors else np.empty(0),
+        path=np.array(run.path) if run.path else _empty(0, robot.nq),
+        errors=np.array(run.errors, dtype=float) if run.errors else _empty(0),
         time=elapsed, method=method, residual=res.name, message=run.message, starts=starts,
-        multipliers=np.zeros(0) if run.multipliers is None else np.asarray(run.multipliers),
+        multipliers=_empty(0) if run.multipliers is None else np.asarray(run.multipliers),
         constraint_violation=float(run.violation),
     )
+
+
+@functools.lru_cache(maxsize=None)
+def _empty(*shape: int) -> np.ndarray:
+    """A read-only empty array (record_path=False, no constraints): one per shape, shared."""
+    a = np.zeros(shape)
+    a.flags.writeable = False
+    return a
