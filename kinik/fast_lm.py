@@ -45,13 +45,14 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
     vq, vv, plain = robot._vq, robot._vv, robot._plain  # plain: q and v indices coincide
     Jr, G = res.Jr, res.G  # Jr = [J_lm | -F]; G = Jr^T Jr, written in place; M, g and the diagonal are views of it
     M, g, diag, JrT = res.G_views
-    integrate, llt, matmul, count, clock = pin.integrate, res.llt, np.matmul, np.count_nonzero, time.perf_counter
+    integrate, llt, count, clock = pin.integrate, res.llt, np.count_nonzero, time.perf_counter
     w, lam_min, inf, k = LM_W, LM_MIN, math.inf, nv * (nv + 2)  # G.item(k) = G[nv, nv] = |F|^2
     tol2 = tol * tol
     if deadline is None:
         deadline = inf
+    gram = JrT.dot  # gram(Jr, out=G): G = Jr^T Jr (the ndarray method: half the cost of np.matmul's dispatch)
     evaluate(q)
-    matmul(JrT, Jr, out=G)  # [[J^T J, -J^T F], [-F^T J, |F|^2]]
+    gram(Jr, out=G)  # [[J^T J, -J^T F], [-F^T J, |F|^2]]
     e2 = G.item(k)  # |F|^2, a Python float (cheaper arithmetic than numpy scalars)
     low, high = q <= lower, q >= upper
     at_bound = count(low | high) > 0  # (count_nonzero: cheaper than .any())
@@ -82,7 +83,7 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
             np.minimum(q_new, upper, out=q_new)
             side = low.astype(float) - high if plain else _side(low, high, vq, vv, nv)
         evaluate(q_new)
-        matmul(JrT, Jr, out=G)
+        gram(Jr, out=G)
         e2_new = G.item(k)
         if e2_new < min_e2:  # progress (the usual case)
             min_q, min_e2 = q_new, e2_new
