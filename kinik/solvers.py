@@ -22,9 +22,9 @@ methods, and LM with constraints, use the exact Jacobian.
 The loop is written once (`_run`): q <- clip(integrate(q, alpha dq), lower, upper) —
 joint limits hold in every iterate by projection (continuous joints stay on
 their circle: `pinocchio.integrate`); a joint on a limit that the step would push
-further out is frozen and the step solved again (a small active set). Random
-restarts within the limits follow until success, the restart count or the time
-budget. The default (Levenberg-Marquardt, no constraints, no locked joints) runs
+further out is frozen and the step solved again (a small active set). Restarts
+follow until success, the restart count or the time budget: from the seed table's
+next candidates (without q0), then random configurations within the limits. The default (Levenberg-Marquardt, no constraints, no locked joints) runs
 the same iterations in `kinik.fast_lm`, a leaner copy of this loop for speed; a
 test checks that the two follow the same iterates.
 
@@ -169,8 +169,9 @@ def solve(
             min(tol, 1e-10) and either |F| < tol or a KKT point (see the module's docstring):
             the distance to the target is then reported (`position_error`), it need not be 0.
         max_iter: iterations per start (default 100; 500 for newton-raphson).
-        restarts: extra starts from random configurations within the limits, tried while
-            unsuccessful (default 20; 0 for a single run from q0); `timeout` (s) bounds the
+        restarts: extra starts, tried while unsuccessful (default 20; 0 for a single run from q0):
+            with q0=None the seed table's next candidates, then the same again never abandoned
+            early (SEED_RESTARTS), then random configurations within the limits; `timeout` (s) bounds the
             time from the first start on (a robot's first solve without q0 builds its seed
             table, about 0.3 s, before the clock starts).
         rng: seed or `numpy.random.Generator` for the restarts (default seed 0: repeatable).
