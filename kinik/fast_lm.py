@@ -29,7 +29,7 @@ LM_W, LM_MIN = 0.01, 1e-9  # damping lambda = LM_W |F|^2 + LM_MIN
 #: a start stops after PATIENCE iterations that did not improve the best error by REL;
 #: while restarts remain, sooner (a fresh start is cheaper than a slow one), and after
 #: ABANDON error increases
-PATIENCE, REL = 15, 1e-3
+PATIENCE, REL = 8, 1e-3
 PATIENCE_RESTARTING, REL_RESTARTING = 2, 0.05
 ABANDON = 2
 FREEZE = 1e12  # added to the diagonal of a joint frozen on a limit (its step becomes ~1e-12 of the others')

@@ -75,8 +75,8 @@ _MAX_HALVINGS = 30
 _LM_W, _LM_MIN = fast_lm.LM_W, fast_lm.LM_MIN  # Levenberg-Marquardt damping lambda = 0.01 |F|^2 + 1e-9
 _GENERIC_ONLY = False  # tests set this to check the lean loop against the generic one
 _MAX_STEP = 1.0  # rad (or m): the line search's first trial step is at most this long
-#: with q0=None, restarts begin at the seed table's next SEED_RESTARTS candidates; then every candidate
-#: again, never abandoned early (hard targets, near joint limits, need patience); then random draws
+#: with q0=None, restarts begin at the seed table's next SEED_RESTARTS candidates (abandoned early when
+#: slow); then random draws, never abandoned early (hard targets, near a limit or a singularity, need patience)
 SEED_RESTARTS = 4
 
 
@@ -170,8 +170,8 @@ def solve(
             the distance to the target is then reported (`position_error`), it need not be 0.
         max_iter: iterations per start (default 100; 500 for newton-raphson).
         restarts: extra starts, tried while unsuccessful (default 20; 0 for a single run from q0):
-            with q0=None the seed table's next candidates, then the same again never abandoned
-            early (SEED_RESTARTS), then random configurations within the limits; `timeout` (s) bounds the
+            with q0=None the seed table's next SEED_RESTARTS candidates (abandoned early when slow),
+            then random configurations within the limits (never abandoned early); `timeout` (s) bounds the
             time from the first start on (a robot's first solve without q0 builds its seed
             table, about 0.3 s, before the clock starts).
         rng: seed or `numpy.random.Generator` for the restarts (default seed 0: repeatable).
@@ -243,7 +243,6 @@ def solve(
     best: _Run | None = None
     total, starts = 0, 0
     q_start, patient = q0, False  # patient: this start is never abandoned early (see fast_lm)
-    plan = None  # with seeds: the table's candidates, each tried fast, then each again patiently
     while True:
         starts += 1
         can_abandon = starts <= restarts and not patient
@@ -264,17 +263,16 @@ def solve(
             best.current = False  # a later run moved the residual's state
         if best.converged or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
             break
-        if seeds is not None and plan is None:  # first restart: the candidates (the nearest was start 1)
-            k = 1 + SEED_RESTARTS
-            drawn, found = seeds.candidates(target, k), []  # drawn lazily: most solves need one or two
-            plan = ([(i, False) for i in range(1, k)] + [(i, True) for i in range(k)])[::-1]  # popped from the end
-        if plan:
-            i, patient = plan.pop()
-            while len(found) <= i:
-                found.append(next(drawn))
-            q_start = found[i] if fixed is None else arm.expand(found[i])
-            continue
-        patient = False
+        if seeds is not None:  # the table's next candidates (the nearest was start 1), drawn lazily
+            if not hasattr(seeds, "__next__"):
+                seeds = seeds.candidates(target, 1 + SEED_RESTARTS)
+                next(seeds)
+            q_start = next(seeds, None)
+            if q_start is not None:
+                q_start = q_start if fixed is None else arm.expand(q_start)
+                continue
+            seeds = None
+        patient = True  # random starts: hard targets (near a limit or a singularity) need patience
         if not isinstance(rng, np.random.Generator):
             rng = _as_rng(rng)  # made on first restart: a Generator costs ~10 us
         if fixed is None:
@@ -309,8 +307,9 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
     increases, lam, mu = 0, np.zeros(0), 1.0
     best_f, best_it = f, 0  # progress watch: a start that stops improving is abandoned
     patience, rel = (30 if method == "newton-raphson" else 15), 1e-3
-    if method == "levenberg-marquardt" and can_abandon:  # as in kinik.fast_lm
-        patience, rel = fast_lm.PATIENCE_RESTARTING, fast_lm.REL_RESTARTING
+    if method == "levenberg-marquardt":  # as in kinik.fast_lm
+        patience, rel = ((fast_lm.PATIENCE_RESTARTING, fast_lm.REL_RESTARTING) if can_abandon
+                         else (fast_lm.PATIENCE, fast_lm.REL))
     fixed_v = fixed[0] if fixed is not None else None
     for it in range(1, max_iter + 1):
         if fixed is not None and fixed[3] == "zero-column":

@@ -195,25 +195,22 @@ def test_restarts_after_the_seed_try_the_next_clusters_then_random_draws(robots)
         assert len({c.tobytes() for c in candidates}) == len(candidates)  # one per cluster: all different
         res = kinik.solve(robot, T, rng=0)
         assert res.success
-        k = len(candidates)
-        if res.starts > 1:  # starts 2..k: candidates 2..k (abandoned early if slow), then 1..k again (patiently)
-            seen.add(res.starts <= 2 * k)
-            if res.starts <= k:
+        if res.starts > 1:  # the winning run began at the start-th candidate, or at a random draw after them
+            seen.add(res.starts <= len(candidates))
+            if res.starts <= len(candidates):
                 np.testing.assert_array_equal(res.path[0], candidates[res.starts - 1])
-            elif res.starts <= 2 * k:
-                np.testing.assert_array_equal(res.path[0], candidates[res.starts - k - 1])
     assert True in seen  # some target needed a restart from the table
 
 
-@pytest.mark.parametrize("name,index", [("kinova_j2n6s300", 209), ("panda", 153), ("panda", 958)])
-def test_hard_targets_are_reached_by_patient_restarts_from_the_table(robots, name, index):
-    # benchmark targets (bench: seed 0) on which every early-abandoned start fails: the table's
-    # candidates, tried again without early abandonment, reach them
+@pytest.mark.parametrize("name,index", [("kinova_j2n6s300", 944), ("panda", 162), ("panda", 958)])
+def test_hard_targets_are_reached_by_patient_random_restarts(robots, name, index):
+    # benchmark targets (bench: seed 0) that none of the table's candidates reaches: random starts,
+    # never abandoned early, do (their solutions lie near a joint limit or a singularity)
     robot = robots[name]
     rng = np.random.default_rng(0)
     q = [robot.random_configuration(rng) for _ in range(index + 1)][index]
     res = kinik.solve(robot, robot.fk(q))
-    assert res.success and res.starts > 1 + solvers.SEED_RESTARTS  # the patient phase won
+    assert res.success and res.starts > 1 + solvers.SEED_RESTARTS  # a random start won
     assert robot.within_limits(res.q)
 
 
