@@ -2,7 +2,7 @@
 
 IK from the nearest sample needs fewer iterations than from a fixed posture;
 when it fails, the best samples of the next clusters (`candidates`) are better
-restarts than random configurations (measured: 44-61 % of them converge where the
+restarts than random configurations (measured on a 20,000-sample table: 44-61 % of them converge where the
 nearest failed, against 31-33 % of random starts).
 
 The table holds `n` configurations drawn within the joint limits (a fixed
