@@ -91,8 +91,8 @@ class SeedTable:
 
 
 def _draw(robot: Robot, rng: np.random.Generator, n: int) -> np.ndarray:
-    """n configurations uniform within the limits, as `robot.random_configuration` draws them, in one go
-    for revolute, prismatic and continuous joints (a continuous joint: (cos t, sin t), t uniform)."""
+    """n configurations uniform within the limits, like `robot.random_configuration`'s, drawn in one go
+    for revolute, prismatic and continuous joints (a continuous joint: (cos t, sin t), t uniform in [-pi, pi))."""
     model = robot.model
     vector = robot._vector_q_to_v[:, 0]
     if len(vector) + 2 * len(robot._continuous) != robot.nq:  # other joint kinds: one at a time

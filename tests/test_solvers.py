@@ -214,6 +214,21 @@ def test_hard_targets_are_reached_by_patient_random_restarts(robots, name, index
     assert robot.within_limits(res.q)
 
 
+@pytest.mark.parametrize("name", ["panda", "kinova"])  # kinova: continuous joints (cos, sin)
+def test_seed_table_samples_lie_within_the_limits_and_match_their_poses(robots, name):
+    robot = robots[name]
+    table = robot.seed_table()
+    assert table.q.shape == (100_000, robot.nq)
+    assert np.all(table.q >= robot.lower) and np.all(table.q <= robot.upper)
+    for j in robot._continuous:
+        i = robot.model.joints[j].idx_q
+        np.testing.assert_allclose(np.hypot(table.q[:, i], table.q[:, i + 1]), 1.0, atol=1e-12)
+    for k in range(0, 100_000, 9973):  # the stored poses are the samples' FK
+        T = robot.fk(table.q[k])
+        np.testing.assert_allclose(table.positions[k], T.translation, atol=1e-12)
+        assert abs(abs(table.quaternions[k] @ pin.Quaternion(T.rotation).coeffs()) - 1) < 1e-12
+
+
 def test_seed_table_finds_a_sample_near_the_target(robots):
     robot = robots["panda"]
     table = robot.seed_table()
