@@ -769,14 +769,15 @@ def _rebind(constraints, arm: Robot):
 
 def _result(robot, res, target, run: _Run, total, starts, method, elapsed) -> IKResult:
     r = res.r if run.current else res.evaluate(run.q, jacobian=False)[0]  # leaves the frame's pose in res.data
-    p = res.data.oMf[res.frame_id].translation
+    oMf = pin.updateFramePlacement(res.model, res.data, res.frame_id)  # (cheaper than reading data.oMf)
+    p = oMf.translation
     e = r.tolist()  # (Python floats: math's norms are cheaper than numpy's on 3 to 12 numbers)
     if isinstance(target, pin.SE3):
         position_error = math.dist(p.tolist(), target.translation.tolist())
         if res.name == "pose":  # the angular part of log6(T*^-1 T) is log3(R*^T R)
             rot_err = math.hypot(*e[3:])
         else:
-            rot_err = float(np.linalg.norm(pin.log3(res.data.oMf[res.frame_id].rotation.T @ target.rotation)))
+            rot_err = float(np.linalg.norm(pin.log3(oMf.rotation.T @ target.rotation)))
     else:
         position_error, rot_err = math.dist(p.tolist(), target.tolist()), 0.0
     return IKResult(
