@@ -45,7 +45,7 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
     vq, vv, plain = robot._vq, robot._vv, robot._plain  # plain: q and v indices coincide
     Jr, G = res.Jr, res.G  # Jr = [J_lm | -F]; G = Jr^T Jr, written in place; M, g and the diagonal are views of it
     M, g, diag, JrT = res.G_views
-    integrate, llt, count, clock = pin.integrate, res.llt, np.count_nonzero, time.perf_counter
+    integrate, llt, clock = pin.integrate, res.llt, time.perf_counter
     w, lam_min, inf, k = LM_W, LM_MIN, math.inf, nv * (nv + 2)  # G.item(k) = G[nv, nv] = |F|^2
     tol2 = tol * tol
     if deadline is None:
@@ -54,8 +54,9 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
     evaluate(q)
     gram(Jr, out=G)  # [[J^T J, -J^T F], [-F^T J, |F|^2]]
     e2 = G.item(k)  # |F|^2, a Python float (cheaper arithmetic than numpy scalars)
+    clear, clear_v = bytes(len(q)), bytes(nv)  # the bytes of all-False bool arrays of sizes nq, nv
     low, high = q <= lower, q >= upper
-    at_bound = count(low | high) > 0  # (count_nonzero: cheaper than .any())
+    at_bound = (low | high).tobytes() != clear
     side = (low.astype(float) - high if plain else _side(low, high, vq, vv, nv)) if at_bound else None
     path, errors = ([q.copy()], [e2**0.5]) if record_path else (None, None)
     increases, best_e2, best_it = 0, e2, 0  # best_e2: the last error that improved on the one before by REL
@@ -69,7 +70,7 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
         dq = llt.solve(g)  # the step: dq = -(J^T J + lambda I)^-1 J^T F, since g = -J^T F here
         if at_bound:  # joints on a limit that the step pushes outward are frozen, and the step solved again
             out = side * dq < 0  # side: +1 on a lower limit, -1 on an upper one (tangent indices)
-            if count(out):
+            if out.tobytes() != clear_v:
                 diag += FREEZE * out  # a huge diagonal: no step there
                 g[out] = 0.0
                 llt.compute(M)
@@ -77,7 +78,7 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
                 dq[out] = 0.0  # exactly: a frozen joint stays on its limit
         q_new = integrate(model, q, dq)
         low, high = q_new <= lower, q_new >= upper
-        at_bound = count(low | high) > 0
+        at_bound = (low | high).tobytes() != clear  # (cheaper than count_nonzero or .any())
         if at_bound:  # project onto the limits
             np.maximum(q_new, lower, out=q_new)
             np.minimum(q_new, upper, out=q_new)

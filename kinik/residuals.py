@@ -30,6 +30,9 @@ from .robot import Robot, frame_hessian
 __all__ = ["Residual", "PositionResidual", "PoseResidual", "MatrixResidual", "RESIDUALS", "make_residual", "as_target"]
 
 
+_ALL_16 = b"\x01" * 16  # the bytes of a 4x4 bool array that is all True
+
+
 def as_target(target) -> pin.SE3 | np.ndarray:
     """A pose (`pinocchio.SE3`) from an SE3 or a 4x4 array, or a position (3-vector, m).
 
@@ -37,7 +40,7 @@ def as_target(target) -> pin.SE3 | np.ndarray:
     rotation block is not a rotation.
     """
     if isinstance(target, pin.SE3):
-        if np.count_nonzero(np.isfinite(target.homogeneous)) < 16:  # (cheaper than .all(): solve's hot path)
+        if np.isfinite(target.homogeneous).tobytes() != _ALL_16:  # (cheaper than .all(): solve's hot path)
             raise InvalidInputError("target pose has NaN or inf entries")
         return target.copy()
     try:
