@@ -243,6 +243,7 @@ def solve(
     best: _Run | None = None
     total, starts = 0, 0
     q_start, patient = q0, False  # patient: this start is never abandoned early (see fast_lm)
+    candidates = None  # with seeds: an iterator over the table's next candidates
     while True:
         starts += 1
         can_abandon = starts <= restarts and not patient
@@ -263,15 +264,13 @@ def solve(
             best.current = False  # a later run moved the residual's state
         if best.converged or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
             break
-        if seeds is not None:  # the table's next candidates (the nearest was start 1), drawn lazily
-            if not hasattr(seeds, "__next__"):
-                seeds = seeds.candidates(target, 1 + SEED_RESTARTS)
-                next(seeds)
-            q_start = next(seeds, None)
-            if q_start is not None:
-                q_start = q_start if fixed is None else arm.expand(q_start)
-                continue
-            seeds = None
+        if seeds is not None and candidates is None:  # the first restart: the table's next candidates
+            candidates = seeds.candidates(target, 1 + SEED_RESTARTS)  # (drawn lazily: most solves need one)
+            next(candidates)  # the nearest: start 1
+        q_start = next(candidates, None) if candidates is not None else None
+        if q_start is not None:
+            q_start = q_start if fixed is None else arm.expand(q_start)
+            continue
         patient = True  # random starts: hard targets (near a limit or a singularity) need patience
         if not isinstance(rng, np.random.Generator):
             rng = _as_rng(rng)  # made on first restart: a Generator costs ~10 us
