@@ -221,6 +221,21 @@ class Robot:
         dq[other] = rng.uniform(-np.pi, np.pi, other.size)  # continuous joints: a uniform angle on the circle
         return pin.integrate(self.model, q, dq)
 
+    def random_configurations(self, n: int, rng: int | np.random.Generator | None = None) -> np.ndarray:
+        """n configurations (n x nq) drawn like `random_configuration`'s, in one go for revolute,
+        prismatic and continuous joints (not the stream of n calls of `random_configuration`)."""
+        rng = _as_rng(rng)
+        vq = self._vector_q_to_v[:, 0]
+        if len(vq) + 2 * len(self._continuous) != self.nq:  # other joint kinds: one at a time
+            return np.array([self.random_configuration(rng) for _ in range(n)])
+        q = np.empty((n, self.nq))
+        q[:, vq] = self._sample_lower + self._sample_span * rng.random((n, len(vq)))
+        for j in self._continuous:  # (cos t, sin t), t uniform in [-pi, pi)
+            t = rng.uniform(-np.pi, np.pi, n)
+            i = self.model.joints[j].idx_q
+            q[:, i], q[:, i + 1] = np.cos(t), np.sin(t)
+        return q
+
     def q_from_angles(self, angles: Sequence[float] | np.ndarray) -> np.ndarray:
         """q from one plain value per degree of freedom (rad or m): q = integrate(q_zero, angles).
 

@@ -42,7 +42,7 @@ class SeedTable:
         rng = np.random.default_rng(seed)
         model, data = robot.model, robot.model.createData()
         fid = robot.frame_id(frame)
-        self.q = _draw(robot, rng, n)
+        self.q = robot.random_configurations(n, rng)
         xyzquat = np.empty((n, 7))
         for i, q in enumerate(self.q):
             pin.forwardKinematics(model, data, q)
@@ -91,18 +91,3 @@ class SeedTable:
         v[7] = 1.0
         return v
 
-
-def _draw(robot: Robot, rng: np.random.Generator, n: int) -> np.ndarray:
-    """n configurations uniform within the limits, like `robot.random_configuration`'s, drawn in one go
-    for revolute, prismatic and continuous joints (a continuous joint: (cos t, sin t), t uniform in [-pi, pi))."""
-    model = robot.model
-    vector = robot._vector_q_to_v[:, 0]
-    if len(vector) + 2 * len(robot._continuous) != robot.nq:  # other joint kinds: one at a time
-        return np.array([robot.random_configuration(rng) for _ in range(n)])
-    q = np.empty((n, robot.nq))
-    q[:, vector] = robot._sample_lower + robot._sample_span * rng.random((n, len(vector)))
-    for j in robot._continuous:
-        t = rng.uniform(-np.pi, np.pi, n)
-        i = model.joints[j].idx_q
-        q[:, i], q[:, i + 1] = np.cos(t), np.sin(t)
-    return q

@@ -190,6 +190,22 @@ def test_revolute_q_is_the_angles():
 
 
 @pytest.mark.parametrize("name", kinik.available_robots())
+def test_random_configurations_draw_many_at_once_within_limits(name):
+    r = robot(name)
+    qs = r.random_configurations(2000, 5)
+    assert qs.shape == (2000, r.nq)
+    for q in qs[:200]:
+        assert r.within_limits(q)
+        r.check_q(q)  # valid: finite, unit (cos, sin) pairs
+    np.testing.assert_array_equal(qs, r.random_configurations(2000, 5))
+    # uniform: each plain joint's mean near the middle of its (sampled) range
+    angles = np.array([r.angles_from_q(q) for q in qs[:2000]])
+    vv = r._vector_q_to_v[:, 1]
+    mid = 0.5 * (r._sample_lower + r._sample_upper)
+    assert np.all(np.abs(angles[:, vv].mean(axis=0) - mid) < 0.05 * r._sample_span + 1e-12)
+
+
+@pytest.mark.parametrize("name", kinik.available_robots())
 def test_random_configuration_within_limits_and_repeatable(name):
     r = robot(name)
     lower, upper = r.model.lowerPositionLimit, r.model.upperPositionLimit
