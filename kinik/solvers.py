@@ -24,9 +24,10 @@ joint limits hold in every iterate by projection (continuous joints stay on
 their circle: `pinocchio.integrate`); a joint on a limit that the step would push
 further out is frozen and the step solved again (a small active set). Restarts
 follow until success, the restart count or the time budget: from the seed table's
-next candidates (without q0), then random configurations within the limits. The default (Levenberg-Marquardt, no constraints, no locked joints) runs
-the same iterations in `kinik.fast_lm`, a leaner copy of this loop for speed; a
-test checks that the two follow the same iterates.
+next candidates (without q0), then random configurations within the limits. The
+default (Levenberg-Marquardt, no constraints, no locked joints) runs the same
+iterations in `kinik.fast_lm`, a leaner copy of this loop for speed; a test checks
+that the two follow the same iterates.
 
 With constraints c(q) = 0 (`kinik.constraints`), min f s.t. c = 0 with the
 Lagrangian L = f + lambda^T c (a KKT point: g + A^T lambda = 0, c = 0). Each step
