@@ -40,23 +40,19 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
     """One start. `evaluate` is `res.lm_evaluator(-1.0)`: it fills res.r = -F(q) and res.J = J_lm(q).
     Returns (q, f, iterations, message, converged, path, errors, current): q is the converged
     iterate, or else the best one; f = 1/2 |F(q)|^2; current: res.r was last evaluated at q."""
-    model, nv = robot.model, robot.nv
-    lower, upper = robot.lower, robot.upper
-    vq, vv, plain = robot._vq, robot._vv, robot._plain  # plain: q and v indices coincide
-    Jr, G = res.Jr, res.G  # Jr = [J_lm | -F]; G = Jr^T Jr, written in place; M, g and the diagonal are views of it
-    M, g, diag, JrT = res.G_views
-    integrate, llt, clock = pin.integrate, res.llt, time.perf_counter
-    w, lam_min, inf, k = LM_W, LM_MIN, math.inf, nv * (nv + 2)  # G.item(k) = G[nv, nv] = |F|^2
+    model, nv, lower, upper, vq, vv, plain, clear, clear_v = robot._lm_constants  # plain: q, v indices coincide
+    # Jr = [J_lm | -F]; G = Jr^T Jr, written in place by gram(Jr, out=G); M, g, diag: views of G;
+    # e2 = G.item(k) = G[nv, nv] = |F|^2, a Python float (cheaper arithmetic than numpy scalars)
+    Jr, G, M, g, diag, gram, llt, k = res.lm_buffers
+    integrate, clock, inf, w, lam_min = pin.integrate, time.perf_counter, math.inf, LM_W, LM_MIN
     tol2 = tol * tol
     if deadline is None:
         deadline = inf
-    gram = JrT.dot  # gram(Jr, out=G): G = Jr^T Jr (the ndarray method: half the cost of np.matmul's dispatch)
     evaluate(q)
     gram(Jr, out=G)  # [[J^T J, -J^T F], [-F^T J, |F|^2]]
-    e2 = G.item(k)  # |F|^2, a Python float (cheaper arithmetic than numpy scalars)
-    clear, clear_v = bytes(len(q)), bytes(nv)  # the bytes of all-False bool arrays of sizes nq, nv
+    e2 = G.item(k)
     low, high = q <= lower, q >= upper
-    at_bound = (low | high).tobytes() != clear
+    at_bound = (low | high).tobytes() != clear  # (clear: the bytes of an all-False array; cheaper than .any())
     side = (low.astype(float) - high if plain else _side(low, high, vq, vv, nv)) if at_bound else None
     path, errors = ([q.copy()], [e2**0.5]) if record_path else (None, None)
     increases, best_e2, best_it = 0, e2, 0  # best_e2: the last error that improved on the one before by REL
@@ -78,7 +74,7 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
                 dq[out] = 0.0  # exactly: a frozen joint stays on its limit
         q_new = integrate(model, q, dq)
         low, high = q_new <= lower, q_new >= upper
-        at_bound = (low | high).tobytes() != clear  # (cheaper than count_nonzero or .any())
+        at_bound = (low | high).tobytes() != clear
         if at_bound:  # project onto the limits
             np.maximum(q_new, lower, out=q_new)
             np.minimum(q_new, upper, out=q_new)

@@ -89,11 +89,16 @@ class Residual:
         self.Jr = np.zeros((self.size, robot.nv + 1))
         self.J = self.Jr[:, :-1]
         self.r = self.Jr[:, -1]
-        # ... and a buffer for that product, with its blocks and diagonal as views (kinik.fast_lm)
+        # ... and a buffer for that product; kinik.fast_lm's lm_buffers: the arrays, views of G's blocks
+        # M = G[:nv, :nv], g = G[:nv, nv] and diagonal, gram(Jr, out=G) = Jr^T Jr (the ndarray method: half
+        # the cost of np.matmul's dispatch), one Cholesky object refactored in place (half the cost of a
+        # new one), and the flat index of G[nv, nv] = |F|^2
         nv = robot.nv
         self.G = np.empty((nv + 1, nv + 1))
-        self.G_views = (self.G[:nv, :nv], self.G[:nv, nv], self.G.ravel()[: nv * (nv + 2) : nv + 2], self.Jr.T)
-        self.llt = eigenpy.LLT(np.eye(nv))  # one Cholesky object, refactored in place (half the cost of a new one)
+        self.llt = eigenpy.LLT(np.eye(nv))
+        self.lm_buffers = (self.Jr, self.G, self.G[:nv, :nv], self.G[:nv, nv], self.G.ravel()[: nv * (nv + 2) : nv + 2],
+                           self.Jr.T.dot, self.llt, nv * (nv + 2))
+        self._lm_evaluators: dict = {}  # sign -> lm_evaluator(sign)
         self.retarget(self._parse(target))
 
     def evaluate(self, q: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
@@ -126,9 +131,17 @@ class Residual:
 
         J_lm is the Jacobian Levenberg-Marquardt steps with: the exact dF/dq, except for the pose
         residual's (see PoseResidual). sign = -1 lets the lean loop solve for the step itself:
-        with r = -F, J^T r = -g. Rebuild it after `retarget` (it binds the target).
+        with r = -F, J^T r = -g. Made once per sign and kept: it reads the target at each call,
+        so it follows `retarget`.
         """
-        _check_sign(sign)
+        if sign != 1.0 and sign != -1.0:
+            _check_sign(sign)  # raises
+        evaluate = self._lm_evaluators.get(sign)
+        if evaluate is None:
+            evaluate = self._lm_evaluators[sign] = self._make_lm_evaluator(sign)
+        return evaluate
+
+    def _make_lm_evaluator(self, sign: float):
         evaluate, r = self._evaluate, self.r
 
         def lm_evaluate(q):
@@ -176,9 +189,8 @@ class PositionResidual(Residual):
         H = self._frame_hessian(q, pin.LOCAL_WORLD_ALIGNED)
         return np.einsum("i,ijk->jk", self.r, H[:3])  # S = sum_i F_i d2p_i/dq2
 
-    def lm_evaluator(self, sign: float = 1.0):
-        _check_sign(sign)
-        model, data, fid, r, J, p_target = self.model, self.data, self.frame_id, self.r, self.J, self.p_target
+    def _make_lm_evaluator(self, sign: float):
+        model, data, fid, r, J = self.model, self.data, self.frame_id, self.r, self.J
         jacobians, placement, frame_jacobian, LWA = (pin.computeJointJacobians, pin.updateFramePlacement,
                                                      pin.getFrameJacobian, pin.LOCAL_WORLD_ALIGNED)
 
@@ -186,10 +198,10 @@ class PositionResidual(Residual):
             jacobians(model, data, q)
             p = placement(model, data, fid).translation
             if sign == 1.0:
-                np.subtract(p, p_target, out=r)  # F = p(q) - p*
+                np.subtract(p, self.p_target, out=r)  # F = p(q) - p*
             else:
-                np.subtract(p_target, p, out=r)  # -F
-            J[:] = frame_jacobian(model, data, fid, LWA)[:3]  # dp/dq
+                np.subtract(self.p_target, p, out=r)  # -F
+            J[...] = frame_jacobian(model, data, fid, LWA)[:3]  # dp/dq
 
         return lm_evaluate
 
@@ -224,26 +236,22 @@ class PoseResidual(Residual):
             J_local = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL)
             np.matmul(pin.Jlog6(M), J_local, out=self.J)  # dF/dq = Jlog6(M) J_local
 
-    def lm_evaluator(self, sign: float = 1.0):
-        _check_sign(sign)
+    def _make_lm_evaluator(self, sign: float):
         model, data, fid, r, J = self.model, self.data, self.frame_id, self.r, self.J
         jacobians, placement, frame_jacobian, log6, LOCAL = (pin.computeJointJacobians, pin.updateFramePlacement,
                                                              pin.getFrameJacobian, pin.log6, pin.LOCAL)
-        T_target = self.T_target
 
         def lm_evaluate(q):
             jacobians(model, data, q)
-            r[:] = log6(T_target.actInv(placement(model, data, fid))).vector  # F = log6(T*^-1 T(q))
-            J[:] = frame_jacobian(model, data, fid, LOCAL)  # J_lm = J_local (Jlog6 = I + O(|F|))
+            r[...] = log6(self.T_target.actInv(placement(model, data, fid))).vector  # F = log6(T*^-1 T(q))
+            J[...] = frame_jacobian(model, data, fid, LOCAL)  # J_lm = J_local (Jlog6 = I + O(|F|))
 
         def lm_evaluate_negated(q):
             jacobians(model, data, q)
-            r[:] = log6(placement(model, data, fid).actInv(T_target)).vector  # -F = log6(T(q)^-1 T*) (log6(M^-1) = -log6(M))
-            J[:] = frame_jacobian(model, data, fid, LOCAL)
+            r[...] = log6(placement(model, data, fid).actInv(self.T_target)).vector  # -F = log6(T(q)^-1 T*) (log6(M^-1) = -log6(M))
+            J[...] = frame_jacobian(model, data, fid, LOCAL)  # ([...] =: a cheaper assignment than [:] =)
 
-        if sign == -1.0:
-            return lm_evaluate_negated
-        return lm_evaluate
+        return lm_evaluate_negated if sign == -1.0 else lm_evaluate
 
     def second_order(self, q):
         M = self.T_target.actInv(self._placement(q, True))

@@ -98,6 +98,9 @@ class Robot:
         ).reshape(-1, 2)
         self._vq, self._vv = self._vector_q_to_v[:, 0].copy(), self._vector_q_to_v[:, 1].copy()
         self._plain = model.nq == model.nv  # q and v indices coincide
+        # what kinik.fast_lm reads at each start, in one tuple (bytes(n): an all-False bool array's bytes)
+        self._lm_constants = (model, model.nv, self.lower, self.upper, self._vq, self._vv, self._plain,
+                              bytes(model.nq), bytes(model.nv))
         lo, hi = self.lower[self._vector_q_to_v[:, 0]], self.upper[self._vector_q_to_v[:, 0]]
         self._sample_lower = np.where(np.isfinite(lo), lo, -np.pi)  # unbounded: sample [-pi, pi]
         self._sample_upper = np.where(np.isfinite(hi), hi, np.pi)
@@ -148,6 +151,10 @@ class Robot:
         """Index of a frame given by name or index; None means the end effector."""
         if frame is None:
             frame = self.ee
+        if type(frame) is str:  # the usual case first (solve calls this at each target)
+            fid = self._frame_ids.get(frame)
+            if fid is not None:
+                return fid
         if isinstance(frame, (int, np.integer)) and not isinstance(frame, bool):
             if 0 <= frame < self.model.nframes:
                 return int(frame)

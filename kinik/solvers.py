@@ -126,7 +126,7 @@ class IKResult:
                 f"starts={self.starts}, time={self.time * 1e3:.3g} ms, method={self.method!r}, message={self.message!r})")
 
 
-@dataclass
+@dataclass(slots=True)
 class _Run:
     q: np.ndarray
     f: float
@@ -249,9 +249,9 @@ def solve(
         starts += 1
         can_abandon = starts <= restarts and not patient
         if lean:  # the default's lean loop (kinik.fast_lm): the same iterates, fewer calls
-            *fields, current = run_lm(robot, res_obj, lm_evaluate, q_start, tol, max_iter, deadline, record_path,
-                                      can_abandon)
-            run = _Run(*fields, current=current)
+            q, f, its, message, ok, path, errors, current = run_lm(robot, res_obj, lm_evaluate, q_start, tol,
+                                                                   max_iter, deadline, record_path, can_abandon)
+            run = _Run(q, f, its, message, ok, path, errors, None, 0.0, current)  # (positional: cheaper)
         else:
             seen = [q_start, np.inf]  # the run's best iterate, returned when it fails (unconstrained)
             run = _run(robot, res_obj, cons, method, q_start, tol, max_iter, deadline, fixed, record_path,
@@ -769,25 +769,24 @@ def _rebind(constraints, arm: Robot):
 
 def _result(robot, res, target, run: _Run, total, starts, method, elapsed) -> IKResult:
     r = res.r if run.current else res.evaluate(run.q, jacobian=False)[0]  # leaves the frame's pose in res.data
-    oMf = pin.updateFramePlacement(res.model, res.data, res.frame_id)  # (cheaper than reading data.oMf)
-    p = oMf.translation
-    e = r.tolist()  # (Python floats: math's norms are cheaper than numpy's on 3 to 12 numbers)
-    if isinstance(target, pin.SE3):
-        position_error = math.dist(p.tolist(), target.translation.tolist())
+    p = pin.updateFramePlacement(res.model, res.data, res.frame_id).translation.tolist()  # (cheaper than data.oMf)
+    # (math on Python floats: cheaper than numpy's norms on 3 to 12 numbers)
+    if type(target) is pin.SE3:
+        position_error = math.dist(p, target.translation.tolist())
         if res.name == "pose":  # the angular part of log6(T*^-1 T) is log3(R*^T R)
-            rot_err = math.hypot(*e[3:])
+            rot_err = math.hypot(*r[3:].tolist())
         else:
-            rot_err = float(np.linalg.norm(pin.log3(oMf.rotation.T @ target.rotation)))
+            rot_err = float(np.linalg.norm(pin.log3(res.data.oMf[res.frame_id].rotation.T @ target.rotation)))
     else:
-        position_error, rot_err = math.dist(p.tolist(), target.tolist()), 0.0
-    return IKResult(
-        q=run.q, success=bool(run.converged), iterations=run.iterations, iterations_total=total,
-        error=math.hypot(*e), position_error=position_error, orientation_error=rot_err,
-        path=np.array(run.path) if run.path else _empty(0, robot.nq),
-        errors=np.array(run.errors, dtype=float) if run.errors else _empty(0),
-        time=elapsed, method=method, residual=res.name, message=run.message, starts=starts,
-        multipliers=_empty(0) if run.multipliers is None else np.asarray(run.multipliers),
-        constraint_violation=float(run.violation),
+        position_error, rot_err = math.dist(p, target.tolist()), 0.0
+    error = math.sqrt(2.0 * run.f) if run.current else math.hypot(*r.tolist())  # |F(q)|, f = 1/2 |F|^2
+    no_path = run.path is None or not run.path
+    return IKResult(  # (positional: a third of the cost of keywords)
+        run.q, bool(run.converged), run.iterations, total, error, position_error, rot_err,
+        _empty(0, robot.nq) if no_path else np.array(run.path),
+        _empty(0) if no_path else np.array(run.errors, dtype=float),
+        elapsed, method, res.name, run.message, starts,
+        _empty(0) if run.multipliers is None else np.asarray(run.multipliers), float(run.violation),
     )
 
 

@@ -139,6 +139,19 @@ def test_lm_evaluator_of_the_pose_is_the_frame_jacobian_which_is_exact_to_first_
         res.lm_evaluator(2.0)
 
 
+@pytest.mark.parametrize("kind", ["position", "pose", "matrix"])
+def test_lm_evaluator_is_made_once_and_follows_retarget(kind):
+    r, q, target = problem("panda", 3)
+    other = r.fk(r.random_configuration(np.random.default_rng(9)))
+    res = make(kind, r, target)
+    evaluate = res.lm_evaluator(-1.0)
+    assert res.lm_evaluator(-1.0) is evaluate and res.lm_evaluator(1.0) is not evaluate
+    for aim in (other, target):  # the same function, aimed at each target in turn
+        res.retarget(as_target(aim.translation.copy() if kind == "position" else aim))
+        evaluate(q)
+        np.testing.assert_allclose(res.r, -make(kind, r, aim).value(q), atol=1e-14)
+
+
 # ------------------------------------------------------------- Newton terms
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("kind", ["position", "pose", "matrix"])

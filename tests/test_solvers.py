@@ -202,7 +202,7 @@ def test_restarts_after_the_seed_try_the_next_clusters_then_random_draws(robots)
     assert True in seen  # some target needed a restart from the table
 
 
-@pytest.mark.parametrize("name,index", [("kinova_j2n6s300", 944), ("panda", 162), ("panda", 958)])
+@pytest.mark.parametrize("name,index", [("kinova_j2n6s300", 944), ("panda", 322), ("panda", 958)])
 def test_hard_targets_are_reached_by_patient_random_restarts(robots, name, index):
     # benchmark targets (bench: seed 0) that none of the table's candidates reaches: random starts,
     # never abandoned early, do (their solutions lie near a joint limit or a singularity)
@@ -223,20 +223,32 @@ def test_seed_table_samples_lie_within_the_limits_and_match_their_poses(robots, 
     for j in robot._continuous:
         i = robot.model.joints[j].idx_q
         np.testing.assert_allclose(np.hypot(table.q[:, i], table.q[:, i + 1]), 1.0, atol=1e-12)
+    positions, rotations = table.positions, table.rotations
     for k in range(0, 100_000, 9973):  # the stored poses are the samples' FK
         T = robot.fk(table.q[k])
-        np.testing.assert_allclose(table.positions[k], T.translation, atol=1e-12)
-        assert abs(abs(table.quaternions[k] @ pin.Quaternion(T.rotation).coeffs()) - 1) < 1e-12
+        np.testing.assert_allclose(positions[k], T.translation, atol=1e-12)
+        np.testing.assert_allclose(rotations[k], T.rotation, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["panda", "kinova"])
+def test_seed_table_finds_each_sample_from_its_own_pose(robots, name):
+    # a sample joins the cluster whose centre scores best against its pose, and nothing scores better than
+    # distance 0: so the two-level search must return the sample itself (this checks the score and the clusters)
+    robot = robots[name]
+    table = robot.seed_table()
+    for k in range(7, 100_000, 4999):
+        np.testing.assert_array_equal(table.nearest(robot.fk(table.q[k])), table.q[k])
 
 
 def test_seed_table_finds_a_sample_near_the_target(robots):
     robot = robots["panda"]
     table = robot.seed_table()
+    positions = table.positions
     for i in range(20):
         T = robot.fk(robot.random_configuration(500 + i))
         near = robot.fk(table.nearest(T))
         # against the whole table's best position: the cluster search loses little
-        best = np.min(np.linalg.norm(table.positions - T.translation, axis=1))
+        best = np.min(np.linalg.norm(positions - T.translation, axis=1))
         assert np.linalg.norm(near.translation - T.translation) < best + 0.25
 
 
