@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import time
+from operator import lt as _lt
 
 import numpy as np
 import pinocchio as pin
@@ -36,24 +37,29 @@ FREEZE = 1e12  # added to the diagonal of a joint frozen on a limit (its step be
 
 
 def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float | None, record_path: bool,
-           can_abandon: bool):
+           can_abandon: bool, inside: bool = False):
     """One start. `evaluate` is `res.lm_evaluator(-1.0)`: it fills res.r = -F(q) and res.J = J_lm(q).
+    inside: q is strictly within the limits (a seed-table sample or a random draw), no need to test.
     Returns (q, f, iterations, message, converged, path, errors, current): q is the converged
     iterate, or else the best one; f = 1/2 |F(q)|^2; current: res.r was last evaluated at q."""
-    model, nv, lower, upper, vq, vv, plain, clear, clear_v = robot._lm_constants  # plain: q, v indices coincide
+    model, nv, lower, upper, lo, hi, vq, vv, plain, clear = robot._lm_constants  # plain: q, v indices coincide
     # Jr = [J_lm | -F]; G = Jr^T Jr, written in place by gram(Jr, out=G); M, g, diag: views of G;
     # e2 = G.item(k) = G[nv, nv] = |F|^2, a Python float (cheaper arithmetic than numpy scalars)
     Jr, G, M, g, diag, gram, llt, k = res.lm_buffers
     integrate, clock, inf, w, lam_min = pin.integrate, time.perf_counter, math.inf, LM_W, LM_MIN
-    tol2 = tol * tol
+    error, jacobian, r = evaluate.error, evaluate.jacobian, res.r  # evaluate = error, then jacobian
+    tol2, near = tol * tol, 2.0 * tol  # near: |F|^2 < 2 tol predicts convergence in one step (quadratic rate)
     if deadline is None:
         deadline = inf
     evaluate(q)
     gram(Jr, out=G)  # [[J^T J, -J^T F], [-F^T J, |F|^2]]
     e2 = G.item(k)
-    low, high = q <= lower, q >= upper
-    at_bound = (low | high).tobytes() != clear  # (clear: the bytes of an all-False array; cheaper than .any())
-    side = (low.astype(float) - high if plain else _side(low, high, vq, vv, nv)) if at_bound else None
+    at_bound, side = False, None
+    if not inside:
+        at_bound = not (all(map(_lt, lo, q.tolist())) and all(map(_lt, q.tolist(), hi)))
+        if at_bound:
+            low, high = q <= lower, q >= upper
+            side = low.astype(float) - high if plain else _side(low, high, vq, vv, nv)
     path, errors = ([q.copy()], [e2**0.5]) if record_path else (None, None)
     increases, best_e2, best_it = 0, e2, 0  # best_e2: the last error that improved on the one before by REL
     min_q, min_e2 = q, e2  # the best iterate, returned when the start fails
@@ -66,20 +72,31 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
         dq = llt.solve(g)  # the step: dq = -(J^T J + lambda I)^-1 J^T F, since g = -J^T F here
         if at_bound:  # joints on a limit that the step pushes outward are frozen, and the step solved again
             out = side * dq < 0  # side: +1 on a lower limit, -1 on an upper one (tangent indices)
-            if out.tobytes() != clear_v:
+            if out.tobytes() != clear:
                 diag += FREEZE * out  # a huge diagonal: no step there
                 g[out] = 0.0
                 llt.compute(M)
                 dq = llt.solve(g)
                 dq[out] = 0.0  # exactly: a frozen joint stays on its limit
         q_new = integrate(model, q, dq)
-        low, high = q_new <= lower, q_new >= upper
-        at_bound = (low | high).tobytes() != clear
+        ql = q_new.tolist()
+        at_bound = not (all(map(_lt, lo, ql)) and all(map(_lt, ql, hi)))  # some q <= lower or q >= upper
         if at_bound:  # project onto the limits
+            low, high = q_new <= lower, q_new >= upper
             np.maximum(q_new, lower, out=q_new)
             np.minimum(q_new, upper, out=q_new)
             side = low.astype(float) - high if plain else _side(low, high, vq, vv, nv)
-        evaluate(q_new)
+        if e2 < near:  # this step should converge (|F_new| ~ |F|^2 / 2 < tol): test |F_new| before forming J
+            error(q_new)
+            e2_new = r.dot(r).item()
+            if e2_new < tol2:
+                if record_path:
+                    path.append(q_new.copy())
+                    errors.append(e2_new**0.5)
+                return q_new, 0.5 * e2_new, it, "converged", True, path, errors, True
+            jacobian()
+        else:
+            evaluate(q_new)
         gram(Jr, out=G)
         e2_new = G.item(k)
         if e2_new < min_e2:  # progress (the usual case)

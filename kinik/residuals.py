@@ -42,7 +42,7 @@ def as_target(target) -> pin.SE3 | np.ndarray:
     if isinstance(target, pin.SE3):
         if np.isfinite(target.homogeneous).tobytes() != _ALL_16:  # (cheaper than .all(): solve's hot path)
             raise InvalidInputError("target pose has NaN or inf entries")
-        return target.copy()
+        return target  # (read, never written: no copy)
     try:
         arr = np.asarray(target, dtype=float)
     except (TypeError, ValueError):
@@ -132,7 +132,8 @@ class Residual:
         J_lm is the Jacobian Levenberg-Marquardt steps with: the exact dF/dq, except for the pose
         residual's (see PoseResidual). sign = -1 lets the lean loop solve for the step itself:
         with r = -F, J^T r = -g. Made once per sign and kept: it reads the target at each call,
-        so it follows `retarget`.
+        so it follows `retarget`. In two parts for a caller that may not need J: its attributes
+        `error(q)` (fills self.r) and then `jacobian()` (fills self.J at that q) do the same.
         """
         if sign != 1.0 and sign != -1.0:
             _check_sign(sign)  # raises
@@ -149,6 +150,7 @@ class Residual:
             if sign == -1.0:
                 np.multiply(r, -1.0, out=r)  # (not np.negative(r, out=r): numpy 2.4.6 gets it wrong on strided views)
 
+        lm_evaluate.error, lm_evaluate.jacobian = lm_evaluate, _nothing  # (here error fills J too)
         return lm_evaluate
 
     def _placement(self, q: np.ndarray, jacobian: bool) -> pin.SE3:
@@ -194,15 +196,22 @@ class PositionResidual(Residual):
         jacobians, placement, frame_jacobian, LWA = (pin.computeJointJacobians, pin.updateFramePlacement,
                                                      pin.getFrameJacobian, pin.LOCAL_WORLD_ALIGNED)
 
-        def lm_evaluate(q):
-            jacobians(model, data, q)
+        def error(q):
+            jacobians(model, data, q)  # (FK and the joint Jacobians: `jacobian` reads them)
             p = placement(model, data, fid).translation
             if sign == 1.0:
                 np.subtract(p, self.p_target, out=r)  # F = p(q) - p*
             else:
                 np.subtract(self.p_target, p, out=r)  # -F
+
+        def jacobian():
             J[...] = frame_jacobian(model, data, fid, LWA)[:3]  # dp/dq
 
+        def lm_evaluate(q):
+            error(q)
+            J[...] = frame_jacobian(model, data, fid, LWA)[:3]
+
+        lm_evaluate.error, lm_evaluate.jacobian = error, jacobian
         return lm_evaluate
 
 
@@ -241,17 +250,24 @@ class PoseResidual(Residual):
         jacobians, placement, frame_jacobian, log6, LOCAL = (pin.computeJointJacobians, pin.updateFramePlacement,
                                                              pin.getFrameJacobian, pin.log6, pin.LOCAL)
 
-        def lm_evaluate(q):
-            jacobians(model, data, q)
-            r[...] = log6(self.T_target.actInv(placement(model, data, fid))).vector  # F = log6(T*^-1 T(q))
+        if sign == 1.0:
+            def error(q):
+                jacobians(model, data, q)  # (FK and the joint Jacobians: `jacobian` reads them)
+                r[...] = log6(self.T_target.actInv(placement(model, data, fid))).vector  # F = log6(T*^-1 T(q))
+        else:
+            def error(q):  # -F = log6(T(q)^-1 T*)  (log6(M^-1) = -log6(M))
+                jacobians(model, data, q)
+                r[...] = log6(placement(model, data, fid).actInv(self.T_target)).vector  # ([...] =: cheaper than [:] =)
+
+        def jacobian():
             J[...] = frame_jacobian(model, data, fid, LOCAL)  # J_lm = J_local (Jlog6 = I + O(|F|))
 
-        def lm_evaluate_negated(q):
-            jacobians(model, data, q)
-            r[...] = log6(placement(model, data, fid).actInv(self.T_target)).vector  # -F = log6(T(q)^-1 T*) (log6(M^-1) = -log6(M))
-            J[...] = frame_jacobian(model, data, fid, LOCAL)  # ([...] =: a cheaper assignment than [:] =)
+        def lm_evaluate(q):
+            error(q)
+            J[...] = frame_jacobian(model, data, fid, LOCAL)
 
-        return lm_evaluate_negated if sign == -1.0 else lm_evaluate
+        lm_evaluate.error, lm_evaluate.jacobian = error, jacobian
+        return lm_evaluate
 
     def second_order(self, q):
         M = self.T_target.actInv(self._placement(q, True))
@@ -309,6 +325,10 @@ class MatrixResidual(Residual):
         S += W.T @ G.T @ W - np.trace(G) * (W.T @ W)  # sum <E_R, [w_j]x [w_k]x R>, using [a]x[b]x = b a^T - (a.b) I
         S += np.einsum("i,ijk->jk", E[:, 3], H[:3])  # sum e_p . d2p/dq_j dq_k
         return 0.5 * (S + S.T)
+
+
+def _nothing() -> None:
+    pass
 
 
 def _check_sign(sign) -> None:

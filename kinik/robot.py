@@ -98,9 +98,10 @@ class Robot:
         ).reshape(-1, 2)
         self._vq, self._vv = self._vector_q_to_v[:, 0].copy(), self._vector_q_to_v[:, 1].copy()
         self._plain = model.nq == model.nv  # q and v indices coincide
-        # what kinik.fast_lm reads at each start, in one tuple (bytes(n): an all-False bool array's bytes)
-        self._lm_constants = (model, model.nv, self.lower, self.upper, self._vq, self._vv, self._plain,
-                              bytes(model.nq), bytes(model.nv))
+        # what kinik.fast_lm reads at each start, in one tuple: the limits also as lists (Python's comparisons
+        # of two short lists are cheaper than numpy's), and bytes(nv), an all-False bool array's bytes
+        self._lm_constants = (model, model.nv, self.lower, self.upper, self.lower.tolist(), self.upper.tolist(),
+                              self._vq, self._vv, self._plain, bytes(model.nv))
         lo, hi = self.lower[self._vector_q_to_v[:, 0]], self.upper[self._vector_q_to_v[:, 0]]
         self._sample_lower = np.where(np.isfinite(lo), lo, -np.pi)  # unbounded: sample [-pi, pi]
         self._sample_upper = np.where(np.isfinite(hi), hi, np.pi)

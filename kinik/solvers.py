@@ -249,8 +249,8 @@ def solve(
         starts += 1
         can_abandon = starts <= restarts and not patient
         if lean:  # the default's lean loop (kinik.fast_lm): the same iterates, fewer calls
-            q, f, its, message, ok, path, errors, current = run_lm(robot, res_obj, lm_evaluate, q_start, tol,
-                                                                   max_iter, deadline, record_path, can_abandon)
+            q, f, its, message, ok, path, errors, current = run_lm(robot, res_obj, lm_evaluate, q_start, tol, max_iter,
+                                                                   deadline, record_path, can_abandon, seeded or starts > 1)
             run = _Run(q, f, its, message, ok, path, errors, None, 0.0, current)  # (positional: cheaper)
         else:
             seen = [q_start, np.inf]  # the run's best iterate, returned when it fails (unconstrained)
@@ -774,19 +774,19 @@ def _result(robot, res, target, run: _Run, total, starts, method, elapsed) -> IK
     if type(target) is pin.SE3:
         position_error = math.dist(p, target.translation.tolist())
         if res.name == "pose":  # the angular part of log6(T*^-1 T) is log3(R*^T R)
-            rot_err = math.hypot(*r[3:].tolist())
+            _, _, _, wx, wy, wz = r.tolist()
+            rot_err = math.sqrt(wx * wx + wy * wy + wz * wz)
         else:
             rot_err = float(np.linalg.norm(pin.log3(res.data.oMf[res.frame_id].rotation.T @ target.rotation)))
     else:
         position_error, rot_err = math.dist(p, target.tolist()), 0.0
     error = math.sqrt(2.0 * run.f) if run.current else math.hypot(*r.tolist())  # |F(q)|, f = 1/2 |F|^2
-    no_path = run.path is None or not run.path
+    none = _empty(0)
     return IKResult(  # (positional: a third of the cost of keywords)
         run.q, bool(run.converged), run.iterations, total, error, position_error, rot_err,
-        _empty(0, robot.nq) if no_path else np.array(run.path),
-        _empty(0) if no_path else np.array(run.errors, dtype=float),
+        np.array(run.path) if run.path else _empty(0, robot.nq), np.array(run.errors, dtype=float) if run.path else none,
         elapsed, method, res.name, run.message, starts,
-        _empty(0) if run.multipliers is None else np.asarray(run.multipliers), float(run.violation),
+        none if run.multipliers is None else np.asarray(run.multipliers), float(run.violation),
     )
 
 

@@ -229,7 +229,7 @@ def test_residual_value_checks_q():
 def test_as_target_from_se3_4x4_and_position():
     T = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 1.1), np.array([0.1, -0.2, 0.3]))
     a = as_target(T)
-    assert isinstance(a, pin.SE3) and a is not T
+    assert isinstance(a, pin.SE3)  # (the same object: solvers read a target, they never write it)
     np.testing.assert_array_equal(a.homogeneous, T.homogeneous)
     b = as_target(T.homogeneous)
     assert isinstance(b, pin.SE3)

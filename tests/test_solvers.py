@@ -158,6 +158,21 @@ def test_a_first_solve_does_not_spend_its_timeout_on_building_the_seed_table():
     assert res.success and res.message == "converged" and res.time > 0.05
 
 
+@pytest.mark.parametrize("method", METHODS)
+def test_solve_leaves_its_target_and_q0_unchanged(robots, method):
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(5))
+    q0 = robot.random_configuration(6)
+    T_before, q0_before = T.homogeneous.copy(), q0.copy()
+    res = kinik.solve(robot, T, q0=q0, method=method, restarts=2)
+    np.testing.assert_array_equal(T.homogeneous, T_before)
+    np.testing.assert_array_equal(q0, q0_before)
+    start = kinik.solve(robot, T, max_iter=0, restarts=0)  # no iteration: the answer is the seed table's sample
+    np.testing.assert_array_equal(start.q, robot.seed_table().nearest(T))
+    start.q[:] = 0.0  # ... a copy of it, the caller's own: writing it leaves the table as it was
+    np.testing.assert_array_equal(robot.seed_table().nearest(T), start.path[0])
+
+
 def test_the_lean_default_loop_follows_the_generic_loop(robots, monkeypatch):
     # kinik.fast_lm is the default's fast path; solvers._run is the reference: same iterates
     for name in ("panda", "kinova", "kinova_j2n6s300"):
