@@ -77,8 +77,10 @@ _LM_W, _LM_MIN = fast_lm.LM_W, fast_lm.LM_MIN  # Levenberg-Marquardt damping lam
 _GENERIC_ONLY = False  # tests set this to check the lean loop against the generic one
 _MAX_STEP = 1.0  # rad (or m): the line search's first trial step is at most this long
 #: with q0=None, restarts begin at the seed table's next SEED_RESTARTS candidates (abandoned early when
-#: slow); then random draws, never abandoned early (hard targets, near a limit or a singularity, need patience)
-SEED_RESTARTS = 4
+#: slow), then its next PATIENT_SEEDS (never abandoned early: hard targets, near a limit or a singularity,
+#: need patience; these converge more often and sooner than random draws: 45 % against 33-37 % of starts,
+#: 13-15 iterations against 16-17, measured on 36 hard benchmark targets), then random draws (patient too)
+SEED_RESTARTS, PATIENT_SEEDS = 4, 35
 
 
 @dataclass
@@ -172,7 +174,8 @@ def solve(
         max_iter: iterations per start (default 100; 500 for newton-raphson).
         restarts: extra starts, tried while unsuccessful (default 20; 0 for a single run from q0):
             with q0=None the seed table's next SEED_RESTARTS candidates (abandoned early when slow),
-            then random configurations within the limits (never abandoned early); `timeout` (s) bounds the
+            its next PATIENT_SEEDS, then random configurations within the limits (those two never
+            abandoned early); `timeout` (s) bounds the
             time from the first start on (a robot's first solve without q0 builds its seed
             table, about 0.3 s, before the clock starts).
         rng: seed or `numpy.random.Generator` for the restarts (default seed 0: repeatable).
@@ -265,12 +268,13 @@ def solve(
             best.current = False  # a later run moved the residual's state
         if best.converged or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
             break
-        if seeds is not None and candidates is None:  # the first restart: the table's next candidates
-            candidates = seeds.candidates(target, 1 + SEED_RESTARTS)  # (drawn lazily: most solves need one)
-            next(candidates)  # the nearest: start 1
+        if seeds is not None and candidates is None:  # the first restart: the table's next candidates,
+            candidates = seeds.candidates(target, 1 + SEED_RESTARTS + PATIENT_SEEDS)  # drawn lazily (most
+            next(candidates)  # the nearest: start 1                                    solves need one)
         q_start = next(candidates, None) if candidates is not None else None
         if q_start is not None:
             q_start = q_start if fixed is None else arm.expand(q_start)
+            patient = starts > SEED_RESTARTS  # (starts: the ones done, this candidate's excluded)
             continue
         patient = True  # random starts: hard targets (near a limit or a singularity) need patience
         if not isinstance(rng, np.random.Generator):

@@ -205,7 +205,7 @@ def test_restarts_after_the_seed_try_the_next_clusters_then_random_draws(robots)
     seen = set()
     for i in range(60):
         T = robot.fk(robot.random_configuration(700 + i))
-        candidates = list(table.candidates(T, 1 + solvers.SEED_RESTARTS))
+        candidates = list(table.candidates(T, 1 + solvers.SEED_RESTARTS + solvers.PATIENT_SEEDS))
         np.testing.assert_array_equal(candidates[0], table.nearest(T))
         assert len({c.tobytes() for c in candidates}) == len(candidates)  # one per cluster: all different
         res = kinik.solve(robot, T, rng=0)
@@ -217,16 +217,32 @@ def test_restarts_after_the_seed_try_the_next_clusters_then_random_draws(robots)
     assert True in seen  # some target needed a restart from the table
 
 
-@pytest.mark.parametrize("name,index", [("kinova_j2n6s300", 944), ("panda", 322), ("panda", 958)])
-def test_hard_targets_are_reached_by_patient_random_restarts(robots, name, index):
-    # benchmark targets (bench: seed 0) that none of the table's candidates reaches: random starts,
-    # never abandoned early, do (their solutions lie near a joint limit or a singularity)
-    robot = robots[name]
+def bench_target(robot, index):
+    """The benchmark's index-th target (bench: seed 0)."""
     rng = np.random.default_rng(0)
-    q = [robot.random_configuration(rng) for _ in range(index + 1)][index]
-    res = kinik.solve(robot, robot.fk(q))
-    assert res.success and res.starts > 1 + solvers.SEED_RESTARTS  # a random start won
+    return robot.fk([robot.random_configuration(rng) for _ in range(index + 1)][index])
+
+
+@pytest.mark.parametrize("name,index", [("kinova_j2n6s300", 944), ("panda", 322), ("panda", 958)])
+def test_hard_targets_are_reached_by_patient_restarts(robots, name, index):
+    # benchmark targets that neither the nearest sample nor the next, quickly abandoned, candidates
+    # reach: later starts, never abandoned early, do (their solutions lie near a joint limit or a singularity)
+    robot = robots[name]
+    res = kinik.solve(robot, bench_target(robot, index))
+    assert res.success and res.starts > 1 + solvers.SEED_RESTARTS  # a patient start won
     assert robot.within_limits(res.q)
+
+
+def test_after_the_table_candidates_restarts_are_random_draws_in_order(robots, monkeypatch):
+    robot = robots["kinova_j2n6s300"]
+    monkeypatch.setattr(solvers, "SEED_RESTARTS", 1)
+    monkeypatch.setattr(solvers, "PATIENT_SEEDS", 1)
+    T = bench_target(robot, 944)  # hard: the nearest sample and the next two candidates all fail
+    res = kinik.solve(robot, T, rng=0)
+    assert res.success and res.starts > 3
+    rng = np.random.default_rng(0)
+    draws = [robot.random_configuration(rng) for _ in range(res.starts - 3)]
+    np.testing.assert_array_equal(res.path[0], draws[-1])  # the winner: the (starts - 3)-th draw
 
 
 @pytest.mark.parametrize("name", ["panda", "kinova"])  # kinova: continuous joints (cos, sin)
