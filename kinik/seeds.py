@@ -10,12 +10,13 @@ seed of its own, 0x6B696E696B, so it is the same every run, and is not the
 stream a user's `default_rng(0)` draws test targets from) and their frame poses, grouped around `clusters`
 centres; a query scores the centres, then the members of the best one:
 
-    score(s) = -|p_s - p*|^2 - w (3 - tr(R_s^T R*))      (w in m^2; 3 - tr = 2 (1 - cos angle))
+    score(s) = -|p_s - p*|^2 - w (3 - tr(R_s^T R*)) + m log manip(q_s)    (w, m in m^2; 3 - tr = 2 (1 - cos angle))
 
-(for a position target, the first term alone). Both terms are linear in the target's
-homogeneous matrix, so each sample is one row x_s with score(s) = x_s . vec(T*) + const:
+with manip = sqrt(det(J J^T)) of the frame Jacobian: better-conditioned starts converge more
+often and sooner (for a position target, the first term alone). All terms are linear in the
+target's homogeneous matrix, so each sample is one row x_s with score(s) = x_s . vec(T*) + const:
 a query is two small matrix-vector products with T*.homogeneous, not a scan of the
-table (about 3 us). 100,000 samples (19 MB, ~0.3 s to build) put the median start at 4 LM
+table (about 4 us). 100,000 samples (19 MB, ~0.5 s to build) put the median start at 4 LM
 iterations from the target, 20,000 at 5.
 """
 
@@ -32,6 +33,7 @@ __all__ = ["SeedTable"]
 
 _ROTATION = np.array([1, 1, 1, 0] * 3 + [0] * 4, bool)  # the rotation entries of a flattened 4x4 pose
 _POSITION = np.array([0, 0, 0, 1] * 3 + [0] * 4, bool)  # ... and the translation entries
+_LOG_MANIPULABILITY_FLOOR = -30.0  # singular samples: still scores, just poor ones
 
 
 class SeedTable:
@@ -39,34 +41,47 @@ class SeedTable:
 
     Attributes:
         q: (n, nq) configurations, within the limits.
-        w: the orientation weight (m^2) of the score.
+        log_manipulability: (n,) log sqrt(det(J J^T)) of each sample's frame Jacobian (-inf: singular).
+        w, m: the orientation and manipulability weights (m^2) of the score.
     """
 
     def __init__(self, robot: Robot, frame: str | int | None = None, n: int = 100_000, clusters: int = 256,
-                 orientation_weight: float = 0.0625, seed: int = 0x6B696E696B):
+                 orientation_weight: float = 0.0625, manipulability_weight: float = 0.01, seed: int = 0x6B696E696B):
         rng = np.random.default_rng(seed)
         model, data = robot.model, robot.model.createData()
         fid = robot.frame_id(frame)
         self.q = robot.random_configurations(n, rng)
         H = np.empty((n, 16))  # each sample's pose, flattened row by row
+        self.log_manipulability = np.empty(n)  # log sqrt(det(J J^T)), J the frame Jacobian (6 x nv)
+        J = np.empty((min(n, 10_000), 6, model.nv))  # (in chunks: bounded memory)
         for i, q in enumerate(self.q):
-            pin.forwardKinematics(model, data, q)
+            pin.computeJointJacobians(model, data, q)
             H[i] = pin.updateFramePlacement(model, data, fid).homogeneous.ravel()
-        self.w = w = float(orientation_weight)
+            J[i % len(J)] = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+            if i % len(J) == len(J) - 1 or i == n - 1:
+                m = i % len(J) + 1
+                sign, logdet = np.linalg.slogdet(np.einsum("kij,klj->kil", J[:m], J[:m]))
+                self.log_manipulability[i + 1 - m: i + 1] = np.where(sign > 0, 0.5 * logdet, -np.inf)
+        self.w, self.m = w, m = float(orientation_weight), float(manipulability_weight)
         # score(s) = 2 p_s.p* + w tr(R_s^T R*) - |p_s|^2 (+ const) = x_s . vec(T*), with vec(T*) = T*.homogeneous
         # flattened: (R*_0, p*_0, R*_1, p*_1, R*_2, p*_2, 0, 0, 0, 1), so x_s = (w R_s0, 2 p_s0, ..., 0, 0, 0, -|p_s|^2)
         X = np.zeros((n, 16))
         X[:, _ROTATION] = w * H[:, _ROTATION]
         X[:, _POSITION] = 2 * H[:, _POSITION]
         X[:, 15] = -np.einsum("ij,ij->i", H[:, _POSITION], H[:, _POSITION])
+        # a pose query (v[12] = 1, see _query) adds m log manipulability: between samples about as near, the
+        # better conditioned (measured on 1,000 benchmark targets: the first start fails for 8-15 % of
+        # targets instead of 14-20 %); a position query does not (there it cost iterations)
+        X[:, 12] = m * np.maximum(self.log_manipulability, _LOG_MANIPULABILITY_FLOOR)
         # clusters: centres are random samples; each sample joins the centre it scores best against
         centres = rng.choice(n, size=min(clusters, n), replace=False)
-        label = np.argmax(H @ X[centres].T, axis=1)
+        label = np.argmax(H @ X[centres].T, axis=1)  # (H[:, 12] = 0: by pose alone)
         order = np.argsort(label, kind="stable")  # the samples, cluster by cluster
         ends = np.cumsum(np.bincount(label, minlength=len(centres)))
         self._X = X[order]  # the rows, cluster by cluster ...
         self._order = order  # ... and their samples (row i is sample order[i])
         self._centres = X[centres]
+        self._centres[:, 12] = 0.0  # clusters are chosen by pose alone
         self._clusters = [(a, b) for a, b in zip(np.r_[0, ends[:-1]].tolist(), ends.tolist())]
         self._blocks = [self._X[a:b] for a, b in self._clusters]  # views, one per cluster
 
@@ -99,10 +114,12 @@ class SeedTable:
 
     @staticmethod
     def _query(target) -> np.ndarray:
-        """vec(T*): the target's homogeneous matrix, flattened; for a position p*, the same with the rotation
-        entries zero (the orientation term drops out)."""
+        """vec(T*): the target's homogeneous matrix, flattened, with v[12] = 1 (the manipulability term); for
+        a position p*, the translation entries and v[15] = 1 alone (no orientation nor manipulability term)."""
         if type(target) is pin.SE3:
-            return target.homogeneous.ravel()
+            v = target.homogeneous.ravel()  # (a new array: ours to write)
+            v[12] = 1.0
+            return v
         v = np.zeros(16)
         v[_POSITION] = target
         v[15] = 1.0

@@ -10,6 +10,7 @@ import pytest
 
 import kinik
 import kinik.solvers as solvers
+from kinik.seeds import SeedTable
 from kinik import InvalidInputError, UnknownNameError
 
 METHODS = ["levenberg-marquardt", "gauss-newton", "newton", "newton-raphson"]
@@ -263,12 +264,35 @@ def test_seed_table_samples_lie_within_the_limits_and_match_their_poses(robots, 
 
 @pytest.mark.parametrize("name", ["panda", "kinova"])
 def test_seed_table_finds_each_sample_from_its_own_pose(robots, name):
-    # a sample joins the cluster whose centre scores best against its pose, and nothing scores better than
-    # distance 0: so the two-level search must return the sample itself (this checks the score and the clusters)
+    # without the manipulability term: a sample joins the cluster whose centre scores best against its pose,
+    # and nothing scores better than distance 0, so the two-level search must return the sample itself
+    robot = robots[name]
+    table = SeedTable(robot, n=20_000, manipulability_weight=0.0)
+    for k in range(7, 20_000, 997):
+        np.testing.assert_array_equal(table.nearest(robot.fk(table.q[k])), table.q[k])
+
+
+def log_manipulability(robot, q):
+    J = robot.jacobian(q, reference="local")
+    return 0.5 * np.linalg.slogdet(J @ J.T)[1]
+
+
+@pytest.mark.parametrize("name", ["panda", "kinova"])
+def test_seed_table_score_is_pose_distance_plus_conditioning(robots, name):
+    # score(s) = -|p_s - p*|^2 - w (3 - tr(R_s^T R*)) + m log manip(q_s): from a sample's own pose, the answer
+    # scores at least as well as that sample (distance 0, same cluster), both recomputed here from FK and J
     robot = robots[name]
     table = robot.seed_table()
+    w, m = table.w, table.m
+    assert m > 0  # (the default)
     for k in range(7, 100_000, 4999):
-        np.testing.assert_array_equal(table.nearest(robot.fk(table.q[k])), table.q[k])
+        T = robot.fk(table.q[k])
+        assert table.log_manipulability[k] == pytest.approx(log_manipulability(robot, table.q[k]), abs=1e-9)
+        s = table.nearest(T)
+        Ts = robot.fk(s)
+        score = (-np.sum((Ts.translation - T.translation) ** 2) - w * (3 - np.trace(Ts.rotation.T @ T.rotation))
+                 + m * log_manipulability(robot, s))
+        assert score >= m * log_manipulability(robot, table.q[k]) - 1e-9
 
 
 def test_seed_table_finds_a_sample_near_the_target(robots):
