@@ -264,10 +264,10 @@ def test_seed_table_samples_lie_within_the_limits_and_match_their_poses(robots, 
 
 @pytest.mark.parametrize("name", ["panda", "kinova"])
 def test_seed_table_finds_each_sample_from_its_own_pose(robots, name):
-    # without the manipulability term: a sample joins the cluster whose centre scores best against its pose,
+    # without the conditioning terms: a sample joins the cluster whose centre scores best against its pose,
     # and nothing scores better than distance 0, so the two-level search must return the sample itself
     robot = robots[name]
-    table = SeedTable(robot, n=20_000, manipulability_weight=0.0)
+    table = SeedTable(robot, n=20_000, manipulability_weight=0.0, limit_weight=0.0)
     for k in range(7, 20_000, 997):
         np.testing.assert_array_equal(table.nearest(robot.fk(table.q[k])), table.q[k])
 
@@ -277,22 +277,42 @@ def log_manipulability(robot, q):
     return 0.5 * np.linalg.slogdet(J @ J.T)[1]
 
 
+def log_margin(robot, q):
+    # over the joints with finite limits that are plain angles or lengths (not a continuous joint's cos, sin)
+    iq = [j.idx_q for j in robot.model.joints[1:] if j.nq == j.nv == 1
+          and np.isfinite(robot.lower[j.idx_q]) and np.isfinite(robot.upper[j.idx_q])]
+    u = (q[iq] - robot.lower[iq]) / (robot.upper[iq] - robot.lower[iq])
+    return np.log(np.minimum(u, 1 - u).min())
+
+
+def conditioning(robot, table, q):
+    return table.m * log_manipulability(robot, q) + table.l * log_margin(robot, q)
+
+
 @pytest.mark.parametrize("name", ["panda", "kinova"])
 def test_seed_table_score_is_pose_distance_plus_conditioning(robots, name):
-    # score(s) = -|p_s - p*|^2 - w (3 - tr(R_s^T R*)) + m log manip(q_s): from a sample's own pose, the answer
-    # scores at least as well as that sample (distance 0, same cluster), both recomputed here from FK and J
+    # score(s) = -|p_s - p*|^2 - w (3 - tr(R_s^T R*)) + m log manip(q_s) + l log margin(q_s): from a sample's
+    # own pose, the answer scores at least as well as that sample (distance 0, same cluster), both
+    # recomputed here from FK, J and the limits
     robot = robots[name]
     table = robot.seed_table()
-    w, m = table.w, table.m
-    assert m > 0  # (the default)
+    assert table.m > 0 and table.l > 0  # (the defaults)
     for k in range(7, 100_000, 4999):
         T = robot.fk(table.q[k])
         assert table.log_manipulability[k] == pytest.approx(log_manipulability(robot, table.q[k]), abs=1e-9)
+        assert np.log(table.limit_margin[k]) == pytest.approx(log_margin(robot, table.q[k]), abs=1e-9)
         s = table.nearest(T)
         Ts = robot.fk(s)
-        score = (-np.sum((Ts.translation - T.translation) ** 2) - w * (3 - np.trace(Ts.rotation.T @ T.rotation))
-                 + m * log_manipulability(robot, s))
-        assert score >= m * log_manipulability(robot, table.q[k]) - 1e-9
+        score = (-np.sum((Ts.translation - T.translation) ** 2) - table.w * (3 - np.trace(Ts.rotation.T @ T.rotation))
+                 + conditioning(robot, table, s))
+        assert score >= conditioning(robot, table, table.q[k]) - 1e-9
+
+
+@pytest.mark.parametrize("kwargs", [dict(n=0), dict(clusters=0), dict(n=2.5), dict(orientation_weight=-1.0),
+                                    dict(manipulability_weight=float("nan")), dict(limit_weight=-0.1)])
+def test_seed_table_rejects_bad_sizes_and_weights(robots, kwargs):
+    with pytest.raises(ValueError, match="n and clusters|weights"):
+        SeedTable(robots["panda"], **kwargs)
 
 
 def test_seed_table_finds_a_sample_near_the_target(robots):
