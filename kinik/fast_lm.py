@@ -27,10 +27,11 @@ import pinocchio as pin
 __all__ = ["run_lm"]
 
 LM_W, LM_MIN = 0.01, 1e-9  # damping lambda = LM_W |F|^2 + LM_MIN
-#: a start stops after PATIENCE iterations that did not improve the best error by REL;
-#: while restarts remain, sooner (a fresh start is cheaper than a slow one), and after
-#: ABANDON error increases
-PATIENCE, REL = 8, 1e-3
+#: a start stops after PATIENCE iterations that did not improve the best error by REL (on 36 hard
+#: benchmark targets, 4 and 1 % took 0.30 / 0.45 ms on average against 0.39 / 0.72 ms for 8 and 0.1 %,
+#: Kinova / Panda); while restarts remain, sooner (a fresh start is cheaper than a slow one), and
+#: after ABANDON error increases
+PATIENCE, REL = 4, 1e-2
 PATIENCE_RESTARTING, REL_RESTARTING = 2, 0.05
 ABANDON = 2
 FREEZE = 1e12  # added to the diagonal of a joint frozen on a limit (its step becomes ~1e-12 of the others')
