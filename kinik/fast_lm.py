@@ -12,7 +12,8 @@ this is the path most users take:
 (J is the residual's `lm_evaluator` Jacobian; F is stored negated so that the solve gives dq itself.)
 
 A joint on a limit that the step would push further out is frozen, and the step
-solved again without it.
+solved again without it. When |F|^2 < 2 tol, the next step should converge (the rate is
+quadratic, |F_new| ~ |F|^2 / 2): the loop then tests |F(q_new)| before it forms J there.
 """
 
 from __future__ import annotations

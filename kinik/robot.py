@@ -318,7 +318,7 @@ class Robot:
     # ------------------------------------------------------------- IK support
     def seed_table(self, frame: str | int | None = None):
         """The `kinik.seeds.SeedTable` of this robot and frame: FK samples for IK starts
-        (100,000 samples, built on first use, about 0.3 s and 22 MB, then kept on this object)."""
+        (100,000 samples, built on first use, about 0.5 s and 21 MB, then kept on this object)."""
         fid = self.frame_id(frame)
         table = self._seed_tables.get(fid)
         if table is None:

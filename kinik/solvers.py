@@ -177,7 +177,7 @@ def solve(
             its next PATIENT_SEEDS, then random configurations within the limits (those two never
             abandoned early); `timeout` (s) bounds the
             time from the first start on (a robot's first solve without q0 builds its seed
-            table, about 0.3 s, before the clock starts).
+            table, about 0.5 s, before the clock starts).
         rng: seed or `numpy.random.Generator` for the restarts (default seed 0: repeatable).
         frame: the frame to place (default the robot's end effector).
         constraints: equality constraints c(q) = 0 (`kinik.Plane`, ...), solved by KKT steps.
