@@ -18,7 +18,7 @@ limit over its range: better-conditioned starts away from the limits converge mo
 sooner (for a position target, the first term alone). All terms are linear in the
 target's homogeneous matrix, so each sample is one row x_s with score(s) = x_s . vec(T*) + const:
 a query is two small matrix-vector products with T*.homogeneous, not a scan of the
-table (about 4 us). 100,000 samples (19 MB, ~0.5 s to build) put the median start at 4 LM
+table (about 4 us). 100,000 samples (15 MB, ~0.5 s to build) put the median start at 4 LM
 iterations from the target, 20,000 at 5.
 """
 
@@ -97,9 +97,12 @@ class SeedTable:
         # on the Panda, 16 -> 13 % on the Kinova)
         self.limit_margin = _limit_margin(robot, self.q)
         X[:, 12] += l * np.log(np.maximum(self.limit_margin, _MARGIN_FLOOR))
+        # float32 rows: half the memory a query reads (from RAM, mostly: a cluster is 25 KB), which showed on
+        # this shared VM: kinik's median over RTB's 0.83 against 0.90 with float64 (mean of six runs each)
+        X = X.astype(np.float32)
         # clusters: centres are random samples; each sample joins the centre it scores best against
         centres = rng.choice(n, size=min(clusters, n), replace=False)
-        label = np.argmax(H @ X[centres].T, axis=1)  # (H[:, 12] = 0: by pose alone)
+        label = np.argmax(H.astype(np.float32) @ X[centres].T, axis=1)  # (H[:, 12] = 0: by pose alone)
         order = np.argsort(label, kind="stable")  # the samples, cluster by cluster
         ends = np.cumsum(np.bincount(label, minlength=len(centres)))
         self._X = X[order]  # the rows, cluster by cluster ...
@@ -111,14 +114,14 @@ class SeedTable:
 
     @property
     def positions(self) -> np.ndarray:
-        """(n, 3) frame positions (m), in the order of `q`."""
+        """(n, 3) frame positions (m), in the order of `q` (as scored: float32, to ~1e-7 m)."""
         out = np.empty((len(self.q), 3))
         out[self._order] = self._X[:, _POSITION] / 2
         return out
 
     @property
     def rotations(self) -> np.ndarray:
-        """(n, 3, 3) frame rotations, in the order of `q`."""
+        """(n, 3, 3) frame rotations, in the order of `q` (as scored: float32, to ~1e-7)."""
         out = np.empty((len(self.q), 9))
         out[self._order] = self._X[:, _ROTATION] / self.w
         return out.reshape(-1, 3, 3)
@@ -141,10 +144,10 @@ class SeedTable:
         """vec(T*): the target's homogeneous matrix, flattened, with v[12] = 1 (the manipulability term); for
         a position p*, the translation entries and v[15] = 1 alone (no orientation nor manipulability term)."""
         if type(target) is pin.SE3:
-            v = target.homogeneous.ravel()  # (a new array: ours to write)
+            v = target.homogeneous.ravel().astype(np.float32)
             v[12] = 1.0
             return v
-        v = np.zeros(16)
+        v = np.zeros(16, np.float32)
         v[_POSITION] = target
         v[15] = 1.0
         return v

@@ -258,8 +258,8 @@ def test_seed_table_samples_lie_within_the_limits_and_match_their_poses(robots, 
     positions, rotations = table.positions, table.rotations
     for k in range(0, 100_000, 9973):  # the stored poses are the samples' FK
         T = robot.fk(table.q[k])
-        np.testing.assert_allclose(positions[k], T.translation, atol=1e-12)
-        np.testing.assert_allclose(rotations[k], T.rotation, atol=1e-12)
+        np.testing.assert_allclose(positions[k], T.translation, atol=1e-6)  # (stored as float32)
+        np.testing.assert_allclose(rotations[k], T.rotation, atol=1e-6)
 
 
 @pytest.mark.parametrize("name", ["panda", "kinova"])
@@ -305,7 +305,7 @@ def test_seed_table_score_is_pose_distance_plus_conditioning(robots, name):
         Ts = robot.fk(s)
         score = (-np.sum((Ts.translation - T.translation) ** 2) - table.w * (3 - np.trace(Ts.rotation.T @ T.rotation))
                  + conditioning(robot, table, s))
-        assert score >= conditioning(robot, table, table.q[k]) - 1e-9
+        assert score >= conditioning(robot, table, table.q[k]) - 1e-6  # (the table scores in float32)
 
 
 @pytest.mark.parametrize("kwargs", [dict(n=0), dict(clusters=0), dict(n=2.5), dict(orientation_weight=-1.0),
