@@ -58,8 +58,9 @@ def run_lm(robot, res, evaluate, q, tol: float, max_iter: int, deadline: float |
     e2 = G.item(k)
     at_bound, side = False, None
     if not inside:
-        at_bound = not (all(map(_lt, lo, q.tolist())) and all(map(_lt, q.tolist(), hi)))
-        if at_bound:
+        ql = q.tolist()
+        at_bound = not (all(map(_lt, lo, ql)) and all(map(_lt, ql, hi)))  # (Python's list comparisons: cheaper
+        if at_bound:                                                        # than numpy's on a few numbers)
             low, high = q <= lower, q >= upper
             side = low.astype(float) - high if plain else _side(low, high, vq, vv, nv)
     path, errors = ([q.copy()], [e2**0.5]) if record_path else (None, None)
