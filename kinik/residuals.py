@@ -209,7 +209,7 @@ class PositionResidual(Residual):
 
         def lm_evaluate(q):
             error(q)
-            J[...] = frame_jacobian(model, data, fid, LWA)[:3]
+            J[...] = frame_jacobian(model, data, fid, LWA)[:3]  # (jacobian() inlined: one call fewer an iteration)
 
         lm_evaluate.error, lm_evaluate.jacobian = error, jacobian
         return lm_evaluate
@@ -264,7 +264,7 @@ class PoseResidual(Residual):
 
         def lm_evaluate(q):
             error(q)
-            J[...] = frame_jacobian(model, data, fid, LOCAL)
+            J[...] = frame_jacobian(model, data, fid, LOCAL)  # (jacobian() inlined: one call fewer an iteration)
 
         lm_evaluate.error, lm_evaluate.jacobian = error, jacobian
         return lm_evaluate
