@@ -78,11 +78,11 @@ class SeedTable:
             pin.computeJointJacobians(model, data, q)
             H[i] = pin.updateFramePlacement(model, data, fid).homogeneous.ravel()
             J[i % len(J)] = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
-            if i % len(J) == len(J) - 1 or i == n - 1:
-                m = i % len(J) + 1
-                sign, logdet = np.linalg.slogdet(np.einsum("kij,klj->kil", J[:m], J[:m]))
-                self.log_manipulability[i + 1 - m: i + 1] = np.where(sign > 0, 0.5 * logdet, -np.inf)
-        self.w, self.m, self.l = w, m, l = float(orientation_weight), float(manipulability_weight), float(limit_weight)
+            if i % len(J) == len(J) - 1 or i == n - 1:  # a chunk of c Jacobians is full (or the last)
+                c = i % len(J) + 1
+                sign, logdet = np.linalg.slogdet(np.einsum("kij,klj->kil", J[:c], J[:c]))
+                self.log_manipulability[i + 1 - c: i + 1] = np.where(sign > 0, 0.5 * logdet, -np.inf)
+        self.w, self.m, self.l = w, m, lw = float(orientation_weight), float(manipulability_weight), float(limit_weight)
         # score(s) = 2 p_s.p* + w tr(R_s^T R*) - |p_s|^2 (+ const) = x_s . vec(T*), with vec(T*) = T*.homogeneous
         # flattened: (R*_0, p*_0, R*_1, p*_1, R*_2, p*_2, 0, 0, 0, 1), so x_s = (w R_s0, 2 p_s0, ..., 0, 0, 0, -|p_s|^2)
         X = np.zeros((n, 16))
@@ -96,7 +96,7 @@ class SeedTable:
         # ... and l log(limit margin): samples away from the joint limits (first-start failures: 8 -> 6 %
         # on the Panda, 16 -> 13 % on the Kinova)
         self.limit_margin = _limit_margin(robot, self.q)
-        X[:, 12] += l * np.log(np.maximum(self.limit_margin, _MARGIN_FLOOR))
+        X[:, 12] += lw * np.log(np.maximum(self.limit_margin, _MARGIN_FLOOR))
         # float32 rows: half the memory a query reads (from RAM, mostly: a cluster is 25 KB), which showed on
         # this shared VM: kinik's median over RTB's 0.83 against 0.90 with float64 (mean of six runs each)
         X = X.astype(np.float32)
