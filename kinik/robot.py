@@ -102,7 +102,7 @@ class Robot:
         # of two short lists are cheaper than numpy's), and bytes(nv), an all-False bool array's bytes
         self._lm_constants = (model, model.nv, self.lower, self.upper, self.lower.tolist(), self.upper.tolist(),
                               self._vq, self._vv, self._plain, bytes(model.nv))
-        lo, hi = self.lower[self._vector_q_to_v[:, 0]], self.upper[self._vector_q_to_v[:, 0]]
+        lo, hi = self.lower[self._vq], self.upper[self._vq]
         self._sample_lower = np.where(np.isfinite(lo), lo, -np.pi)  # unbounded: sample [-pi, pi]
         self._sample_upper = np.where(np.isfinite(hi), hi, np.pi)
         self._sample_span = self._sample_upper - self._sample_lower
@@ -217,15 +217,12 @@ class Robot:
         rng = _as_rng(rng)
         # revolute, prismatic: lower + (upper - lower) u, u uniform in [0, 1) (what rng.uniform computes, 5x faster)
         values = self._sample_lower + self._sample_span * rng.random(self._sample_span.size)
-        if self._plain:
+        if self._plain:  # (q and v indices coincide: values is q)
             return values
-        vq, vv = self._vector_q_to_v[:, 0], self._vector_q_to_v[:, 1]
         q = pin.neutral(self.model)
-        q[vq] = values
-        if self.nq == self.nv:
-            return q
+        q[self._vq] = values
         dq = np.zeros(self.nv)
-        other = np.setdiff1d(np.arange(self.nv), vv)
+        other = np.setdiff1d(np.arange(self.nv), self._vv)
         dq[other] = rng.uniform(-np.pi, np.pi, other.size)  # continuous joints: a uniform angle on the circle
         return pin.integrate(self.model, q, dq)
 
@@ -233,7 +230,7 @@ class Robot:
         """n configurations (n x nq) drawn like `random_configuration`'s, in one go for revolute,
         prismatic and continuous joints (not the stream of n calls of `random_configuration`)."""
         rng = _as_rng(rng)
-        vq = self._vector_q_to_v[:, 0]
+        vq = self._vq
         if len(vq) + 2 * len(self._continuous) != self.nq:  # other joint kinds: one at a time
             return np.array([self.random_configuration(rng) for _ in range(n)])
         q = np.empty((n, self.nq))
@@ -318,7 +315,7 @@ class Robot:
     # ------------------------------------------------------------- IK support
     def seed_table(self, frame: str | int | None = None):
         """The `kinik.seeds.SeedTable` of this robot and frame: FK samples for IK starts
-        (100,000 samples, built on first use, about 0.5 s and 21 MB, then kept on this object)."""
+        (100,000 samples, built on first use, about 0.5 s and 14 MB, then kept on this object)."""
         fid = self.frame_id(frame)
         table = self._seed_tables.get(fid)
         if table is None:

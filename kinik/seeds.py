@@ -18,7 +18,7 @@ limit over its range: better-conditioned starts away from the limits converge mo
 sooner (for a position target, the first term alone). All terms are linear in the
 target's homogeneous matrix, so each sample is one row x_s with score(s) = x_s . vec(T*) + const:
 a query is two small matrix-vector products with T*.homogeneous, not a scan of the
-table (about 4 us). 100,000 samples (15 MB, ~0.5 s to build) put the median start at 4 LM
+table (about 4 us). 100,000 samples (14 MB, ~0.5 s to build) put the median start at 4 LM
 iterations from the target, 20,000 at 5.
 """
 
@@ -90,7 +90,7 @@ class SeedTable:
         X[:, _POSITION] = 2 * H[:, _POSITION]
         X[:, 15] = -np.einsum("ij,ij->i", H[:, _POSITION], H[:, _POSITION])
         # a pose query (v[12] = 1, see _query) adds m log manipulability: between samples about as near, the
-        # better conditioned (measured on 1,000 benchmark targets: the first start fails for 8-15 % of
+        # better conditioned (measured on 1,000 benchmark targets: the first start fails for 8-16 % of
         # targets instead of 14-20 %); a position query does not (there it cost iterations)
         X[:, 12] = m * np.maximum(self.log_manipulability, _LOG_MANIPULABILITY_FLOOR)
         # ... and l log(limit margin): samples away from the joint limits (first-start failures: 8 -> 6 %
