@@ -19,6 +19,7 @@ __all__ = [
     "RobotFileNotFoundError",
     "LockError",
     "ConstraintError",
+    "KernelError",
 ]
 
 
@@ -69,3 +70,7 @@ class LockError(KinikError, ValueError):
 
 class ConstraintError(KinikError, ValueError):
     """A constraint is malformed (wrong shape, unknown frame, ...)."""
+
+
+class KernelError(KinikError):
+    """The compiled kernel cannot take a model (a joint kind it lacks), or disagrees with Pinocchio on it."""
