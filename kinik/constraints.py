@@ -37,7 +37,7 @@ import pinocchio as pin
 from .errors import ConstraintError, KinikError
 from .robot import Robot, frame_hessian
 
-__all__ = ["Constraint", "Plane", "Coordinate", "FunctionConstraint", "AXES"]
+__all__ = ["Constraint", "Plane", "Coordinate", "FunctionConstraint", "AXES", "bind_constraints", "rebind_constraints"]
 
 #: axis names accepted by `Coordinate`
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -355,3 +355,33 @@ class FunctionConstraint(Constraint):
 
     def __repr__(self) -> str:
         return f"FunctionConstraint({self.name!r}, size={self.size})"
+
+
+def bind_constraints(constraints, robot: Robot, q0: np.ndarray) -> list:
+    """The constraints bound to `robot` (c.bind(robot)) and checked once at q0: shapes (size,), (size, nv)."""
+    if constraints is None:
+        return []
+    if hasattr(constraints, "evaluate"):  # one constraint, not in a list
+        constraints = [constraints]
+    cons = []
+    for c in constraints:
+        if not hasattr(c, "evaluate") or not hasattr(c, "size"):
+            raise ConstraintError(f"constraint {c!r} is not a kinik constraint: pass kinik.Plane, kinik.Coordinate, "
+                                  "kinik.FunctionConstraint, or an object with size and evaluate(q) -> (c, A)")
+        c = c.bind(robot) if hasattr(c, "bind") else c
+        value, A = c.evaluate(q0)
+        value, A = np.asarray(value, dtype=float), np.asarray(A, dtype=float)
+        if value.shape != (c.size,) or A.shape != (c.size, robot.nv):
+            raise ConstraintError(f"constraint {c!r}: evaluate(q) must return c of shape ({c.size},) and A of shape "
+                                  f"({c.size}, {robot.nv}) (size x nv), got {value.shape} and {A.shape}")
+        cons.append(c)
+    return cons
+
+
+def rebind_constraints(constraints, arm: Robot):
+    """Constraints built on the full robot, rebuilt on the locked one (by frame name)."""
+    if not constraints:
+        return constraints
+    if hasattr(constraints, "evaluate"):
+        constraints = [constraints]
+    return [c.rebind(arm) if hasattr(c, "rebind") else c for c in constraints]

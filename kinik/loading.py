@@ -95,8 +95,7 @@ def load(name: str | os.PathLike, ee: str | None = None) -> Robot:
         robot = load_urdf(share / "example-robot-data" / "robots" / spec.urdf, ee=ee or spec.ee,
                           package_dirs=[share], name=name)
         if spec.lock:
-            robot = robot.lock(spec.lock)
-            robot.name = name
+            robot = robot.lock(spec.lock, name=name)
         return robot
     raise UnknownNameError("robot", name, available_robots(), "or give a path to a .urdf or DH .toml file")
 

@@ -11,39 +11,55 @@ kinematic Hessians. No finite differences.
 | "pose"     | 6    | log6(T_target^-1 T(q)) (m and rad, frame axes)  |
 | "matrix"   | 12   | upper 3x4 of T(q) - T_target, row by row (the papers') |
 
-A residual holds a private `pinocchio.Data` and preallocated arrays: the
-arrays `evaluate` returns are overwritten by the next call (copy them to keep).
+A residual holds its own `pinocchio.Data` and arrays (make one per thread): the arrays
+`evaluate` returns are overwritten by the next call (copy them to keep).
 """
 
 from __future__ import annotations
 
 from typing import Sequence
 
-import eigenpy
 import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidInputError, UnknownNameError
 from .hyperdual import jlog6_derivatives
+from .kernel.targets import ROTATION_TOL, rigid_transform
 from .robot import Robot, frame_hessian
 
-__all__ = ["Residual", "PositionResidual", "PoseResidual", "MatrixResidual", "RESIDUALS", "make_residual", "as_target"]
-
-
-_ALL_16 = b"\x01" * 16  # the bytes of a 4x4 bool array that is all True
+__all__ = ["Residual", "PositionResidual", "PoseResidual", "MatrixResidual", "RESIDUALS", "make_residual", "as_target", "target_matrix"]
 
 
 def as_target(target) -> pin.SE3 | np.ndarray:
     """A pose (`pinocchio.SE3`) from an SE3 or a 4x4 array, or a position (3-vector, m).
 
-    Raises InvalidInputError for any other shape, NaN/inf, or a 4x4 whose
-    rotation block is not a rotation.
+    A 4x4 array must be a rigid transform: last row 0 0 0 1, rotation block within 1e-6 of a
+    rotation (max |R R^T - I|), which is then made exactly orthonormal. Raises InvalidInputError
+    for any other shape, NaN/inf, or a 4x4 that is not a rigid transform.
     """
     if isinstance(target, pin.SE3):
-        if np.isfinite(target.homogeneous).tobytes() != _ALL_16:  # (cheaper than .all(): solve's hot path)
-            raise InvalidInputError("target pose has NaN or inf entries")
-        return target  # (read, never written: no copy)
+        return pin.SE3(_checked_transform(target.homogeneous))
+    arr = _as_array(target)
+    if arr.shape == (3,):
+        return arr.copy()
+    return pin.SE3(_checked_transform(arr))
+
+
+def target_matrix(target) -> tuple[str, np.ndarray]:
+    """("pose", 4x4 float array) for an SE3 or a 4x4 array; ("position", 3-vector) for a point (m).
+    The same checks as `as_target`, without building an SE3 (what the compiled path needs)."""
+    if isinstance(target, pin.SE3):
+        return "pose", _checked_transform(target.homogeneous)
+    arr = _as_array(target)
+    if arr.shape == (3,):
+        return "position", arr.copy()
+    return "pose", _checked_transform(arr)
+
+
+def _as_array(target) -> np.ndarray:
     try:
+        if np.iscomplexobj(target):
+            raise TypeError
         arr = np.asarray(target, dtype=float)
     except (TypeError, ValueError):
         raise InvalidInputError(f"target must be a pinocchio.SE3, a 4x4 array or a 3-vector, got {target!r}") from None
@@ -51,14 +67,26 @@ def as_target(target) -> pin.SE3 | np.ndarray:
         raise InvalidInputError(
             f"target must be a pinocchio.SE3, a 4x4 homogeneous matrix or a 3-vector position (m); got shape {arr.shape}"
         )
-    if not np.isfinite(arr).all():
+    if arr.shape == (3,) and not np.isfinite(arr).all():
         raise InvalidInputError(f"target has NaN or inf entries: {arr.tolist()}")
-    if arr.shape == (3,):
-        return arr.copy()
-    R = arr[:3, :3]
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0 or not np.allclose(arr[3], [0, 0, 0, 1]):
-        raise InvalidInputError("target 4x4 matrix is not a homogeneous transform (its 3x3 block must be a rotation, last row 0 0 0 1)")
-    return pin.SE3(pin.Quaternion(R).normalized().matrix(), arr[:3, 3].copy())
+    return arr
+
+
+def _checked_transform(arr: np.ndarray) -> np.ndarray:
+    out = np.empty((4, 4))
+    code = rigid_transform(arr, out)  # compiled: well under a microsecond (numpy's checks: ~60 us)
+    if code == 1:
+        raise InvalidInputError(f"target pose has NaN or inf entries: {arr.tolist()}")
+    if code == 2:
+        raise InvalidInputError(f"target 4x4 matrix is not a homogeneous transform: its last row must be 0 0 0 1, got "
+                                f"{arr[3].tolist()}")
+    if code == 3:
+        err = float(np.abs(arr[:3, :3] @ arr[:3, :3].T - np.eye(3)).max())
+        raise InvalidInputError(
+            f"target 4x4 matrix is not a rigid transform: its 3x3 block is not a rotation (max |R R^T - I| = "
+            f"{err:.3g}, tolerance {ROTATION_TOL:g}; det R = {np.linalg.det(arr[:3, :3]):.6g}). Build it with "
+            "pinocchio.SE3 or from a quaternion or rpy angles rather than rounded numbers")
+    return out
 
 
 def _pose_target(target, residual: str) -> pin.SE3:
@@ -70,49 +98,41 @@ def _pose_target(target, residual: str) -> pin.SE3:
 
 
 class Residual:
-    """Base class: F(q) of `size` entries for one frame of one robot.
+    """Base class: F(q) of `size` entries for one frame of one robot, aimed at one target.
 
-    Subclasses implement `_evaluate(q, jacobian)` (fill self.r, self.J) and
-    `second_order(q)` (S = sum_i F_i d2F_i/dq2, nv x nv); `_parse` checks a target
-    and `retarget` stores it (solve re-aims one residual object per robot and frame).
+    Subclasses implement `_evaluate(q, jacobian, exact)` (fill self.r, self.J) and
+    `second_order(q)` (S = sum_i F_i d2F_i/dq2, nv x nv); `_parse` checks a target.
     """
 
     name = ""
     size = 0
 
     def __init__(self, robot: Robot, target, frame: str | int | None = None):
+        if not isinstance(robot, Robot):
+            raise InvalidInputError(f"a residual needs a kinik.Robot, got {type(robot).__name__}")
         self.robot = robot
         self.model = robot.model
-        self.data = robot.ik_data  # the robot's second Data: robot.data stays the user's
+        self.data = robot.model.createData()  # its own: a residual is a per-call (per-thread) workspace
         self.frame_id = robot.frame_id(frame)
-        # one buffer [J | F]: the solver gets J^T J, J^T F and |F|^2 from a single product Jr^T Jr
-        self.Jr = np.zeros((self.size, robot.nv + 1))
-        self.J = self.Jr[:, :-1]
-        self.r = self.Jr[:, -1]
-        # ... and a buffer for that product; kinik.fast_lm's lm_buffers: the arrays, views of G's blocks
-        # M = G[:nv, :nv], g = G[:nv, nv] and diagonal, gram(Jr, out=G) = Jr^T Jr (the ndarray method: half
-        # the cost of np.matmul's dispatch), one Cholesky object refactored in place (half the cost of a
-        # new one), and the flat index of G[nv, nv] = |F|^2
-        nv = robot.nv
-        self.G = np.empty((nv + 1, nv + 1))
-        self.llt = eigenpy.LLT(np.eye(nv))
-        self.lm_buffers = (self.Jr, self.G, self.G[:nv, :nv], self.G[:nv, nv], self.G.ravel()[: nv * (nv + 2) : nv + 2],
-                           self.Jr.T.dot, self.llt, nv * (nv + 2))
-        self._lm_evaluators: dict = {}  # sign -> lm_evaluator(sign)
-        self.retarget(self._parse(target))
+        self.r = np.zeros(self.size)
+        self.J = np.zeros((self.size, robot.nv))
+        self.target = self._parse(target)
+        self._aim(self.target)
 
-    def evaluate(self, q: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
-        """(F(q), dF/dq) — arrays owned by the residual, overwritten next call."""
-        self._evaluate(q, jacobian)
+    def evaluate(self, q: np.ndarray, jacobian: bool = True, exact: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """(F(q), dF/dq) — arrays owned by the residual, overwritten next call.
+
+        exact=False gives the Jacobian Levenberg-Marquardt steps with: the same as exact,
+        except for the pose residual (see PoseResidual)."""
+        self._evaluate(q, jacobian, exact)
         return self.r, (self.J if jacobian else None)
-
-    def retarget(self, target) -> None:
-        """Aim at another target (already parsed by `as_target`), keeping the buffers."""
-        self.target = target
 
     def _parse(self, target):
         """The target this residual accepts, checked (`as_target`)."""
         return as_target(target)
+
+    def _aim(self, target) -> None:
+        """Precompute what evaluations need from the (parsed) target."""
 
     def value(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
         """F(q), a copy."""
@@ -126,33 +146,6 @@ class Residual:
         """S(q) = sum_i F_i(q) d2F_i/dq2 (nv x nv): the exact Newton term beyond J^T J."""
         raise InvalidInputError(f"the {self.name!r} residual has no exact second derivatives")
 
-    def lm_evaluator(self, sign: float = 1.0):
-        """A function of q that fills self.r = sign * F(q) and self.J = J_lm(q), for the current target.
-
-        J_lm is the Jacobian Levenberg-Marquardt steps with: the exact dF/dq, except for the pose
-        residual's (see PoseResidual). sign = -1 lets the lean loop solve for the step itself:
-        with r = -F, J^T r = -g. Made once per sign and kept: it reads the target at each call,
-        so it follows `retarget`. In two parts for a caller that may not need J: its attributes
-        `error(q)` (fills self.r) and then `jacobian()` (fills self.J at that q) do the same.
-        """
-        if sign != 1.0 and sign != -1.0:
-            _check_sign(sign)  # raises
-        evaluate = self._lm_evaluators.get(sign)
-        if evaluate is None:
-            evaluate = self._lm_evaluators[sign] = self._make_lm_evaluator(sign)
-        return evaluate
-
-    def _make_lm_evaluator(self, sign: float):
-        evaluate, r = self._evaluate, self.r
-
-        def lm_evaluate(q):
-            evaluate(q, True)
-            if sign == -1.0:
-                np.multiply(r, -1.0, out=r)  # (not np.negative(r, out=r): numpy 2.4.6 gets it wrong on strided views)
-
-        lm_evaluate.error, lm_evaluate.jacobian = lm_evaluate, _nothing  # (here error fills J too)
-        return lm_evaluate
-
     def _placement(self, q: np.ndarray, jacobian: bool) -> pin.SE3:
         """The frame's pose after FK (with the joint Jacobians, for getFrameJacobian, if asked)."""
         if jacobian:
@@ -161,12 +154,16 @@ class Residual:
             pin.forwardKinematics(self.model, self.data, q)
         return pin.updateFramePlacement(self.model, self.data, self.frame_id)
 
+    def _frame_jacobian(self, rf) -> np.ndarray:
+        """The frame Jacobian (6 x nv) after `_placement(q, True)`."""
+        return pin.getFrameJacobian(self.model, self.data, self.frame_id, rf).reshape(6, self.model.nv)
+
     def _frame_hessian(self, q: np.ndarray, rf) -> np.ndarray:
         pin.computeJointJacobians(self.model, self.data, q)
         pin.computeJointKinematicHessians(self.model, self.data)
         return frame_hessian(self.model, self.data, self.frame_id, rf)
 
-    def _evaluate(self, q, jacobian):  # pragma: no cover - abstract
+    def _evaluate(self, q, jacobian, exact):  # pragma: no cover - abstract
         raise NotImplementedError
 
 
@@ -175,53 +172,28 @@ class PositionResidual(Residual):
 
     name, size = "position", 3
 
-    def retarget(self, target) -> None:
-        """Aim at another (already parsed: `as_target`) target, keeping the buffers."""
-        self.target = target
+    def _aim(self, target) -> None:
         self.p_target = target.translation.copy() if isinstance(target, pin.SE3) else target
 
-    def _evaluate(self, q, jacobian):
+    def _evaluate(self, q, jacobian, exact=True):
         oMf = self._placement(q, jacobian)
-        np.subtract(oMf.translation, self.p_target, out=self.r)  # F = p(q) - p*
+        self.r[:] = oMf.translation - self.p_target  # F = p(q) - p*
         if jacobian:
-            self.J[:] = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]  # dp/dq
+            self.J[:] = self._frame_jacobian(pin.LOCAL_WORLD_ALIGNED)[:3]  # dp/dq
 
     def second_order(self, q):
         self._evaluate(q, False)
         H = self._frame_hessian(q, pin.LOCAL_WORLD_ALIGNED)
         return np.einsum("i,ijk->jk", self.r, H[:3])  # S = sum_i F_i d2p_i/dq2
 
-    def _make_lm_evaluator(self, sign: float):
-        model, data, fid, r, J = self.model, self.data, self.frame_id, self.r, self.J
-        jacobians, placement, frame_jacobian, LWA = (pin.computeJointJacobians, pin.updateFramePlacement,
-                                                     pin.getFrameJacobian, pin.LOCAL_WORLD_ALIGNED)
-
-        def error(q):
-            jacobians(model, data, q)  # (FK and the joint Jacobians: `jacobian` reads them)
-            p = placement(model, data, fid).translation
-            if sign == 1.0:
-                np.subtract(p, self.p_target, out=r)  # F = p(q) - p*
-            else:
-                np.subtract(self.p_target, p, out=r)  # -F
-
-        def jacobian():
-            J[...] = frame_jacobian(model, data, fid, LWA)[:3]  # dp/dq
-
-        def lm_evaluate(q):
-            error(q)
-            J[...] = frame_jacobian(model, data, fid, LWA)[:3]  # (jacobian() inlined: one call fewer an iteration)
-
-        lm_evaluate.error, lm_evaluate.jacobian = error, jacobian
-        return lm_evaluate
-
 
 class PoseResidual(Residual):
     """F(q) = log6(T_target^-1 T(q)) (6: m then rad). J = Jlog6(M) J_local, M = T_target^-1 T(q).
 
-    Levenberg-Marquardt (unconstrained) steps with J_lm = J_local, the frame Jacobian alone,
-    as Robotics Toolbox, TRAC-IK and pink do: Jlog6(M) = I + O(|F|), so the step differs from
-    the exact one by O(|F|^2) and the rate near the solution stays quadratic, while the loop
-    saves the Jlog6 call and a product (`lm_evaluator`). The solution F = 0 is the same.
+    Levenberg-Marquardt (unconstrained) steps with J_lm = J_local, the frame Jacobian alone
+    (`evaluate(q, exact=False)`), as Robotics Toolbox, TRAC-IK and pink do: Jlog6(M) = I + O(|F|),
+    so the step differs from the exact one by O(|F|^2) and the rate near the solution stays
+    quadratic, for one call and one product fewer. The solution F = 0 is the same.
 
     Newton term: S[:, k] = (dJ/dq_k)^T F with dJ/dq_k = D_k J_local + Jlog6(M) H_local[:, :, k],
     H_local the kinematic Hessian and D_k the derivative of Jlog6 along the twist J_local e_k,
@@ -234,45 +206,20 @@ class PoseResidual(Residual):
     def _parse(self, target):
         return _pose_target(target, self.name)
 
-    def retarget(self, target) -> None:
-        """Aim at another (already parsed: `as_target`) pose, keeping the buffers."""
-        self.target = self.T_target = target
+    def _aim(self, target) -> None:
+        self.T_target = target
 
-    def _evaluate(self, q, jacobian):
+    def _evaluate(self, q, jacobian, exact=True):
         M = self.T_target.actInv(self._placement(q, jacobian))  # M = T*^-1 T(q)
         self.r[:] = pin.log6(M).vector  # F = log6(M)
         if jacobian:
-            J_local = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL)
-            np.matmul(pin.Jlog6(M), J_local, out=self.J)  # dF/dq = Jlog6(M) J_local
-
-    def _make_lm_evaluator(self, sign: float):
-        model, data, fid, r, J = self.model, self.data, self.frame_id, self.r, self.J
-        jacobians, placement, frame_jacobian, log6, LOCAL = (pin.computeJointJacobians, pin.updateFramePlacement,
-                                                             pin.getFrameJacobian, pin.log6, pin.LOCAL)
-
-        if sign == 1.0:
-            def error(q):
-                jacobians(model, data, q)  # (FK and the joint Jacobians: `jacobian` reads them)
-                r[...] = log6(self.T_target.actInv(placement(model, data, fid))).vector  # F = log6(T*^-1 T(q))
-        else:
-            def error(q):  # -F = log6(T(q)^-1 T*)  (log6(M^-1) = -log6(M))
-                jacobians(model, data, q)
-                r[...] = log6(placement(model, data, fid).actInv(self.T_target)).vector  # ([...] =: cheaper than [:] =)
-
-        def jacobian():
-            J[...] = frame_jacobian(model, data, fid, LOCAL)  # J_lm = J_local (Jlog6 = I + O(|F|))
-
-        def lm_evaluate(q):
-            error(q)
-            J[...] = frame_jacobian(model, data, fid, LOCAL)  # (jacobian() inlined: one call fewer an iteration)
-
-        lm_evaluate.error, lm_evaluate.jacobian = error, jacobian
-        return lm_evaluate
+            J_local = self._frame_jacobian(pin.LOCAL)
+            self.J[:] = pin.Jlog6(M) @ J_local if exact else J_local  # dF/dq = Jlog6(M) J_local
 
     def second_order(self, q):
         M = self.T_target.actInv(self._placement(q, True))
         F = pin.log6(M).vector
-        J_local = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL).copy()
+        J_local = self._frame_jacobian(pin.LOCAL).copy()
         H = self._frame_hessian(q, pin.LOCAL)
         S = np.einsum("a,ajk->jk", pin.Jlog6(M).T @ F, H)  # sum_k H[:, :, k]^T Jlog6^T F
         D = jlog6_derivatives(M, J_local)  # D[k] = d Jlog6 / dq_k
@@ -294,17 +241,16 @@ class MatrixResidual(Residual):
     def _parse(self, target):
         return _pose_target(target, self.name)
 
-    def retarget(self, target) -> None:
-        """Aim at another (already parsed: `as_target`) pose, keeping the buffers."""
-        self.target = self.T_target = target
+    def _aim(self, target) -> None:
+        self.T_target = target
         self._target34 = target.homogeneous[:3].copy()
 
-    def _evaluate(self, q, jacobian):
+    def _evaluate(self, q, jacobian, exact=True):
         oMf = self._placement(q, jacobian)
         E = oMf.homogeneous[:3] - self._target34  # 3x4: T(q) - T*
         self.r[:] = E.ravel()
         if jacobian:
-            J = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
+            J = self._frame_jacobian(pin.LOCAL_WORLD_ALIGNED)
             R, V, W = oMf.rotation, J[:3], J[3:]
             dR = np.cross(W.T[:, None, :], R.T[None, :, :])  # dR[j, c] = w_j x R[:, c]  (nv x 3 x 3)
             dT = np.empty((3, 4, self.model.nv))
@@ -315,7 +261,7 @@ class MatrixResidual(Residual):
     def second_order(self, q):
         self._evaluate(q, False)
         H = self._frame_hessian(q, pin.LOCAL_WORLD_ALIGNED)
-        J = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        J = self._frame_jacobian(pin.LOCAL_WORLD_ALIGNED)
         E = self.r.reshape(3, 4)
         R = self.data.oMf[self.frame_id].rotation
         G = E[:, :3] @ R.T  # <E_R, X R> = <G, X> for any 3x3 X
@@ -327,37 +273,13 @@ class MatrixResidual(Residual):
         return 0.5 * (S + S.T)
 
 
-def _nothing() -> None:
-    pass
-
-
-def _check_sign(sign) -> None:
-    if sign not in (1.0, -1.0):
-        raise ValueError(f"lm_evaluator's sign must be 1 or -1, got {sign!r}")
-
-
 #: residual names and their classes
 RESIDUALS = {"position": PositionResidual, "pose": PoseResidual, "matrix": MatrixResidual}
 
 
-def solver_residual(robot: Robot, target, residual: str | None = None, frame=None) -> Residual:
-    """The residual `solve` uses: one object per (kind, frame) kept on the robot and re-aimed
-    at each target (its buffers are reused). `target` is already parsed by `as_target`."""
-    if residual is None:
-        residual = "pose" if isinstance(target, pin.SE3) else "position"
-    key = (residual, robot.frame_id(frame))
-    res = robot._residuals.get(key)
-    if res is None:
-        res = robot._residuals[key] = make_residual(robot, target, residual, frame)
-    elif residual != "position" and not isinstance(target, pin.SE3):
-        _pose_target(target, residual)  # raises: this residual needs a pose
-    else:
-        res.retarget(target)
-    return res
-
-
 def make_residual(robot: Robot, target, residual: str | None = None, frame=None) -> Residual:
-    """The residual of the given name (default: "pose" for a pose target, "position" for a 3-vector)."""
+    """The residual of the given name (default: "pose" for a pose target, "position" for a 3-vector),
+    aimed at `target`, with its own workspace (one per thread)."""
     if isinstance(residual, Residual):
         return residual
     if residual is None:

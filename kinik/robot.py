@@ -14,14 +14,15 @@ with `pinocchio.integrate(model, q, dq)`, never `q + dq`.
 
 from __future__ import annotations
 
-from typing import Callable, Mapping, Sequence
+import threading
+from typing import Callable, Hashable, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidInputError, LockError, UnknownNameError
 
-__all__ = ["Robot", "REFERENCE_FRAMES"]
+__all__ = ["Robot", "REFERENCE_FRAMES", "as_rng"]
 
 #: names accepted by ``reference=`` and the Pinocchio frames they stand for
 REFERENCE_FRAMES = {
@@ -31,7 +32,7 @@ REFERENCE_FRAMES = {
 }
 
 
-def _as_rng(rng: int | np.random.Generator | None) -> np.random.Generator:
+def as_rng(rng: int | np.random.Generator | None) -> np.random.Generator:
     """A numpy Generator from a seed, a Generator, or None (seed 0: repeatable by default)."""
     if isinstance(rng, np.random.Generator):
         return rng
@@ -42,16 +43,25 @@ def _as_rng(rng: int | np.random.Generator | None) -> np.random.Generator:
     raise InvalidInputError(f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}")
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.flags.writeable = False
+    return a
+
+
 class Robot:
-    """A kinematic model with an end-effector frame.
+    """A kinematic model with an end-effector frame; immutable once built, safe to share between threads.
 
     Attributes:
-        model: the `pinocchio.Model` (public; read it, do not resize it).
-        data: a `pinocchio.Data` for `model`, used by this object's methods.
+        model: the `pinocchio.Model` (public; read it, never change it: `with_limits` makes new limits).
+        data: a `pinocchio.Data` for `model`, one per thread (this object's methods use the caller's).
         visual_model, collision_model: `pinocchio.GeometryModel`s, or None.
         name: a short name (the robot's, or the file's).
         ee: name of the end-effector frame used when ``frame=None``.
-        lower, upper: configuration limits (size nq; rad or m per joint).
+        lower, upper: configuration limits (size nq; rad or m per joint), read-only arrays.
+
+    Nothing about a solve is stored here: each `kinik.solve` call makes its own workspace. What is
+    built lazily (seed tables, compiled kernels, locked arms) is built once, under a lock.
     """
 
     def __init__(
@@ -68,8 +78,14 @@ class Robot:
             raise InvalidInputError(f"model must be a pinocchio.Model, got {type(model).__name__}")
         if model.nv == 0:
             raise InvalidInputError(f"robot {name or model.name!r} has no movable joint (nv = 0)")
+        if (model.lowerPositionLimit > model.upperPositionLimit).any():
+            bad = [model.names[j] for j in range(1, model.njoints)
+                   if (model.lowerPositionLimit[model.joints[j].idx_q:model.joints[j].idx_q + model.joints[j].nq]
+                       > model.upperPositionLimit[model.joints[j].idx_q:model.joints[j].idx_q + model.joints[j].nq]).any()]
+            raise InvalidInputError(f"robot {name or model.name!r}: joint(s) {', '.join(bad)} have a lower limit above the "
+                                    "upper one; fix the limits in the robot description")
         self.model = model
-        self.data = model.createData()
+        self._local = threading.local()  # each thread's pinocchio.Data (see `data`)
         # geometry is loaded on first use (meshes take ~0.5 s; kinematics need none of it)
         self._geometry = (visual_model, collision_model) if visual_model or collision_model else None
         self._geometry_loader = geometry_loader
@@ -81,8 +97,8 @@ class Robot:
             if f.name not in self._frame_ids or f.type == pin.FrameType.BODY:
                 self._frame_ids[f.name] = i
         self.ee = self.frame_name(default_ee_frame(model) if ee is None else ee)
-        self.lower = model.lowerPositionLimit.copy()
-        self.upper = model.upperPositionLimit.copy()
+        self.lower = _read_only(model.lowerPositionLimit)
+        self.upper = _read_only(model.upperPositionLimit)
         # Pinocchio's neutral, where it lies within the limits; elsewhere the middle of the limits
         neutral = pin.neutral(model)
         outside = (neutral < self.lower) | (neutral > self.upper)
@@ -97,19 +113,86 @@ class Robot:
             [(j.idx_q + k, j.idx_v + k) for j in model.joints[1:] if j.nq == j.nv for k in range(j.nq)], dtype=int
         ).reshape(-1, 2)
         self._vq, self._vv = self._vector_q_to_v[:, 0].copy(), self._vector_q_to_v[:, 1].copy()
+        self._vq.flags.writeable = self._vv.flags.writeable = False
         self._plain = model.nq == model.nv  # q and v indices coincide
-        # what kinik.fast_lm reads at each start, in one tuple: the limits also as lists (Python's comparisons
-        # of two short lists are cheaper than numpy's), and bytes(nv), an all-False bool array's bytes
-        self._lm_constants = (model, model.nv, self.lower, self.upper, self.lower.tolist(), self.upper.tolist(),
-                              self._vq, self._vv, self._plain, bytes(model.nv))
         lo, hi = self.lower[self._vq], self.upper[self._vq]
         self._sample_lower = np.where(np.isfinite(lo), lo, -np.pi)  # unbounded: sample [-pi, pi]
         self._sample_upper = np.where(np.isfinite(hi), hi, np.pi)
         self._sample_span = self._sample_upper - self._sample_lower
-        self._seed_tables: dict = {}  # frame id -> SeedTable, built on first use
-        self._ik_data: pin.Data | None = None
-        self._residuals: dict = {}  # (residual kind, frame id) -> the residual object solve() re-aims
+        self._cache: dict = {}  # lazily built, never changed: seed tables, kernels, locked arms (see `cached`)
+        self._cache_lock = threading.RLock()
         self._parent: tuple | None = None  # set by lock(): (parent Robot, q index map, parent q, locked values)
+        self._frozen = True  # from here on, attributes cannot be set (see __setattr__)
+
+    def __setattr__(self, key, value):
+        if getattr(self, "_frozen", False):
+            raise AttributeError(f"a Robot is immutable: cannot set {key!r}; make a new one (e.g. robot.with_limits(...), "
+                                 "robot.lock(...), kinik.load(..., ee=...))")
+        object.__setattr__(self, key, value)
+
+    @property
+    def data(self) -> pin.Data:
+        """A `pinocchio.Data` for `model`, the calling thread's own (made on first use in each thread)."""
+        data = getattr(self._local, "data", None)
+        if data is None:
+            data = self._local.data = self.model.createData()
+        return data
+
+    def cached(self, key: Hashable, build: Callable[[], object]):
+        """The value stored under `key`, built by `build()` the first time, once, under a lock
+        (seed tables, compiled kernels, locked arms: derived from this immutable robot, so never stale)."""
+        try:
+            return self._cache[key]
+        except KeyError:
+            pass
+        with self._cache_lock:
+            if key not in self._cache:
+                self._cache[key] = build()
+            return self._cache[key]
+
+    @property
+    def vector_indices(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q indices, v indices) of every coordinate of the revolute and prismatic joints (read-only);
+        continuous joints (two entries of q, one of v) are left out."""
+        return self._vq, self._vv
+
+    def with_limits(self, lower: Sequence[float] | np.ndarray | None = None,
+                    upper: Sequence[float] | np.ndarray | None = None) -> "Robot":
+        """A new Robot with other joint limits (size nq each; None keeps the current ones). rad or m."""
+        new_lower = self.lower if lower is None else self._check_limit(lower, "lower")
+        new_upper = self.upper if upper is None else self._check_limit(upper, "upper")
+        bad = [self.model.names[j] for j in range(1, self.model.njoints)
+               if (new_lower[self.model.joints[j].idx_q:self.model.joints[j].idx_q + self.model.joints[j].nq]
+                   > new_upper[self.model.joints[j].idx_q:self.model.joints[j].idx_q + self.model.joints[j].nq]).any()]
+        if bad:
+            raise InvalidInputError(f"with_limits: lower > upper for joint(s) {', '.join(bad)}")
+        for j in self._continuous:
+            i = self.model.joints[j].idx_q
+            if np.isfinite(new_lower[i:i + 2]).any() or np.isfinite(new_upper[i:i + 2]).any():
+                raise InvalidInputError(f"with_limits: joint {self.model.names[j]!r} is continuous (q holds cos, sin): "
+                                        "its limits must stay infinite")
+        model = pin.Model(self.model)
+        model.lowerPositionLimit = np.array(new_lower)
+        model.upperPositionLimit = np.array(new_upper)
+        new = Robot(model, ee=self.ee, name=self.name, source=self.source, geometry_loader=self._geometry_source())
+        if self._parent:
+            object.__setattr__(new, "_parent", self._parent)
+        return new
+
+    def _check_limit(self, value, what: str) -> np.ndarray:
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"with_limits: {what} must be {self.nq} numbers (rad or m), got {value!r}") from None
+        if arr.shape != (self.nq,) or np.isnan(arr).any():
+            raise InvalidInputError(f"with_limits: {what} must be {self.nq} numbers (size nq, no NaN), got shape {arr.shape}")
+        return arr
+
+    def _geometry_source(self):
+        if self._geometry is not None:
+            geometry = self._geometry
+            return lambda: geometry
+        return self._geometry_loader
 
     # --------------------------------------------------------------- geometry
     @property
@@ -124,7 +207,10 @@ class Robot:
 
     def _load_geometry(self) -> tuple:
         if self._geometry is None:
-            self._geometry = self._geometry_loader() if self._geometry_loader else (None, None)
+            with self._cache_lock:
+                if self._geometry is None:
+                    object.__setattr__(self, "_geometry",
+                                       self._geometry_loader() if self._geometry_loader else (None, None))
         return self._geometry
 
     # ------------------------------------------------------------------ names
@@ -214,7 +300,7 @@ class Robot:
 
         rng: a seed or a `numpy.random.Generator`; the default (None) is seed 0, so calls repeat.
         """
-        rng = _as_rng(rng)
+        rng = as_rng(rng)
         # revolute, prismatic: lower + (upper - lower) u, u uniform in [0, 1) (what rng.uniform computes, 5x faster)
         values = self._sample_lower + self._sample_span * rng.random(self._sample_span.size)
         if self._plain:  # (q and v indices coincide: values is q)
@@ -229,7 +315,7 @@ class Robot:
     def random_configurations(self, n: int, rng: int | np.random.Generator | None = None) -> np.ndarray:
         """n configurations (n x nq) drawn like `random_configuration`'s, in one go for revolute,
         prismatic and continuous joints (not the stream of n calls of `random_configuration`)."""
-        rng = _as_rng(rng)
+        rng = as_rng(rng)
         vq = self._vq
         if len(vq) + 2 * len(self._continuous) != self.nq:  # other joint kinds: one at a time
             return np.array([self.random_configuration(rng) for _ in range(n)])
@@ -293,7 +379,7 @@ class Robot:
         """
         q = self.check_q(q)
         fid, rf = self.frame_id(frame), self._reference(reference)
-        return pin.computeFrameJacobian(self.model, self.data, q, fid, rf).copy()
+        return pin.computeFrameJacobian(self.model, self.data, q, fid, rf).reshape(6, self.nv).copy()  # (6,) when nv = 1
 
     def hessian(
         self,
@@ -316,23 +402,13 @@ class Robot:
     def seed_table(self, frame: str | int | None = None):
         """The `kinik.seeds.SeedTable` of this robot and frame: FK samples for IK starts
         (100,000 samples, built on first use, about 0.5 s and 14 MB, then kept on this object)."""
+        from .seeds import SeedTable  # seeds imports this module
+
         fid = self.frame_id(frame)
-        table = self._seed_tables.get(fid)
-        if table is None:
-            from .seeds import SeedTable  # seeds imports this module
-
-            table = self._seed_tables[fid] = SeedTable(self, fid)
-        return table
-
-    @property
-    def ik_data(self) -> pin.Data:
-        """A second `pinocchio.Data`, for the IK solvers' residuals (so `robot.data` stays the user's)."""
-        if self._ik_data is None:
-            self._ik_data = self.model.createData()
-        return self._ik_data
+        return self.cached(("seed table", fid), lambda: SeedTable(self, fid))
 
     # ---------------------------------------------------------------- locking
-    def lock(self, joints: Mapping[str | int, float]) -> "Robot":
+    def lock(self, joints: Mapping[str | int, float], name: str | None = None) -> "Robot":
         """A Robot over the reduced model where the given joints are fixed ("broken").
 
         joints: {joint name or index in `joint_names`: value}, the value being the
@@ -340,6 +416,7 @@ class Robot:
         offset (m). Uses `pinocchio.buildReducedModel`; frames keep their names and
         the geometry is reduced with the model. The returned robot takes and returns
         its own (reduced) q; `expand` / `reduce` map to and from this robot's q.
+        name: the new robot's name (default: this one's, with " (locked)").
         """
         if not isinstance(joints, Mapping) or not joints:
             raise LockError("lock() takes a non-empty mapping {joint name: value}, e.g. {'joint_3': 0.4}")
@@ -384,13 +461,14 @@ class Robot:
             reduced_geoms = iter(pin.buildReducedModel(self.model, present, locked_ids, q_ref)[1])
             return tuple(next(reduced_geoms) if g is not None else None for g in both)
 
-        arm = Robot(reduced, ee=self.ee, name=f"{self.name} (locked)", source=self.source, geometry_loader=geometry)
+        arm = Robot(reduced, ee=self.ee, name=name or f"{self.name} (locked)", source=self.source, geometry_loader=geometry)
         # which entries of this robot's q each entry of the reduced q is
         q_map = []
         for j in range(1, reduced.njoints):
             full = self.model.joints[self.model.getJointId(reduced.names[j])]
             q_map.extend(range(full.idx_q, full.idx_q + full.nq))
-        arm._parent = (self, np.array(q_map, dtype=int), q_ref, {self.model.names[j]: float(joints[k]) for j, k in ids.items()})
+        object.__setattr__(arm, "_parent", (self, np.array(q_map, dtype=int), q_ref,
+                                            {self.model.names[j]: float(joints[k]) for j, k in ids.items()}))
         return arm
 
     @property

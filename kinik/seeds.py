@@ -42,7 +42,8 @@ _MARGIN_FLOOR = 1e-6  # (the same for samples on a limit)
 def _limit_margin(robot: Robot, q: np.ndarray) -> np.ndarray:
     """Per row of q: min over the joints with finite limits of the distance to the nearer limit, over the
     range (0 on a limit, 0.5 mid-range; 0.5 for a robot without such joints)."""
-    iq = robot._vq[np.isfinite(robot.lower[robot._vq]) & np.isfinite(robot.upper[robot._vq])]
+    vq = robot.vector_indices[0]
+    iq = vq[np.isfinite(robot.lower[vq]) & np.isfinite(robot.upper[vq])]
     if len(iq) == 0:
         return np.full(len(q), 0.5)
     u = (q[:, iq] - robot.lower[iq]) / (robot.upper[iq] - robot.lower[iq])
@@ -111,6 +112,16 @@ class SeedTable:
         self._centres[:, 12] = 0.0  # clusters are chosen by pose alone
         self._clusters = [(a, b) for a, b in zip(np.r_[0, ends[:-1]].tolist(), ends.tolist())]
         self._blocks = [self._X[a:b] for a, b in self._clusters]  # views, one per cluster
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What a compiled query needs, read-only: (q (n, nq), order (n,): the sample of each row,
+        rows (n, 16) float32 cluster by cluster, centres (clusters, 16) float32, bounds (clusters, 2):
+        each cluster's first and last-plus-one row). A row's score is rows[i] . v (see `_query`)."""
+        bounds = np.array(self._clusters, dtype=np.int64).reshape(-1, 2)
+        out = (self.q, self._order.astype(np.int64), self._X, self._centres, bounds)
+        for a in out:
+            a.flags.writeable = False
+        return out
 
     @property
     def positions(self) -> np.ndarray:

@@ -1,6 +1,6 @@
-"""Inverse kinematics: the Newton family over one iteration loop.
+"""Inverse kinematics: the Newton family, on the compiled kernel or on Pinocchio.
 
-    res = kinik.solve(robot, target)                       # Levenberg-Marquardt on the pose
+    res = kinik.solve(robot, T)                             # Levenberg-Marquardt on the pose (T: 4x4 or SE3)
     res = kinik.solve(robot, (-0.2, 0.6, 0.4), q0=q0, method="newton")
 
 With F(q) the residual (see `kinik.residuals`), J = dF/dq, f = 1/2 |F|^2 and
@@ -9,25 +9,26 @@ g = J^T F, each method is a step rule:
 | method                | step dq                                      | globalisation        |
 |-----------------------|----------------------------------------------|----------------------|
 | "newton-raphson"      | dq = -J^+ F          (the first paper)       | none: full step      |
-| "gauss-newton"        | dq = -(J^T J)^-1 g   (least squares)         | Armijo backtracking  |
+| "gauss-newton"        | dq = -J^+ F (least squares, minimum norm)    | Armijo backtracking  |
 | "newton"              | dq = -(J^T J + S)^-1 g, S = sum F_i d2F_i    | Armijo backtracking  |
 |                       | (not positive definite: eigenvalues -> max(|l_i|, 1e-8 max|l|)) |     |
-| "levenberg-marquardt" | dq = -(J^T J + lambda I)^-1 g, lambda = 0.01 |F|^2 + 1e-9 | adaptive damping |
+| "levenberg-marquardt" | dq = -(J^T J + lambda I)^-1 g, lambda = 0.01 |F|^2 + 1e-9 | full step   |
 
-Unconstrained Levenberg-Marquardt steps with the residual's `lm_evaluator` Jacobian:
-the exact one, except on the pose, where it is the frame Jacobian J_local (exact up to
-Jlog6 = I + O(|F|), as in RTB, TRAC-IK and pink; cheaper per iteration). The other
-methods, and LM with constraints, use the exact Jacobian.
+Unconstrained Levenberg-Marquardt on the pose steps with the frame Jacobian J_local (exact
+up to Jlog6 = I + O(|F|), as in RTB, TRAC-IK and pink); every other case uses the exact Jacobian.
 
-The loop is written once (`_run`): q <- clip(integrate(q, alpha dq), lower, upper) —
-joint limits hold in every iterate by projection (continuous joints stay on
-their circle: `pinocchio.integrate`); a joint on a limit that the step would push
-further out is frozen and the step solved again (a small active set). Restarts
-follow until success, the restart count or the time budget: from the seed table's
-next candidates (without q0), then random configurations within the limits. The
-default (Levenberg-Marquardt, no constraints, no locked joints) runs the same
-iterations in `kinik.fast_lm`, a leaner copy of this loop for speed; a test checks
-that the two follow the same iterates.
+Every iterate respects the joint limits: q <- clip(integrate(q, alpha dq), lower, upper)
+(continuous joints stay on their circle: `pinocchio.integrate`); a joint on a limit that the
+step would push further out is frozen and the step solved again (a small active set).
+Restarts follow until success, the restart count or the time budget: from the seed table's
+next candidates (without q0), then random configurations within the limits.
+
+Two implementations of this one algorithm: the compiled kernel (`kinik.kernel`, numba; the
+default wherever it applies: revolute, prismatic and continuous joints, the three residuals,
+`Plane`/`Coordinate` constraints, locked joints by reduction) and the Pinocchio path below
+(readable and general: any joint Pinocchio models, any constraint object, the paper's
+"overwrite" and "zero-column" treatments of locked joints). Tests check that both take the same
+iterates. `IKResult.backend` says which one ran.
 
 With constraints c(q) = 0 (`kinik.constraints`), min f s.t. c = 0 with the
 Lagrangian L = f + lambda^T c (a KKT point: g + A^T lambda = 0, c = 0). Each step
@@ -48,39 +49,37 @@ False and a message that says so ("infeasible: ...").
 
 from __future__ import annotations
 
-import functools
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
-import eigenpy
 import numpy as np
 import pinocchio as pin
 
-from .errors import ConstraintError, InvalidInputError, UnknownNameError
-from . import fast_lm
-from .fast_lm import run_lm
-from .residuals import Residual, as_target, solver_residual
-from .robot import Robot, _as_rng
+from .constraints import Plane, bind_constraints, rebind_constraints
+from .errors import ConstraintError, InvalidInputError, KernelError, KinikError, UnknownNameError
+from .kernel import solve as rules  # the numbers both implementations follow (damping, patience, ...)
+from .kernel.arm import KernelArm, kernel_arm
+from .residuals import RESIDUALS, Residual, make_residual, target_matrix
+from .robot import Robot, as_rng
 
-__all__ = ["solve", "IKResult", "METHODS", "LOCKING"]
+__all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS"]
 
 #: method names accepted by `solve`
 METHODS = ("levenberg-marquardt", "gauss-newton", "newton", "newton-raphson")
 #: treatments of locked (broken) joints
 LOCKING = ("reduced", "overwrite", "zero-column")
+#: implementations: "auto" (the compiled kernel where it applies, else Pinocchio), or one of the two
+BACKENDS = ("auto", "compiled", "pinocchio")
 
-_ARMIJO_C = 1e-4  # sufficient decrease: f(q + a dq) <= f + c a g.dq
-_MAX_HALVINGS = 30
-_LM_W, _LM_MIN = fast_lm.LM_W, fast_lm.LM_MIN  # Levenberg-Marquardt damping lambda = 0.01 |F|^2 + 1e-9
-_GENERIC_ONLY = False  # tests set this to check the lean loop against the generic one
-_MAX_STEP = 1.0  # rad (or m): the line search's first trial step is at most this long
+_ARMIJO_C, _MAX_HALVINGS, _MAX_STEP = rules.ARMIJO_C, rules.MAX_HALVINGS, rules.MAX_STEP
+_LM_W, _LM_MIN = rules.LM_W, rules.LM_MIN  # Levenberg-Marquardt damping lambda = 0.01 |F|^2 + 1e-9
 #: with q0=None, restarts begin at the seed table's next SEED_RESTARTS candidates (abandoned early when
 #: slow), then its next PATIENT_SEEDS (never abandoned early: hard targets, near a limit or a singularity,
-#: need patience; these converge more often and sooner than random draws: 45 % against 33-37 % of starts,
-#: 13-15 iterations against 16-17, measured on 36 hard benchmark targets), then random draws (patient too)
-SEED_RESTARTS, PATIENT_SEEDS = 4, 35
+#: need patience), then random draws (patient too)
+SEED_RESTARTS, PATIENT_SEEDS = rules.SEED_RESTARTS, rules.PATIENT_SEEDS
 
 
 @dataclass
@@ -88,14 +87,15 @@ class IKResult:
     """What `solve` returns; a failed solve returns its best iterate, it does not raise.
 
     Attributes:
-        q: the best configuration found (the robot's q, size nq).
+        q: the best configuration found (the robot's q, size nq; a new array, within the limits).
         success: the residual norm reached `tol` (with constraints: a KKT point, see `solve`).
         iterations: iterations of the winning (returned) run.
         iterations_total: iterations over every start.
         error: residual norm |F(q)| at q (m for "position"; mixed m/rad otherwise).
         position_error: |p(q) - p_target| (m), from the final FK.
         orientation_error: angle of R(q)^T R_target (rad); 0.0 for a position target.
-        path: every iterate's q of the winning run, start included (k+1 x nq).
+        path: every iterate's q of the winning run, start included (k+1 x nq); empty (0 x nq)
+            unless record_path=True.
         errors: residual norm of each iterate in `path`.
         time: wall time of the whole solve (s).
         method, residual: the names used.
@@ -104,6 +104,7 @@ class IKResult:
         starts: how many starts were tried (1 + restarts used).
         multipliers: Lagrange multipliers at q (constraints only; else empty).
         constraint_violation: max |c_i(q)| (0.0 without constraints).
+        backend: "compiled" (the numba kernel) or "pinocchio", the implementation that ran.
     """
 
     q: np.ndarray
@@ -122,10 +123,12 @@ class IKResult:
     starts: int = 1
     multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0))
     constraint_violation: float = 0.0
+    backend: str = "pinocchio"
 
     def __repr__(self) -> str:
         return (f"IKResult(success={self.success}, error={self.error:.3g}, iterations={self.iterations}, "
-                f"starts={self.starts}, time={self.time * 1e3:.3g} ms, method={self.method!r}, message={self.message!r})")
+                f"starts={self.starts}, time={self.time * 1e3:.3g} ms, method={self.method!r}, "
+                f"backend={self.backend!r}, message={self.message!r})")
 
 
 @dataclass(slots=True)
@@ -139,7 +142,6 @@ class _Run:
     errors: list
     multipliers: np.ndarray | None = None  # (constraints only)
     violation: float = 0.0
-    current: bool = False  # the residual object was last evaluated at q (no need to evaluate again)
 
 
 def solve(
@@ -157,17 +159,19 @@ def solve(
     constraints: Sequence | None = None,
     locked: Mapping[str | int, float] | None = None,
     locking: str = "reduced",
-    record_path: bool = True,
+    record_path: bool = False,
+    backend: str = "auto",
 ) -> IKResult:
     """Solve F(q) = 0 (or min 1/2 |F(q)|^2) for q, within the joint limits.
 
     Args:
         robot: the robot (a locked robot works like any other).
         target: `pinocchio.SE3` or 4x4 array (a pose), or a 3-vector (a position, m).
-        q0: initial guess (size nq; what TRAC-IK calls the seed); default: the nearest sample of
-            `robot.seed_table()` (with `locked`, of the reduced robot's).
+        q0: initial guess (size nq; what TRAC-IK calls the seed), projected into the limits; default:
+            the best sample of `robot.seed_table()` (with `locked`, of the reduced robot's).
         method: one of METHODS.
-        residual: "position", "pose" (default for a pose), "matrix", or a Residual object.
+        residual: "position", "pose" (default for a pose), "matrix", or a Residual object aimed at
+            `target` (one aimed elsewhere, or made for another robot, is refused).
         tol: convergence when |F(q)| < tol (m for positions). With constraints: max |c_i| <
             min(tol, 1e-10) and either |F| < tol or a KKT point (see the module's docstring):
             the distance to the target is then reported (`position_error`), it need not be 0.
@@ -175,102 +179,273 @@ def solve(
         restarts: extra starts, tried while unsuccessful (default 20; 0 for a single run from q0):
             with q0=None the seed table's next SEED_RESTARTS candidates (abandoned early when slow),
             its next PATIENT_SEEDS, then random configurations within the limits (those two never
-            abandoned early); `timeout` (s) bounds the
-            time from the first start on (a robot's first solve without q0 builds its seed
-            table, about 0.5 s, before the clock starts).
-        rng: seed or `numpy.random.Generator` for the restarts (default seed 0: repeatable).
+            abandoned early).
+        timeout: a bound (s) on the time from the first start on, checked between starts (a robot's
+            first solve without q0 builds its seed table, about 0.5 s, before the clock starts).
+        rng: seed or `numpy.random.Generator` for the restarts' random draws (default seed 0: repeatable).
         frame: the frame to place (default the robot's end effector).
         constraints: equality constraints c(q) = 0 (`kinik.Plane`, ...), solved by KKT steps.
         locked: {joint: value} held fixed ("broken" joints); q0 and the result stay full-size.
         locking: how locked joints are treated: "reduced" (a reduced model, the default),
             "overwrite" (reset after each iteration) or "zero-column" (their J columns zeroed).
-        record_path: keep every iterate in `IKResult.path` (turn off for speed).
+        record_path: keep every iterate in `IKResult.path` (off by default: it costs time).
+        backend: "auto" (the compiled kernel where it applies, else Pinocchio), "compiled" (raises
+            KernelError where the kernel does not apply, saying why) or "pinocchio".
     """
     start_time = time.perf_counter()
+    if not isinstance(robot, Robot):
+        raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
     if method not in METHODS:
         raise UnknownNameError("method", method, METHODS)
     if locking not in LOCKING:
         raise UnknownNameError("locking mode", locking, LOCKING)
-    if not (isinstance(tol, (int, float)) and tol > 0):
-        raise InvalidInputError(f"tol must be a positive number, got {tol!r}")
-    if max_iter is None:
-        max_iter = 500 if method == "newton-raphson" else 100
-    if not isinstance(restarts, (int, np.integer)) or restarts < 0:
-        raise InvalidInputError(f"restarts must be a non-negative integer, got {restarts!r}")
-    target = as_target(target)
-    seeded = q0 is None  # no guess: start from the seed table's nearest sample (see below)
-    if not seeded:
-        q0 = robot.check_q(q0, "q0")
+    if backend not in BACKENDS:
+        raise UnknownNameError("backend", backend, BACKENDS)
+    tol = _positive_real(tol, "tol", "e.g. tol=1e-6")
+    max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else _count(max_iter, "max_iter", 1)
+    restarts = _count(restarts, "restarts", 0)
+    if timeout is not None:
+        timeout = _positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.005, or None for no bound")
+    if not isinstance(record_path, (bool, np.bool_)):
+        raise InvalidInputError(f"record_path must be True or False, got {record_path!r}")
+    if rng is not None and not isinstance(rng, np.random.Generator) and not _is_int(rng):
+        raise InvalidInputError(f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}")
+    kind, T = target_matrix(target)  # ("pose", 4x4) or ("position", 3-vector), checked
+    res_name, frame = _residual_name(robot, kind, T, residual, frame)
+    if q0 is not None:
+        q0 = np.clip(robot.check_q(q0, "q0"), robot.lower, robot.upper)  # a start outside the limits: projected
+    opts = dict(method=method, residual=res_name, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
+                rng=rng, record_path=bool(record_path))
 
-    arm = None
-    if locked:  # broken joints: the reduced robot (kept on `robot`) checks them and gives every treatment
-        arm = _locked_arm(robot, locked)  # the same start: q0 at the locked values, or the arm's nearest seed
+    if locked:  # broken joints: the reduced robot, built once and kept on `robot`
+        arm = _locked_arm(robot, locked)
+        frame_name = robot.frame_name(frame)
+        if locking == "reduced":  # solve over the reduced robot, answer in full q
+            q0_arm = None if q0 is None else arm.reduce(_with_locked(robot, q0, arm.locked))
+            res = solve(arm, T, q0=q0_arm, frame=frame_name, constraints=rebind_constraints(constraints, arm),
+                        backend=backend, **opts)
+            res.q = arm.expand(res.q)
+            res.path = np.array([arm.expand(q) for q in res.path]) if len(res.path) else np.zeros((0, robot.nq))
+            res.time = time.perf_counter() - start_time
+            return res
+        if backend == "compiled":
+            raise KernelError(f"locking={locking!r} runs on the Pinocchio path only (the kernel locks joints by "
+                              "reduction: locking='reduced')")
+        return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, arm=arm, locking=locking, **opts)
+
+    compiled = None
+    if backend != "pinocchio":
+        why = _kernel_refusal(robot, frame, constraints, residual, q0)
+        if why is None:
+            compiled = kernel_arm(robot, robot.frame_id(frame))
+            if isinstance(compiled, str):  # the model cannot be compiled: the reason
+                why, compiled = compiled, None
+        if why is not None and backend == "compiled":
+            raise KernelError(f"the compiled kernel cannot run this solve: {why}; use backend='auto' or 'pinocchio'")
+    if compiled is not None:
+        planes = _planes(robot, constraints, frame)
+        return _solve_compiled(robot, compiled, kind, T, q0, planes, start_time, **opts)
+    return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, **opts)
+
+
+# ----------------------------------------------------------------------------- argument checks
+def _is_int(x) -> bool:
+    return isinstance(x, (numbers.Integral, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def _positive_real(x, name: str, hint: str) -> float:
+    """x as a float, if it is a finite real number > 0 (np.float32 included; bool, NaN, inf refused)."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (numbers.Real, np.floating, np.integer)):
+        raise InvalidInputError(f"{name} must be a positive number ({hint}), got {x!r}")
+    x = float(x)
+    if not (x > 0 and math.isfinite(x)):
+        raise InvalidInputError(f"{name} must be a positive finite number ({hint}), got {x!r}")
+    return x
+
+
+def _count(x, name: str, least: int) -> int:
+    if not _is_int(x) or x < least:
+        raise InvalidInputError(f"{name} must be an integer >= {least}, got {x!r}")
+    return int(x)
+
+
+def _residual_name(robot: Robot, kind: str, T, residual, frame):
+    """(residual name, frame) for this solve; a Residual object must be this robot's and aimed at T."""
+    if isinstance(residual, Residual):
+        if residual.robot is not robot and not (robot.parent is not None and residual.robot is robot.parent):
+            raise InvalidInputError(f"residual {residual.name!r} was made for robot {residual.robot.name!r}, not "
+                                    f"{robot.name!r}; make it with kinik.make_residual(robot, target, ...) or pass "
+                                    f"residual={residual.name!r}")
+        aim = residual.target
+        aim_m = aim.homogeneous if isinstance(aim, pin.SE3) else np.asarray(aim)
+        mine = T if (kind == "pose") == isinstance(aim, pin.SE3) else None
+        if residual.name == "position":  # a position residual reads the translation alone
+            aim_m = aim_m[:3, 3] if aim_m.shape == (4, 4) else aim_m
+            mine = T[:3, 3] if kind == "pose" else T
+        if mine is None or not np.allclose(mine, aim_m, rtol=0, atol=1e-12):
+            raise InvalidInputError(f"the residual object is aimed at another target than `target`; pass "
+                                    f"residual={residual.name!r} (kinik aims it at target), or make the residual "
+                                    "with this target")
+        if frame is not None and robot.frame_id(frame) != residual.frame_id:
+            raise InvalidInputError(f"frame={frame!r} disagrees with the residual's frame "
+                                    f"{residual.robot.frame_name(residual.frame_id)!r}")
+        return residual.name, residual.robot.frame_name(residual.frame_id)
+    if residual is None:
+        return ("pose" if kind == "pose" else "position"), frame
+    if not isinstance(residual, str) or residual not in RESIDUALS:
+        raise UnknownNameError("residual", residual, RESIDUALS)
+    if residual != "position" and kind != "pose":
+        raise InvalidInputError(f"the {residual!r} residual needs a pose target (SE3 or 4x4), got a 3-vector "
+                                "position; use residual='position'")
+    return residual, frame
+
+
+def _kernel_refusal(robot, frame, constraints, residual, q0) -> str | None:
+    """Why the kernel cannot take this solve (None: it can)."""
+    if isinstance(residual, Residual) and type(residual) not in RESIDUALS.values():
+        return f"the residual is a {type(residual).__name__}, not one of kinik's {', '.join(RESIDUALS)}"
+    for c in _as_list(constraints):
+        if not isinstance(c, Plane):
+            return (f"constraint {c!r} is not a kinik.Plane or kinik.Coordinate (Python constraints run on the "
+                    "Pinocchio path)")
+    return None
+
+
+def _as_list(constraints) -> list:
+    if constraints is None:
+        return []
+    if hasattr(constraints, "evaluate"):
+        return [constraints]
+    return list(constraints)
+
+
+def _planes(robot: Robot, constraints, frame) -> np.ndarray:
+    """(m, 4) rows n_x n_y n_z offset of the planes, each on the solve's frame."""
+    rows = []
+    fid = robot.frame_id(frame)
+    for c in _as_list(constraints):
+        bound = c.bind(robot)
+        if bound.frame_id != fid:
+            raise ConstraintError(f"{c!r} constrains frame {bound.frame!r}, not the solved frame "
+                                  f"{robot.frame_name(fid)!r}: the kernel handles planes on the solved frame; "
+                                  "use backend='pinocchio'")
+        rows.append([*bound.normal, bound.offset])
+    return np.array(rows, dtype=float).reshape(-1, 4)
+
+
+def _locked_arm(robot: Robot, locked: Mapping) -> Robot:
+    """robot.lock(locked), built once per set of locked values and kept on the robot (a reduced model
+    and its seed table and kernel are reused by every solve with the same broken joints)."""
+    if not isinstance(locked, Mapping):
+        raise InvalidInputError(f"locked must be a mapping {{joint name: value}}, got {type(locked).__name__}")
+    try:
+        key = ("locked", tuple(sorted((str(k), float(v)) for k, v in locked.items())))
+    except (TypeError, ValueError):
+        return robot.lock(locked)  # lock() says what is wrong
+    return robot.cached(key, lambda: robot.lock(locked))
+
+
+# ----------------------------------------------------------------------------- the compiled path
+def _solve_compiled(robot: Robot, compiled: KernelArm, kind, T, q0, planes, start_time, *, method, residual, tol,
+                    max_iter, restarts, timeout, rng, record_path) -> IKResult:
+    seed = _stream_seed(rng)
+    run = compiled.solve(T if kind == "pose" else _point(T), kind == "pose", rules.RESIDUAL_CODES[residual],
+                         METHODS.index(method),
+                         planes, q0, tol, max_iter, restarts, seed, record_path, timeout)
+    info = run.info
+    message = rules.MESSAGES[int(info[rules.INFO["message"]])]
+    message = _message(message, int(info[rules.INFO["patience"]]), float(info[rules.INFO["violation"]]),
+                       run.timed_out, int(info[rules.INFO["starts"]]), info[rules.INFO["converged"]] > 0.5)
+    n = int(info[rules.INFO["path_length"]])
+    return IKResult(
+        q=run.q, success=bool(info[0] > 0.5), iterations=int(info[2]), iterations_total=int(info[5]),
+        error=float(info[9]), position_error=float(info[7]), orientation_error=float(info[8]),
+        path=run.path[:n] if record_path else np.zeros((0, robot.nq)),
+        errors=run.errors[:n] if record_path else np.zeros(0),
+        time=time.perf_counter() - start_time, method=method, residual=residual, message=message,
+        starts=int(info[4]), multipliers=run.multipliers, constraint_violation=float(info[6]), backend="compiled")
+
+
+def _point(p: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = p
+    return T
+
+
+def _stream_seed(rng) -> int:
+    """The kernel's random stream seed: the int given (default 0), or one drawn from a Generator."""
+    if rng is None:
+        return 0
+    if isinstance(rng, np.random.Generator):
+        return int(rng.integers(0, 2**63 - 1))
+    return int(rng) % 2**64
+
+
+def _message(text: str, patience: int, violation: float, timed_out: bool, starts: int, converged: bool) -> str:
+    """The kernel's message code as the Pinocchio path words it."""
+    if text == "stalled: no progress":
+        text = f"stalled: no progress in {patience} iterations"
+    elif text == "infeasible: contradictory":
+        text = ("infeasible: the constraints are contradictory (dependent constraints with different values); "
+                f"max |c| = {violation:.3g}")
+    elif text == "infeasible: out of reach":
+        text = f"infeasible: the constraints are out of reach (the violation is at a local minimum); max |c| = {violation:.3g}"
+    elif text == "infeasible: stalled":
+        text = (f"infeasible: the constraints look out of reach (max |c| stalled at {violation:.3g} for {rules.STALL} "
+                f"iterations, and meeting them would take steps over {_MAX_STEP} rad)")
+    elif text == "line search failed" and violation >= 1e-10:
+        text += f" (max |c| = {violation:.3g}: out of reach or contradictory?)"
+    if not converged and timed_out:
+        text = "timeout"
+    if not converged and starts > 1:
+        text = f"{text.split(';')[0]} (the best of {starts} starts)"
+    return text
+
+
+# ----------------------------------------------------------------------------- the Pinocchio path
+def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, arm: Robot | None = None,
+                     locking: str | None = None, *, method, residual, tol, max_iter, restarts, timeout, rng,
+                     record_path) -> IKResult:
+    """The readable implementation: Pinocchio's algorithms, one start at a time (`_run`)."""
+    target = pin.SE3(T) if kind == "pose" else T
+    seeded = q0 is None  # no guess: start from the seed table's best sample
+    seeds, fixed = None, None
+    if arm is not None:  # "overwrite" or "zero-column": the full model, the locked entries held
         if seeded:
-            q0 = arm.expand(arm.seed_table(robot.frame_name(frame)).nearest(target))
+            seeds = arm.seed_table(robot.frame_name(frame))
+            q0 = arm.expand(seeds.nearest(target))
         else:
             q0 = _with_locked(robot, q0, arm.locked)
-
-    if locked and locking == "reduced":  # solve over the reduced robot, answer in full q
-        if isinstance(residual, Residual):  # a residual object of the full robot: the same one on the arm
-            residual = type(residual)(arm, residual.target, residual.robot.frame_name(residual.frame_id))
-        res = solve(arm, target, q0=None if seeded else arm.reduce(q0), method=method,  # (None: the arm's seeds)
-                    residual=residual, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
-                    rng=rng, frame=robot.frame_name(frame), constraints=_rebind(constraints, arm),
-                    record_path=record_path)
-        res.q = arm.expand(res.q)
-        res.path = np.array([arm.expand(q) for q in res.path]) if len(res.path) else np.zeros((0, robot.nq))
-        res.time = time.perf_counter() - start_time
-        return res
-
-    fixed, arm_values = None, None
-    if locked:  # "overwrite" or "zero-column": hold these entries of q and v
-        arm_values = arm.locked
-        fixed = (_fixed_v(robot, arm_values), q0.copy(), _fixed_q(robot, arm_values), locking)
-
-    seeds = None  # restarts after the nearest seed: the next clusters' best samples, then random draws
-    if seeded and locked:  # (q0 is the arm's nearest seed already)
-        seeds = arm.seed_table(robot.frame_name(frame))
-    elif seeded:  # the nearest of the robot's precomputed FK samples: fewer iterations than from neutral
+        fixed = (_fixed_v(robot, arm.locked), q0.copy(), _fixed_q(robot, arm.locked), locking)
+    elif seeded:
         seeds = robot.seed_table(frame)
         q0 = seeds.nearest(target)
-
-    res_obj = residual if isinstance(residual, Residual) else solver_residual(robot, target, residual, frame)
-    if method == "newton" and type(res_obj).second_order is Residual.second_order:
-        raise InvalidInputError(f"method 'newton' needs exact second derivatives, which the {res_obj.name!r} "
+    res = make_residual(robot, target, residual, frame)  # this call's own workspace
+    if method == "newton" and type(res).second_order is Residual.second_order:
+        raise InvalidInputError(f"method 'newton' needs exact second derivatives, which the {res.name!r} "
                                 "residual does not provide; use method='gauss-newton' or 'levenberg-marquardt'")
-    cons = _bind_constraints(constraints, robot, q0)
+    cons = bind_constraints(constraints, robot, q0)
+    deadline = None if timeout is None else time.perf_counter() + timeout  # (after a first call's table build)
 
-    lean = method == "levenberg-marquardt" and not cons and fixed is None and not _GENERIC_ONLY
-    deadline = None if timeout is None else time.perf_counter() + timeout  # after a first call's table build
-    if lean:
-        lm_evaluate = res_obj.lm_evaluator(-1.0)  # -F and J_lm (see fast_lm)
     best: _Run | None = None
     total, starts = 0, 0
-    q_start, patient = q0, False  # patient: this start is never abandoned early (see fast_lm)
+    q_start, patient = q0, False  # patient: this start is never abandoned early
     candidates = None  # with seeds: an iterator over the table's next candidates
     while True:
         starts += 1
-        can_abandon = starts <= restarts and not patient
-        if lean:  # the default's lean loop (kinik.fast_lm): the same iterates, fewer calls
-            q, f, its, message, ok, path, errors, current = run_lm(robot, res_obj, lm_evaluate, q_start, tol, max_iter,
-                                                                   deadline, record_path, can_abandon, seeded or starts > 1)
-            run = _Run(q, f, its, message, ok, path, errors, None, 0.0, current)  # (positional: cheaper)
-        else:
-            seen = [q_start, np.inf]  # the run's best iterate, returned when it fails (unconstrained)
-            run = _run(robot, res_obj, cons, method, q_start, tol, max_iter, deadline, fixed, record_path,
-                       can_abandon=can_abandon, seen=seen)
-            if not run.converged and not cons and seen[1] < run.f:
-                run.q, run.f = seen[0], seen[1]
+        seen = [q_start, np.inf]  # the run's best iterate, returned when it fails (unconstrained)
+        run = _run(robot, res, cons, method, q_start, tol, max_iter, deadline, fixed, record_path,
+                   can_abandon=starts <= restarts and not patient, seen=seen)
+        if not run.converged and not cons and seen[1] < run.f:
+            run.q, run.f = seen[0], seen[1]
         total += run.iterations
         if best is None or (run.converged, -run.violation, -run.f) > (best.converged, -best.violation, -best.f):
             best = run
-        elif best.current:
-            best.current = False  # a later run moved the residual's state
         if best.converged or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
             break
-        if seeds is not None and candidates is None:  # the first restart: the table's next candidates,
-            candidates = seeds.candidates(target, 1 + SEED_RESTARTS + PATIENT_SEEDS)  # drawn lazily (most
-            next(candidates)  # the nearest: start 1                                    solves need one)
+        if seeds is not None and candidates is None:  # the first restart: the table's next candidates
+            candidates = seeds.candidates(target, 1 + SEED_RESTARTS + PATIENT_SEEDS)
+            next(candidates)  # the nearest: start 1
         q_start = next(candidates, None) if candidates is not None else None
         if q_start is not None:
             q_start = q_start if fixed is None else arm.expand(q_start)
@@ -278,7 +453,7 @@ def solve(
             continue
         patient = True  # random starts: hard targets (near a limit or a singularity) need patience
         if not isinstance(rng, np.random.Generator):
-            rng = _as_rng(rng)  # made on first restart: a Generator costs ~10 us
+            rng = as_rng(rng)
         if fixed is None:
             q_start = robot.random_configuration(rng)
         else:  # the reduced robot's draw: every treatment restarts from the same configurations
@@ -286,7 +461,25 @@ def solve(
 
     if not best.converged and starts > 1:
         best.message = f"{best.message.split(';')[0]} (the best of {starts} starts)"
-    return _result(robot, res_obj, target, best, total, starts, method, time.perf_counter() - start_time)
+    return _result(robot, res, target, best, total, starts, method, time.perf_counter() - start_time)
+
+
+def _result(robot, res: Residual, target, run: _Run, total, starts, method, elapsed) -> IKResult:
+    r = res.evaluate(run.q, jacobian=False)[0]
+    oMf = res.data.oMf[res.frame_id]
+    if isinstance(target, pin.SE3):
+        position_error = float(np.linalg.norm(oMf.translation - target.translation))
+        orientation_error = float(np.linalg.norm(pin.log3(oMf.rotation.T @ target.rotation)))
+    else:
+        position_error, orientation_error = float(np.linalg.norm(oMf.translation - target)), 0.0
+    return IKResult(
+        q=run.q.copy(), success=bool(run.converged), iterations=run.iterations, iterations_total=total,
+        error=float(np.linalg.norm(r)), position_error=position_error, orientation_error=orientation_error,
+        path=np.array(run.path) if run.path else np.zeros((0, robot.nq)),
+        errors=np.array(run.errors, dtype=float) if run.path else np.zeros(0),
+        time=elapsed, method=method, residual=res.name, message=run.message, starts=starts,
+        multipliers=np.zeros(0) if run.multipliers is None else np.asarray(run.multipliers, dtype=float).copy(),
+        constraint_violation=float(run.violation), backend="pinocchio")
 
 
 def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, tol: float, max_iter: int,
@@ -296,13 +489,11 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
     model, lower, upper, nv = robot.model, robot.lower, robot.upper, robot.nv
     q = q.copy()
     tol2 = tol * tol
-    evaluate = res.evaluate
-    if method == "levenberg-marquardt" and not cons:  # LM steps with the residual's J_lm (see lm_evaluator)
-        lm_evaluate = res.lm_evaluator()
+    exact = not (method == "levenberg-marquardt" and not cons)  # LM steps with J_lm (pose: J_local)
 
-        def evaluate(q):
-            lm_evaluate(q)
-            return res.r, res.J
+    def evaluate(q):
+        return res.evaluate(q, jacobian=True, exact=exact)
+
     r, J = evaluate(q)
     f = 0.5 * float(r @ r)
     seen[0], seen[1] = q, f
@@ -310,16 +501,16 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
     path, errors = ([q.copy()], [np.sqrt(2 * f)]) if record_path else ([], [])
     increases, lam, mu = 0, np.zeros(0), 1.0
     best_f, best_it = f, 0  # progress watch: a start that stops improving is abandoned
-    patience, rel = (30 if method == "newton-raphson" else 15), 1e-3
-    if method == "levenberg-marquardt":  # as in kinik.fast_lm
-        patience, rel = ((fast_lm.PATIENCE_RESTARTING, fast_lm.REL_RESTARTING) if can_abandon
-                         else (fast_lm.PATIENCE, fast_lm.REL))
+    patience, rel = (rules.PATIENCE_NR if method == "newton-raphson" else rules.PATIENCE), rules.REL
+    if method == "levenberg-marquardt":  # quicker to give up: a fresh start is cheaper than a slow one
+        patience, rel = ((rules.PATIENCE_LM_RESTARTING, rules.REL_LM_RESTARTING) if can_abandon
+                         else (rules.PATIENCE_LM, rules.REL_LM))
     fixed_v = fixed[0] if fixed is not None else None
     for it in range(1, max_iter + 1):
         if fixed is not None and fixed[3] == "zero-column":
             J[:, fixed_v] = 0.0  # the first paper's second treatment
-        G = res.Jr.T @ res.Jr  # [[J^T J, J^T F], [F^T J, |F|^2]] in one product
-        g = G[:nv, nv]  # gradient of f = 1/2 |F|^2
+        JtJ = J.T @ J
+        g = J.T @ r  # gradient of f = 1/2 |F|^2
         if cons:
             c, A = _stack(cons, q)
             if fixed is not None and fixed[3] == "zero-column":
@@ -336,12 +527,11 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
         if method == "newton-raphson":
             M = None
         elif method == "levenberg-marquardt":
-            G.ravel()[: nv * (nv + 2) : nv + 2] += _LM_W * (2 * f) + _LM_MIN  # lambda = 0.01 |F|^2 + 1e-9
-            M = G[:nv, :nv]  # J^T J + lambda I
+            M = JtJ + (_LM_W * (2 * f) + _LM_MIN) * np.eye(nv)  # J^T J + lambda I, lambda = 0.01 |F|^2 + 1e-9
         elif method == "gauss-newton":
-            M = G[:nv, :nv]  # J^T J
+            M = JtJ
         else:  # newton: J^T J + S, S = sum F_i d2F_i
-            M = G[:nv, :nv] + res.second_order(q)
+            M = JtJ + res.second_order(q)
             if cons:
                 M += sum(ci.second_order(q, li) for ci, li in zip(cons, _split(cons, lam)) if hasattr(ci, "second_order"))
         if fixed is not None and fixed[3] == "zero-column" and M is not None:
@@ -349,7 +539,7 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             M[:, fixed_v] = 0.0  # a broken joint); 1 on the diagonal keeps M definite, the step there 0
             M[fixed_v, fixed_v] = 1.0
         if cons:
-            kkt = _kkt_step(J.T @ J if method in ("newton-raphson", "levenberg-marquardt") else M, g, c, A, q,
+            kkt = _kkt_step(JtJ if method in ("newton-raphson", "levenberg-marquardt") else M, g, c, A, q,
                             robot, method, fixed_v, rho)
             dq, lam_new = kkt.dq, kkt.lam
             stop = _kkt_stop(kkt, tol)  # the paper's step 2.3, and more (see _kkt_stop)
@@ -408,7 +598,7 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
                             *((lam, float(np.abs(c).max())) if cons else ()))
             if f_new > f and not cons:
                 increases += 1
-                if method == "levenberg-marquardt" and increases >= fast_lm.ABANDON and can_abandon:
+                if method == "levenberg-marquardt" and increases >= rules.ABANDON and can_abandon:
                     q, f = q_new, f_new
                     _record(path, errors, q, f, record_path)
                     return _Run(q, f, it, "stalled: error rose twice; restarting", False, path, errors)
@@ -458,46 +648,62 @@ def _at_bound(q, lower, upper) -> bool:
 
 def _pushed_out(q, dq, lower, upper, robot) -> np.ndarray | None:
     """Tangent indices of joints at a limit that the step dq would push outward."""
-    qi, vi = robot._vq, robot._vv
+    qi, vi = robot.vector_indices
     hit = vi[((q[qi] <= lower[qi]) & (dq[vi] < 0)) | ((q[qi] >= upper[qi]) & (dq[vi] > 0))]
     return hit if hit.size else None
 
 
 def _unconstrained_step(method, M, J, r, g, active):
     if active is not None:  # freeze joints pushed against their limits
-        J = J.copy()
-        J[:, active] = 0.0
+        dq = _unconstrained_step(method, _freeze(M, active), _freeze_columns(J, active), r, None, None)
+        dq[active] = 0.0  # exactly (not a rounding off it): a frozen joint stays on its limit
+        return dq
+    if g is None:
         g = J.T @ r
-        if M is not None:
-            M = M.copy()
-            M[active, :] = 0.0
-            M[:, active] = 0.0
-            M[active, active] = 1.0
     if method == "newton-raphson":
         return -np.linalg.lstsq(J, r, rcond=None)[0]  # dq = -J^+ F
     if method == "gauss-newton":  # min |F + J dq|: the minimum-norm solution where J loses rank
         return -np.linalg.lstsq(J, r, rcond=1e-10)[0]
     if method == "newton":
         M = _make_positive_definite(M)
-    llt = eigenpy.LLT(M)
-    return -llt.solve(g)
+    return -np.linalg.solve(M, g)  # (M positive definite: LM's damping, or made so for Newton)
+
+
+def _freeze(M, active):
+    """M with the rows and columns of frozen joints zeroed and 1 on their diagonal (None stays None)."""
+    if M is None:
+        return None
+    M = M.copy()
+    M[active, :] = 0.0
+    M[:, active] = 0.0
+    M[active, active] = 1.0
+    return M
+
+
+def _freeze_columns(J, active):
+    J = J.copy()
+    J[:, active] = 0.0  # no motion of a frozen joint
+    return J
 
 
 def _make_positive_definite(M: np.ndarray) -> np.ndarray:
     """M itself when Cholesky succeeds; otherwise V diag(max(|l_i|, delta)) V^T: the eigenvalues'
     absolute values, floored at delta = 1e-8 max(1, max |l_i|) (a modified Newton)."""
-    if eigenpy.LLT(M).info() == eigenpy.ComputationInfo.Success:
+    try:
+        np.linalg.cholesky(M)
         return M
+    except np.linalg.LinAlgError:
+        pass
     w, V = np.linalg.eigh(M)
     delta = 1e-8 * max(1.0, np.abs(w).max())
     return (V * np.maximum(np.abs(w), delta)) @ V.T
 
 
-_CTOL = 1e-10  # constraints: |c_i| must fall below min(tol, _CTOL) (their units: m for a Plane)
+_CTOL = rules.CTOL  # constraints: |c_i| must fall below min(tol, _CTOL) (their units: m for a Plane)
 _KKT_REG = 1.0  # tangential regularisation delta = min(_KKT_REG * KKT error, _KKT_CAP)
-_PAPER_EPS = 1e-4  # the paper's step 2.3: |g.dq| + sum |lambda_i c_i| < _PAPER_EPS tol (units of f)
+_PAPER_EPS = rules.PAPER_EPS  # the paper's step 2.3: |g.dq| + sum |lambda_i c_i| < _PAPER_EPS tol (units of f)
 _KKT_CAP = 1e-2  # (m^2/rad^2, as J^T J): vanishes with the error, so the rate stays quadratic
-_STALL = 8  # constraints: iterations without progress on the violation before "infeasible"
+_STALL = rules.STALL  # constraints: iterations without progress on the violation before "infeasible"
 
 
 def _ctol(tol: float) -> float:
@@ -554,8 +760,7 @@ def _kkt_step(M, g, c, A, q, robot, method, frozen=None, rho: float = 0.0) -> _K
     """
     nv = g.size
     lower, upper = robot.lower, robot.upper
-    idx = robot._vector_q_to_v
-    qi, vi = idx[:, 0], idx[:, 1]
+    qi, vi = robot.vector_indices
     at_low, at_high = q[qi] <= lower[qi], q[qi] >= upper[qi]
     frozen_mask = np.zeros(nv, dtype=bool)
     if frozen is not None:
@@ -701,22 +906,6 @@ def _split(cons, lam):
     return out
 
 
-def _locked_arm(robot: Robot, locked: Mapping) -> Robot:
-    """robot.lock(locked), kept on the robot (the last 8 locks), so that repeated solves with the same
-    broken joints reuse one reduced model and its seed table."""
-    try:
-        key = tuple(locked.items())
-        hash(key)
-    except (AttributeError, TypeError):  # not a mapping, or unhashable: lock() checks (and raises)
-        return robot.lock(locked)
-    cache = robot.__dict__.setdefault("_locked_arms", {})
-    if key not in cache:
-        if len(cache) >= 8:
-            cache.pop(next(iter(cache)))
-        cache[key] = robot.lock(locked)  # validates names, values, limits
-    return cache[key]
-
-
 def _with_locked(robot: Robot, q: np.ndarray, values: Mapping[str, float]) -> np.ndarray:
     """q with the locked joints set to their values (angles -> cos/sin for continuous joints)."""
     q = q.copy()
@@ -741,62 +930,3 @@ def _fixed_q(robot: Robot, values: Mapping[str, float]) -> np.ndarray:
     return np.array(idx, dtype=int)
 
 
-def _bind_constraints(constraints, robot: Robot, q0: np.ndarray) -> list:
-    """The constraints bound to `robot` (c.bind(robot)) and checked once at q0: shapes (size,), (size, nv)."""
-    if constraints is None:
-        return []
-    if hasattr(constraints, "evaluate"):  # one constraint, not in a list
-        constraints = [constraints]
-    cons = []
-    for c in constraints:
-        if not hasattr(c, "evaluate") or not hasattr(c, "size"):
-            raise ConstraintError(f"constraint {c!r} is not a kinik constraint: pass kinik.Plane, kinik.Coordinate, "
-                                  "kinik.FunctionConstraint, or an object with size and evaluate(q) -> (c, A)")
-        c = c.bind(robot) if hasattr(c, "bind") else c
-        value, A = c.evaluate(q0)
-        value, A = np.asarray(value, dtype=float), np.asarray(A, dtype=float)
-        if value.shape != (c.size,) or A.shape != (c.size, robot.nv):
-            raise ConstraintError(f"constraint {c!r}: evaluate(q) must return c of shape ({c.size},) and A of shape "
-                                  f"({c.size}, {robot.nv}) (size x nv), got {value.shape} and {A.shape}")
-        cons.append(c)
-    return cons
-
-
-def _rebind(constraints, arm: Robot):
-    """Constraints built on the full robot, rebuilt on the locked one (by frame name)."""
-    if not constraints:
-        return constraints
-    if hasattr(constraints, "evaluate"):
-        constraints = [constraints]
-    return [c.rebind(arm) if hasattr(c, "rebind") else c for c in constraints]
-
-
-def _result(robot, res, target, run: _Run, total, starts, method, elapsed) -> IKResult:
-    r = res.r if run.current else res.evaluate(run.q, jacobian=False)[0]  # leaves the frame's pose in res.data
-    p = pin.updateFramePlacement(res.model, res.data, res.frame_id).translation.tolist()  # (cheaper than data.oMf)
-    # (math on Python floats: cheaper than numpy's norms on 3 to 12 numbers)
-    if type(target) is pin.SE3:
-        position_error = math.dist(p, target.translation.tolist())
-        if res.name == "pose":  # the angular part of log6(T*^-1 T) is log3(R*^T R)
-            _, _, _, wx, wy, wz = r.tolist()
-            rot_err = math.sqrt(wx * wx + wy * wy + wz * wz)
-        else:
-            rot_err = float(np.linalg.norm(pin.log3(res.data.oMf[res.frame_id].rotation.T @ target.rotation)))
-    else:
-        position_error, rot_err = math.dist(p, target.tolist()), 0.0
-    error = math.sqrt(2.0 * run.f) if run.current else math.hypot(*r.tolist())  # |F(q)|, f = 1/2 |F|^2
-    none = _empty(0)
-    return IKResult(  # (positional: a third of the cost of keywords)
-        run.q, bool(run.converged), run.iterations, total, error, position_error, rot_err,
-        np.array(run.path) if run.path else _empty(0, robot.nq), np.array(run.errors, dtype=float) if run.path else none,
-        elapsed, method, res.name, run.message, starts,
-        none if run.multipliers is None else np.asarray(run.multipliers), float(run.violation),
-    )
-
-
-@functools.lru_cache(maxsize=None)
-def _empty(*shape: int) -> np.ndarray:
-    """A read-only empty array (record_path=False, no constraints): one per shape, shared."""
-    a = np.zeros(shape)
-    a.flags.writeable = False
-    return a

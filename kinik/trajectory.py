@@ -25,11 +25,11 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
-from .constraints import Plane
+from .constraints import Plane, bind_constraints
 from .errors import InvalidInputError
 from .residuals import as_target
 from .robot import Robot
-from .solvers import IKResult, _bind_constraints, solve
+from .solvers import IKResult, solve
 
 __all__ = ["Trajectory", "line", "joint"]
 
@@ -162,7 +162,7 @@ def line(
     if not isinstance(refine, (int, np.integer)) or refine < 0:
         raise InvalidInputError(f"refine must be a non-negative integer, got {refine!r}")
     cons_raw = [] if constraints is None else ([constraints] if hasattr(constraints, "evaluate") else list(constraints))
-    cons = _bind_constraints(cons_raw, robot, q0)  # checked once, shapes included
+    cons = bind_constraints(cons_raw, robot, q0)  # checked once, shapes included
     pose = isinstance(target, pin.SE3)
     if residual is None:
         residual = "pose" if pose else "position"
@@ -277,7 +277,7 @@ def joint(
     steps = _check_steps(steps)
     qa, qb = robot.check_q(q_start, "q_start"), robot.check_q(q_end, "q_end")
     fid = robot.frame_id(frame)
-    cons = _bind_constraints(constraints, robot, qa)
+    cons = bind_constraints(constraints, robot, qa)
     qs = np.array([pin.interpolate(robot.model, qa, qb, s) for s in np.linspace(0.0, 1.0, steps + 1)])
     pa, pb = robot.fk(qa, fid).translation, robot.fk(qb, fid).translation
     targets = pa + np.linspace(0.0, 1.0, steps + 1)[:, None] * (pb - pa)

@@ -109,47 +109,29 @@ def test_evaluate_returns_value_and_jacobian_together():
 # -------------------------------------------- Levenberg-Marquardt's Jacobian
 @pytest.mark.parametrize("kind", ["position", "matrix"])
 @pytest.mark.parametrize("name", ARMS)
-def test_lm_evaluator_is_the_exact_jacobian_for_position_and_matrix(name, kind):
+def test_the_lm_jacobian_is_the_exact_jacobian_for_position_and_matrix(name, kind):
     r, q, target = problem(name, 1)
     res = make(kind, r, target)
-    for sign in (1.0, -1.0):
-        res.lm_evaluator(sign)(q)
-        np.testing.assert_allclose(res.r, sign * make(kind, r, target).value(q), atol=1e-14)
-        np.testing.assert_allclose(res.J, fd(r, make(kind, r, target).value, q), atol=1e-6, rtol=0)
+    F, J = res.evaluate(q, exact=False)
+    np.testing.assert_allclose(F, make(kind, r, target).value(q), atol=1e-14)
+    np.testing.assert_allclose(J, fd(r, make(kind, r, target).value, q), atol=1e-6, rtol=0)
 
 
 @pytest.mark.parametrize("name", ARMS)
-def test_lm_evaluator_of_the_pose_is_the_frame_jacobian_which_is_exact_to_first_order(name):
+def test_the_lm_jacobian_of_the_pose_is_the_frame_jacobian_which_is_exact_to_first_order(name):
     # LM steps with J_local = J_exact / Jlog6(M), Jlog6(M) = I + O(|F|): the gap shrinks like |F|
     r, q, target = problem(name, 2)
-    res = PoseResidual(r, target)
     twist = pin.log6(target.inverse() * r.fk(q)).vector
     gaps = []
     for scale in (1.0, 0.1, 0.01):
         aim = r.fk(q) * pin.exp6(-scale * twist)  # a target scale times as far from T(q)
-        res.retarget(aim)
-        for sign in (1.0, -1.0):
-            res.lm_evaluator(sign)(q)
-            np.testing.assert_allclose(res.r, sign * PoseResidual(r, aim).value(q), atol=1e-12)
-            np.testing.assert_allclose(res.J, r.jacobian(q, reference="local"), atol=1e-14)
-        gaps.append(np.abs(res.J - fd(r, PoseResidual(r, aim).value, q)).max())
+        res = PoseResidual(r, aim)
+        F, J = res.evaluate(q, exact=False)
+        np.testing.assert_allclose(F, PoseResidual(r, aim).value(q), atol=1e-12)
+        np.testing.assert_allclose(J, r.jacobian(q, reference="local"), atol=1e-14)
+        gaps.append(np.abs(J - fd(r, PoseResidual(r, aim).value, q)).max())
     assert gaps[0] > 1e-3  # a real approximation far away ...
     assert gaps[1] < 0.2 * gaps[0] and gaps[2] < 0.2 * gaps[1]  # ... first-order exact near the target
-    with pytest.raises(ValueError, match="sign"):
-        res.lm_evaluator(2.0)
-
-
-@pytest.mark.parametrize("kind", ["position", "pose", "matrix"])
-def test_lm_evaluator_is_made_once_and_follows_retarget(kind):
-    r, q, target = problem("panda", 3)
-    other = r.fk(r.random_configuration(np.random.default_rng(9)))
-    res = make(kind, r, target)
-    evaluate = res.lm_evaluator(-1.0)
-    assert res.lm_evaluator(-1.0) is evaluate and res.lm_evaluator(1.0) is not evaluate
-    for aim in (other, target):  # the same function, aimed at each target in turn
-        res.retarget(as_target(aim.translation.copy() if kind == "position" else aim))
-        evaluate(q)
-        np.testing.assert_allclose(res.r, -make(kind, r, aim).value(q), atol=1e-14)
 
 
 # ------------------------------------------------------------- Newton terms

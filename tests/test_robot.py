@@ -200,9 +200,9 @@ def test_random_configurations_draw_many_at_once_within_limits(name):
     np.testing.assert_array_equal(qs, r.random_configurations(2000, 5))
     # uniform: each plain joint's mean near the middle of its (sampled) range
     angles = np.array([r.angles_from_q(q) for q in qs[:2000]])
-    vv = r._vector_q_to_v[:, 1]
-    mid = 0.5 * (r._sample_lower + r._sample_upper)
-    assert np.all(np.abs(angles[:, vv].mean(axis=0) - mid) < 0.05 * r._sample_span + 1e-12)
+    vq, vv = r.vector_indices
+    lo, hi = np.where(np.isfinite(r.lower[vq]), r.lower[vq], -np.pi), np.where(np.isfinite(r.upper[vq]), r.upper[vq], np.pi)
+    assert np.all(np.abs(angles[:, vv].mean(axis=0) - 0.5 * (lo + hi)) < 0.05 * (hi - lo) + 1e-12)
 
 
 @pytest.mark.parametrize("name", kinik.available_robots())

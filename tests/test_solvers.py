@@ -174,23 +174,6 @@ def test_solve_leaves_its_target_and_q0_unchanged(robots, method):
     np.testing.assert_array_equal(robot.seed_table().nearest(T), start.path[0])
 
 
-def test_the_lean_default_loop_follows_the_generic_loop(robots, monkeypatch):
-    # kinik.fast_lm is the default's fast path; solvers._run is the reference: same iterates
-    for name in ("panda", "kinova", "kinova_j2n6s300"):
-        robot = robots[name]
-        for i in range(20):
-            T = robot.fk(robot.random_configuration(300 + i))
-            q0 = robot.random_configuration(400 + i)
-            monkeypatch.setattr(solvers, "_GENERIC_ONLY", False)
-            lean = kinik.solve(robot, T, q0=q0, max_iter=30)
-            monkeypatch.setattr(solvers, "_GENERIC_ONLY", True)
-            ref = kinik.solve(robot, T, q0=q0, max_iter=30)
-            assert lean.message == ref.message
-            assert len(lean.path) == len(ref.path)
-            k = min(8, len(ref.path))
-            np.testing.assert_allclose(lean.path[:k], ref.path[:k], atol=1e-8)
-
-
 def test_q0_none_starts_from_the_seed_table(robots):
     robot = robots["kinova_j2n6s300"]
     for i in range(5):

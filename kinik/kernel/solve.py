@@ -1,0 +1,637 @@
+"""The compiled IK loop: every method on every residual, limits, restarts, planes (KKT), in numba.
+
+It computes what `kinik.solvers` computes on the Pinocchio path (the reference, tested iterate by
+iterate against this), one start at a time:
+
+    LM      dq = -(J^T J + lambda I)^-1 J^T F,   lambda = 0.01 |F|^2 + 1e-9   (pose: J = J_local)
+    GN      dq = -J^+ F (minimum norm)            then Armijo backtracking on f = |F|^2 / 2
+    Newton  dq = -(J^T J + S)^-1 J^T F, S = sum F_i d2F_i (made positive definite), backtracking
+    NR      dq = -J^+ F                           full step
+    q <- clip(integrate(q, alpha dq), lower, upper); joints on a limit that dq pushes outward are frozen.
+
+With planes n_i . p = o_i (kinik.Plane, kinik.Coordinate), each step solves the KKT system by the
+null-space method (`kkt.kkt_step`) and backtracks on the l1 merit f + mu |c|_1 with a
+second-order correction, as `kinik.solvers` does.
+
+`solve_one` runs starts until one converges: start 0 at q0 (or the seed table's nearest sample),
+then the table's next candidates, then random configurations from a stream seeded by
+(seed, start number), so answers never depend on threads or call order. Nothing here has a clock:
+the caller bounds the time by calling again for more starts (see kinik.solvers).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .kinematics import (fk, hessian, integrate, jacobian, matrix_residual, matrix_second_order,
+                         position_residual, position_second_order, project)
+from .kkt import kkt_correction, kkt_step, multiplier_estimate
+from .linalg import unconstrained_step
+from .se3 import act_inv, log6, pose_residual, pose_second_order
+
+__all__ = ["solve_one", "INFO", "MESSAGES", "RESIDUAL_CODES"]
+
+POSITION, POSE, MATRIX = 0, 1, 2
+RESIDUAL_CODES = {"position": POSITION, "pose": POSE, "matrix": MATRIX}
+LM, GN, NEWTON, NR = 0, 1, 2, 3
+
+#: fields of the info array `solve_one` fills (float64)
+INFO = {"converged": 0, "f": 1, "iterations": 2, "message": 3, "starts": 4, "total": 5, "violation": 6,
+        "position_error": 7, "orientation_error": 8, "error": 9, "path_length": 10, "patience": 11}
+#: message codes (the text; kinik.solvers adds the numbers)
+MESSAGES = ("converged", "max_iter", "stalled: the residual cannot be reduced further (local minimum)",
+            "stalled: the step is not finite", "stalled: error rose twice; restarting", "stalled: no progress",
+            "line search failed", "timeout", "infeasible: contradictory", "infeasible: out of reach",
+            "infeasible: stalled", "converged (KKT point)")
+_CONVERGED, _MAX_ITER, _LOCAL_MIN, _NOT_FINITE, _ROSE, _NO_PROGRESS, _LS_FAILED = 0, 1, 2, 3, 4, 5, 6
+_CONTRADICTORY, _OUT_OF_REACH, _STALLED_C, _KKT_POINT = 8, 9, 10, 11
+
+# the rules, as in kinik.solvers (one set of numbers: solvers reads them from here)
+LM_W, LM_MIN = 0.01, 1e-9  # lambda = LM_W |F|^2 + LM_MIN
+ARMIJO_C, MAX_HALVINGS, MAX_STEP = 1e-4, 30, 1.0
+PATIENCE_LM, REL_LM = 4, 1e-2  # LM: a start stops after 4 iterations without 1 % progress ...
+PATIENCE_LM_RESTARTING, REL_LM_RESTARTING = 2, 0.05  # ... sooner while restarts remain and it may be abandoned
+ABANDON = 2  # LM: error increases before an abandonable start is dropped
+PATIENCE, PATIENCE_NR, REL = 15, 30, 1e-3  # the other methods
+CTOL, PAPER_EPS, STALL = 1e-10, 1e-4, 8  # constraints: |c| < min(tol, CTOL); step 2.3; infeasibility watch
+SEED_RESTARTS, PATIENT_SEEDS = 4, 35  # restarts: the table's next candidates (4 quick, 35 patient), then random
+
+
+# ----------------------------------------------------------------------------- evaluation
+@njit(cache=True, nogil=True)
+def _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, with_j):
+    """FK at q, then r = F(q) and (with_j) J = dF/dq (exact) or the LM Jacobian (pose: J_local).
+    Jw: scratch 6 x nv for the frame Jacobian; T gets the frame's pose."""
+    fk(kind, axis, placement, iq, path, tool, q, oMi, T)
+    if not with_j:
+        if res == POSITION:
+            for i in range(3):
+                r[i] = T[i, 3] - target[i, 3]  # F = p - p*
+        elif res == POSE:
+            M = np.empty((4, 4))
+            act_inv(target, T, M)
+            log6(M, r)  # F = log6(T*^-1 T)
+        else:
+            for i in range(3):
+                for j in range(4):
+                    r[4 * i + j] = T[i, j] - target[i, j]  # F = upper 3x4 of T - T*
+        return
+    jacobian(kind, axis, iv, path, oMi, T, res == POSE, Jw)
+    if res == POSITION:
+        position_residual(T, target[:3, 3].copy(), Jw, r, J)
+    elif res == POSE:
+        pose_residual(T, target, Jw, exact, r, J)
+    else:
+        matrix_residual(T, target, Jw, r, J)
+
+
+@njit(cache=True, nogil=True)
+def _second_order(kind, axis, iv, path, oMi, T, res, target, r, S, nv):
+    """S = sum_i F_i d2F_i/dq2 at the q of the last FK (oMi, T)."""
+    J_lwa = np.zeros((6, nv))
+    jacobian(kind, axis, iv, path, oMi, T, False, J_lwa)
+    H = np.zeros((6, nv, nv))
+    if res == POSE:
+        J_local = np.zeros((6, nv))
+        jacobian(kind, axis, iv, path, oMi, T, True, J_local)
+        hessian(kind, axis, iv, path, oMi, T, J_lwa, True, H)
+        M = np.empty((4, 4))
+        act_inv(target, T, M)
+        pose_second_order(M, r, J_local, H, S)
+    else:
+        hessian(kind, axis, iv, path, oMi, T, J_lwa, False, H)
+        if res == POSITION:
+            position_second_order(r, H, S)
+        else:
+            matrix_second_order(r, T, J_lwa, H, S)
+
+
+@njit(cache=True, nogil=True)
+def _constraints(kind, axis, iv, path, oMi, T, planes, c, A, with_a, nv):
+    """c_i = n_i . p - o_i for the planes (rows n_x n_y n_z o), A_i = n_i^T J_lin (world axes)."""
+    m = planes.shape[0]
+    for i in range(m):
+        c[i] = planes[i, 0] * T[0, 3] + planes[i, 1] * T[1, 3] + planes[i, 2] * T[2, 3] - planes[i, 3]
+    if with_a and m > 0:
+        J_lwa = np.zeros((6, nv))
+        jacobian(kind, axis, iv, path, oMi, T, False, J_lwa)
+        for i in range(m):
+            for k in range(nv):
+                A[i, k] = planes[i, 0] * J_lwa[0, k] + planes[i, 1] * J_lwa[1, k] + planes[i, 2] * J_lwa[2, k]
+
+
+@njit(cache=True, nogil=True)
+def _constraint_second_order(kind, axis, iv, path, oMi, T, planes, lam, S, nv):
+    """S += sum_i lam_i sum_a n_ia d2p_a/dq2, symmetrised (the planes' part of the Lagrangian's Hessian)."""
+    J_lwa = np.zeros((6, nv))
+    jacobian(kind, axis, iv, path, oMi, T, False, J_lwa)
+    H = np.zeros((6, nv, nv))
+    hessian(kind, axis, iv, path, oMi, T, J_lwa, False, H)
+    for i in range(planes.shape[0]):
+        for j in range(nv):
+            for k in range(nv):
+                h_jk = 0.0
+                h_kj = 0.0
+                for a in range(3):
+                    h_jk += planes[i, a] * H[a, j, k]
+                    h_kj += planes[i, a] * H[a, k, j]
+                S[j, k] += lam[i] * 0.5 * (h_jk + h_kj)
+
+
+@njit(cache=True, nogil=True)
+def _half_sq(r):
+    s = 0.0
+    for x in r:
+        s += x * x
+    return 0.5 * s
+
+
+@njit(cache=True, nogil=True)
+def _step(kind, iq, iv, lower, upper, q, dq, alpha, out, scratch):
+    """out = clip(integrate(q, alpha dq), lower, upper); returns whether some joint ended on a limit."""
+    for k in range(dq.size):
+        scratch[k] = alpha * dq[k]
+    integrate(kind, iq, iv, q, scratch, out)
+    return project(lower, upper, out)
+
+
+@njit(cache=True, nogil=True)
+def _pushed_out(q, dq, lower, upper, vq, vv, mask):
+    """mask[v] = True for joints on a limit that dq pushes outward; returns whether there is one."""
+    any_ = False
+    for k in range(vq.size):
+        i, j = vq[k], vv[k]
+        if (q[i] <= lower[i] and dq[j] < 0.0) or (q[i] >= upper[i] and dq[j] > 0.0):
+            mask[j] = True
+            any_ = True
+    return any_
+
+
+# ----------------------------------------------------------------------------- one start
+@njit(cache=True, nogil=True)
+def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv,
+              res, method, target, planes, q0, tol, max_iter, can_abandon, record,
+              q_out, lam_out, stats, path_buf, err_buf):
+    """One start from q0: iterate until converged, stalled or max_iter.
+
+    Writes q_out (the converged or the best iterate), lam_out (multipliers, planes only), the path
+    (path_buf[:k+1], err_buf) when record, and stats = [converged, f, iterations, message, violation,
+    path length, patience]."""
+    nq, n_res, m = q0.size, r_size(res), planes.shape[0]
+    oMi = np.empty((max(kind.size, 1), 4, 4))
+    T = np.empty((4, 4))
+    Jw = np.zeros((6, nv))
+    r = np.empty(n_res)
+    J = np.zeros((n_res, nv))
+    r_new = np.empty(n_res)
+    J_new = np.zeros((n_res, nv))
+    q = q0.copy()
+    q_new = np.empty(nq)
+    q_soc = np.empty(nq)
+    scratch = np.empty(nv)
+    M = np.empty((nv, nv))
+    g = np.empty(nv)
+    dq = np.zeros(nv)
+    active = np.zeros(nv, dtype=np.bool_)
+    S = np.zeros((nv, nv))
+    c = np.zeros(m)
+    A = np.zeros((m, nv))
+    c_new = np.zeros(m)
+    lam = np.zeros(m)
+    lam_new = np.zeros(m)
+    kkt_info = np.zeros(8)
+    corr = np.zeros((nv, m))  # the second-order correction's map c_new -> -A^+ c_new (see kkt.kkt_step)
+    soc = np.zeros(nv)
+    tol2 = tol * tol
+    ctol = min(tol, CTOL)
+    exact = method != LM or m > 0  # LM without constraints steps with the LM Jacobian (pose: J_local)
+
+    _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, True)
+    f = _half_sq(r)
+    best_q = q.copy()
+    best_seen = f
+    at_bound = False
+    for k in range(nq):
+        if q[k] <= lower[k] or q[k] >= upper[k]:
+            at_bound = True
+    n_path = 0
+    if record:
+        path_buf[0, :] = q
+        err_buf[0] = np.sqrt(2.0 * f)
+        n_path = 1
+    increases = 0
+    mu = 1.0
+    rho = 0.0
+    viol_best = np.inf
+    viol_it = 0
+    have_lam = False
+    best_f = f
+    best_it = 0
+    if method == LM:
+        patience, rel = (PATIENCE_LM_RESTARTING, REL_LM_RESTARTING) if can_abandon else (PATIENCE_LM, REL_LM)
+    else:
+        patience, rel = (PATIENCE_NR if method == NR else PATIENCE), REL
+    stats[6] = patience
+    violation = 0.0
+    message = _MAX_ITER
+    converged = False
+    iterations = max_iter
+    done = False
+    it = 0
+    for it in range(1, max_iter + 1):
+        # G = J^T J, g = J^T F
+        for a in range(nv):
+            s = 0.0
+            for i in range(n_res):
+                s += J[i, a] * r[i]
+            g[a] = s
+            for b in range(a, nv):
+                s = 0.0
+                for i in range(n_res):
+                    s += J[i, a] * J[i, b]
+                M[a, b] = s
+                M[b, a] = s
+        if m > 0:
+            _constraints(kind, axis, iv, path, oMi, T, planes, c, A, True, nv)
+            if not have_lam:  # lambda_0 (the paper's step 1): the least-squares multipliers
+                multiplier_estimate(A, g, lam)
+                have_lam = True
+            violation = 0.0
+            for i in range(m):
+                violation = max(violation, abs(c[i]))
+            if 2.0 * f < tol2 and violation < ctol:
+                message, converged, iterations, done = _CONVERGED, True, it - 1, True
+                break
+        elif 2.0 * f < tol2:
+            message, converged, iterations, done = _CONVERGED, True, it - 1, True
+            break
+
+        # --- the step
+        if method == LM and m == 0:
+            lam_lm = LM_W * (2.0 * f) + LM_MIN  # lambda = 0.01 |F|^2 + 1e-9
+            for a in range(nv):
+                M[a, a] += lam_lm
+        elif method == NEWTON:
+            _second_order(kind, axis, iv, path, oMi, T, res, target, r, S, nv)
+            for a in range(nv):
+                for b in range(nv):
+                    M[a, b] += S[a, b]
+            if m > 0:
+                _constraint_second_order(kind, axis, iv, path, oMi, T, planes, lam, M, nv)
+        if m > 0:
+            frozen = np.zeros(nv, dtype=np.bool_)
+            kkt_step(M, g, c, A, q, lower, upper, vq, vv, method, frozen, rho, dq, lam_new, kkt_info, corr)
+            stop = _kkt_stop(kkt_info, tol)
+            k_violation, k_far = kkt_info[2], kkt_info[5] > 0.5
+            if k_violation < viol_best * (1 - 1e-3) or not k_far:
+                viol_best, viol_it = min(viol_best, k_violation), it
+            elif stop < 0 and it - viol_it >= STALL:
+                stop = _STALLED_C
+            if stop >= 0:
+                for i in range(m):
+                    lam[i] = lam_new[i]
+                message, converged, iterations, violation, done = stop, stop == _KKT_POINT, it - 1, k_violation, True
+                break
+            lam_max = 0.0
+            for i in range(m):
+                lam_max = max(lam_max, abs(lam_new[i]))
+            mu = max(mu, 1.1 * lam_max + 1e-3)
+        else:
+            for a in range(nv):
+                active[a] = False
+            unconstrained_step(method, M, J, r, g, active, dq)
+            if at_bound and _pushed_out(q, dq, lower, upper, vq, vv, active):
+                unconstrained_step(method, M, J, r, g, active, dq)
+                for a in range(nv):
+                    if active[a]:
+                        dq[a] = 0.0  # exactly: a frozen joint stays on its limit
+            gg = 0.0
+            for a in range(nv):
+                gg += g[a] * g[a]
+            if gg < 1e-28:
+                message, iterations, done = _LOCAL_MIN, it - 1, True
+                break
+
+        # --- globalisation
+        alpha = 1.0
+        full = True
+        if m > 0:  # every method: backtracking on the l1 merit f + mu |c|_1, with a second-order correction
+            c1 = 0.0
+            lin = 0.0
+            gdq = 0.0
+            for a in range(nv):
+                gdq += g[a] * dq[a]
+            for i in range(m):
+                c1 += abs(c[i])
+                ci = c[i]
+                for a in range(nv):
+                    ci += A[i, a] * dq[a]
+                lin += abs(ci)
+            phi0 = f + mu * c1
+            slope = min(gdq + mu * (lin - c1), 0.0)
+            slack = 1e-14 * max(1.0, phi0)
+            alpha = min(1.0, MAX_STEP / max(_max_abs(dq), 1e-300))
+            first = True
+            accepted = False
+            for _ in range(MAX_HALVINGS):
+                nb = _step(kind, iq, iv, lower, upper, q, dq, alpha, q_new, scratch)
+                _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q_new, oMi, T, Jw, r_new,
+                          J_new, False)
+                _constraints(kind, axis, iv, path, oMi, T, planes, c_new, A, False, nv)
+                f_new = _half_sq(r_new)
+                if f_new + mu * _sum_abs(c_new) <= phi0 + ARMIJO_C * alpha * slope + slack:
+                    accepted = True
+                    break
+                if first and alpha == 1.0:  # second-order correction of the full step
+                    kkt_correction(corr, c_new, soc)  # soc = -A^+ c(q + dq)
+                    nb_soc = _step(kind, iq, iv, lower, upper, q_new, soc, 1.0, q_soc, scratch)
+                    _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q_soc, oMi, T, Jw,
+                              r_new, J_new, False)
+                    _constraints(kind, axis, iv, path, oMi, T, planes, c_new, A, False, nv)
+                    f_soc = _half_sq(r_new)
+                    if f_soc + mu * _sum_abs(c_new) <= phi0 + ARMIJO_C * slope + slack:
+                        q_new[:] = q_soc
+                        nb, f_new = nb_soc, f_soc
+                        accepted = True
+                        break
+                first = False
+                alpha *= 0.5
+            if not accepted:
+                _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, True)
+                message, iterations, violation, done = _LS_FAILED, it - 1, kkt_info[2], True
+                break
+            full = first
+            at_bound = nb
+        elif method == GN or method == NEWTON:  # Armijo backtracking on f
+            gdq = 0.0
+            for a in range(nv):
+                gdq += g[a] * dq[a]
+            alpha = min(1.0, MAX_STEP / max(_max_abs(dq), 1e-300))
+            accepted = False
+            for _ in range(MAX_HALVINGS):
+                nb = _step(kind, iq, iv, lower, upper, q, dq, alpha, q_new, scratch)
+                _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q_new, oMi, T, Jw, r_new,
+                          J_new, False)
+                f_new = _half_sq(r_new)
+                if f_new <= f + ARMIJO_C * alpha * min(gdq, 0.0):
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if not accepted:
+                _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, True)
+                message, iterations, done = _LS_FAILED, it - 1, True
+                break
+            at_bound = nb
+        else:  # LM, NR: the full step
+            at_bound = _step(kind, iq, iv, lower, upper, q, dq, 1.0, q_new, scratch)
+            _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q_new, oMi, T, Jw, r_new,
+                      J_new, False)
+            f_new = _half_sq(r_new)
+            if not f_new < np.inf:  # NaN or inf: a singular step
+                _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, True)
+                message, iterations, done = _NOT_FINITE, it - 1, True
+                break
+        # the accepted iterate: its Jacobian (FK again: the trials moved oMi and T)
+        _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q_new, oMi, T, Jw, r, J, True)
+        rose = m == 0 and f_new > f
+        if m > 0:  # the paper's step 2.4: lambda_{k+1} = lambda_k + alpha (lambda~ - lambda_k)
+            for i in range(m):
+                lam[i] += alpha * (lam_new[i] - lam[i])
+            rho = rho * 0.1 if full else min(max(10.0 * rho, 1e-6), 1.0)
+        q[:] = q_new
+        f = f_new
+        if record:
+            path_buf[n_path, :] = q
+            err_buf[n_path] = np.sqrt(2.0 * f)
+            n_path += 1
+        if rose:
+            increases += 1
+            if method == LM and increases >= ABANDON and can_abandon:
+                message, iterations, done = _ROSE, it, True
+                if f < best_seen:
+                    best_q[:] = q
+                    best_seen = f
+                break
+        if f < best_seen:
+            best_q[:] = q
+            best_seen = f
+        if f < best_f * (1 - rel):
+            best_f, best_it = f, it
+        elif it - best_it >= patience and m == 0:
+            message, iterations, done = _NO_PROGRESS, it, True
+            break
+    if not done:  # max_iter
+        if m > 0:
+            _constraints(kind, axis, iv, path, oMi, T, planes, c, A, False, nv)
+            violation = 0.0
+            for i in range(m):
+                violation = max(violation, abs(c[i]))
+            converged = np.sqrt(2.0 * f) < tol and violation < ctol
+        else:
+            converged = np.sqrt(2.0 * f) < tol
+        message = _CONVERGED if converged else _MAX_ITER
+        iterations = max_iter
+    if not converged and m == 0 and best_seen < f:  # a failed start returns its best iterate
+        q[:] = best_q
+        f = best_seen
+    q_out[:] = q
+    for i in range(m):
+        lam_out[i] = lam[i]
+    stats[0] = 1.0 if converged else 0.0
+    stats[1] = f
+    stats[2] = iterations
+    stats[3] = message
+    stats[4] = violation
+    stats[5] = n_path
+
+
+@njit(cache=True, nogil=True)
+def r_size(res):
+    return 3 if res == POSITION else (6 if res == POSE else 12)
+
+
+@njit(cache=True, nogil=True)
+def _max_abs(x):
+    s = 0.0
+    for v in x:
+        s = max(s, abs(v))
+    return s
+
+
+@njit(cache=True, nogil=True)
+def _sum_abs(x):
+    s = 0.0
+    for v in x:
+        s += abs(v)
+    return s
+
+
+@njit(cache=True, nogil=True)
+def _kkt_stop(info, tol):
+    """The termination test of solvers._kkt_stop: a message code, or -1 to go on.
+    info = [grad_l, decrease, violation, gradient_c, inconsistent, far, rank]."""
+    grad_l, decrease, violation, gradient_c, inconsistent, rank = info[0], info[1], info[2], info[3], info[4] > 0.5, info[6]
+    if violation < min(tol, CTOL):
+        if grad_l < tol and decrease < PAPER_EPS * tol:
+            return _KKT_POINT
+        return -1
+    if gradient_c <= 1e-7 * violation or inconsistent:
+        if inconsistent and rank > 0:
+            return _CONTRADICTORY
+        return _OUT_OF_REACH
+    return -1
+
+
+# ----------------------------------------------------------------------------- starts
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+
+
+@njit(cache=True, nogil=True)
+def _splitmix(state):
+    """splitmix64: (next state, a uniform float in [0, 1)) — a tiny stateless-seedable generator."""
+    state = state + _GOLDEN
+    z = state
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return state, (z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True, nogil=True)
+def random_configuration(kind, iq, sample_lower, sample_span, seed, stream, out):
+    """A configuration drawn within the limits from the stream (seed, stream): revolute and prismatic
+    joints uniform on [lower, upper] (unbounded: [-pi, pi]), continuous joints a uniform angle."""
+    state = np.uint64(seed) ^ (np.uint64(stream) * _GOLDEN)
+    state, _ = _splitmix(state)
+    for k in range(kind.size):
+        state, u = _splitmix(state)
+        i = iq[k]
+        if kind[k] == 2:  # continuous: (cos t, sin t), t uniform in [-pi, pi)
+            t = -np.pi + 2.0 * np.pi * u
+            out[i] = np.cos(t)
+            out[i + 1] = np.sin(t)
+        else:
+            out[i] = sample_lower[k] + sample_span[k] * u
+
+
+@njit(cache=True, nogil=True)
+def seed_query(res, target, v):
+    """The seed table's query vector: the target's homogeneous matrix flattened, v[12] = 1 (pose); for a
+    position the translation entries and v[15] = 1 alone (see kinik.seeds)."""
+    for i in range(16):
+        v[i] = 0.0
+    if res == POSITION:
+        for i in range(3):
+            v[4 * i + 3] = target[i, 3]
+        v[15] = 1.0
+    else:
+        for i in range(4):
+            for j in range(4):
+                v[4 * i + j] = target[i, j]
+        v[12] = 1.0
+
+
+@njit(cache=True, nogil=True)
+def _best_in(X, a, b, v):
+    """The row of X[a:b] scoring best against v (float64 sums of float32 rows)."""
+    best, best_s = a, -np.inf
+    for i in range(a, b):
+        s = 0.0
+        for j in range(16):
+            s += np.float64(X[i, j]) * v[j]
+        if s > best_s:
+            best, best_s = i, s
+    return best
+
+
+@njit(cache=True, nogil=True)
+def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
+              table_q, table_order, table_X, table_centres, table_bounds,
+              res, method, target, planes, q0, seeded, tol, max_iter, restarts, seed, record,
+              first_start, last_start, q_best, lam_best, info, path_best, err_best, path_cur, err_cur):
+    """Starts first_start ... last_start - 1 (0 is q0, or the table's nearest sample when seeded), until one
+    converges or `restarts` restarts are spent; the best run so far is kept in q_best, lam_best, info
+    (see INFO) and path_best / err_best, so a caller can call again for more starts (e.g. until a
+    deadline). Returns True when the solve is over (converged, or out of restarts)."""
+    nq, m = q0.size, planes.shape[0]
+    q_start = np.empty(nq)
+    q_run = np.empty(nq)
+    lam_run = np.zeros(m)
+    stats = np.zeros(7)
+    v = np.empty(16)
+    ranks = np.zeros(0, dtype=np.int64)
+    n_clusters = table_centres.shape[0] if seeded else 0
+    if seeded:
+        seed_query(res, target, v)
+        scores = np.empty(n_clusters)
+        for c in range(n_clusters):
+            s = 0.0
+            for j in range(16):
+                s += np.float64(table_centres[c, j]) * v[j]
+            scores[c] = -s
+        ranks = np.argsort(scores)  # clusters, best first
+    for s in range(first_start, last_start):
+        patient = False
+        if s == 0 and not seeded:
+            q_start[:] = q0
+        elif seeded and s <= SEED_RESTARTS + PATIENT_SEEDS and s < n_clusters:
+            c = ranks[s]
+            row = _best_in(table_X, table_bounds[c, 0], table_bounds[c, 1], v)
+            q_start[:] = table_q[table_order[row]]
+            patient = s > SEED_RESTARTS
+        else:
+            random_configuration(kind, iq, sample_lower, sample_span, seed, s, q_start)
+            patient = True
+        can_abandon = s + 1 <= restarts and not patient
+        run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv,
+                  res, method, target, planes, q_start, tol, max_iter, can_abandon, record,
+                  q_run, lam_run, stats, path_cur, err_cur)
+        info[4] = s + 1  # starts
+        info[5] += stats[2]  # iterations over every start
+        better = s == 0
+        if not better:
+            ok, best_ok = stats[0] > 0.5, info[0] > 0.5
+            if ok != best_ok:
+                better = ok
+            elif stats[4] != info[6]:
+                better = stats[4] < info[6]
+            else:
+                better = stats[1] < info[1]
+        if better:
+            q_best[:] = q_run
+            for i in range(m):
+                lam_best[i] = lam_run[i]
+            info[0], info[1], info[2], info[3], info[6], info[10], info[11] = (
+                stats[0], stats[1], stats[2], stats[3], stats[4], stats[5], stats[6])
+            if record:
+                n = int(stats[5])
+                path_best[:n] = path_cur[:n]
+                err_best[:n] = err_cur[:n]
+        if info[0] > 0.5 or s + 1 > restarts:
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def final_errors(kind, axis, placement, iq, iv, path, tool, nv, res, target, pose_target, q, out):
+    """out = [|F(q)|, |p - p*| (m), angle of R^T R* (rad; 0 unless pose_target)]."""
+    n_res = r_size(res)
+    oMi = np.empty((max(kind.size, 1), 4, 4))
+    T = np.empty((4, 4))
+    r = np.empty(n_res)
+    Jw = np.zeros((6, nv))
+    J = np.zeros((n_res, nv))
+    _evaluate(kind, axis, placement, iq, iv, path, tool, res, True, target, q, oMi, T, Jw, r, J, False)
+    out[0] = np.sqrt(2.0 * _half_sq(r))
+    d = 0.0
+    for i in range(3):
+        d += (T[i, 3] - target[i, 3]) ** 2
+    out[1] = np.sqrt(d)
+    out[2] = 0.0
+    if pose_target:  # the rotation's angle: |log3(R*^T R)|, the angular part of log6(T*^-1 T)
+        M = np.empty((4, 4))
+        act_inv(target, T, M)
+        w = np.empty(6)
+        log6(M, w)
+        out[2] = np.sqrt(w[3] ** 2 + w[4] ** 2 + w[5] ** 2)
