@@ -180,7 +180,8 @@ def _theta_axis_entry(R, i0, k, s, inv):
 
 @njit(cache=True, nogil=True)
 def _log3(R):
-    """(w, theta) = log3 of a 9-tuple rotation, w = theta axis (rad), theta in [0, pi]: Pinocchio's log3_impl.
+    """(w, theta, sin(theta)): w = log3 of a 9-tuple rotation = theta axis (rad), theta in [0, pi],
+    Pinocchio's log3_impl (the sine handed on: log6 and Jlog6 use it).
 
     theta is Pinocchio's, from the trace: below ~1e-4 rad it carries only ~eps / theta of absolute accuracy
     (|w| is the accurate angle there); it only enters series terms in theta^2 at those angles.
@@ -195,12 +196,13 @@ def _log3(R):
         else:
             theta = math.sqrt(2.0 * (1.0 - cos_value) + _EPS * _EPS)  # acos(c) ~ sqrt(2 (1 - c)) near c = 1
         a = _unskew(Rn)
+        st = math.sin(theta)
         if theta >= _PREC2:
-            t = theta / math.sin(theta)
+            t = theta / st
         else:
             n2 = _dot(a, a)  # sin(theta)^2
             t = 1.0 + n2 / 6.0 + n2 * n2 * 3.0 / 40.0  # theta / sin(theta) = asin(x)/x, x^2 = n2
-        return (t * a[0], t * a[1], t * a[2]), theta
+        return (t * a[0], t * a[1], t * a[2]), theta, st
     # near a half turn: the axis from R + R^T along the largest diagonal entry i0 (compute_theta_axis)
     v0, v1, v2 = 2.0 * Rn[0] - tr + 1.0, 2.0 * Rn[4] - tr + 1.0, 2.0 * Rn[8] - tr + 1.0  # 4 sin^2(theta/2) a_i^2
     if v0 >= v1:
@@ -217,24 +219,25 @@ def _log3(R):
     c = inv * (Rn[3 * i2 + i1] - Rn[3 * i1 + i2])  # (R_i2,i1 - R_i1,i2) / (2 s) = cos(theta/2)
     nx = math.sqrt(_dot(x, x))
     theta = 2.0 * math.atan2(nx, c)  # theta = 2 atan2(sin(theta/2), cos(theta/2))
-    return (theta * (x[0] / nx), theta * (x[1] / nx), theta * (x[2] / nx)), theta
+    return (theta * (x[0] / nx), theta * (x[1] / nx), theta * (x[2] / nx)), theta, math.sin(theta)
 
 
 @njit(cache=True, nogil=True)
 def log3(R: np.ndarray, out3: np.ndarray) -> None:
     """out3 = log3(R) = theta axis (rad), theta in [0, pi], as `pinocchio.log3`."""
-    w, _ = _log3((R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], R[2, 1], R[2, 2]))
+    w, _, _ = _log3((R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], R[2, 1], R[2, 2]))
     out3[0], out3[1], out3[2] = w[0], w[1], w[2]
 
 
 # ------------------------------------------------------------------ log6 and Jlog6 (Pinocchio's formulas)
 
 @njit(cache=True, nogil=True)
-def _log6_v(R, p, w, theta):
+def _log6_v(R, p, w, theta, st, ct):
     """The linear part of log6: v = alpha p - 1/2 w x p + beta (w.p) w, Pinocchio's log6_impl.
 
     alpha = theta sin / (2 (1 - cos)) = (theta/2) cot(theta/2), beta = 1/theta^2 - sin / (2 theta (1 - cos));
     for trace R >= 3 - eps^(1/3) their series in t2 = |vee((R - R^T)/2)|^2 (= sin^2 theta, Pinocchio's choice).
+    st, ct = sin(theta), cos(theta).
     """
     tr = R[0] + (R[4] + R[8])
     if tr >= 3.0 - _PREC2:
@@ -243,7 +246,6 @@ def _log6_v(R, p, w, theta):
         alpha = 1.0 - t2 / 12.0 - t2 * t2 / 720.0
         beta = 1.0 / 12.0 + t2 / 720.0
     else:
-        st, ct = math.sin(theta), math.cos(theta)
         alpha = theta * st / (2.0 * (1.0 - ct))
         beta = 1.0 / (theta * theta) - st / (2.0 * theta * (1.0 - ct))
     wxp = _cross(w, p)
@@ -257,29 +259,30 @@ def log6(M: np.ndarray, out6: np.ndarray) -> None:
     """out6 = log6(M) = [v; w] (m, rad), as `pinocchio.log6(pinocchio.SE3(M)).vector`."""
     R = _rot(M)
     p = (M[0, 3], M[1, 3], M[2, 3])
-    w, theta = _log3(R)
-    v = _log6_v(R, p, w, theta)
+    w, theta, st = _log3(R)
+    v = _log6_v(R, p, w, theta, st, math.cos(theta))
     for i in range(3):
         out6[i] = v[i]
         out6[3 + i] = w[i]
 
 
 @njit(cache=True, nogil=True)
-def _jlog3(theta, w):
+def _jlog3(theta, st, ct, w):
     """Jlog3 = alpha w w^T + diag I + [w/2]x, Pinocchio's Jlog3_impl (9-tuple):
-    alpha = 1/theta^2 - sin / (2 theta (1 - cos)), diag = (theta/2) sin / (1 - cos); series below eps^(1/4)."""
+    alpha = 1/theta^2 - sin / (2 theta (1 - cos)), diag = (theta/2) sin / (1 - cos); series below eps^(1/4).
+    st, ct = sin(theta), cos(theta)."""
     if theta < _PREC3:
         alpha = 1.0 / 12.0 + theta * theta / 720.0
         diag = 0.5 * (2.0 - theta * theta / 6.0)
     else:
-        st_1mct = math.sin(theta) / (1.0 - math.cos(theta))  # cot(theta/2)
+        st_1mct = st / (1.0 - ct)  # cot(theta/2)
         alpha = 1.0 / (theta * theta) - st_1mct / (2.0 * theta)
         diag = 0.5 * (theta * st_1mct)
     return _add(_outer(_scale(alpha, w), w), _diag_skew(diag, _scale(0.5, w)))
 
 
 @njit(cache=True, nogil=True)
-def _jlog6_B(theta, w, p, A):
+def _jlog6_B(theta, st, ct, w, p, A):
     """The upper-right block of Jlog6, B = C A, Pinocchio's Jlog6_impl (9-tuple):
     C = v3 w^T + beta w p^T + beta (w.p) I + [p/2]x, v3 = beta' (w.p) w - (theta^2 beta' + 2 beta) p,
     beta as in log6, beta' = (d beta / d theta) / theta; series below eps^(1/4)."""
@@ -290,7 +293,6 @@ def _jlog6_B(theta, w, p, A):
     else:
         tinv = 1.0 / theta
         t2inv = tinv * tinv
-        st, ct = math.sin(theta), math.cos(theta)
         inv_2_2ct = 1.0 / (2.0 * (1.0 - ct))
         beta = t2inv - st * tinv * inv_2_2ct
         beta_dot_over_theta = -2.0 * t2inv * t2inv + (1.0 + st * tinv) * t2inv * inv_2_2ct
@@ -314,9 +316,10 @@ def _put_jlog6(out, A, B):
 def jlog6(M: np.ndarray, out6x6: np.ndarray) -> None:
     """out6x6 = Jlog6(M) = d log6(M exp(e)) / de at e = 0, as `pinocchio.Jlog6(pinocchio.SE3(M))` ([v; w] order)."""
     p = (M[0, 3], M[1, 3], M[2, 3])
-    w, theta = _log3(_rot(M))
-    A = _jlog3(theta, w)
-    _put_jlog6(out6x6, A, _jlog6_B(theta, w, p, A))
+    w, theta, st = _log3(_rot(M))
+    ct = math.cos(theta)
+    A = _jlog3(theta, st, ct, w)
+    _put_jlog6(out6x6, A, _jlog6_B(theta, st, ct, w, p, A))
 
 
 # ------------------------------------------------------------------ the pose residual
@@ -329,8 +332,9 @@ def pose_residual(T: np.ndarray, T_target: np.ndarray, J_local: np.ndarray, exac
     J_local is the frame Jacobian in LOCAL (6 x nv).
     """
     R, p = _act_inv_rp(T_target, T)  # M = T*^-1 T
-    w, theta = _log3(R)
-    v = _log6_v(R, p, w, theta)
+    w, theta, st = _log3(R)
+    ct = math.cos(theta)
+    v = _log6_v(R, p, w, theta, st, ct)
     for i in range(3):
         r[i] = v[i]
         r[3 + i] = w[i]
@@ -340,8 +344,8 @@ def pose_residual(T: np.ndarray, T_target: np.ndarray, J_local: np.ndarray, exac
             for j in range(nv):
                 Jr[i, j] = J_local[i, j]  # Levenberg-Marquardt's J_lm = J_local (Jlog6 = I + O(|F|))
         return
-    A = _jlog3(theta, w)
-    B = _jlog6_B(theta, w, p, A)
+    A = _jlog3(theta, st, ct, w)
+    B = _jlog6_B(theta, st, ct, w, p, A)
     for j in range(nv):  # [Jr_v; Jr_w] = [[A, B], [0, A]] [J_v; J_w], column by column
         jv = (J_local[0, j], J_local[1, j], J_local[2, j])
         jw = (J_local[3, j], J_local[4, j], J_local[5, j])
@@ -436,7 +440,7 @@ def jlog6_derivative(M: np.ndarray, xi: np.ndarray, out6x6: np.ndarray) -> bool:
             for j in range(6):
                 out6x6[i, j] = 0.0
         return False
-    w, theta = _log3(R)
+    w, _, _ = _log3(R)
     dA, dB = _jlog6_dot(R, (M[0, 3], M[1, 3], M[2, 3]), w, xi)
     _put_jlog6(out6x6, dA, dB)
     return True
@@ -455,9 +459,10 @@ def pose_second_order(M: np.ndarray, F: np.ndarray, J_local: np.ndarray, H_local
     nv = J_local.shape[1]
     R = _rot(M)
     p = (M[0, 3], M[1, 3], M[2, 3])
-    w, theta = _log3(R)
-    A = _jlog3(theta, w)
-    B = _jlog6_B(theta, w, p, A)
+    w, theta, st = _log3(R)
+    ct = math.cos(theta)
+    A = _jlog3(theta, st, ct, w)
+    B = _jlog6_B(theta, st, ct, w, p, A)
     Fv, Fw = (F[0], F[1], F[2]), (F[3], F[4], F[5])
     gv, gw_B, gw_A = _mtv(A, Fv), _mtv(B, Fv), _mtv(A, Fw)
     g = (gv[0], gv[1], gv[2], gw_B[0] + gw_A[0], gw_B[1] + gw_A[1], gw_B[2] + gw_A[2])  # Jlog6^T F
