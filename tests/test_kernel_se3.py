@@ -9,7 +9,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from numba import njit
-from numba.core.runtime import _nrt_python as _nrt, rtsys
+from numba.core.runtime import _nrt_python as _nrt
+from numba.core.runtime import rtsys
 
 import kinik
 from kinik import hyperdual as hd
@@ -17,7 +18,7 @@ from kinik.kernel import se3
 from kinik.residuals import PoseResidual
 from kinik.robot import frame_hessian
 
-# rotation angles (rad): random ones, the two ends of Pinocchio's series (eps^(1/4) ~ 1.2e-4 and
+# rotation angles (rad): the two ends of Pinocchio's series (eps^(1/4) ~ 1.2e-4 and
 # eps^(1/3) ~ 6e-6 in cos), the kernel's own series switch (theta^2 = 0.5), and both ends of [0, pi]
 ANGLES = [0.0, 1e-9, 1e-5, 1e-4, 2e-4, 1e-3, 0.1, 0.7071, 0.7072, 1.0, 2.0, 3.0, 3.13, 3.14,
           np.pi - 1e-3, np.pi - 1e-5, np.pi - 1e-9, np.pi]
@@ -62,6 +63,17 @@ def test_log3_log6_jlog6_are_pinocchios(angle):
         np.testing.assert_allclose(J, pin.Jlog6(pin.SE3(M)), rtol=0, atol=1e-12)
 
 
+def test_random_poses_are_pinocchios():
+    rng = np.random.default_rng(5)
+    out6, J = np.empty(6), np.empty((6, 6))
+    for _ in range(300):
+        M = pose(rng, rng.uniform(0, np.pi), 1e-15)
+        se3.log6(M, out6)
+        se3.jlog6(M, J)
+        np.testing.assert_allclose(out6, pin.log6(pin.SE3(M)).vector, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(J, pin.Jlog6(pin.SE3(M)), rtol=0, atol=1e-12)
+
+
 def test_exact_identity_and_half_turns():
     out6, J = np.empty(6), np.empty((6, 6))
     half_turns = [np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]),
@@ -79,7 +91,7 @@ def test_exact_identity_and_half_turns():
 
 # -------------------------------------------------------------------- the pose residual
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def robot(name: str) -> kinik.Robot:
     return kinik.load(name)
 
@@ -187,7 +199,7 @@ def test_pose_second_order_is_pose_residual_second_order(name):
 
 # -------------------------------------------------------------------- no allocations on the hot path
 
-@njit
+@njit(cache=True)
 def _call_n(n, which, A, B, M, R, J, H, out3, out6, J66, r, Jr, S):
     """Call one kernel function n times from compiled code (no boxing of arrays in between)."""
     for _ in range(n):

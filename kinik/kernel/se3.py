@@ -1,8 +1,9 @@
 """SE(3) for the pose residual, compiled: A^-1 B, log3, log6, Jlog6, and the derivative of Jlog6.
 
 log3 / log6 / Jlog6 follow Pinocchio 4.1's ``spatial/log.hxx`` branch by branch (same
-thresholds, same series, same order of operations), so they give Pinocchio's numbers to
-rounding. The twist order is Pinocchio's: [v; w] (m, rad).
+thresholds, same series, same order of operations, down to Eigen's order of summation in a
+trace, which matters near a half turn): log3 and log6 give Pinocchio's numbers bit for bit
+(checked on 7000 poses), Jlog6 to ~1 ulp. The twist order is Pinocchio's: [v; w] (m, rad).
 
 The derivative of Jlog6 (which Pinocchio lacks) is analytic. Jlog6 depends on the pose
 through w = log3(R) and p only:
@@ -27,8 +28,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["act_inv", "log3", "log6", "jlog6", "pose_residual", "jlog6_derivative", "pose_second_order",
-           "HALF_TURN_TOL"]
+__all__ = ["HALF_TURN_TOL", "act_inv", "jlog6", "jlog6_derivative", "log3", "log6", "pose_residual",
+           "pose_second_order"]
 
 _EPS = 2.220446049250313e-16  # float64 machine epsilon (Eigen's NumTraits<double>::epsilon())
 _PREC2 = _EPS ** (1.0 / 3.0)  # Pinocchio's TaylorSeriesExpansion<double>::precision<2>() = eps^(1/3)
@@ -183,8 +184,9 @@ def _log3(R):
     """(w, theta, sin(theta)): w = log3 of a 9-tuple rotation = theta axis (rad), theta in [0, pi],
     Pinocchio's log3_impl (the sine handed on: log6 and Jlog6 use it).
 
-    theta is Pinocchio's, from the trace: below ~1e-4 rad it carries only ~eps / theta of absolute accuracy
-    (|w| is the accurate angle there); it only enters series terms in theta^2 at those angles.
+    theta is Pinocchio's, from the trace: below ~2e-3 rad its absolute error is up to ~eps / theta (no
+    digits left below ~1e-8 rad; |w| is the accurate angle there). At those angles it enters only
+    Pinocchio's series terms in theta^2 and, between 1.2e-4 and 2.4e-3 rad, its Jlog6 closed forms.
     """
     Rn = _renormalized(R)
     tr = Rn[0] + (Rn[4] + Rn[8])  # (Eigen's order for trace(): the last two first; it matters near pi)
@@ -367,8 +369,10 @@ def _b_and_derivatives(s):
     """
     if s < _B_SERIES_MAX:
         b = _B0 + s * (_B1 + s * (_B2 + s * (_B3 + s * (_B4 + s * (_B5 + s * (_B6 + s * (_B7 + s * _B8)))))))
-        b1 = _B1 + s * (2 * _B2 + s * (3 * _B3 + s * (4 * _B4 + s * (5 * _B5 + s * (6 * _B6 + s * (7 * _B7 + s * 8 * _B8))))))
-        b2 = 2 * _B2 + s * (6 * _B3 + s * (12 * _B4 + s * (20 * _B5 + s * (30 * _B6 + s * (42 * _B7 + s * 56 * _B8)))))
+        b1 = _B1 + s * (2 * _B2 + s * (3 * _B3 + s * (4 * _B4 + s * (5 * _B5 + s * (6 * _B6 + s * (7 * _B7
+                                                                                           + s * 8 * _B8))))))
+        b2 = 2 * _B2 + s * (6 * _B3 + s * (12 * _B4 + s * (20 * _B5 + s * (30 * _B6 + s * (42 * _B7
+                                                                                          + s * 56 * _B8)))))
         return b, b1, b2
     t = math.sqrt(s)
     st, ct = math.sin(t), math.cos(t)
