@@ -393,12 +393,11 @@ def _is_half_turn(R):
 
 
 @njit(cache=True, nogil=True)
-def _jlog6_dot(R, p, w, xi):
-    """(dA, dB): the derivative of Jlog6 = [[A, B], [0, A]] along M exp(t xi) at t = 0 (module docstring).
+def _jlog6_parts(p, w):
+    """What the derivative of Jlog6 needs of the pose alone (w = log3(R), p): (s, b, b', b'', A, C, v3, y, k).
 
-    w = log3(R); xi = [xi_v; xi_w] a 6-sequence. Product and chain rules on
-    A = b w w^T + d I + [w/2]x (d = 1 - s b), B = C A, C = v3 w^T + b w p^T + y b I + [p/2]x,
-    v3 = c y w - (s c + 2 b) p, with y = w.p, c = 2 b'(s).
+    A = b w w^T + d I + [w/2]x (d = 1 - s b), C = v3 w^T + b w p^T + y b I + [p/2]x,
+    v3 = c y w - k p, with s = |w|^2, y = w.p, c = 2 b'(s), k = s c + 2 b (so Jlog6 = [[A, C A], [0, A]]).
     """
     s = _dot(w, w)
     b, b1, b2 = _b_and_derivatives(s)
@@ -408,6 +407,18 @@ def _jlog6_dot(R, p, w, xi):
     k = s * c + 2.0 * b
     v3 = (c * y * w[0] - k * p[0], c * y * w[1] - k * p[1], c * y * w[2] - k * p[2])
     C = _add(_add(_outer(v3, w), _outer(_scale(b, w), p)), _diag_skew(y * b, _scale(0.5, p)))
+    return s, b, b1, b2, A, C, v3, y, k
+
+
+@njit(cache=True, nogil=True)
+def _jlog6_dot(R, p, w, parts, xi):
+    """(dA, dB): the derivative of Jlog6 = [[A, B], [0, A]] along M exp(t xi) at t = 0 (module docstring).
+
+    w = log3(R), parts = _jlog6_parts(p, w), xi = [xi_v; xi_w] a 6-sequence: product and chain rules
+    on the formulas of _jlog6_parts.
+    """
+    s, b, b1, b2, A, C, v3, y, k = parts
+    c = 2.0 * b1
     # the rates: dw = A xi_w (Jlog3), dp = R xi_v (M exp(t xi) moves p along R xi_v)
     dw = _mv(A, (xi[3], xi[4], xi[5]))
     dp = _mv(R, (xi[0], xi[1], xi[2]))
@@ -444,8 +455,9 @@ def jlog6_derivative(M: np.ndarray, xi: np.ndarray, out6x6: np.ndarray) -> bool:
             for j in range(6):
                 out6x6[i, j] = 0.0
         return False
+    p = (M[0, 3], M[1, 3], M[2, 3])
     w, _, _ = _log3(R)
-    dA, dB = _jlog6_dot(R, (M[0, 3], M[1, 3], M[2, 3]), w, xi)
+    dA, dB = _jlog6_dot(R, p, w, _jlog6_parts(p, w), xi)
     _put_jlog6(out6x6, dA, dB)
     return True
 
@@ -470,23 +482,22 @@ def pose_second_order(M: np.ndarray, F: np.ndarray, J_local: np.ndarray, H_local
     Fv, Fw = (F[0], F[1], F[2]), (F[3], F[4], F[5])
     gv, gw_B, gw_A = _mtv(A, Fv), _mtv(B, Fv), _mtv(A, Fw)
     g = (gv[0], gv[1], gv[2], gw_B[0] + gw_A[0], gw_B[1] + gw_A[1], gw_B[2] + gw_A[2])  # Jlog6^T F
+    g0, g1, g2, g3, g4, g5 = g
     for j in range(nv):
-        for k in range(nv):
-            acc = 0.0
-            for a in range(6):
-                acc += g[a] * H_local[a, j, k]  # S[j, k] = sum_a (Jlog6^T F)_a H[a, j, k]
-            S[j, k] = acc
+        for k in range(nv):  # S[j, k] = sum_a (Jlog6^T F)_a H[a, j, k]
+            S[j, k] = (g0 * H_local[0, j, k] + g1 * H_local[1, j, k] + g2 * H_local[2, j, k]
+                       + g3 * H_local[3, j, k] + g4 * H_local[4, j, k] + g5 * H_local[5, j, k])
     smooth = not _is_half_turn(R)
     if smooth:
+        parts = _jlog6_parts(p, w)  # (the pose's share of D_k, once for all k)
         for k in range(nv):
-            dA, dB = _jlog6_dot(R, p, w, J_local[:, k])
+            dA, dB = _jlog6_dot(R, p, w, parts, J_local[:, k])
             uv, uw_B, uw_A = _mtv(dA, Fv), _mtv(dB, Fv), _mtv(dA, Fw)
-            u = (uv[0], uv[1], uv[2], uw_B[0] + uw_A[0], uw_B[1] + uw_A[1], uw_B[2] + uw_A[2])  # D_k^T F
-            for j in range(nv):
-                acc = 0.0
-                for a in range(6):
-                    acc += J_local[a, j] * u[a]
-                S[j, k] += acc  # S[:, k] += J_local^T D_k^T F
+            u0, u1, u2 = uv  # u = D_k^T F
+            u3, u4, u5 = uw_B[0] + uw_A[0], uw_B[1] + uw_A[1], uw_B[2] + uw_A[2]
+            for j in range(nv):  # S[:, k] += J_local^T u
+                S[j, k] += (J_local[0, j] * u0 + J_local[1, j] * u1 + J_local[2, j] * u2
+                            + J_local[3, j] * u3 + J_local[4, j] * u4 + J_local[5, j] * u5)
     for j in range(nv):
         for k in range(j + 1, nv):
             m = 0.5 * (S[j, k] + S[k, j])
