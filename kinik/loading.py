@@ -139,7 +139,7 @@ def load_urdf(
             raise URDFError(f"{path}: {err}; pass package_dirs=[the folder that holds the package] to load_urdf") from None
         return visual, collision
 
-    return Robot(model, ee=ee, name=name or path.stem, source=str(path), geometry_loader=geometry)
+    return Robot(model, ee=ee, name=name or path.stem, source=str(path), urdf=text, geometry_loader=geometry)
 
 
 def load_urdf_string(text: str, ee: str | None = None, name: str | None = None, source: str | None = None) -> Robot:
@@ -154,7 +154,7 @@ def load_urdf_string(text: str, ee: str | None = None, name: str | None = None, 
         return (pin.buildGeomFromUrdfString(model, text, pin.VISUAL),
                 pin.buildGeomFromUrdfString(model, text, pin.COLLISION))
 
-    return Robot(model, ee=ee, name=name or model.name, source=source, geometry_loader=geometry)
+    return Robot(model, ee=ee, name=name or model.name, source=source, urdf=text, geometry_loader=geometry)
 
 
 def _default_package_dirs(path: Path) -> list[str]:

@@ -72,6 +72,7 @@ class Robot:
         collision_model: pin.GeometryModel | None = None,
         name: str | None = None,
         source: str | None = None,
+        urdf: str | None = None,
         geometry_loader: Callable[[], tuple[pin.GeometryModel, pin.GeometryModel]] | None = None,
     ):
         if not isinstance(model, pin.Model):
@@ -91,6 +92,7 @@ class Robot:
         self._geometry_loader = geometry_loader
         self.name = name or model.name
         self.source = source
+        self.urdf = urdf  # the URDF text the model was built from (what a pickled Robot carries), if known
         # frame name -> index; where a joint and a link share a name, the link (BODY frame) wins
         self._frame_ids: dict[str, int] = {}
         for i, f in enumerate(model.frames):
@@ -174,7 +176,8 @@ class Robot:
         model = pin.Model(self.model)
         model.lowerPositionLimit = np.array(new_lower)
         model.upperPositionLimit = np.array(new_upper)
-        new = Robot(model, ee=self.ee, name=self.name, source=self.source, geometry_loader=self._geometry_source())
+        new = Robot(model, ee=self.ee, name=self.name, source=self.source, urdf=self.urdf,
+                    geometry_loader=self._geometry_source())
         if self._parent:
             object.__setattr__(new, "_parent", self._parent)
         return new
@@ -418,6 +421,7 @@ class Robot:
         its own (reduced) q; `expand` / `reduce` map to and from this robot's q.
         name: the new robot's name (default: this one's, with " (locked)").
         """
+        arm_name = name  # (the loop below names joints)
         if not isinstance(joints, Mapping) or not joints:
             raise LockError("lock() takes a non-empty mapping {joint name: value}, e.g. {'joint_3': 0.4}")
         q_ref = self.neutral()
@@ -461,7 +465,8 @@ class Robot:
             reduced_geoms = iter(pin.buildReducedModel(self.model, present, locked_ids, q_ref)[1])
             return tuple(next(reduced_geoms) if g is not None else None for g in both)
 
-        arm = Robot(reduced, ee=self.ee, name=name or f"{self.name} (locked)", source=self.source, geometry_loader=geometry)
+        arm = Robot(reduced, ee=self.ee, name=arm_name or f"{self.name} (locked)", source=self.source, urdf=self.urdf,
+                    geometry_loader=geometry)
         # which entries of this robot's q each entry of the reduced q is
         q_map = []
         for j in range(1, reduced.njoints):
@@ -505,6 +510,26 @@ class Robot:
         except (KeyError, TypeError):
             raise UnknownNameError("reference", reference, REFERENCE_FRAMES) from None
 
+    # --------------------------------------------------------------- pickling
+    def __reduce__(self):
+        """A Robot travels by value (to worker processes): its URDF text, end effector, locks and limits;
+        the receiving process rebuilds it once and keeps it (see `_rebuild`)."""
+        if self.urdf is None:
+            raise InvalidInputError(f"robot {self.name!r} cannot be pickled: it was built from a pinocchio.Model "
+                                    "without its URDF text; build it with kinik.load / load_urdf / load_urdf_string, "
+                                    "or pass urdf= to Robot(...)")
+        chain = []  # (locks, lower, upper) from the first robot down to this one
+        robot = self
+        while robot is not None:
+            chain.append((robot.locked_values() if robot._parent else None, robot.lower.tolist(), robot.upper.tolist(),
+                          robot.name, robot.ee))
+            robot = robot.parent
+        return _rebuild, (self.urdf, tuple(reversed(chain)), self.source)
+
+    def locked_values(self) -> dict[str, float]:
+        """{joint name: value} this robot was locked with by `lock` (empty if none), as `lock` takes them."""
+        return dict(self._parent[3]) if self._parent else {}
+
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, ee={self.ee!r})"
 
@@ -538,3 +563,26 @@ def default_ee_frame(model: pin.Model) -> str:
     if best is None:  # no body frame: the last joint's frame
         return model.frames[model.getFrameId(model.names[model.njoints - 1])].name
     return best
+
+
+_REBUILT: dict = {}  # this process's robots rebuilt from pickles: each is built (and compiled) once
+_REBUILT_LOCK = threading.Lock()
+
+
+def _rebuild(urdf: str, chain: tuple, source: str | None) -> "Robot":
+    """The Robot a pickle describes (see Robot.__reduce__), built once per process and then reused."""
+    key = (urdf, repr(chain))
+    with _REBUILT_LOCK:
+        robot = _REBUILT.get(key)
+        if robot is None:
+            model = pin.buildModelFromXML(urdf)
+            robot = None
+            for locks, lower, upper, name, ee in chain:
+                if robot is None:
+                    robot = Robot(model, ee=ee, name=name, source=source, urdf=urdf)
+                else:
+                    robot = robot.lock(locks, name=name)
+                if not (np.array_equal(robot.lower, lower) and np.array_equal(robot.upper, upper)):
+                    robot = robot.with_limits(np.array(lower), np.array(upper))
+            _REBUILT[key] = robot
+        return robot

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import KernelError
 from .chain import build_chain
-from .solve import INFO, final_errors, solve_one
+from .solve import INFO, out_size, pack_arm, solve_packed
 
 __all__ = ["KernelArm", "KernelRun", "kernel_arm"]
 
@@ -33,7 +33,8 @@ class KernelRun:
 
 
 class KernelArm:
-    """A robot's chain to one frame, as the kernel's arrays, and the seed table's arrays (on first use)."""
+    """A robot's chain to one frame, packed for the kernel (see kinik.kernel.solve.pack_arm); the seed
+    table's arrays are packed in on first use."""
 
     def __init__(self, robot, frame_id: int):
         self.robot = robot
@@ -41,18 +42,26 @@ class KernelArm:
         self.chain = c = build_chain(robot.model, frame_id)  # raises KernelError (unsupported, or a failed check)
         self.nq, self.nv = robot.nq, robot.nv
         vq, vv = robot.vector_indices
-        self.vq, self.vv = np.ascontiguousarray(vq, dtype=np.int64), np.ascontiguousarray(vv, dtype=np.int64)
         # random draws: per joint, uniform on [lower, upper] of its q entry (unbounded: [-pi, pi])
         lo, hi = robot.lower[c.iq], robot.upper[c.iq]
-        self.sample_lower = np.where(np.isfinite(lo), lo, -np.pi)
-        self.sample_span = np.where(np.isfinite(hi), hi, np.pi) - self.sample_lower
-        self.lower = np.ascontiguousarray(robot.lower, dtype=float)
-        self.upper = np.ascontiguousarray(robot.upper, dtype=float)
+        sample_lower = np.where(np.isfinite(lo), lo, -np.pi)
+        sample_span = np.where(np.isfinite(hi), hi, np.pi) - sample_lower
+        self._arrays = (c.kind, c.axis, c.placement, c.iq, c.iv, c.path, c.tool, robot.lower, robot.upper, vq, vv,
+                        self.nv, sample_lower, sample_span)
         self._chain_args = (c.kind, c.axis, c.placement, c.iq, c.iv, c.path, c.tool)
+        self._plain = pack_arm(*self._arrays)  # (model_i, model_f) without a seed table
 
-    def seed_arrays(self):
-        """The seed table's arrays (the table is built on first use: about 0.5 s)."""
-        return self.robot.cached(("seed arrays", self.frame_id), lambda: self.robot.seed_table(self.frame_id).arrays())
+    def packed(self, seeded: bool):
+        """(model_i, model_f, table rows) for the kernel: with the seed table's arrays when seeded (the table
+        is built on first use: about 0.5 s)."""
+        if not seeded:
+            return (*self._plain, _NO_ROWS)
+        return self.robot.cached(("packed seed table", self.frame_id), self._pack_table)
+
+    def _pack_table(self):
+        q, order, X, centres, bounds = self.robot.seed_table(self.frame_id).arrays()
+        model_i, model_f = pack_arm(*self._arrays, table_q=q, order=order, bounds=bounds)
+        return model_i, model_f, np.ascontiguousarray(np.concatenate([centres, X]), dtype=np.float32)
 
     def solve(self, target: np.ndarray, pose_target: bool, residual: int, method: int, planes: np.ndarray,
               q0: np.ndarray | None, tol: float, max_iter: int, restarts: int, seed: int, record: bool,
@@ -60,45 +69,39 @@ class KernelArm:
         """Starts until one converges, restarts are spent or the timeout (s, checked between starts) passes.
         target: 4x4 (a position target: identity rotation, pose_target False); residual, method: kernel codes."""
         seeded = q0 is None
-        table = self.seed_arrays() if seeded else _NO_TABLE
-        q_start = np.zeros(self.nq) if seeded else q0
-        m = planes.shape[0]
-        q_best, lam_best, info = np.empty(self.nq), np.zeros(m), np.zeros(len(INFO))
+        model_i, model_f, tab = self.packed(seeded)
+        if seeded:
+            q0 = self._zeros
+        m, nq = planes.shape[0], self.nq
         rows = max_iter + 1 if record else 1
-        path_best, err_best = np.empty((rows, self.nq)), np.empty(rows)
-        path_cur, err_cur = np.empty((rows, self.nq)), np.empty(rows)
-        args = (*self._chain_args, self.lower, self.upper, self.vq, self.vv, self.nv, self.sample_lower,
-                self.sample_span, *table, residual, method, target, planes, q_start, seeded, tol, max_iter, restarts,
-                seed, record)
-        outs = (q_best, lam_best, info, path_best, err_best, path_cur, err_cur)
+        out = np.empty(out_size(nq, m, rows))
         timed_out = False
         if timeout is None:
-            solve_one(*args, 0, restarts + 1, *outs)
+            solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded, pose_target, tol,
+                         max_iter, restarts, seed, record, 0, restarts + 1)
         else:  # the kernel has no clock: one start a call, the deadline checked between calls
             deadline = time.perf_counter() + timeout
             s = 0
-            while not solve_one(*args, s, s + 1, *outs):
+            while not solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
+                                   pose_target, tol, max_iter, restarts, seed, record, s, s + 1):
                 s += 1
                 if time.perf_counter() > deadline:
                     timed_out = True
                     break
-        errors = np.zeros(3)
-        final_errors(*self._chain_args, self.nv, residual, target, pose_target, q_best, errors)
-        info[INFO["error"]], info[INFO["position_error"]], info[INFO["orientation_error"]] = errors[:3]
+        info = out[nq + m:nq + m + len(INFO)]
         n = int(info[INFO["path_length"]]) if record else 0
-        return KernelRun(q_best, info, lam_best, path_best[:n].copy() if record else path_best[:0],
-                         err_best[:n].copy() if record else err_best[:0], timed_out)
+        k = nq + m + len(INFO)
+        path = out[k:k + n * nq].reshape(n, nq).copy()
+        errors = out[k + rows * nq:k + rows * nq + n].copy()
+        return KernelRun(out[:nq].copy(), info, out[nq:nq + m].copy(), path, errors, timed_out)
 
-
-def _read_only(*arrays):
-    for a in arrays:
-        a.flags.writeable = False
-    return arrays
+    @property
+    def _zeros(self):
+        return np.zeros(self.nq)
 
 
 # (read-only like the real table's arrays: numba compiles one version per writability)
-_NO_TABLE = _read_only(np.zeros((1, 1)), np.zeros(1, dtype=np.int64), np.zeros((1, 16), dtype=np.float32),
-                       np.zeros((1, 16), dtype=np.float32), np.zeros((1, 2), dtype=np.int64))
+_NO_ROWS = np.zeros((0, 16), dtype=np.float32)  # no seed table
 
 
 def kernel_arm(robot, frame_id: int) -> "KernelArm | str":

@@ -39,6 +39,7 @@ LM, GN, NEWTON, NR = 0, 1, 2, 3
 #: fields of the info array `solve_one` fills (float64)
 INFO = {"converged": 0, "f": 1, "iterations": 2, "message": 3, "starts": 4, "total": 5, "violation": 6,
         "position_error": 7, "orientation_error": 8, "error": 9, "path_length": 10, "patience": 11}
+N_INFO = 12
 #: message codes (the text; kinik.solvers adds the numbers)
 MESSAGES = ("converged", "max_iter", "stalled: the residual cannot be reduced further (local minimum)",
             "stalled: the step is not finite", "stalled: error rose twice; restarting", "stalled: no progress",
@@ -562,6 +563,9 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     v = np.empty(16)
     ranks = np.zeros(0, dtype=np.int64)
     n_clusters = table_centres.shape[0] if seeded else 0
+    if first_start == 0:
+        for i in range(info.size):
+            info[i] = 0.0
     if seeded:
         seed_query(res, target, v)
         scores = np.empty(n_clusters)
@@ -635,3 +639,105 @@ def final_errors(kind, axis, placement, iq, iv, path, tool, nv, res, target, pos
         w = np.empty(6)
         log6(M, w)
         out[2] = np.sqrt(w[3] ** 2 + w[4] ** 2 + w[5] ** 2)
+
+
+# ----------------------------------------------------------------------------- one call from Python
+# A compiled call costs about 1 us per array argument (numba types each one), so Python hands the kernel
+# its arrays packed: the arm's in two (ints, floats), the seed table's rows in a third, the call's in
+# four (target, planes, q0, out). `pack_arm` lays them out; `solve_packed` unpacks views and solves.
+_HEADER = 7  # model_i[:7] = n joints, path length, nq, nv, vector coordinates, table rows, clusters
+
+
+def pack_arm(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
+             table_q=None, order=None, bounds=None):
+    """(model_i, model_f): the arm's arrays (and its seed table's, if given) in one int64 and one float64 array."""
+    n, nq = len(kind), len(lower)
+    rows = 0 if table_q is None else len(table_q)
+    clusters = 0 if bounds is None else len(bounds)
+    ints = [np.array([n, len(path), nq, nv, len(vq), rows, clusters]), kind, iq, iv, path, vq, vv]
+    floats = [axis.ravel(), placement.ravel(), tool.ravel(), lower, upper, sample_lower, sample_span]
+    if rows:
+        ints += [order, bounds.ravel()]
+        floats.append(table_q.ravel())
+    model_i = np.concatenate([np.asarray(a, dtype=np.int64).ravel() for a in ints])
+    model_f = np.concatenate([np.asarray(a, dtype=np.float64).ravel() for a in floats])
+    return model_i, model_f
+
+
+@njit(cache=True, nogil=True)
+def _unpack(model_i, model_f):
+    n, n_path, nq, nv, n_vec, rows, clusters = (model_i[0], model_i[1], model_i[2], model_i[3], model_i[4],
+                                                model_i[5], model_i[6])
+    k = _HEADER
+    kind = model_i[k:k + n]
+    k += n
+    iq = model_i[k:k + n]
+    k += n
+    iv = model_i[k:k + n]
+    k += n
+    path = model_i[k:k + n_path]
+    k += n_path
+    vq = model_i[k:k + n_vec]
+    k += n_vec
+    vv = model_i[k:k + n_vec]
+    k += n_vec
+    order = model_i[k:k + rows]
+    k += rows
+    bounds = model_i[k:k + 2 * clusters].reshape((clusters, 2))
+    f = 0
+    axis = model_f[f:f + 3 * n].reshape((n, 3))
+    f += 3 * n
+    placement = model_f[f:f + 16 * n].reshape((n, 4, 4))
+    f += 16 * n
+    tool = model_f[f:f + 16].reshape((4, 4))
+    f += 16
+    lower = model_f[f:f + nq]
+    f += nq
+    upper = model_f[f:f + nq]
+    f += nq
+    sample_lower = model_f[f:f + n]
+    f += n
+    sample_span = model_f[f:f + n]
+    f += n
+    table_q = model_f[f:f + rows * nq].reshape((rows, nq))
+    return (kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
+            table_q, order, bounds, clusters)
+
+
+def out_size(nq: int, m: int, rows: int) -> int:
+    """The length of solve_packed's out array: q, multipliers, info, and two paths of `rows` iterates."""
+    return nq + m + N_INFO + 2 * rows * (nq + 1)
+
+
+@njit(cache=True, nogil=True)
+def solve_packed(model_i, model_f, tab, target, planes, q0, out, res, method, seeded, pose_target, tol, max_iter,
+                 restarts, seed, record, first_start, last_start):
+    """solve_one over packed arrays (see pack_arm), then, when the solve is over, the final errors in info.
+    out = [q (nq) | multipliers (m) | info | best path (rows x nq) | its errors | current path | errors];
+    tab = the seed table's rows, centres first (clusters + rows, 16), float32. Returns whether it is over."""
+    (kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
+     table_q, order, bounds, clusters) = _unpack(model_i, model_f)
+    nq, m = q0.size, planes.shape[0]
+    n_info = N_INFO
+    rows = max_iter + 1 if record else 1
+    q_best = out[:nq]
+    lam_best = out[nq:nq + m]
+    info = out[nq + m:nq + m + n_info]
+    k = nq + m + n_info
+    path_best = out[k:k + rows * nq].reshape((rows, nq))
+    k += rows * nq
+    err_best = out[k:k + rows]
+    k += rows
+    path_cur = out[k:k + rows * nq].reshape((rows, nq))
+    k += rows * nq
+    err_cur = out[k:k + rows]
+    centres = tab[:clusters]
+    X = tab[clusters:]
+    done = solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
+                     table_q, order, X, centres, bounds, res, method, target, planes, q0, seeded, tol, max_iter,
+                     restarts, seed, record, first_start, last_start, q_best, lam_best, info, path_best, err_best,
+                     path_cur, err_cur)
+    errors = np.zeros(3)
+    final_errors(kind, axis, placement, iq, iv, path, tool, nv, res, target, pose_target, q_best, errors)
+    info[9], info[7], info[8] = errors[0], errors[1], errors[2]
+    return done
