@@ -30,7 +30,7 @@ from .kkt import kkt_correction, kkt_step, multiplier_estimate
 from .linalg import unconstrained_step
 from .se3 import act_inv, log6, pose_residual, pose_second_order
 
-__all__ = ["solve_one", "INFO", "MESSAGES", "RESIDUAL_CODES"]
+__all__ = ["solve_one", "solve_packed", "pack_arm", "unpack", "out_size", "random_configuration", "INFO", "N_INFO", "MESSAGES", "RESIDUAL_CODES"]
 
 POSITION, POSE, MATRIX = 0, 1, 2
 RESIDUAL_CODES = {"position": POSITION, "pose": POSE, "matrix": MATRIX}
@@ -665,7 +665,7 @@ def pack_arm(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv
 
 
 @njit(cache=True, nogil=True)
-def _unpack(model_i, model_f):
+def unpack(model_i, model_f):
     n, n_path, nq, nv, n_vec, rows, clusters = (model_i[0], model_i[1], model_i[2], model_i[3], model_i[4],
                                                 model_i[5], model_i[6])
     k = _HEADER
@@ -716,7 +716,7 @@ def solve_packed(model_i, model_f, tab, target, planes, q0, out, res, method, se
     out = [q (nq) | multipliers (m) | info | best path (rows x nq) | its errors | current path | errors];
     tab = the seed table's rows, centres first (clusters + rows, 16), float32. Returns whether it is over."""
     (kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
-     table_q, order, bounds, clusters) = _unpack(model_i, model_f)
+     table_q, order, bounds, clusters) = unpack(model_i, model_f)
     nq, m = q0.size, planes.shape[0]
     n_info = N_INFO
     rows = max_iter + 1 if record else 1
