@@ -25,6 +25,7 @@ from .residuals import make_residual
 from .solvers import IKResult, solve
 from .constraints import Coordinate, FunctionConstraint, Plane
 from . import trajectory
+from .reachability import ReachabilityMap, reachability
 
 __version__ = "0.1.0"
 
@@ -36,6 +37,7 @@ __all__ = [
     "Coordinate",
     "FunctionConstraint",
     "trajectory",
+    "reachability", "ReachabilityMap",
     "IKResult",
     "make_residual",
     "load",

@@ -3,6 +3,7 @@
     kinik paper [--plane | --free] [--broken joint_3=0.4] [--out DIR] [--json]
     kinik urdf robots/kinova_j2n6s300.toml -o out.urdf
     kinik view ROBOT [--paper] [--broken ...] [--plane] [--html FILE]
+    kinik reach ROBOT [--resolution 0.05] [--orientations K] [--out DIR] [--workers N] [--scheduler ADDRESS]
     kinik robots
 """
 
@@ -72,6 +73,53 @@ def _cmd_view(args) -> int:
                         html=args.html, dt=args.dt)
 
 
+def _cmd_reach(args) -> int:
+    """The reachability map of a robot: reachability.npz, .png (slices) and .html (meshcat) in args.out."""
+    import time
+    from pathlib import Path
+
+    from .loading import load
+    from .reachability import reachability
+
+    robot = load(args.robot)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    client = executor = None
+    if args.scheduler:  # a Dask cluster runs the solves (pip install distributed)
+        try:
+            from distributed import Client
+        except ImportError as err:
+            print(f"kinik: error: --scheduler needs Dask's distributed ({err}): pip install distributed", file=sys.stderr)
+            return 2
+        client = Client(args.scheduler)
+        executor = client.get_executor()
+    try:
+        start = time.perf_counter()
+        m = reachability(robot, resolution=args.resolution, orientations=args.orientations, workers=args.workers,
+                         executor=executor, progress=not args.quiet)
+        wall = time.perf_counter() - start
+    finally:
+        if client is not None:
+            client.close()
+    files = [m.save(out / "reachability.npz")]
+    fig = m.plot()
+    fig.savefig(out / "reachability.png", dpi=110)
+    files.append(out / "reachability.png")
+    try:
+        from .reachability import save_reachability_html
+
+        files.append(save_reachability_html(robot, m, out / "reachability.html"))
+    except ImportError as err:
+        print(f"reachability.html skipped: {err}")
+    inside = (((m.centers - m.sphere_center) ** 2).sum(axis=1) <= m.sphere_radius ** 2).sum()
+    reach = m.index > 0
+    print(f"{robot.name}: {m.index.size} voxels of {m.resolution:g} m ({inside} in the reach sphere, "
+          f"{m.solves} solves), {100 * reach.mean():.1f} % reachable, mean index "
+          f"{m.index[reach].mean() if reach.any() else 0.0:.3f} (over the reachable), {wall:.2f} s")
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
 def _cmd_robots(args) -> int:
     from .loading import available_robots
 
@@ -108,6 +156,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--html", help="write a self-contained HTML file instead of serving")
     p.add_argument("--dt", type=float, default=0.05, help="seconds per frame")
     p.set_defaults(func=_cmd_view)
+
+    p = sub.add_parser("reach", help="a reachability map: where the end effector reaches (npz, png, html)")
+    p.add_argument("robot", help="a name from `kinik robots`, or a .urdf / .toml path")
+    p.add_argument("--resolution", type=float, default=0.05, help="voxel edge (m; default 0.05)")
+    p.add_argument("--orientations", type=int, default=0, metavar="K",
+                   help="orientations tried per voxel (default 0: a position map)")
+    p.add_argument("--out", default="kinik-out", help="folder for the files (default: kinik-out)")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="solver threads (default: solve_many's)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler to run the solves on (tcp://...)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_reach)
 
     p = sub.add_parser("robots", help="list the robot names `kinik.load` knows")
     p.set_defaults(func=_cmd_robots)

@@ -572,6 +572,11 @@ class Viewer:
         self._put(f"markers/{name}", g.Mesh(box, g.MeshLambertMaterial(color=color_int(color), opacity=opacity)), T)
         return name
 
+    def show_reachability(self, m, **kwargs) -> str:
+        """Draw a `kinik.ReachabilityMap` as a point cloud coloured by its index (see kinik.reachability)."""
+        from .reachability import show_reachability
+        return show_reachability(self, m, **kwargs)
+
     def show_grid(self, visible: bool = True) -> None:
         """Show or hide meshcat's ground grid (0.5 m squares) and world axes."""
         self._require_open()
