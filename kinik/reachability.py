@@ -266,8 +266,7 @@ class ReachabilityMap:
             zs = np.asarray(heights, dtype=float).ravel()
         izs = sorted({int(np.argmin(abs(z - h))) for h in zs})
         vmax = 1.0 if field == "index" else (np.nanmax(values) if np.isfinite(values).any() else 1.0)
-        cmap = matplotlib.colormaps["viridis"].copy()
-        cmap.set_bad("#e8e8e8")
+        cmap = matplotlib.colormaps["viridis"].with_extremes(bad="#e8e8e8")
         h = self.resolution / 2
         panels = [(values[:, iy, :].T, (x[0] - h, x[-1] + h, z[0] - h, z[-1] + h), "x (m)", "z (m)",
                    f"y = {y[iy]:.3f} m (through the base axis)", (c[0], c[2])),
