@@ -48,10 +48,13 @@ POSITION_TOL = 1e-5
 ORIENTATION_TOL = 1e-5
 #: q within [lower - LIMIT_TOL, upper + LIMIT_TOL] (rad or m)
 LIMIT_TOL = 1e-9
-#: the solver's settings for the first, short solve of every problem (tuned for cheap failures; see bench/reach.py)
-FIRST_RESTARTS, MAX_ITER, SOLVE_TOL = 2, 30, 1e-6
-#: restarts of a wave's solve from a neighbour's q (0: that start alone)
-WAVE_RESTARTS = 0
+#: the solver's settings (tuned for cheap failures; see bench/reach.py): iterations per start, tolerance (m or
+#: the pose residual's norm); restarts of the lattice's seed-table solves, of a wave's solve from a neighbour's q,
+#: and of the leftovers' seed-table solves (the "probably not" answers); the lattice's spacing (voxels)
+MAX_ITER, SOLVE_TOL = 30, 1e-6
+SEED_RESTARTS, WAVE_RESTARTS, LEFTOVER_RESTARTS = 5, 0, 0
+#: a problem is started from a neighbour's q at most WAVE_TRIES times
+STRIDE, WAVE_TRIES = 4, 2
 #: targets per solve_many call (the progress bar moves once per call)
 CHUNK = 8192
 
@@ -340,7 +343,6 @@ def reachability(
     resolution = float(resolution)
     rotations = so3_grid(orientations)
     fid = robot.frame_id(frame)
-    arm = _with_frame(robot, fid)
     centre, radius = reach_sphere(robot, fid)
     if bounds is None:
         box = _default_bounds(centre, radius, resolution)
@@ -358,10 +360,11 @@ def reachability(
     inside = np.linalg.norm(centres - centre, axis=1) <= radius
     checker = _Checker(robot, fid, locked)
     bar = _Progress(progress)
-    solver = _Solver(arm, checker, locked=locked, workers=workers, executor=executor, rng=rng, bar=bar)
+    solver = _Solver(robot, checker, frame=robot.frame_name(fid), locked=locked, workers=workers, executor=executor,
+                     rng=rng, bar=bar)
 
     # the position map: one problem per voxel inside the sphere
-    ok_in, q_in = solver.sweep(centres[inside], None, shape, np.flatnonzero(inside))
+    ok_in, q_in = solver.sweep(centres[inside], shape, np.flatnonzero(inside))
     position = np.zeros(M)
     q = np.full((M, robot.nq), np.nan)
     position[np.flatnonzero(inside)[ok_in]] = 1.0
@@ -375,7 +378,7 @@ def reachability(
         T[:, :, :3, :3] = rotations[:, None]
         T[:, :, :3, 3] = centres[cells][None]
         T[:, :, 3, 3] = 1.0
-        ok_pose, _ = solver.sweep(T.reshape(-1, 4, 4), rotations, shape, np.tile(cells, K), K=K)
+        ok_pose, _ = solver.sweep(T.reshape(-1, 4, 4), shape, np.tile(cells, K), K=K)
         index[cells] = ok_pose.reshape(K, len(cells)).mean(axis=0)  # the fraction of the K poses reached
     bar.close()
     return ReachabilityMap(centers=centres, index=index, q=q, manipulability=checker.manipulability(q),
@@ -383,19 +386,6 @@ def reachability(
                            robot=robot.name, frame=robot.frame_name(fid), sphere_center=centre,
                            sphere_radius=radius, position_index=position, solves=solver.solves,
                            time=time.perf_counter() - start)
-
-
-def _with_frame(robot: Robot, fid: int) -> Robot:
-    """The robot with `fid` as its end effector (solve_many places robot.ee), built once per frame."""
-    name = robot.model.frames[fid].name
-    if robot.frame_name() == name:
-        return robot
-    if robot.parent is not None:  # a locked robot: re-frame its parent, lock the same joints again
-        return robot.cached(("reachability frame", name), lambda: _with_frame(robot.parent, robot.parent.frame_id(name))
-                            .lock(robot.locked_values(), name=robot.name).with_limits(robot.lower, robot.upper))
-    return robot.cached(("reachability frame", name), lambda: Robot(
-        robot.model, ee=name, name=robot.name, source=robot.source, urdf=robot.urdf,
-        geometry_loader=robot._geometry_source()).with_limits(robot.lower, robot.upper))
 
 
 class _Checker:
@@ -413,33 +403,35 @@ class _Checker:
     def check(self, q: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """(N,) bool: q[i] finite, within the limits, and FK(q[i]) within POSITION_TOL (m) of the target's
         position (targets (N, 3)) or, for poses (N, 4, 4), also within ORIENTATION_TOL (rad) of its rotation."""
-        r = self.robot
+        r, model, data, fid = self.robot, self.model, self.data, self.fid
         good = np.isfinite(q).all(axis=1)
         good &= np.all((q >= r.lower - LIMIT_TOL) & (q <= r.upper + LIMIT_TOL), axis=1)
+        rows = np.flatnonzero(good)
+        T = np.empty((len(rows), 4, 4))
+        for n, i in enumerate(rows):  # Pinocchio's FK of each q
+            pin.forwardKinematics(model, data, q[i])
+            T[n] = pin.updateFramePlacement(model, data, fid).homogeneous
         pose = targets.ndim == 3
-        for i in np.flatnonzero(good):
-            pin.forwardKinematics(self.model, self.data, q[i])
-            T = pin.updateFramePlacement(self.model, self.data, self.fid)
-            p_target = targets[i, :3, 3] if pose else targets[i]
-            if np.linalg.norm(T.translation - p_target) > POSITION_TOL:  # |p(q) - p*|, m
-                good[i] = False
-            elif pose:  # the angle of R(q)^T R*: acos((tr - 1) / 2), rad
-                c = (np.trace(T.rotation.T @ targets[i, :3, :3]) - 1.0) / 2.0
-                good[i] = math.acos(min(1.0, max(-1.0, c))) <= ORIENTATION_TOL
+        aim = targets[rows, :3, 3] if pose else targets[rows]
+        near = np.linalg.norm(T[:, :3, 3] - aim, axis=1) <= POSITION_TOL  # |p(q) - p*|, m
+        if pose:  # the angle of R(q)^T R*: acos((tr(R(q)^T R*) - 1) / 2), rad
+            c = (np.einsum("nij,nij->n", T[:, :3, :3], targets[rows, :3, :3]) - 1.0) / 2.0
+            near &= np.arccos(np.clip(c, -1.0, 1.0)) <= ORIENTATION_TOL
+        good[rows] = near
         return good
 
     def manipulability(self, q: np.ndarray) -> np.ndarray:
-        """Yoshikawa's w = sqrt(det(J J^T)) = the product of J's singular values (J: 6 x n over the free
-        joints; n < 6 gives sqrt(det(J^T J))), NaN for a NaN row of q."""
+        """Yoshikawa's w = sqrt(det(J J^T)) (J: 6 x n over the free joints; with n < 6, sqrt(det(J^T J)),
+        the product of J's singular values), NaN for a NaN row of q."""
         w = np.full(len(q), np.nan)
         rows = np.flatnonzero(np.isfinite(q).all(axis=1))
-        if len(rows) == 0:
-            return w
         J = np.empty((len(rows), 6, int(self.free.sum())))
         for n, i in enumerate(rows):
             J[n] = pin.computeFrameJacobian(self.model, self.data, q[i], self.fid,
                                             pin.LOCAL_WORLD_ALIGNED).reshape(6, -1)[:, self.free]
-        w[rows] = np.prod(np.linalg.svd(J, compute_uv=False), axis=1)
+        Jt = np.swapaxes(J, 1, 2)
+        gram = J @ Jt if J.shape[2] >= 6 else Jt @ J
+        w[rows] = np.sqrt(np.maximum(np.linalg.det(gram), 0.0))  # (det >= 0 up to rounding)
         return w
 
 
@@ -451,9 +443,9 @@ _NEIGHBOURS = sorted(((a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in
 class _Solver:
     """Solves a set of problems on the grid: a short first solve each, then waves from solved neighbours."""
 
-    def __init__(self, robot: Robot, checker: _Checker, *, locked, workers, executor, rng, bar):
+    def __init__(self, robot: Robot, checker: _Checker, *, frame, locked, workers, executor, rng, bar):
         self.robot, self.checker, self.bar = robot, checker, bar
-        self.options = dict(locked=locked, workers=workers, executor=executor, rng=rng)
+        self.options = dict(frame=frame, locked=locked, workers=workers, executor=executor, rng=rng)
         self.solves = 0
 
     def solve(self, targets: np.ndarray, q0: np.ndarray | None, restarts: int) -> tuple[np.ndarray, np.ndarray]:
@@ -470,55 +462,73 @@ class _Solver:
             self.bar.update(b - a)
         return ok, q
 
-    def sweep(self, targets: np.ndarray, rotations, shape, cells: np.ndarray, K: int = 1):
-        """Solve targets (P problems: K orientation blocks of the voxels `cells`, flat grid indices)."""
+    def sweep(self, targets: np.ndarray, shape, cells: np.ndarray, K: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """(ok, q) of P problems: K orientation blocks (k-major) of the voxels `cells` (flat grid indices).
+
+        1. a lattice of seeds (every STRIDE-th voxel along each axis): seed-table starts, SEED_RESTARTS;
+        2. waves: a problem next to one solved in the last pass starts from that neighbour's q;
+        3. the problems left (mostly unreachable): seed-table starts, LEFTOVER_RESTARTS; 4. waves again."""
         P = len(targets)
-        self.bar.add(P)
-        ok, q = self.solve(targets, None, FIRST_RESTARTS)
-        nq = q.shape[1]
+        ix, iy, iz = np.unravel_index(cells, shape)
+        lattice = np.flatnonzero((ix % STRIDE == 0) & (iy % STRIDE == 0) & (iz % STRIDE == 0))
+        ok, q = np.zeros(P, bool), np.full((P, self.checker.robot.nq), np.nan)
         # the problems on a (K, nx, ny, nz) grid: where each one sits, -1 where there is none
         slot = np.full((K,) + tuple(shape), -1, dtype=np.int64)
-        kk = np.repeat(np.arange(K), P // K)
-        slot.reshape(K, -1)[kk, cells] = np.arange(P)
-        tried = np.zeros(P, bool)  # retried since a neighbour was last solved
-        fresh = ok.copy()  # problems solved in the last pass: the wave's sources
-        while True:
-            src = np.full(P, -1, dtype=np.int64)  # for each failed problem, a freshly solved neighbour
-            okg = np.zeros(slot.shape, bool)
-            okg[slot >= 0] = fresh[slot[slot >= 0]]
-            for d in _NEIGHBOURS:
-                # the neighbour at offset d of each voxel: shift the grid by -d (no wrap-around)
-                nb = np.full(slot.shape, -1, dtype=np.int64)
-                dst = tuple(slice(max(0, -o), s - max(0, o)) for o, s in zip(d, shape))
-                org = tuple(slice(max(0, o), s - max(0, -o)) for o, s in zip(d, shape))
-                nb[(slice(None),) + dst] = np.where(okg[(slice(None),) + org], slot[(slice(None),) + org], -1)
-                here = slot >= 0
-                cand = here & (nb >= 0)
-                p, s = slot[cand], nb[cand]
-                take = (~ok[p]) & (src[p] < 0)
-                src[p[take]] = s[take]
-            todo = np.flatnonzero(src >= 0)
-            if len(todo) == 0:
-                break
-            self.bar.add(len(todo))
-            ok_w, q_w = self.solve(targets[todo], q[src[todo]].reshape(-1, nq), WAVE_RESTARTS)
+        slot.reshape(K, -1)[np.repeat(np.arange(K), P // K), cells] = np.arange(P)
+        seeded = np.zeros(P, bool)  # given a seed-table start already
+        tries = np.zeros(P, np.int64)  # starts from a neighbour's q so far
+        for first, restarts in ((lattice, SEED_RESTARTS), (None, LEFTOVER_RESTARTS)):
+            first = np.flatnonzero(~ok & ~seeded) if first is None else first
+            seeded[first] = True
+            self.bar.add(len(first))
+            ok_f, q_f = self.solve(targets[first], None, restarts)
+            ok[first[ok_f]], q[first[ok_f]] = True, q_f[ok_f]
             fresh = np.zeros(P, bool)
-            fresh[todo[ok_w]] = True
-            ok[todo[ok_w]] = True
-            q[todo[ok_w]] = q_w[ok_w]
+            fresh[first[ok_f]] = True
+            while fresh.any():  # a wave from the problems solved in the last pass
+                todo, src = _next_to(slot, fresh, ok | (tries >= WAVE_TRIES))
+                if len(todo) == 0:
+                    break
+                self.bar.add(len(todo))
+                tries[todo] += 1
+                ok_w, q_w = self.solve(targets[todo], q[src], WAVE_RESTARTS)
+                fresh = np.zeros(P, bool)
+                fresh[todo[ok_w]] = True
+                ok[todo[ok_w]], q[todo[ok_w]] = True, q_w[ok_w]
         return ok, q
 
 
-def _solve_many(robot: Robot, targets: np.ndarray, q0: np.ndarray | None, *, restarts: int, locked, workers,
+def _next_to(slot: np.ndarray, fresh: np.ndarray, done: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(problems, sources): every problem not `done` with a `fresh` neighbour (26 around it, in the same
+    orientation block of `slot`), and one such neighbour for each (a face neighbour where there is one)."""
+    P = len(done)
+    src = np.full(P, -1, dtype=np.int64)
+    live = np.where(slot >= 0, fresh[np.maximum(slot, 0)], False)  # the fresh problems on the grid
+    shape = slot.shape[1:]
+    for d in _NEIGHBOURS:
+        # nb[v] = the problem at v + d, where it is fresh (no wrap-around at the edges)
+        dst = (slice(None),) + tuple(slice(max(0, -o), n - max(0, o)) for o, n in zip(d, shape))
+        org = (slice(None),) + tuple(slice(max(0, o), n - max(0, -o)) for o, n in zip(d, shape))
+        here, there = slot[dst], np.where(live[org], slot[org], -1)
+        pair = (here >= 0) & (there >= 0)
+        p, s = here[pair], there[pair]
+        take = ~done[p] & (src[p] < 0)
+        src[p[take]] = s[take]
+    todo = np.flatnonzero(src >= 0)
+    return todo, src[todo]
+
+
+def _solve_many(robot: Robot, targets: np.ndarray, q0: np.ndarray | None, *, restarts: int, frame, locked, workers,
                 executor, rng):
     """kinik.solve_many where it exists, else the fallback below."""
     import kinik
 
     many = getattr(kinik, "solve_many", None)
     if many is None:
-        return _fallback_solve_many(robot, targets, q0, restarts=restarts, locked=locked, rng=rng)
+        return _fallback_solve_many(robot, targets, q0, restarts=restarts, frame=frame, locked=locked, rng=rng)
     return many(robot, targets, q0, residual="position" if targets.ndim == 2 else "pose", tol=SOLVE_TOL,
-                max_iter=MAX_ITER, restarts=restarts, locked=locked, workers=workers, executor=executor, rng=rng)
+                max_iter=MAX_ITER, restarts=restarts, frame=frame, locked=locked, workers=workers, executor=executor,
+                progress=False, rng=rng)
 
 
 @dataclass
@@ -527,7 +537,7 @@ class _Batch:
     success: np.ndarray
 
 
-def _fallback_solve_many(robot: Robot, targets: np.ndarray, q0: np.ndarray | None, *, restarts: int, locked,
+def _fallback_solve_many(robot: Robot, targets: np.ndarray, q0: np.ndarray | None, *, restarts: int, frame, locked,
                          rng) -> _Batch:
     """FALLBACK until kinik.solve_many lands: a loop over kinik.solve (same settings, one thread, no executor)."""
     from .solvers import solve
@@ -537,7 +547,7 @@ def _fallback_solve_many(robot: Robot, targets: np.ndarray, q0: np.ndarray | Non
     for i in range(n):
         t = targets[i] if targets.ndim == 2 else pin.SE3(targets[i])
         res = solve(robot, t, q0=None if q0 is None else q0[i], tol=SOLVE_TOL, max_iter=MAX_ITER, restarts=restarts,
-                    locked=locked, rng=rng)
+                    frame=frame, locked=locked, rng=rng)
         out.q[i], out.success[i] = res.q, res.success
     return out
 

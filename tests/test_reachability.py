@@ -271,3 +271,17 @@ def test_cli_reach_writes_its_files(tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 1000, name
     m = ReachabilityMap.load(tmp_path / "reachability.npz")
     assert len(m.orientations) == 2 and m.resolution == 0.3
+
+
+def test_unreachable_voxels_resist_a_patient_solver(kinova, position_map):
+    """The map's "no" against kinik.solve with 50 restarts of 100 iterations on a sample (the full measurement,
+    against RTB too, is bench/reach.py's)."""
+    m = position_map
+    inside = np.linalg.norm(m.centers - m.sphere_center, axis=1) <= m.sphere_radius
+    no = np.flatnonzero(inside & (m.index == 0))
+    rng = np.random.default_rng(7)
+    found = 0
+    for i in rng.choice(no, size=min(30, len(no)), replace=False):
+        res = kinik.solve(kinova, m.centers[i], restarts=50, max_iter=100, rng=int(i))
+        found += res.success and np.linalg.norm(kinova.fk(res.q).translation - m.centers[i]) <= POSITION_TOL
+    assert found <= 1
