@@ -85,40 +85,51 @@ def run(robot_name: str, resolution: float, repeats: int, sample: int, fn_sample
         wall, cpu = time.perf_counter() - t, time.process_time() - c
         inside = np.flatnonzero(in_sphere(m))
         pick = rng.choice(inside, size=min(sample, len(inside)), replace=False)
-        times, ok = [], 0
+        times, ok, rtb_only = [], 0, 0
         for i in pick:
             t = time.perf_counter()
             sol = rtb_ik(ets, m.centers[i], START)
             times.append(time.perf_counter() - t)
-            ok += _reached(robot, sol.q, m.centers[i])
+            hit = _reached(robot, sol.q, m.centers[i])
+            ok += hit
+            rtb_only += hit and m.index[i] == 0  # RTB reached a voxel the map calls unreachable
         per = float(np.mean(times))
         rtb_total = per * len(inside)
         rounds.append(dict(map_wall_s=wall, map_cpu_s=cpu, solves=m.solves, in_sphere=len(inside),
                            reachable=int((m.index > 0).sum()), rtb_sample=len(pick), rtb_us_per_voxel=per * 1e6,
-                           rtb_reached_in_sample=ok, rtb_extrapolated_s=rtb_total, ratio=wall / rtb_total))
+                           rtb_reached_in_sample=ok, map_reached_in_sample=int((m.index[pick] > 0).sum()),
+                           rtb_only=int(rtb_only), rtb_extrapolated_s=rtb_total, ratio=wall / rtb_total))
         print(f"round {r + 1}: map {wall:.2f} s wall ({cpu:.2f} s cpu, {m.solves} solves), RTB {per * 1e6:.0f} us a "
               f"voxel on {len(pick)} -> {rtb_total:.1f} s for {len(inside)}: ratio {wall / rtb_total:.4f}", flush=True)
 
-    # false negatives: voxels the (last) map calls unreachable, inside the sphere
+    # false negatives: voxels the (last) map calls unreachable, inside the sphere; all of them, and those on
+    # the boundary (a reachable voxel among the 26 around), where a miss is likeliest
     inside = in_sphere(m)
     unreachable = np.flatnonzero(inside & (m.index == 0))
-    pick = rng.choice(unreachable, size=min(fn_sample, len(unreachable)), replace=False)
-    rtb_found, kinik_found, found_at = 0, 0, []
-    t = time.perf_counter()
-    for i in pick:
-        p = m.centers[i]
-        a = _reached(robot, rtb_ik(ets, p, START, slimit=100).q, p)
-        b = _reached(robot, kinik.solve(robot, p, restarts=200, max_iter=100, rng=int(i)).q, p)
-        rtb_found += a
-        kinik_found += b
-        if a or b:
-            found_at.append([float(x) for x in p])
-    fn_time = time.perf_counter() - t
-    fn = dict(sample=len(pick), unreachable_in_sphere=len(unreachable), rtb_100_searches_reached=rtb_found,
-              rtb_rate=rtb_found / max(1, len(pick)), kinik_200_restarts_reached=kinik_found,
-              kinik_rate=kinik_found / max(1, len(pick)), either_reached_at=found_at, seconds=fn_time)
-    print(f"false negatives: RTB (100 searches) reached {rtb_found}/{len(pick)}, kinik.solve (200 restarts) "
-          f"{kinik_found}/{len(pick)} of the voxels the map calls unreachable", flush=True)
+    reach_grid = m.grid() > 0
+    near = np.zeros(m.shape, bool)
+    for d in np.ndindex(3, 3, 3):
+        near |= np.roll(reach_grid, shift=tuple(np.array(d) - 1), axis=(0, 1, 2))  # (the box's edges are unreachable)
+    boundary = unreachable[near.ravel()[unreachable]]
+    fn = {}
+    for label, pool in (("all", unreachable), ("boundary", boundary)):
+        pick = rng.choice(pool, size=min(fn_sample, len(pool)), replace=False)
+        rtb_found, kinik_found, found_at = 0, 0, []
+        t = time.perf_counter()
+        for i in pick:
+            p = m.centers[i]
+            a = _reached(robot, rtb_ik(ets, p, START, slimit=100).q, p)
+            b = _reached(robot, kinik.solve(robot, p, restarts=200, max_iter=100, rng=int(i)).q, p)
+            rtb_found += a
+            kinik_found += b
+            if a or b:
+                found_at.append([float(x) for x in p])
+        fn[label] = dict(sample=len(pick), pool=len(pool), rtb_100_searches_reached=rtb_found,
+                         rtb_rate=rtb_found / max(1, len(pick)), kinik_200_restarts_reached=kinik_found,
+                         kinik_rate=kinik_found / max(1, len(pick)), either_reached_at=found_at,
+                         seconds=time.perf_counter() - t)
+        print(f"false negatives ({label}, {len(pool)} voxels): RTB (100 searches) reached {rtb_found}/{len(pick)}, "
+              f"kinik.solve (200 restarts) {kinik_found}/{len(pick)} of the voxels the map calls unreachable", flush=True)
 
     # every reachable voxel's q, by FK
     reach = np.flatnonzero(m.index > 0)
@@ -185,23 +196,30 @@ def markdown(r: dict) -> str:
         "ilimit 30, slimit 100, tol 5e-13 on 1/2|e|^2, joint limits, q0 the papers' start), the RTB time "
         "extrapolated from a random sample of voxels; rounds interleaved on a shared 2-core machine:",
         "",
-        "| round | map wall s | map cpu s | solves | in-sphere voxels | reachable | RTB µs/voxel (sample) | RTB extrapolated s | ratio |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| round | map wall s | map cpu s | solves | in-sphere voxels | reachable | RTB µs/voxel (sample) | "
+        "reached in the sample: map / RTB / RTB only | RTB extrapolated s | ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for i, x in enumerate(r["rounds"], 1):
         lines.append(f"| {i} | {x['map_wall_s']:.2f} | {x['map_cpu_s']:.2f} | {x['solves']} | {x['in_sphere']} | "
                      f"{x['reachable']} | {x['rtb_us_per_voxel']:.0f} ({x['rtb_sample']}) | "
+                     f"{x['map_reached_in_sample']} / {x['rtb_reached_in_sample']} / {x['rtb_only']} | "
                      f"{x['rtb_extrapolated_s']:.1f} | {x['ratio']:.4f} (1/{1 / x['ratio']:.0f}) |")
     lines += [
         "",
         f"Ratio map / RTB: {r['ratio_min']:.4f} to {r['ratio_max']:.4f}, median {r['ratio_median']:.4f} "
         f"(1/{1 / r['ratio_median']:.0f}).",
         "",
-        f"False negatives: of {fn['sample']} voxels sampled among the {fn['unreachable_in_sphere']} in-sphere "
-        f"voxels the map calls unreachable, RTB `ik_LM` with 100 searches reached {fn['rtb_100_searches_reached']} "
-        f"({100 * fn['rtb_rate']:.1f} %), `kinik.solve` with 200 restarts of 100 iterations reached "
-        f"{fn['kinik_200_restarts_reached']} ({100 * fn['kinik_rate']:.1f} %) (reached: q within the limits, "
-        f"FK within 1e-5 m){'; at ' + str(fn['either_reached_at']) if fn['either_reached_at'] else ''}.",
+        "False negatives (reached: q within the limits, FK within 1e-5 m), on voxels the map calls unreachable "
+        "inside the sphere, RTB `ik_LM` with 100 searches and `kinik.solve` with 200 restarts of 100 iterations:",
+        "",
+        "| sample of | pool | sample | RTB reached | kinik.solve reached |",
+        "|---|---|---|---|---|",
+        *[f"| {k} unreachable{' (a reachable voxel among the 26 around)' if k == 'boundary' else ''} | {v['pool']} | "
+          f"{v['sample']} | {v['rtb_100_searches_reached']} ({100 * v['rtb_rate']:.1f} %) | "
+          f"{v['kinik_200_restarts_reached']} ({100 * v['kinik_rate']:.1f} %) |" for k, v in fn.items()],
+        "",
+        *[f"Reached by either ({k}): {v['either_reached_at']}." for k, v in fn.items() if v["either_reached_at"]],
         "",
         f"FK proof: {fk['reachable'] - fk['failing']} of {fk['reachable']} reachable voxels' q reach their centre "
         f"within 1e-5 m and the limits (worst {fk['worst_m']:.1e} m).",

@@ -14,14 +14,20 @@ checked the same way (plus the orientation, within `ORIENTATION_TOL`), and index
 Voxels unreachable in position are not tried, so an orientation map nests inside the position map on
 the same grid by construction (the map of Zacharias, Borst and Hirzinger, IROS 2007).
 
-"Probably not" answers are cheap: unreachable voxels dominate, so each voxel first gets a short
-solve (the seed table's nearest sample and FIRST_RESTARTS of its next candidates, at most MAX_ITER
-iterations each, the kernel's early abandonment on). Then a wave sweeps the grid: a failed problem
-next to a solved one (26 neighbours, the same orientation) is tried again from its neighbour's q,
-which lies within one voxel of the answer; a wave follows while new voxels are solved. The
-workspace is connected (a continuous image of the connected joint box), so its boundary, where
-seed-table starts miss most, is reached from inside. The false negatives measured against an
-exhaustive solver are in bench/results/reach.md (`python -m bench.reach`).
+"Probably not" answers are cheap: unreachable voxels dominate the cost, and a seed-table start costs
+several times a start from a nearby q. So (`_Solver.sweep`): 1. a lattice of seeds, every STRIDE-th
+voxel along each axis, gets seed-table solves (SEED_RESTARTS restarts, MAX_ITER iterations a start,
+the kernel's early abandonment on); 2. waves: an unsolved problem next to one solved in the last pass
+(26 neighbours, the same orientation) starts from that neighbour's q, within a voxel of the answer
+(WAVE_RESTARTS restarts, at most WAVE_TRIES such starts per problem); a wave follows while new ones
+are solved; 3. what is left, mostly unreachable, gets one seed-table start (LEFTOVER_RESTARTS) and
+4. waves again from whatever that solved. The workspace is connected (the continuous image of the
+connected joint box), so its boundary, where seed-table starts miss most, is reached from inside.
+The false negatives measured against exhaustive solvers are in bench/results/reach.md
+(`python -m bench.reach`).
+
+`kinik.reachability` is this function; the module is `sys.modules["kinik.reachability"]` (`from
+kinik.reachability import ...` works as usual; `import kinik.reachability as m` gives the function).
 """
 
 from __future__ import annotations
@@ -325,8 +331,10 @@ def reachability(
         resolution: the voxels' edge (m), > 0.
         orientations: K, the number of orientations tried per voxel (0: a position map, index 1 or 0);
             K > 0 spreads them over SO(3) (`so3_grid`); index = the fraction reached.
-        bounds: ((x0, y0, z0), (x1, y1, z1)), m: the box to map; default the reach sphere's box
-            (`reach_sphere`: its centre on a voxel centre). Voxels outside the sphere are 0 without a solve.
+        bounds: ((x0, y0, z0), (x1, y1, z1)), m: the box to map; default a box around the base holding the
+            reach sphere (`reach_sphere`: radius = the sum of |translation| of `model.jointPlacements` along the
+            frame's supporting joints plus the frame's placement; centre = the base, or the deepest joint origin
+            no joint moves), the centre on a voxel centre. Voxels outside the sphere are 0 without a solve.
         frame: the frame to place (default the robot's end effector).
         locked: {joint: value} held fixed ("broken" joints), as in `kinik.solve`; q stays full-size.
         workers, executor: passed to `kinik.solve_many` (threads, or a concurrent.futures executor such as
