@@ -50,6 +50,16 @@ def _reached(robot, q, p) -> bool:
                 and np.linalg.norm(robot.fk(q).translation - p) <= POSITION_TOL)
 
 
+def _pose_reached(robot, q, T: np.ndarray) -> bool:
+    """q within the limits, FK(q) within 1e-5 m and 1e-5 rad of the pose T."""
+    q = np.asarray(q, dtype=float)
+    if not (np.isfinite(q).all() and robot.within_limits(q, tol=1e-9)):
+        return False
+    F = robot.fk(q)
+    c = (np.trace(F.rotation.T @ T[:3, :3]) - 1.0) / 2.0
+    return bool(np.linalg.norm(F.translation - T[:3, 3]) <= POSITION_TOL and np.arccos(np.clip(c, -1, 1)) <= 1e-5)
+
+
 def rtb_solver(robot):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -129,7 +139,8 @@ def run(robot_name: str, resolution: float, repeats: int, sample: int, fn_sample
                          kinik_rate=kinik_found / max(1, len(pick)), either_reached_at=found_at,
                          seconds=time.perf_counter() - t)
         print(f"false negatives ({label}, {len(pool)} voxels): RTB (100 searches) reached {rtb_found}/{len(pick)}, "
-              f"kinik.solve (200 restarts) {kinik_found}/{len(pick)} of the voxels the map calls unreachable", flush=True)
+              f"kinik.solve (200 restarts) {kinik_found}/{len(pick)} of the voxels the map calls unreachable",
+              flush=True)
 
     # every reachable voxel's q, by FK
     reach = np.flatnonzero(m.index > 0)
@@ -152,12 +163,29 @@ def run(robot_name: str, resolution: float, repeats: int, sample: int, fn_sample
     print(f"orientations: {orientations} at {orientation_resolution} m in {o_wall:.1f} s ({o.solves} solves): "
           f"{nest['orientation_reachable']} voxels reach one or more, {outside} outside the position map", flush=True)
 
+    # orientation false negatives: (voxel, orientation) pairs the map did not reach, at voxels reachable in position
+    pairs = np.argwhere(~o.reached & (o.position_index > 0)[:, None])
+    pick = pairs[rng.choice(len(pairs), size=min(fn_sample, len(pairs)), replace=False)]
+    rtb_found = kinik_found = 0
+    t = time.perf_counter()
+    for i, k in pick:
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = o.orientations[k], o.centers[i]
+        sol = ets.ik_LM(T, q0=START, ilimit=30, slimit=100, tol=RTB_TOL, joint_limits=True)
+        rtb_found += _pose_reached(robot, sol.q, T)
+        kinik_found += _pose_reached(robot, kinik.solve(robot, T, restarts=200, max_iter=100, rng=int(i)).q, T)
+    nest["fn"] = dict(pool=len(pairs), sample=len(pick), rtb_100_searches_reached=int(rtb_found),
+                      kinik_200_restarts_reached=int(kinik_found), seconds=time.perf_counter() - t)
+    print(f"orientation false negatives ({len(pairs)} pairs unreached): RTB (100 searches) reached "
+          f"{rtb_found}/{len(pick)}, kinik.solve (200 restarts) {kinik_found}/{len(pick)}", flush=True)
+
     # save/load, CLI
     with tempfile.TemporaryDirectory() as tmp:
         path = m.save(Path(tmp) / "map.npz")
         back = ReachabilityMap.load(path)
         exact = all(np.array_equal(getattr(m, f), getattr(back, f), equal_nan=True)
-                    for f in ("centers", "index", "q", "manipulability", "orientations", "bounds", "position_index"))
+                    for f in ("centers", "index", "q", "manipulability", "orientations", "bounds", "position_index",
+                              "reached"))
         exact &= all(getattr(m, f) == getattr(back, f) for f in ("resolution", "shape", "robot", "frame", "solves"))
         cmd = [sys.executable, "-m", "kinik.cli", "reach", robot_name, "--resolution", str(resolution),
                "--out", str(Path(tmp) / "cli"), "--quiet"]
@@ -190,7 +218,8 @@ def markdown(r: dict) -> str:
         f"## Reachability map: {r['robot']}, {r['resolution']} m voxels",
         "",
         f"`{r['command']}` ({r['date']}, {r['machine']}; "
-        f"{'kinik.solve_many' if r['solve_many'] else 'FALLBACK: a loop over kinik.solve (solve_many not on main yet)'}).",
+        + ("kinik.solve_many" if r["solve_many"] else "FALLBACK: a loop over kinik.solve (solve_many not on main yet)")
+        + ").",
         "",
         "Position map vs a Robotics Toolbox `ik_LM` loop over the same in-sphere voxels (mask [1,1,1,0,0,0], "
         "ilimit 30, slimit 100, tol 5e-13 on 1/2|e|^2, joint limits, q0 the papers' start), the RTB time "
@@ -227,7 +256,11 @@ def markdown(r: dict) -> str:
         f"Nesting: the {ne['orientations']}-orientation map at {ne['resolution']} m ({ne['wall_s']:.1f} s, "
         f"{ne['solves']} solves): {ne['orientation_reachable']} voxels reach at least one orientation "
         f"(mean index {ne['mean_index']:.3f}), {ne['position_reachable']} reach the position; "
-        f"{ne['not_nested']} outside the position map; same position map underneath: {ne['same_position_map']}.",
+        f"{ne['not_nested']} outside the position map; same position map underneath: {ne['same_position_map']}. "
+        f"Orientation false negatives: of {ne['fn']['sample']} (voxel, orientation) pairs sampled among the "
+        f"{ne['fn']['pool']} the map did not reach (at voxels reachable in position), RTB `ik_LM` (full pose, 100 "
+        f"searches) reached {ne['fn']['rtb_100_searches_reached']}, `kinik.solve` (200 restarts) "
+        f"{ne['fn']['kinik_200_restarts_reached']} (within 1e-5 m and 1e-5 rad, limits kept).",
         "",
         f"save/load exact: {r['save_load_exact']}. `{cli['command']}`: exit {cli['returncode']}, files "
         + ", ".join(f"{k} {v / 1e3:.0f} kB" for k, v in cli["files"].items()) + f" ({cli['seconds']:.1f} s); "

@@ -91,8 +91,7 @@ def _cmd_reach(args) -> int:
         except ImportError as err:
             print(f"kinik: error: --scheduler needs Dask's distributed ({err}): pip install distributed", file=sys.stderr)
             return 2
-        client = Client(args.scheduler)
-        executor = client.get_executor()
+        client = executor = Client(args.scheduler)  # solve_many maps its chunks over the cluster
     try:
         start = time.perf_counter()
         m = reachability(robot, resolution=args.resolution, orientations=args.orientations, workers=args.workers,

@@ -105,7 +105,8 @@ def so3_grid(k: int) -> np.ndarray:
     """k rotation matrices (k, 3, 3) spread uniformly over SO(3), the same for the same k: a
     super-Fibonacci spiral (M. Alexa, "Super-Fibonacci Spirals: Fast, Low-Discrepancy Sampling of
     SO(3)", CVPR 2022). Unit quaternions, s = i + 1/2, i = 0..k-1:
-    (sqrt(s/k) sin(2 pi s/phi), sqrt(s/k) cos(2 pi s/phi), sqrt(1 - s/k) sin(2 pi s/psi), sqrt(1 - s/k) cos(2 pi s/psi)),
+    (sqrt(s/k) sin(2 pi s/phi), sqrt(s/k) cos(2 pi s/phi),
+     sqrt(1 - s/k) sin(2 pi s/psi), sqrt(1 - s/k) cos(2 pi s/psi)),
     phi = sqrt(2), psi^4 = psi + 4 (psi = 1.5337...)."""
     if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)) or k < 0:
         raise InvalidInputError(f"orientations must be an integer >= 0 (the number of orientations K), got {k!r}")
@@ -157,6 +158,7 @@ class ReachabilityMap:
         robot, frame: the robot's name and the frame mapped.
         sphere_center, sphere_radius: the reach sphere (m); voxels outside it were not solved.
         position_index: (M,) the position map the orientations were tried on (= index for K = 0).
+        reached: (M, K) bool, which of the K orientations each voxel reached (index = reached.mean(axis=1)).
         solves: how many IK problems were solved (first solves and waves); time: wall time (s).
     """
 
@@ -173,6 +175,7 @@ class ReachabilityMap:
     sphere_center: np.ndarray = field(default_factory=lambda: np.zeros(3))
     sphere_radius: float = float("inf")
     position_index: np.ndarray | None = None
+    reached: np.ndarray | None = None
     solves: int = 0
     time: float = 0.0
 
@@ -180,6 +183,8 @@ class ReachabilityMap:
         self.shape = tuple(int(n) for n in self.shape)
         if self.position_index is None:
             self.position_index = (self.index > 0).astype(float)
+        if self.reached is None:
+            self.reached = np.zeros((len(self.index), len(self.orientations)), bool)
 
     # ------------------------------------------------------------------ views
     @property
@@ -230,7 +235,7 @@ class ReachabilityMap:
                             bounds=self.bounds, shape=np.array(self.shape), robot=np.str_(self.robot),
                             frame=np.str_(self.frame), sphere_center=self.sphere_center,
                             sphere_radius=np.float64(self.sphere_radius), position_index=self.position_index,
-                            solves=np.int64(self.solves), time=np.float64(self.time))
+                            reached=self.reached, solves=np.int64(self.solves), time=np.float64(self.time))
         return path
 
     @classmethod
@@ -245,7 +250,8 @@ class ReachabilityMap:
                            resolution=float(f["resolution"]), orientations=f["orientations"], bounds=f["bounds"],
                            shape=tuple(f["shape"]), robot=str(f["robot"]), frame=str(f["frame"]),
                            sphere_center=f["sphere_center"], sphere_radius=float(f["sphere_radius"]),
-                           position_index=f["position_index"], solves=int(f["solves"]), time=float(f["time"]))
+                           position_index=f["position_index"], reached=f["reached"], solves=int(f["solves"]),
+                           time=float(f["time"]))
             except KeyError as err:
                 raise InvalidInputError(f"path: {str(path)!r} is not a ReachabilityMap file (no {err})") from None
 
@@ -378,6 +384,7 @@ def reachability(
     position[np.flatnonzero(inside)[ok_in]] = 1.0
     q[np.flatnonzero(inside)[ok_in]] = q_in[ok_in]
     index = position.copy()
+    reached = np.zeros((M, len(rotations)), bool)
 
     if len(rotations):  # K pose problems per voxel reachable in position, k-major
         cells = np.flatnonzero(position > 0)
@@ -387,12 +394,13 @@ def reachability(
         T[:, :, :3, 3] = centres[cells][None]
         T[:, :, 3, 3] = 1.0
         ok_pose, _ = solver.sweep(T.reshape(-1, 4, 4), shape, np.tile(cells, K), K=K)
-        index[cells] = ok_pose.reshape(K, len(cells)).mean(axis=0)  # the fraction of the K poses reached
+        reached[cells] = ok_pose.reshape(K, len(cells)).T
+        index[cells] = reached[cells].mean(axis=1)  # the fraction of the K poses reached
     bar.close()
     return ReachabilityMap(centers=centres, index=index, q=q, manipulability=checker.manipulability(q),
                            resolution=resolution, orientations=rotations, bounds=box, shape=shape,
                            robot=robot.name, frame=robot.frame_name(fid), sphere_center=centre,
-                           sphere_radius=radius, position_index=position, solves=solver.solves,
+                           sphere_radius=radius, position_index=position, reached=reached, solves=solver.solves,
                            time=time.perf_counter() - start)
 
 
@@ -533,6 +541,11 @@ def _solve_many(robot: Robot, targets: np.ndarray, q0: np.ndarray | None, *, res
 
     many = getattr(kinik, "solve_many", None)
     if many is None:
+        if executor is not None or workers not in (None, 1):
+            import warnings
+
+            warnings.warn("kinik.solve_many is not available: the reachability fallback solves one target at a time "
+                          "in this thread; workers= and executor= are ignored", RuntimeWarning, stacklevel=4)
         return _fallback_solve_many(robot, targets, q0, restarts=restarts, frame=frame, locked=locked, rng=rng)
     return many(robot, targets, q0, residual="position" if targets.ndim == 2 else "pose", tol=SOLVE_TOL,
                 max_iter=MAX_ITER, restarts=restarts, frame=frame, locked=locked, workers=workers, executor=executor,

@@ -163,6 +163,8 @@ def test_orientation_map_nests_in_the_position_map(position_map, orientation_map
     assert len(o.orientations) == 4 and np.array_equal(o.orientations, so3_grid(4))
     assert np.array_equal(o.position_index, m.index)  # the same position map underneath (deterministic)
     assert not ((o.index > 0) & (m.index == 0)).any()  # nests
+    assert o.reached.shape == (len(o.index), 4) and np.array_equal(o.index, o.reached.mean(axis=1))
+    assert m.reached.shape == (len(m.index), 0)
     assert set(np.round(np.unique(o.index) * 4, 12)) <= {0.0, 1.0, 2.0, 3.0, 4.0}  # fractions of K = 4
     assert 0 < (o.index > 0).sum() < (m.index > 0).sum()  # some voxels reach no orientation
     assert (o.index < 1).sum() > (m.index < 1).sum()
@@ -174,7 +176,7 @@ def test_save_load_round_trips_exactly(orientation_map, tmp_path):
     assert path.name == "map.npz"
     back = ReachabilityMap.load(path)
     for name in ("centers", "index", "q", "manipulability", "orientations", "bounds", "sphere_center",
-                 "position_index"):
+                 "position_index", "reached"):
         a, b = getattr(orientation_map, name), getattr(back, name)
         assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True), name
     for name in ("resolution", "shape", "robot", "frame", "sphere_radius", "solves", "time"):
