@@ -62,25 +62,30 @@ SEED_RESTARTS, PATIENT_SEEDS = 4, 35  # restarts: the table's next candidates (4
 # ----------------------------------------------------------------------------- evaluation
 @njit(cache=True, nogil=True)
 def _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, with_j):
-    """FK at q, then r = F(q) and (with_j) J = dF/dq (exact) or the LM Jacobian (pose: J_local).
-    Jw: scratch 6 x nv for the frame Jacobian; T gets the frame's pose."""
+    """FK at q (into oMi, T), then r = F(q) and, with_j, J = dF/dq (exact) or the LM Jacobian (pose: J_local).
+    Jw: scratch 6 x nv for the frame Jacobian."""
     fk(kind, axis, placement, iq, path, tool, q, oMi, T)
-    if not with_j:
-        if res == POSITION:
-            for i in range(3):
-                r[i] = T[i, 3] - target[i, 3]  # F = p - p*
-        elif res == POSE:
-            M = np.empty((4, 4))
-            act_inv(target, T, M)
-            log6(M, r)  # F = log6(T*^-1 T)
-        else:
-            for i in range(3):
-                for j in range(4):
-                    r[4 * i + j] = T[i, j] - target[i, j]  # F = upper 3x4 of T - T*
-        return
+    if with_j:
+        _jacobian_here(kind, axis, iv, path, oMi, T, res, exact, target, Jw, r, J)
+    elif res == POSITION:
+        for i in range(3):
+            r[i] = T[i, 3] - target[i, 3]  # F = p - p*
+    elif res == POSE:
+        M = np.empty((4, 4))
+        act_inv(target, T, M)
+        log6(M, r)  # F = log6(T*^-1 T)
+    else:
+        for i in range(3):
+            for j in range(4):
+                r[4 * i + j] = T[i, j] - target[i, j]  # F = upper 3x4 of T - T*
+
+
+@njit(cache=True, nogil=True)
+def _jacobian_here(kind, axis, iv, path, oMi, T, res, exact, target, Jw, r, J):
+    """r = F and J at the q of the last FK (oMi, T)."""
     jacobian(kind, axis, iv, path, oMi, T, res == POSE, Jw)
     if res == POSITION:
-        position_residual(T, target[:3, 3].copy(), Jw, r, J)
+        position_residual(T, target[:3, 3], Jw, r, J)
     elif res == POSE:
         pose_residual(T, target, Jw, exact, r, J)
     else:
@@ -393,8 +398,8 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
                 _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, True)
                 message, iterations, done = _NOT_FINITE, it - 1, True
                 break
-        # the accepted iterate: its Jacobian (FK again: the trials moved oMi and T)
-        _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q_new, oMi, T, Jw, r, J, True)
+        # the accepted iterate (the last one evaluated, so oMi and T hold its FK): its Jacobian
+        _jacobian_here(kind, axis, iv, path, oMi, T, res, exact, target, Jw, r, J)
         rose = m == 0 and f_new > f
         if m > 0:  # the paper's step 2.4: lambda_{k+1} = lambda_k + alpha (lambda~ - lambda_k)
             for i in range(m):
