@@ -42,18 +42,29 @@ A table file (TOML)::
     rpy = [0, "pi/2", 0]              # rad; or `matrix = [[4 numbers], x4]`; [base] likewise
 
     [[joint]]
-    name = "joint_1"
+    name = "joint_1"                  # optional, default joint_i for the i-th [[joint]]
     type = "revolute"                 # default revolute; or prismatic
     alpha = "pi/2"
     a = 0
     d = "L1"
     offset = 0                        # optional, default 0 (also theta, effort, velocity)
-    lower = "-pi"                     # joint limits in q units (rad or m), required
+    lower = "-pi"                     # joint limits in q units (rad or m); see below
     upper = "pi"
 
 Every number may be an expression string over the parameters, ``pi``, ``+ - * / **``,
 parentheses and ``sin cos tan sqrt radians degrees``; a small ``ast`` walker
 evaluates it (never ``eval``).
+
+Limits: a prismatic joint needs ``lower`` and ``upper`` (m). A revolute joint may omit
+both (not one): it then turns freely, with limits [-2 pi, 2 pi] (FREE_LIMITS): two full
+turns either side of zero, so a solver never meets a limit at +-pi, and q stays one
+angle per joint (a URDF "continuous" joint would take two entries of q in Pinocchio,
+its cos and sin). This is what a table without limits (the Robotics Toolbox's
+``qlim=None``) means.
+
+Rotations given as a ``matrix`` must be rotations to 1e-9 (ROTATION_TOL, on
+max |R^T R - I|): write exact entries as expressions (``"sqrt(2)/2"``, not 0.7071),
+or give ``xyz``/``rpy`` instead.
 
 This module does not import Pinocchio: ``dh_to_urdf`` writes a URDF that
 Pinocchio (or yourdfpy, or ROS) loads.
@@ -64,6 +75,7 @@ from __future__ import annotations
 import ast
 import math
 import operator
+import os
 import re
 import tomllib
 import xml.etree.ElementTree as ET
@@ -78,6 +90,8 @@ from kinik.errors import DHError, InvalidInputError, RobotFileNotFoundError
 __all__ = [
     "CONVENTIONS",
     "JOINT_TYPES",
+    "FREE_LIMITS",
+    "ROTATION_TOL",
     "DHJoint",
     "DHTable",
     "dh_classic",
@@ -105,6 +119,12 @@ CONVENTIONS: dict[str, str] = {
 
 JOINT_TYPES: tuple[str, ...] = ("revolute", "prismatic")
 
+#: Limits (rad) of a revolute joint whose table row gives neither 'lower' nor 'upper'.
+FREE_LIMITS: tuple[float, float] = (-2 * math.pi, 2 * math.pi)
+
+#: Largest max |R^T R - I| accepted for the rotation part of a base or tool matrix.
+ROTATION_TOL = 1e-9
+
 _NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*\Z")
 
 
@@ -121,6 +141,7 @@ def dh_classic(alpha: float, a: float, d: float, theta: float) -> np.ndarray:
          [ 0,     sa,     ca,    d],
          [ 0,      0,      0,    1]]
     """
+    alpha, a, d, theta = _reals("dh_classic", alpha=alpha, a=a, d=d, theta=theta)
     ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
     return np.array(
         [
@@ -142,6 +163,7 @@ def dh_modified(alpha: float, a: float, d: float, theta: float) -> np.ndarray:
          [st*sa,  ct*sa,  ca,  ca*d],
          [    0,      0,   0,     1]]
     """
+    alpha, a, d, theta = _reals("dh_modified", alpha=alpha, a=a, d=d, theta=theta)
     ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
     return np.array(
         [
@@ -155,7 +177,7 @@ def dh_modified(alpha: float, a: float, d: float, theta: float) -> np.ndarray:
 
 def xyz_rpy_to_matrix(xyz: Sequence[float], rpy: Sequence[float]) -> np.ndarray:
     """URDF origin -> 4x4: T = Trans(xyz) Rz(yaw) Ry(pitch) Rx(roll), rpy = (roll, pitch, yaw)."""
-    (x, y, z), (r, p, w) = xyz, rpy
+    (x, y, z), (r, p, w) = _vector3("xyz_rpy_to_matrix", "xyz", xyz), _vector3("xyz_rpy_to_matrix", "rpy", rpy)
     cr, sr, cp, sp, cw, sw = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(w), math.sin(w)
     return np.array(
         [
@@ -175,7 +197,13 @@ def matrix_to_xyz_rpy(T: np.ndarray) -> tuple[tuple[float, float, float], tuple[
     When cos(pitch) ~ 0 the yaw is arbitrary (R00, R10 ~ 0) but roll and pitch absorb
     it, so the matrix is reproduced to rounding error at every pitch.
     """
-    R = np.asarray(T, dtype=float)[:3, :3]
+    try:
+        T = np.asarray(T, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"matrix_to_xyz_rpy: T must be a 4x4 numeric matrix, got {T!r}") from None
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InvalidInputError(f"matrix_to_xyz_rpy: T must be a finite 4x4 matrix, got shape {T.shape}")
+    R = T[:3, :3]
     yaw = math.atan2(R[1, 0], R[0, 0])  # yaw = atan2(R10, R00)
     cw, sw = math.cos(yaw), math.sin(yaw)
     m00 = cw * R[0, 0] + sw * R[1, 0]  # M = Rz(-yaw) R: M00 = cos(pitch)
@@ -185,6 +213,29 @@ def matrix_to_xyz_rpy(T: np.ndarray) -> tuple[tuple[float, float, float], tuple[
     roll = math.atan2(-m12, m11)
     xyz = (float(T[0][3]), float(T[1][3]), float(T[2][3]))
     return xyz, (roll, pitch, yaw)
+
+
+def _reals(function: str, **values: Any) -> list[float]:
+    """The values as floats, or InvalidInputError naming the function and the argument."""
+    out = []
+    for key, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+            raise InvalidInputError(f"{function}: {key} must be a real number, got {value!r}")
+        if not math.isfinite(value):
+            raise InvalidInputError(f"{function}: {key} must be finite, got {value!r}")
+        out.append(float(value))
+    return out
+
+
+def _vector3(function: str, name: str, value: Any) -> list[float]:
+    """Three finite floats, or InvalidInputError naming the argument."""
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{function}: {name} must be 3 numbers, got {value!r}") from None
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise InvalidInputError(f"{function}: {name} must be 3 finite numbers, got {value!r}")
+    return v.tolist()
 
 
 def _check_transform(value: Any, what: str) -> np.ndarray:
@@ -200,8 +251,16 @@ def _check_transform(value: Any, what: str) -> np.ndarray:
     if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
         raise DHError(f"{what}: last row must be [0, 0, 0, 1], got {T[3].tolist()}")
     R = T[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
-        raise DHError(f"{what}: the 3x3 block is not a rotation (R^T R = I, det R = +1)")
+    off = float(np.abs(R.T @ R - np.eye(3)).max())  # 0 for a rotation
+    det = float(np.linalg.det(R))  # +1 for a rotation, -1 for a reflection
+    if off > ROTATION_TOL or det < 0:
+        why = f"det R = {det:.6g} < 0 (a reflection)" if det < 0 else (
+            f"max |R^T R - I| = {off:.2g}, over the tolerance {ROTATION_TOL:g}")
+        raise DHError(
+            f"{what}: the 3x3 block is not a rotation (R^T R = I, det R = +1): {why}. Rounded entries "
+            "such as 0.7071 are too coarse: write them exactly (the expression \"sqrt(2)/2\" in a table "
+            "file, math.sqrt(2)/2 in Python), or give xyz and rpy instead of a matrix"
+        )
     T.setflags(write=False)
     return T
 
@@ -304,6 +363,8 @@ class DHTable:
                 f"valid conventions: {', '.join(CONVENTIONS)}"
             )
         object.__setattr__(self, "convention", CONVENTIONS[key])
+        if isinstance(self.joints, (str, bytes, Mapping)) or not isinstance(self.joints, Iterable):
+            raise DHError(f"{where}: field 'joints' must be a sequence of DHJoint, got {type(self.joints).__name__}")
         joints = tuple(self.joints)
         if not joints:
             raise DHError(f"{where}: needs at least one joint")
@@ -431,6 +492,13 @@ def evaluate_expression(text: str, names: Mapping[str, float] | None = None) -> 
     (attributes, other calls, subscripts, strings, ...) raises DHError; so does a
     result that is not a finite float.
     """
+    if not isinstance(text, str):
+        raise InvalidInputError(f"evaluate_expression: text must be a str, got {type(text).__name__}")
+    if names is not None and not isinstance(names, Mapping):
+        raise InvalidInputError(f"evaluate_expression: names must be a mapping {{name: number}}, got {names!r}")
+    for key, value in (names or {}).items():
+        if not isinstance(key, str) or isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InvalidInputError(f"evaluate_expression: names[{key!r}] must be a number, got {value!r}")
     variables = {**_CONSTANTS, **(names or {})}
     try:
         tree = ast.parse(text.strip(), mode="eval")
@@ -533,31 +601,46 @@ def _parse_joint(raw: Any, index: int, names: Mapping[str, float], source: str) 
     where = f"{source}: joint {index}"
     if not isinstance(raw, dict):
         raise DHError(f"{where}: each [[joint]] must be a table")
-    if isinstance(raw.get("name"), str):
-        where += f" ({raw['name']!r})"
+    name = raw.get("name", f"joint_{index}")  # default name: joint_i
+    if isinstance(name, str):
+        where += f" ({name!r})"
     _check_keys(raw, _JOINT_KEYS, where)
     jtype = raw.get("type", "revolute")
     if jtype not in JOINT_TYPES:
         raise DHError(f"{where}: field 'type': unknown joint type {jtype!r}; valid types: {', '.join(JOINT_TYPES)}")
-    required = ["name", "alpha", "a", "lower", "upper"] + (["d"] if jtype == "revolute" else [])
+    if jtype == "revolute" and ("lower" in raw) != ("upper" in raw):
+        given, missing = ("lower", "upper") if "lower" in raw else ("upper", "lower")
+        raise DHError(
+            f"{where}: field {given!r} without {missing!r}: give both, or neither "
+            f"(a revolute joint without limits turns freely, in [-2 pi, 2 pi])"
+        )
+    required = ["alpha", "a"] + (["d"] if jtype == "revolute" else ["lower", "upper"])
     for key in required:
         if key not in raw:
-            raise DHError(f"{where}: missing field {key!r} (required: {', '.join(required)})")
-    if not isinstance(raw["name"], str):
-        raise DHError(f"{where}: field 'name' must be a string, got {raw['name']!r}")
-    defaults = {"d": 0.0, "theta": 0.0, "offset": 0.0, "effort": 100.0, "velocity": 1.0}
+            why = " (a prismatic joint needs limits, in m)" if key in ("lower", "upper") else ""
+            raise DHError(f"{where}: missing field {key!r}{why} (required: {', '.join(required)})")
+    if not isinstance(name, str):
+        raise DHError(f"{where}: field 'name' must be a string, got {name!r}")
+    defaults = {"d": 0.0, "theta": 0.0, "offset": 0.0, "effort": 100.0, "velocity": 1.0,
+                "lower": FREE_LIMITS[0], "upper": FREE_LIMITS[1]}  # limits: revolute only (checked above)
     values = {
         key: _number(raw.get(key, defaults.get(key)), names, f"{where}: field {key!r}")
         for key in _JOINT_KEYS[2:]
     }
     try:
-        return DHJoint(name=raw["name"], type=jtype, **values)
+        return DHJoint(name=name, type=jtype, **values)
     except DHError as err:
         raise DHError(f"{where}: {err}") from None
 
 
 def parse_dh(text: str, source: str = "<string>") -> DHTable:
     """A DHTable from TOML text (format in the module docstring); errors are DHError naming `source`."""
+    if not isinstance(text, str):
+        raise InvalidInputError(f"parse_dh: text must be a str (TOML text), got {type(text).__name__}")
+    if not isinstance(source, str):
+        raise InvalidInputError(f"parse_dh: source must be a str, got {type(source).__name__}")
+    if text.lstrip("\ufeff \t\r\n").startswith("<"):
+        raise DHError(f"{source}: this is XML (a URDF?), not a DH table in TOML: load a URDF with kinik.load or kinik.load_urdf")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -608,11 +691,31 @@ def parse_dh(text: str, source: str = "<string>") -> DHTable:
 
 
 def load_dh(path: str | Path) -> DHTable:
-    """Read a DH table TOML file; a missing file raises RobotFileNotFoundError."""
+    """Read a DH table TOML file (UTF-8, as TOML requires); a missing file raises RobotFileNotFoundError."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise InvalidInputError(f"load_dh: path must be a str or os.PathLike, got {type(path).__name__}")
     path = Path(path)
     if not path.is_file():
-        raise RobotFileNotFoundError(f"DH table file not found: {str(path)!r}")
-    return parse_dh(path.read_text(encoding="utf-8"), source=str(path))
+        raise RobotFileNotFoundError(f"DH table file not found: {str(path)!r}" + (" (it is a folder)" if path.is_dir() else ""))
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")  # a byte-order mark is tolerated
+    except UnicodeDecodeError as err:
+        raise DHError(
+            f"{path}: not UTF-8 text (byte 0x{raw[err.start]:02x} at offset {err.start}); a DH table is a TOML "
+            "file, and TOML files are UTF-8: save it as UTF-8"
+        ) from None
+    return parse_dh(text, source=str(path))
+
+
+def _check_table(function: str, table: Any) -> None:
+    if not isinstance(table, DHTable):
+        raise InvalidInputError(f"{function}: table must be a DHTable, got {type(table).__name__}")
+
+
+def _check_path(function: str, path: Any) -> None:
+    if not isinstance(path, (str, os.PathLike)):
+        raise InvalidInputError(f"{function}: path must be a str or os.PathLike, got {type(path).__name__}")
 
 
 def _toml_string(text: str) -> str:
@@ -650,6 +753,7 @@ def _dump_transform(key: str, T: np.ndarray) -> list[str]:
 
 def dump_dh(table: DHTable) -> str:
     """TOML text of `table`; parse_dh reads it back to an equal table (floats via repr)."""
+    _check_table("dump_dh", table)
     lines = [
         f"name = {_toml_string(table.name)}",
         f"convention = {_toml_string(table.convention)}",
@@ -666,6 +770,8 @@ def dump_dh(table: DHTable) -> str:
 
 def save_dh(table: DHTable, path: str | Path) -> None:
     """Write dump_dh(table) to `path` (UTF-8, '\\n' line ends)."""
+    _check_table("save_dh", table)
+    _check_path("save_dh", path)
     with open(path, "w", encoding="utf-8", newline="\n") as fh:
         fh.write(dump_dh(table))
 
@@ -775,6 +881,7 @@ def dh_to_urdf(table: DHTable) -> str:
     (the DH a and d segments, and the tool). Every link but ``world`` has a small
     inertial. The output is deterministic (floats written with repr).
     """
+    _check_table("dh_to_urdf", table)
     w = _URDFWriter(table)
     w.robot.append(ET.Comment(
         f" generated by kinik.dh.dh_to_urdf from the {table.convention} DH table {table.name!r}; do not edit "
@@ -823,5 +930,7 @@ def dh_to_urdf(table: DHTable) -> str:
 
 def write_urdf(table: DHTable, path: str | Path) -> None:
     """Write dh_to_urdf(table) to `path` (UTF-8, '\\n' line ends)."""
+    _check_table("write_urdf", table)
+    _check_path("write_urdf", path)
     with open(path, "w", encoding="utf-8", newline="\n") as fh:
         fh.write(dh_to_urdf(table))

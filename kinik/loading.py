@@ -7,19 +7,50 @@
 
 from __future__ import annotations
 
+import ctypes
 import importlib.metadata
+import math
+import numbers
 import os
+import sys
+import tempfile
+import threading
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Callable, Sequence, TypeVar
 
 import pinocchio as pin
 
-from .errors import RobotFileNotFoundError, UnknownNameError, URDFError
+from .errors import InvalidInputError, RobotFileNotFoundError, UnknownNameError, URDFError
 from .robot import Robot
 
-__all__ = ["load", "load_urdf", "load_urdf_string", "available_robots", "robots_dir", "erd_share_dir"]
+if TYPE_CHECKING:
+    from .dh import DHTable
+
+__all__ = [
+    "load",
+    "load_urdf",
+    "load_urdf_string",
+    "available_robots",
+    "robots_dir",
+    "erd_share_dir",
+    "MAX_DEPTH",
+    "MAX_DOF",
+]
+
+#: Deepest kinematic chain accepted, in joints from the root link to the farthest leaf.
+#: Pinocchio's URDF parser recurses once per link: with an 8 MB stack a chain of 3,000
+#: links loads and one of 4,000 crashes the process (segfault). 1,000 leaves a margin
+#: of four (threads with a smaller stack than the main thread's have less).
+MAX_DEPTH = 1000
+
+#: Most degrees of freedom accepted (nv: 1 per revolute, continuous or prismatic joint,
+#: 3 per planar, 6 per floating). Pinocchio's Data grows as nv^3: measured 68 MB at
+#: nv = 100, 0.5 GB at 200, 1.7 GB at 300; a 1,000-joint chain is killed for memory.
+#: The largest example-robot-data robots have about 50.
+MAX_DOF = 200
 
 
 @dataclass(frozen=True)
@@ -75,61 +106,104 @@ def available_robots() -> list[str]:
     return own + sorted(ERD_ROBOTS)
 
 
-def load(name: str | os.PathLike, ee: str | None = None) -> Robot:
-    """A robot by name (see `available_robots`), or from a path to a .urdf or a DH .toml file."""
+def load(name: "str | os.PathLike | DHTable", ee: str | None = None) -> Robot:
+    """A robot by name (see `available_robots`), from a path to a URDF or DH TOML file, or from a `DHTable`.
+
+    A path is read by its content, whatever its extension (``arm.URDF``, ``K.TOML``, ``arm``):
+    text starting with ``<`` (after a byte-order mark and white space) is a URDF, anything
+    else a DH table in TOML (format: `kinik.dh`). A DH robot's default end effector is the
+    table's ``end_effector`` frame (the tool).
+    """
+    from .dh import DHTable
+
+    _check_optional_str(ee, "ee")
+    if isinstance(name, DHTable):
+        return _load_dh_table(name, ee, source=f"DH table {name.name!r}")
     if not isinstance(name, (str, os.PathLike)):
-        raise UnknownNameError("robot", name, available_robots(), "give a robot name or a path to a .urdf or DH .toml file")
+        raise UnknownNameError(
+            "robot", name, available_robots(), "give a robot name, a path to a URDF or DH TOML file, or a DHTable"
+        )
     path = Path(name)
-    if path.suffix in (".urdf", ".toml", ".xml") or path.is_file():  # a folder named like a robot is not a path
-        if path.suffix == ".toml":
-            return _load_dh_file(path, ee)
+    if path.is_file():  # a folder named like a robot is not a path
+        return _load_dh_file(path, ee) if _looks_like_toml(path) else load_urdf(path, ee=ee)
+    suffix = path.suffix.lower()
+    if suffix == ".toml":
+        return _load_dh_file(path, ee)  # says the file does not exist
+    if suffix in (".urdf", ".xml"):
         return load_urdf(path, ee=ee)
     if not isinstance(name, str):
-        raise UnknownNameError("robot", name, available_robots())
+        raise UnknownNameError("robot", name, available_robots(), f"and there is no file {str(path)!r}")
     own = robots_dir() / f"{name}.urdf"
     if own.is_file():
         return load_urdf(own, ee=ee or BUILTIN_EE.get(name), name=name)
     if name in ERD_ROBOTS:
         spec = ERD_ROBOTS[name]
         share = erd_share_dir()
-        robot = load_urdf(share / "example-robot-data" / "robots" / spec.urdf, ee=ee or spec.ee,
-                          package_dirs=[share], name=name)
-        if spec.lock:
-            robot = robot.lock(spec.lock)
-            robot.name = name
-        return robot
-    raise UnknownNameError("robot", name, available_robots(), "or give a path to a .urdf or DH .toml file")
+        return load_urdf(share / "example-robot-data" / "robots" / spec.urdf, ee=ee or spec.ee,
+                         package_dirs=[share], name=name, lock=spec.lock or None)
+    raise UnknownNameError("robot", name, available_robots(), "or give a path to a URDF or DH TOML file")
+
+
+def _looks_like_toml(path: Path) -> bool:
+    """True unless the file's first non-blank character (after a UTF-8 byte-order mark) is '<' (XML)."""
+    with open(path, "rb") as fh:
+        start = fh.read(4096)
+    start = start.removeprefix(b"\xef\xbb\xbf").lstrip()
+    if start.startswith(b"<"):
+        return False
+    if start.startswith((b"\xff\xfe", b"\xfe\xff")):  # UTF-16: XML may be written so, TOML may not
+        return False
+    return True
 
 
 def _load_dh_file(path: Path, ee: str | None) -> Robot:
-    from .dh import dh_to_urdf, load_dh  # dh is light, but only needed here
+    from .dh import load_dh  # dh is light, but only needed here
 
-    table = load_dh(path)
-    return load_urdf_string(dh_to_urdf(table), ee=ee or "end_effector", name=table.name, source=str(path))
+    return _load_dh_table(load_dh(path), ee, source=str(path))
+
+
+def _load_dh_table(table: "DHTable", ee: str | None, source: str) -> Robot:
+    from .dh import dh_to_urdf
+
+    return load_urdf_string(dh_to_urdf(table), ee=ee or "end_effector", name=table.name, source=source)
 
 
 def load_urdf(
     path: str | os.PathLike,
     ee: str | None = None,
-    package_dirs: Sequence[str | os.PathLike] | None = None,
+    package_dirs: Sequence[str | os.PathLike] | str | os.PathLike | None = None,
     name: str | None = None,
+    lock: Mapping[str, float] | None = None,
 ) -> Robot:
     """A Robot from a URDF file.
 
     ee: end-effector frame; default: the last link of the longest kinematic chain.
-    package_dirs: folders that resolve `package://` mesh paths; the file's own
-    folder, its parents and example-robot-data's share folder are always tried.
-    Errors say which check failed: no such file, not XML, not a valid robot.
+    package_dirs: folders (or one folder) that resolve `package://` mesh paths; the file's
+    own folder, its parents and example-robot-data's share folder are always tried.
+    lock: {joint name: value (rad or m)} joints fixed at load (`Robot.lock`); the one way
+    to load a URDF with mimic joints: lock each follower and its leader, at values that
+    satisfy follower = multiplier * leader + offset.
+    Errors say which check failed: no such file, not XML, not a valid robot (with the
+    reason Pinocchio's URDF parser gives), a chain deeper than MAX_DEPTH or with more
+    than MAX_DOF degrees of freedom, a mimic joint, a zero axis, lower > upper.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise InvalidInputError(f"load_urdf: path must be a str or os.PathLike, got {type(path).__name__}")
+    _check_optional_str(ee, "ee")
+    _check_optional_str(name, "name")
+    lock = _check_lock(lock)
+    if isinstance(package_dirs, (str, os.PathLike)):
+        package_dirs = [package_dirs]
+    if package_dirs is not None and (
+        not isinstance(package_dirs, Sequence) or not all(isinstance(d, (str, os.PathLike)) for d in package_dirs)
+    ):
+        raise InvalidInputError(f"load_urdf: package_dirs must be a list of folder paths, got {package_dirs!r}")
     path = Path(path)
     if not path.is_file():
         raise RobotFileNotFoundError(f"URDF file {str(path)!r} does not exist" + (" (it is a folder)" if path.is_dir() else ""))
     text = path.read_text(encoding="utf-8", errors="replace")
-    _check_urdf_xml(text, str(path))
-    try:
-        model = pin.buildModelFromUrdf(str(path))
-    except (ValueError, RuntimeError) as err:
-        raise URDFError(f"{path} is not a valid robot description: {str(err).splitlines()[0]}") from None
+    _check_urdf_xml(text, str(path), lock)
+    model = _with_urdfdom_messages(lambda: pin.buildModelFromUrdf(str(path)), str(path))
     dirs = [str(d) for d in (package_dirs or [])] + _default_package_dirs(path)
 
     def geometry():
@@ -140,22 +214,119 @@ def load_urdf(
             raise URDFError(f"{path}: {err}; pass package_dirs=[the folder that holds the package] to load_urdf") from None
         return visual, collision
 
-    return Robot(model, ee=ee, name=name or path.stem, source=str(path), geometry_loader=geometry)
+    robot = Robot(model, ee=ee, name=name or path.stem, source=str(path), geometry_loader=geometry)
+    return _locked(robot, lock)
 
 
-def load_urdf_string(text: str, ee: str | None = None, name: str | None = None, source: str | None = None) -> Robot:
-    """A Robot from URDF text (primitive geometry only; meshes need a file and `load_urdf`)."""
-    _check_urdf_xml(text, source or "<string>")
-    try:
-        model = pin.buildModelFromXML(text)
-    except (ValueError, RuntimeError) as err:
-        raise URDFError(f"{source or 'URDF text'} is not a valid robot description: {str(err).splitlines()[0]}") from None
+def load_urdf_string(
+    text: str,
+    ee: str | None = None,
+    name: str | None = None,
+    source: str | None = None,
+    lock: Mapping[str, float] | None = None,
+) -> Robot:
+    """A Robot from URDF text (primitive geometry only; meshes need a file and `load_urdf`).
+
+    ee, lock: as for `load_urdf`; name: the robot's name (default: the URDF's);
+    source: what error messages and `Robot.source` call the text.
+    """
+    if not isinstance(text, str):
+        raise InvalidInputError(f"load_urdf_string: text must be a str (URDF XML), got {type(text).__name__}")
+    _check_optional_str(ee, "ee")
+    _check_optional_str(name, "name")
+    _check_optional_str(source, "source")
+    lock = _check_lock(lock)
+    where = source or "URDF text"
+    _check_urdf_xml(text, where, lock)
+    model = _with_urdfdom_messages(lambda: pin.buildModelFromXML(text), where)
 
     def geometry():
         return (pin.buildGeomFromUrdfString(model, text, pin.VISUAL),
                 pin.buildGeomFromUrdfString(model, text, pin.COLLISION))
 
-    return Robot(model, ee=ee, name=name or model.name, source=source, geometry_loader=geometry)
+    robot = Robot(model, ee=ee, name=name or model.name, source=source, geometry_loader=geometry)
+    return _locked(robot, lock)
+
+
+def _check_optional_str(value: object, what: str) -> None:
+    if value is not None and not isinstance(value, str):
+        raise InvalidInputError(f"{what} must be a str or None, got {type(value).__name__} {value!r}")
+
+
+def _check_lock(lock: object) -> dict[str, float]:
+    """lock as {joint name: float} (empty for None); InvalidInputError naming `lock` otherwise."""
+    if lock is None:
+        return {}
+    if not isinstance(lock, Mapping) or not all(isinstance(k, str) for k in lock):
+        raise InvalidInputError(f"lock must be a mapping {{joint name: value}}, e.g. {{'joint_3': 0.4}}, got {lock!r}")
+    out = {}
+    for key, value in lock.items():
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+            raise InvalidInputError(f"lock[{key!r}] must be a finite number (rad or m), got {value!r}")
+        out[key] = float(value)
+    return out
+
+
+def _locked(robot: Robot, lock: dict[str, float]) -> Robot:
+    if not lock:
+        return robot
+    name = robot.name
+    robot = robot.lock(lock)
+    robot.name = name
+    return robot
+
+
+# Pinocchio's URDF parser (urdfdom) writes the reason a file is refused to the C-level
+# stderr (file descriptor 2) and raises only "does not contain a valid URDF model".
+# _with_urdfdom_messages points fd 2 at a temporary file during the parse and puts what
+# was written there into the URDFError. The lock keeps two threads from swapping fd 2
+# at once; output other threads write to fd 2 during a parse lands in the file too
+# (and is written back to stderr when the parse succeeds).
+_STDERR_LOCK = threading.Lock()
+_libc = ctypes.CDLL(None) if os.name == "posix" else None
+
+T = TypeVar("T")
+
+
+def _with_urdfdom_messages(build: Callable[[], T], where: str) -> T:
+    """build() with fd 2 captured; a refused URDF raises URDFError with urdfdom's own messages."""
+    with _STDERR_LOCK:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        with tempfile.TemporaryFile() as captured:
+            os.dup2(captured.fileno(), 2)
+            try:
+                try:
+                    result, failure = build(), None
+                except (ValueError, RuntimeError) as err:
+                    result, failure = None, err
+                if _libc is not None:
+                    _libc.fflush(None)  # C stdio buffers to the file before fd 2 goes back
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
+            captured.seek(0)
+            messages = captured.read().decode("utf-8", errors="replace")
+    if failure is None:
+        if messages:  # warnings of a successful parse still reach the user
+            sys.stderr.write(messages)
+            sys.stderr.flush()
+        return result
+    reasons = _urdfdom_reasons(messages) or str(failure).splitlines()[0]
+    raise URDFError(f"{where} is not a valid robot description: {reasons}")
+
+
+def _urdfdom_reasons(messages: str) -> str:
+    """urdfdom's 'Error:   reason\n   at line N in file.cpp' blocks -> 'reason; reason'."""
+    reasons = []
+    for line in messages.splitlines():
+        line = line.strip()
+        if not line or (line.startswith("at line ") and ".cpp" in line):
+            continue
+        line = line.removeprefix("Error:").strip()
+        if line and line not in reasons and line != "joint xml is not initialized correctly":
+            reasons.append(line)
+    return "; ".join(reasons)
 
 
 def _default_package_dirs(path: Path) -> list[str]:
@@ -167,33 +338,135 @@ def _default_package_dirs(path: Path) -> list[str]:
     return dirs
 
 
-def _check_urdf_xml(text: str, source: str) -> None:
-    """Say precisely what is wrong before Pinocchio does (it only says 'not a valid URDF')."""
+_NV = {"revolute": 1, "continuous": 1, "prismatic": 1, "planar": 3, "floating": 6, "fixed": 0}  # dofs per URDF type
+
+
+def _floats(text: str | None, default: list[float]) -> list[float] | None:
+    """The numbers of an attribute such as xyz="0 0 1" (default if absent; None if malformed)."""
+    if text is None:
+        return default
+    try:
+        return [float(v) for v in text.split()]
+    except ValueError:
+        return None  # urdfdom reports malformed numbers, with their place
+
+
+def _check_urdf_xml(text: str, source: str, lock: Mapping[str, float] | None = None) -> None:
+    """Say precisely what is wrong before Pinocchio does, and refuse what it would take silently.
+
+    Pinocchio alone says only 'not a valid URDF' for most faults; it accepts a zero axis,
+    lower > upper and mimic joints (as free joints), and crashes on very deep chains.
+    """
     try:
         root = ET.fromstring(text)
     except ET.ParseError as err:
         raise URDFError(f"{source} is not XML: {err}") from None
+    bad = f"{source} is not a valid robot:"
     if root.tag != "robot":
         raise URDFError(f"{source} is XML but not a URDF: its root element is <{root.tag}>, not <robot>")
     links = [link.get("name") for link in root.findall("link")]
     if not links:
-        raise URDFError(f"{source} is not a valid robot: it has no <link>")
+        raise URDFError(f"{bad} it has no <link>")
     seen = set()
-    for link in links:
+    for k, link in enumerate(links, start=1):
+        if not link:
+            raise URDFError(f"{bad} <link> number {k} has no name")
         if link in seen:
-            raise URDFError(f"{source} is not a valid robot: link {link!r} is defined twice")
+            raise URDFError(f"{bad} link {link!r} is defined twice")
         seen.add(link)
-    children = set()
-    for joint in root.findall("joint"):
+    children: dict[str, str] = {}  # child link -> parent link
+    dofs = 0
+    joints = root.findall("joint")
+    mimics = []
+    for k, joint in enumerate(joints, start=1):
         jname = joint.get("name")
+        if not jname:
+            raise URDFError(f"{bad} <joint> number {k} has no name")
         for tag in ("parent", "child"):
             elem = joint.find(tag)
             ref = elem.get("link") if elem is not None else None
             if ref is None:
-                raise URDFError(f"{source} is not a valid robot: joint {jname!r} has no <{tag} link=...>")
+                raise URDFError(f"{bad} joint {jname!r} has no <{tag} link=...>")
             if ref not in seen:
-                raise URDFError(f"{source} is not a valid robot: joint {jname!r} names {tag} link {ref!r}, which does not exist")
+                raise URDFError(f"{bad} joint {jname!r} names {tag} link {ref!r}, which does not exist")
         child = joint.find("child").get("link")
         if child in children:
-            raise URDFError(f"{source} is not a valid robot: link {child!r} is the child of two joints")
-        children.add(child)
+            raise URDFError(f"{bad} link {child!r} is the child of two joints")
+        children[child] = joint.find("parent").get("link")
+        jtype = joint.get("type")
+        dofs += _NV.get(jtype, 0)  # an unknown type: urdfdom names it below
+        if jtype in ("revolute", "continuous", "prismatic", "planar"):
+            axis = _floats(joint.find("axis").get("xyz") if joint.find("axis") is not None else None, [1.0, 0.0, 0.0])
+            # urdfdom normalises a non-unit axis (so does yourdfpy); a zero one it keeps, and
+            # FK then returns cos(q) I as a "rotation"
+            if axis is not None and len(axis) == 3 and math.hypot(*axis) < 1e-9:
+                raise URDFError(f"{bad} joint {jname!r} has axis xyz=\"{joint.find('axis').get('xyz')}\", "
+                                "of zero length; a joint needs a direction, e.g. xyz=\"0 0 1\"")
+        limit = joint.find("limit")
+        if jtype in ("revolute", "prismatic") and limit is not None:
+            lower = _floats(limit.get("lower"), [0.0])  # URDF: both default to 0
+            upper = _floats(limit.get("upper"), [0.0])
+            if lower and upper and len(lower) == len(upper) == 1 and lower[0] > upper[0]:
+                raise URDFError(f"{bad} joint {jname!r} has lower limit {lower[0]!r} > upper limit {upper[0]!r}")
+        mimic = joint.find("mimic")
+        if mimic is not None:
+            mimics.append((jname, mimic))
+    _check_mimics(mimics, {j.get("name"): j for j in joints}, lock or {}, source)
+    if dofs > MAX_DOF:
+        raise URDFError(
+            f"{source}: {dofs} degrees of freedom; kinik loads at most MAX_DOF = {MAX_DOF} "
+            "(Pinocchio's Data grows as dof^3: 0.5 GB at 200, 1.7 GB at 300)"
+        )
+    depth = _depth(links, children)
+    if depth > MAX_DEPTH:
+        raise URDFError(
+            f"{source}: a chain of {depth} joints from the root; kinik loads at most MAX_DEPTH = {MAX_DEPTH} "
+            "(Pinocchio's URDF parser recurses once per link and crashes near 4,000)"
+        )
+
+
+def _check_mimics(mimics: list, joints: dict, lock: Mapping[str, float], source: str) -> None:
+    """Refuse mimic joints unless the follower and its leader are both locked at consistent values.
+
+    Pinocchio 4.1 models mimic joints only on request (mimic=True), and then its kinematic
+    Hessians ("does not support Joint Mimic") and buildReducedModel refuse the model;
+    without the request it makes the follower a free joint, which is wrong.
+    """
+    for follower, mimic in mimics:
+        leader = mimic.get("joint")
+        try:
+            multiplier = float(mimic.get("multiplier", 1.0))  # follower = multiplier * leader + offset
+            offset = float(mimic.get("offset", 0.0))
+        except ValueError:
+            raise URDFError(f"{source}: joint {follower!r} has a <mimic> with a non-numeric multiplier or offset") from None
+        if follower in lock and leader in lock:
+            expected = multiplier * lock[leader] + offset
+            if abs(lock[follower] - expected) <= 1e-9:
+                continue
+            raise URDFError(
+                f"{source}: joint {follower!r} mimics {leader!r} ({follower} = {multiplier!r} * {leader} + {offset!r}); "
+                f"locked at {lock[follower]!r} and {lock[leader]!r}, which do not satisfy it (expected {expected!r})"
+            )
+        what = "a joint that does not exist" if leader not in joints else repr(leader)
+        raise URDFError(
+            f"{source}: joint {follower!r} mimics {what}: kinik does not support mimic joints yet "
+            "(Pinocchio 4.1's kinematic Hessians and reduced models refuse them). Lock the follower and its leader "
+            f"at load (lock={{{leader!r}: v, {follower!r}: {multiplier!r} * v + {offset!r}}}), or remove the <mimic> "
+            "element to let the joint move on its own"
+        )
+
+
+def _depth(links: list[str], parent_of: dict[str, str]) -> int:
+    """Joints on the longest path from a root link to a leaf (iterative: no recursion limit)."""
+    depth: dict[str, int] = {}
+    for link in links:
+        path = []
+        node = link
+        while node not in depth and node in parent_of and len(path) <= len(links):
+            path.append(node)
+            node = parent_of[node]
+        base = depth.get(node, 0)  # a root (or a loop, which urdfdom reports) counts 0
+        for k, n in enumerate(reversed(path), start=1):
+            depth[n] = base + k
+        depth.setdefault(link, base)
+    return max(depth.values(), default=0)
