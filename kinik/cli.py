@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
+from pathlib import Path
 from typing import Sequence
 
-from .errors import KinikError
+from .errors import KinikError, OutputPathError
 
 __all__ = ["main"]
 
@@ -27,9 +29,48 @@ def _joint_value(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"expected JOINT=ANGLE (rad), e.g. joint_3=0.4; got {text!r}") from None
 
 
+def _check_output_file(path: str) -> None:
+    """OutputPathError unless `path` can be written as a file (checked before any work is done).
+
+    Opening is the one test that works for every case (a folder, a missing parent,
+    /proc, a read-only mount, and root, for whom os.access says yes to everything);
+    a file this check creates is removed again.
+    """
+    target = Path(path)
+    if target.is_dir():
+        raise OutputPathError(f"cannot write {path!r}: it is a folder; give a file name")
+    existed = target.exists()
+    try:
+        with open(target, "a", encoding="utf-8"):
+            pass
+    except OSError as err:
+        raise OutputPathError(f"cannot write {path!r}: {err.strerror or err}") from None
+    if not existed:
+        target.unlink()
+
+
+def _check_output_dir(path: str) -> None:
+    """OutputPathError unless `path` is, or can be made, a writable folder (nothing is created)."""
+    target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise OutputPathError(f"cannot write plots into {path!r}: it is a file, not a folder")
+    existing = target
+    while not existing.exists():  # the nearest existing ancestor must be a writable folder
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OutputPathError(f"cannot make the folder {path!r}: {str(existing)!r} is a file")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as err:
+        raise OutputPathError(f"cannot write plots into {path!r}: {err.strerror or err} in {str(existing)!r}") from None
+
+
 def _cmd_paper(args) -> int:
     from . import paper
 
+    if not args.json:  # plots go to --out: check it before solving
+        _check_output_dir(args.out)
     plane = None if args.plane == "both" else args.plane == "plane"
     runs = paper.run(plane=plane, broken=dict(args.broken or []), tol=args.tol)
     if args.json:
@@ -46,19 +87,27 @@ def _cmd_paper(args) -> int:
         print("plots: " + ", ".join(str(f) for f in files))
     except ImportError as err:
         print(f"plots skipped: {err}")
+    except OSError as err:  # the folder changed since it was checked
+        raise OutputPathError(f"cannot write plots into {args.out!r}: {err.strerror or err}") from None
     return 0
 
 
 def _cmd_urdf(args) -> int:
     from .dh import dh_to_urdf, load_dh
 
+    to_file = args.output not in (None, "-")
+    if to_file:
+        _check_output_file(args.output)
     text = dh_to_urdf(load_dh(args.table))
-    if args.output in (None, "-"):
+    if not to_file:
         sys.stdout.write(text)
-    else:
-        with open(args.output, "w", encoding="utf-8") as f:
+        return 0
+    try:
+        with open(args.output, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
-        print(f"wrote {args.output}")
+    except OSError as err:
+        raise OutputPathError(f"cannot write {args.output!r}: {err.strerror or err}") from None
+    print(f"wrote {args.output}")
     return 0
 
 

@@ -697,7 +697,10 @@ def load_dh(path: str | Path) -> DHTable:
     path = Path(path)
     if not path.is_file():
         raise RobotFileNotFoundError(f"DH table file not found: {str(path)!r}" + (" (it is a folder)" if path.is_dir() else ""))
-    raw = path.read_bytes()
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise DHError(f"{path}: cannot read it: {err.strerror or err}") from None
     try:
         text = raw.decode("utf-8-sig")  # a byte-order mark is tolerated
     except UnicodeDecodeError as err:

@@ -19,6 +19,7 @@ __all__ = [
     "RobotFileNotFoundError",
     "LockError",
     "ConstraintError",
+    "OutputPathError",
 ]
 
 
@@ -69,3 +70,7 @@ class LockError(KinikError, ValueError):
 
 class ConstraintError(KinikError, ValueError):
     """A constraint is malformed (wrong shape, unknown frame, ...)."""
+
+
+class OutputPathError(KinikError, OSError):
+    """An output file or folder cannot be written (a folder where a file is wanted, no such parent, no permission)."""
