@@ -165,7 +165,7 @@ def test_solve_leaves_its_target_and_q0_unchanged(robots, method):
     T = robot.fk(robot.random_configuration(5))
     q0 = robot.random_configuration(6)
     T_before, q0_before = T.homogeneous.copy(), q0.copy()
-    res = kinik.solve(robot, T, q0=q0, method=method, restarts=2)
+    kinik.solve(robot, T, q0=q0, method=method, restarts=2)
     np.testing.assert_array_equal(T.homogeneous, T_before)
     np.testing.assert_array_equal(q0, q0_before)
     start = kinik.solve(robot, T, max_iter=0, restarts=0)  # no iteration: the answer is the seed table's sample
