@@ -6,6 +6,7 @@ import io
 import itertools
 import json
 import math
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -460,3 +461,142 @@ def test_joint_value_checks_name_the_joint_and_field():
         DHTable("t", "classic", [DHJoint("j", "revolute", 0, 0, 0, 0, 0, -1, 1)] * 2)
     with pytest.raises(DHError, match=r"field 'tool': the 3x3 block is not a rotation"):
         DHTable("t", "classic", [DHJoint("j", "revolute", 0, 0, 0, 0, 0, -1, 1)], tool=np.diag([2.0, 1, 1, 1]))
+
+
+# ------------------------------------- tables as the Robotics Toolbox writes them (issue 15)
+
+PUMA_LIKE = """
+name = "puma_like"
+convention = "classic"
+
+[[joint]]
+alpha = "pi/2"
+a = 0
+d = 0.6718
+
+[[joint]]
+a = 0.4318
+alpha = 0
+d = 0
+
+[[joint]]
+name = "elbow"
+alpha = "-pi/2"
+a = 0.0203
+d = 0.15005
+lower = "-pi/2"
+upper = "pi/2"
+"""
+
+
+def test_omitted_names_default_to_joint_i():
+    table = parse_dh(PUMA_LIKE)
+    assert table.joint_names == ("joint_1", "joint_2", "elbow")
+    with pytest.raises(DHError, match=r"joint 2: duplicate joint name 'joint_1'"):
+        parse_dh(PUMA_LIKE.replace("a = 0.4318", 'name = "joint_1"\na = 0.4318'))
+
+
+def test_omitted_revolute_limits_mean_a_free_joint_of_two_turns():
+    """No limits: revolute in [-2 pi, 2 pi] (one q entry per joint), documented in kinik.dh and the README."""
+    import kinik
+    from kinik.dh import FREE_LIMITS
+
+    assert FREE_LIMITS == (-2 * math.pi, 2 * math.pi)
+    table = parse_dh(PUMA_LIKE)
+    assert table.lower.tolist() == [-2 * math.pi, -2 * math.pi, -math.pi / 2]
+    assert table.upper.tolist() == [2 * math.pi, 2 * math.pi, math.pi / 2]
+    root = ET.fromstring(dh_to_urdf(table))
+    joint = root.find("joint[@name='joint_1']")
+    assert joint.get("type") == "revolute"
+    assert float(joint.find("limit").get("upper")) == 2 * math.pi
+    robot = kinik.load(table)
+    assert (robot.nq, robot.nv) == (3, 3)  # not a continuous joint's (cos, sin) pair
+    q = [4.0, -5.5, 0.3]  # beyond +-pi: inside the free joints' limits
+    np.testing.assert_allclose(robot.fk(q).homogeneous, table.transform(q), atol=1e-12)
+
+
+def test_one_limit_without_the_other_is_refused():
+    with pytest.raises(DHError, match=r"joint 3 \('elbow'\): field 'upper' without 'lower': give both, or neither"):
+        parse_dh(PUMA_LIKE.replace('lower = "-pi/2"\n', ""))
+    prismatic = PUMA_LIKE.replace('name = "elbow"', 'name = "elbow"\ntype = "prismatic"').replace("d = 0.15005\n", 'theta = 0\n')
+    with pytest.raises(DHError, match=r"joint 3 \('elbow'\): missing field 'lower' \(a prismatic joint needs limits, in m\)"):
+        parse_dh(prismatic.replace('lower = "-pi/2"\n', "").replace('upper = "pi/2"\n', ""))
+
+
+ROUNDED = """
+name = "rounded"
+convention = "modified"
+
+[tool]
+matrix = [[0.7071, -0.7071, 0, 0], [0.7071, 0.7071, 0, 0], [0, 0, 1, 0.1], [0, 0, 0, 1]]
+
+[[joint]]
+alpha = 0
+a = 0
+d = 0
+"""
+
+
+def test_rounded_rotation_says_how_far_off_and_what_to_write():
+    c = 0.7071
+    off = abs(2 * c * c - 1)  # R^T R = diag(2 c^2, 2 c^2, 1): the diagonal is off by |2 c^2 - 1|
+    with pytest.raises(DHError, match=r"\[tool\]: the 3x3 block is not a rotation") as info:
+        parse_dh(ROUNDED, source="rounded.toml")
+    message = str(info.value)
+    assert f"max |R^T R - I| = {off:.2g}, over the tolerance 1e-09" in message
+    assert 'the expression "sqrt(2)/2"' in message and "xyz and rpy" in message
+    exact = parse_dh(ROUNDED.replace("-0.7071", '"-sqrt(2)/2"').replace("0.7071", '"sqrt(2)/2"'))
+    np.testing.assert_allclose(exact.tool[:3, :3], xyz_rpy_to_matrix((0, 0, 0), (0, 0, math.pi / 4))[:3, :3], atol=1e-15)
+    with pytest.raises(DHError, match=r"det R = -1 < 0 \(a reflection\)"):
+        DHTable("t", "classic", [DHJoint("j", "revolute", 0, 0, 0, 0, 0, -1, 1)], base=np.diag([1.0, 1, -1, 1]))
+
+
+def test_non_utf8_file_is_a_dh_error(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(GOOD.replace('"arm"', '"bras articulé"').encode("latin-1"))
+    with pytest.raises(DHError, match=r"latin1\.toml: not UTF-8 text \(byte 0xe9 at offset \d+\); .*save it as UTF-8"):
+        load_dh(path)
+    path.write_bytes(b"\xef\xbb\xbf" + GOOD.encode())  # a UTF-8 byte-order mark is fine
+    assert load_dh(path).name == "arm"
+
+
+def test_a_urdf_given_as_a_table_says_so(tmp_path):
+    with pytest.raises(DHError, match=r"kinova_j2n6s300\.urdf: this is XML \(a URDF\?\), not a DH table"):
+        load_dh(KINOVA_URDF)
+    with pytest.raises(RobotFileNotFoundError, match=r"not found: .* \(it is a folder\)"):
+        load_dh(tmp_path)
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: parse_dh(None), r"parse_dh: text must be a str \(TOML text\), got NoneType"),
+    (lambda: parse_dh(GOOD.encode()), r"parse_dh: text must be a str .*got bytes"),
+    (lambda: parse_dh(GOOD, source=3), r"parse_dh: source must be a str, got int"),
+    (lambda: load_dh(None), r"load_dh: path must be a str or os.PathLike, got NoneType"),
+    (lambda: dump_dh(None), r"dump_dh: table must be a DHTable, got NoneType"),
+    (lambda: save_dh("arm.toml", "out.toml"), r"save_dh: table must be a DHTable, got str"),
+    (lambda: save_dh(parse_dh(GOOD), None), r"save_dh: path must be a str or os.PathLike, got NoneType"),
+    (lambda: dh_to_urdf({"joints": []}), r"dh_to_urdf: table must be a DHTable, got dict"),
+    (lambda: write_urdf(None, "x.urdf"), r"write_urdf: table must be a DHTable"),
+    (lambda: write_urdf(parse_dh(GOOD), 3), r"write_urdf: path must be a str or os.PathLike, got int"),
+    (lambda: evaluate_expression(None), r"evaluate_expression: text must be a str, got NoneType"),
+    (lambda: evaluate_expression("a", names=["a"]), r"evaluate_expression: names must be a mapping"),
+    (lambda: evaluate_expression("a", names={"a": "1"}), r"evaluate_expression: names\['a'\] must be a number"),
+    (lambda: dh_classic(None, 0, 0, 0), r"dh_classic: alpha must be a real number, got None"),
+    (lambda: dh_modified(0, 0, 0, float("inf")), r"dh_modified: theta must be finite, got inf"),
+    (lambda: xyz_rpy_to_matrix([0, 0], [0, 0, 0]), r"xyz_rpy_to_matrix: xyz must be 3 finite numbers"),
+    (lambda: xyz_rpy_to_matrix([0, 0, 0], None), r"xyz_rpy_to_matrix: rpy must be 3 finite numbers"),
+    (lambda: matrix_to_xyz_rpy(np.eye(3)), r"matrix_to_xyz_rpy: T must be a finite 4x4 matrix, got shape \(3, 3\)"),
+    (lambda: matrix_to_xyz_rpy("T"), r"matrix_to_xyz_rpy: T must be a 4x4 numeric matrix"),
+], ids=lambda v: v if isinstance(v, str) else "")
+def test_bad_arguments_are_kinik_errors_naming_them(call, match):
+    from kinik.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=match):
+        call()
+
+
+@pytest.mark.parametrize("joints", [None, 5, "joint_1", {"name": "j"}])
+def test_table_joints_must_be_a_sequence_of_dh_joints(joints):
+    with pytest.raises(DHError, match=r"DH table 't': field 'joints' must be a sequence of DHJoint"):
+        DHTable("t", "classic", joints)
+    with pytest.raises(DHError, match=r"joints must be DHJoint, got int"):
+        DHTable("t", "classic", [1, 2])

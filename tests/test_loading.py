@@ -278,3 +278,218 @@ def test_robot_name_of_wrong_type(bad):
     with pytest.raises(kinik.UnknownNameError, match=r"unknown robot .*'kinova_j2n6s300'") as info:
         kinik.load(bad)
     assert isinstance(info.value, KeyError)
+
+
+# ------------------------------------------- what Pinocchio takes silently (issue 15)
+LIMIT = '<limit lower="-1" upper="1" effort="1" velocity="1"/>'
+
+
+def one_joint_urdf(joint: str = "elbow", kind: str = "revolute", axis: str = "0 0 1", limit: str = LIMIT) -> str:
+    return (f'<robot name="one"><link name="base"/><link name="arm"/>'
+            f'<joint name="{joint}" type="{kind}"><parent link="base"/><child link="arm"/>'
+            f'<origin xyz="0 0 0.2"/><axis xyz="{axis}"/>{limit}</joint></robot>')
+
+
+def test_lower_above_upper_names_the_joint(tmp_path):
+    text = one_joint_urdf(limit='<limit lower="1.5" upper="-1.5" effort="1" velocity="1"/>')
+    with pytest.raises(kinik.URDFError, match=r"joint 'elbow' has lower limit 1\.5 > upper limit -1\.5"):
+        kinik.load_urdf_string(text)
+    path = tmp_path / "swapped.urdf"
+    path.write_text(text)
+    with pytest.raises(kinik.URDFError, match=r"swapped\.urdf.*joint 'elbow'.*lower limit 1\.5 > upper"):
+        kinik.load(path)
+    # equal limits are a legal (if odd) URDF: loaded as they are
+    r = kinik.load_urdf_string(one_joint_urdf(limit='<limit lower="0.5" upper="0.5" effort="1" velocity="1"/>'))
+    assert (r.lower.tolist(), r.upper.tolist()) == ([0.5], [0.5])
+
+
+@pytest.mark.parametrize("kind", ["revolute", "continuous", "prismatic"])
+def test_zero_axis_names_the_joint(kind):
+    with pytest.raises(kinik.URDFError, match=r"joint 'wrist' has axis xyz=\"0 0 0\", of zero length"):
+        kinik.load_urdf_string(one_joint_urdf("wrist", kind, axis="0 0 0"))
+
+
+def test_non_unit_axis_is_normalised_as_pinocchio_and_yourdfpy_do():
+    """Kept, not refused: urdfdom and yourdfpy both normalise the axis, so FK agrees with the unit axis."""
+    yourdfpy = pytest.importorskip("yourdfpy")
+    import io
+
+    text = one_joint_urdf(axis="0 2 2")
+    r, unit = kinik.load_urdf_string(text), kinik.load_urdf_string(one_joint_urdf(axis="0 0.7071067811865476 0.7071067811865476"))
+    u = yourdfpy.URDF.load(io.StringIO(text), load_meshes=False, build_scene_graph=True)
+    for q in (0.3, -1.0):
+        u.update_cfg([q])
+        T = r.fk([q], frame="arm").homogeneous
+        np.testing.assert_allclose(T, unit.fk([q], frame="arm").homogeneous, atol=1e-15)
+        np.testing.assert_allclose(T, u.get_transform("arm", "base"), atol=1e-12)
+
+
+def mimic_urdf(multiplier: float = 2.0, offset: float = 0.1) -> str:
+    """base -j1- l1 -j2- l2 -finger- l3, with finger = multiplier * j2 + offset."""
+    links = "".join(f'<link name="{n}"/>' for n in ["base", "l1", "l2", "l3"])
+    joints = "".join([
+        _joint("j1", "revolute", "base", "l1", "0 0 0.3"),
+        _joint("j2", "revolute", "l1", "l2", "0.4 0 0"),
+        _joint("finger", "revolute", "l2", "l3", "0.2 0 0").replace(
+            "</joint>", f'<mimic joint="j2" multiplier="{multiplier}" offset="{offset}"/></joint>'),
+    ])
+    return f'<robot name="mimicky">{links}{joints}</robot>'
+
+
+def test_mimic_joint_is_refused_by_name():
+    with pytest.raises(kinik.URDFError, match=r"joint 'finger' mimics 'j2': kinik does not support mimic joints yet"):
+        kinik.load_urdf_string(mimic_urdf())
+    with pytest.raises(kinik.URDFError, match=r"joint 'finger' mimics 'j2'"):  # locking the follower alone breaks the rule
+        kinik.load_urdf_string(mimic_urdf(), lock={"finger": 0.0})
+    with pytest.raises(kinik.URDFError, match=r"locked at 0\.5 and 0\.3, which do not satisfy it \(expected 0\.7"):
+        kinik.load_urdf_string(mimic_urdf(), lock={"j2": 0.3, "finger": 0.5})
+
+
+def test_mimic_joints_locked_consistently_agree_with_yourdfpy():
+    """Locked at values that satisfy finger = 2 j2 + 0.1, the robot is yourdfpy's (which follows mimic joints)."""
+    yourdfpy = pytest.importorskip("yourdfpy")
+    import io
+
+    text = mimic_urdf()
+    r = kinik.load_urdf_string(text, lock={"j2": 0.3, "finger": 0.7})
+    assert r.nq == 1 and r.locked == {"j2": 0.3, "finger": 0.7}
+    u = yourdfpy.URDF.load(io.StringIO(text), load_meshes=False, build_scene_graph=True)
+    assert u.actuated_joint_names == ["j1", "j2"]  # yourdfpy drives finger from j2
+    for q in (-0.4, 1.1):
+        u.update_cfg([q, 0.3])
+        np.testing.assert_allclose(r.fk([q], frame="l3").homogeneous, u.get_transform("l3", "base"), atol=1e-12)
+
+
+def test_panda_with_its_mimic_finger_still_loads():
+    text = (erd_share_dir() / "example-robot-data" / "robots" / ERD_ROBOTS["panda"].urdf).read_text()
+    assert '<mimic joint="panda_finger_joint1"' in text  # finger 2 mimics finger 1: locked both at 0 by load()
+    assert kinik.load("panda").nv == 7
+
+
+def chain_urdf(n_revolute: int, n_fixed: int = 0) -> str:
+    """A straight chain: n_revolute revolute joints, then n_fixed fixed ones."""
+    n = n_revolute + n_fixed
+    links = "".join(f'<link name="l{i}"/>' for i in range(n + 1))
+    joints = "".join(
+        _joint(f"j{i}", "revolute" if i < n_revolute else "fixed", f"l{i}", f"l{i + 1}", "0.01 0 0") for i in range(n)
+    )
+    return f'<robot name="chain">{links}{joints}</robot>'
+
+
+def test_5000_link_chain_is_refused_before_pinocchio_parses_it():
+    """Pinocchio's parser segfaults on such a chain; the refusal comes first (and fast)."""
+    from kinik.loading import MAX_DOF
+
+    with pytest.raises(kinik.URDFError, match=rf"5000 degrees of freedom; kinik loads at most MAX_DOF = {MAX_DOF}"):
+        kinik.load_urdf_string(chain_urdf(5000))
+    with pytest.raises(kinik.URDFError, match=rf"{MAX_DOF + 1} degrees of freedom"):
+        kinik.load_urdf_string(chain_urdf(MAX_DOF + 1))
+
+
+def test_chain_deeper_than_max_depth_is_refused():
+    from kinik.loading import MAX_DEPTH
+
+    with pytest.raises(kinik.URDFError, match=rf"a chain of 5000 joints from the root; kinik loads at most MAX_DEPTH = {MAX_DEPTH}"):
+        kinik.load_urdf_string(chain_urdf(1, 4999))
+    with pytest.raises(kinik.URDFError, match=rf"a chain of {MAX_DEPTH + 1} joints"):
+        kinik.load_urdf_string(chain_urdf(1, MAX_DEPTH))
+    deepest = kinik.load_urdf_string(chain_urdf(1, MAX_DEPTH - 1), ee=f"l{MAX_DEPTH}")  # ee given: no search
+    np.testing.assert_allclose(deepest.position([0.0], frame=f"l{MAX_DEPTH}"), [0.01 * MAX_DEPTH, 0, 0], atol=1e-12)
+
+
+# ----------------------------------------------------- urdfdom's own reasons
+@pytest.mark.parametrize("text, reason", [
+    (one_joint_urdf(limit=""), r"Joint \[elbow\] is of type REVOLUTE but it does not specify limits"),
+    ('<robot name="r"><link name="a"/><link name="b"/></robot>', r"Two root links found: \[a\] and \[b\]"),
+    (one_joint_urdf(kind="hinge"), r"Joint \[elbow\] has no known type \[hinge\]"),
+    (one_joint_urdf(axis="0 0"), r"Malformed axis element for joint \[elbow\]"),
+], ids=["no-limit", "two-roots", "unknown-type", "short-axis"])
+def test_urdf_error_carries_the_parsers_reason(text, reason, tmp_path, capfd):
+    with pytest.raises(kinik.URDFError, match=r"is not a valid robot description: .*" + reason):
+        kinik.load_urdf_string(text)
+    path = tmp_path / "bad.urdf"
+    path.write_text(text)
+    with pytest.raises(kinik.URDFError, match=r"bad\.urdf is not a valid robot description: .*" + reason) as info:
+        kinik.load_urdf(path)
+    assert "at line" not in str(info.value) and ".cpp" not in str(info.value)  # the reason, not urdfdom's source line
+    assert capfd.readouterr().err == ""  # captured into the error, not printed
+
+
+def test_urdf_error_capture_is_thread_safe(capfd):
+    """Threads parsing different bad URDFs at once each get their own joint's reason."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def attempt(k):
+        try:
+            kinik.load_urdf_string(one_joint_urdf(f"joint_{k}", limit=""))
+        except kinik.URDFError as err:
+            return str(err)
+        return "loaded"
+
+    with ThreadPoolExecutor(4) as pool:
+        messages = list(pool.map(attempt, range(40)))
+    for k, message in enumerate(messages):
+        assert f"Joint [joint_{k}] is of type REVOLUTE but it does not specify limits" in message
+        assert "[joint_" not in message.replace(f"[joint_{k}]", "")
+    assert capfd.readouterr().err == ""
+    print("stderr works", file=sys.stderr)  # fd 2 is restored
+    assert "stderr works" in capfd.readouterr().err
+
+
+# -------------------------------------------------- files read by their content
+def test_files_are_read_by_content_whatever_the_extension(tmp_path):
+    table_text = (robots_dir() / "kinova_j2n6s300.toml").read_text()
+    urdf_text = (robots_dir() / "kinova_j2n6s300.urdf").read_text()
+    files = {"K.TOML": table_text, "kinova": table_text, "kinova.txt": table_text,
+             "K.URDF": urdf_text, "kinova_urdf": "\ufeff" + urdf_text,
+             "bare": "\n  " + urdf_text.split("?>", 1)[1].lstrip()}  # white space before <robot>: no declaration
+    for fname, text in files.items():
+        (tmp_path / fname).write_text(text, encoding="utf-8")
+        r = kinik.load(tmp_path / fname, ee="end_effector")
+        np.testing.assert_allclose(r.position(Q0_PAPER), P0_PAPER, atol=1e-12, rtol=0, err_msg=fname)
+    with pytest.raises(kinik.RobotFileNotFoundError, match=r"not found.*nope\.TOML"):
+        kinik.load(tmp_path / "nope.TOML")
+
+
+def test_non_utf8_table_is_a_dh_error(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes('name = "bras articulé"\n'.encode("latin-1"))
+    with pytest.raises(kinik.DHError, match=r"latin1\.toml: not UTF-8 text \(byte 0xe9 at offset 20\)"):
+        kinik.load(path)
+    with pytest.raises(kinik.DHError, match="not UTF-8"):
+        kinik.load(str(path))
+
+
+def test_load_takes_a_dh_table():
+    from kinik.dh import load_dh
+
+    table = load_dh(robots_dir() / "kinova_j2n6s300.toml")
+    r = kinik.load(table)
+    assert (r.name, r.ee, r.nq) == ("kinova_j2n6s300", "end_effector", 6)
+    np.testing.assert_allclose(r.position(Q0_PAPER), P0_PAPER, atol=1e-12, rtol=0)
+    assert kinik.load(table, ee="link_3").ee == "link_3"
+
+
+# ------------------------------------------------------ arguments where they enter
+@pytest.mark.parametrize("call, match", [
+    (lambda: kinik.load_urdf_string(None), r"load_urdf_string: text must be a str"),
+    (lambda: kinik.load_urdf_string(b"<robot/>"), r"text must be a str \(URDF XML\), got bytes"),
+    (lambda: kinik.load_urdf_string(branched_urdf(), ee=3), r"ee must be a str or None, got int"),
+    (lambda: kinik.load_urdf_string(branched_urdf(), name=["x"]), r"name must be a str or None"),
+    (lambda: kinik.load_urdf_string(branched_urdf(), source=1.5), r"source must be a str or None"),
+    (lambda: kinik.load_urdf_string(branched_urdf(), lock=["j1"]), r"lock must be a mapping"),
+    (lambda: kinik.load_urdf_string(branched_urdf(), lock={"j1": "0.3"}), r"lock\['j1'\] must be a finite number"),
+    (lambda: kinik.load_urdf_string(branched_urdf(), lock={"j1": float("nan")}), r"lock\['j1'\] must be a finite"),
+    (lambda: kinik.load_urdf(None), r"load_urdf: path must be a str or os.PathLike, got NoneType"),
+    (lambda: kinik.load_urdf(robots_dir() / "kinova_j2n6s300.urdf", package_dirs=5), r"package_dirs must be a list"),
+    (lambda: kinik.load_urdf(robots_dir() / "kinova_j2n6s300.urdf", ee=5), r"ee must be a str or None"),
+    (lambda: kinik.load("panda", ee=7), r"ee must be a str or None, got int"),
+], ids=lambda v: v if isinstance(v, str) else "")
+def test_bad_arguments_are_kinik_errors_naming_them(call, match):
+    with pytest.raises(kinik.InvalidInputError, match=match):
+        call()
+
+
+def test_package_dirs_may_be_one_folder():
+    path = erd_share_dir() / "example-robot-data" / "robots" / ERD_ROBOTS["ur5"].urdf
+    assert kinik.load_urdf(path, package_dirs=erd_share_dir()).visual_model.ngeoms > 0
