@@ -17,9 +17,9 @@ __all__ = [
     "DHError",
     "URDFError",
     "RobotFileNotFoundError",
+    "OutputPathError",
     "LockError",
     "ConstraintError",
-    "OutputPathError",
 ]
 
 
@@ -64,13 +64,13 @@ class RobotFileNotFoundError(KinikError, FileNotFoundError):
     """A robot description file (URDF, DH table) does not exist."""
 
 
+class OutputPathError(KinikError, OSError):
+    """An output file or folder cannot be written (a folder where a file is wanted, no such parent, no permission)."""
+
+
 class LockError(KinikError, ValueError):
     """Joints cannot be locked as asked (unknown joint, value outside limits, ...)."""
 
 
 class ConstraintError(KinikError, ValueError):
     """A constraint is malformed (wrong shape, unknown frame, ...)."""
-
-
-class OutputPathError(KinikError, OSError):
-    """An output file or folder cannot be written (a folder where a file is wanted, no such parent, no permission)."""
