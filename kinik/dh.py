@@ -74,6 +74,7 @@ from __future__ import annotations
 
 import ast
 import math
+import numbers
 import operator
 import os
 import re
@@ -325,6 +326,7 @@ class DHJoint:
 
     def values(self, q: float) -> tuple[float, float, float, float]:
         """(alpha, a, d, theta) of this row at joint value q (rad or m)."""
+        (q,) = _reals(f"DHJoint {self.name!r}.values", q=q)
         if self.type == "revolute":
             return self.alpha, self.a, self.d, q + self.offset  # theta = q + offset
         return self.alpha, self.a, q + self.offset, self.theta  # d = q + offset
@@ -497,7 +499,7 @@ def evaluate_expression(text: str, names: Mapping[str, float] | None = None) -> 
     if names is not None and not isinstance(names, Mapping):
         raise InvalidInputError(f"evaluate_expression: names must be a mapping {{name: number}}, got {names!r}")
     for key, value in (names or {}).items():
-        if not isinstance(key, str) or isinstance(value, bool) or not isinstance(value, (int, float)):
+        if not isinstance(key, str) or isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise InvalidInputError(f"evaluate_expression: names[{key!r}] must be a number, got {value!r}")
     variables = {**_CONSTANTS, **(names or {})}
     try:

@@ -586,6 +586,7 @@ def test_a_urdf_given_as_a_table_says_so(tmp_path):
     (lambda: xyz_rpy_to_matrix([0, 0, 0], None), r"xyz_rpy_to_matrix: rpy must be 3 finite numbers"),
     (lambda: matrix_to_xyz_rpy(np.eye(3)), r"matrix_to_xyz_rpy: T must be a finite 4x4 matrix, got shape \(3, 3\)"),
     (lambda: matrix_to_xyz_rpy("T"), r"matrix_to_xyz_rpy: T must be a 4x4 numeric matrix"),
+    (lambda: DHJoint("j", "revolute", 0, 0, 0, 0, 0, -1, 1).values(None), r"DHJoint 'j'.values: q must be a real number"),
 ], ids=lambda v: v if isinstance(v, str) else "")
 def test_bad_arguments_are_kinik_errors_naming_them(call, match):
     from kinik.errors import InvalidInputError
