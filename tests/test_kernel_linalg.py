@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from kinik import fast_lm, solvers
+from kinik import solvers
 from kinik.kernel import kkt as K
 from kinik.kernel import linalg as L
 
@@ -285,7 +285,7 @@ def test_method_codes_are_solvers_methods():
 
 
 def test_constants_are_solvers():
-    assert (K.LM_W, K.LM_MIN) == (solvers._LM_W, solvers._LM_MIN) == (fast_lm.LM_W, fast_lm.LM_MIN)
+    assert (K.LM_W, K.LM_MIN) == (solvers._LM_W, solvers._LM_MIN)
     assert (K.KKT_REG, K.KKT_CAP, K.MAX_STEP, K.CTOL) == (
         solvers._KKT_REG, solvers._KKT_CAP, solvers._MAX_STEP, solvers._CTOL)
 

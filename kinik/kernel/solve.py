@@ -60,7 +60,7 @@ SEED_RESTARTS, PATIENT_SEEDS = 4, 35  # restarts: the table's next candidates (4
 
 
 # ----------------------------------------------------------------------------- evaluation
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
 def _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, with_j):
     """FK at q (into oMi, T), then r = F(q) and, with_j, J = dF/dq (exact) or the LM Jacobian (pose: J_local).
     Jw: scratch 6 x nv for the frame Jacobian."""
@@ -80,7 +80,7 @@ def _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, 
                 r[4 * i + j] = T[i, j] - target[i, j]  # F = upper 3x4 of T - T*
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
 def _jacobian_here(kind, axis, iv, path, oMi, T, res, exact, target, Jw, r, J):
     """r = F and J at the q of the last FK (oMi, T)."""
     jacobian(kind, axis, iv, path, oMi, T, res == POSE, Jw)
@@ -145,7 +145,7 @@ def _constraint_second_order(kind, axis, iv, path, oMi, T, planes, lam, S, nv):
                 S[j, k] += lam[i] * 0.5 * (h_jk + h_kj)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
 def _half_sq(r):
     s = 0.0
     for x in r:
@@ -153,7 +153,7 @@ def _half_sq(r):
     return 0.5 * s
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
 def _step(kind, iq, iv, lower, upper, q, dq, alpha, out, scratch):
     """out = clip(integrate(q, alpha dq), lower, upper); returns whether some joint ended on a limit."""
     for k in range(dq.size):
@@ -162,7 +162,7 @@ def _step(kind, iq, iv, lower, upper, q, dq, alpha, out, scratch):
     return project(lower, upper, out)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
 def _pushed_out(q, dq, lower, upper, vq, vv, mask):
     """mask[v] = True for joints on a limit that dq pushes outward; returns whether there is one."""
     any_ = False
@@ -392,14 +392,17 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
         else:  # LM, NR: the full step
             at_bound = _step(kind, iq, iv, lower, upper, q, dq, 1.0, q_new, scratch)
             _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q_new, oMi, T, Jw, r_new,
-                      J_new, False)
+                      J_new, True)
             f_new = _half_sq(r_new)
             if not f_new < np.inf:  # NaN or inf: a singular step
                 _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, True)
                 message, iterations, done = _NOT_FINITE, it - 1, True
                 break
-        # the accepted iterate (the last one evaluated, so oMi and T hold its FK): its Jacobian
-        _jacobian_here(kind, axis, iv, path, oMi, T, res, exact, target, Jw, r, J)
+        if m == 0 and (method == LM or method == NR):  # r_new, J_new are the new iterate's
+            r, r_new = r_new, r
+            J, J_new = J_new, J
+        else:  # the accepted trial was the last one evaluated, so oMi and T hold its FK: its Jacobian
+            _jacobian_here(kind, axis, iv, path, oMi, T, res, exact, target, Jw, r, J)
         rose = m == 0 and f_new > f
         if m > 0:  # the paper's step 2.4: lambda_{k+1} = lambda_k + alpha (lambda~ - lambda_k)
             for i in range(m):
@@ -457,7 +460,7 @@ def r_size(res):
     return 3 if res == POSITION else (6 if res == POSE else 12)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
 def _max_abs(x):
     s = 0.0
     for v in x:
@@ -465,7 +468,7 @@ def _max_abs(x):
     return s
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
 def _sum_abs(x):
     s = 0.0
     for v in x:
@@ -579,13 +582,19 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
             for j in range(16):
                 s += np.float64(table_centres[c, j]) * v[j]
             scores[c] = -s
-        ranks = np.argsort(scores)  # clusters, best first
+    have_ranks = False
     for s in range(first_start, last_start):
         patient = False
         if s == 0 and not seeded:
             q_start[:] = q0
         elif seeded and s <= SEED_RESTARTS + PATIENT_SEEDS and s < n_clusters:
-            c = ranks[s]
+            if s == 0:
+                c = np.argmin(scores)  # the best cluster (most solves need no other)
+            else:
+                if not have_ranks:
+                    ranks = np.argsort(scores)  # clusters, best first
+                    have_ranks = True
+                c = ranks[s]
             row = _best_in(table_X, table_bounds[c, 0], table_bounds[c, 1], v)
             q_start[:] = table_q[table_order[row]]
             patient = s > SEED_RESTARTS
