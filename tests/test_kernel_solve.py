@@ -156,3 +156,15 @@ def test_the_kernel_releases_the_gil(robots):
     worker.join()
     assert time.perf_counter() - t0 > 0.05  # (the solve was long enough to tell)
     assert count > 10_000
+
+
+def test_a_model_the_kernel_cannot_take_solves_on_pinocchio_and_says_so():
+    base = kinik.load("kinova_j2n6s300")
+    robot = kinik.Robot(pin.buildModelFromXML(base.urdf, pin.JointModelFreeFlyer()), ee="end_effector")
+    q0 = robot.neutral()
+    target = robot.position(q0) + np.array([0.05, 0.0, 0.0])
+    with pytest.warns(RuntimeWarning, match="Pinocchio path"):
+        res = kinik.solve(robot, target, q0=q0)
+    assert res.backend == "pinocchio" and res.success
+    with pytest.raises(kinik.KernelError, match="FreeFlyer"):
+        kinik.solve(robot, target, q0=q0, backend="compiled")

@@ -102,7 +102,7 @@ def test_unreachable_target_returns_best_iterate_and_says_so(robots):
     robot = robots["kinova_j2n6s300"]
     far = np.array([2.0, 0.0, 0.5])  # 2 m away: beyond the arm's ~1 m reach
     for method in METHODS:
-        res = kinik.solve(robot, far, method=method, restarts=2, rng=0)
+        res = kinik.solve(robot, far, method=method, restarts=2, rng=0, record_path=True)
         assert not res.success
         assert res.message and res.message != "converged"
         # the best iterate: no iterate of the returned run is better than the returned q
@@ -116,7 +116,7 @@ def test_result_fields_agree_with_an_independent_fk(robots):
     q_target = robot.random_configuration(11)
     T = robot.fk(q_target)
     q0 = np.clip(q_target + 0.1, robot.lower, robot.upper)  # near: one start converges
-    res = kinik.solve(robot, T, q0=q0, tol=1e-10, restarts=0)
+    res = kinik.solve(robot, T, q0=q0, tol=1e-10, restarts=0, record_path=True)
     assert res.success and res.message == "converged"
     np.testing.assert_array_equal(res.path[0], q0)
     np.testing.assert_array_equal(res.path[-1], res.q)
@@ -168,17 +168,24 @@ def test_solve_leaves_its_target_and_q0_unchanged(robots, method):
     kinik.solve(robot, T, q0=q0, method=method, restarts=2)
     np.testing.assert_array_equal(T.homogeneous, T_before)
     np.testing.assert_array_equal(q0, q0_before)
-    start = kinik.solve(robot, T, max_iter=0, restarts=0)  # no iteration: the answer is the seed table's sample
-    np.testing.assert_array_equal(start.q, robot.seed_table().nearest(T))
-    start.q[:] = 0.0  # ... a copy of it, the caller's own: writing it leaves the table as it was
-    np.testing.assert_array_equal(robot.seed_table().nearest(T), start.path[0])
+    for backend in ("compiled", "pinocchio"):
+        at = kinik.solve(robot, robot.fk(q0), q0=q0, method=method, backend=backend)  # converged at iteration 0
+        assert at.success and at.iterations == 0 and at.q is not q0
+        np.testing.assert_array_equal(at.q, q0)
+        at.q[:] = 0.0  # ... a copy, the caller's own: writing it leaves q0 as it was
+        np.testing.assert_array_equal(q0, q0_before)
+        nearest = robot.seed_table().nearest(T)
+        seeded = kinik.solve(robot, robot.fk(nearest), method=method, backend=backend, record_path=True)
+        np.testing.assert_array_equal(seeded.path[0], nearest)
+        seeded.q[:] = 0.0  # writing the answer leaves the table as it was
+        np.testing.assert_array_equal(robot.seed_table().nearest(T), nearest)
 
 
 def test_q0_none_starts_from_the_seed_table(robots):
     robot = robots["kinova_j2n6s300"]
     for i in range(5):
         T = robot.fk(robot.random_configuration(21 + i))
-        res = kinik.solve(robot, T, restarts=0)  # one start: the nearest sample's
+        res = kinik.solve(robot, T, restarts=0, record_path=True)  # one start: the nearest sample's
         np.testing.assert_array_equal(res.path[0], robot.seed_table().nearest(T))
         assert res.starts == 1 and len(res.path) > 1
 
@@ -192,7 +199,7 @@ def test_restarts_after_the_seed_try_the_next_clusters_then_random_draws(robots)
         candidates = list(table.candidates(T, 1 + solvers.SEED_RESTARTS + solvers.PATIENT_SEEDS))
         np.testing.assert_array_equal(candidates[0], table.nearest(T))
         assert len({c.tobytes() for c in candidates}) == len(candidates)  # one per cluster: all different
-        res = kinik.solve(robot, T, rng=0)
+        res = kinik.solve(robot, T, rng=0, record_path=True)
         assert res.success
         if res.starts > 1:  # the winning run began at the start-th candidate, or at a random draw after them
             seen.add(res.starts <= len(candidates))
@@ -217,16 +224,25 @@ def test_hard_targets_are_reached_by_patient_restarts(robots, name, index):
     assert robot.within_limits(res.q)
 
 
-def test_after_the_table_candidates_restarts_are_random_draws_in_order(robots, monkeypatch):
+def test_with_q0_restarts_are_random_draws_in_order_on_the_pinocchio_path(robots):
     robot = robots["kinova_j2n6s300"]
-    monkeypatch.setattr(solvers, "SEED_RESTARTS", 1)
-    monkeypatch.setattr(solvers, "PATIENT_SEEDS", 1)
-    T = bench_target(robot, 944)  # hard: the nearest sample and the next two candidates all fail
-    res = kinik.solve(robot, T, rng=0)
-    assert res.success and res.starts > 3
+    far = np.array([2.0, 0.0, 0.5])  # out of reach: every start fails; the best is returned
+    res = kinik.solve(robot, far, q0=robot.neutral(), restarts=3, rng=0, record_path=True, backend="pinocchio")
     rng = np.random.default_rng(0)
-    draws = [robot.random_configuration(rng) for _ in range(res.starts - 3)]
-    np.testing.assert_array_equal(res.path[0], draws[-1])  # the winner: the (starts - 3)-th draw
+    draws = [robot.neutral()] + [robot.random_configuration(rng) for _ in range(3)]
+    assert res.starts == 4 and any(np.array_equal(res.path[0], d) for d in draws)
+
+
+def test_compiled_restarts_are_seeded_draws_within_the_limits(robots):
+    robot = robots["panda"]
+    far = np.array([2.0, 0.0, 0.5])
+    a = kinik.solve(robot, far, q0=robot.neutral(), restarts=6, rng=3, record_path=True)
+    b = kinik.solve(robot, far, q0=robot.neutral(), restarts=6, rng=3, record_path=True)
+    c = kinik.solve(robot, far, q0=robot.neutral(), restarts=6, rng=4, record_path=True)
+    assert a.backend == "compiled" and a.starts == 7
+    np.testing.assert_array_equal(a.q, b.q)  # the same seed, the same draws
+    assert not np.array_equal(a.path[0], c.path[0]) or not np.array_equal(a.q, c.q)
+    assert robot.within_limits(a.path[0]) and robot.within_limits(a.q)
 
 
 @pytest.mark.parametrize("name", ["panda", "kinova"])  # kinova: continuous joints (cos, sin)
@@ -335,3 +351,104 @@ def test_bad_arguments_are_refused(robots):
         kinik.solve(robot, T, restarts=-2)
     with pytest.raises(UnknownNameError, match="panda_hand"):
         kinik.solve(robot, T, frame="hand")
+
+
+# ------------------------------------------------------ hardening (issue 15): no false success, no raw error
+BACKENDS = ["compiled", "pinocchio"]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_residual_aimed_elsewhere_is_refused_not_silently_used(robots, backend):
+    robot = robots["kinova_j2n6s300"]
+    T1, T2 = robot.fk(robot.random_configuration(1)), robot.fk(robot.random_configuration(2))
+    with pytest.raises(InvalidInputError, match="aimed at another target"):
+        kinik.solve(robot, T2, residual=kinik.make_residual(robot, T1, "pose"), backend=backend)
+    res = kinik.solve(robot, T2, residual=kinik.make_residual(robot, T2, "pose"), backend=backend)  # aimed at it
+    assert res.success and np.linalg.norm(pin.log6(robot.fk(res.q).actInv(T2)).vector) < 1e-5
+    with pytest.raises(InvalidInputError, match="made for robot"):
+        kinik.solve(robot, T2, residual=kinik.make_residual(robots["panda"], robots["panda"].fk(robots["panda"].neutral())))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("method", METHODS)
+def test_a_start_outside_the_limits_is_projected_and_every_answer_is_within_them(robots, method, backend):
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(8))
+    q0 = robot.neutral()
+    q0[3] = robot.upper[3] + 1.0  # outside
+    res = kinik.solve(robot, T, q0=q0, method=method, backend=backend, record_path=True)
+    assert robot.within_limits(res.q, tol=0.0)
+    assert all(robot.within_limits(q, tol=0.0) for q in res.path)
+    assert res.path[0][3] == robot.upper[3]  # the start, projected
+
+
+def test_limits_are_read_only_and_with_limits_makes_a_new_robot(robots):
+    robot = kinik.load("panda")
+    with pytest.raises(ValueError):
+        robot.upper[0] = 0.3  # read-only: never silently ignored
+    with pytest.raises(AttributeError, match="immutable"):
+        robot.ee = "panda_link7"
+    upper = robot.upper.copy()
+    upper[0] = 0.3
+    tight = robot.with_limits(upper=upper)
+    assert tight.upper[0] == 0.3 and robot.upper[0] > 2  # the original is unchanged
+    T = robot.fk(robot.random_configuration(4))
+    for backend in BACKENDS:
+        res = kinik.solve(tight, T, backend=backend)
+        assert tight.within_limits(res.q, tol=0.0) and res.q[0] <= 0.3
+    with pytest.raises(InvalidInputError, match="lower > upper"):
+        robot.with_limits(lower=np.full(robot.nq, 5.0))
+    with pytest.raises(InvalidInputError, match="7 numbers"):
+        robot.with_limits(upper=[1.0, 2.0])
+
+
+@pytest.mark.parametrize("bad", [True, float("inf"), float("nan"), -1e-3, 0.0, "1e-6", None])
+def test_tol_must_be_a_positive_finite_number(robots, bad):
+    robot = robots["panda"]
+    with pytest.raises(InvalidInputError, match="tol"):
+        kinik.solve(robot, robot.fk(robot.neutral()), tol=bad)
+
+
+def test_tol_may_be_a_numpy_float32(robots):
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(3))
+    res = kinik.solve(robot, T, tol=np.float32(1e-6))
+    assert res.success and res.error < 1e-6
+
+
+@pytest.mark.parametrize("kwargs", [dict(max_iter=2.5), dict(max_iter="10"), dict(max_iter=float("nan")),
+                                    dict(max_iter=0), dict(max_iter=-5), dict(max_iter=True), dict(timeout="1"),
+                                    dict(timeout=-1), dict(timeout=float("nan")), dict(restarts=1.5),
+                                    dict(record_path="yes"), dict(rng="seed"), dict(backend="gpu")])
+def test_bad_solve_arguments_are_kinik_errors_naming_them(robots, kwargs):
+    robot = robots["panda"]
+    name = next(iter(kwargs))
+    with pytest.raises(kinik.KinikError, match=name if name != "backend" else "backend"):
+        kinik.solve(robot, robot.fk(robot.neutral()), **kwargs)
+
+
+def test_solve_without_a_robot_says_so():
+    with pytest.raises(InvalidInputError, match="robot must be a kinik.Robot"):
+        kinik.solve(None, np.eye(4))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_one_dof_robots_solve(backend):
+    arm6 = kinik.load("kinova_j2n6s300")
+    q = arm6.random_configuration(5)
+    locked = {name: float(q[i]) for i, name in enumerate(arm6.joint_names) if i != 0}  # five of six broken
+    one = arm6.lock(locked)
+    assert one.nv == 1 and one.jacobian(one.neutral()).shape == (6, 1)
+    target = arm6.position(q)
+    res = kinik.solve(arm6, target, locked=locked, backend=backend)
+    assert res.success and np.linalg.norm(arm6.position(res.q) - target) < 1e-5
+    res = kinik.solve(one, arm6.fk(q), backend=backend)  # the whole pose: reachable, as q is on the arm's circle
+    assert res.success
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_an_end_effector_fixed_to_the_base_fails_cleanly(backend):
+    robot = kinik.load("panda", ee="panda_link0")
+    res = kinik.solve(robot, (0.3, 0.2, 0.5), backend=backend, restarts=2)
+    assert not res.success and res.message
+    assert robot.within_limits(res.q)
