@@ -57,16 +57,6 @@ def _recip(x):
     return _fun(x, 1.0 / x[0], -1.0 / x[0] ** 2, 2.0 / x[0] ** 3)
 
 
-def _asin(x):
-    u = 1.0 - x[0] ** 2
-    return _fun(x, np.arcsin(x[0]), 1.0 / np.sqrt(u), x[0] / u**1.5)
-
-
-def _acos(x):
-    u = 1.0 - x[0] ** 2
-    return _fun(x, np.arccos(x[0]), -1.0 / np.sqrt(u), -x[0] / u**1.5)
-
-
 def _sin(x):
     return _fun(x, np.sin(x[0]), np.cos(x[0]), -np.sin(x[0]))
 
@@ -75,64 +65,128 @@ def _cos(x):
     return _fun(x, np.cos(x[0]), -np.sin(x[0]), -np.cos(x[0]))
 
 
+def _atan2(y, x):
+    """atan2(y, x) of hyper-dual y, x: with r2 = x^2 + y^2 its partials are (-y, x) / r2 and
+    (2xy, y^2 - x^2, -2xy) / r2^2 (xx, xy, yy), well conditioned wherever r2 is not small."""
+    x0, y0 = x[0], y[0]
+    r2 = x0 * x0 + y0 * y0
+    fx, fy = -y0 / r2, x0 / r2
+    fxx, fxy = 2.0 * x0 * y0 / r2**2, (y0 * y0 - x0 * x0) / r2**2
+    return np.stack([np.arctan2(y0, x0), fx * x[1] + fy * y[1], fx * x[2] + fy * y[2],
+                     fx * x[3] + fy * y[3] + fxx * x[1] * x[2] + fxy * (x[1] * y[2] + y[1] * x[2])
+                     - fxx * y[1] * y[2]])
+
+
 def _poly(x, coeffs):
     """sum_n coeffs[n] x^n, from the polynomial and its two derivatives at x0."""
     P = np.polynomial.Polynomial(coeffs)
     return _fun(x, P(x[0]), P.deriv(1)(x[0]), P.deriv(2)(x[0]))
 
 
-def _branch(mask, if_true, if_false):
-    """np.where(mask, if_true(), if_false()), computing only the branch that is needed
-    (in jlog6_derivatives every element shares one pose, so one branch)."""
-    if mask.all():
-        return if_true()
-    if not mask.any():
-        return if_false()
-    return np.where(mask, if_true(), if_false())
-
-
 def _scalar(x):  # broadcast a hyper-dual scalar over a trailing vector axis
     return x[..., None]
 
 
-# asin(s)/s = sum (2n)! / (4^n (n!)^2 (2n+1)) s^2n ; (1 - x cot x)/(4x^2) with x = theta/2
+# asin(s)/s = sum (2n)! / (4^n (n!)^2 (2n+1)) s^2n (error < 1e-22 for s^2 < 1e-4);
+# g(t) = (1 - x cot x) / (4 x^2), x^2 = t / 4: sum_n |B_2n+2| / (2n+2)! t^n (B_k Bernoulli numbers, error < 1e-18
+# and its second derivative < 1e-16 for t < 0.5)
 _ASIN_OVER_S = [1.0, 1 / 6, 3 / 40, 5 / 112, 35 / 1152, 63 / 2816]
-_G_SERIES = [1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160]
+_G_SERIES = [1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160, 691 / 1307674368000, 1 / 74724249600,
+             3617 / 10670622842880000, 43867 / 5109094217170944000]
+_SMALL_S2 = 1e-4  # sin(theta)^2 below which (theta < 0.01 rad) theta / sin(theta) comes from its series
+_SMALL_T = 0.5  # theta^2 (rad^2) below which g comes from its series
+
+
+def _omega_small(a, s2):
+    """omega = (asin(s) / s) a, s = |a| = sin(theta), from the series in s^2 (theta < 0.01 rad)."""
+    return _mul(_scalar(_poly(s2, _ASIN_OVER_S)), a)
+
+
+def _omega_acute(a, s2, c):
+    """omega = (theta / s) a with theta = atan2(s, cos(theta)), s = |a| = sin(theta) (0.01 <= theta <= pi/2:
+    s is not small, and atan2 stays well conditioned through pi/2, where asin(s) is not)."""
+    s = _sqrt(s2)
+    return _mul(_scalar(_mul(_atan2(s, c), _recip(s))), a)
+
+
+def _omega_obtuse(R, i0):
+    """omega = theta q / |q| from the unit quaternion (cos(theta/2), q), q = sin(theta/2) axis (theta > pi/2).
+
+    Shepperd's method along the largest diagonal entry i0 (Pinocchio's near a half turn), i1, i2 the next:
+    4 q_i0 (cos(theta/2), q_i0, q_i1, q_i2) = (R_i2i1 - R_i1i2, 4 q_i0^2, R_i0i1 + R_i1i0, R_i0i2 + R_i2i0)
+    with 4 q_i0^2 = 1 + 2 R_i0i0 - trace R (at least 2/3 here) and the sign of q_i0 making cos(theta/2) >= 0;
+    then theta = 2 atan2(|q|, cos(theta/2)), |q| >= sin(pi/4). Nothing here divides by sin(theta), which
+    vanishes at the half turn: the axis a / |a| from the antisymmetric part would lose digits as
+    eps / (pi - theta)^2, acos of the trace as eps / (pi - theta)^4.
+    """
+    i1, i2 = (i0 + 1) % 3, (i0 + 2) % 3
+    val = 2.0 * R[..., i0, i0] - (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2])
+    val[0] += 1.0  # 4 q_i0^2
+    skew = R[..., i2, i1] - R[..., i1, i2]  # 4 q_i0 cos(theta/2)
+    sign = np.where(skew[0] >= 0, 1.0, -1.0)
+    scaled = np.stack([skew, val, R[..., i0, i1] + R[..., i1, i0], R[..., i0, i2] + R[..., i2, i0]], -1)
+    quat = _mul(_scalar(_recip(2.0 * sign * _sqrt(val))), scaled)  # divided by 4 q_i0 = 2 sign sqrt(4 q_i0^2)
+    cos_half = quat[..., 0]
+    q = quat[..., [1 + (k - i0) % 3 for k in range(3)]]  # (q_0, q_1, q_2) from (q_i0, q_i1, q_i2)
+    norm_q = _sqrt(_dot(q, q))  # sin(theta/2)
+    theta = 2.0 * _atan2(norm_q, cos_half)
+    return _mul(_scalar(_mul(theta, _recip(norm_q))), q)
+
+
+def _g_far(t):
+    """g = (1 - x cot x) / theta^2, x = theta / 2, t = theta^2 (its closed form, for t >= 0.5)."""
+    half = 0.5 * _sqrt(t)
+    x_cot_x = _mul(half, _mul(_cos(half), _recip(_sin(half))))
+    x_cot_x[0] -= 1.0
+    return -_mul(x_cot_x, _recip(t))
+
+
+def _by_regime(regime, parts, out, compute):
+    """out[:, m] = compute(r, *(x[:, m] for x in parts)) for each regime r, m = (regime == r): each element through
+    its own branch (in jlog6_derivatives every element shares one pose, so one branch, on the whole arrays)."""
+    if (regime == regime[0]).all():
+        out[:] = compute(regime[0], *parts)
+        return out
+    for r in np.unique(regime):
+        m = regime == r
+        out[:, m] = compute(r, *(x[:, m] for x in parts))
+    return out
+
+
+def _omega(r, a, s2, c, R):
+    """omega = log3(R) in regime r: 0, 1, 2 obtuse (largest diagonal entry r), 3 small, 4 acute."""
+    if r == 3:
+        return _omega_small(a, s2)
+    if r == 4:
+        return _omega_acute(a, s2, c)
+    return _omega_obtuse(R, int(r))
+
+
+def _g(r, t):
+    """g(t) in regime r: 0 its series (t < 0.5), 1 its closed form."""
+    return _poly(t, _G_SERIES) if r == 0 else _g_far(t)
 
 
 def log6(R: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """log6 of hyper-dual poses: R (4, N, 3, 3), p (4, N, 3) -> (4, N, 6) as (v, omega), Pinocchio's order.
+    """log6 of hyper-dual poses: R (4, N, 3, 3), p (4, N, 3) -> (4, N, 6) as (v, omega) (m, rad), Pinocchio's order.
 
     Rotations within 1e-6 rad of a half turn (where log6 is not smooth) give NaN.
     """
+    N = R.shape[1]
     a = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
     c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2])  # cos(theta) = (trace R - 1) / 2
-    c[0] = np.clip(c[0] - 0.5, -1.0, 1.0)  # (a constant changes the value part only)
+    c[0] -= 0.5  # (a constant changes the value part only)
     with np.errstate(all="ignore"):
         s2 = _dot(a, a)  # sin(theta)^2
-
-        def k_acute():  # theta / sin(theta) = asin(s) / s while cos(theta) >= 0
-            return _branch(s2[0] < 1e-4, lambda: _poly(s2, _ASIN_OVER_S),
-                           lambda: _mul(_asin(_sqrt(s2)), _recip(_sqrt(s2))))
-
-        def k_obtuse():
-            theta = _acos(c)
-            return _mul(theta, _recip(_sin(theta)))
-
-        k = _branch(c[0] >= 0, k_acute, k_obtuse)
-        omega = _mul(_scalar(k), a)
+        diagonal = np.stack([R[0, :, 0, 0], R[0, :, 1, 1], R[0, :, 2, 2]], -1)
+        regime = np.where(c[0] >= 0, np.where(s2[0] < _SMALL_S2, 3, 4), np.argmax(diagonal, axis=-1))
+        omega = _by_regime(regime, (a, s2, c, R), np.empty((4, N, 3)), _omega)
         t = _dot(omega, omega)  # theta^2
-
-        def g_far():  # (1 - x cot x) / theta^2, x = theta / 2
-            half = 0.5 * _sqrt(t)
-            x_cot_x = _mul(half, _mul(_cos(half), _recip(_sin(half))))
-            x_cot_x[0] -= 1.0
-            return -_mul(x_cot_x, _recip(t))
-
-        g = _branch(t[0] < 1e-2, lambda: _poly(t, _G_SERIES), g_far)
+        g = _by_regime((t[0] >= _SMALL_T).astype(int), (t,), np.empty((4, N)), _g)
         wxp = _cross(omega, p)
-        v = p - 0.5 * wxp + _mul(_scalar(g), _cross(omega, wxp))
-    bad = (c[0] < 0) & (np.sqrt(np.maximum(1.0 - c[0] ** 2, 0.0)) < 1e-6)
+        v = p - 0.5 * wxp + _mul(_scalar(g), _cross(omega, wxp))  # v = p - 1/2 w x p + g w x (w x p)
+    cos_theta = np.clip(c[0], -1.0, 1.0)
+    bad = (cos_theta < 0) & (np.sqrt(1.0 - cos_theta**2) < 1e-6)  # kinik.kernel.se3's HALF_TURN_TOL rule
     out = np.concatenate([v, omega], axis=-1)
     out[:, bad] = np.nan
     return out
