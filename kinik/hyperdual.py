@@ -10,10 +10,17 @@ so the e1 e2 part of log6(M exp(e1 A) exp(e2 B)) is d2/ds dt log6(M exp(s A) exp
 at 0 — no step size, no truncation: derivatives to machine precision, not finite
 differences. Arrays here have a leading axis of 4: (x0, x1, x2, x12).
 
-log6 is written with the branches that keep it smooth: omega = k(|a|^2) a with
-a = vee(R - R^T) / 2 = sin(theta) axis and k(s^2) = asin(s) / s while cos(theta) >= 0,
-theta / sin(theta) a beyond; v = p - 1/2 omega x p + g(theta^2) omega x (omega x p),
-g = (1 - (theta/2) cot(theta/2)) / theta^2; series where a ratio would lose digits.
+log6 is written with branches that keep every step well conditioned, so that the
+derivatives keep their digits (the derivative of Jlog6 within 2e-15 of a 60-digit
+reference from 0 up to the half-turn rule's 1e-6 rad from pi; 6e-14 just above 0.01 rad):
+
+- omega = log3(R) from a = vee(R - R^T) / 2 = sin(theta) axis: omega = (asin(s) / s) a,
+  s = |a|, from its series for theta < 0.01 rad; omega = (theta / s) a with
+  theta = atan2(s, cos theta) up to pi/2; beyond, from the unit quaternion
+  (cos(theta/2), sin(theta/2) axis) by Shepperd's method (no division by sin theta,
+  which vanishes at the half turn);
+- v = p - 1/2 omega x p + g(theta^2) omega x (omega x p), g = (1 - (theta/2) cot(theta/2)) / theta^2,
+  from its series below theta^2 = 0.5.
 """
 
 from __future__ import annotations
@@ -116,8 +123,9 @@ def _omega_obtuse(R, i0):
     4 q_i0 (cos(theta/2), q_i0, q_i1, q_i2) = (R_i2i1 - R_i1i2, 4 q_i0^2, R_i0i1 + R_i1i0, R_i0i2 + R_i2i0)
     with 4 q_i0^2 = 1 + 2 R_i0i0 - trace R (at least 2/3 here) and the sign of q_i0 making cos(theta/2) >= 0;
     then theta = 2 atan2(|q|, cos(theta/2)), |q| >= sin(pi/4). Nothing here divides by sin(theta), which
-    vanishes at the half turn: the axis a / |a| from the antisymmetric part would lose digits as
-    eps / (pi - theta)^2, acos of the trace as eps / (pi - theta)^4.
+    vanishes at the half turn. (Measured against a 60-digit reference, the derivative of Jlog6 lost digits
+    as ~eps / (pi - theta)^3 with the axis a / |a| and theta = atan2(|a|, cos theta), 0.1 at pi - 1e-5, and
+    as ~eps / (pi - theta)^4 with theta = acos of the trace, 5e3 there; this way, 2e-15.)
     """
     i1, i2 = (i0 + 1) % 3, (i0 + 2) % 3
     val = 2.0 * R[..., i0, i0] - (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2])
