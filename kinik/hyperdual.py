@@ -104,41 +104,54 @@ _SMALL_S2 = 1e-4  # sin(theta)^2 below which (theta < 0.01 rad) theta / sin(thet
 _SMALL_T = 0.5  # theta^2 (rad^2) below which g comes from its series
 
 
-def _omega_small(a, s2):
+def _sin_axis(R):
+    """a = vee(R - R^T) / 2 = sin(theta) axis."""
+    return 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+
+
+def _cos_theta(R):
+    """cos(theta) = (trace R - 1) / 2."""
+    c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2])
+    c[0] -= 0.5  # (a constant changes the value part only)
+    return c
+
+
+def _omega_small(R):
     """omega = (asin(s) / s) a, s = |a| = sin(theta), from the series in s^2 (theta < 0.01 rad)."""
-    return _mul(_scalar(_poly(s2, _ASIN_OVER_S)), a)
+    a = _sin_axis(R)
+    return _mul(_scalar(_poly(_dot(a, a), _ASIN_OVER_S)), a)
 
 
-def _omega_acute(a, s2, c):
+def _omega_acute(R):
     """omega = (theta / s) a with theta = atan2(s, cos(theta)), s = |a| = sin(theta) (0.01 <= theta <= pi/2:
     s is not small, and atan2 stays well conditioned through pi/2, where asin(s) is not)."""
-    s = _sqrt(s2)
-    return _mul(_scalar(_mul(_atan2(s, c), _recip(s))), a)
+    a = _sin_axis(R)
+    s = _sqrt(_dot(a, a))
+    return _mul(_scalar(_mul(_atan2(s, _cos_theta(R)), _recip(s))), a)
 
 
 def _omega_obtuse(R, i0):
     """omega = theta q / |q| from the unit quaternion (cos(theta/2), q), q = sin(theta/2) axis (theta > pi/2).
 
-    Shepperd's method along the largest diagonal entry i0 (Pinocchio's near a half turn), i1, i2 the next:
-    4 q_i0 (cos(theta/2), q_i0, q_i1, q_i2) = (R_i2i1 - R_i1i2, 4 q_i0^2, R_i0i1 + R_i1i0, R_i0i2 + R_i2i0)
-    with 4 q_i0^2 = 1 + 2 R_i0i0 - trace R (at least 2/3 here) and the sign of q_i0 making cos(theta/2) >= 0;
-    then theta = 2 atan2(|q|, cos(theta/2)), |q| >= sin(pi/4). Nothing here divides by sin(theta), which
-    vanishes at the half turn. (Measured against a 60-digit reference, the derivative of Jlog6 lost digits
-    as ~eps / (pi - theta)^3 with the axis a / |a| and theta = atan2(|a|, cos theta), 0.1 at pi - 1e-5, and
-    as ~eps / (pi - theta)^4 with theta = acos of the trace, 5e3 there; this way, 2e-15.)
+    Shepperd's method along the largest diagonal entry i0 (Pinocchio's near a half turn), i1, i2 the next two:
+    4 q_i0 (cos(theta/2), q_i0, q_i1, q_i2)
+        = (R_i2i1 - R_i1i2, 1 + 2 R_i0i0 - trace R, R_i0i1 + R_i1i0, R_i0i2 + R_i2i0).
+    Scaled by |4 q_i0| instead (sign = that of q_i0, which makes cos(theta/2) >= 0) the quaternion gives the same
+    theta = 2 atan2(|q|, cos(theta/2)) and q / |q|, with no square root (4 q_i0^2 >= 2/3 here, |q| >= sin(pi/4)).
+    Nothing divides by sin(theta), which vanishes at the half turn. (Measured against a 60-digit reference, the
+    derivative of Jlog6 lost digits as ~eps / (pi - theta)^3 with the axis a / |a| and theta = atan2(|a|, cos theta),
+    0.1 at pi - 1e-5, and as ~eps / (pi - theta)^4 with theta = acos of the trace, 5e3 there; this way, 2e-15.)
     """
     i1, i2 = (i0 + 1) % 3, (i0 + 2) % 3
-    val = 2.0 * R[..., i0, i0] - (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2])
-    val[0] += 1.0  # 4 q_i0^2
     skew = R[..., i2, i1] - R[..., i1, i2]  # 4 q_i0 cos(theta/2)
-    sign = np.where(skew[0] >= 0, 1.0, -1.0)
-    scaled = np.stack([skew, val, R[..., i0, i1] + R[..., i1, i0], R[..., i0, i2] + R[..., i2, i0]], -1)
-    quat = _mul(_scalar(_recip(2.0 * sign * _sqrt(val))), scaled)  # divided by 4 q_i0 = 2 sign sqrt(4 q_i0^2)
-    cos_half = quat[..., 0]
-    q = quat[..., [1 + (k - i0) % 3 for k in range(3)]]  # (q_0, q_1, q_2) from (q_i0, q_i1, q_i2)
-    norm_q = _sqrt(_dot(q, q))  # sin(theta/2)
-    theta = 2.0 * _atan2(norm_q, cos_half)
-    return _mul(_scalar(_mul(theta, _recip(norm_q))), q)
+    sign = np.where(skew[0] >= 0, 1.0, -1.0)[..., None]  # the sign of q_i0
+    diag = 2.0 * R[..., i0, i0] - (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2])
+    diag[0] += 1.0  # 4 q_i0^2
+    scaled = np.stack([diag, R[..., i0, i1] + R[..., i1, i0], R[..., i0, i2] + R[..., i2, i0]], -1)  # 4 q_i0 q
+    u = sign * scaled[..., [(k - i0) % 3 for k in range(3)]]  # |4 q_i0| q, in the order (q_0, q_1, q_2)
+    norm_u = _sqrt(_dot(u, u))
+    theta = 2.0 * _atan2(norm_u, sign[..., 0] * skew)
+    return _mul(_scalar(_mul(theta, _recip(norm_u))), u)
 
 
 def _g_far(t):
@@ -161,12 +174,12 @@ def _by_regime(regime, parts, out, compute):
     return out
 
 
-def _omega(r, a, s2, c, R):
+def _omega(r, R):
     """omega = log3(R) in regime r: 0, 1, 2 obtuse (largest diagonal entry r), 3 small, 4 acute."""
     if r == 3:
-        return _omega_small(a, s2)
+        return _omega_small(R)
     if r == 4:
-        return _omega_acute(a, s2, c)
+        return _omega_acute(R)
     return _omega_obtuse(R, int(r))
 
 
@@ -181,19 +194,17 @@ def log6(R: np.ndarray, p: np.ndarray) -> np.ndarray:
     Rotations within 1e-6 rad of a half turn (where log6 is not smooth) give NaN.
     """
     N = R.shape[1]
-    a = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
-    c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2])  # cos(theta) = (trace R - 1) / 2
-    c[0] -= 0.5  # (a constant changes the value part only)
+    R0 = R[0]  # the values pick the branches
+    cos_theta = np.clip(0.5 * (R0[:, 0, 0] + R0[:, 1, 1] + R0[:, 2, 2]) - 0.5, -1.0, 1.0)
+    sin2_theta = (_sin_axis(R0) ** 2).sum(-1)
+    diagonal = np.stack([R0[:, 0, 0], R0[:, 1, 1], R0[:, 2, 2]], -1)
+    regime = np.where(cos_theta >= 0, np.where(sin2_theta < _SMALL_S2, 3, 4), np.argmax(diagonal, axis=-1))
     with np.errstate(all="ignore"):
-        s2 = _dot(a, a)  # sin(theta)^2
-        diagonal = np.stack([R[0, :, 0, 0], R[0, :, 1, 1], R[0, :, 2, 2]], -1)
-        regime = np.where(c[0] >= 0, np.where(s2[0] < _SMALL_S2, 3, 4), np.argmax(diagonal, axis=-1))
-        omega = _by_regime(regime, (a, s2, c, R), np.empty((4, N, 3)), _omega)
+        omega = _by_regime(regime, (R,), np.empty((4, N, 3)), _omega)
         t = _dot(omega, omega)  # theta^2
         g = _by_regime((t[0] >= _SMALL_T).astype(int), (t,), np.empty((4, N)), _g)
         wxp = _cross(omega, p)
         v = p - 0.5 * wxp + _mul(_scalar(g), _cross(omega, wxp))  # v = p - 1/2 w x p + g w x (w x p)
-    cos_theta = np.clip(c[0], -1.0, 1.0)
     bad = (cos_theta < 0) & (np.sqrt(1.0 - cos_theta**2) < 1e-6)  # kinik.kernel.se3's HALF_TURN_TOL rule
     out = np.concatenate([v, omega], axis=-1)
     out[:, bad] = np.nan
