@@ -94,8 +94,9 @@ def test_a_half_turn_is_reported():
 @pytest.mark.parametrize("angle", [0.5, 2.5] + NEAR_HALF_TURN + NEAR_RIGHT_ANGLE)
 def test_second_derivative_is_the_kernels(angle):
     # kinik.kernel.se3.jlog6_derivative: the chain rule on Pinocchio's log3 and closed forms, an independent route
-    # (a 60-digit reference puts both within 1e-13 here: this one 2e-15, the kernel 7e-14 at 3.1 rad). The 1e-15 noise: a rotation block slightly off SO(3),
-    # as products of poses give (the two log3s read it differently by ~noise / (pi - angle))
+    # (a 60-digit reference puts both within 1e-13 here: this one 2e-15, the kernel 7e-14 at 3.1 rad).
+    # The 1e-15 noise: a rotation block slightly off SO(3), as products of poses give (the two log3s read it
+    # differently by ~noise / (pi - angle))
     rng = np.random.default_rng(int(angle * 1e6) + 11)
     out = np.empty((6, 6))
     for noise in (0.0, 0.0, 1e-15, 1e-15):
