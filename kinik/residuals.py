@@ -83,7 +83,7 @@ def _checked_transform(arr: np.ndarray) -> np.ndarray:
     if code == 3:
         err = float(np.abs(arr[:3, :3] @ arr[:3, :3].T - np.eye(3)).max())
         raise InvalidInputError(
-            f"target 4x4 matrix is not a rigid transform: its 3x3 block is not a rotation (max |R R^T - I| = "
+            f"target 4x4 matrix is not a homogeneous transform: its 3x3 block is not a rotation (max |R R^T - I| = "
             f"{err:.3g}, tolerance {ROTATION_TOL:g}; det R = {np.linalg.det(arr[:3, :3]):.6g}). Build it with "
             "pinocchio.SE3 or from a quaternion or rpy angles rather than rounded numbers")
     return out

@@ -304,10 +304,13 @@ def _kernel_refusal(robot, frame, constraints, residual, q0) -> str | None:
     """Why the kernel cannot take this solve (None: it can)."""
     if isinstance(residual, Residual) and type(residual) not in RESIDUALS.values():
         return f"the residual is a {type(residual).__name__}, not one of kinik's {', '.join(RESIDUALS)}"
+    fid = robot.frame_id(frame)
     for c in _as_list(constraints):
         if not isinstance(c, Plane):
             return (f"constraint {c!r} is not a kinik.Plane or kinik.Coordinate (Python constraints run on the "
                     "Pinocchio path)")
+        if c.bind(robot).frame_id != fid:
+            return f"{c!r} constrains another frame than the solved one (the kernel constrains the solved frame)"
     return None
 
 
@@ -320,17 +323,17 @@ def _as_list(constraints) -> list:
 
 
 def _planes(robot: Robot, constraints, frame) -> np.ndarray:
-    """(m, 4) rows n_x n_y n_z offset of the planes, each on the solve's frame."""
+    """(m, 4) rows n_x n_y n_z offset of the planes (each on the solved frame)."""
+    if constraints is None:
+        return _NO_PLANES
     rows = []
-    fid = robot.frame_id(frame)
     for c in _as_list(constraints):
-        bound = c.bind(robot)
-        if bound.frame_id != fid:
-            raise ConstraintError(f"{c!r} constrains frame {bound.frame!r}, not the solved frame "
-                                  f"{robot.frame_name(fid)!r}: the kernel handles planes on the solved frame; "
-                                  "use backend='pinocchio'")
+        bound = c.bind(robot)  # (on the solved frame: see _kernel_refusal)
         rows.append([*bound.normal, bound.offset])
     return np.array(rows, dtype=float).reshape(-1, 4)
+
+
+_NO_PLANES = np.zeros((0, 4))  # (never written)
 
 
 def _locked_arm(robot: Robot, locked: Mapping) -> Robot:

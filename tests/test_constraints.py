@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from scipy.optimize import minimize
 
 import kinik
 from kinik import ConstraintError, Coordinate, FunctionConstraint, Plane
+
+# these tests read every iterate: record the path (off by default)
+solve = functools.partial(kinik.solve, record_path=True)
 
 Q0 = np.array([0.0, 2.9, 1.3, 4.2, 1.4, 0.0])
 FK_Q0 = np.array([-0.269895400271165, -0.232693755610215, 0.619562132325957])
@@ -106,14 +111,14 @@ def test_bad_coordinate_and_unbound_use():
 def test_wrong_shapes_get_a_clear_error(robot):
     wrong_c = FunctionConstraint(lambda q: np.zeros(2), lambda q: np.zeros((1, 6)), size=1, name="wrong_c")
     with pytest.raises(ConstraintError, match=r"fun\(q\) must return 1 value"):
-        kinik.solve(robot, TARGET, q0=Q0, residual="position", constraints=[wrong_c])
+        solve(robot, TARGET, q0=Q0, residual="position", constraints=[wrong_c])
     wrong_A = FunctionConstraint(lambda q: np.zeros(1), lambda q: np.zeros((6, 1)), size=1)
     with pytest.raises(ConstraintError, match=r"1 x 6 array \(size x nv"):
-        kinik.solve(robot, TARGET, q0=Q0, residual="position", constraints=[wrong_A])
+        solve(robot, TARGET, q0=Q0, residual="position", constraints=[wrong_A])
     with pytest.raises(ConstraintError, match="size must be a positive integer"):
         FunctionConstraint(lambda q: 0, lambda q: 0, size=0)
     with pytest.raises(ConstraintError, match="not a kinik constraint"):
-        kinik.solve(robot, TARGET, q0=Q0, residual="position", constraints=[(0, 1, 0)])
+        solve(robot, TARGET, q0=Q0, residual="position", constraints=[(0, 1, 0)])
 
     class Bad:  # the protocol without kinik's base class: solve() checks its shapes too
         size = 2
@@ -122,14 +127,14 @@ def test_wrong_shapes_get_a_clear_error(robot):
             return np.zeros(1), np.zeros((1, 6))
 
     with pytest.raises(ConstraintError, match=r"shape \(2,\)"):
-        kinik.solve(robot, TARGET, q0=Q0, residual="position", constraints=[Bad()])
+        solve(robot, TARGET, q0=Q0, residual="position", constraints=[Bad()])
 
 
 # ------------------------------------------------------------------------ the paper's case
 @pytest.mark.parametrize("method", METHODS + ("newton-raphson",))
 def test_papers_case_reaches_the_projection_of_the_target(robot, method):
     plane = Plane(normal=(0, 1, 0), offset=C)
-    res = kinik.solve(robot, TARGET, q0=Q0, method=method, residual="position", constraints=[plane])
+    res = solve(robot, TARGET, q0=Q0, method=method, residual="position", constraints=[plane])
     p = robot.fk(res.q).translation
     assert res.success, res.message
     assert abs(p[1] - C) < 1e-9 and res.constraint_violation < 1e-9
@@ -144,7 +149,7 @@ def test_papers_case_reaches_the_projection_of_the_target(robot, method):
 
 def test_newton_converges_quadratically_on_the_papers_case(robot):
     plane = Plane(normal=(0, 1, 0), offset=C)
-    res = kinik.solve(robot, TARGET, q0=Q0, method="newton", residual="position", constraints=[plane])
+    res = solve(robot, TARGET, q0=Q0, method="newton", residual="position", constraints=[plane])
     solution = np.array([-0.2, C, 0.4])
     e = np.array([np.linalg.norm(robot.fk(q).translation - solution) for q in res.path])
     pairs = [(a, b) for a, b in zip(e[:-1], e[1:]) if 1e-10 < a < 1e-2]
@@ -157,8 +162,8 @@ def test_newton_converges_quadratically_on_the_papers_case(robot):
 def test_target_on_the_plane_gives_the_unconstrained_answer(robot):
     on_plane = np.array([-0.2, C, 0.4])
     for method in METHODS:
-        res_c = kinik.solve(robot, on_plane, q0=Q0, method=method, residual="position", constraints=[Coordinate("y", C)])
-        res_u = kinik.solve(robot, on_plane, q0=Q0, method=method, residual="position")
+        res_c = solve(robot, on_plane, q0=Q0, method=method, residual="position", constraints=[Coordinate("y", C)])
+        res_u = solve(robot, on_plane, q0=Q0, method=method, residual="position")
         assert res_c.success and res_u.success
         assert np.allclose(robot.fk(res_c.q).translation, robot.fk(res_u.q).translation, atol=2e-6)
         assert res_c.position_error < 1e-6 and res_c.constraint_violation < 1e-9
@@ -166,7 +171,7 @@ def test_target_on_the_plane_gives_the_unconstrained_answer(robot):
 
 
 def test_one_constraint_need_not_be_in_a_list(robot):
-    res = kinik.solve(robot, TARGET, q0=Q0, method="gauss-newton", residual="position", constraints=Coordinate("y", C))
+    res = solve(robot, TARGET, q0=Q0, method="gauss-newton", residual="position", constraints=Coordinate("y", C))
     assert res.success and res.constraint_violation < 1e-9
 
 
@@ -174,7 +179,7 @@ def test_one_constraint_need_not_be_in_a_list(robot):
 @pytest.mark.parametrize("method", METHODS)
 def test_two_planes_hold_and_the_kkt_conditions_too(robot, method):
     cons = [Coordinate("y", C), Plane(normal=(1, 0, 1), offset=0.25)]
-    res = kinik.solve(robot, TARGET, q0=Q0, method=method, residual="position", constraints=cons)
+    res = solve(robot, TARGET, q0=Q0, method=method, residual="position", constraints=cons)
     p = robot.fk(res.q).translation
     assert res.success, res.message
     assert abs(p[1] - C) < 1e-9 and abs(p[0] + p[2] - 0.25) < 1e-9
@@ -188,14 +193,14 @@ def test_two_planes_hold_and_the_kkt_conditions_too(robot, method):
 
 def test_the_same_plane_twice_is_redundant_not_contradictory(robot):
     cons = [Coordinate("y", C), Plane(normal=(0, 2, 0), offset=2 * C)]
-    res = kinik.solve(robot, TARGET, q0=Q0, method="gauss-newton", residual="position", constraints=cons)
+    res = solve(robot, TARGET, q0=Q0, method="gauss-newton", residual="position", constraints=cons)
     assert res.success and res.constraint_violation < 1e-9
     assert np.allclose(robot.fk(res.q).translation, [-0.2, C, 0.4], atol=1e-7)
 
 
 @pytest.mark.parametrize("method", METHODS)
 def test_plane_out_of_reach_fails_with_a_message(robot, method):
-    res = kinik.solve(robot, TARGET, q0=Q0, method=method, residual="position", constraints=[Coordinate("y", 2.0)])
+    res = solve(robot, TARGET, q0=Q0, method=method, residual="position", constraints=[Coordinate("y", 2.0)])
     assert not res.success
     assert "infeasible" in res.message and "out of reach" in res.message
     assert res.constraint_violation > 1.0  # reported: the arm reaches y = 0.91 at most
@@ -205,7 +210,7 @@ def test_plane_out_of_reach_fails_with_a_message(robot, method):
 @pytest.mark.parametrize("method", METHODS)
 def test_contradictory_constraints_fail_with_a_message(robot, method):
     cons = [Coordinate("y", 0.0), Plane(normal=(0, -1, 0), offset=-0.1)]  # y = 0 and y = 0.1
-    res = kinik.solve(robot, TARGET, q0=Q0, method=method, residual="position", constraints=cons)
+    res = solve(robot, TARGET, q0=Q0, method=method, residual="position", constraints=cons)
     assert not res.success
     assert "contradictory" in res.message
     assert res.constraint_violation > 0.04
@@ -216,7 +221,7 @@ def test_pose_target_with_a_plane_newton_on_the_matrix_residual(robot):
     T = robot.fk(robot.random_configuration(11))
     plane = Coordinate("z", T.translation[2] + 0.05)  # the pose itself is off the plane
     for method in ("newton", "gauss-newton"):
-        res = kinik.solve(robot, T, q0=Q0, method=method, residual="matrix", constraints=[plane])
+        res = solve(robot, T, q0=Q0, method=method, residual="matrix", constraints=[plane])
         assert res.success, res.message
         assert abs(robot.fk(res.q).translation[2] - plane.offset) < 1e-9
 
@@ -224,7 +229,7 @@ def test_pose_target_with_a_plane_newton_on_the_matrix_residual(robot):
 def test_a_plane_on_another_frame(robot):
     frame = "link_4"
     plane = Coordinate("z", 0.5, frame=frame)
-    res = kinik.solve(robot, TARGET, q0=Q0, method="gauss-newton", residual="position", constraints=[plane])
+    res = solve(robot, TARGET, q0=Q0, method="gauss-newton", residual="position", constraints=[plane])
     assert res.success, res.message
     assert abs(robot.fk(res.q, frame).translation[2] - 0.5) < 1e-9
 
@@ -233,7 +238,7 @@ def test_a_plane_on_another_frame(robot):
 def test_locked_joint_with_a_plane(robot, locking):
     locked = {robot.joint_names[0]: 0.1}
     plane = Coordinate("y", C)
-    res = kinik.solve(robot, TARGET, q0=Q0, method="gauss-newton", residual="position", constraints=[plane],
+    res = solve(robot, TARGET, q0=Q0, method="gauss-newton", residual="position", constraints=[plane],
                       locked=locked, locking=locking)
     assert res.success, res.message
     assert res.q[0] == pytest.approx(0.1)
@@ -245,10 +250,10 @@ def test_function_constraint_equals_the_plane_and_works_when_locked(robot):
     fun = FunctionConstraint(lambda q: plane.value(q), lambda q: plane.jacobian(q), size=1,
                              hess=lambda q, lam: plane.second_order(q, lam), name="y")
     for method in ("newton", "gauss-newton"):
-        a = kinik.solve(robot, TARGET, q0=Q0, method=method, residual="position", constraints=[fun])
-        b = kinik.solve(robot, TARGET, q0=Q0, method=method, residual="position", constraints=[plane])
+        a = solve(robot, TARGET, q0=Q0, method=method, residual="position", constraints=[fun])
+        b = solve(robot, TARGET, q0=Q0, method=method, residual="position", constraints=[plane])
         assert a.success and np.allclose(a.q, b.q, atol=1e-9) and np.allclose(a.multipliers, b.multipliers)
-    res = kinik.solve(robot, TARGET, q0=Q0, method="gauss-newton", residual="position", constraints=[fun],
+    res = solve(robot, TARGET, q0=Q0, method="gauss-newton", residual="position", constraints=[fun],
                       locked={robot.joint_names[5]: 0.0})
     assert res.success and abs(robot.fk(res.q).translation[1] - C) < 1e-9
 
@@ -258,7 +263,7 @@ def test_joint_space_function_constraint(panda):
     con = FunctionConstraint(lambda q: np.array([q[0] - q[2]]), lambda q: np.eye(7)[0:1] - np.eye(7)[2:3], size=1)
     rng = np.random.default_rng(2)
     target = panda.fk(panda.random_configuration(rng)).translation
-    res = kinik.solve(panda, target, q0=panda.neutral(), method="gauss-newton", residual="position", constraints=[con])
+    res = solve(panda, target, q0=panda.neutral(), method="gauss-newton", residual="position", constraints=[con])
     assert res.success, res.message
     assert abs(res.q[0] - res.q[2]) < 1e-9
     assert panda.within_limits(res.q)
@@ -272,7 +277,7 @@ def test_joint_limits_hold_with_constraints(panda):
         target = panda.fk(panda.random_configuration(rng)).translation
         plane = Plane(normal=rng.normal(size=3), point=p0)
         for method in METHODS:
-            res = kinik.solve(panda, target, q0=q0, method=method, residual="position", constraints=[plane])
+            res = solve(panda, target, q0=q0, method=method, residual="position", constraints=[plane])
             assert panda.within_limits(res.q, tol=0.0)
             assert np.all(np.array([panda.within_limits(q, tol=0.0) for q in res.path]))
             if res.success:
@@ -315,7 +320,7 @@ def test_agrees_with_slsqp_on_random_cases(robot, method):
         target = pb + d * n
         plane = Plane(normal=n, point=pb)
         con = plane.bind(robot)
-        res = kinik.solve(robot, target, q0=q0, method=method, residual="position", constraints=[plane])
+        res = solve(robot, target, q0=q0, method=method, residual="position", constraints=[plane])
         assert res.success, res.message
         assert res.constraint_violation < 1e-9
         ref, fun = _slsqp(robot, target, con, q0)

@@ -11,12 +11,17 @@ import subprocess
 import sys
 from pathlib import Path
 
+import functools
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 import kinik
 from kinik.errors import InvalidInputError, LockError, UnknownNameError
+
+# these tests read every iterate: record the path (off by default)
+solve = functools.partial(kinik.solve, record_path=True)
 
 ROOT = Path(__file__).resolve().parents[1]
 METHODS = [  # (method, residual): every method with a residual it accepts
@@ -85,7 +90,7 @@ def test_locked_robot_reaches_99_percent(name, lock):
     assert arm.nv == full.nv - len(lock) and arm.parent is full and arm.locked == lock
     ok = 0
     for i, T in enumerate(targets(full, arm, 100, seed=1)):
-        res = kinik.solve(arm, T, restarts=100, rng=i)
+        res = solve(arm, T, restarts=100, rng=i)
         assert res.q.shape == (arm.nq,)  # a reduced robot takes and returns its own q
         q_full = arm.expand(res.q)
         assert q_full.shape == (full.nq,) and holds_locked(full, q_full, lock)
@@ -103,15 +108,15 @@ def test_solve_with_locked_takes_and_returns_full_q(name, lock):
     arm = full.lock(lock)
     for i, T in enumerate(targets(full, arm, 20, seed=2)):
         q0 = full.random_configuration(i)  # any full q0: its locked entries are replaced
-        res = kinik.solve(full, T, q0=q0, locked=lock, restarts=100, rng=i)
+        res = solve(full, T, q0=q0, locked=lock, restarts=100, rng=i)
         assert res.q.shape == (full.nq,) and holds_locked(full, res.q, lock)
         assert reached(full, res.q, T)
         assert res.path.shape[1] == full.nq and all(holds_locked(full, q, lock) for q in res.path)
-        alone = kinik.solve(arm, T, q0=arm.reduce(q0), restarts=100, rng=i)  # reduce drops the locked entries
+        alone = solve(arm, T, q0=arm.reduce(q0), restarts=100, rng=i)  # reduce drops the locked entries
         assert np.array_equal(arm.expand(alone.q), res.q)
     # no q0: the reduced robot's own default start, in both forms
-    res = kinik.solve(full, T, locked=lock)
-    assert np.array_equal(res.q, arm.expand(kinik.solve(arm, T).q))
+    res = solve(full, T, locked=lock)
+    assert np.array_equal(res.q, arm.expand(solve(arm, T).q))
 
 
 @pytest.mark.parametrize("method,residual", METHODS)
@@ -119,7 +124,7 @@ def test_solve_with_locked_takes_and_returns_full_q(name, lock):
 def test_every_method_and_residual_on_a_locked_robot(name, lock, method, residual):
     full = robot(name)
     arm = full.lock(lock)
-    ok = sum(reached(arm, kinik.solve(arm, T, method=method, residual=residual, restarts=50, rng=i).q, T)
+    ok = sum(reached(arm, solve(arm, T, method=method, residual=residual, restarts=50, rng=i).q, T)
              for i, T in enumerate(targets(full, arm, 12, seed=3, position=residual == "position")))
     assert ok >= 11, f"{method}/{residual} on {name} locked {lock}: {ok}/12"
 
@@ -129,8 +134,8 @@ def test_newton_on_the_pose_residual_works_on_a_locked_robot():
     lock = {"panda_joint3": 0.4}
     arm = full.lock(lock)
     T = full.fk(arm.expand(arm.random_configuration(3)))
-    for res in (kinik.solve(arm, T, method="newton", residual="pose", restarts=50, rng=0),
-                kinik.solve(full, T, method="newton", residual="pose", locked=lock, locking="zero-column",
+    for res in (solve(arm, T, method="newton", residual="pose", restarts=50, rng=0),
+                solve(full, T, method="newton", residual="pose", locked=lock, locking="zero-column",
                             restarts=50, rng=0)):
         q = res.q if res.q.size == full.nq else arm.expand(res.q)
         assert np.linalg.norm(pin.log6(full.fk(q).actInv(T)).vector) < 1e-6 and q[2] == 0.4
@@ -158,9 +163,10 @@ def test_zero_column_follows_the_reduced_iterates(name, lock, method, residual):
         q_target = arm.random_configuration(rng)
         T = full.fk(arm.expand(q_target))
         q0 = np.clip(arm.expand(pin.integrate(arm.model, q_target, rng.normal(0, 0.2, arm.nv))), full.lower, full.upper)
-        kw = dict(q0=q0, method=method, residual=residual, locked=lock, tol=1e-10)
-        red = kinik.solve(full, T, locking="reduced", **kw)
-        zc = kinik.solve(full, T, locking="zero-column", **kw)
+        # both on the Pinocchio path (zero-column runs only there): the same random restarts
+        kw = dict(q0=q0, method=method, residual=residual, locked=lock, tol=1e-10, backend="pinocchio")
+        red = solve(full, T, locking="reduced", **kw)
+        zc = solve(full, T, locking="zero-column", **kw)
         assert holds_locked(full, zc.q, lock) and all(holds_locked(full, q, lock) for q in zc.path)
         if touches_limit(full, red.path) or touches_limit(full, zc.path) or not red.success:
             continue
@@ -194,9 +200,9 @@ def test_overwrite_reaches_the_reduced_solution(name, lock, method):
         tested += 1
         T = arm.fk(q_target)
         q0 = np.clip(arm.expand(pin.integrate(arm.model, q_target, rng.normal(0, 0.02, arm.nv))), full.lower, full.upper)
-        red = kinik.solve(full, T, q0=q0, method=method, locked=lock, tol=1e-10)
-        ov = kinik.solve(full, T, q0=q0, method=method, locked=lock, locking="overwrite", tol=1e-10)
-        zc = kinik.solve(full, T, q0=q0, method=method, locked=lock, locking="zero-column", tol=1e-10)
+        red = solve(full, T, q0=q0, method=method, locked=lock, tol=1e-10)
+        ov = solve(full, T, q0=q0, method=method, locked=lock, locking="overwrite", tol=1e-10)
+        zc = solve(full, T, q0=q0, method=method, locked=lock, locking="zero-column", tol=1e-10)
         assert red.success and ov.success and zc.success, (red.message, ov.message, zc.message)
         assert holds_locked(full, ov.q, lock) and holds_locked(full, zc.q, lock)
         assert np.abs(ov.q - red.q).max() < 1e-6 and np.abs(zc.q - red.q).max() < 1e-6
@@ -221,7 +227,7 @@ def test_first_step_is_the_papers_formula():
     J0[:, 2] = 0.0
     want_zc = q0 - np.linalg.pinv(J0) @ F
     for locking, want in (("overwrite", want_ov), ("zero-column", want_zc), ("reduced", want_zc)):
-        res = kinik.solve(full, T, q0=q0, method="newton-raphson", residual="matrix", locked=lock, locking=locking,
+        res = solve(full, T, q0=q0, method="newton-raphson", residual="matrix", locked=lock, locking=locking,
                           max_iter=1)
         assert np.abs(res.path[1] - want).max() < 1e-12, locking
     assert np.abs(want_ov - want_zc).max() > 1e-4  # two different steps
@@ -232,8 +238,8 @@ def test_treatments_share_the_default_start_and_restarts():
     full, lock = robot("panda"), {"panda_joint3": 0.4}
     arm = full.lock(lock)
     for i, T in enumerate(targets(full, arm, 5, seed=6)):
-        red = kinik.solve(full, T, locked=lock, restarts=20, rng=i, max_iter=8)
-        zc = kinik.solve(full, T, locked=lock, locking="zero-column", restarts=20, rng=i, max_iter=8)
+        red = solve(full, T, locked=lock, restarts=20, rng=i, max_iter=8)
+        zc = solve(full, T, locked=lock, locking="zero-column", restarts=20, rng=i, max_iter=8)
         assert red.starts == zc.starts and np.abs(red.q - zc.q).max() < 1e-9
         assert np.array_equal(red.path[0], zc.path[0])
 
@@ -258,7 +264,7 @@ def test_continuous_joints_lock_by_angle():
     # solve with a locked continuous joint: full q, (cos, sin) exactly
     T = full.fk(arm.expand(arm.random_configuration(8)))
     for locking in kinik.solvers.LOCKING:
-        res = kinik.solve(full, T, locked=arm.locked, locking=locking, restarts=50)
+        res = solve(full, T, locked=arm.locked, locking=locking, restarts=50)
         assert reached(full, res.q, T) and holds_locked(full, res.q, arm.locked), locking
 
 
@@ -334,7 +340,7 @@ def test_unknown_joint_lists_the_joints():
         full.lock({"panda_joint9": 0.0})
     assert "panda_joint9" in str(err.value) and all(n in str(err.value) for n in full.joint_names)
     with pytest.raises(LockError, match="panda_joint1"):
-        kinik.solve(full, full.fk(full.neutral()), locked={"joint_3": 0.4})
+        solve(full, full.fk(full.neutral()), locked={"joint_3": 0.4})
     with pytest.raises(LockError, match="indices go from 0 to 6"):
         full.lock({7: 0.0})
 
@@ -345,7 +351,7 @@ def test_locked_value_outside_limits():
         full.lock({"joint_3": 0.4})
     for locking in kinik.solvers.LOCKING:
         with pytest.raises(LockError, match="outside its limits"):
-            kinik.solve(full, full.fk(full.neutral()), locked={"joint_2": 6.0}, locking=locking)
+            solve(full, full.fk(full.neutral()), locked={"joint_2": 6.0}, locking=locking)
     with pytest.raises(LockError, match="must be a number"):
         full.lock({"joint_3": "high"})
     with pytest.raises(LockError, match="finite"):
@@ -378,9 +384,9 @@ def test_expand_and_reduce_check_sizes():
     with pytest.raises(LockError, match="robot.lock"):
         robot("kinova_j2n6s300").expand(np.zeros(6))  # not a locked robot
     with pytest.raises(InvalidInputError, match="q0"):
-        kinik.solve(full, full.fk(full.neutral()), q0=np.zeros(5), locked={"panda_joint3": 0.4})
+        solve(full, full.fk(full.neutral()), q0=np.zeros(5), locked={"panda_joint3": 0.4})
     with pytest.raises(UnknownNameError, match="zero-column"):
-        kinik.solve(full, full.fk(full.neutral()), locked={"panda_joint3": 0.4}, locking="zero-columns")
+        solve(full, full.fk(full.neutral()), locked={"panda_joint3": 0.4}, locking="zero-columns")
 
 
 # ------------------------------------------------------------------ the example

@@ -83,9 +83,9 @@ def test_exact_newton_converges_quadratically_where_gauss_newton_is_linear(robot
     target = robots["kinova_j2n6s300"].fk(robots["kinova_j2n6s300"].random_configuration(3))
     start = arm.random_configuration(5)
     newton = kinik.solve(arm, target, q0=start, method="newton", residual=residual, tol=1e-14, max_iter=200,
-                         restarts=0)
+                         restarts=0, record_path=True)
     gn = kinik.solve(arm, target, q0=start, method="gauss-newton", residual=residual, tol=1e-14, max_iter=200,
-                     restarts=0)
+                     restarts=0, record_path=True)
     assert newton.error > 0.1 and abs(newton.error - gn.error) < 1e-6  # same local minimum, F != 0 there
     e = _errors_to_solution(arm, newton.path, newton.q)
     window = [k for k in range(len(e) - 1) if 1e-7 < e[k] < 1e-2]

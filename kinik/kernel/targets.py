@@ -21,7 +21,8 @@ def rigid_transform(A, out):
     not (0, 0, 0, 1), 3 R not a rotation (max |R R^T - I| > ROTATION_TOL, or det R < 0).
 
     One Newton step of the polar decomposition, R <- R (3 I - R^T R) / 2, brings an error e in
-    R^T R = I down to ~e^2 (1e-6 -> 1e-12); a second one to rounding.
+    R^T R = I down to ~e^2 (1e-6 -> 1e-12); a second one to rounding. A rotation already orthonormal
+    to 1e-14 is kept bit for bit.
     """
     for i in range(4):
         for j in range(4):
@@ -41,8 +42,8 @@ def rigid_transform(A, out):
     if worst > ROTATION_TOL or det < 0.0:
         return 3
     out[3, 3] = 1.0
-    if worst == 0.0:
-        return 0
+    if worst <= 1e-14:  # orthonormal to rounding already (an SE3's rotation): kept as is, so that checking
+        return 0         # a checked target again changes nothing
     R = np.empty((3, 3))
     for _ in range(2):
         for i in range(3):
