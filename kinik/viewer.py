@@ -40,16 +40,17 @@ import subprocess
 import sys
 import threading
 import time
+from html import escape as html_escape
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from .errors import InvalidInputError, KinikError
+from .errors import InvalidInputError, KinikError, UnknownNameError
 from .robot import Robot
 
-__all__ = ["Viewer", "ViewerError", "view_command", "COLORS", "HOST"]
+__all__ = ["Viewer", "ViewerError", "view_command", "frame_camera", "COLORS", "HOST"]
 
 #: the only interface the server listens on
 HOST = "127.0.0.1"
@@ -66,6 +67,20 @@ _INSTALL_HINT = "kinik's viewer needs meshcat: pip install 'kinik[viewer]' (or p
 #: seconds to wait for the server to start, and for it to answer one command
 _START_TIMEOUT = 20.0
 _REPLY_TIMEOUT_MS = 60_000
+#: seconds between two looks at kinik's own server process while a reply is awaited
+_ALIVE_POLL = 0.1
+
+#: meshcat's camera (a three.js PerspectiveCamera): 75 deg vertical field of view
+_FOV_Y = np.radians(75.0)
+#: the width / height the default camera frames for: 3:2 (a 16:9 window shows more at the sides,
+#: a 4:3 one reaches into the margin: 0.9 x 1.5 / (4/3) = 1.01 of its half-width)
+_FRAME_ASPECT = 1.5
+#: the share of the view's half-height (and half-width) the framed scene may fill
+_FILL = 0.9
+#: the default view direction, from the scene's centre towards the camera (world, z up): three-quarter, from -y
+_VIEW_FROM = np.array([1.1, -0.9, 0.5])
+#: at most this many configurations of a played path are used to frame the camera
+_FRAME_SAMPLES = 40
 
 
 class ViewerError(KinikError, RuntimeError):
@@ -119,12 +134,20 @@ except KeyboardInterrupt:
 """
 
 
+def _check_port(port: Any) -> int | None:
+    """`port` as an int in 1..65535, or None; else InvalidInputError (True is not a port)."""
+    if port is None:
+        return None
+    if isinstance(port, (bool, np.bool_)) or not isinstance(port, (int, np.integer)) or not 0 < port < 65536:
+        raise InvalidInputError(f"port must be an int in 1..65535 or None (the first free one from 7000), got {port!r}")
+    return int(port)
+
+
 class _Server:
     """A meshcat server subprocess listening on 127.0.0.1: `zmq_url`, `web_url`, `pid`, `stop()`."""
 
     def __init__(self, port: int | None = None, timeout: float = _START_TIMEOUT):
-        if port is not None and not (isinstance(port, int) and 0 < port < 65536):
-            raise InvalidInputError(f"port must be an int in 1..65535 or None (the first free one from 7000), got {port!r}")
+        port = _check_port(port)
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(
             [sys.executable, "-u", "-c", _SERVER_CODE, HOST, str(port or 0), str(os.getpid())],
@@ -169,6 +192,13 @@ class _Server:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
+    def ended(self) -> "ViewerError":
+        """The error to raise once the process is gone: its pid, exit code and last lines."""
+        said = [line for line in self.log if not line.startswith(("zmq_url=", "web_url="))]
+        tail = (":\n  " + "\n  ".join(said)) if said else ""
+        return ViewerError(f"the meshcat server (pid {self.pid}) has ended (exit code {self.proc.poll()}){tail}; "
+                           "make a new Viewer(robot)")
+
     def stop(self) -> None:
         """End the process (SIGTERM, then SIGKILL after 3 s) and wait for it. Idempotent."""
         atexit.unregister(self.stop)
@@ -179,6 +209,67 @@ class _Server:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
+
+
+class _WatchedSocket:
+    """meshcat's REQ socket to kinik's own server, which gives up at once when that process is gone.
+
+    meshcat sends a command and then blocks in recv() for the reply; a dead server
+    never replies. This proxy checks the process before each send and, while it
+    waits for a reply, every _ALIVE_POLL s: a dead server is a ViewerError within
+    that time, not after the reply timeout. Everything else goes to the socket.
+    """
+
+    def __init__(self, sock, server: _Server, timeout_ms: int = _REPLY_TIMEOUT_MS):
+        self._sock, self._server, self._timeout_ms = sock, server, timeout_ms
+
+    def __getattr__(self, name: str):
+        return getattr(self._sock, name)
+
+    def _require_alive(self) -> None:
+        if not self._server.alive():
+            raise self._server.ended()
+
+    def send(self, *args, **kwargs):
+        self._require_alive()
+        return self._sock.send(*args, **kwargs)
+
+    def send_multipart(self, *args, **kwargs):
+        self._require_alive()
+        return self._sock.send_multipart(*args, **kwargs)
+
+    def recv(self, *args, **kwargs):
+        import zmq
+
+        deadline = time.monotonic() + self._timeout_ms / 1000
+        while not self._sock.poll(int(_ALIVE_POLL * 1000), zmq.POLLIN):
+            self._require_alive()
+            if time.monotonic() > deadline:
+                raise zmq.Again()
+        return self._sock.recv(*args, **kwargs)
+
+
+def _writable(filename: Any, name: str = "filename") -> Path:
+    """`filename` as a Path, checked before any work is done: a str or path-like, not a folder,
+    in a folder that exists, and openable for writing. Raises InvalidInputError naming `name`."""
+    if not isinstance(filename, (str, os.PathLike)) or not str(filename).strip():
+        raise InvalidInputError(f"{name} must be a file name (str or path), got {filename!r}")
+    out = Path(filename)
+    if out.is_dir():
+        raise InvalidInputError(f"cannot write {name} {str(out)!r}: it is a folder; name a file in it")
+    folder = out.parent
+    if not folder.is_dir():
+        what = "is not a folder" if folder.exists() else "does not exist"
+        raise InvalidInputError(f"cannot write {name} {str(out)!r}: the folder {str(folder)!r} {what}")
+    existed = out.exists()
+    try:
+        with open(out, "ab"):  # opened to append: an existing file is left as it is until the real write
+            pass
+    except OSError as err:
+        raise InvalidInputError(f"cannot write {name} {str(out)!r}: {err.strerror or err}") from None
+    if not existed:
+        out.unlink()  # the check leaves nothing behind
+    return out
 
 
 def _check_server(zmq_url: str, timeout: float = 3.0) -> None:
@@ -258,6 +349,40 @@ def _as_points(points: Any) -> np.ndarray:
     return arr
 
 
+def _finite(value: Any, name: str) -> float:
+    """A real number (not a bool), finite; else InvalidInputError naming `name`."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(value):
+        raise InvalidInputError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _positive(value: Any, name: str, zero: bool = False) -> float:
+    """A finite number > 0 (>= 0 if `zero`); else InvalidInputError naming `name`."""
+    x = _finite(value, name)
+    if not (x >= 0 if zero else x > 0):
+        raise InvalidInputError(f"{name} must be {'>= 0' if zero else '> 0'}, got {value!r}")
+    return x
+
+
+def _vector3(value: Any, name: str) -> np.ndarray:
+    """A finite 3-vector (m); else InvalidInputError naming `name`."""
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        v = np.array([])
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise InvalidInputError(f"{name} must be a 3-vector of finite numbers (m), got {value!r}")
+    return v
+
+
+def _check_name(name: Any) -> str:
+    """A scene node's name: a non-empty str without '/'."""
+    if not isinstance(name, str) or not name or "/" in name:
+        raise InvalidInputError(f"a marker's or path's name is a non-empty str without '/', got {name!r}")
+    return name
+
+
 def _tube(points: np.ndarray, radius: float, sides: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """A triangle mesh (vertices (n, 3), faces (m, 3)) of a tube of `radius` (m) along a polyline:
     one open prism of `sides` faces per segment (zero-length segments skipped)."""
@@ -281,6 +406,43 @@ def _tube(points: np.ndarray, radius: float, sides: int = 8) -> tuple[np.ndarray
     if not vertices:  # every point the same: a speck
         return _tube(np.array([points[0], points[0] + [radius, 0, 0]]), radius, sides)
     return np.vstack(vertices), np.vstack(faces)
+
+
+def frame_camera(
+    points: Any,
+    pad: float = 0.0,
+    view_from: Sequence[float] = _VIEW_FROM,
+    aspect: float = _FRAME_ASPECT,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(camera position, look-at point) (world, m) at which every point, padded by `pad` (m),
+    fits in meshcat's 75 deg view seen from the direction `view_from`.
+
+    Across the view (x to the right, y up, z towards the camera, from the look-at point c)
+    a point fits when |y| + pad <= fill (D - z) tan(fov / 2) and |x| + pad <= fill (D - z)
+    aspect tan(fov / 2); D, the camera's distance from c, is the smallest that fits them all
+    (fill = 0.9, a margin). c starts at the middle of the points' bounding box and is moved
+    twice so that the points' image is centred.
+    """
+    P = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(P) == 0 or not np.all(np.isfinite(P)):
+        raise InvalidInputError("frame_camera needs at least one finite 3-vector (m)")
+    u = np.asarray(view_from, dtype=float)
+    u = u / np.linalg.norm(u)
+    right = np.cross(-u, [0.0, 0.0, 1.0])  # the view's x axis: horizontal (world z is up on screen)
+    right = right / np.linalg.norm(right) if np.linalg.norm(right) > 1e-9 else np.array([1.0, 0.0, 0.0])
+    up = np.cross(right, -u)
+    ty = _FILL * np.tan(_FOV_Y / 2)  # tan of the usable half-angle, vertically
+    tx = ty * aspect  # ... and horizontally
+    c = (P.min(axis=0) + P.max(axis=0)) / 2
+    for _ in range(3):
+        rel = P - c
+        x, y, z = rel @ right, rel @ up, rel @ u
+        D = float(np.max(np.maximum(z + (np.abs(y) + pad) / ty, z + (np.abs(x) + pad) / tx)))
+        D = max(D, float(np.max(z)) + 2 * pad + 0.05)  # never inside the scene
+        sx, sy = x / (D - z), y / (D - z)  # where each point lands, as tangents of its angle off the axis
+        mx, my = (sx.min() + sx.max()) / 2, (sy.min() + sy.max()) / 2
+        c = c + D * (mx * right + my * up)  # turn the axis onto the image's middle
+    return c + D * u, c
 
 
 def _stick_figure(model: pin.Model, ee_frame: int, radius: float = 0.02) -> pin.GeometryModel:
@@ -311,6 +473,29 @@ def _stick_figure(model: pin.Model, ee_frame: int, radius: float = 0.02) -> pin.
     return gm
 
 
+class _Inline:
+    """HTML that Jupyter shows inline (an object with `_repr_html_`); str() gives the HTML."""
+
+    def __init__(self, html: str):
+        self.html = html
+
+    def _repr_html_(self) -> str:
+        return self.html
+
+    def __str__(self) -> str:
+        return self.html
+
+
+def _iframe(height: int, src: str | None = None, srcdoc: str | None = None) -> str:
+    """A resizable iframe of `height` pixels on a page (src) or holding one (srcdoc)."""
+    if src is not None:
+        attr = f'src="{html_escape(src, quote=True)}"'
+    else:
+        attr = f'srcdoc="{html_escape(srcdoc, quote=True)}"'
+    return (f'<div style="height: {height}px; width: 100%; overflow: hidden; resize: both">'
+            f'<iframe {attr} style="width: 100%; height: 100%; border: none" title="kinik viewer"></iframe></div>')
+
+
 # ---------------------------------------------------------------------------- the viewer
 
 
@@ -324,13 +509,19 @@ class Viewer:
         zmq_url: connect to a meshcat server that is already running (e.g.
             "tcp://127.0.0.1:6000") instead of starting one; close() leaves it running.
         serve: False draws nothing live (no server): the scene is only recorded,
-            for `save_html` (what ``kinik view --html`` does).
+            for `save_html` / `static_html` (what ``kinik view --html`` does).
         open: open the page in the default web browser.
         verbose: print the page's URL.
 
     The scene is recorded as well as sent, so that `save_html` can rebuild it on
     a fresh server. Scene paths: the robot under "robot/visuals/<geometry name>",
     markers under "markers/<name>", polylines under "paths/<name>".
+
+    The camera frames what is drawn (`frame_camera`): the robot where it stands
+    (and along the last played path), its markers and its paths, re-framed as they
+    are added; `set_camera` fixes it instead. In Jupyter a Viewer as a cell's last
+    expression shows inline (an iframe on its loopback page); `snapshot()` shows
+    the self-contained scene, which needs no server (for notebooks kept offline).
     """
 
     def __init__(
@@ -345,6 +536,18 @@ class Viewer:
     ):
         if not isinstance(robot, Robot):
             raise InvalidInputError(f"Viewer needs a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
+        # every argument checked here, before meshcat is imported or a server started
+        port = _check_port(port)
+        if zmq_url is not None and not (isinstance(zmq_url, str) and zmq_url.startswith("tcp://")):
+            raise InvalidInputError(f"zmq_url must be None or a 'tcp://HOST:PORT' string, got {zmq_url!r}")
+        for name, value in (("serve", serve), ("open", open), ("verbose", verbose)):
+            if not isinstance(value, (bool, np.bool_)):
+                raise InvalidInputError(f"{name} must be True or False, got {value!r}")
+        if port is not None and (zmq_url is not None or not serve):
+            raise InvalidInputError("port is the port of the server kinik starts: give it without zmq_url and "
+                                    "with serve=True")
+        if zmq_url is not None and not serve:
+            raise InvalidInputError("zmq_url connects to a running server: it needs serve=True")
         self._mc, self._MeshcatVisualizer = _meshcat()
         self.robot = robot
         visual = robot.visual_model
@@ -353,9 +556,12 @@ class Viewer:
         if visual is None or visual.ngeoms == 0:
             visual = _stick_figure(robot.model, robot.frame_id())
         self._visual_model = visual
+        self._frame_data = (robot.model.createData(), visual.createData())  # for framing: robot.data stays the user's
         self._scene: dict[str, tuple[Any, np.ndarray | None]] = {}  # path -> (meshcat object or None, transform)
         self._properties: dict[tuple[str, str], Any] = {}  # (path, key) -> value, e.g. the grid's visibility
-        self._camera: tuple[np.ndarray, np.ndarray] = self._default_camera()
+        self._fixed_camera: tuple[np.ndarray, np.ndarray] | None = None  # set_camera's (position, target)
+        self._view_from = _VIEW_FROM  # the default camera's direction, from the scene towards it
+        self._extents: dict[str, np.ndarray] = {}  # scene path of a marker or path -> its points (m), for framing
         self.q = robot.neutral()  # the configuration shown now
         self._last_played: tuple[np.ndarray, float] | None = None
         self._server: _Server | None = None
@@ -368,7 +574,7 @@ class Viewer:
                     zmq_url = self._server.zmq_url
                 else:
                     _check_server(zmq_url)
-                self._vis, self._viz = self._connect(zmq_url)
+                self._vis, self._viz = self._connect(zmq_url, self._server)
             except BaseException:
                 self.close()
                 raise
@@ -396,21 +602,24 @@ class Viewer:
         return self._server.pid if self._server is not None and self._server.alive() else None
 
     # ------------------------------------------------------------------ connection
-    def _connect(self, zmq_url: str):
+    def _connect(self, zmq_url: str, server: _Server | None):
         """A meshcat.Visualizer on `zmq_url` and Pinocchio's MeshcatVisualizer of the robot on it,
-        the robot loaded and shown at `self.q`, the camera set."""
+        the robot loaded and shown at `self.q`, the camera set. `server`: kinik's own process
+        behind `zmq_url`, watched so that its end is an error at once (None: someone else's)."""
         import zmq
 
         with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself; we say it once
             vis = self._mc.Visualizer(zmq_url=zmq_url)
         sock = vis.window.zmq_socket
-        sock.setsockopt(zmq.RCVTIMEO, _REPLY_TIMEOUT_MS)  # a dead server raises instead of hanging forever
+        sock.setsockopt(zmq.RCVTIMEO, _REPLY_TIMEOUT_MS)  # a server that does not answer raises, not hangs
         sock.setsockopt(zmq.LINGER, 0)
+        if server is not None:
+            vis.window.zmq_socket = _WatchedSocket(sock, server)
         viz = self._MeshcatVisualizer(self.robot.model, None, self._visual_model)
         self._call(viz.initViewer, viewer=vis)
         self._call(viz.loadViewerModel, rootNodeName="robot")
         self._call(viz.display, self.q)
-        self._send_camera(vis)
+        self._send_camera(vis, self._camera())
         return vis, viz
 
     def _call(self, fn, *args, **kwargs):
@@ -443,6 +652,16 @@ class Viewer:
         """Remove a marker or path (by the name show_target / show_path returned), or a whole group
         ("markers", "paths")."""
         self._require_open()
+        if not isinstance(name, str):
+            raise InvalidInputError(f"name must be a str (a marker's or path's name), got {name!r}")
+        if not self._remove(name):
+            names = sorted({"/".join(p.split("/")[:2]) for p in self._scene})
+            raise UnknownNameError("scene node", name, names)
+        self._reframe()
+
+    def _remove(self, name: str) -> bool:
+        """Delete a node and everything under it from the scene (and its points from the framing);
+        False if there was nothing of that name."""
         def under(prefix: str) -> list[str]:
             return [p for p in self._scene if p == prefix or p.startswith(prefix + "/")]
 
@@ -451,11 +670,14 @@ class Viewer:
             prefix = next((p for p in ("markers/" + prefix, "paths/" + prefix) if under(p)), prefix)
         gone = under(prefix)
         if not gone:
-            raise KeyError(f"nothing named {name!r} in the scene; it holds {sorted(self._scene)}")
+            return False
         for p in gone:
             del self._scene[p]
+        for p in [p for p in self._extents if p == prefix or p.startswith(prefix + "/")]:
+            del self._extents[p]
         if self._vis is not None:
             self._call(self._vis[prefix].delete)
+        return True
 
     def show(self, q: Sequence[float] | np.ndarray) -> None:
         """Place the robot at configuration q (size robot.nq; rad / m)."""
@@ -480,13 +702,12 @@ class Viewer:
         self._require_open()
         g = self._mc.geometry
         kind, T = _as_pose(target)
-        if not size > 0:
-            raise InvalidInputError(f"size must be > 0 (m), got {size!r}")
-        path = f"markers/{name}"
-        with contextlib.suppress(KeyError):
-            self.delete(path)
+        size = _positive(size, "size")
+        path = f"markers/{_check_name(name)}"
+        c = color_int(color)
+        self._remove(path)
         if kind == "position":
-            self._put(f"{path}/sphere", g.Mesh(g.Sphere(size / 4), g.MeshLambertMaterial(color=color_int(color))))
+            self._put(f"{path}/sphere", g.Mesh(g.Sphere(size / 4), g.MeshLambertMaterial(color=c)))
         else:
             radius = size / 25
             turn = {  # meshcat's cylinder lies along its y axis: turn it onto x, y or z, centred at size / 2
@@ -499,8 +720,12 @@ class Viewer:
                 local[:3, 3] = offset
                 cyl = g.Mesh(g.Cylinder(size, radius), g.MeshLambertMaterial(color=COLORS[axis_color]))
                 self._put(f"{path}/{axis}", cyl, local)
-            self._put(f"{path}/origin", g.Mesh(g.Sphere(radius * 1.8), g.MeshLambertMaterial(color=color_int(color))))
+            self._put(f"{path}/origin", g.Mesh(g.Sphere(radius * 1.8), g.MeshLambertMaterial(color=c)))
         self._put(path, None, T)
+        # for the camera: the sphere's extent, or the triad's origin and axis tips
+        reach = size / 4 if kind == "position" else size
+        self._extents[path] = T[:3, 3] + reach * np.vstack([np.zeros(3), np.eye(3), -np.eye(3)])
+        self._reframe()
         return name
 
     def show_path(
@@ -524,14 +749,13 @@ class Viewer:
         g = self._mc.geometry
         pts = _as_points(points)
         c = color_int(color)
-        if not width >= 0:
-            raise InvalidInputError(f"width must be >= 0 (m), got {width!r}")
+        width = _positive(width, "width", zero=True)
+        dot_size = _positive(dot_size, "dot_size")
         if name is None:
             used = {p.split("/")[1] for p in self._scene if p.startswith("paths/")}
             name = next(f"path{i}" for i in range(len(used) + 1) if f"path{i}" not in used)
-        path = f"paths/{name}"
-        with contextlib.suppress(KeyError):
-            self.delete(path)
+        path = f"paths/{_check_name(name)}"
+        self._remove(path)
         if width > 0:
             vertices, faces = _tube(pts, width / 2)
             self._put(f"{path}/line", g.Mesh(g.TriangularMeshGeometry(vertices, faces), g.MeshLambertMaterial(color=c)))
@@ -542,6 +766,8 @@ class Viewer:
             colors = np.repeat(rgb[:, None], len(pts), axis=1)
             self._put(f"{path}/dots", g.Points(g.PointsGeometry(pts.T.astype(np.float32), colors),
                                                g.PointsMaterial(size=dot_size)))
+        self._extents[path] = pts
+        self._reframe()
         return name
 
     def show_plane(
@@ -558,23 +784,33 @@ class Viewer:
         size x size square (m) around `center` (projected onto the plane; default: the origin's projection)."""
         self._require_open()
         g = self._mc.geometry
-        n = np.asarray(normal, dtype=float)
-        if n.shape != (3,) or not np.linalg.norm(n) > 0:
+        n = _vector3(normal, "normal")
+        if not np.linalg.norm(n) > 0:
             raise InvalidInputError(f"normal must be a non-zero 3-vector, got {normal!r}")
+        offset = _finite(offset, "offset")
+        size = _positive(size, "size")
+        opacity = _finite(opacity, "opacity")
+        if not 0 <= opacity <= 1:
+            raise InvalidInputError(f"opacity must be in [0, 1], got {opacity!r}")
         norm = np.linalg.norm(n)
-        n, offset = n / norm, float(offset) / norm
-        c = np.zeros(3) if center is None else np.asarray(center, dtype=float)
-        c = c - (n @ c - offset) * n
+        n, offset = n / norm, offset / norm
+        c = np.zeros(3) if center is None else _vector3(center, "center")
+        c = c - (n @ c - offset) * n  # the centre projected onto the plane
         T = np.eye(4)
         T[:3, :3] = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), n).matrix()
         T[:3, 3] = c
         box = g.Box([size, size, 0.002])
-        self._put(f"markers/{name}", g.Mesh(box, g.MeshLambertMaterial(color=color_int(color), opacity=opacity)), T)
+        path = f"markers/{_check_name(name)}"
+        self._put(path, g.Mesh(box, g.MeshLambertMaterial(color=color_int(color), opacity=opacity)), T)
+        self._extents[path] = c[None, :]  # a plane is framed by its centre only: it is the backdrop
+        self._reframe()
         return name
 
     def show_grid(self, visible: bool = True) -> None:
         """Show or hide meshcat's ground grid (0.5 m squares) and world axes."""
         self._require_open()
+        if not isinstance(visible, (bool, np.bool_)):
+            raise InvalidInputError(f"visible must be True or False, got {visible!r}")
         for node in ("/Grid", "/Axes"):
             self._put_property(node, "visible", bool(visible))
 
@@ -583,8 +819,17 @@ class Viewer:
         if self._vis is not None:
             self._call(self._vis[path].set_property, key, value)
 
-    def set_camera(self, position: Sequence[float], target: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
-        """Put the camera at `position`, looking at (and orbiting about) `target` (world, m).
+    # ------------------------------------------------------------------ the camera
+    def set_camera(
+        self,
+        position: Sequence[float] | None = None,
+        target: Sequence[float] = (0.0, 0.0, 0.0),
+        view_from: Sequence[float] | None = None,
+    ) -> None:
+        """Put the camera at `position`, looking at (and orbiting about) `target` (world, m);
+        it stays there. Without a position, the camera frames what is drawn (the default),
+        seen from the direction `view_from` (a 3-vector from the scene towards the camera;
+        default (1.1, -0.9, 0.5), a three-quarter view from +x and -y, above).
 
         meshcat 0.3.2 has no camera-target command (setCameraPreset fails) and its
         camera always looks at the scene's origin; so the scene (robot, markers, grid)
@@ -592,15 +837,25 @@ class Viewer:
         position - target in meshcat's y-up frame.
         """
         self._require_open()
-        pos, tgt = np.asarray(position, dtype=float), np.asarray(target, dtype=float)
-        if pos.shape != (3,) or tgt.shape != (3,) or np.allclose(pos, tgt):
-            raise InvalidInputError("set_camera needs two different 3-vectors (m): position and target")
-        self._camera = (pos, tgt)
+        if view_from is not None:
+            if position is not None:
+                raise InvalidInputError("set_camera takes a position (and target) or a view_from direction, not both")
+            direction = _vector3(view_from, "view_from")
+            if not np.linalg.norm(direction) > 0:
+                raise InvalidInputError(f"view_from must be a non-zero 3-vector, got {view_from!r}")
+            self._view_from = direction
+        if position is None:
+            self._fixed_camera = None
+        else:
+            pos, tgt = _vector3(position, "position"), _vector3(target, "target")
+            if np.allclose(pos, tgt):
+                raise InvalidInputError("set_camera needs two different 3-vectors (m): position and target")
+            self._fixed_camera = (pos, tgt)
         if self._vis is not None:
-            self._send_camera(self._vis)
+            self._send_camera(self._vis, self._camera())
 
-    def _send_camera(self, vis) -> None:
-        pos, tgt = self._camera
+    def _send_camera(self, vis, camera: tuple[np.ndarray, np.ndarray]) -> None:
+        pos, tgt = camera
         shift = np.eye(4)
         shift[:3, 3] = -tgt
         for node in ("/meshcat", "/Grid", "/Axes"):  # "/meshcat" holds everything kinik draws
@@ -609,15 +864,37 @@ class Viewer:
         # the camera node is turned +90 deg about x (three.js is y-up): world (x, y, z) is local (x, z, -y)
         self._call(vis["/Cameras/default/rotated/<object>"].set_property, "position", [d[0], d[2], -d[1]])
 
-    def _default_camera(self) -> tuple[np.ndarray, np.ndarray]:
-        """A three-quarter view that frames the robot at its neutral configuration."""
-        model, data = self.robot.model, self.robot.data
-        pin.framesForwardKinematics(model, data, self.robot.neutral())
-        pts = np.array([data.oMi[j].translation for j in range(model.njoints)]
-                       + [data.oMf[self.robot.frame_id()].translation])
-        reach = max(float(np.max(np.linalg.norm(pts, axis=1))), 0.3)
-        target = np.array([0.0, 0.0, 0.35 * reach])
-        return target + reach * np.array([1.1, -0.9, 0.5]), target
+    def _camera(self, q_path: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(position, target) (m): set_camera's, else `frame_camera` of the robot at self.q and along
+        q_path (default: the last played path), its markers and its paths."""
+        if self._fixed_camera is not None:
+            return self._fixed_camera
+        if q_path is None and self._last_played is not None:
+            q_path = self._last_played[0]
+        configurations = [self.q] if q_path is None else []
+        if q_path is not None:  # at most _FRAME_SAMPLES of the path, evenly spread, both ends kept
+            configurations += list(q_path[np.unique(np.linspace(0, len(q_path) - 1, _FRAME_SAMPLES).round().astype(int))])
+        robot_points = np.vstack([self._robot_points(q) for q in configurations])
+        points = np.vstack([robot_points, *self._extents.values()])
+        extent = float(np.max(points.max(axis=0) - points.min(axis=0)))
+        # link origins and meshes' origins are framed: pad them by about a link's radius
+        return frame_camera(points, pad=0.02 + 0.06 * extent, view_from=self._view_from)
+
+    def _robot_points(self, q: np.ndarray) -> np.ndarray:
+        """Where the robot is at q (m): its joints' origins, its end effector and each visual geometry's origin."""
+        model = self.robot.model
+        data, gdata = self._frame_data
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacement(model, data, self.robot.frame_id())
+        pin.updateGeometryPlacements(model, data, self._visual_model, gdata)
+        return np.array([data.oMi[j].translation for j in range(model.njoints)]
+                        + [data.oMf[self.robot.frame_id()].translation]
+                        + [gdata.oMg[i].translation for i in range(self._visual_model.ngeoms)])
+
+    def _reframe(self) -> None:
+        """Send the default camera again (after the scene changed), unless set_camera fixed one."""
+        if self._vis is not None and self._fixed_camera is None:
+            self._send_camera(self._vis, self._camera())
 
     # ------------------------------------------------------------------ motion
     def ee_points(self, q_path: Any, frame: str | int | None = None) -> np.ndarray:
@@ -651,9 +928,9 @@ class Viewer:
         """
         self._require_open()
         path = self._as_q_path(q_path)
-        if not (dt >= 0 and np.isfinite(dt)):
-            raise InvalidInputError(f"dt must be >= 0 (s), got {dt!r}")
-        self._last_played = (path, float(dt))
+        dt = _positive(dt, "dt", zero=True)
+        self._last_played = (path, dt)
+        self._reframe()  # the camera frames the whole path before it plays
         start = time.monotonic()
         try:
             for i, q in enumerate(path):
@@ -667,6 +944,8 @@ class Viewer:
     def wait(self, seconds: float | None = None) -> None:
         """Keep the server up until Ctrl-C (or `seconds` pass), then close the viewer."""
         self._require_open()
+        if seconds is not None:
+            seconds = _positive(seconds, "seconds", zero=True)
         try:
             deadline = None if seconds is None else time.monotonic() + seconds
             while deadline is None or time.monotonic() < deadline:
@@ -686,13 +965,28 @@ class Viewer:
         dt: float | None = None,
         loop: bool = False,
     ) -> Path:
-        """Write a self-contained HTML file (no network needed) that plays a path of configurations.
+        """Write `static_html(q_path, dt, loop)` to `filename`: a self-contained HTML file (no
+        network needed) that plays a path of configurations. The file name is checked
+        (its folder exists, it can be written) before the scene is built. Returns the file's path.
+        """
+        self._require_open()
+        out = _writable(filename, "filename")
+        html = self.static_html(q_path, dt=dt, loop=loop)
+        try:
+            out.write_text(html, encoding="utf-8")
+        except OSError as err:  # e.g. the disk filled up while writing
+            raise InvalidInputError(f"cannot write filename {str(out)!r}: {err.strerror or err}") from None
+        return out
+
+    def static_html(self, q_path: Any = None, dt: float | None = None, loop: bool = False) -> str:
+        """The scene as one self-contained HTML page (meshcat's JavaScript and the meshes inline,
+        no server or network needed), playing a path of configurations.
 
         q_path: the path to play (default: the last one played; if none, the current
         pose, still). dt: seconds per configuration (default: the last play's if > 0, else 0.05).
         loop: repeat the animation forever (else it plays once and stays at the end).
         The scene (robot, markers, paths, camera) is rebuilt on a fresh server, so no
-        older scene leaks into the file. Returns the file's path.
+        older scene leaks into the page; the default camera frames the whole path.
         """
         self._require_open()
         if q_path is None and self._last_played is not None:
@@ -701,17 +995,18 @@ class Viewer:
             path = self._as_q_path(self.q if q_path is None else q_path)
             last_dt = 0.05 if self._last_played is None else self._last_played[1]
         dt = (last_dt or 0.05) if dt is None else dt  # a path played at dt = 0 exports at 0.05 s per frame
-        if not (dt > 0 and np.isfinite(dt)):
-            raise InvalidInputError(f"dt must be > 0 (s) for an exported animation, got {dt!r}")
-        out = Path(filename)
+        dt = _positive(dt, "dt (s per frame of an exported animation)")
+        if not isinstance(loop, (bool, np.bool_)):
+            raise InvalidInputError(f"loop must be True or False, got {loop!r}")
         server, vis = _Server(), None
         try:
-            vis, viz = self._connect(server.zmq_url)
+            vis, viz = self._connect(server.zmq_url, server)
             self._call(viz.display, path[0])
             for node, (obj, T) in self._scene.items():
                 self._send(vis, node, obj, T)
             for (node, key), value in self._properties.items():
                 self._call(vis[node].set_property, key, value)
+            self._send_camera(vis, self._camera(path))
             if len(path) > 1:
                 anim = self._mc.animation.Animation(default_framerate=1.0 / dt)
                 for i, q in enumerate(path):
@@ -720,13 +1015,27 @@ class Viewer:
                     viz.display(q)
                 viz.viewer = vis
                 self._call(vis.set_animation, anim, play=True, repetitions=(np.inf if loop else 1))
-            html = self._call(vis.static_html)
+            return self._call(vis.static_html)
         finally:
             if vis is not None:
                 vis.window.zmq_socket.close(linger=0)
             server.stop()
-        out.write_text(html, encoding="utf-8")
-        return out
+
+    def snapshot(self, q_path: Any = None, dt: float | None = None, loop: bool = False, height: int = 400) -> _Inline:
+        """The self-contained scene (`static_html`) in an iframe, for Jupyter: shown inline as a
+        cell's last expression, it needs no server, so it stays in a saved notebook and plays offline.
+        height: the iframe's height (pixels)."""
+        if isinstance(height, (bool, np.bool_)) or not isinstance(height, (int, np.integer)) or height < 50:
+            raise InvalidInputError(f"height must be an int >= 50 (pixels), got {height!r}")
+        return _Inline(_iframe(int(height), srcdoc=self.static_html(q_path, dt=dt, loop=loop)))
+
+    def _repr_html_(self) -> str:
+        """Jupyter's inline display: an iframe on the live page (served), else the self-contained scene."""
+        if self._closed:
+            return f"<pre>{html_escape(repr(self))}</pre>"
+        if self._vis is not None:
+            return _iframe(400, src=self.url)
+        return _iframe(400, srcdoc=self.static_html())
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
@@ -772,7 +1081,7 @@ def paper_scene(viewer: Viewer, runs: Sequence[Any], q0: Any, target: Sequence[f
     robot = viewer.robot
     q_start = _to_viewer_q(robot, q0)
     start, goal = robot.position(q_start), np.asarray(target, dtype=float)
-    viewer.show_target(goal, name="target", color="red")
+    viewer.show_target(goal, name="target", color="red", size=0.16)  # a sphere of radius 4 cm
     viewer.show_path([start, goal], color="green", name="straight")
     if plane:
         viewer.show_plane((0.0, 1.0, 0.0), start[1], center=(start + goal) / 2, size=1.0)
@@ -785,8 +1094,9 @@ def paper_scene(viewer: Viewer, runs: Sequence[Any], q0: Any, target: Sequence[f
         frames.append(np.repeat(iterates[-1:], hold, axis=0))
         if i + 1 < len(runs):  # back to the start for the next method
             frames.append(np.repeat(q_start[None, :], hold // 2, axis=0))
-    mid = (start + goal) / 2
-    viewer.set_camera(mid + np.array([0.75, -0.9, 0.35]), mid)
+    # the default camera frames the arm along the path, the markers and the paths; seen from +x, where the
+    # free paths spread out, or (with the plane) from the front-right, where the plane's paths do
+    viewer.set_camera(view_from=(1.0, -0.6, 0.5) if plane else (1.0, 0.3, 0.5))
     return np.vstack(frames)
 
 
@@ -823,6 +1133,8 @@ def view_command(
     from .loading import load
 
     try:
+        if html is not None:  # checked first: a file that cannot be written fails before any work
+            html = _writable(html, "--html")
         full = load(robot)
         shown = full.lock(dict(broken)) if broken else full
         if (plane and not paper):
@@ -861,3 +1173,6 @@ def view_command(
     except KeyboardInterrupt:  # the way to stop serving; the viewer (and its server) is closed
         print(file=sys.stderr)
         return 0 if html is None else 130
+    except KinikError as err:  # e.g. the server ended while serving: one line, not a traceback
+        print(f"kinik view: {err}", file=sys.stderr)
+        return 2

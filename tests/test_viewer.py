@@ -278,6 +278,51 @@ def test_server_ends_with_the_process(how):
             proc.wait()
 
 
+@pytest.mark.parametrize("kwargs, name", [
+    ({"port": True}, "port"), ({"port": 0}, "port"), ({"port": 70000}, "port"), ({"port": "7000"}, "port"),
+    ({"port": 7000.0}, "port"), ({"zmq_url": 6000}, "zmq_url"), ({"zmq_url": "127.0.0.1:6000"}, "zmq_url"),
+    ({"serve": "yes"}, "serve"), ({"open": 1}, "open"), ({"verbose": None}, "verbose"),
+    ({"port": 7000, "serve": False}, "port"), ({"zmq_url": "tcp://127.0.0.1:6000", "serve": False}, "zmq_url"),
+])
+def test_bad_viewer_arguments_are_kinik_errors_before_any_server_starts(kinova, kwargs, name):
+    """issue 15, item 15: Viewer(port=True) raised a ViewerError holding the server's raw traceback."""
+    before = child_pids(os.getpid())
+    with pytest.raises(kinik.InvalidInputError, match=name) as err:
+        Viewer(kinova, verbose=False, **kwargs) if "verbose" not in kwargs else Viewer(kinova, **kwargs)
+    assert "Traceback" not in str(err.value) and "\n" not in str(err.value)
+    assert child_pids(os.getpid()) <= before  # no server was started
+
+
+def test_a_dead_server_is_an_error_at_once(kinova):
+    """issue 15, item 13: a server killed under a live viewer made show(q) block for 60 s. kinik
+    owns the process: the next call says it has ended (the thread bounds the test's time if not)."""
+    import threading
+
+    v = Viewer(kinova, verbose=False)
+    pid = v.server_pid
+    try:
+        os.kill(pid, signal.SIGKILL)
+        assert wait_gone(pid)
+        for call in (lambda: v.show(Q0), lambda: v.show_target([0.1, 0.2, 0.3])):
+            raised = []
+
+            def run(call=call):
+                try:
+                    call()
+                except BaseException as err:  # noqa: BLE001 - handed to the test's thread
+                    raised.append(err)
+
+            worker = threading.Thread(target=run, daemon=True)
+            worker.start()
+            worker.join(timeout=20)  # well below the 60 s reply timeout
+            assert not worker.is_alive(), "show(q) is still waiting on a dead server"
+            assert len(raised) == 1 and isinstance(raised[0], ViewerError), raised
+            assert f"pid {pid}" in str(raised[0]) and "has ended" in str(raised[0]) and "-9" in str(raised[0])
+    finally:
+        v.close()
+    assert v.server_pid is None
+
+
 # ---------------------------------------------------------------------------- drawing, playing
 
 
@@ -422,17 +467,144 @@ def test_save_html_defaults(kinova, tmp_path):
     assert anim["options"]["repetitions"] == float("inf")
 
 
+@pytest.mark.parametrize("where, message", [
+    ("/nonexistent/x.html", "does not exist"),
+    ("{tmp}", "is a folder"),
+    ("{tmp}/file.txt/x.html", "is not a folder"),
+    ("/proc/x.html", "(No such file|denied|Read-only)"),  # the folder exists, the file cannot be made
+])
+def test_save_html_checks_the_file_name_before_building_the_scene(kinova, tmp_path, monkeypatch, where, message):
+    """issue 15, item 12: save_html raised a plain FileNotFoundError after building the whole scene."""
+    (tmp_path / "file.txt").write_text("a file, not a folder")
+    v = Viewer(kinova, serve=False)
+    v.show_target([0.1, 0.2, 0.3])
+
+    def no_server(*args, **kwargs):
+        raise AssertionError("a meshcat server was started before the file name was checked")
+
+    monkeypatch.setattr(kinik.viewer, "_Server", no_server)
+    with pytest.raises(kinik.InvalidInputError, match=f"^cannot write filename '.*': .*{message}"):
+        v.save_html(where.format(tmp=tmp_path))
+    with pytest.raises(kinik.InvalidInputError, match="filename"):
+        v.save_html(None)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"]  # the checks leave nothing behind
+
+
+@pytest.mark.parametrize("args", [["ur5"], ["kinova_j2n6s300", "--paper"]])
+def test_kinik_view_with_an_unwritable_html_is_one_line_and_exit_2(args):
+    """issue 15, item 12: `kinik view ... --html /nonexistent/x.html` printed a traceback, exit 1 (after
+    loading, solving and building the scene)."""
+    done = subprocess.run([sys.executable, "-m", "kinik.cli", "view", *args, "--html", "/nonexistent/x.html"],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        "kinik view: cannot write --html '/nonexistent/x.html': the folder '/nonexistent' does not exist"]
+    assert done.stdout == ""  # nothing was solved or built
+
+
+def test_static_html_is_what_save_html_writes(kinova, tmp_path):
+    v = Viewer(kinova, serve=False)
+    v.show_target([-0.2, 0.6, 0.4])
+    v.play(straight_path(kinova, 5), dt=0.1)
+    text = v.static_html()
+    written = v.save_html(tmp_path / "scene.html").read_text()
+
+    def summary(html: str) -> list:  # the commands, less the uuids meshcat draws anew for each build
+        return sorted((c["type"], c.get("path", ""), c.get("property", "")) for c in html_commands(html))
+
+    assert isinstance(text, str) and "new MeshCat.Viewer" in text
+    assert summary(text) == summary(written) and len(summary(text)) > 20
+    with pytest.raises(kinik.InvalidInputError, match="dt"):
+        v.static_html(dt="fast")
+    with pytest.raises(kinik.InvalidInputError, match="loop"):
+        v.static_html(loop="yes")
+
+
+def test_jupyter_shows_the_live_page_or_the_self_contained_scene(viewer, kinova):
+    live = viewer._repr_html_()
+    assert f'<iframe src="{viewer.url}"' in live and viewer.url.startswith("http://127.0.0.1:")
+    offline = Viewer(kinova, serve=False)
+    for html in (offline._repr_html_(), offline.snapshot()._repr_html_(), viewer.snapshot(height=300)._repr_html_()):
+        srcdoc = re.search(r'<iframe srcdoc="([^"]*)"', html)
+        assert srcdoc, html[:200]
+        page = __import__("html").unescape(srcdoc.group(1))
+        assert "new MeshCat.Viewer" in page and html_commands(page)  # the whole scene, inline
+    assert 'height: 300px' in viewer.snapshot(height=300)._repr_html_()
+    with pytest.raises(kinik.InvalidInputError, match="height"):
+        viewer.snapshot(height="big")
+    offline.close()
+    assert "closed" in offline._repr_html_()
+
+
+# ---------------------------------------------------------------------------- the camera
+
+
+def camera_of(html: str) -> tuple[np.ndarray, np.ndarray]:
+    """(position, look-at point) (world, m) of the camera a static page sets: the last shift of
+    "/meshcat" is -look-at, the camera's position property is position - look-at in three.js's y-up frame."""
+    commands = html_commands(html)
+    shift = [c for c in commands if c["type"] == "set_transform" and c["path"] == "/meshcat"][-1]
+    look_at = -np.array(shift["matrix"]).reshape(4, 4, order="F")[:3, 3]
+    x, y, z = [c for c in commands if c["type"] == "set_property" and c["path"].startswith("/Cameras/default")
+               and c["property"] == "position"][-1]["value"]
+    return look_at + np.array([x, -z, y]), look_at  # three.js local (x, y, z) is world (x, -z, y)
+
+
+def image_of(points: np.ndarray, camera: tuple[np.ndarray, np.ndarray], aspect: float = 1.5) -> np.ndarray:
+    """Where points land in a 75 deg (vertical) pinhole view from `camera`: (k, 2) in [-1, 1] across
+    the width and the height (|x|, |y| <= 1: in view)."""
+    position, look_at = camera
+    forward = (look_at - position) / np.linalg.norm(look_at - position)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    rel = np.asarray(points) - position
+    depth = rel @ forward
+    assert np.all(depth > 0), "a point behind the camera"
+    t = np.tan(np.radians(75.0) / 2)
+    return np.c_[(rel @ right) / depth / (t * aspect), (rel @ up) / depth / t]
+
+
+def test_default_camera_frames_the_robot_markers_and_paths(kinova):
+    """Every framed point is in view, and the framing is tight (something reaches near an edge);
+    a marker far away is framed too; an explicit set_camera stays where it was put."""
+    v = Viewer(kinova, serve=False)
+    q_path = straight_path(kinova, 10)
+    v.play(q_path, dt=0.05)
+    v.show_path(v.ee_points(q_path), name="travelled")
+    for far in ([-0.2, 0.6, 0.4], [2.0, 1.0, 1.5]):
+        v.show_target(far, name="goal")
+        look = camera_of(v.static_html())
+        data = kinova.model.createData()
+        robot = []
+        for q in q_path:
+            pin.forwardKinematics(kinova.model, data, q)
+            robot += [data.oMi[j].translation.copy() for j in range(kinova.model.njoints)]
+        xy = image_of(np.vstack([robot, v.ee_points(q_path), [far]]), look)
+        print("reach of the framed points across the view (1: its edge):", np.abs(xy).max(axis=0))
+        assert np.abs(xy).max() <= 1.0, np.abs(xy).max(axis=0)  # all in view (a 3:2 window) ...
+        assert np.abs(xy).max() > 0.6, np.abs(xy).max(axis=0)  # ... and filling it
+        assert np.abs(image_of([far], look)).max() <= 1.0
+    v.set_camera((3.0, -2.0, 1.5), (0.0, 0.0, 0.5))
+    v.show_target([5.0, 5.0, 5.0], name="far away")
+    np.testing.assert_allclose(np.concatenate(camera_of(v.static_html())), [3.0, -2.0, 1.5, 0.0, 0.0, 0.5], atol=1e-9)
+    v.set_camera()  # back to framing what is drawn
+    assert np.abs(image_of([[5.0, 5.0, 5.0]], camera_of(v.static_html()))).max() <= 1.0
+    with pytest.raises(kinik.InvalidInputError, match="view_from"):
+        v.set_camera(view_from=(0, 0, 0))
+
+
 # ---------------------------------------------------------------------------- a real browser
 
 
-def screenshot(html: Path, png: Path) -> np.ndarray:
+def screenshot(html: Path, png: Path, size: tuple[int, int] = (1024, 768)) -> np.ndarray:
     """Headless Chromium's screenshot of a file:// page (REFERENCE.md's flags; offline: every host
     name unresolvable, a dead proxy), as an (h, w, 3) array."""
     with tempfile.TemporaryDirectory() as profile:
         subprocess.run(
             [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
              "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update",
-             "--disable-sync", f"--user-data-dir={profile}", "--window-size=1024,768",
+             "--disable-sync", f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
              "--virtual-time-budget=10000", "--host-resolver-rules=MAP * ~NOTFOUND", "--proxy-server=127.0.0.1:9",
              f"--screenshot={png}", html.resolve().as_uri()],
             capture_output=True, timeout=60, check=True,
@@ -466,6 +638,42 @@ def test_chromium_renders_the_exported_html(kinova, panda, tmp_path):
     print("pixels that differ from the background:", counts)
     assert counts["blank"] < 100, counts  # measured: 0
     assert counts["kinova_j2n6s300"] > 2000 and counts["panda"] > 15000, counts  # measured: ~3800 and ~34800
+
+
+def red_pixels(image: np.ndarray) -> int:
+    """Pixels of the target marker's red (0xE53935, lit): strongly red, little green or blue."""
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    return int(((r > 150) & (g < 100) & (b < 100) & (r - np.maximum(g, b) > 90)).sum())
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (Debian: apt-get install chromium chromium-driver)")
+def test_chromium_shows_the_paper_scene_framed(kinova, tmp_path):
+    """issue 16: the papers' arm along its Gauss-Newton path, exported and rendered at 1200 x 800,
+    fills most of the frame and its target is there to see (before: a sixth of the height, the
+    marker not to be made out)."""
+    from kinik import paper
+    from kinik.viewer import paper_scene
+
+    runs = paper.run(plane=False, methods=["gauss-newton"])
+    v = Viewer(kinova, serve=False)
+    q_path = paper_scene(v, runs, paper.Q0, paper.TARGET)
+    v.show_grid(False)  # a plain gradient background
+    html = v.save_html(tmp_path / "paper.html", q_path=q_path, dt=0.005)  # a short animation: few renders
+    image = screenshot(html, tmp_path / "paper.png", size=(1200, 800))
+    drawn = np.abs(image - image[:, :1, :]).max(axis=2)[30:] > 20  # below meshcat's menu bar
+    rows, cols = np.nonzero(drawn)
+    share = drawn.mean()
+    height = (rows.max() - rows.min()) / drawn.shape[0]
+    width = (cols.max() - cols.min()) / drawn.shape[1]
+    red = red_pixels(image)
+    print(f"drawn: {share:.1%} of the frame, {height:.0%} of its height, {width:.0%} of its width; red: {red} px")
+    # measured: 5.6 %, 68 %, 53 %, 2462 red pixels; before (issue 16): 1.4 %, 47 %, 24 %, 29
+    assert share > 0.04 and height > 0.6 and width > 0.45, (share, height, width)
+    assert red > 1000, red  # the target sphere (r = 4 cm) ...
+    blank = Viewer(kinova, serve=False)  # ... and the control: the arm alone has no such red
+    blank.show_grid(False)
+    blank.show(paper.Q0)
+    assert red_pixels(screenshot(blank.save_html(tmp_path / "arm.html"), tmp_path / "arm.png", size=(1200, 800))) < 50
 
 
 CHROMEDRIVER = shutil.which("chromedriver")
