@@ -21,10 +21,12 @@ import numpy as np
 from . import trajectory
 from .constraints import Plane
 from .loading import load
+from .residuals import make_residual
 from .robot import Robot
 from .solvers import METHODS, IKResult, solve
 
-__all__ = ["Q0", "TARGET", "START", "PAPER", "PaperRun", "run", "track_line", "table", "to_json", "plot"]
+__all__ = ["Q0", "TARGET", "START", "PAPER", "PaperRun", "run", "track_line", "table", "to_json", "convergence",
+           "observed_orders", "plot"]
 
 #: the start joint angles of section 4.1 (rad, Kinova's joint angles)
 Q0 = np.array([0.0, 2.9, 1.3, 4.2, 1.4, 0.0])
@@ -100,7 +102,7 @@ def run(
         constraints = [Plane(normal=(0.0, 1.0, 0.0), offset=c)] if constrained else None
         for method in methods:
             res = solve(robot, TARGET, q0=Q0, method=method, residual="position", tol=tol, restarts=0,
-                        constraints=constraints, locked=dict(broken) if broken else None)
+                        constraints=constraints, locked=dict(broken) if broken else None, record_path=True)
             positions = np.array([robot.position(q) for q in res.path])
             runs.append(PaperRun(method, constrained, res, positions, c, dict(broken or {})))
     return runs
@@ -159,13 +161,65 @@ def to_json(runs: Sequence[PaperRun]) -> str:
     return json.dumps(out, indent=2)
 
 
+# ---------------------------------------------------------------------------- convergence, and the plots
+
+#: errors below this (m) are at the rounding level of FK: left out of the order estimates and plots
+ROUNDING_FLOOR = 1e-14
+
+
+def convergence(run: PaperRun, robot: Robot | None = None) -> dict[str, np.ndarray]:
+    """How far each iterate q_k of `run` is from the solution, from its path (public API only).
+
+    "distance": |p(q_k) - p*| (m), p* the optimum: the target, or on the plane y = c the
+    target's projection (`Plane.project`). For the plane runs also the KKT error of
+    min 1/2 |F|^2 s.t. c(q) = 0, with F = p(q) - target and its Jacobian J (`make_residual`),
+    c and A = dc/dq (`Plane.bind(robot).evaluate`): g = J^T F (m^2/rad), the least-squares
+    multiplier lambda = argmin |g + A^T lambda|, "kkt" = |g + A^T lambda| and "constraint" = |c| (m).
+    A run with broken joints is measured on the locked robot (its free joints only).
+    """
+    robot = robot or load("kinova_j2n6s300")
+    arm = robot.lock(dict(run.broken)) if run.broken else robot
+    path = np.array([arm.reduce(q) for q in run.result.path]) if run.broken else run.result.path
+    if len(path) == 0:
+        raise ValueError("the run kept no path: solve with record_path=True")
+    plane = Plane(normal=(0.0, 1.0, 0.0), offset=run.c)
+    optimum = plane.project(TARGET) if run.plane else TARGET.copy()
+    positions = np.array([arm.position(q) for q in path])
+    out = {"distance": np.linalg.norm(positions - optimum, axis=1)}
+    if run.plane:
+        residual, bound = make_residual(arm, TARGET, "position"), plane.bind(arm)
+        kkt, constraint = [], []
+        for q in path:
+            g = residual.jacobian(q).T @ residual.value(q)  # g = J^T F, the gradient of 1/2 |F|^2
+            c, A = bound.evaluate(q)
+            lam = np.linalg.lstsq(A.T, -g, rcond=None)[0]  # lambda = argmin |g + A^T lambda|
+            kkt.append(np.linalg.norm(g + A.T @ lam))
+            constraint.append(abs(c[0]))
+        out["kkt"], out["constraint"] = np.array(kkt), np.array(constraint)
+    return out
+
+
+def observed_orders(errors: Sequence[float], floor: float = ROUNDING_FLOOR) -> np.ndarray:
+    """The order of convergence seen at each step: p_k = log(e_{k+1} / e_k) / log(e_k / e_{k-1})
+    (2 for quadratic, 1 for linear convergence), over the errors above `floor`."""
+    e = np.asarray(errors, dtype=float)
+    e = e[: np.argmax(e < floor)] if np.any(e < floor) else e  # stop at the rounding level
+    if len(e) < 3:
+        return np.zeros(0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.log(e[2:] / e[1:-1]) / np.log(e[1:-1] / e[:-2])
+
+
 def plot(runs: Sequence[PaperRun], out: str | Path, tracked: dict | None = None) -> list[Path]:
-    """Write the paper's figures 2, 3 and 5 for these runs, and the residual per iteration.
+    """Write the paper's figures 2, 3 and 5 for these runs, the convergence of every run and its
+    observed order.
 
     Paths of the iterates in blue, the straight start-target line in green: in
     2-D (x-z, the plane y = c) and in 3-D; `tracked` maps a name to (k x 3)
-    positions of a tracked Cartesian line, drawn the same way. Needs matplotlib
-    (pip install "kinik[plot]").
+    positions of a tracked Cartesian line, drawn the same way. residuals.png: per
+    iteration, on a log scale, the distance to the optimum and, on the plane, the KKT
+    error and |c| (`convergence`). convergence_order.png: log e_{k+1} against log e_k
+    (slope 2: quadratic, 1: linear). Needs matplotlib (pip install "kinik[plot]").
     """
     try:
         import matplotlib
@@ -209,16 +263,97 @@ def plot(runs: Sequence[PaperRun], out: str | Path, tracked: dict | None = None)
             fig.savefig(path, dpi=110)
             plt.close(fig)
             written.append(path)
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for r in runs:
-        ax.semilogy(np.maximum(r.result.errors, 1e-17), ".-" if r.plane else ".--",
-                    label=f"{r.method}{' (y = c)' if r.plane else ''}")
-    ax.set(xlabel="iteration", ylabel="|p(q) - target| (m)", title="Residual norm per iteration")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
-    path = out / "residuals.png"
+    written.append(_plot_residuals(plt, runs, groups, out / "residuals.png"))
+    written.append(_plot_orders(plt, runs, groups, out / "convergence_order.png"))
+    return written
+
+
+def _colors(runs: Sequence[PaperRun]) -> dict[str, str]:
+    """One colour per method, the same in every panel."""
+    methods = list(dict.fromkeys(r.method for r in runs))
+    return {m: f"C{i}" for i, m in enumerate(methods)}
+
+
+def _labels(group: Sequence[PaperRun]) -> list[str]:
+    """Each run's method, and "(= other)" when its iterates are exactly another's, drawn beneath it."""
+    labels = []
+    for i, r in enumerate(group):
+        same = [o.method for o in group[:i] if o.positions.shape == r.positions.shape
+                and np.array_equal(o.positions, r.positions)]
+        labels.append(f"{r.method} (= {same[0]})" if same else r.method)
+    return labels
+
+
+def _above_floor(e: np.ndarray) -> np.ndarray:
+    """e with the values below the rounding floor (and exact zeros) as NaN: not drawn on a log scale."""
+    return np.where(e >= ROUNDING_FLOOR, e, np.nan)
+
+
+def _plot_residuals(plt, runs, groups, path: Path) -> Path:
+    """residuals.png: per iteration, log scale; unconstrained |p - target|; on the plane the distance to the
+    projection (solid), |g + A^T lambda| (dashed) and |c| (dotted)."""
+    colors = _colors(runs)
+    fig, axes = plt.subplots(1, len(groups), figsize=(6.2 * len(groups), 4.4), squeeze=False)
+    for ax, (name, group) in zip(axes[0], groups):
+        for r, label in zip(group, _labels(group)):
+            conv = convergence(r)
+            k = np.arange(len(conv["distance"]))
+            ax.semilogy(k, _above_floor(conv["distance"]), "o-", color=colors[r.method], ms=4, label=label)
+            if r.plane:
+                ax.semilogy(k, _above_floor(conv["kkt"]), "s--", color=colors[r.method], ms=3, lw=1)
+                ax.semilogy(k, _above_floor(conv["constraint"]), "^:", color=colors[r.method], ms=3, lw=1)
+        if name == "plane":
+            from matplotlib.lines import Line2D
+
+            styles = [Line2D([], [], color="k", ls=ls, marker=mk, ms=4, label=lab) for ls, mk, lab in (
+                ("-", "o", "distance to the projection (m)"), ("--", "s", "KKT error |g + A^T lambda| (m^2)"),
+                (":", "^", "|c| = |y - c| (m)"))]
+            first = ax.legend(fontsize=7, loc="lower left")
+            ax.add_artist(first)
+            ax.legend(handles=styles, fontsize=7, loc="upper right")
+            ax.set(title="on the plane y = c: to the constrained optimum", ylabel="error")
+        else:
+            ax.legend(fontsize=7, loc="lower left")
+            ax.set(title="unconstrained: to the target", ylabel="|p(q) - target| (m)")
+        ax.set_xlabel("iteration")
+        ax.grid(True, which="both", alpha=0.3)
+    fig.suptitle(f"Convergence of every run (values below {ROUNDING_FLOOR:g}, the rounding level, not drawn)",
+                 fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    written.append(path)
-    return written
+    return path
+
+
+def _plot_orders(plt, runs, groups, path: Path) -> Path:
+    """convergence_order.png: log10 e_{k+1} against log10 e_k, e the distance to the optimum, with the
+    slopes 1 and 2 drawn for reference; the legend gives each run's last observed order."""
+    colors = _colors(runs)
+    fig, axes = plt.subplots(1, len(groups), figsize=(5.6 * len(groups), 5.0), squeeze=False)
+    for ax, (name, group) in zip(axes[0], groups):
+        lows = []
+        for r, name_ in zip(group, _labels(group)):
+            e = convergence(r)["distance"]
+            e = e[: np.argmax(e < ROUNDING_FLOOR)] if np.any(e < ROUNDING_FLOOR) else e
+            if len(e) < 2:
+                continue
+            x, y = np.log10(e[:-1]), np.log10(e[1:])
+            p = observed_orders(e)
+            label = f"{name_}: last order {p[-1]:.2f}" if len(p) else name_
+            ax.plot(x, y, "o-", color=colors[r.method], ms=4, label=label)
+            lows.append((x[-1], y[-1]))
+        if lows:  # the reference slopes, through the lowest point reached
+            x0, y0 = min(lows, key=lambda xy: xy[1])
+            xs = np.array([x0, 0.0])
+            ax.plot(xs, y0 + 2 * (xs - x0), color="0.4", ls="--", lw=1, label="slope 2 (quadratic)")
+            ax.plot(xs, y0 + 1 * (xs - x0), color="0.4", ls=":", lw=1, label="slope 1 (linear)")
+        suffix = "on the plane y = c: e = distance to the projection" if name == "plane" else \
+            "unconstrained: e = distance to the target"
+        ax.set(title=suffix, xlabel="log10 e_k  (m)", ylabel="log10 e_k+1  (m)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle("Observed order of convergence: the slope of log e_k+1 against log e_k", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import kinik
@@ -64,7 +65,7 @@ def test_plots_are_written(runs, tmp_path):
     files = paper.plot(runs, tmp_path)
     names = {f.name for f in files}
     assert {"paths_2d_free.png", "paths_3d_free.png", "paths_2d_plane.png", "paths_3d_plane.png",
-            "residuals.png"} <= names
+            "residuals.png", "convergence_order.png"} <= names
     assert all(f.stat().st_size > 10_000 for f in files)
 
 
@@ -122,3 +123,60 @@ def test_the_tracked_line_stays_on_the_plane_and_ends_at_the_projection():
     assert np.abs(traj.positions[:, 1] - c).max() < 1e-9
     np.testing.assert_allclose(traj.positions[-1], [paper.TARGET[0], c, paper.TARGET[2]], atol=1e-6)
     np.testing.assert_allclose(traj.positions[0], paper.START, atol=1e-9)
+
+
+# ---------------------------------------------------------------------------- convergence, for the plots
+
+
+def fd_position_derivatives(robot: kinik.Robot, q: np.ndarray, h: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """p(q) and dp/dq (3 x nv) by central differences of Pinocchio's own FK (independent of kinik's Jacobians)."""
+    model, data = robot.model, robot.model.createData()
+    fid = model.getFrameId(robot.frame_name(robot.frame_id()))
+
+    def p(x):
+        pin.framesForwardKinematics(model, data, x)
+        return data.oMf[fid].translation.copy()
+
+    J = np.column_stack([(p(q + h * e) - p(q - h * e)) / (2 * h) for e in np.eye(model.nv)])
+    return p(q), J
+
+
+def test_convergence_is_measured_against_finite_differences(runs):
+    """distance, |c| and the KKT error |g + A^T lambda| of the plane runs, from FK and its finite
+    differences: g = J^T (p - target), A = dp_y/dq, lambda by least squares."""
+    robot = kinik.load("kinova_j2n6s300")
+    projection = np.array([paper.TARGET[0], paper.START[1], paper.TARGET[2]])
+    for r in runs:
+        conv = paper.convergence(r, robot)
+        optimum = projection if r.plane else paper.TARGET
+        np.testing.assert_allclose(conv["distance"], np.linalg.norm(r.positions - optimum, axis=1), atol=1e-15)
+        if not r.plane:
+            assert set(conv) == {"distance"}
+            continue
+        kkt, gap = [], []
+        for q in r.result.path:
+            p, J = fd_position_derivatives(robot, q)
+            g, A = J.T @ (p - paper.TARGET), J[1:2]
+            lam = np.linalg.lstsq(A.T, -g, rcond=None)[0]
+            kkt.append(np.linalg.norm(g + A.T @ lam))
+            gap.append(abs(p[1] - r.c))
+        np.testing.assert_allclose(conv["kkt"], kkt, rtol=1e-5, atol=1e-8)  # finite differences: ~1e-9
+        np.testing.assert_allclose(conv["constraint"], gap, atol=1e-15)
+        assert conv["kkt"][-1] < 1e-8 and conv["kkt"][0] > 1e-2  # from far off to the KKT point
+
+
+def test_observed_orders():
+    e = [0.5]
+    for _ in range(4):
+        e.append(e[-1] ** 2)  # quadratic
+    np.testing.assert_allclose(paper.observed_orders(e), 2.0, rtol=1e-12)
+    np.testing.assert_allclose(paper.observed_orders(0.3 * 0.5 ** np.arange(8)), 1.0, rtol=1e-12)  # linear
+    assert len(paper.observed_orders([1.0, 0.1, 1e-20])) == 0  # the rounding level is left out
+    assert len(paper.observed_orders([0.1, 0.01])) == 0
+
+
+def test_exact_newton_converges_quadratically_in_the_papers_case(runs):
+    for r in runs:
+        if r.method == "newton":
+            orders = paper.observed_orders(paper.convergence(r)["distance"])
+            assert 1.6 < orders[-1] < 2.8, (r.plane, orders)
