@@ -485,6 +485,9 @@ class _Inline:
     def __str__(self) -> str:
         return self.html
 
+    def __repr__(self) -> str:
+        return f"<kinik viewer scene: {len(self.html) / 1e6:.1f} MB of HTML, shown inline by Jupyter>"
+
 
 def _iframe(height: int, src: str | None = None, srcdoc: str | None = None) -> str:
     """A resizable iframe of `height` pixels on a page (src) or holding one (srcdoc)."""
