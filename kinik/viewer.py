@@ -7,6 +7,11 @@
         viewer.show_path(points, color="green")
         viewer.play(q_path, dt=0.05)          # iterates of a solver, or a trajectory
         viewer.save_html("run.html")          # plays the last played path, offline
+        html = viewer.static_html()           # the same page, as a string
+
+In Jupyter, a Viewer as a cell's last expression shows inline (an iframe on its page);
+`viewer.snapshot()` shows the self-contained page instead, which needs no server.
+The default camera frames the robot, its markers and its paths (`frame_camera`).
 
 Needs the optional extra: ``pip install 'kinik[viewer]'`` (meshcat). The robot is
 drawn by `pinocchio.visualize.MeshcatVisualizer` from its visual geometry
@@ -23,7 +28,10 @@ Hygiene (see REFERENCE.md):
 * the process ends with the viewer: `close()`, the context manager, atexit,
   Ctrl-C during `play`, and a watchdog in the server that exits when its parent
   process is gone (even after a SIGKILL);
-* every `save_html` uses a fresh server, so no earlier scene leaks into the file.
+* every `save_html` uses a fresh server, so no earlier scene leaks into the file;
+* a server that has ended is a ViewerError at once (`_WatchedSocket`), not after the
+  reply timeout; bad arguments are InvalidInputErrors before any server starts, and
+  `save_html` checks its file name before it builds anything.
 
 Units: positions in metres, durations in seconds, angles in radians.
 """
@@ -192,7 +200,7 @@ class _Server:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def ended(self) -> "ViewerError":
+    def ended(self) -> ViewerError:
         """The error to raise once the process is gone: its pid, exit code and last lines."""
         said = [line for line in self.log if not line.startswith(("zmq_url=", "web_url="))]
         tail = (":\n  " + "\n  ".join(said)) if said else ""
@@ -1099,7 +1107,8 @@ def paper_scene(viewer: Viewer, runs: Sequence[Any], q0: Any, target: Sequence[f
             frames.append(np.repeat(q_start[None, :], hold // 2, axis=0))
     # the default camera frames the arm along the path, the markers and the paths; seen from +x, where the
     # free paths spread out, or (with the plane) from the front-right, where the plane's paths do
-    viewer.set_camera(view_from=(1.0, -0.6, 0.5) if plane else (1.0, 0.3, 0.5))
+    if viewer._fixed_camera is None:  # a camera the caller put somewhere stays there
+        viewer.set_camera(view_from=(1.0, -0.6, 0.5) if plane else (1.0, 0.3, 0.5))
     return np.vstack(frames)
 
 

@@ -306,7 +306,7 @@ def test_a_dead_server_is_an_error_at_once(kinova):
         for call in (lambda: v.show(Q0), lambda: v.show_target([0.1, 0.2, 0.3])):
             raised = []
 
-            def run(call=call):
+            def run(call=call, raised=raised):
                 try:
                     call()
                 except BaseException as err:  # noqa: BLE001 - handed to the test's thread
@@ -495,7 +495,7 @@ def test_kinik_view_with_an_unwritable_html_is_one_line_and_exit_2(args):
     """issue 15, item 12: `kinik view ... --html /nonexistent/x.html` printed a traceback, exit 1 (after
     loading, solving and building the scene)."""
     done = subprocess.run([sys.executable, "-m", "kinik.cli", "view", *args, "--html", "/nonexistent/x.html"],
-                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+                          capture_output=True, text=True, timeout=60, cwd=ROOT, check=False)
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().splitlines() == [
         "kinik view: cannot write --html '/nonexistent/x.html': the folder '/nonexistent' does not exist"]
