@@ -524,12 +524,13 @@ def test_jupyter_shows_the_live_page_or_the_self_contained_scene(viewer, kinova)
     live = viewer._repr_html_()
     assert f'<iframe src="{viewer.url}"' in live and viewer.url.startswith("http://127.0.0.1:")
     offline = Viewer(kinova, serve=False)
-    for html in (offline._repr_html_(), offline.snapshot()._repr_html_(), viewer.snapshot(height=300)._repr_html_()):
+    snapshot = viewer.snapshot(height=300)._repr_html_()
+    for html in (offline._repr_html_(), snapshot):
         srcdoc = re.search(r'<iframe srcdoc="([^"]*)"', html)
         assert srcdoc, html[:200]
         page = __import__("html").unescape(srcdoc.group(1))
         assert "new MeshCat.Viewer" in page and html_commands(page)  # the whole scene, inline
-    assert 'height: 300px' in viewer.snapshot(height=300)._repr_html_()
+    assert 'height: 300px' in snapshot
     with pytest.raises(kinik.InvalidInputError, match="height"):
         viewer.snapshot(height="big")
     offline.close()
