@@ -3,7 +3,8 @@ convergence plots of `kinik paper` (matplotlib).
 
     python docs/make_pictures.py
 
-Needs the plot and viewer extras and Debian's chromium (see REFERENCE notes in the README).
+Needs the plot and viewer extras and Debian's chromium (apt-get install chromium); Chromium
+renders meshcat's WebGL in software (SwiftShader), an exported page over file:// every time.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ drawn by `pinocchio.visualize.MeshcatVisualizer` from its visual geometry
 figure when a URDF has no visuals). A locked robot (`Robot.lock`) is shown as it
 is: its reduced model with the locked joints fixed.
 
-Hygiene (see REFERENCE.md):
+Hygiene:
 
 * the server is kinik's own subprocess, bound to 127.0.0.1 only (meshcat's own
   spawned server listens on every interface);

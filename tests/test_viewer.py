@@ -599,7 +599,8 @@ def test_default_camera_frames_the_robot_markers_and_paths(kinova):
 
 
 def screenshot(html: Path, png: Path, size: tuple[int, int] = (1024, 768)) -> np.ndarray:
-    """Headless Chromium's screenshot of a file:// page (REFERENCE.md's flags; offline: every host
+    """Headless Chromium's screenshot of a file:// page (WebGL through SwiftShader: --enable-unsafe-swiftshader
+    with --disable-gpu, as --use-gl=swiftshader gives a blank page; offline: every host
     name unresolvable, a dead proxy), as an (h, w, 3) array."""
     with tempfile.TemporaryDirectory() as profile:
         subprocess.run(
