@@ -204,7 +204,7 @@ class Plane(Constraint):
         c = np.array([self.normal @ p - self.offset])
         if not jacobian:
             return c, None
-        Jv = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        Jv = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED).reshape(6, model.nv)[:3]  # ((6,) when nv = 1)
         return c, (self.normal @ Jv)[None, :]
 
     def second_order(self, q, lam):

@@ -78,7 +78,7 @@ class SeedTable:
         for i, q in enumerate(self.q):
             pin.computeJointJacobians(model, data, q)
             H[i] = pin.updateFramePlacement(model, data, fid).homogeneous.ravel()
-            J[i % len(J)] = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+            J[i % len(J)] = pin.getFrameJacobian(model, data, fid, pin.LOCAL).reshape(6, model.nv)  # ((6,) when nv = 1)
             if i % len(J) == len(J) - 1 or i == n - 1:  # a chunk of c Jacobians is full (or the last)
                 c = i % len(J) + 1
                 sign, logdet = np.linalg.slogdet(np.einsum("kij,klj->kil", J[:c], J[:c]))
@@ -105,12 +105,14 @@ class SeedTable:
         centres = rng.choice(n, size=min(clusters, n), replace=False)
         label = np.argmax(H.astype(np.float32) @ X[centres].T, axis=1)  # (H[:, 12] = 0: by pose alone)
         order = np.argsort(label, kind="stable")  # the samples, cluster by cluster
-        ends = np.cumsum(np.bincount(label, minlength=len(centres)))
+        counts = np.bincount(label, minlength=len(centres))
+        ends = np.cumsum(counts)
         self._X = X[order]  # the rows, cluster by cluster ...
         self._order = order  # ... and their samples (row i is sample order[i])
-        self._centres = X[centres]
+        kept = counts > 0  # (samples that all share one pose, e.g. a frame fixed to the base, leave clusters empty)
+        self._centres = X[centres][kept]
         self._centres[:, 12] = 0.0  # clusters are chosen by pose alone
-        self._clusters = [(a, b) for a, b in zip(np.r_[0, ends[:-1]].tolist(), ends.tolist())]
+        self._clusters = [(a, b) for a, b, k in zip(np.r_[0, ends[:-1]].tolist(), ends.tolist(), kept) if k]
         self._blocks = [self._X[a:b] for a, b in self._clusters]  # views, one per cluster
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -308,11 +308,11 @@ NQ, NV = 7, 6
 
 
 def fake_robot(rng):
-    """What solvers._kkt_step reads of a Robot: lower, upper, _vector_q_to_v."""
+    """What solvers._kkt_step reads of a Robot: lower, upper, vector_indices."""
     lower = np.full(NQ, -1.0)
     upper = np.full(NQ, 1.0)
     lower[1:3], upper[1:3] = -1.01, 1.01  # the continuous joint's (cos, sin): never "at a limit"
-    return SimpleNamespace(lower=lower, upper=upper, _vector_q_to_v=QV)
+    return SimpleNamespace(lower=lower, upper=upper, vector_indices=(QV[:, 0].copy(), QV[:, 1].copy()))
 
 
 def kkt_inputs(rng, m, method, c_scale=1e-2):
@@ -335,7 +335,7 @@ def run_kernel(M, g, c, A, q, robot, method, frozen=None, rho=0.0):
         mask[frozen] = True
     out = SimpleNamespace(dq=np.full(nv, np.nan), lam=np.full(m, np.nan), info=np.full(K.INFO_SIZE, np.nan),
                           corr=np.full((nv, m), np.nan))
-    idx = robot._vector_q_to_v
+    idx = np.stack(robot.vector_indices, axis=1)
     K.kkt_step(M, g, c, A, q, robot.lower, robot.upper, idx[:, 0].copy(), idx[:, 1].copy(), L.METHOD_CODES[method],
                mask, rho, out.dq, out.lam, out.info, out.corr)
     return out

@@ -376,10 +376,12 @@ def test_a_start_outside_the_limits_is_projected_and_every_answer_is_within_them
     T = robot.fk(robot.random_configuration(8))
     q0 = robot.neutral()
     q0[3] = robot.upper[3] + 1.0  # outside
-    res = kinik.solve(robot, T, q0=q0, method=method, backend=backend, record_path=True)
-    assert robot.within_limits(res.q, tol=0.0)
-    assert all(robot.within_limits(q, tol=0.0) for q in res.path)
-    assert res.path[0][3] == robot.upper[3]  # the start, projected
+    for restarts in (0, 20):
+        res = kinik.solve(robot, T, q0=q0, method=method, backend=backend, record_path=True, restarts=restarts)
+        assert robot.within_limits(res.q, tol=0.0)
+        assert all(robot.within_limits(q, tol=0.0) for q in res.path)
+        if restarts == 0:
+            assert res.path[0][3] == robot.upper[3]  # the start, projected
 
 
 def test_limits_are_read_only_and_with_limits_makes_a_new_robot(robots):

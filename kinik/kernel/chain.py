@@ -210,7 +210,7 @@ def _check_against_pinocchio(chain: Chain, model: pin.Model, frame_id: int) -> N
         pairs = [("pose", chain.fk(q), T_pin)]
         for label, rf, local in (("LOCAL_WORLD_ALIGNED Jacobian", pin.LOCAL_WORLD_ALIGNED, False),
                                  ("LOCAL Jacobian", pin.LOCAL, True)):
-            pairs.append((label, chain.jacobian(q, local), pin.computeFrameJacobian(model, data, q, frame_id, rf)))
+            pairs.append((label, chain.jacobian(q, local), pin.computeFrameJacobian(model, data, q, frame_id, rf).reshape(6, model.nv)))
         for label, mine, ref in pairs:
             err = float(np.max(np.abs(mine - ref), initial=0.0))
             scale = 1.0 + float(np.max(np.abs(ref), initial=0.0))
