@@ -57,6 +57,8 @@ def target_matrix(target) -> tuple[str, np.ndarray]:
 
 
 def _as_array(target) -> np.ndarray:
+    if type(target) is np.ndarray and target.dtype == np.float64 and target.shape == (4, 4):
+        return target  # (the usual case: read, never written)
     try:
         if np.iscomplexobj(target):
             raise TypeError

@@ -59,7 +59,7 @@ import numpy as np
 import pinocchio as pin
 
 from .constraints import Plane, bind_constraints, rebind_constraints
-from .errors import ConstraintError, InvalidInputError, KernelError, KinikError, UnknownNameError
+from .errors import InvalidInputError, KernelError, UnknownNameError
 from .kernel import solve as rules  # the numbers both implementations follow (damping, patience, ...)
 from .kernel.arm import KernelArm, kernel_arm
 from .residuals import RESIDUALS, Residual, make_residual, target_matrix
@@ -235,9 +235,10 @@ def solve(
 
     compiled = None
     if backend != "pinocchio":
-        why = _kernel_refusal(robot, frame, constraints, residual, q0)
+        fid = robot.frame_id(frame)
+        why = _kernel_refusal(robot, fid, constraints, residual)
         if why is None:
-            compiled = kernel_arm(robot, robot.frame_id(frame))
+            compiled = kernel_arm(robot, fid)
             if isinstance(compiled, str):  # the model cannot be compiled: the reason
                 why, compiled = compiled, None
         if why is not None and backend == "compiled":
@@ -250,11 +251,15 @@ def solve(
 
 # ----------------------------------------------------------------------------- argument checks
 def _is_int(x) -> bool:
+    if type(x) is int:  # (the usual case first: the abstract-class checks below cost a microsecond)
+        return True
     return isinstance(x, (numbers.Integral, np.integer)) and not isinstance(x, (bool, np.bool_))
 
 
 def _positive_real(x, name: str, hint: str) -> float:
     """x as a float, if it is a finite real number > 0 (np.float32 included; bool, NaN, inf refused)."""
+    if type(x) is float and 0.0 < x < math.inf:  # (the usual case, checked cheaply)
+        return x
     if isinstance(x, (bool, np.bool_)) or not isinstance(x, (numbers.Real, np.floating, np.integer)):
         raise InvalidInputError(f"{name} must be a positive number ({hint}), got {x!r}")
     x = float(x)
@@ -300,11 +305,12 @@ def _residual_name(robot: Robot, kind: str, T, residual, frame):
     return residual, frame
 
 
-def _kernel_refusal(robot, frame, constraints, residual, q0) -> str | None:
-    """Why the kernel cannot take this solve (None: it can)."""
+def _kernel_refusal(robot, fid: int, constraints, residual) -> str | None:
+    """Why the kernel cannot take this solve of frame `fid` (None: it can)."""
     if isinstance(residual, Residual) and type(residual) not in RESIDUALS.values():
         return f"the residual is a {type(residual).__name__}, not one of kinik's {', '.join(RESIDUALS)}"
-    fid = robot.frame_id(frame)
+    if constraints is None:
+        return None
     for c in _as_list(constraints):
         if not isinstance(c, Plane):
             return (f"constraint {c!r} is not a kinik.Plane or kinik.Coordinate (Python constraints run on the "
