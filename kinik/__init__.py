@@ -23,6 +23,7 @@ from .loading import available_robots, load, load_urdf, load_urdf_string
 from .robot import Robot
 from .residuals import make_residual
 from .solvers import IKResult, solve
+from .batch import BatchResult, solve_many
 from .constraints import Coordinate, FunctionConstraint, Plane
 from . import trajectory
 
@@ -32,6 +33,8 @@ __all__ = [
     "Robot",
     "Viewer",
     "solve",
+    "solve_many",
+    "BatchResult",
     "Plane",
     "Coordinate",
     "FunctionConstraint",

@@ -1,0 +1,535 @@
+"""IK for many targets at once: `solve_many`, on every core, or on a process pool or a Dask cluster.
+
+    res = kinik.solve_many(robot, targets)                # (N, 4, 4) poses, N pinocchio.SE3, or (N, 3) positions
+    res.q, res.success, res.error                         # (N, nq), (N,), (N,) arrays
+    res[17]                                               # row 17 as a kinik.IKResult
+    res.save("ik.npz"); kinik.BatchResult.load("ik.npz")
+
+Each target is solved as `kinik.solve` solves it on the compiled kernel (same methods, residuals, limits,
+seed-table starts and restarts), in a compiled loop over the targets (`kinik.kernel.batch`) that runs
+on `workers` threads at once (it releases the GIL), with no Python per target. Row i's random restarts
+draw from a stream seeded by a splitmix64 mix of (seed, i), so the answers are bit-identical for any
+`workers`, `chunk_size` or executor: row i equals `kinik.solve(robot, targets[i], q0[i], ...,
+rng=kinik.kernel.batch.row_seed_py(seed, i))`.
+
+`executor=` spreads the chunks over a `concurrent.futures.Executor` (a `ProcessPoolExecutor`, ...) or
+a `dask.distributed.Client` (more than one machine: ``pip install "kinik[dask]"``). The robot travels
+by value (its URDF text, frame, locks and limits); each worker process rebuilds it once, then its seed
+table and kernel, and keeps them. Results come back in order; Dask re-runs the chunks of a lost worker.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from concurrent.futures import Executor, ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InvalidInputError, KernelError, UnknownNameError
+from .kernel import solve as rules
+from .kernel.arm import kernel_arm
+from .kernel.batch import check_poses, solve_rows, work_size
+from .kernel.targets import ROTATION_TOL
+from .robot import Robot
+from .solvers import METHODS, IKResult, _count, _is_int, _locked_arm, _positive_real, _stream_seed
+
+__all__ = ["solve_many", "BatchResult"]
+
+_RESIDUALS = ("position", "pose", "matrix")
+_TIMEOUT = rules.MESSAGES.index("timeout")
+_INT = np.int32
+
+
+# ----------------------------------------------------------------------------- the result
+@dataclass(repr=False, eq=False)
+class BatchResult:
+    """What `solve_many` returns: one row per target, in the targets' order.
+
+    Attributes:
+        q: (N, nq) the best configuration found for each target (within the limits).
+        success: (N,) bool, |F(q)| < tol.
+        iterations: (N,) iterations of the winning start; iterations_total: over every start.
+        error: (N,) |F(q)| (m for "position"; mixed m/rad otherwise).
+        position_error: (N,) |p(q) - p*| (m). orientation_error: (N,) angle of R(q)^T R* (rad; 0 for positions).
+        starts: (N,) starts tried (1 + restarts used). status: (N,) int8 message code (kinik.kernel.solve.MESSAGES).
+        time: wall time of the whole call (s). method, residual: the names used. robot: the robot's name.
+        tol: the tolerance. seed: the random streams' seed (row i draws from row_seed(seed, i)).
+    """
+
+    q: np.ndarray
+    success: np.ndarray
+    iterations: np.ndarray
+    iterations_total: np.ndarray
+    error: np.ndarray
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    starts: np.ndarray
+    status: np.ndarray
+    time: float
+    method: str
+    residual: str
+    robot: str
+    tol: float
+    seed: int
+
+    _ARRAYS = ("q", "success", "iterations", "iterations_total", "error", "position_error", "orientation_error",
+               "starts", "status")
+    _SCALARS = ("time", "method", "residual", "robot", "tol", "seed")
+
+    def __len__(self) -> int:
+        return len(self.success)
+
+    def __getitem__(self, i: int) -> IKResult:
+        """Row i as an `IKResult` (its `time` is the batch's mean time per target)."""
+        if not _is_int(i):
+            raise InvalidInputError(f"a BatchResult is indexed by an int row, got {type(i).__name__}")
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(f"row {i} out of range for a batch of {n}")
+        i = int(i) % n
+        ok, starts = bool(self.success[i]), int(self.starts[i])
+        message = rules.MESSAGES[int(self.status[i])]
+        if not ok and starts > 1 and message != "timeout":
+            message = f"{message.split(';')[0]} (the best of {starts} starts)"
+        nq = self.q.shape[1]
+        return IKResult(q=self.q[i].copy(), success=ok, iterations=int(self.iterations[i]),
+                        iterations_total=int(self.iterations_total[i]), error=float(self.error[i]),
+                        position_error=float(self.position_error[i]),
+                        orientation_error=float(self.orientation_error[i]), path=np.zeros((0, nq)),
+                        errors=np.zeros(0), time=self.time / max(n, 1), method=self.method, residual=self.residual,
+                        message=message, starts=starts, backend="compiled")
+
+    @property
+    def success_rate(self) -> float:
+        """The fraction of targets solved (0 to 1; NaN for an empty batch)."""
+        return float(self.success.mean()) if len(self) else math.nan
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the arrays and the settings to a .npz file (numpy; no pickle); returns its path."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_name(path.name + ".npz")  # (np.savez would add it anyway)
+        np.savez(path, **{k: getattr(self, k) for k in self._ARRAYS},
+                 **{k: np.array(getattr(self, k)) for k in self._SCALARS})
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "BatchResult":
+        """A BatchResult read back from `save`'s .npz file."""
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                arrays = {k: f[k] for k in cls._ARRAYS}
+                scalars = {k: f[k].item() for k in cls._SCALARS}
+        except (OSError, KeyError, ValueError) as err:
+            raise InvalidInputError(f"{path} is not a BatchResult .npz file (BatchResult.save writes them): {err}") from None
+        return cls(**arrays, **scalars)
+
+    def __repr__(self) -> str:
+        n = len(self)
+        rate = f"{100 * self.success_rate:.1f} %" if n else "-"
+        speed = f", {n / self.time:.0f} targets/s" if self.time > 0 and n else ""
+        return (f"BatchResult(N={n}, success={rate}, time={self.time:.3g} s{speed}, robot={self.robot!r}, "
+                f"method={self.method!r}, residual={self.residual!r})")
+
+
+# ----------------------------------------------------------------------------- the call
+@dataclass(frozen=True)
+class _Spec:
+    """A batch's options, as the kernel takes them (small and picklable: it goes to remote workers)."""
+
+    frame: str
+    residual: int
+    method: int
+    seeded: bool
+    pose_target: bool
+    tol: float
+    max_iter: int
+    restarts: int
+    seed: int
+    timeout: float | None
+
+
+def solve_many(
+    robot: Robot,
+    targets,
+    q0: Sequence[float] | np.ndarray | None = None,
+    *,
+    method: str = "levenberg-marquardt",
+    residual: str | None = None,
+    tol: float = 1e-6,
+    max_iter: int | None = None,
+    restarts: int = 20,
+    timeout: float | None = None,
+    locked: Mapping[str | int, float] | None = None,
+    frame: str | int | None = None,
+    workers: int | None = None,
+    executor=None,
+    chunk_size: int | None = None,
+    progress: bool | None = None,
+    rng: int | np.random.Generator | None = None,
+) -> BatchResult:
+    """Solve F(q_i) = 0 for every target i (as `kinik.solve` does, on the compiled kernel).
+
+    Args:
+        robot: the robot.
+        targets: (N, 4, 4) poses, a sequence of N `pinocchio.SE3`, or (N, 3) positions (m; the position
+            residual then). Checked before any work: a row with NaN/inf, a 4x4 that is not a rigid transform
+            (rotation within 1e-6 of orthonormal; it is then made exact), or a wrong shape raises
+            InvalidInputError naming the first bad row.
+        q0: None (each target starts from the seed table's nearest sample), one start (nq,) for all, or one
+            per target (N, nq) (a warm start along a path); projected into the limits.
+        method, residual, tol, max_iter, restarts, locked, frame: as for `kinik.solve` (residual: a name).
+        timeout: seconds per target (None: no bound; the answers are then independent of timing). The kernel
+            has no clock: with a timeout each chunk runs one start at a time over its unconverged rows, and
+            stops giving starts when the time spent per pending row (sum over the passes of the pass's wall
+            time / its rows) exceeds `timeout`. A row may overrun by one start (<= max_iter iterations).
+            Rows cut short are success=False, status "timeout". Answers then depend on the machine's speed.
+        workers: threads in this process (default: every core, os.cpu_count()); not with `executor`.
+        executor: a `concurrent.futures.Executor` or a `dask.distributed.Client` to run the chunks on.
+        chunk_size: targets per chunk (default: about 8 chunks per thread, 64 to 4096; with an executor
+            about 64 chunks, 256 to 100,000). It changes no answer.
+        progress: a tqdm bar on stderr: True, False, or None (on when stderr is a terminal, shown after 1 s).
+        rng: int seed or numpy Generator (one draw from it) for the random restarts; default seed 0.
+
+    Returns a `BatchResult`. A target that fails is success=False with its best q: the batch never
+    raises midway. Raises KernelError where the compiled kernel cannot take the robot.
+    """
+    start_time = time.perf_counter()
+    if not isinstance(robot, Robot):
+        raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
+    if method not in METHODS:
+        raise UnknownNameError("method", method, METHODS)
+    tol = _positive_real(tol, "tol", "e.g. tol=1e-6")
+    max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else _count(max_iter, "max_iter", 1)
+    restarts = _count(restarts, "restarts", 0)
+    if timeout is not None:
+        timeout = _positive_real(timeout, "timeout", "seconds per target, e.g. timeout=0.005, or None for no bound")
+    if rng is not None and not isinstance(rng, np.random.Generator) and not _is_int(rng):
+        raise InvalidInputError(f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}")
+    if executor is not None and workers is not None:
+        raise InvalidInputError("workers= sets the threads of this process; with executor= the executor's workers "
+                                "run the chunks: give one of the two")
+    workers = (os.cpu_count() or 1) if workers is None else _count(workers, "workers", 1)
+    if chunk_size is not None:
+        chunk_size = _count(chunk_size, "chunk_size", 1)
+    if progress is not None and not isinstance(progress, (bool, np.bool_)):
+        raise InvalidInputError(f"progress must be True, False or None, got {progress!r}")
+    executor = _as_executor(executor)
+
+    pose_target, poses, points = _batch_targets(targets)
+    n = len(poses) if pose_target else len(points)
+    res_name = _residual_name(residual, pose_target)
+    frame_name = robot.frame_name(frame)
+    q0s = _batch_q0(robot, q0, n)
+    solved = robot
+    if locked:  # broken joints: solve on the reduced robot (built once, kept on `robot`), answer in full q
+        solved = _locked_arm(robot, locked)
+        if q0s is not None:
+            q0s = np.ascontiguousarray(q0s[:, _q_map(solved)])
+    spec = _Spec(frame=frame_name, residual=rules.RESIDUAL_CODES[res_name], method=METHODS.index(method),
+                 seeded=q0s is None, pose_target=pose_target, tol=tol, max_iter=max_iter, restarts=restarts,
+                 seed=_stream_seed(rng), timeout=timeout)
+    arm = _kernel(solved, spec)  # (here too with an executor: a robot the kernel refuses fails now, not remotely)
+    if q0s is None:
+        q0s = np.zeros((0, solved.nq))
+    out = _allocate(n, solved.nq)
+
+    bar = _progress_bar(progress, n)
+    try:
+        if executor is None:
+            _solve_here(arm, spec, poses, points, q0s, out, workers, chunk_size, bar)
+        else:
+            _solve_remote(executor, solved, spec, poses, points, q0s, out, chunk_size, bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    q = out.pop("q")
+    if solved is not robot:
+        q = _expand(solved, q)
+    return BatchResult(q=q, **out, time=time.perf_counter() - start_time, method=method, residual=res_name,
+                       robot=robot.name, tol=tol, seed=spec.seed)
+
+
+# ----------------------------------------------------------------------------- checks
+def _batch_targets(targets) -> tuple[bool, np.ndarray, np.ndarray]:
+    """(pose_target, poses (N, 4, 4), points (N, 3)), one of the two empty; every row checked (vectorised:
+    a compiled pass over the poses, numpy over the points), rotations made exactly orthonormal."""
+    if isinstance(targets, pin.SE3):
+        raise InvalidInputError("targets is one pinocchio.SE3: solve_many takes many (a list of SE3, or an (N, 4, 4) "
+                                "array); use kinik.solve for one target")
+    if not isinstance(targets, np.ndarray):
+        try:
+            seq = list(targets)
+        except TypeError:
+            raise InvalidInputError(f"targets must be an (N, 4, 4) or (N, 3) array or a sequence of pinocchio.SE3, got "
+                                    f"{type(targets).__name__}") from None
+        if any(isinstance(t, pin.SE3) for t in seq[:1]) or any(isinstance(t, pin.SE3) for t in seq):
+            for i, t in enumerate(seq):
+                if not isinstance(t, pin.SE3):
+                    raise InvalidInputError(f"targets[{i}] is a {type(t).__name__} among pinocchio.SE3 targets; "
+                                            "give every row as an SE3, or an (N, 4, 4) array")
+            targets = np.array([t.homogeneous for t in seq]).reshape(-1, 4, 4)
+        else:
+            targets = _stack_rows(seq)
+    if np.iscomplexobj(targets) or targets.dtype == object:
+        raise InvalidInputError(f"targets must be real numbers, got dtype {targets.dtype}")
+    try:
+        arr = np.asarray(targets, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise InvalidInputError(f"targets must be numbers: {err}") from None
+    if arr.ndim == 3 and arr.shape[1:] == (4, 4):
+        A = np.ascontiguousarray(arr)
+        poses = np.empty_like(A)
+        i, code = check_poses(A, poses)  # compiled: every row, rotations orthonormalised into `poses`
+        if code == 1:
+            raise InvalidInputError(f"targets[{i}] has NaN or inf entries: {A[i].tolist()}")
+        if code == 2:
+            raise InvalidInputError(f"targets[{i}] is not a homogeneous transform: its last row must be 0 0 0 1, got "
+                                    f"{A[i, 3].tolist()}")
+        if code == 3:
+            R = A[i, :3, :3]
+            raise InvalidInputError(
+                f"targets[{i}] is not a rigid transform: its 3x3 block is not a rotation (max |R R^T - I| = "
+                f"{np.abs(R @ R.T - np.eye(3)).max():.3g}, tolerance {ROTATION_TOL:g}; det R = {np.linalg.det(R):.6g})")
+        return True, poses, np.zeros((0, 3))
+    if arr.ndim == 2 and arr.shape[1] == 3:
+        finite = np.isfinite(arr).all(axis=1)
+        if not finite.all():
+            i = int(np.argmin(finite))
+            raise InvalidInputError(f"targets[{i}] has NaN or inf entries: {arr[i].tolist()}")
+        return False, np.zeros((0, 4, 4)), np.require(arr, np.float64, ["C", "W"])
+    if arr.shape == (4, 4) or arr.shape == (3,):
+        raise InvalidInputError(f"targets has shape {arr.shape}: one target; solve_many takes N of them, shape (N, 4, 4) "
+                                "or (N, 3) (e.g. targets[None]); kinik.solve takes one")
+    if arr.ndim == 1 and arr.size == 0:
+        return False, np.zeros((0, 4, 4)), np.zeros((0, 3))
+    raise InvalidInputError(f"targets must be (N, 4, 4) poses, (N, 3) positions (m) or a sequence of pinocchio.SE3; "
+                            f"got shape {arr.shape}")
+
+
+def _stack_rows(seq: list) -> np.ndarray:
+    """A list of rows as one array; rows of different shapes: the first one that differs is named."""
+    try:
+        return np.asarray(seq, dtype=np.float64)
+    except (TypeError, ValueError):
+        pass
+    shapes = [np.shape(t) if not isinstance(t, (str, bytes)) else None for t in seq]
+    want = shapes[0] if shapes and shapes[0] in ((4, 4), (3,)) else None
+    for i, s in enumerate(shapes):
+        if s != want or s is None:
+            try:
+                np.asarray(seq[i], dtype=np.float64)
+            except (TypeError, ValueError):
+                raise InvalidInputError(f"targets[{i}] is not numbers: {seq[i]!r}") from None
+            raise InvalidInputError(f"targets[{i}] has shape {s}; every row must be a 4x4 pose or a 3-vector "
+                                    f"position{f' like targets[0], {want}' if want else ''}")
+    raise InvalidInputError("targets must be numbers")
+
+
+def _residual_name(residual, pose_target: bool) -> str:
+    if residual is None:
+        return "pose" if pose_target else "position"
+    if not isinstance(residual, str) or residual not in _RESIDUALS:
+        raise UnknownNameError("residual", residual, _RESIDUALS, hint="solve_many takes a residual's name")
+    if residual != "position" and not pose_target:
+        raise InvalidInputError(f"the {residual!r} residual needs pose targets ((N, 4, 4) or SE3), got (N, 3) positions;"
+                                " use residual='position'")
+    return residual
+
+
+def _batch_q0(robot: Robot, q0, n: int) -> np.ndarray | None:
+    """None, or (1, nq) / (n, nq) starts within the limits (each row checked as robot.check_q does)."""
+    if q0 is None:
+        return None
+    try:
+        if np.iscomplexobj(q0):
+            raise TypeError
+        arr = np.asarray(q0, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"q0 must be one start (nq = {robot.nq}) or one per target (N, nq), got "
+                                f"{type(q0).__name__}") from None
+    if arr.shape == (robot.nq,):
+        return np.clip(robot.check_q(arr, "q0"), robot.lower, robot.upper)[None, :]
+    if arr.shape != (n, robot.nq):
+        raise InvalidInputError(f"q0 must have shape ({robot.nq},) (one start for all) or ({n}, {robot.nq}) (one per "
+                                f"target), got {arr.shape}")
+    finite = np.isfinite(arr).all(axis=1)
+    if not finite.all():
+        i = int(np.argmin(finite))
+        raise InvalidInputError(f"q0[{i}] has NaN or inf entries: {arr[i].tolist()}")
+    if robot.nq != robot.nv:  # continuous joints: unit (cos, sin) pairs, row by row (only robots that have them)
+        for i in range(n):
+            robot.check_q(arr[i], f"q0[{i}]")
+    return np.clip(arr, robot.lower, robot.upper)  # (a new array: the caller's is not changed)
+
+
+def _as_executor(executor) -> Executor | None:
+    """A concurrent.futures Executor; a dask.distributed.Client gives its own (pure=False: every call runs)."""
+    if executor is None or isinstance(executor, Executor):
+        return executor
+    if type(executor).__module__.startswith("distributed") and hasattr(executor, "get_executor"):
+        return executor.get_executor(pure=False)
+    raise InvalidInputError(f"executor must be a concurrent.futures.Executor or a dask.distributed.Client, got "
+                            f"{type(executor).__name__}")
+
+
+def _progress_bar(progress, n: int):
+    """A tqdm bar on stderr, or None. None: on when stderr is a terminal, shown once the batch takes 1 s."""
+    if progress is False or (progress is None and not _isatty(sys.stderr)) or n == 0:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        if progress:
+            raise ImportError("progress=True needs tqdm: pip install tqdm (or pip install 'kinik[batch]')") from None
+        return None
+    return tqdm(total=n, unit="targets", file=sys.stderr, delay=0.0 if progress else 1.0, desc="kinik.solve_many",
+                dynamic_ncols=True)
+
+
+def _isatty(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+# ----------------------------------------------------------------------------- the work
+def _kernel(robot: Robot, spec: _Spec):
+    """(model_i, model_f, tab) of the robot's kernel for this batch (built once per robot and process)."""
+    arm = kernel_arm(robot, robot.frame_id(spec.frame))
+    if isinstance(arm, str):
+        raise KernelError(f"solve_many runs on the compiled kernel, which cannot take robot {robot.name!r}: {arm}; "
+                          "loop over kinik.solve(..., backend='pinocchio') instead")
+    return arm.packed(spec.seeded)
+
+
+def _allocate(n: int, nq: int) -> dict:
+    """The result arrays (about 90 bytes a target for nq = 6), filled by the kernel."""
+    return {"q": np.zeros((n, nq)), "success": np.zeros(n, bool), "iterations": np.zeros(n, _INT),
+            "iterations_total": np.zeros(n, _INT), "error": np.zeros(n), "position_error": np.zeros(n),
+            "orientation_error": np.zeros(n), "starts": np.zeros(n, _INT), "status": np.zeros(n, np.int8)}
+
+
+_OUT_ORDER = ("q", "success", "iterations", "iterations_total", "starts", "status", "error", "position_error",
+              "orientation_error")
+
+
+def _chunks(n: int, size: int) -> list[tuple[int, int]]:
+    return [(lo, min(lo + size, n)) for lo in range(0, n, size)]
+
+
+def _q0_rows(q0s: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    return q0s[lo:hi] if q0s.shape[0] > 1 else q0s  # one per target, or (0 or 1, nq) for all
+
+
+def _solve_chunk(packed, spec: _Spec, poses, points, q0s, first_index: int, out: Mapping) -> None:
+    """Solve one chunk's rows into `out` (arrays of the chunk's length): one kernel call, or with a
+    timeout one call per start over the rows still unconverged (see solve_many's `timeout`)."""
+    model_i, model_f, tab = packed
+    n = len(out["success"])
+    rows = np.arange(n, dtype=np.int64)
+    done = np.zeros(n, dtype=np.bool_)
+    outs = tuple(out[k] for k in _OUT_ORDER)
+    nq = out["q"].shape[1]
+    args = (model_i, model_f, tab, poses, points, q0s)
+    opts = (spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, spec.max_iter, spec.restarts,
+            np.uint64(spec.seed))
+    if spec.timeout is None:
+        work = np.empty((1, work_size(nq)))
+        solve_rows(*args, rows, first_index, *opts, 0, spec.restarts + 1, work, done, *outs)
+        return
+    work = np.empty((n, work_size(nq)))  # each row's state between passes
+    spent, s = 0.0, 0  # the time spent per pending row so far (s); the start number
+    while rows.size:
+        t = time.perf_counter()
+        solve_rows(*args, rows, first_index, *opts, s, s + 1, work, done, *outs)
+        spent += (time.perf_counter() - t) / rows.size
+        rows = rows[~done[rows]]
+        s += 1
+        if rows.size and spent > spec.timeout:
+            out["status"][rows[~out["success"][rows]]] = _TIMEOUT
+            break
+
+
+def _solve_here(packed, spec, poses, points, q0s, out, workers: int, chunk_size, bar) -> None:
+    """The chunks on `workers` threads of this process, written straight into `out`'s slices."""
+    n = len(out["success"])
+    size = chunk_size or max(64, min(4096, math.ceil(n / (8 * workers))))
+    chunks = _chunks(n, size)
+
+    def run(lo, hi):
+        _solve_chunk(packed, spec, poses[lo:hi], points[lo:hi], _q0_rows(q0s, lo, hi), lo,
+                     {k: v[lo:hi] for k, v in out.items()})
+        return hi - lo
+
+    if workers == 1 or len(chunks) == 1:
+        for lo, hi in chunks:
+            done = run(lo, hi)
+            if bar is not None:
+                bar.update(done)
+        return
+    with ThreadPoolExecutor(max_workers=min(workers, len(chunks)), thread_name_prefix="kinik-batch") as pool:
+        futures = [pool.submit(run, lo, hi) for lo, hi in chunks]
+        try:
+            for f in as_completed(futures):
+                done = f.result()
+                if bar is not None:
+                    bar.update(done)
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+
+
+def solve_chunk_remote(robot: Robot, spec: _Spec, poses, points, q0s, first_index: int) -> dict:
+    """A chunk solved in a worker process (what an executor runs; module level, so importable there):
+    the robot arrives by value and is rebuilt once per process (kinik.robot._rebuild), with its kernel."""
+    out = _allocate(len(poses) if spec.pose_target else len(points), robot.nq)
+    _solve_chunk(_kernel(robot, spec), spec, poses, points, q0s, first_index, out)
+    return out
+
+
+def _solve_remote(executor: Executor, robot, spec, poses, points, q0s, out, chunk_size, bar) -> None:
+    """The chunks on an executor; each result copied into its rows of `out` as it arrives."""
+    n = len(out["success"])
+    size = chunk_size or max(256, min(100_000, math.ceil(n / 64)))
+    futures = {}
+    for lo, hi in _chunks(n, size):
+        f = executor.submit(solve_chunk_remote, robot, spec, poses[lo:hi], points[lo:hi], _q0_rows(q0s, lo, hi), lo)
+        futures[f] = (lo, hi)
+    try:
+        for f in as_completed(futures):
+            lo, hi = futures[f]
+            part = f.result()
+            for k, v in out.items():
+                v[lo:hi] = part[k]
+            if bar is not None:
+                bar.update(hi - lo)
+    except BaseException:
+        for f in futures:
+            f.cancel()
+        raise
+
+
+# ----------------------------------------------------------------------------- locked joints
+def _q_map(arm: Robot) -> np.ndarray:
+    """The parent robot's q index of each entry of the locked arm's q."""
+    return arm._parent[1]
+
+
+def _expand(arm: Robot, q: np.ndarray) -> np.ndarray:
+    """(N, nq_full) from the locked arm's (N, nq): free joints copied, locked joints at their values
+    (arm.expand, row-wise)."""
+    _, q_map, q_ref, _ = arm._parent
+    full = np.empty((len(q), len(q_ref)))
+    full[:] = q_ref
+    full[:, q_map] = q
+    return full
