@@ -470,7 +470,7 @@ def _solve_here(packed, spec, poses, points, q0s, out, workers: int, chunk_size,
                      {k: v[lo:hi] for k, v in out.items()})
         return hi - lo
 
-    if workers == 1 or len(chunks) == 1:
+    if workers == 1 or len(chunks) <= 1:
         for lo, hi in chunks:
             done = run(lo, hi)
             if bar is not None:
