@@ -533,3 +533,95 @@ def _expand(arm: Robot, q: np.ndarray) -> np.ndarray:
     full[:] = q_ref
     full[:, q_map] = q
     return full
+
+
+# ----------------------------------------------------------------------------- files and the command
+def load_targets(path: str | os.PathLike) -> np.ndarray:
+    """Targets from a file: .npy of shape (N, 4, 4), (N, 3) or (N, 7), or .csv with columns x y z (positions, m)
+    or x y z qx qy qz qw (poses; quaternions normalised, refused if |q| is not within 1e-3 of 1); a header
+    line is skipped. Returns (N, 4, 4) poses or (N, 3) positions (unchecked: solve_many checks every row)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidInputError(f"targets file {str(path)!r} does not exist")
+    if path.suffix == ".npy":
+        try:
+            arr = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as err:
+            raise InvalidInputError(f"cannot read {path} as a .npy array: {err}") from None
+    elif path.suffix == ".csv":
+        arr = _read_csv(path)
+    else:
+        raise InvalidInputError(f"targets file {path.name!r}: expected a .npy or .csv file")
+    if arr.ndim == 2 and arr.shape[1] == 7:
+        return _poses_from_quaternions(arr, path.name)
+    if (arr.ndim == 2 and arr.shape[1] == 3) or (arr.ndim == 3 and arr.shape[1:] == (4, 4)):
+        return arr
+    raise InvalidInputError(f"{path.name}: expected N rows of x y z (positions) or x y z qx qy qz qw (poses), or an "
+                            f"(N, 4, 4) array; got shape {arr.shape}")
+
+
+def _read_csv(path: Path) -> np.ndarray:
+    for skip in (0, 1):  # (a header line)
+        try:
+            return np.loadtxt(path, delimiter=",", ndmin=2, skiprows=skip, dtype=np.float64)
+        except ValueError as err:
+            why = err
+    raise InvalidInputError(f"cannot read {path.name} as CSV numbers (x,y,z[,qx,qy,qz,qw] per line): {why}")
+
+
+def _poses_from_quaternions(rows: np.ndarray, name: str) -> np.ndarray:
+    """(N, 4, 4) from rows x y z qx qy qz qw (Hamilton, scalar last, as ROS and pinocchio.Quaternion(w, x, y, z))."""
+    finite = np.isfinite(rows).all(axis=1)
+    if not finite.all():
+        i = int(np.argmin(finite))
+        raise InvalidInputError(f"{name}: row {i} has NaN or inf entries: {rows[i].tolist()}")
+    norm = np.linalg.norm(rows[:, 3:], axis=1)
+    bad = np.abs(norm - 1.0) > 1e-3
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise InvalidInputError(f"{name}: row {i}'s quaternion (qx qy qz qw) = {rows[i, 3:].tolist()} is not a unit "
+                                f"quaternion (norm {norm[i]:.6g})")
+    x, y, z, w = (rows[:, 3 + k] / norm for k in range(4))
+    T = np.zeros((len(rows), 4, 4))
+    T[:, 0, 0], T[:, 0, 1], T[:, 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)
+    T[:, 1, 0], T[:, 1, 1], T[:, 1, 2] = 2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)
+    T[:, 2, 0], T[:, 2, 1], T[:, 2, 2] = 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)
+    T[:, :3, 3] = rows[:, :3]
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def solve_command(robot: str, targets: str, out: str, workers: int | None = None, scheduler: str | None = None,
+                  **options) -> int:
+    """`kinik solve`: targets from a file, solve_many (a bar on stderr), the result to a .npz, one summary line."""
+    from .loading import load
+
+    arm = load(robot)
+    rows = load_targets(targets)
+    try:
+        import tqdm  # noqa: F401
+        progress = True
+    except ImportError:
+        progress = False
+        print("kinik: no progress bar (pip install tqdm)", file=sys.stderr)
+    client = None
+    if scheduler is not None:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise InvalidInputError("--scheduler needs Dask: pip install 'kinik[dask]'") from None
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError, ValueError) as err:
+            raise InvalidInputError(f"cannot connect to the Dask scheduler {scheduler!r}: {err}") from None
+    try:
+        res = solve_many(arm, rows, workers=workers if client is None else None, executor=client, progress=progress,
+                         **options)
+    finally:
+        if client is not None:
+            client.close()
+    path = res.save(out)
+    n = len(res)
+    rate = f"{100 * res.success_rate:.1f} %" if n else "-"
+    print(f"{n} targets, {rate} solved, {res.time:.3g} s wall, {n / res.time:.0f} targets/s -> {path}")
+    return 0

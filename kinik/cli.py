@@ -3,6 +3,7 @@
     kinik paper [--plane | --free] [--broken joint_3=0.4] [--out DIR] [--json]
     kinik urdf robots/kinova_j2n6s300.toml -o out.urdf
     kinik view ROBOT [--paper] [--broken ...] [--plane] [--html FILE]
+    kinik solve ROBOT --targets FILE --out FILE.npz [--workers N] [--scheduler ADDRESS]
     kinik robots
 """
 
@@ -72,6 +73,13 @@ def _cmd_view(args) -> int:
                         html=args.html, dt=args.dt)
 
 
+def _cmd_solve(args) -> int:
+    from .batch import solve_command
+
+    return solve_command(args.robot, args.targets, args.out, workers=args.workers, scheduler=args.scheduler,
+                         method=args.method, tol=args.tol, restarts=args.restarts)
+
+
 def _cmd_robots(args) -> int:
     from .loading import available_robots
 
@@ -108,6 +116,18 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--html", help="write a self-contained HTML file instead of serving")
     p.add_argument("--dt", type=float, default=0.05, help="seconds per frame")
     p.set_defaults(func=_cmd_view)
+
+    p = sub.add_parser("solve", help="IK for many targets from a file (kinik.solve_many) -> .npz")
+    p.add_argument("robot", help="a name from `kinik robots`, or a .urdf / .toml path")
+    p.add_argument("--targets", required=True, metavar="FILE",
+                   help=".npy ((N, 4, 4), (N, 3) or (N, 7)) or .csv: x y z [qx qy qz qw] per line (m)")
+    p.add_argument("--out", required=True, metavar="FILE.npz", help="where to write the BatchResult")
+    p.add_argument("--workers", type=int, help="threads (default: every core)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://host:8786 (pip install 'kinik[dask]')")
+    p.add_argument("--method", default="levenberg-marquardt")
+    p.add_argument("--tol", type=float, default=1e-6)
+    p.add_argument("--restarts", type=int, default=20)
+    p.set_defaults(func=_cmd_solve)
 
     p = sub.add_parser("robots", help="list the robot names `kinik.load` knows")
     p.set_defaults(func=_cmd_robots)
