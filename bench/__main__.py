@@ -1,12 +1,16 @@
 """python -m bench [--robot NAME ...] [-n N] [--seed S] [--budget SECONDS] [--peers a,b] [--out DIR] [--quick]
 python -m bench paper [--out DIR]
-python -m bench readme [--results DIR]   (quote results/*.md in bench/README.md)"""
+python -m bench readme [--results DIR]   (quote results/*.md in bench/README.md)
+python -m bench batch [--robot NAME] [-n N] [--runs R] [--peers rtb,tracik,torch] [--out DIR]
+python -m bench batch --memory [-n 1000000]   (peak RSS of solve_many, in a subprocess)"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
+from pathlib import Path
 
 from .ik import markdown_table, paper_case, run_robot, update_readme
 from .peers import PEER_GROUPS
@@ -22,6 +26,31 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--out", default=None, help="folder for paper.json / paper.md")
         a = p.parse_args(argv[1:])
         paper_case(a.robot, repeats=a.repeats, out=a.out, command=command)
+        return 0
+    if argv[:1] == ["batch"]:
+        from .batch import measure_memory, run_batch
+
+        p = argparse.ArgumentParser(prog="python -m bench batch", description="solve_many throughput vs loops of peers.")
+        p.add_argument("--robot", default="kinova_j2n6s300")
+        p.add_argument("-n", type=int, default=None, help="targets (default 2000; with --memory 1,000,000)")
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--runs", type=int, default=5, help="interleaved runs of every solver (default 5)")
+        p.add_argument("--peers", default="rtb,tracik,torch", help="comma-separated subset of rtb,tracik,torch")
+        p.add_argument("--out", default="bench/results", help="folder for batch.json / batch.md ('' for none)")
+        p.add_argument("--memory", action="store_true", help="measure solve_many's peak RSS instead (Kinova positions)")
+        a = p.parse_args(argv[1:])
+        if a.memory:
+            m = measure_memory(a.n or 1_000_000)
+            if a.out:
+                Path(a.out).mkdir(parents=True, exist_ok=True)
+                (Path(a.out) / "batch_memory.json").write_text(json.dumps(dict(m, command=command), indent=1) + "\n")
+            return 0
+        peers = [s.strip() for s in a.peers.split(",") if s.strip()]
+        res = run_batch(a.robot, n=a.n or 2000, seed=a.seed, runs=a.runs, peers=peers, out=a.out or None,
+                        command=command, log=lambda s: print(s, flush=True))
+        from .batch import batch_markdown
+
+        print(batch_markdown(res))
         return 0
     if argv[:1] == ["readme"]:
         p = argparse.ArgumentParser(prog="python -m bench readme", description="Quote results/*.md in bench/README.md.")
