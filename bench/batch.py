@@ -68,24 +68,33 @@ def _torch_row(robot, targets, start, seed):
         import torch
     except ImportError as err:
         raise PeerUnavailable(f"pytorch-kinematics is not installed ({err})") from None
-    from .peers import _check_fk, _need_urdf, urdf_without_geometry
+    from .peers import _need_urdf, urdf_without_geometry
 
     path = _need_urdf(robot)
-    chain = pk.build_serial_chain_from_urdf(urdf_without_geometry(path).encode(), robot.ee)
+    default = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)  # (the URDF's numbers are parsed into the default dtype: float32 loses 1e-7 m)
+    try:
+        chain = pk.build_serial_chain_from_urdf(urdf_without_geometry(path).encode(), robot.ee)
+    finally:
+        torch.set_default_dtype(default)
     chain = chain.to(dtype=torch.float64)
     if len(chain.get_joint_parameter_names()) != robot.nv:
         raise PeerUnavailable(f"its chain has {len(chain.get_joint_parameter_names())} joints, kinik's robot {robot.nv}")
-    fk_error = _check_fk("pytorch-kinematics", robot,
-                         lambda a: chain.forward_kinematics(torch.tensor(a)[None]).get_matrix()[0].numpy(),
-                         np.random.default_rng(seed + 4))
+    # its FK agrees with Pinocchio's to ~1.5e-7 only (its URDF parsing rounds somewhere; RTB's and TRAC-IK's to
+    # 1e-15): 70x below the success threshold, and success is judged with Pinocchio's FK anyway
+    fk_rng = np.random.default_rng(seed + 4)
+    fk_error = max(float(np.abs(chain.forward_kinematics(torch.tensor(q)[None]).get_matrix()[0].numpy()
+                                - robot.fk(q).homogeneous).max()) for q in robot.random_configurations(5, fk_rng))
+    if not fk_error < 1e-6:
+        raise PeerUnavailable(f"its FK differs from Pinocchio's by {fk_error:.3g} (joint order or end frame differ)")
     lim = torch.tensor(np.stack([robot.lower, robot.upper]), dtype=torch.float64)
-    retries = 10
-    ik = pk.PseudoInverseIK(chain, max_iterations=30, num_retries=retries, joint_limits=lim.T,
-                            early_stopping_any_converged=True, early_stopping_no_improvement="all",
-                            pos_tolerance=1e-6, rot_tolerance=1e-6, debug=False, lr=0.5)
+    retries, iters = 10, 50
+    ik = pk.PseudoInverseIK(chain, max_iterations=iters, num_retries=retries, joint_limits=lim.T,
+                            early_stopping_any_converged=True, pos_tolerance=1e-6, rot_tolerance=1e-6)
     M = torch.tensor(np.array([t.T.homogeneous for t in targets]), dtype=torch.float64)
     goal = pk.Transform3d(matrix=M, dtype=torch.float64)
-    settings = {"solver": "PseudoInverseIK", "max_iterations": 30, "num_retries": retries, "lr": 0.5,
+    settings = {"solver": "PseudoInverseIK (its defaults otherwise: lr 1, lm_damping 0.1)", "max_iterations": iters,
+                "num_retries": retries, "early_stopping_any_converged": True,
                 "tolerances (pos m, rot rad)": 1e-6, "joint_limits": "kinik's", "torch threads": torch.get_num_threads(),
                 "fk error vs pinocchio": fk_error, "answer": "the best retry (lowest error) per target"}
 
