@@ -4,6 +4,7 @@
     kinik urdf robots/kinova_j2n6s300.toml -o out.urdf
     kinik view ROBOT [--paper] [--broken ...] [--plane] [--html FILE]
     kinik reach ROBOT [--resolution 0.05] [--orientations K] [--out DIR] [--workers N] [--scheduler ADDRESS]
+    kinik solve ROBOT --targets FILE --out FILE.npz [--workers N] [--scheduler ADDRESS]
     kinik robots
 """
 
@@ -11,9 +12,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
+from pathlib import Path
 from typing import Sequence
 
-from .errors import KinikError
+from .errors import KinikError, OutputPathError
 
 __all__ = ["main"]
 
@@ -28,9 +31,48 @@ def _joint_value(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"expected JOINT=ANGLE (rad), e.g. joint_3=0.4; got {text!r}") from None
 
 
+def _check_output_file(path: str) -> None:
+    """OutputPathError unless `path` can be written as a file (checked before any work is done).
+
+    Opening is the one test that works for every case (a folder, a missing parent,
+    /proc, a read-only mount, and root, for whom os.access says yes to everything);
+    a file this check creates is removed again.
+    """
+    target = Path(path)
+    if target.is_dir():
+        raise OutputPathError(f"cannot write {path!r}: it is a folder; give a file name")
+    existed = target.exists()
+    try:
+        with open(target, "a", encoding="utf-8"):
+            pass
+    except OSError as err:
+        raise OutputPathError(f"cannot write {path!r}: {err.strerror or err}") from None
+    if not existed:
+        target.unlink()
+
+
+def _check_output_dir(path: str) -> None:
+    """OutputPathError unless `path` is, or can be made, a writable folder (nothing is created)."""
+    target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise OutputPathError(f"cannot write plots into {path!r}: it is a file, not a folder")
+    existing = target
+    while not existing.exists():  # the nearest existing ancestor must be a writable folder
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OutputPathError(f"cannot make the folder {path!r}: {str(existing)!r} is a file")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as err:
+        raise OutputPathError(f"cannot write plots into {path!r}: {err.strerror or err} in {str(existing)!r}") from None
+
+
 def _cmd_paper(args) -> int:
     from . import paper
 
+    if not args.json:  # plots go to --out: check it before solving
+        _check_output_dir(args.out)
     plane = None if args.plane == "both" else args.plane == "plane"
     runs = paper.run(plane=plane, broken=dict(args.broken or []), tol=args.tol)
     if args.json:
@@ -47,19 +89,27 @@ def _cmd_paper(args) -> int:
         print("plots: " + ", ".join(str(f) for f in files))
     except ImportError as err:
         print(f"plots skipped: {err}")
+    except OSError as err:  # the folder changed since it was checked
+        raise OutputPathError(f"cannot write plots into {args.out!r}: {err.strerror or err}") from None
     return 0
 
 
 def _cmd_urdf(args) -> int:
     from .dh import dh_to_urdf, load_dh
 
+    to_file = args.output not in (None, "-")
+    if to_file:
+        _check_output_file(args.output)
     text = dh_to_urdf(load_dh(args.table))
-    if args.output in (None, "-"):
+    if not to_file:
         sys.stdout.write(text)
-    else:
-        with open(args.output, "w", encoding="utf-8") as f:
+        return 0
+    try:
+        with open(args.output, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
-        print(f"wrote {args.output}")
+    except OSError as err:
+        raise OutputPathError(f"cannot write {args.output!r}: {err.strerror or err}") from None
+    print(f"wrote {args.output}")
     return 0
 
 
@@ -119,6 +169,13 @@ def _cmd_reach(args) -> int:
     return 0
 
 
+def _cmd_solve(args) -> int:
+    from .batch import solve_command
+
+    return solve_command(args.robot, args.targets, args.out, workers=args.workers, scheduler=args.scheduler,
+                         method=args.method, tol=args.tol, restarts=args.restarts)
+
+
 def _cmd_robots(args) -> int:
     from .loading import available_robots
 
@@ -166,6 +223,18 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler to run the solves on (tcp://...)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_reach)
+
+    p = sub.add_parser("solve", help="IK for many targets from a file (kinik.solve_many) -> .npz")
+    p.add_argument("robot", help="a name from `kinik robots`, or a .urdf / .toml path")
+    p.add_argument("--targets", required=True, metavar="FILE",
+                   help=".npy ((N, 4, 4), (N, 3) or (N, 7)) or .csv: x y z [qx qy qz qw] per line (m)")
+    p.add_argument("--out", required=True, metavar="FILE.npz", help="where to write the BatchResult")
+    p.add_argument("--workers", type=int, help="threads (default: every core)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://host:8786 (pip install 'kinik[dask]')")
+    p.add_argument("--method", default="levenberg-marquardt")
+    p.add_argument("--tol", type=float, default=1e-6)
+    p.add_argument("--restarts", type=int, default=20)
+    p.set_defaults(func=_cmd_solve)
 
     p = sub.add_parser("robots", help="list the robot names `kinik.load` knows")
     p.set_defaults(func=_cmd_robots)

@@ -17,6 +17,7 @@ __all__ = [
     "DHError",
     "URDFError",
     "RobotFileNotFoundError",
+    "OutputPathError",
     "LockError",
     "ConstraintError",
     "KernelError",
@@ -62,6 +63,10 @@ class URDFError(KinikError, ValueError):
 
 class RobotFileNotFoundError(KinikError, FileNotFoundError):
     """A robot description file (URDF, DH table) does not exist."""
+
+
+class OutputPathError(KinikError, OSError):
+    """An output file or folder cannot be written (a folder where a file is wanted, no such parent, no permission)."""
 
 
 class LockError(KinikError, ValueError):
