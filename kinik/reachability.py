@@ -536,41 +536,12 @@ def _next_to(slot: np.ndarray, fresh: np.ndarray, done: np.ndarray) -> tuple[np.
 
 def _solve_many(robot: Robot, targets: np.ndarray, q0: np.ndarray | None, *, restarts: int, frame, locked, workers,
                 executor, rng):
-    """kinik.solve_many where it exists, else the fallback below."""
-    import kinik
+    """`kinik.solve_many` with the map's settings (its own progress bar off: the map has one)."""
+    from .batch import solve_many
 
-    many = getattr(kinik, "solve_many", None)
-    if many is None:
-        if executor is not None or workers not in (None, 1):
-            import warnings
-
-            warnings.warn("kinik.solve_many is not available: the reachability fallback solves one target at a time "
-                          "in this thread; workers= and executor= are ignored", RuntimeWarning, stacklevel=4)
-        return _fallback_solve_many(robot, targets, q0, restarts=restarts, frame=frame, locked=locked, rng=rng)
-    return many(robot, targets, q0, residual="position" if targets.ndim == 2 else "pose", tol=SOLVE_TOL,
-                max_iter=MAX_ITER, restarts=restarts, frame=frame, locked=locked, workers=workers, executor=executor,
-                progress=False, rng=rng)
-
-
-@dataclass
-class _Batch:
-    q: np.ndarray
-    success: np.ndarray
-
-
-def _fallback_solve_many(robot: Robot, targets: np.ndarray, q0: np.ndarray | None, *, restarts: int, frame, locked,
-                         rng) -> _Batch:
-    """FALLBACK until kinik.solve_many lands: a loop over kinik.solve (same settings, one thread, no executor)."""
-    from .solvers import solve
-
-    n = len(targets)
-    out = _Batch(np.full((n, robot.nq), np.nan), np.zeros(n, bool))
-    for i in range(n):
-        t = targets[i] if targets.ndim == 2 else pin.SE3(targets[i])
-        res = solve(robot, t, q0=None if q0 is None else q0[i], tol=SOLVE_TOL, max_iter=MAX_ITER, restarts=restarts,
-                    frame=frame, locked=locked, rng=rng)
-        out.q[i], out.success[i] = res.q, res.success
-    return out
+    return solve_many(robot, targets, q0, residual="position" if targets.ndim == 2 else "pose", tol=SOLVE_TOL,
+                      max_iter=MAX_ITER, restarts=restarts, frame=frame, locked=locked, workers=workers,
+                      executor=executor, progress=False, rng=rng)
 
 
 class _Progress:
