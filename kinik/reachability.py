@@ -581,35 +581,50 @@ class _Progress:
 
 # ----------------------------------------------------------------------------- the viewer
 def show_reachability(viewer, m: ReachabilityMap, *, size: float | None = None, name: str = "reachability",
-                      cmap: str = "viridis") -> str:
+                      cmap: str = "viridis", where: np.ndarray | None = None) -> str:
     """Draw a map's reachable voxels in a `kinik.Viewer` as a meshcat point cloud coloured by the index
-    (matplotlib's `cmap`, 0 to 1); size: the points' size (m; default the resolution). It is recorded with
-    the scene, so `viewer.save_html` includes it. Returns its name (for viewer.delete)."""
+    (matplotlib's `cmap`, 0 to 1). size: the points' edge (m; default 0.4 x the resolution, so that the
+    cloud can be seen into); where: an (M,) bool mask of the voxels to draw (default all; e.g.
+    ``m.centers[:, 1] <= 0`` cuts the cloud open). It is recorded with the scene, so `viewer.save_html`
+    includes it, and the default camera frames it. Returns its name (for viewer.delete)."""
     import matplotlib
 
     if not isinstance(m, ReachabilityMap):
         raise InvalidInputError(f"m must be a kinik.ReachabilityMap, got {type(m).__name__}")
-    g = viewer._mc.geometry
     keep = m.reachable
+    if where is not None:
+        where = np.asarray(where)
+        if where.shape != keep.shape or where.dtype != bool:
+            raise InvalidInputError(f"where must be a bool mask of shape {keep.shape}, got {where.dtype} {where.shape}")
+        keep = keep & where
+    viewer._require_open()
+    g = viewer._mc.geometry
     points = m.centers[keep].T.astype(np.float32)  # (3, N), m
     colours = matplotlib.colormaps[cmap](m.index[keep])[:, :3].T.astype(np.float32)  # (3, N), RGB in [0, 1]
     path = f"markers/{name}"
-    viewer._require_open()
     viewer._put(path, g.Points(g.PointsGeometry(points, colours),
-                               g.PointsMaterial(size=float(size or m.resolution))))
+                               g.PointsMaterial(size=float(size or 0.4 * m.resolution))))
+    if keep.any():  # the default camera frames the cloud too (its bounding box)
+        viewer._extents[path] = np.array([m.centers[keep].min(axis=0), m.centers[keep].max(axis=0)])
+        viewer._reframe()
     return name
 
 
-def save_reachability_html(robot: Robot, m: ReachabilityMap, path: str | Path, q: np.ndarray | None = None) -> Path:
+def save_reachability_html(robot: Robot, m: ReachabilityMap, path: str | Path, q: np.ndarray | None = None,
+                           cut: bool = True) -> Path:
     """A self-contained HTML file (meshcat, plays offline): the robot at q (default its neutral) and the map's
-    point cloud. Needs the viewer extra (meshcat); starts a meshcat server for the export and stops it."""
+    point cloud (cut: only the half y >= the base's y, so the inside shows), seen from -y. Needs the viewer
+    extra (meshcat); starts a meshcat server for the export and stops it."""
     from .viewer import Viewer
 
     viewer = Viewer(robot, serve=False, verbose=False)
     try:
         if q is not None:
             viewer.show(q)
-        viewer.show_reachability(m)
+        viewer.show_reachability(m, where=(m.centers[:, 1] >= m.sphere_center[1] - 1e-9) if cut else None)
+        c, r = m.sphere_center, min(m.sphere_radius, float(np.max(m.bounds[1] - m.bounds[0])) / 2)
+        view = np.array([0.55, -0.75, 0.35])  # from -y (facing the cut), a little from +x and above
+        viewer.set_camera(position=c + 2.3 * r * view / np.linalg.norm(view), target=c)
         return viewer.save_html(path)
     finally:
         viewer.close()

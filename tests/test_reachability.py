@@ -257,6 +257,17 @@ def test_viewer_point_cloud_goes_into_save_html(kinova, position_map, tmp_path):
     assert np.allclose(pos, position_map.centers[position_map.index > 0], atol=1e-6)
     with pytest.raises(InvalidInputError, match="ReachabilityMap"):
         show_reachability(viewer, "map")
+    half = position_map.centers[:, 1] >= 0
+    viewer = Viewer(kinova, serve=False, verbose=False)
+    try:
+        show_reachability(viewer, position_map, where=half, name="half")
+        obj = viewer._scene["markers/half"][0].lower()  # what meshcat is sent
+    finally:
+        viewer.close()
+    assert obj["geometries"][0]["data"]["attributes"]["position"]["array"].data.__len__() == \
+        4 * 3 * int((half & (position_map.index > 0)).sum())
+    with pytest.raises(InvalidInputError, match="where"):
+        show_reachability(viewer, position_map, where=half[:10])
 
 
 def test_cli_reach_writes_its_files(tmp_path, capsys):
