@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     robot = kinik.load("kinova_j2n6s300")
     arm = robot.lock(BROKEN)  # the reduced robot: 5 joints, q of size 5
     target = robot.position([0.6, 3.5, 1.3, 3.0, 2.0, 0.0])  # made with joint_3 = 1.3: reachable
-    res = kinik.solve(arm, target, q0=arm.reduce(Q0), residual="position")
+    res = kinik.solve(arm, target, q0=arm.reduce(Q0), residual="position", record_path=True)
     print(f"joint_3 broken at {BROKEN['joint_3']} rad: {res.iterations} iterations, "
           f"|dp| = {res.position_error:.1e} m, {res.message}")
 
