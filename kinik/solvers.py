@@ -357,22 +357,16 @@ def _locked_arm(robot: Robot, locked: Mapping) -> Robot:
 # ----------------------------------------------------------------------------- the compiled path
 def _solve_compiled(robot: Robot, compiled: KernelArm, kind, T, q0, planes, start_time, *, method, residual, tol,
                     max_iter, restarts, timeout, rng, record_path) -> IKResult:
-    seed = _stream_seed(rng)
-    run = compiled.solve(T if kind == "pose" else _point(T), kind == "pose", rules.RESIDUAL_CODES[residual],
-                         METHODS.index(method),
-                         planes, q0, tol, max_iter, restarts, seed, record_path, timeout)
-    info = run.info
-    message = rules.MESSAGES[int(info[rules.INFO["message"]])]
-    message = _message(message, int(info[rules.INFO["patience"]]), float(info[rules.INFO["violation"]]),
-                       run.timed_out, int(info[rules.INFO["starts"]]), info[rules.INFO["converged"]] > 0.5)
-    n = int(info[rules.INFO["path_length"]])
-    return IKResult(
-        q=run.q, success=bool(info[0] > 0.5), iterations=int(info[2]), iterations_total=int(info[5]),
-        error=float(info[9]), position_error=float(info[7]), orientation_error=float(info[8]),
-        path=run.path[:n] if record_path else np.zeros((0, robot.nq)),
-        errors=run.errors[:n] if record_path else np.zeros(0),
-        time=time.perf_counter() - start_time, method=method, residual=residual, message=message,
-        starts=int(info[4]), multipliers=run.multipliers, constraint_violation=float(info[6]), backend="compiled")
+    q, info, multipliers, path, errors, timed_out = compiled.solve(
+        T if kind == "pose" else _point(T), kind == "pose", rules.RESIDUAL_CODES[residual], METHODS.index(method),
+        planes, q0, tol, max_iter, restarts, 0 if rng is None else _stream_seed(rng), record_path, timeout)
+    converged, _, iterations, code, starts, total, violation, position_error, orientation_error, error, _, patience = info
+    message = rules.MESSAGES[int(code)]
+    if not (converged and starts == 1):  # (the usual case needs no rewording)
+        message = _message(message, int(patience), violation, timed_out, int(starts), converged > 0.5)
+    return IKResult(  # (positional: cheaper than keywords)
+        q, converged > 0.5, int(iterations), int(total), error, position_error, orientation_error, path, errors,
+        time.perf_counter() - start_time, method, residual, message, int(starts), multipliers, violation, "compiled")
 
 
 def _point(p: np.ndarray) -> np.ndarray:

@@ -9,27 +9,13 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..errors import KernelError
 from .chain import build_chain
-from .solve import INFO, out_size, pack_arm, solve_packed
+from .solve import INFO, N_INFO, out_size, pack_arm, solve_packed
 
-__all__ = ["KernelArm", "KernelRun", "kernel_arm"]
-
-
-@dataclass
-class KernelRun:
-    """What one compiled solve gives back (the caller words it as an IKResult)."""
-
-    q: np.ndarray
-    info: np.ndarray  # see kinik.kernel.solve.INFO
-    multipliers: np.ndarray
-    path: np.ndarray
-    errors: np.ndarray
-    timed_out: bool
+__all__ = ["KernelArm", "kernel_arm"]
 
 
 class KernelArm:
@@ -50,6 +36,8 @@ class KernelArm:
                         self.nv, sample_lower, sample_span)
         self._chain_args = (c.kind, c.axis, c.placement, c.iq, c.iv, c.path, c.tool)
         self._plain = pack_arm(*self._arrays)  # (model_i, model_f) without a seed table
+        self._no_path = np.zeros((0, self.nq))
+        self._no_path.flags.writeable = False
 
     def packed(self, seeded: bool):
         """(model_i, model_f, table rows) for the kernel: with the seed table's arrays when seeded (the table
@@ -65,9 +53,11 @@ class KernelArm:
 
     def solve(self, target: np.ndarray, pose_target: bool, residual: int, method: int, planes: np.ndarray,
               q0: np.ndarray | None, tol: float, max_iter: int, restarts: int, seed: int, record: bool,
-              timeout: float | None) -> KernelRun:
+              timeout: float | None) -> tuple:
         """Starts until one converges, restarts are spent or the timeout (s, checked between starts) passes.
-        target: 4x4 (a position target: identity rotation, pose_target False); residual, method: kernel codes."""
+        target: 4x4 (a position target: identity rotation, pose_target False); residual, method: kernel codes.
+        Returns (q, info as a list (see INFO), multipliers, path, errors, timed_out); without `record` the path
+        and errors are shared read-only empty arrays."""
         seeded = q0 is None
         model_i, model_f, tab = self.packed(seeded)
         if seeded:
@@ -88,12 +78,13 @@ class KernelArm:
                 if time.perf_counter() > deadline:
                     timed_out = True
                     break
-        info = out[nq + m:nq + m + len(INFO)]
-        n = int(info[INFO["path_length"]]) if record else 0
-        k = nq + m + len(INFO)
+        info = out[nq + m:nq + m + N_INFO].tolist()  # (Python floats: cheaper to read than numpy scalars)
+        if not record:
+            return out[:nq].copy(), info, out[nq:nq + m].copy(), self._no_path, _NO_ERRORS, timed_out
+        n, k = int(info[INFO["path_length"]]), nq + m + N_INFO
         path = out[k:k + n * nq].reshape(n, nq).copy()
         errors = out[k + rows * nq:k + rows * nq + n].copy()
-        return KernelRun(out[:nq].copy(), info, out[nq:nq + m].copy(), path, errors, timed_out)
+        return out[:nq].copy(), info, out[nq:nq + m].copy(), path, errors, timed_out
 
     @property
     def _zeros(self):
@@ -102,6 +93,8 @@ class KernelArm:
 
 # (read-only like the real table's arrays: numba compiles one version per writability)
 _NO_ROWS = np.zeros((0, 16), dtype=np.float32)  # no seed table
+_NO_ERRORS = np.zeros(0)  # (record_path=False: shared, read-only)
+_NO_ERRORS.flags.writeable = False
 
 
 def kernel_arm(robot, frame_id: int) -> "KernelArm | str":
