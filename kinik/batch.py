@@ -38,7 +38,8 @@ from .kernel.arm import kernel_arm
 from .kernel.batch import check_poses, solve_rows, work_size
 from .kernel.targets import ROTATION_TOL
 from .robot import Robot
-from .solvers import METHODS, IKResult, _count, _is_int, _locked_arm, _positive_real, _stream_seed
+from .checks import count, is_int, positive_real
+from .solvers import METHODS, IKResult, locked_arm, stream_seed
 
 __all__ = ["solve_many", "BatchResult"]
 
@@ -88,7 +89,7 @@ class BatchResult:
 
     def __getitem__(self, i: int) -> IKResult:
         """Row i as an `IKResult` (its `time` is the batch's mean time per target)."""
-        if not _is_int(i):
+        if not is_int(i):
             raise InvalidInputError(f"a BatchResult is indexed by an int row, got {type(i).__name__}")
         n = len(self)
         if not -n <= i < n:
@@ -206,19 +207,19 @@ def solve_many(
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
     if method not in METHODS:
         raise UnknownNameError("method", method, METHODS)
-    tol = _positive_real(tol, "tol", "e.g. tol=1e-6")
-    max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else _count(max_iter, "max_iter", 1)
-    restarts = _count(restarts, "restarts", 0)
+    tol = positive_real(tol, "tol", "e.g. tol=1e-6")
+    max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else count(max_iter, "max_iter", 1)
+    restarts = count(restarts, "restarts", 0)
     if timeout is not None:
-        timeout = _positive_real(timeout, "timeout", "seconds per target, e.g. timeout=0.005, or None for no bound")
-    if rng is not None and not isinstance(rng, np.random.Generator) and not _is_int(rng):
+        timeout = positive_real(timeout, "timeout", "seconds per target, e.g. timeout=0.005, or None for no bound")
+    if rng is not None and not isinstance(rng, np.random.Generator) and not is_int(rng):
         raise InvalidInputError(f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}")
     if executor is not None and workers is not None:
         raise InvalidInputError("workers= sets the threads of this process; with executor= the executor's workers "
                                 "run the chunks: give one of the two")
-    workers = (os.cpu_count() or 1) if workers is None else _count(workers, "workers", 1)
+    workers = (os.cpu_count() or 1) if workers is None else count(workers, "workers", 1)
     if chunk_size is not None:
-        chunk_size = _count(chunk_size, "chunk_size", 1)
+        chunk_size = count(chunk_size, "chunk_size", 1)
     if progress is not None and not isinstance(progress, (bool, np.bool_)):
         raise InvalidInputError(f"progress must be True, False or None, got {progress!r}")
     executor = _as_executor(executor)
@@ -230,12 +231,12 @@ def solve_many(
     q0s = _batch_q0(robot, q0, n)
     solved = robot
     if locked:  # broken joints: solve on the reduced robot (built once, kept on `robot`), answer in full q
-        solved = _locked_arm(robot, locked)
+        solved = locked_arm(robot, locked)
         if q0s is not None:
             q0s = np.ascontiguousarray(q0s[:, _q_map(solved)])
     spec = _Spec(frame=frame_name, residual=rules.RESIDUAL_CODES[res_name], method=METHODS.index(method),
                  seeded=q0s is None, pose_target=pose_target, tol=tol, max_iter=max_iter, restarts=restarts,
-                 seed=_stream_seed(rng), timeout=timeout)
+                 seed=stream_seed(rng), timeout=timeout)
     arm = _kernel(solved, spec)  # (here too with an executor: a robot the kernel refuses fails now, not remotely)
     if q0s is None:
         q0s = np.zeros((0, solved.nq))

@@ -49,8 +49,6 @@ False and a message that says so ("infeasible: ...").
 
 from __future__ import annotations
 
-import math
-import numbers
 import time
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
@@ -58,6 +56,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
+from .checks import count, is_int, positive_real
 from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
 from .kernel import solve as rules  # the numbers both implementations follow (damping, patience, ...)
@@ -65,7 +64,7 @@ from .kernel.arm import KernelArm, kernel_arm
 from .residuals import RESIDUALS, Residual, make_residual, target_matrix
 from .robot import Robot, as_rng
 
-__all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS"]
+__all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS", "locked_arm", "stream_seed"]
 
 #: method names accepted by `solve`
 METHODS = ("levenberg-marquardt", "gauss-newton", "newton", "newton-raphson")
@@ -201,14 +200,14 @@ def solve(
         raise UnknownNameError("locking mode", locking, LOCKING)
     if backend not in BACKENDS:
         raise UnknownNameError("backend", backend, BACKENDS)
-    tol = _positive_real(tol, "tol", "e.g. tol=1e-6")
-    max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else _count(max_iter, "max_iter", 1)
-    restarts = _count(restarts, "restarts", 0)
+    tol = positive_real(tol, "tol", "e.g. tol=1e-6")
+    max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else count(max_iter, "max_iter", 1)
+    restarts = count(restarts, "restarts", 0)
     if timeout is not None:
-        timeout = _positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.005, or None for no bound")
+        timeout = positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.005, or None for no bound")
     if not isinstance(record_path, (bool, np.bool_)):
         raise InvalidInputError(f"record_path must be True or False, got {record_path!r}")
-    if rng is not None and not isinstance(rng, np.random.Generator) and not _is_int(rng):
+    if rng is not None and not isinstance(rng, np.random.Generator) and not is_int(rng):
         raise InvalidInputError(f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}")
     kind, T = target_matrix(target)  # ("pose", 4x4) or ("position", 3-vector), checked
     res_name, frame = _residual_name(robot, kind, T, residual, frame)
@@ -218,7 +217,7 @@ def solve(
                 rng=rng, record_path=bool(record_path))
 
     if locked:  # broken joints: the reduced robot, built once and kept on `robot`
-        arm = _locked_arm(robot, locked)
+        arm = locked_arm(robot, locked)
         frame_name = robot.frame_name(frame)
         if locking == "reduced":  # solve over the reduced robot, answer in full q
             q0_arm = None if q0 is None else arm.reduce(_with_locked(robot, q0, arm.locked))
@@ -250,30 +249,6 @@ def solve(
 
 
 # ----------------------------------------------------------------------------- argument checks
-def _is_int(x) -> bool:
-    if type(x) is int:  # (the usual case first: the abstract-class checks below cost a microsecond)
-        return True
-    return isinstance(x, (numbers.Integral, np.integer)) and not isinstance(x, (bool, np.bool_))
-
-
-def _positive_real(x, name: str, hint: str) -> float:
-    """x as a float, if it is a finite real number > 0 (np.float32 included; bool, NaN, inf refused)."""
-    if type(x) is float and 0.0 < x < math.inf:  # (the usual case, checked cheaply)
-        return x
-    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (numbers.Real, np.floating, np.integer)):
-        raise InvalidInputError(f"{name} must be a positive number ({hint}), got {x!r}")
-    x = float(x)
-    if not (x > 0 and math.isfinite(x)):
-        raise InvalidInputError(f"{name} must be a positive finite number ({hint}), got {x!r}")
-    return x
-
-
-def _count(x, name: str, least: int) -> int:
-    if not _is_int(x) or x < least:
-        raise InvalidInputError(f"{name} must be an integer >= {least}, got {x!r}")
-    return int(x)
-
-
 def _residual_name(robot: Robot, kind: str, T, residual, frame):
     """(residual name, frame) for this solve; a Residual object must be this robot's and aimed at T."""
     if isinstance(residual, Residual):
@@ -342,8 +317,8 @@ def _planes(robot: Robot, constraints, frame) -> np.ndarray:
 _NO_PLANES = np.zeros((0, 4))  # (never written)
 
 
-def _locked_arm(robot: Robot, locked: Mapping) -> Robot:
-    """robot.lock(locked), built once per set of locked values and kept on the robot (a reduced model
+def locked_arm(robot: Robot, locked: Mapping) -> Robot:
+    """robot.lock(locked) for solve(..., locked=locked): built once per set of locked values and kept on the robot (a reduced model
     and its seed table and kernel are reused by every solve with the same broken joints)."""
     if not isinstance(locked, Mapping):
         raise InvalidInputError(f"locked must be a mapping {{joint name: value}}, got {type(locked).__name__}")
@@ -359,7 +334,7 @@ def _solve_compiled(robot: Robot, compiled: KernelArm, kind, T, q0, planes, star
                     max_iter, restarts, timeout, rng, record_path) -> IKResult:
     q, info, multipliers, path, errors, timed_out = compiled.solve(
         T if kind == "pose" else _point(T), kind == "pose", rules.RESIDUAL_CODES[residual], METHODS.index(method),
-        planes, q0, tol, max_iter, restarts, 0 if rng is None else _stream_seed(rng), record_path, timeout)
+        planes, q0, tol, max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout)
     converged, _, iterations, code, starts, total, violation, position_error, orientation_error, error, _, patience = info
     message = rules.MESSAGES[int(code)]
     if not (converged and starts == 1):  # (the usual case needs no rewording)
@@ -375,8 +350,9 @@ def _point(p: np.ndarray) -> np.ndarray:
     return T
 
 
-def _stream_seed(rng) -> int:
-    """The kernel's random stream seed: the int given (default 0), or one drawn from a Generator."""
+def stream_seed(rng) -> int:
+    """The kernel's random stream seed from `rng`: the int given (None: 0), or one drawn from a Generator
+    (which advances it)."""
     if rng is None:
         return 0
     if isinstance(rng, np.random.Generator):

@@ -1,0 +1,37 @@
+"""Argument checks shared by `solve`, `solve_many` and `reachability`: a wrong type or value is an
+InvalidInputError naming the argument, the usual types checked first and cheaply."""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+from .errors import InvalidInputError
+
+__all__ = ["is_int", "positive_real", "count"]
+
+
+def is_int(x) -> bool:
+    if type(x) is int:  # (the usual case first: the abstract-class checks below cost a microsecond)
+        return True
+    return isinstance(x, (numbers.Integral, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def positive_real(x, name: str, hint: str) -> float:
+    """x as a float, if it is a finite real number > 0 (np.float32 included; bool, NaN, inf refused)."""
+    if type(x) is float and 0.0 < x < math.inf:  # (the usual case, checked cheaply)
+        return x
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (numbers.Real, np.floating, np.integer)):
+        raise InvalidInputError(f"{name} must be a positive number ({hint}), got {x!r}")
+    x = float(x)
+    if not (x > 0 and math.isfinite(x)):
+        raise InvalidInputError(f"{name} must be a positive finite number ({hint}), got {x!r}")
+    return x
+
+
+def count(x, name: str, least: int) -> int:
+    if not is_int(x) or x < least:
+        raise InvalidInputError(f"{name} must be an integer >= {least}, got {x!r}")
+    return int(x)
