@@ -36,9 +36,9 @@ from .errors import InvalidInputError, KernelError, UnknownNameError
 from .kernel import solve as rules
 from .kernel.arm import kernel_arm
 from .kernel.batch import check_poses, solve_rows, work_size
-from .kernel.targets import ROTATION_TOL
+from .residuals import transform_error
 from .robot import Robot
-from .checks import count, is_int, positive_real
+from .checks import count, is_int, solve_options
 from .solvers import METHODS, IKResult, locked_arm, stream_seed
 
 __all__ = ["solve_many", "BatchResult"]
@@ -205,15 +205,7 @@ def solve_many(
     start_time = time.perf_counter()
     if not isinstance(robot, Robot):
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
-    if method not in METHODS:
-        raise UnknownNameError("method", method, METHODS)
-    tol = positive_real(tol, "tol", "e.g. tol=1e-6")
-    max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else count(max_iter, "max_iter", 1)
-    restarts = count(restarts, "restarts", 0)
-    if timeout is not None:
-        timeout = positive_real(timeout, "timeout", "seconds per target, e.g. timeout=0.005, or None for no bound")
-    if rng is not None and not isinstance(rng, np.random.Generator) and not is_int(rng):
-        raise InvalidInputError(f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}")
+    tol, max_iter, restarts, timeout = solve_options(method, METHODS, tol, max_iter, restarts, timeout, rng)
     if executor is not None and workers is not None:
         raise InvalidInputError("workers= sets the threads of this process; with executor= the executor's workers "
                                 "run the chunks: give one of the two")
@@ -289,16 +281,8 @@ def _batch_targets(targets) -> tuple[bool, np.ndarray, np.ndarray]:
         A = np.ascontiguousarray(arr)
         poses = np.empty_like(A)
         i, code = check_poses(A, poses)  # compiled: every row, rotations orthonormalised into `poses`
-        if code == 1:
-            raise InvalidInputError(f"targets[{i}] has NaN or inf entries: {A[i].tolist()}")
-        if code == 2:
-            raise InvalidInputError(f"targets[{i}] is not a homogeneous transform: its last row must be 0 0 0 1, got "
-                                    f"{A[i, 3].tolist()}")
-        if code == 3:
-            R = A[i, :3, :3]
-            raise InvalidInputError(
-                f"targets[{i}] is not a rigid transform: its 3x3 block is not a rotation (max |R R^T - I| = "
-                f"{np.abs(R @ R.T - np.eye(3)).max():.3g}, tolerance {ROTATION_TOL:g}; det R = {np.linalg.det(R):.6g})")
+        if code:
+            raise transform_error(code, A[i], f"targets[{i}]")
         return True, poses, np.zeros((0, 3))
     if arr.ndim == 2 and arr.shape[1] == 3:
         finite = np.isfinite(arr).all(axis=1)

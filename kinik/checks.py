@@ -8,9 +8,9 @@ import numbers
 
 import numpy as np
 
-from .errors import InvalidInputError
+from .errors import InvalidInputError, UnknownNameError
 
-__all__ = ["is_int", "positive_real", "count"]
+__all__ = ["is_int", "positive_real", "count", "solve_options"]
 
 
 def is_int(x) -> bool:
@@ -35,3 +35,18 @@ def count(x, name: str, least: int) -> int:
     if not is_int(x) or x < least:
         raise InvalidInputError(f"{name} must be an integer >= {least}, got {x!r}")
     return int(x)
+
+
+def solve_options(method: str, methods, tol, max_iter, restarts, timeout, rng) -> tuple[float, int, int, float | None]:
+    """(tol, max_iter, restarts, timeout) checked as `solve` and `solve_many` take them; max_iter None is the
+    method's default (100; 500 for newton-raphson)."""
+    if method not in methods:
+        raise UnknownNameError("method", method, methods)
+    tol = positive_real(tol, "tol", "e.g. tol=1e-6")
+    max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else count(max_iter, "max_iter", 1)
+    restarts = count(restarts, "restarts", 0)
+    if timeout is not None:
+        timeout = positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.005, or None for no bound")
+    if rng is not None and not isinstance(rng, np.random.Generator) and not is_int(rng):
+        raise InvalidInputError(f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}")
+    return tol, max_iter, restarts, timeout

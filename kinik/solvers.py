@@ -56,7 +56,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .checks import count, is_int, positive_real
+from .checks import solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
 from .kernel import solve as rules  # the numbers both implementations follow (damping, patience, ...)
@@ -194,21 +194,13 @@ def solve(
     start_time = time.perf_counter()
     if not isinstance(robot, Robot):
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
-    if method not in METHODS:
-        raise UnknownNameError("method", method, METHODS)
     if locking not in LOCKING:
         raise UnknownNameError("locking mode", locking, LOCKING)
     if backend not in BACKENDS:
         raise UnknownNameError("backend", backend, BACKENDS)
-    tol = positive_real(tol, "tol", "e.g. tol=1e-6")
-    max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else count(max_iter, "max_iter", 1)
-    restarts = count(restarts, "restarts", 0)
-    if timeout is not None:
-        timeout = positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.005, or None for no bound")
+    tol, max_iter, restarts, timeout = solve_options(method, METHODS, tol, max_iter, restarts, timeout, rng)
     if not isinstance(record_path, (bool, np.bool_)):
         raise InvalidInputError(f"record_path must be True or False, got {record_path!r}")
-    if rng is not None and not isinstance(rng, np.random.Generator) and not is_int(rng):
-        raise InvalidInputError(f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}")
     kind, T = target_matrix(target)  # ("pose", 4x4) or ("position", 3-vector), checked
     res_name, frame = _residual_name(robot, kind, T, residual, frame)
     if q0 is not None:

@@ -140,7 +140,7 @@ def test_bad_rows_are_named_before_any_work(kinova):
         kinik.solve_many(kinova, bad)
     bad = T.copy()
     bad[4, :3, :3] *= 1.01  # not a rotation
-    with pytest.raises(kinik.InvalidInputError, match=r"targets\[4\] is not a rigid transform"):
+    with pytest.raises(kinik.InvalidInputError, match=r"targets\[4\] is not a homogeneous transform"):
         kinik.solve_many(kinova, bad)
     bad = T.copy()
     bad[2, 3, 0] = 1.0

@@ -69,7 +69,7 @@ def test_bad_input_exits_2_with_one_line(poses, tmp_path, capsys):
     bad = np.array([T.homogeneous for T in Ts])
     bad[5, 0, 0] = 2.0
     np.save(tmp_path / "bad.npy", bad)
-    cases["rigid"] = (str(tmp_path / "bad.npy"), "targets[5] is not a rigid transform")
+    cases["rigid"] = (str(tmp_path / "bad.npy"), "targets[5] is not a homogeneous transform")
     for name, (path, words) in cases.items():
         code = main(["solve", "kinova_j2n6s300", "--targets", path, "--out", str(tmp_path / "o.npz")])
         err = capsys.readouterr().err
