@@ -199,7 +199,13 @@ def run(robot_name: str, resolution: float, repeats: int, sample: int, fn_sample
     print(f"save/load exact: {exact}; kinik reach: rc {done.returncode}, files {files}", flush=True)
 
     ratios = [r["ratio"] for r in rounds]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                                cwd=Path(__file__).resolve().parent).stdout.strip() or "?"
+    except OSError:
+        commit = "?"
     result = dict(robot=robot_name, resolution=resolution, command=command, date=time.strftime("%Y-%m-%d %H:%M"),
+                  commit=commit,
                   machine=f"{platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}",
                   solve_many=hasattr(kinik, "solve_many"), rounds=rounds,
                   ratio_min=min(ratios), ratio_median=float(np.median(ratios)), ratio_max=max(ratios),
@@ -217,7 +223,7 @@ def markdown(r: dict) -> str:
     lines = [
         f"## Reachability map: {r['robot']}, {r['resolution']} m voxels",
         "",
-        f"`{r['command']}` ({r['date']}, {r['machine']}; "
+        f"`{r['command']}` ({r['date']}, commit {r.get('commit', '?')}, {r['machine']}; "
         + ("kinik.solve_many" if r["solve_many"] else "FALLBACK: a loop over kinik.solve (solve_many not on main yet)")
         + ").",
         "",
