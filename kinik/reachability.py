@@ -597,17 +597,8 @@ def show_reachability(viewer, m: ReachabilityMap, *, size: float | None = None, 
         if where.shape != keep.shape or where.dtype != bool:
             raise InvalidInputError(f"where must be a bool mask of shape {keep.shape}, got {where.dtype} {where.shape}")
         keep = keep & where
-    viewer._require_open()
-    g = viewer._mc.geometry
-    points = m.centers[keep].T.astype(np.float32)  # (3, N), m
-    colours = matplotlib.colormaps[cmap](m.index[keep])[:, :3].T.astype(np.float32)  # (3, N), RGB in [0, 1]
-    path = f"markers/{name}"
-    viewer._put(path, g.Points(g.PointsGeometry(points, colours),
-                               g.PointsMaterial(size=float(size or 0.4 * m.resolution))))
-    if keep.any():  # the default camera frames the cloud too (its bounding box)
-        viewer._extents[path] = np.array([m.centers[keep].min(axis=0), m.centers[keep].max(axis=0)])
-        viewer._reframe()
-    return name
+    colours = matplotlib.colormaps[cmap](m.index[keep])[:, :3]  # (N, 3), RGB in [0, 1]
+    return viewer.show_points(m.centers[keep], colours, size=float(size or 0.4 * m.resolution), name=name)
 
 
 def save_reachability_html(robot: Robot, m: ReachabilityMap, path: str | Path, q: np.ndarray | None = None,

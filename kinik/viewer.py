@@ -817,6 +817,28 @@ class Viewer:
         self._reframe()
         return name
 
+    def show_points(self, points, colors, size: float = 0.01, name: str = "points") -> str:
+        """A point cloud: points (N, 3) in m, colors (N, 3) RGB in [0, 1], each a square of edge `size` (m).
+        Recorded with the scene (so `save_html` includes it) and framed by the default camera. Returns its name."""
+        self._require_open()
+        points = np.asarray(points, dtype=float)
+        colors = np.asarray(colors, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 3 or colors.shape != points.shape:
+            raise InvalidInputError(f"show_points takes points (N, 3) and colors (N, 3), got {points.shape} and "
+                                    f"{colors.shape}")
+        if not (np.isfinite(points).all() and np.isfinite(colors).all()):
+            raise InvalidInputError("show_points: points and colors must be finite")
+        if not (isinstance(size, (int, float)) and not isinstance(size, bool) and 0 < size < np.inf):
+            raise InvalidInputError(f"show_points: size must be a positive number (m), got {size!r}")
+        g = self._mc.geometry
+        path = f"markers/{name}"
+        self._put(path, g.Points(g.PointsGeometry(points.T.astype(np.float32), colors.T.astype(np.float32)),
+                                 g.PointsMaterial(size=float(size))))
+        if len(points):  # the default camera frames the cloud too (its bounding box)
+            self._extents[path] = np.array([points.min(axis=0), points.max(axis=0)])
+            self._reframe()
+        return name
+
     def show_reachability(self, m, **kwargs) -> str:
         """Draw a `kinik.ReachabilityMap` as a point cloud coloured by its index (see kinik.reachability)."""
         from .reachability import show_reachability
