@@ -349,7 +349,7 @@ def stream_seed(rng) -> int:
         return 0
     if isinstance(rng, np.random.Generator):
         return int(rng.integers(0, 2**63 - 1))
-    return int(rng) % 2**64
+    return int(rng) % 2**63  # (the kernel takes an int64)
 
 
 def _message(text: str, patience: int, violation: float, timed_out: bool, starts: int, converged: bool) -> str:

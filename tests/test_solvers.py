@@ -454,3 +454,11 @@ def test_an_end_effector_fixed_to_the_base_fails_cleanly(backend):
     res = kinik.solve(robot, (0.3, 0.2, 0.5), backend=backend, restarts=2)
     assert not res.success and res.message
     assert robot.within_limits(res.q)
+
+
+def test_any_int_seed_is_taken(robots):
+    robot = robots["panda"]
+    far = np.array([2.0, 0.0, 0.5])
+    a = kinik.solve(robot, far, q0=robot.neutral(), restarts=2, rng=1)
+    b = kinik.solve(robot, far, q0=robot.neutral(), restarts=2, rng=2**63 + 1)  # (the kernel's seed is an int64)
+    assert a.starts == b.starts == 3
