@@ -1,6 +1,7 @@
 """python -m bench [--robot NAME ...] [-n N] [--seed S] [--budget SECONDS] [--peers a,b] [--out DIR] [--quick]
 python -m bench paper [--out DIR]
-python -m bench readme [--results DIR]   (quote results/*.md in bench/README.md)"""
+python -m bench readme [--results DIR]   (quote results/*.md in bench/README.md)
+python -m bench methods | iterations | spread ...   (kinik's methods x residuals; see bench/README.md)"""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ import argparse
 import shlex
 import sys
 
-from .ik import markdown_table, paper_case, run_robot, update_readme
+from .ik import iteration_costs, markdown_table, methods_check, paper_case, run_robot, spread, update_readme
+from . import ik as ik_md
 from .peers import PEER_GROUPS
 
 
@@ -23,6 +25,8 @@ def main(argv: list[str] | None = None) -> int:
         a = p.parse_args(argv[1:])
         paper_case(a.robot, repeats=a.repeats, out=a.out, command=command)
         return 0
+    if argv[:1] in (["methods"], ["iterations"], ["spread"]):
+        return kinik_commands(argv, command)
     if argv[:1] == ["readme"]:
         p = argparse.ArgumentParser(prog="python -m bench readme", description="Quote results/*.md in bench/README.md.")
         p.add_argument("--results", default="bench/results")
@@ -46,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in robots:
         print(f"{name}: {n} targets, seed {a.seed}, budget {a.budget * 1e3:g} ms, peers {', '.join(peers)}", flush=True)
         res = run_robot(name, n=n, seed=a.seed, budget=a.budget, peers=peers, out=a.out or None,
-                        max_targets={"ikpy": ikpy_n}, command=command,
+                        max_targets={"ikpy": ikpy_n}, command=command, call_loops=20 if a.quick else 2000,
                         log=lambda s: print(s, flush=True))
         print()
         print(markdown_table(res))
@@ -55,6 +59,35 @@ def main(argv: list[str] | None = None) -> int:
         for k, v in res["us_per_iteration (time / iterations, whole run)"].items():
             print(f"  one iteration of {k}: {v:.2f} us")
         print(flush=True)
+    return 0
+
+
+def kinik_commands(argv: list[str], command: str) -> int:
+    """methods: every method x residual within the budget; iterations: µs per iteration, kernel and
+    Pinocchio path; spread: kinik over RTB ik_LM across run folders."""
+    p = argparse.ArgumentParser(prog=f"python -m bench {argv[0]}", description=kinik_commands.__doc__)
+    if argv[0] == "spread":
+        p.add_argument("folders", nargs="+", help="run folders, each with {robot}.json")
+        p.add_argument("--out", default="bench/results/spread.md")
+        a = p.parse_args(argv[1:])
+        spread(a.folders, out=a.out or None)
+        print(open(a.out).read() if a.out else "", end="")
+        return 0
+    p.add_argument("--robot", action="append", help="default: kinova_j2n6s300 and panda")
+    p.add_argument("-n", type=int, default=500 if argv[0] == "methods" else 40)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--budget", type=float, default=0.005, help="methods: seconds of restarts per solve")
+    p.add_argument("--rounds", type=int, default=5, help="iterations: interleaved rounds")
+    p.add_argument("--out", default="bench/results")
+    a = p.parse_args(argv[1:])
+    for name in a.robot or ["kinova_j2n6s300", "panda"]:
+        print(name, flush=True)
+        if argv[0] == "methods":
+            r = methods_check(name, n=a.n, seed=a.seed, budget=a.budget, out=a.out or None, command=command)
+            print(ik_md.methods_markdown(r))
+        else:
+            r = iteration_costs(name, n=a.n, rounds=a.rounds, seed=a.seed, out=a.out or None, command=command)
+            print(ik_md.iterations_markdown(r))
     return 0
 
 

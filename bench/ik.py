@@ -7,7 +7,12 @@ the joint limits, both checked here with Pinocchio's FK on kinik's model; the
 solver's own success flag is only recorded (as "false claims" when it is
 wrong). Each solve has a time budget (5 ms) spent on random restarts. Times are
 time.perf_counter_ns around the solve call alone, with the garbage collector
-off; target conversions and set-up are outside the timing.
+on (a row may turn it off: `Peer.gc = False`, labelled as such); target
+conversions and set-up are outside the timing.
+
+Besides the table (`run_robot`): `methods_check` (every kinik method x residual from the default
+start, success within the budget), `iteration_costs` (time per iteration of every method x residual
+on the kernel and on the Pinocchio path) and `spread` (kinik over RTB ik_LM across several runs).
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .peers import DEFAULT_ROW, KINIK_METHODS, Peer, PeerUnavailable, make_peers
+from .peers import DEFAULT_ROW, KINIK_METHODS, SE3_ROW, Peer, PeerUnavailable, make_peers
 
 __all__ = [
     "SUCCESS_TOL",
@@ -39,6 +44,10 @@ __all__ = [
     "single_call_costs",
     "markdown_table",
     "paper_case",
+    "headline",
+    "methods_check",
+    "iteration_costs",
+    "spread",
 ]
 
 SUCCESS_TOL = 1e-5  # ||log6(T(q)^-1 T_target)||
@@ -47,6 +56,7 @@ PAPER_Q0 = [0.0, 2.9, 1.3, 4.2, 1.4, 0.0]  # the papers' start, Kinova joint ang
 PAPER_TARGET = [-0.2, 0.6, 0.4]
 PAPER_REPORTED = {"newton": {"iterations": 46, "seconds": 688.9}, "gauss-newton": {"iterations": 23, "seconds": 397.8}}
 REFERENCE_ROW = DEFAULT_ROW  # ratios are to kinik as a user calls it by default
+RTB_ROW = "rtb ik_LM"  # the issue's yardstick: kinik's default median over this row's, same run
 
 
 # --------------------------------------------------------------------------- targets and the check
@@ -114,7 +124,8 @@ class Checker:
 
 # --------------------------------------------------------------------------- running a solver
 def run_solver(peer: Peer, targets: list[Target], check: Checker, warmup: list[Target] = ()) -> dict:
-    """Time peer.solve on every target (GC off); return per-target arrays (ns, iterations, verdicts)."""
+    """Time peer.solve on every target (GC on unless peer.gc is False); return per-target arrays
+    (ns, iterations, verdicts)."""
     prepared = [peer.prepare(t.T) for t in targets]
     for t in warmup:  # first calls pay imports and caches: not recorded
         peer.solve(peer.prepare(t.T))
@@ -123,7 +134,9 @@ def run_solver(peer: Peer, targets: list[Target], check: Checker, warmup: list[T
     attempts = [None] * n
     clock = time.perf_counter_ns
     gc.collect()
-    gc.disable()
+    gc_off = getattr(peer, "gc", True) is False
+    if gc_off:
+        gc.disable()
     try:
         for i, tgt in enumerate(prepared):
             t0 = clock()
@@ -131,7 +144,8 @@ def run_solver(peer: Peer, targets: list[Target], check: Checker, warmup: list[T
             ns[i] = clock() - t0
             attempts[i] = a
     finally:
-        gc.enable()
+        if gc_off:
+            gc.enable()
     ok = np.zeros(n, bool)
     err = np.full(n, math.inf)
     inside = np.zeros(n, bool)
@@ -206,7 +220,7 @@ def add_ratios(row: dict, ref: dict) -> None:
 
 
 # --------------------------------------------------------------------------- single-call costs
-def _per_call_us(fn, k: int = 2000, repeat: int = 5) -> float:
+def _per_call(fn, k: int = 2000, repeat: int = 5) -> float:
     best = math.inf
     clock = time.perf_counter_ns
     gc.disable()
@@ -221,11 +235,12 @@ def _per_call_us(fn, k: int = 2000, repeat: int = 5) -> float:
     return best / 1e3
 
 
-def single_call_costs(robot, seed: int = 0, rtb: bool = True) -> dict:
-    """Microseconds per call (best of 5 loops of 2000): Pinocchio, kinik's API, and RTB's C++ if installed."""
+def single_call_costs(robot, seed: int = 0, rtb: bool = True, k: int = 2000) -> dict:
+    """Microseconds per call (best of 5 loops of k): Pinocchio, kinik's API, and RTB's C++ if installed."""
     q = robot.random_configuration(np.random.default_rng(seed + 7))
     T = robot.fk(robot.random_configuration(np.random.default_rng(seed + 8)))
     model, data, fid = robot.model, robot.model.createData(), robot.frame_id()
+    _per_call_us = lambda fn: _per_call(fn, k)  # noqa: E731
     out = {
         "pinocchio FK (forwardKinematics + updateFramePlacement)": _per_call_us(
             lambda: (pin.forwardKinematics(model, data, q), pin.updateFramePlacement(model, data, fid))),
@@ -283,8 +298,9 @@ def _versions() -> dict:
 def run_robot(robot_name: str, n: int = 1000, seed: int = 0, budget: float = 0.005,
               peers: list[str] | list[Peer] = ("kinik", "rtb", "tracik", "pink", "ikpy"),
               out: str | Path | None = None, warmup: int = 3, max_targets: dict | None = None,
-              log=print, command: str | None = None) -> dict:
-    """Run every solver on the same n targets; write out/{robot}.json and .md when `out` is given."""
+              log=print, command: str | None = None, call_loops: int = 2000) -> dict:
+    """Run every solver on the same n targets; write out/{robot}.json and .md when `out` is given.
+    call_loops: calls per timing loop of the single-call costs (a smoke test takes few)."""
     import kinik
 
     robot = kinik.load(robot_name) if isinstance(robot_name, str) else robot_name
@@ -338,7 +354,7 @@ def run_robot(robot_name: str, n: int = 1000, seed: int = 0, budget: float = 0.0
         raw = raws.get(row["name"])
         if raw is not None and raw["iterations_total"] is not None and raw["iterations_total"].sum() > 0:
             per_iter[row["name"]] = float(raw["ns"].sum() / raw["iterations_total"].sum() / 1e3)
-    costs = single_call_costs(robot, seed, rtb=any(r["name"].startswith("rtb") for r in rows))
+    costs = single_call_costs(robot, seed, rtb=any(r["name"].startswith("rtb") for r in rows), k=call_loops)
     result = {
         "robot": name,
         "nq": robot.nq,
@@ -360,6 +376,7 @@ def run_robot(robot_name: str, n: int = 1000, seed: int = 0, budget: float = 0.0
         "single_call_us": costs,
         "us_per_iteration (time / iterations, whole run)": per_iter,
     }
+    result["headline"] = headline(result)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -386,6 +403,44 @@ def _jsonable(x):
     if isinstance(x, np.bool_):
         return bool(x)
     return x
+
+
+def headline(result: dict) -> dict:
+    """The issue's criteria, per kinik row: median and p90 over RTB ik_LM's (same run, same targets),
+    success %, and whether its p90 is the lowest of every row on the full target list."""
+    rows = {r["name"]: r for r in result["rows"] if r["available"]}
+    rtb = rows.get(RTB_ROW)
+    full = [r for r in rows.values() if r["n_targets"] == result["n_targets"]]
+    best_p90 = min((r["time_us"]["p90"] for r in full), default=None)
+    out = {}
+    for name, r in rows.items():
+        if not name.startswith("kinik"):
+            continue
+        out[name] = {
+            "median_us": r["time_us"]["median"],
+            "p90_us": r["time_us"]["p90"],
+            "success_pct": r["success_pct"],
+            "median_over_rtb_ik_LM": _ratio(r["time_us"]["median"], rtb["time_us"]["median"]) if rtb else None,
+            "p90_over_rtb_ik_LM": _ratio(r["time_us"]["p90"], rtb["time_us"]["p90"]) if rtb else None,
+            "best_p90": bool(best_p90 is not None and r["time_us"]["p90"] <= best_p90),
+        }
+    return out
+
+
+def headline_markdown(result: dict) -> str:
+    """The default call (4x4 and SE3) against RTB ik_LM, in one line per row."""
+    h = result.get("headline") or headline(result)
+    lines = []
+    for name in (DEFAULT_ROW, SE3_ROW):
+        r = h.get(name)
+        if r is None:
+            continue
+        ratio = "–" if r["median_over_rtb_ik_LM"] is None else f"{r['median_over_rtb_ik_LM']:.3f}"
+        p90 = "–" if r["p90_over_rtb_ik_LM"] is None else f"{r['p90_over_rtb_ik_LM']:.3f}"
+        lines.append(f"- `{name}`: median {r['median_us']:.1f} µs = **{ratio}x RTB ik_LM's** (p90 {p90}x), "
+                     f"success {r['success_pct']:.1f} %, p90 {r['p90_us']:.0f} µs "
+                     f"{'the best of all rows' if r['best_p90'] else 'NOT the best of all rows'}")
+    return "\n".join(lines) + ("\n" if lines else "")
 
 
 # --------------------------------------------------------------------------- Markdown
@@ -425,6 +480,7 @@ def markdown_report(result: dict) -> str:
         "\"false claims\": the solver said success, the check said no. "
         f"Start: {np.round(result['start'], 4).tolist()}. End frame: `{result['ee']}`.",
         "",
+        headline_markdown(result),
         markdown_table(result),
         "Single calls (µs):",
         "",
@@ -566,3 +622,252 @@ def update_readme(results: str | Path = "bench/results", readme: str | Path | No
         done.append(name)
     readme.write_text(text)
     return done
+
+
+# --------------------------------------------------------------------------- every method x residual
+RESIDUALS = ("position", "pose", "matrix")
+
+
+def _position_check(robot, check: Checker, q, T: pin.SE3) -> tuple[bool, float]:
+    """(success, |p(q) - p_target|) for the position residual: it only reaches the position."""
+    q = check.as_q(q)
+    if q is None or not np.all(np.isfinite(q)):
+        return False, math.inf
+    pin.forwardKinematics(check.model, check.data, q)
+    M = pin.updateFramePlacement(check.model, check.data, check.fid)
+    err = float(np.linalg.norm(M.translation - T.translation))
+    inside = bool(np.all(q >= robot.lower - check.limit_tol) and np.all(q <= robot.upper + check.limit_tol))
+    return err < check.tol and inside, err
+
+
+def methods_check(robot_name: str = "kinova_j2n6s300", n: int = 500, seed: int = 0, budget: float = 0.005,
+                  backend: str = "compiled", log=print, out: str | Path | None = None,
+                  command: str | None = None) -> dict:
+    """Every method x residual from the default start (q0=None: the seed table), restarts until `budget`:
+    kinik.solve(robot, T, method=m, residual=r, timeout=budget, restarts=10**6, backend=backend), T 4x4.
+
+    Success is the benchmark's check on the returned q: ||log6|| < SUCCESS_TOL and within the limits; for
+    the position residual |p(q) - p*| < SUCCESS_TOL m (it does not aim at the orientation). The
+    configurations take turns, CHUNK targets at a time."""
+    import kinik
+
+    robot = kinik.load(robot_name)
+    targets = make_targets(robot, n, seed)
+    mats = [np.array(t.T.homogeneous, order="C") for t in targets]
+    check = Checker(robot)
+    robot.seed_table()
+    configs = [(m, r) for m in KINIK_METHODS for r in RESIDUALS]
+    for m, r in configs:  # warm-up (compiles on a cold cache), not recorded
+        kinik.solve(robot, mats[0], method=m, residual=r, timeout=budget, restarts=10**6, backend=backend)
+    raw = {c: {"ok": [], "err": [], "ns": [], "it": [], "backend": set()} for c in configs}
+    clock = time.perf_counter_ns
+    for lo in range(0, n, CHUNK):
+        for m, r in configs:
+            acc = raw[(m, r)]
+            for T, tgt in zip(mats[lo:lo + CHUNK], targets[lo:lo + CHUNK]):
+                t0 = clock()
+                res = kinik.solve(robot, T, method=m, residual=r, timeout=budget, restarts=10**6, backend=backend)
+                acc["ns"].append(clock() - t0)
+                ok, err = _position_check(robot, check, res.q, tgt.T) if r == "position" else check(res.q, tgt.T)[:2]
+                acc["ok"].append(ok)
+                acc["err"].append(err)
+                acc["it"].append(res.iterations_total)
+                acc["backend"].add(res.backend)
+    rows = []
+    for m, r in configs:
+        acc = raw[(m, r)]
+        ns = np.array(acc["ns"]) / 1e3
+        rows.append({"method": m, "residual": r, "success_pct": 100.0 * float(np.mean(acc["ok"])),
+                     "failures": int(n - np.sum(acc["ok"])), "median_us": float(np.median(ns)),
+                     "p90_us": float(np.percentile(ns, 90)), "iterations_median": float(np.median(acc["it"])),
+                     "backend": ",".join(sorted(acc["backend"]))})
+        log(f"  {m:20s} {r:8s} {rows[-1]['success_pct']:6.1f} %  median {rows[-1]['median_us']:.0f} us")
+    result = {"robot": robot_name, "n_targets": n, "seed": seed, "budget_s": budget, "backend": backend,
+              "call": f"kinik.solve(robot, T, method=m, residual=r, timeout={budget:g}, restarts=10**6, "
+                      f"backend={backend!r}), T 4x4, q0=None (the seed table)",
+              "success": f"||log6(T(q)^-1 T*)|| < {SUCCESS_TOL} (position residual: |p(q) - p*| < {SUCCESS_TOL} m) "
+                         "and q within limits, checked by the benchmark",
+              "command": command, "load_average_1_5_15min_at_end": list(os.getloadavg()),
+              "versions": _versions(), "rows": rows}
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / f"methods_{_slug(robot_name)}.json").write_text(json.dumps(_jsonable(result), indent=1) + "\n")
+        (out / f"methods_{_slug(robot_name)}.md").write_text(methods_markdown(result))
+    return result
+
+
+def methods_markdown(result: dict) -> str:
+    by = {(r["method"], r["residual"]): r for r in result["rows"]}
+    lines = [f"## Every method x residual, {result['robot']}: {result['n_targets']} random poses (seed "
+             f"{result['seed']}), {result['budget_s'] * 1e3:g} ms of restarts, backend {result['backend']!r}", "",
+             f"Call: `{result['call']}`. Success: {result['success']}. Cell: success % (median µs, median "
+             "iterations); the position column reaches the position only, and is judged on it.", "",
+             "| method | " + " | ".join(RESIDUALS) + " |", "|---|" + "---|" * len(RESIDUALS)]
+    for m in KINIK_METHODS:
+        cells = []
+        for r in RESIDUALS:
+            row = by[(m, r)]
+            flag = "" if row["success_pct"] >= 99.0 else " **< 99 %**"
+            cells.append(f"{row['success_pct']:.1f} %{flag} ({row['median_us']:.0f} µs, {row['iterations_median']:.0f} it)")
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    worst = min(result["rows"], key=lambda r: r["success_pct"])
+    lines += ["", f"Lowest: {worst['method']} x {worst['residual']}, {worst['success_pct']:.1f} % "
+              f"({worst['failures']} failures). Backends that ran: "
+              f"{', '.join(sorted({r['backend'] for r in result['rows']}))}.", ""]
+    if result.get("command"):
+        lines += [f"Command: `{result['command']}`; load average at the end "
+                  f"{np.round(result['load_average_1_5_15min_at_end'], 2).tolist()}; kinik "
+                  f"{result['versions'].get('git commit')}", ""]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- cost of an iteration
+def iteration_costs(robot_name: str = "kinova_j2n6s300", n: int = 40, rounds: int = 5, seed: int = 0,
+                    max_iter: int = 30, noise: float = 0.3, backends=("compiled", "pinocchio"), log=print,
+                    out: str | Path | None = None, command: str | None = None) -> dict:
+    """Microseconds per iteration of each method x residual x backend: a fixed set of n solves, each from a
+    fixed start (its target's q plus N(0, noise) rad, clipped to the limits), one run (restarts=0) of at
+    most max_iter iterations. Per round and configuration: time / iterations over the set, and the
+    least-squares fit time = a + b * iterations over its solves (b per iteration, a fixed per solve).
+    The configurations take turns inside each round; the spread is over rounds."""
+    import kinik
+
+    robot = kinik.load(robot_name)
+    rng = np.random.default_rng(seed + 99)
+    targets = make_targets(robot, n, seed + 1)
+    mats = [np.array(t.T.homogeneous, order="C") for t in targets]
+    starts = [np.clip(t.q + rng.normal(0.0, noise, robot.nq), robot.lower, robot.upper) for t in targets]
+    configs = [(b, m, r) for b in backends for m in KINIK_METHODS for r in RESIDUALS]
+    kw = dict(restarts=0, max_iter=max_iter)
+    for b, m, r in configs:  # warm-up (compiles on a cold cache), not recorded
+        res = kinik.solve(robot, mats[0], q0=starts[0], method=m, residual=r, backend=b, **kw)
+        assert res.backend == b, (res.backend, b)
+    per = {c: {"ratio": [], "slope": [], "intercept": [], "iterations": 0} for c in configs}
+    clock = time.perf_counter_ns
+    for k in range(rounds):
+        for c in configs:
+            b, m, r = c
+            ns, its = np.zeros(n), np.zeros(n)
+            for i in range(n):
+                t0 = clock()
+                res = kinik.solve(robot, mats[i], q0=starts[i], method=m, residual=r, backend=b, **kw)
+                ns[i] = clock() - t0
+                its[i] = res.iterations_total
+            us = ns / 1e3
+            per[c]["ratio"].append(float(us.sum() / its.sum()))
+            slope, intercept = np.polyfit(its, us, 1) if np.ptp(its) > 0 else (math.nan, math.nan)
+            per[c]["slope"].append(float(slope))
+            per[c]["intercept"].append(float(intercept))
+            per[c]["iterations"] = int(its.sum())
+        log(f"  round {k + 1}/{rounds} done")
+    rows = []
+    for (b, m, r), v in per.items():
+        rows.append({"backend": b, "method": m, "residual": r, "iterations_per_set": v["iterations"],
+                     "us_per_iteration": _spread_of(v["ratio"]), "fit_us_per_iteration": _spread_of(v["slope"]),
+                     "fit_us_per_solve": _spread_of(v["intercept"])})
+    result = {"robot": robot_name, "n_solves": n, "rounds": rounds, "seed": seed, "max_iter": max_iter,
+              "start": f"target q + N(0, {noise}) rad, clipped to the limits", "command": command,
+              "call": f"kinik.solve(robot, T, q0=start, method=m, residual=r, backend=b, restarts=0, max_iter={max_iter})",
+              "load_average_1_5_15min_at_end": list(os.getloadavg()), "versions": _versions(), "rows": rows}
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / f"iterations_{_slug(robot_name)}.json").write_text(json.dumps(_jsonable(result), indent=1) + "\n")
+        (out / f"iterations_{_slug(robot_name)}.md").write_text(iterations_markdown(result))
+    return result
+
+
+def _spread_of(xs) -> dict:
+    xs = np.asarray(xs, dtype=float)
+    return {"median": float(np.median(xs)), "min": float(np.min(xs)), "max": float(np.max(xs))}
+
+
+def iterations_markdown(result: dict) -> str:
+    by = {(r["backend"], r["method"], r["residual"]): r for r in result["rows"]}
+    backends = list(dict.fromkeys(r["backend"] for r in result["rows"]))
+    lines = [f"## µs per iteration, {result['robot']}: {result['n_solves']} fixed solves x {result['rounds']} "
+             "interleaved rounds", "",
+             f"Call: `{result['call']}`, start: {result['start']}. Cell: time / iterations over the set, median "
+             "over the rounds [min–max]; then the fit time = a + b·iterations over the set's solves: b µs per "
+             "iteration, a µs per solve (medians over the rounds). Iterations in one set in the last column.", "",
+             "| backend | method | residual | µs / iteration | fit: µs per iteration | fit: µs per solve | iterations |",
+             "|---|---|---|---|---|---|---|"]
+    for b in backends:
+        for m in KINIK_METHODS:
+            for r in RESIDUALS:
+                row = by[(b, m, r)]
+                u, s, a = row["us_per_iteration"], row["fit_us_per_iteration"], row["fit_us_per_solve"]
+                lines.append(f"| {b} | {m} | {r} | {u['median']:.2f} [{u['min']:.2f}–{u['max']:.2f}] | "
+                             f"{s['median']:.2f} | {a['median']:.1f} | {row['iterations_per_set']} |")
+    if len(backends) == 2:
+        lines += ["", f"Ratio {backends[1]} / {backends[0]} (µs per iteration, medians):", "",
+                  "| method | " + " | ".join(RESIDUALS) + " |", "|---|" + "---|" * len(RESIDUALS)]
+        for m in KINIK_METHODS:
+            cells = [f"{by[(backends[1], m, r)]['us_per_iteration']['median'] / by[(backends[0], m, r)]['us_per_iteration']['median']:.1f}x"
+                     for r in RESIDUALS]
+            lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    lines += ["", f"Command: `{result.get('command')}`; load average at the end "
+              f"{np.round(result['load_average_1_5_15min_at_end'], 2).tolist()}; kinik "
+              f"{result['versions'].get('git commit')}", ""]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- several runs
+def spread(folders, out: str | Path | None = None) -> dict:
+    """kinik's default (4x4, SE3) over RTB ik_LM across runs: each folder holds one run's {robot}.json."""
+    runs = {}
+    for folder in map(Path, folders):
+        for f in sorted(folder.glob("*.json")):
+            data = json.loads(f.read_text())
+            if "headline" not in data:
+                continue
+            runs.setdefault(data["robot"], []).append((str(folder), data))
+    result = {}
+    for robot, items in runs.items():
+        per = []
+        for folder, data in items:
+            h = data["headline"]
+            rtb = next((r for r in data["rows"] if r["name"] == RTB_ROW and r["available"]), None)
+            entry = {"run": folder, "commit": data["versions"].get("git commit"),
+                     "load": data.get("load_average_1_5_15min_at_end"),
+                     "rtb_median_us": rtb["time_us"]["median"] if rtb else None,
+                     "rtb_success_pct": rtb["success_pct"] if rtb else None}
+            for key, name in (("4x4", DEFAULT_ROW), ("se3", SE3_ROW)):
+                r = h.get(name)
+                if r:
+                    entry[key] = {k: r[k] for k in ("median_us", "p90_us", "success_pct", "median_over_rtb_ik_LM",
+                                                    "p90_over_rtb_ik_LM", "best_p90")}
+            per.append(entry)
+        result[robot] = per
+    if out is not None:
+        Path(out).write_text(spread_markdown(result))
+    return result
+
+
+def spread_markdown(result: dict) -> str:
+    lines = ["## kinik's default call over RTB ik_LM, across runs", "",
+             "Each run: `python -m bench` on both robots, every solver interleaved 50 targets at a time. "
+             "Ratio = kinik's median / RTB ik_LM's median in the same run.", ""]
+    for robot, per in result.items():
+        lines += [f"### {robot}", "",
+                  "| run | kinik commit | 4x4: median µs | ratio | p90 ratio | success % | best p90 "
+                  "| SE3: median µs | ratio | p90 ratio | success % | best p90 | RTB median µs | RTB success % | load |",
+                  "|" + "---|" * 15]
+        for e in per:
+            cells = []
+            for key in ("4x4", "se3"):
+                r = e.get(key) or {}
+                cells += [f"{r.get('median_us', float('nan')):.1f}", f"{r.get('median_over_rtb_ik_LM') or float('nan'):.3f}",
+                          f"{r.get('p90_over_rtb_ik_LM') or float('nan'):.3f}", f"{r.get('success_pct', float('nan')):.1f}",
+                          "yes" if r.get("best_p90") else "no"]
+            lines.append(f"| {e['run']} | {e['commit']} | " + " | ".join(cells) +
+                         f" | {e['rtb_median_us'] or float('nan'):.1f} | {e['rtb_success_pct'] or float('nan'):.1f} | "
+                         f"{np.round(e['load'] or [], 1).tolist()} |")
+        for key in ("4x4", "se3"):
+            ratios = [e[key]["median_over_rtb_ik_LM"] for e in per if e.get(key) and e[key]["median_over_rtb_ik_LM"]]
+            if ratios:
+                lines.append(f"\n{key}: median ratio over {len(ratios)} runs {np.median(ratios):.3f}, "
+                             f"range {min(ratios):.3f}–{max(ratios):.3f}")
+        lines.append("")
+    return "\n".join(lines) + "\n"

@@ -32,6 +32,9 @@ __all__ = [
     "Peer",
     "PeerUnavailable",
     "KinikPeer",
+    "kinik_rows",
+    "DEFAULT_ROW",
+    "SE3_ROW",
     "RTBPeer",
     "TracIKPeer",
     "PinkPeer",
@@ -42,10 +45,11 @@ __all__ = [
     "urdf_chain",
 ]
 
-#: every kinik method gets its own row; the first is the reference of the ratios
+#: every kinik method gets its own row
 KINIK_METHODS = ("levenberg-marquardt", "gauss-newton", "newton", "newton-raphson")
-#: kinik as a user calls it by default: kinik.solve(robot, T) -- LM from the seed table's nearest sample
-DEFAULT_ROW = "kinik default (LM, seed-table start)"
+#: kinik as a user calls it: kinik.solve(robot, T), every argument at its default, T a 4x4 numpy array, GC on
+DEFAULT_ROW = "kinik.solve(robot, T), T 4x4 (defaults)"
+SE3_ROW = "kinik.solve(robot, T), T pinocchio.SE3 (defaults)"
 
 FK_TOL = 1e-9  # a peer's FK must match Pinocchio's to this, or its numbers mean nothing
 
@@ -156,43 +160,66 @@ def _se3_error(M: np.ndarray, T: pin.SE3) -> float:
 
 # --------------------------------------------------------------------------- kinik
 class KinikPeer(Peer):
-    """kinik.solve, one method per row, on the "pose" (log6) residual; restarts until the
-    budget (kinik's own timeout)."""
+    """kinik.solve(robot, T, **kwargs): exactly the keyword arguments given, nothing else.
 
-    RESIDUAL: dict = {}  # method -> residual, where a row should not use "pose"
+    With no kwargs this is the default call, `kinik.solve(robot, T)`. Two kwargs values are
+    placeholders, filled in at set-up: q0="start" (the benchmark's start, as every peer gets)
+    and timeout="budget" (the benchmark's budget, TRAC-IK's protocol); rng="generator" passes one
+    numpy Generator seeded `seed` for the whole row. `target` is how T is handed over: "4x4" (a
+    numpy array, how most users hold poses) or "se3" (a pinocchio.SE3). `gc=False` turns the
+    garbage collector off around the timed calls (a speed setting: its own labelled row).
+    """
 
-    def __init__(self, method: str = KINIK_METHODS[0], tol: float = 1e-6, residual: str | None = None,
-                 seeded: bool = False):
-        self.residual = residual or self.RESIDUAL.get(method, "pose")
-        super().__init__(name=DEFAULT_ROW if seeded else f"kinik {method}" +
-                         ("" if self.residual == "pose" else f" ({self.residual} residual)"))
-        self.method, self.tol, self.seeded = method, tol, seeded
+    def __init__(self, label: str = DEFAULT_ROW, target: str = "4x4", gc: bool = True, **kwargs):
+        super().__init__(name=label)
+        if target not in ("4x4", "se3"):
+            raise ValueError(f"target must be '4x4' or 'se3', got {target!r}")
+        self.target, self.gc, self.kwargs_asked = target, gc, kwargs
 
     def setup(self, robot, start, budget, seed):
-        import inspect
-
         try:
             import kinik
         except ImportError as err:  # pragma: no cover - kinik is this repo
             raise PeerUnavailable(f"kinik is not importable: {err}") from None
-        if not hasattr(kinik, "solve"):
-            raise PeerUnavailable("this kinik has no kinik.solve")
-        self.robot, self.start, self.budget = robot, start, budget
-        self.rng = np.random.default_rng(seed)  # one Generator for the whole run: no per-call seeding
+        self.robot = robot
         self._solve = kinik.solve
-        # seeded: kinik's default start (no q0: the nearest sample of the robot's seed table, built here, untimed)
-        self.kwargs = dict(q0=None if self.seeded else start, method=self.method, residual=self.residual,
-                           tol=self.tol, restarts=1_000_000, timeout=budget, rng=self.rng)
-        if self.seeded:
-            robot.seed_table()
-        if "record_path" in inspect.signature(kinik.solve).parameters:
-            self.kwargs["record_path"] = False  # the iterate history is for plots, not for speed
-        self.settings = {k: v for k, v in self.kwargs.items() if k not in ("q0", "rng")}
-        self.settings.update(q0="None (seed table)" if self.seeded else "start", rng=f"default_rng({seed}), one per row")
+        fill = {"start": start, "budget": budget, "generator": np.random.default_rng(seed)}
+        self.kwargs = {k: (fill[v] if isinstance(v, str) and v in fill and k in ("q0", "timeout", "rng") else v)
+                       for k, v in self.kwargs_asked.items()}
+        if self.kwargs.get("q0") is None:
+            robot.seed_table()  # built once per robot (about 0.5 s) on the first seeded solve: untimed here
+        self.settings = {"call": self.call(), "T": "numpy 4x4 (float64, C order)" if self.target == "4x4"
+                         else "pinocchio.SE3", "garbage collector": "on" if self.gc else "OFF"}
+
+    def call(self) -> str:
+        """The call as a user writes it (placeholders by name)."""
+        args = ", ".join(f"{k}={v}" if k in ("q0", "timeout", "rng") and isinstance(v, str) else f"{k}={v!r}"
+                         for k, v in self.kwargs_asked.items())
+        return f"kinik.solve(robot, T{', ' + args if args else ''})"
+
+    def prepare(self, T):
+        return np.array(T.homogeneous, dtype=float, order="C") if self.target == "4x4" else T
 
     def solve(self, T):
         res = self._solve(self.robot, T, **self.kwargs)
-        return Attempt(res.q, bool(res.success), getattr(res, "iterations", None), getattr(res, "iterations_total", None))
+        return Attempt(res.q, bool(res.success), res.iterations, res.iterations_total)
+
+
+def kinik_rows() -> list[KinikPeer]:
+    """kinik's rows: the default call (4x4, SE3), then each setting that changes its speed or its success,
+    one at a time, then every method from the benchmark's start with the budget spent on restarts."""
+    budget = dict(timeout="budget", restarts=10**6)  # TRAC-IK's protocol: restarts until the budget is spent
+    rows = [
+        KinikPeer(DEFAULT_ROW),
+        KinikPeer(SE3_ROW, target="se3"),
+        KinikPeer("kinik.solve(robot, T, timeout=budget, restarts=10**6), T 4x4", **budget),
+        KinikPeer("kinik.solve(robot, T), T 4x4, GC off", gc=False),
+    ]
+    for m in KINIK_METHODS:
+        rows.append(KinikPeer(f"kinik {m} from start, budget", q0="start", method=m, rng="generator", **budget))
+    rows.append(KinikPeer("kinik newton (matrix residual) from start, budget", q0="start", method="newton",
+                          residual="matrix", rng="generator", **budget))
+    return rows
 
 
 # --------------------------------------------------------------------------- Robotics Toolbox
@@ -441,10 +468,7 @@ class IkpyPeer(Peer):
 
 # --------------------------------------------------------------------------- registry
 PEER_GROUPS = {
-    # exact Newton twice: on "pose" its Newton term (the hyper-dual Jlog6 derivative) costs ~0.45 ms an
-    # iteration, on "matrix" ~30 us, which matters inside a 5 ms budget
-    "kinik": lambda: ([KinikPeer(KINIK_METHODS[0], seeded=True)] + [KinikPeer(m) for m in KINIK_METHODS]
-                      + [KinikPeer("newton", residual="matrix")]),
+    "kinik": kinik_rows,
     "rtb": lambda: [RTBPeer("LM"), RTBPeer("NR"), RTBPeer("GN")],
     "tracik": lambda: [TracIKPeer(), TracIKPeer(eps=1e-5, label="tracik eps=1e-5")],
     "pink": lambda: [PinkPeer()],

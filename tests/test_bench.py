@@ -5,16 +5,18 @@ No timing is asserted here: speed targets are ratios against a peer in the same 
 
 from __future__ import annotations
 
+import gc
 import importlib.util
 import json
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import kinik
 from bench import ik
 from bench.__main__ import main
-from bench.peers import PEER_GROUPS, Attempt, KinikPeer, Peer, PeerUnavailable, make_peers
+from bench.peers import DEFAULT_ROW, PEER_GROUPS, SE3_ROW, Attempt, KinikPeer, Peer, PeerUnavailable, make_peers
 
 ROBOTS = ["kinova_j2n6s300", "panda"]
 N = 5
@@ -106,7 +108,8 @@ def test_kinova_starts_at_the_papers_q0():
 
 
 def test_kinik_rows_write_json_and_markdown(robot, tmp_path):
-    res = ik.run_robot(robot.name, n=N, seed=0, peers=["kinik"], out=tmp_path, warmup=1, log=lambda s: None)
+    res = ik.run_robot(robot.name, n=N, seed=0, peers=["kinik"], out=tmp_path, warmup=1, log=lambda s: None,
+                      call_loops=10)
     data = json.loads((tmp_path / f"{robot.name}.json").read_text())
     md = (tmp_path / f"{robot.name}.md").read_text()
     names = [r["name"] for r in data["rows"]]
@@ -118,9 +121,95 @@ def test_kinik_rows_write_json_and_markdown(robot, tmp_path):
         assert row["successes"] + row["fail_pose"] + row["fail_no_answer"] + row["fail_limits_only"] == N
         assert row["name"] in md
     ref = data["rows"][0]
-    assert ref["ratio"]["time_us_median"] == pytest.approx(1.0)
+    assert ref["name"] == DEFAULT_ROW and ref["ratio"]["time_us_median"] == pytest.approx(1.0)
+    assert set(data["headline"]) == set(names)  # rtb absent: ratios None, the rows still listed
+    assert data["headline"][DEFAULT_ROW]["median_over_rtb_ik_LM"] is None
     assert "| solver |" in md and "Single calls" in md
     assert res["single_call_us"]["pinocchio FK (forwardKinematics + updateFramePlacement)"] > 0
+
+
+def test_default_rows_call_kinik_solve_with_nothing_but_T(robot):
+    """The headline rows pass no keyword at all (the default call), T as a 4x4 array / an SE3; the
+    timed loop runs with the garbage collector on, except in the row labelled GC off."""
+    seen = []
+
+    def spy(rob, T, **kwargs):
+        seen.append((type(T), getattr(T, "shape", None), kwargs, gc.isenabled()))
+        return kinik.solve(rob, T, **kwargs)
+
+    rows = {p.name: p for p in PEER_GROUPS["kinik"]()}
+    targets = ik.make_targets(robot, 2, seed=1)
+    check = ik.Checker(robot)
+    expect = {DEFAULT_ROW: (np.ndarray, True), SE3_ROW: (type(targets[0].T), True),
+              "kinik.solve(robot, T), T 4x4, GC off": (np.ndarray, False)}
+    for name, (kind, gc_on) in expect.items():
+        peer = rows[name]
+        peer.setup(robot, ik.start_configuration(robot), 0.005, 0)
+        peer._solve = spy
+        seen.clear()
+        raw = ik.run_solver(peer, targets, check)
+        assert [s[0] for s in seen] == [kind, kind] and all(s[2] == {} for s in seen), seen
+        assert all(s[3] is gc_on for s in seen)
+        if kind is np.ndarray:
+            assert all(s[1] == (4, 4) for s in seen)
+        assert raw["ok"].all()
+    assert rows[DEFAULT_ROW].settings["call"] == "kinik.solve(robot, T)"
+    timed = rows["kinik.solve(robot, T, timeout=budget, restarts=10**6), T 4x4"]
+    timed.setup(robot, ik.start_configuration(robot), 0.004, 0)
+    assert timed.kwargs == {"timeout": 0.004, "restarts": 10**6}
+
+
+def test_headline_ratios_are_over_rtb_ik_lm():
+    def row(name, median, p90, n=10, success=100.0):
+        return {"name": name, "available": True, "n_targets": n, "success_pct": success,
+                "time_us": {"median": median, "p90": p90, "mean": median}}
+
+    result = {"n_targets": 10, "rows": [row(DEFAULT_ROW, 20.0, 50.0), row(SE3_ROW, 30.0, 40.0),
+                                        row("rtb ik_LM", 80.0, 45.0), row("ikpy", 1.0, 1.0, n=2)]}
+    h = ik.headline(result)
+    assert h[DEFAULT_ROW]["median_over_rtb_ik_LM"] == pytest.approx(0.25)
+    assert h[SE3_ROW]["median_over_rtb_ik_LM"] == pytest.approx(0.375)
+    assert not h[DEFAULT_ROW]["best_p90"] and h[SE3_ROW]["best_p90"]  # ikpy ran on fewer targets: not compared
+    assert "rtb ik_LM" not in h
+    assert "0.250x RTB ik_LM" in ik.headline_markdown(result)
+
+
+def test_methods_check_and_iteration_costs_run(tmp_path):
+    res = ik.methods_check("kinova_j2n6s300", n=2, seed=0, out=tmp_path, log=lambda s: None)
+    assert len(res["rows"]) == len(ik.KINIK_METHODS) * len(ik.RESIDUALS)
+    assert all(r["backend"] == "compiled" and 0 <= r["success_pct"] <= 100 for r in res["rows"])
+    assert "| newton-raphson |" in (tmp_path / "methods_kinova_j2n6s300.md").read_text()
+    cost = ik.iteration_costs("kinova_j2n6s300", n=2, rounds=1, max_iter=3, out=tmp_path, log=lambda s: None)
+    assert {r["backend"] for r in cost["rows"]} == {"compiled", "pinocchio"}
+    assert all(r["us_per_iteration"]["median"] > 0 and r["iterations_per_set"] > 0 for r in cost["rows"])
+    assert "Ratio pinocchio / compiled" in (tmp_path / "iterations_kinova_j2n6s300.md").read_text()
+
+
+def test_position_residual_is_judged_on_the_position():
+    robot = kinik.load("kinova_j2n6s300")
+    t = ik.make_targets(robot, 1, seed=4)[0]
+    check = ik.Checker(robot)
+    q = robot.random_configuration(np.random.default_rng(3))
+    T_same_point = pin.SE3(robot.fk(q).rotation @ pin.utils.rotate("z", 0.5), robot.fk(q).translation)
+    assert ik._position_check(robot, check, q, T_same_point)[0] and not check(q, T_same_point)[0]
+    assert not ik._position_check(robot, check, q, t.T)[0]
+
+
+def test_spread_reads_run_folders(tmp_path):
+    for k, median in enumerate((20.0, 40.0)):
+        folder = tmp_path / f"run{k}"
+        folder.mkdir()
+        rows = [{"name": DEFAULT_ROW, "available": True, "n_targets": 4, "success_pct": 100.0,
+                 "time_us": {"median": median, "p90": 50.0, "mean": median}},
+                {"name": "rtb ik_LM", "available": True, "n_targets": 4, "success_pct": 99.0,
+                 "time_us": {"median": 80.0, "p90": 90.0, "mean": 80.0}}]
+        data = {"robot": "panda", "n_targets": 4, "rows": rows, "versions": {"git commit": "abc"},
+                "load_average_1_5_15min_at_end": [1.0, 1.0, 1.0]}
+        data["headline"] = ik.headline(data)
+        (folder / "panda.json").write_text(json.dumps(data))
+    res = ik.spread([tmp_path / "run0", tmp_path / "run1"], out=tmp_path / "spread.md")
+    assert [e["4x4"]["median_over_rtb_ik_LM"] for e in res["panda"]] == [pytest.approx(0.25), pytest.approx(0.5)]
+    assert "range 0.250–0.500" in (tmp_path / "spread.md").read_text()
 
 
 @pytest.mark.parametrize("group", sorted(PEER_MODULES))
@@ -128,9 +217,9 @@ def test_each_installed_peer_runs(group, robot, tmp_path):
     module = PEER_MODULES[group]
     if importlib.util.find_spec(module) is None:
         pytest.skip(f"peer {group!r} is not installed (no module {module!r}): pip install -e '.[bench]'")
-    res = ik.run_robot(robot.name, n=N, seed=0, peers=["kinik", group], out=tmp_path, warmup=1,
-                       max_targets={"ikpy": 2}, log=lambda s: None)
-    rows = [r for r in res["rows"] if not r["name"].startswith("kinik")]
+    res = ik.run_robot(robot.name, n=N, seed=0, peers=[group], out=tmp_path, warmup=1,
+                       max_targets={"ikpy": 2}, log=lambda s: None, call_loops=10)
+    rows = res["rows"]
     assert rows, f"no rows for {group}"
     for row in rows:
         assert row["available"], f"{row['name']} did not set up: {row.get('reason')}"
@@ -148,7 +237,8 @@ def test_unavailable_peer_is_reported_not_dropped(tmp_path):
         def setup(self, robot, start, budget, seed):
             raise PeerUnavailable("not installed (test)")
 
-    res = ik.run_robot("panda", n=2, peers=[KinikPeer(), Missing()], out=tmp_path, warmup=0, log=lambda s: None)
+    res = ik.run_robot("panda", n=2, peers=[KinikPeer(), Missing()], out=tmp_path, warmup=0, log=lambda s: None,
+                       call_loops=10)
     row = next(r for r in res["rows"] if r["name"] == "missing")
     assert row["available"] is False and "not installed" in row["reason"]
     assert "not available: not installed (test)" in (tmp_path / "panda.md").read_text()
