@@ -263,6 +263,19 @@ def single_call_costs(robot, seed: int = 0, rtb: bool = True, k: int = 2000) -> 
     return out
 
 
+def machine_probe_ms() -> float:
+    """The machine's speed now: ms for a pure-Python loop of 100,000 additions (best of 3). About 2-4 ms
+    on an idle modern core; a shared VM under load gives more. Recorded with each run, not a result."""
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        s = 0
+        for i in range(100_000):
+            s += i
+        best = min(best, time.perf_counter() - t0)
+    return best * 1e3
+
+
 # --------------------------------------------------------------------------- one robot
 def _kinik_source() -> dict:
     """Which kinik was measured: the git commit, and a hash of kinik/*.py (the tree may be ahead of it)."""
@@ -303,6 +316,7 @@ def run_robot(robot_name: str, n: int = 1000, seed: int = 0, budget: float = 0.0
     call_loops: calls per timing loop of the single-call costs (a smoke test takes few)."""
     import kinik
 
+    probe_start = machine_probe_ms()
     robot = kinik.load(robot_name) if isinstance(robot_name, str) else robot_name
     name = robot_name if isinstance(robot_name, str) else robot.name
     start = start_configuration(robot)
@@ -370,6 +384,7 @@ def run_robot(robot_name: str, n: int = 1000, seed: int = 0, budget: float = 0.0
         "command": command,
         "load_average_1_5_15min_at_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         "cpus": os.cpu_count(),
+        "machine_probe_ms_start_end": [probe_start, machine_probe_ms()],
         "machine": f"{platform.machine()} {platform.processor() or ''} {platform.system()} {platform.release()}".strip(),
         "versions": _versions(),
         "rows": rows,
@@ -498,7 +513,8 @@ def markdown_report(result: dict) -> str:
             lines.append(f"- {row['name']}: {s}")
     lines += ["", f"Command: `{result['command']}`" if result.get("command") else "",
               f"Machine: {result['machine']}, {result['cpus']} CPUs, load average at the end "
-              f"{np.round(result['load_average_1_5_15min_at_end'] or [], 2).tolist()}; versions: "
+              f"{np.round(result['load_average_1_5_15min_at_end'] or [], 2).tolist()}, speed probe (ms for "
+              f"100k Python additions; ~3 idle) {np.round(result.get('machine_probe_ms_start_end', []), 1).tolist()}; versions: "
               + ", ".join(f"{k} {v}" for k, v in result["versions"].items() if v), ""]
     return "\n".join(lines)
 
@@ -766,7 +782,7 @@ def iteration_costs(robot_name: str = "kinova_j2n6s300", n: int = 40, rounds: in
         rows.append({"backend": b, "method": m, "residual": r, "iterations_per_set": v["iterations"],
                      "us_per_iteration": _spread_of(v["ratio"]), "fit_us_per_iteration": _spread_of(v["slope"]),
                      "fit_us_per_solve": _spread_of(v["intercept"])})
-    result = {"robot": robot_name, "n_solves": n, "rounds": rounds, "seed": seed, "max_iter": max_iter,
+    result = {"machine_probe_ms_end": machine_probe_ms(), "robot": robot_name, "n_solves": n, "rounds": rounds, "seed": seed, "max_iter": max_iter,
               "start": f"target q + N(0, {noise}) rad, clipped to the limits", "command": command,
               "call": f"kinik.solve(robot, T, q0=start, method=m, residual=r, backend=b, restarts=0, max_iter={max_iter})",
               "load_average_1_5_15min_at_end": list(os.getloadavg()), "versions": _versions(), "rows": rows}
@@ -808,7 +824,8 @@ def iterations_markdown(result: dict) -> str:
                      for r in RESIDUALS]
             lines.append(f"| {m} | " + " | ".join(cells) + " |")
     lines += ["", f"Command: `{result.get('command')}`; load average at the end "
-              f"{np.round(result['load_average_1_5_15min_at_end'], 2).tolist()}; kinik "
+              f"{np.round(result['load_average_1_5_15min_at_end'], 2).tolist()}, speed probe "
+              f"{result.get('machine_probe_ms_end', float('nan')):.1f} ms (100k Python additions; ~3 idle); kinik "
               f"{result['versions'].get('git commit')}", ""]
     return "\n".join(lines)
 
@@ -832,7 +849,8 @@ def spread(folders, out: str | Path | None = None) -> dict:
             entry = {"run": folder, "commit": data["versions"].get("git commit"),
                      "load": data.get("load_average_1_5_15min_at_end"),
                      "rtb_median_us": rtb["time_us"]["median"] if rtb else None,
-                     "rtb_success_pct": rtb["success_pct"] if rtb else None}
+                     "rtb_success_pct": rtb["success_pct"] if rtb else None,
+                     "probe_ms": data.get("machine_probe_ms_start_end")}
             for key, name in (("4x4", DEFAULT_ROW), ("se3", SE3_ROW)):
                 r = h.get(name)
                 if r:
@@ -848,12 +866,13 @@ def spread(folders, out: str | Path | None = None) -> dict:
 def spread_markdown(result: dict) -> str:
     lines = ["## kinik's default call over RTB ik_LM, across runs", "",
              "Each run: `python -m bench` on both robots, every solver interleaved 50 targets at a time. "
-             "Ratio = kinik's median / RTB ik_LM's median in the same run.", ""]
+             "Ratio = kinik's median / RTB ik_LM's median in the same run. Speed probe: ms for 100k Python "
+             "additions at the start and end of the robot's run (~3 ms on an idle core).", ""]
     for robot, per in result.items():
         lines += [f"### {robot}", "",
                   "| run | kinik commit | 4x4: median µs | ratio | p90 ratio | success % | best p90 "
-                  "| SE3: median µs | ratio | p90 ratio | success % | best p90 | RTB median µs | RTB success % | load |",
-                  "|" + "---|" * 15]
+                  "| SE3: median µs | ratio | p90 ratio | success % | best p90 | RTB median µs | RTB success % | load "
+                  "| speed probe ms |", "|" + "---|" * 16]
         for e in per:
             cells = []
             for key in ("4x4", "se3"):
@@ -863,7 +882,7 @@ def spread_markdown(result: dict) -> str:
                           "yes" if r.get("best_p90") else "no"]
             lines.append(f"| {e['run']} | {e['commit']} | " + " | ".join(cells) +
                          f" | {e['rtb_median_us'] or float('nan'):.1f} | {e['rtb_success_pct'] or float('nan'):.1f} | "
-                         f"{np.round(e['load'] or [], 1).tolist()} |")
+                         f"{np.round(e['load'] or [], 1).tolist()} | {np.round(e.get('probe_ms') or [], 1).tolist()} |")
         for key in ("4x4", "se3"):
             ratios = [e[key]["median_over_rtb_ik_LM"] for e in per if e.get(key) and e[key]["median_over_rtb_ik_LM"]]
             if ratios:
