@@ -675,7 +675,7 @@ def methods_check(robot_name: str = "kinova_j2n6s300", n: int = 500, seed: int =
     configs = [(m, r) for m in KINIK_METHODS for r in RESIDUALS]
     for m, r in configs:  # warm-up (compiles on a cold cache), not recorded
         kinik.solve(robot, mats[0], method=m, residual=r, timeout=budget, restarts=10**6, backend=backend)
-    raw = {c: {"ok": [], "err": [], "ns": [], "it": [], "backend": set()} for c in configs}
+    raw = {c: {"ok": [], "err": [], "ns": [], "it": [], "backend": set(), "fail": {}, "fail_starts": []} for c in configs}
     clock = time.perf_counter_ns
     for lo in range(0, n, CHUNK):
         for m, r in configs:
@@ -689,6 +689,10 @@ def methods_check(robot_name: str = "kinova_j2n6s300", n: int = 500, seed: int =
                 acc["err"].append(err)
                 acc["it"].append(res.iterations_total)
                 acc["backend"].add(res.backend)
+                if not ok:  # why: the budget ran out ("timeout") or every start stalled; and how many starts
+                    why = res.message.split(" (")[0]
+                    acc["fail"][why] = acc["fail"].get(why, 0) + 1
+                    acc["fail_starts"].append(res.starts)
     rows = []
     for m, r in configs:
         acc = raw[(m, r)]
@@ -696,7 +700,8 @@ def methods_check(robot_name: str = "kinova_j2n6s300", n: int = 500, seed: int =
         rows.append({"method": m, "residual": r, "success_pct": 100.0 * float(np.mean(acc["ok"])),
                      "failures": int(n - np.sum(acc["ok"])), "median_us": float(np.median(ns)),
                      "p90_us": float(np.percentile(ns, 90)), "iterations_median": float(np.median(acc["it"])),
-                     "backend": ",".join(sorted(acc["backend"]))})
+                     "backend": ",".join(sorted(acc["backend"])), "failure_messages": acc["fail"],
+                     "failure_starts_median": float(np.median(acc["fail_starts"])) if acc["fail_starts"] else None})
         log(f"  {m:20s} {r:8s} {rows[-1]['success_pct']:6.1f} %  median {rows[-1]['median_us']:.0f} us")
     result = {"robot": robot_name, "n_targets": n, "seed": seed, "budget_s": budget, "backend": backend,
               "call": f"kinik.solve(robot, T, method=m, residual=r, timeout={budget:g}, restarts=10**6, "
@@ -727,6 +732,12 @@ def methods_markdown(result: dict) -> str:
             flag = "" if row["success_pct"] >= 99.0 else " **< 99 %**"
             cells.append(f"{row['success_pct']:.1f} %{flag} ({row['median_us']:.0f} µs, {row['iterations_median']:.0f} it)")
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    fails = [r for r in result["rows"] if r["failures"]]
+    if fails:
+        lines += ["", "Failures: why the solve stopped (kinik's message) and the median number of starts it tried:", ""]
+        lines += [f"- {r['method']} x {r['residual']}: {r['failures']} — "
+                  + ", ".join(f"{k}: {v}" for k, v in r["failure_messages"].items())
+                  + f"; {r['failure_starts_median']:.0f} starts" for r in fails]
     worst = min(result["rows"], key=lambda r: r["success_pct"])
     lines += ["", f"Lowest: {worst['method']} x {worst['residual']}, {worst['success_pct']:.1f} % "
               f"({worst['failures']} failures). Backends that ran: "
