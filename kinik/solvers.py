@@ -59,7 +59,7 @@ import numpy as np
 import pinocchio as pin
 
 from .constraints import Plane, bind_constraints, rebind_constraints
-from .errors import ConstraintError, InvalidInputError, KernelError, KinikError, UnknownNameError
+from .errors import InvalidInputError, KernelError, UnknownNameError
 from .kernel import solve as rules  # the numbers both implementations follow (damping, patience, ...)
 from .kernel.arm import KernelArm, kernel_arm
 from .residuals import RESIDUALS, Residual, make_residual, target_matrix
@@ -235,9 +235,10 @@ def solve(
 
     compiled = None
     if backend != "pinocchio":
-        why = _kernel_refusal(robot, frame, constraints, residual, q0)
+        fid = robot.frame_id(frame)
+        why = _kernel_refusal(robot, fid, constraints, residual)
         if why is None:
-            compiled = kernel_arm(robot, robot.frame_id(frame))
+            compiled = kernel_arm(robot, fid)
             if isinstance(compiled, str):  # the model cannot be compiled: the reason
                 why, compiled = compiled, None
         if why is not None and backend == "compiled":
@@ -250,11 +251,15 @@ def solve(
 
 # ----------------------------------------------------------------------------- argument checks
 def _is_int(x) -> bool:
+    if type(x) is int:  # (the usual case first: the abstract-class checks below cost a microsecond)
+        return True
     return isinstance(x, (numbers.Integral, np.integer)) and not isinstance(x, (bool, np.bool_))
 
 
 def _positive_real(x, name: str, hint: str) -> float:
     """x as a float, if it is a finite real number > 0 (np.float32 included; bool, NaN, inf refused)."""
+    if type(x) is float and 0.0 < x < math.inf:  # (the usual case, checked cheaply)
+        return x
     if isinstance(x, (bool, np.bool_)) or not isinstance(x, (numbers.Real, np.floating, np.integer)):
         raise InvalidInputError(f"{name} must be a positive number ({hint}), got {x!r}")
     x = float(x)
@@ -300,14 +305,18 @@ def _residual_name(robot: Robot, kind: str, T, residual, frame):
     return residual, frame
 
 
-def _kernel_refusal(robot, frame, constraints, residual, q0) -> str | None:
-    """Why the kernel cannot take this solve (None: it can)."""
+def _kernel_refusal(robot, fid: int, constraints, residual) -> str | None:
+    """Why the kernel cannot take this solve of frame `fid` (None: it can)."""
     if isinstance(residual, Residual) and type(residual) not in RESIDUALS.values():
         return f"the residual is a {type(residual).__name__}, not one of kinik's {', '.join(RESIDUALS)}"
+    if constraints is None:
+        return None
     for c in _as_list(constraints):
         if not isinstance(c, Plane):
             return (f"constraint {c!r} is not a kinik.Plane or kinik.Coordinate (Python constraints run on the "
                     "Pinocchio path)")
+        if c.bind(robot).frame_id != fid:
+            return f"{c!r} constrains another frame than the solved one (the kernel constrains the solved frame)"
     return None
 
 
@@ -320,17 +329,17 @@ def _as_list(constraints) -> list:
 
 
 def _planes(robot: Robot, constraints, frame) -> np.ndarray:
-    """(m, 4) rows n_x n_y n_z offset of the planes, each on the solve's frame."""
+    """(m, 4) rows n_x n_y n_z offset of the planes (each on the solved frame)."""
+    if constraints is None:
+        return _NO_PLANES
     rows = []
-    fid = robot.frame_id(frame)
     for c in _as_list(constraints):
-        bound = c.bind(robot)
-        if bound.frame_id != fid:
-            raise ConstraintError(f"{c!r} constrains frame {bound.frame!r}, not the solved frame "
-                                  f"{robot.frame_name(fid)!r}: the kernel handles planes on the solved frame; "
-                                  "use backend='pinocchio'")
+        bound = c.bind(robot)  # (on the solved frame: see _kernel_refusal)
         rows.append([*bound.normal, bound.offset])
     return np.array(rows, dtype=float).reshape(-1, 4)
+
+
+_NO_PLANES = np.zeros((0, 4))  # (never written)
 
 
 def _locked_arm(robot: Robot, locked: Mapping) -> Robot:

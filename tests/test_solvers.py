@@ -83,9 +83,9 @@ def test_exact_newton_converges_quadratically_where_gauss_newton_is_linear(robot
     target = robots["kinova_j2n6s300"].fk(robots["kinova_j2n6s300"].random_configuration(3))
     start = arm.random_configuration(5)
     newton = kinik.solve(arm, target, q0=start, method="newton", residual=residual, tol=1e-14, max_iter=200,
-                         restarts=0)
+                         restarts=0, record_path=True)
     gn = kinik.solve(arm, target, q0=start, method="gauss-newton", residual=residual, tol=1e-14, max_iter=200,
-                     restarts=0)
+                     restarts=0, record_path=True)
     assert newton.error > 0.1 and abs(newton.error - gn.error) < 1e-6  # same local minimum, F != 0 there
     e = _errors_to_solution(arm, newton.path, newton.q)
     window = [k for k in range(len(e) - 1) if 1e-7 < e[k] < 1e-2]
@@ -376,10 +376,12 @@ def test_a_start_outside_the_limits_is_projected_and_every_answer_is_within_them
     T = robot.fk(robot.random_configuration(8))
     q0 = robot.neutral()
     q0[3] = robot.upper[3] + 1.0  # outside
-    res = kinik.solve(robot, T, q0=q0, method=method, backend=backend, record_path=True)
-    assert robot.within_limits(res.q, tol=0.0)
-    assert all(robot.within_limits(q, tol=0.0) for q in res.path)
-    assert res.path[0][3] == robot.upper[3]  # the start, projected
+    for restarts in (0, 20):
+        res = kinik.solve(robot, T, q0=q0, method=method, backend=backend, record_path=True, restarts=restarts)
+        assert robot.within_limits(res.q, tol=0.0)
+        assert all(robot.within_limits(q, tol=0.0) for q in res.path)
+        if restarts == 0:
+            assert res.path[0][3] == robot.upper[3]  # the start, projected
 
 
 def test_limits_are_read_only_and_with_limits_makes_a_new_robot(robots):
