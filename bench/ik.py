@@ -422,10 +422,11 @@ def _jsonable(x):
 
 def headline(result: dict) -> dict:
     """The issue's criteria, per kinik row: median and p90 over RTB ik_LM's (same run, same targets),
-    success %, and whether its p90 is the lowest of every row on the full target list."""
+    success %, and whether its p90 is below every other solver's (the peers' rows on the full target list;
+    kinik's other rows are variants of the same solver, not competitors)."""
     rows = {r["name"]: r for r in result["rows"] if r["available"]}
     rtb = rows.get(RTB_ROW)
-    full = [r for r in rows.values() if r["n_targets"] == result["n_targets"]]
+    full = [r for r in rows.values() if r["n_targets"] == result["n_targets"] and not r["name"].startswith("kinik")]
     best_p90 = min((r["time_us"]["p90"] for r in full), default=None)
     out = {}
     for name, r in rows.items():
@@ -454,7 +455,7 @@ def headline_markdown(result: dict) -> str:
         p90 = "–" if r["p90_over_rtb_ik_LM"] is None else f"{r['p90_over_rtb_ik_LM']:.3f}"
         lines.append(f"- `{name}`: median {r['median_us']:.1f} µs = **{ratio}x RTB ik_LM's** (p90 {p90}x), "
                      f"success {r['success_pct']:.1f} %, p90 {r['p90_us']:.0f} µs "
-                     f"{'the best of all rows' if r['best_p90'] else 'NOT the best of all rows'}")
+                     f"{'below every other solver' if r['best_p90'] else 'NOT below every other solver'}")
     return "\n".join(lines) + ("\n" if lines else "")
 
 
@@ -848,8 +849,9 @@ def spread(folders, out: str | Path | None = None) -> dict:
     for folder in map(Path, folders):
         for f in sorted(folder.glob("*.json")):
             data = json.loads(f.read_text())
-            if "headline" not in data:
+            if "rows" not in data or "n_targets" not in data:
                 continue
+            data["headline"] = headline(data)  # recomputed: the same criteria for every run
             runs.setdefault(data["robot"], []).append((str(folder), data))
     result = {}
     for robot, items in runs.items():

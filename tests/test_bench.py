@@ -165,11 +165,13 @@ def test_headline_ratios_are_over_rtb_ik_lm():
                 "time_us": {"median": median, "p90": p90, "mean": median}}
 
     result = {"n_targets": 10, "rows": [row(DEFAULT_ROW, 20.0, 50.0), row(SE3_ROW, 30.0, 40.0),
-                                        row("rtb ik_LM", 80.0, 45.0), row("ikpy", 1.0, 1.0, n=2)]}
+                                        row("kinik variant", 1.0, 1.0), row("rtb ik_LM", 80.0, 45.0),
+                                        row("ikpy", 1.0, 1.0, n=2)]}
     h = ik.headline(result)
     assert h[DEFAULT_ROW]["median_over_rtb_ik_LM"] == pytest.approx(0.25)
     assert h[SE3_ROW]["median_over_rtb_ik_LM"] == pytest.approx(0.375)
-    assert not h[DEFAULT_ROW]["best_p90"] and h[SE3_ROW]["best_p90"]  # ikpy ran on fewer targets: not compared
+    # ikpy ran on fewer targets, and kinik's own variants are not competitors: neither is compared
+    assert not h[DEFAULT_ROW]["best_p90"] and h[SE3_ROW]["best_p90"]
     assert "rtb ik_LM" not in h
     assert "0.250x RTB ik_LM" in ik.headline_markdown(result)
 
