@@ -264,8 +264,8 @@ def single_call_costs(robot, seed: int = 0, rtb: bool = True, k: int = 2000) -> 
 
 
 def machine_probe_ms() -> float:
-    """The machine's speed now: ms for a pure-Python loop of 100,000 additions (best of 3). About 2-4 ms
-    on an idle modern core; a shared VM under load gives more. Recorded with each run, not a result."""
+    """The machine's speed now: ms for a pure-Python loop of 100,000 additions (best of 3); lower is
+    faster, and a shared VM under load gives more. Recorded with each run to compare runs, not a result."""
     best = math.inf
     for _ in range(3):
         t0 = time.perf_counter()
@@ -515,7 +515,7 @@ def markdown_report(result: dict) -> str:
     lines += ["", f"Command: `{result['command']}`" if result.get("command") else "",
               f"Machine: {result['machine']}, {result['cpus']} CPUs, load average at the end "
               f"{np.round(result['load_average_1_5_15min_at_end'] or [], 2).tolist()}, speed probe (ms for "
-              f"100k Python additions; ~3 idle) {np.round(result.get('machine_probe_ms_start_end', []), 1).tolist()}; versions: "
+              f"100k Python additions: lower is faster) {np.round(result.get('machine_probe_ms_start_end', []), 1).tolist()}; versions: "
               + ", ".join(f"{k} {v}" for k, v in result["versions"].items() if v), ""]
     return "\n".join(lines)
 
@@ -837,7 +837,7 @@ def iterations_markdown(result: dict) -> str:
             lines.append(f"| {m} | " + " | ".join(cells) + " |")
     lines += ["", f"Command: `{result.get('command')}`; load average at the end "
               f"{np.round(result['load_average_1_5_15min_at_end'], 2).tolist()}, speed probe "
-              f"{result.get('machine_probe_ms_end', float('nan')):.1f} ms (100k Python additions; ~3 idle); kinik "
+              f"{result.get('machine_probe_ms_end', float('nan')):.1f} ms (100k Python additions: lower is faster); kinik "
               f"{result['versions'].get('git commit')}", ""]
     return "\n".join(lines)
 
@@ -880,7 +880,7 @@ def spread_markdown(result: dict) -> str:
     lines = ["## kinik's default call over RTB ik_LM, across runs", "",
              "Each run: `python -m bench` on both robots, every solver interleaved 50 targets at a time. "
              "Ratio = kinik's median / RTB ik_LM's median in the same run. Speed probe: ms for 100k Python "
-             "additions at the start and end of the robot's run (~3 ms on an idle core).", ""]
+             "additions at the start and end of the robot's run (lower is faster: it tracks the load).", ""]
     for robot, per in result.items():
         lines += [f"### {robot}", "",
                   "| run | kinik commit | 4x4: median µs | ratio | p90 ratio | success % | best p90 "
