@@ -755,9 +755,10 @@ def iteration_costs(robot_name: str = "kinova_j2n6s300", n: int = 40, rounds: in
                     max_iter: int = 30, noise: float = 0.3, backends=("compiled", "pinocchio"), log=print,
                     out: str | Path | None = None, command: str | None = None) -> dict:
     """Microseconds per iteration of each method x residual x backend: a fixed set of n solves, each from a
-    fixed start (its target's q plus N(0, noise) rad, clipped to the limits), one run (restarts=0) of at
-    most max_iter iterations. Per round and configuration: time / iterations over the set, and the
-    least-squares fit time = a + b * iterations over its solves (b per iteration, a fixed per solve).
+    fixed start (its target's q plus N(0, noise) rad, clipped to the limits), one run (restarts=0), timed
+    twice: with max_iter=1 and with max_iter. Per round and configuration: time / iterations over the
+    set (max_iter), and the marginal cost (T_max - T_1) / (I_max - I_1), per iteration, with what is
+    left, (T_1 - I_1 * marginal) / n, the fixed cost per solve (argument checks, set-up, the result).
     The configurations take turns inside each round; the spread is over rounds."""
     import kinik
 
@@ -767,36 +768,40 @@ def iteration_costs(robot_name: str = "kinova_j2n6s300", n: int = 40, rounds: in
     mats = [np.array(t.T.homogeneous, order="C") for t in targets]
     starts = [np.clip(t.q + rng.normal(0.0, noise, robot.nq), robot.lower, robot.upper) for t in targets]
     configs = [(b, m, r) for b in backends for m in KINIK_METHODS for r in RESIDUALS]
-    kw = dict(restarts=0, max_iter=max_iter)
     for b, m, r in configs:  # warm-up (compiles on a cold cache), not recorded
-        res = kinik.solve(robot, mats[0], q0=starts[0], method=m, residual=r, backend=b, **kw)
+        res = kinik.solve(robot, mats[0], q0=starts[0], method=m, residual=r, backend=b, restarts=0, max_iter=2)
         assert res.backend == b, (res.backend, b)
-    per = {c: {"ratio": [], "slope": [], "intercept": [], "iterations": 0} for c in configs}
+    per = {c: {"ratio": [], "marginal": [], "fixed": [], "iterations": 0} for c in configs}
     clock = time.perf_counter_ns
+
+    def timed_set(b, m, r, k):
+        ns, its = 0, 0
+        for i in range(n):
+            t0 = clock()
+            res = kinik.solve(robot, mats[i], q0=starts[i], method=m, residual=r, backend=b, restarts=0, max_iter=k)
+            ns += clock() - t0
+            its += res.iterations_total
+        return ns / 1e3, its
+
     for k in range(rounds):
         for c in configs:
-            b, m, r = c
-            ns, its = np.zeros(n), np.zeros(n)
-            for i in range(n):
-                t0 = clock()
-                res = kinik.solve(robot, mats[i], q0=starts[i], method=m, residual=r, backend=b, **kw)
-                ns[i] = clock() - t0
-                its[i] = res.iterations_total
-            us = ns / 1e3
-            per[c]["ratio"].append(float(us.sum() / its.sum()))
-            slope, intercept = np.polyfit(its, us, 1) if np.ptp(its) > 0 else (math.nan, math.nan)
-            per[c]["slope"].append(float(slope))
-            per[c]["intercept"].append(float(intercept))
-            per[c]["iterations"] = int(its.sum())
+            t_full, i_full = timed_set(*c, max_iter)
+            t_one, i_one = timed_set(*c, 1)
+            marginal = (t_full - t_one) / (i_full - i_one) if i_full > i_one else math.nan
+            per[c]["ratio"].append(t_full / i_full)
+            per[c]["marginal"].append(marginal)
+            per[c]["fixed"].append((t_one - i_one * marginal) / n)
+            per[c]["iterations"] = int(i_full)
         log(f"  round {k + 1}/{rounds} done")
     rows = []
     for (b, m, r), v in per.items():
         rows.append({"backend": b, "method": m, "residual": r, "iterations_per_set": v["iterations"],
-                     "us_per_iteration": _spread_of(v["ratio"]), "fit_us_per_iteration": _spread_of(v["slope"]),
-                     "fit_us_per_solve": _spread_of(v["intercept"])})
-    result = {"machine_probe_ms_end": machine_probe_ms(), "robot": robot_name, "n_solves": n, "rounds": rounds, "seed": seed, "max_iter": max_iter,
-              "start": f"target q + N(0, {noise}) rad, clipped to the limits", "command": command,
-              "call": f"kinik.solve(robot, T, q0=start, method=m, residual=r, backend=b, restarts=0, max_iter={max_iter})",
+                     "us_per_iteration": _spread_of(v["ratio"]), "marginal_us_per_iteration": _spread_of(v["marginal"]),
+                     "fixed_us_per_solve": _spread_of(v["fixed"])})
+    result = {"machine_probe_ms_end": machine_probe_ms(), "robot": robot_name, "n_solves": n, "rounds": rounds,
+              "seed": seed, "max_iter": max_iter, "start": f"target q + N(0, {noise}) rad, clipped to the limits",
+              "command": command,
+              "call": f"kinik.solve(robot, T, q0=start, method=m, residual=r, backend=b, restarts=0, max_iter={max_iter} or 1)",
               "load_average_1_5_15min_at_end": list(os.getloadavg()), "versions": _versions(), "rows": rows}
     if out is not None:
         out = Path(out)
@@ -816,23 +821,25 @@ def iterations_markdown(result: dict) -> str:
     backends = list(dict.fromkeys(r["backend"] for r in result["rows"]))
     lines = [f"## µs per iteration, {result['robot']}: {result['n_solves']} fixed solves x {result['rounds']} "
              "interleaved rounds", "",
-             f"Call: `{result['call']}`, start: {result['start']}. Cell: time / iterations over the set, median "
-             "over the rounds [min–max]; then the fit time = a + b·iterations over the set's solves: b µs per "
-             "iteration, a µs per solve (medians over the rounds). Iterations in one set in the last column.", "",
-             "| backend | method | residual | µs / iteration | fit: µs per iteration | fit: µs per solve | iterations |",
+             f"Call: `{result['call']}`, start: {result['start']}. µs / iteration: time / iterations over the set "
+             f"(max_iter={result['max_iter']}), median over the rounds [min–max]. Marginal: (T_max − T_1) / (I_max − I_1) "
+             "between the set at max_iter and at max_iter=1, the cost of one more iteration [min–max]; fixed: what "
+             "a solve costs besides its iterations. Iterations in one set in the last column.", "",
+             "| backend | method | residual | µs / iteration | marginal µs per iteration | fixed µs per solve | iterations |",
              "|---|---|---|---|---|---|---|"]
     for b in backends:
         for m in KINIK_METHODS:
             for r in RESIDUALS:
                 row = by[(b, m, r)]
-                u, s, a = row["us_per_iteration"], row["fit_us_per_iteration"], row["fit_us_per_solve"]
+                u, s, a = row["us_per_iteration"], row["marginal_us_per_iteration"], row["fixed_us_per_solve"]
                 lines.append(f"| {b} | {m} | {r} | {u['median']:.2f} [{u['min']:.2f}–{u['max']:.2f}] | "
-                             f"{s['median']:.2f} | {a['median']:.1f} | {row['iterations_per_set']} |")
+                             f"{s['median']:.2f} [{s['min']:.2f}–{s['max']:.2f}] | {a['median']:.1f} | "
+                             f"{row['iterations_per_set']} |")
     if len(backends) == 2:
-        lines += ["", f"Ratio {backends[1]} / {backends[0]} (µs per iteration, medians):", "",
+        lines += ["", f"Ratio {backends[1]} / {backends[0]} (marginal µs per iteration, medians):", "",
                   "| method | " + " | ".join(RESIDUALS) + " |", "|---|" + "---|" * len(RESIDUALS)]
         for m in KINIK_METHODS:
-            cells = [f"{by[(backends[1], m, r)]['us_per_iteration']['median'] / by[(backends[0], m, r)]['us_per_iteration']['median']:.1f}x"
+            cells = [f"{by[(backends[1], m, r)]['marginal_us_per_iteration']['median'] / by[(backends[0], m, r)]['marginal_us_per_iteration']['median']:.1f}x"
                      for r in RESIDUALS]
             lines.append(f"| {m} | " + " | ".join(cells) + " |")
     lines += ["", f"Command: `{result.get('command')}`; load average at the end "
