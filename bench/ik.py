@@ -286,9 +286,9 @@ def _kinik_source() -> dict:
 
     pkg = Path(kinik.__file__).resolve().parent
     digest = hashlib.sha1()
-    for f in sorted(pkg.glob("*.py")):
+    for f in sorted(pkg.glob("*.py")) + sorted(pkg.glob("kernel/*.py")):
         digest.update(f.name.encode() + b"\0" + f.read_bytes())
-    out = {"kinik/*.py sha1": digest.hexdigest()[:12]}
+    out = {"kinik/*.py + kernel/*.py sha1": digest.hexdigest()[:12]}
     try:
         git = lambda *a: subprocess.run(["git", *a], cwd=pkg, capture_output=True, text=True, timeout=10).stdout.strip()  # noqa: E731
         out["git commit"] = git("rev-parse", "--short", "HEAD") or None
@@ -317,6 +317,7 @@ def run_robot(robot_name: str, n: int = 1000, seed: int = 0, budget: float = 0.0
     import kinik
 
     probe_start = machine_probe_ms()
+    versions = _versions()  # at the start: the code this process runs (the tree may move during a run)
     robot = kinik.load(robot_name) if isinstance(robot_name, str) else robot_name
     name = robot_name if isinstance(robot_name, str) else robot.name
     start = start_configuration(robot)
@@ -386,7 +387,7 @@ def run_robot(robot_name: str, n: int = 1000, seed: int = 0, budget: float = 0.0
         "cpus": os.cpu_count(),
         "machine_probe_ms_start_end": [probe_start, machine_probe_ms()],
         "machine": f"{platform.machine()} {platform.processor() or ''} {platform.system()} {platform.release()}".strip(),
-        "versions": _versions(),
+        "versions": versions,
         "rows": rows,
         "single_call_us": costs,
         "us_per_iteration (time / iterations, whole run)": per_iter,
@@ -867,6 +868,7 @@ def spread(folders, out: str | Path | None = None) -> dict:
             h = data["headline"]
             rtb = next((r for r in data["rows"] if r["name"] == RTB_ROW and r["available"]), None)
             entry = {"run": folder, "commit": data["versions"].get("git commit"),
+                     "kinik sha1": next((v for k, v in data["versions"].items() if k.startswith("kinik/")), None),
                      "load": data.get("load_average_1_5_15min_at_end"),
                      "rtb_median_us": rtb["time_us"]["median"] if rtb else None,
                      "rtb_success_pct": rtb["success_pct"] if rtb else None,
@@ -890,9 +892,9 @@ def spread_markdown(result: dict) -> str:
              "additions at the start and end of the robot's run (lower is faster: it tracks the load).", ""]
     for robot, per in result.items():
         lines += [f"### {robot}", "",
-                  "| run | kinik commit | 4x4: median µs | ratio | p90 ratio | success % | best p90 "
+                  "| run | commit | kinik sources sha1 | 4x4: median µs | ratio | p90 ratio | success % | best p90 "
                   "| SE3: median µs | ratio | p90 ratio | success % | best p90 | RTB median µs | RTB success % | load "
-                  "| speed probe ms |", "|" + "---|" * 16]
+                  "| speed probe ms |", "|" + "---|" * 17]
         for e in per:
             cells = []
             for key in ("4x4", "se3"):
@@ -900,7 +902,7 @@ def spread_markdown(result: dict) -> str:
                 cells += [f"{r.get('median_us', float('nan')):.1f}", f"{r.get('median_over_rtb_ik_LM') or float('nan'):.3f}",
                           f"{r.get('p90_over_rtb_ik_LM') or float('nan'):.3f}", f"{r.get('success_pct', float('nan')):.1f}",
                           "yes" if r.get("best_p90") else "no"]
-            lines.append(f"| {e['run']} | {e['commit']} | " + " | ".join(cells) +
+            lines.append(f"| {e['run']} | {e['commit']} | {e['kinik sha1']} | " + " | ".join(cells) +
                          f" | {e['rtb_median_us'] or float('nan'):.1f} | {e['rtb_success_pct'] or float('nan'):.1f} | "
                          f"{np.round(e['load'] or [], 1).tolist()} | {np.round(e.get('probe_ms') or [], 1).tolist()} |")
         for key in ("4x4", "se3"):
