@@ -758,9 +758,10 @@ def iteration_costs(robot_name: str = "kinova_j2n6s300", n: int = 40, rounds: in
     """Microseconds per iteration of each method x residual x backend: a fixed set of n solves, each from a
     fixed start (its target's q plus N(0, noise) rad, clipped to the limits), one run (restarts=0), timed
     twice: with max_iter=1 and with max_iter. Per round and configuration: time / iterations over the
-    set (max_iter), and the marginal cost (T_max - T_1) / (I_max - I_1), per iteration, with what is
-    left, (T_1 - I_1 * marginal) / n, the fixed cost per solve (argument checks, set-up, the result).
-    The configurations take turns inside each round; the spread is over rounds."""
+    set (max_iter); the spread is over rounds. Then, from each solve's fastest time over the rounds
+    (preemption on a shared machine only ever adds time), the marginal cost of an iteration
+    (T_max - T_1) / (I_max - I_1) and what is left, (T_1 - I_1 * marginal) / n, the fixed cost per
+    solve (argument checks, set-up, the result). The configurations take turns inside each round."""
     import kinik
 
     robot = kinik.load(robot_name)
@@ -772,33 +773,34 @@ def iteration_costs(robot_name: str = "kinova_j2n6s300", n: int = 40, rounds: in
     for b, m, r in configs:  # warm-up (compiles on a cold cache), not recorded
         res = kinik.solve(robot, mats[0], q0=starts[0], method=m, residual=r, backend=b, restarts=0, max_iter=2)
         assert res.backend == b, (res.backend, b)
-    per = {c: {"ratio": [], "marginal": [], "fixed": [], "iterations": 0} for c in configs}
+    per = {c: {"ratio": [], "full": [], "one": [], "i_full": 0, "i_one": 0} for c in configs}
     clock = time.perf_counter_ns
 
     def timed_set(b, m, r, k):
-        ns, its = 0, 0
+        us, its = np.zeros(n), 0
         for i in range(n):
             t0 = clock()
             res = kinik.solve(robot, mats[i], q0=starts[i], method=m, residual=r, backend=b, restarts=0, max_iter=k)
-            ns += clock() - t0
+            us[i] = (clock() - t0) / 1e3
             its += res.iterations_total
-        return ns / 1e3, its
+        return us, its
 
     for k in range(rounds):
         for c in configs:
-            t_full, i_full = timed_set(*c, max_iter)
-            t_one, i_one = timed_set(*c, 1)
-            marginal = (t_full - t_one) / (i_full - i_one) if i_full > i_one else math.nan
-            per[c]["ratio"].append(t_full / i_full)
-            per[c]["marginal"].append(marginal)
-            per[c]["fixed"].append((t_one - i_one * marginal) / n)
-            per[c]["iterations"] = int(i_full)
+            t_full, per[c]["i_full"] = timed_set(*c, max_iter)
+            t_one, per[c]["i_one"] = timed_set(*c, 1)
+            per[c]["ratio"].append(t_full.sum() / per[c]["i_full"])
+            per[c]["full"].append(t_full)
+            per[c]["one"].append(t_one)
         log(f"  round {k + 1}/{rounds} done")
     rows = []
     for (b, m, r), v in per.items():
-        rows.append({"backend": b, "method": m, "residual": r, "iterations_per_set": v["iterations"],
-                     "us_per_iteration": _spread_of(v["ratio"]), "marginal_us_per_iteration": _spread_of(v["marginal"]),
-                     "fixed_us_per_solve": _spread_of(v["fixed"])})
+        t_full, t_one = np.min(v["full"], axis=0).sum(), np.min(v["one"], axis=0).sum()  # each solve's fastest
+        di = v["i_full"] - v["i_one"]
+        marginal = (t_full - t_one) / di if di > 0 else math.nan
+        rows.append({"backend": b, "method": m, "residual": r, "iterations_per_set": v["i_full"],
+                     "us_per_iteration": _spread_of(v["ratio"]), "marginal_us_per_iteration": marginal,
+                     "fixed_us_per_solve": (t_one - v["i_one"] * marginal) / n if di > 0 else math.nan})
     result = {"machine_probe_ms_end": machine_probe_ms(), "robot": robot_name, "n_solves": n, "rounds": rounds,
               "seed": seed, "max_iter": max_iter, "start": f"target q + N(0, {noise}) rad, clipped to the limits",
               "command": command,
@@ -824,8 +826,9 @@ def iterations_markdown(result: dict) -> str:
              "interleaved rounds", "",
              f"Call: `{result['call']}`, start: {result['start']}. µs / iteration: time / iterations over the set "
              f"(max_iter={result['max_iter']}), median over the rounds [min–max]. Marginal: (T_max − T_1) / (I_max − I_1) "
-             "between the set at max_iter and at max_iter=1, the cost of one more iteration [min–max]; fixed: what "
-             "a solve costs besides its iterations. Iterations in one set in the last column.", "",
+             "between the set at max_iter and at max_iter=1, each solve's fastest time over the rounds (preemption only "
+             "adds time): the cost of one more iteration; fixed: what a solve costs besides its iterations, the same "
+             "way. Iterations in one set in the last column.", "",
              "| backend | method | residual | µs / iteration | marginal µs per iteration | fixed µs per solve | iterations |",
              "|---|---|---|---|---|---|---|"]
     for b in backends:
@@ -834,13 +837,12 @@ def iterations_markdown(result: dict) -> str:
                 row = by[(b, m, r)]
                 u, s, a = row["us_per_iteration"], row["marginal_us_per_iteration"], row["fixed_us_per_solve"]
                 lines.append(f"| {b} | {m} | {r} | {u['median']:.2f} [{u['min']:.2f}–{u['max']:.2f}] | "
-                             f"{s['median']:.2f} [{s['min']:.2f}–{s['max']:.2f}] | {a['median']:.1f} | "
-                             f"{row['iterations_per_set']} |")
+                             f"{s:.2f} | {a:.1f} | {row['iterations_per_set']} |")
     if len(backends) == 2:
         lines += ["", f"Ratio {backends[1]} / {backends[0]} (marginal µs per iteration, medians):", "",
                   "| method | " + " | ".join(RESIDUALS) + " |", "|---|" + "---|" * len(RESIDUALS)]
         for m in KINIK_METHODS:
-            cells = [f"{by[(backends[1], m, r)]['marginal_us_per_iteration']['median'] / by[(backends[0], m, r)]['marginal_us_per_iteration']['median']:.1f}x"
+            cells = [f"{by[(backends[1], m, r)]['marginal_us_per_iteration'] / by[(backends[0], m, r)]['marginal_us_per_iteration']:.1f}x"
                      for r in RESIDUALS]
             lines.append(f"| {m} | " + " | ".join(cells) + " |")
     lines += ["", f"Command: `{result.get('command')}`; load average at the end "
