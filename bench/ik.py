@@ -298,13 +298,21 @@ def _kinik_source() -> dict:
     return out
 
 
+_VERSIONS: dict = {}
+
+
 def _versions() -> dict:
+    """Versions of everything measured, read once per process: the kinik this process imported (its
+    source may change on disk during a long run)."""
+    if _VERSIONS:
+        return dict(_VERSIONS)
     out = {"python": sys.version.split()[0], **_kinik_source()}
     for dist in ("kinik", "pin", "numpy", "roboticstoolbox-python", "pytracik", "pin-pink", "qpsolvers", "daqp", "ikpy"):
         try:
             out[dist] = importlib.metadata.version(dist)
         except importlib.metadata.PackageNotFoundError:
             out[dist] = None
+    _VERSIONS.update(out)
     return out
 
 
@@ -317,7 +325,7 @@ def run_robot(robot_name: str, n: int = 1000, seed: int = 0, budget: float = 0.0
     import kinik
 
     probe_start = machine_probe_ms()
-    versions = _versions()  # at the start: the code this process runs (the tree may move during a run)
+    versions = _versions()  # read once per process: the code it runs (the tree may move during a run)
     robot = kinik.load(robot_name) if isinstance(robot_name, str) else robot_name
     name = robot_name if isinstance(robot_name, str) else robot.name
     start = start_configuration(robot)
