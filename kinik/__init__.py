@@ -26,6 +26,7 @@ from .solvers import IKResult, solve
 from .batch import BatchResult, solve_many
 from .constraints import Coordinate, FunctionConstraint, Plane
 from . import trajectory
+from .reachability import ReachabilityMap, reachability
 
 __version__ = "0.1.0"
 
@@ -39,6 +40,7 @@ __all__ = [
     "Coordinate",
     "FunctionConstraint",
     "trajectory",
+    "reachability", "ReachabilityMap",
     "IKResult",
     "make_residual",
     "load",
