@@ -609,7 +609,7 @@ def screenshot(html: Path, png: Path, size: tuple[int, int] = (1024, 768)) -> np
              "--disable-sync", f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
              "--virtual-time-budget=10000", "--host-resolver-rules=MAP * ~NOTFOUND", "--proxy-server=127.0.0.1:9",
              f"--screenshot={png}", html.resolve().as_uri()],
-            capture_output=True, timeout=60, check=True,
+            capture_output=True, timeout=240, check=True,  # (software WebGL: slow when the machine is loaded)
         )
     from PIL import Image
 
