@@ -602,15 +602,22 @@ def screenshot(html: Path, png: Path, size: tuple[int, int] = (1024, 768)) -> np
     """Headless Chromium's screenshot of a file:// page (WebGL through SwiftShader: --enable-unsafe-swiftshader
     with --disable-gpu, as --use-gl=swiftshader gives a blank page; offline: every host
     name unresolvable, a dead proxy), as an (h, w, 3) array."""
-    with tempfile.TemporaryDirectory() as profile:
-        subprocess.run(
-            [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-             "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update",
-             "--disable-sync", f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
-             "--virtual-time-budget=10000", "--host-resolver-rules=MAP * ~NOTFOUND", "--proxy-server=127.0.0.1:9",
-             f"--screenshot={png}", html.resolve().as_uri()],
-            capture_output=True, timeout=240, check=True,  # (software WebGL: slow when the machine is loaded)
-        )
+    for attempt in range(3):  # headless Chromium now and then never finishes a --screenshot (seen here, a page it
+        try:                  # renders in 10 s on other runs): a fresh browser, up to three times
+            with tempfile.TemporaryDirectory() as profile:
+                subprocess.run(
+                    [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+                     "--disable-quic", "--no-first-run", "--disable-background-networking",
+                     "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
+                     f"--window-size={size[0]},{size[1]}", "--virtual-time-budget=10000",
+                     "--host-resolver-rules=MAP * ~NOTFOUND", "--proxy-server=127.0.0.1:9",
+                     f"--screenshot={png}", html.resolve().as_uri()],
+                    capture_output=True, timeout=90, check=True,
+                )
+            break
+        except subprocess.TimeoutExpired:
+            if attempt == 2:
+                raise
     from PIL import Image
 
     return np.asarray(Image.open(png).convert("RGB")).astype(int)
