@@ -134,14 +134,10 @@ def run_batch(robot_name: str = "kinova_j2n6s300", n: int = 2000, seed: int = 0,
     for r in range(runs):
         order = rows[r % len(rows):] + rows[:r % len(rows)]
         for row in order:
-            gc.collect()
-            gc.disable()
-            try:
-                t0 = time.perf_counter()
-                qs = row.solve()
-                dt = time.perf_counter() - t0
-            finally:
-                gc.enable()
+            gc.collect()  # (then timed with the garbage collector on, as users run)
+            t0 = time.perf_counter()
+            qs = row.solve()
+            dt = time.perf_counter() - t0
             ok = sum(check(q, t.T)[0] for q, t in zip(qs, targets))
             row.seconds.append(dt)
             row.success.append(100.0 * ok / n)

@@ -223,15 +223,11 @@ def add_ratios(row: dict, ref: dict) -> None:
 def _per_call(fn, k: int = 2000, repeat: int = 5) -> float:
     best = math.inf
     clock = time.perf_counter_ns
-    gc.disable()
-    try:
-        for _ in range(repeat):
-            t0 = clock()
-            for _ in range(k):
-                fn()
-            best = min(best, (clock() - t0) / k)
-    finally:
-        gc.enable()
+    for _ in range(repeat):  # (the garbage collector on, as users run)
+        t0 = clock()
+        for _ in range(k):
+            fn()
+        best = min(best, (clock() - t0) / k)
     return best / 1e3
 
 
@@ -590,14 +586,10 @@ def paper_case(robot_name: str = "kinova_j2n6s300", repeats: int = 30, tols=(1e-
 
 def _median_us(fn, repeats: int) -> float:
     ts = []
-    gc.disable()
-    try:
-        for _ in range(repeats):
-            t0 = time.perf_counter_ns()
-            fn()
-            ts.append(time.perf_counter_ns() - t0)
-    finally:
-        gc.enable()
+    for _ in range(repeats):  # (the garbage collector on, as users run)
+        t0 = time.perf_counter_ns()
+        fn()
+        ts.append(time.perf_counter_ns() - t0)
     return float(np.median(ts) / 1e3)
 
 
