@@ -3,7 +3,8 @@ python -m bench paper [--out DIR]
 python -m bench readme [--results DIR]   (quote results/*.md in bench/README.md)
 python -m bench methods | iterations | spread ...   (kinik's methods x residuals; see bench/README.md)
 python -m bench batch [--robot NAME] [-n N] [--runs R] [--peers rtb,tracik,torch] [--out DIR]
-python -m bench batch --memory [-n 1000000]   (peak RSS of solve_many, in a subprocess)"""
+python -m bench batch --memory [-n 1000000]   (peak RSS of solve_many, in a subprocess)
+python -m bench threads [--robot NAME] [-n N] [--rounds R] [--out DIR]   (1 vs 2 threads on one Robot)"""
 
 from __future__ import annotations
 
@@ -55,6 +56,18 @@ def main(argv: list[str] | None = None) -> int:
         from .batch import batch_markdown
 
         print(batch_markdown(res))
+        return 0
+    if argv[:1] == ["threads"]:
+        from .threads import run_threads
+
+        p = argparse.ArgumentParser(prog="python -m bench threads", description="kinik.solve from 1 and 2 threads.")
+        p.add_argument("--robot", default="kinova_j2n6s300")
+        p.add_argument("-n", type=int, default=2000)
+        p.add_argument("--rounds", type=int, default=6)
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--out", default="bench/results", help="folder for threads_{robot}.json / .md ('' for none)")
+        a = p.parse_args(argv[1:])
+        run_threads(a.robot, n=a.n, rounds=a.rounds, seed=a.seed, out=a.out or None)
         return 0
     if argv[:1] == ["readme"]:
         p = argparse.ArgumentParser(prog="python -m bench readme", description="Quote results/*.md in bench/README.md.")

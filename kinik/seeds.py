@@ -18,7 +18,7 @@ limit over its range: better-conditioned starts away from the limits converge mo
 sooner (for a position target, the first term alone). All terms are linear in the
 target's homogeneous matrix, so each sample is one row x_s with score(s) = x_s . vec(T*) + const:
 a query is two small matrix-vector products with T*.homogeneous, not a scan of the
-table (about 4 us). 100,000 samples (14 MB, ~0.5 s to build) put the median start at 4 LM
+table (about 4 us). 100,000 samples (14 MB, ~0.3 s to build with the compiled kernel) put the median start at 4 LM
 iterations from the target, 20,000 at 5.
 """
 
@@ -50,6 +50,34 @@ def _limit_margin(robot: Robot, q: np.ndarray) -> np.ndarray:
     return np.minimum(u, 1.0 - u).min(axis=1)
 
 
+def _frame_samples(robot: Robot, fid: int, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(H, log manipulability) of the samples Q (n x nq): H[s] the frame's pose at Q[s], flattened row by
+    row; log sqrt(det(J J^T)) of its frame Jacobian (6 x nv; -inf when singular). With the compiled
+    kernel where it takes the robot (about 0.15 s for 100,000 samples), else Pinocchio's FK (about 2 s)."""
+    from .kernel.arm import kernel_arm  # (the kernel imports robot, like this module)
+    from .kernel.samples import frame_samples
+
+    n, model = len(Q), robot.model
+    H = np.empty((n, 16))  # each sample's pose, flattened row by row
+    log_m = np.empty(n)  # log sqrt(det(J J^T)), J the frame Jacobian (6 x nv)
+    arm = kernel_arm(robot, fid)
+    if not isinstance(arm, str):  # (a str: why the kernel cannot take this robot)
+        c = arm.chain
+        frame_samples(c.kind, c.axis, c.placement, c.iq, c.iv, c.path, c.tool, model.nv, Q, H, log_m)
+        return H, log_m
+    data = model.createData()
+    J = np.empty((min(n, 10_000), 6, model.nv))  # (in chunks: bounded memory)
+    for i, q in enumerate(Q):
+        pin.computeJointJacobians(model, data, q)
+        H[i] = pin.updateFramePlacement(model, data, fid).homogeneous.ravel()
+        J[i % len(J)] = pin.getFrameJacobian(model, data, fid, pin.LOCAL).reshape(6, model.nv)  # ((6,) when nv = 1)
+        if i % len(J) == len(J) - 1 or i == n - 1:  # a chunk of c Jacobians is full (or the last)
+            c = i % len(J) + 1
+            sign, logdet = np.linalg.slogdet(np.einsum("kij,klj->kil", J[:c], J[:c]))
+            log_m[i + 1 - c: i + 1] = np.where(sign > 0, 0.5 * logdet, -np.inf)
+    return H, log_m
+
+
 class SeedTable:
     """Nearest-pose lookup over `n` random configurations of `robot` (frame poses in the world).
 
@@ -69,20 +97,9 @@ class SeedTable:
             raise ValueError("the weights must be >= 0 (m^2), got orientation_weight="
                              f"{orientation_weight!r}, manipulability_weight={manipulability_weight!r}, limit_weight={limit_weight!r}")
         rng = np.random.default_rng(seed)
-        model, data = robot.model, robot.model.createData()
         fid = robot.frame_id(frame)
         self.q = robot.random_configurations(n, rng)
-        H = np.empty((n, 16))  # each sample's pose, flattened row by row
-        self.log_manipulability = np.empty(n)  # log sqrt(det(J J^T)), J the frame Jacobian (6 x nv)
-        J = np.empty((min(n, 10_000), 6, model.nv))  # (in chunks: bounded memory)
-        for i, q in enumerate(self.q):
-            pin.computeJointJacobians(model, data, q)
-            H[i] = pin.updateFramePlacement(model, data, fid).homogeneous.ravel()
-            J[i % len(J)] = pin.getFrameJacobian(model, data, fid, pin.LOCAL).reshape(6, model.nv)  # ((6,) when nv = 1)
-            if i % len(J) == len(J) - 1 or i == n - 1:  # a chunk of c Jacobians is full (or the last)
-                c = i % len(J) + 1
-                sign, logdet = np.linalg.slogdet(np.einsum("kij,klj->kil", J[:c], J[:c]))
-                self.log_manipulability[i + 1 - c: i + 1] = np.where(sign > 0, 0.5 * logdet, -np.inf)
+        H, self.log_manipulability = _frame_samples(robot, fid, self.q)
         self.w, self.m, self.l = w, m, lw = float(orientation_weight), float(manipulability_weight), float(limit_weight)
         # score(s) = 2 p_s.p* + w tr(R_s^T R*) - |p_s|^2 (+ const) = x_s . vec(T*), with vec(T*) = T*.homogeneous
         # flattened: (R*_0, p*_0, R*_1, p*_1, R*_2, p*_2, 0, 0, 0, 1), so x_s = (w R_s0, 2 p_s0, ..., 0, 0, 0, -|p_s|^2)

@@ -61,7 +61,7 @@ from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
 from .kernel import solve as rules  # the numbers both implementations follow (damping, patience, ...)
 from .kernel.arm import KernelArm, kernel_arm
-from .residuals import RESIDUALS, Residual, make_residual, target_matrix
+from .residuals import RESIDUALS, Residual, make_residual, target_matrix, transform_error
 from .robot import Robot, as_rng
 
 __all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS", "locked_arm", "stream_seed"]
@@ -201,13 +201,28 @@ def solve(
     tol, max_iter, restarts, timeout = solve_options(method, METHODS, tol, max_iter, restarts, timeout, rng)
     if not isinstance(record_path, (bool, np.bool_)):
         raise InvalidInputError(f"record_path must be True or False, got {record_path!r}")
-    kind, T = target_matrix(target)  # ("pose", 4x4) or ("position", 3-vector), checked
+    # ("pose", 4x4) or ("position", 3-vector); a pose is checked by the kernel where it runs (below), else here
+    kind, T = target_matrix(target, check=backend == "pinocchio" or bool(locked) or isinstance(residual, Residual))
     res_name, frame = _residual_name(robot, kind, T, residual, frame)
     if q0 is not None:
         q0 = np.clip(robot.check_q(q0, "q0"), robot.lower, robot.upper)  # a start outside the limits: projected
-    opts = dict(method=method, residual=res_name, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
-                rng=rng, record_path=bool(record_path))
+    record_path = bool(record_path)
 
+    if not locked and backend != "pinocchio":
+        fid = robot.frame_id(frame)
+        why = _kernel_refusal(robot, fid, constraints, residual)
+        if why is None:
+            compiled = kernel_arm(robot, fid)
+            if type(compiled) is KernelArm:
+                return _solve_compiled(robot, compiled, kind, T, q0, _planes(robot, constraints, frame), start_time,
+                                       method, res_name, tol, max_iter, restarts, timeout, rng, record_path)
+            why = compiled  # the model cannot be compiled: the reason
+        if backend == "compiled":
+            raise KernelError(f"the compiled kernel cannot run this solve: {why}; use backend='auto' or 'pinocchio'")
+    if kind == "pose":
+        T = target_matrix(T)[1]  # (a no-op for a target checked above)
+    opts = dict(method=method, residual=res_name, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
+                rng=rng, record_path=record_path)
     if locked:  # broken joints: the reduced robot, built once and kept on `robot`
         arm = locked_arm(robot, locked)
         frame_name = robot.frame_name(frame)
@@ -223,20 +238,6 @@ def solve(
             raise KernelError(f"locking={locking!r} runs on the Pinocchio path only (the kernel locks joints by "
                               "reduction: locking='reduced')")
         return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, arm=arm, locking=locking, **opts)
-
-    compiled = None
-    if backend != "pinocchio":
-        fid = robot.frame_id(frame)
-        why = _kernel_refusal(robot, fid, constraints, residual)
-        if why is None:
-            compiled = kernel_arm(robot, fid)
-            if isinstance(compiled, str):  # the model cannot be compiled: the reason
-                why, compiled = compiled, None
-        if why is not None and backend == "compiled":
-            raise KernelError(f"the compiled kernel cannot run this solve: {why}; use backend='auto' or 'pinocchio'")
-    if compiled is not None:
-        planes = _planes(robot, constraints, frame)
-        return _solve_compiled(robot, compiled, kind, T, q0, planes, start_time, **opts)
     return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, **opts)
 
 
@@ -322,11 +323,15 @@ def locked_arm(robot: Robot, locked: Mapping) -> Robot:
 
 
 # ----------------------------------------------------------------------------- the compiled path
-def _solve_compiled(robot: Robot, compiled: KernelArm, kind, T, q0, planes, start_time, *, method, residual, tol,
+def _solve_compiled(robot: Robot, compiled: KernelArm, kind, T, q0, planes, start_time, method, residual, tol,
                     max_iter, restarts, timeout, rng, record_path) -> IKResult:
-    q, info, multipliers, path, errors, timed_out = compiled.solve(
-        T if kind == "pose" else _point(T), kind == "pose", rules.RESIDUAL_CODES[residual], METHODS.index(method),
-        planes, q0, tol, max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout)
+    pose = kind == "pose"
+    out, timed_out = compiled.solve(
+        T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
+        max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout)
+    if out is None:  # the kernel refused the target: timed_out is rigid_transform's code
+        raise transform_error(timed_out, T, "target")
+    q, info, multipliers, path, errors = compiled.unpack_out(out, planes.shape[0], record_path)
     converged, _, iterations, code, starts, total, violation, position_error, orientation_error, error, _, patience = info
     message = rules.MESSAGES[int(code)]
     if not (converged and starts == 1):  # (the usual case needs no rewording)

@@ -49,50 +49,52 @@ class KernelArm:
     def _pack_table(self):
         q, order, X, centres, bounds = self.robot.seed_table(self.frame_id).arrays()
         model_i, model_f = pack_arm(*self._arrays, table_q=q, order=order, bounds=bounds)
-        return model_i, model_f, np.ascontiguousarray(np.concatenate([centres, X]), dtype=np.float32)
+        # the rows as columns (16 x (clusters + rows)): a query scores many samples an instruction (kernel.solve._column_scores)
+        return model_i, model_f, np.ascontiguousarray(np.concatenate([centres, X]).T, dtype=np.float32)
 
     def solve(self, target: np.ndarray, pose_target: bool, residual: int, method: int, planes: np.ndarray,
               q0: np.ndarray | None, tol: float, max_iter: int, restarts: int, seed: int, record: bool,
               timeout: float | None) -> tuple:
         """Starts until one converges, restarts are spent or the timeout (s, checked between starts) passes.
-        target: 4x4 (a position target: identity rotation, pose_target False); residual, method: kernel codes.
-        Returns (q, info as a list (see INFO), multipliers, path, errors, timed_out); without `record` the path
-        and errors are shared read-only empty arrays."""
+        target: 4x4 float64, checked by the kernel (a position target: identity rotation, pose_target False);
+        residual, method: kernel codes. Returns (out, timed_out): out as solve_packed fills it, or, for a
+        target the kernel refuses, (None, code) with targets.rigid_transform's code."""
         seeded = q0 is None
         model_i, model_f, tab = self.packed(seeded)
         if seeded:
-            q0 = self._zeros
-        m, nq = planes.shape[0], self.nq
-        rows = max_iter + 1 if record else 1
-        out = np.empty(out_size(nq, m, rows))
-        timed_out = False
+            q0 = np.zeros(self.nq)
+        out = np.empty(out_size(self.nq, planes.shape[0], max_iter + 1 if record else 1))
         if timeout is None:
-            solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded, pose_target, tol,
-                         max_iter, restarts, seed, record, 0, restarts + 1)
-        else:  # the kernel has no clock: one start a call, the deadline checked between calls
-            deadline = time.perf_counter() + timeout
-            s = 0
-            while not solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
-                                   pose_target, tol, max_iter, restarts, seed, record, s, s + 1):
-                s += 1
-                if time.perf_counter() > deadline:
-                    timed_out = True
-                    break
+            code = solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded, pose_target,
+                                tol, max_iter, restarts, seed, record, 0, restarts + 1)
+            return (out, False) if code >= 0 else (None, -code)
+        deadline = time.perf_counter() + timeout  # the kernel has no clock: one start a call, the deadline between
+        s = 0
+        while True:
+            code = solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded, pose_target,
+                                tol, max_iter, restarts, seed, record, s, s + 1)
+            if code != 0:
+                return (out, False) if code > 0 else (None, -code)
+            s += 1
+            if time.perf_counter() > deadline:
+                return out, True
+
+    def unpack_out(self, out: np.ndarray, m: int, record: bool) -> tuple:
+        """(q, info as a list (see INFO), multipliers, path, errors) from solve's out; q and multipliers are
+        views of out (a new array each call), the path and errors empty read-only arrays unless record."""
+        nq = self.nq
         info = out[nq + m:nq + m + N_INFO].tolist()  # (Python floats: cheaper to read than numpy scalars)
         if not record:
-            return out[:nq].copy(), info, out[nq:nq + m].copy(), self._no_path, _NO_ERRORS, timed_out
+            return out[:nq], info, out[nq:nq + m], self._no_path, _NO_ERRORS
+        rows = (len(out) - nq - m - N_INFO) // (2 * (nq + 1))
         n, k = int(info[INFO["path_length"]]), nq + m + N_INFO
         path = out[k:k + n * nq].reshape(n, nq).copy()
         errors = out[k + rows * nq:k + rows * nq + n].copy()
-        return out[:nq].copy(), info, out[nq:nq + m].copy(), path, errors, timed_out
-
-    @property
-    def _zeros(self):
-        return np.zeros(self.nq)
+        return out[:nq], info, out[nq:nq + m], path, errors
 
 
 # (read-only like the real table's arrays: numba compiles one version per writability)
-_NO_ROWS = np.zeros((0, 16), dtype=np.float32)  # no seed table
+_NO_ROWS = np.zeros((16, 0), dtype=np.float32)  # no seed table
 _NO_ERRORS = np.zeros(0)  # (record_path=False: shared, read-only)
 _NO_ERRORS.flags.writeable = False
 

@@ -160,12 +160,15 @@ def sym_eig(M, w, V) -> None:
 @njit(cache=True, nogil=True)
 def _hestenes(B, R) -> None:
     """One-sided Jacobi: B (p x k, p >= k) <- B R with R (k x k, from I) orthogonal, until B's
-    columns are orthogonal (|b_i.b_j| <= eps |b_i| |b_j|). Then B = U diag(|b_j|) and B_in = U S R^T."""
+    columns are orthogonal (|b_i.b_j| <= p eps |b_i| |b_j|). Then B = U diag(|b_j|) and B_in = U S R^T."""
     p, k = B.shape
     for j in range(k):
         for i in range(k):
             R[i, j] = 0.0
         R[j, j] = 1.0
+    # b_i.b_j is a sum of p products, so rounding alone leaves it about p eps |b_i| |b_j|: a bound of eps
+    # |b_i| |b_j| is never met by some pairs (a rank-deficient J: every sweep until _MAX_SWEEPS)
+    tol = max(p, 1) * _EPS
     for _ in range(_MAX_SWEEPS):
         rotated = False
         for i in range(k - 1):
@@ -175,7 +178,7 @@ def _hestenes(B, R) -> None:
                     alpha += B[r, i] * B[r, i]  # |b_i|^2
                     beta += B[r, j] * B[r, j]  # |b_j|^2
                     gamma += B[r, i] * B[r, j]  # b_i.b_j
-                if gamma == 0.0 or abs(gamma) <= _EPS * math.sqrt(alpha * beta):
+                if gamma == 0.0 or abs(gamma) <= tol * math.sqrt(alpha * beta):
                     continue
                 rotated = True
                 # the rotation making b_i, b_j orthogonal: zeta = (beta - alpha) / (2 gamma), t = tan

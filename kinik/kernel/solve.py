@@ -29,6 +29,7 @@ from .kinematics import (fk, hessian, integrate, jacobian, matrix_residual, matr
 from .kkt import kkt_correction, kkt_step, multiplier_estimate
 from .linalg import unconstrained_step
 from .se3 import act_inv, log6, pose_residual, pose_second_order
+from .targets import rigid_transform
 
 __all__ = ["solve_one", "solve_packed", "pack_arm", "unpack", "out_size", "random_configuration", "INFO", "N_INFO", "MESSAGES", "RESIDUAL_CODES"]
 
@@ -177,45 +178,67 @@ def _pushed_out(q, dq, lower, upper, vq, vv, mask):
 # ----------------------------------------------------------------------------- one start
 @njit(cache=True, nogil=True)
 def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv,
-              res, method, target, planes, q0, tol, max_iter, can_abandon, record,
+              res, method, target, pose_target, planes, q0, tol, max_iter, can_abandon, record,
               q_out, lam_out, stats, path_buf, err_buf):
     """One start from q0: iterate until converged, stalled or max_iter.
 
     Writes q_out (the converged or the best iterate), lam_out (multipliers, planes only), the path
     (path_buf[:k+1], err_buf) when record, and stats = [converged, f, iterations, message, violation,
-    path length, patience]."""
+    path length, patience, |F(q_out)|, position error (m), orientation error (rad; 0 unless pose_target)]."""
     nq, n_res, m = q0.size, r_size(res), planes.shape[0]
-    oMi = np.empty((max(kind.size, 1), 4, 4))
-    T = np.empty((4, 4))
-    Jw = np.zeros((6, nv))
-    r = np.empty(n_res)
-    J = np.zeros((n_res, nv))
-    r_new = np.empty(n_res)
-    J_new = np.zeros((n_res, nv))
-    q = q0.copy()
-    q_new = np.empty(nq)
-    q_soc = np.empty(nq)
-    scratch = np.empty(nv)
-    M = np.empty((nv, nv))
-    g = np.empty(nv)
-    dq = np.zeros(nv)
+    # the start's arrays: views of one zeroed block (one allocation instead of two dozen)
+    nj = max(kind.size, 1)
+    ws = np.zeros(16 * nj + 16 + 6 * nv + 2 * n_res * (nv + 1) + 4 * nq + 3 * nv + 2 * nv * nv + 4 * m
+                  + 2 * m * nv + 8 + nv + 22)
+    o = 0
+    oMi = ws[o:o + 16 * nj].reshape((nj, 4, 4))
+    o += 16 * nj
+    T = ws[o:o + 16].reshape((4, 4))
+    o += 16
+    Jw = ws[o:o + 6 * nv].reshape((6, nv))
+    o += 6 * nv
+    r = ws[o:o + n_res]
+    o += n_res
+    J = ws[o:o + n_res * nv].reshape((n_res, nv))
+    o += n_res * nv
+    r_new = ws[o:o + n_res]
+    o += n_res
+    J_new = ws[o:o + n_res * nv].reshape((n_res, nv))
+    o += n_res * nv
+    q = ws[o:o + nq]
+    q[:] = q0
+    best_q = ws[o + nq:o + 2 * nq]
+    q_new = ws[o + 2 * nq:o + 3 * nq]
+    q_soc = ws[o + 3 * nq:o + 4 * nq]
+    o += 4 * nq
+    scratch = ws[o:o + nv]
+    g = ws[o + nv:o + 2 * nv]
+    dq = ws[o + 2 * nv:o + 3 * nv]
+    o += 3 * nv
+    M = ws[o:o + nv * nv].reshape((nv, nv))
+    S = ws[o + nv * nv:o + 2 * nv * nv].reshape((nv, nv))
+    o += 2 * nv * nv
+    c = ws[o:o + m]
+    c_new = ws[o + m:o + 2 * m]
+    lam = ws[o + 2 * m:o + 3 * m]
+    lam_new = ws[o + 3 * m:o + 4 * m]
+    o += 4 * m
+    A = ws[o:o + m * nv].reshape((m, nv))
+    corr = ws[o + m * nv:o + 2 * m * nv].reshape((nv, m))  # the second-order correction's map c_new -> -A^+ c_new (see kkt.kkt_step)
+    o += 2 * m * nv
+    kkt_info = ws[o:o + 8]
+    soc = ws[o + 8:o + 8 + nv]
+    o += 8 + nv
+    errors = ws[o:o + 6]  # (a log6 and its 4x4 for the final errors)
+    M4 = ws[o + 6:o + 22].reshape((4, 4))
     active = np.zeros(nv, dtype=np.bool_)
-    S = np.zeros((nv, nv))
-    c = np.zeros(m)
-    A = np.zeros((m, nv))
-    c_new = np.zeros(m)
-    lam = np.zeros(m)
-    lam_new = np.zeros(m)
-    kkt_info = np.zeros(8)
-    corr = np.zeros((nv, m))  # the second-order correction's map c_new -> -A^+ c_new (see kkt.kkt_step)
-    soc = np.zeros(nv)
     tol2 = tol * tol
     ctol = min(tol, CTOL)
     exact = method != LM or m > 0  # LM without constraints steps with the LM Jacobian (pose: J_local)
 
     _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, True)
     f = _half_sq(r)
-    best_q = q.copy()
+    best_q[:] = q
     best_seen = f
     at_bound = False
     for k in range(nq):
@@ -444,6 +467,19 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     if not converged and m == 0 and best_seen < f:  # a failed start returns its best iterate
         q[:] = best_q
         f = best_seen
+        fk(kind, axis, placement, iq, path, tool, q, oMi, T)  # (for the final errors below)
+    # the final errors, from the FK at q (every path above leaves oMi, T at the returned q):
+    # |F(q)|, |p - p*| (m) and, for a pose target, the angle of R^T R* (rad), |log3(R*^T R)|
+    stats[7] = np.sqrt(2.0 * f)
+    d = 0.0
+    for i in range(3):
+        d += (T[i, 3] - target[i, 3]) ** 2
+    stats[8] = np.sqrt(d)
+    stats[9] = 0.0
+    if pose_target:
+        act_inv(target, T, M4)
+        log6(M4, errors)
+        stats[9] = np.sqrt(errors[3] ** 2 + errors[4] ** 2 + errors[5] ** 2)
     q_out[:] = q
     for i in range(m):
         lam_out[i] = lam[i]
@@ -542,22 +578,36 @@ def seed_query(res, target, v):
 
 
 @njit(cache=True, nogil=True)
-def _best_in(X, a, b, v):
-    """The row of X[a:b] scoring best against v (float64 sums of float32 rows)."""
-    best, best_s = a, -np.inf
-    for i in range(a, b):
-        s = 0.0
-        for j in range(16):
-            s += np.float64(X[i, j]) * v[j]
-        if s > best_s:
-            best, best_s = i, s
-    return best
+def _column_scores(tab, a, b, v, scores):
+    """scores[i] = tab[:, a + i] . v for i < b - a: the table's columns a..b-1 (16 x N float32, one sample a
+    column) scored against v, in float32, summed over j in order. Column by column in the inner loop, so the
+    compiler runs it in SIMD lanes (16 float32s an instruction with AVX-512)."""
+    n = b - a
+    for i in range(n):
+        scores[i] = 0.0
+    for j in range(16):
+        row = tab[j, a:b]  # (a slice, indexed from 0: the loop vectorizes; row[a + i] would not, 16x slower)
+        vj = v[j]
+        for i in range(n):
+            scores[i] += row[i] * vj
+
+
+@njit(cache=True, nogil=True)
+def _best_in(tab, a, b, v):
+    """The column of tab[:, a:b] scoring best against v (see _column_scores)."""
+    scores = np.empty(b - a, dtype=np.float32)
+    _column_scores(tab, a, b, v, scores)
+    best = 0
+    for i in range(1, b - a):
+        if scores[i] > scores[best]:
+            best = i
+    return a + best
 
 
 @njit(cache=True, nogil=True)
 def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
-              table_q, table_order, table_X, table_centres, table_bounds,
-              res, method, target, planes, q0, seeded, tol, max_iter, restarts, seed, record,
+              table_q, table_order, tab, n_clusters, table_bounds,
+              res, method, target, pose_target, planes, q0, seeded, tol, max_iter, restarts, seed, record,
               first_start, last_start, q_best, lam_best, info, path_best, err_best, path_cur, err_cur):
     """Starts first_start ... last_start - 1 (0 is q0, or the table's nearest sample when seeded), until one
     converges or `restarts` restarts are spent; the best run so far is kept in q_best, lam_best, info
@@ -567,21 +617,24 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     q_start = np.empty(nq)
     q_run = np.empty(nq)
     lam_run = np.zeros(m)
-    stats = np.zeros(7)
+    stats = np.zeros(10)
     v = np.empty(16)
+    v32 = np.empty(16, dtype=np.float32)
     ranks = np.zeros(0, dtype=np.int64)
-    n_clusters = table_centres.shape[0] if seeded else 0
+    if not seeded:
+        n_clusters = 0
     if first_start == 0:
         for i in range(info.size):
             info[i] = 0.0
     if seeded:
         seed_query(res, target, v)
+        for j in range(16):
+            v32[j] = v[j]  # (float32, as kinik.seeds' query)
+        scores32 = np.empty(n_clusters, dtype=np.float32)
+        _column_scores(tab, 0, n_clusters, v32, scores32)  # the centres: the table's first columns
         scores = np.empty(n_clusters)
         for c in range(n_clusters):
-            s = 0.0
-            for j in range(16):
-                s += np.float64(table_centres[c, j]) * v[j]
-            scores[c] = -s
+            scores[c] = -scores32[c]
     have_ranks = False
     for s in range(first_start, last_start):
         patient = False
@@ -595,7 +648,7 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
                     ranks = np.argsort(scores)  # clusters, best first
                     have_ranks = True
                 c = ranks[s]
-            row = _best_in(table_X, table_bounds[c, 0], table_bounds[c, 1], v)
+            row = _best_in(tab, n_clusters + table_bounds[c, 0], n_clusters + table_bounds[c, 1], v32) - n_clusters
             q_start[:] = table_q[table_order[row]]
             patient = s > SEED_RESTARTS
         else:
@@ -603,7 +656,7 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
             patient = True
         can_abandon = s + 1 <= restarts and not patient
         run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv,
-                  res, method, target, planes, q_start, tol, max_iter, can_abandon, record,
+                  res, method, target, pose_target, planes, q_start, tol, max_iter, can_abandon, record,
                   q_run, lam_run, stats, path_cur, err_cur)
         info[4] = s + 1  # starts
         info[5] += stats[2]  # iterations over every start
@@ -622,6 +675,7 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
                 lam_best[i] = lam_run[i]
             info[0], info[1], info[2], info[3], info[6], info[10], info[11] = (
                 stats[0], stats[1], stats[2], stats[3], stats[4], stats[5], stats[6])
+            info[9], info[7], info[8] = stats[7], stats[8], stats[9]  # |F|, position and orientation errors
             if record:
                 n = int(stats[5])
                 path_best[:n] = path_cur[:n]
@@ -629,30 +683,6 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
         if info[0] > 0.5 or s + 1 > restarts:
             return True
     return False
-
-
-@njit(cache=True, nogil=True)
-def final_errors(kind, axis, placement, iq, iv, path, tool, nv, res, target, pose_target, q, out):
-    """out = [|F(q)|, |p - p*| (m), angle of R^T R* (rad; 0 unless pose_target)]."""
-    n_res = r_size(res)
-    oMi = np.empty((max(kind.size, 1), 4, 4))
-    T = np.empty((4, 4))
-    r = np.empty(n_res)
-    Jw = np.zeros((6, nv))
-    J = np.zeros((n_res, nv))
-    _evaluate(kind, axis, placement, iq, iv, path, tool, res, True, target, q, oMi, T, Jw, r, J, False)
-    out[0] = np.sqrt(2.0 * _half_sq(r))
-    d = 0.0
-    for i in range(3):
-        d += (T[i, 3] - target[i, 3]) ** 2
-    out[1] = np.sqrt(d)
-    out[2] = 0.0
-    if pose_target:  # the rotation's angle: |log3(R*^T R)|, the angular part of log6(T*^-1 T)
-        M = np.empty((4, 4))
-        act_inv(target, T, M)
-        w = np.empty(6)
-        log6(M, w)
-        out[2] = np.sqrt(w[3] ** 2 + w[4] ** 2 + w[5] ** 2)
 
 
 # ----------------------------------------------------------------------------- one call from Python
@@ -724,11 +754,18 @@ def out_size(nq: int, m: int, rows: int) -> int:
 
 
 @njit(cache=True, nogil=True)
-def solve_packed(model_i, model_f, tab, target, planes, q0, out, res, method, seeded, pose_target, tol, max_iter,
+def solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded, pose_target, tol, max_iter,
                  restarts, seed, record, first_start, last_start):
-    """solve_one over packed arrays (see pack_arm), then, when the solve is over, the final errors in info.
+    """solve_one over packed arrays (see pack_arm), for the 4x4 target_in once checked (targets.rigid_transform:
+    its rotation made orthonormal). info holds the best start's final errors.
     out = [q (nq) | multipliers (m) | info | best path (rows x nq) | its errors | current path | errors];
-    tab = the seed table's rows, centres first (clusters + rows, 16), float32. Returns whether it is over."""
+    tab = the seed table's rows as columns, centres first (16, clusters + rows), float32 C-contiguous.
+    Returns 1 when the solve is over, 0 when starts remain (call again for them), or -code for a target
+    rigid_transform refuses (code 1, 2 or 3: nothing solved)."""
+    target = np.empty((4, 4))
+    code = rigid_transform(target_in, target)
+    if code != 0:
+        return -code
     (kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
      table_q, order, bounds, clusters) = unpack(model_i, model_f)
     nq, m = q0.size, planes.shape[0]
@@ -745,13 +782,8 @@ def solve_packed(model_i, model_f, tab, target, planes, q0, out, res, method, se
     path_cur = out[k:k + rows * nq].reshape((rows, nq))
     k += rows * nq
     err_cur = out[k:k + rows]
-    centres = tab[:clusters]
-    X = tab[clusters:]
     done = solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
-                     table_q, order, X, centres, bounds, res, method, target, planes, q0, seeded, tol, max_iter,
-                     restarts, seed, record, first_start, last_start, q_best, lam_best, info, path_best, err_best,
-                     path_cur, err_cur)
-    errors = np.zeros(3)
-    final_errors(kind, axis, placement, iq, iv, path, tool, nv, res, target, pose_target, q_best, errors)
-    info[9], info[7], info[8] = errors[0], errors[1], errors[2]
-    return done
+                     table_q, order, tab, clusters, bounds, res, method, target, pose_target, planes, q0, seeded, tol,
+                     max_iter, restarts, seed, record, first_start, last_start, q_best, lam_best, info, path_best,
+                     err_best, path_cur, err_cur)
+    return 1 if done else 0

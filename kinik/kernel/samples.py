@@ -1,0 +1,49 @@
+"""FK samples for the seed table (kinik.seeds), compiled: 100,000 poses in a fraction of a second.
+
+`frame_samples` is what `kinik.seeds.SeedTable` computes with Pinocchio for a model the kernel
+cannot take, and equal to it to rounding (tests/test_seeds.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .kinematics import fk, jacobian
+from .linalg import cholesky
+
+__all__ = ["frame_samples"]
+
+
+@njit(cache=True, nogil=True)
+def frame_samples(kind, axis, placement, iq, iv, path, tool, nv, Q, H, log_manipulability):
+    """For each row q of Q (n x nq): H[s] = the frame's pose at q, flattened row by row (16), and
+    log_manipulability[s] = log sqrt(det(J J^T)) = sum_j log L_jj (J J^T = L L^T, J the 6 x nv frame
+    Jacobian); -inf where J J^T is not positive definite (singular, or nv < 6)."""
+    oMi = np.empty((max(kind.size, 1), 4, 4))
+    T = np.empty((4, 4))
+    J = np.zeros((6, nv))
+    G = np.empty((6, 6))
+    L = np.empty((6, 6))
+    for s in range(Q.shape[0]):
+        fk(kind, axis, placement, iq, path, tool, Q[s], oMi, T)
+        for a in range(4):
+            for b in range(4):
+                H[s, 4 * a + b] = T[a, b]
+        jacobian(kind, axis, iv, path, oMi, T, False, J)  # (det(J J^T) is the same in LOCAL)
+        for a in range(6):
+            for b in range(a + 1):
+                t = 0.0
+                for k in range(nv):
+                    t += J[a, k] * J[b, k]
+                G[a, b] = t
+                G[b, a] = t
+        if cholesky(G, L):
+            t = 0.0
+            for j in range(6):
+                t += math.log(L[j, j])
+            log_manipulability[s] = t
+        else:
+            log_manipulability[s] = -np.inf

@@ -1,0 +1,63 @@
+"""The seed table's compiled pieces: kinik.kernel.samples.frame_samples (FK samples and their log
+manipulability) against Pinocchio, and the kernel's column scoring of a query against numpy's argmax."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import kinik
+from kinik.kernel.chain import build_chain
+from kinik.kernel.samples import frame_samples
+from kinik.kernel.solve import _best_in, _column_scores
+
+
+@pytest.mark.parametrize("name, ee", [("kinova_j2n6s300", None), ("panda", None), ("kinova", None),
+                                      ("panda", "panda_link4")])  # (a 4-DOF frame: J J^T singular)
+def test_frame_samples_match_pinocchio(name, ee):
+    robot = kinik.load(name, ee=ee) if ee else kinik.load(name)
+    fid = robot.frame_id()
+    c = build_chain(robot.model, fid)
+    Q = robot.random_configurations(50, np.random.default_rng(3))
+    H, log_m = np.full((50, 16), np.nan), np.full(50, np.nan)
+    frame_samples(c.kind, c.axis, c.placement, c.iq, c.iv, c.path, c.tool, robot.nv, Q, H, log_m)
+    data = robot.model.createData()
+    for s, q in enumerate(Q):
+        pin.computeJointJacobians(robot.model, data, q)
+        np.testing.assert_allclose(H[s], pin.updateFramePlacement(robot.model, data, fid).homogeneous.ravel(),
+                                   rtol=0, atol=1e-12)
+        J = pin.getFrameJacobian(robot.model, data, fid, pin.LOCAL).reshape(6, robot.nv)
+        sign, logdet = np.linalg.slogdet(J @ J.T)
+        if sign > 0 and logdet > -60:  # (well conditioned: the compiled Cholesky and numpy's LU agree)
+            assert log_m[s] == pytest.approx(0.5 * logdet, abs=1e-9)
+        else:
+            assert log_m[s] == -np.inf or log_m[s] < -25
+
+
+def test_seed_table_rows_are_the_poses_of_its_samples():
+    """kinik.seeds.SeedTable (built with frame_samples for a robot the kernel takes): each row's pose and log
+    manipulability are those of its q by Pinocchio, to the table's float32 rounding."""
+    from kinik.seeds import SeedTable
+
+    robot = kinik.load("kinova_j2n6s300")
+    table = SeedTable(robot, n=500, clusters=8)
+    data, fid = robot.model.createData(), robot.frame_id()
+    for q, p, R, log_m in zip(table.q, table.positions, table.rotations, table.log_manipulability):
+        pin.computeJointJacobians(robot.model, data, q)
+        M = pin.updateFramePlacement(robot.model, data, fid)
+        np.testing.assert_allclose(p, M.translation, atol=1e-6)
+        np.testing.assert_allclose(R, M.rotation, atol=1e-6)
+        J = pin.getFrameJacobian(robot.model, data, fid, pin.LOCAL)
+        assert log_m == pytest.approx(0.5 * np.linalg.slogdet(J @ J.T)[1], abs=1e-9)
+
+
+def test_column_scores_and_best_column_match_numpy():
+    rng = np.random.default_rng(0)
+    rows = rng.standard_normal((16, 700)).astype(np.float32)
+    v = rng.standard_normal(16).astype(np.float32)
+    scores = np.empty(300, dtype=np.float32)
+    _column_scores(rows, 100, 400, v, scores)
+    np.testing.assert_allclose(scores, rows[:, 100:400].T.astype(np.float64) @ v, rtol=1e-5, atol=1e-5)
+    assert _best_in(rows, 100, 400, v) == 100 + int(np.argmax(rows[:, 100:400].T @ v))
+    assert _best_in(rows, 5, 6, v) == 5  # a one-sample block
