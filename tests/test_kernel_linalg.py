@@ -70,6 +70,23 @@ def test_cholesky_reads_the_lower_triangle_and_refuses_indefinite_matrices():
     assert not L.cholesky(np.diag([1.0, 0.0, 1.0]), np.empty((3, 3)))  # semidefinite: a zero pivot
 
 
+@pytest.mark.parametrize("n", [1, 6, 7])
+def test_lm_step_is_the_unconstrained_lm_step(n):
+    """lm_step (the LM step run_start takes, into its own scratch) = unconstrained_step's LM step = -M^-1 g;
+    an indefinite M leaves dq untouched and says so."""
+    rng = np.random.default_rng(n)
+    J, r = rng.standard_normal((6, n)), rng.standard_normal(6)
+    M = J.T @ J + 0.1 * np.eye(n)
+    g = J.T @ r
+    dq, ref = np.full(n, np.nan), np.full(n, np.nan)
+    assert L.lm_step(M, g, np.empty((n, n)), dq)
+    assert L.unconstrained_step(L.LEVENBERG_MARQUARDT, M, J, r, g, np.zeros(n, dtype=bool), ref)
+    np.testing.assert_array_equal(dq, ref)
+    close(dq, -np.linalg.solve(M, g))
+    dq[:] = 7.0
+    assert not L.lm_step(-M, g, np.empty((n, n)), dq) and (dq == 7.0).all()
+
+
 # --------------------------------------------------------------------------- eigenvalues
 
 

@@ -27,7 +27,7 @@ from numba import njit
 from .kinematics import (fk, hessian, integrate, jacobian, matrix_residual, matrix_second_order,
                          position_residual, position_second_order, project)
 from .kkt import kkt_correction, kkt_step, multiplier_estimate
-from .linalg import unconstrained_step
+from .linalg import lm_step, unconstrained_step
 from .se3 import act_inv, log6, pose_residual, pose_second_order
 from .targets import rigid_transform
 
@@ -61,7 +61,7 @@ SEED_RESTARTS, PATIENT_SEEDS = 4, 35  # restarts: the table's next candidates (4
 
 
 # ----------------------------------------------------------------------------- evaluation
-@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
+@njit(cache=True, nogil=True)  # (a call, not inlined: run_start evaluates at eight places, and eight copies of FK, Jacobian and residuals made its code 250 KB)
 def _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, with_j):
     """FK at q (into oMi, T), then r = F(q) and, with_j, J = dF/dq (exact) or the LM Jacobian (pose: J_local).
     Jw: scratch 6 x nv for the frame Jacobian."""
@@ -81,7 +81,7 @@ def _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, 
                 r[4 * i + j] = T[i, j] - target[i, j]  # F = upper 3x4 of T - T*
 
 
-@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
+@njit(cache=True, nogil=True)  # (a call, like _evaluate)
 def _jacobian_here(kind, axis, iv, path, oMi, T, res, exact, target, Jw, r, J):
     """r = F and J at the q of the last FK (oMi, T)."""
     jacobian(kind, axis, iv, path, oMi, T, res == POSE, Jw)
@@ -188,7 +188,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     nq, n_res, m = q0.size, r_size(res), planes.shape[0]
     # the start's arrays: views of one zeroed block (one allocation instead of two dozen)
     nj = max(kind.size, 1)
-    ws = np.zeros(16 * nj + 16 + 6 * nv + 2 * n_res * (nv + 1) + 4 * nq + 3 * nv + 2 * nv * nv + 4 * m
+    ws = np.zeros(16 * nj + 16 + 6 * nv + 2 * n_res * (nv + 1) + 4 * nq + 3 * nv + 3 * nv * nv + 4 * m
                   + 2 * m * nv + 8 + nv + 22)
     o = 0
     oMi = ws[o:o + 16 * nj].reshape((nj, 4, 4))
@@ -217,7 +217,8 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     o += 3 * nv
     M = ws[o:o + nv * nv].reshape((nv, nv))
     S = ws[o + nv * nv:o + 2 * nv * nv].reshape((nv, nv))
-    o += 2 * nv * nv
+    L = ws[o + 2 * nv * nv:o + 3 * nv * nv].reshape((nv, nv))  # (the LM step's Cholesky factor)
+    o += 3 * nv * nv
     c = ws[o:o + m]
     c_new = ws[o + m:o + 2 * m]
     lam = ws[o + 2 * m:o + 3 * m]
@@ -329,7 +330,10 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
         else:
             for a in range(nv):
                 active[a] = False
-            unconstrained_step(method, M, J, r, g, active, dq)
+            if method == LM:  # (no joint frozen yet: unconstrained_step's LM step, into the start's scratch)
+                lm_step(M, g, L, dq)
+            else:
+                unconstrained_step(method, M, J, r, g, active, dq)
             if at_bound and _pushed_out(q, dq, lower, upper, vq, vv, active):
                 unconstrained_step(method, M, J, r, g, active, dq)
                 for a in range(nv):
