@@ -181,6 +181,9 @@ def lstsq_cases(rng):
     Zc = rng.standard_normal((6, 6))
     Zc[:, 2] = 0.0
     yield "zero column", Zc
+    Fz = rng.standard_normal((6, 7))
+    Fz[:, [0, 5, 6]] = 0.0  # a pose Jacobian with three joints frozen at a limit (Jacobi once swept 60 times here)
+    yield "wide 6 x 7, three zero columns", Fz
     W = rng.standard_normal((3, 6))
     W[2] = W[0]
     yield "duplicated row", W

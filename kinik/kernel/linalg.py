@@ -171,7 +171,7 @@ def sym_eig(M, w, V) -> None:
 
 
 @njit(cache=True, nogil=True)
-def _hestenes(B, R) -> None:
+def _hestenes(B, R, skip_zero=False) -> None:
     """One-sided Jacobi: B (p x k, p >= k) <- B R with R (k x k, from I) orthogonal, until B's
     columns are orthogonal (|b_i.b_j| <= p eps |b_i| |b_j|). Then B = U diag(|b_j|) and B_in = U S R^T."""
     p, k = B.shape
@@ -182,6 +182,17 @@ def _hestenes(B, R) -> None:
     # b_i.b_j is a sum of p products, so rounding alone leaves it about p eps |b_i| |b_j|: a bound of eps
     # |b_i| |b_j| is never met by some pairs (a rank-deficient J: every sweep until _MAX_SWEEPS)
     tol = max(p, 1) * _EPS
+    # skip_zero (least squares): a column shorter than eps |B|_F is zero to rounding (a rank-deficient B:
+    # joints frozen at a limit); rotating it against the others can turn rounding noise for all
+    # _MAX_SWEEPS sweeps, and lstsq drops it anyway (its singular value is below rcond s_max). The SVDs
+    # keep rotating it: their U and V must come out orthonormal.
+    floor = -1.0
+    if skip_zero:
+        frob2 = 0.0
+        for j in range(k):
+            for r in range(p):
+                frob2 += B[r, j] * B[r, j]
+        floor = (_EPS * _EPS) * frob2
     for _ in range(_MAX_SWEEPS):
         rotated = False
         for i in range(k - 1):
@@ -191,7 +202,7 @@ def _hestenes(B, R) -> None:
                     alpha += B[r, i] * B[r, i]  # |b_i|^2
                     beta += B[r, j] * B[r, j]  # |b_j|^2
                     gamma += B[r, i] * B[r, j]  # b_i.b_j
-                if gamma == 0.0 or abs(gamma) <= tol * math.sqrt(alpha * beta):
+                if gamma == 0.0 or abs(gamma) <= tol * math.sqrt(alpha * beta) or alpha <= floor or beta <= floor:
                     continue
                 rotated = True
                 # the rotation making b_i, b_j orthogonal: zeta = (beta - alpha) / (2 gamma), t = tan
@@ -340,7 +351,7 @@ def lstsq(J, r, rcond, out) -> None:
     # tall: J R = B, x = sum_j R_j (B_j.r) / s_j^2; wide: J^T R = B, J = R S (B/s)^T, x = sum_j B_j (R_j.r) / s_j^2
     B = _copy_or_transpose(J, not tall)
     R = np.empty((min(m, n), min(m, n)))
-    _hestenes(B, R)
+    _hestenes(B, R, True)
     p, k = B.shape
     s2 = np.empty(k)
     s2max = 0.0
