@@ -272,3 +272,14 @@ def test_readme_quotes_the_results(tmp_path):
     assert ik.update_readme(tmp_path, readme) == ["panda"]
     text = readme.read_text()
     assert "#### panda: a table" in text and "old" not in text and text.startswith("intro\n")
+
+
+def test_threads_command_compares_one_and_two_threads(tmp_path):
+    """`python -m bench threads`: both thread counts solve the same targets, the answers are compared bit for
+    bit, and the ratio is one thread's time over two threads' (written as JSON and markdown)."""
+    assert main(["threads", "-n", "20", "--rounds", "2", "--out", str(tmp_path)]) == 0
+    res = json.loads((tmp_path / "threads_kinova_j2n6s300.json").read_text())
+    assert res["answers_equal"] is True and res["n"] == 20 and len(res["ratio"]) == 2
+    for ratio, one, two in zip(res["ratio"], res["one_thread_us"], res["two_threads_us"]):
+        assert ratio == pytest.approx(one / two)
+    assert "2 threads / 1 thread" in (tmp_path / "threads_kinova_j2n6s300.md").read_text()
