@@ -3,7 +3,7 @@
 Protocol (as bench.ik): N configurations drawn within the joint limits (seeded), their FK poses as
 targets; a target is solved when the returned q satisfies ||log6(T(q)^-1 T*)|| < 1e-5 and lies
 within the limits, checked here (bench.ik.Checker), whatever the solver says. Each solver gets the
-whole list; the wall time of the whole batch is measured (target conversion untimed, GC off). The
+whole list; the wall time of the whole batch is measured (target conversion untimed, garbage collector on). The
 solvers take turns, in a rotating order, `runs` times (a shared machine's speed changes fall on all
 of them); the report gives each one's median and spread, and each kinik row's ratio to the RTB loop
 of the same run.

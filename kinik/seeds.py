@@ -18,7 +18,7 @@ limit over its range: better-conditioned starts away from the limits converge mo
 sooner (for a position target, the first term alone). All terms are linear in the
 target's homogeneous matrix, so each sample is one row x_s with score(s) = x_s . vec(T*) + const:
 a query is two small matrix-vector products with T*.homogeneous, not a scan of the
-table (about 4 us). 100,000 samples (14 MB, ~0.3 s to build with the compiled kernel) put the median start at 4 LM
+table (about 4 us). 100,000 samples (14 MB, ~0.45 s to build with the compiled kernel) put the median start at 4 LM
 iterations from the target, 20,000 at 5.
 """
 

@@ -61,7 +61,7 @@ from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
 from .kernel import solve as rules  # the numbers both implementations follow (damping, patience, ...)
 from .kernel.arm import KernelArm, kernel_arm
-from .residuals import RESIDUALS, Residual, make_residual, target_matrix, transform_error
+from .residuals import RESIDUALS, Residual, make_residual, target_matrix
 from .robot import Robot, as_rng
 
 __all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS", "locked_arm", "stream_seed"]
@@ -201,8 +201,9 @@ def solve(
     tol, max_iter, restarts, timeout = solve_options(method, METHODS, tol, max_iter, restarts, timeout, rng)
     if not isinstance(record_path, (bool, np.bool_)):
         raise InvalidInputError(f"record_path must be True or False, got {record_path!r}")
-    # ("pose", 4x4) or ("position", 3-vector); a pose is checked by the kernel where it runs (below), else here
-    kind, T = target_matrix(target, check=backend == "pinocchio" or bool(locked) or isinstance(residual, Residual))
+    # ("pose", 4x4) or ("position", 3-vector); a pose is checked here, or by the kernel where it may run (below)
+    checked = backend == "pinocchio" or bool(locked) or isinstance(residual, Residual)
+    kind, T = target_matrix(target, check=checked)
     res_name, frame = _residual_name(robot, kind, T, residual, frame)
     if q0 is not None:
         q0 = np.clip(robot.check_q(q0, "q0"), robot.lower, robot.upper)  # a start outside the limits: projected
@@ -219,8 +220,8 @@ def solve(
             why = compiled  # the model cannot be compiled: the reason
         if backend == "compiled":
             raise KernelError(f"the compiled kernel cannot run this solve: {why}; use backend='auto' or 'pinocchio'")
-    if kind == "pose":
-        T = target_matrix(T)[1]  # (a no-op for a target checked above)
+    if not checked and kind == "pose":  # (the kernel did not take this solve: check the pose here)
+        T = target_matrix(T)[1]
     opts = dict(method=method, residual=res_name, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
                 rng=rng, record_path=record_path)
     if locked:  # broken joints: the reduced robot, built once and kept on `robot`
@@ -329,8 +330,6 @@ def _solve_compiled(robot: Robot, compiled: KernelArm, kind, T, q0, planes, star
     out, timed_out = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
         max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout)
-    if out is None:  # the kernel refused the target: timed_out is rigid_transform's code
-        raise transform_error(timed_out, T, "target")
     q, info, multipliers, path, errors = compiled.unpack_out(out, planes.shape[0], record_path)
     converged, _, iterations, code, starts, total, violation, position_error, orientation_error, error, _, patience = info
     message = rules.MESSAGES[int(code)]

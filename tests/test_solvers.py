@@ -462,3 +462,23 @@ def test_any_int_seed_is_taken(robots):
     a = kinik.solve(robot, far, q0=robot.neutral(), restarts=2, rng=1)
     b = kinik.solve(robot, far, q0=robot.neutral(), restarts=2, rng=2**63 + 1)  # (the kernel's seed is an int64)
     assert a.starts == b.starts == 3
+
+
+@pytest.mark.parametrize("backend", ["compiled", "pinocchio"])
+@pytest.mark.parametrize("timeout", [None, 0.05])
+def test_a_bad_4x4_target_is_refused_on_either_backend(backend, timeout):
+    """The compiled path checks a 4x4 target inside the kernel (targets.rigid_transform), the Pinocchio path in
+    Python: the same errors either way, before any work; a rotation off by rounding is accepted on both."""
+    robot = kinik.load("kinova_j2n6s300")
+    T = robot.fk(robot.random_configuration(4)).homogeneous
+    stretched, nan, last_row = T.copy(), T.copy(), T.copy()
+    stretched[0, 0] *= 1.1
+    nan[1, 3] = np.nan
+    last_row[3, 0] = 0.5
+    for bad, match in ((stretched, "not a rotation"), (nan, "NaN or inf"), (last_row, "last row")):
+        with pytest.raises(kinik.InvalidInputError, match=match):
+            kinik.solve(robot, bad, backend=backend, timeout=timeout)
+    rounded = T.copy()
+    rounded[:3, :3] += 1e-9  # within ROTATION_TOL: made orthonormal, then solved
+    res = kinik.solve(robot, rounded, backend=backend, timeout=timeout)
+    assert res.success and res.backend == backend

@@ -12,6 +12,7 @@ import warnings
 import numpy as np
 
 from ..errors import KernelError
+from ..residuals import transform_error
 from .chain import build_chain
 from .solve import INFO, N_INFO, out_size, pack_arm, solve_packed
 
@@ -34,7 +35,6 @@ class KernelArm:
         sample_span = np.where(np.isfinite(hi), hi, np.pi) - sample_lower
         self._arrays = (c.kind, c.axis, c.placement, c.iq, c.iv, c.path, c.tool, robot.lower, robot.upper, vq, vv,
                         self.nv, sample_lower, sample_span)
-        self._chain_args = (c.kind, c.axis, c.placement, c.iq, c.iv, c.path, c.tool)
         self._plain = pack_arm(*self._arrays)  # (model_i, model_f) without a seed table
         self._no_path = np.zeros((0, self.nq))
         self._no_path.flags.writeable = False
@@ -56,9 +56,9 @@ class KernelArm:
               q0: np.ndarray | None, tol: float, max_iter: int, restarts: int, seed: int, record: bool,
               timeout: float | None) -> tuple:
         """Starts until one converges, restarts are spent or the timeout (s, checked between starts) passes.
-        target: 4x4 float64, checked by the kernel (a position target: identity rotation, pose_target False);
-        residual, method: kernel codes. Returns (out, timed_out): out as solve_packed fills it, or, for a
-        target the kernel refuses, (None, code) with targets.rigid_transform's code."""
+        target: 4x4 float64, checked by the kernel (a position target: identity rotation, pose_target False;
+        one the kernel refuses raises InvalidInputError); residual, method: kernel codes.
+        Returns (out, timed_out), out as solve_packed fills it (read it with unpack_out)."""
         seeded = q0 is None
         model_i, model_f, tab = self.packed(seeded)
         if seeded:
@@ -67,14 +67,18 @@ class KernelArm:
         if timeout is None:
             code = solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded, pose_target,
                                 tol, max_iter, restarts, seed, record, 0, restarts + 1)
-            return (out, False) if code >= 0 else (None, -code)
+            if code < 0:
+                raise transform_error(-code, target, "target")
+            return out, False
         deadline = time.perf_counter() + timeout  # the kernel has no clock: one start a call, the deadline between
         s = 0
         while True:
             code = solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded, pose_target,
                                 tol, max_iter, restarts, seed, record, s, s + 1)
-            if code != 0:
-                return (out, False) if code > 0 else (None, -code)
+            if code < 0:
+                raise transform_error(-code, target, "target")
+            if code > 0:
+                return out, False
             s += 1
             if time.perf_counter() > deadline:
                 return out, True
@@ -93,7 +97,7 @@ class KernelArm:
         return out[:nq], info, out[nq:nq + m], path, errors
 
 
-# (read-only like the real table's arrays: numba compiles one version per writability)
+# (writable like the real table's: numba compiles one version per writability)
 _NO_ROWS = np.zeros((16, 0), dtype=np.float32)  # no seed table
 _NO_ERRORS = np.zeros(0)  # (record_path=False: shared, read-only)
 _NO_ERRORS.flags.writeable = False
