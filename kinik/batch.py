@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidInputError, KernelError, UnknownNameError
-from .kernel import solve as rules
+from .kernel import rules
 from .kernel.arm import kernel_arm
 from .kernel.batch import check_poses, solve_rows, work_size
 from .residuals import transform_error

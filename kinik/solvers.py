@@ -59,7 +59,7 @@ import pinocchio as pin
 from .checks import solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
-from .kernel import solve as rules  # the numbers both implementations follow (damping, patience, ...)
+from .kernel import rules  # the numbers both implementations follow (damping, patience, ...)
 from .kernel.arm import KernelArm, kernel_arm
 from .residuals import RESIDUALS, Residual, make_residual, target_matrix
 from .robot import Robot, as_rng

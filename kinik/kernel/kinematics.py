@@ -22,6 +22,7 @@ __all__ = [
     "hessian",
     "integrate",
     "project",
+    "pushed_out",
     "position_residual",
     "matrix_residual",
     "position_second_order",
@@ -241,6 +242,19 @@ def project(lower, upper, q):
             q[i] = upper[i]
             hit = True
     return hit
+
+
+@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
+def pushed_out(q, dq, lower, upper, vq, vv, mask):
+    """mask[v] = True for the joints on a limit that the step dq pushes outward (vq, vv: the q and v
+    indices of the joints whose q is a plain coordinate); returns whether there is one."""
+    any_ = False
+    for k in range(vq.size):
+        i, j = vq[k], vv[k]
+        if (q[i] <= lower[i] and dq[j] < 0.0) or (q[i] >= upper[i] and dq[j] > 0.0):
+            mask[j] = True
+            any_ = True
+    return any_
 
 
 @njit(cache=True, nogil=True)

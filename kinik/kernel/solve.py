@@ -25,49 +25,28 @@ import numpy as np
 from numba import njit
 
 from .kinematics import (fk, hessian, integrate, jacobian, matrix_residual, matrix_second_order,
-                         position_residual, position_second_order, project)
+                         position_residual, position_second_order, project, pushed_out)
 from .kkt import kkt_correction, kkt_step, multiplier_estimate
-from .linalg import lm_step, unconstrained_step
+from .linalg import unconstrained_step
+from .lm import lm_start
+from .rules import (ABANDON, ARMIJO_C, CONTRADICTORY, CONVERGED, CTOL, GN, INFO, KKT_POINT, LM, LOCAL_MIN, LS_FAILED,
+                    MAX_HALVINGS, MAX_ITER, MAX_STEP, MESSAGES, N_INFO, NEWTON, NO_PROGRESS, NOT_FINITE, NR, OUT_OF_REACH,
+                    PAPER_EPS, PATIENCE, PATIENCE_LM, PATIENCE_LM_RESTARTING, PATIENCE_NR, PATIENT_SEEDS, POSE, POSITION,
+                    REL, REL_LM, REL_LM_RESTARTING, RESIDUAL_CODES, SEED_RESTARTS, STALL, STALLED_C)
 from .se3 import act_inv, log6, pose_residual, pose_second_order
 from .targets import rigid_transform
 
 __all__ = ["solve_one", "solve_packed", "pack_arm", "unpack", "out_size", "random_configuration", "INFO", "N_INFO", "MESSAGES", "RESIDUAL_CODES"]
 
-POSITION, POSE, MATRIX = 0, 1, 2
-RESIDUAL_CODES = {"position": POSITION, "pose": POSE, "matrix": MATRIX}
-LM, GN, NEWTON, NR = 0, 1, 2, 3
-
-#: fields of the info array `solve_one` fills (float64)
-INFO = {"converged": 0, "f": 1, "iterations": 2, "message": 3, "starts": 4, "total": 5, "violation": 6,
-        "position_error": 7, "orientation_error": 8, "error": 9, "path_length": 10, "patience": 11}
-N_INFO = 12
-#: message codes (the text; kinik.solvers adds the numbers)
-MESSAGES = ("converged", "max_iter", "stalled: the residual cannot be reduced further (local minimum)",
-            "stalled: the step is not finite", "stalled: error rose twice; restarting", "stalled: no progress",
-            "line search failed", "timeout", "infeasible: contradictory", "infeasible: out of reach",
-            "infeasible: stalled", "converged (KKT point)")
-_CONVERGED, _MAX_ITER, _LOCAL_MIN, _NOT_FINITE, _ROSE, _NO_PROGRESS, _LS_FAILED = 0, 1, 2, 3, 4, 5, 6
-_CONTRADICTORY, _OUT_OF_REACH, _STALLED_C, _KKT_POINT = 8, 9, 10, 11
-
-# the rules, as in kinik.solvers (one set of numbers: solvers reads them from here)
-LM_W, LM_MIN = 0.01, 1e-9  # lambda = LM_W |F|^2 + LM_MIN
-ARMIJO_C, MAX_HALVINGS, MAX_STEP = 1e-4, 30, 1.0
-PATIENCE_LM, REL_LM = 4, 1e-2  # LM: a start stops after 4 iterations without 1 % progress ...
-PATIENCE_LM_RESTARTING, REL_LM_RESTARTING = 2, 0.05  # ... sooner while restarts remain and it may be abandoned
-ABANDON = 2  # LM: error increases before an abandonable start is dropped
-PATIENCE, PATIENCE_NR, REL = 15, 30, 1e-3  # the other methods
-CTOL, PAPER_EPS, STALL = 1e-10, 1e-4, 8  # constraints: |c| < min(tol, CTOL); step 2.3; infeasibility watch
-SEED_RESTARTS, PATIENT_SEEDS = 4, 35  # restarts: the table's next candidates (4 quick, 35 patient), then random
-
 
 # ----------------------------------------------------------------------------- evaluation
 @njit(cache=True, nogil=True)  # (a call, not inlined: run_start evaluates at eight places, and eight copies of FK, Jacobian and residuals made its code 250 KB)
-def _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, with_j):
-    """FK at q (into oMi, T), then r = F(q) and, with_j, J = dF/dq (exact) or the LM Jacobian (pose: J_local).
+def _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, oMi, T, Jw, r, J, with_j):
+    """FK at q (into oMi, T), then r = F(q) and, with_j, J = dF/dq.
     Jw: scratch 6 x nv for the frame Jacobian."""
     fk(kind, axis, placement, iq, path, tool, q, oMi, T)
     if with_j:
-        _jacobian_here(kind, axis, iv, path, oMi, T, res, exact, target, Jw, r, J)
+        _jacobian_here(kind, axis, iv, path, oMi, T, res, target, Jw, r, J)
     elif res == POSITION:
         for i in range(3):
             r[i] = T[i, 3] - target[i, 3]  # F = p - p*
@@ -82,13 +61,13 @@ def _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, 
 
 
 @njit(cache=True, nogil=True)  # (a call, like _evaluate)
-def _jacobian_here(kind, axis, iv, path, oMi, T, res, exact, target, Jw, r, J):
+def _jacobian_here(kind, axis, iv, path, oMi, T, res, target, Jw, r, J):
     """r = F and J at the q of the last FK (oMi, T)."""
     jacobian(kind, axis, iv, path, oMi, T, res == POSE, Jw)
     if res == POSITION:
         position_residual(T, target[:3, 3], Jw, r, J)
     elif res == POSE:
-        pose_residual(T, target, Jw, exact, r, J)
+        pose_residual(T, target, Jw, True, r, J)
     else:
         matrix_residual(T, target, Jw, r, J)
 
@@ -163,22 +142,10 @@ def _step(kind, iq, iv, lower, upper, q, dq, alpha, out, scratch):
     return project(lower, upper, out)
 
 
-@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
-def _pushed_out(q, dq, lower, upper, vq, vv, mask):
-    """mask[v] = True for joints on a limit that dq pushes outward; returns whether there is one."""
-    any_ = False
-    for k in range(vq.size):
-        i, j = vq[k], vv[k]
-        if (q[i] <= lower[i] and dq[j] < 0.0) or (q[i] >= upper[i] and dq[j] > 0.0):
-            mask[j] = True
-            any_ = True
-    return any_
-
-
 # ----------------------------------------------------------------------------- one start
 @njit(cache=True, nogil=True)
 def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv,
-              res, method, target, pose_target, planes, q0, tol, max_iter, can_abandon, record,
+              res, method, target, pose_target, planes, q0, tol, max_iter, record,
               q_out, lam_out, stats, path_buf, err_buf):
     """One start from q0: iterate until converged, stalled or max_iter.
 
@@ -188,7 +155,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     nq, n_res, m = q0.size, r_size(res), planes.shape[0]
     # the start's arrays: views of one zeroed block (one allocation instead of two dozen)
     nj = max(kind.size, 1)
-    ws = np.zeros(16 * nj + 16 + 6 * nv + 2 * n_res * (nv + 1) + 4 * nq + 3 * nv + 3 * nv * nv + 4 * m
+    ws = np.zeros(16 * nj + 16 + 6 * nv + 2 * n_res * (nv + 1) + 4 * nq + 3 * nv + 2 * nv * nv + 4 * m
                   + 2 * m * nv + 8 + nv + 22)
     o = 0
     oMi = ws[o:o + 16 * nj].reshape((nj, 4, 4))
@@ -217,8 +184,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     o += 3 * nv
     M = ws[o:o + nv * nv].reshape((nv, nv))
     S = ws[o + nv * nv:o + 2 * nv * nv].reshape((nv, nv))
-    L = ws[o + 2 * nv * nv:o + 3 * nv * nv].reshape((nv, nv))  # (the LM step's Cholesky factor)
-    o += 3 * nv * nv
+    o += 2 * nv * nv
     c = ws[o:o + m]
     c_new = ws[o + m:o + 2 * m]
     lam = ws[o + 2 * m:o + 3 * m]
@@ -235,9 +201,8 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     active = np.zeros(nv, dtype=np.bool_)
     tol2 = tol * tol
     ctol = min(tol, CTOL)
-    exact = method != LM or m > 0  # LM without constraints steps with the LM Jacobian (pose: J_local)
 
-    _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, True)
+    _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, oMi, T, Jw, r, J, True)
     f = _half_sq(r)
     best_q[:] = q
     best_seen = f
@@ -250,7 +215,6 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
         path_buf[0, :] = q
         err_buf[0] = np.sqrt(2.0 * f)
         n_path = 1
-    increases = 0
     mu = 1.0
     rho = 0.0
     viol_best = np.inf
@@ -258,13 +222,10 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     have_lam = False
     best_f = f
     best_it = 0
-    if method == LM:
-        patience, rel = (PATIENCE_LM_RESTARTING, REL_LM_RESTARTING) if can_abandon else (PATIENCE_LM, REL_LM)
-    else:
-        patience, rel = (PATIENCE_NR if method == NR else PATIENCE), REL
+    patience, rel = (PATIENCE_NR if method == NR else PATIENCE), REL
     stats[6] = patience
     violation = 0.0
-    message = _MAX_ITER
+    message = MAX_ITER
     converged = False
     iterations = max_iter
     done = False
@@ -291,18 +252,14 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
             for i in range(m):
                 violation = max(violation, abs(c[i]))
             if 2.0 * f < tol2 and violation < ctol:
-                message, converged, iterations, done = _CONVERGED, True, it - 1, True
+                message, converged, iterations, done = CONVERGED, True, it - 1, True
                 break
         elif 2.0 * f < tol2:
-            message, converged, iterations, done = _CONVERGED, True, it - 1, True
+            message, converged, iterations, done = CONVERGED, True, it - 1, True
             break
 
         # --- the step
-        if method == LM and m == 0:
-            lam_lm = LM_W * (2.0 * f) + LM_MIN  # lambda = 0.01 |F|^2 + 1e-9
-            for a in range(nv):
-                M[a, a] += lam_lm
-        elif method == NEWTON:
+        if method == NEWTON:
             _second_order(kind, axis, iv, path, oMi, T, res, target, r, S, nv)
             for a in range(nv):
                 for b in range(nv):
@@ -317,11 +274,11 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
             if k_violation < viol_best * (1 - 1e-3) or not k_far:
                 viol_best, viol_it = min(viol_best, k_violation), it
             elif stop < 0 and it - viol_it >= STALL:
-                stop = _STALLED_C
+                stop = STALLED_C
             if stop >= 0:
                 for i in range(m):
                     lam[i] = lam_new[i]
-                message, converged, iterations, violation, done = stop, stop == _KKT_POINT, it - 1, k_violation, True
+                message, converged, iterations, violation, done = stop, stop == KKT_POINT, it - 1, k_violation, True
                 break
             lam_max = 0.0
             for i in range(m):
@@ -330,11 +287,8 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
         else:
             for a in range(nv):
                 active[a] = False
-            if method == LM:  # (no joint frozen yet: unconstrained_step's LM step, into the start's scratch)
-                lm_step(M, g, L, dq)
-            else:
-                unconstrained_step(method, M, J, r, g, active, dq)
-            if at_bound and _pushed_out(q, dq, lower, upper, vq, vv, active):
+            unconstrained_step(method, M, J, r, g, active, dq)
+            if at_bound and pushed_out(q, dq, lower, upper, vq, vv, active):
                 unconstrained_step(method, M, J, r, g, active, dq)
                 for a in range(nv):
                     if active[a]:
@@ -343,7 +297,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
             for a in range(nv):
                 gg += g[a] * g[a]
             if gg < 1e-28:
-                message, iterations, done = _LOCAL_MIN, it - 1, True
+                message, iterations, done = LOCAL_MIN, it - 1, True
                 break
 
         # --- globalisation
@@ -369,7 +323,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
             accepted = False
             for _ in range(MAX_HALVINGS):
                 nb = _step(kind, iq, iv, lower, upper, q, dq, alpha, q_new, scratch)
-                _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q_new, oMi, T, Jw, r_new,
+                _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q_new, oMi, T, Jw, r_new,
                           J_new, False)
                 _constraints(kind, axis, iv, path, oMi, T, planes, c_new, A, False, nv)
                 f_new = _half_sq(r_new)
@@ -379,7 +333,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
                 if first and alpha == 1.0:  # second-order correction of the full step
                     kkt_correction(corr, c_new, soc)  # soc = -A^+ c(q + dq)
                     nb_soc = _step(kind, iq, iv, lower, upper, q_new, soc, 1.0, q_soc, scratch)
-                    _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q_soc, oMi, T, Jw,
+                    _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q_soc, oMi, T, Jw,
                               r_new, J_new, False)
                     _constraints(kind, axis, iv, path, oMi, T, planes, c_new, A, False, nv)
                     f_soc = _half_sq(r_new)
@@ -391,8 +345,8 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
                 first = False
                 alpha *= 0.5
             if not accepted:
-                _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, True)
-                message, iterations, violation, done = _LS_FAILED, it - 1, kkt_info[2], True
+                _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, oMi, T, Jw, r, J, True)
+                message, iterations, violation, done = LS_FAILED, it - 1, kkt_info[2], True
                 break
             full = first
             at_bound = nb
@@ -404,7 +358,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
             accepted = False
             for _ in range(MAX_HALVINGS):
                 nb = _step(kind, iq, iv, lower, upper, q, dq, alpha, q_new, scratch)
-                _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q_new, oMi, T, Jw, r_new,
+                _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q_new, oMi, T, Jw, r_new,
                           J_new, False)
                 f_new = _half_sq(r_new)
                 if f_new <= f + ARMIJO_C * alpha * min(gdq, 0.0):
@@ -412,25 +366,24 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
                     break
                 alpha *= 0.5
             if not accepted:
-                _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, True)
-                message, iterations, done = _LS_FAILED, it - 1, True
+                _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, oMi, T, Jw, r, J, True)
+                message, iterations, done = LS_FAILED, it - 1, True
                 break
             at_bound = nb
-        else:  # LM, NR: the full step
+        else:  # NR: the full step
             at_bound = _step(kind, iq, iv, lower, upper, q, dq, 1.0, q_new, scratch)
-            _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q_new, oMi, T, Jw, r_new,
+            _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q_new, oMi, T, Jw, r_new,
                       J_new, True)
             f_new = _half_sq(r_new)
             if not f_new < np.inf:  # NaN or inf: a singular step
-                _evaluate(kind, axis, placement, iq, iv, path, tool, res, exact, target, q, oMi, T, Jw, r, J, True)
-                message, iterations, done = _NOT_FINITE, it - 1, True
+                _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, oMi, T, Jw, r, J, True)
+                message, iterations, done = NOT_FINITE, it - 1, True
                 break
-        if m == 0 and (method == LM or method == NR):  # r_new, J_new are the new iterate's
+        if m == 0 and method == NR:  # r_new, J_new are the new iterate's
             r, r_new = r_new, r
             J, J_new = J_new, J
         else:  # the accepted trial was the last one evaluated, so oMi and T hold its FK: its Jacobian
-            _jacobian_here(kind, axis, iv, path, oMi, T, res, exact, target, Jw, r, J)
-        rose = m == 0 and f_new > f
+            _jacobian_here(kind, axis, iv, path, oMi, T, res, target, Jw, r, J)
         if m > 0:  # the paper's step 2.4: lambda_{k+1} = lambda_k + alpha (lambda~ - lambda_k)
             for i in range(m):
                 lam[i] += alpha * (lam_new[i] - lam[i])
@@ -441,21 +394,13 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
             path_buf[n_path, :] = q
             err_buf[n_path] = np.sqrt(2.0 * f)
             n_path += 1
-        if rose:
-            increases += 1
-            if method == LM and increases >= ABANDON and can_abandon:
-                message, iterations, done = _ROSE, it, True
-                if f < best_seen:
-                    best_q[:] = q
-                    best_seen = f
-                break
         if f < best_seen:
             best_q[:] = q
             best_seen = f
         if f < best_f * (1 - rel):
             best_f, best_it = f, it
         elif it - best_it >= patience and m == 0:
-            message, iterations, done = _NO_PROGRESS, it, True
+            message, iterations, done = NO_PROGRESS, it, True
             break
     if not done:  # max_iter
         if m > 0:
@@ -466,7 +411,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
             converged = np.sqrt(2.0 * f) < tol and violation < ctol
         else:
             converged = np.sqrt(2.0 * f) < tol
-        message = _CONVERGED if converged else _MAX_ITER
+        message = CONVERGED if converged else MAX_ITER
         iterations = max_iter
     if not converged and m == 0 and best_seen < f:  # a failed start returns its best iterate
         q[:] = best_q
@@ -523,12 +468,12 @@ def _kkt_stop(info, tol):
     grad_l, decrease, violation, gradient_c, inconsistent, rank = info[0], info[1], info[2], info[3], info[4] > 0.5, info[6]
     if violation < min(tol, CTOL):
         if grad_l < tol and decrease < PAPER_EPS * tol:
-            return _KKT_POINT
+            return KKT_POINT
         return -1
     if gradient_c <= 1e-7 * violation or inconsistent:
         if inconsistent and rank > 0:
-            return _CONTRADICTORY
-        return _OUT_OF_REACH
+            return CONTRADICTORY
+        return OUT_OF_REACH
     return -1
 
 
@@ -658,10 +603,16 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
         else:
             random_configuration(kind, iq, sample_lower, sample_span, seed, s, q_start)
             patient = True
-        can_abandon = s + 1 <= restarts and not patient
-        run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv,
-                  res, method, target, pose_target, planes, q_start, tol, max_iter, can_abandon, record,
-                  q_run, lam_run, stats, path_cur, err_cur)
+        if method == LM and m == 0:  # plain LM: its own loop (kinik.kernel.lm)
+            if s + 1 <= restarts and not patient:  # a start that may be abandoned: quicker to give up
+                patience, rel, abandon = PATIENCE_LM_RESTARTING, REL_LM_RESTARTING, ABANDON
+            else:
+                patience, rel, abandon = PATIENCE_LM, REL_LM, 0
+            lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, res, target, pose_target,
+                     q_start, tol, max_iter, patience, rel, abandon, record, q_run, stats, path_cur, err_cur)
+        else:
+            run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, res, method, target,
+                      pose_target, planes, q_start, tol, max_iter, record, q_run, lam_run, stats, path_cur, err_cur)
         info[4] = s + 1  # starts
         info[5] += stats[2]  # iterations over every start
         better = s == 0
