@@ -11,6 +11,7 @@ import pytest
 from kinik import solvers
 from kinik.kernel import kkt as K
 from kinik.kernel import linalg as L
+from kinik.kernel import lm
 
 TOL = 1e-10
 
@@ -71,20 +72,24 @@ def test_cholesky_reads_the_lower_triangle_and_refuses_indefinite_matrices():
 
 
 @pytest.mark.parametrize("n", [1, 6, 7])
-def test_lm_step_is_the_unconstrained_lm_step(n):
-    """lm_step (the LM step run_start takes, into its own scratch) = unconstrained_step's LM step = -M^-1 g;
-    an indefinite M leaves dq untouched and says so."""
+def test_the_lean_lm_step_is_the_unconstrained_lm_step(n):
+    """kinik.kernel.lm.normal_step (the plain LM loop's step, normal equations and Cholesky fused) =
+    unconstrained_step's LM step on M = J^T J + lambda I, bit for bit, = -M^-1 g; it returns |J^T F|^2,
+    and a matrix that is not positive definite gives a NaN step."""
     rng = np.random.default_rng(n)
     J, r = rng.standard_normal((6, n)), rng.standard_normal(6)
-    M = J.T @ J + 0.1 * np.eye(n)
-    g = J.T @ r
-    dq, ref = np.full(n, np.nan), np.full(n, np.nan)
-    assert L.lm_step(M, g, np.empty((n, n)), dq)
+    lam = 0.1
+    M, Lf, g, dq, ref = np.empty((n, n)), np.empty((n, n)), np.empty(n), np.full(n, np.nan), np.full(n, np.nan)
+    gg = lm.normal_step(J, r, lam, M, Lf, g, dq)
+    M_ref = J.T @ J + lam * np.eye(n)
+    close(M, M_ref)
+    close(g, J.T @ r)
+    assert gg == pytest.approx(float(g @ g), rel=1e-14)
     assert L.unconstrained_step(L.LEVENBERG_MARQUARDT, M, J, r, g, np.zeros(n, dtype=bool), ref)
     np.testing.assert_array_equal(dq, ref)
-    close(dq, -np.linalg.solve(M, g))
-    dq[:] = 7.0
-    assert not L.lm_step(-M, g, np.empty((n, n)), dq) and (dq == 7.0).all()
+    close(dq, -np.linalg.solve(M_ref, g))
+    lm.normal_step(J, r, -1e3, M, Lf, g, dq)  # J^T J - 1000 I: indefinite
+    assert np.isnan(dq).all()
 
 
 # --------------------------------------------------------------------------- eigenvalues

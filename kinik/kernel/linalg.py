@@ -25,7 +25,7 @@ from numba import njit
 
 __all__ = [
     "METHOD_CODES", "LEVENBERG_MARQUARDT", "GAUSS_NEWTON", "NEWTON", "NEWTON_RAPHSON",
-    "cholesky", "cholesky_solve", "spd_solve", "lm_step", "sym_eig", "svd", "svd_full_v", "lstsq",
+    "cholesky", "cholesky_solve", "spd_solve", "sym_eig", "svd", "svd_full_v", "lstsq",
     "make_positive_definite", "psd_solve", "unconstrained_step",
 ]
 
@@ -91,22 +91,6 @@ def spd_solve(M, b, out) -> bool:
         return False
     cholesky_solve(L, b, out)
     return True
-
-
-@njit(cache=True, nogil=True)
-def lm_step(M, g, L, out) -> bool:
-    """out = -M^-1 g by Cholesky (M = J^T J + lambda I, lower triangle read), L (n x n) its scratch: the
-    Levenberg-Marquardt step of `unconstrained_step` with no joint frozen, allocating nothing.
-    False (out untouched) when M is not positive definite."""
-    if not cholesky(M, L):
-        return False
-    cholesky_solve(L, g, out)
-    for i in range(out.size):
-        out[i] = -out[i]  # dq = -M^-1 g
-    return True
-
-
-# --------------------------------------------------------------------------- eigenvalues
 
 
 @njit(cache=True, nogil=True)

@@ -1,7 +1,7 @@
 """Levenberg-Marquardt without constraints, the default solve's loop, compiled lean.
 
-`kinik.kernel.solve.run_start` runs every method with and without constraints; a plain LM start
-(what `kinik.solve(robot, T)` runs) comes here instead and takes the same iterates
+`kinik.kernel.solve.run_start` runs the other methods, and LM with constraints (KKT steps); a plain
+LM start (what `kinik.solve(robot, T)` runs) comes here and takes the Pinocchio path's iterates
 (tests/test_kernel_lm.py), with less work an iteration:
 
     F, J    FK keeps each joint's axis z and origin o in the world (all the Jacobian needs), and the
@@ -25,9 +25,9 @@ from numba import njit
 from .kinematics import CONTINUOUS, PRISMATIC, integrate, project, pushed_out
 from .linalg import unconstrained_step
 from .rules import CONVERGED, LM, LM_MIN, LM_W, LOCAL_MIN, MAX_ITER, NO_PROGRESS, NOT_FINITE, POSE, POSITION, ROSE
-from .se3 import act_inv, log6
+from .se3 import log6_act_inv
 
-__all__ = ["evaluate", "lm_start"]
+__all__ = ["evaluate", "normal_step", "lm_start"]
 
 
 @njit(cache=True, nogil=True)
@@ -129,9 +129,7 @@ def evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, cs, zo, 
         for a in range(3):
             r[a] = T[a, 3] - target[a, 3]  # F = p - p*
     elif res == POSE:
-        M = np.empty((4, 4))
-        act_inv(target, T, M)
-        log6(M, r)  # F = log6(T*^-1 T)
+        log6_act_inv(target, T, r)  # F = log6(T*^-1 T)
     else:
         for a in range(3):
             for c in range(4):
@@ -147,9 +145,10 @@ def _half_sq(r):
 
 
 @njit(cache=True, nogil=True)
-def _normal_step(J, r, lam, M, L, g, dq):
-    """g = J^T F, M = J^T J + lam I, dq = -M^-1 g by Cholesky (L its factor); returns |g|^2.
-    (M is positive definite: lam > 0; a NaN in J or F makes dq NaN, which the caller catches.)"""
+def normal_step(J, r, lam, M, L, g, dq):
+    """The LM step: g = J^T F, M = J^T J + lam I, dq = -M^-1 g by Cholesky (L its factor); returns |g|^2.
+    (M is positive definite when lam > 0; where it is not, or J or F hold a NaN, dq is NaN: the caller's
+    next |F| is then not finite.)"""
     n_res, nv = J.shape
     gg = 0.0
     for a in range(nv):
@@ -202,20 +201,22 @@ def lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv
     path length, patience, |F(q_out)|, position error (m), orientation error (rad; 0 unless pose_target)]."""
     nq, n = q0.size, path.shape[0]
     n_res = 3 if res == POSITION else (6 if res == POSE else 12)
+    # the start's arrays (few allocations: vectors are slices of one block, matrices pairs of one array)
     cs = np.empty((max(n, 1), 2))
     zo = np.empty((max(n, 1), 6))
     T = np.empty((4, 4))
-    r = np.empty(n_res)
-    r_new = np.empty(n_res)
-    J = np.zeros((n_res, nv))
-    J_new = np.zeros((n_res, nv))
-    q = q0.copy()
-    q_new = np.empty(nq)
-    best_q = q0.copy()
-    M = np.empty((nv, nv))
-    L = np.empty((nv, nv))
-    g = np.empty(nv)
-    dq = np.empty(nv)
+    Js = np.zeros((2, n_res, nv))  # J, J_new (the columns of joints off the path stay 0)
+    J, J_new = Js[0], Js[1]
+    ML = np.empty((2, nv, nv))
+    M, L = ML[0], ML[1]  # J^T J + lambda I, its Cholesky factor
+    vec = np.empty(2 * n_res + 3 * nq + 2 * nv)
+    r, r_new = vec[:n_res], vec[n_res:2 * n_res]
+    o = 2 * n_res
+    q, q_new, best_q = vec[o:o + nq], vec[o + nq:o + 2 * nq], vec[o + 2 * nq:o + 3 * nq]
+    o += 3 * nq
+    g, dq = vec[o:o + nv], vec[o + nv:o + 2 * nv]
+    q[:] = q0
+    best_q[:] = q0
     active = np.zeros(nv, dtype=np.bool_)
     tol2 = tol * tol
 
@@ -242,7 +243,7 @@ def lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv
         if 2.0 * f < tol2:
             message, converged, iterations, done = CONVERGED, True, it - 1, True
             break
-        gg = _normal_step(J, r, LM_W * (2.0 * f) + LM_MIN, M, L, g, dq)  # lambda = 0.01 |F|^2 + 1e-9
+        gg = normal_step(J, r, LM_W * (2.0 * f) + LM_MIN, M, L, g, dq)  # lambda = 0.01 |F|^2 + 1e-9
         if at_bound:
             for a in range(nv):
                 active[a] = False
@@ -302,10 +303,8 @@ def lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv
     stats[8] = math.sqrt(d)
     stats[9] = 0.0
     if pose_target:
-        M4 = np.empty((4, 4))
         e = np.empty(6)
-        act_inv(target, T, M4)
-        log6(M4, e)
+        log6_act_inv(target, T, e)
         stats[9] = math.sqrt(e[3] ** 2 + e[4] ** 2 + e[5] ** 2)
     q_out[:] = q
     stats[0] = 1.0 if converged else 0.0

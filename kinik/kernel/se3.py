@@ -28,7 +28,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["HALF_TURN_TOL", "act_inv", "jlog6", "jlog6_derivative", "log3", "log6", "pose_residual",
+__all__ = ["HALF_TURN_TOL", "act_inv", "jlog6", "jlog6_derivative", "log3", "log6", "log6_act_inv", "pose_residual",
            "pose_second_order"]
 
 _EPS = 2.220446049250313e-16  # float64 machine epsilon (Eigen's NumTraits<double>::epsilon())
@@ -261,6 +261,17 @@ def log6(M: np.ndarray, out6: np.ndarray) -> None:
     """out6 = log6(M) = [v; w] (m, rad), as `pinocchio.log6(pinocchio.SE3(M)).vector`."""
     R = _rot(M)
     p = (M[0, 3], M[1, 3], M[2, 3])
+    w, theta, st = _log3(R)
+    v = _log6_v(R, p, w, theta, st, math.cos(theta))
+    for i in range(3):
+        out6[i] = v[i]
+        out6[3 + i] = w[i]
+
+
+@njit(cache=True, nogil=True)
+def log6_act_inv(A: np.ndarray, B: np.ndarray, out6: np.ndarray) -> None:
+    """out6 = log6(A^-1 B) (m, rad), as `log6` of `act_inv(A, B)`, bit for bit, without the 4x4 in between."""
+    R, p = _act_inv_rp(A, B)
     w, theta, st = _log3(R)
     v = _log6_v(R, p, w, theta, st, math.cos(theta))
     for i in range(3):
