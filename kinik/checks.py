@@ -42,6 +42,9 @@ def solve_options(method: str, methods, tol, max_iter, restarts, timeout, rng) -
     method's default (100; 500 for newton-raphson)."""
     if method not in methods:
         raise UnknownNameError("method", method, methods)
+    if type(tol) is float and 0.0 < tol < math.inf and max_iter is None and type(restarts) is int and restarts >= 0 \
+            and timeout is None and rng is None:  # (the defaults' types, checked without calls)
+        return tol, (500 if method == "newton-raphson" else 100), restarts, None
     tol = positive_real(tol, "tol", "e.g. tol=1e-6")
     max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else count(max_iter, "max_iter", 1)
     restarts = count(restarts, "restarts", 0)

@@ -52,7 +52,7 @@ def target_matrix(target, check: bool = True) -> tuple[str, np.ndarray]:
     a float64 4x4 array comes back as it is, an SE3 as its homogeneous matrix (the compiled solve checks
     its target itself, with the same function); anything else is checked as usual."""
     if not check:
-        if type(target) is np.ndarray and target.shape == (4, 4) and target.dtype == np.float64:
+        if type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4):
             return "pose", target  # (the usual case: read, never written)
         if isinstance(target, pin.SE3):
             return "pose", target.homogeneous
@@ -64,8 +64,11 @@ def target_matrix(target, check: bool = True) -> tuple[str, np.ndarray]:
     return "pose", _checked_transform(arr)
 
 
+_FLOAT64 = np.dtype(np.float64)  # (a singleton: `dtype is _FLOAT64` is the cheap test)
+
+
 def _as_array(target) -> np.ndarray:
-    if type(target) is np.ndarray and target.dtype == np.float64 and target.shape == (4, 4):
+    if type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4):
         return target  # (the usual case: read, never written)
     try:
         if np.iscomplexobj(target):

@@ -140,8 +140,8 @@ class Robot:
             data = self._local.data = self.model.createData()
         return data
 
-    def cached(self, key: Hashable, build: Callable[[], object]):
-        """The value stored under `key`, built by `build()` the first time, once, under a lock
+    def cached(self, key: Hashable, build: Callable[..., object], *args):
+        """The value stored under `key`, built by `build(*args)` the first time, once, under a lock
         (seed tables, compiled kernels, locked arms: derived from this immutable robot, so never stale)."""
         try:
             return self._cache[key]
@@ -149,7 +149,7 @@ class Robot:
             pass
         with self._cache_lock:
             if key not in self._cache:
-                self._cache[key] = build()
+                self._cache[key] = build(*args)
             return self._cache[key]
 
     @property

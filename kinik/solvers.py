@@ -81,7 +81,7 @@ _LM_W, _LM_MIN = rules.LM_W, rules.LM_MIN  # Levenberg-Marquardt damping lambda 
 SEED_RESTARTS, PATIENT_SEEDS = rules.SEED_RESTARTS, rules.PATIENT_SEEDS
 
 
-@dataclass
+@dataclass(slots=True)
 class IKResult:
     """What `solve` returns; a failed solve returns its best iterate, it does not raise.
 
@@ -204,14 +204,17 @@ def solve(
     # ("pose", 4x4) or ("position", 3-vector); a pose is checked here, or by the kernel where it may run (below)
     checked = backend == "pinocchio" or bool(locked) or isinstance(residual, Residual)
     kind, T = target_matrix(target, check=checked)
-    res_name, frame = _residual_name(robot, kind, T, residual, frame)
+    if residual is None:  # (the usual case, without a call)
+        res_name = "pose" if kind == "pose" else "position"
+    else:
+        res_name, frame = _residual_name(robot, kind, T, residual, frame)
     if q0 is not None:
         q0 = np.clip(robot.check_q(q0, "q0"), robot.lower, robot.upper)  # a start outside the limits: projected
     record_path = bool(record_path)
 
     if not locked and backend != "pinocchio":
         fid = robot.frame_id(frame)
-        why = _kernel_refusal(robot, fid, constraints, residual)
+        why = None if constraints is None and residual is None else _kernel_refusal(robot, fid, constraints, residual)
         if why is None:
             compiled = kernel_arm(robot, fid)
             if type(compiled) is KernelArm:

@@ -10,7 +10,7 @@ import pytest
 import kinik
 from kinik.kernel.chain import build_chain
 from kinik.kernel.samples import frame_samples
-from kinik.kernel.solve import _best_in, _column_scores
+from kinik.kernel.solve import best_column, block, column_scores
 
 
 @pytest.mark.parametrize("name, ee", [("kinova_j2n6s300", None), ("panda", None), ("kinova", None),
@@ -54,10 +54,17 @@ def test_seed_table_rows_are_the_poses_of_its_samples():
 
 def test_column_scores_and_best_column_match_numpy():
     rng = np.random.default_rng(0)
-    rows = rng.standard_normal((16, 700)).astype(np.float32)
+    rows = rng.standard_normal((700, 16)).astype(np.float32)  # 700 samples, stored block by block
+    blocks = [(0, 100), (100, 400), (400, 401), (401, 700)]
+    tab = np.concatenate([rows[a:b].T.ravel() for a, b in blocks])
     v = rng.standard_normal(16).astype(np.float32)
+    np.testing.assert_array_equal(block(tab, 100, 400), rows[100:400].T)
     scores = np.empty(300, dtype=np.float32)
-    _column_scores(rows, 100, 400, v, scores)
-    np.testing.assert_allclose(scores, rows[:, 100:400].T.astype(np.float64) @ v, rtol=1e-5, atol=1e-5)
-    assert _best_in(rows, 100, 400, v) == 100 + int(np.argmax(rows[:, 100:400].T @ v))
-    assert _best_in(rows, 5, 6, v) == 5  # a one-sample block
+    column_scores(block(tab, 100, 400), v, scores)
+    np.testing.assert_allclose(scores, rows[100:400].astype(np.float64) @ v, rtol=1e-5, atol=1e-5)
+    assert best_column(block(tab, 100, 400), v) == int(np.argmax(rows[100:400] @ v))
+    assert best_column(block(tab, 400, 401), v) == 0  # a one-sample block
+    v0 = v.copy()
+    v0[[0, 5, 13, 14]] = 0.0  # rows with v_j = 0 are skipped: the same scores as with them
+    column_scores(block(tab, 100, 400), v0, scores)
+    np.testing.assert_allclose(scores, rows[100:400].astype(np.float64) @ v0, rtol=1e-5, atol=1e-5)

@@ -35,7 +35,10 @@ class KernelArm:
         sample_span = np.where(np.isfinite(hi), hi, np.pi) - sample_lower
         self._arrays = (c.kind, c.axis, c.placement, c.iq, c.iv, c.path, c.tool, robot.lower, robot.upper, vq, vv,
                         self.nv, sample_lower, sample_span)
-        self._plain = pack_arm(*self._arrays)  # (model_i, model_f) without a seed table
+        self._plain = (*pack_arm(*self._arrays), _NO_ROWS)  # (model_i, model_f, rows) without a seed table
+        self._seeded = None  # ... and with it (packed on first use: see packed)
+        self._no_q0 = np.zeros(self.nq)  # the q0 of a seeded solve (the kernel reads q0 only when not seeded, and never writes it)
+        self._out_size = out_size(self.nq, 0, 1)  # (the out array's length without constraints or a recorded path)
         self._no_path = np.zeros((0, self.nq))
         self._no_path.flags.writeable = False
 
@@ -43,14 +46,19 @@ class KernelArm:
         """(model_i, model_f, table rows) for the kernel: with the seed table's arrays when seeded (the table
         is built on first use: about 0.5 s)."""
         if not seeded:
-            return (*self._plain, _NO_ROWS)
-        return self.robot.cached(("packed seed table", self.frame_id), self._pack_table)
+            return self._plain
+        if self._seeded is None:  # (built once under the robot's lock; keeping it here saves the lookup)
+            self._seeded = self.robot.cached(("packed seed table", self.frame_id), self._pack_table)
+        return self._seeded
 
     def _pack_table(self):
         q, order, X, centres, bounds = self.robot.seed_table(self.frame_id).arrays()
         model_i, model_f = pack_arm(*self._arrays, table_q=q, order=order, bounds=bounds)
-        # the rows as columns (16 x (clusters + rows)): a query scores many samples an instruction (kernel.solve._column_scores)
-        return model_i, model_f, np.ascontiguousarray(np.concatenate([centres, X]).T, dtype=np.float32)
+        # the rows as columns, block by block (kernel.solve.block): the centres' (16 x clusters), then each
+        # cluster's (16 x its rows), each block's rows one after the other: a query scores many samples an
+        # instruction (kernel.solve.column_scores) and reads each block as one stretch of memory
+        blocks = [centres] + [X[a:b] for a, b in bounds.tolist()]
+        return model_i, model_f, np.concatenate([b.T.ravel() for b in blocks]).astype(np.float32)
 
     def solve(self, target: np.ndarray, pose_target: bool, residual: int, method: int, planes: np.ndarray,
               q0: np.ndarray | None, tol: float, max_iter: int, restarts: int, seed: int, record: bool,
@@ -62,8 +70,9 @@ class KernelArm:
         seeded = q0 is None
         model_i, model_f, tab = self.packed(seeded)
         if seeded:
-            q0 = np.zeros(self.nq)
-        out = np.empty(out_size(self.nq, planes.shape[0], max_iter + 1 if record else 1))
+            q0 = self._no_q0
+        m = planes.shape[0]
+        out = np.empty(self._out_size if m == 0 and not record else out_size(self.nq, m, max_iter + 1 if record else 1))
         if timeout is None:
             code = solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded, pose_target,
                                 tol, max_iter, restarts, seed, record, 0, restarts + 1)
@@ -87,9 +96,10 @@ class KernelArm:
         """(q, info as a list (see INFO), multipliers, path, errors) from solve's out; q and multipliers are
         views of out (a new array each call), the path and errors empty read-only arrays unless record."""
         nq = self.nq
-        info = out[nq + m:nq + m + N_INFO].tolist()  # (Python floats: cheaper to read than numpy scalars)
-        if not record:
-            return out[:nq], info, out[nq:nq + m], self._no_path, _NO_ERRORS
+        if not record:  # (one tolist of the short out: Python floats are cheaper to read than numpy scalars)
+            info = out.tolist()[nq + m:nq + m + N_INFO]
+            return out[:nq], info, (out[nq:nq + m] if m else _NO_MULTIPLIERS), self._no_path, _NO_ERRORS
+        info = out[nq + m:nq + m + N_INFO].tolist()
         rows = (len(out) - nq - m - N_INFO) // (2 * (nq + 1))
         n, k = int(info[INFO["path_length"]]), nq + m + N_INFO
         path = out[k:k + n * nq].reshape(n, nq).copy()
@@ -98,20 +108,22 @@ class KernelArm:
 
 
 # (writable like the real table's: numba compiles one version per writability)
-_NO_ROWS = np.zeros((16, 0), dtype=np.float32)  # no seed table
+_NO_ROWS = np.zeros(0, dtype=np.float32)  # no seed table
 _NO_ERRORS = np.zeros(0)  # (record_path=False: shared, read-only)
 _NO_ERRORS.flags.writeable = False
+_NO_MULTIPLIERS = _NO_ERRORS  # (no constraints)
 
 
 def kernel_arm(robot, frame_id: int) -> "KernelArm | str":
     """The robot's KernelArm for this frame, built once; or, where the kernel cannot take the model or
     its check against Pinocchio fails, the reason (a warning says it once: solves run on Pinocchio)."""
 
-    def build():
-        try:
-            return KernelArm(robot, frame_id)
-        except KernelError as err:
-            warnings.warn(f"kinik: robot {robot.name!r} solves on the Pinocchio path: {err}", RuntimeWarning, stacklevel=4)
-            return str(err)
+    return robot.cached(("kernel", frame_id), _build_kernel_arm, robot, frame_id)
 
-    return robot.cached(("kernel", frame_id), build)
+
+def _build_kernel_arm(robot, frame_id: int) -> "KernelArm | str":
+    try:
+        return KernelArm(robot, frame_id)
+    except KernelError as err:
+        warnings.warn(f"kinik: robot {robot.name!r} solves on the Pinocchio path: {err}", RuntimeWarning, stacklevel=4)
+        return str(err)

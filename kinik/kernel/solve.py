@@ -527,30 +527,41 @@ def seed_query(res, target, v):
 
 
 @njit(cache=True, nogil=True)
-def _column_scores(tab, a, b, v, scores):
-    """scores[i] = tab[:, a + i] . v for i < b - a: the table's columns a..b-1 (16 x N float32, one sample a
-    column) scored against v, in float32, summed over j in order. Column by column in the inner loop, so the
-    compiler runs it in SIMD lanes (16 float32s an instruction with AVX-512)."""
-    n = b - a
+def block(tab, a, b):
+    """Columns a..b-1 of the packed seed table (see solve_packed) as one (16, b - a) C-contiguous block:
+    the table is stored block by block (the centres', then each cluster's), so a query reads one stretch
+    of memory per block rather than 16 rows far apart."""
+    return tab[16 * a:16 * b].reshape((16, b - a))
+
+
+@njit(cache=True, nogil=True)
+def column_scores(blk, v, scores):
+    """scores[i] = blk[:, i] . v: the block's columns (samples) scored against v, in float32, summed over j
+    in order. Column by column in the inner loop, so the compiler runs it in SIMD lanes; rows with v_j = 0
+    are skipped (their terms are exact zeros: the same sums; a position query reads 4 rows of 16)."""
+    n = blk.shape[1]
     for i in range(n):
         scores[i] = 0.0
     for j in range(16):
-        row = tab[j, a:b]  # (a slice, indexed from 0: the loop vectorizes; row[a + i] would not, 16x slower)
         vj = v[j]
+        if vj == 0.0:
+            continue
+        row = blk[j]
         for i in range(n):
             scores[i] += row[i] * vj
 
 
 @njit(cache=True, nogil=True)
-def _best_in(tab, a, b, v):
-    """The column of tab[:, a:b] scoring best against v (see _column_scores)."""
-    scores = np.empty(b - a, dtype=np.float32)
-    _column_scores(tab, a, b, v, scores)
+def best_column(blk, v):
+    """The column of the block scoring best against v (see column_scores); the first of ties."""
+    n = blk.shape[1]
+    scores = np.empty(n, dtype=np.float32)
+    column_scores(blk, v, scores)
     best = 0
-    for i in range(1, b - a):
+    for i in range(1, n):
         if scores[i] > scores[best]:
             best = i
-    return a + best
+    return best
 
 
 @njit(cache=True, nogil=True)
@@ -580,7 +591,7 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
         for j in range(16):
             v32[j] = v[j]  # (float32, as kinik.seeds' query)
         scores32 = np.empty(n_clusters, dtype=np.float32)
-        _column_scores(tab, 0, n_clusters, v32, scores32)  # the centres: the table's first columns
+        column_scores(block(tab, 0, n_clusters), v32, scores32)  # the centres: the table's first block
         scores = np.empty(n_clusters)
         for c in range(n_clusters):
             scores[c] = -scores32[c]
@@ -597,7 +608,8 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
                     ranks = np.argsort(scores)  # clusters, best first
                     have_ranks = True
                 c = ranks[s]
-            row = _best_in(tab, n_clusters + table_bounds[c, 0], n_clusters + table_bounds[c, 1], v32) - n_clusters
+            a, b = table_bounds[c, 0], table_bounds[c, 1]
+            row = a + best_column(block(tab, n_clusters + a, n_clusters + b), v32)
             q_start[:] = table_q[table_order[row]]
             patient = s > SEED_RESTARTS
         else:
@@ -714,7 +726,8 @@ def solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method,
     """solve_one over packed arrays (see pack_arm), for the 4x4 target_in once checked (targets.rigid_transform:
     its rotation made orthonormal). info holds the best start's final errors.
     out = [q (nq) | multipliers (m) | info | best path (rows x nq) | its errors | current path | errors];
-    tab = the seed table's rows as columns, centres first (16, clusters + rows), float32 C-contiguous.
+    tab = the seed table's rows as columns (16 floats a sample: the centres, then the rows), float32, stored
+    block by block: the centres' block (16, clusters) row-major, then each cluster's (16, its rows) (see `block`).
     Returns 1 when the solve is over, 0 when starts remain (call again for them), or -code for a target
     rigid_transform refuses (code 1, 2 or 3: nothing solved)."""
     target = np.empty((4, 4))
