@@ -42,12 +42,10 @@ def solve_options(method: str, methods, tol, max_iter, restarts, timeout, rng) -
     method's default (100; 500 for newton-raphson)."""
     if method not in methods:
         raise UnknownNameError("method", method, methods)
-    if type(tol) is float and 0.0 < tol < math.inf and max_iter is None and type(restarts) is int and restarts >= 0 \
-            and timeout is None and rng is None:  # (the defaults' types, checked without calls)
-        return tol, (500 if method == "newton-raphson" else 100), restarts, None
     tol = positive_real(tol, "tol", "e.g. tol=1e-6")
     max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else count(max_iter, "max_iter", 1)
-    restarts = count(restarts, "restarts", 0)
+    if not (type(restarts) is int and restarts >= 0):  # (the usual case checked without a call)
+        restarts = count(restarts, "restarts", 0)
     if timeout is not None:
         timeout = positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.005, or None for no bound")
     if rng is not None and not isinstance(rng, np.random.Generator) and not is_int(rng):

@@ -204,17 +204,14 @@ def solve(
     # ("pose", 4x4) or ("position", 3-vector); a pose is checked here, or by the kernel where it may run (below)
     checked = backend == "pinocchio" or bool(locked) or isinstance(residual, Residual)
     kind, T = target_matrix(target, check=checked)
-    if residual is None:  # (the usual case, without a call)
-        res_name = "pose" if kind == "pose" else "position"
-    else:
-        res_name, frame = _residual_name(robot, kind, T, residual, frame)
+    res_name, frame = _residual_name(robot, kind, T, residual, frame)
     if q0 is not None:
         q0 = np.clip(robot.check_q(q0, "q0"), robot.lower, robot.upper)  # a start outside the limits: projected
     record_path = bool(record_path)
 
     if not locked and backend != "pinocchio":
         fid = robot.frame_id(frame)
-        why = None if constraints is None and residual is None else _kernel_refusal(robot, fid, constraints, residual)
+        why = _kernel_refusal(robot, fid, constraints, residual)
         if why is None:
             compiled = kernel_arm(robot, fid)
             if type(compiled) is KernelArm:
@@ -248,6 +245,8 @@ def solve(
 # ----------------------------------------------------------------------------- argument checks
 def _residual_name(robot: Robot, kind: str, T, residual, frame):
     """(residual name, frame) for this solve; a Residual object must be this robot's and aimed at T."""
+    if residual is None:  # (the usual case first)
+        return ("pose" if kind == "pose" else "position"), frame
     if isinstance(residual, Residual):
         if residual.robot is not robot and not (robot.parent is not None and residual.robot is robot.parent):
             raise InvalidInputError(f"residual {residual.name!r} was made for robot {residual.robot.name!r}, not "
@@ -267,8 +266,6 @@ def _residual_name(robot: Robot, kind: str, T, residual, frame):
             raise InvalidInputError(f"frame={frame!r} disagrees with the residual's frame "
                                     f"{residual.robot.frame_name(residual.frame_id)!r}")
         return residual.name, residual.robot.frame_name(residual.frame_id)
-    if residual is None:
-        return ("pose" if kind == "pose" else "position"), frame
     if not isinstance(residual, str) or residual not in RESIDUALS:
         raise UnknownNameError("residual", residual, RESIDUALS)
     if residual != "position" and kind != "pose":
@@ -279,6 +276,8 @@ def _residual_name(robot: Robot, kind: str, T, residual, frame):
 
 def _kernel_refusal(robot, fid: int, constraints, residual) -> str | None:
     """Why the kernel cannot take this solve of frame `fid` (None: it can)."""
+    if residual is None and constraints is None:  # (the usual case first)
+        return None
     if isinstance(residual, Residual) and type(residual) not in RESIDUALS.values():
         return f"the residual is a {type(residual).__name__}, not one of kinik's {', '.join(RESIDUALS)}"
     if constraints is None:

@@ -17,11 +17,16 @@ __all__ = [
     "REVOLUTE",
     "PRISMATIC",
     "CONTINUOUS",
+    "IDENTITY_3X4",
+    "joint_frame",
+    "rotated",
+    "frame_pose",
     "fk",
     "jacobian",
     "hessian",
     "integrate",
     "project",
+    "on_a_limit",
     "pushed_out",
     "position_residual",
     "matrix_residual",
@@ -33,6 +38,55 @@ __all__ = [
 REVOLUTE, PRISMATIC, CONTINUOUS = 0, 1, 2
 
 
+IDENTITY_3X4 = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)  #: the world's pose, a 3x4 12-tuple
+
+
+@njit(cache=True, nogil=True, inline="always")  # (inlined: the 12 scalars stay in registers)
+def joint_frame(P, placement, k):
+    """A = P X_k as a 12-tuple (3x4, row-major): joint k's frame at q = 0, from its parent's pose P
+    (a 12-tuple) and X_k = placement[k]."""
+    p00, p01, p02, p03, p10, p11, p12, p13, p20, p21, p22, p23 = P
+    x00, x01, x02, x03 = placement[k, 0, 0], placement[k, 0, 1], placement[k, 0, 2], placement[k, 0, 3]
+    x10, x11, x12, x13 = placement[k, 1, 0], placement[k, 1, 1], placement[k, 1, 2], placement[k, 1, 3]
+    x20, x21, x22, x23 = placement[k, 2, 0], placement[k, 2, 1], placement[k, 2, 2], placement[k, 2, 3]
+    return (p00 * x00 + p01 * x10 + p02 * x20, p00 * x01 + p01 * x11 + p02 * x21,
+            p00 * x02 + p01 * x12 + p02 * x22, p00 * x03 + p01 * x13 + p02 * x23 + p03,
+            p10 * x00 + p11 * x10 + p12 * x20, p10 * x01 + p11 * x11 + p12 * x21,
+            p10 * x02 + p11 * x12 + p12 * x22, p10 * x03 + p11 * x13 + p12 * x23 + p13,
+            p20 * x00 + p21 * x10 + p22 * x20, p20 * x01 + p21 * x11 + p22 * x21,
+            p20 * x02 + p21 * x12 + p22 * x22, p20 * x03 + p21 * x13 + p22 * x23 + p23)
+
+
+@njit(cache=True, nogil=True, inline="always")  # (inlined, like joint_frame)
+def rotated(A, ax, ay, az, c, s):
+    """A [R, 0] as a 12-tuple: the pose A (12-tuple) turned about its unit axis a by the angle of cosine c,
+    sine s; Rodrigues: R = c I + s [a]x + (1 - c) a a^T (the translation is unchanged)."""
+    a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23 = A
+    d = 1.0 - c
+    r00, r01, r02 = c + d * ax * ax, d * ax * ay - s * az, d * ax * az + s * ay
+    r10, r11, r12 = d * ay * ax + s * az, c + d * ay * ay, d * ay * az - s * ax
+    r20, r21, r22 = d * az * ax - s * ay, d * az * ay + s * ax, c + d * az * az
+    return (a00 * r00 + a01 * r10 + a02 * r20, a00 * r01 + a01 * r11 + a02 * r21, a00 * r02 + a01 * r12 + a02 * r22, a03,
+            a10 * r00 + a11 * r10 + a12 * r20, a10 * r01 + a11 * r11 + a12 * r21, a10 * r02 + a11 * r12 + a12 * r22, a13,
+            a20 * r00 + a21 * r10 + a22 * r20, a20 * r01 + a21 * r11 + a22 * r21, a20 * r02 + a21 * r12 + a22 * r22, a23)
+
+
+@njit(cache=True, nogil=True, inline="always")  # (inlined, like joint_frame)
+def frame_pose(P, tool, T):
+    """T (4x4) = P tool: the frame's pose from its joint's pose P (a 12-tuple)."""
+    p00, p01, p02, p03, p10, p11, p12, p13, p20, p21, p22, p23 = P
+    for c in range(4):
+        t0, t1, t2 = tool[0, c], tool[1, c], tool[2, c]
+        T[0, c] = p00 * t0 + p01 * t1 + p02 * t2
+        T[1, c] = p10 * t0 + p11 * t1 + p12 * t2
+        T[2, c] = p20 * t0 + p21 * t1 + p22 * t2
+        T[3, c] = 0.0
+    T[0, 3] += p03
+    T[1, 3] += p13
+    T[2, 3] += p23
+    T[3, 3] = 1.0
+
+
 @njit(cache=True, nogil=True)
 def fk(kind, axis, placement, iq, path, tool, q, oMi, T):
     """Pose of every joint on the path, oMi[k] = oMi[parent] placement[k] M_k(q), and of the frame, T = oMi[last] tool.
@@ -40,84 +94,30 @@ def fk(kind, axis, placement, iq, path, tool, q, oMi, T):
     M_k(q) is a rotation about axis a by t (revolute: t = q[iq]; continuous: (cos t, sin t) =
     q[iq], q[iq + 1], used as given) or a translation a x (prismatic, x = q[iq] in m).
     Only the rows oMi[k] of joints on the path are written. An empty path gives T = tool.
-    (The running pose is kept in scalars and the arrays indexed in place, not through views:
-    a view costs two reference-count updates, and this is the kernel's innermost loop.)
+    (The running pose is kept in scalars, as 12-tuples, and the arrays indexed in place, not through
+    views: a view costs two reference-count updates, and this is the kernel's innermost loop.)
     """
-    n = path.shape[0]
-    # P = the parent joint's pose (3 x 4 in scalars; the world, i.e. the identity, for the first joint)
-    p00, p01, p02, p03 = 1.0, 0.0, 0.0, 0.0
-    p10, p11, p12, p13 = 0.0, 1.0, 0.0, 0.0
-    p20, p21, p22, p23 = 0.0, 0.0, 1.0, 0.0
-    for i in range(n):
+    P = IDENTITY_3X4  # the parent joint's pose (the world for the first joint)
+    for i in range(path.shape[0]):
         k = path[i]
-        x00, x01, x02, x03 = placement[k, 0, 0], placement[k, 0, 1], placement[k, 0, 2], placement[k, 0, 3]
-        x10, x11, x12, x13 = placement[k, 1, 0], placement[k, 1, 1], placement[k, 1, 2], placement[k, 1, 3]
-        x20, x21, x22, x23 = placement[k, 2, 0], placement[k, 2, 1], placement[k, 2, 2], placement[k, 2, 3]
-        if i == 0:  # A = X
-            a00, a01, a02, a03 = x00, x01, x02, x03
-            a10, a11, a12, a13 = x10, x11, x12, x13
-            a20, a21, a22, a23 = x20, x21, x22, x23
-        else:  # A = P X
-            a00 = p00 * x00 + p01 * x10 + p02 * x20
-            a01 = p00 * x01 + p01 * x11 + p02 * x21
-            a02 = p00 * x02 + p01 * x12 + p02 * x22
-            a03 = p00 * x03 + p01 * x13 + p02 * x23 + p03
-            a10 = p10 * x00 + p11 * x10 + p12 * x20
-            a11 = p10 * x01 + p11 * x11 + p12 * x21
-            a12 = p10 * x02 + p11 * x12 + p12 * x22
-            a13 = p10 * x03 + p11 * x13 + p12 * x23 + p13
-            a20 = p20 * x00 + p21 * x10 + p22 * x20
-            a21 = p20 * x01 + p21 * x11 + p22 * x21
-            a22 = p20 * x02 + p21 * x12 + p22 * x22
-            a23 = p20 * x03 + p21 * x13 + p22 * x23 + p23
+        A = joint_frame(P, placement, k)  # A = P X
         ax, ay, az = axis[k, 0], axis[k, 1], axis[k, 2]
-        if kind[k] == PRISMATIC:
+        if kind[k] == PRISMATIC:  # A [I, a x]
+            a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23 = A
             x = q[iq[k]]
-            tx, ty, tz = ax * x, ay * x, az * x  # A <- A [I, a x]
-            a03 += a00 * tx + a01 * ty + a02 * tz
-            a13 += a10 * tx + a11 * ty + a12 * tz
-            a23 += a20 * tx + a21 * ty + a22 * tz
-            p00, p01, p02, p03 = a00, a01, a02, a03
-            p10, p11, p12, p13 = a10, a11, a12, a13
-            p20, p21, p22, p23 = a20, a21, a22, a23
+            tx, ty, tz = ax * x, ay * x, az * x
+            P = (a00, a01, a02, a03 + (a00 * tx + a01 * ty + a02 * tz),
+                 a10, a11, a12, a13 + (a10 * tx + a11 * ty + a12 * tz),
+                 a20, a21, a22, a23 + (a20 * tx + a21 * ty + a22 * tz))
+        elif kind[k] == CONTINUOUS:  # (cos t, sin t) as given
+            P = rotated(A, ax, ay, az, q[iq[k]], q[iq[k] + 1])
         else:
-            if kind[k] == CONTINUOUS:
-                c, s = q[iq[k]], q[iq[k] + 1]
-            else:
-                c, s = np.cos(q[iq[k]]), np.sin(q[iq[k]])
-            # Rodrigues: R = c I + s [a]x + (1 - c) a a^T
-            d = 1.0 - c
-            r00, r01, r02 = c + d * ax * ax, d * ax * ay - s * az, d * ax * az + s * ay
-            r10, r11, r12 = d * ay * ax + s * az, c + d * ay * ay, d * ay * az - s * ax
-            r20, r21, r22 = d * az * ax - s * ay, d * az * ay + s * ax, c + d * az * az
-            # A <- A [R, 0] (the translation is unchanged)
-            p00 = a00 * r00 + a01 * r10 + a02 * r20
-            p01 = a00 * r01 + a01 * r11 + a02 * r21
-            p02 = a00 * r02 + a01 * r12 + a02 * r22
-            p10 = a10 * r00 + a11 * r10 + a12 * r20
-            p11 = a10 * r01 + a11 * r11 + a12 * r21
-            p12 = a10 * r02 + a11 * r12 + a12 * r22
-            p20 = a20 * r00 + a21 * r10 + a22 * r20
-            p21 = a20 * r01 + a21 * r11 + a22 * r21
-            p22 = a20 * r02 + a21 * r12 + a22 * r22
-            p03, p13, p23 = a03, a13, a23
-        oMi[k, 0, 0], oMi[k, 0, 1], oMi[k, 0, 2], oMi[k, 0, 3] = p00, p01, p02, p03
-        oMi[k, 1, 0], oMi[k, 1, 1], oMi[k, 1, 2], oMi[k, 1, 3] = p10, p11, p12, p13
-        oMi[k, 2, 0], oMi[k, 2, 1], oMi[k, 2, 2], oMi[k, 2, 3] = p20, p21, p22, p23
+            P = rotated(A, ax, ay, az, np.cos(q[iq[k]]), np.sin(q[iq[k]]))
+        oMi[k, 0, 0], oMi[k, 0, 1], oMi[k, 0, 2], oMi[k, 0, 3] = P[0], P[1], P[2], P[3]
+        oMi[k, 1, 0], oMi[k, 1, 1], oMi[k, 1, 2], oMi[k, 1, 3] = P[4], P[5], P[6], P[7]
+        oMi[k, 2, 0], oMi[k, 2, 1], oMi[k, 2, 2], oMi[k, 2, 3] = P[8], P[9], P[10], P[11]
         oMi[k, 3, 0], oMi[k, 3, 1], oMi[k, 3, 2], oMi[k, 3, 3] = 0.0, 0.0, 0.0, 1.0
-    # T = oMi[last] tool (tool alone when no joint moves the frame: P is then the identity)
-    for c in range(4):
-        t0, t1, t2 = tool[0, c], tool[1, c], tool[2, c]
-        T[0, c] = p00 * t0 + p01 * t1 + p02 * t2
-        T[1, c] = p10 * t0 + p11 * t1 + p12 * t2
-        T[2, c] = p20 * t0 + p21 * t1 + p22 * t2
-    T[0, 3] += p03
-    T[1, 3] += p13
-    T[2, 3] += p23
-    T[3, 0] = 0.0
-    T[3, 1] = 0.0
-    T[3, 2] = 0.0
-    T[3, 3] = 1.0
+    frame_pose(P, tool, T)  # T = oMi[last] tool (tool alone when no joint moves the frame)
 
 
 @njit(cache=True, nogil=True)
@@ -242,6 +242,15 @@ def project(lower, upper, q):
             q[i] = upper[i]
             hit = True
     return hit
+
+
+@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
+def on_a_limit(q, lower, upper):
+    """Whether some entry of q is on (or beyond) its limit."""
+    for k in range(q.shape[0]):
+        if q[k] <= lower[k] or q[k] >= upper[k]:
+            return True
+    return False
 
 
 @njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)

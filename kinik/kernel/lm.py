@@ -22,12 +22,13 @@ import math
 import numpy as np
 from numba import njit
 
-from .kinematics import CONTINUOUS, PRISMATIC, integrate, project, pushed_out
+from .kinematics import (CONTINUOUS, IDENTITY_3X4, PRISMATIC, frame_pose, integrate, joint_frame, on_a_limit,
+                         project, pushed_out, rotated)
 from .linalg import unconstrained_step
 from .rules import CONVERGED, LM, LM_MIN, LM_W, LOCAL_MIN, MAX_ITER, NO_PROGRESS, NOT_FINITE, POSE, POSITION, ROSE
 from .se3 import log6_act_inv
 
-__all__ = ["evaluate", "normal_step", "lm_start"]
+__all__ = ["evaluate", "normal_step", "final_errors", "lm_start"]
 
 
 @njit(cache=True, nogil=True)
@@ -43,27 +44,11 @@ def evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, cs, zo, 
             cs[i, 0], cs[i, 1] = q[j], q[j + 1]
         elif kind[k] != PRISMATIC:
             cs[i, 0], cs[i, 1] = math.cos(q[j]), math.sin(q[j])
-    # P = the running pose (3 x 4 in scalars), from the identity
-    p00, p01, p02, p03 = 1.0, 0.0, 0.0, 0.0
-    p10, p11, p12, p13 = 0.0, 1.0, 0.0, 0.0
-    p20, p21, p22, p23 = 0.0, 0.0, 1.0, 0.0
+    P = IDENTITY_3X4  # the running pose (a 3x4 12-tuple, kinematics.joint_frame), from the world
     for i in range(n):
         k = path[i]
-        x00, x01, x02, x03 = placement[k, 0, 0], placement[k, 0, 1], placement[k, 0, 2], placement[k, 0, 3]
-        x10, x11, x12, x13 = placement[k, 1, 0], placement[k, 1, 1], placement[k, 1, 2], placement[k, 1, 3]
-        x20, x21, x22, x23 = placement[k, 2, 0], placement[k, 2, 1], placement[k, 2, 2], placement[k, 2, 3]
-        a00 = p00 * x00 + p01 * x10 + p02 * x20  # A = P X (the joint's frame at q = 0)
-        a01 = p00 * x01 + p01 * x11 + p02 * x21
-        a02 = p00 * x02 + p01 * x12 + p02 * x22
-        a03 = p00 * x03 + p01 * x13 + p02 * x23 + p03
-        a10 = p10 * x00 + p11 * x10 + p12 * x20
-        a11 = p10 * x01 + p11 * x11 + p12 * x21
-        a12 = p10 * x02 + p11 * x12 + p12 * x22
-        a13 = p10 * x03 + p11 * x13 + p12 * x23 + p13
-        a20 = p20 * x00 + p21 * x10 + p22 * x20
-        a21 = p20 * x01 + p21 * x11 + p22 * x21
-        a22 = p20 * x02 + p21 * x12 + p22 * x22
-        a23 = p20 * x03 + p21 * x13 + p22 * x23 + p23
+        A = joint_frame(P, placement, k)  # A = P X (the joint's frame at q = 0)
+        a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23 = A
         ax, ay, az = axis[k, 0], axis[k, 1], axis[k, 2]
         zx = a00 * ax + a01 * ay + a02 * az  # z = R_A a (the joint's motion leaves its axis and origin)
         zy = a10 * ax + a11 * ay + a12 * az
@@ -71,35 +56,10 @@ def evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, cs, zo, 
         zo[i, 0], zo[i, 1], zo[i, 2], zo[i, 3], zo[i, 4], zo[i, 5] = zx, zy, zz, a03, a13, a23
         if kind[k] == PRISMATIC:  # P = A [I, a x]
             x = q[iq[k]]
-            p00, p01, p02, p03 = a00, a01, a02, a03 + zx * x
-            p10, p11, p12, p13 = a10, a11, a12, a13 + zy * x
-            p20, p21, p22, p23 = a20, a21, a22, a23 + zz * x
-        else:  # P = A [R, 0], Rodrigues: R = c I + s [a]x + (1 - c) a a^T
-            c, s = cs[i, 0], cs[i, 1]
-            d = 1.0 - c
-            r00, r01, r02 = c + d * ax * ax, d * ax * ay - s * az, d * ax * az + s * ay
-            r10, r11, r12 = d * ay * ax + s * az, c + d * ay * ay, d * ay * az - s * ax
-            r20, r21, r22 = d * az * ax - s * ay, d * az * ay + s * ax, c + d * az * az
-            p00 = a00 * r00 + a01 * r10 + a02 * r20
-            p01 = a00 * r01 + a01 * r11 + a02 * r21
-            p02 = a00 * r02 + a01 * r12 + a02 * r22
-            p10 = a10 * r00 + a11 * r10 + a12 * r20
-            p11 = a10 * r01 + a11 * r11 + a12 * r21
-            p12 = a10 * r02 + a11 * r12 + a12 * r22
-            p20 = a20 * r00 + a21 * r10 + a22 * r20
-            p21 = a20 * r01 + a21 * r11 + a22 * r21
-            p22 = a20 * r02 + a21 * r12 + a22 * r22
-            p03, p13, p23 = a03, a13, a23
-    for c in range(4):  # T = P tool
-        t0, t1, t2 = tool[0, c], tool[1, c], tool[2, c]
-        T[0, c] = p00 * t0 + p01 * t1 + p02 * t2
-        T[1, c] = p10 * t0 + p11 * t1 + p12 * t2
-        T[2, c] = p20 * t0 + p21 * t1 + p22 * t2
-        T[3, c] = 0.0
-    T[0, 3] += p03
-    T[1, 3] += p13
-    T[2, 3] += p23
-    T[3, 3] = 1.0
+            P = (a00, a01, a02, a03 + zx * x, a10, a11, a12, a13 + zy * x, a20, a21, a22, a23 + zz * x)
+        else:  # P = A [R, 0]
+            P = rotated(A, ax, ay, az, cs[i, 0], cs[i, 1])
+    frame_pose(P, tool, T)  # T = P tool
     px, py, pz = T[0, 3], T[1, 3], T[2, 3]
     for i in range(n):  # the Jacobian's columns: revolute [z x (p - o); z], prismatic [z; 0] (world axes)
         k = path[i]
@@ -192,6 +152,22 @@ def normal_step(J, r, lam, M, L, g, dq):
 
 
 @njit(cache=True, nogil=True)
+def final_errors(T, target, f, pose_target, stats):
+    """A start's final errors at its returned q (T its frame's pose, f = |F|^2 / 2), into stats[7:10]:
+    |F|, |p - p*| (m) and, for a pose target, the angle of R^T R* (rad; else 0)."""
+    stats[7] = math.sqrt(2.0 * f)
+    d = 0.0
+    for a in range(3):
+        d += (T[a, 3] - target[a, 3]) ** 2
+    stats[8] = math.sqrt(d)
+    stats[9] = 0.0
+    if pose_target:
+        e = np.empty(6)
+        log6_act_inv(target, T, e)
+        stats[9] = math.sqrt(e[3] ** 2 + e[4] ** 2 + e[5] ** 2)
+
+
+@njit(cache=True, nogil=True)
 def lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, res, target, pose_target, q0,
              tol, max_iter, patience, rel, abandon, record, q_out, stats, path_buf, err_buf):
     """One LM start from q0 (the rules in the module's docstring; abandon: increases of f that end it, 0 never).
@@ -223,10 +199,7 @@ def lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv
     evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, cs, zo, T, r, J)
     f = _half_sq(r)  # f = |F|^2 / 2
     best_seen = f
-    at_bound = False
-    for k in range(nq):
-        if q[k] <= lower[k] or q[k] >= upper[k]:
-            at_bound = True
+    at_bound = on_a_limit(q, lower, upper)
     n_path = 0
     if record:
         path_buf[0, :] = q
@@ -295,17 +268,7 @@ def lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv
         q[:] = best_q
         f = best_seen
         evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, cs, zo, T, r, J)  # (its T, below)
-    # the final errors at the returned q: |F|, |p - p*| (m), for a pose target the angle of R^T R* (rad)
-    stats[7] = math.sqrt(2.0 * f)
-    d = 0.0
-    for a in range(3):
-        d += (T[a, 3] - target[a, 3]) ** 2
-    stats[8] = math.sqrt(d)
-    stats[9] = 0.0
-    if pose_target:
-        e = np.empty(6)
-        log6_act_inv(target, T, e)
-        stats[9] = math.sqrt(e[3] ** 2 + e[4] ** 2 + e[5] ** 2)
+    final_errors(T, target, f, pose_target, stats)
     q_out[:] = q
     stats[0] = 1.0 if converged else 0.0
     stats[1] = f

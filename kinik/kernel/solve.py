@@ -25,15 +25,15 @@ import numpy as np
 from numba import njit
 
 from .kinematics import (fk, hessian, integrate, jacobian, matrix_residual, matrix_second_order,
-                         position_residual, position_second_order, project, pushed_out)
+                         on_a_limit, position_residual, position_second_order, project, pushed_out)
 from .kkt import kkt_correction, kkt_step, multiplier_estimate
 from .linalg import unconstrained_step
-from .lm import lm_start
+from .lm import final_errors, lm_start
 from .rules import (ABANDON, ARMIJO_C, CONTRADICTORY, CONVERGED, CTOL, GN, INFO, KKT_POINT, LM, LOCAL_MIN, LS_FAILED,
                     MAX_HALVINGS, MAX_ITER, MAX_STEP, MESSAGES, N_INFO, NEWTON, NO_PROGRESS, NOT_FINITE, NR, OUT_OF_REACH,
                     PAPER_EPS, PATIENCE, PATIENCE_LM, PATIENCE_LM_RESTARTING, PATIENCE_NR, PATIENT_SEEDS, POSE, POSITION,
                     REL, REL_LM, REL_LM_RESTARTING, RESIDUAL_CODES, SEED_RESTARTS, STALL, STALLED_C)
-from .se3 import act_inv, log6, pose_residual, pose_second_order
+from .se3 import act_inv, log6_act_inv, pose_residual, pose_second_order
 from .targets import rigid_transform
 
 __all__ = ["solve_one", "solve_packed", "pack_arm", "unpack", "out_size", "random_configuration", "INFO", "N_INFO", "MESSAGES", "RESIDUAL_CODES"]
@@ -51,9 +51,7 @@ def _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, oMi, T,
         for i in range(3):
             r[i] = T[i, 3] - target[i, 3]  # F = p - p*
     elif res == POSE:
-        M = np.empty((4, 4))
-        act_inv(target, T, M)
-        log6(M, r)  # F = log6(T*^-1 T)
+        log6_act_inv(target, T, r)  # F = log6(T*^-1 T)
     else:
         for i in range(3):
             for j in range(4):
@@ -156,7 +154,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     # the start's arrays: views of one zeroed block (one allocation instead of two dozen)
     nj = max(kind.size, 1)
     ws = np.zeros(16 * nj + 16 + 6 * nv + 2 * n_res * (nv + 1) + 4 * nq + 3 * nv + 2 * nv * nv + 4 * m
-                  + 2 * m * nv + 8 + nv + 22)
+                  + 2 * m * nv + 8 + nv)
     o = 0
     oMi = ws[o:o + 16 * nj].reshape((nj, 4, 4))
     o += 16 * nj
@@ -196,8 +194,6 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     kkt_info = ws[o:o + 8]
     soc = ws[o + 8:o + 8 + nv]
     o += 8 + nv
-    errors = ws[o:o + 6]  # (a log6 and its 4x4 for the final errors)
-    M4 = ws[o + 6:o + 22].reshape((4, 4))
     active = np.zeros(nv, dtype=np.bool_)
     tol2 = tol * tol
     ctol = min(tol, CTOL)
@@ -206,10 +202,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     f = _half_sq(r)
     best_q[:] = q
     best_seen = f
-    at_bound = False
-    for k in range(nq):
-        if q[k] <= lower[k] or q[k] >= upper[k]:
-            at_bound = True
+    at_bound = on_a_limit(q, lower, upper)
     n_path = 0
     if record:
         path_buf[0, :] = q
@@ -417,18 +410,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
         q[:] = best_q
         f = best_seen
         fk(kind, axis, placement, iq, path, tool, q, oMi, T)  # (for the final errors below)
-    # the final errors, from the FK at q (every path above leaves oMi, T at the returned q):
-    # |F(q)|, |p - p*| (m) and, for a pose target, the angle of R^T R* (rad), |log3(R*^T R)|
-    stats[7] = np.sqrt(2.0 * f)
-    d = 0.0
-    for i in range(3):
-        d += (T[i, 3] - target[i, 3]) ** 2
-    stats[8] = np.sqrt(d)
-    stats[9] = 0.0
-    if pose_target:
-        act_inv(target, T, M4)
-        log6(M4, errors)
-        stats[9] = np.sqrt(errors[3] ** 2 + errors[4] ** 2 + errors[5] ** 2)
+    final_errors(T, target, f, pose_target, stats)  # (every path above leaves oMi, T at the returned q)
     q_out[:] = q
     for i in range(m):
         lam_out[i] = lam[i]
