@@ -28,7 +28,7 @@ from .linalg import unconstrained_step
 from .rules import CONVERGED, LM, LM_MIN, LM_W, LOCAL_MIN, MAX_ITER, NO_PROGRESS, NOT_FINITE, POSE, POSITION, ROSE
 from .se3 import log6_act_inv
 
-__all__ = ["evaluate", "normal_step", "final_errors", "lm_start"]
+__all__ = ["evaluate", "residual_value", "half_sq", "normal_step", "final_errors", "lm_start"]
 
 
 @njit(cache=True, nogil=True)
@@ -85,6 +85,12 @@ def evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, cs, zo, 
                 J[4 + c, col] = wz * Rx - wx * Rz
                 J[8 + c, col] = wx * Ry - wy * Rx
             J[3, col], J[7, col], J[11, col] = vx, vy, vz
+    residual_value(res, T, target, r)
+
+
+@njit(cache=True, nogil=True)
+def residual_value(res, T, target, r):
+    """r = F at the frame's pose T: position p - p* (m), pose log6(T*^-1 T), matrix the upper 3x4 of T - T*."""
     if res == POSITION:
         for a in range(3):
             r[a] = T[a, 3] - target[a, 3]  # F = p - p*
@@ -97,7 +103,8 @@ def evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, cs, zo, 
 
 
 @njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
-def _half_sq(r):
+def half_sq(r):
+    """f = |r|^2 / 2."""
     s = 0.0
     for x in r:
         s += x * x
@@ -197,7 +204,7 @@ def lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv
     tol2 = tol * tol
 
     evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, cs, zo, T, r, J)
-    f = _half_sq(r)  # f = |F|^2 / 2
+    f = half_sq(r)  # f = |F|^2 / 2
     best_seen = f
     at_bound = on_a_limit(q, lower, upper)
     n_path = 0
@@ -231,7 +238,7 @@ def lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv
         integrate(kind, iq, iv, q, dq, q_new)
         at_bound = project(lower, upper, q_new)
         evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q_new, cs, zo, T, r_new, J_new)
-        f_new = _half_sq(r_new)
+        f_new = half_sq(r_new)
         if not f_new < np.inf:  # NaN or inf: a singular step; back to q
             evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, cs, zo, T, r, J)
             message, iterations, done = NOT_FINITE, it - 1, True

@@ -28,12 +28,12 @@ from .kinematics import (fk, hessian, integrate, jacobian, matrix_residual, matr
                          on_a_limit, position_residual, position_second_order, project, pushed_out)
 from .kkt import kkt_correction, kkt_step, multiplier_estimate
 from .linalg import unconstrained_step
-from .lm import final_errors, lm_start
+from .lm import final_errors, half_sq, lm_start, residual_value
 from .rules import (ABANDON, ARMIJO_C, CONTRADICTORY, CONVERGED, CTOL, GN, INFO, KKT_POINT, LM, LOCAL_MIN, LS_FAILED,
                     MAX_HALVINGS, MAX_ITER, MAX_STEP, MESSAGES, N_INFO, NEWTON, NO_PROGRESS, NOT_FINITE, NR, OUT_OF_REACH,
                     PAPER_EPS, PATIENCE, PATIENCE_LM, PATIENCE_LM_RESTARTING, PATIENCE_NR, PATIENT_SEEDS, POSE, POSITION,
                     REL, REL_LM, REL_LM_RESTARTING, RESIDUAL_CODES, SEED_RESTARTS, STALL, STALLED_C)
-from .se3 import act_inv, log6_act_inv, pose_residual, pose_second_order
+from .se3 import act_inv, pose_residual, pose_second_order
 from .targets import rigid_transform
 
 __all__ = ["solve_one", "solve_packed", "pack_arm", "unpack", "out_size", "random_configuration", "INFO", "N_INFO", "MESSAGES", "RESIDUAL_CODES"]
@@ -47,15 +47,8 @@ def _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, oMi, T,
     fk(kind, axis, placement, iq, path, tool, q, oMi, T)
     if with_j:
         _jacobian_here(kind, axis, iv, path, oMi, T, res, target, Jw, r, J)
-    elif res == POSITION:
-        for i in range(3):
-            r[i] = T[i, 3] - target[i, 3]  # F = p - p*
-    elif res == POSE:
-        log6_act_inv(target, T, r)  # F = log6(T*^-1 T)
     else:
-        for i in range(3):
-            for j in range(4):
-                r[4 * i + j] = T[i, j] - target[i, j]  # F = upper 3x4 of T - T*
+        residual_value(res, T, target, r)
 
 
 @njit(cache=True, nogil=True)  # (a call, like _evaluate)
@@ -121,14 +114,6 @@ def _constraint_second_order(kind, axis, iv, path, oMi, T, planes, lam, S, nv):
                     h_jk += planes[i, a] * H[a, j, k]
                     h_kj += planes[i, a] * H[a, k, j]
                 S[j, k] += lam[i] * 0.5 * (h_jk + h_kj)
-
-
-@njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
-def _half_sq(r):
-    s = 0.0
-    for x in r:
-        s += x * x
-    return 0.5 * s
 
 
 @njit(cache=True, nogil=True, inline="always")  # (inlined: no call, no reference counts)
@@ -199,7 +184,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     ctol = min(tol, CTOL)
 
     _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, oMi, T, Jw, r, J, True)
-    f = _half_sq(r)
+    f = half_sq(r)
     best_q[:] = q
     best_seen = f
     at_bound = on_a_limit(q, lower, upper)
@@ -319,7 +304,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
                 _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q_new, oMi, T, Jw, r_new,
                           J_new, False)
                 _constraints(kind, axis, iv, path, oMi, T, planes, c_new, A, False, nv)
-                f_new = _half_sq(r_new)
+                f_new = half_sq(r_new)
                 if f_new + mu * _sum_abs(c_new) <= phi0 + ARMIJO_C * alpha * slope + slack:
                     accepted = True
                     break
@@ -329,7 +314,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
                     _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q_soc, oMi, T, Jw,
                               r_new, J_new, False)
                     _constraints(kind, axis, iv, path, oMi, T, planes, c_new, A, False, nv)
-                    f_soc = _half_sq(r_new)
+                    f_soc = half_sq(r_new)
                     if f_soc + mu * _sum_abs(c_new) <= phi0 + ARMIJO_C * slope + slack:
                         q_new[:] = q_soc
                         nb, f_new = nb_soc, f_soc
@@ -353,7 +338,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
                 nb = _step(kind, iq, iv, lower, upper, q, dq, alpha, q_new, scratch)
                 _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q_new, oMi, T, Jw, r_new,
                           J_new, False)
-                f_new = _half_sq(r_new)
+                f_new = half_sq(r_new)
                 if f_new <= f + ARMIJO_C * alpha * min(gdq, 0.0):
                     accepted = True
                     break
@@ -367,7 +352,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
             at_bound = _step(kind, iq, iv, lower, upper, q, dq, 1.0, q_new, scratch)
             _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q_new, oMi, T, Jw, r_new,
                       J_new, True)
-            f_new = _half_sq(r_new)
+            f_new = half_sq(r_new)
             if not f_new < np.inf:  # NaN or inf: a singular step
                 _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, oMi, T, Jw, r, J, True)
                 message, iterations, done = NOT_FINITE, it - 1, True
