@@ -42,7 +42,8 @@ def solve_options(method: str, methods, tol, max_iter, restarts, timeout, rng) -
     method's default (100; 500 for newton-raphson)."""
     if method not in methods:
         raise UnknownNameError("method", method, methods)
-    tol = positive_real(tol, "tol", "e.g. tol=1e-6")
+    if not (type(tol) is float and 0.0 < tol < math.inf):  # (the usual case checked without a call)
+        tol = positive_real(tol, "tol", "e.g. tol=1e-6")
     max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else count(max_iter, "max_iter", 1)
     if not (type(restarts) is int and restarts >= 0):  # (the usual case checked without a call)
         restarts = count(restarts, "restarts", 0)

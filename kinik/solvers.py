@@ -211,12 +211,14 @@ def solve(
 
     if not locked and backend != "pinocchio":
         fid = robot.frame_id(frame)
-        why = _kernel_refusal(robot, fid, constraints, residual)
+        plain = residual is None and constraints is None  # (the usual case: nothing the kernel could refuse)
+        why = None if plain else _kernel_refusal(robot, fid, constraints, residual)
         if why is None:
             compiled = kernel_arm(robot, fid)
             if type(compiled) is KernelArm:
-                return _solve_compiled(robot, compiled, kind, T, q0, _planes(robot, constraints, frame), start_time,
-                                       method, res_name, tol, max_iter, restarts, timeout, rng, record_path)
+                planes = _NO_PLANES if plain else _planes(robot, constraints, frame)
+                return _solve_compiled(compiled, kind, T, q0, planes, start_time, method, res_name, tol, max_iter,
+                                       restarts, timeout, rng, record_path)
             why = compiled  # the model cannot be compiled: the reason
         if backend == "compiled":
             raise KernelError(f"the compiled kernel cannot run this solve: {why}; use backend='auto' or 'pinocchio'")
@@ -276,8 +278,6 @@ def _residual_name(robot: Robot, kind: str, T, residual, frame):
 
 def _kernel_refusal(robot, fid: int, constraints, residual) -> str | None:
     """Why the kernel cannot take this solve of frame `fid` (None: it can)."""
-    if residual is None and constraints is None:  # (the usual case first)
-        return None
     if isinstance(residual, Residual) and type(residual) not in RESIDUALS.values():
         return f"the residual is a {type(residual).__name__}, not one of kinik's {', '.join(RESIDUALS)}"
     if constraints is None:
@@ -326,13 +326,12 @@ def locked_arm(robot: Robot, locked: Mapping) -> Robot:
 
 
 # ----------------------------------------------------------------------------- the compiled path
-def _solve_compiled(robot: Robot, compiled: KernelArm, kind, T, q0, planes, start_time, method, residual, tol,
-                    max_iter, restarts, timeout, rng, record_path) -> IKResult:
+def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method, residual, tol, max_iter, restarts,
+                    timeout, rng, record_path) -> IKResult:
     pose = kind == "pose"
-    out, timed_out = compiled.solve(
+    q, info, multipliers, path, errors, timed_out = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
         max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout)
-    q, info, multipliers, path, errors = compiled.unpack_out(out, planes.shape[0], record_path)
     converged, _, iterations, code, starts, total, violation, position_error, orientation_error, error, _, patience = info
     message = rules.MESSAGES[int(code)]
     if not (converged and starts == 1):  # (the usual case needs no rewording)
