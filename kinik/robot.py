@@ -404,11 +404,12 @@ class Robot:
     # ------------------------------------------------------------- IK support
     def seed_table(self, frame: str | int | None = None):
         """The `kinik.seeds.SeedTable` of this robot and frame: FK samples for IK starts
-        (100,000 samples, built on first use, about 0.5 s and 14 MB, then kept on this object)."""
-        from .seeds import SeedTable  # seeds imports this module
+        (100,000 samples, 14 MB, kept on this object; built on first use, about 0.5 s, and kept on disk
+        for the next process: see `kinik.seeds.default_table`)."""
+        from .seeds import default_table  # seeds imports this module
 
         fid = self.frame_id(frame)
-        return self.cached(("seed table", fid), lambda: SeedTable(self, fid))
+        return self.cached(("seed table", fid), default_table, self, fid)
 
     # ---------------------------------------------------------------- locking
     def lock(self, joints: Mapping[str | int, float], name: str | None = None) -> "Robot":

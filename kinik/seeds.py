@@ -24,14 +24,19 @@ iterations from the target, 20,000 at 5.
 
 from __future__ import annotations
 
+import hashlib
+import os
+import zipfile
+from pathlib import Path
 from typing import Iterator
 
+import numba
 import numpy as np
 import pinocchio as pin
 
 from .robot import Robot
 
-__all__ = ["SeedTable"]
+__all__ = ["SeedTable", "cache_dir", "default_table"]
 
 _ROTATION = np.array([1, 1, 1, 0] * 3 + [0] * 4, bool)  # the rotation entries of a flattened 4x4 pose
 _POSITION = np.array([0, 0, 0, 1] * 3 + [0] * 4, bool)  # ... and the translation entries
@@ -129,8 +134,41 @@ class SeedTable:
         kept = counts > 0  # (samples that all share one pose, e.g. a frame fixed to the base, leave clusters empty)
         self._centres = X[centres][kept]
         self._centres[:, 12] = 0.0  # clusters are chosen by pose alone
-        self._clusters = [(a, b) for a, b, k in zip(np.r_[0, ends[:-1]].tolist(), ends.tolist(), kept) if k]
+        self._set_clusters(np.stack([np.r_[0, ends[:-1]], ends], axis=1)[kept])
+
+    def _set_clusters(self, bounds: np.ndarray) -> None:
+        self._clusters = [(a, b) for a, b in bounds.tolist()]  # each cluster's first and last-plus-one row
         self._blocks = [self._X[a:b] for a, b in self._clusters]  # views, one per cluster
+
+    # ------------------------------------------------------------- stored on disk
+    _ARRAYS = ("q", "log_manipulability", "limit_margin", "_X", "_order", "_centres")
+
+    def save(self, path: str | Path) -> None:
+        """Write the table to `path` (numpy's .npz); `SeedTable.load` reads it back, the same bit for bit."""
+        arrays = {name.lstrip("_"): getattr(self, name) for name in self._ARRAYS}
+        np.savez(path, bounds=np.array(self._clusters, dtype=np.int64).reshape(-1, 2),
+                 weights=np.array([self.w, self.m, self.l]), **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "SeedTable":
+        """The table `save` wrote to `path` (FileNotFoundError if there is none; ValueError if it is not one)."""
+        table = cls.__new__(cls)
+        try:
+            with np.load(path) as f:
+                for name in cls._ARRAYS:
+                    setattr(table, name, f[name.lstrip("_")])
+                bounds, (table.w, table.m, table.l) = f["bounds"], f["weights"].tolist()
+        except (KeyError, ValueError, OSError, zipfile.BadZipFile) as err:
+            if isinstance(err, FileNotFoundError):
+                raise
+            raise ValueError(f"{path} is not a kinik seed table ({err}); delete it, or write one with SeedTable.save") from None
+        n = len(table.q)
+        if not (table._X.shape == (n, 16) and table._order.shape == (n,) and bounds.ndim == 2
+                and bounds.shape[1:] == (2,) and table._centres.shape == (len(bounds), 16)
+                and (n == 0 or bounds.max() <= n)):
+            raise ValueError(f"{path} holds inconsistent seed-table arrays; delete it")
+        table._set_clusters(bounds)
+        return table
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """What a compiled query needs, read-only: (q (n, nq), order (n,): the sample of each row,
@@ -181,3 +219,51 @@ class SeedTable:
         v[_POSITION] = target
         v[15] = 1.0
         return v
+
+
+# ----------------------------------------------------------------------------- the disk cache
+def cache_dir() -> Path | None:
+    """Where a robot's default seed tables are kept between processes: $KINIK_CACHE_DIR, else
+    $XDG_CACHE_HOME/kinik (default ~/.cache/kinik); None (no disk cache) when KINIK_CACHE_DIR is set empty."""
+    own = os.environ.get("KINIK_CACHE_DIR")
+    if own is not None:
+        return Path(own) if own else None
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "kinik"
+
+
+def default_table(robot: Robot, frame: str | int | None = None) -> SeedTable:
+    """`SeedTable(robot, frame)` (the defaults): read from the disk cache (`cache_dir`) when it holds the table of
+    this very model, limits, frame and kinik source, else built (about 0.5 s) and stored there. A cache that
+    cannot be read or written is rebuilt or skipped, never an error."""
+    folder = cache_dir()
+    fid = robot.frame_id(frame)
+    if folder is None:
+        return SeedTable(robot, fid)
+    path = folder / "seed-tables" / f"{_table_key(robot, fid)}.npz"
+    try:
+        table = SeedTable.load(path)
+        if table.q.shape[1:] == (robot.nq,):
+            return table
+    except (OSError, ValueError):  # none yet, or unreadable: build it
+        pass
+    table = SeedTable(robot, fid)
+    try:  # (written beside, then renamed: a reader never sees half a file)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        part = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")
+        table.save(part)
+        os.replace(part, path)
+    except OSError:
+        pass
+    return table
+
+
+def _table_key(robot: Robot, fid: int) -> str:
+    """A digest of everything the default table depends on: the model (Pinocchio's serialisation: joints,
+    placements, frames), the limits, the frame, kinik's source, numpy's and numba's versions."""
+    h = hashlib.sha256(b"kinik seed table 1")
+    for name in sorted(Path(__file__).parent.rglob("*.py")):
+        h.update(name.read_bytes())
+    h.update(f"{np.__version__} {numba.__version__} {fid}".encode())
+    h.update(robot.model.saveToString().encode())
+    h.update(np.ascontiguousarray(robot.lower).tobytes() + np.ascontiguousarray(robot.upper).tobytes())
+    return h.hexdigest()[:32]
