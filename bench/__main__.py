@@ -4,7 +4,8 @@ python -m bench readme [--results DIR]   (quote results/*.md in bench/README.md)
 python -m bench methods | iterations | spread ...   (kinik's methods x residuals; see bench/README.md)
 python -m bench batch [--robot NAME] [-n N] [--runs R] [--peers rtb,tracik,torch] [--out DIR]
 python -m bench batch --memory [-n 1000000]   (peak RSS of solve_many, in a subprocess)
-python -m bench threads [--robot NAME] [-n N] [--rounds R] [--out DIR]   (1 vs 2 threads on one Robot)"""
+python -m bench threads [--robot NAME] [-n N] [--rounds R] [--out DIR]   (1 vs 2 threads on one Robot)
+python -m bench first [--robot NAME] [--runs R] [--caches warm|table|cold] [--python EXE] [--out DIR]   (a fresh process's first solve)"""
 
 from __future__ import annotations
 
@@ -68,6 +69,19 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--out", default="bench/results", help="folder for threads_{robot}.json / .md ('' for none)")
         a = p.parse_args(argv[1:])
         run_threads(a.robot, n=a.n, rounds=a.rounds, seed=a.seed, out=a.out or None)
+        return 0
+    if argv[:1] == ["first"]:
+        from .first import run_first
+
+        p = argparse.ArgumentParser(prog="python -m bench first", description="The first solve in a fresh process.")
+        p.add_argument("--robot", default="kinova_j2n6s300")
+        p.add_argument("--runs", type=int, default=5)
+        p.add_argument("--caches", choices=("warm", "table", "cold"), default="warm",
+                       help="warm: kernel and seed table on disk; table: the table built; cold: nothing on disk")
+        p.add_argument("--python", default=None, help="the interpreter to time (default: this one)")
+        p.add_argument("--out", default="bench/results", help="folder for first_{caches}.json / .md ('' for none)")
+        a = p.parse_args(argv[1:])
+        run_first(a.robot, runs=a.runs, caches=a.caches, python=a.python, out=a.out or None)
         return 0
     if argv[:1] == ["readme"]:
         p = argparse.ArgumentParser(prog="python -m bench readme", description="Quote results/*.md in bench/README.md.")

@@ -282,4 +282,22 @@ def test_threads_command_compares_one_and_two_threads(tmp_path):
     assert res["answers_equal"] is True and res["n"] == 20 and len(res["ratio"]) == 2
     for ratio, one, two in zip(res["ratio"], res["one_thread_us"], res["two_threads_us"]):
         assert ratio == pytest.approx(one / two)
+    # the machine's own 2-thread ratio (the control) and solve_many's, measured in the same rounds
+    assert len(res["control_ratio"]) == len(res["solve_many_ratio"]) == 2
+    assert all(0.2 < x < 5 for x in res["control_ratio"] + res["solve_many_ratio"])
     assert "2 threads / 1 thread" in (tmp_path / "threads_kinova_j2n6s300.md").read_text()
+
+
+def test_first_command_times_fresh_processes(tmp_path):
+    """`python -m bench first`: each run is a new interpreter; the table-building mode gives every run an
+    empty seed-table cache of its own (so each run builds the table), and the steps add up."""
+    assert main(["first", "--runs", "2", "--caches", "table", "--out", str(tmp_path)]) == 0
+    res = json.loads((tmp_path / "first_table.json").read_text())
+    assert res["caches"] == "table" and len(res["runs"]) == 2
+    for run in res["runs"]:
+        assert run["success"] is True and run["backend"] == "compiled"
+        assert run["import_s"] > 0 and run["first_solve_s"] > run["second_solve_us"] * 1e-6 > 0
+    assert "first `kinik.solve`" in (tmp_path / "first_table.md").read_text()
+    with pytest.raises(ValueError, match="caches must be"):
+        from bench.first import run_first
+        run_first(caches="hot", out=None)
