@@ -2,7 +2,7 @@
 
 Built from a Pinocchio model and checked against Pinocchio when built (`chain.py`);
 everything here is a plain function of numpy arrays, compiled with
-``@njit(cache=True, nogil=True)``, with no state of its own.
+``@njit(cache=True, nogil=True, error_model="numpy")``, with no state of its own.
 
 Conventions shared by the modules (all float64 / int64, C-contiguous):
 

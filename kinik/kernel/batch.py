@@ -29,7 +29,7 @@ _MIX2 = np.uint64(0x94D049BB133111EB)
 _MASK = (1 << 64) - 1
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def row_seed(seed, index):
     """Row `index`'s stream seed: splitmix64's output for the state seed + (index + 1) * golden (mod 2^64),
     its top 63 bits (an int64: the kernel's seed argument, and any Python int a user passes to kinik.solve)."""
@@ -53,7 +53,7 @@ def work_size(nq: int) -> int:
     return nq + N_INFO + 2 * (nq + 1)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def solve_rows(model_i, model_f, tab, poses, points, q0s, rows, first_index, res, method, seeded, pose_target, tol,
                max_iter, restarts, seed, first_start, last_start, work, done,
                q_out, success, iterations, iterations_total, starts, status, error, position_error,
@@ -101,7 +101,7 @@ def solve_rows(model_i, model_f, tab, poses, points, q0s, rows, first_index, res
         orientation_error[r] = info[8]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def check_poses(A, out):
     """out[i] = A[i] with its rotation made orthonormal, for each 4x4 row; returns (first bad row, its
     code) with the codes of targets.rigid_transform (1 NaN/inf, 2 last row, 3 not a rotation), or (-1, 0)."""

@@ -87,7 +87,7 @@ def frame_pose(P, tool, T):
     T[3, 3] = 1.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def fk(kind, axis, placement, iq, path, tool, q, oMi, T):
     """Pose of every joint on the path, oMi[k] = oMi[parent] placement[k] M_k(q), and of the frame, T = oMi[last] tool.
 
@@ -120,7 +120,7 @@ def fk(kind, axis, placement, iq, path, tool, q, oMi, T):
     frame_pose(P, tool, T)  # T = oMi[last] tool (tool alone when no joint moves the frame)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def jacobian(kind, axis, iv, path, oMi, T, local, J):
     """Frame Jacobian J (6 x nv, rows [v; w]) from `fk`'s oMi and T.
 
@@ -156,7 +156,7 @@ def jacobian(kind, axis, iv, path, oMi, T, local, J):
             J[3, col], J[4, col], J[5, col] = wx, wy, wz
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def hessian(kind, axis, iv, path, oMi, T, J_lwa, local, H):
     """Kinematic Hessian H (6 x nv x nv), H[:, j, k] = d(column j of J)/dq_k, from the
     LOCAL_WORLD_ALIGNED Jacobian J_lwa (columns [v_j; w_j]) alone.
@@ -208,7 +208,7 @@ def hessian(kind, axis, iv, path, oMi, T, J_lwa, local, H):
                 H[3, cj, ck], H[4, cj, ck], H[5, cj, ck] = hwx, hwy, hwz
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def integrate(kind, iq, iv, q, dq, out):
     """out = pinocchio.integrate(model, q, dq) for every joint of the chain (out may be q).
 
@@ -228,7 +228,7 @@ def integrate(kind, iq, iv, q, dq, out):
             out[i] = q[i] + dq[v]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def project(lower, upper, q):
     """Clip q in place to [lower, upper] (the model's position limits); True if any entry
     is on or beyond a limit. Continuous joints' (cos, sin) entries have Pinocchio's limits
@@ -266,7 +266,7 @@ def pushed_out(q, dq, lower, upper, vq, vv, mask):
     return any_
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def position_residual(T, p_target, J_lwa, r, Jr):
     """Position residual F = p - p* (3, m) into r and its Jacobian dF/dq = J_lwa[:3] into Jr (3 x nv)."""
     for a in range(3):
@@ -275,7 +275,7 @@ def position_residual(T, p_target, J_lwa, r, Jr):
             Jr[a, j] = J_lwa[a, j]  # dp/dq
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def matrix_residual(T, T_target, J_lwa, r, Jr):
     """Matrix residual F = the upper 3x4 of T - T*, row by row (12), into r; dF/dq (12 x nv) into Jr.
 
@@ -295,7 +295,7 @@ def matrix_residual(T, T_target, J_lwa, r, Jr):
         Jr[3, j], Jr[7, j], Jr[11, j] = J_lwa[0, j], J_lwa[1, j], J_lwa[2, j]  # dp/dq_j = v_j
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def position_second_order(r, H_lwa, S):
     """S = sum_i F_i d2p_i/dq2 (nv x nv) for the position residual F = r (H_lwa's rows 0-2 are d2p/dq2)."""
     nv = S.shape[0]
@@ -304,7 +304,7 @@ def position_second_order(r, H_lwa, S):
             S[j, k] = r[0] * H_lwa[0, j, k] + r[1] * H_lwa[1, j, k] + r[2] * H_lwa[2, j, k]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def matrix_second_order(r, T, J_lwa, H_lwa, S):
     """S = sum_i F_i d2F_i/dq2 (nv x nv) for the matrix residual F = r (12), symmetrised, as
     kinik.residuals.MatrixResidual.second_order.

@@ -46,7 +46,7 @@ RANK = 6  # rank of A over the free joints
 INFO_SIZE = 7
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def multiplier_estimate(A, g, out) -> None:
     """out = argmin_lambda |g + A^T lambda| = -(A^T)^+ g (rcond 1e-10), A m x nv, out m:
     kinik.solvers._multiplier_estimate."""
@@ -60,7 +60,7 @@ def multiplier_estimate(A, g, out) -> None:
         out[i] = -out[i]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def kkt_correction(corr, c_new, out) -> None:
     """out = corr c_new: the second-order correction -A_f^+ c_new (nv) of the last kkt_step
     (corr = its out_corr, nv x m)."""
@@ -72,7 +72,7 @@ def kkt_correction(corr, c_new, out) -> None:
         out[i] = t
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _norm(x) -> float:
     t = 0.0
     for i in range(x.size):
@@ -80,7 +80,7 @@ def _norm(x) -> float:
     return math.sqrt(t)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def kkt_step(M, g, c, A, q, lower, upper, qi, vi, method, frozen_mask, rho, out_dq, out_lam, out_info,
              out_corr) -> None:
     """One KKT step at q: kinik.solvers._kkt_step.

@@ -31,7 +31,7 @@ from .se3 import log6_act_inv
 __all__ = ["evaluate", "residual_value", "half_sq", "normal_step", "final_errors", "lm_start"]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, cs, zo, T, r, J):
     """T = the frame's pose at q, r = F(q) and J = its LM Jacobian (position: dp/dq; pose: J_local;
     matrix: d vec(T - T*)/dq). Only the columns of joints on the path are written (the others stay
@@ -88,7 +88,7 @@ def evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, cs, zo, 
     residual_value(res, T, target, r)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def residual_value(res, T, target, r):
     """r = F at the frame's pose T: position p - p* (m), pose log6(T*^-1 T), matrix the upper 3x4 of T - T*."""
     if res == POSITION:
@@ -111,7 +111,7 @@ def half_sq(r):
     return 0.5 * s
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def normal_step(J, r, lam, M, L, g, dq):
     """The LM step: g = J^T F, M = J^T J + lam I, dq = -M^-1 g by Cholesky (L its factor); returns |g|^2.
     (M is positive definite when lam > 0; where it is not, or J or F hold a NaN, dq is NaN: the caller's
@@ -158,10 +158,10 @@ def normal_step(J, r, lam, M, L, g, dq):
     return gg
 
 
-@njit(cache=True, nogil=True)
-def final_errors(T, target, f, pose_target, stats):
+@njit(cache=True, nogil=True, error_model="numpy")
+def final_errors(T, target, f, pose_target, stats, e):
     """A start's final errors at its returned q (T its frame's pose, f = |F|^2 / 2), into stats[7:10]:
-    |F|, |p - p*| (m) and, for a pose target, the angle of R^T R* (rad; else 0)."""
+    |F|, |p - p*| (m) and, for a pose target, the angle of R^T R* (rad; else 0); e: 6 floats of scratch."""
     stats[7] = math.sqrt(2.0 * f)
     d = 0.0
     for a in range(3):
@@ -169,12 +169,11 @@ def final_errors(T, target, f, pose_target, stats):
     stats[8] = math.sqrt(d)
     stats[9] = 0.0
     if pose_target:
-        e = np.empty(6)
         log6_act_inv(target, T, e)
         stats[9] = math.sqrt(e[3] ** 2 + e[4] ** 2 + e[5] ** 2)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, res, target, pose_target, q0,
              tol, max_iter, patience, rel, abandon, record, q_out, stats, path_buf, err_buf):
     """One LM start from q0 (the rules in the module's docstring; abandon: increases of f that end it, 0 never).
@@ -184,20 +183,26 @@ def lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv
     path length, patience, |F(q_out)|, position error (m), orientation error (rad; 0 unless pose_target)]."""
     nq, n = q0.size, path.shape[0]
     n_res = 3 if res == POSITION else (6 if res == POSE else 12)
-    # the start's arrays (few allocations: vectors are slices of one block, matrices pairs of one array)
-    cs = np.empty((max(n, 1), 2))
-    zo = np.empty((max(n, 1), 6))
-    T = np.empty((4, 4))
-    Js = np.zeros((2, n_res, nv))  # J, J_new (the columns of joints off the path stay 0)
+    # the start's arrays: views of one zeroed block (one allocation; J's columns of joints off the path stay 0)
+    nj = max(n, 1)
+    ws = np.zeros(8 * nj + 16 + 6 + 2 * n_res * (nv + 1) + 2 * nv * nv + 3 * nq + 2 * nv)
+    cs = ws[:2 * nj].reshape((nj, 2))
+    zo = ws[2 * nj:8 * nj].reshape((nj, 6))
+    o = 8 * nj
+    T = ws[o:o + 16].reshape((4, 4))
+    e = ws[o + 16:o + 22]  # (final_errors' scratch)
+    o += 22
+    Js = ws[o:o + 2 * n_res * nv].reshape((2, n_res, nv))
     J, J_new = Js[0], Js[1]
-    ML = np.empty((2, nv, nv))
+    o += 2 * n_res * nv
+    ML = ws[o:o + 2 * nv * nv].reshape((2, nv, nv))
     M, L = ML[0], ML[1]  # J^T J + lambda I, its Cholesky factor
-    vec = np.empty(2 * n_res + 3 * nq + 2 * nv)
-    r, r_new = vec[:n_res], vec[n_res:2 * n_res]
-    o = 2 * n_res
-    q, q_new, best_q = vec[o:o + nq], vec[o + nq:o + 2 * nq], vec[o + 2 * nq:o + 3 * nq]
+    o += 2 * nv * nv
+    r, r_new = ws[o:o + n_res], ws[o + n_res:o + 2 * n_res]
+    o += 2 * n_res
+    q, q_new, best_q = ws[o:o + nq], ws[o + nq:o + 2 * nq], ws[o + 2 * nq:o + 3 * nq]
     o += 3 * nq
-    g, dq = vec[o:o + nv], vec[o + nv:o + 2 * nv]
+    g, dq = ws[o:o + nv], ws[o + nv:o + 2 * nv]
     q[:] = q0
     best_q[:] = q0
     active = np.zeros(nv, dtype=np.bool_)
@@ -275,7 +280,7 @@ def lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv
         q[:] = best_q
         f = best_seen
         evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, cs, zo, T, r, J)  # (its T, below)
-    final_errors(T, target, f, pose_target, stats)
+    final_errors(T, target, f, pose_target, stats, e)
     q_out[:] = q
     stats[0] = 1.0 if converged else 0.0
     stats[1] = f

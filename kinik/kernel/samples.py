@@ -17,7 +17,7 @@ from .linalg import cholesky
 __all__ = ["frame_samples"]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def frame_samples(kind, axis, placement, iq, iv, path, tool, nv, Q, H, log_manipulability):
     """For each row q of Q (n x nq): H[s] = the frame's pose at q, flattened row by row (16), and
     log_manipulability[s] = log sqrt(det(J J^T)) = sum_j log L_jj (J J^T = L L^T, J the 6 x nv frame

@@ -40,7 +40,7 @@ __all__ = ["solve_one", "solve_packed", "pack_arm", "unpack", "out_size", "rando
 
 
 # ----------------------------------------------------------------------------- evaluation
-@njit(cache=True, nogil=True)  # (a call, not inlined: run_start evaluates at eight places, and eight copies of FK, Jacobian and residuals made its code 250 KB)
+@njit(cache=True, nogil=True, error_model="numpy")  # (a call, not inlined: run_start evaluates at eight places, and eight copies of FK, Jacobian and residuals made its code 250 KB)
 def _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, oMi, T, Jw, r, J, with_j):
     """FK at q (into oMi, T), then r = F(q) and, with_j, J = dF/dq.
     Jw: scratch 6 x nv for the frame Jacobian."""
@@ -51,7 +51,7 @@ def _evaluate(kind, axis, placement, iq, iv, path, tool, res, target, q, oMi, T,
         residual_value(res, T, target, r)
 
 
-@njit(cache=True, nogil=True)  # (a call, like _evaluate)
+@njit(cache=True, nogil=True, error_model="numpy")  # (a call, like _evaluate)
 def _jacobian_here(kind, axis, iv, path, oMi, T, res, target, Jw, r, J):
     """r = F and J at the q of the last FK (oMi, T)."""
     jacobian(kind, axis, iv, path, oMi, T, res == POSE, Jw)
@@ -63,7 +63,7 @@ def _jacobian_here(kind, axis, iv, path, oMi, T, res, target, Jw, r, J):
         matrix_residual(T, target, Jw, r, J)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _second_order(kind, axis, iv, path, oMi, T, res, target, r, S, nv):
     """S = sum_i F_i d2F_i/dq2 at the q of the last FK (oMi, T)."""
     J_lwa = np.zeros((6, nv))
@@ -84,7 +84,7 @@ def _second_order(kind, axis, iv, path, oMi, T, res, target, r, S, nv):
             matrix_second_order(r, T, J_lwa, H, S)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _constraints(kind, axis, iv, path, oMi, T, planes, c, A, with_a, nv):
     """c_i = n_i . p - o_i for the planes (rows n_x n_y n_z o), A_i = n_i^T J_lin (world axes)."""
     m = planes.shape[0]
@@ -98,7 +98,7 @@ def _constraints(kind, axis, iv, path, oMi, T, planes, c, A, with_a, nv):
                 A[i, k] = planes[i, 0] * J_lwa[0, k] + planes[i, 1] * J_lwa[1, k] + planes[i, 2] * J_lwa[2, k]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _constraint_second_order(kind, axis, iv, path, oMi, T, planes, lam, S, nv):
     """S += sum_i lam_i sum_a n_ia d2p_a/dq2, symmetrised (the planes' part of the Lagrangian's Hessian)."""
     J_lwa = np.zeros((6, nv))
@@ -126,7 +126,7 @@ def _step(kind, iq, iv, lower, upper, q, dq, alpha, out, scratch):
 
 
 # ----------------------------------------------------------------------------- one start
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv,
               res, method, target, pose_target, planes, q0, tol, max_iter, record,
               q_out, lam_out, stats, path_buf, err_buf):
@@ -138,13 +138,14 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     nq, n_res, m = q0.size, r_size(res), planes.shape[0]
     # the start's arrays: views of one zeroed block (one allocation instead of two dozen)
     nj = max(kind.size, 1)
-    ws = np.zeros(16 * nj + 16 + 6 * nv + 2 * n_res * (nv + 1) + 4 * nq + 3 * nv + 2 * nv * nv + 4 * m
+    ws = np.zeros(16 * nj + 22 + 6 * nv + 2 * n_res * (nv + 1) + 4 * nq + 3 * nv + 2 * nv * nv + 4 * m
                   + 2 * m * nv + 8 + nv)
     o = 0
     oMi = ws[o:o + 16 * nj].reshape((nj, 4, 4))
     o += 16 * nj
     T = ws[o:o + 16].reshape((4, 4))
-    o += 16
+    e = ws[o + 16:o + 22]  # (final_errors' scratch)
+    o += 22
     Jw = ws[o:o + 6 * nv].reshape((6, nv))
     o += 6 * nv
     r = ws[o:o + n_res]
@@ -395,7 +396,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
         q[:] = best_q
         f = best_seen
         fk(kind, axis, placement, iq, path, tool, q, oMi, T)  # (for the final errors below)
-    final_errors(T, target, f, pose_target, stats)  # (every path above leaves oMi, T at the returned q)
+    final_errors(T, target, f, pose_target, stats, e)  # (every path above leaves oMi, T at the returned q)
     q_out[:] = q
     for i in range(m):
         lam_out[i] = lam[i]
@@ -407,7 +408,7 @@ def run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     stats[5] = n_path
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def r_size(res):
     return 3 if res == POSITION else (6 if res == POSE else 12)
 
@@ -428,7 +429,7 @@ def _sum_abs(x):
     return s
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _kkt_stop(info, tol):
     """The termination test of solvers._kkt_stop: a message code, or -1 to go on.
     info = [grad_l, decrease, violation, gradient_c, inconsistent, far, rank]."""
@@ -448,7 +449,7 @@ def _kkt_stop(info, tol):
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _splitmix(state):
     """splitmix64: (next state, a uniform float in [0, 1)) — a tiny stateless-seedable generator."""
     state = state + _GOLDEN
@@ -459,7 +460,7 @@ def _splitmix(state):
     return state, (z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def random_configuration(kind, iq, sample_lower, sample_span, seed, stream, out):
     """A configuration drawn within the limits from the stream (seed, stream): revolute and prismatic
     joints uniform on [lower, upper] (unbounded: [-pi, pi]), continuous joints a uniform angle."""
@@ -476,7 +477,7 @@ def random_configuration(kind, iq, sample_lower, sample_span, seed, stream, out)
             out[i] = sample_lower[k] + sample_span[k] * u
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def seed_query(res, target, v):
     """The seed table's query vector: the target's homogeneous matrix flattened, v[12] = 1 (pose); for a
     position the translation entries and v[15] = 1 alone (see kinik.seeds)."""
@@ -493,7 +494,7 @@ def seed_query(res, target, v):
         v[12] = 1.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def block(tab, a, b):
     """Columns a..b-1 of the packed seed table (see solve_packed) as one (16, b - a) C-contiguous block:
     the table is stored block by block (the centres', then each cluster's), so a query reads one stretch
@@ -501,7 +502,7 @@ def block(tab, a, b):
     return tab[16 * a:16 * b].reshape((16, b - a))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def column_scores(blk, v, scores):
     """scores[i] = blk[:, i] . v: the block's columns (samples) scored against v, in float32, summed over j
     in order. Column by column in the inner loop, so the compiler runs it in SIMD lanes; rows with v_j = 0
@@ -518,7 +519,7 @@ def column_scores(blk, v, scores):
             scores[i] += row[i] * vj
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def best_column(blk, v):
     """The column of the block scoring best against v (see column_scores); the first of ties."""
     n = blk.shape[1]
@@ -531,7 +532,7 @@ def best_column(blk, v):
     return best
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
               table_q, table_order, tab, n_clusters, table_bounds,
               res, method, target, pose_target, planes, q0, seeded, tol, max_iter, restarts, seed, record,
@@ -541,15 +542,17 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
     (see INFO) and path_best / err_best, so a caller can call again for more starts (e.g. until a
     deadline). Returns True when the solve is over (converged, or out of restarts)."""
     nq, m = q0.size, planes.shape[0]
-    q_start = np.empty(nq)
-    q_run = np.empty(nq)
-    lam_run = np.zeros(m)
-    stats = np.zeros(10)
-    v = np.empty(16)
-    v32 = np.empty(16, dtype=np.float32)
-    ranks = np.zeros(0, dtype=np.int64)
     if not seeded:
         n_clusters = 0
+    # the call's arrays: views of one zeroed block, and one of float32 (the seed table's scores)
+    ws = np.zeros(2 * nq + m + 10 + 16 + n_clusters)
+    q_start, q_run = ws[:nq], ws[nq:2 * nq]
+    lam_run = ws[2 * nq:2 * nq + m]
+    o = 2 * nq + m
+    stats, v, scores = ws[o:o + 10], ws[o + 10:o + 26], ws[o + 26:o + 26 + n_clusters]
+    ws32 = np.empty(16 + n_clusters, dtype=np.float32)
+    v32, scores32 = ws32[:16], ws32[16:]
+    ranks = table_order[:0]  # (an int64 array; sorted clusters once a second start needs them)
     if first_start == 0:
         for i in range(info.size):
             info[i] = 0.0
@@ -557,9 +560,7 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
         seed_query(res, target, v)
         for j in range(16):
             v32[j] = v[j]  # (float32, as kinik.seeds' query)
-        scores32 = np.empty(n_clusters, dtype=np.float32)
         column_scores(block(tab, 0, n_clusters), v32, scores32)  # the centres: the table's first block
-        scores = np.empty(n_clusters)
         for c in range(n_clusters):
             scores[c] = -scores32[c]
     have_ranks = False
@@ -642,7 +643,7 @@ def pack_arm(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv
     return model_i, model_f
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def unpack(model_i, model_f):
     n, n_path, nq, nv, n_vec, rows, clusters = (model_i[0], model_i[1], model_i[2], model_i[3], model_i[4],
                                                 model_i[5], model_i[6])
@@ -687,7 +688,7 @@ def out_size(nq: int, m: int, rows: int) -> int:
     return nq + m + N_INFO + 2 * rows * (nq + 1)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded, pose_target, tol, max_iter,
                  restarts, seed, record, first_start, last_start):
     """solve_one over packed arrays (see pack_arm), for the 4x4 target_in once checked (targets.rigid_transform:
