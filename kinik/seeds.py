@@ -36,7 +36,7 @@ import pinocchio as pin
 
 from .robot import Robot
 
-__all__ = ["SeedTable", "cache_dir", "default_table"]
+__all__ = ["SeedTable", "cache_dir", "default_table", "CACHED_TABLES"]
 
 _ROTATION = np.array([1, 1, 1, 0] * 3 + [0] * 4, bool)  # the rotation entries of a flattened 4x4 pose
 _POSITION = np.array([0, 0, 0, 1] * 3 + [0] * 4, bool)  # ... and the translation entries
@@ -243,6 +243,7 @@ def default_table(robot: Robot, frame: str | int | None = None) -> SeedTable:
     try:
         table = SeedTable.load(path)
         if table.q.shape[1:] == (robot.nq,):
+            os.utime(path)  # (used now: the pruning below keeps the most recently used)
             return table
     except (OSError, ValueError):  # none yet, or unreadable: build it
         pass
@@ -252,9 +253,22 @@ def default_table(robot: Robot, frame: str | int | None = None) -> SeedTable:
         part = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")
         table.save(part)
         os.replace(part, path)
+        _prune(path.parent, CACHED_TABLES)
     except OSError:
         pass
     return table
+
+
+#: how many seed tables the disk cache keeps (14 MB each for a 6-7 joint arm): the most recently used
+CACHED_TABLES = 32
+
+
+def _prune(folder: Path, keep: int) -> None:
+    """Delete all but the `keep` most recently used tables in folder (a new kinik or an edited robot
+    leaves its old tables behind)."""
+    tables = sorted(folder.glob("*.npz"), key=lambda p: p.stat().st_mtime, reverse=True)
+    for old in tables[keep:]:
+        old.unlink(missing_ok=True)
 
 
 def _table_key(robot: Robot, fid: int) -> str:

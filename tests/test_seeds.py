@@ -1,6 +1,8 @@
 """kinik.seeds: a seed table saved and loaded bit for bit, and the disk cache of the default tables
 (keyed by the model, limits and frame; rebuilt when unreadable; skipped when it cannot be written)."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -90,3 +92,19 @@ def test_no_disk_cache_when_it_is_off_or_cannot_be_written(robot, monkeypatch, t
     (tmp_path / "a file").write_text("")
     monkeypatch.setenv("KINIK_CACHE_DIR", str(tmp_path / "a file"))  # (mkdir fails under a file)
     assert same_table(default_table(robot), SeedTable(robot))
+
+
+def test_the_cache_keeps_the_most_recently_used_tables(robot, monkeypatch, tmp_path):
+    from kinik.seeds import CACHED_TABLES
+
+    monkeypatch.setenv("KINIK_CACHE_DIR", str(tmp_path))
+    folder = tmp_path / "seed-tables"
+    folder.mkdir()
+    small = SeedTable(robot, n=10, clusters=2)
+    for i in range(CACHED_TABLES + 3):  # older tables (of earlier kinik versions, say), oldest first
+        small.save(folder / f"old{i:02d}.npz")
+        os.utime(folder / f"old{i:02d}.npz", (1000 + i, 1000 + i))
+    default_table(robot)  # builds and stores one more: the oldest four go
+    names = sorted(p.name for p in folder.glob("*.npz"))
+    assert len(names) == CACHED_TABLES and "old00.npz" not in names and "old03.npz" not in names
+    assert "old04.npz" in names and len(default_table(robot).q) == 100_000
