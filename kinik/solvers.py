@@ -329,16 +329,17 @@ def locked_arm(robot: Robot, locked: Mapping) -> Robot:
 def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method, residual, tol, max_iter, restarts,
                     timeout, rng, record_path) -> IKResult:
     pose = kind == "pose"
-    q, info, multipliers, path, errors, timed_out = compiled.solve(
+    q, result, multipliers, path, errors, timed_out = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
         max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout)
-    converged, _, iterations, code, starts, total, violation, position_error, orientation_error, error, _, patience = info
-    message = rules.MESSAGES[int(code)]
+    # (see kinik.kernel.rules.RESULT)
+    _, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, patience = result
+    message = rules.MESSAGES[code]
     if not (converged and starts == 1):  # (the usual case needs no rewording)
-        message = _message(message, int(patience), violation, timed_out, int(starts), converged > 0.5)
+        message = _message(message, patience, violation, timed_out, starts, converged)
     return IKResult(  # (positional: cheaper than keywords)
-        q, converged > 0.5, int(iterations), int(total), error, position_error, orientation_error, path, errors,
-        time.perf_counter() - start_time, method, residual, message, int(starts), multipliers, violation, "compiled")
+        q, converged, iterations, total, error, position_error, orientation_error, path, errors,
+        time.perf_counter() - start_time, method, residual, message, starts, multipliers, violation, "compiled")
 
 
 def _point(p: np.ndarray) -> np.ndarray:

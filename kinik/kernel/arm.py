@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import KernelError
 from ..residuals import transform_error
 from .chain import build_chain
-from .solve import INFO, N_INFO, out_size, pack_arm, solve_packed
+from .solve import N_INFO, RESULT, out_size, pack_arm, solve_packed
 
 __all__ = ["KernelArm", "kernel_arm"]
 
@@ -66,8 +66,9 @@ class KernelArm:
         """Starts until one converges, restarts are spent or the timeout (s, checked between starts) passes.
         target: 4x4 float64, checked by the kernel (a position target: identity rotation, pose_target False;
         one the kernel refuses raises InvalidInputError); residual, method: kernel codes.
-        Returns (q, info as a list (see INFO), multipliers, path, errors, timed_out): q and the multipliers
-        new arrays, the path and errors empty read-only arrays unless record."""
+        Returns (q, result, multipliers, path, errors, timed_out): result the tuple solve_packed returns (see
+        kinik.kernel.rules.RESULT: the status, then converged, iterations, ...); q and the multipliers new
+        arrays, the path and errors empty read-only arrays unless record."""
         seeded = q0 is None
         model_i, model_f, tab = self._seeded if seeded and self._seeded is not None else self.packed(seeded)
         if seeded:
@@ -76,32 +77,30 @@ class KernelArm:
         out = np.empty(self._out_size if m == 0 and not record else out_size(nq, m, max_iter + 1 if record else 1))
         timed_out = False
         if timeout is None:
-            code = solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded, pose_target,
-                                tol, max_iter, restarts, seed, record, 0, restarts + 1)
+            result = solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
+                                  pose_target, tol, max_iter, restarts, seed, record, 0, restarts + 1)
         else:  # the kernel has no clock: one start a call, the deadline between
             deadline = time.perf_counter() + timeout
             s = 0
             while True:
-                code = solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
-                                    pose_target, tol, max_iter, restarts, seed, record, s, s + 1)
-                if code != 0:
+                result = solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
+                                      pose_target, tol, max_iter, restarts, seed, record, s, s + 1)
+                if result[0] != 0:
                     break
                 s += 1
                 if time.perf_counter() > deadline:
                     timed_out = True
                     break
-        if code < 0:
-            raise transform_error(-code, target, "target")
-        # out = [q | multipliers | info | best path | its errors | ...] (see solve_packed)
-        if not record:  # (one tolist of the short out: Python floats are cheaper to read than numpy scalars)
-            info = out.tolist()[nq + m:nq + m + N_INFO]
-            return out[:nq], info, (out[nq:nq + m] if m else _NO_MULTIPLIERS), self._no_path, _NO_ERRORS, timed_out
-        info = out[nq + m:nq + m + N_INFO].tolist()
+        if result[0] < 0:
+            raise transform_error(-result[0], target, "target")
+        # out = [q | multipliers | info | best path | its errors | current path | its errors] (see solve_packed)
+        if not record:
+            return out[:nq], result, (out[nq:nq + m] if m else _NO_MULTIPLIERS), self._no_path, _NO_ERRORS, timed_out
         rows = (len(out) - nq - m - N_INFO) // (2 * (nq + 1))
-        n, k = int(info[INFO["path_length"]]), nq + m + N_INFO
+        n, k = result[RESULT.index("path_length")], nq + m + N_INFO
         path = out[k:k + n * nq].reshape(n, nq).copy()
         errors = out[k + rows * nq:k + rows * nq + n].copy()
-        return out[:nq], info, out[nq:nq + m], path, errors, timed_out
+        return out[:nq], result, out[nq:nq + m], path, errors, timed_out
 
 
 # (writable like the real table's: numba compiles one version per writability)

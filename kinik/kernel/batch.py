@@ -87,7 +87,7 @@ def solve_rows(model_i, model_f, tab, poses, points, q0s, rows, first_index, res
         w = work[r] if work.shape[0] > 1 else work[0]
         s = row_seed(seed, first_index + r)
         done[r] = solve_packed(model_i, model_f, tab, target, planes, q0, w, res, method, seeded, pose_target, tol,
-                               max_iter, restarts, s, False, first_start, last_start) > 0  # (targets checked: 0 or 1)
+                               max_iter, restarts, s, False, first_start, last_start)[0] > 0  # (targets checked: 0 or 1)
         info = w[nq:nq + N_INFO]  # [converged, f, iterations, message, starts, total, violation, pos, ori, error, ...]
         for i in range(nq):
             q_out[r, i] = w[i]

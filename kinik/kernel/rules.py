@@ -9,6 +9,10 @@ LM, GN, NEWTON, NR = 0, 1, 2, 3
 INFO = {"converged": 0, "f": 1, "iterations": 2, "message": 3, "starts": 4, "total": 5, "violation": 6,
         "position_error": 7, "orientation_error": 8, "error": 9, "path_length": 10, "patience": 11}
 N_INFO = 12
+#: what solve_packed returns: the call's status (1 over, 0 starts remain, -code a refused target), then the
+#: info as Python takes it (ints as ints, converged as a bool): one boxed tuple, no array to read
+RESULT = ("status", "converged", "iterations", "total", "message", "starts", "violation", "position_error",
+          "orientation_error", "error", "path_length", "patience")
 #: message codes (the text; kinik.solvers adds the numbers)
 MESSAGES = ("converged", "max_iter", "stalled: the residual cannot be reduced further (local minimum)",
             "stalled: the step is not finite", "stalled: error rose twice; restarting", "stalled: no progress",

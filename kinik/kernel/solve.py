@@ -29,14 +29,14 @@ from .kinematics import (fk, hessian, integrate, jacobian, matrix_residual, matr
 from .kkt import kkt_correction, kkt_step, multiplier_estimate
 from .linalg import unconstrained_step
 from .lm import final_errors, half_sq, lm_start, residual_value
-from .rules import (ABANDON, ARMIJO_C, CONTRADICTORY, CONVERGED, CTOL, GN, INFO, KKT_POINT, LM, LOCAL_MIN, LS_FAILED,
+from .rules import (RESULT, ABANDON, ARMIJO_C, CONTRADICTORY, CONVERGED, CTOL, GN, INFO, KKT_POINT, LM, LOCAL_MIN, LS_FAILED,
                     MAX_HALVINGS, MAX_ITER, MAX_STEP, MESSAGES, N_INFO, NEWTON, NO_PROGRESS, NOT_FINITE, NR, OUT_OF_REACH,
                     PAPER_EPS, PATIENCE, PATIENCE_LM, PATIENCE_LM_RESTARTING, PATIENCE_NR, PATIENT_SEEDS, POSE, POSITION,
                     REL, REL_LM, REL_LM_RESTARTING, RESIDUAL_CODES, SEED_RESTARTS, STALL, STALLED_C)
 from .se3 import act_inv, pose_residual, pose_second_order
 from .targets import rigid_transform
 
-__all__ = ["solve_one", "solve_packed", "pack_arm", "unpack", "out_size", "random_configuration", "INFO", "N_INFO", "MESSAGES", "RESIDUAL_CODES"]
+__all__ = ["solve_one", "solve_packed", "pack_arm", "unpack", "out_size", "random_configuration", "INFO", "N_INFO", "RESULT", "MESSAGES", "RESIDUAL_CODES"]
 
 
 # ----------------------------------------------------------------------------- evaluation
@@ -696,12 +696,13 @@ def solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method,
     out = [q (nq) | multipliers (m) | info | best path (rows x nq) | its errors | current path | errors];
     tab = the seed table's rows as columns (16 floats a sample: the centres, then the rows), float32, stored
     block by block: the centres' block (16, clusters) row-major, then each cluster's (16, its rows) (see `block`).
-    Returns 1 when the solve is over, 0 when starts remain (call again for them), or -code for a target
-    rigid_transform refuses (code 1, 2 or 3: nothing solved)."""
+    Returns the tuple RESULT names: the status, 1 when the solve is over, 0 when starts remain (call again
+    for them), or -code for a target rigid_transform refuses (code 1, 2 or 3: nothing solved); then the best
+    start's info (as in out), ints as ints."""
     target = np.empty((4, 4))
     code = rigid_transform(target_in, target)
     if code != 0:
-        return -code
+        return -code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0
     (kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
      table_q, order, bounds, clusters) = unpack(model_i, model_f)
     nq, m = q0.size, planes.shape[0]
@@ -722,4 +723,5 @@ def solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method,
                      table_q, order, tab, clusters, bounds, res, method, target, pose_target, planes, q0, seeded, tol,
                      max_iter, restarts, seed, record, first_start, last_start, q_best, lam_best, info, path_best,
                      err_best, path_cur, err_cur)
-    return 1 if done else 0
+    return (1 if done else 0, info[0] > 0.5, int(info[2]), int(info[5]), int(info[3]), int(info[4]), info[6],
+            info[7], info[8], info[9], int(info[10]), int(info[11]))
