@@ -168,3 +168,40 @@ def test_a_model_the_kernel_cannot_take_solves_on_pinocchio_and_says_so():
     assert res.backend == "pinocchio" and res.success
     with pytest.raises(kinik.KernelError, match="FreeFlyer"):
         kinik.solve(robot, target, q0=q0, backend="compiled")
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_the_kernel_returns_the_info_it_stores_as_python_scalars(robots, method):
+    # solve_packed returns (status, then the best start's info) named by rules.RESULT; each field is the
+    # stored info entry of the same name (ints as ints, converged as a bool), and IKResult carries them
+    from kinik.kernel.arm import kernel_arm
+    from kinik.kernel.rules import INFO, N_INFO, RESIDUAL_CODES, RESULT
+    from kinik.kernel.solve import out_size, solve_packed
+
+    robot = robots["panda"]
+    arm = kernel_arm(robot, robot.frame_id(robot.ee))
+    model_i, model_f, tab = arm.packed(True)
+    planes, no_q0 = np.zeros((0, 4)), np.zeros(robot.nq)
+    for seed in range(6):
+        T = robot.fk(robot.random_configuration(300 + seed)).homogeneous
+        out = np.empty(out_size(robot.nq, 0, 1))
+        result = solve_packed(model_i, model_f, tab, T, planes, no_q0, out, RESIDUAL_CODES["pose"],
+                              METHODS.index(method), True, True, 1e-6, 3 + seed, 2, 0, False, 0, 3)
+        info = out[robot.nq:robot.nq + N_INFO]
+        assert len(result) == len(RESULT) and result[0] == 1
+        for name, value in zip(RESULT[1:], result[1:]):
+            stored = info[INFO[name]]
+            if name == "converged":
+                assert type(value) is bool and value == (stored > 0.5)
+            elif isinstance(value, int):
+                assert value == stored and type(value) is int
+            else:
+                assert type(value) is float and value == stored
+        res = kinik.solve(robot, T, method=method, max_iter=3 + seed, restarts=2)
+        assert (res.success, res.iterations, res.iterations_total, res.starts, res.error) == \
+            (result[1], result[2], result[3], result[5], result[9])
+        assert type(res.iterations) is int and type(res.success) is bool
+    bad = np.eye(4)
+    bad[0, 0] = 2.0  # not a rotation: the status says so, nothing solved
+    result = solve_packed(model_i, model_f, tab, bad, planes, no_q0, out, 1, 0, True, True, 1e-6, 10, 2, 0, False, 0, 3)
+    assert result[0] < 0 and result[1:] == (False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0)
