@@ -266,7 +266,8 @@ CACHED_TABLES = 32
 def _prune(folder: Path, keep: int) -> None:
     """Delete all but the `keep` most recently used tables in folder (a new kinik or an edited robot
     leaves its old tables behind)."""
-    tables = sorted(folder.glob("*.npz"), key=lambda p: p.stat().st_mtime, reverse=True)
+    tables = [p for p in folder.glob("*.npz") if ".part" not in p.suffixes]  # (not another process's file being written)
+    tables.sort(key=lambda p: p.stat().st_mtime, reverse=True)
     for old in tables[keep:]:
         old.unlink(missing_ok=True)
 

@@ -104,7 +104,10 @@ def test_the_cache_keeps_the_most_recently_used_tables(robot, monkeypatch, tmp_p
     for i in range(CACHED_TABLES + 3):  # older tables (of earlier kinik versions, say), oldest first
         small.save(folder / f"old{i:02d}.npz")
         os.utime(folder / f"old{i:02d}.npz", (1000 + i, 1000 + i))
-    default_table(robot)  # builds and stores one more: the oldest four go
-    names = sorted(p.name for p in folder.glob("*.npz"))
+    (folder / "other.999.part.npz").write_bytes(b"")  # another process's table, half written
+    os.utime(folder / "other.999.part.npz", (10, 10))
+    default_table(robot)  # builds and stores one more: the oldest four go, the file being written stays
+    names = sorted(p.name for p in folder.glob("*.npz") if ".part" not in p.name)
     assert len(names) == CACHED_TABLES and "old00.npz" not in names and "old03.npz" not in names
+    assert (folder / "other.999.part.npz").exists()
     assert "old04.npz" in names and len(default_table(robot).q) == 100_000
