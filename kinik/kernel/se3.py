@@ -259,19 +259,19 @@ def _log6_v(R, p, w, theta, st, ct):
 @njit(cache=True, nogil=True, error_model="numpy")
 def log6(M: np.ndarray, out6: np.ndarray) -> None:
     """out6 = log6(M) = [v; w] (m, rad), as `pinocchio.log6(pinocchio.SE3(M)).vector`."""
-    R = _rot(M)
-    p = (M[0, 3], M[1, 3], M[2, 3])
-    w, theta, st = _log3(R)
-    v = _log6_v(R, p, w, theta, st, math.cos(theta))
-    for i in range(3):
-        out6[i] = v[i]
-        out6[3 + i] = w[i]
+    _log6_rp(_rot(M), (M[0, 3], M[1, 3], M[2, 3]), out6)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def log6_act_inv(A: np.ndarray, B: np.ndarray, out6: np.ndarray) -> None:
     """out6 = log6(A^-1 B) (m, rad), as `log6` of `act_inv(A, B)`, bit for bit, without the 4x4 in between."""
     R, p = _act_inv_rp(A, B)
+    _log6_rp(R, p, out6)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")  # (inlined: no call, no reference counts)
+def _log6_rp(R, p, out6):
+    """out6 = log6 of the transform (R, p) (9- and 3-tuples): [v; w] (m, rad)."""
     w, theta, st = _log3(R)
     v = _log6_v(R, p, w, theta, st, math.cos(theta))
     for i in range(3):
