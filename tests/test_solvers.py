@@ -152,7 +152,8 @@ def test_restarts_are_repeatable_and_bounded_by_timeout(robots):
     assert res.starts > 1 and res.time < 0.5
 
 
-def test_a_first_solve_does_not_spend_its_timeout_on_building_the_seed_table():
+def test_a_first_solve_does_not_spend_its_timeout_on_building_the_seed_table(monkeypatch):
+    monkeypatch.setenv("KINIK_CACHE_DIR", "")  # (no disk cache: the table is built, not read)
     robot = kinik.load("kinova_j2n6s300")  # a fresh robot: no seed table yet (its build takes ~0.5 s)
     T = robot.fk(robot.random_configuration(3))
     res = kinik.solve(robot, T, timeout=0.005)
