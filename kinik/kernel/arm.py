@@ -14,7 +14,8 @@ import numpy as np
 from ..errors import KernelError
 from ..residuals import transform_error
 from .chain import build_chain
-from .solve import N_INFO, RESULT, out_size, pack_arm, solve_packed
+from .handoff import BATON, SPIN, solve_handing_off
+from .solve import N_INFO, RESULT, out_size, pack_arm
 
 __all__ = ["KernelArm", "kernel_arm"]
 
@@ -77,14 +78,16 @@ class KernelArm:
         out = np.empty(self._out_size if m == 0 and not record else out_size(nq, m, max_iter + 1 if record else 1))
         timed_out = False
         if timeout is None:
-            result = solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
-                                  pose_target, tol, max_iter, restarts, seed, record, 0, restarts + 1)
+            # (the GIL released while it runs, and taken back without a sleep where another solving thread
+            # hands it over: see kinik.kernel.handoff)
+            result = solve_handing_off(BATON, SPIN, model_i, model_f, tab, target, planes, q0, out, residual, method,
+                                       seeded, pose_target, tol, max_iter, restarts, seed, record, 0, restarts + 1)
         else:  # the kernel has no clock: one start a call, the deadline between
             deadline = time.perf_counter() + timeout
             s = 0
             while True:
-                result = solve_packed(model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
-                                      pose_target, tol, max_iter, restarts, seed, record, s, s + 1)
+                result = solve_handing_off(BATON, SPIN, model_i, model_f, tab, target, planes, q0, out, residual,
+                                           method, seeded, pose_target, tol, max_iter, restarts, seed, record, s, s + 1)
                 if result[0] != 0:
                     break
                 s += 1
