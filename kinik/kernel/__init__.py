@@ -2,7 +2,9 @@
 
 Built from a Pinocchio model and checked against Pinocchio when built (`chain.py`);
 everything here is a plain function of numpy arrays, compiled with
-``@njit(cache=True, nogil=True, error_model="numpy")``, with no state of its own.
+``@njit(cache=True, nogil=True, error_model="numpy")``, with no state of its own but one
+hint: `handoff.BATON`, which tells a thread back from the kernel whether another solving thread
+is about to release the GIL (written only by handoff's atomic steps; no answer depends on it).
 
 Conventions shared by the modules (all float64 / int64, C-contiguous):
 

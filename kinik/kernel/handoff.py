@@ -5,16 +5,17 @@ threads could overlap the two halves, but CPython makes a thread that wants the 
 holds it sleep on a condition variable. When the holder releases it (entering its own kernel call),
 the sleeper is woken; on a virtual machine the wake-up of an idle core takes tens of microseconds,
 longer than the kernel call, and the holder, back from its kernel, takes the GIL again first. Two
-threads then run hardly faster than one (measured here: 1.08x).
+threads then ran hardly faster than one (`python -m bench threads`, Kinova: 1.08x; with the baton
+1.24x, and 1.42x on the Panda).
 
 The baton is a hint shared by every kernel call of the process: baton[0] is 1 while a thread that has
 left a kernel call runs Python (so holds, or is about to hold, the GIL), 0 once a thread enters a
 kernel call (it has just released the GIL). A thread finishing its kernel call while baton[0] is 1
 spins, the GIL still released, until it turns 0 (the other thread has released the GIL) and only
 then returns to take it: the take is immediate, no sleep. The spin is bounded (`SPIN` loads, about
-90 us) and one thread spins at a time (baton[1]), so a thread that stays in Python longer,
-or a GIL held by code outside kinik, costs at most one bounded spin, then the usual wait. The baton
-is only a hint: whatever it says, every solve's answer is the same.
+90 us) and one thread spins at a time (baton[1]): a thread that stays in Python longer costs the
+others one bounded spin each, then the usual wait; a GIL held by code outside kinik is not on the
+baton (the usual wait). The baton is only a hint: whatever it says, every solve's answer is the same.
 
 `solve_handing_off` is `solve.solve_packed` between the two steps; one thread alone never spins (its
 own entry cleared the baton).
@@ -28,7 +29,7 @@ from numba.core.extending import intrinsic
 
 from .solve import solve_packed
 
-__all__ = ["BATON", "SPIN", "solve_handing_off"]
+__all__ = ["BATON", "SPIN", "enter", "leave", "solve_handing_off"]
 
 #: the process's baton: [a thread that left a kernel call runs Python (0/1), a thread spins (0/1), spare]
 BATON = np.zeros(8, dtype=np.int64)
