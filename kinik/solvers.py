@@ -205,8 +205,8 @@ def solve(
     checked = backend == "pinocchio" or bool(locked) or isinstance(residual, Residual)
     kind, T = target_matrix(target, check=checked)
     res_name, frame = _residual_name(robot, kind, T, residual, frame)
-    if q0 is not None:
-        q0 = np.clip(robot.check_q(q0, "q0"), robot.lower, robot.upper)  # a start outside the limits: projected
+    if q0 is not None and not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (robot.nq,)):
+        q0 = robot.check_q(q0, "q0")  # (a list, another dtype or size: made an array, or refused, here)
     record_path = bool(record_path)
 
     if not locked and backend != "pinocchio":
@@ -224,6 +224,8 @@ def solve(
             raise KernelError(f"the compiled kernel cannot run this solve: {why}; use backend='auto' or 'pinocchio'")
     if not checked and kind == "pose":  # (the kernel did not take this solve: check the pose here)
         T = target_matrix(T)[1]
+    if q0 is not None:  # (the kernel checks q0 itself: here, for the other paths)
+        q0 = np.clip(robot.check_q(q0, "q0"), robot.lower, robot.upper)  # a start outside the limits: projected
     opts = dict(method=method, residual=res_name, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
                 rng=rng, record_path=record_path)
     if locked:  # broken joints: the reduced robot, built once and kept on `robot`
@@ -311,6 +313,7 @@ def _planes(robot: Robot, constraints, frame) -> np.ndarray:
 
 
 _NO_PLANES = np.zeros((0, 4))  # (never written)
+_FLOAT64 = np.dtype(np.float64)  # (a singleton: `dtype is _FLOAT64` is the cheap test)
 
 
 def locked_arm(robot: Robot, locked: Mapping) -> Robot:

@@ -483,3 +483,39 @@ def test_a_bad_4x4_target_is_refused_on_either_backend(backend, timeout):
     rounded[:3, :3] += 1e-9  # within ROTATION_TOL: made orthonormal, then solved
     res = kinik.solve(robot, rounded, backend=backend, timeout=timeout)
     assert res.success and res.backend == backend
+
+
+@pytest.mark.parametrize("backend", ["compiled", "pinocchio"])
+@pytest.mark.parametrize("timeout", [None, 0.05])
+def test_a_bad_q0_is_refused_on_either_backend(backend, timeout):
+    """The compiled path checks a float64 q0 of size nq inside the kernel (solve.valid_start), the Pinocchio
+    path in Python (Robot.check_q): the same errors either way, as arrays or as lists."""
+    robot = kinik.load("kinova")  # example-robot-data's: continuous joints, nq = 9, nv = 6
+    q = robot.random_configuration(3)
+    T = robot.fk(q)
+    nan, inf, off_circle = q.copy(), q.copy(), q.copy()
+    nan[0] = np.nan
+    inf[-1] = -np.inf
+    continuous = [j for j in range(1, robot.model.njoints) if robot.model.joints[j].nq == 2]
+    i = robot.model.joints[continuous[0]].idx_q
+    off_circle[i:i + 2] *= 1.01  # (cos, sin) no longer a unit pair
+    for bad, match in ((nan, "NaN or inf"), (inf, "NaN or inf"), (off_circle, "not a unit")):
+        for given in (bad, bad.tolist()):
+            with pytest.raises(kinik.InvalidInputError, match=match):
+                kinik.solve(robot, T, q0=given, backend=backend, timeout=timeout)
+    with pytest.raises(kinik.InvalidInputError, match="nq = 9"):
+        kinik.solve(robot, T, q0=np.zeros(6), backend=backend)
+    res = kinik.solve(robot, T, q0=q, backend=backend, timeout=timeout)
+    assert res.success and res.backend == backend and res.iterations == 0
+
+
+def test_a_q0_is_projected_by_the_kernel_as_numpy_clips_it(robots):
+    """The compiled path projects a float64 q0 itself: the same solve as from np.clip(q0), bit for bit."""
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(8))
+    q0 = robot.random_configuration(9) * 3.0  # mostly outside the limits
+    a = kinik.solve(robot, T, q0=q0, restarts=3, record_path=True)
+    b = kinik.solve(robot, T, q0=np.clip(q0, robot.lower, robot.upper), restarts=3, record_path=True)
+    assert a.backend == b.backend == "compiled"
+    np.testing.assert_array_equal(a.path, b.path)
+    np.testing.assert_array_equal(a.q, b.q)

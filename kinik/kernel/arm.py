@@ -11,10 +11,11 @@ import time
 import warnings
 import numpy as np
 
-from ..errors import KernelError
+from ..errors import InvalidInputError, KernelError
 from ..residuals import transform_error
 from .chain import build_chain
 from .handoff import BATON, SPIN, solve_handing_off
+from .rules import BAD_Q0
 from .solve import N_INFO, RESULT, out_size, pack_arm
 
 __all__ = ["KernelArm", "kernel_arm"]
@@ -66,7 +67,9 @@ class KernelArm:
               timeout: float | None) -> tuple:
         """Starts until one converges, restarts are spent or the timeout (s, checked between starts) passes.
         target: 4x4 float64, checked by the kernel (a position target: identity rotation, pose_target False;
-        one the kernel refuses raises InvalidInputError); residual, method: kernel codes.
+        one the kernel refuses raises InvalidInputError); q0: None (seeded) or float64 of size nq, checked
+        (finite, unit (cos, sin) pairs: else InvalidInputError) and projected into the limits by the kernel,
+        never written; residual, method: kernel codes.
         Returns (q, result, multipliers, path, errors, timed_out): result the tuple solve_packed returns (see
         kinik.kernel.rules.RESULT: the status, then converged, iterations, ...); q and the multipliers new
         arrays, the path and errors empty read-only arrays unless record."""
@@ -95,6 +98,10 @@ class KernelArm:
                     timed_out = True
                     break
         if result[0] < 0:
+            if result[0] == -BAD_Q0:
+                self.robot.check_q(q0, "q0")  # (raises, saying what is wrong)
+                raise InvalidInputError(f"q0 = {q0.tolist()} has a NaN or inf entry, or a continuous joint's "
+                                        "(cos, sin) pair off the unit circle")
             raise transform_error(-result[0], target, "target")
         # out = [q | multipliers | info | best path | its errors | current path | its errors] (see solve_packed)
         if not record:

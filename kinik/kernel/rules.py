@@ -9,7 +9,12 @@ LM, GN, NEWTON, NR = 0, 1, 2, 3
 INFO = {"converged": 0, "f": 1, "iterations": 2, "message": 3, "starts": 4, "total": 5, "violation": 6,
         "position_error": 7, "orientation_error": 8, "error": 9, "path_length": 10, "patience": 11}
 N_INFO = 12
-#: what solve_packed returns: the call's status (1 over, 0 starts remain, -code a refused target), then the
+#: solve_packed's code for a q0 it refuses (NaN or inf entries, a continuous joint's (cos, sin) not a unit pair)
+BAD_Q0 = 4
+#: how far from 1 a continuous joint's c^2 + s^2 may be in a q0 (as Robot.check_q)
+UNIT_TOL = 1e-6
+#: what solve_packed returns: the call's status (1 over, 0 starts remain, -code a refused target (codes 1-3,
+#: kernel.targets.rigid_transform) or a refused q0 (BAD_Q0)), then the
 #: info as Python takes it (ints as ints, converged as a bool): one boxed tuple, no array to read
 RESULT = ("status", "converged", "iterations", "total", "message", "starts", "violation", "position_error",
           "orientation_error", "error", "path_length", "patience")

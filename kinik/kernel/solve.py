@@ -24,12 +24,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .kinematics import (fk, hessian, integrate, jacobian, matrix_residual, matrix_second_order,
+from .kinematics import (CONTINUOUS, fk, hessian, integrate, jacobian, matrix_residual, matrix_second_order,
                          on_a_limit, position_residual, position_second_order, project, pushed_out)
 from .kkt import kkt_correction, kkt_step, multiplier_estimate
 from .linalg import unconstrained_step
 from .lm import final_errors, half_sq, lm_start, residual_value
-from .rules import (RESULT, ABANDON, ARMIJO_C, CONTRADICTORY, CONVERGED, CTOL, GN, INFO, KKT_POINT, LM, LOCAL_MIN, LS_FAILED,
+from .rules import (RESULT, BAD_Q0, UNIT_TOL, ABANDON, ARMIJO_C, CONTRADICTORY, CONVERGED, CTOL, GN, INFO, KKT_POINT, LM, LOCAL_MIN, LS_FAILED,
                     MAX_HALVINGS, MAX_ITER, MAX_STEP, MESSAGES, N_INFO, NEWTON, NO_PROGRESS, NOT_FINITE, NR, OUT_OF_REACH,
                     PAPER_EPS, PATIENCE, PATIENCE_LM, PATIENCE_LM_RESTARTING, PATIENCE_NR, PATIENT_SEEDS, POSE, POSITION,
                     REL, REL_LM, REL_LM_RESTARTING, RESIDUAL_CODES, SEED_RESTARTS, STALL, STALLED_C)
@@ -478,6 +478,23 @@ def random_configuration(kind, iq, sample_lower, sample_span, seed, stream, out)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def valid_start(kind, iq, q0):
+    """Whether q0 is a start Robot.check_q accepts: every entry finite, each continuous joint's (cos, sin)
+    pair of unit length to UNIT_TOL. (Its size is the caller's to check; the limits are applied later, by
+    projection.)"""
+    for i in range(q0.size):
+        x = q0[i]
+        if not (x - x == 0.0):  # NaN or inf
+            return False
+    for k in range(kind.shape[0]):
+        if kind[k] == CONTINUOUS:
+            c, s = q0[iq[k]], q0[iq[k] + 1]
+            if abs(c * c + s * s - 1.0) > UNIT_TOL:
+                return False
+    return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def seed_query(res, target, v):
     """The seed table's query vector: the target's homogeneous matrix flattened, v[12] = 1 (pose); for a
     position the translation entries and v[15] = 1 alone (see kinik.seeds)."""
@@ -568,6 +585,7 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
         patient = False
         if s == 0 and not seeded:
             q_start[:] = q0
+            project(lower, upper, q_start)  # a start outside the limits: projected into them
         elif seeded and s <= SEED_RESTARTS + PATIENT_SEEDS and s < n_clusters:
             if s == 0:
                 c = np.argmin(scores)  # the best cluster (most solves need no other)
@@ -705,6 +723,8 @@ def solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method,
         return -code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0
     (kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
      table_q, order, bounds, clusters) = unpack(model_i, model_f)
+    if not seeded and not valid_start(kind, iq, q0):
+        return -BAD_Q0, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0
     nq, m = q0.size, planes.shape[0]
     n_info = N_INFO
     rows = max_iter + 1 if record else 1
