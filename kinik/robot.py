@@ -14,6 +14,7 @@ with `pinocchio.integrate(model, q, dq)`, never `q + dq`.
 
 from __future__ import annotations
 
+import math
 import threading
 from typing import Callable, Hashable, Mapping, Sequence
 
@@ -271,19 +272,22 @@ class Robot:
     # ------------------------------------------------------------ configurations
     def check_q(self, q: Sequence[float] | np.ndarray, name: str = "q") -> np.ndarray:
         """q as a float array of size nq; raises InvalidInputError if it has the wrong size or is not finite."""
-        try:
-            if np.iscomplexobj(q):  # asarray(dtype=float) would silently drop the imaginary part
-                raise TypeError
-            arr = np.asarray(q, dtype=float)
-        except (TypeError, ValueError):
-            raise InvalidInputError(f"{name} must be a vector of {self.nq} numbers, got {q!r}") from None
+        if type(q) is np.ndarray and q.dtype is _FLOAT64:
+            arr = q  # (the usual case: what asarray would return, without its checks' cost)
+        else:
+            try:
+                if np.iscomplexobj(q):  # asarray(dtype=float) would silently drop the imaginary part
+                    raise TypeError
+                arr = np.asarray(q, dtype=float)
+            except (TypeError, ValueError):
+                raise InvalidInputError(f"{name} must be a vector of {self.nq} numbers, got {q!r}") from None
         if arr.shape != (self.nq,):
             raise InvalidInputError(
                 f"{name} must have nq = {self.nq} entries for robot {self.name!r} (joints: "
                 f"{', '.join(self.joint_names)}), got shape {arr.shape}"
                 + (". Continuous joints take two entries (cos, sin): use robot.q_from_angles(angles)" if self._continuous else "")
             )
-        if not np.isfinite(arr).all():
+        if not all(map(math.isfinite, arr.tolist())):  # (for a few numbers, 4x quicker than np.isfinite)
             raise InvalidInputError(f"{name} has NaN or inf entries: {arr}")
         for j in self._continuous:
             i = self.model.joints[j].idx_q
@@ -356,8 +360,9 @@ class Robot:
         """Pose of a frame in the world (a copy): T = oMf(q). Translation in m."""
         q = self.check_q(q)
         fid = self.frame_id(frame)
-        pin.forwardKinematics(self.model, self.data, q)
-        return pin.SE3(pin.updateFramePlacement(self.model, self.data, fid))
+        data = self.data  # (this thread's)
+        pin.forwardKinematics(self.model, data, q)
+        return pin.SE3(pin.updateFramePlacement(self.model, data, fid))
 
     def fk_all(self, q: Sequence[float] | np.ndarray) -> dict[str, pin.SE3]:
         """Poses of every frame, by name."""
@@ -569,6 +574,7 @@ def default_ee_frame(model: pin.Model) -> str:
 
 _REBUILT: dict = {}  # this process's robots rebuilt from pickles: each is built (and compiled) once
 _REBUILT_LOCK = threading.Lock()
+_FLOAT64 = np.dtype(np.float64)  # (a singleton: `dtype is _FLOAT64` is the cheap test)
 
 
 def _rebuild(urdf: str, chain: tuple, source: str | None) -> "Robot":
