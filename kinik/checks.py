@@ -10,7 +10,7 @@ import numpy as np
 
 from .errors import InvalidInputError, UnknownNameError
 
-__all__ = ["is_int", "positive_real", "count", "solve_options"]
+__all__ = ["DEFAULT_MAX_ITER", "is_int", "positive_real", "count", "solve_options"]
 
 
 def is_int(x) -> bool:
@@ -37,6 +37,10 @@ def count(x, name: str, least: int) -> int:
     return int(x)
 
 
+#: max_iter=None means, per method: 100 iterations a start; 500 for newton-raphson (the papers' method, slower)
+DEFAULT_MAX_ITER = {"levenberg-marquardt": 100, "gauss-newton": 100, "newton": 100, "newton-raphson": 500}
+
+
 def solve_options(method: str, methods, tol, max_iter, restarts, timeout, rng) -> tuple[float, int, int, float | None]:
     """(tol, max_iter, restarts, timeout) checked as `solve` and `solve_many` take them; max_iter None is the
     method's default (100; 500 for newton-raphson)."""
@@ -44,7 +48,7 @@ def solve_options(method: str, methods, tol, max_iter, restarts, timeout, rng) -
         raise UnknownNameError("method", method, methods)
     if not (type(tol) is float and 0.0 < tol < math.inf):  # (the usual case checked without a call)
         tol = positive_real(tol, "tol", "e.g. tol=1e-6")
-    max_iter = (500 if method == "newton-raphson" else 100) if max_iter is None else count(max_iter, "max_iter", 1)
+    max_iter = DEFAULT_MAX_ITER[method] if max_iter is None else count(max_iter, "max_iter", 1)
     if not (type(restarts) is int and restarts >= 0):  # (the usual case checked without a call)
         restarts = count(restarts, "restarts", 0)
     if timeout is not None:

@@ -49,6 +49,7 @@ False and a message that says so ("infeasible: ...").
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
@@ -56,11 +57,11 @@ from typing import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .checks import solve_options
+from .checks import DEFAULT_MAX_ITER, solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
 from .kernel import rules  # the numbers both implementations follow (damping, patience, ...)
-from .kernel.arm import KernelArm, kernel_arm
+from .kernel.arm import KernelArm, kernel_arm_for
 from .residuals import RESIDUALS, Residual, make_residual, target_matrix
 from .robot import Robot, as_rng
 
@@ -198,23 +199,32 @@ def solve(
         raise UnknownNameError("locking mode", locking, LOCKING)
     if backend not in BACKENDS:
         raise UnknownNameError("backend", backend, BACKENDS)
-    tol, max_iter, restarts, timeout = solve_options(method, METHODS, tol, max_iter, restarts, timeout, rng)
+    if (max_iter is None and timeout is None and rng is None and type(tol) is float and 0.0 < tol < math.inf
+            and type(restarts) is int and restarts >= 0 and method in METHODS):
+        max_iter = DEFAULT_MAX_ITER[method]  # (the usual options, as solve_options takes them, without the call)
+    else:
+        tol, max_iter, restarts, timeout = solve_options(method, METHODS, tol, max_iter, restarts, timeout, rng)
     if not isinstance(record_path, (bool, np.bool_)):
         raise InvalidInputError(f"record_path must be True or False, got {record_path!r}")
     # ("pose", 4x4) or ("position", 3-vector); a pose is checked here, or by the kernel where it may run (below)
     checked = backend == "pinocchio" or bool(locked) or isinstance(residual, Residual)
-    kind, T = target_matrix(target, check=checked)
-    res_name, frame = _residual_name(robot, kind, T, residual, frame)
+    if not checked and type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4):
+        kind, T = "pose", target  # (the usual case, as target_matrix(target, check=False) takes it, without the call)
+    else:
+        kind, T = target_matrix(target, check=checked)
+    if residual is None:  # (the usual case, as _residual_name takes it, without the call)
+        res_name = "pose" if kind == "pose" else "position"
+    else:
+        res_name, frame = _residual_name(robot, kind, T, residual, frame)
     if q0 is not None and not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (robot.nq,)):
         q0 = robot.check_q(q0, "q0")  # (a list, another dtype or size: made an array, or refused, here)
     record_path = bool(record_path)
 
     if not locked and backend != "pinocchio":
-        fid = robot.frame_id(frame)
         plain = residual is None and constraints is None  # (the usual case: nothing the kernel could refuse)
-        why = None if plain else _kernel_refusal(robot, fid, constraints, residual)
+        why = None if plain else _kernel_refusal(robot, robot.frame_id(frame), constraints, residual)
         if why is None:
-            compiled = kernel_arm(robot, fid)
+            compiled = kernel_arm_for(robot, frame)
             if type(compiled) is KernelArm:
                 planes = _NO_PLANES if plain else _planes(robot, constraints, frame)
                 return _solve_compiled(compiled, kind, T, q0, planes, start_time, method, res_name, tol, max_iter,

@@ -18,7 +18,7 @@ from .handoff import BATON, SPIN, solve_handing_off
 from .rules import BAD_Q0
 from .solve import N_INFO, RESULT, out_size, pack_arm
 
-__all__ = ["KernelArm", "kernel_arm"]
+__all__ = ["KernelArm", "kernel_arm", "kernel_arm_for"]
 
 
 class KernelArm:
@@ -125,6 +125,19 @@ def kernel_arm(robot, frame_id: int) -> "KernelArm | str":
     its check against Pinocchio fails, the reason (a warning says it once: solves run on Pinocchio)."""
 
     return robot.cached(("kernel", frame_id), _build_kernel_arm, robot, frame_id)
+
+
+def kernel_arm_for(robot, frame) -> "KernelArm | str":
+    """kernel_arm(robot, robot.frame_id(frame)) for `frame` as a caller gives it (a name, an index, or None:
+    the end effector), found by one lookup once it has been met (an unknown frame raises, and is not kept)."""
+    try:
+        return robot.cached(("kernel for", frame), _kernel_arm_for, robot, frame)
+    except TypeError:  # (an unhashable frame: frame_id says what is wrong)
+        return kernel_arm(robot, robot.frame_id(frame))
+
+
+def _kernel_arm_for(robot, frame) -> "KernelArm | str":
+    return kernel_arm(robot, robot.frame_id(frame))
 
 
 def _build_kernel_arm(robot, frame_id: int) -> "KernelArm | str":
