@@ -519,3 +519,16 @@ def test_a_q0_is_projected_by_the_kernel_as_numpy_clips_it(robots):
     assert a.backend == b.backend == "compiled"
     np.testing.assert_array_equal(a.path, b.path)
     np.testing.assert_array_equal(a.q, b.q)
+
+
+def test_the_arm_lookup_by_frame_never_lets_a_bad_frame_through(robots):
+    """solve finds its compiled arm by the frame as given: after a name, an index and None have been
+    solved, an unknown name, a bool (equal to 1 as a dict key) and a list are still refused."""
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(2))
+    fid = robot.frame_id(None)
+    for frame in (None, robot.ee, fid, 1):
+        assert kinik.solve(robot, T if frame != 1 else robot.fk(robot.neutral(), 1).translation, frame=frame).success
+    for bad in ("nope", True, ["x"]):
+        with pytest.raises(kinik.UnknownNameError, match="unknown frame"):
+            kinik.solve(robot, T, frame=bad)

@@ -129,11 +129,11 @@ def kernel_arm(robot, frame_id: int) -> "KernelArm | str":
 
 def kernel_arm_for(robot, frame) -> "KernelArm | str":
     """kernel_arm(robot, robot.frame_id(frame)) for `frame` as a caller gives it (a name, an index, or None:
-    the end effector), found by one lookup once it has been met (an unknown frame raises, and is not kept)."""
-    try:
+    the end effector); a name or None is found by one lookup once it has been met (an unknown name raises,
+    and is not kept)."""
+    if frame is None or type(frame) is str:  # (names only: True == 1 as a key, but True is not a frame)
         return robot.cached(("kernel for", frame), _kernel_arm_for, robot, frame)
-    except TypeError:  # (an unhashable frame: frame_id says what is wrong)
-        return kernel_arm(robot, robot.frame_id(frame))
+    return kernel_arm(robot, robot.frame_id(frame))
 
 
 def _kernel_arm_for(robot, frame) -> "KernelArm | str":
