@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from types import MappingProxyType
 
 import numpy as np
 
@@ -38,7 +39,8 @@ def count(x, name: str, least: int) -> int:
 
 
 #: max_iter=None means, per method: 100 iterations a start; 500 for newton-raphson (the papers' method, slower)
-DEFAULT_MAX_ITER = {"levenberg-marquardt": 100, "gauss-newton": 100, "newton": 100, "newton-raphson": 500}
+DEFAULT_MAX_ITER = MappingProxyType({"levenberg-marquardt": 100, "gauss-newton": 100, "newton": 100,
+                                     "newton-raphson": 500})
 
 
 def solve_options(method: str, methods, tol, max_iter, restarts, timeout, rng) -> tuple[float, int, int, float | None]:

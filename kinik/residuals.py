@@ -49,11 +49,12 @@ def target_matrix(target, check: bool = True) -> tuple[str, np.ndarray]:
     """("pose", 4x4 float array) for an SE3 or a 4x4 array; ("position", 3-vector) for a point (m).
     The same checks as `as_target`, without building an SE3 (what the compiled path needs).
     check=False leaves a pose's rigid-transform check (`kernel.targets.rigid_transform`) to the caller:
-    a float64 4x4 array comes back as it is, an SE3 as its homogeneous matrix (the compiled solve checks
-    its target itself, with the same function); anything else is checked as usual."""
+    a writable C-contiguous float64 4x4 array comes back as it is, an SE3 as its homogeneous matrix (the
+    compiled solve checks its target itself, with the same function); anything else is checked as usual
+    (which returns a new array)."""
     if not check:
-        if type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4):
-            return "pose", target  # (the usual case: read, never written)
+        if type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4) and target.flags.carray:
+            return "pose", target  # (the usual case: read, never written; writable C-contiguous, as the kernel is compiled for)
         if isinstance(target, pin.SE3):
             return "pose", target.homogeneous
     if isinstance(target, pin.SE3):

@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidInputError, LockError, UnknownNameError
+from .kernel.rules import UNIT_TOL
 
 __all__ = ["Robot", "REFERENCE_FRAMES", "as_rng"]
 
@@ -291,7 +292,7 @@ class Robot:
             raise InvalidInputError(f"{name} has NaN or inf entries: {arr}")
         for j in self._continuous:
             i = self.model.joints[j].idx_q
-            if abs(arr[i] ** 2 + arr[i + 1] ** 2 - 1.0) > 1e-6:
+            if abs(arr[i] ** 2 + arr[i + 1] ** 2 - 1.0) > UNIT_TOL:
                 raise InvalidInputError(
                     f"{name}[{i}:{i + 2}] = ({arr[i]}, {arr[i + 1]}) is not a unit (cos, sin) pair for continuous joint "
                     f"{self.model.names[j]!r}; build q with robot.q_from_angles(angles)"

@@ -208,7 +208,8 @@ def solve(
         raise InvalidInputError(f"record_path must be True or False, got {record_path!r}")
     # ("pose", 4x4) or ("position", 3-vector); a pose is checked here, or by the kernel where it may run (below)
     checked = backend == "pinocchio" or bool(locked) or isinstance(residual, Residual)
-    if not checked and type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4):
+    if (not checked and type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)
+            and target.flags.carray):
         kind, T = "pose", target  # (the usual case, as target_matrix(target, check=False) takes it, without the call)
     else:
         kind, T = target_matrix(target, check=checked)
@@ -216,8 +217,11 @@ def solve(
         res_name = "pose" if kind == "pose" else "position"
     else:
         res_name, frame = _residual_name(robot, kind, T, residual, frame)
-    if q0 is not None and not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (robot.nq,)):
-        q0 = robot.check_q(q0, "q0")  # (a list, another dtype or size: made an array, or refused, here)
+    if q0 is not None and not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (robot.nq,)
+                               and q0.flags.carray):
+        # a list, another dtype or size: made an array, or refused, here; a read-only or strided array: copied
+        # (the kernel is compiled for writable C-contiguous arrays: another layout would compile another one)
+        q0 = np.array(robot.check_q(q0, "q0"))
     record_path = bool(record_path)
 
     if not locked and backend != "pinocchio":
@@ -231,6 +235,8 @@ def solve(
                                        restarts, timeout, rng, record_path)
             why = compiled  # the model cannot be compiled: the reason
         if backend == "compiled":
+            if q0 is not None:
+                robot.check_q(q0, "q0")  # (a bad q0 is refused as such first, as on every other path)
             raise KernelError(f"the compiled kernel cannot run this solve: {why}; use backend='auto' or 'pinocchio'")
     if not checked and kind == "pose":  # (the kernel did not take this solve: check the pose here)
         T = target_matrix(T)[1]

@@ -38,14 +38,17 @@ def test_a_spin_is_bounded_and_leaves_no_spinner_behind():
 def test_only_one_thread_spins_at_a_time():
     b = fresh_baton()
     b[0], b[1] = 1, 1  # someone already spins: this call must not wait (a bound of 10^15 loads would hang)
-    leave(b, 10**15)
+    t = threading.Thread(target=leave, args=(b, 10**15), daemon=True)  # (daemon: a regression fails, not hangs)
+    t.start()
+    t.join(10)
+    assert not t.is_alive()
     assert b[0] == 1 and b[1] == 1  # (the other spinner's flag is left to it)
 
 
 def test_a_spinning_thread_goes_on_once_another_enters_a_kernel_call():
     b = fresh_baton()
     b[0] = 1
-    t = threading.Thread(target=leave, args=(b, 10**15))  # (unbounded in practice: only the baton can end it)
+    t = threading.Thread(target=leave, args=(b, 10**15), daemon=True)  # (only the baton can end this spin)
     t.start()
     t.join(0.2)
     assert t.is_alive()  # still spinning: the baton is re-read every load, not once

@@ -532,3 +532,36 @@ def test_the_arm_lookup_by_frame_never_lets_a_bad_frame_through(robots):
     for bad in ("nope", True, ["x"]):
         with pytest.raises(kinik.UnknownNameError, match="unknown frame"):
             kinik.solve(robot, T, frame=bad)
+
+
+def test_odd_array_layouts_are_copied_not_compiled_for(robots):
+    """The kernel is compiled for writable C-contiguous arrays: a read-only or strided q0 and a transposed or
+    read-only 4x4 target are copied before the call (another layout would compile another kernel, a minute)."""
+    from kinik.kernel.handoff import solve_handing_off
+    robot = robots["panda"]
+    q = robot.random_configuration(4)
+    T = robot.fk(q).homogeneous.copy()
+    kinik.solve(robot, T, q0=robot.neutral())
+    versions = len(solve_handing_off.signatures)
+    frozen_q0 = robot.neutral()
+    frozen_q0.flags.writeable = False
+    strided_q0 = np.repeat(robot.neutral(), 2)[::2]
+    frozen_T = T.copy()
+    frozen_T.flags.writeable = False
+    transposed_T = np.asfortranarray(T)  # (the same matrix, column-major)
+    for q0 in (frozen_q0, strided_q0, robot.lower):
+        assert kinik.solve(robot, T, q0=q0).success
+    for target in (frozen_T, transposed_T):
+        res = kinik.solve(robot, target)
+        assert res.success and res.backend == "compiled"
+    assert len(solve_handing_off.signatures) == versions
+
+
+def test_a_bad_q0_is_refused_before_the_kernel_says_it_cannot_run():
+    robot = kinik.load("panda")
+    T = robot.fk(robot.neutral())
+
+    python_constraint = kinik.FunctionConstraint(lambda q: np.zeros(1), lambda q: np.zeros((1, robot.nv)), 1)
+    for q0 in (np.full(robot.nq, np.nan), [np.nan] * robot.nq):  # (the kernel cannot take a Python constraint)
+        with pytest.raises(kinik.InvalidInputError, match="NaN or inf"):
+            kinik.solve(robot, T, q0=q0, constraints=[python_constraint], backend="compiled")

@@ -101,7 +101,8 @@ class KernelArm:
             if result[0] == -BAD_Q0:
                 self.robot.check_q(q0, "q0")  # (raises, saying what is wrong)
                 raise InvalidInputError(f"q0 = {q0.tolist()} has a NaN or inf entry, or a continuous joint's "
-                                        "(cos, sin) pair off the unit circle")
+                                        "(cos, sin) pair off the unit circle; give finite numbers, and build q0 "
+                                        "with robot.q_from_angles(angles) where the robot has continuous joints")
             raise transform_error(-result[0], target, "target")
         # out = [q | multipliers | info | best path | its errors | current path | its errors] (see solve_packed)
         if not record:
