@@ -14,7 +14,6 @@ Kinova position targets against the process's RSS before the batch and the array
 
 from __future__ import annotations
 
-import gc
 import json
 import os
 import subprocess
@@ -134,7 +133,6 @@ def run_batch(robot_name: str = "kinova_j2n6s300", n: int = 2000, seed: int = 0,
     for r in range(runs):
         order = rows[r % len(rows):] + rows[:r % len(rows)]
         for row in order:
-            gc.collect()  # (then timed with the garbage collector on, as users run)
             t0 = time.perf_counter()
             qs = row.solve()
             dt = time.perf_counter() - t0

@@ -133,9 +133,9 @@ def run_solver(peer: Peer, targets: list[Target], check: Checker, warmup: list[T
     ns = np.zeros(n, dtype=np.int64)
     attempts = [None] * n
     clock = time.perf_counter_ns
-    gc.collect()
     gc_off = getattr(peer, "gc", True) is False
-    if gc_off:
+    if gc_off:  # (the labelled GC-off row: collected, then off, as a user doing so would; the others run as
+        gc.collect()  # users do, the collector on and never forced between solves)
         gc.disable()
     try:
         for i, tgt in enumerate(prepared):

@@ -31,7 +31,10 @@ def test_enter_clears_the_baton_and_leave_sets_it():
 def test_a_spin_is_bounded_and_leaves_no_spinner_behind():
     b = fresh_baton()
     b[0] = 1  # another thread "in Python" that never comes back
-    leave(b, 1000)
+    t = threading.Thread(target=leave, args=(b, 1000), daemon=True)  # (daemon: a regression fails, not hangs)
+    t.start()
+    t.join(10)
+    assert not t.is_alive()
     assert b[0] == 1 and b[1] == 0
 
 

@@ -134,7 +134,7 @@ def kernel_arm_for(robot, frame) -> "KernelArm | str":
     and is not kept)."""
     if frame is None or type(frame) is str:  # (names only: True == 1 as a key, but True is not a frame)
         return robot.cached(("kernel for", frame), _kernel_arm_for, robot, frame)
-    return kernel_arm(robot, robot.frame_id(frame))
+    return _kernel_arm_for(robot, frame)
 
 
 def _kernel_arm_for(robot, frame) -> "KernelArm | str":

@@ -29,7 +29,8 @@ from .kinematics import (CONTINUOUS, fk, hessian, integrate, jacobian, matrix_re
 from .kkt import kkt_correction, kkt_step, multiplier_estimate
 from .linalg import unconstrained_step
 from .lm import final_errors, half_sq, lm_start, residual_value
-from .rules import (RESULT, BAD_Q0, UNIT_TOL, ABANDON, ARMIJO_C, CONTRADICTORY, CONVERGED, CTOL, GN, INFO, KKT_POINT, LM, LOCAL_MIN, LS_FAILED,
+from .rules import (ABANDON, ARMIJO_C, BAD_Q0, CONTRADICTORY, CONVERGED, CTOL, GN, INFO, KKT_POINT, LM, LOCAL_MIN,
+                    LS_FAILED, RESULT, UNIT_TOL,
                     MAX_HALVINGS, MAX_ITER, MAX_STEP, MESSAGES, N_INFO, NEWTON, NO_PROGRESS, NOT_FINITE, NR, OUT_OF_REACH,
                     PAPER_EPS, PATIENCE, PATIENCE_LM, PATIENCE_LM_RESTARTING, PATIENCE_NR, PATIENT_SEEDS, POSE, POSITION,
                     REL, REL_LM, REL_LM_RESTARTING, RESIDUAL_CODES, SEED_RESTARTS, STALL, STALLED_C)
