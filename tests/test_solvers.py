@@ -535,26 +535,58 @@ def test_the_arm_lookup_by_frame_never_lets_a_bad_frame_through(robots):
 
 
 def test_odd_array_layouts_are_copied_not_compiled_for(robots):
-    """The kernel is compiled for writable C-contiguous arrays: a read-only or strided q0 and a transposed or
-    read-only 4x4 target are copied before the call (another layout would compile another kernel, a minute)."""
+    """The kernel is compiled for writable C-contiguous arrays, and called without numba's type checks: a
+    read-only or strided q0 and a transposed or read-only 4x4 target are copied before the call (another
+    layout would compile another kernel, a minute, or, unchecked, be read wrongly): the same answers, bit
+    for bit, as from plain copies."""
     from kinik.kernel.handoff import solve_handing_off
     robot = robots["panda"]
     q = robot.random_configuration(4)
     T = robot.fk(q).homogeneous.copy()
     kinik.solve(robot, T, q0=robot.neutral())
     versions = len(solve_handing_off.signatures)
-    frozen_q0 = robot.neutral()
+    start = robot.random_configuration(5)
+    frozen_q0 = start.copy()
     frozen_q0.flags.writeable = False
-    strided_q0 = np.repeat(robot.neutral(), 2)[::2]
+    strided_q0 = np.repeat(start, 2)[::2]
     frozen_T = T.copy()
     frozen_T.flags.writeable = False
     transposed_T = np.asfortranarray(T)  # (the same matrix, column-major)
-    for q0 in (frozen_q0, strided_q0, robot.lower):
-        assert kinik.solve(robot, T, q0=q0).success
-    for target in (frozen_T, transposed_T):
+    plain = kinik.solve(robot, T, q0=start.copy(), restarts=0, record_path=True)
+    for q0 in (frozen_q0, strided_q0, start.tolist()):
+        res = kinik.solve(robot, T, q0=q0, restarts=0, record_path=True)
+        np.testing.assert_array_equal(res.path, plain.path)
+    plain = kinik.solve(robot, T.copy())
+    for target in (frozen_T, transposed_T, robot.fk(q)):
         res = kinik.solve(robot, target)
         assert res.success and res.backend == "compiled"
+        np.testing.assert_array_equal(res.q, plain.q)
     assert len(solve_handing_off.signatures) == versions
+
+
+def test_the_direct_kernel_call_answers_as_numba_s_dispatcher(robots):
+    """KernelArm calls its compiled solve without numba's type dispatch (kernel.arm.direct_call): the
+    same result and out array as the dispatched call, for a seeded and a started solve."""
+    from kinik.kernel.arm import direct_call, kernel_arm
+    from kinik.kernel.handoff import BATON, SPIN, solve_handing_off
+    from kinik.kernel.solve import out_size
+
+    robot = robots["panda"]
+    arm = kernel_arm(robot, robot.frame_id(None))
+    T = robot.fk(robot.random_configuration(6)).homogeneous.copy()
+    size = out_size(robot.nq, 0, 1)
+    for seeded, q0 in ((True, np.zeros(robot.nq)), (False, robot.neutral())):
+        model_i, model_f, tab = arm.packed(seeded)
+        outs, results = [], []
+        for call in (solve_handing_off, direct_call(solve_handing_off, (BATON, SPIN, model_i, model_f, tab, T,
+                                                                       np.zeros((0, 4)), q0, np.empty(size), 1, 0,
+                                                                       True, True, 1e-6, 1, 0, 0, False, 0, 1))):
+            out = np.zeros(size)  # (the recorded paths' part stays unwritten)
+            results.append(call(BATON, SPIN, model_i, model_f, tab, T, np.zeros((0, 4)), q0, out, 1, 0, seeded, True,
+                                1e-6, 100, 20, 0, False, 0, 21))
+            outs.append(out)
+        assert results[0] == results[1] and results[0][1]  # (converged)
+        np.testing.assert_array_equal(outs[0], outs[1])
 
 
 def test_a_bad_q0_is_refused_before_the_kernel_says_it_cannot_run():

@@ -9,16 +9,18 @@ from __future__ import annotations
 
 import time
 import warnings
+
 import numpy as np
+from numba import typeof
 
 from ..errors import InvalidInputError, KernelError
 from ..residuals import transform_error
 from .chain import build_chain
 from .handoff import BATON, SPIN, solve_handing_off
-from .rules import BAD_Q0
+from .rules import BAD_Q0, LM, POSE
 from .solve import N_INFO, RESULT, out_size, pack_arm
 
-__all__ = ["KernelArm", "kernel_arm", "kernel_arm_for"]
+__all__ = ["KernelArm", "direct_call", "kernel_arm", "kernel_arm_for"]
 
 
 class KernelArm:
@@ -43,6 +45,10 @@ class KernelArm:
         self._out_size = out_size(self.nq, 0, 1)  # (the out array's length without constraints or a recorded path)
         self._no_path = np.zeros((0, self.nq))
         self._no_path.flags.writeable = False
+        # the compiled solve for the argument types `solve` passes, called without numba's type dispatch
+        example = (BATON, SPIN, *self._plain, np.eye(4), np.zeros((0, 4)), self._no_q0, np.empty(self._out_size),
+                   POSE, LM, True, True, 1e-6, 1, 0, 0, False, 0, 1)  # (a seeded solve of one iteration)
+        self._solve_call = direct_call(solve_handing_off, example)
 
     def packed(self, seeded: bool):
         """(model_i, model_f, table rows) for the kernel: with the seed table's arrays when seeded (the table
@@ -69,7 +75,9 @@ class KernelArm:
         target: 4x4 float64, checked by the kernel (a position target: identity rotation, pose_target False;
         one the kernel refuses raises InvalidInputError); q0: None (seeded) or float64 of size nq, checked
         (finite, unit (cos, sin) pairs: else InvalidInputError) and projected into the limits by the kernel,
-        never written; residual, method: kernel codes.
+        never written; planes: (m, 4) float64; residual, method: kernel codes. Every array must be a
+        writable C-contiguous float64 numpy array (kinik.solvers.solve makes them so): the kernel is called
+        without numba's type checks (see direct_call).
         Returns (q, result, multipliers, path, errors, timed_out): result the tuple solve_packed returns (see
         kinik.kernel.rules.RESULT: the status, then converged, iterations, ...); q and the multipliers new
         arrays, the path and errors empty read-only arrays unless record."""
@@ -80,17 +88,18 @@ class KernelArm:
         nq, m = self.nq, planes.shape[0]
         out = np.empty(self._out_size if m == 0 and not record else out_size(nq, m, max_iter + 1 if record else 1))
         timed_out = False
+        # (the GIL released while it runs, and taken back without a sleep where another solving thread hands it
+        # over: see kinik.kernel.handoff)
+        call = self._solve_call
         if timeout is None:
-            # (the GIL released while it runs, and taken back without a sleep where another solving thread
-            # hands it over: see kinik.kernel.handoff)
-            result = solve_handing_off(BATON, SPIN, model_i, model_f, tab, target, planes, q0, out, residual, method,
-                                       seeded, pose_target, tol, max_iter, restarts, seed, record, 0, restarts + 1)
+            result = call(BATON, SPIN, model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
+                          pose_target, tol, max_iter, restarts, seed, record, 0, restarts + 1)
         else:  # the kernel has no clock: one start a call, the deadline between
             deadline = time.perf_counter() + timeout
             s = 0
             while True:
-                result = solve_handing_off(BATON, SPIN, model_i, model_f, tab, target, planes, q0, out, residual,
-                                           method, seeded, pose_target, tol, max_iter, restarts, seed, record, s, s + 1)
+                result = call(BATON, SPIN, model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
+                              pose_target, tol, max_iter, restarts, seed, record, s, s + 1)
                 if result[0] != 0:
                     break
                 s += 1
@@ -112,6 +121,19 @@ class KernelArm:
         path = out[k:k + n * nq].reshape(n, nq).copy()
         errors = out[k + rows * nq:k + rows * nq + n].copy()
         return out[:nq], result, out[nq:nq + m], path, errors, timed_out
+
+
+def direct_call(dispatcher, example: tuple):
+    """The numba function `dispatcher` compiled for the types of the `example` arguments, as a callable that
+    skips numba's type dispatch (which types every argument at every call: 3-9 % of a default kinik.solve,
+    measured). It converts scalars as the dispatcher does (int, float, bool), but arrays must have exactly
+    the example's dtype, dimensions and layout: it does not check them. Where numba's JIT is disabled
+    (NUMBA_DISABLE_JIT), the function itself."""
+    dispatcher(*example)  # (compiled, or loaded from numba's cache, once)
+    overloads = getattr(dispatcher, "overloads", None)
+    if not overloads:
+        return dispatcher
+    return overloads[tuple(typeof(a) for a in example)].entry_point
 
 
 # (writable like the real table's: numba compiles one version per writability)
