@@ -859,7 +859,7 @@ def spread(folders, out: str | Path | None = None) -> dict:
     for folder in map(Path, folders):
         for f in sorted(folder.glob("*.json")):
             data = json.loads(f.read_text())
-            if "rows" not in data or "n_targets" not in data:
+            if "rows" not in data or "headline" not in data:  # (a `python -m bench` robot file; not methods_*.json)
                 continue
             data["headline"] = headline(data)  # recomputed: the same criteria for every run
             runs.setdefault(data["robot"], []).append((str(folder), data))

@@ -209,6 +209,8 @@ def test_spread_reads_run_folders(tmp_path):
                 "load_average_1_5_15min_at_end": [1.0, 1.0, 1.0]}
         data["headline"] = ik.headline(data)
         (folder / "panda.json").write_text(json.dumps(data))
+        methods = {"robot": "panda", "n_targets": 4, "rows": [{"method": "newton", "success_pct": 99.0}]}
+        (folder / "methods_panda.json").write_text(json.dumps(methods))  # (another command's file: skipped)
     res = ik.spread([tmp_path / "run0", tmp_path / "run1"], out=tmp_path / "spread.md")
     assert [e["4x4"]["median_over_rtb_ik_LM"] for e in res["panda"]] == [pytest.approx(0.25), pytest.approx(0.5)]
     assert "range 0.250–0.500" in (tmp_path / "spread.md").read_text()
