@@ -11,7 +11,11 @@ import numpy as np
 
 from .errors import InvalidInputError, UnknownNameError
 
-__all__ = ["DEFAULT_MAX_ITER", "is_int", "positive_real", "count", "solve_options"]
+__all__ = ["DEFAULT_MAX_ITER", "MAX_COUNT", "is_int", "positive_real", "count", "solve_options"]
+
+#: the most iterations or restarts a solve takes: a larger count means the same (no solve gets near it) and is
+#: taken as this one, which the compiled kernel's int64 arithmetic holds with room to spare
+MAX_COUNT = 2**62
 
 
 def is_int(x) -> bool:
@@ -33,9 +37,10 @@ def positive_real(x, name: str, hint: str) -> float:
 
 
 def count(x, name: str, least: int) -> int:
+    """x as an int >= least (at most MAX_COUNT: a larger one is taken as MAX_COUNT)."""
     if not is_int(x) or x < least:
         raise InvalidInputError(f"{name} must be an integer >= {least}, got {x!r}")
-    return int(x)
+    return min(int(x), MAX_COUNT)
 
 
 #: max_iter=None means, per method: 100 iterations a start; 500 for newton-raphson (the papers' method, slower)
@@ -51,7 +56,7 @@ def solve_options(method: str, methods, tol, max_iter, restarts, timeout, rng) -
     if not (type(tol) is float and 0.0 < tol < math.inf):  # (the usual case checked without a call)
         tol = positive_real(tol, "tol", "e.g. tol=1e-6")
     max_iter = DEFAULT_MAX_ITER[method] if max_iter is None else count(max_iter, "max_iter", 1)
-    if not (type(restarts) is int and restarts >= 0):  # (the usual case checked without a call)
+    if not (type(restarts) is int and 0 <= restarts <= MAX_COUNT):  # (the usual case checked without a call)
         restarts = count(restarts, "restarts", 0)
     if timeout is not None:
         timeout = positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.005, or None for no bound")

@@ -55,10 +55,10 @@ def target_matrix(target, check: bool = True) -> tuple[str, np.ndarray]:
     if not check:
         if type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4) and target.flags.carray:
             return "pose", target  # (the usual case: read, never written; writable C-contiguous, as the kernel is compiled for)
-        if isinstance(target, pin.SE3):
-            return "pose", target.homogeneous
-    if isinstance(target, pin.SE3):
-        return "pose", _checked_transform(target.homogeneous)
+        if type(target) is pin.SE3:
+            return "pose", target.homogeneous  # (a new C-contiguous float64 array)
+    if isinstance(target, pin.SE3):  # (a subclass, whose `homogeneous` may be anything: the SE3 it holds)
+        return "pose", _checked_transform((target if type(target) is pin.SE3 else pin.SE3(target)).homogeneous)
     arr = _as_array(target)
     if arr.shape == (3,):
         return "position", arr.copy()

@@ -57,7 +57,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .checks import DEFAULT_MAX_ITER, solve_options
+from .checks import DEFAULT_MAX_ITER, MAX_COUNT, solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
 from .kernel import rules  # the numbers both implementations follow (damping, patience, ...)
@@ -200,12 +200,14 @@ def solve(
     if backend not in BACKENDS:
         raise UnknownNameError("backend", backend, BACKENDS)
     if (max_iter is None and timeout is None and rng is None and type(tol) is float and 0.0 < tol < math.inf
-            and type(restarts) is int and restarts >= 0 and method in METHODS):
+            and type(restarts) is int and 0 <= restarts <= MAX_COUNT and method in METHODS):
         max_iter = DEFAULT_MAX_ITER[method]  # (the usual options, as solve_options takes them, without the call)
     else:
         tol, max_iter, restarts, timeout = solve_options(method, METHODS, tol, max_iter, restarts, timeout, rng)
     if not isinstance(record_path, (bool, np.bool_)):
         raise InvalidInputError(f"record_path must be True or False, got {record_path!r}")
+    if constraints is not None:
+        constraints = _as_list(constraints)  # (once: a generator is read once)
     # ("pose", 4x4) or ("position", 3-vector); a pose is checked here, or by the kernel where it may run (below)
     checked = backend == "pinocchio" or bool(locked) or isinstance(residual, Residual)
     if (not checked and type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)
@@ -324,7 +326,11 @@ def _planes(robot: Robot, constraints, frame) -> np.ndarray:
     rows = []
     for c in _as_list(constraints):
         bound = c.bind(robot)  # (on the solved frame: see _kernel_refusal)
-        rows.append([*bound.normal, bound.offset])
+        row = [*np.ravel(bound.normal), bound.offset]
+        if len(row) != 4:
+            raise InvalidInputError(f"{c!r}: its normal must be 3 numbers, got {np.ravel(bound.normal).tolist()} "
+                                    "(make a new kinik.Plane rather than changing `normal`)")
+        rows.append(row)
     return np.array(rows, dtype=float).reshape(-1, 4)
 
 

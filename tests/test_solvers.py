@@ -597,3 +597,68 @@ def test_a_bad_q0_is_refused_before_the_kernel_says_it_cannot_run():
     for q0 in (np.full(robot.nq, np.nan), [np.nan] * robot.nq):  # (the kernel cannot take a Python constraint)
         with pytest.raises(kinik.InvalidInputError, match="NaN or inf"):
             kinik.solve(robot, T, q0=q0, constraints=[python_constraint], backend="compiled")
+
+
+@pytest.mark.parametrize("backend", ["compiled", "pinocchio"])
+def test_counts_beyond_int64_mean_as_many_as_wanted(robots, backend):
+    """restarts and max_iter past what the kernel's int64 holds are taken as checks.MAX_COUNT (no solve
+    gets near it): the same answer as a modest count, no OverflowError."""
+    from kinik.checks import MAX_COUNT
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(11))
+    plain = kinik.solve(robot, T, backend=backend)
+    for kwargs in ({"restarts": 2**63 - 1}, {"restarts": 2**70}, {"restarts": np.uint64(2**63 - 1)},
+                   {"max_iter": 2**63}, {"max_iter": 2**70, "restarts": MAX_COUNT + 5}):
+        res = kinik.solve(robot, T, backend=backend, **kwargs)
+        assert res.success and res.backend == backend
+        np.testing.assert_array_equal(res.q, plain.q)
+
+
+def test_an_se3_subclass_is_read_as_the_se3_it_holds(robots):
+    """A pinocchio.SE3 subclass may give any `homogeneous` (here column-major): the solve reads the
+    transform itself, so the same answer as from the plain SE3."""
+    class Odd(pin.SE3):
+        @property
+        def homogeneous(self):
+            return np.asfortranarray(pin.SE3(self).homogeneous)
+
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(12))
+    plain = kinik.solve(robot, T)
+    res = kinik.solve(robot, Odd(T))
+    assert res.success and res.backend == "compiled"
+    np.testing.assert_array_equal(res.q, plain.q)
+
+
+def test_constraints_given_as_a_generator_are_all_kept(robots):
+    """constraints is read once: a generator of planes is the same solve as their list (the kernel's
+    refusal check does not use it up)."""
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(13))
+    planes = [kinik.Plane(normal=(0, 1, 0), offset=float(T.translation[1]) + 0.05)]
+    listed = kinik.solve(robot, T, constraints=planes)
+    generated = kinik.solve(robot, T, constraints=(c for c in planes))
+    assert listed.backend == generated.backend == "compiled" and len(generated.multipliers) == 1
+    np.testing.assert_array_equal(generated.q, listed.q)
+    assert abs(robot.fk(generated.q).translation[1] - planes[0].offset) < 1e-9
+
+
+def test_a_plane_whose_normal_was_changed_to_another_size_is_refused(robots):
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(14))
+    plane = kinik.Plane(normal=(0, 1, 0), offset=0.1)
+    plane.normal = np.array([0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0])
+    with pytest.raises(kinik.InvalidInputError, match="normal must be 3 numbers"):
+        kinik.solve(robot, T, constraints=[plane], backend="compiled")
+
+
+def test_direct_call_without_numba_s_jit_is_the_function_itself():
+    """Where numba's JIT is disabled the kernel's functions are plain Python: direct_call gives the
+    function back without calling it (an example call could not run there)."""
+    from kinik.kernel.arm import direct_call
+    calls = []
+
+    def plain(*args):
+        calls.append(args)
+
+    assert direct_call(plain, (1, 2)) is plain and calls == []

@@ -11,7 +11,7 @@ import time
 import warnings
 
 import numpy as np
-from numba import typeof
+from numba import config as numba_config, typeof
 
 from ..errors import InvalidInputError, KernelError
 from ..residuals import transform_error
@@ -45,10 +45,7 @@ class KernelArm:
         self._out_size = out_size(self.nq, 0, 1)  # (the out array's length without constraints or a recorded path)
         self._no_path = np.zeros((0, self.nq))
         self._no_path.flags.writeable = False
-        # the compiled solve for the argument types `solve` passes, called without numba's type dispatch
-        example = (BATON, SPIN, *self._plain, np.eye(4), np.zeros((0, 4)), self._no_q0, np.empty(self._out_size),
-                   POSE, LM, True, True, 1e-6, 1, 0, 0, False, 0, 1)  # (a seeded solve of one iteration)
-        self._solve_call = direct_call(solve_handing_off, example)
+        self._solve_call = None  # the compiled solve, called without numba's type dispatch (see _find_call)
 
     def packed(self, seeded: bool):
         """(model_i, model_f, table rows) for the kernel: with the seed table's arrays when seeded (the table
@@ -58,6 +55,12 @@ class KernelArm:
         if self._seeded is None:  # (built once under the robot's lock; keeping it here saves the lookup)
             self._seeded = self.robot.cached(("packed seed table", self.frame_id), self._pack_table)
         return self._seeded
+
+    def _find_call(self):
+        """direct_call for the argument types `solve` passes (found on the first solve, under the robot's lock)."""
+        example = (BATON, SPIN, *self._plain, np.eye(4), np.zeros((0, 4)), self._no_q0, np.empty(self._out_size),
+                   POSE, LM, True, True, 1e-6, 1, 0, 0, False, 0, 1)  # (a seeded solve of one iteration)
+        return direct_call(solve_handing_off, example)
 
     def _pack_table(self):
         q, order, X, centres, bounds = self.robot.seed_table(self.frame_id).arrays()
@@ -91,6 +94,8 @@ class KernelArm:
         # (the GIL released while it runs, and taken back without a sleep where another solving thread hands it
         # over: see kinik.kernel.handoff)
         call = self._solve_call
+        if call is None:  # (kept here once found, like the seed table: saves the lookup)
+            call = self._solve_call = self.robot.cached(("direct kernel call", self.frame_id), self._find_call)
         if timeout is None:
             result = call(BATON, SPIN, model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
                           pose_target, tol, max_iter, restarts, seed, record, 0, restarts + 1)
@@ -128,12 +133,11 @@ def direct_call(dispatcher, example: tuple):
     skips numba's type dispatch (which types every argument at every call: 3-9 % of a default kinik.solve,
     measured). It converts scalars as the dispatcher does (int, float, bool), but arrays must have exactly
     the example's dtype, dimensions and layout: it does not check them. Where numba's JIT is disabled
-    (NUMBA_DISABLE_JIT), the function itself."""
-    dispatcher(*example)  # (compiled, or loaded from numba's cache, once)
-    overloads = getattr(dispatcher, "overloads", None)
-    if not overloads:
+    (NUMBA_DISABLE_JIT), the function itself, uncalled."""
+    if numba_config.DISABLE_JIT or not hasattr(dispatcher, "overloads"):
         return dispatcher
-    return overloads[tuple(typeof(a) for a in example)].entry_point
+    dispatcher(*example)  # (compiled, or loaded from numba's cache, once)
+    return dispatcher.overloads[tuple(typeof(a) for a in example)].entry_point
 
 
 # (writable like the real table's: numba compiles one version per writability)
