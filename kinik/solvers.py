@@ -228,7 +228,8 @@ def solve(
 
     if not locked and backend != "pinocchio":
         plain = residual is None and constraints is None  # (the usual case: nothing the kernel could refuse)
-        why = None if plain else _kernel_refusal(robot, robot.frame_id(frame), constraints, residual)
+        why = (None if plain and not record_path
+               else _kernel_refusal(robot, robot.frame_id(frame), constraints, residual, record_path, max_iter))
         if why is None:
             compiled = kernel_arm_for(robot, frame)
             if type(compiled) is KernelArm:
@@ -296,8 +297,17 @@ def _residual_name(robot: Robot, kind: str, T, residual, frame):
     return residual, frame
 
 
-def _kernel_refusal(robot, fid: int, constraints, residual) -> str | None:
+#: the longest path the kernel records (record_path=True): it holds (max_iter + 1) x nq floats from the start,
+#: where the Pinocchio path grows its list as it goes
+MAX_RECORDED = 1_000_000
+
+
+def _kernel_refusal(robot, fid: int, constraints, residual, record_path: bool = False,
+                    max_iter: int = 0) -> str | None:
     """Why the kernel cannot take this solve of frame `fid` (None: it can)."""
+    if record_path and max_iter >= MAX_RECORDED:
+        return (f"record_path=True with max_iter={max_iter}: the kernel would hold the path in (max_iter + 1) x nq "
+                f"floats from the start; give max_iter < {MAX_RECORDED:,} (the Pinocchio path records as it goes)")
     if isinstance(residual, Residual) and type(residual) not in RESIDUALS.values():
         return f"the residual is a {type(residual).__name__}, not one of kinik's {', '.join(RESIDUALS)}"
     if constraints is None:

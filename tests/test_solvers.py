@@ -662,3 +662,16 @@ def test_direct_call_without_numba_s_jit_is_the_function_itself():
         calls.append(args)
 
     assert direct_call(plain, (1, 2)) is plain and calls == []
+
+
+def test_a_recorded_path_of_huge_max_iter_runs_on_pinocchio_or_says_why(robots):
+    """The kernel preallocates a recorded path ((max_iter + 1) x nq floats): past MAX_RECORDED iterations
+    "auto" records on the Pinocchio path (its list grows as it goes) and "compiled" says why it cannot."""
+    from kinik.solvers import MAX_RECORDED
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(15))
+    res = kinik.solve(robot, T, record_path=True, max_iter=2**40)
+    assert res.success and res.backend == "pinocchio" and len(res.path) == res.iterations + 1
+    assert kinik.solve(robot, T, record_path=True, max_iter=MAX_RECORDED - 1).backend == "compiled"
+    with pytest.raises(kinik.KernelError, match="max_iter < 1,000,000"):
+        kinik.solve(robot, T, record_path=True, max_iter=MAX_RECORDED, backend="compiled")
