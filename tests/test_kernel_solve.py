@@ -205,3 +205,38 @@ def test_the_kernel_returns_the_info_it_stores_as_python_scalars(robots, method)
     bad[0, 0] = 2.0  # not a rotation: the status says so, nothing solved
     result = solve_packed(model_i, model_f, tab, bad, planes, no_q0, out, 1, 0, True, True, 1e-6, 10, 2, 0, False, 0, 3)
     assert result[0] < 0 and result[1:] == (False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+
+
+@pytest.mark.parametrize("name", ["kinova_j2n6s300", "panda"])
+def test_the_plain_lm_kernel_answers_as_the_general_one(robots, name):
+    """solve_packed_lm (the default solve's kernel, compiled without the other methods) writes the same out
+    array and returns the same result as solve_packed for plain LM: seeded or from q0, recorded or not,
+    every residual; it refuses another method or planes (-NOT_PLAIN_LM), solving nothing."""
+    from kinik.kernel.arm import kernel_arm
+    from kinik.kernel.rules import NOT_PLAIN_LM, RESIDUAL_CODES
+    from kinik.kernel.solve import out_size, solve_packed, solve_packed_lm
+
+    robot = robots[name]
+    arm = kernel_arm(robot, robot.frame_id(robot.ee))
+    rng = np.random.default_rng(5)
+    planes = np.zeros((0, 4))
+    for k in range(8):
+        T = robot.fk(robot.random_configuration(rng)).homogeneous.copy()
+        seeded, record = k % 2 == 0, k % 4 < 2
+        q0 = np.zeros(robot.nq) if seeded else robot.random_configuration(rng)
+        model_i, model_f, tab = arm.packed(seeded)
+        for res in RESIDUAL_CODES.values():
+            outs, results = [], []
+            for kernel in (solve_packed, solve_packed_lm):
+                out = np.zeros(out_size(robot.nq, 0, 31 if record else 1))
+                results.append(kernel(model_i, model_f, tab, T, planes, q0, out, res, 0, seeded, True, 1e-6, 30, 3, 7,
+                                      record, 0, 4))
+                outs.append(out)
+            assert results[0] == results[1] and results[0][0] == 1
+            np.testing.assert_array_equal(outs[0], outs[1])
+    model_i, model_f, tab = arm.packed(True)
+    out = np.zeros(out_size(robot.nq, 1, 1))
+    for method, m in ((1, 0), (0, 1)):  # Gauss-Newton; LM with a plane
+        result = solve_packed_lm(model_i, model_f, tab, T, np.zeros((m, 4)), np.zeros(robot.nq), out, 1, method, True,
+                                 True, 1e-6, 30, 3, 7, False, 0, 4)
+        assert result[0] == -NOT_PLAIN_LM and not out.any()

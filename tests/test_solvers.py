@@ -539,12 +539,12 @@ def test_odd_array_layouts_are_copied_not_compiled_for(robots):
     read-only or strided q0 and a transposed or read-only 4x4 target are copied before the call (another
     layout would compile another kernel, a minute, or, unchecked, be read wrongly): the same answers, bit
     for bit, as from plain copies."""
-    from kinik.kernel.handoff import solve_handing_off
+    from kinik.kernel.handoff import solve_handing_off, solve_handing_off_lm
     robot = robots["panda"]
     q = robot.random_configuration(4)
     T = robot.fk(q).homogeneous.copy()
     kinik.solve(robot, T, q0=robot.neutral())
-    versions = len(solve_handing_off.signatures)
+    versions = len(solve_handing_off.signatures), len(solve_handing_off_lm.signatures)
     start = robot.random_configuration(5)
     frozen_q0 = start.copy()
     frozen_q0.flags.writeable = False
@@ -561,7 +561,7 @@ def test_odd_array_layouts_are_copied_not_compiled_for(robots):
         res = kinik.solve(robot, target)
         assert res.success and res.backend == "compiled"
         np.testing.assert_array_equal(res.q, plain.q)
-    assert len(solve_handing_off.signatures) == versions
+    assert (len(solve_handing_off.signatures), len(solve_handing_off_lm.signatures)) == versions
 
 
 def test_the_direct_kernel_call_answers_as_numba_s_dispatcher(robots):

@@ -16,8 +16,8 @@ from numba import config as numba_config, typeof
 from ..errors import InvalidInputError, KernelError
 from ..residuals import transform_error
 from .chain import build_chain
-from .handoff import BATON, SPIN, solve_handing_off
-from .rules import BAD_Q0, LM, POSE
+from .handoff import BATON, SPIN, solve_handing_off, solve_handing_off_lm
+from .rules import BAD_Q0, LM, NOT_PLAIN_LM, POSE
 from .solve import N_INFO, RESULT, out_size, pack_arm
 
 __all__ = ["KernelArm", "direct_call", "kernel_arm", "kernel_arm_for"]
@@ -45,7 +45,9 @@ class KernelArm:
         self._out_size = out_size(self.nq, 0, 1)  # (the out array's length without constraints or a recorded path)
         self._no_path = np.zeros((0, self.nq))
         self._no_path.flags.writeable = False
-        self._solve_call = None  # the compiled solve, called without numba's type dispatch (see _find_call)
+        # the compiled solves, called without numba's type dispatch (found on first use: see _find_call): every
+        # method, and plain LM alone (the default solve: less than half the machine code to load)
+        self._solve_call = self._lm_call = None
 
     def packed(self, seeded: bool):
         """(model_i, model_f, table rows) for the kernel: with the seed table's arrays when seeded (the table
@@ -56,11 +58,12 @@ class KernelArm:
             self._seeded = self.robot.cached(("packed seed table", self.frame_id), self._pack_table)
         return self._seeded
 
-    def _find_call(self):
-        """direct_call for the argument types `solve` passes (found on the first solve, under the robot's lock)."""
+    def _find_call(self, kernel):
+        """direct_call of `kernel` for the argument types `solve` passes (found on first use, under the
+        robot's lock)."""
         example = (BATON, SPIN, *self._plain, np.eye(4), np.zeros((0, 4)), self._no_q0, np.empty(self._out_size),
                    POSE, LM, True, True, 1e-6, 1, 0, 0, False, 0, 1)  # (a seeded solve of one iteration)
-        return direct_call(solve_handing_off, example)
+        return direct_call(kernel, example)
 
     def _pack_table(self):
         q, order, X, centres, bounds = self.robot.seed_table(self.frame_id).arrays()
@@ -93,9 +96,16 @@ class KernelArm:
         timed_out = False
         # (the GIL released while it runs, and taken back without a sleep where another solving thread hands it
         # over: see kinik.kernel.handoff)
-        call = self._solve_call
-        if call is None:  # (kept here once found, like the seed table: saves the lookup)
-            call = self._solve_call = self.robot.cached(("direct kernel call", self.frame_id), self._find_call)
+        if method == LM and m == 0:  # plain LM, the default solve: its own smaller kernel
+            call = self._lm_call
+            if call is None:  # (kept here once found, like the seed table: saves the lookup)
+                call = self._lm_call = self.robot.cached(("direct kernel call", self.frame_id, "lm"), self._find_call,
+                                                         solve_handing_off_lm)
+        else:
+            call = self._solve_call
+            if call is None:
+                call = self._solve_call = self.robot.cached(("direct kernel call", self.frame_id), self._find_call,
+                                                            solve_handing_off)
         if timeout is None:
             result = call(BATON, SPIN, model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
                           pose_target, tol, max_iter, restarts, seed, record, 0, restarts + 1)
@@ -112,6 +122,8 @@ class KernelArm:
                     timed_out = True
                     break
         if result[0] < 0:
+            if result[0] == -NOT_PLAIN_LM:  # (cannot happen: plain LM alone goes to that kernel)
+                raise KernelError("the plain-LM kernel was called for another solve; please report this")
             if result[0] == -BAD_Q0:
                 self.robot.check_q(q0, "q0")  # (raises, saying what is wrong)
                 raise InvalidInputError(f"q0 = {q0.tolist()} has a NaN or inf entry, or a continuous joint's "

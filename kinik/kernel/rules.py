@@ -11,6 +11,8 @@ INFO = {"converged": 0, "f": 1, "iterations": 2, "message": 3, "starts": 4, "tot
 N_INFO = 12
 #: solve_packed's code for a q0 it refuses (NaN or inf entries, a continuous joint's (cos, sin) not a unit pair)
 BAD_Q0 = 4
+#: solve_packed_lm's code for a solve that is not plain LM (another method, or constraints): nothing solved
+NOT_PLAIN_LM = 5
 #: how far from 1 a continuous joint's c^2 + s^2 may be in a q0 (the kernel's check and Robot.check_q's)
 UNIT_TOL = 1e-6
 #: what solve_packed returns: the call's status (1 over, 0 starts remain, -code a refused target (codes 1-3,

@@ -29,7 +29,7 @@ from .kinematics import (CONTINUOUS, fk, hessian, integrate, jacobian, matrix_re
 from .kkt import kkt_correction, kkt_step, multiplier_estimate
 from .linalg import unconstrained_step
 from .lm import final_errors, half_sq, lm_start, residual_value
-from .rules import (ABANDON, ARMIJO_C, BAD_Q0, CONTRADICTORY, CONVERGED, CTOL, GN, INFO, KKT_POINT, LM, LOCAL_MIN,
+from .rules import (ABANDON, ARMIJO_C, BAD_Q0, NOT_PLAIN_LM, CONTRADICTORY, CONVERGED, CTOL, GN, INFO, KKT_POINT, LM, LOCAL_MIN,
                     LS_FAILED, RESULT, UNIT_TOL,
                     MAX_HALVINGS, MAX_ITER, MAX_STEP, MESSAGES, N_INFO, NEWTON, NO_PROGRESS, NOT_FINITE, NR, OUT_OF_REACH,
                     PAPER_EPS, PATIENCE, PATIENCE_LM, PATIENCE_LM_RESTARTING, PATIENCE_NR, PATIENT_SEEDS, POSE, POSITION,
@@ -37,7 +37,7 @@ from .rules import (ABANDON, ARMIJO_C, BAD_Q0, CONTRADICTORY, CONVERGED, CTOL, G
 from .se3 import act_inv, pose_residual, pose_second_order
 from .targets import rigid_transform
 
-__all__ = ["solve_one", "solve_packed", "pack_arm", "unpack", "out_size", "random_configuration", "INFO", "N_INFO", "RESULT", "MESSAGES", "RESIDUAL_CODES"]
+__all__ = ["solve_one", "solve_packed", "solve_packed_lm", "pack_arm", "unpack", "out_size", "random_configuration", "INFO", "N_INFO", "RESULT", "MESSAGES", "RESIDUAL_CODES"]
 
 
 # ----------------------------------------------------------------------------- evaluation
@@ -554,11 +554,13 @@ def best_column(blk, v):
 def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
               table_q, table_order, tab, n_clusters, table_bounds,
               res, method, target, pose_target, planes, q0, seeded, tol, max_iter, restarts, seed, record,
-              first_start, last_start, q_best, lam_best, info, path_best, err_best, path_cur, err_cur):
+              first_start, last_start, q_best, lam_best, info, path_best, err_best, path_cur, err_cur, lm_only):
     """Starts first_start ... last_start - 1 (0 is q0, or the table's nearest sample when seeded), until one
     converges or `restarts` restarts are spent; the best run so far is kept in q_best, lam_best, info
     (see INFO) and path_best / err_best, so a caller can call again for more starts (e.g. until a
-    deadline). Returns True when the solve is over (converged, or out of restarts)."""
+    deadline). Returns True when the solve is over (converged, or out of restarts).
+    lm_only: None, or True for a version compiled for plain LM alone (numba drops the other methods'
+    branch where lm_only is not None: see solve_packed_lm); its caller gives it LM without constraints."""
     nq, m = q0.size, planes.shape[0]
     if not seeded:
         n_clusters = 0
@@ -609,7 +611,7 @@ def solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, n
                 patience, rel, abandon = PATIENCE_LM, REL_LM, 0
             lm_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, res, target, pose_target,
                      q_start, tol, max_iter, patience, rel, abandon, record, q_run, stats, path_cur, err_cur)
-        else:
+        elif lm_only is None:  # (a branch numba leaves out of the LM-only version)
             run_start(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, res, method, target,
                       pose_target, planes, q_start, tol, max_iter, record, q_run, lam_run, stats, path_cur, err_cur)
         info[4] = s + 1  # starts
@@ -718,12 +720,31 @@ def solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method,
     Returns the tuple RESULT names: the status, 1 when the solve is over, 0 when starts remain (call again
     for them), or -code for a target rigid_transform refuses (code 1, 2 or 3: nothing solved); then the best
     start's info (as in out), ints as ints."""
+    return _solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded, pose_target, tol,
+                         max_iter, restarts, seed, record, first_start, last_start, None)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def solve_packed_lm(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded, pose_target, tol,
+                    max_iter, restarts, seed, record, first_start, last_start):
+    """solve_packed for plain LM (method LM, no planes) alone, the default solve: the same answers, compiled
+    without the other methods (less than half the machine code: quicker to load in a fresh process). Any
+    other method, or planes, returns status -NOT_PLAIN_LM, nothing solved."""
+    return _solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded, pose_target, tol,
+                         max_iter, restarts, seed, record, first_start, last_start, True)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")  # (inlined: no call of 19 arguments between)
+def _solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded, pose_target, tol, max_iter,
+                  restarts, seed, record, first_start, last_start, lm_only):
     target = np.empty((4, 4))
     code = rigid_transform(target_in, target)
     if code != 0:
         return -code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0
     (kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
      table_q, order, bounds, clusters) = unpack(model_i, model_f)
+    if lm_only is not None and (method != LM or planes.shape[0] != 0):
+        return -NOT_PLAIN_LM, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0
     if not seeded and not valid_start(kind, iq, q0):
         return -BAD_Q0, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0
     nq, m = q0.size, planes.shape[0]
@@ -743,6 +764,6 @@ def solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method,
     done = solve_one(kind, axis, placement, iq, iv, path, tool, lower, upper, vq, vv, nv, sample_lower, sample_span,
                      table_q, order, tab, clusters, bounds, res, method, target, pose_target, planes, q0, seeded, tol,
                      max_iter, restarts, seed, record, first_start, last_start, q_best, lam_best, info, path_best,
-                     err_best, path_cur, err_cur)
+                     err_best, path_cur, err_cur, lm_only)
     return (1 if done else 0, info[0] > 0.5, int(info[2]), int(info[5]), int(info[3]), int(info[4]), info[6],
             info[7], info[8], info[9], int(info[10]), int(info[11]))
