@@ -46,7 +46,7 @@ class KernelArm:
         self._no_path = np.zeros((0, self.nq))
         self._no_path.flags.writeable = False
         # the compiled solves, called without numba's type dispatch (found on first use: see _find_call): every
-        # method, and plain LM alone (the default solve: less than half the machine code to load)
+        # method, and plain LM alone (the default solve: less than half the compiled code to load)
         self._solve_call = self._lm_call = None
 
     def packed(self, seeded: bool):

@@ -16,7 +16,8 @@ NOT_PLAIN_LM = 5
 #: how far from 1 a continuous joint's c^2 + s^2 may be in a q0 (the kernel's check and Robot.check_q's)
 UNIT_TOL = 1e-6
 #: what solve_packed returns: the call's status (1 over, 0 starts remain, -code a refused target (codes 1-3,
-#: kernel.targets.rigid_transform) or a refused q0 (BAD_Q0)), then the
+#: kernel.targets.rigid_transform), a refused q0 (BAD_Q0) or, from solve_packed_lm, a solve that is not
+#: plain LM (NOT_PLAIN_LM)), then the
 #: info as Python takes it (ints as ints, converged as a bool): one boxed tuple, no array to read
 RESULT = ("status", "converged", "iterations", "total", "message", "starts", "violation", "position_error",
           "orientation_error", "error", "path_length", "patience")

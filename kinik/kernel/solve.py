@@ -728,8 +728,9 @@ def solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method,
 def solve_packed_lm(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded, pose_target, tol,
                     max_iter, restarts, seed, record, first_start, last_start):
     """solve_packed for plain LM (method LM, no planes) alone, the default solve: the same answers, compiled
-    without the other methods (less than half the machine code: quicker to load in a fresh process). Any
-    other method, or planes, returns status -NOT_PLAIN_LM, nothing solved."""
+    without the other methods (less than half the compiled code: quicker to load in a fresh process). Any
+    other method, or planes, returns status -NOT_PLAIN_LM (after the target's check: a refused target
+    returns its own code first), nothing solved."""
     return _solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded, pose_target, tol,
                          max_iter, restarts, seed, record, first_start, last_start, True)
 
