@@ -4,6 +4,7 @@ Success is always judged here from the returned q with Pinocchio's FK, never fro
 the solver's own claim.
 """
 
+import itertools
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -539,12 +540,12 @@ def test_odd_array_layouts_are_copied_not_compiled_for(robots):
     read-only or strided q0 and a transposed or read-only 4x4 target are copied before the call (another
     layout would compile another kernel, a minute, or, unchecked, be read wrongly): the same answers, bit
     for bit, as from plain copies."""
-    from kinik.kernel.handoff import solve_handing_off, solve_handing_off_lm
+    from kinik.kernel.handoff import solve_handing_off
     robot = robots["panda"]
     q = robot.random_configuration(4)
     T = robot.fk(q).homogeneous.copy()
     kinik.solve(robot, T, q0=robot.neutral())
-    versions = len(solve_handing_off.signatures), len(solve_handing_off_lm.signatures)
+    versions = len(solve_handing_off.signatures)  # (every method's version and plain LM's)
     start = robot.random_configuration(5)
     frozen_q0 = start.copy()
     frozen_q0.flags.writeable = False
@@ -561,12 +562,13 @@ def test_odd_array_layouts_are_copied_not_compiled_for(robots):
         res = kinik.solve(robot, target)
         assert res.success and res.backend == "compiled"
         np.testing.assert_array_equal(res.q, plain.q)
-    assert (len(solve_handing_off.signatures), len(solve_handing_off_lm.signatures)) == versions
+    assert len(solve_handing_off.signatures) == versions
 
 
 def test_the_direct_kernel_call_answers_as_numba_s_dispatcher(robots):
     """KernelArm calls its compiled solve without numba's type dispatch (kernel.arm.direct_call): the
-    same result and out array as the dispatched call, for a seeded and a started solve."""
+    same result and out array as the dispatched call, for a seeded and a started solve, on every method's
+    kernel and plain LM's."""
     from kinik.kernel.arm import direct_call, kernel_arm
     from kinik.kernel.handoff import BATON, SPIN, solve_handing_off
     from kinik.kernel.solve import out_size
@@ -575,15 +577,16 @@ def test_the_direct_kernel_call_answers_as_numba_s_dispatcher(robots):
     arm = kernel_arm(robot, robot.frame_id(None))
     T = robot.fk(robot.random_configuration(6)).homogeneous.copy()
     size = out_size(robot.nq, 0, 1)
-    for seeded, q0 in ((True, np.zeros(robot.nq)), (False, robot.neutral())):
+    for (seeded, q0), lm_only in itertools.product(((True, np.zeros(robot.nq)), (False, robot.neutral())), (None, True)):
         model_i, model_f, tab = arm.packed(seeded)
         outs, results = [], []
         for call in (solve_handing_off, direct_call(solve_handing_off, (BATON, SPIN, model_i, model_f, tab, T,
                                                                        np.zeros((0, 4)), q0, np.empty(size), 1, 0,
-                                                                       True, True, 1e-6, 1, 0, 0, False, 0, 1))):
+                                                                       True, True, 1e-6, 1, 0, 0, False, 0, 1,
+                                                                       lm_only))):
             out = np.zeros(size)  # (the recorded paths' part stays unwritten)
             results.append(call(BATON, SPIN, model_i, model_f, tab, T, np.zeros((0, 4)), q0, out, 1, 0, seeded, True,
-                                1e-6, 100, 20, 0, False, 0, 21))
+                                1e-6, 100, 20, 0, False, 0, 21, lm_only))
             outs.append(out)
         assert results[0] == results[1] and results[0][1]  # (converged)
         np.testing.assert_array_equal(outs[0], outs[1])

@@ -16,7 +16,7 @@ from numba import config as numba_config, typeof
 from ..errors import InvalidInputError, KernelError
 from ..residuals import transform_error
 from .chain import build_chain
-from .handoff import BATON, SPIN, solve_handing_off, solve_handing_off_lm
+from .handoff import BATON, SPIN, solve_handing_off
 from .rules import BAD_Q0, LM, NOT_PLAIN_LM, POSE
 from .solve import N_INFO, RESULT, out_size, pack_arm
 
@@ -45,9 +45,9 @@ class KernelArm:
         self._out_size = out_size(self.nq, 0, 1)  # (the out array's length without constraints or a recorded path)
         self._no_path = np.zeros((0, self.nq))
         self._no_path.flags.writeable = False
-        # the compiled solves, called without numba's type dispatch (found on first use: see _find_call): every
-        # method, and plain LM alone (the default solve: less than half the compiled code to load)
-        self._solve_call = self._lm_call = None
+        # the compiled solves, called without numba's type dispatch (found on first use: see _find_call): [every
+        # method, plain LM alone] (the default solve: less than half the compiled code to load)
+        self._calls = [None, None]
 
     def packed(self, seeded: bool):
         """(model_i, model_f, table rows) for the kernel: with the seed table's arrays when seeded (the table
@@ -58,12 +58,12 @@ class KernelArm:
             self._seeded = self.robot.cached(("packed seed table", self.frame_id), self._pack_table)
         return self._seeded
 
-    def _find_call(self, kernel):
-        """direct_call of `kernel` for the argument types `solve` passes (found on first use, under the
-        robot's lock)."""
+    def _find_call(self, lm_only):
+        """direct_call of solve_handing_off for the argument types `solve` passes, lm_only None (every method)
+        or True (plain LM alone); found on first use, under the robot's lock."""
         example = (BATON, SPIN, *self._plain, np.eye(4), np.zeros((0, 4)), self._no_q0, np.empty(self._out_size),
-                   POSE, LM, True, True, 1e-6, 1, 0, 0, False, 0, 1)  # (a seeded solve of one iteration)
-        return direct_call(kernel, example)
+                   POSE, LM, True, True, 1e-6, 1, 0, 0, False, 0, 1, lm_only)  # (a seeded solve of one iteration)
+        return direct_call(solve_handing_off, example)
 
     def _pack_table(self):
         q, order, X, centres, bounds = self.robot.seed_table(self.frame_id).arrays()
@@ -96,25 +96,21 @@ class KernelArm:
         timed_out = False
         # (the GIL released while it runs, and taken back without a sleep where another solving thread hands it
         # over: see kinik.kernel.handoff)
-        if method == LM and m == 0:  # plain LM, the default solve: its own smaller kernel
-            call = self._lm_call
-            if call is None:  # (kept here once found, like the seed table: saves the lookup)
-                call = self._lm_call = self.robot.cached(("direct kernel call", self.frame_id, "lm"), self._find_call,
-                                                         solve_handing_off_lm)
-        else:
-            call = self._solve_call
-            if call is None:
-                call = self._solve_call = self.robot.cached(("direct kernel call", self.frame_id), self._find_call,
-                                                            solve_handing_off)
+        plain_lm = method == LM and m == 0  # the default solve: its own smaller kernel
+        lm_only = True if plain_lm else None
+        call = self._calls[plain_lm]
+        if call is None:  # (kept here once found, like the seed table: saves the lookup)
+            call = self._calls[plain_lm] = self.robot.cached(("direct kernel call", self.frame_id, plain_lm),
+                                                             self._find_call, lm_only)
         if timeout is None:
             result = call(BATON, SPIN, model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
-                          pose_target, tol, max_iter, restarts, seed, record, 0, restarts + 1)
+                          pose_target, tol, max_iter, restarts, seed, record, 0, restarts + 1, lm_only)
         else:  # the kernel has no clock: one start a call, the deadline between
             deadline = time.perf_counter() + timeout
             s = 0
             while True:
                 result = call(BATON, SPIN, model_i, model_f, tab, target, planes, q0, out, residual, method, seeded,
-                              pose_target, tol, max_iter, restarts, seed, record, s, s + 1)
+                              pose_target, tol, max_iter, restarts, seed, record, s, s + 1, lm_only)
                 if result[0] != 0:
                     break
                 s += 1
@@ -142,9 +138,10 @@ class KernelArm:
 
 def direct_call(dispatcher, example: tuple):
     """The numba function `dispatcher` compiled for the types of the `example` arguments, as a callable that
-    skips numba's type dispatch (which types every argument at every call: 3-9 % of a default kinik.solve,
-    measured). It converts scalars as the dispatcher does (int, float, bool), but arrays must have exactly
-    the example's dtype, dimensions and layout: it does not check them. Where numba's JIT is disabled
+    skips numba's type dispatch (which types every argument at every call: 4-9 % of a default kinik.solve,
+    measured). The example gives every argument, defaulted ones included. It converts scalars as the
+    dispatcher does (int, float, bool), but arrays must have exactly the example's dtype, dimensions and
+    layout: it does not check them. Where numba's JIT is disabled
     (NUMBA_DISABLE_JIT), the function itself, uncalled."""
     if numba_config.DISABLE_JIT or not hasattr(dispatcher, "overloads"):
         return dispatcher

@@ -17,8 +17,8 @@ then returns to take it: the take is immediate, no sleep. The spin is bounded (`
 others one bounded spin each, then the usual wait; a GIL held by code outside kinik is not on the
 baton (the usual wait). The baton is only a hint: whatever it says, every solve's answer is the same.
 
-`solve_handing_off` is `solve.solve_packed` between the two steps (`solve_handing_off_lm`, its plain-LM
-version `solve.solve_packed_lm`); one thread alone never spins (its own entry cleared the baton).
+`solve_handing_off` is `solve.solve_packed` (or, lm_only=True, its plain-LM version `solve.solve_packed_lm`)
+between the two steps; one thread alone never spins (its own entry cleared the baton).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from numba.core.extending import intrinsic
 
 from .solve import solve_packed, solve_packed_lm
 
-__all__ = ["BATON", "SPIN", "enter", "leave", "solve_handing_off", "solve_handing_off_lm"]
+__all__ = ["BATON", "SPIN", "enter", "leave", "solve_handing_off"]
 
 #: the process's baton: [a thread that left a kernel call runs Python (0/1), a thread spins (0/1), spare]
 BATON = np.zeros(8, dtype=np.int64)
@@ -85,21 +85,16 @@ def leave(baton, spin):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def solve_handing_off(baton, spin, model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded,
-                      pose_target, tol, max_iter, restarts, seed, record, first_start, last_start):
-    """solve.solve_packed (same arguments and result) between `enter` and `leave` of the baton."""
+                      pose_target, tol, max_iter, restarts, seed, record, first_start, last_start, lm_only=None):
+    """solve.solve_packed (same arguments and result) between `enter` and `leave` of the baton; with
+    lm_only=True, solve.solve_packed_lm (plain LM alone, the default solve: numba compiles only the branch
+    the flag's type selects, so that version holds the smaller kernel alone)."""
     enter(baton)
-    result = solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded, pose_target,
-                          tol, max_iter, restarts, seed, record, first_start, last_start)
-    leave(baton, spin)
-    return result
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def solve_handing_off_lm(baton, spin, model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded,
-                         pose_target, tol, max_iter, restarts, seed, record, first_start, last_start):
-    """solve.solve_packed_lm (plain LM alone: the default solve) between `enter` and `leave` of the baton."""
-    enter(baton)
-    result = solve_packed_lm(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded, pose_target,
-                             tol, max_iter, restarts, seed, record, first_start, last_start)
+    if lm_only is None:
+        result = solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded, pose_target,
+                              tol, max_iter, restarts, seed, record, first_start, last_start)
+    else:
+        result = solve_packed_lm(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded,
+                                 pose_target, tol, max_iter, restarts, seed, record, first_start, last_start)
     leave(baton, spin)
     return result
