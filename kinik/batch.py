@@ -10,7 +10,7 @@ seed-table starts and restarts), in a compiled loop over the targets (`kinik.ker
 on `workers` threads at once (it releases the GIL), with no Python per target. Row i's random restarts
 draw from a stream seeded by a splitmix64 mix of (seed, i), so the answers are bit-identical for any
 `workers`, `chunk_size` or executor: row i equals `kinik.solve(robot, targets[i], q0[i], ...,
-rng=kinik.kernel.batch.row_seed_py(seed, i))`.
+rng=kinik.kernel.starts.row_seed(seed, i))`.
 
 `executor=` spreads the chunks over a `concurrent.futures.Executor` (a `ProcessPoolExecutor`, ...) or
 a `dask.distributed.Client` (more than one machine: ``pip install "kinik[dask]"``). The robot travels
@@ -34,8 +34,9 @@ import pinocchio as pin
 
 from .errors import InvalidInputError, KernelError, UnknownNameError
 from .kernel import rules
-from .kernel.arm import kernel_arm
-from .kernel.batch import check_poses, solve_rows, work_size
+from .compiled import kernel_arm
+from .kernel import records
+from .kernel.batch import ROW_ENTRIES, Rows, Solved, check_poses
 from .residuals import transform_error
 from .robot import Robot
 from .checks import count, is_int, solve_options
@@ -59,7 +60,7 @@ class BatchResult:
         iterations: (N,) iterations of the winning start; iterations_total: over every start.
         error: (N,) |F(q)| (m for "position"; mixed m/rad otherwise).
         position_error: (N,) |p(q) - p*| (m). orientation_error: (N,) angle of R(q)^T R* (rad; 0 for positions).
-        starts: (N,) starts tried (1 + restarts used). status: (N,) int8 message code (kinik.kernel.solve.MESSAGES).
+        starts: (N,) starts tried (1 + restarts used). status: (N,) int8 message code (kinik.kernel.rules.MESSAGES).
         time: wall time of the whole call (s). method, residual: the names used. robot: the robot's name.
         tol: the tolerance. seed: the random streams' seed (row i draws from row_seed(seed, i)).
     """
@@ -388,12 +389,12 @@ def _isatty(stream) -> bool:
 
 # ----------------------------------------------------------------------------- the work
 def _kernel(robot: Robot, spec: _Spec):
-    """(model_i, model_f, tab) of the robot's kernel for this batch (built once per robot and process)."""
+    """(arm, table) records of the robot's kernel for this batch (built once per robot and process)."""
     arm = kernel_arm(robot, robot.frame_id(spec.frame))
     if isinstance(arm, str):
         raise KernelError(f"solve_many runs on the compiled kernel, which cannot take robot {robot.name!r}: {arm}; "
                           "loop over kinik.solve(..., backend='pinocchio') instead")
-    return arm.packed(spec.seeded)
+    return arm.arm, (arm.table() if spec.seeded else arm._no_table)
 
 
 def _allocate(n: int, nq: int) -> dict:
@@ -401,10 +402,6 @@ def _allocate(n: int, nq: int) -> dict:
     return {"q": np.zeros((n, nq)), "success": np.zeros(n, bool), "iterations": np.zeros(n, _INT),
             "iterations_total": np.zeros(n, _INT), "error": np.zeros(n), "position_error": np.zeros(n),
             "orientation_error": np.zeros(n), "starts": np.zeros(n, _INT), "status": np.zeros(n, np.int8)}
-
-
-_OUT_ORDER = ("q", "success", "iterations", "iterations_total", "starts", "status", "error", "position_error",
-              "orientation_error")
 
 
 def _chunks(n: int, size: int) -> list[tuple[int, int]]:
@@ -415,43 +412,59 @@ def _q0_rows(q0s: np.ndarray, lo: int, hi: int) -> np.ndarray:
     return q0s[lo:hi] if q0s.shape[0] > 1 else q0s  # one per target, or (0 or 1, nq) for all
 
 
-def _solve_chunk(packed, spec: _Spec, poses, points, q0s, first_index: int, out: Mapping) -> None:
+def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out: Mapping) -> None:
     """Solve one chunk's rows into `out` (arrays of the chunk's length): one kernel call, or with a
     timeout one call per start over the rows still unconverged (see solve_many's `timeout`)."""
-    model_i, model_f, tab = packed
+    arm, table = kernel
     n = len(out["success"])
     rows = np.arange(n, dtype=np.int64)
-    done = np.zeros(n, dtype=np.bool_)
-    outs = tuple(out[k] for k in _OUT_ORDER)
-    nq = out["q"].shape[1]
-    args = (model_i, model_f, tab, poses, points, q0s)
-    opts = (spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, spec.max_iter, spec.restarts,
-            np.uint64(spec.seed))
+    solved = Solved(out["q"], np.zeros((n, rules.N_INFO)))  # (q written in place: out's rows of the chunk)
+    batch = Rows(poses, points, q0s, rows, first_index, np.zeros(n, dtype=np.bool_))
+    entry = ROW_ENTRIES[spec.method]
+
+    def starts(first, last, batch):
+        opts = records.options(spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, spec.max_iter,
+                               spec.restarts, spec.seed, False, first, last)
+        entry(arm, table, batch, opts, solved)
+
     if spec.timeout is None:
-        work = np.empty((1, work_size(nq)))
-        solve_rows(*args, rows, first_index, *opts, 0, spec.restarts + 1, work, done, *outs)
-        return
-    work = np.empty((n, work_size(nq)))  # each row's state between passes
-    spent, s = 0.0, 0  # the time spent per pending row so far (s); the start number
-    while rows.size:
-        t = time.perf_counter()
-        solve_rows(*args, rows, first_index, *opts, s, s + 1, work, done, *outs)
-        spent += (time.perf_counter() - t) / rows.size
-        rows = rows[~done[rows]]
-        s += 1
-        if rows.size and spent > spec.timeout:
-            out["status"][rows[~out["success"][rows]]] = _TIMEOUT
-            break
+        starts(0, spec.restarts + 1, batch)
+    else:
+        spent, s = 0.0, 0  # the time spent per pending row so far; the start number
+        while rows.size:
+            t = time.perf_counter()
+            starts(s, s + 1, batch._replace(rows=rows))
+            spent += (time.perf_counter() - t) / rows.size
+            rows = rows[~batch.done[rows]]
+            s += 1
+            if rows.size and spent > spec.timeout:
+                break
+    _unpack(solved.info, out)
+    if spec.timeout is not None and rows.size:
+        out["status"][rows[~out["success"][rows]]] = _TIMEOUT
 
 
-def _solve_here(packed, spec, poses, points, q0s, out, workers: int, chunk_size, bar) -> None:
+def _unpack(info: np.ndarray, out: Mapping) -> None:
+    """The result arrays from the kernel's info rows (kernel.rules.INFO)."""
+    i = rules.INFO
+    out["success"][:] = info[:, i["converged"]] > 0.5
+    out["iterations"][:] = info[:, i["iterations"]]
+    out["iterations_total"][:] = info[:, i["total"]]
+    out["starts"][:] = info[:, i["starts"]]
+    out["status"][:] = info[:, i["message"]]
+    out["error"][:] = info[:, i["error"]]
+    out["position_error"][:] = info[:, i["position_error"]]
+    out["orientation_error"][:] = info[:, i["orientation_error"]]
+
+
+def _solve_here(kernel, spec, poses, points, q0s, out, workers: int, chunk_size, bar) -> None:
     """The chunks on `workers` threads of this process, written straight into `out`'s slices."""
     n = len(out["success"])
     size = chunk_size or max(64, min(4096, math.ceil(n / (8 * workers))))
     chunks = _chunks(n, size)
 
     def run(lo, hi):
-        _solve_chunk(packed, spec, poses[lo:hi], points[lo:hi], _q0_rows(q0s, lo, hi), lo,
+        _solve_chunk(kernel, spec, poses[lo:hi], points[lo:hi], _q0_rows(q0s, lo, hi), lo,
                      {k: v[lo:hi] for k, v in out.items()})
         return hi - lo
 

@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidInputError, LockError, UnknownNameError
+from .kernel.chain import sample_range
 from .kernel.rules import UNIT_TOL
 
 __all__ = ["Robot", "REFERENCE_FRAMES", "as_rng"]
@@ -119,10 +120,7 @@ class Robot:
         self._vq, self._vv = self._vector_q_to_v[:, 0].copy(), self._vector_q_to_v[:, 1].copy()
         self._vq.flags.writeable = self._vv.flags.writeable = False
         self._plain = model.nq == model.nv  # q and v indices coincide
-        lo, hi = self.lower[self._vq], self.upper[self._vq]
-        self._sample_lower = np.where(np.isfinite(lo), lo, -np.pi)  # unbounded: sample [-pi, pi]
-        self._sample_upper = np.where(np.isfinite(hi), hi, np.pi)
-        self._sample_span = self._sample_upper - self._sample_lower
+        self._sample_lower, self._sample_span = sample_range(self.lower[self._vq], self.upper[self._vq])
         self._cache: dict = {}  # lazily built, never changed: seed tables, kernels, locked arms (see `cached`)
         self._cache_lock = threading.RLock()
         self._parent: tuple | None = None  # set by lock(): (parent Robot, q index map, parent q, locked values)

@@ -34,6 +34,9 @@ import numba
 import numpy as np
 import pinocchio as pin
 
+from .errors import KernelError
+from .kernel.chain import build_chain
+from .kernel.samples import frame_samples
 from .robot import Robot
 
 __all__ = ["SeedTable", "cache_dir", "default_table", "CACHED_TABLES"]
@@ -59,16 +62,15 @@ def _frame_samples(robot: Robot, fid: int, Q: np.ndarray) -> tuple[np.ndarray, n
     """(H, log manipulability) of the samples Q (n x nq): H[s] the frame's pose at Q[s], flattened row by
     row; log sqrt(det(J J^T)) of its frame Jacobian (6 x nv; -inf when singular). With the compiled
     kernel where it takes the robot (about 0.15 s for 100,000 samples), else Pinocchio's FK (about 2 s)."""
-    from .kernel.arm import kernel_arm  # (the kernel imports robot, like this module)
-    from .kernel.samples import frame_samples
-
     n, model = len(Q), robot.model
     H = np.empty((n, 16))  # each sample's pose, flattened row by row
     log_m = np.empty(n)  # log sqrt(det(J J^T)), J the frame Jacobian (6 x nv)
-    arm = kernel_arm(robot, fid)
-    if not isinstance(arm, str):  # (a str: why the kernel cannot take this robot)
-        c = arm.chain
-        frame_samples(c.kind, c.axis, c.placement, c.iq, c.iv, c.path, c.tool, model.nv, Q, H, log_m)
+    try:
+        arm = build_chain(model, fid).arm()
+    except KernelError:  # a joint the kernel lacks: Pinocchio's FK below
+        arm = None
+    if arm is not None:
+        frame_samples(arm, np.ascontiguousarray(Q, dtype=np.float64), H, log_m)
         return H, log_m
     data = model.createData()
     J = np.empty((min(n, 10_000), 6, model.nv))  # (in chunks: bounded memory)
@@ -204,7 +206,7 @@ class SeedTable:
         """The best sample of each of the k best-scoring clusters, best first (the first is `nearest`),
         made one at a time: starts in other regions of the workspace, for restarts when the nearest fails."""
         v = self._query(target)
-        for c in np.argsort(-self._centres.dot(v))[:k]:
+        for c in np.argsort(-self._centres.dot(v), kind="stable")[:k]:  # (ties: the lower index, as the kernel)
             yield self.q[self._order[self._clusters[c][0] + self._blocks[c].dot(v).argmax()]].copy()
 
     @staticmethod

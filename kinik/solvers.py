@@ -60,22 +60,22 @@ import pinocchio as pin
 from .checks import DEFAULT_MAX_ITER, MAX_COUNT, solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
+from .compiled import KernelArm, kernel_arm_for
 from .kernel import rules  # the numbers both implementations follow (damping, patience, ...)
-from .kernel.arm import KernelArm, kernel_arm_for
+from .kernel.rules import (ARMIJO_C, CTOL, FLAT_G2, GN_RCOND, KKT_CAP, KKT_REG, LM_MIN, LM_W, MAX_HALVINGS, MAX_STEP,
+                           MU_MARGIN, MU_MIN, PAPER_EPS, PD_FLOOR, RHO_DOWN, RHO_MAX, RHO_MIN, RHO_UP, STALL)
 from .residuals import RESIDUALS, Residual, make_residual, target_matrix
 from .robot import Robot, as_rng
 
 __all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS", "locked_arm", "stream_seed"]
 
 #: method names accepted by `solve`
-METHODS = ("levenberg-marquardt", "gauss-newton", "newton", "newton-raphson")
+METHODS = rules.METHODS
 #: treatments of locked (broken) joints
 LOCKING = ("reduced", "overwrite", "zero-column")
 #: implementations: "auto" (the compiled kernel where it applies, else Pinocchio), or one of the two
 BACKENDS = ("auto", "compiled", "pinocchio")
 
-_ARMIJO_C, _MAX_HALVINGS, _MAX_STEP = rules.ARMIJO_C, rules.MAX_HALVINGS, rules.MAX_STEP
-_LM_W, _LM_MIN = rules.LM_W, rules.LM_MIN  # Levenberg-Marquardt damping lambda = 0.01 |F|^2 + 1e-9
 #: with q0=None, restarts begin at the seed table's next SEED_RESTARTS candidates (abandoned early when
 #: slow), then its next PATIENT_SEEDS (never abandoned early: hard targets, near a limit or a singularity,
 #: need patience), then random draws (patient too)
@@ -404,7 +404,7 @@ def _message(text: str, patience: int, violation: float, timed_out: bool, starts
         text = f"infeasible: the constraints are out of reach (the violation is at a local minimum); max |c| = {violation:.3g}"
     elif text == "infeasible: stalled":
         text = (f"infeasible: the constraints look out of reach (max |c| stalled at {violation:.3g} for {rules.STALL} "
-                f"iterations, and meeting them would take steps over {_MAX_STEP} rad)")
+                f"iterations, and meeting them would take steps over {MAX_STEP} rad)")
     elif text == "line search failed" and violation >= 1e-10:
         text += f" (max |c| = {violation:.3g}: out of reach or contradictory?)"
     if not converged and timed_out:
@@ -513,10 +513,8 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
     path, errors = ([q.copy()], [np.sqrt(2 * f)]) if record_path else ([], [])
     increases, lam, mu = 0, np.zeros(0), 1.0
     best_f, best_it = f, 0  # progress watch: a start that stops improving is abandoned
-    patience, rel = (rules.PATIENCE_NR if method == "newton-raphson" else rules.PATIENCE), rules.REL
-    if method == "levenberg-marquardt":  # quicker to give up: a fresh start is cheaper than a slow one
-        patience, rel = ((rules.PATIENCE_LM_RESTARTING, rules.REL_LM_RESTARTING) if can_abandon
-                         else (rules.PATIENCE_LM, rules.REL_LM))
+    # (the same rule as the kernel's: LM gives up sooner while restarts remain, constraints never do)
+    patience, rel, abandon = rules.start_rules(rules.METHOD_CODES[method], bool(cons), bool(can_abandon))
     fixed_v = fixed[0] if fixed is not None else None
     for it in range(1, max_iter + 1):
         if fixed is not None and fixed[3] == "zero-column":
@@ -539,7 +537,7 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
         if method == "newton-raphson":
             M = None
         elif method == "levenberg-marquardt":
-            M = JtJ + (_LM_W * (2 * f) + _LM_MIN) * np.eye(nv)  # J^T J + lambda I, lambda = 0.01 |F|^2 + 1e-9
+            M = JtJ + (LM_W * (2 * f) + LM_MIN) * np.eye(nv)  # J^T J + lambda I, lambda = 0.01 |F|^2 + 1e-9
         elif method == "gauss-newton":
             M = JtJ
         else:  # newton: J^T J + S, S = sum F_i d2F_i
@@ -558,12 +556,12 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             # infeasibility watch: the violation stalls while the linearisation asks for long steps
             if kkt.violation < viol_best * (1 - 1e-3) or not kkt.far:
                 viol_best, viol_it = min(viol_best, kkt.violation), it
-            elif stop is None and it - viol_it >= _STALL:
+            elif stop is None and it - viol_it >= STALL:
                 stop = (f"infeasible: the constraints look out of reach (max |c| stalled at {kkt.violation:.3g} "
-                        f"for {_STALL} iterations, and meeting them would take steps over {_MAX_STEP} rad)", False)
+                        f"for {STALL} iterations, and meeting them would take steps over {MAX_STEP} rad)", False)
             if stop is not None:
                 return _Run(q, f, it - 1, stop[0], stop[1], path, errors, lam_new, kkt.violation)
-            mu = max(mu, 1.1 * float(np.abs(lam_new).max(initial=0.0)) + 1e-3)
+            mu = max(mu, MU_MARGIN * float(np.abs(lam_new).max(initial=0.0)) + MU_MIN)
         else:
             dq = _unconstrained_step(method, M, J, r, g, None)
             active = _pushed_out(q, dq, lower, upper, robot) if at_bound else None
@@ -572,7 +570,7 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
         if fixed is not None:  # broken joints take no step. "zero-column": it is 0 already (up to rounding);
             dq[fixed_v] = 0.0  # "overwrite": the full J's step, its locked entries dropped (= reset after it),
             #                    so that the line search's slope g.dq is that of the step actually taken
-        if float(g @ g) < 1e-28 and not cons:  # (with constraints: _kkt_stop tells)
+        if float(g @ g) < FLAT_G2 and not cons:  # (with constraints: _kkt_stop tells)
             return _Run(q, f, it - 1, "stalled: the residual cannot be reduced further (local minimum)",
                         False, path, errors, *((lam, float(np.abs(c).max())) if cons else ()))
 
@@ -587,13 +585,13 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
         elif method in ("gauss-newton", "newton"):
             phi0 = f + mu * np.abs(c).sum() if cons else f
             slope = g @ dq - (mu * np.abs(c).sum() if cons else 0.0)
-            alpha = min(1.0, _MAX_STEP / max(np.abs(dq).max(), 1e-300))  # start no longer than 1 rad
-            for _ in range(_MAX_HALVINGS):
+            alpha = min(1.0, MAX_STEP / max(np.abs(dq).max(), 1e-300))  # start no longer than 1 rad
+            for _ in range(MAX_HALVINGS):
                 q_new, at_bound = _step(model, q, alpha * dq, lower, upper, fixed)
                 r, J = evaluate(q_new)
                 f_new = 0.5 * float(r @ r)
                 phi = f_new + mu * np.abs(_stack(cons, q_new, jacobian=False)).sum() if cons else f_new
-                if phi <= phi0 + _ARMIJO_C * alpha * min(slope, 0.0):
+                if phi <= phi0 + ARMIJO_C * alpha * min(slope, 0.0):
                     break
                 alpha *= 0.5
             else:
@@ -610,13 +608,13 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
                             *((lam, float(np.abs(c).max())) if cons else ()))
             if f_new > f and not cons:
                 increases += 1
-                if method == "levenberg-marquardt" and increases >= rules.ABANDON and can_abandon:
+                if abandon > 0 and increases >= abandon:
                     q, f = q_new, f_new
                     _record(path, errors, q, f, record_path)
                     return _Run(q, f, it, "stalled: error rose twice; restarting", False, path, errors)
         if cons:  # the paper's step 2.4: lambda_{k+1} = lambda_k + alpha (lambda~ - lambda_k)
             lam = lam + alpha * (lam_new - lam)
-            rho = rho * 0.1 if full else min(max(10 * rho, 1e-6), 1.0)  # a refused full step: regularise more
+            rho = rho * RHO_DOWN if full else min(max(RHO_UP * rho, RHO_MIN), RHO_MAX)  # a refused full step: regularise more
         q, f = q_new, f_new
         _record(path, errors, q, f, record_path)
         if f < seen[1]:
@@ -675,7 +673,7 @@ def _unconstrained_step(method, M, J, r, g, active):
     if method == "newton-raphson":
         return -np.linalg.lstsq(J, r, rcond=None)[0]  # dq = -J^+ F
     if method == "gauss-newton":  # min |F + J dq|: the minimum-norm solution where J loses rank
-        return -np.linalg.lstsq(J, r, rcond=1e-10)[0]
+        return -np.linalg.lstsq(J, r, rcond=GN_RCOND)[0]
     if method == "newton":
         M = _make_positive_definite(M)
     return -np.linalg.solve(M, g)  # (M positive definite: LM's damping, or made so for Newton)
@@ -707,19 +705,14 @@ def _make_positive_definite(M: np.ndarray) -> np.ndarray:
     except np.linalg.LinAlgError:
         pass
     w, V = np.linalg.eigh(M)
-    delta = 1e-8 * max(1.0, np.abs(w).max())
+    delta = PD_FLOOR * max(1.0, np.abs(w).max())
     return (V * np.maximum(np.abs(w), delta)) @ V.T
 
 
-_CTOL = rules.CTOL  # constraints: |c_i| must fall below min(tol, _CTOL) (their units: m for a Plane)
-_KKT_REG = 1.0  # tangential regularisation delta = min(_KKT_REG * KKT error, _KKT_CAP)
-_PAPER_EPS = rules.PAPER_EPS  # the paper's step 2.3: |g.dq| + sum |lambda_i c_i| < _PAPER_EPS tol (units of f)
-_KKT_CAP = 1e-2  # (m^2/rad^2, as J^T J): vanishes with the error, so the rate stays quadratic
-_STALL = rules.STALL  # constraints: iterations without progress on the violation before "infeasible"
 
 
 def _ctol(tol: float) -> float:
-    return min(tol, _CTOL)
+    return min(tol, CTOL)
 
 
 @dataclass
@@ -733,7 +726,7 @@ class _KKT:
     violation: float  # max |c_i|
     gradient_c: float  # |A^T c| over the free joints: 0 where the violation cannot be reduced
     inconsistent: bool  # A dq = -c has no solution: A loses rank and c is not in its range
-    far: bool  # A dq = -c asks for more than _MAX_STEP: the normal step was shortened
+    far: bool  # A dq = -c asks for more than MAX_STEP: the normal step was shortened
     rank: int  # rank of A over the free joints
     correction: object  # c_new -> -A^+ c_new (nv): the second-order correction
 
@@ -743,7 +736,7 @@ class _KKT:
 
 def _multiplier_estimate(A: np.ndarray, g: np.ndarray) -> np.ndarray:
     """The least-squares multipliers argmin |g + A^T lambda| (lambda_0 of the paper's step 1)."""
-    return -np.linalg.lstsq(A.T, g, rcond=1e-10)[0]
+    return -np.linalg.lstsq(A.T, g, rcond=GN_RCOND)[0]
 
 
 def _kkt_step(M, g, c, A, q, robot, method, frozen=None, rho: float = 0.0) -> _KKT:
@@ -781,10 +774,10 @@ def _kkt_step(M, g, c, A, q, robot, method, frozen=None, rho: float = 0.0) -> _K
     err = float(np.linalg.norm(g + A.T @ _multiplier_estimate(A, g)) + np.linalg.norm(c))
     if method == "levenberg-marquardt":  # M = J^T J + lambda I, lambda from the KKT error, not from
         M = M.copy()                       # |F|^2, which need not vanish on the constraint set
-        M.flat[:: nv + 1] += _LM_W * err + _LM_MIN
-    # + delta I on Z^T M Z, delta = min(err, 1e-3): near-singular directions (the arm's self-motion,
+        M.flat[:: nv + 1] += LM_W * err + LM_MIN
+    # + delta I on Z^T M Z, delta = min(KKT_REG err, KKT_CAP): near-singular directions (the arm's self-motion,
     # singular poses) take no long steps; the rate stays quadratic, as delta ~ the error
-    delta = min(_KKT_REG * err, _KKT_CAP) if method != "levenberg-marquardt" else 0.0
+    delta = min(KKT_REG * err, KKT_CAP) if method != "levenberg-marquardt" else 0.0
     while True:
         free = ~frozen_mask
         if not free.any():  # every joint locked or pushed against a limit: no step
@@ -797,14 +790,14 @@ def _kkt_step(M, g, c, A, q, robot, method, frozen=None, rho: float = 0.0) -> _K
         Ur, sr, Y, Z = U[:, :rank], s[:rank], Vt[:rank].T, Vt[rank:].T
         dn = -Y @ ((Ur.T @ c) / sr)
         dn_norm = float(np.abs(dn).max(initial=0.0))
-        if dn_norm > _MAX_STEP:  # far from the constraint set (out of reach?): move toward it by at most
-            dn *= _MAX_STEP / dn_norm  # 1 rad, and let the tangential step optimise from there
+        if dn_norm > MAX_STEP:  # far from the constraint set (out of reach?): move toward it by at most
+            dn *= MAX_STEP / dn_norm  # 1 rad, and let the tangential step optimise from there
         Mz = Z.T @ Mf @ Z
         y = _psd_solve(Mz, -(Z.T @ (gf + Mf @ dn)), modify=method == "newton", delta=delta, rho=rho)
         dt = Z @ y
         dt_norm = float(np.abs(dt).max(initial=0.0))
-        if dt_norm > _MAX_STEP and dn_norm > _MAX_STEP:  # the model is poor this far off: keep its direction
-            dt *= _MAX_STEP / dt_norm                          # but not a step longer than the normal one
+        if dt_norm > MAX_STEP and dn_norm > MAX_STEP:  # the model is poor this far off: keep its direction
+            dt *= MAX_STEP / dt_norm                          # but not a step longer than the normal one
         dqf = dn + dt
         dq = np.zeros(nv)
         dq[free] = dqf
@@ -825,7 +818,7 @@ def _kkt_step(M, g, c, A, q, robot, method, frozen=None, rho: float = 0.0) -> _K
     inconsistent = rank < c.size and float(np.linalg.norm(c - Ur @ (Ur.T @ c))) > max(_ctol(1.0), 1e-6 * c_norm)
     return _KKT(dq=dq, lam=lam, grad_l=float(np.abs(grad_l).max()) if grad_l.size else 0.0,
                 decrease=abs(float(g @ dq)) + float(np.abs(lam * c).sum()), violation=float(np.abs(c).max()),
-                gradient_c=float(np.linalg.norm(Af.T @ c)), inconsistent=inconsistent, far=dn_norm > _MAX_STEP,
+                gradient_c=float(np.linalg.norm(Af.T @ c)), inconsistent=inconsistent, far=dn_norm > MAX_STEP,
                 rank=rank, correction=correction)
 
 
@@ -854,7 +847,7 @@ def _kkt_stop(step: _KKT, tol: float):
     """
     ctol = _ctol(tol)
     if step.violation < ctol:
-        if step.grad_l < tol and step.decrease < _PAPER_EPS * tol:
+        if step.grad_l < tol and step.decrease < PAPER_EPS * tol:
             return "converged (KKT point)", True
         return None
     if step.gradient_c <= 1e-7 * step.violation or step.inconsistent:
@@ -878,20 +871,20 @@ def _merit_line_search(model, res, cons, q, dq, f, c, A, g, mu, step: _KKT, lowe
     phi0 = f + mu * c1
     slope = min(float(g @ dq) + mu * (float(np.abs(c + A @ dq).sum()) - c1), 0.0)
     slack = 1e-14 * max(1.0, phi0)  # rounding of phi
-    alpha = min(1.0, _MAX_STEP / max(np.abs(dq).max(), 1e-300))  # start no longer than 1 rad
+    alpha = min(1.0, MAX_STEP / max(np.abs(dq).max(), 1e-300))  # start no longer than 1 rad
     first = True
-    for _ in range(_MAX_HALVINGS):
+    for _ in range(MAX_HALVINGS):
         q_new, at_bound = _step(model, q, alpha * dq, lower, upper, fixed)
         c_new = _stack(cons, q_new, jacobian=False)
         r = res.evaluate(q_new, jacobian=False)[0]
         f_new = 0.5 * float(r @ r)
-        if f_new + mu * np.abs(c_new).sum() <= phi0 + _ARMIJO_C * alpha * slope + slack:
+        if f_new + mu * np.abs(c_new).sum() <= phi0 + ARMIJO_C * alpha * slope + slack:
             break
         if first and alpha == 1.0:  # second-order correction of the full step
             q_soc, at_soc = _step(model, q_new, step.correction(c_new), lower, upper, fixed)
             r = res.evaluate(q_soc, jacobian=False)[0]
             f_soc = 0.5 * float(r @ r)
-            if f_soc + mu * np.abs(_stack(cons, q_soc, jacobian=False)).sum() <= phi0 + _ARMIJO_C * slope + slack:
+            if f_soc + mu * np.abs(_stack(cons, q_soc, jacobian=False)).sum() <= phi0 + ARMIJO_C * slope + slack:
                 q_new, at_bound, f_new = q_soc, at_soc, f_soc
                 break
         first = False

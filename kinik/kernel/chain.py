@@ -19,8 +19,9 @@ import pinocchio as pin
 
 from ..errors import InvalidInputError, KernelError
 from . import kinematics as kin
+from . import records
 
-__all__ = ["Chain", "build_chain", "unsupported_reason", "JOINT_KINDS"]
+__all__ = ["Chain", "build_chain", "unsupported_reason", "sample_range", "random_q", "JOINT_KINDS"]
 
 #: Pinocchio joint shortname -> (kernel kind, axis in the joint frame; None: read from the joint)
 JOINT_KINDS: dict[str, tuple[int, tuple[float, float, float] | None]] = {
@@ -40,6 +41,7 @@ JOINT_KINDS: dict[str, tuple[int, tuple[float, float, float] | None]] = {
 
 _CHECK_SAMPLES = 20  # random configurations of the build check
 _CHECK_TOL = 1e-12  # relative to the size of Pinocchio's numbers (1 + max |entry|)
+_UNBOUNDED = 1e10  # a limit beyond this (m or rad) is no limit for sampling
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,38 +67,51 @@ class Chain:
     lower: np.ndarray
     upper: np.ndarray
 
-    # --- conveniences (new arrays at each call: for tests and checks, not for loops)
-    def _q(self, q) -> np.ndarray:
+    # --- the kernel's record, and conveniences (new arrays at each call: for tests and checks, not loops)
+    def arm(self) -> records.Arm:
+        """The kernel's Arm of this chain: its arrays, the plain-coordinate joints' q and v indices (vq, vv:
+        every joint but the continuous ones) and the sampling ranges of random starts (`sample_range`)."""
+        plain = self.kind != kin.CONTINUOUS
+        lo, span = sample_range(self.lower[self.iq], self.upper[self.iq])
+        return records.arm(self, lo, span, self.iq[plain], self.iv[plain])
+
+    def _poses(self, q) -> tuple[records.Arm, np.ndarray, np.ndarray]:
         arr = np.ascontiguousarray(q, dtype=np.float64)
         if arr.shape != (self.nq,):
             raise InvalidInputError(f"q must have nq = {self.nq} entries, got shape {arr.shape}")
-        return arr
-
-    def _poses(self, q) -> tuple[np.ndarray, np.ndarray]:
-        oMi = np.zeros((self.kind.shape[0], 4, 4))
-        T = np.empty((4, 4))
-        kin.fk(self.kind, self.axis, self.placement, self.iq, self.path, self.tool, self._q(q), oMi, T)
-        return oMi, T
+        arm, n = self.arm(), max(len(self.path), 1)
+        zo, T = np.empty((n, 6)), np.empty((4, 4))
+        kin.forward(arm, arr, np.empty((n, 2)), zo, T)
+        return arm, zo, T
 
     def fk(self, q) -> np.ndarray:
         """The frame's pose T(q) in the world (4x4, m)."""
-        return self._poses(q)[1]
+        return self._poses(q)[2]
 
     def jacobian(self, q, local: bool = False) -> np.ndarray:
         """The frame Jacobian (6 x nv, rows [v; w]): LOCAL_WORLD_ALIGNED, or LOCAL if local."""
-        oMi, T = self._poses(q)
+        arm, zo, T = self._poses(q)
         J = np.empty((6, self.nv))
-        kin.jacobian(self.kind, self.axis, self.iv, self.path, oMi, T, bool(local), J)
+        kin.jacobian(arm, T, zo, bool(local), J)
         return J
 
     def hessian(self, q, local: bool = False) -> np.ndarray:
         """The kinematic Hessian (6 x nv x nv), H[:, :, k] = dJ/dq_k, of J in LOCAL_WORLD_ALIGNED or LOCAL."""
-        oMi, T = self._poses(q)
+        arm, zo, T = self._poses(q)
         J = np.empty((6, self.nv))
-        kin.jacobian(self.kind, self.axis, self.iv, self.path, oMi, T, False, J)
+        kin.jacobian(arm, T, zo, False, J)
         H = np.empty((6, self.nv, self.nv))
-        kin.hessian(self.kind, self.axis, self.iv, self.path, oMi, T, J, bool(local), H)
+        kin.hessian(arm, T, J, bool(local), H)
         return H
+
+
+def sample_range(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(low, span) of the uniform draws of random configurations, per coordinate: [lower, upper], or
+    [-pi, pi] where a limit is infinite or beyond 1e10 (unbounded: Pinocchio's defaults)."""
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    lo = np.where(np.isfinite(lower) & (lower > -_UNBOUNDED), lower, -np.pi)
+    hi = np.where(np.isfinite(upper) & (upper < _UNBOUNDED), upper, np.pi)
+    return lo, hi - lo
 
 
 def _joint_axis(joint, shortname: str, fixed: tuple | None, q: np.ndarray) -> np.ndarray:
@@ -182,19 +197,17 @@ def build_chain(model: pin.Model, frame_id: int, check: bool = True) -> Chain:
 
 
 def random_q(chain: Chain, rng: np.random.Generator) -> np.ndarray:
-    """A q within the limits: uniform in [lower, upper] (unbounded or |limit| > 1e10: [-pi, pi]);
-    continuous joints (cos t, sin t), t uniform in [-pi, pi)."""
+    """A q within the limits, drawn from numpy's `rng` by the rule of `sample_range`; continuous joints
+    (cos t, sin t), t uniform in [-pi, pi)."""
     q = np.empty(chain.nq)
+    lo, span = sample_range(chain.lower[chain.iq], chain.upper[chain.iq])
     for k in range(chain.kind.shape[0]):
         i = chain.iq[k]
         if chain.kind[k] == kin.CONTINUOUS:
             t = rng.uniform(-np.pi, np.pi)
             q[i], q[i + 1] = np.cos(t), np.sin(t)
         else:
-            lo, hi = chain.lower[i], chain.upper[i]
-            lo = lo if np.isfinite(lo) and lo > -1e10 else -np.pi
-            hi = hi if np.isfinite(hi) and hi < 1e10 else np.pi
-            q[i] = rng.uniform(lo, hi)
+            q[i] = lo[k] + span[k] * rng.random()
     return q
 
 

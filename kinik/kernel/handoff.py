@@ -1,24 +1,19 @@
 """Handing the GIL from one solving thread to the next without a sleep between.
 
-A default solve spends about 20 us in the kernel (GIL released) and 15 us in Python (GIL held). Two
-threads could overlap the two halves, but CPython makes a thread that wants the GIL while another
-holds it sleep on a condition variable. When the holder releases it (entering its own kernel call),
-the sleeper is woken; on a virtual machine the wake-up of an idle core takes tens of microseconds,
-longer than the kernel call, and the holder, back from its kernel, takes the GIL again first. Two
-threads then ran hardly faster than one (`python -m bench threads`, Kinova: 1.08x; with the baton
-1.24x, and 1.42x on the Panda).
+A default solve spends part of its time in the kernel (GIL released) and part in Python (GIL held). Two
+threads could overlap the two halves, but CPython makes a thread that wants the GIL while another holds
+it sleep on a condition variable; on a virtual machine the wake-up of an idle core can take longer than
+the kernel call, and the holder, back from its kernel, takes the GIL again first.
 
 The baton is a hint shared by every kernel call of the process: baton[0] is 1 while a thread that has
 left a kernel call runs Python (so holds, or is about to hold, the GIL), 0 once a thread enters a
 kernel call (it has just released the GIL). A thread finishing its kernel call while baton[0] is 1
-spins, the GIL still released, until it turns 0 (the other thread has released the GIL) and only
-then returns to take it: the take is immediate, no sleep. The spin is bounded (`SPIN` loads, about
-90 us) and one thread spins at a time (baton[1]): a thread that stays in Python longer costs the
-others one bounded spin each, then the usual wait; a GIL held by code outside kinik is not on the
-baton (the usual wait). The baton is only a hint: whatever it says, every solve's answer is the same.
-
-`solve_handing_off` is `solve.solve_packed` (or, lm_only=True, its plain-LM version `solve.solve_packed_lm`)
-between the two steps; one thread alone never spins (its own entry cleared the baton).
+spins, the GIL still released, until it turns 0 (the other thread has released the GIL) and only then
+returns to take it: the take is immediate, no sleep. The spin is bounded (`SPIN` loads) and one thread
+spins at a time (baton[1]): a thread that stays in Python longer costs the others one bounded spin each,
+then the usual wait. The baton is only a hint: whatever it says, every solve's answer is the same.
+One thread alone never spins (its own entry cleared the baton). kernel.loop's entries call `enter` and
+`leave` around each solve.
 """
 
 from __future__ import annotations
@@ -27,15 +22,13 @@ import numpy as np
 from numba import njit, types
 from numba.core.extending import intrinsic
 
-from .solve import solve_packed, solve_packed_lm
-
-__all__ = ["BATON", "SPIN", "enter", "leave", "solve_handing_off"]
+__all__ = ["BATON", "SPIN", "enter", "leave"]
 
 #: the process's baton: [a thread that left a kernel call runs Python (0/1), a thread spins (0/1), spare]
 BATON = np.zeros(8, dtype=np.int64)
 
-#: the most loads of the baton a thread makes before taking the usual wait for the GIL (about 0.6 ns
-#: each here: some 90 us, more than the Python half of a default kinik.solve, 15-40 us)
+#: the most loads of the baton a thread makes before taking the usual wait for the GIL (tens of
+#: microseconds: longer than the Python half of a default kinik.solve)
 SPIN = 150_000
 
 
@@ -81,20 +74,3 @@ def leave(baton, spin):
             k += 1
         _exchange(baton, 1, 0)
     _exchange(baton, 0, 1)
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def solve_handing_off(baton, spin, model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded,
-                      pose_target, tol, max_iter, restarts, seed, record, first_start, last_start, lm_only=None):
-    """solve.solve_packed (same arguments and result) between `enter` and `leave` of the baton; with
-    lm_only=True, solve.solve_packed_lm (plain LM alone, the default solve: numba compiles only the branch
-    the flag's type selects, so that version holds the smaller kernel alone)."""
-    enter(baton)
-    if lm_only is None:
-        result = solve_packed(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded, pose_target,
-                              tol, max_iter, restarts, seed, record, first_start, last_start)
-    else:
-        result = solve_packed_lm(model_i, model_f, tab, target_in, planes, q0, out, res, method, seeded,
-                                 pose_target, tol, max_iter, restarts, seed, record, first_start, last_start)
-    leave(baton, spin)
-    return result

@@ -1,11 +1,11 @@
 """The constrained step of kinik.solvers in numba: the KKT system by the null-space method.
 
-    kkt_step(M, g, c, A, q, lower, upper, qi, vi, method, frozen_mask, rho,
-             out_dq, out_lam, out_info, out_corr)
-    kkt_correction(out_corr, c_new, out)      # solvers' step.correction(c_new)
+    kkt_step(arm, ws, method, rho)        # reads ws.M, g, c, A, q, active; writes ws.dq, lam_new, kkt, corr
+    kkt_correction(ws.corr, c_new, out)   # solvers' step.correction(c_new)
+    kkt_stop(ws.kkt, tol)                 # solvers' _kkt_stop
 
-is kinik.solvers._kkt_step (with kinik.solvers._KKT's scalars in out_info at the indices
-below), and `multiplier_estimate` is kinik.solvers._multiplier_estimate. For
+are kinik.solvers._kkt_step (with kinik.solvers._KKT's scalars in ws.kkt at the indices below),
+its correction and its termination test; `multiplier_estimate` is kinik.solvers._multiplier_estimate. For
 
     min f  s.t.  c(q) = 0,   L = f + lambda^T c,   A = dc/dq,
 
@@ -22,18 +22,14 @@ import math
 import numpy as np
 from numba import njit
 
-from .linalg import LEVENBERG_MARQUARDT, NEWTON, lstsq, psd_solve, svd_full_v
+from .linalg import lstsq, psd_solve, svd_full_v
+from .rules import (CONTRADICTORY, CTOL, KKT_CAP, KKT_POINT, KKT_REG, LM, LM_MIN, LM_W, MAX_STEP, NEWTON,
+                    OUT_OF_REACH, PAPER_EPS)
 
 __all__ = [
-    "kkt_step", "kkt_correction", "multiplier_estimate",
+    "kkt_step", "kkt_correction", "kkt_stop", "multiplier_estimate",
     "GRAD_L", "DECREASE", "VIOLATION", "GRADIENT_C", "INCONSISTENT", "FAR", "RANK", "INFO_SIZE",
 ]
-
-# kinik.solvers' constants (tests check that they are equal)
-LM_W, LM_MIN = 0.01, 1e-9  # Levenberg-Marquardt damping lambda = LM_W * KKT error + LM_MIN
-KKT_REG, KKT_CAP = 1.0, 1e-2  # tangential regularisation delta = min(KKT_REG * KKT error, KKT_CAP)
-MAX_STEP = 1.0  # rad (or m): the normal and tangential steps' cap far from the constraint set
-CTOL = 1e-10  # min(1, _CTOL): the residual of c off A's range that makes the constraints inconsistent
 
 #: indices in out_info: kinik.solvers._KKT's fields
 GRAD_L = 0  # |g + A^T lambda|_inf over the free joints
@@ -81,20 +77,19 @@ def _norm(x) -> float:
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def kkt_step(M, g, c, A, q, lower, upper, qi, vi, method, frozen_mask, rho, out_dq, out_lam, out_info,
-             out_corr) -> None:
-    """One KKT step at q: kinik.solvers._kkt_step.
+def kkt_step(arm, ws, method, rho) -> None:
+    """One KKT step at ws.q: kinik.solvers._kkt_step.
 
-    In: M (nv x nv: J^T J, or for "newton" the Lagrangian's Hessian; unchanged), g = J^T F (nv),
-    c (m), A = dc/dq (m x nv), q (nq) with its limits lower, upper (nq), qi, vi (int64) the q and
-    v indices of the vector-space joints' coordinates (kinik.robot.Robot._vector_q_to_v's
-    columns), method (a kinik.kernel.linalg METHOD_CODES code), frozen_mask (nv, bool: locked
-    joints; unchanged), rho >= 0 (the adaptive regularisation).
-    Out: out_dq (nv, zero on frozen joints), out_lam (m, the new multipliers lambda~),
-    out_info (INFO_SIZE: the _KKT scalars at GRAD_L ... RANK; booleans as 0.0 / 1.0),
-    out_corr (nv x m): -A_f^+ embedded in nv rows (zero rows on frozen joints), so that
-    solvers' step.correction(c_new) = out_corr c_new (`kkt_correction`).
+    In: ws.M (nv x nv: J^T J, or for "newton" the Lagrangian's Hessian; unchanged), ws.g = J^T F (nv),
+    ws.c (m), ws.A = dc/dq (m x nv), ws.q (nq) within the arm's limits (arm.vq, arm.vv: the q and v indices
+    of the plain-coordinate joints), method (a kernel.rules code), ws.active (nv, bool: joints held fixed;
+    unchanged), rho >= 0 (the adaptive regularisation).
+    Out: ws.dq (nv, zero on held joints), ws.lam_new (m, the new multipliers lambda~), ws.kkt (INFO_SIZE:
+    the _KKT scalars at GRAD_L ... RANK; booleans as 0.0 / 1.0), ws.corr (nv x m): -A_f^+ embedded in nv
+    rows (zero rows on held joints), so that solvers' step.correction(c_new) = ws.corr c_new.
     """
+    M, g, c, A, q, lower, upper = ws.M, ws.g, ws.c, ws.A, ws.q, arm.lower, arm.upper
+    qi, vi, frozen_mask, out_dq, out_lam, out_info, out_corr = arm.vq, arm.vv, ws.active, ws.dq, ws.lam_new, ws.kkt, ws.corr
     nv = g.size
     m = c.size
     # the KKT error at q with the least-squares multipliers, err = |g + A^T lambda_0| + |c|: it sizes
@@ -109,7 +104,7 @@ def kkt_step(M, g, c, A, q, lower, upper, qi, vi, method, frozen_mask, rho, out_
         e2 += t * t
     err = math.sqrt(e2) + _norm(c)
     Mw = M.copy()
-    if method == LEVENBERG_MARQUARDT:  # M = J^T J + lambda I, lambda = LM_W err + LM_MIN (not from |F|^2)
+    if method == LM:  # M = J^T J + lambda I, lambda = LM_W err + LM_MIN (not from |F|^2)
         for i in range(nv):
             Mw[i, i] += LM_W * err + LM_MIN
         delta = 0.0
@@ -139,7 +134,8 @@ def kkt_step(M, g, c, A, q, lower, upper, qi, vi, method, frozen_mask, rho, out_
                 out_dq[j] = 0.0
             for i in range(m):
                 out_lam[i] = 0.0
-            out_info[:] = 0.0
+            for i in range(out_info.size):
+                out_info[i] = 0.0
             out_info[VIOLATION] = violation
             return
         free = np.empty(nf, dtype=np.int64)
@@ -289,3 +285,21 @@ def kkt_step(M, g, c, A, q, lower, upper, qi, vi, method, frozen_mask, rho, out_
     out_info[INCONSISTENT] = 1.0 if inconsistent else 0.0
     out_info[FAR] = 1.0 if dn_norm > MAX_STEP else 0.0
     out_info[RANK] = rank
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def kkt_stop(info, tol):
+    """The termination test of solvers._kkt_stop: a message code, or -1 to go on. A KKT point: the violation
+    below min(tol, CTOL), |grad L| < tol and the paper's step 2.3 (decrease < PAPER_EPS tol); infeasible:
+    the violation at a local minimum (|A^T c| ~ 0) or the constraints inconsistent (contradictory)."""
+    violation = info[VIOLATION]
+    if violation < min(tol, CTOL):
+        if info[GRAD_L] < tol and info[DECREASE] < PAPER_EPS * tol:
+            return KKT_POINT
+        return -1
+    inconsistent = info[INCONSISTENT] > 0.5
+    if info[GRADIENT_C] <= 1e-7 * violation or inconsistent:
+        if inconsistent and info[RANK] > 0:
+            return CONTRADICTORY
+        return OUT_OF_REACH
+    return -1

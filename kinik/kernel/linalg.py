@@ -11,9 +11,7 @@ sign-invariant products (projectors, solutions).
 Symmetric inputs are read from their lower triangle, as np.linalg.eigh (UPLO="L") and
 Eigen's LLT (which kinik.solvers uses through eigenpy) read them.
 
-`make_positive_definite`, `psd_solve` and `unconstrained_step` are kinik.solvers'
-`_make_positive_definite`, `_psd_solve` and `_unconstrained_step`, with the methods as the
-integer codes of `METHOD_CODES`.
+`make_positive_definite` and `psd_solve` are kinik.solvers' `_make_positive_definite` and `_psd_solve`.
 """
 
 from __future__ import annotations
@@ -23,16 +21,12 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = [
-    "METHOD_CODES", "LEVENBERG_MARQUARDT", "GAUSS_NEWTON", "NEWTON", "NEWTON_RAPHSON",
-    "cholesky", "cholesky_solve", "spd_solve", "sym_eig", "svd", "svd_full_v", "lstsq",
-    "make_positive_definite", "psd_solve", "unconstrained_step",
-]
+from .rules import PD_FLOOR
 
-#: kinik.solvers' method names -> the integer codes the compiled functions take
-LEVENBERG_MARQUARDT, GAUSS_NEWTON, NEWTON, NEWTON_RAPHSON = 0, 1, 2, 3
-METHOD_CODES = {"levenberg-marquardt": LEVENBERG_MARQUARDT, "gauss-newton": GAUSS_NEWTON,
-                "newton": NEWTON, "newton-raphson": NEWTON_RAPHSON}
+__all__ = [
+    "cholesky", "cholesky_solve", "spd_solve", "sym_eig", "svd", "svd_full_v", "lstsq",
+    "make_positive_definite", "psd_solve",
+]
 
 _EPS = 2.220446049250313e-16  # float64 machine epsilon
 _MAX_SWEEPS = 60  # Jacobi sweeps; convergence is quadratic, 6-10 sweeps in practice
@@ -374,7 +368,7 @@ def lstsq(J, r, rcond, out) -> None:
 @njit(cache=True, nogil=True, error_model="numpy")
 def make_positive_definite(M, out) -> None:
     """out = M when Cholesky succeeds; otherwise V diag(max(|l_i|, delta)) V^T with M = V diag(l) V^T,
-    delta = 1e-8 max(1, max |l_i|) (a modified Newton): kinik.solvers._make_positive_definite."""
+    delta = PD_FLOOR max(1, max |l_i|) (a modified Newton): kinik.solvers._make_positive_definite."""
     n = M.shape[0]
     L = np.empty((n, n))
     if cholesky(M, L):
@@ -388,7 +382,7 @@ def make_positive_definite(M, out) -> None:
     amax = 0.0
     for i in range(n):
         amax = max(amax, abs(w[i]))
-    delta = 1e-8 * max(1.0, amax)
+    delta = PD_FLOOR * max(1.0, amax)
     for i in range(n):
         w[i] = max(abs(w[i]), delta)  # |l_i| floored at delta
     for i in range(n):
@@ -436,62 +430,3 @@ def psd_solve(Mz, b, modify, delta, rho, out) -> None:
         t /= w[j]  # (v_j.b) / w_j
         for i in range(k):
             out[i] += V[i, j] * t
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def unconstrained_step(method, M, J, r, g, active_mask, out) -> bool:
-    """out = the step dq of kinik.solvers._unconstrained_step (method: a METHOD_CODES code).
-
-    M (nv x nv: J^T J + lambda I for Levenberg-Marquardt, J^T J + S for Newton; unread by
-    gauss-newton and newton-raphson), J (rows x nv), r = F, g = J^T F. active_mask (nv, bool):
-    joints frozen at a limit: J's columns zeroed, g = J^T r again, M's rows and columns zeroed
-    with 1 on the diagonal. Steps: newton-raphson -J^+ F (rcond = numpy's None); gauss-newton
-    -J^+ F (rcond 1e-10); newton -M~^-1 g with M~ = make_positive_definite(M); LM -M^-1 g.
-    Returns False when the Cholesky of M fails (out untouched), which solvers' LLT would not report."""
-    rows, nv = J.shape
-    frozen = False
-    for i in range(nv):
-        if active_mask[i]:
-            frozen = True
-    if frozen:
-        Jw = J.copy()
-        for j in range(nv):
-            if active_mask[j]:
-                for i in range(rows):
-                    Jw[i, j] = 0.0
-        gw = np.zeros(nv)
-        for j in range(nv):
-            t = 0.0
-            for i in range(rows):
-                t += Jw[i, j] * r[i]  # g = J^T r with the frozen columns zero
-            gw[j] = t
-    else:
-        Jw = J
-        gw = g
-    if method == NEWTON_RAPHSON or method == GAUSS_NEWTON:
-        lstsq(Jw, r, -1.0 if method == NEWTON_RAPHSON else 1e-10, out)  # dq = -J^+ F
-        for i in range(nv):
-            out[i] = -out[i]
-        return True
-    if frozen:
-        Mw = M.copy()
-        for j in range(nv):
-            if active_mask[j]:
-                for i in range(nv):
-                    Mw[i, j] = 0.0
-                    Mw[j, i] = 0.0
-        for j in range(nv):
-            if active_mask[j]:
-                Mw[j, j] = 1.0
-    else:
-        Mw = M
-    if method == NEWTON:
-        Mp = np.empty((nv, nv))
-        make_positive_definite(Mw, Mp)
-        Mw = Mp
-    x = np.empty(nv)
-    if not spd_solve(Mw, gw, x):
-        return False
-    for i in range(nv):
-        out[i] = -x[i]  # dq = -M^-1 g
-    return True

@@ -1,26 +1,19 @@
-"""The numbers and codes both IK implementations follow: kinik.solvers (the Pinocchio path) reads them
-from here, as the kernel does (kinik.kernel.solve, kinik.kernel.lm)."""
+"""The numbers, codes and messages both IK implementations follow, declared once.
 
+kinik.solvers (the Pinocchio path) imports them from here, as the compiled loop does; nothing
+re-declares them.
+"""
+
+from numba import njit
+
+# ----------------------------------------------------------------------------- codes
 POSITION, POSE, MATRIX = 0, 1, 2
 RESIDUAL_CODES = {"position": POSITION, "pose": POSE, "matrix": MATRIX}
 LM, GN, NEWTON, NR = 0, 1, 2, 3
+#: kinik.solvers' method names, in the order of the codes above
+METHODS = ("levenberg-marquardt", "gauss-newton", "newton", "newton-raphson")
+METHOD_CODES = {name: code for code, name in enumerate(METHODS)}
 
-#: fields of the info array `solve_one` fills (float64)
-INFO = {"converged": 0, "f": 1, "iterations": 2, "message": 3, "starts": 4, "total": 5, "violation": 6,
-        "position_error": 7, "orientation_error": 8, "error": 9, "path_length": 10, "patience": 11}
-N_INFO = 12
-#: solve_packed's code for a q0 it refuses (NaN or inf entries, a continuous joint's (cos, sin) not a unit pair)
-BAD_Q0 = 4
-#: solve_packed_lm's code for a solve that is not plain LM (another method, or constraints): nothing solved
-NOT_PLAIN_LM = 5
-#: how far from 1 a continuous joint's c^2 + s^2 may be in a q0 (the kernel's check and Robot.check_q's)
-UNIT_TOL = 1e-6
-#: what solve_packed returns: the call's status (1 over, 0 starts remain, -code a refused target (codes 1-3,
-#: kernel.targets.rigid_transform), a refused q0 (BAD_Q0) or, from solve_packed_lm, a solve that is not
-#: plain LM (NOT_PLAIN_LM)), then the
-#: info as Python takes it (ints as ints, converged as a bool): one boxed tuple, no array to read
-RESULT = ("status", "converged", "iterations", "total", "message", "starts", "violation", "position_error",
-          "orientation_error", "error", "path_length", "patience")
 #: message codes (the text; kinik.solvers adds the numbers)
 MESSAGES = ("converged", "max_iter", "stalled: the residual cannot be reduced further (local minimum)",
             "stalled: the step is not finite", "stalled: error rose twice; restarting", "stalled: no progress",
@@ -28,13 +21,56 @@ MESSAGES = ("converged", "max_iter", "stalled: the residual cannot be reduced fu
             "infeasible: stalled", "converged (KKT point)")
 CONVERGED, MAX_ITER, LOCAL_MIN, NOT_FINITE, ROSE, NO_PROGRESS, LS_FAILED, TIMEOUT = 0, 1, 2, 3, 4, 5, 6, 7
 CONTRADICTORY, OUT_OF_REACH, STALLED_C, KKT_POINT = 8, 9, 10, 11
+GO_ON = -1  # a step rule's code: an iterate was taken, the loop goes on
 
-# the rules
-LM_W, LM_MIN = 0.01, 1e-9  # lambda = LM_W |F|^2 + LM_MIN
-ARMIJO_C, MAX_HALVINGS, MAX_STEP = 1e-4, 30, 1.0
+#: fields of a solve's info vector (the best start so far), float64
+INFO = {"converged": 0, "f": 1, "iterations": 2, "message": 3, "starts": 4, "total": 5, "violation": 6,
+        "position_error": 7, "orientation_error": 8, "error": 9, "path_length": 10, "patience": 11}
+N_INFO = 12
+#: what a compiled solve returns: the call's status (1 over, 0 starts remain, or -code: a refused target
+#: (codes 1-3 of kernel.targets.rigid_transform) or q0 (BAD_Q0)), then the info as Python takes it
+RESULT = ("status", "converged", "iterations", "total", "message", "starts", "violation", "position_error",
+          "orientation_error", "error", "path_length", "patience")
+BAD_Q0 = 4  # a q0 with NaN or inf entries, or a continuous joint's (cos, sin) not a unit pair
+#: how far from 1 a continuous joint's c^2 + s^2 may be in a q0 (the kernel's check and Robot.check_q's)
+UNIT_TOL = 1e-6
+
+#: what a constrained start carries from step to step (kernel Work.carry): the merit's weight mu, the
+#: regularisation rho, the infeasibility watch (best violation, its iteration), whether lambda is set
+MU, RHO, VIOL_BEST, VIOL_IT, HAVE_LAM = 0, 1, 2, 3, 4
+N_CARRY = 5
+
+# ----------------------------------------------------------------------------- the rules
+LM_W, LM_MIN = 0.01, 1e-9  # Levenberg-Marquardt: lambda = LM_W |F|^2 + LM_MIN (with constraints: LM_W err)
+GN_RCOND = 1e-10  # Gauss-Newton's pseudo-inverse drops singular values below GN_RCOND s_max (NR: numpy's)
+FLAT_G2 = 1e-28  # |g|^2 below this: a local minimum of f (no descent direction left)
+PD_FLOOR = 1e-8  # Newton: eigenvalues of J^T J + S floored at PD_FLOOR max(1, max |l|) (modified Newton)
+ARMIJO_C, MAX_HALVINGS, MAX_STEP = 1e-4, 30, 1.0  # backtracking: f decrease c alpha g.dq; halvings; step cap (rad)
 PATIENCE_LM, REL_LM = 4, 1e-2  # LM: a start stops after 4 iterations without 1 % progress ...
 PATIENCE_LM_RESTARTING, REL_LM_RESTARTING = 2, 0.05  # ... sooner while restarts remain and it may be abandoned
 ABANDON = 2  # LM: error increases before an abandonable start is dropped
 PATIENCE, PATIENCE_NR, REL = 15, 30, 1e-3  # the other methods
-CTOL, PAPER_EPS, STALL = 1e-10, 1e-4, 8  # constraints: |c| < min(tol, CTOL); step 2.3; infeasibility watch
+# constraints: |c| < min(tol, CTOL); the paper's step 2.3, |g.dq| + sum |lambda c| < PAPER_EPS tol; the
+# infeasibility watch (STALL iterations without a 0.1 % lower violation while far)
+CTOL, PAPER_EPS, STALL = 1e-10, 1e-4, 8
+KKT_REG, KKT_CAP = 1.0, 1e-2  # KKT: tangential regularisation delta = min(KKT_REG * KKT error, KKT_CAP)
+MU_MIN, MU_MARGIN = 1e-3, 1.1  # the l1 merit's weight: mu >= MU_MARGIN max |lambda| + MU_MIN
+RHO_DOWN, RHO_UP, RHO_MIN, RHO_MAX = 0.1, 10.0, 1e-6, 1.0  # KKT: the adaptive regularisation's schedule
 SEED_RESTARTS, PATIENT_SEEDS = 4, 35  # restarts: the table's next candidates (4 quick, 35 patient), then random
+
+
+NEVER = 2**62  # a patience that never runs out
+
+
+@njit(cache=True, nogil=True)
+def start_rules(method, constrained, abandonable):
+    """(patience, rel, abandon) of a start: it stops after `patience` iterations without a relative decrease
+    `rel` of f, or after `abandon` increases of f (0: never). An LM start that may be abandoned (restarts
+    remain, not a patient start) gives up sooner; a constrained start never stops for patience."""
+    if constrained:
+        return NEVER, REL, 0
+    if method == LM:
+        if abandonable:
+            return PATIENCE_LM_RESTARTING, REL_LM_RESTARTING, ABANDON
+        return PATIENCE_LM, REL_LM, 0
+    return (PATIENCE_NR if method == NR else PATIENCE), REL, 0

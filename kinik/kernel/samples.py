@@ -11,32 +11,33 @@ import math
 import numpy as np
 from numba import njit
 
-from .kinematics import fk, jacobian
+from .kinematics import forward, jacobian
 from .linalg import cholesky
 
 __all__ = ["frame_samples"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def frame_samples(kind, axis, placement, iq, iv, path, tool, nv, Q, H, log_manipulability):
+def frame_samples(arm, Q, H, log_manipulability):
     """For each row q of Q (n x nq): H[s] = the frame's pose at q, flattened row by row (16), and
     log_manipulability[s] = log sqrt(det(J J^T)) = sum_j log L_jj (J J^T = L L^T, J the 6 x nv frame
     Jacobian); -inf where J J^T is not positive definite (singular, or nv < 6)."""
-    oMi = np.empty((max(kind.size, 1), 4, 4))
+    n_path = max(arm.path.size, 1)
+    cs, zo = np.empty((n_path, 2)), np.empty((n_path, 6))
     T = np.empty((4, 4))
-    J = np.zeros((6, nv))
+    J = np.zeros((6, arm.nv))
     G = np.empty((6, 6))
     L = np.empty((6, 6))
     for s in range(Q.shape[0]):
-        fk(kind, axis, placement, iq, path, tool, Q[s], oMi, T)
+        forward(arm, Q[s], cs, zo, T)
         for a in range(4):
             for b in range(4):
                 H[s, 4 * a + b] = T[a, b]
-        jacobian(kind, axis, iv, path, oMi, T, False, J)  # (det(J J^T) is the same in LOCAL)
+        jacobian(arm, T, zo, False, J)  # (det(J J^T) is the same in LOCAL)
         for a in range(6):
             for b in range(a + 1):
                 t = 0.0
-                for k in range(nv):
+                for k in range(arm.nv):
                     t += J[a, k] * J[b, k]
                 G[a, b] = t
                 G[b, a] = t

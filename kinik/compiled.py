@@ -1,0 +1,246 @@
+"""The compiled path's Python side: a robot's chain as the kernel's records, and the calls into it.
+
+    arm = kernel_arm(robot, frame_id)    # a KernelArm, built once per robot and frame (or why not: a str)
+    q, result, lam, path, errors, timed_out = arm.solve(...)
+
+`KernelArm` holds the `kinik.kernel.records` of one robot's chain to one frame (checked against Pinocchio
+when built) and its seed table's (packed on first use), and calls the kernel's entry for the method
+(kernel.loop.ENTRIES), in slices of starts between which Python sees Ctrl-C and the clock.
+
+Numba compiles each entry on its first use and keeps it in its disk cache: `compile_kernels` compiles them
+all ahead (`kinik compile`), and a line on stderr says when one is about to compile.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+import warnings
+
+import numpy as np
+from numba import config as numba_config, typeof
+from numba.core import event
+
+from .errors import InvalidInputError, KernelError
+from .kernel import records
+from .kernel.batch import ROW_ENTRIES, check_poses
+from .kernel.chain import build_chain
+from .kernel.handoff import BATON
+from .kernel.loop import ENTRIES
+from .kernel.rules import BAD_Q0, METHODS, N_INFO, RESULT
+from .kernel.samples import frame_samples
+from .loading import load
+from .residuals import transform_error
+
+__all__ = ["KernelArm", "kernel_arm", "kernel_arm_for", "compile_kernels", "SLICE_ITERATIONS"]
+
+#: at most this many iterations (restarts x max_iter) in one compiled call: Python checks for Ctrl-C and
+#: the clock between calls
+SLICE_ITERATIONS = 200_000
+_PATH_INDEX = RESULT.index("path_length")
+
+
+class KernelArm:
+    """A robot's chain to one frame as the kernel's records (see kinik.kernel.records)."""
+
+    def __init__(self, robot, frame_id: int):
+        self.robot = robot
+        self.frame_id = frame_id
+        self.chain = build_chain(robot.model, frame_id)  # raises KernelError (unsupported, or a failed check)
+        self.arm = self.chain.arm()
+        self.nq, self.nv = robot.nq, robot.nv
+        self._no_table = records.no_table(self.nq)
+        self._table = None  # (the seed table's record: packed on first use)
+        self._no_q0 = np.zeros(self.nq)  # the q0 of a seeded solve (read only when not seeded)
+        self._no_lam = np.zeros(0)  # (never written: zero entries)
+        self._no_path = np.zeros((0, self.nq))
+        self._calls: dict = {}  # entry -> its direct call (found on first use, under the robot's lock)
+
+    def table(self) -> records.Table:
+        """The seed table's record (the table is built on first use, about 0.5 s, or read from disk)."""
+        if self._table is None:
+            self._table = self.robot.cached(("kernel seed table", self.frame_id), self._pack_table)
+        return self._table
+
+    def _pack_table(self) -> records.Table:
+        q, order, X, centres, bounds = self.robot.seed_table(self.frame_id).arrays()
+        # the samples' rows as columns, block by block: the centres' (16 x clusters), then each cluster's
+        blocks = [centres] + [X[a:b] for a, b in bounds.tolist()]
+        return records.table(q, order, bounds, np.concatenate([b.T.ravel() for b in blocks]))
+
+    def call(self, entry):
+        """`entry` (a kernel entry) as a direct call for the records' types (see `direct_call`)."""
+        found = self._calls.get(entry)
+        if found is None:
+            found = self._calls[entry] = self.robot.cached(("direct call", self.frame_id, entry.__name__),
+                                                           self._find_call, entry)
+        return found
+
+    def _find_call(self, entry):
+        example = self._example(seeded=True)
+        return direct_call(entry, (BATON, self.arm, self.table(), *example))
+
+    def _example(self, seeded: bool):
+        problem = records.Problem(np.eye(4), np.zeros((0, 4)), self._no_q0)
+        opts = records.options(1, 0, seeded, True, 1e-6, 1, 0, 0, False)
+        return problem, opts, records.out(self.nq, 0, 0)
+
+    def solve(self, target: np.ndarray, pose_target: bool, residual: int, method: int, planes: np.ndarray,
+              q0: np.ndarray | None, tol: float, max_iter: int, restarts: int, seed: int, record: bool,
+              timeout: float | None) -> tuple:
+        """Starts until one converges, restarts are spent or the timeout (s, checked between starts) passes.
+
+        target: 4x4 float64 (a position target: the identity rotation, pose_target False), checked by the
+        kernel (a refused one raises InvalidInputError); q0: None (seeded) or float64 of size nq, checked
+        (finite, unit (cos, sin) pairs: else InvalidInputError) and projected into the limits; planes:
+        (m, 4); residual, method: kernel codes. Every array must be a writable C-contiguous float64 numpy
+        array (kinik.solvers.solve makes them so): the kernel is called without numba's type checks.
+        Returns (q, result, multipliers, path, errors, timed_out): result is rules.RESULT's tuple."""
+        seeded = q0 is None
+        m = planes.shape[0]
+        table = (self._table if self._table is not None else self.table()) if seeded else self._no_table
+        entry = ENTRIES["constrained" if m else method]
+        call = self._calls.get(entry) or self.call(entry)
+        problem = records.Problem(target, planes, self._no_q0 if seeded else q0)
+        rows = max_iter + 1 if record else 0
+        out = records.Out(np.empty(self.nq), np.zeros(m) if m else self._no_lam, np.zeros(N_INFO),
+                          np.zeros((rows, self.nq)) if record else self._no_path, np.zeros(rows))
+        per_call = restarts + 1 if timeout is None else 1  # (with a timeout: the clock between starts)
+        per_call = max(1, min(per_call, SLICE_ITERATIONS // max(max_iter, 1)))
+        deadline = None if timeout is None else time.perf_counter() + timeout
+        first, timed_out = 0, False
+        while True:  # (one call for a usual solve; Ctrl-C and the clock are seen between calls)
+            last = min(first + per_call, restarts + 1)
+            opts = records.Options(residual, method, seeded, pose_target, tol, max_iter, restarts, seed, record,
+                                   first, last)
+            result = call(BATON, self.arm, table, problem, opts, out)
+            if result[0] != 0:
+                break
+            first = last
+            if deadline is not None and time.perf_counter() > deadline:
+                timed_out = True
+                break
+        if result[0] < 0:
+            if result[0] == -BAD_Q0:
+                self.robot.check_q(q0, "q0")  # (raises, saying what is wrong)
+                raise InvalidInputError(f"q0 = {q0.tolist()} has a NaN or inf entry, or a continuous joint's "
+                                        "(cos, sin) pair off the unit circle; give finite numbers, and build q0 "
+                                        "with robot.q_from_angles(angles) where the robot has continuous joints")
+            raise transform_error(-result[0], target, "target")
+        if not record:
+            return out.q, result, out.lam, self._no_path, out.errors, timed_out
+        n = result[_PATH_INDEX]
+        return out.q, result, out.lam, out.path[:n].copy(), out.errors[:n].copy(), timed_out
+
+    def samples(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(H, log manipulability) of the configurations Q (n x nq): see kernel.samples.frame_samples."""
+        Q = np.ascontiguousarray(Q, dtype=np.float64)
+        H, log_m = np.empty((len(Q), 16)), np.empty(len(Q))
+        frame_samples(self.arm, Q, H, log_m)
+        return H, log_m
+
+
+def direct_call(dispatcher, example: tuple):
+    """The numba function `dispatcher` compiled for the types of the `example` arguments, as a callable that
+    skips numba's type dispatch (which types every argument at every call). Arguments must then have
+    exactly the example's types (array dtypes, dimensions, layouts; namedtuples of them): it does not
+    check them. Where numba's JIT is disabled, or its dispatcher lacks what this reads (another numba
+    version), the dispatcher itself: the same answers, with the type checks."""
+    dispatcher(*example)  # (compiled, or loaded from numba's cache, once)
+    if numba_config.DISABLE_JIT:
+        return dispatcher
+    try:
+        return dispatcher.overloads[tuple(typeof(a) for a in example)].entry_point
+    except (AttributeError, KeyError, TypeError):
+        return dispatcher
+
+
+def kernel_arm(robot, frame_id: int) -> "KernelArm | str":
+    """The robot's KernelArm for this frame, built once; or, where the kernel cannot take the model or
+    its check against Pinocchio fails, the reason (a warning says it once: solves run on Pinocchio)."""
+    return robot.cached(("kernel", frame_id), _build_kernel_arm, robot, frame_id)
+
+
+def kernel_arm_for(robot, frame) -> "KernelArm | str":
+    """kernel_arm(robot, robot.frame_id(frame)) for `frame` as a caller gives it (a name, an index, or None:
+    the end effector); a name or None is found by one lookup once it has been met."""
+    if frame is None or type(frame) is str:  # (names only: True == 1 as a key, but True is not a frame)
+        return robot.cached(("kernel for", frame), _kernel_arm_for, robot, frame)
+    return _kernel_arm_for(robot, frame)
+
+
+def _kernel_arm_for(robot, frame) -> "KernelArm | str":
+    return kernel_arm(robot, robot.frame_id(frame))
+
+
+def _build_kernel_arm(robot, frame_id: int) -> "KernelArm | str":
+    try:
+        return KernelArm(robot, frame_id)
+    except KernelError as err:
+        warnings.warn(f"kinik: robot {robot.name!r} solves on the Pinocchio path: {err}", RuntimeWarning, stacklevel=4)
+        return str(err)
+
+
+# ----------------------------------------------------------------------------- compiling
+#: what each entry is, for the line that says it compiles
+_WHAT = {**{entry: f"the {METHODS[code]} IK kernel" for code, entry in ENTRIES.items() if code != "constrained"},
+         ENTRIES["constrained"]: "the constrained (KKT) IK kernel",
+         **{entry: f"the {METHODS[code]} batch kernel" for code, entry in ROW_ENTRIES.items()},
+         frame_samples: "the seed-table sampler", check_poses: "the batch target check"}
+_announced: set = set()
+_announce_lock = threading.Lock()
+
+
+class _CompileNotice(event.Listener):
+    """Says once on stderr, when a kernel entry is about to be compiled (numba found no cache for it)."""
+
+    def on_start(self, ev):
+        what = _WHAT.get(ev.data.get("dispatcher"))
+        if what is None:
+            return
+        with _announce_lock:
+            if what in _announced:
+                return
+            _announced.add(what)
+        print(f"kinik: compiling {what} (once per machine and kinik version, 10-30 s; "
+              "`kinik compile` does it ahead)", file=sys.stderr, flush=True)
+
+    def on_end(self, ev):
+        pass
+
+
+event.register("numba:compile", _CompileNotice())
+
+
+def compile_kernels(robot=None, report=None) -> dict[str, float]:
+    """Compile (or load from numba's disk cache) every kernel entry: each method's solve, the constrained
+    solve, each method's batch, the seed-table sampler and the target check, on `robot` (default: the
+    papers' Kinova j2n6s300; every robot shares the same compiled code). Returns {what: seconds};
+    report(what, seconds) is called after each (e.g. print)."""
+    robot = load("kinova_j2n6s300") if robot is None else robot
+    arm = kernel_arm(robot, robot.frame_id())
+    if isinstance(arm, str):
+        raise KernelError(f"the kernel cannot take robot {robot.name!r}: {arm}")
+    times = {}
+
+    def timed(what, fn):
+        t = time.perf_counter()
+        fn()
+        times[what] = time.perf_counter() - t
+        if report is not None:
+            report(what, times[what])
+
+    timed(_WHAT[frame_samples], lambda: arm.samples(np.zeros((1, arm.nq))))
+    timed(_WHAT[check_poses], lambda: check_poses(np.eye(4)[None], np.empty((1, 4, 4))))
+    for entry in ENTRIES.values():
+        timed(_WHAT[entry], lambda entry=entry: arm.call(entry))
+    from .kernel.batch import Rows, Solved  # (the batch records: one row, for its types)
+    for entry in ROW_ENTRIES.values():
+        rows = Rows(np.eye(4)[None].copy(), np.zeros((0, 3)), np.zeros((0, arm.nq)), np.zeros(1, np.int64), 0,
+                    np.zeros(1, np.bool_))
+        solved = Solved(np.zeros((1, arm.nq)), np.zeros((1, N_INFO)))
+        opts = records.options(1, 0, True, True, 1e-6, 1, 0, 0, False)
+        timed(_WHAT[entry], lambda entry=entry, rows=rows, solved=solved, opts=opts:
+              entry(arm.arm, arm.table(), rows, opts, solved))
+    return times

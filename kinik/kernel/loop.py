@@ -1,0 +1,245 @@
+"""The compiled IK loop: one loop for every method, each method a step rule (kernel.steps).
+
+It computes what kinik.solvers computes on the Pinocchio path (the readable reference, tested iterate by
+iterate against this):
+
+    run_start    one start: iterate the step rule until |F| < tol (and the planes' violation < min(tol,
+                 CTOL)), the rule stops, the start stalls (`rules.start_rules`: patience, abandonment) or
+                 max_iter; a failed unconstrained start returns its best iterate
+    solve        starts until one converges or the restarts are spent (kernel.starts: q0 or the seed
+                 table's candidates, then random configurations), the best kept in an Out record, so that
+                 a caller may call again for more starts (timeouts; Ctrl-C between calls)
+    solve_lm, solve_gn, solve_newton, solve_nr, solve_constrained
+                 the entries Python calls: `solve` with one step rule each. Numba compiles a function once
+                 per argument types, and a step rule is a type of its own, so each entry holds only its
+                 method's code and compiles on its first use.
+
+Nothing here has a clock: the caller bounds the time by calling again for more starts.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .handoff import SPIN, enter, leave
+from .kinematics import on_a_limit
+from .records import copy, fill, work
+from .rules import (BAD_Q0, CONVERGED, CTOL, GO_ON, HAVE_LAM, INFO, KKT_POINT, MAX_ITER, MU, NO_PROGRESS, RHO,
+                    ROSE, VIOL_BEST, VIOL_IT, start_rules)
+from .se3 import log6_act_inv
+from .starts import start_q, valid_start
+from . import steps
+from .steps import evaluate, evaluate_value, half_sq, violation
+from .kkt import VIOLATION
+from .targets import rigid_transform
+
+__all__ = ["run_start", "solve", "solve_lm", "solve_gn", "solve_newton", "solve_nr", "solve_constrained",
+           "ENTRIES", "result_of"]
+
+_CONVERGED, _F, _ITERATIONS, _MESSAGE, _STARTS, _TOTAL = (INFO[k] for k in ("converged", "f", "iterations",
+                                                                            "message", "starts", "total"))
+_VIOLATION, _POSITION, _ORIENTATION, _ERROR, _PATH, _PATIENCE = (
+    INFO[k] for k in ("violation", "position_error", "orientation_error", "error", "path_length", "patience"))
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def run_start(arm, options, ws, patience, rel, abandon, step):
+    """One start from ws.q_start with the step rule `step`. Leaves ws.q (the converged or, unconstrained,
+    the best iterate), ws.lam and, recorded, ws.path / ws.errors; ws.stats holds the start's fields at
+    rules.INFO's indices (converged, f, iterations, message, violation, errors, path length, patience)."""
+    tol, max_iter, planes = options.tol, options.max_iter, ws.planes
+    ctol = min(tol, CTOL)
+    copy(ws.q_start, ws.q)
+    fill(ws.lam, 0.0)
+    fill(ws.kkt, 0.0)
+    ws.carry[MU], ws.carry[RHO], ws.carry[VIOL_BEST], ws.carry[VIOL_IT], ws.carry[HAVE_LAM] = 1.0, 0.0, math.inf, 0, 0
+    evaluate(arm, options, ws, ws.q, ws.T, ws.r, ws.J)
+    f = half_sq(ws.r)
+    copy(ws.q, ws.q_best)
+    best_seen = f  # the best iterate's f (returned when the start fails)
+    at_bound = on_a_limit(arm, ws.q)
+    n_path = 0
+    if options.record:
+        copy(ws.q, ws.path[0])
+        ws.errors[0] = math.sqrt(2.0 * f)
+        n_path = 1
+    increases, best_f, best_it = 0, f, 0  # the progress watch
+    message, converged, iterations, viol = MAX_ITER, False, max_iter, 0.0
+    done = False
+    for it in range(1, max_iter + 1):
+        viol = violation(planes, ws.T)
+        if 2.0 * f < tol * tol and viol < ctol:
+            message, converged, iterations, done = CONVERGED, True, it - 1, True
+            break
+        code, f_new, at_bound_new = step(arm, options, ws, f, at_bound, it)
+        if code != GO_ON:  # the rule stops the start; the iterate is unchanged
+            message, converged, iterations, done = code, code == KKT_POINT, it - 1, True
+            viol = ws.kkt[VIOLATION]
+            break
+        copy(ws.q_new, ws.q)  # the next iterate
+        copy(ws.T_new, ws.T)
+        copy(ws.r_new, ws.r)
+        copy(ws.J_new, ws.J)
+        rose = f_new > f
+        f, at_bound = f_new, at_bound_new
+        if options.record:
+            copy(ws.q, ws.path[n_path])
+            ws.errors[n_path] = math.sqrt(2.0 * f)
+            n_path += 1
+        if f < best_seen:
+            copy(ws.q, ws.q_best)
+            best_seen = f
+        if rose:
+            increases += 1
+            if abandon > 0 and increases >= abandon:
+                message, iterations, done = ROSE, it, True
+                break
+        if f < best_f * (1 - rel):
+            best_f, best_it = f, it
+        elif it - best_it >= patience:
+            message, iterations, done = NO_PROGRESS, it, True
+            break
+    if not done:  # max_iter
+        viol = violation(planes, ws.T)
+        converged = math.sqrt(2.0 * f) < tol and viol < ctol
+        message = CONVERGED if converged else MAX_ITER
+    if not converged and planes.shape[0] == 0 and best_seen < f:  # a failed start returns its best iterate
+        copy(ws.q_best, ws.q)
+        f = best_seen
+        evaluate_value(arm, options, ws, ws.q, ws.T, ws.r)  # (its pose, for the errors below)
+    st = ws.stats
+    st[_CONVERGED], st[_F], st[_ITERATIONS], st[_MESSAGE] = 1.0 if converged else 0.0, f, iterations, message
+    st[_VIOLATION], st[_PATH], st[_PATIENCE], st[_ERROR] = viol, n_path, patience, math.sqrt(2.0 * f)
+    _final_errors(options, ws)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _final_errors(options, ws):
+    """The start's position error |p - p*| (m) and, for a pose target, orientation error |log3(R*^T R)|
+    (rad; else 0), at its returned q (ws.T)."""
+    T, target = ws.T, ws.target
+    d = 0.0
+    for a in range(3):
+        d += (T[a, 3] - target[a, 3]) ** 2
+    ws.stats[_POSITION] = math.sqrt(d)
+    ws.stats[_ORIENTATION] = 0.0
+    if options.pose_target:
+        tw = ws.twist
+        log6_act_inv(target, T, tw)
+        ws.stats[_ORIENTATION] = math.sqrt(tw[3] ** 2 + tw[4] ** 2 + tw[5] ** 2)
+
+
+# (inlined into each entry: an entry then hands its step rule to run_start directly; a step rule passed on
+# through a second call would make numba refuse to cache the entry)
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def solve(arm, table, problem, options, out, step):
+    """Starts options.first_start ... options.last_start - 1 of the solve with the step rule `step`, until
+    one converges or the restarts are spent; the best start so far is kept in `out` (q, lam, info at
+    rules.INFO's indices, path, errors). Returns result_of's tuple: the status (1 over, 0 starts remain,
+    -code: a refused target (kernel.targets.rigid_transform's codes) or q0 (BAD_Q0)), then the info."""
+    ws = work(arm, table, problem, options)
+    code = rigid_transform(problem.target, ws.target)  # (its rotation made exactly orthonormal)
+    if code != 0:
+        return _refused(code)
+    if not options.seeded and not valid_start(arm, problem.q0):
+        return _refused(BAD_Q0)
+    info, m = out.info, ws.c.size
+    if options.first_start == 0:
+        fill(info, 0.0)
+    for s in range(options.first_start, options.last_start):
+        patient = start_q(arm, table, problem, options, ws, s)
+        patience, rel, abandon = start_rules(options.method, m > 0, s + 1 <= options.restarts and not patient)
+        run_start(arm, options, ws, patience, rel, abandon, step)
+        st = ws.stats
+        info[_STARTS] = s + 1
+        info[_TOTAL] += st[_ITERATIONS]
+        better = s == 0
+        if not better:  # success first, then the smaller violation, then the smaller f
+            if (st[_CONVERGED] > 0.5) != (info[_CONVERGED] > 0.5):
+                better = st[_CONVERGED] > 0.5
+            elif st[_VIOLATION] != info[_VIOLATION]:
+                better = st[_VIOLATION] < info[_VIOLATION]
+            else:
+                better = st[_F] < info[_F]
+        if better:
+            copy(ws.q, out.q)
+            copy(ws.lam, out.lam)
+            for k in range(info.size):
+                if k != _STARTS and k != _TOTAL:
+                    info[k] = st[k]
+            n = int(st[_PATH])
+            if options.record:
+                copy(ws.path[:n], out.path[:n])
+                copy(ws.errors[:n], out.errors[:n])
+        if info[_CONVERGED] > 0.5 or s + 1 > options.restarts:
+            return result_of(1, info)
+    return result_of(0, info)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def result_of(status, info):
+    """(status, converged, iterations, total, message, starts, violation, position_error, orientation_error,
+    error, path_length, patience): rules.RESULT, ints as ints (one boxed tuple: no array for Python to read)."""
+    return (status, info[_CONVERGED] > 0.5, int(info[_ITERATIONS]), int(info[_TOTAL]), int(info[_MESSAGE]),
+            int(info[_STARTS]), info[_VIOLATION], info[_POSITION], info[_ORIENTATION], info[_ERROR],
+            int(info[_PATH]), int(info[_PATIENCE]))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _refused(code):
+    return (-code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+
+
+# ----------------------------------------------------------------------------- the entries
+# Each releases the GIL for its solve and hands it to the next thread without a sleep (kernel.handoff).
+# (A step rule is named through its module, steps.lm_step: numba caches a function handed a dispatcher
+# read off a module, but not one named as a global of this module.)
+@njit(cache=True, nogil=True)
+def solve_lm(baton, arm, table, problem, options, out):
+    """`solve` with Levenberg-Marquardt steps (the default solve)."""
+    enter(baton)
+    result = solve(arm, table, problem, options, out, steps.lm_step)
+    leave(baton, SPIN)
+    return result
+
+
+@njit(cache=True, nogil=True)
+def solve_gn(baton, arm, table, problem, options, out):
+    """`solve` with Gauss-Newton steps."""
+    enter(baton)
+    result = solve(arm, table, problem, options, out, steps.gn_step)
+    leave(baton, SPIN)
+    return result
+
+
+@njit(cache=True, nogil=True)
+def solve_newton(baton, arm, table, problem, options, out):
+    """`solve` with exact Newton steps."""
+    enter(baton)
+    result = solve(arm, table, problem, options, out, steps.newton_step)
+    leave(baton, SPIN)
+    return result
+
+
+@njit(cache=True, nogil=True)
+def solve_nr(baton, arm, table, problem, options, out):
+    """`solve` with Newton-Raphson steps."""
+    enter(baton)
+    result = solve(arm, table, problem, options, out, steps.nr_step)
+    leave(baton, SPIN)
+    return result
+
+
+@njit(cache=True, nogil=True)
+def solve_constrained(baton, arm, table, problem, options, out):
+    """`solve` with KKT steps (any method, planes n . p = o)."""
+    enter(baton)
+    result = solve(arm, table, problem, options, out, steps.constrained_step)
+    leave(baton, SPIN)
+    return result
+
+
+#: the entry of a solve: by method code (kernel.rules), and "constrained" for solves with planes
+ENTRIES = {0: solve_lm, 1: solve_gn, 2: solve_newton, 3: solve_nr, "constrained": solve_constrained}

@@ -1,0 +1,113 @@
+"""The records the compiled functions take: the arm, its seed table, the problem, the options, the output,
+and the workspace of one call. Each is a namedtuple (numba types it once and reads fields by name).
+
+    Arm       the chain (kinik.kernel.chain.Chain's arrays), the limits and the sampling ranges
+    Table     the seed table: q (rows x nq), order, bounds (cluster row ranges), columns (its samples, float32)
+    Problem   target (4x4), planes (m x 4: n_x n_y n_z offset), q0 (nq)
+    Options   residual, method, seeded, pose_target, tol, max_iter, restarts, seed, record, first_start,
+              last_start (see `options`)
+    Out       q (nq), lam (m), info (rules.N_INFO), path (rows x nq), errors (rows): the best start so far
+    Work      one call's scratch, made by `work` inside the kernel
+
+Every array is float64 (int64 for indices, float32 for the table's columns, bool for masks) and
+C-contiguous, and every scalar a Python int, float or bool: one set of types, so numba compiles one
+version of each function.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from .residual import size as residual_size
+from .rules import N_CARRY, N_INFO
+
+__all__ = ["Arm", "Table", "Problem", "Options", "Out", "Work", "arm", "table", "no_table", "options", "out",
+           "work", "copy", "fill"]
+
+Arm = namedtuple("Arm", "kind axis placement iq iv path tool lower upper vq vv sample_lower sample_span nv")
+Table = namedtuple("Table", "q order bounds columns")
+Problem = namedtuple("Problem", "target planes q0")
+Options = namedtuple("Options", "residual method seeded pose_target tol max_iter restarts seed record first_start "
+                                "last_start")
+Out = namedtuple("Out", "q lam info path errors")
+Work = namedtuple("Work", "target planes cs zo T T_new Jf r r_new J J_new q q_new q_best q_soc q_start g dq scratch soc M L S "
+                          "active c c_new lam lam_new A corr kkt carry twist stats path errors query32 scores32 ranks "
+                          "taken")
+
+
+def arm(chain, sample_lower: np.ndarray, sample_span: np.ndarray, vq: np.ndarray, vv: np.ndarray) -> Arm:
+    """The Arm of a checked chain: its arrays, the per-joint sampling ranges of random starts (kernel
+    starts.random_configuration) and the q / v indices of the plain-coordinate joints (vq, vv)."""
+    f64, i64 = (lambda a: np.ascontiguousarray(a, dtype=np.float64)), (lambda a: np.ascontiguousarray(a, np.int64))
+    return Arm(i64(chain.kind), f64(chain.axis), f64(chain.placement), i64(chain.iq), i64(chain.iv), i64(chain.path),
+               f64(chain.tool), f64(chain.lower), f64(chain.upper), i64(vq), i64(vv), f64(sample_lower),
+               f64(sample_span), int(chain.nv))
+
+
+def table(q: np.ndarray, order: np.ndarray, bounds: np.ndarray, columns: np.ndarray) -> Table:
+    """A seed table's arrays (see kinik.seeds and kernel.starts.seed_start)."""
+    return Table(np.ascontiguousarray(q, dtype=np.float64), np.ascontiguousarray(order, dtype=np.int64),
+                 np.ascontiguousarray(bounds, dtype=np.int64), np.ascontiguousarray(columns, dtype=np.float32))
+
+
+def no_table(nq: int) -> Table:
+    """The Table of a solve from a given q0 (no seed table: empty arrays of the same types)."""
+    return table(np.zeros((0, nq)), np.zeros(0), np.zeros((0, 2)), np.zeros(0))
+
+
+def options(residual: int, method: int, seeded: bool, pose_target: bool, tol: float, max_iter: int,
+            restarts: int, seed: int, record: bool, first_start: int = 0, last_start: int = -1) -> Options:
+    """The Options of a solve: residual and method codes (kernel.rules), whether starts come from the seed
+    table, whether the target is a pose, tol (|F|), max_iter (per start), restarts, the random stream's
+    seed (int64), whether to record the path, and the starts of this call (last_start -1: every start)."""
+    last = restarts + 1 if last_start < 0 else last_start
+    return Options(int(residual), int(method), bool(seeded), bool(pose_target), float(tol), int(max_iter),
+                   int(restarts), int(seed), bool(record), int(first_start), int(last))
+
+
+def out(nq: int, m: int, rows: int) -> Out:
+    """An Out for a solve with m constraints, recording `rows` iterates (0: none)."""
+    return Out(np.empty(nq), np.zeros(m), np.zeros(N_INFO), np.zeros((rows, nq)), np.zeros(rows))
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def work(arm, table, problem, options):
+    """The scratch of one call (one allocation per shape: a start reuses them)."""
+    nq, nv, m = problem.q0.size, arm.nv, problem.planes.shape[0]
+    n_res = residual_size(options.residual)
+    n_path = max(arm.path.size, 1)
+    rows = options.max_iter + 1 if options.record else 0
+    clusters = table.bounds.shape[0] if options.seeded else 0
+    Ts = np.zeros((2, 4, 4))
+    Rs = np.zeros((2, n_res))
+    Js = np.zeros((2, n_res, nv))
+    Qs = np.zeros((5, nq))
+    Vs = np.zeros((4, nv))
+    Ms = np.zeros((3, nv, nv))
+    Cs = np.zeros((4, m))
+    return Work(np.empty((4, 4)), problem.planes, np.zeros((n_path, 2)), np.zeros((n_path, 6)), Ts[0], Ts[1], np.zeros((6, nv)), Rs[0], Rs[1], Js[0],
+                Js[1], Qs[0], Qs[1], Qs[2], Qs[3], Qs[4], Vs[0], Vs[1], Vs[2], Vs[3], Ms[0], Ms[1], Ms[2],
+                np.zeros(nv, dtype=np.bool_), Cs[0], Cs[1], Cs[2], Cs[3], np.zeros((m, nv)), np.zeros((nv, m)),
+                np.zeros(8), np.zeros(N_CARRY), np.zeros(6), np.zeros(N_INFO), np.zeros((rows, nq)), np.zeros(rows),
+                np.zeros(16, dtype=np.float32), np.zeros(clusters, dtype=np.float32),
+                np.full(clusters, -1, dtype=np.int64), np.zeros(clusters, dtype=np.bool_))
+
+
+# (a[:] = b in numba compiles numpy's broadcasting and its shape errors; the arrays here always match)
+@njit(cache=True, nogil=True, inline="always")
+def copy(src, dst):
+    """dst = src, entry by entry (two C-contiguous arrays of one size)."""
+    d, s = dst.reshape(dst.size), src.reshape(src.size)
+    for i in range(d.size):
+        d[i] = s[i]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def fill(dst, value):
+    """Every entry of the C-contiguous array dst = value."""
+    d = dst.reshape(dst.size)
+    for i in range(d.size):
+        d[i] = value
