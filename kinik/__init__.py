@@ -16,6 +16,7 @@ from .errors import (
     KinikError,
     LockError,
     RobotFileNotFoundError,
+    SeedTableError,
     UnknownNameError,
     URDFError,
 )
@@ -56,6 +57,7 @@ __all__ = [
     "RobotFileNotFoundError",
     "LockError",
     "ConstraintError",
+    "SeedTableError",
 ]
 
 

@@ -21,6 +21,7 @@ __all__ = [
     "LockError",
     "ConstraintError",
     "KernelError",
+    "SeedTableError",
 ]
 
 
@@ -79,3 +80,7 @@ class ConstraintError(KinikError, ValueError):
 
 class KernelError(KinikError):
     """The compiled kernel cannot take a model (a joint kind it lacks), or disagrees with Pinocchio on it."""
+
+
+class SeedTableError(KinikError, ValueError):
+    """A seed-table file (`kinik.seeds.SeedTable.load`, the disk cache) is not one kinik wrote, or not for this robot."""

@@ -24,16 +24,23 @@ iterations from the target, 20,000 at 5.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import math
 import os
+import stat
+import tempfile
+import warnings
 import zipfile
 from pathlib import Path
-from typing import Iterator
+from typing import BinaryIO, Iterator
 
 import numba
 import numpy as np
 import pinocchio as pin
 
+from .errors import SeedTableError
+from .kernel.rules import UNIT_TOL
 from .robot import Robot
 
 __all__ = ["SeedTable", "cache_dir", "default_table", "CACHED_TABLES"]
@@ -141,34 +148,35 @@ class SeedTable:
         self._blocks = [self._X[a:b] for a, b in self._clusters]  # views, one per cluster
 
     # ------------------------------------------------------------- stored on disk
-    _ARRAYS = ("q", "log_manipulability", "limit_margin", "_X", "_order", "_centres")
+    def save(self, path: str | Path | BinaryIO) -> None:
+        """Write the table to `path` (a file name or a binary file; numpy's .npz, uncompressed, with the file
+        format's version and a sha256 digest of the arrays); `SeedTable.load` reads it back, the same bit for bit."""
+        arrays = self._stored()
+        np.savez(path, format=np.array(FILE_FORMAT, np.int64), digest=_digest(arrays), **arrays)
 
-    def save(self, path: str | Path) -> None:
-        """Write the table to `path` (numpy's .npz); `SeedTable.load` reads it back, the same bit for bit."""
-        arrays = {name.lstrip("_"): getattr(self, name) for name in self._ARRAYS}
-        np.savez(path, bounds=np.array(self._clusters, dtype=np.int64).reshape(-1, 2),
-                 weights=np.array([self.w, self.m, self.l]), **arrays)
+    def _stored(self) -> dict[str, np.ndarray]:
+        """The arrays a file holds, by name, each C-contiguous in the dtype `_LAYOUT` gives it."""
+        arrays = {"q": self.q, "log_manipulability": self.log_manipulability, "limit_margin": self.limit_margin,
+                  "X": self._X, "order": self._order, "centres": self._centres,
+                  "bounds": np.array(self._clusters, dtype=np.int64).reshape(-1, 2),
+                  "weights": np.array([self.w, self.m, self.l])}
+        return {name: np.ascontiguousarray(arrays[name], dtype=_LAYOUT[name][0]) for name in _CONTENT}
 
     @classmethod
-    def load(cls, path: str | Path) -> "SeedTable":
-        """The table `save` wrote to `path` (FileNotFoundError if there is none; ValueError if it is not one)."""
-        table = cls.__new__(cls)
+    def load(cls, path: str | Path, *, robot: Robot | None = None, frame: str | int | None = None) -> "SeedTable":
+        """The table `save` wrote to `path`, checked before use: a regular file (a FIFO or a device is refused
+        unread), numpy's .npz with every array of the expected dtype and shape, this kinik's file format, the
+        digest, finite values, row indices and cluster bounds within range; with `robot`, every q within its
+        limits and of its size, and (with `frame` too) a few samples' poses against Pinocchio's FK.
+        FileNotFoundError if there is no such file; SeedTableError (a ValueError) saying what is wrong otherwise."""
         try:
-            with np.load(path) as f:
-                for name in cls._ARRAYS:
-                    setattr(table, name, f[name.lstrip("_")])
-                bounds, (table.w, table.m, table.l) = f["bounds"], f["weights"].tolist()
-        except (KeyError, ValueError, OSError, zipfile.BadZipFile) as err:
-            if isinstance(err, FileNotFoundError):
-                raise
-            raise ValueError(f"{path} is not a kinik seed table ({err}); delete it, or write one with SeedTable.save") from None
-        n = len(table.q)
-        if not (table._X.shape == (n, 16) and table._order.shape == (n,) and bounds.ndim == 2
-                and bounds.shape[1:] == (2,) and table._centres.shape == (len(bounds), 16)
-                and (n == 0 or bounds.max() <= n)):
-            raise ValueError(f"{path} holds inconsistent seed-table arrays; delete it")
-        table._set_clusters(bounds)
-        return table
+            return _read_table(Path(path), robot, None if robot is None or frame is None else robot.frame_id(frame))
+        except FileNotFoundError:
+            raise
+        except (_Doubt, OSError) as doubt:  # (an OSError: e.g. no permission to read it)
+            for_robot = "" if robot is None else f" for robot {robot.name!r}"
+            raise SeedTableError(f"{path} is not a kinik seed table{for_robot}: {_one_line(doubt)}; delete it, or "
+                                 "write one with SeedTable.save") from None
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """What a compiled query needs, read-only: (q (n, nq), order (n,): the sample of each row,
@@ -233,30 +241,65 @@ def cache_dir() -> Path | None:
 
 def default_table(robot: Robot, frame: str | int | None = None) -> SeedTable:
     """`SeedTable(robot, frame)` (the defaults): read from the disk cache (`cache_dir`) when it holds the table of
-    this very model, limits, frame and kinik source, else built (about 0.5 s) and stored there. A cache that
-    cannot be read or written is rebuilt or skipped, never an error."""
+    this very model, limits, frame and kinik source, else built (about 0.5 s) and stored there. The file is checked
+    before use (`SeedTable.load`); one that fails a check is rebuilt and replaced, and a cache that cannot be
+    written is done without: each with a one-line RuntimeWarning naming the file. Never an error."""
     folder = cache_dir()
     fid = robot.frame_id(frame)
     if folder is None:
         return SeedTable(robot, fid)
     path = folder / "seed-tables" / f"{_table_key(robot, fid)}.npz"
     try:
-        table = SeedTable.load(path)
-        if table.q.shape[1:] == (robot.nq,):
+        table = _read_table(path, robot, fid)
+    except (FileNotFoundError, NotADirectoryError):  # none yet (or no folder for it): build it
+        doubt = None
+    except _Doubt as err:
+        doubt = str(err)
+    except OSError as err:  # e.g. no permission to read it
+        doubt = _one_line(err)
+    else:
+        with contextlib.suppress(OSError):
             os.utime(path)  # (used now: the pruning below keeps the most recently used)
-            return table
-    except (OSError, ValueError):  # none yet, or unreadable: build it
-        pass
+        return table
     table = SeedTable(robot, fid)
-    try:  # (written beside, then renamed: a reader never sees half a file)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        part = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")
-        table.save(part)
-        os.replace(part, path)
-        _prune(path.parent, CACHED_TABLES)
-    except OSError:
-        pass
+    failure = _store(table, path)
+    if doubt is not None and failure is None:
+        warnings.warn(f"kinik: the seed-table cache file {path} was not usable ({doubt}); rebuilt and replaced it",
+                      RuntimeWarning, stacklevel=2)
+    elif doubt is not None:
+        warnings.warn(f"kinik: the seed-table cache file {path} is not usable ({doubt}) and cannot be replaced "
+                      f"({failure}); working without the disk cache", RuntimeWarning, stacklevel=2)
+    elif failure is not None:
+        warnings.warn(f"kinik: cannot write the seed-table cache file {path} ({failure}); working without the disk "
+                      "cache (set KINIK_CACHE_DIR to a writable folder, or to '' to turn it off)",
+                      RuntimeWarning, stacklevel=2)
     return table
+
+
+def _store(table: SeedTable, path: Path) -> str | None:
+    """Write `table` to `path` atomically: into a temporary file in the same folder, then renamed over `path`
+    (a reader never sees half a file; a failed write leaves nothing behind). None, or why it failed."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, part = tempfile.mkstemp(dir=path.parent, prefix=f"{path.stem}.", suffix=".part.npz")
+    except OSError as err:
+        return _one_line(err)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            table.save(fh)
+        os.replace(part, path)
+    except BaseException as err:  # (a full disk, a folder in the file's place; an interrupt too: then re-raised)
+        with contextlib.suppress(OSError):
+            os.unlink(part)
+        if isinstance(err, OSError):
+            return _one_line(err)
+        raise
+    _prune(path.parent, CACHED_TABLES)
+    return None
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
 
 
 #: how many seed tables the disk cache keeps (14 MB each for a 6-7 joint arm): the most recently used
@@ -265,11 +308,175 @@ CACHED_TABLES = 32
 
 def _prune(folder: Path, keep: int) -> None:
     """Delete all but the `keep` most recently used tables in folder (a new kinik or an edited robot
-    leaves its old tables behind)."""
-    tables = [p for p in folder.glob("*.npz") if ".part" not in p.suffixes]  # (not another process's file being written)
-    tables.sort(key=lambda p: p.stat().st_mtime, reverse=True)
-    for old in tables[keep:]:
-        old.unlink(missing_ok=True)
+    leaves its old tables behind); best effort: a file another process removed first, or anything but a
+    regular file, is passed over."""
+    tables = []
+    for p in folder.glob("*.npz"):
+        if ".part" in p.suffixes:  # (not another process's file being written)
+            continue
+        with contextlib.suppress(OSError):
+            st = p.lstat()
+            if stat.S_ISREG(st.st_mode):
+                tables.append((st.st_mtime, p))
+    tables.sort(key=lambda t: t[0], reverse=True)
+    for _, old in tables[keep:]:
+        with contextlib.suppress(OSError):
+            old.unlink()
+
+
+# ----------------------------------------------------------------------------- reading a file, checked
+#: the version of the file layout below: a file of another is rebuilt
+FILE_FORMAT = 2
+
+#: every array a file holds: dtype and number of dimensions
+_LAYOUT = {"q": ("<f8", 2), "log_manipulability": ("<f8", 1), "limit_margin": ("<f8", 1), "X": ("<f4", 2),
+           "order": ("<i8", 1), "centres": ("<f4", 2), "bounds": ("<i8", 2), "weights": ("<f8", 1),
+           "format": ("<i8", 0), "digest": ("|u1", 1)}
+_CONTENT = ("q", "log_manipulability", "limit_margin", "X", "order", "centres", "bounds", "weights")  # (digested)
+_SPOT_CHECKS = 8  # samples whose stored pose is compared with Pinocchio's FK on load
+
+
+class _Doubt(Exception):
+    """Why a seed-table file is not used (one line)."""
+
+
+def _digest(arrays: dict[str, np.ndarray]) -> np.ndarray:
+    """sha256 of the file format and of each content array's name, dtype, shape and bytes, as 32 uint8."""
+    h = hashlib.sha256(f"kinik seed table file {FILE_FORMAT}".encode())
+    for name in _CONTENT:
+        a = arrays[name]
+        h.update(f"{name} {a.dtype.str} {a.shape}".encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return np.frombuffer(h.digest(), np.uint8).copy()
+
+
+_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def _not_regular(mode: int) -> str | None:
+    if stat.S_ISREG(mode):
+        return None
+    return "not a regular file but " + next((what for test, what in _KINDS if test(mode)), "a special file")
+
+
+def _read_arrays(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of the .npz at `path`, each header checked (dtype, dimensions, a size the file holds) before
+    its data is read: a damaged or foreign file never makes it allocate more than the file's size."""
+    why = _not_regular(os.stat(path).st_mode)  # (FileNotFoundError passes on)
+    if why:  # refused unopened: opening a FIFO blocks, reading a device may never end
+        raise _Doubt(why)
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))  # (and if it was swapped meanwhile:)
+    with os.fdopen(fd, "rb") as fh:
+        st = os.fstat(fh.fileno())
+        why = _not_regular(st.st_mode)
+        if why:
+            raise _Doubt(why)
+        if st.st_size == 0:
+            raise _Doubt("the file is empty")
+        try:
+            with zipfile.ZipFile(fh) as z:
+                names = {info.filename: info for info in z.infolist()}
+                wanted = {f"{name}.npy" for name in _LAYOUT}
+                if set(names) != wanted:
+                    missing, extra = sorted(wanted - set(names)), sorted(set(names) - wanted)
+                    raise _Doubt(f"its arrays are not a seed table's (missing {missing or 'none'}, "
+                                 f"unexpected {extra or 'none'})")
+                return {name: _read_member(z, names[f"{name}.npy"], name, st.st_size) for name in _LAYOUT}
+        except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, ValueError, OSError) as err:
+            raise _Doubt(f"not a readable .npz file ({_one_line(err)})") from None
+
+
+def _read_member(z: zipfile.ZipFile, info: zipfile.ZipInfo, name: str, file_size: int) -> np.ndarray:
+    dtype, ndim = _LAYOUT[name]
+    if info.compress_type != zipfile.ZIP_STORED or info.file_size > file_size:
+        raise _Doubt(f"array {name!r} is compressed or larger than the file")
+    with z.open(info) as f:
+        version = np.lib.format.read_magic(f)
+        if version == (1, 0):
+            shape, fortran, dt = np.lib.format.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, fortran, dt = np.lib.format.read_array_header_2_0(f)
+        else:
+            raise _Doubt(f"array {name!r} has an unknown .npy version {version}")
+        if dt.str != dtype or len(shape) != ndim or fortran:
+            raise _Doubt(f"array {name!r} is {dt.str} of {len(shape)} dimensions{' (Fortran order)' if fortran else ''}, "
+                         f"expected {dtype} of {ndim}")
+        nbytes = math.prod(shape) * dt.itemsize
+        if nbytes > info.file_size:
+            raise _Doubt(f"array {name!r} claims shape {shape}, more than the file holds")
+        data = f.read(nbytes + 1)  # (zipfile checks the CRC on reaching the end)
+    if len(data) != nbytes:
+        raise _Doubt(f"array {name!r} holds {len(data)} bytes, its shape {shape} needs {nbytes}")
+    return np.frombuffer(data, dt).reshape(shape)  # (read-only: the table never writes its arrays)
+
+
+def _read_table(path: Path, robot: Robot | None, fid: int | None) -> SeedTable:
+    """The table at `path`, every check of `SeedTable.load` passed; _Doubt saying which failed."""
+    a = _read_arrays(path)
+    if int(a["format"]) != FILE_FORMAT:
+        raise _Doubt(f"file format {int(a['format'])}, this kinik reads {FILE_FORMAT}")
+    if not np.array_equal(a["digest"], _digest(a)):
+        raise _Doubt("its sha256 digest does not match its content (damaged or changed since written)")
+    q, X, order, centres, bounds = a["q"], a["X"], a["order"], a["centres"], a["bounds"]
+    n, k = len(q), len(bounds)
+    shapes = {"log_manipulability": (n,), "limit_margin": (n,), "X": (n, 16), "order": (n,), "centres": (k, 16),
+              "bounds": (k, 2), "weights": (3,)}
+    for name, shape in shapes.items():
+        if a[name].shape != shape:
+            raise _Doubt(f"array {name!r} has shape {a[name].shape}, expected {shape} (q: {q.shape})")
+    if n == 0 or k == 0:
+        raise _Doubt(f"it holds no samples ({n}) or no clusters ({k})")
+    for name in ("q", "X", "centres", "limit_margin", "weights"):
+        if not np.isfinite(a[name]).all():
+            raise _Doubt(f"array {name!r} has NaN or inf entries")
+    lm = a["log_manipulability"]
+    if np.isnan(lm).any() or (lm == np.inf).any():  # (-inf: a singular sample)
+        raise _Doubt("array 'log_manipulability' has NaN or +inf entries")
+    if not ((a["limit_margin"] >= 0) & (a["limit_margin"] <= 0.5)).all() or not (a["weights"] >= 0).all():
+        raise _Doubt("limit margins outside [0, 0.5] or negative weights")
+    if not (order.min() >= 0 and order.max() < n and (np.bincount(order, minlength=n) == 1).all()):
+        raise _Doubt(f"its row order is not a permutation of the {n} samples")
+    starts, ends = bounds[:, 0], bounds[:, 1]
+    if not (starts[0] == 0 and ends[-1] == n and (starts < ends).all() and (starts[1:] == ends[:-1]).all()):
+        raise _Doubt(f"its cluster bounds are not consecutive non-empty row ranges covering rows 0..{n - 1}")
+    if robot is not None:
+        _check_samples(robot, fid, q, X, order, float(a["weights"][0]))
+    table = SeedTable.__new__(SeedTable)
+    table.q, table.log_manipulability, table.limit_margin = q, lm, a["limit_margin"]
+    table._X, table._order, table._centres = X, order, centres
+    table.w, table.m, table.l = a["weights"].tolist()
+    table._set_clusters(bounds)
+    return table
+
+
+def _check_samples(robot: Robot, fid: int | None, q: np.ndarray, X: np.ndarray, order: np.ndarray, w: float) -> None:
+    """Every q of robot's size, within its limits (1e-9), continuous joints' (cos, sin) pairs unit; with a frame,
+    a few samples' stored poses (as scored: float32) equal to Pinocchio's FK of their q."""
+    if q.shape[1] != robot.nq:
+        raise _Doubt(f"its samples have {q.shape[1]} coordinates, robot {robot.name!r} has nq = {robot.nq}")
+    vq = robot.vector_indices[0]
+    low, high = q[:, vq] < robot.lower[vq] - 1e-9, q[:, vq] > robot.upper[vq] + 1e-9
+    if low.any() or high.any():
+        s, j = np.argwhere(low | high)[0]
+        i = vq[j]
+        raise _Doubt(f"sample {s} has q[{i}] = {float(q[s, i])!r}, outside the limits [{float(robot.lower[i]):.6g}, "
+                     f"{float(robot.upper[i]):.6g}]")
+    model = robot.model
+    for joint in model.joints[1:]:
+        if joint.nq == 2 and joint.nv == 1:  # continuous: (cos t, sin t)
+            i = joint.idx_q
+            if (np.abs(q[:, i] ** 2 + q[:, i + 1] ** 2 - 1.0) > UNIT_TOL).any():
+                raise _Doubt(f"q[{i}:{i + 2}] is not a unit (cos, sin) pair in every sample")
+    if fid is None:
+        return
+    data = model.createData()
+    for row in np.linspace(0, len(q) - 1, min(_SPOT_CHECKS, len(q))).astype(int):
+        pin.forwardKinematics(model, data, q[order[row]])
+        H = pin.updateFramePlacement(model, data, fid).homogeneous.ravel()
+        stored = np.r_[X[row, _POSITION] / 2, X[row, _ROTATION] / w if w > 0 else H[_ROTATION]]
+        if not np.allclose(stored, np.r_[H[_POSITION], H[_ROTATION]], rtol=1e-5, atol=1e-5):
+            raise _Doubt(f"sample {order[row]}'s stored pose is not the FK of its q (a table of another robot or frame?)")
 
 
 def _table_key(robot: Robot, fid: int) -> str:
