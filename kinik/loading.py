@@ -12,6 +12,7 @@ import importlib.metadata
 import math
 import numbers
 import os
+import re
 import sys
 import tempfile
 import threading
@@ -183,9 +184,11 @@ def load_urdf(
     lock: {joint name: value (rad or m)} joints fixed at load (`Robot.lock`); the one way
     to load a URDF with mimic joints: lock each follower and its leader, at values that
     satisfy follower = multiplier * leader + offset.
-    Errors say which check failed: no such file, not XML, not a valid robot (with the
-    reason Pinocchio's URDF parser gives), a chain deeper than MAX_DEPTH or with more
-    than MAX_DOF degrees of freedom, a mimic joint, a zero axis, lower > upper.
+    Errors say which check failed: no such file, not UTF-8 (the byte offset), not XML, not a
+    valid robot (with the reason Pinocchio's URDF parser gives), a kinematic cycle or a second
+    parent (naming the joint), a joint missing from the model Pinocchio built, a chain deeper
+    than MAX_DEPTH or with more than MAX_DOF degrees of freedom, a mimic joint, a zero axis,
+    lower > upper. An <axis> without xyz is URDF's default, (1, 0, 0).
     """
     if not isinstance(path, (str, os.PathLike)):
         raise InvalidInputError(f"load_urdf: path must be a str or os.PathLike, got {type(path).__name__}")
@@ -201,9 +204,11 @@ def load_urdf(
     path = Path(path)
     if not path.is_file():
         raise RobotFileNotFoundError(f"URDF file {str(path)!r} does not exist" + (" (it is a folder)" if path.is_dir() else ""))
-    text = path.read_text(encoding="utf-8", errors="replace")
-    _check_urdf_xml(text, str(path), lock)
-    model = _with_urdfdom_messages(lambda: pin.buildModelFromUrdf(str(path)), str(path))
+    text = _decode(path.read_bytes(), str(path))
+    text, joints = _check_urdf_xml(text, str(path), lock)
+    # (the model from the text read and checked, not from the file again: the two cannot differ)
+    model = _with_urdfdom_messages(lambda: pin.buildModelFromXML(text), str(path))
+    _check_model(model, joints, str(path))
     dirs = [str(d) for d in (package_dirs or [])] + _default_package_dirs(path)
 
     def geometry():
@@ -237,8 +242,14 @@ def load_urdf_string(
     _check_optional_str(source, "source")
     lock = _check_lock(lock)
     where = source or "URDF text"
-    _check_urdf_xml(text, where, lock)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as err:  # (a lone surrogate, e.g. from bytes decoded with errors="surrogateescape")
+        raise URDFError(f"{where}: character {err.start} ({text[err.start]!r}) cannot be written as UTF-8, which "
+                        "Pinocchio reads names in; decode the file as UTF-8") from None
+    text, joints = _check_urdf_xml(text, where, lock)
     model = _with_urdfdom_messages(lambda: pin.buildModelFromXML(text), where)
+    _check_model(model, joints, where)
 
     def geometry():
         return (pin.buildGeomFromUrdfString(model, text, pin.VISUAL),
@@ -246,6 +257,30 @@ def load_urdf_string(
 
     robot = Robot(model, ee=ee, name=name or model.name, source=source, urdf=text, geometry_loader=geometry)
     return _locked(robot, lock)
+
+
+def _decode(data: bytes, where: str) -> str:
+    """A URDF file's bytes as text: UTF-8 (a byte-order mark dropped), else URDFError naming the byte offset."""
+    bom = 3 if data.startswith(b"\xef\xbb\xbf") else 0
+    try:
+        return data[bom:].decode("utf-8")
+    except UnicodeDecodeError as err:
+        at = bom + err.start
+        line = data.count(b"\n", 0, at) + 1
+        hint = " (it looks like UTF-16)" if data.startswith((b"\xff\xfe", b"\xfe\xff")) else ""
+        raise URDFError(f"{where} is not UTF-8 text{hint}: byte offset {at} (line {line}) holds "
+                        f"{data[at:at + err.end - err.start]!r}, {err.reason}; save the file as UTF-8") from None
+
+
+def _check_model(model: pin.Model, joints: list[str], where: str) -> None:
+    """Every joint of the URDF is in the model Pinocchio built (urdfdom leaves out, silently, what the
+    tree from the root link does not reach): a movable joint as a joint, a fixed one as a frame."""
+    built = {f.name for f in model.frames if f.type in (pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT)}
+    missing = [j for j in joints if j not in built]
+    if missing:
+        raise URDFError(f"{where} is not a valid robot: joint(s) {', '.join(map(repr, missing))} are not in the model "
+                        "Pinocchio built from it (not reached from the root link: a detached part or a kinematic "
+                        "cycle)")
 
 
 def _check_optional_str(value: object, what: str) -> None:
@@ -348,11 +383,14 @@ def _floats(text: str | None, default: list[float]) -> list[float] | None:
         return None  # urdfdom reports malformed numbers, with their place
 
 
-def _check_urdf_xml(text: str, source: str, lock: Mapping[str, float] | None = None) -> None:
+def _check_urdf_xml(text: str, source: str, lock: Mapping[str, float] | None = None) -> tuple[str, list[str]]:
     """Say precisely what is wrong before Pinocchio does, and refuse what it would take silently.
 
-    Pinocchio alone says only 'not a valid URDF' for most faults; it accepts a zero axis,
-    lower > upper and mimic joints (as free joints), and crashes on very deep chains.
+    Pinocchio alone says only 'not a valid URDF' for most faults; it accepts a zero axis (and
+    makes an empty <axis/> one), lower > upper, mimic joints (as free joints) and kinematic cycles
+    apart from the root's tree (leaving them out), and crashes on very deep chains.
+    Returns (the text to hand Pinocchio: each empty <axis/> given URDF's default xyz="1 0 0", the
+    names of the joints).
     """
     try:
         root = ET.fromstring(text)
@@ -372,7 +410,9 @@ def _check_urdf_xml(text: str, source: str, lock: Mapping[str, float] | None = N
             raise URDFError(f"{bad} link {link!r} is defined twice")
         seen.add(link)
     children: dict[str, str] = {}  # child link -> parent link
+    child_of: dict[str, str] = {}  # child link -> its joint
     dofs = 0
+    no_xyz = []  # movable joints whose <axis> has no xyz: URDF's default (1, 0, 0), which urdfdom makes (0, 0, 0)
     joints = root.findall("joint")
     mimics = []
     for k, joint in enumerate(joints, start=1):
@@ -386,13 +426,20 @@ def _check_urdf_xml(text: str, source: str, lock: Mapping[str, float] | None = N
                 raise URDFError(f"{bad} joint {jname!r} has no <{tag} link=...>")
             if ref not in seen:
                 raise URDFError(f"{bad} joint {jname!r} names {tag} link {ref!r}, which does not exist")
-        child = joint.find("child").get("link")
+        child, parent = joint.find("child").get("link"), joint.find("parent").get("link")
+        if child == parent:
+            raise URDFError(f"{bad} joint {jname!r} has link {child!r} as both its parent and its child (a kinematic "
+                            "cycle); URDF describes a tree")
         if child in children:
-            raise URDFError(f"{bad} link {child!r} is the child of two joints")
-        children[child] = joint.find("parent").get("link")
+            raise URDFError(f"{bad} joint {jname!r} gives link {child!r} a second parent (it is already the child of "
+                            f"joint {child_of[child]!r}): a kinematic cycle or a closed chain, which URDF cannot "
+                            "describe; remove one of the two joints")
+        children[child], child_of[child] = parent, jname
         jtype = joint.get("type")
         dofs += _NV.get(jtype, 0)  # an unknown type: urdfdom names it below
         if jtype in ("revolute", "continuous", "prismatic", "planar"):
+            if joint.find("axis") is not None and joint.find("axis").get("xyz") is None:
+                no_xyz.append(jname)
             axis = _floats(joint.find("axis").get("xyz") if joint.find("axis") is not None else None, [1.0, 0.0, 0.0])
             # urdfdom normalises a non-unit axis (so does yourdfpy); a zero one it keeps, and
             # FK then returns cos(q) I as a "rotation"
@@ -414,12 +461,61 @@ def _check_urdf_xml(text: str, source: str, lock: Mapping[str, float] | None = N
             f"{source}: {dofs} degrees of freedom; kinik loads at most MAX_DOF = {MAX_DOF} "
             "(Pinocchio's Data grows as dof^3: 0.5 GB at 200, 1.7 GB at 300)"
         )
+    cycle = _find_cycle(links, children)
+    if cycle:
+        closing = child_of[cycle[0]]
+        ring = " -> ".join([*cycle, cycle[0]])
+        raise URDFError(f"{bad} joint {closing!r} closes a kinematic cycle: its child link {cycle[0]!r} is an ancestor "
+                        f"of its parent link {children[cycle[0]]!r} ({ring}, each link the parent of the next)"
+                        + (", so the tree has no root link" if len(cycle) == len(links) else "")
+                        + "; URDF describes a tree: remove or re-parent that joint")
     depth = _depth(links, children)
     if depth > MAX_DEPTH:
         raise URDFError(
             f"{source}: a chain of {depth} joints from the root; kinik loads at most MAX_DEPTH = {MAX_DEPTH} "
             "(Pinocchio's URDF parser recurses once per link and crashes near 4,000)"
         )
+    if no_xyz:
+        text = _default_axes(text, no_xyz, source)
+    return text, [j.get("name") for j in joints]
+
+
+# an <axis ...> start tag (or empty element) without an xyz attribute
+_AXIS_WITHOUT_XYZ = re.compile(r"<axis(?![^>]*\bxyz\s*=)(\s[^>]*)?(/?)>")
+
+
+def _default_axes(text: str, joints: list[str], source: str) -> str:
+    """text with xyz="1 0 0" (URDF's default axis) written into each <axis> that has no xyz; checked
+    by parsing it again (an axis the edit missed is refused, naming its joint)."""
+    fixed = _AXIS_WITHOUT_XYZ.sub(lambda m: f'<axis xyz="1 0 0"{m.group(1) or ""}{m.group(2)}>', text)
+    root = ET.fromstring(fixed)
+    for joint in root.findall("joint"):
+        axis = joint.find("axis")
+        if joint.get("name") in joints and (axis is None or axis.get("xyz") is None):
+            raise URDFError(f"{source}: joint {joint.get('name')!r} has an <axis> without xyz, which Pinocchio would "
+                            "read as a zero axis; write the axis out, e.g. <axis xyz=\"1 0 0\"/> (URDF's default)")
+    return fixed
+
+
+def _find_cycle(links: list[str], parent_of: dict[str, str]) -> list[str]:
+    """The links of a kinematic cycle, ordered parent first, starting from the one declared first;
+    [] if none (each link has one parent at most, so following parents either ends at a root or loops)."""
+    done: set[str] = set()  # links known to lead to a root
+    order = {link: k for k, link in enumerate(links)}
+    for link in links:
+        path, on_path = [], set()
+        node = link
+        while node not in done and node in parent_of and node not in on_path:
+            path.append(node)
+            on_path.add(node)
+            node = parent_of[node]
+        if node in on_path:  # looped back: the cycle is the path from node on
+            ring = path[path.index(node):]
+            ring.reverse()  # (path runs child to parent; the ring, parent to child)
+            first = min(range(len(ring)), key=lambda k: order[ring[k]])
+            return ring[first:] + ring[:first]
+        done.update(path)
+    return []
 
 
 def _check_mimics(mimics: list, joints: dict, lock: Mapping[str, float], source: str) -> None:

@@ -493,3 +493,99 @@ def test_bad_arguments_are_kinik_errors_naming_them(call, match):
 def test_package_dirs_may_be_one_folder():
     path = erd_share_dir() / "example-robot-data" / "robots" / ERD_ROBOTS["ur5"].urdf
     assert kinik.load_urdf(path, package_dirs=erd_share_dir()).visual_model.ngeoms > 0
+
+
+# ------------------------------------------- the tree Pinocchio builds is the file's (issue 28)
+def tree_urdf(links, *joints) -> str:
+    """links by name; joints as (name, parent, child[, axis element[, type]]) revolute joints about z by default."""
+    body = "".join(f'<link name="{n}"/>' for n in links)
+    for name, parent, child, *rest in joints:
+        axis = rest[0] if rest else '<axis xyz="0 0 1"/>'
+        kind = rest[1] if len(rest) > 1 else "revolute"
+        body += (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+                 f'<origin xyz="0 0 0.2"/>{axis}{LIMIT}</joint>')
+    return f'<?xml version="1.0"?><robot name="tree">{body}</robot>'
+
+
+CYCLES = {  # how a URDF can hold a kinematic cycle, and the joint the error must name
+    "a joint whose child is the root link": (
+        tree_urdf(["base", "l1", "l2"], ("j1", "base", "l1"), ("j2", "l1", "l2"), ("back", "l2", "base")),
+        r"joint 'back' closes a kinematic cycle: its child link 'base' is an ancestor of its parent link 'l2' "
+        r"\(base -> l1 -> l2 -> base.*no root link"),
+    "a link with a second parent": (
+        tree_urdf(["base", "l1", "l2"], ("j1", "base", "l1"), ("j2", "l1", "l2"), ("again", "base", "l2")),
+        r"joint 'again' gives link 'l2' a second parent \(it is already the child of joint 'j2'\)"),
+    "a loop apart from the root's tree (urdfdom leaves it out)": (
+        tree_urdf(["base", "l1", "a", "b"], ("j1", "base", "l1"), ("ab", "a", "b"), ("ba", "b", "a")),
+        r"joint 'ba' closes a kinematic cycle: its child link 'a' is an ancestor of its parent link 'b' \(a -> b -> a"),
+    "a joint from a link to itself": (
+        tree_urdf(["base", "l1"], ("j1", "base", "l1"), ("self", "l1", "l1")),
+        r"joint 'self' has link 'l1' as both its parent and its child"),
+}
+
+
+@pytest.mark.parametrize("case", CYCLES)
+def test_a_kinematic_cycle_is_refused_naming_the_joint(case, tmp_path):
+    text, message = CYCLES[case]
+    with pytest.raises(kinik.URDFError, match=message):
+        kinik.load_urdf_string(text)
+    (tmp_path / "cycle.urdf").write_text(text)
+    with pytest.raises(kinik.URDFError, match=r"cycle\.urdf is not a valid robot: " + message):
+        kinik.load_urdf(tmp_path / "cycle.urdf")
+
+
+def test_a_joint_pinocchio_leaves_out_is_refused_by_name(monkeypatch):
+    """The model is checked against the file after Pinocchio builds it: with the cycle check turned off,
+    the detached loop (which urdfdom drops without a word) is still refused, naming its joints."""
+    monkeypatch.setattr(kinik.loading, "_find_cycle", lambda links, parents: [])
+    text = CYCLES["a loop apart from the root's tree (urdfdom leaves it out)"][0]
+    with pytest.raises(kinik.URDFError, match=r"joint\(s\) 'ab', 'ba' are not in the model Pinocchio built"):
+        kinik.load_urdf_string(text)
+
+
+@pytest.mark.parametrize("kind", ["revolute", "continuous", "prismatic"])
+@pytest.mark.parametrize("empty", ["<axis/>", "<axis />", "<axis></axis>", '<axis rpy="0 0 0"/>'])
+def test_an_axis_without_xyz_is_urdfs_default_1_0_0(kind, empty, tmp_path):
+    """urdfdom reads an <axis> without xyz as (0, 0, 0) (FK then gives cos(q) I as a 'rotation');
+    URDF's default is (1, 0, 0): the model is the one written with xyz="1 0 0"."""
+    import pickle
+
+    given = kinik.load_urdf_string(tree_urdf(["base", "l1"], ("j1", "base", "l1", empty, kind)))
+    (tmp_path / "a.urdf").write_text(tree_urdf(["base", "l1"], ("j1", "base", "l1", empty, kind)))
+    from_file = kinik.load_urdf(tmp_path / "a.urdf")
+    written = kinik.load_urdf_string(tree_urdf(["base", "l1"], ("j1", "base", "l1", '<axis xyz="1 0 0"/>', kind)))
+    rebuilt = pickle.loads(pickle.dumps(given))
+    for t in (0.3, -0.8):
+        q = written.q_from_angles([t])
+        expected = written.fk(q, "l1").homogeneous
+        for robot in (given, from_file, rebuilt):
+            np.testing.assert_allclose(robot.fk(q, "l1").homogeneous, expected, atol=1e-15)
+    if kind != "prismatic":  # (independently: a rotation by t about x)
+        c, s = math.cos(0.3), math.sin(0.3)
+        np.testing.assert_allclose(given.fk(written.q_from_angles([0.3]), "l1").rotation,
+                                   [[1, 0, 0], [0, c, -s], [0, s, c]], atol=1e-15)
+    else:
+        np.testing.assert_allclose(given.fk([0.3], "l1").translation, [0.3, 0, 0.2], atol=1e-15)
+
+
+def test_invalid_utf8_names_the_file_and_byte_offset(tmp_path):
+    good = tree_urdf(["base", "l1"], ("j1", "base", "l1")).encode()
+    at = good.index(b"l1")
+    path = tmp_path / "latin1.urdf"
+    path.write_bytes(good[:at] + b"\xe9" + good[at:])  # a Latin-1 'é' in a link's name
+    with pytest.raises(kinik.URDFError, match=rf"latin1\.urdf is not UTF-8 text: byte offset {at} \(line 1\) holds "
+                                              r"b'\\xe9'.*save the file as UTF-8"):
+        kinik.load(path)
+    path.write_bytes(b"\xef\xbb\xbf" + good)  # a UTF-8 byte-order mark is fine
+    assert kinik.load_urdf(path).joint_names == ["j1"]
+    path.write_bytes(good.decode().encode("utf-16"))  # (with its byte-order mark)
+    with pytest.raises(kinik.URDFError, match=r"is not UTF-8 text \(it looks like UTF-16\): byte offset 0"):
+        kinik.load_urdf(path)
+    with pytest.raises(kinik.URDFError, match=r"URDF text: character \d+ \('\\udce9'\) cannot be written as UTF-8"):
+        kinik.load_urdf_string((good[:at] + b"\xe9" + good[at:]).decode("utf-8", errors="surrogateescape"))
+
+
+def test_utf8_names_load_as_written():
+    text = tree_urdf(["base", "bras_é"], ("coude_é", "base", "bras_é"))
+    robot = kinik.load_urdf_string(text)
+    assert robot.joint_names == ["coude_é"] and robot.ee == "bras_é"
