@@ -38,7 +38,7 @@ from .kernel.arm import kernel_arm
 from .kernel.batch import check_poses, solve_rows, work_size
 from .residuals import transform_error
 from .robot import Robot
-from .checks import count, is_int, solve_options
+from .checks import count, is_int, refuse_bool, solve_options
 from .solvers import METHODS, IKResult, locked_arm, stream_seed
 
 __all__ = ["solve_many", "BatchResult"]
@@ -270,9 +270,11 @@ def _batch_targets(targets) -> tuple[bool, np.ndarray, np.ndarray]:
                                             "give every row as an SE3, or an (N, 4, 4) array")
             targets = np.array([t.homogeneous for t in seq]).reshape(-1, 4, 4)
         else:
+            refuse_bool(seq, "targets", "(N, 4, 4) poses or (N, 3) positions (m), numbers")  # (before numpy makes them 0, 1)
             targets = _stack_rows(seq)
     if np.iscomplexobj(targets) or targets.dtype == object:
         raise InvalidInputError(f"targets must be real numbers, got dtype {targets.dtype}")
+    refuse_bool(targets, "targets", "(N, 4, 4) poses or (N, 3) positions (m), numbers")
     try:
         arr = np.asarray(targets, dtype=np.float64)
     except (TypeError, ValueError) as err:
@@ -333,6 +335,7 @@ def _batch_q0(robot: Robot, q0, n: int) -> np.ndarray | None:
     """None, or (1, nq) / (n, nq) starts within the limits (each row checked as robot.check_q does)."""
     if q0 is None:
         return None
+    refuse_bool(q0, "q0", f"one start (nq = {robot.nq} numbers) or one per target (N, nq)")
     try:
         if np.iscomplexobj(q0):
             raise TypeError

@@ -11,7 +11,8 @@ import numpy as np
 
 from .errors import InvalidInputError, UnknownNameError
 
-__all__ = ["DEFAULT_MAX_ITER", "MAX_COUNT", "is_int", "positive_real", "count", "solve_options"]
+__all__ = ["DEFAULT_MAX_ITER", "MAX_COUNT", "is_int", "holds_bool", "refuse_bool", "positive_real", "count",
+           "solve_options"]
 
 #: the most iterations or restarts a solve takes: a larger count means the same (no solve gets near it) and is
 #: taken as this one, which the compiled kernel's int64 arithmetic holds with room to spare
@@ -24,11 +25,35 @@ def is_int(x) -> bool:
     return isinstance(x, (numbers.Integral, np.integer)) and not isinstance(x, (bool, np.bool_))
 
 
+def holds_bool(x) -> bool:
+    """True if x is a bool (Python's or numpy's), a bool array, or a list, tuple or object array holding one
+    at any depth: numpy would read it as 0 or 1 without a word."""
+    if isinstance(x, (bool, np.bool_)):
+        return True
+    if isinstance(x, np.ndarray):
+        return x.dtype == np.bool_ or (x.dtype == object and any(holds_bool(e) for e in x.flat))
+    if isinstance(x, (list, tuple)):
+        for e in x:
+            t = type(e)
+            if t is not float and t is not int and holds_bool(e):  # (plain numbers, the usual case, passed quickly)
+                return True
+    return False
+
+
+def refuse_bool(x, name: str, expected: str) -> None:
+    """InvalidInputError if x holds a bool (`holds_bool`) where `expected` (e.g. "6 numbers (rad or m)") is."""
+    if holds_bool(x):
+        shown = repr(x) if len(repr(x)) <= 120 else repr(x)[:117] + "..."
+        raise InvalidInputError(f"{name} must be {expected}; got a bool ({shown}): True and False are not numbers "
+                                "here")
+
+
 def positive_real(x, name: str, hint: str) -> float:
     """x as a float, if it is a finite real number > 0 (np.float32 included; bool, NaN, inf refused)."""
     if type(x) is float and 0.0 < x < math.inf:  # (the usual case, checked cheaply)
         return x
-    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (numbers.Real, np.floating, np.integer)):
+    refuse_bool(x, name, f"a positive number ({hint})")
+    if not isinstance(x, (numbers.Real, np.floating, np.integer)):
         raise InvalidInputError(f"{name} must be a positive number ({hint}), got {x!r}")
     x = float(x)
     if not (x > 0 and math.isfinite(x)):
@@ -38,6 +63,7 @@ def positive_real(x, name: str, hint: str) -> float:
 
 def count(x, name: str, least: int) -> int:
     """x as an int >= least (at most MAX_COUNT: a larger one is taken as MAX_COUNT)."""
+    refuse_bool(x, name, f"an integer >= {least}")
     if not is_int(x) or x < least:
         raise InvalidInputError(f"{name} must be an integer >= {least}, got {x!r}")
     return min(int(x), MAX_COUNT)
@@ -60,6 +86,8 @@ def solve_options(method: str, methods, tol, max_iter, restarts, timeout, rng) -
         restarts = count(restarts, "restarts", 0)
     if timeout is not None:
         timeout = positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.005, or None for no bound")
+    if rng is not None:
+        refuse_bool(rng, "rng", "an int seed or a numpy.random.Generator")
     if rng is not None and not isinstance(rng, np.random.Generator) and not is_int(rng):
         raise InvalidInputError(f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}")
     return tol, max_iter, restarts, timeout

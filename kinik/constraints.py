@@ -34,6 +34,7 @@ from typing import Callable, Sequence
 import numpy as np
 import pinocchio as pin
 
+from .checks import holds_bool
 from .errors import ConstraintError, KinikError
 from .robot import Robot, frame_hessian
 
@@ -44,6 +45,8 @@ AXES = {"x": 0, "y": 1, "z": 2}
 
 
 def _vector3(value, what: str, example: str) -> np.ndarray:
+    if holds_bool(value):
+        raise ConstraintError(f"{what} must be 3 numbers, e.g. {example}; got a bool ({value!r})")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -56,6 +59,8 @@ def _vector3(value, what: str, example: str) -> np.ndarray:
 
 
 def _scalar(value, what: str) -> float:
+    if holds_bool(value):
+        raise ConstraintError(f"{what} must be a number (m); got a bool ({value!r})")
     try:
         x = float(value)
     except (TypeError, ValueError):

@@ -42,6 +42,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
+from .checks import refuse_bool
 from .errors import InvalidInputError
 from .robot import Robot
 
@@ -274,6 +275,7 @@ class ReachabilityMap:
         (x, y, z), c = self.axes(), self.sphere_center
         ix, iy = int(np.argmin(abs(x - c[0]))), int(np.argmin(abs(y - c[1])))
         reach_z = z[self.grid("index").any(axis=(0, 1))]
+        refuse_bool(heights, "heights", "a number of slices or a list of heights (m)")
         if isinstance(heights, (int, np.integer)):
             zs = (np.linspace(reach_z.min(), reach_z.max(), int(heights) + 2)[1:-1] if reach_z.size
                   else np.linspace(z.min(), z.max(), int(heights) + 2)[1:-1])
@@ -361,6 +363,7 @@ def reachability(
     if bounds is None:
         box = _default_bounds(centre, radius, resolution)
     else:
+        refuse_bool(bounds, "bounds", "((x0, y0, z0), (x1, y1, z1)) in m, numbers")
         try:
             box = np.asarray(bounds, dtype=float).reshape(2, 3)
         except (TypeError, ValueError):

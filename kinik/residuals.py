@@ -22,6 +22,7 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
+from .checks import refuse_bool
 from .errors import InvalidInputError, UnknownNameError
 from .hyperdual import jlog6_derivatives
 from .kernel.targets import ROTATION_TOL, rigid_transform
@@ -71,6 +72,7 @@ _FLOAT64 = np.dtype(np.float64)  # (a singleton: `dtype is _FLOAT64` is the chea
 def _as_array(target) -> np.ndarray:
     if type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4):
         return target  # (the usual case: read, never written)
+    refuse_bool(target, "target", "a pinocchio.SE3, a 4x4 array or a 3-vector of numbers (m)")
     try:
         if np.iscomplexobj(target):
             raise TypeError

@@ -21,6 +21,7 @@ from typing import Callable, Hashable, Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
+from .checks import holds_bool, refuse_bool
 from .errors import InvalidInputError, LockError, UnknownNameError
 from .kernel.rules import UNIT_TOL
 
@@ -40,6 +41,7 @@ def as_rng(rng: int | np.random.Generator | None) -> np.random.Generator:
         return rng
     if rng is None:
         return np.random.default_rng(0)
+    refuse_bool(rng, "rng", "an int seed or a numpy.random.Generator")
     if isinstance(rng, (int, np.integer)):
         return np.random.default_rng(int(rng))
     raise InvalidInputError(f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}")
@@ -185,6 +187,7 @@ class Robot:
         return new
 
     def _check_limit(self, value, what: str) -> np.ndarray:
+        refuse_bool(value, f"with_limits: {what}", f"{self.nq} numbers (rad or m)")
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
@@ -276,6 +279,7 @@ class Robot:
         if type(q) is np.ndarray and q.dtype is _FLOAT64:
             arr = q  # (the usual case: what asarray would return, without its checks' cost)
         else:
+            refuse_bool(q, name, f"a vector of {self.nq} numbers (rad or m)")
             try:
                 if np.iscomplexobj(q):  # asarray(dtype=float) would silently drop the imaginary part
                     raise TypeError
@@ -341,6 +345,7 @@ class Robot:
         For revolute/prismatic joints the value is copied; a continuous joint's
         angle theta becomes (cos theta, sin theta).
         """
+        refuse_bool(angles, "angles", f"{self.nv} numbers (one per joint, rad or m)")
         arr = np.asarray(angles, dtype=float)
         if arr.shape != (self.nv,) or not np.all(np.isfinite(arr)):
             raise InvalidInputError(f"angles must be {self.nv} finite numbers (one per joint), got {arr!r}")
@@ -353,6 +358,8 @@ class Robot:
 
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
         """True if q lies within the joint limits (up to tol)."""
+        refuse_bool(q, "q", f"a vector of {self.nq} numbers (rad or m)")
+        refuse_bool(tol, "tol", "a number (rad or m)")
         q = np.asarray(q, dtype=float)
         return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
 
@@ -445,6 +452,8 @@ class Robot:
             joint = self.model.joints[jid]
             if joint.nv != 1:
                 raise LockError(f"joint {name!r} has {joint.nv} degrees of freedom; only 1-dof joints can be locked")
+            if holds_bool(value):
+                raise LockError(f"locked value for joint {name!r} must be a number (rad or m); got a bool ({value!r})")
             try:
                 value = float(value)
             except (TypeError, ValueError):

@@ -39,6 +39,7 @@ import numba
 import numpy as np
 import pinocchio as pin
 
+from .checks import refuse_bool
 from .errors import SeedTableError
 from .kernel.rules import UNIT_TOL
 from .robot import Robot
@@ -103,6 +104,9 @@ class SeedTable:
     def __init__(self, robot: Robot, frame: str | int | None = None, n: int = 100_000, clusters: int = 256,
                  orientation_weight: float = 0.0625, manipulability_weight: float = 0.01, limit_weight: float = 0.005,
                  seed: int = 0x6B696E696B):
+        for name, x in (("n", n), ("clusters", clusters), ("orientation_weight", orientation_weight),
+                        ("manipulability_weight", manipulability_weight), ("limit_weight", limit_weight)):
+            refuse_bool(x, name, "a number")
         if not (isinstance(n, (int, np.integer)) and n >= 1 and isinstance(clusters, (int, np.integer)) and clusters >= 1):
             raise ValueError(f"n and clusters must be positive integers, got n={n!r}, clusters={clusters!r}")
         if not all(x >= 0 for x in (orientation_weight, manipulability_weight, limit_weight)):  # (NaN fails too)

@@ -26,6 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from .constraints import Plane, bind_constraints
+from .checks import refuse_bool
 from .errors import InvalidInputError
 from .residuals import as_target
 from .robot import Robot
@@ -157,8 +158,11 @@ def line(
     target = as_target(target)
     fid = robot.frame_id(frame)
     fname = robot.frame_name(fid)
+    if max_joint_step is not None:
+        refuse_bool(max_joint_step, "max_joint_step", "a positive number (rad) or None")
     if max_joint_step is not None and not (isinstance(max_joint_step, (int, float)) and max_joint_step > 0):
         raise InvalidInputError(f"max_joint_step must be a positive number (rad) or None, got {max_joint_step!r}")
+    refuse_bool(refine, "refine", "a non-negative integer")
     if not isinstance(refine, (int, np.integer)) or refine < 0:
         raise InvalidInputError(f"refine must be a non-negative integer, got {refine!r}")
     cons_raw = [] if constraints is None else ([constraints] if hasattr(constraints, "evaluate") else list(constraints))
