@@ -41,7 +41,6 @@ from __future__ import annotations
 import atexit
 import collections
 import contextlib
-import io
 import os
 import queue
 import subprocess
@@ -257,26 +256,47 @@ class _WatchedSocket:
         return self._sock.recv(*args, **kwargs)
 
 
+def _quiet_window(zmq_url: str):
+    """meshcat's ViewerWindow on the running server at `zmq_url`, made as its __init__ makes one but without
+    its print() of the URL (the viewer says it once). Nothing process-wide is changed (redirecting sys.stdout
+    would swallow, or misplace, what other threads print meanwhile)."""
+    import zmq
+    from meshcat.visualizer import ViewerWindow
+
+    window = ViewerWindow.__new__(ViewerWindow)
+    window.server_proc, window.zmq_url = None, zmq_url
+    window.connect_zmq()
+    first = window.zmq_socket
+    first.setsockopt(zmq.RCVTIMEO, _REPLY_TIMEOUT_MS)  # (a server that does not answer raises, not hangs)
+    first.setsockopt(zmq.LINGER, 0)
+    try:
+        window.web_url = window.request_web_url()
+    finally:
+        first.close()
+    window.connect_zmq()  # (as meshcat does: after the URL request the server answers on a new connection)
+    return window
+
+
 def _writable(filename: Any, name: str = "filename") -> Path:
     """`filename` as a Path, checked before any work is done: a str or path-like, not a folder,
     in a folder that exists, and openable for writing. Raises InvalidInputError naming `name`."""
     if not isinstance(filename, (str, os.PathLike)) or not str(filename).strip():
         raise InvalidInputError(f"{name} must be a file name (str or path), got {filename!r}")
     out = Path(filename)
-    if out.is_dir():
-        raise InvalidInputError(f"cannot write {name} {str(out)!r}: it is a folder; name a file in it")
-    folder = out.parent
-    if not folder.is_dir():
-        what = "is not a folder" if folder.exists() else "does not exist"
-        raise InvalidInputError(f"cannot write {name} {str(out)!r}: the folder {str(folder)!r} {what}")
-    existed = out.exists()
-    try:
+    try:  # (each step may meet the OS's own refusal: a name too long, a loop of links, no permission)
+        if out.is_dir():
+            raise InvalidInputError(f"cannot write {name} {str(out)!r}: it is a folder; name a file in it")
+        folder = out.parent
+        if not folder.is_dir():
+            what = "is not a folder" if folder.exists() else "does not exist"
+            raise InvalidInputError(f"cannot write {name} {str(out)!r}: the folder {str(folder)!r} {what}")
+        existed = out.exists()
         with open(out, "ab"):  # opened to append: an existing file is left as it is until the real write
             pass
+        if not existed:
+            out.unlink()  # the check leaves nothing behind
     except OSError as err:
         raise InvalidInputError(f"cannot write {name} {str(out)!r}: {err.strerror or err}") from None
-    if not existed:
-        out.unlink()  # the check leaves nothing behind
     return out
 
 
@@ -619,8 +639,11 @@ class Viewer:
         behind `zmq_url`, watched so that its end is an error at once (None: someone else's)."""
         import zmq
 
-        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself; we say it once
-            vis = self._mc.Visualizer(zmq_url=zmq_url)
+        try:
+            vis = self._mc.Visualizer(window=_quiet_window(zmq_url))
+        except zmq.Again:
+            raise ViewerError(f"the meshcat server at {zmq_url} did not answer within "
+                              f"{_REPLY_TIMEOUT_MS / 1000:.0f} s") from None
         sock = vis.window.zmq_socket
         sock.setsockopt(zmq.RCVTIMEO, _REPLY_TIMEOUT_MS)  # a server that does not answer raises, not hangs
         sock.setsockopt(zmq.LINGER, 0)

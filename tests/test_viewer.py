@@ -490,6 +490,72 @@ def test_save_html_checks_the_file_name_before_building_the_scene(kinova, tmp_pa
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"]  # the checks leave nothing behind
 
 
+@pytest.mark.parametrize("where, message", [
+    ("{tmp}/" + "x" * 300 + ".html", "File name too long"),
+    ("{tmp}/missing/x.html", "the folder '.*/missing' does not exist"),
+    ("{tmp}/" + "d" * 300 + "/x.html", "File name too long"),
+])
+def test_save_html_turns_the_os_refusal_of_a_file_name_into_a_kinik_error(kinova, tmp_path, where, message):
+    """A name the OS refuses (longer than 255 bytes, here) raised a raw OSError from a check."""
+    v = Viewer(kinova, serve=False)
+    path = where.format(tmp=tmp_path)
+    with pytest.raises(kinik.InvalidInputError, match=f"^cannot write filename '{re.escape(path)}': {message}"):
+        v.save_html(path)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_three_viewers_made_in_three_threads_leave_sys_stdout_alone(kinova):
+    """Each Viewer says its URL once, on sys.stdout as it is; none swaps sys.stdout (redirect_stdout did,
+    process-wide: other threads' output went missing, and two at once could leave it swapped)."""
+    import threading
+
+    class Recorder(io.StringIO):
+        pass
+
+    recorder, saved = Recorder(), sys.stdout
+    swapped: set[str] = set()
+    done = threading.Event()
+    viewers, errors = [], []
+    start = threading.Barrier(3)
+
+    def watch():
+        while not done.is_set():
+            if sys.stdout is not recorder:
+                swapped.add(type(sys.stdout).__name__)
+            time.sleep(0)
+
+    def make():
+        start.wait()
+        try:
+            viewers.append(Viewer(kinova))
+        except BaseException as err:  # (reported below)
+            errors.append(err)
+
+    sys.stdout = recorder
+    try:
+        watcher = threading.Thread(target=watch)
+        watcher.start()
+        threads = [threading.Thread(target=make) for _ in range(3)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=120)
+        done.set()
+        watcher.join()
+        still = sys.stdout
+        urls = {v.url for v in viewers}
+    finally:
+        done.set()
+        sys.stdout = saved
+        for v in viewers:
+            v.close()
+    assert not errors and len(viewers) == 3
+    assert still is recorder and not swapped
+    said = recorder.getvalue()
+    assert said.count("kinik viewer: open http://127.0.0.1:") == 3 and "You can open the visualizer" not in said
+    assert len(urls) == 3
+
+
 @pytest.mark.parametrize("args", [["ur5"], ["kinova_j2n6s300", "--paper"]])
 def test_kinik_view_with_an_unwritable_html_is_one_line_and_exit_2(args):
     """issue 15, item 12: `kinik view ... --html /nonexistent/x.html` printed a traceback, exit 1 (after
