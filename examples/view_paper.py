@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import argparse
 
-from kinik.viewer import view_command
+from kinik.cli import view_command
 
 
 def joint_value(text: str) -> tuple[str, float]:

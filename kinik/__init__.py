@@ -9,6 +9,7 @@ Hessians, and Newton-family inverse kinematics.
 """
 
 from .errors import (
+    BatchError,
     ConstraintError,
     DHError,
     InvalidInputError,
@@ -49,6 +50,7 @@ __all__ = [
     "available_robots",
     "KinikError",
     "KernelError",
+    "BatchError",
     "InvalidInputError",
     "UnknownNameError",
     "DHError",

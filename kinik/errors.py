@@ -21,6 +21,7 @@ __all__ = [
     "LockError",
     "ConstraintError",
     "KernelError",
+    "BatchError",
 ]
 
 
@@ -79,3 +80,19 @@ class ConstraintError(KinikError, ValueError):
 
 class KernelError(KinikError):
     """The compiled kernel cannot take a model (a joint kind it lacks), or disagrees with Pinocchio on it."""
+
+
+class BatchError(KinikError, RuntimeError):
+    """`solve_many` lost chunks of its targets: their worker died, and so did the one retry (or there was no
+    executor to retry on).
+
+    Attributes:
+        partial: a `kinik.BatchResult` of every row: the finished ones as solved, the lost ones success=False
+            with q and errors NaN and status `kinik.batch.LOST`.
+        lost: [(first, end), ...] the lost chunks' row ranges (end exclusive).
+        done: (N,) bool, the rows that were finished.
+    """
+
+    def __init__(self, message: str, *, partial=None, lost: Iterable[tuple[int, int]] = (), done=None):
+        super().__init__(message)
+        self.partial, self.lost, self.done = partial, list(lost), done

@@ -26,7 +26,7 @@ from .robot import Robot
 from .solvers import METHODS, IKResult, solve
 
 __all__ = ["Q0", "TARGET", "START", "PAPER", "PaperRun", "run", "track_line", "table", "to_json", "convergence",
-           "observed_orders", "plot"]
+           "observed_orders", "plot", "plot_files"]
 
 #: the start joint angles of section 4.1 (rad, Kinova's joint angles)
 Q0 = np.array([0.0, 2.9, 1.3, 4.2, 1.4, 0.0])
@@ -208,6 +208,14 @@ def observed_orders(errors: Sequence[float], floor: float = ROUNDING_FLOOR) -> n
         return np.zeros(0)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.log(e[2:] / e[1:-1]) / np.log(e[1:-1] / e[:-2])
+
+
+def plot_files(plane: bool | None = None) -> list[str]:
+    """The file names `plot` writes for runs that are all free (plane=False), all on the plane (True) or both
+    (None): the paths in 2-D and 3-D per group, residuals.png, convergence_order.png."""
+    groups = [name for name, flag in (("free", False), ("plane", True)) if plane is None or plane == flag]
+    return [f"paths_{kind}_{name}.png" for name in groups for kind in ("2d", "3d")] + \
+        ["residuals.png", "convergence_order.png"]
 
 
 def plot(runs: Sequence[PaperRun], out: str | Path, tracked: dict | None = None) -> list[Path]:

@@ -33,8 +33,10 @@ kinik.reachability import ...` works as usual; `import kinik.reachability as m` 
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -61,6 +63,8 @@ MAX_ITER, SOLVE_TOL = 30, 1e-6
 SEED_RESTARTS, WAVE_RESTARTS, LEFTOVER_RESTARTS = 5, 0, 0
 #: a problem is started from a neighbour's q at most WAVE_TRIES times
 STRIDE, WAVE_TRIES = 4, 2
+#: the most voxels a map may have (its arrays take about 100 bytes a voxel for nq = 6)
+MAX_VOXELS = 20_000_000
 #: targets per solve_many call (the progress bar moves once per call)
 CHUNK = 8192
 
@@ -133,9 +137,63 @@ def _grid(bounds: np.ndarray, resolution: float) -> tuple[np.ndarray, tuple[int,
     return centres, (int(n[0]), int(n[1]), int(n[2])), np.array([lo, lo + n * resolution])
 
 
+def _grid_shape(bounds: np.ndarray, resolution: float) -> tuple[int, ...]:
+    """The voxels per axis `_grid` makes, as Python ints (nothing of the grid's size allocated;
+    math.inf on an axis whose count overflows a float)."""
+    n = []
+    for lo, hi in zip(bounds[0], bounds[1]):
+        k = (float(hi) - float(lo)) / resolution - 1e-9
+        n.append(max(1, math.ceil(k)) if math.isfinite(k) else math.inf)
+    return tuple(n)
+
+
+def _memory() -> int | None:
+    """This machine's physical memory (bytes), where the system says (POSIX), else None."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _check_size(bounds: np.ndarray, resolution: float, nq: int, k: int) -> None:
+    """InvalidInputError, saying the size it would take, unless the grid has at most MAX_VOXELS voxels and the
+    map's own arrays fit in this machine's memory: per voxel its centre, index, manipulability and position
+    index (6 float64), its q (nq float64), K reached flags and an inside flag (a lower bound of the need:
+    the solves' arrays come on top)."""
+    shape = _grid_shape(bounds, resolution)
+    voxels = math.prod(shape)
+    per_voxel = 8 * (6 + nq) + k + 1
+    need = voxels * per_voxel
+    memory = _memory()
+    if voxels <= MAX_VOXELS and (memory is None or need <= memory):
+        return
+    dims = " x ".join(f"{n:,}" if n != math.inf else "inf" for n in shape)
+    fits = min(MAX_VOXELS, memory // per_voxel if memory else MAX_VOXELS)
+    coarser = resolution * (voxels / fits) ** (1 / 3) if voxels != math.inf else math.inf
+    limit = f"at most {MAX_VOXELS:,} voxels" + (f" and {_bytes(memory)} of memory here" if memory else "")
+    raise InvalidInputError(
+        f"resolution={resolution:g} m gives {dims} = {_count(voxels)} voxels over these bounds, which would need "
+        f"at least {_bytes(need)} of memory ({limit}): coarsen the resolution"
+        + (f" (to about {coarser:.2g} m or more)" if math.isfinite(coarser) else "") + " or narrow the bounds")
+
+
+def _count(n: float) -> str:
+    return f"{n:,}" if n < 1e12 else f"{n:.2g}"
+
+
+def _bytes(n: float) -> str:
+    for unit, size in (("EB", 1e18), ("PB", 1e15), ("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}" if n < 1e21 else f"{n / 1e18:.2g} EB"
+    return f"{n / 1e3:.3g} kB"
+
+
 def _default_bounds(centre: np.ndarray, radius: float, resolution: float) -> np.ndarray:
     """A box centre +- (n + 1/2) resolution, n = ceil(radius / resolution): the sphere inside, the centre a voxel's."""
-    half = (math.ceil(radius / resolution) + 0.5) * resolution
+    ratio = radius / resolution
+    if not math.isfinite(ratio):  # (a resolution too fine to count in: the size check refuses this box)
+        return np.array([centre - radius, centre + radius])
+    half = (math.ceil(ratio) + 0.5) * resolution
     return np.array([centre - half, centre + half])
 
 
@@ -367,10 +425,9 @@ def reachability(
             raise InvalidInputError(f"bounds must be ((x0, y0, z0), (x1, y1, z1)) in m, got {bounds!r}") from None
         if not (np.isfinite(box).all() and (box[1] > box[0]).all()):
             raise InvalidInputError(f"bounds must be finite with upper > lower on every axis, got {box.tolist()}")
+    _check_size(box, resolution, robot.nq, len(rotations))  # before anything of the grid's size is allocated
     centres, shape, box = _grid(box, resolution)
     M = len(centres)
-    if M > 20_000_000:
-        raise InvalidInputError(f"resolution={resolution} m gives {M} voxels over these bounds: too many; coarsen it")
     inside = np.linalg.norm(centres - centre, axis=1) <= radius
     checker = _Checker(robot, fid, locked)
     bar = _Progress(progress)
@@ -580,42 +637,10 @@ class _Progress:
 
 
 # ----------------------------------------------------------------------------- the viewer
-def show_reachability(viewer, m: ReachabilityMap, *, size: float | None = None, name: str = "reachability",
-                      cmap: str = "viridis", where: np.ndarray | None = None) -> str:
-    """Draw a map's reachable voxels in a `kinik.Viewer` as a meshcat point cloud coloured by the index
-    (matplotlib's `cmap`, 0 to 1). size: the points' edge (m; default 0.4 x the resolution, so that the
-    cloud can be seen into); where: an (M,) bool mask of the voxels to draw (default all; e.g.
-    ``m.centers[:, 1] <= 0`` cuts the cloud open). It is recorded with the scene, so `viewer.save_html`
-    includes it, and the default camera frames it. Returns its name (for viewer.delete)."""
-    import matplotlib
+def show_reachability(viewer, m: ReachabilityMap, **kwargs) -> str:
+    """Deprecated: use ``viewer.show_reachability(m, ...)`` (`kinik.Viewer.show_reachability`, same options).
 
-    if not isinstance(m, ReachabilityMap):
-        raise InvalidInputError(f"m must be a kinik.ReachabilityMap, got {type(m).__name__}")
-    keep = m.reachable
-    if where is not None:
-        where = np.asarray(where)
-        if where.shape != keep.shape or where.dtype != bool:
-            raise InvalidInputError(f"where must be a bool mask of shape {keep.shape}, got {where.dtype} {where.shape}")
-        keep = keep & where
-    colours = matplotlib.colormaps[cmap](m.index[keep])[:, :3]  # (N, 3), RGB in [0, 1]
-    return viewer.show_points(m.centers[keep], colours, size=float(size or 0.4 * m.resolution), name=name)
-
-
-def save_reachability_html(robot: Robot, m: ReachabilityMap, path: str | Path, q: np.ndarray | None = None,
-                           cut: bool = True) -> Path:
-    """A self-contained HTML file (meshcat, plays offline): the robot at q (default its neutral) and the map's
-    point cloud (cut: only the half y >= the base's y, so the inside shows), seen from -y. Needs the viewer
-    extra (meshcat); starts a meshcat server for the export and stops it."""
-    from .viewer import Viewer
-
-    viewer = Viewer(robot, serve=False, verbose=False)
-    try:
-        if q is not None:
-            viewer.show(q)
-        viewer.show_reachability(m, where=(m.centers[:, 1] >= m.sphere_center[1] - 1e-9) if cut else None)
-        c, r = m.sphere_center, min(m.sphere_radius, float(np.max(m.bounds[1] - m.bounds[0])) / 2)
-        view = np.array([0.55, -0.75, 0.35])  # from -y (facing the cut), a little from +x and above
-        viewer.set_camera(position=c + 2.3 * r * view / np.linalg.norm(view), target=c)
-        return viewer.save_html(path)
-    finally:
-        viewer.close()
+    (This module knows no viewer: the viewer draws the map it is given.)"""
+    warnings.warn("kinik.reachability.show_reachability(viewer, m) is deprecated; use viewer.show_reachability(m)",
+                  DeprecationWarning, stacklevel=2)
+    return viewer.show_reachability(m, **kwargs)

@@ -28,13 +28,14 @@ import hashlib
 import os
 import zipfile
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 import numba
 import numpy as np
 import pinocchio as pin
 
-from .robot import Robot
+if TYPE_CHECKING:  # (annotations only: robot imports this module for Robot.seed_table)
+    from .robot import Robot
 
 __all__ = ["SeedTable", "cache_dir", "default_table", "CACHED_TABLES"]
 

@@ -50,7 +50,7 @@ import threading
 import time
 from html import escape as html_escape
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -58,7 +58,7 @@ import pinocchio as pin
 from .errors import InvalidInputError, KinikError, UnknownNameError
 from .robot import Robot
 
-__all__ = ["Viewer", "ViewerError", "view_command", "frame_camera", "COLORS", "HOST"]
+__all__ = ["Viewer", "ViewerError", "frame_camera", "paper_scene", "save_reachability_html", "COLORS", "HOST"]
 
 #: the only interface the server listens on
 HOST = "127.0.0.1"
@@ -839,10 +839,28 @@ class Viewer:
             self._reframe()
         return name
 
-    def show_reachability(self, m, **kwargs) -> str:
-        """Draw a `kinik.ReachabilityMap` as a point cloud coloured by its index (see kinik.reachability)."""
-        from .reachability import show_reachability
-        return show_reachability(self, m, **kwargs)
+    def show_reachability(self, m, *, size: float | None = None, name: str = "reachability",
+                          cmap: str = "viridis", where: np.ndarray | None = None) -> str:
+        """Draw a `kinik.ReachabilityMap`'s reachable voxels as a point cloud coloured by the index
+        (matplotlib's `cmap`, 0 to 1). size: the points' edge (m; default 0.4 x the resolution, so that the
+        cloud can be seen into); where: an (M,) bool mask of the voxels to draw (default all; e.g.
+        ``m.centers[:, 1] <= 0`` cuts the cloud open). It is recorded with the scene, so `save_html`
+        includes it, and the default camera frames it. Returns its name (for `delete`)."""
+        import matplotlib
+
+        from .reachability import ReachabilityMap  # (the viewer draws a map; the map knows no viewer)
+
+        if not isinstance(m, ReachabilityMap):
+            raise InvalidInputError(f"m must be a kinik.ReachabilityMap, got {type(m).__name__}")
+        keep = m.reachable
+        if where is not None:
+            where = np.asarray(where)
+            if where.shape != keep.shape or where.dtype != bool:
+                raise InvalidInputError(f"where must be a bool mask of shape {keep.shape}, got {where.dtype} "
+                                        f"{where.shape}")
+            keep = keep & where
+        colours = matplotlib.colormaps[cmap](m.index[keep])[:, :3]  # (N, 3), RGB in [0, 1]
+        return self.show_points(m.centers[keep], colours, size=float(size or 0.4 * m.resolution), name=name)
 
     def show_grid(self, visible: bool = True) -> None:
         """Show or hide meshcat's ground grid (0.5 m squares) and world axes."""
@@ -1098,7 +1116,7 @@ class Viewer:
         return f"Viewer({self.robot.name!r}, {state})"
 
 
-# ---------------------------------------------------------------------------- kinik view
+# ---------------------------------------------------------------------------- scenes
 
 #: colours of the methods' travelled paths in the paper scene (shades of blue)
 PATH_BLUES = [0x1E63D6, 0x0D2F7A, 0x64A8F0, 0x3F8FD2, 0x123E9C, 0x8CC4F7]
@@ -1149,69 +1167,19 @@ def _to_viewer_q(robot: Robot, q: Any) -> np.ndarray:
     raise InvalidInputError(f"configuration of size {q.size} does not fit robot {robot.name!r} (nq = {robot.nq})")
 
 
-def view_command(
-    robot: str,
-    paper: bool = False,
-    broken: Mapping[str, float] | None = None,
-    plane: bool = False,
-    html: str | None = None,
-    dt: float = 0.05,
-) -> int:
-    """`kinik view ROBOT [--paper] [--broken J=V ...] [--plane] [--html FILE]`; returns the exit code.
-
-    robot: a built-in or example-robot-data name, or a URDF / DH .toml path.
-    paper: play the papers' experiment (kinova_j2n6s300 only): the target, the
-        straight line (green) and each method's travelled path (blue).
-    broken: {joint name: angle (rad)} joints to lock (the reduced robot is shown;
-        with paper, the solvers run with these joints locked).
-    plane: with paper, solve with the plane constraint y = start's y, and draw it.
-    html: write this self-contained HTML file instead of serving (no server left running).
-    dt: seconds per frame of the playback.
-    Serving runs until Ctrl-C.
-    """
-    from .loading import load
-
+def save_reachability_html(robot: Robot, m, path: str | os.PathLike, q: np.ndarray | None = None,
+                           cut: bool = True) -> Path:
+    """A self-contained HTML file (plays offline): the robot at q (default its neutral) and the
+    `kinik.ReachabilityMap` m as a point cloud (cut: only the half y >= the base's y, so the inside shows),
+    seen from -y. Starts a meshcat server for the export and stops it. Returns the file's path."""
+    viewer = Viewer(robot, serve=False, verbose=False)
     try:
-        if html is not None:  # checked first: a file that cannot be written fails before any work
-            html = _writable(html, "--html")
-        full = load(robot)
-        shown = full.lock(dict(broken)) if broken else full
-        if (plane and not paper):
-            raise InvalidInputError("--plane is part of the paper experiment: use it with --paper")
-        if paper and full.name != "kinova_j2n6s300":
-            raise InvalidInputError(f"--paper replays the papers' experiment on kinova_j2n6s300, not {full.name!r}")
-        if paper:
-            from . import paper as paper_module
-
-            runs = paper_module.run(plane=plane, broken=dict(broken) if broken else None)
-        viewer = Viewer(shown, serve=html is None)
-    except (KinikError, ImportError) as err:
-        print(f"kinik view: {err}", file=sys.stderr)
-        return 2
-    try:
-        with viewer:
-            if paper:
-                q_path = paper_scene(viewer, runs, paper_module.Q0, paper_module.TARGET, plane=plane)
-                for i, run in enumerate(runs):
-                    blue = PATH_BLUES[i % len(PATH_BLUES)]
-                    print(f"  {run.method:<22} {run.result.iterations:>3} iterations  (blue #{blue:06x})")
-                viewer.show(q_path[0])
-            else:
-                q_path = None
-                viewer.show(shown.neutral())
-            if html is not None:
-                t0 = time.perf_counter()
-                out = viewer.save_html(html, q_path=q_path, dt=dt)
-                print(f"kinik view: wrote {out} ({out.stat().st_size / 1e6:.1f} MB, {time.perf_counter() - t0:.1f} s)")
-                return 0
-            print("kinik view: Ctrl-C to stop", flush=True)
-            while True:  # replay until Ctrl-C, so that a browser opened late sees it too
-                if q_path is not None:
-                    viewer.play(q_path, dt=dt)
-                time.sleep(2.0)
-    except KeyboardInterrupt:  # the way to stop serving; the viewer (and its server) is closed
-        print(file=sys.stderr)
-        return 0 if html is None else 130
-    except KinikError as err:  # e.g. the server ended while serving: one line, not a traceback
-        print(f"kinik view: {err}", file=sys.stderr)
-        return 2
+        if q is not None:
+            viewer.show(q)
+        viewer.show_reachability(m, where=(m.centers[:, 1] >= m.sphere_center[1] - 1e-9) if cut else None)
+        c, r = m.sphere_center, min(m.sphere_radius, float(np.max(m.bounds[1] - m.bounds[0])) / 2)
+        view = np.array([0.55, -0.75, 0.35])  # from -y (facing the cut), a little from +x and above
+        viewer.set_camera(position=c + 2.3 * r * view / np.linalg.norm(view), target=c)
+        return viewer.save_html(path)
+    finally:
+        viewer.close()

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 import kinik
-from kinik.batch import load_targets
+from kinik.cli import load_targets
 from kinik.cli import main
 
 

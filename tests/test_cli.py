@@ -1,5 +1,6 @@
 """The `kinik` command's failures: every KinikError is one line on stderr and exit code 2,
-and output paths are checked before any work is done (issue 15, items 11 and 12)."""
+output paths are checked before any work is done (issue 15, items 11 and 12; issue 28), an existing file
+is overwritten only with --force, and a malformed targets CSV is refused naming its line (issue 28)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from kinik.cli import main
+from kinik.cli import load_targets, main, read_csv_targets
+from kinik.errors import InvalidInputError
 
 REPO = Path(__file__).resolve().parents[1]
 TABLE = REPO / "robots" / "kinova_j2n6s300.toml"
@@ -104,3 +107,155 @@ def test_the_installed_command_prints_one_line_and_exits_2(latin1_table):
     assert proc.returncode == 2
     assert proc.stdout == "" and proc.stderr.count("\n") == 1
     assert proc.stderr.startswith("kinik: error: cannot write '/nonexistent/x.urdf'")
+
+
+# ----------------------------------------------------------------------------- existing files and --force
+def test_urdf_overwrites_an_existing_file_only_with_force(tmp_path, capsys):
+    out = tmp_path / "k.urdf"
+    out.write_text("keep me")
+    assert main(["urdf", str(TABLE), "-o", str(out)]) == 2
+    assert f"cannot write {str(out)!r}: the file exists; give --force to overwrite it" in one_line_error(capsys)
+    assert out.read_text() == "keep me"
+    assert main(["urdf", str(TABLE), "-o", str(out), "--force"]) == 0
+    assert out.read_text() == URDF.read_text()
+
+
+def test_paper_keeps_existing_plots_without_force(tmp_path, capsys):
+    (tmp_path / "residuals.png").write_text("keep me")
+    assert main(["paper", "--free", "--out", str(tmp_path)]) == 2  # before solving
+    err = one_line_error(capsys)
+    assert f"{str(tmp_path / 'residuals.png')!r}: the file exists; give --force" in err
+    (tmp_path / "residuals.png").unlink()
+    (tmp_path / "paths_2d_plane.png").mkdir()  # a folder where a --plane plot goes: only --plane minds it
+    assert main(["paper", "--plane", "--out", str(tmp_path), "--force"]) == 2
+    assert "it is a folder; give a file name" in one_line_error(capsys)
+
+
+def test_view_keeps_an_existing_html_without_force(tmp_path, capsys):
+    out = tmp_path / "v.html"
+    out.write_text("keep me")
+    assert main(["view", "ur5", "--html", str(out)]) == 2  # before loading: no meshcat needed to say so
+    assert f"cannot write --html {str(out)!r}: the file exists; give --force" in one_line_error(capsys, "kinik view: ")
+    assert out.read_text() == "keep me"
+
+
+def test_reach_checks_its_folder_and_files_before_any_work(tmp_path, capsys):
+    (tmp_path / "reachability.npz").write_text("keep me")
+    assert main(["reach", "kinova_j2n6s300", "--out", str(tmp_path), "--quiet"]) == 2
+    assert f"{str(tmp_path / 'reachability.npz')!r}: the file exists; give --force" in one_line_error(capsys)
+    assert (tmp_path / "reachability.npz").read_text() == "keep me"
+    (tmp_path / "reachability.npz").unlink()
+    (tmp_path / "reachability.png").mkdir()
+    assert main(["reach", "kinova_j2n6s300", "--out", str(tmp_path), "--quiet", "--force"]) == 2
+    assert "reachability.png' : it is a folder" in one_line_error(capsys).replace("':", "' :")
+    assert main(["reach", "kinova_j2n6s300", "--out", str(URDF / "maps"), "--quiet"]) == 2
+    assert f"{str(URDF)!r} is a file" in one_line_error(capsys)
+
+
+def test_reach_refuses_a_grid_that_cannot_fit_in_memory(tmp_path, capsys):
+    """--resolution 1e-6 m: 1.9 million voxels an edge; refused with the size, before the grid or the folder is made."""
+    out = tmp_path / "maps"
+    assert main(["reach", "kinova_j2n6s300", "--resolution", "1e-6", "--out", str(out), "--quiet"]) == 2
+    err = one_line_error(capsys)
+    assert "resolution=1e-06 m gives 1,9" in err and " EB of memory" in err and "coarsen the resolution" in err
+    assert not out.exists()
+
+
+# ----------------------------------------------------------------------------- kinik solve's output path
+@pytest.fixture
+def positions(tmp_path) -> Path:
+    import kinik
+
+    robot = kinik.load("kinova_j2n6s300")
+    path = tmp_path / "p.npy"
+    np.save(path, np.array([robot.fk(q).translation for q in robot.random_configurations(3, np.random.default_rng(4))]))
+    return path
+
+
+@pytest.mark.parametrize("where, reason", [
+    ("missing-folder", "No such file or directory (the folder '{tmp}/no' does not exist)"),
+    ("proc", "No such file or directory"),
+    ("folder", "it is a folder; give a file name"),
+    ("file-as-folder", "Not a directory ('{tmp}/p.npy' is a file, not a folder)"),
+])
+def test_solve_to_an_unwritable_out_fails_before_any_work(where, reason, positions, tmp_path, capsys):
+    if where == "proc" and not os.path.isdir("/proc/self"):
+        pytest.skip("no /proc on this system")
+    out = {"missing-folder": f"{tmp_path}/no/r.npz", "proc": "/proc/r.npz", "folder": f"{tmp_path}/r.npz",
+           "file-as-folder": f"{positions}/r.npz"}[where]
+    if where == "folder":
+        Path(out).mkdir()
+    # a robot that does not exist: the output is checked first, so this error is never reached
+    assert main(["solve", "no_such_robot", "--targets", str(positions), "--out", out]) == 2
+    assert f"cannot write {out!r}: {reason.format(tmp=tmp_path)}" in one_line_error(capsys)
+    assert not (tmp_path / "no").exists()
+
+
+def test_solve_overwrites_an_existing_out_only_with_force(positions, tmp_path, capsys):
+    import kinik
+
+    out = tmp_path / "r.npz"
+    out.write_text("keep me")
+    assert main(["solve", "no_such_robot", "--targets", str(positions), "--out", str(out)]) == 2
+    assert f"cannot write {str(out)!r}: the file exists; give --force to overwrite it" in one_line_error(capsys)
+    assert out.read_text() == "keep me"
+    (tmp_path / "r2.npz").write_text("keep me")  # --out r2 is written as r2.npz: the check is of that file
+    assert main(["solve", "kinova_j2n6s300", "--targets", str(positions), "--out", str(tmp_path / "r2")]) == 2
+    assert "r2.npz' : the file exists" in one_line_error(capsys).replace("':", "' :")
+    assert main(["solve", "kinova_j2n6s300", "--targets", str(positions), "--out", str(out), "--force",
+                 "--workers", "1"]) == 0
+    capsys.readouterr()
+    res = kinik.BatchResult.load(out)
+    robot = kinik.load("kinova_j2n6s300")
+    assert res.success.all()
+    for q, p in zip(res.q, np.load(positions)):  # against Pinocchio's FK
+        assert np.linalg.norm(robot.fk(q).translation - p) < 1e-6
+
+
+# ----------------------------------------------------------------------------- targets CSV
+def _write(tmp_path, text: str | bytes, name: str = "t.csv") -> Path:
+    path = tmp_path / name
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    return path
+
+
+def test_csv_with_and_without_a_header_and_with_a_bom(tmp_path):
+    rows = "0.3,0.2,0.5\n-0.1,0.4,0.6\n"
+    want = np.array([[0.3, 0.2, 0.5], [-0.1, 0.4, 0.6]])
+    for text in (rows, "x,y,z\n" + rows, " X , Y , Z \n\n# a comment\n" + rows + "\n"):
+        np.testing.assert_array_equal(load_targets(_write(tmp_path, text)), want)
+        np.testing.assert_array_equal(load_targets(_write(tmp_path, "\ufeff" + text)), want)  # a spreadsheet's BOM
+    values, lines = read_csv_targets(_write(tmp_path, "\ufeffx,y,z\n\n" + rows))
+    assert lines.tolist() == [3, 4]
+    poses = load_targets(_write(tmp_path, "\ufeffx,y,z,qx,qy,qz,qw\n0.3,0.2,0.5,0,0,0.7071067811865476,0.7071067811865476\n"))
+    np.testing.assert_allclose(poses[0], [[0, -1, 0, 0.3], [1, 0, 0, 0.2], [0, 0, 1, 0.5], [0, 0, 0, 1]], atol=1e-15)
+
+
+@pytest.mark.parametrize("text, message", [
+    # a typo in the first row is a bad row, not a header to skip
+    ("0.3,x0.2,0.5\n0.1,0.2,0.3\n", "cannot read t.csv: line 1: column 2 (y) 'x0.2' is not a number"),
+    ("\ufeff0.3,x0.2,0.5\n", "cannot read t.csv: line 1: column 2 (y) 'x0.2' is not a number"),
+    ("x,y,zz\n0.1,0.2,0.3\n", "cannot read t.csv: line 1: 'x,y,zz' is not a header of the columns; expected N rows"),
+    ("x,y,z\n0.1,0.2,0.3\n0.1,0.2,0.3,0,0,0,1\n",
+     "cannot read t.csv: line 3 has 7 columns, the header (line 1) has 3: every row must have the same columns"),
+    ("0.1,0.2,0.3,0,0,0,1\n\n0.1,0.2,0.3\n",
+     "cannot read t.csv: line 3 has 3 columns, the first row (line 1) has 7: every row must have the same columns"),
+    ("x,y,z\n0.1,0.2,0.3\n0.1,0.2,O.3\n0.1,0.2,0.3\n", "cannot read t.csv: line 3: column 3 (z) 'O.3' is not a number"),
+    ("x,y,z\n0.1,,0.3\n", "cannot read t.csv: line 2: column 2 (y) '' is not a number"),
+    ("0.1 0.2 0.3\n", "cannot read t.csv: line 1 has 1 columns; expected N rows of x,y,z (positions, m) or "
+                      "x,y,z,qx,qy,qz,qw (poses) (columns are separated by commas)"),
+    ("0.1,0.2\n", "cannot read t.csv: line 1 has 2 columns; expected N rows"),
+    ("x,y,z\n0.1,0.2,0.3\n0.1,nan,0.3\n", "t.csv line 3: row 1 has NaN or inf entries"),
+    ("x,y,z,qx,qy,qz,qw\n\n0.1,0.2,0.3,0,0,0,2\n", "t.csv line 3: row 0's quaternion (qx qy qz qw) = [0.0, 0.0, 0.0, "
+                                                    "2.0] is not a unit quaternion"),
+    ("x,y,z\n", "t.csv has no targets"),
+    (b"x,y,z\n0.1,0.2,0.3\xe9\n", "cannot read t.csv: not UTF-8 text (byte 0xe9 at offset 17)"),
+])
+def test_a_malformed_csv_is_one_line_naming_its_line(text, message, tmp_path, capsys):
+    path = _write(tmp_path, text)
+    with pytest.raises(InvalidInputError) as err:
+        load_targets(path)
+    assert message in str(err.value)
+    assert main(["solve", "kinova_j2n6s300", "--targets", str(path), "--out", str(tmp_path / "r.npz")]) == 2
+    assert message in one_line_error(capsys)
+    assert not (tmp_path / "r.npz").exists()

@@ -7,6 +7,7 @@ Coarse grids (0.15-0.3 m) keep it to seconds; the 0.05 m measurements are bench/
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pinocchio as pin
@@ -15,7 +16,7 @@ import pytest
 import kinik
 from kinik.errors import InvalidInputError
 from kinik.reachability import (ORIENTATION_TOL, POSITION_TOL, ReachabilityMap, _Checker, reach_sphere,
-                                show_reachability, so3_grid)
+                                show_reachability, so3_grid)  # (show_reachability: deprecated)
 
 # the papers' arm (/work/shared/REFERENCE.md): D1..D6, e2 and the wrist's d4, d5, d6 (m)
 D1, D2, E2 = 0.2755, 0.4100, 0.0098
@@ -256,18 +257,46 @@ def test_viewer_point_cloud_goes_into_save_html(kinova, position_map, tmp_path):
     assert pos.shape == (n, 3) and col.shape == (n, 3)
     assert np.allclose(pos, position_map.centers[position_map.index > 0], atol=1e-6)
     with pytest.raises(InvalidInputError, match="ReachabilityMap"):
-        show_reachability(viewer, "map")
+        viewer.show_reachability("map")
     half = position_map.centers[:, 1] >= 0
     viewer = Viewer(kinova, serve=False, verbose=False)
     try:
-        show_reachability(viewer, position_map, where=half, name="half")
+        viewer.show_reachability(position_map, where=half, name="half")
         obj = viewer._scene["markers/half"][0].lower()  # what meshcat is sent
+        with pytest.warns(DeprecationWarning, match="viewer.show_reachability"):
+            assert show_reachability(viewer, position_map, where=half, name="old") == "old"
+        old = viewer._scene["markers/old"][0].lower()["geometries"][0]["data"]["attributes"]
+        new = obj["geometries"][0]["data"]["attributes"]
+        assert all(old[k]["array"].data == new[k]["array"].data for k in ("position", "color"))  # the same cloud
     finally:
         viewer.close()
     assert obj["geometries"][0]["data"]["attributes"]["position"]["array"].data.__len__() == \
         4 * 3 * int((half & (position_map.index > 0)).sum())
     with pytest.raises(InvalidInputError, match="where"):
-        show_reachability(viewer, position_map, where=half[:10])
+        viewer.show_reachability(position_map, where=half[:10])
+
+
+def test_a_grid_too_big_for_memory_is_refused_before_it_is_made(kinova, monkeypatch):
+    """resolution 1e-6 m over the Kinova's reach: about 1.9e6 voxels an edge, 7e18 in all; refused with the
+    size it would take (the map's own arrays: 8 (6 + nq) + K + 1 bytes a voxel), before anything is allocated."""
+    module = sys.modules["kinik.reachability"]  # (kinik.reachability is the function)
+    made = []
+    monkeypatch.setattr(module, "_grid", lambda *a: made.append(a))  # (never reached)
+    _, radius = reach_sphere(kinova)
+    n = 2 * math.ceil(radius / 1e-6) + 1  # voxels an edge of the default box
+    with pytest.raises(InvalidInputError) as err:
+        kinik.reachability(kinova, resolution=1e-6)
+    message = str(err.value)
+    assert f"{n:,} x {n:,} x {n:,}" in message
+    need = n ** 3 * (8 * (6 + kinova.nq) + 1)
+    assert f"at least {need / 1e18:.3g} EB of memory" in message and "coarsen the resolution" in message
+    assert made == []
+    n = 2 * math.ceil(radius / 0.012) + 1
+    assert n ** 3 < module.MAX_VOXELS and n ** 3 * (8 * (6 + kinova.nq) + 1) > 10**8
+    monkeypatch.setattr(module, "_memory", lambda: 10**8)  # a machine of 100 MB: these voxels do not fit
+    with pytest.raises(InvalidInputError, match="and 100 MB of memory here"):
+        kinik.reachability(kinova, resolution=0.012)
+    assert made == []
 
 
 def test_cli_reach_writes_its_files(tmp_path, capsys):

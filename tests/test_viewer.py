@@ -33,7 +33,8 @@ pytest.importorskip("meshcat", reason="the viewer extra is not installed: pip in
 
 import umsgpack  # noqa: E402  (comes with meshcat)
 
-from kinik.viewer import Viewer, ViewerError, color_int, view_command  # noqa: E402
+from kinik.cli import view_command  # noqa: E402
+from kinik.viewer import Viewer, ViewerError, color_int  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -749,7 +750,7 @@ def test_view_command_errors(kwargs, message, capsys, tmp_path):
 
 def test_view_command_serves_until_ctrl_c():
     proc = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from kinik.viewer import view_command; sys.exit(view_command('kinova_j2n6s300'))"],
+        [sys.executable, "-c", "import sys; from kinik.cli import view_command; sys.exit(view_command('kinova_j2n6s300'))"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     try:
         m = re.search(r"open (\S+) in a browser \(server pid (\d+)\)", proc.stdout.readline())

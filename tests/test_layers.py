@@ -1,0 +1,188 @@
+"""kinik's import graph: no import circles, and the compiled kernel stands on its own.
+
+The graph is read from the source with `ast` (nothing is imported): every `import kinik.x`, `from kinik.x
+import y` and relative `from .x import y` / `from . import x`, at module level and inside functions,
+is an edge. Imports under `if TYPE_CHECKING:` are left out: they never run.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "kinik"
+KERNEL_REWRITE = "kernel rewrite in progress"
+
+
+def module_names(package: Path = PACKAGE) -> dict[str, Path]:
+    """{dotted module name: file} of every module of the package (a package is its __init__.py)."""
+    names = {}
+    for path in sorted(package.rglob("*.py")):
+        parts = path.relative_to(package.parent).with_suffix("").parts
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        names[".".join(parts)] = path
+    return names
+
+
+def _type_checking_only(node: ast.AST) -> bool:
+    test = node.test if isinstance(node, ast.If) else None
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or \
+        (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def _imports(tree: ast.AST):
+    """Every Import / ImportFrom node of the tree, at any depth, but not under `if TYPE_CHECKING:`."""
+    for node in ast.iter_child_nodes(tree):
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        if _type_checking_only(node):
+            yield from (n for child in node.orelse for n in _imports(ast.Module(body=[child], type_ignores=[])))
+            continue
+        yield from _imports(node)
+
+
+def imports_of(name: str, source: str, is_package: bool, modules: dict[str, Path]) -> set[str]:
+    """The kinik modules that module `name` imports (`from pkg import sub`: the submodule where it is one)."""
+    package = name if is_package else name.rpartition(".")[0]
+    found = set()
+    for node in _imports(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            targets = [alias.name for alias in node.names]
+        else:
+            if node.level:
+                base = package.split(".")[:len(package.split(".")) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            targets = [f"{module}.{alias.name}" if f"{module}.{alias.name}" in modules else module
+                       for alias in node.names]
+        found.update(t for t in targets if t in modules and t != name)
+    return found
+
+
+def import_graph(package: Path = PACKAGE) -> dict[str, set[str]]:
+    modules = module_names(package)
+    return {name: imports_of(name, path.read_text(encoding="utf-8"), path.name == "__init__.py", modules)
+            for name, path in modules.items()}
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The graph's strongly connected components of more than one module (Tarjan), each sorted."""
+    index, low, stack, on_stack, found = {}, {}, [], set(), []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def in_kernel(name: str) -> bool:
+    return name == "kinik.kernel" or name.startswith("kinik.kernel.")
+
+
+def kernel_outward(graph: dict[str, set[str]]) -> dict[str, set[str]]:
+    """{kernel module: the kinik modules outside the kernel it imports}, for those that import any."""
+    return {m: {t for t in targets if not in_kernel(t)} for m, targets in graph.items()
+            if in_kernel(m) and any(not in_kernel(t) for t in targets)}
+
+
+# ----------------------------------------------------------------------------- the reader itself
+def test_the_reader_sees_every_kind_of_import():
+    modules = {n: Path() for n in ("kinik", "kinik.a", "kinik.b", "kinik.c", "kinik.d", "kinik.e", "kinik.kernel",
+                                   "kinik.kernel.k")}
+    source = """
+from __future__ import annotations
+from typing import TYPE_CHECKING
+import numpy
+from .a import thing                 # relative, module level
+import kinik.b                       # absolute
+from . import c                      # a submodule by name
+if TYPE_CHECKING:
+    from .e import Only              # annotations: never runs
+else:
+    from .kernel import k
+def f():
+    from kinik.d import other        # inside a function
+"""
+    assert imports_of("kinik.x", source, False, modules) == {"kinik.a", "kinik.b", "kinik.c", "kinik.d",
+                                                             "kinik.kernel.k"}
+    assert imports_of("kinik.kernel.k2", "from ..a import y\nfrom . import k\n", False, modules) == \
+        {"kinik.a", "kinik.kernel.k"}
+    assert imports_of("kinik.kernel", "from .k import z\n", True, modules) == {"kinik.kernel.k"}
+
+
+def test_the_cycle_finder_finds_a_circle_and_only_circles():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": set(), "d": {"a", "c"}}) == []
+
+
+def test_the_graph_of_kinik_has_its_known_edges():
+    graph = import_graph()
+    assert "kinik.viewer" in graph["kinik.cli"]  # (a function-level import)
+    assert "kinik.kernel.batch" in graph["kinik.batch"]  # (relative, into a subpackage)
+    assert "kinik.errors" in graph["kinik.dh"]  # (absolute)
+    assert "kinik.trajectory" in graph["kinik"]  # (from . import trajectory)
+
+
+# ----------------------------------------------------------------------------- the layers
+def test_no_import_circle_apart_from_the_kernels_outward_imports():
+    """Checked now: the one circle left runs through kinik.kernel.arm -> kinik.residuals (the next test)."""
+    graph = import_graph()
+    for module, outside in kernel_outward(graph).items():
+        graph[module] = graph[module] - outside
+    assert cycles(graph) == []
+
+
+def test_reachability_does_not_import_the_viewer():
+    assert "kinik.viewer" not in import_graph()["kinik.reachability"]
+
+
+def test_cli_code_lives_in_cli():
+    """argparse and the command functions are the CLI's (kinik.viewer's meshcat server script reads sys.argv
+    of its own subprocess, and is no command)."""
+    graph = import_graph()
+    importers = [m for m in graph if m != "kinik.cli" and "kinik.cli" in graph[m]]
+    assert importers == []
+    for name, path in module_names().items():
+        if name == "kinik.cli":
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        imported |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+        assert "argparse" not in imported, name
+        defined = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+        assert not {n for n in defined if n.endswith("_command")}, name
+
+
+@pytest.mark.xfail(strict=False, reason=KERNEL_REWRITE)
+def test_no_import_circle():
+    assert cycles(import_graph()) == []
+
+
+@pytest.mark.xfail(strict=False, reason=KERNEL_REWRITE)
+def test_the_kernel_imports_only_the_kernel():
+    assert kernel_outward(import_graph()) == {}
