@@ -16,6 +16,9 @@ rng=kinik.kernel.batch.row_seed_py(seed, i))`.
 a `dask.distributed.Client` (more than one machine: ``pip install "kinik[dask]"``). The robot travels
 by value (its URDF text, frame, locks and limits); each worker process rebuilds it once, then its seed
 table and kernel, and keeps them. Results come back in order; Dask re-runs the chunks of a lost worker.
+A chunk whose worker died (a ProcessPoolExecutor's BrokenProcessPool, Dask's KilledWorker) is run once
+more: on the same executor if it still takes work, else on a fresh ProcessPoolExecutor made like the
+broken one. Chunks lost again raise `kinik.BatchError`, which carries the finished rows (`err.partial`).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import math
 import os
 import sys
 import time
-from concurrent.futures import Executor, ThreadPoolExecutor, as_completed
+from concurrent.futures import BrokenExecutor, Executor, ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -32,7 +35,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .errors import InvalidInputError, KernelError, UnknownNameError
+from .errors import BatchError, InvalidInputError, KernelError, UnknownNameError
 from .kernel import rules
 from .kernel.arm import kernel_arm
 from .kernel.batch import check_poses, solve_rows, work_size
@@ -41,11 +44,14 @@ from .robot import Robot
 from .checks import count, is_int, solve_options
 from .solvers import METHODS, IKResult, locked_arm, stream_seed
 
-__all__ = ["solve_many", "BatchResult"]
+__all__ = ["solve_many", "BatchResult", "LOST"]
 
 _RESIDUALS = ("position", "pose", "matrix")
 _TIMEOUT = rules.MESSAGES.index("timeout")
 _INT = np.int32
+#: the status of a row not solved because its chunk was lost (BatchError.partial)
+LOST = -1
+_LOST_MESSAGE = "not solved: its chunk was lost (the worker running it died)"
 
 
 # ----------------------------------------------------------------------------- the result
@@ -59,7 +65,8 @@ class BatchResult:
         iterations: (N,) iterations of the winning start; iterations_total: over every start.
         error: (N,) |F(q)| (m for "position"; mixed m/rad otherwise).
         position_error: (N,) |p(q) - p*| (m). orientation_error: (N,) angle of R(q)^T R* (rad; 0 for positions).
-        starts: (N,) starts tried (1 + restarts used). status: (N,) int8 message code (kinik.kernel.solve.MESSAGES).
+        starts: (N,) starts tried (1 + restarts used). status: (N,) int8 message code (kinik.kernel.rules.MESSAGES;
+            LOST, -1: a row of a chunk lost with its worker, in a BatchError's partial result).
         time: wall time of the whole call (s). method, residual: the names used. robot: the robot's name.
         tol: the tolerance. seed: the random streams' seed (row i draws from row_seed(seed, i)).
     """
@@ -96,7 +103,8 @@ class BatchResult:
             raise IndexError(f"row {i} out of range for a batch of {n}")
         i = int(i) % n
         ok, starts = bool(self.success[i]), int(self.starts[i])
-        message = rules.MESSAGES[int(self.status[i])]
+        code = int(self.status[i])
+        message = _LOST_MESSAGE if code == LOST else rules.MESSAGES[code]
         if not ok and starts > 1 and message != "timeout":
             message = f"{message.split(';')[0]} (the best of {starts} starts)"
         nq = self.q.shape[1]
@@ -199,8 +207,10 @@ def solve_many(
         progress: a tqdm bar on stderr: True, False, or None (on when stderr is a terminal, shown after 1 s).
         rng: int seed or numpy Generator (one draw from it) for the random restarts; default seed 0.
 
-    Returns a `BatchResult`. A target that fails is success=False with its best q: the batch never
-    raises midway. Raises KernelError where the compiled kernel cannot take the robot.
+    Returns a `BatchResult`. A target that fails is success=False with its best q: no target makes the
+    batch raise. Raises KernelError where the compiled kernel cannot take the robot; with an executor,
+    BatchError when chunks are lost with their workers even after one retry (err.partial: every row, the
+    lost ones success=False, q NaN, status LOST).
     """
     start_time = time.perf_counter()
     if not isinstance(robot, Robot):
@@ -235,19 +245,23 @@ def solve_many(
     out = _allocate(n, solved.nq)
 
     bar = _progress_bar(progress, n)
+    lost: list[tuple[int, int]] = []
     try:
         if executor is None:
             _solve_here(arm, spec, poses, points, q0s, out, workers, chunk_size, bar)
         else:
-            _solve_remote(executor, solved, spec, poses, points, q0s, out, chunk_size, bar)
+            lost, why = _solve_remote(executor, solved, spec, poses, points, q0s, out, chunk_size, bar)
     finally:
         if bar is not None:
             bar.close()
     q = out.pop("q")
     if solved is not robot:
         q = _expand(solved, q)
-    return BatchResult(q=q, **out, time=time.perf_counter() - start_time, method=method, residual=res_name,
-                       robot=robot.name, tol=tol, seed=spec.seed)
+    result = BatchResult(q=q, **out, time=time.perf_counter() - start_time, method=method, residual=res_name,
+                         robot=robot.name, tol=tol, seed=spec.seed)
+    if lost:
+        raise _lost_error(result, lost, why)
+    return result
 
 
 # ----------------------------------------------------------------------------- checks
@@ -482,18 +496,56 @@ def solve_chunk_remote(robot: Robot, spec: _Spec, poses, points, q0s, first_inde
     return out
 
 
-def _solve_remote(executor: Executor, robot, spec, poses, points, q0s, out, chunk_size, bar) -> None:
-    """The chunks on an executor; each result copied into its rows of `out` as it arrives."""
+def _solve_remote(executor: Executor, robot, spec, poses, points, q0s, out, chunk_size, bar
+                  ) -> tuple[list[tuple[int, int]], str]:
+    """The chunks on an executor, each result copied into its rows of `out` as it arrives. A chunk whose
+    worker died is run once more: on `executor` if it still takes work (another worker), else on a fresh
+    executor made like it (`_fresh_like`). Returns the chunks lost even so, and why the first was lost."""
     n = len(out["success"])
     size = chunk_size or max(256, min(100_000, math.ceil(n / 64)))
+    job = (robot, spec, poses, points, q0s, out, bar)
+    lost, broken, why = _run_chunks(executor, _chunks(n, size), *job)
+    if not lost:
+        return [], ""
+    retry = _fresh_like(executor) if broken else executor
+    if retry is None:
+        return lost, why + "; no executor to retry on (a broken one takes no work, and kinik can remake only a " \
+                           "ProcessPoolExecutor)"
+    try:
+        lost, _, why_again = _run_chunks(retry, lost, *job)
+    finally:
+        if retry is not executor:
+            retry.shutdown(wait=True, cancel_futures=True)
+    where = "a fresh ProcessPoolExecutor" if retry is not executor else "the executor"
+    return lost, f"{why_again or why}, and again when retried once on {where}"
+
+
+def _run_chunks(executor: Executor, chunks, robot, spec, poses, points, q0s, out, bar
+                ) -> tuple[list[tuple[int, int]], bool, str]:
+    """Submit the chunks and collect them: (the chunks whose worker died, whether the executor is broken,
+    the first such error's text). Any other error of a chunk is raised, the chunks not started cancelled."""
     futures = {}
-    for lo, hi in _chunks(n, size):
-        f = executor.submit(solve_chunk_remote, robot, spec, poses[lo:hi], points[lo:hi], _q0_rows(q0s, lo, hi), lo)
+    lost, broken, why = [], False, ""
+    for lo, hi in chunks:
+        try:
+            f = executor.submit(solve_chunk_remote, robot, spec, poses[lo:hi], points[lo:hi], _q0_rows(q0s, lo, hi),
+                                lo)
+        except BrokenExecutor as err:  # (broken before this chunk went in: it never ran)
+            lost.append((lo, hi))
+            broken, why = True, why or _why(err)
+            continue
         futures[f] = (lo, hi)
     try:
         for f in as_completed(futures):
             lo, hi = futures[f]
-            part = f.result()
+            try:
+                part = f.result()
+            except Exception as err:
+                if not _worker_died(err):
+                    raise
+                lost.append((lo, hi))
+                broken, why = broken or isinstance(err, BrokenExecutor), why or _why(err)
+                continue
             for k, v in out.items():
                 v[lo:hi] = part[k]
             if bar is not None:
@@ -502,6 +554,51 @@ def _solve_remote(executor: Executor, robot, spec, poses, points, q0s, out, chun
         for f in futures:
             f.cancel()
         raise
+    return sorted(lost), broken, why
+
+
+def _worker_died(err: BaseException) -> bool:
+    """The chunk's worker process died (the chunk itself raised nothing): concurrent.futures' BrokenExecutor
+    (BrokenProcessPool, and loky's TerminatedWorkerError under it), or Dask's KilledWorker (a task whose
+    workers died `allowed-failures` times; matched by name: distributed is optional)."""
+    return isinstance(err, BrokenExecutor) or type(err).__name__ == "KilledWorker"
+
+
+def _why(err: BaseException) -> str:
+    text = " ".join(str(err).split())  # (one line: the CLI prints errors as one)
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
+
+
+def _fresh_like(executor: Executor) -> Executor | None:
+    """A new ProcessPoolExecutor with the broken one's settings (workers, start method, initializer), or None
+    for any other executor (kinik cannot know how to remake it). A ProcessPoolExecutor whose worker died
+    refuses all work from then on; its settings are read from its (private, CPython 3.10+) attributes."""
+    if type(executor) is not ProcessPoolExecutor:
+        return None
+    try:
+        options = dict(max_workers=executor._max_workers, mp_context=executor._mp_context,
+                       initializer=executor._initializer, initargs=executor._initargs)
+    except AttributeError:
+        return None
+    if getattr(executor, "_max_tasks_per_child", None) is not None:  # (Python 3.11+)
+        options["max_tasks_per_child"] = executor._max_tasks_per_child
+    return ProcessPoolExecutor(**options)
+
+
+def _lost_error(result: BatchResult, lost: list[tuple[int, int]], why: str) -> BatchError:
+    """BatchError for the lost chunks, carrying `result` with their rows marked not solved (q and errors NaN)."""
+    done = np.ones(len(result), bool)
+    for lo, hi in lost:
+        done[lo:hi] = False
+    for k in ("q", "error", "position_error", "orientation_error"):
+        getattr(result, k)[~done] = np.nan
+    for k in ("success", "iterations", "iterations_total", "starts"):
+        getattr(result, k)[~done] = 0
+    result.status[~done] = LOST
+    shown = ", ".join(f"{lo}-{hi - 1}" for lo, hi in lost[:10]) + (f", ... ({len(lost)} chunks)" if len(lost) > 10 else "")
+    return BatchError(f"solve_many lost {int((~done).sum())} of {len(result)} rows (rows {shown}): their worker died "
+                      f"({why}); err.partial holds the {int(done.sum())} finished rows", partial=result, lost=lost,
+                      done=done)
 
 
 # ----------------------------------------------------------------------------- locked joints

@@ -77,3 +77,28 @@ def test_bad_input_exits_2_with_one_line(poses, tmp_path, capsys):
         assert words in err and err.count("\n") == 1, (name, err)
     assert main(["solve", "no_such_robot", "--targets", str(tmp_path / "bad.npy"), "--out", "x.npz"]) == 2
     assert not (tmp_path / "o.npz").exists()
+
+
+def test_lost_chunks_write_the_finished_rows_and_exit_2(poses, tmp_path, capsys, monkeypatch):
+    """A BatchError (workers that died twice) is one line, and the finished rows are kept in --out."""
+    import kinik.batch
+
+    robot, Ts = poses
+    P = np.array([T.translation for T in Ts])
+    np.save(tmp_path / "p.npy", P)
+    real = kinik.batch.solve_many
+
+    def losing(arm, rows, **options):  # rows 5-14 lost, as _lost_error marks them
+        res = real(arm, rows, **options)
+        raise kinik.batch._lost_error(res, [(5, 15)], "BrokenProcessPool: a worker died")
+
+    monkeypatch.setattr(kinik.batch, "solve_many", losing)
+    out = tmp_path / "r.npz"
+    assert main(["solve", "kinova_j2n6s300", "--targets", str(tmp_path / "p.npy"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.splitlines()[-1]  # (after the bar)
+    assert err.startswith("kinik: error: solve_many lost 10 of 15 rows (rows 5-14)")
+    assert err.endswith(f"the 5 finished rows are in {out} (the others: success False)")
+    res = kinik.BatchResult.load(out)
+    assert res.success[:5].all() and not res.success[5:].any() and np.isnan(res.q[5:]).all()
+    for q, p in zip(res.q[:5], P):  # against Pinocchio's FK
+        assert np.linalg.norm(robot.fk(q).translation - p) < 1e-6
