@@ -22,6 +22,7 @@ __all__ = [
     "ConstraintError",
     "KernelError",
     "SeedTableError",
+    "BatchError",
 ]
 
 
@@ -84,3 +85,19 @@ class KernelError(KinikError):
 
 class SeedTableError(KinikError, ValueError):
     """A seed-table file (`kinik.seeds.SeedTable.load`, the disk cache) is not one kinik wrote, or not for this robot."""
+
+
+class BatchError(KinikError, RuntimeError):
+    """`solve_many` lost chunks of its targets: their worker died, and so did the one retry (or there was no
+    executor to retry on).
+
+    Attributes:
+        partial: a `kinik.BatchResult` of every row: the finished ones as solved, the lost ones success=False
+            with q and errors NaN and status `kinik.batch.LOST`.
+        lost: [(first, end), ...] the lost chunks' row ranges (end exclusive).
+        done: (N,) bool, the rows that were finished.
+    """
+
+    def __init__(self, message: str, *, partial=None, lost: Iterable[tuple[int, int]] = (), done=None):
+        super().__init__(message)
+        self.partial, self.lost, self.done = partial, list(lost), done

@@ -33,7 +33,7 @@ import tempfile
 import warnings
 import zipfile
 from pathlib import Path
-from typing import BinaryIO, Iterator
+from typing import TYPE_CHECKING, BinaryIO, Iterator
 
 import numba
 import numpy as np
@@ -44,7 +44,8 @@ from .errors import KernelError, SeedTableError
 from .kernel.chain import build_chain
 from .kernel.rules import UNIT_TOL
 from .kernel.samples import frame_samples
-from .robot import Robot
+if TYPE_CHECKING:  # (annotations only: robot imports this module for Robot.seed_table)
+    from .robot import Robot
 
 __all__ = ["SeedTable", "cache_dir", "default_table", "CACHED_TABLES"]
 

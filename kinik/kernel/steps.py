@@ -25,7 +25,7 @@ from .records import copy, fill
 from .linalg import cholesky, cholesky_solve, lstsq, make_positive_definite
 from .residual import local_axes, matrix_second_order, position_second_order, residual, value
 from .rules import (ARMIJO_C, FLAT_G2, GN_RCOND, GO_ON, LM, LM_MIN, LM_W, LOCAL_MIN, LS_FAILED, MAX_HALVINGS,
-                    MAX_STEP, MU_MARGIN, MU_MIN, NEWTON, NOT_FINITE, NR, POSE, POSITION, RHO_DOWN, RHO_MAX, RHO_MIN,
+                    MAX_STEP, MU_MARGIN, MU_MIN, NEWTON, NOT_FINITE, POSE, POSITION, RHO_DOWN, RHO_MAX, RHO_MIN,
                     RHO_UP, STALL, STALLED_C)
 from .rules import HAVE_LAM, MU, RHO, VIOL_BEST, VIOL_IT
 from .se3 import act_inv, pose_second_order
