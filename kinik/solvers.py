@@ -57,6 +57,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
+from ._compat import keyword_only
 from .checks import DEFAULT_MAX_ITER, MAX_COUNT, solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
@@ -86,25 +87,34 @@ SEED_RESTARTS, PATIENT_SEEDS = rules.SEED_RESTARTS, rules.PATIENT_SEEDS
 class IKResult:
     """What `solve` returns; a failed solve returns its best iterate, it does not raise.
 
-    Attributes:
+    The fields, in four groups (their order in the constructor is another, kept for compatibility):
+
+    The answer:
         q: the best configuration found (the robot's q, size nq; a new array, within the limits).
         success: the residual norm reached `tol` (with constraints: a KKT point, see `solve`).
-        iterations: iterations of the winning (returned) run.
-        iterations_total: iterations over every start.
-        error: residual norm |F(q)| at q (m for "position"; mixed m/rad otherwise).
-        position_error: |p(q) - p_target| (m), from the final FK.
-        orientation_error: angle of R(q)^T R_target (rad); 0.0 for a position target.
-        path: every iterate's q of the winning run, start included (k+1 x nq); empty (0 x nq)
-            unless record_path=True.
-        errors: residual norm of each iterate in `path`.
-        time: wall time of the whole solve (s).
-        method, residual: the names used.
         message: why it stopped: "converged", "max_iter", "stalled: ...", "line search failed", "timeout",
             "infeasible: ..." (constraints); a failure over several starts ends "(the best of N starts)".
-        starts: how many starts were tried (1 + restarts used).
-        multipliers: Lagrange multipliers at q (constraints only; else empty).
+
+    The errors at q:
+        error: the residual norm |F(q)| (m for "position"; mixed m and rad otherwise).
+        position_error: |p(q) - p_target| (m), from the final FK.
+        orientation_error: the angle of R(q)^T R_target (rad); 0.0 for a position target.
         constraint_violation: max |c_i(q)| (0.0 without constraints).
-        backend: "compiled" (the numba kernel) or "pinocchio", the implementation that ran.
+        multipliers: the Lagrange multipliers at q (constraints only; else empty).
+
+    The effort:
+        iterations: iterations of the winning (returned) run.
+        iterations_total: iterations over every start.
+        starts: how many starts were tried (1 + the restarts used).
+        time: the wall time of the whole solve (s).
+
+    The details:
+        path: every iterate's q of the winning run, the start included ((k + 1) x nq); empty (0 x nq)
+            unless ``record_path=True``.
+        errors: the residual norm of each iterate in `path`.
+        method: the method's name (one of `METHODS`).
+        residual: the residual's name ("position", "pose" or "matrix").
+        backend: "compiled" (the numba kernel) or "pinocchio": the implementation that ran.
     """
 
     q: np.ndarray
@@ -125,10 +135,20 @@ class IKResult:
     constraint_violation: float = 0.0
     backend: str = "pinocchio"
 
-    def __repr__(self) -> str:
-        return (f"IKResult(success={self.success}, error={self.error:.3g}, iterations={self.iterations}, "
-                f"starts={self.starts}, time={self.time * 1e3:.3g} ms, method={self.method!r}, "
-                f"backend={self.backend!r}, message={self.message!r})")
+    def __repr__(self) -> str:  # the four groups, one line each
+        q = np.array2string(np.asarray(self.q), separator=", ", threshold=12, max_line_width=10**6,
+                            formatter={"float_kind": lambda x: f"{x:.4g}"})
+        errors = (f"error={self.error:.3g}, position_error={self.position_error:.3g} m, "
+                  f"orientation_error={self.orientation_error:.3g} rad")
+        if self.constraint_violation or len(self.multipliers):
+            errors += f", constraint_violation={self.constraint_violation:.3g}, multipliers={len(self.multipliers)}"
+        return (f"IKResult(success={self.success}, message={self.message!r},\n"
+                f"         q={q},\n"
+                f"         {errors},\n"
+                f"         iterations={self.iterations} ({self.iterations_total} over {self.starts} start"
+                f"{'s' if self.starts != 1 else ''}), time={self.time * 1e3:.3g} ms,\n"
+                f"         method={self.method!r}, residual={self.residual!r}, backend={self.backend!r}, "
+                f"path={len(self.path)} iterates)")
 
 
 @dataclass(slots=True)
@@ -144,10 +164,13 @@ class _Run:
     violation: float = 0.0
 
 
+@keyword_only("method", "residual", "tol", "max_iter", "restarts", "timeout", "rng", "frame", "constraints", "locked",
+              "locking", "record_path", "backend")  # (positional until 0.1: deprecated)
 def solve(
     robot: Robot,
     target,
     q0: Sequence[float] | np.ndarray | None = None,
+    *,
     method: str = "levenberg-marquardt",
     residual: str | Residual | None = None,
     tol: float = 1e-6,
