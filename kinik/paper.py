@@ -117,7 +117,7 @@ def track_line(c: float, broken: Mapping[str, float] | None = None, steps: int =
     if broken:
         robot = robot.lock(dict(broken))
         q0 = robot.reduce(Q0)
-    return trajectory.line(robot, q0, TARGET, steps=steps, constraints=[Plane(normal=(0.0, 1.0, 0.0), offset=c)])
+    return trajectory.line(robot, TARGET, q0, steps=steps, constraints=[Plane(normal=(0.0, 1.0, 0.0), offset=c)])
 
 
 def table(runs: Sequence[PaperRun]) -> str:

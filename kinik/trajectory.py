@@ -1,6 +1,6 @@
 """Trajectories: the end effector along a straight Cartesian line, or a straight line in joint space.
 
-    traj = kinik.trajectory.line(robot, q0, (-0.2, 0.6, 0.4), steps=50, constraints=[plane])
+    traj = kinik.trajectory.line(robot, (-0.2, 0.6, 0.4), q0, steps=50, constraints=[plane])
     traj.q, traj.positions, traj.success, traj.failed     # (51 x nq), (51 x 3), bool, indices
     jt = kinik.trajectory.joint(robot, q0, traj.q[-1], steps=50)   # for comparison
 
@@ -25,6 +25,7 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
+from ._compat import keyword_only, warn_deprecated
 from .constraints import Plane, bind_constraints
 from .errors import InvalidInputError
 from .residuals import as_target
@@ -118,10 +119,12 @@ def _project(cons_raw, p: np.ndarray, frame_name: str, robot: Robot) -> np.ndarr
     return p - np.linalg.pinv(N, rcond=1e-10) @ (N @ p - d)
 
 
+@keyword_only("steps", "constraints", "method", "residual", "tol", "frame", "max_joint_step", "refine", "max_iter")
 def line(
     robot: Robot,
-    q0: Sequence[float] | np.ndarray,
     target,
+    q0: Sequence[float] | np.ndarray,
+    *,
     steps: int = 50,
     constraints: Sequence | None = None,
     method: str = "gauss-newton",
@@ -136,8 +139,8 @@ def line(
 
     Args:
         robot: the robot.
-        q0: the start configuration (waypoint 0).
         target: the line's end: a position (3-vector, m) or a pose (SE3 / 4x4).
+        q0: the start configuration (waypoint 0).
         steps: the number of segments: steps + 1 waypoints, the start included.
         constraints: equality constraints every waypoint must obey (`kinik.Plane`, ...). The line
             ends at the target's projection onto them: the orthogonal one when they are all Planes
@@ -151,7 +154,15 @@ def line(
         refine: how many times a failed or jumping waypoint is retried with halved sub-steps.
 
     Returns a `Trajectory`; it never raises for an unreachable waypoint (see `failed`).
+
+    The order before kinik 0.2, ``line(robot, q0, target)``, still works for one release with a
+    DeprecationWarning: it is recognised when the second argument is a q (size nq) and the third a pose or
+    a 3-vector (a robot with nq = 3 given two 3-vectors is read in the new order).
     """
+    if _old_order(robot, target, q0):
+        warn_deprecated("trajectory.line(robot, q0, target): the order is line(robot, target, q0) now, as in "
+                        "kinik.solve; write line(robot, target, q0=q0)", stacklevel=4)
+        target, q0 = q0, target
     steps = _check_steps(steps)
     q0 = robot.check_q(q0, "q0")
     target = as_target(target)
@@ -212,6 +223,25 @@ def line(
     return _trajectory(robot, np.array(qs), np.array(targets), np.array(ok), cons, messages, results, fid, "line")
 
 
+def _old_order(robot: Robot, target, q0) -> bool:
+    """line(robot, q0, target), the order before kinik 0.2: a q where the target goes, a target where q0 goes."""
+    if not isinstance(robot, Robot):
+        return False
+    a, b = _shape(target), _shape(q0)
+    if a != (robot.nq,) or b is None:
+        return False
+    return b == (4, 4) or (b == (3,) and robot.nq != 3)
+
+
+def _shape(x) -> tuple | None:
+    if isinstance(x, pin.SE3):
+        return (4, 4)
+    try:
+        return np.shape(x)
+    except (TypeError, ValueError):  # (ragged nested sequences)
+        return None
+
+
 def _pose_or_point(T: pin.SE3, p: np.ndarray, pose: bool):
     return pin.SE3(T) if pose else np.array(p, dtype=float)
 
@@ -259,10 +289,12 @@ def _trajectory(robot, qs, targets, ok, cons, messages, results, fid, kind) -> T
                       frame=robot.frame_name(fid), kind=kind)
 
 
+@keyword_only("steps", "constraints", "frame")
 def joint(
     robot: Robot,
     q_start: Sequence[float] | np.ndarray,
     q_end: Sequence[float] | np.ndarray,
+    *,
     steps: int = 50,
     constraints: Sequence | None = None,
     frame: str | int | None = None,

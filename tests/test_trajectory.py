@@ -33,7 +33,7 @@ def on_segment(points, a, b):
 @pytest.mark.parametrize("method", ["gauss-newton", "newton", "levenberg-marquardt"])
 def test_papers_line_on_the_plane(robot, c, method):
     plane = Plane(normal=(0, 1, 0), offset=c)
-    traj = kinik.trajectory.line(robot, Q0, TARGET, steps=50, constraints=[plane], method=method)
+    traj = kinik.trajectory.line(robot, TARGET, Q0, steps=50, constraints=[plane], method=method)
     assert traj.q.shape == (51, 6) and traj.positions.shape == (51, 3) and traj.steps == 50
     assert np.array_equal(traj.q[0], Q0)  # the start is waypoint 0
     assert traj.success and traj.failed.size == 0, traj.messages
@@ -54,7 +54,7 @@ def test_papers_line_on_the_plane(robot, c, method):
 
 
 def test_line_without_constraints_ends_at_the_target(robot):
-    traj = kinik.trajectory.line(robot, Q0, TARGET, steps=20)
+    traj = kinik.trajectory.line(robot, TARGET, Q0, steps=20)
     assert traj.success and len(traj) == 21
     assert np.allclose(traj.positions[-1], TARGET, atol=1e-6)
     assert on_segment(traj.positions, robot.fk(Q0).translation, TARGET).max() < 1e-6
@@ -63,7 +63,7 @@ def test_line_without_constraints_ends_at_the_target(robot):
 
 def test_joint_space_interpolation_leaves_the_plane_where_the_line_does_not(robot, c):
     plane = Coordinate("y", c)
-    line = kinik.trajectory.line(robot, Q0, TARGET, steps=30, constraints=[plane])
+    line = kinik.trajectory.line(robot, TARGET, Q0, steps=30, constraints=[plane])
     joint = kinik.trajectory.joint(robot, Q0, line.q[-1], steps=30, constraints=[plane])
     assert joint.kind == "joint" and joint.q.shape == (31, 6)
     assert np.allclose(joint.q[0], Q0) and np.allclose(joint.q[-1], line.q[-1])
@@ -75,7 +75,7 @@ def test_joint_space_interpolation_leaves_the_plane_where_the_line_does_not(robo
 
 
 def test_unreachable_end_is_reported_not_raised(robot):
-    traj = kinik.trajectory.line(robot, Q0, (-0.2, 2.5, 0.4), steps=10)  # 2.5 m away: beyond reach
+    traj = kinik.trajectory.line(robot, (-0.2, 2.5, 0.4), Q0, steps=10)  # 2.5 m away: beyond reach
     assert not traj.success
     assert traj.failed.size > 0 and traj.failed[-1] == 10
     assert 0 not in traj.failed
@@ -85,14 +85,14 @@ def test_unreachable_end_is_reported_not_raised(robot):
 
 
 def test_plane_out_of_reach_fails_every_waypoint_but_the_start_it_cannot_project(robot):
-    traj = kinik.trajectory.line(robot, Q0, TARGET, steps=5, constraints=[Coordinate("y", 2.0)])
+    traj = kinik.trajectory.line(robot, TARGET, Q0, steps=5, constraints=[Coordinate("y", 2.0)])
     assert not traj.success and 0 in traj.failed
     assert "infeasible" in traj.messages[0]
 
 
 def test_start_off_the_plane_is_projected_first(robot, c):
     plane = Coordinate("y", c + 0.1)
-    traj = kinik.trajectory.line(robot, Q0, TARGET, steps=20, constraints=[plane])
+    traj = kinik.trajectory.line(robot, TARGET, Q0, steps=20, constraints=[plane])
     assert traj.success, traj.messages
     assert traj.messages[0].startswith("start projected")
     assert traj.constraint_violation.max() < 1e-9
@@ -101,7 +101,7 @@ def test_start_off_the_plane_is_projected_first(robot, c):
 
 
 def test_a_jump_larger_than_allowed_is_a_failure(robot, c):
-    traj = kinik.trajectory.line(robot, Q0, TARGET, steps=10, constraints=[Coordinate("y", c)],
+    traj = kinik.trajectory.line(robot, TARGET, Q0, steps=10, constraints=[Coordinate("y", c)],
                                  max_joint_step=1e-3, refine=1)
     assert not traj.success
     assert any(m.startswith("jump") for m in traj.messages)
@@ -110,13 +110,13 @@ def test_a_jump_larger_than_allowed_is_a_failure(robot, c):
 
 def test_two_planes_and_a_general_constraint(robot, c):
     cons = [Coordinate("y", c), Plane(normal=(1, 0, 1), point=robot.fk(Q0).translation)]
-    traj = kinik.trajectory.line(robot, Q0, TARGET, steps=20, constraints=cons)
+    traj = kinik.trajectory.line(robot, TARGET, Q0, steps=20, constraints=cons)
     assert traj.success, traj.messages
     assert traj.constraint_violation.max() < 1e-9
     # a FunctionConstraint (the same plane y = c): the line's end comes from the constrained IK
     y = Coordinate("y", c).bind(robot)
     fun = FunctionConstraint(lambda q: y.value(q), lambda q: y.jacobian(q), size=1)
-    traj2 = kinik.trajectory.line(robot, Q0, TARGET, steps=20, constraints=[fun])
+    traj2 = kinik.trajectory.line(robot, TARGET, Q0, steps=20, constraints=[fun])
     assert traj2.success and traj2.constraint_violation.max() < 1e-9
     assert np.allclose(traj2.positions[-1], [-0.2, c, 0.4], atol=1e-6)
 
@@ -124,7 +124,7 @@ def test_two_planes_and_a_general_constraint(robot, c):
 def test_pose_line(robot):
     q1 = Q0 + np.array([0.2, -0.1, 0.15, 0.3, -0.2, 0.25])
     T1 = robot.fk(q1)
-    traj = kinik.trajectory.line(robot, Q0, T1, steps=10, method="levenberg-marquardt")
+    traj = kinik.trajectory.line(robot, T1, Q0, steps=10, method="levenberg-marquardt")
     assert traj.success, traj.messages
     T0 = robot.fk(Q0)
     for k, q in enumerate(traj.q):
@@ -137,13 +137,30 @@ def test_pose_line(robot):
 def test_bad_input(robot):
     for steps in (0, -3, 2.5, True):
         with pytest.raises(InvalidInputError, match="steps"):
-            kinik.trajectory.line(robot, Q0, TARGET, steps=steps)
+            kinik.trajectory.line(robot, TARGET, Q0, steps=steps)
         with pytest.raises(InvalidInputError, match="steps"):
             kinik.trajectory.joint(robot, Q0, Q0, steps=steps)
     with pytest.raises(InvalidInputError, match="q0"):
-        kinik.trajectory.line(robot, Q0[:5], TARGET)
+        kinik.trajectory.line(robot, TARGET, Q0[:5])
     with pytest.raises(InvalidInputError, match="max_joint_step"):
-        kinik.trajectory.line(robot, Q0, TARGET, max_joint_step=-1)
+        kinik.trajectory.line(robot, TARGET, Q0, max_joint_step=-1)
     bad = FunctionConstraint(lambda q: np.zeros(3), lambda q: np.zeros((3, 6)), size=1)
     with pytest.raises(ConstraintError, match="must return 1 value"):
-        kinik.trajectory.line(robot, Q0, TARGET, constraints=[bad])
+        kinik.trajectory.line(robot, TARGET, Q0, constraints=[bad])
+
+
+def test_the_order_before_0_2_still_works_with_a_deprecation_warning(robot):
+    """line(robot, q0, target) was the order until kinik 0.1; it gives the same trajectory as
+    line(robot, target, q0) for one release, with a DeprecationWarning."""
+    new = kinik.trajectory.line(robot, TARGET, Q0, steps=5)
+    with pytest.warns(DeprecationWarning, match=r"line\(robot, target, q0\)"):
+        old = kinik.trajectory.line(robot, Q0, TARGET, steps=5)
+    np.testing.assert_array_equal(old.q, new.q)
+    pose = robot.fk(new.q[-1])
+    with pytest.warns(DeprecationWarning, match="order"):  # a pose target is recognised too
+        old_pose = kinik.trajectory.line(robot, Q0, pose, steps=3)
+    np.testing.assert_array_equal(old_pose.q, kinik.trajectory.line(robot, pose, q0=Q0, steps=3).q)
+    with pytest.warns(DeprecationWarning, match="passing steps by position"):  # the options, positional until 0.1
+        np.testing.assert_array_equal(kinik.trajectory.line(robot, TARGET, Q0, 5).q, new.q)
+    with pytest.warns(DeprecationWarning, match="passing steps by position"):
+        assert kinik.trajectory.joint(robot, Q0, new.q[-1], 5).steps == 5
