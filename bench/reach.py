@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 import kinik
-from kinik.reachability import POSITION_TOL, ReachabilityMap
+from kinik.reachmap import POSITION_TOL, ReachabilityMap
 
 START = np.array([0.0, 2.9, 1.3, 4.2, 1.4, 0.0])  # the papers' start posture (bench/ik.py's start too)
 RTB_TOL = 5e-13  # RTB's tol bounds E = 1/2 |e|^2: |e| < 1e-6 m

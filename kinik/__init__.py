@@ -26,7 +26,14 @@ from .solvers import IKResult, solve
 from .batch import BatchResult, solve_many
 from .constraints import Coordinate, FunctionConstraint, Plane
 from . import trajectory
-from .reachability import ReachabilityMap, reachability
+from .trajectory import Trajectory
+from .reachmap import ReachabilityMap, reachability
+from ._compat import moved_module
+
+# The layout: the top level holds what a user calls (functions, classes); a module is a namespace whose name
+# no function takes (kinik.trajectory.line, kinik.reachmap.reach_sphere). The module kinik.reachmap was
+# kinik.reachability until 0.1, a name its function kept: `from kinik.reachability import ...` still works.
+moved_module("kinik.reachability", "kinik.reachmap")
 
 __version__ = "0.1.0"
 
@@ -40,7 +47,9 @@ __all__ = [
     "Coordinate",
     "FunctionConstraint",
     "trajectory",
-    "reachability", "ReachabilityMap",
+    "Trajectory",
+    "reachability",
+    "ReachabilityMap",
     "IKResult",
     "make_residual",
     "load",

@@ -9,11 +9,14 @@
 from __future__ import annotations
 
 import functools
+import importlib
 import inspect
+import sys
+import types
 import warnings
 from typing import Callable, TypeVar
 
-__all__ = ["keyword_only", "warn_deprecated", "REMOVED_IN"]
+__all__ = ["keyword_only", "warn_deprecated", "moved_module", "REMOVED_IN"]
 
 #: the release that drops the deprecated spellings
 REMOVED_IN = "0.3"
@@ -64,3 +67,30 @@ def keyword_only(*was_positional: str) -> Callable[[F], F]:
         return wrapper  # type: ignore[return-value]
 
     return decorate
+
+
+class _MovedModule(types.ModuleType):
+    """A module that moved: every attribute is read from its new home, with a DeprecationWarning."""
+
+    def __init__(self, name: str, new: str):
+        super().__init__(name, f"Deprecated: the module {new} (named {name} until kinik 0.1).")
+        self._kinik_new = new
+
+    def __getattr__(self, attr: str):
+        if attr.startswith("__"):  # (probes by import machinery and tools: no warning)
+            raise AttributeError(attr)
+        value = getattr(importlib.import_module(self._kinik_new), attr)
+        warn_deprecated(f"the module {self.__name__} is {self._kinik_new} now; import {attr} from there")
+        return value
+
+    def __dir__(self):
+        return dir(importlib.import_module(self._kinik_new))
+
+
+def moved_module(old: str, new: str) -> None:
+    """Make `from <old> import name` read `name` from the module `new`, with a DeprecationWarning.
+
+    The stand-in is put in `sys.modules` only, so that the parent package's attribute of the same name (a
+    function, say) is not replaced by a module when it is imported.
+    """
+    sys.modules.setdefault(old, _MovedModule(old, new))

@@ -129,7 +129,7 @@ def _cmd_reach(args) -> int:
     from pathlib import Path
 
     from .loading import load
-    from .reachability import reachability
+    from .reachmap import reachability
 
     robot = load(args.robot)
     out = Path(args.out)
@@ -155,7 +155,7 @@ def _cmd_reach(args) -> int:
     fig.savefig(out / "reachability.png", dpi=110)
     files.append(out / "reachability.png")
     try:
-        from .reachability import save_reachability_html
+        from .reachmap import save_reachability_html
 
         files.append(save_reachability_html(robot, m, out / "reachability.html"))
     except ImportError as err:

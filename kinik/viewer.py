@@ -840,8 +840,8 @@ class Viewer:
         return name
 
     def show_reachability(self, m, **kwargs) -> str:
-        """Draw a `kinik.ReachabilityMap` as a point cloud coloured by its index (see kinik.reachability)."""
-        from .reachability import show_reachability
+        """Draw a `kinik.ReachabilityMap` as a point cloud coloured by its index (see kinik.reachmap)."""
+        from .reachmap import show_reachability
         return show_reachability(self, m, **kwargs)
 
     def show_grid(self, visible: bool = True) -> None:

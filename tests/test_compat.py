@@ -46,3 +46,19 @@ def test_too_many_or_repeated_arguments_are_type_errors():
 def test_only_keyword_only_parameters_can_be_listed():
     with pytest.raises(TypeError, match="'y' is not a keyword-only parameter"):
         keyword_only("y")(f.__wrapped__)
+
+
+def test_a_moved_module_reads_from_its_new_home_with_a_warning():
+    import sys
+
+    import kinik
+    import kinik.reachmap
+
+    with pytest.warns(DeprecationWarning, match="kinik.reachability is kinik.reachmap now") as seen:
+        from kinik.reachability import ReachabilityMap, reach_sphere
+    assert seen[0].filename == __file__
+    assert ReachabilityMap is kinik.reachmap.ReachabilityMap and reach_sphere is kinik.reachmap.reach_sphere
+    assert callable(kinik.reachability) and kinik.reachability is kinik.reachmap.reachability  # still the function
+    assert sys.modules["kinik.reachability"] is not kinik.reachmap
+    with pytest.raises(AttributeError):
+        sys.modules["kinik.reachability"].no_such_name

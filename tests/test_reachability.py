@@ -14,7 +14,7 @@ import pytest
 
 import kinik
 from kinik.errors import InvalidInputError
-from kinik.reachability import (ORIENTATION_TOL, POSITION_TOL, ReachabilityMap, _Checker, reach_sphere,
+from kinik.reachmap import (ORIENTATION_TOL, POSITION_TOL, ReachabilityMap, _Checker, reach_sphere,
                                 show_reachability, so3_grid)
 
 # the papers' arm (/work/shared/REFERENCE.md): D1..D6, e2 and the wrist's d4, d5, d6 (m)

@@ -26,8 +26,9 @@ connected joint box), so its boundary, where seed-table starts miss most, is rea
 The false negatives measured against exhaustive solvers are in bench/results/reach.md
 (`python -m bench.reach`).
 
-`kinik.reachability` is this function; the module is `sys.modules["kinik.reachability"]` (`from
-kinik.reachability import ...` works as usual; `import kinik.reachability as m` gives the function).
+This module is `kinik.reachmap`; `kinik.reachability` is its function `reachability` (the module was
+named `kinik.reachability` until kinik 0.1: `from kinik.reachability import ...` still works for one
+release, with a DeprecationWarning).
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
+from ._compat import keyword_only
 from .errors import InvalidInputError
 from .robot import Robot
 
@@ -317,11 +319,12 @@ class ReachabilityMap:
 
 
 # ----------------------------------------------------------------------------- computing it
+@keyword_only("resolution", "orientations")
 def reachability(
     robot: Robot,
+    *,
     resolution: float = 0.05,
     orientations: int = 0,
-    *,
     bounds: Sequence[Sequence[float]] | np.ndarray | None = None,
     frame: str | int | None = None,
     locked: Mapping[str | int, float] | None = None,
