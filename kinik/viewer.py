@@ -55,6 +55,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
+from ._compat import keyword_only
 from .errors import InvalidInputError, KinikError, UnknownNameError
 from .robot import Robot
 
@@ -697,9 +698,11 @@ class Viewer:
         if self._viz is not None:
             self._call(self._viz.display, self.q)
 
+    @keyword_only("name", "color", "size")
     def show_target(
         self,
         target: Any,
+        *,
         name: str = "target",
         color: int | str | Sequence[float] = "red",
         size: float = 0.1,
@@ -739,9 +742,11 @@ class Viewer:
         self._reframe()
         return name
 
+    @keyword_only("color", "name", "dots", "width", "dot_size")
     def show_path(
         self,
         points: Any,
+        *,
         color: int | str | Sequence[float] = "blue",
         name: str | None = None,
         dots: bool = False,
@@ -781,10 +786,12 @@ class Viewer:
         self._reframe()
         return name
 
+    @keyword_only("center", "size", "color", "opacity", "name")
     def show_plane(
         self,
         normal: Sequence[float],
         offset: float,
+        *,
         center: Sequence[float] | None = None,
         size: float = 1.2,
         color: int | str | Sequence[float] = "gray",
@@ -817,7 +824,8 @@ class Viewer:
         self._reframe()
         return name
 
-    def show_points(self, points, colors, size: float = 0.01, name: str = "points") -> str:
+    @keyword_only("size", "name")
+    def show_points(self, points, colors, *, size: float = 0.01, name: str = "points") -> str:
         """A point cloud: points (N, 3) in m, colors (N, 3) RGB in [0, 1], each a square of edge `size` (m).
         Recorded with the scene (so `save_html` includes it) and framed by the default camera. Returns its name."""
         self._require_open()
@@ -858,10 +866,12 @@ class Viewer:
             self._call(self._vis[path].set_property, key, value)
 
     # ------------------------------------------------------------------ the camera
+    @keyword_only("view_from")
     def set_camera(
         self,
         position: Sequence[float] | None = None,
         target: Sequence[float] = (0.0, 0.0, 0.0),
+        *,
         view_from: Sequence[float] | None = None,
     ) -> None:
         """Put the camera at `position`, looking at (and orbiting about) `target` (world, m);
@@ -935,7 +945,8 @@ class Viewer:
             self._send_camera(self._vis, self._camera())
 
     # ------------------------------------------------------------------ motion
-    def ee_points(self, q_path: Any, frame: str | int | None = None) -> np.ndarray:
+    @keyword_only("frame")
+    def ee_points(self, q_path: Any, *, frame: str | int | None = None) -> np.ndarray:
         """Positions (m) of the end effector (or `frame`) along a path of configurations: (k, 3)."""
         return np.array([self.robot.position(q, frame) for q in self._as_q_path(q_path)])
 
@@ -958,7 +969,8 @@ class Viewer:
             self.robot.check_q(q, name=f"q_path[{i}]")
         return arr
 
-    def play(self, q_path: Any, dt: float = 0.05) -> None:
+    @keyword_only("dt")
+    def play(self, q_path: Any, *, dt: float = 0.05) -> None:
         """Show each configuration of a path in turn, dt seconds apart (0: as fast as possible).
 
         q_path: (k, nq) array, or an IKResult (its .path). The path is kept for
@@ -996,10 +1008,12 @@ class Viewer:
             self.close()
 
     # ------------------------------------------------------------------ export
+    @keyword_only("dt", "loop")
     def save_html(
         self,
         filename: str | os.PathLike,
         q_path: Any = None,
+        *,
         dt: float | None = None,
         loop: bool = False,
     ) -> Path:
@@ -1016,7 +1030,8 @@ class Viewer:
             raise InvalidInputError(f"cannot write filename {str(out)!r}: {err.strerror or err}") from None
         return out
 
-    def static_html(self, q_path: Any = None, dt: float | None = None, loop: bool = False) -> str:
+    @keyword_only("dt", "loop")
+    def static_html(self, q_path: Any = None, *, dt: float | None = None, loop: bool = False) -> str:
         """The scene as one self-contained HTML page (meshcat's JavaScript and the meshes inline,
         no server or network needed), playing a path of configurations.
 
@@ -1059,7 +1074,9 @@ class Viewer:
                 vis.window.zmq_socket.close(linger=0)
             server.stop()
 
-    def snapshot(self, q_path: Any = None, dt: float | None = None, loop: bool = False, height: int = 400) -> _Inline:
+    @keyword_only("dt", "loop", "height")
+    def snapshot(self, q_path: Any = None, *, dt: float | None = None, loop: bool = False,
+                 height: int = 400) -> _Inline:
         """The self-contained scene (`static_html`) in an iframe, for Jupyter: shown inline as a
         cell's last expression, it needs no server, so it stays in a saved notebook and plays offline.
         height: the iframe's height (pixels)."""
