@@ -874,9 +874,11 @@ def dh_to_urdf(table: DHTable) -> str:
     table's q.
 
     classic: joint i turns about z_{i-1}, so it moves an intermediate link
-    ``link_i_proximal`` (on the axis, at frame i-1's origin):
+    ``link_i_proximal`` (on the axis, at frame i-1's origin)::
+
         joint i origin Rz(theta_c), motion Rz(q) or Tz(q),
         fixed joint ``link_i_fixed``: link_i_proximal -> link_i, origin Tz(d_c) Tx(a) Rx(alpha),
+
     where revolute: theta_c = offset, d_c = d; prismatic: theta_c = theta, d_c = offset
     (Rz(q + offset) = Rz(offset) Rz(q); Tz commutes with Tz).
     modified: joint i turns about z_i: joint i goes straight from link_{i-1} to link_i with

@@ -106,10 +106,12 @@ def reach_sphere(robot: Robot, frame: str | int | None = None) -> tuple[np.ndarr
 def so3_grid(k: int) -> np.ndarray:
     """k rotation matrices (k, 3, 3) spread uniformly over SO(3), the same for the same k: a
     super-Fibonacci spiral (M. Alexa, "Super-Fibonacci Spirals: Fast, Low-Discrepancy Sampling of
-    SO(3)", CVPR 2022). Unit quaternions, s = i + 1/2, i = 0..k-1:
-    (sqrt(s/k) sin(2 pi s/phi), sqrt(s/k) cos(2 pi s/phi),
-     sqrt(1 - s/k) sin(2 pi s/psi), sqrt(1 - s/k) cos(2 pi s/psi)),
-    phi = sqrt(2), psi^4 = psi + 4 (psi = 1.5337...)."""
+    SO(3)", CVPR 2022). Unit quaternions, s = i + 1/2, i = 0..k-1::
+
+        (sqrt(s/k) sin(2 pi s/phi), sqrt(s/k) cos(2 pi s/phi),
+         sqrt(1 - s/k) sin(2 pi s/psi), sqrt(1 - s/k) cos(2 pi s/psi)),
+
+    with phi = sqrt(2), psi^4 = psi + 4 (psi = 1.5337...)."""
     if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)) or k < 0:
         raise InvalidInputError(f"orientations must be an integer >= 0 (the number of orientations K), got {k!r}")
     phi, psi = math.sqrt(2.0), 1.533751168755204288118041

@@ -759,6 +759,7 @@ class Viewer:
         width: the line's thickness (m), drawn as a tube; 0 draws a 1-pixel line
             (WebGL ignores line widths). dots: also draw a dot (dot_size, m) at each
             point, e.g. one per solver iterate.
+
         Returns its name (default "path0", "path1", ...); showing the same name again replaces it.
         """
         self._require_open()
