@@ -497,7 +497,7 @@ def test_omitted_names_default_to_joint_i():
 
 
 def test_omitted_revolute_limits_mean_a_free_joint_of_two_turns():
-    """No limits: revolute in [-2 pi, 2 pi] (one q entry per joint), documented in kinik.dh and the README."""
+    """No limits: revolute in [-2 pi, 2 pi] (one q entry per joint), documented in kinik.dh and docs/robots.md."""
     import kinik
     from kinik.dh import FREE_LIMITS
 
