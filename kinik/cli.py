@@ -372,7 +372,7 @@ def _cmd_view(args) -> int:
 def _cmd_reach(args) -> int:
     """The reachability map of a robot: reachability.npz, .png (slices) and .html (meshcat) in args.out."""
     from .loading import load
-    from .reachability import reachability
+    from .reachmap import reachability
 
     out = _check_output_dir(args.out, REACH_FILES, force=args.force)
     robot = load(args.robot)

@@ -54,6 +54,7 @@ from typing import Any, Sequence
 import numpy as np
 import pinocchio as pin
 
+from ._compat import keyword_only
 from .errors import InvalidInputError, KinikError, UnknownNameError
 from .robot import Robot
 
@@ -720,9 +721,11 @@ class Viewer:
         if self._viz is not None:
             self._call(self._viz.display, self.q)
 
+    @keyword_only("name", "color", "size")
     def show_target(
         self,
         target: Any,
+        *,
         name: str = "target",
         color: int | str | Sequence[float] = "red",
         size: float = 0.1,
@@ -762,9 +765,11 @@ class Viewer:
         self._reframe()
         return name
 
+    @keyword_only("color", "name", "dots", "width", "dot_size")
     def show_path(
         self,
         points: Any,
+        *,
         color: int | str | Sequence[float] = "blue",
         name: str | None = None,
         dots: bool = False,
@@ -777,6 +782,7 @@ class Viewer:
         width: the line's thickness (m), drawn as a tube; 0 draws a 1-pixel line
             (WebGL ignores line widths). dots: also draw a dot (dot_size, m) at each
             point, e.g. one per solver iterate.
+
         Returns its name (default "path0", "path1", ...); showing the same name again replaces it.
         """
         self._require_open()
@@ -804,10 +810,12 @@ class Viewer:
         self._reframe()
         return name
 
+    @keyword_only("center", "size", "color", "opacity", "name")
     def show_plane(
         self,
         normal: Sequence[float],
         offset: float,
+        *,
         center: Sequence[float] | None = None,
         size: float = 1.2,
         color: int | str | Sequence[float] = "gray",
@@ -840,7 +848,8 @@ class Viewer:
         self._reframe()
         return name
 
-    def show_points(self, points, colors, size: float = 0.01, name: str = "points") -> str:
+    @keyword_only("size", "name")
+    def show_points(self, points, colors, *, size: float = 0.01, name: str = "points") -> str:
         """A point cloud: points (N, 3) in m, colors (N, 3) RGB in [0, 1], each a square of edge `size` (m).
         Recorded with the scene (so `save_html` includes it) and framed by the default camera. Returns its name."""
         self._require_open()
@@ -871,7 +880,7 @@ class Viewer:
         includes it, and the default camera frames it. Returns its name (for `delete`)."""
         import matplotlib
 
-        from .reachability import ReachabilityMap  # (the viewer draws a map; the map knows no viewer)
+        from .reachmap import ReachabilityMap  # (the viewer draws a map; the map knows no viewer)
 
         if not isinstance(m, ReachabilityMap):
             raise InvalidInputError(f"m must be a kinik.ReachabilityMap, got {type(m).__name__}")
@@ -899,10 +908,12 @@ class Viewer:
             self._call(self._vis[path].set_property, key, value)
 
     # ------------------------------------------------------------------ the camera
+    @keyword_only("view_from")
     def set_camera(
         self,
         position: Sequence[float] | None = None,
         target: Sequence[float] = (0.0, 0.0, 0.0),
+        *,
         view_from: Sequence[float] | None = None,
     ) -> None:
         """Put the camera at `position`, looking at (and orbiting about) `target` (world, m);
@@ -976,7 +987,8 @@ class Viewer:
             self._send_camera(self._vis, self._camera())
 
     # ------------------------------------------------------------------ motion
-    def ee_points(self, q_path: Any, frame: str | int | None = None) -> np.ndarray:
+    @keyword_only("frame")
+    def ee_points(self, q_path: Any, *, frame: str | int | None = None) -> np.ndarray:
         """Positions (m) of the end effector (or `frame`) along a path of configurations: (k, 3)."""
         return np.array([self.robot.position(q, frame) for q in self._as_q_path(q_path)])
 
@@ -999,7 +1011,8 @@ class Viewer:
             self.robot.check_q(q, name=f"q_path[{i}]")
         return arr
 
-    def play(self, q_path: Any, dt: float = 0.05) -> None:
+    @keyword_only("dt")
+    def play(self, q_path: Any, *, dt: float = 0.05) -> None:
         """Show each configuration of a path in turn, dt seconds apart (0: as fast as possible).
 
         q_path: (k, nq) array, or an IKResult (its .path). The path is kept for
@@ -1037,10 +1050,12 @@ class Viewer:
             self.close()
 
     # ------------------------------------------------------------------ export
+    @keyword_only("dt", "loop")
     def save_html(
         self,
         filename: str | os.PathLike,
         q_path: Any = None,
+        *,
         dt: float | None = None,
         loop: bool = False,
     ) -> Path:
@@ -1057,7 +1072,8 @@ class Viewer:
             raise InvalidInputError(f"cannot write filename {str(out)!r}: {err.strerror or err}") from None
         return out
 
-    def static_html(self, q_path: Any = None, dt: float | None = None, loop: bool = False) -> str:
+    @keyword_only("dt", "loop")
+    def static_html(self, q_path: Any = None, *, dt: float | None = None, loop: bool = False) -> str:
         """The scene as one self-contained HTML page (meshcat's JavaScript and the meshes inline,
         no server or network needed), playing a path of configurations.
 
@@ -1100,7 +1116,9 @@ class Viewer:
                 vis.window.zmq_socket.close(linger=0)
             server.stop()
 
-    def snapshot(self, q_path: Any = None, dt: float | None = None, loop: bool = False, height: int = 400) -> _Inline:
+    @keyword_only("dt", "loop", "height")
+    def snapshot(self, q_path: Any = None, *, dt: float | None = None, loop: bool = False,
+                 height: int = 400) -> _Inline:
         """The self-contained scene (`static_html`) in an iframe, for Jupyter: shown inline as a
         cell's last expression, it needs no server, so it stays in a saved notebook and plays offline.
         height: the iframe's height (pixels)."""

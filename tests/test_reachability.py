@@ -15,8 +15,8 @@ import pytest
 
 import kinik
 from kinik.errors import InvalidInputError
-from kinik.reachability import (ORIENTATION_TOL, POSITION_TOL, ReachabilityMap, _Checker, reach_sphere,
-                                show_reachability, so3_grid)  # (show_reachability: deprecated)
+from kinik.reachmap import (ORIENTATION_TOL, POSITION_TOL, ReachabilityMap, _Checker, reach_sphere,
+                           show_reachability, so3_grid)  # (show_reachability: deprecated)
 
 # the papers' arm (/work/shared/REFERENCE.md): D1..D6, e2 and the wrist's d4, d5, d6 (m)
 D1, D2, E2 = 0.2755, 0.4100, 0.0098
