@@ -529,7 +529,20 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("robots", help="list the robot names `kinik.load` knows")
     p.set_defaults(func=_cmd_robots)
+
+    p = sub.add_parser("compile", help="compile every IK kernel now (once per machine; for images and CI)")
+    p.set_defaults(func=_cmd_compile)
     return parser
+
+
+def _cmd_compile(args) -> int:
+    """Compile (or load from numba's cache) every kernel entry, printing each one's time."""
+    from .compiled import compile_kernels
+
+    t = time.perf_counter()
+    compile_kernels(report=lambda what, seconds: print(f"{what}: {seconds:.1f} s", flush=True))
+    print(f"every kernel ready in {time.perf_counter() - t:.1f} s (cached by numba: later processes load them)")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -96,19 +96,27 @@ class KernelArm:
         (finite, unit (cos, sin) pairs: else InvalidInputError) and projected into the limits; planes:
         (m, 4); residual, method: kernel codes. Every array must be a writable C-contiguous float64 numpy
         array (kinik.solvers.solve makes them so): the kernel is called without numba's type checks.
-        Returns (q, result, multipliers, path, errors, timed_out): result is rules.RESULT's tuple."""
+        Returns (q, result, multipliers, path, errors, timed_out, setup): result is rules.RESULT's tuple,
+        setup the seconds spent compiling the kernel or building the seed table (0.0 after a first solve)."""
         seeded = q0 is None
         m = planes.shape[0]
-        table = (self._table if self._table is not None else self.table()) if seeded else self._no_table
         entry = ENTRIES["constrained" if m else method]
-        call = self._calls.get(entry) or self.call(entry)
+        call = self._calls.get(entry)
+        setup = 0.0
+        if call is None or (seeded and self._table is None):  # a first solve: compile, build the seed table
+            t = time.perf_counter()
+            call = self.call(entry)
+            if seeded:
+                self.table()
+            setup = time.perf_counter() - t
+        table = self._table if seeded else self._no_table
         problem = records.Problem(target, planes, self._no_q0 if seeded else q0)
         rows = max_iter + 1 if record else 0
         out = records.Out(np.empty(self.nq), np.zeros(m) if m else self._no_lam, np.zeros(N_INFO),
                           np.zeros((rows, self.nq)) if record else self._no_path, np.zeros(rows))
         per_call = restarts + 1 if timeout is None else 1  # (with a timeout: the clock between starts)
         per_call = max(1, min(per_call, SLICE_ITERATIONS // max(max_iter, 1)))
-        deadline = None if timeout is None else time.perf_counter() + timeout
+        deadline = None if timeout is None else time.perf_counter() + timeout  # (after the setup)
         first, timed_out = 0, False
         while True:  # (one call for a usual solve; Ctrl-C and the clock are seen between calls)
             last = min(first + per_call, restarts + 1)
@@ -129,9 +137,9 @@ class KernelArm:
                                         "with robot.q_from_angles(angles) where the robot has continuous joints")
             raise transform_error(-result[0], target, "target")
         if not record:
-            return out.q, result, out.lam, self._no_path, out.errors, timed_out
+            return out.q, result, out.lam, self._no_path, out.errors, timed_out, setup
         n = result[_PATH_INDEX]
-        return out.q, result, out.lam, out.path[:n].copy(), out.errors[:n].copy(), timed_out
+        return out.q, result, out.lam, out.path[:n].copy(), out.errors[:n].copy(), timed_out, setup
 
     def samples(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(H, log manipulability) of the configurations Q (n x nq): see kernel.samples.frame_samples."""

@@ -106,7 +106,9 @@ class IKResult:
         iterations: iterations of the winning (returned) run.
         iterations_total: iterations over every start.
         starts: how many starts were tried (1 + the restarts used).
-        time: the wall time of the whole solve (s).
+        time: the solve's own wall time (s): not the one-off setup of a robot's first solves (setup_time).
+        setup_time: the part of the call spent building what later solves reuse (s): compiling a kernel,
+            or reading or building the seed table; 0.0 once they exist.
 
     The details:
         path: every iterate's q of the winning run, the start included ((k + 1) x nq); empty (0 x nq)
@@ -134,6 +136,7 @@ class IKResult:
     multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0))
     constraint_violation: float = 0.0
     backend: str = "pinocchio"
+    setup_time: float = 0.0
 
     def __repr__(self) -> str:  # the four groups, one line each
         q = np.array2string(np.asarray(self.q), separator=", ", threshold=12, max_line_width=10**6,
@@ -279,7 +282,7 @@ def solve(
                         backend=backend, **opts)
             res.q = arm.expand(res.q)
             res.path = np.array([arm.expand(q) for q in res.path]) if len(res.path) else np.zeros((0, robot.nq))
-            res.time = time.perf_counter() - start_time
+            res.time = time.perf_counter() - start_time - res.setup_time
             return res
         if backend == "compiled":
             raise KernelError(f"locking={locking!r} runs on the Pinocchio path only (the kernel locks joints by "
@@ -387,7 +390,7 @@ def locked_arm(robot: Robot, locked: Mapping) -> Robot:
 def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method, residual, tol, max_iter, restarts,
                     timeout, rng, record_path) -> IKResult:
     pose = kind == "pose"
-    q, result, multipliers, path, errors, timed_out = compiled.solve(
+    q, result, multipliers, path, errors, timed_out, setup = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
         max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout)
     # (see kinik.kernel.rules.RESULT)
@@ -397,7 +400,8 @@ def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method
         message = _message(message, patience, violation, timed_out, starts, converged)
     return IKResult(  # (positional: cheaper than keywords)
         q, converged, iterations, total, error, position_error, orientation_error, path, errors,
-        time.perf_counter() - start_time, method, residual, message, starts, multipliers, violation, "compiled")
+        time.perf_counter() - start_time - setup, method, residual, message, starts, multipliers, violation, "compiled",
+        setup)
 
 
 def _point(p: np.ndarray) -> np.ndarray:
@@ -445,6 +449,7 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
     target = pin.SE3(T) if kind == "pose" else T
     seeded = q0 is None  # no guess: start from the seed table's best sample
     seeds, fixed = None, None
+    setup_start = time.perf_counter()  # (a first seeded solve reads or builds the seed table: setup_time)
     if arm is not None:  # "overwrite" or "zero-column": the full model, the locked entries held
         if seeded:
             seeds = arm.seed_table(robot.frame_name(frame))
@@ -455,6 +460,7 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
     elif seeded:
         seeds = robot.seed_table(frame)
         q0 = seeds.nearest(target)
+    setup = time.perf_counter() - setup_start if seeded else 0.0
     res = make_residual(robot, target, residual, frame)  # this call's own workspace
     if method == "newton" and type(res).second_order is Residual.second_order:
         raise InvalidInputError(f"method 'newton' needs exact second derivatives, which the {res.name!r} "
@@ -496,7 +502,9 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
 
     if not best.converged and starts > 1:
         best.message = f"{best.message.split(';')[0]} (the best of {starts} starts)"
-    return _result(robot, res, target, best, total, starts, method, time.perf_counter() - start_time)
+    result = _result(robot, res, target, best, total, starts, method, time.perf_counter() - start_time - setup)
+    result.setup_time = setup
+    return result
 
 
 def _result(robot, res: Residual, target, run: _Run, total, starts, method, elapsed) -> IKResult:

@@ -18,8 +18,8 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
 
+from .jit import kernel_jit
 from .loop import solve
 from .records import Options, Out, Problem, copy
 from .starts import row_seed
@@ -34,7 +34,7 @@ Solved = namedtuple("Solved", "q info")
 
 
 # (inlined into each entry, as loop.solve is: the step rule reaches run_start by one call)
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def solve_rows(arm, table, batch, options, solved, step):
     """Starts options.first_start ... last_start - 1 of each row in batch.rows, with the step rule `step`."""
     nq = solved.q.shape[1]
@@ -62,25 +62,25 @@ def solve_rows(arm, table, batch, options, solved, step):
 
 
 # (step rules named through their module, as in kernel.loop's entries: so numba caches these)
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def rows_lm(arm, table, batch, options, solved):
     """`solve_rows` with Levenberg-Marquardt steps."""
     solve_rows(arm, table, batch, options, solved, steps.lm_step)
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def rows_gn(arm, table, batch, options, solved):
     """`solve_rows` with Gauss-Newton steps."""
     solve_rows(arm, table, batch, options, solved, steps.gn_step)
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def rows_newton(arm, table, batch, options, solved):
     """`solve_rows` with exact Newton steps."""
     solve_rows(arm, table, batch, options, solved, steps.newton_step)
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def rows_nr(arm, table, batch, options, solved):
     """`solve_rows` with Newton-Raphson steps."""
     solve_rows(arm, table, batch, options, solved, steps.nr_step)
@@ -90,7 +90,7 @@ def rows_nr(arm, table, batch, options, solved):
 ROW_ENTRIES = {0: rows_lm, 1: rows_gn, 2: rows_newton, 3: rows_nr}
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def check_poses(A, out):
     """out[i] = A[i] with its rotation made orthonormal, for each 4x4 row; returns (first bad row, its
     code) with the codes of targets.rigid_transform (1 NaN/inf, 2 last row, 3 not a rotation), or (-1, 0)."""

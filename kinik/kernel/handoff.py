@@ -19,8 +19,10 @@ One thread alone never spins (its own entry cleared the baton). kernel.loop's en
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, types
+from numba import types
 from numba.core.extending import intrinsic
+
+from .jit import kernel_jit
 
 __all__ = ["BATON", "SPIN", "enter", "leave"]
 
@@ -58,13 +60,13 @@ def _load(typingctx, array, index):
     return sig, codegen
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def enter(baton):
     """A thread has released the GIL: no kinik thread is known to hold it."""
     _exchange(baton, 0, 0)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def leave(baton, spin):
     """Before taking the GIL back: while another thread that left a kernel call runs Python, wait (at most
     `spin` loads, and only if no other thread is waiting so) for it to enter its next kernel call."""

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from .jit import kernel_jit
+
 
 __all__ = ["REVOLUTE", "PRISMATIC", "CONTINUOUS", "forward", "jacobian", "hessian", "integrate", "project",
            "on_a_limit", "pushed_out"]
@@ -27,7 +28,7 @@ REVOLUTE, PRISMATIC, CONTINUOUS = 0, 1, 2
 _WORLD = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # the world's pose, a 3x4 12-tuple
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def _joint_frame(P, placement, k):
     """A = P X_k as a 12-tuple (3x4, row-major): joint k's frame at q = 0 from its parent's pose P.
     (Poses are kept in scalars, not arrays: the chain product then stays in registers.)"""
@@ -43,7 +44,7 @@ def _joint_frame(P, placement, k):
             p20 * x02 + p21 * x12 + p22 * x22, p20 * x03 + p21 * x13 + p22 * x23 + p23)
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def _rotated(A, ax, ay, az, c, s):
     """A [R, 0]: the pose A turned about its unit axis a by the angle of cosine c, sine s;
     Rodrigues: R = c I + s [a]x + (1 - c) a a^T."""
@@ -57,7 +58,7 @@ def _rotated(A, ax, ay, az, c, s):
             a20 * r00 + a21 * r10 + a22 * r20, a20 * r01 + a21 * r11 + a22 * r21, a20 * r02 + a21 * r12 + a22 * r22, a23)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def forward(arm, q, cs, zo, T):
     """T (4x4) = the frame's pose at q: T = prod_k placement_k M_k(q) tool over the joints on the path.
 
@@ -103,7 +104,7 @@ def forward(arm, q, cs, zo, T):
     T[3, 3] = 1.0
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def jacobian(arm, T, zo, local, J):
     """The frame Jacobian J (6 x nv, rows [v; w]) at the q of the last `forward` (T, zo).
 
@@ -133,7 +134,7 @@ def jacobian(arm, T, zo, local, J):
             J[3, col], J[4, col], J[5, col] = wx, wy, wz
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def hessian(arm, T, J_lwa, local, H):
     """The kinematic Hessian H (6 x nv x nv), H[:, j, k] = d(column j of J)/dq_k, from J_lwa = [v; w] alone.
 
@@ -180,7 +181,7 @@ def hessian(arm, T, J_lwa, local, H):
                 H[3, cj, ck], H[4, cj, ck], H[5, cj, ck] = hwx, hwy, hwz
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def integrate(arm, q, dq, out):
     """out = pinocchio.integrate(model, q, dq) (out may be q): revolute and prismatic q + dq (rad, m);
     continuous (c, s) turned by dq then scaled by (3 - |.|^2) / 2, as Pinocchio does."""
@@ -196,7 +197,7 @@ def integrate(arm, q, dq, out):
             out[i] = q[i] + dq[v]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def project(arm, q):
     """Clip q in place to [lower, upper]; True if some entry is on or beyond a limit. (A continuous joint's
     (cos, sin) entries have limits +-1.01 or +-inf, which a unit pair never reaches.)"""
@@ -211,7 +212,7 @@ def project(arm, q):
     return hit
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def on_a_limit(arm, q):
     """Whether some entry of q is on (or beyond) its limit."""
     for k in range(q.shape[0]):
@@ -220,7 +221,7 @@ def on_a_limit(arm, q):
     return False
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def pushed_out(arm, q, dq, mask):
     """mask[v] = True for the joints on a limit that the step dq pushes outward (the joints whose q is a
     plain coordinate: arm.vq, arm.vv); returns whether there is one."""

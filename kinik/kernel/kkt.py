@@ -20,8 +20,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from .jit import kernel_jit
 from .linalg import lstsq, psd_solve, svd_full_v
 from .rules import (CONTRADICTORY, CTOL, KKT_CAP, KKT_POINT, KKT_REG, LM, LM_MIN, LM_W, MAX_STEP, NEWTON,
                     OUT_OF_REACH, PAPER_EPS)
@@ -42,7 +42,7 @@ RANK = 6  # rank of A over the free joints
 INFO_SIZE = 7
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def multiplier_estimate(A, g, out) -> None:
     """out = argmin_lambda |g + A^T lambda| = -(A^T)^+ g (rcond 1e-10), A m x nv, out m:
     kinik.solvers._multiplier_estimate."""
@@ -56,7 +56,7 @@ def multiplier_estimate(A, g, out) -> None:
         out[i] = -out[i]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def kkt_correction(corr, c_new, out) -> None:
     """out = corr c_new: the second-order correction -A_f^+ c_new (nv) of the last kkt_step
     (corr = its out_corr, nv x m)."""
@@ -68,7 +68,7 @@ def kkt_correction(corr, c_new, out) -> None:
         out[i] = t
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _norm(x) -> float:
     t = 0.0
     for i in range(x.size):
@@ -76,7 +76,7 @@ def _norm(x) -> float:
     return math.sqrt(t)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def kkt_step(arm, ws, method, rho) -> None:
     """One KKT step at ws.q: kinik.solvers._kkt_step.
 
@@ -287,7 +287,7 @@ def kkt_step(arm, ws, method, rho) -> None:
     out_info[RANK] = rank
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def kkt_stop(info, tol):
     """The termination test of solvers._kkt_stop: a message code, or -1 to go on. A KKT point: the violation
     below min(tol, CTOL), |grad L| < tol and the paper's step 2.3 (decrease < PAPER_EPS tol); infeasible:

@@ -1,6 +1,6 @@
 """Small dense linear algebra in numba, and the unconstrained step of kinik.solvers.
 
-Every function is ``@njit(cache=True, nogil=True, error_model="numpy")`` on float64 arrays of a few rows and
+Every function is ``@kernel_jit(nogil=True, error_model="numpy")`` on float64 arrays of a few rows and
 columns (nv <= 12, residual rows <= 12): Cholesky, a cyclic Jacobi eigensolver, a
 one-sided (Hestenes) Jacobi SVD and the minimum-norm least squares built on it. No
 np.linalg (numba's needs scipy). Results agree with numpy's to rounding (the tests
@@ -19,8 +19,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from .jit import kernel_jit
 from .rules import PD_FLOOR
 
 __all__ = [
@@ -36,7 +36,7 @@ _TINY_NORM = 1e-150  # a column this short is zero (its squared norm would under
 # --------------------------------------------------------------------------- Cholesky
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def cholesky(M, L) -> bool:
     """L lower triangular with L L^T = M (n x n, lower triangle of M read). False when a pivot
     M_jj - sum_k L_jk^2 is not > 0 (M not positive definite, as Eigen's LLT info()); L is then partial."""
@@ -59,7 +59,7 @@ def cholesky(M, L) -> bool:
     return True
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def cholesky_solve(L, b, out) -> None:
     """out = (L L^T)^-1 b: forward then back substitution (out may be b itself)."""
     n = L.shape[0]
@@ -75,7 +75,7 @@ def cholesky_solve(L, b, out) -> None:
         out[i] = t / L[i, i]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def spd_solve(M, b, out) -> bool:
     """out = M^-1 b for M symmetric positive definite (lower triangle read), by Cholesky.
     False (out untouched) when M is not positive definite."""
@@ -87,7 +87,7 @@ def spd_solve(M, b, out) -> bool:
     return True
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def sym_eig(M, w, V) -> None:
     """M = V diag(w) V^T for M symmetric (n x n, lower triangle read): cyclic Jacobi.
 
@@ -148,7 +148,7 @@ def sym_eig(M, w, V) -> None:
 # --------------------------------------------------------------------------- SVD
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _hestenes(B, R, skip_zero=False) -> None:
     """One-sided Jacobi: B (p x k, p >= k) <- B R with R (k x k, from I) orthogonal, until B's
     columns are orthogonal (|b_i.b_j| <= p eps |b_i| |b_j|). Then B = U diag(|b_j|) and B_in = U S R^T."""
@@ -205,7 +205,7 @@ def _hestenes(B, R, skip_zero=False) -> None:
             break
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _complete_basis(Q, r) -> None:
     """Overwrite Q's columns r.. (Q p x c, c <= p) with an orthonormal basis of the complement of
     its first r columns (orthonormal): columns r.. of the Householder QR's Q of Q[:, :r]."""
@@ -247,7 +247,7 @@ def _complete_basis(Q, r) -> None:
                 Q[i, col] -= t * H[i, j]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _copy_or_transpose(A, transpose):
     """A C-contiguous copy of A, or of A^T."""
     m, n = A.shape
@@ -264,7 +264,7 @@ def _copy_or_transpose(A, transpose):
     return B
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def svd_full_v(A, U, s, V) -> None:
     """A = U diag(s) V[:, :k]^T (A m x n, k = min(m, n)): U m x k, s descending (k), V n x n, its
     columns k.. an orthonormal basis of the rest of R^n (so V[:, r:] spans the null space of a
@@ -305,7 +305,7 @@ def svd_full_v(A, U, s, V) -> None:
         _complete_basis(V, nonzero)  # the null space
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def svd(A, U, s, Vt) -> None:
     """Thin SVD A = U diag(s) Vt (A m x n, k = min(m, n); U m x k, s k descending, Vt k x n):
     np.linalg.svd(A, full_matrices=False), up to signs."""
@@ -317,7 +317,7 @@ def svd(A, U, s, Vt) -> None:
             Vt[i, j] = V[j, i]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def lstsq(J, r, rcond, out) -> None:
     """out = J^+ r, the minimum-norm least-squares solution of J x = r (J m x n), singular values
     s_i <= rcond s_max treated as zero: np.linalg.lstsq(J, r, rcond)[0]. rcond < 0: numpy's
@@ -365,7 +365,7 @@ def lstsq(J, r, rcond, out) -> None:
 # --------------------------------------------------------------------------- the solvers' helpers
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def make_positive_definite(M, out) -> None:
     """out = M when Cholesky succeeds; otherwise V diag(max(|l_i|, delta)) V^T with M = V diag(l) V^T,
     delta = PD_FLOOR max(1, max |l_i|) (a modified Newton): kinik.solvers._make_positive_definite."""
@@ -393,7 +393,7 @@ def make_positive_definite(M, out) -> None:
             out[i, j] = t
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def psd_solve(Mz, b, modify, delta, rho, out) -> None:
     """out = (Mz + (delta + rho max(max eig, 1e-12)) I)^+ b by eigenvalues of 0.5 (Mz + Mz^T) (k x k);
     modify: their absolute values first (a modified Newton). Shifted eigenvalues w_i <= 1e-12 max(1, max w)

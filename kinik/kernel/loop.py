@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
 
+from .jit import kernel_jit
 from .handoff import SPIN, enter, leave
 from .kinematics import on_a_limit
 from .records import copy, fill, work
@@ -44,7 +44,7 @@ _VIOLATION, _POSITION, _ORIENTATION, _ERROR, _PATH, _PATIENCE = (
     INFO[k] for k in ("violation", "position_error", "orientation_error", "error", "path_length", "patience"))
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def run_start(arm, options, ws, patience, rel, abandon, step):
     """One start from ws.q_start with the step rule `step`. Leaves ws.q (the converged or, unconstrained,
     the best iterate), ws.lam and, recorded, ws.path / ws.errors; ws.stats holds the start's fields at
@@ -115,7 +115,7 @@ def run_start(arm, options, ws, patience, rel, abandon, step):
     _final_errors(options, ws)
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def _final_errors(options, ws):
     """The start's position error |p - p*| (m) and, for a pose target, orientation error |log3(R*^T R)|
     (rad; else 0), at its returned q (ws.T)."""
@@ -133,7 +133,7 @@ def _final_errors(options, ws):
 
 # (inlined into each entry: an entry then hands its step rule to run_start directly; a step rule passed on
 # through a second call would make numba refuse to cache the entry)
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def solve(arm, table, problem, options, out, step):
     """Starts options.first_start ... options.last_start - 1 of the solve with the step rule `step`, until
     one converges or the restarts are spent; the best start so far is kept in `out` (q, lam, info at
@@ -178,7 +178,7 @@ def solve(arm, table, problem, options, out, step):
     return result_of(0, info)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel_jit(nogil=True, inline="always")
 def result_of(status, info):
     """(status, converged, iterations, total, message, starts, violation, position_error, orientation_error,
     error, path_length, patience): rules.RESULT, ints as ints (one boxed tuple: no array for Python to read)."""
@@ -187,7 +187,7 @@ def result_of(status, info):
             int(info[_PATH]), int(info[_PATIENCE]))
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel_jit(nogil=True, inline="always")
 def _refused(code):
     return (-code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0)
 
@@ -196,7 +196,7 @@ def _refused(code):
 # Each releases the GIL for its solve and hands it to the next thread without a sleep (kernel.handoff).
 # (A step rule is named through its module, steps.lm_step: numba caches a function handed a dispatcher
 # read off a module, but not one named as a global of this module.)
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def solve_lm(baton, arm, table, problem, options, out):
     """`solve` with Levenberg-Marquardt steps (the default solve)."""
     enter(baton)
@@ -205,7 +205,7 @@ def solve_lm(baton, arm, table, problem, options, out):
     return result
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def solve_gn(baton, arm, table, problem, options, out):
     """`solve` with Gauss-Newton steps."""
     enter(baton)
@@ -214,7 +214,7 @@ def solve_gn(baton, arm, table, problem, options, out):
     return result
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def solve_newton(baton, arm, table, problem, options, out):
     """`solve` with exact Newton steps."""
     enter(baton)
@@ -223,7 +223,7 @@ def solve_newton(baton, arm, table, problem, options, out):
     return result
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def solve_nr(baton, arm, table, problem, options, out):
     """`solve` with Newton-Raphson steps."""
     enter(baton)
@@ -232,7 +232,7 @@ def solve_nr(baton, arm, table, problem, options, out):
     return result
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def solve_constrained(baton, arm, table, problem, options, out):
     """`solve` with KKT steps (any method, planes n . p = o)."""
     enter(baton)

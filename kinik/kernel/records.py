@@ -19,8 +19,8 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
 
+from .jit import kernel_jit
 from .residual import size as residual_size
 from .rules import N_CARRY, N_INFO
 
@@ -73,7 +73,7 @@ def out(nq: int, m: int, rows: int) -> Out:
     return Out(np.empty(nq), np.zeros(m), np.zeros(N_INFO), np.zeros((rows, nq)), np.zeros(rows))
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def work(arm, table, problem, options):
     """The scratch of one call (one allocation per shape: a start reuses them)."""
     nq, nv, m = problem.q0.size, arm.nv, problem.planes.shape[0]
@@ -97,7 +97,7 @@ def work(arm, table, problem, options):
 
 
 # (a[:] = b in numba compiles numpy's broadcasting and its shape errors; the arrays here always match)
-@njit(cache=True, nogil=True, inline="always")
+@kernel_jit(nogil=True, inline="always")
 def copy(src, dst):
     """dst = src, entry by entry (two C-contiguous arrays of one size)."""
     d, s = dst.reshape(dst.size), src.reshape(src.size)
@@ -105,7 +105,7 @@ def copy(src, dst):
         d[i] = s[i]
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel_jit(nogil=True, inline="always")
 def fill(dst, value):
     """Every entry of the C-contiguous array dst = value."""
     d = dst.reshape(dst.size)

@@ -11,28 +11,28 @@ terms S = sum_i F_i d2F_i/dq2 are Newton's (kinik.residuals' `second_order`).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from .jit import kernel_jit
 from .rules import POSE, POSITION
 from .se3 import log6_act_inv, pose_residual
 
 __all__ = ["size", "local_axes", "value", "residual", "position_second_order", "matrix_second_order"]
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def size(res):
     """The number of entries of F."""
     return 3 if res == POSITION else (6 if res == POSE else 12)
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def local_axes(res):
     """Whether the residual's Jacobian is built from the LOCAL frame Jacobian (the pose) or the
     LOCAL_WORLD_ALIGNED one (position, matrix)."""
     return res == POSE
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def value(res, T, target, r):
     """r = F at the frame's pose T."""
     if res == POSITION:
@@ -46,7 +46,7 @@ def value(res, T, target, r):
                 r[4 * a + c] = T[a, c] - target[a, c]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def residual(res, T, target, Jf, exact, r, J):
     """r = F and J = dF/dq from the frame Jacobian Jf (LOCAL for the pose, else LOCAL_WORLD_ALIGNED:
     see local_axes). exact: the pose's Jlog6 factor (without it, J_local: Levenberg-Marquardt's J)."""
@@ -72,7 +72,7 @@ def residual(res, T, target, Jf, exact, r, J):
             J[3, j], J[7, j], J[11, j] = Jf[0, j], Jf[1, j], Jf[2, j]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def position_second_order(r, H_lwa, S):
     """S = sum_i F_i d2p_i/dq2 for the position residual (H_lwa's rows 0-2 are d2p/dq2)."""
     nv = S.shape[0]
@@ -81,7 +81,7 @@ def position_second_order(r, H_lwa, S):
             S[j, k] = r[0] * H_lwa[0, j, k] + r[1] * H_lwa[1, j, k] + r[2] * H_lwa[2, j, k]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def matrix_second_order(r, T, J_lwa, H_lwa, S):
     """S = sym(sum_i F_i d2F_i/dq2) for the matrix residual (kinik.residuals.MatrixResidual.second_order).
 

@@ -4,7 +4,7 @@ kinik.solvers (the Pinocchio path) imports them from here, as the compiled loop 
 re-declares them.
 """
 
-from numba import njit
+from .jit import kernel_jit
 
 # ----------------------------------------------------------------------------- codes
 POSITION, POSE, MATRIX = 0, 1, 2
@@ -62,7 +62,7 @@ SEED_RESTARTS, PATIENT_SEEDS = 4, 35  # restarts: the table's next candidates (4
 NEVER = 2**62  # a patience that never runs out
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def start_rules(method, constrained, abandonable):
     """(patience, rel, abandon) of a start: it stops after `patience` iterations without a relative decrease
     `rel` of f, or after `abandon` increases of f (0: never). An LM start that may be abandoned (restarts

@@ -9,15 +9,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from .jit import kernel_jit
 from .kinematics import forward, jacobian
 from .linalg import cholesky
 
 __all__ = ["frame_samples"]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def frame_samples(arm, Q, H, log_manipulability):
     """For each row q of Q (n x nq): H[s] = the frame's pose at q, flattened row by row (16), and
     log_manipulability[s] = log sqrt(det(J J^T)) = sum_j log L_jj (J J^T = L L^T, J the 6 x nv frame

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from .jit import kernel_jit
 
 __all__ = ["HALF_TURN_TOL", "act_inv", "jlog6", "jlog6_derivative", "log3", "log6", "log6_act_inv", "pose_residual",
            "pose_second_order"]
@@ -45,28 +45,28 @@ _B5, _B6, _B7, _B8 = 691 / 1307674368000, 1 / 74724249600, 3617 / 10670622842880
 
 # ------------------------------------------------------------------ 3x3 tuples (row-major) and 3-vectors
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _rot(M):
     """The 3x3 block of a 4x4 array as a 9-tuple, row-major."""
     return (M[0, 0], M[0, 1], M[0, 2], M[1, 0], M[1, 1], M[1, 2], M[2, 0], M[2, 1], M[2, 2])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _scale(k, a):
     return (k * a[0], k * a[1], k * a[2])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _outer(a, b):
     """a b^T"""
     return (a[0] * b[0], a[0] * b[1], a[0] * b[2],
@@ -74,7 +74,7 @@ def _outer(a, b):
             a[2] * b[0], a[2] * b[1], a[2] * b[2])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _diag_skew(d, k):
     """d I + [k]x"""
     return (d, -k[2], k[1],
@@ -82,13 +82,13 @@ def _diag_skew(d, k):
             -k[1], k[0], d)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _add(X, Y):
     return (X[0] + Y[0], X[1] + Y[1], X[2] + Y[2], X[3] + Y[3], X[4] + Y[4], X[5] + Y[5],
             X[6] + Y[6], X[7] + Y[7], X[8] + Y[8])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _mm(X, Y):
     """X Y (3x3)"""
     return (X[0] * Y[0] + X[1] * Y[3] + X[2] * Y[6], X[0] * Y[1] + X[1] * Y[4] + X[2] * Y[7],
@@ -99,7 +99,7 @@ def _mm(X, Y):
             X[6] * Y[2] + X[7] * Y[5] + X[8] * Y[8])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _mv(X, a):
     """X a"""
     return (X[0] * a[0] + X[1] * a[1] + X[2] * a[2],
@@ -107,7 +107,7 @@ def _mv(X, a):
             X[6] * a[0] + X[7] * a[1] + X[8] * a[2])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _mtv(X, a):
     """X^T a"""
     return (X[0] * a[0] + X[3] * a[1] + X[6] * a[2],
@@ -115,7 +115,7 @@ def _mtv(X, a):
             X[2] * a[0] + X[5] * a[1] + X[8] * a[2])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _put(out, r0, c0, X):
     """out[r0:r0+3, c0:c0+3] = X"""
     for i in range(3):
@@ -123,7 +123,7 @@ def _put(out, r0, c0, X):
             out[r0 + i, c0 + j] = X[3 * i + j]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _unskew(R):
     """vee((R - R^T) / 2) = sin(theta) axis"""
     return (0.5 * (R[7] - R[5]), 0.5 * (R[2] - R[6]), 0.5 * (R[3] - R[1]))
@@ -131,7 +131,7 @@ def _unskew(R):
 
 # ------------------------------------------------------------------ rigid transforms
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _act_inv_rp(A, B):
     """(R, p) of A^-1 B = (Ra^T Rb, Ra^T (pb - pa)), as a 9-tuple and a 3-tuple."""
     R = _mm((A[0, 0], A[1, 0], A[2, 0], A[0, 1], A[1, 1], A[2, 1], A[0, 2], A[1, 2], A[2, 2]), _rot(B))
@@ -142,7 +142,7 @@ def _act_inv_rp(A, B):
     return R, p
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def act_inv(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     """out = A^-1 B for 4x4 rigid transforms: [Ra^T Rb, Ra^T (pb - pa); 0 0 0 1] (no general inverse)."""
     R, p = _act_inv_rp(A, B)
@@ -155,7 +155,7 @@ def act_inv(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
 
 # ------------------------------------------------------------------ log3
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _renormalized(R):
     """Pinocchio's renormalize_rotation_matrix: c0 = R e0 / |R e0|, c1 = R e1 / |R e1|, c2 = c0 x c1, c0 = c1 x c2."""
     n0 = math.sqrt(R[0] * R[0] + R[3] * R[3] + R[6] * R[6])
@@ -167,7 +167,7 @@ def _renormalized(R):
     return (c0[0], c1[0], c2[0], c0[1], c1[1], c2[1], c0[2], c1[2], c2[2])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _theta_axis_entry(R, i0, k, s, inv):
     """Entry k of Pinocchio's sin(theta/2) axis (compute_theta_axis): s/2 at i0, (R_k,i0 + R_i0,k) / (2 s) elsewhere.
 
@@ -179,7 +179,7 @@ def _theta_axis_entry(R, i0, k, s, inv):
     return inv * (R[3 * k + i0] + R[3 * i0 + k])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _log3(R):
     """(w, theta, sin(theta)): w = log3 of a 9-tuple rotation = theta axis (rad), theta in [0, pi],
     Pinocchio's log3_impl (the sine handed on: log6 and Jlog6 use it).
@@ -224,7 +224,7 @@ def _log3(R):
     return (theta * (x[0] / nx), theta * (x[1] / nx), theta * (x[2] / nx)), theta, math.sin(theta)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def log3(R: np.ndarray, out3: np.ndarray) -> None:
     """out3 = log3(R) = theta axis (rad), theta in [0, pi], as `pinocchio.log3`."""
     w, _, _ = _log3((R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], R[2, 1], R[2, 2]))
@@ -233,7 +233,7 @@ def log3(R: np.ndarray, out3: np.ndarray) -> None:
 
 # ------------------------------------------------------------------ log6 and Jlog6 (Pinocchio's formulas)
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _log6_v(R, p, w, theta, st, ct):
     """The linear part of log6: v = alpha p - 1/2 w x p + beta (w.p) w, Pinocchio's log6_impl.
 
@@ -256,20 +256,20 @@ def _log6_v(R, p, w, theta, st, ct):
             alpha * p[2] - 0.5 * wxp[2] + k * w[2])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def log6(M: np.ndarray, out6: np.ndarray) -> None:
     """out6 = log6(M) = [v; w] (m, rad), as `pinocchio.log6(pinocchio.SE3(M)).vector`."""
     _log6_rp(_rot(M), (M[0, 3], M[1, 3], M[2, 3]), out6)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def log6_act_inv(A: np.ndarray, B: np.ndarray, out6: np.ndarray) -> None:
     """out6 = log6(A^-1 B) (m, rad), as `log6` of `act_inv(A, B)`, bit for bit, without the 4x4 in between."""
     R, p = _act_inv_rp(A, B)
     _log6_rp(R, p, out6)
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")  # (inlined: no call, no reference counts)
+@kernel_jit(nogil=True, error_model="numpy", inline="always")  # (inlined: no call, no reference counts)
 def _log6_rp(R, p, out6):
     """out6 = log6 of the transform (R, p) (9- and 3-tuples): [v; w] (m, rad)."""
     w, theta, st = _log3(R)
@@ -279,7 +279,7 @@ def _log6_rp(R, p, out6):
         out6[3 + i] = w[i]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _jlog3(theta, st, ct, w):
     """Jlog3 = alpha w w^T + diag I + [w/2]x, Pinocchio's Jlog3_impl (9-tuple):
     alpha = 1/theta^2 - sin / (2 theta (1 - cos)), diag = (theta/2) sin / (1 - cos); series below eps^(1/4).
@@ -294,7 +294,7 @@ def _jlog3(theta, st, ct, w):
     return _add(_outer(_scale(alpha, w), w), _diag_skew(diag, _scale(0.5, w)))
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _jlog6_B(theta, st, ct, w, p, A):
     """The upper-right block of Jlog6, B = C A, Pinocchio's Jlog6_impl (9-tuple):
     C = v3 w^T + beta w p^T + beta (w.p) I + [p/2]x, v3 = beta' (w.p) w - (theta^2 beta' + 2 beta) p,
@@ -316,7 +316,7 @@ def _jlog6_B(theta, st, ct, w, p, A):
     return _mm(C, A)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _put_jlog6(out, A, B):
     """out (6x6) = [[A, B], [0, A]]"""
     _put(out, 0, 0, A)
@@ -325,7 +325,7 @@ def _put_jlog6(out, A, B):
     _put(out, 3, 3, A)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def jlog6(M: np.ndarray, out6x6: np.ndarray) -> None:
     """out6x6 = Jlog6(M) = d log6(M exp(e)) / de at e = 0, as `pinocchio.Jlog6(pinocchio.SE3(M))` ([v; w] order)."""
     p = (M[0, 3], M[1, 3], M[2, 3])
@@ -337,7 +337,7 @@ def jlog6(M: np.ndarray, out6x6: np.ndarray) -> None:
 
 # ------------------------------------------------------------------ the pose residual
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def pose_residual(T: np.ndarray, T_target: np.ndarray, J_local: np.ndarray, exact: bool, r: np.ndarray,
                   Jr: np.ndarray) -> None:
     """r = F = log6(M), M = T_target^-1 T (m, rad); Jr = Jlog6(M) J_local if exact else J_local (6 x nv).
@@ -370,7 +370,7 @@ def pose_residual(T: np.ndarray, T_target: np.ndarray, J_local: np.ndarray, exac
 
 # ------------------------------------------------------------------ the derivative of Jlog6
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _b_and_derivatives(s):
     """b(s) = (1 - (theta/2) cot(theta/2)) / theta^2 and db/ds, d2b/ds2, s = theta^2 (rad^2).
 
@@ -396,14 +396,14 @@ def _b_and_derivatives(s):
     return b, 0.5 * c, dc / (4.0 * t)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _is_half_turn(R):
     """kinik.hyperdual's rule: cos(theta) < 0 and sin(theta) < HALF_TURN_TOL (theta within ~1e-6 rad of pi)."""
     c = min(max(0.5 * (R[0] + R[4] + R[8]) - 0.5, -1.0), 1.0)  # cos(theta) = (trace R - 1) / 2
     return c < 0.0 and math.sqrt(max(1.0 - c * c, 0.0)) < HALF_TURN_TOL
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _jlog6_parts(p, w):
     """What the derivative of Jlog6 needs of the pose alone (w = log3(R), p): (s, b, b', b'', A, C, v3, y, k).
 
@@ -421,7 +421,7 @@ def _jlog6_parts(p, w):
     return s, b, b1, b2, A, C, v3, y, k
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _jlog6_dot(R, p, w, parts, xi):
     """(dA, dB): the derivative of Jlog6 = [[A, B], [0, A]] along M exp(t xi) at t = 0 (module docstring).
 
@@ -453,7 +453,7 @@ def _jlog6_dot(R, p, w, parts, xi):
     return dA, dB
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def jlog6_derivative(M: np.ndarray, xi: np.ndarray, out6x6: np.ndarray) -> bool:
     """out6x6 = d/dt Jlog6(M exp6(t xi)) at t = 0, exact (xi a twist [v; w], m and rad).
 
@@ -473,7 +473,7 @@ def jlog6_derivative(M: np.ndarray, xi: np.ndarray, out6x6: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def pose_second_order(M: np.ndarray, F: np.ndarray, J_local: np.ndarray, H_local: np.ndarray,
                       S: np.ndarray) -> bool:
     """S (nv x nv) = sym(sum_i F_i d2F_i/dq2) for F = log6(M), M = T*^-1 T(q): PoseResidual.second_order.

@@ -16,8 +16,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from .jit import kernel_jit
 from .kinematics import CONTINUOUS, project
 from .records import copy
 from .rules import PATIENT_SEEDS, POSITION, SEED_RESTARTS, UNIT_TOL
@@ -27,7 +27,7 @@ __all__ = ["splitmix", "row_seed", "random_configuration", "valid_start", "query
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def splitmix(state):
     """splitmix64: (the next state, its 64-bit output)."""
     state = state + _GOLDEN
@@ -37,7 +37,7 @@ def splitmix(state):
     return state, z ^ (z >> np.uint64(31))
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def row_seed(seed, index):
     """Row `index`'s stream seed in a batch seeded `seed`: splitmix64's output for the state
     seed + index * golden, its top 63 bits (an int64, like any seed kinik.solve takes)."""
@@ -45,7 +45,7 @@ def row_seed(seed, index):
     return np.int64(z >> np.uint64(1))
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def random_configuration(arm, seed, stream, out):
     """A configuration drawn from the stream (seed, stream): revolute and prismatic joints uniform on
     [sample_lower, sample_lower + sample_span] (kernel.chain.sample_range), continuous joints a uniform
@@ -63,7 +63,7 @@ def random_configuration(arm, seed, stream, out):
             out[i] = arm.sample_lower[k] + arm.sample_span[k] * u
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def valid_start(arm, q0):
     """Whether q0 is a start Robot.check_q accepts: finite, each continuous joint's (cos, sin) of unit
     length to UNIT_TOL (the limits are applied by projection)."""
@@ -79,7 +79,7 @@ def valid_start(arm, q0):
     return True
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def query(res, target, v):
     """The seed table's query vector (16, float32): the target's 4x4 flattened with v[12] = 1 (pose); for a
     position its translation entries and v[15] = 1 alone (kinik.seeds' scores)."""
@@ -96,7 +96,7 @@ def query(res, target, v):
         v[12] = 1.0
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _scores(columns, a, b, v, scores):
     """scores[i] = sample a + i's column . v over the block of samples a..b-1 (rows with v_j = 0 skipped:
     their terms are exact zeros)."""
@@ -113,7 +113,7 @@ def _scores(columns, a, b, v, scores):
             scores[i] += row[i] * vj
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def best_column(columns, a, b, v):
     """The index (from a) of the best-scoring sample of the block a..b-1; the first of ties."""
     scores = np.empty(b - a, dtype=np.float32)
@@ -125,7 +125,7 @@ def best_column(columns, a, b, v):
     return best
 
 
-@njit(cache=True, nogil=True)
+@kernel_jit(nogil=True)
 def _ranked(scores, ranks, taken, s):
     """The cluster of rank s (0: the best score; ties: the lower index first, as a stable sort), the ranks
     0..s-1 chosen before it being in ranks[:s] (-1: not yet): one selection pass per new rank."""
@@ -141,7 +141,7 @@ def _ranked(scores, ranks, taken, s):
     return ranks[s]
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def start_q(arm, table, problem, options, ws, s):
     """ws.q_start = start s's configuration; returns whether the start is patient (never abandoned early:
     the table's later candidates and random starts). With the seed table, the clusters' scores are taken

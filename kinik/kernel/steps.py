@@ -17,7 +17,7 @@ outward is frozen (its dq_j = 0) and the direction solved again. A step rule rea
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from .jit import kernel_jit
 
 from .kinematics import forward, hessian, integrate, jacobian, project, pushed_out
 from .kkt import VIOLATION, FAR, kkt_correction, kkt_step, kkt_stop, multiplier_estimate
@@ -35,21 +35,21 @@ __all__ = ["evaluate", "evaluate_value", "half_sq", "violation", "lm_step", "gn_
 
 
 # ----------------------------------------------------------------------------- evaluation
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def evaluate(arm, options, ws, q, T, r, J):
     """T = the frame's pose at q, r = F(q) and J = dF/dq (exact, but for plain LM: J_local)."""
     forward(arm, q, ws.cs, ws.zo, T)
     residual_jacobian(arm, options, ws, T, r, J)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def evaluate_value(arm, options, ws, q, T, r):
     """T = the frame's pose at q and r = F(q) alone (a line search's trial)."""
     forward(arm, q, ws.cs, ws.zo, T)
     value(options.residual, T, ws.target, r)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def residual_jacobian(arm, options, ws, T, r, J):
     """r = F and J = dF/dq at the q of the last `forward` (T, ws.zo)."""
     jacobian(arm, T, ws.zo, local_axes(options.residual), ws.Jf)
@@ -57,7 +57,7 @@ def residual_jacobian(arm, options, ws, T, r, J):
     residual(options.residual, T, ws.target, ws.Jf, exact, r, J)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel_jit(nogil=True, inline="always")
 def half_sq(r):
     """f = |r|^2 / 2."""
     s = 0.0
@@ -66,13 +66,13 @@ def half_sq(r):
     return 0.5 * s
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel_jit(nogil=True, inline="always")
 def _plane(planes, i, T):
     """c_i = n_i . p - o_i: plane i's constraint at the pose T (m)."""
     return planes[i, 0] * T[0, 3] + planes[i, 1] * T[1, 3] + planes[i, 2] * T[2, 3] - planes[i, 3]
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel_jit(nogil=True, inline="always")
 def violation(planes, T):
     """max_i |c_i| over the planes (rows n_x n_y n_z o; 0 without): the constraints' violation (m)."""
     v = 0.0
@@ -81,7 +81,7 @@ def violation(planes, T):
     return v
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel_jit(nogil=True, inline="always")
 def _l1_violation(planes, T):
     """|c|_1 over the planes (m)."""
     s = 0.0
@@ -90,7 +90,7 @@ def _l1_violation(planes, T):
     return s
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _trial(arm, q, dq, alpha, out, scratch):
     """out = clip(integrate(q, alpha dq), lower, upper); whether some joint ended on a limit."""
     for k in range(dq.size):
@@ -100,7 +100,7 @@ def _trial(arm, q, dq, alpha, out, scratch):
 
 
 # ----------------------------------------------------------------------------- directions
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _normal_equations(J, r, M, g):
     """M = J^T J, g = J^T F; returns |g|^2."""
     n_res, nv = J.shape
@@ -120,7 +120,7 @@ def _normal_equations(J, r, M, g):
     return gg
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _cholesky_step(M, g, frozen, L, dq):
     """dq = -M~^-1 g by Cholesky, M~ = M with the frozen joints' rows and columns those of I (their dq is 0).
     A Cholesky that fails gives NaN (the trial is then not finite)."""
@@ -144,7 +144,7 @@ def _cholesky_step(M, g, frozen, L, dq):
         dq[i] = -dq[i]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _newton_direction(M, g, frozen, L, dq):
     """dq = -M~^-1 g with M~ = M (frozen rows and columns those of I) made positive definite (a modified
     Newton: linalg.make_positive_definite)."""
@@ -161,7 +161,7 @@ def _newton_direction(M, g, frozen, L, dq):
     _cholesky_step(Mp, g, frozen, L, dq)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _least_squares_step(J, r, frozen, rcond, dq):
     """dq = -J~^+ F, J~ = J with the frozen joints' columns zero (rcond < 0: numpy's default)."""
     Jw = J
@@ -176,7 +176,7 @@ def _least_squares_step(J, r, frozen, rcond, dq):
         dq[i] = -dq[i]
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def _lm_direction(arm, ws, f):
     """dq = -(J^T J + lambda I)^-1 g with the joints in ws.active frozen."""
     lam = LM_W * (2.0 * f) + LM_MIN  # lambda = 0.01 |F|^2 + 1e-9
@@ -185,14 +185,14 @@ def _lm_direction(arm, ws, f):
     _cholesky_step(ws.M, ws.g, ws.active, ws.L, ws.dq)
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def _freeze_and_retry(arm, ws, at_bound):
     """Whether the step just solved pushes joints on a limit outward: they are then marked in ws.active
     (to be frozen, the step solved again)."""
     return at_bound and pushed_out(arm, ws.q, ws.dq, ws.active)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _second_order(arm, options, ws, S):
     """S = sum_i F_i d2F_i/dq2 at the current iterate (ws.q, ws.r): its FK again, then kinematic Hessians."""
     nv = arm.nv
@@ -217,7 +217,7 @@ def _second_order(arm, options, ws, S):
 
 
 # ----------------------------------------------------------------------------- globalisation
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def _full_step(arm, options, ws, f):
     """The trial q + dq, taken whatever f does; NOT_FINITE when F there is not (a singular step)."""
     nb = _trial(arm, ws.q, ws.dq, 1.0, ws.q_new, ws.scratch)
@@ -228,7 +228,7 @@ def _full_step(arm, options, ws, f):
     return GO_ON, f_new, nb
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def _armijo(arm, options, ws, f):
     """Backtracking from alpha = min(1, MAX_STEP / |dq|_inf), halving until f(q + alpha dq) <= f + ARMIJO_C
     alpha g.dq (at most MAX_HALVINGS); LS_FAILED when none is accepted."""
@@ -250,7 +250,7 @@ def _armijo(arm, options, ws, f):
 
 
 # ----------------------------------------------------------------------------- the step rules
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def lm_step(arm, options, ws, f, at_bound, it):
     """Levenberg-Marquardt: the damped normal equations' step, taken in full."""
     fill(ws.active, False)
@@ -263,7 +263,7 @@ def lm_step(arm, options, ws, f, at_bound, it):
     return _full_step(arm, options, ws, f)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def nr_step(arm, options, ws, f, at_bound, it):
     """Newton-Raphson (the first paper): the pseudo-inverse's step, taken in full."""
     fill(ws.active, False)
@@ -276,7 +276,7 @@ def nr_step(arm, options, ws, f, at_bound, it):
     return _full_step(arm, options, ws, f)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def gn_step(arm, options, ws, f, at_bound, it):
     """Gauss-Newton: the pseudo-inverse's step, with Armijo backtracking."""
     fill(ws.active, False)
@@ -289,7 +289,7 @@ def gn_step(arm, options, ws, f, at_bound, it):
     return _armijo(arm, options, ws, f)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def newton_step(arm, options, ws, f, at_bound, it):
     """Exact Newton: J^T J + S made positive definite, with Armijo backtracking."""
     fill(ws.active, False)
@@ -306,7 +306,7 @@ def newton_step(arm, options, ws, f, at_bound, it):
     return _armijo(arm, options, ws, f)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def _constraints(ws, J_lwa, T):
     """ws.c = n . p - o per plane, ws.A = n^T J_lin (world axes)."""
     planes = ws.planes
@@ -316,7 +316,7 @@ def _constraints(ws, J_lwa, T):
             ws.A[i, k] = planes[i, 0] * J_lwa[0, k] + planes[i, 1] * J_lwa[1, k] + planes[i, 2] * J_lwa[2, k]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def constrained_step(arm, options, ws, f, at_bound, it):
     """Any method with planes: the KKT step (kernel.kkt), backtracking on the l1 merit phi = f + mu |c|_1 with
     a second-order correction; lambda_{k+1} = lambda_k + alpha (lambda~ - lambda_k) (the paper's step 2.4)."""

@@ -7,7 +7,7 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from .jit import kernel_jit
 
 __all__ = ["ROTATION_TOL", "rigid_transform"]
 
@@ -15,7 +15,7 @@ __all__ = ["ROTATION_TOL", "rigid_transform"]
 ROTATION_TOL = 1e-6
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy")
 def rigid_transform(A, out):
     """out = A with its rotation block R orthonormalised; returns a code: 0 ok, 1 NaN/inf, 2 last row
     not (0, 0, 0, 1), 3 R not a rotation (max |R R^T - I| > ROTATION_TOL, or det R < 0).
