@@ -39,7 +39,8 @@ from .errors import BatchError, InvalidInputError, KernelError, UnknownNameError
 from .kernel import rules
 from .compiled import kernel_arm
 from .kernel import records
-from .kernel.batch import ROW_ENTRIES, Rows, Solved, check_poses
+from .kernel.batch import Rows, Solved, check_poses
+from .kernel.entries import ROWS
 from .residuals import transform_error
 from .robot import Robot
 from .checks import count, is_int, refuse_bool, solve_options
@@ -437,7 +438,7 @@ def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out:
     rows = np.arange(n, dtype=np.int64)
     solved = Solved(out["q"], np.zeros((n, rules.N_INFO)))  # (q written in place: out's rows of the chunk)
     batch = Rows(poses, points, q0s, rows, first_index, np.zeros(n, dtype=np.bool_))
-    entry = ROW_ENTRIES[spec.method]
+    entry = ROWS[spec.method]
 
     def starts(first, last, batch):
         opts = records.options(spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, spec.max_iter,

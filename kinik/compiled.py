@@ -5,7 +5,7 @@
 
 `KernelArm` holds the `kinik.kernel.records` of one robot's chain to one frame (checked against Pinocchio
 when built) and its seed table's (packed on first use), and calls the kernel's entry for the method
-(kernel.loop.ENTRIES), in slices of starts between which Python sees Ctrl-C and the clock.
+(kernel.entries.SOLVES), in slices of starts between which Python sees Ctrl-C and the clock.
 
 Numba compiles each entry on its first use and keeps it in its disk cache: `compile_kernels` compiles them
 all ahead (`kinik compile`), and a line on stderr says when one is about to compile.
@@ -24,10 +24,10 @@ from numba.core import event
 
 from .errors import InvalidInputError, KernelError
 from .kernel import records
-from .kernel.batch import ROW_ENTRIES, check_poses
+from .kernel.batch import check_poses
+from .kernel.entries import ROWS, SOLVES
 from .kernel.chain import build_chain
 from .kernel.handoff import BATON
-from .kernel.loop import ENTRIES
 from .kernel.rules import BAD_Q0, METHODS, N_INFO, RESULT
 from .kernel.samples import frame_samples
 from .loading import load
@@ -100,7 +100,7 @@ class KernelArm:
         setup the seconds spent compiling the kernel or building the seed table (0.0 after a first solve)."""
         seeded = q0 is None
         m = planes.shape[0]
-        entry = ENTRIES["constrained" if m else method]
+        entry = SOLVES["constrained" if m else method]
         call = self._calls.get(entry)
         setup = 0.0
         if call is None or (seeded and self._table is None):  # a first solve: compile, build the seed table
@@ -192,9 +192,9 @@ def _build_kernel_arm(robot, frame_id: int) -> "KernelArm | str":
 
 # ----------------------------------------------------------------------------- compiling
 #: what each entry is, for the line that says it compiles
-_WHAT = {**{entry: f"the {METHODS[code]} IK kernel" for code, entry in ENTRIES.items() if code != "constrained"},
-         ENTRIES["constrained"]: "the constrained (KKT) IK kernel",
-         **{entry: f"the {METHODS[code]} batch kernel" for code, entry in ROW_ENTRIES.items()},
+_WHAT = {**{entry: f"the {METHODS[code]} IK kernel" for code, entry in SOLVES.items() if code != "constrained"},
+         SOLVES["constrained"]: "the constrained (KKT) IK kernel",
+         **{entry: f"the {METHODS[code]} batch kernel" for code, entry in ROWS.items()},
          frame_samples: "the seed-table sampler", check_poses: "the batch target check"}
 _announced: set = set()
 _announce_lock = threading.Lock()
@@ -241,10 +241,10 @@ def compile_kernels(robot=None, report=None) -> dict[str, float]:
 
     timed(_WHAT[frame_samples], lambda: arm.samples(np.zeros((1, arm.nq))))
     timed(_WHAT[check_poses], lambda: check_poses(np.eye(4)[None], np.empty((1, 4, 4))))
-    for entry in ENTRIES.values():
+    for entry in SOLVES.values():
         timed(_WHAT[entry], lambda entry=entry: arm.call(entry))
     from .kernel.batch import Rows, Solved  # (the batch records: one row, for its types)
-    for entry in ROW_ENTRIES.values():
+    for entry in ROWS.values():
         rows = Rows(np.eye(4)[None].copy(), np.zeros((0, 3)), np.zeros((0, arm.nq)), np.zeros(1, np.int64), 0,
                     np.zeros(1, np.bool_))
         solved = Solved(np.zeros((1, arm.nq)), np.zeros((1, N_INFO)))

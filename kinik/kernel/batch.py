@@ -3,8 +3,9 @@
     Rows = (poses (N, 4, 4), points (N, 3), q0s, rows, first_index, done)
     Solved = (q (N, nq), info (N, rules.N_INFO)): each row's best answer so far
 
-`solve_rows` runs `loop.solve` (one target's whole solve) for the rows `rows` of a chunk; it releases
-the GIL, so kinik.batch calls it from several threads on different chunks at once. Targets: poses[r]
+`solve_rows` runs `loop.solve` (one target's whole solve) for the rows `rows` of a chunk, with a step rule
+(its entries, one per method, are in kernel.entries); they release the GIL, so kinik.batch calls them
+from several threads on different chunks at once. Targets: poses[r]
 (4x4) or points[r] (3-vector, m; the target is then the identity rotation with that translation). q0s:
 (0, nq) when seeded, (1, nq) one start for all, or one per row. done[r]: the row's solve is over.
 
@@ -20,21 +21,18 @@ from collections import namedtuple
 import numpy as np
 
 from .jit import kernel_jit
-from .loop import solve
+from . import loop
 from .records import Options, Out, Problem, copy
 from .starts import row_seed
-from . import steps
 from .targets import rigid_transform
 
-__all__ = ["Rows", "Solved", "solve_rows", "rows_lm", "rows_gn", "rows_newton", "rows_nr", "ROW_ENTRIES",
-           "check_poses"]
+__all__ = ["Rows", "Solved", "solve_rows", "check_poses"]
 
 Rows = namedtuple("Rows", "poses points q0s rows first_index done")
 Solved = namedtuple("Solved", "q info")
 
 
-# (inlined into each entry, as loop.solve is: the step rule reaches run_start by one call)
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def solve_rows(arm, table, batch, options, solved, step):
     """Starts options.first_start ... last_start - 1 of each row in batch.rows, with the step rule `step`."""
     nq = solved.q.shape[1]
@@ -57,37 +55,8 @@ def solve_rows(arm, table, batch, options, solved, step):
         row = Options(o.residual, o.method, o.seeded, o.pose_target, o.tol, o.max_iter, o.restarts,
                       row_seed(o.seed, batch.first_index + r), False, o.first_start, o.last_start)
         out = Out(solved.q[r], no_lam, solved.info[r], no_path, no_errors)
-        status = solve(arm, table, Problem(target, no_planes, q0), row, out, step)[0]
+        status = loop.solve(arm, table, Problem(target, no_planes, q0), row, out, step)[0]
         batch.done[r] = status > 0  # (the targets are checked: 0 or 1)
-
-
-# (step rules named through their module, as in kernel.loop's entries: so numba caches these)
-@kernel_jit(nogil=True)
-def rows_lm(arm, table, batch, options, solved):
-    """`solve_rows` with Levenberg-Marquardt steps."""
-    solve_rows(arm, table, batch, options, solved, steps.lm_step)
-
-
-@kernel_jit(nogil=True)
-def rows_gn(arm, table, batch, options, solved):
-    """`solve_rows` with Gauss-Newton steps."""
-    solve_rows(arm, table, batch, options, solved, steps.gn_step)
-
-
-@kernel_jit(nogil=True)
-def rows_newton(arm, table, batch, options, solved):
-    """`solve_rows` with exact Newton steps."""
-    solve_rows(arm, table, batch, options, solved, steps.newton_step)
-
-
-@kernel_jit(nogil=True)
-def rows_nr(arm, table, batch, options, solved):
-    """`solve_rows` with Newton-Raphson steps."""
-    solve_rows(arm, table, batch, options, solved, steps.nr_step)
-
-
-#: the batch entry of each method code (kernel.rules)
-ROW_ENTRIES = {0: rows_lm, 1: rows_gn, 2: rows_newton, 3: rows_nr}
 
 
 @kernel_jit(nogil=True, error_model="numpy")

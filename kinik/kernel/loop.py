@@ -9,10 +9,9 @@ iterate against this):
     solve        starts until one converges or the restarts are spent (kernel.starts: q0 or the seed
                  table's candidates, then random configurations), the best kept in an Out record, so that
                  a caller may call again for more starts (timeouts; Ctrl-C between calls)
-    solve_lm, solve_gn, solve_newton, solve_nr, solve_constrained
-                 the entries Python calls: `solve` with one step rule each. Numba compiles a function once
-                 per argument types, and a step rule is a type of its own, so each entry holds only its
-                 method's code and compiles on its first use.
+kernel.entries holds what Python calls: `solve` with one step rule each. Numba compiles a function once
+per argument types, and a step rule is a type of its own, so each entry holds only its method's code and
+compiles on its first use.
 
 Nothing here has a clock: the caller bounds the time by calling again for more starts.
 """
@@ -23,20 +22,17 @@ import math
 
 
 from .jit import kernel_jit
-from .handoff import SPIN, enter, leave
 from .kinematics import on_a_limit
 from .records import copy, fill, work
 from .rules import (BAD_Q0, CONVERGED, CTOL, GO_ON, HAVE_LAM, INFO, KKT_POINT, MAX_ITER, MU, NO_PROGRESS, RHO,
                     ROSE, VIOL_BEST, VIOL_IT, start_rules)
 from .se3 import log6_act_inv
 from .starts import start_q, valid_start
-from . import steps
 from .steps import evaluate, evaluate_value, half_sq, violation
 from .kkt import VIOLATION
 from .targets import rigid_transform
 
-__all__ = ["run_start", "solve", "solve_lm", "solve_gn", "solve_newton", "solve_nr", "solve_constrained",
-           "ENTRIES", "result_of"]
+__all__ = ["run_start", "solve", "result_of"]
 
 _CONVERGED, _F, _ITERATIONS, _MESSAGE, _STARTS, _TOTAL = (INFO[k] for k in ("converged", "f", "iterations",
                                                                             "message", "starts", "total"))
@@ -44,7 +40,7 @@ _VIOLATION, _POSITION, _ORIENTATION, _ERROR, _PATH, _PATIENCE = (
     INFO[k] for k in ("violation", "position_error", "orientation_error", "error", "path_length", "patience"))
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def run_start(arm, options, ws, patience, rel, abandon, step):
     """One start from ws.q_start with the step rule `step`. Leaves ws.q (the converged or, unconstrained,
     the best iterate), ws.lam and, recorded, ws.path / ws.errors; ws.stats holds the start's fields at
@@ -115,7 +111,7 @@ def run_start(arm, options, ws, patience, rel, abandon, step):
     _final_errors(options, ws)
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def _final_errors(options, ws):
     """The start's position error |p - p*| (m) and, for a pose target, orientation error |log3(R*^T R)|
     (rad; else 0), at its returned q (ws.T)."""
@@ -131,9 +127,7 @@ def _final_errors(options, ws):
         ws.stats[_ORIENTATION] = math.sqrt(tw[3] ** 2 + tw[4] ** 2 + tw[5] ** 2)
 
 
-# (inlined into each entry: an entry then hands its step rule to run_start directly; a step rule passed on
-# through a second call would make numba refuse to cache the entry)
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def solve(arm, table, problem, options, out, step):
     """Starts options.first_start ... options.last_start - 1 of the solve with the step rule `step`, until
     one converges or the restarts are spent; the best start so far is kept in `out` (q, lam, info at
@@ -190,56 +184,3 @@ def result_of(status, info):
 @kernel_jit(nogil=True, inline="always")
 def _refused(code):
     return (-code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0)
-
-
-# ----------------------------------------------------------------------------- the entries
-# Each releases the GIL for its solve and hands it to the next thread without a sleep (kernel.handoff).
-# (A step rule is named through its module, steps.lm_step: numba caches a function handed a dispatcher
-# read off a module, but not one named as a global of this module.)
-@kernel_jit(nogil=True)
-def solve_lm(baton, arm, table, problem, options, out):
-    """`solve` with Levenberg-Marquardt steps (the default solve)."""
-    enter(baton)
-    result = solve(arm, table, problem, options, out, steps.lm_step)
-    leave(baton, SPIN)
-    return result
-
-
-@kernel_jit(nogil=True)
-def solve_gn(baton, arm, table, problem, options, out):
-    """`solve` with Gauss-Newton steps."""
-    enter(baton)
-    result = solve(arm, table, problem, options, out, steps.gn_step)
-    leave(baton, SPIN)
-    return result
-
-
-@kernel_jit(nogil=True)
-def solve_newton(baton, arm, table, problem, options, out):
-    """`solve` with exact Newton steps."""
-    enter(baton)
-    result = solve(arm, table, problem, options, out, steps.newton_step)
-    leave(baton, SPIN)
-    return result
-
-
-@kernel_jit(nogil=True)
-def solve_nr(baton, arm, table, problem, options, out):
-    """`solve` with Newton-Raphson steps."""
-    enter(baton)
-    result = solve(arm, table, problem, options, out, steps.nr_step)
-    leave(baton, SPIN)
-    return result
-
-
-@kernel_jit(nogil=True)
-def solve_constrained(baton, arm, table, problem, options, out):
-    """`solve` with KKT steps (any method, planes n . p = o)."""
-    enter(baton)
-    result = solve(arm, table, problem, options, out, steps.constrained_step)
-    leave(baton, SPIN)
-    return result
-
-
-#: the entry of a solve: by method code (kernel.rules), and "constrained" for solves with planes
-ENTRIES = {0: solve_lm, 1: solve_gn, 2: solve_newton, 3: solve_nr, "constrained": solve_constrained}

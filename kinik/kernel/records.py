@@ -73,7 +73,7 @@ def out(nq: int, m: int, rows: int) -> Out:
     return Out(np.empty(nq), np.zeros(m), np.zeros(N_INFO), np.zeros((rows, nq)), np.zeros(rows))
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def work(arm, table, problem, options):
     """The scratch of one call (one allocation per shape: a start reuses them)."""
     nq, nv, m = problem.q0.size, arm.nv, problem.planes.shape[0]

@@ -141,7 +141,7 @@ def _ranked(scores, ranks, taken, s):
     return ranks[s]
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def start_q(arm, table, problem, options, ws, s):
     """ws.q_start = start s's configuration; returns whether the start is patient (never abandoned early:
     the table's later candidates and random starts). With the seed table, the clusters' scores are taken
@@ -154,7 +154,8 @@ def start_q(arm, table, problem, options, ws, s):
     if options.seeded and s <= SEED_RESTARTS + PATIENT_SEEDS and s < clusters:
         if ws.ranks[0] < 0:  # the centres' scores, once a call (the table's first block)
             query(options.residual, problem.target, ws.query32)
-            _scores(table.columns, 0, clusters, ws.query32, ws.scores32)
+            first = s - s  # (an int64 0, not a literal: one compiled _scores for both calls)
+            _scores(table.columns, first, clusters, ws.query32, ws.scores32)
         c = _ranked(ws.scores32, ws.ranks, ws.taken, s)
         a, b = table.bounds[c, 0], table.bounds[c, 1]
         row = a + best_column(table.columns, clusters + a, clusters + b, ws.query32)

@@ -176,7 +176,7 @@ def _least_squares_step(J, r, frozen, rcond, dq):
         dq[i] = -dq[i]
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def _lm_direction(arm, ws, f):
     """dq = -(J^T J + lambda I)^-1 g with the joints in ws.active frozen."""
     lam = LM_W * (2.0 * f) + LM_MIN  # lambda = 0.01 |F|^2 + 1e-9
@@ -185,7 +185,7 @@ def _lm_direction(arm, ws, f):
     _cholesky_step(ws.M, ws.g, ws.active, ws.L, ws.dq)
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def _freeze_and_retry(arm, ws, at_bound):
     """Whether the step just solved pushes joints on a limit outward: they are then marked in ws.active
     (to be frozen, the step solved again)."""
@@ -217,7 +217,7 @@ def _second_order(arm, options, ws, S):
 
 
 # ----------------------------------------------------------------------------- globalisation
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def _full_step(arm, options, ws, f):
     """The trial q + dq, taken whatever f does; NOT_FINITE when F there is not (a singular step)."""
     nb = _trial(arm, ws.q, ws.dq, 1.0, ws.q_new, ws.scratch)
@@ -228,7 +228,7 @@ def _full_step(arm, options, ws, f):
     return GO_ON, f_new, nb
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def _armijo(arm, options, ws, f):
     """Backtracking from alpha = min(1, MAX_STEP / |dq|_inf), halving until f(q + alpha dq) <= f + ARMIJO_C
     alpha g.dq (at most MAX_HALVINGS); LS_FAILED when none is accepted."""
