@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import threading
 import time
 from concurrent.futures import BrokenExecutor, Executor, ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -37,7 +38,7 @@ import pinocchio as pin
 
 from .errors import BatchError, InvalidInputError, KernelError, UnknownNameError
 from .kernel import rules
-from .compiled import kernel_arm
+from .compiled import SLICE_ITERATIONS, kernel_arm
 from .kernel import records
 from .kernel.batch import Rows, Solved, check_poses
 from .kernel.entries import ROWS
@@ -430,9 +431,11 @@ def _q0_rows(q0s: np.ndarray, lo: int, hi: int) -> np.ndarray:
     return q0s[lo:hi] if q0s.shape[0] > 1 else q0s  # one per target, or (0 or 1, nq) for all
 
 
-def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out: Mapping) -> None:
-    """Solve one chunk's rows into `out` (arrays of the chunk's length): one kernel call, or with a
-    timeout one call per start over the rows still unconverged (see solve_many's `timeout`)."""
+def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out: Mapping,
+                 stop: threading.Event | None = None) -> None:
+    """Solve one chunk's rows into `out` (arrays of the chunk's length): its rows in slices of bounded work
+    (compiled.SLICE_ITERATIONS), between which Python sees Ctrl-C and `stop` (set: return now); with a
+    timeout, one start at a time over the rows still unconverged (see solve_many's `timeout`)."""
     arm, table = kernel
     n = len(out["success"])
     rows = np.arange(n, dtype=np.int64)
@@ -440,18 +443,22 @@ def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out:
     batch = Rows(poses, points, q0s, rows, first_index, np.zeros(n, dtype=np.bool_))
     entry = ROWS[spec.method]
 
-    def starts(first, last, batch):
+    def starts(first, last, rows):
         opts = records.options(spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, spec.max_iter,
                                spec.restarts, spec.seed, False, first, last)
-        entry(arm, table, batch, opts, solved)
+        per_call = max(1, SLICE_ITERATIONS // ((last - first) * spec.max_iter))
+        for a in range(0, rows.size, per_call):
+            if stop is not None and stop.is_set():
+                raise _Stopped
+            entry(arm, table, batch._replace(rows=rows[a:a + per_call]), opts, solved)
 
     if spec.timeout is None:
-        starts(0, spec.restarts + 1, batch)
+        starts(0, spec.restarts + 1, rows)
     else:
         spent, s = 0.0, 0  # the time spent per pending row so far; the start number
         while rows.size:
             t = time.perf_counter()
-            starts(s, s + 1, batch._replace(rows=rows))
+            starts(s, s + 1, rows)
             spent += (time.perf_counter() - t) / rows.size
             rows = rows[~batch.done[rows]]
             s += 1
@@ -460,6 +467,10 @@ def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out:
     _unpack(solved.info, out)
     if spec.timeout is not None and rows.size:
         out["status"][rows[~out["success"][rows]]] = _TIMEOUT
+
+
+class _Stopped(Exception):
+    """A chunk stopped because the call was interrupted (raised in its worker thread, never seen outside)."""
 
 
 def _unpack(info: np.ndarray, out: Mapping) -> None:
@@ -481,9 +492,11 @@ def _solve_here(kernel, spec, poses, points, q0s, out, workers: int, chunk_size,
     size = chunk_size or max(64, min(4096, math.ceil(n / (8 * workers))))
     chunks = _chunks(n, size)
 
+    stop = threading.Event()  # set when the caller is interrupted: the other chunks stop within a slice
+
     def run(lo, hi):
         _solve_chunk(kernel, spec, poses[lo:hi], points[lo:hi], _q0_rows(q0s, lo, hi), lo,
-                     {k: v[lo:hi] for k, v in out.items()})
+                     {k: v[lo:hi] for k, v in out.items()}, stop)
         return hi - lo
 
     if workers == 1 or len(chunks) <= 1:
@@ -500,6 +513,7 @@ def _solve_here(kernel, spec, poses, points, q0s, out, workers: int, chunk_size,
                 if bar is not None:
                     bar.update(done)
         except BaseException:
+            stop.set()
             for f in futures:
                 f.cancel()
             raise

@@ -106,12 +106,26 @@ def test_ikresult_repr_shows_the_four_groups(kinova):
 
 
 def test_ikresult_keeps_every_field_name_of_0_1():
-    names = [f.name for f in __import__("dataclasses").fields(kinik.IKResult)]
+    # (in their order: positional construction keeps working; fields added since come after them)
+    names = [f.name for f in __import__("dataclasses").fields(kinik.IKResult)][:17]
     assert names == ["q", "success", "iterations", "iterations_total", "error", "position_error",
                      "orientation_error", "path", "errors", "time", "method", "residual", "message", "starts",
                      "multipliers", "constraint_violation", "backend"]
+
+
+def test_ikresult_time_leaves_out_the_setup_of_a_first_solve():
+    robot = kinik.load("kinova_j2n6s300")
+    robot2 = kinik.load("kinova_j2n6s300")  # (a new Robot: its seed table is read or built again)
+    T = robot.fk(robot.random_configuration(5)).homogeneous
+    first = kinik.solve(robot2, T)
+    again = kinik.solve(robot2, T)
+    assert first.setup_time > 0.0 and again.setup_time == 0.0
+    assert first.success and again.success and first.iterations == again.iterations
+
+
+def test_ikresult_documents_every_field_in_one_of_four_groups():
     doc = kinik.IKResult.__doc__
-    for name in names:  # every field documented, in one of the four groups
+    for name in [f.name for f in __import__("dataclasses").fields(kinik.IKResult)]:
         assert f"\n        {name}: " in doc, name
     for group in ("The answer:", "The errors at q:", "The effort:", "The details:"):
         assert group in doc
