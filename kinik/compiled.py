@@ -28,6 +28,7 @@ from .kernel.batch import check_poses
 from .kernel.entries import ROWS, SOLVES
 from .kernel.chain import build_chain
 from .kernel.handoff import BATON
+from .kernel.jit import call_or_recompile
 from .kernel.rules import BAD_Q0, METHODS, N_INFO, RESULT
 from .kernel.samples import frame_samples
 from .loading import load
@@ -145,7 +146,7 @@ class KernelArm:
         """(H, log manipulability) of the configurations Q (n x nq): see kernel.samples.frame_samples."""
         Q = np.ascontiguousarray(Q, dtype=np.float64)
         H, log_m = np.empty((len(Q), 16)), np.empty(len(Q))
-        frame_samples(self.arm, Q, H, log_m)
+        call_or_recompile(frame_samples, self.arm, Q, H, log_m)
         return H, log_m
 
 
@@ -155,7 +156,7 @@ def direct_call(dispatcher, example: tuple):
     exactly the example's types (array dtypes, dimensions, layouts; namedtuples of them): it does not
     check them. Where numba's JIT is disabled, or its dispatcher lacks what this reads (another numba
     version), the dispatcher itself: the same answers, with the type checks."""
-    dispatcher(*example)  # (compiled, or loaded from numba's cache, once)
+    call_or_recompile(dispatcher, *example)  # (compiled, or loaded from numba's cache, once)
     if numba_config.DISABLE_JIT:
         return dispatcher
     try:

@@ -43,6 +43,7 @@ from .checks import refuse_bool
 from .errors import KernelError, SeedTableError
 from .kernel.chain import build_chain
 from .kernel.rules import UNIT_TOL
+from .kernel.jit import call_or_recompile
 from .kernel.samples import frame_samples
 if TYPE_CHECKING:  # (annotations only: robot imports this module for Robot.seed_table)
     from .robot import Robot
@@ -78,7 +79,7 @@ def _frame_samples(robot: Robot, fid: int, Q: np.ndarray) -> tuple[np.ndarray, n
     except KernelError:  # a joint the kernel lacks: Pinocchio's FK below
         arm = None
     if arm is not None:
-        frame_samples(arm, np.ascontiguousarray(Q, dtype=np.float64), H, log_m)
+        call_or_recompile(frame_samples, arm, np.ascontiguousarray(Q, dtype=np.float64), H, log_m)
         return H, log_m
     data = model.createData()
     J = np.empty((min(n, 10_000), 6, model.nv))  # (in chunks: bounded memory)

@@ -2,16 +2,18 @@
 
 Numba keeps compiled code beside the source (kinik/kernel/__pycache__) or in its user-wide cache
 (NUMBA_CACHE_DIR, else ~/.cache); where neither is writable (a read-only install, a user without a
-home), `njit(cache=True)` raises at import. kinik then compiles in memory, saying so once.
+home), `njit(cache=True)` raises at import. kinik then compiles in memory, saying so once. A cache
+entry numba cannot read (`call_or_recompile`) is discarded and compiled again.
 """
 
 from __future__ import annotations
 
+import sys
 import warnings
 
 from numba import njit
 
-__all__ = ["kernel_jit"]
+__all__ = ["kernel_jit", "call_or_recompile", "discard_caches"]
 
 _warned = []  # (one warning a process)
 
@@ -31,3 +33,47 @@ def kernel_jit(**options):
                               "set NUMBA_CACHE_DIR to a writable folder to keep them", RuntimeWarning, stacklevel=3)
             return njit(cache=False, **options)(f)
     return decorate
+
+
+def call_or_recompile(dispatcher, *args):
+    """dispatcher(*args), where a corrupt or foreign entry in numba's disk cache (a truncated or altered
+    index or data file) does not stop kinik: the kernel's cache entries are then discarded, with one
+    warning, and the call compiles afresh. Errors of another kind are raised as they are."""
+    try:
+        return dispatcher(*args)
+    except Exception as err:  # (what unpickling, reading or loading a bad cache file raises varies)
+        if not _from_numba_cache(err):
+            raise
+        warnings.warn(f"kinik: numba's disk cache for the IK kernels could not be read ({type(err).__name__}: "
+                      f"{err}); discarding it and compiling again", RuntimeWarning, stacklevel=2)
+        discard_caches()
+        return dispatcher(*args)
+
+
+def _from_numba_cache(err: BaseException) -> bool:
+    """Whether err was raised while numba read its disk cache (its caching or serialisation code)."""
+    tb = err.__traceback__
+    while tb is not None:
+        name = tb.tb_frame.f_code.co_filename.replace("\\", "/")
+        if name.endswith(("numba/core/caching.py", "numba/core/serialize.py")) or "/llvmlite/" in name:
+            return True
+        tb = tb.tb_next
+    return False
+
+
+def discard_caches() -> None:
+    """Forget numba's disk cache of every kernel function: its index is removed (so the next compile
+    writes a fresh one), or, where it cannot be, the function stops using the disk cache."""
+    from numba.core.caching import NullCache
+    from numba.core.registry import CPUDispatcher
+
+    package = __name__.rpartition(".")[0]
+    for name, module in list(sys.modules.items()):
+        if not name.startswith(package + ".") or module is None:
+            continue
+        for value in list(vars(module).values()):
+            if isinstance(value, CPUDispatcher) and getattr(value, "_cache", None) is not None:
+                try:
+                    value._cache.flush()
+                except OSError:
+                    value._cache = NullCache()
