@@ -42,6 +42,7 @@ from .compiled import SLICE_ITERATIONS, kernel_arm
 from .kernel import records
 from .kernel.batch import Rows, Solved, check_poses
 from .kernel.entries import ROWS
+from .kernel.jit import call_or_recompile
 from .residuals import transform_error
 from .robot import Robot
 from .checks import count, is_int, refuse_bool, solve_options
@@ -299,7 +300,7 @@ def _batch_targets(targets) -> tuple[bool, np.ndarray, np.ndarray]:
     if arr.ndim == 3 and arr.shape[1:] == (4, 4):
         A = np.ascontiguousarray(arr)
         poses = np.empty_like(A)
-        i, code = check_poses(A, poses)  # compiled: every row, rotations orthonormalised into `poses`
+        i, code = call_or_recompile(check_poses, A, poses)  # compiled: every row, rotations made orthonormal
         if code:
             raise transform_error(code, A[i], f"targets[{i}]")
         return True, poses, np.zeros((0, 3))
@@ -413,7 +414,30 @@ def _kernel(robot: Robot, spec: _Spec):
     if isinstance(arm, str):
         raise KernelError(f"solve_many runs on the compiled kernel, which cannot take robot {robot.name!r}: {arm}; "
                           "loop over kinik.solve(..., backend='pinocchio') instead")
-    return arm.arm, (arm.table() if spec.seeded else arm._no_table)
+    table = arm.table() if spec.seeded else arm._no_table
+    _ready(arm, table, spec)
+    return arm.arm, table
+
+
+_prepared: set = set()  # (the batch entries this process has compiled or loaded: at most 4 x 2)
+_prepared_lock = threading.Lock()
+
+
+def _ready(arm, table, spec: _Spec) -> None:
+    """Compile (or load) the method's batch entry for these records once, on no rows: a corrupt cache entry
+    is then discarded and compiled again (kernel.jit.call_or_recompile) before any chunk runs."""
+    key = (spec.method, spec.seeded)
+    if key in _prepared:
+        return
+    with _prepared_lock:
+        if key in _prepared:
+            return
+        nq = arm.nq
+        rows = Rows(np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros((0, nq)), np.zeros(0, np.int64), 0,
+                    np.zeros(0, np.bool_))
+        opts = records.options(spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, 1, 0, 0, False)
+        call_or_recompile(ROWS[spec.method], arm.arm, table, rows, opts, Solved(np.zeros((0, nq)), np.zeros((0, rules.N_INFO))))
+        _prepared.add(key)
 
 
 def _allocate(n: int, nq: int) -> dict:

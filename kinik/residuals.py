@@ -25,6 +25,7 @@ import pinocchio as pin
 from .checks import refuse_bool
 from .errors import InvalidInputError, UnknownNameError
 from .hyperdual import jlog6_derivatives
+from .kernel.jit import call_or_recompile
 from .kernel.targets import ROTATION_TOL, rigid_transform
 from .robot import Robot, frame_hessian
 
@@ -90,7 +91,7 @@ def _as_array(target) -> np.ndarray:
 
 def _checked_transform(arr: np.ndarray) -> np.ndarray:
     out = np.empty((4, 4))
-    code = rigid_transform(arr, out)  # compiled: well under a microsecond (numpy's checks: ~60 us)
+    code = call_or_recompile(rigid_transform, arr, out)  # compiled: well under a microsecond
     if code:
         raise transform_error(code, arr, "target")
     return out
