@@ -5,7 +5,8 @@ python -m bench methods | iterations | spread ...   (kinik's methods x residuals
 python -m bench batch [--robot NAME] [-n N] [--runs R] [--peers rtb,tracik,torch] [--out DIR]
 python -m bench batch --memory [-n 1000000]   (peak RSS of solve_many, in a subprocess)
 python -m bench threads [--robot NAME] [-n N] [--rounds R] [--out DIR]   (1 vs 2 threads on one Robot)
-python -m bench first [--robot NAME] [--runs R] [--caches warm|table|cold] [--python EXE] [--out DIR]   (a fresh process's first solve)"""
+python -m bench first [--robot NAME] [--runs R] [--caches warm|table|cold] [--python EXE] [--out DIR]   (a fresh process's first solve)
+python -m bench sweep [--robot NAME] [-n N] [--sizes 0,4,32] [--out DIR]   (cold caches between calls, vs RTB)"""
 
 from __future__ import annotations
 
@@ -33,6 +34,20 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if argv[:1] in (["methods"], ["iterations"], ["spread"]):
         return kinik_commands(argv, command)
+    if argv[:1] == ["sweep"]:
+        from .sweep import run_sweep, sweep_markdown
+
+        p = argparse.ArgumentParser(prog="python -m bench sweep", description="calls after a cache-cold sweep.")
+        p.add_argument("--robot", default="panda")
+        p.add_argument("-n", type=int, default=300)
+        p.add_argument("--sizes", default="0,4,32", help="sweep sizes in MB, comma-separated")
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--out", default="bench/results", help="folder for sweep_ROBOT.json / .md ('' for none)")
+        a = p.parse_args(argv[1:])
+        res = run_sweep(a.robot, n=a.n, sizes=[float(x) for x in a.sizes.split(",")], seed=a.seed,
+                        out=a.out or None, command=command)
+        print(sweep_markdown(res))
+        return 0
     if argv[:1] == ["batch"]:
         from .batch import measure_memory, run_batch
 

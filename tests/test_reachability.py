@@ -279,7 +279,7 @@ def test_viewer_point_cloud_goes_into_save_html(kinova, position_map, tmp_path):
 def test_a_grid_too_big_for_memory_is_refused_before_it_is_made(kinova, monkeypatch):
     """resolution 1e-6 m over the Kinova's reach: about 1.9e6 voxels an edge, 7e18 in all; refused with the
     size it would take (the map's own arrays: 8 (6 + nq) + K + 1 bytes a voxel), before anything is allocated."""
-    module = sys.modules["kinik.reachability"]  # (kinik.reachability is the function)
+    module = sys.modules["kinik.reachmap"]  # (kinik.reachability is the function)
     made = []
     monkeypatch.setattr(module, "_grid", lambda *a: made.append(a))  # (never reached)
     _, radius = reach_sphere(kinova)
