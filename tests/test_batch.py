@@ -9,7 +9,23 @@ import pinocchio as pin
 import pytest
 
 import kinik
-from kinik.kernel.batch import row_seed, row_seed_py
+from kinik.kernel import rules
+from kinik.kernel.starts import row_seed
+
+
+def row_seed_py(seed: int, index: int) -> int:
+    """Row `index`'s stream seed as a Python int: kinik.solve(..., rng=row_seed_py(seed, i)) solves row i
+    of a batch exactly as solve_many(..., rng=seed) does."""
+    return int(row_seed(np.uint64(seed), index))
+
+
+def _row_seed_formula(seed: int, index: int) -> int:
+    """splitmix64 of seed + (index + 1) * golden (mod 2^64), its top 63 bits, in plain Python ints."""
+    mask = 2**64 - 1
+    z = (seed + (index + 1) * 0x9E3779B97F4A7C15) & mask
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & mask
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & mask
+    return (z ^ (z >> 31)) >> 1
 
 ARRAYS = kinik.BatchResult._ARRAYS
 
@@ -38,7 +54,7 @@ def _pose_error(robot, q, T):
 def test_row_seed_python_and_compiled_agree():
     for seed in (0, 1, 2**40 + 3, 2**64 - 1):
         for i in (0, 1, 999_999):
-            assert int(row_seed(np.uint64(seed), i)) == row_seed_py(seed, i) < 2**63
+            assert row_seed_py(seed, i) == _row_seed_formula(seed, i) < 2**63
     assert len({row_seed_py(0, i) for i in range(1000)}) == 1000
 
 
@@ -104,7 +120,7 @@ def test_locked_joints_equal_kinik_solve(kinova):
 def test_identical_for_any_workers_and_chunks(kinova):
     T = _poses(kinova, 300, 6)
     T[::7, :3, 3] += 0.6  # some out of reach: rows that spend every restart, the last ones on the random streams
-    restarts = kinik.kernel.solve.SEED_RESTARTS + kinik.kernel.solve.PATIENT_SEEDS + 5  # (5 random starts)
+    restarts = rules.SEED_RESTARTS + rules.PATIENT_SEEDS + 5  # (5 random starts)
     runs = [kinik.solve_many(kinova, T, rng=3, workers=w, chunk_size=c, restarts=restarts)
             for w, c in [(1, None), (2, None), (2, 1), (2, 37), (1, 300)]]
     assert 0 < runs[0].success.sum() < 300 and runs[0].starts.max() == restarts + 1
@@ -184,7 +200,7 @@ def test_timeout_ends_unreachable_rows(kinova):
     far = np.zeros(40, bool)
     far[::4] = True
     assert res.success[~far].all() and not res.success[far].any()
-    assert (res.status[far] == kinik.kernel.solve.MESSAGES.index("timeout")).all()
+    assert (res.status[far] == rules.MESSAGES.index("timeout")).all()
     assert (res.starts[far] < 100_001).all()  # cut short by the clock, not by the restart count
     assert res[0].message == "timeout"
     # reachable rows that converge within the time are the rows of an untimed run

@@ -27,7 +27,7 @@ def case():
     Q = robot.random_configurations(120, np.random.default_rng(21))
     T = np.array([robot.fk(q).homogeneous for q in Q])
     T[::10, :3, 3] += 0.7  # some unreachable rows: their answers come from the random restarts' streams
-    restarts = kinik.kernel.solve.SEED_RESTARTS + kinik.kernel.solve.PATIENT_SEEDS + 3
+    restarts = kinik.kernel.rules.SEED_RESTARTS + kinik.kernel.rules.PATIENT_SEEDS + 3
     opts = dict(rng=8, restarts=restarts)
     local = kinik.solve_many(robot, T, workers=2, **opts)
     assert 0 < local.success.sum() < len(T)

@@ -10,9 +10,12 @@ import numpy as np
 import pytest
 
 import kinik
-from kinik.kernel.arm import kernel_arm
-from kinik.kernel.handoff import BATON, SPIN, enter, leave, solve_handing_off
-from kinik.kernel.solve import out_size, solve_packed
+from concurrent.futures import ThreadPoolExecutor
+
+from kinik.compiled import kernel_arm
+from kinik.kernel import records
+from kinik.kernel.entries import SOLVES
+from kinik.kernel.handoff import BATON, SPIN, enter, leave
 
 
 def fresh_baton():
@@ -67,19 +70,41 @@ def panda_arm():
     return robot, kernel_arm(robot, robot.frame_id(None))
 
 
-def test_solving_through_the_baton_gives_solve_packed_s_answer(panda_arm):
+def test_solving_through_any_baton_gives_the_same_answer(panda_arm):
+    # the entry's answer does not depend on the baton it is handed (fresh, "another thread in Python" with a
+    # spinner already waiting, or the process's): the same result tuple and the same Out, bit for bit
     robot, arm = panda_arm
-    model_i, model_f, tab = arm.packed(True)
-    T = robot.fk(robot.neutral() + 0.3).homogeneous
-    planes, q0 = np.zeros((0, 4)), np.zeros(robot.nq)
+    T = robot.fk(robot.neutral() + 0.3).homogeneous.copy()
+    problem = records.Problem(T, np.zeros((0, 4)), np.zeros(robot.nq))
+    opts = records.options(1, 0, True, True, 1e-6, 100, 20, 0, False)
+    busy = fresh_baton()
+    busy[0], busy[1] = 1, 1  # (someone spins already: this call does not wait)
     outs, results = [], []
-    for call in (lambda *a: solve_handing_off(fresh_baton(), SPIN, *a), solve_packed):
-        out = np.full(out_size(robot.nq, 0, 1), np.nan)
-        results.append(call(model_i, model_f, tab, T, planes, q0, out, 1, 0, True, True, 1e-6, 100, 20, 0, False, 0,
-                            21))
+    for baton in (fresh_baton(), busy, BATON):
+        out = records.out(robot.nq, 0, 0)
+        out.q[:] = np.nan
+        results.append(SOLVES[0](baton, arm.arm, arm.table(), problem, opts, out))
         outs.append(out)
-    assert results[0] == results[1] and results[0][1]  # converged, the same info
-    assert np.array_equal(outs[0], outs[1], equal_nan=True)
+        assert baton[0] == 1  # left "in Python"
+    assert results[0] == results[1] == results[2] and results[0][1]  # converged, the same info
+    for out in outs[1:]:
+        np.testing.assert_array_equal(out.q, outs[0].q)
+        np.testing.assert_array_equal(out.info, outs[0].info)
+    np.testing.assert_allclose(robot.fk(outs[0].q).homogeneous, T, atol=1e-5)
+
+
+def test_threads_through_the_baton_get_the_one_thread_answers(panda_arm):
+    # four threads solving at once hand the baton around: each target's answer is the one-thread answer
+    robot, _ = panda_arm
+    targets = [robot.fk(robot.random_configuration(600 + i)) for i in range(24)]
+    one = [kinik.solve(robot, T) for T in targets]
+    with ThreadPoolExecutor(4) as pool:
+        many = list(pool.map(lambda T: kinik.solve(robot, T), targets * 3))
+    for i, res in enumerate(many):
+        ref = one[i % len(targets)]
+        assert res.backend == "compiled" and (res.success, res.starts, res.message) == (ref.success, ref.starts, ref.message)
+        np.testing.assert_array_equal(res.q, ref.q)
+    assert BATON[1] == 0  # nobody left spinning
 
 
 def test_kinik_solve_hands_the_baton_back_when_done(panda_arm):

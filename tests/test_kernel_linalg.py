@@ -11,7 +11,7 @@ import pytest
 from kinik import solvers
 from kinik.kernel import kkt as K
 from kinik.kernel import linalg as L
-from kinik.kernel import lm
+from kinik.kernel import records, rules, steps
 
 TOL = 1e-10
 
@@ -72,23 +72,24 @@ def test_cholesky_reads_the_lower_triangle_and_refuses_indefinite_matrices():
 
 
 @pytest.mark.parametrize("n", [1, 6, 7])
-def test_the_lean_lm_step_is_the_unconstrained_lm_step(n):
-    """kinik.kernel.lm.normal_step (the plain LM loop's step, normal equations and Cholesky fused) =
-    unconstrained_step's LM step on M = J^T J + lambda I, bit for bit, = -M^-1 g; it returns |J^T F|^2,
-    and a matrix that is not positive definite gives a NaN step."""
+def test_the_lm_step_is_the_unconstrained_lm_step(n):
+    """steps._normal_equations (M = J^T J, g = J^T F, returns |g|^2) and steps._cholesky_step on M + lambda I
+    (the LM rule's direction) = solvers._unconstrained_step's LM step = -M^-1 g; a matrix that is not
+    positive definite gives a NaN step."""
     rng = np.random.default_rng(n)
     J, r = rng.standard_normal((6, n)), rng.standard_normal(6)
     lam = 0.1
-    M, Lf, g, dq, ref = np.empty((n, n)), np.empty((n, n)), np.empty(n), np.full(n, np.nan), np.full(n, np.nan)
-    gg = lm.normal_step(J, r, lam, M, Lf, g, dq)
-    M_ref = J.T @ J + lam * np.eye(n)
-    close(M, M_ref)
+    M, Lf, g, dq = np.full((n, n), np.nan), np.empty((n, n)), np.full(n, np.nan), np.full(n, np.nan)
+    gg = steps._normal_equations(J, r, M, g)
+    close(M, J.T @ J)
     close(g, J.T @ r)
     assert gg == pytest.approx(float(g @ g), rel=1e-14)
-    assert L.unconstrained_step(L.LEVENBERG_MARQUARDT, M, J, r, g, np.zeros(n, dtype=bool), ref)
-    np.testing.assert_array_equal(dq, ref)
+    M_ref = J.T @ J + lam * np.eye(n)
+    M += lam * np.eye(n)
+    steps._cholesky_step(M, g, np.zeros(n, dtype=bool), Lf, dq)
+    close(dq, solvers._unconstrained_step("levenberg-marquardt", M_ref, J, r, J.T @ r, None))
     close(dq, -np.linalg.solve(M_ref, g))
-    lm.normal_step(J, r, -1e3, M, Lf, g, dq)  # J^T J - 1000 I: indefinite
+    steps._cholesky_step(J.T @ J - 1e3 * np.eye(n), g, np.zeros(n, dtype=bool), Lf, dq)  # indefinite
     assert np.isnan(dq).all()
 
 
@@ -272,17 +273,27 @@ def unconstrained_inputs(rng, rows, nv, method):
     g = J.T @ r
     M = J.T @ J
     if method == "levenberg-marquardt":
-        M += (solvers._LM_W * float(r @ r) + solvers._LM_MIN) * np.eye(nv)
+        M += (rules.LM_W * float(r @ r) + rules.LM_MIN) * np.eye(nv)
     elif method == "newton":
         M += 3.0 * sym(rng, nv)  # J^T J + S, indefinite
     return M, J, r, g
+
+
+def kernel_direction(method, M, J, r, g, mask, out):
+    """The direction of the method's step rule (kernel.steps) with the joints in mask frozen."""
+    Lf = np.empty(M.shape)
+    if method == "levenberg-marquardt":
+        steps._cholesky_step(M, g, mask, Lf, out)
+    elif method == "newton":
+        steps._newton_direction(M, g, mask, Lf, out)
+    else:
+        steps._least_squares_step(J, r, mask, rules.GN_RCOND if method == "gauss-newton" else -1.0, out)
 
 
 @pytest.mark.parametrize("method", solvers.METHODS)
 @pytest.mark.parametrize("rows,nv", [(6, 6), (12, 7), (3, 6), (6, 7)])
 def test_unconstrained_step_is_solvers(method, rows, nv):
     rng = np.random.default_rng(rows * nv)
-    code = L.METHOD_CODES[method]
     for trial in range(4):
         M, J, r, g = unconstrained_inputs(rng, rows, nv, method)
         if method == "newton" and trial == 0:
@@ -295,24 +306,36 @@ def test_unconstrained_step_is_solvers(method, rows, nv):
             if active is not None:
                 mask[active] = True
             out = np.full(nv, np.nan)
-            assert L.unconstrained_step(code, M, J, r, g, mask, out)
+            M_in = M.copy()
+            kernel_direction(method, M, J, r, g, mask, out)
+            np.testing.assert_array_equal(M, M_in)  # (M unchanged: the step rule may solve again)
             ref = solvers._unconstrained_step(method, None if method == "newton-raphson" else M, J, r, g, active)
             close(out, ref, 1e-10)
             assert not out[mask].any()
 
 
 def test_method_codes_are_solvers_methods():
-    assert tuple(L.METHOD_CODES) == solvers.METHODS
-    assert sorted(L.METHOD_CODES.values()) == list(range(4))
+    assert tuple(rules.METHOD_CODES) == solvers.METHODS == rules.METHODS
+    assert sorted(rules.METHOD_CODES.values()) == list(range(4))
+    assert (rules.LM, rules.GN, rules.NEWTON, rules.NR) == tuple(rules.METHOD_CODES[m] for m in solvers.METHODS)
 
 
 # --------------------------------------------------------------------------- the KKT step
 
 
-def test_constants_are_solvers():
-    assert (K.LM_W, K.LM_MIN) == (solvers._LM_W, solvers._LM_MIN)
-    assert (K.KKT_REG, K.KKT_CAP, K.MAX_STEP, K.CTOL) == (
-        solvers._KKT_REG, solvers._KKT_CAP, solvers._MAX_STEP, solvers._CTOL)
+def test_the_rules_have_one_home():
+    """kernel.rules declares the numbers both paths follow; kinik.solvers takes them from it, and holds no copy
+    of its own (a re-declared equal number would pass an equality test and drift later)."""
+    names = [n for n in dir(rules) if n.isupper() and isinstance(getattr(rules, n), (int, float))]
+    assert {"LM_W", "LM_MIN", "KKT_REG", "KKT_CAP", "MAX_STEP", "CTOL", "PD_FLOOR", "GN_RCOND"} <= set(names)
+    for name in names:
+        if hasattr(solvers, name):
+            assert getattr(solvers, name) is getattr(rules, name), name
+        assert not hasattr(solvers, "_" + name), name  # (the old private copies: _LM_W, _CTOL, ...)
+    assert solvers.rules is rules
+    assert solvers.LM_W is rules.LM_W and solvers.CTOL is rules.CTOL and solvers.MAX_STEP is rules.MAX_STEP
+    assert solvers.METHODS is rules.METHODS
+    assert (K.LM_W, K.KKT_REG, K.CTOL) == (rules.LM_W, rules.KKT_REG, rules.CTOL)
 
 
 def test_multiplier_estimate_is_solvers():
@@ -353,17 +376,34 @@ def kkt_inputs(rng, m, method, c_scale=1e-2):
     return M, g, c, A, q
 
 
+def fake_arm(robot):
+    """The kernel's Arm of fake_robot (what kkt_step reads of it: lower, upper, vq, vv)."""
+    kind = np.array([0, 2, 0, 0, 0, 0])
+    iq, iv = np.array([0, 1, 3, 4, 5, 6]), np.arange(NV)
+    return records.Arm(kind, np.tile([0.0, 0.0, 1.0], (NV, 1)), np.tile(np.eye(4), (NV, 1, 1)), iq, iv,
+                       np.arange(NV), np.eye(4), robot.lower.copy(), robot.upper.copy(), QV[:, 0].copy(),
+                       QV[:, 1].copy(), np.full(NV, -1.0), np.full(NV, 2.0), NV)
+
+
 def run_kernel(M, g, c, A, q, robot, method, frozen=None, rho=0.0):
+    """kkt_step(arm, ws, method, rho) on a Work made by records.work, its inputs filled in."""
     nv, m = g.size, c.size
-    mask = np.zeros(nv, dtype=bool)
+    arm = fake_arm(robot)
+    opts = records.options(rules.POSITION, rules.METHOD_CODES[method], False, False, 1e-6, 5, 0, 0, False)
+    problem = records.Problem(np.eye(4), np.zeros((m, 4)), q.copy())
+    ws = records.work(arm, records.no_table(NQ), problem, opts)
+    ws.M[:], ws.g[:], ws.c[:], ws.A[:], ws.q[:] = M, g, c, A, q
+    ws.active[:] = False
     if frozen is not None:
-        mask[frozen] = True
-    out = SimpleNamespace(dq=np.full(nv, np.nan), lam=np.full(m, np.nan), info=np.full(K.INFO_SIZE, np.nan),
-                          corr=np.full((nv, m), np.nan))
-    idx = np.stack(robot.vector_indices, axis=1)
-    K.kkt_step(M, g, c, A, q, robot.lower, robot.upper, idx[:, 0].copy(), idx[:, 1].copy(), L.METHOD_CODES[method],
-               mask, rho, out.dq, out.lam, out.info, out.corr)
-    return out
+        ws.active[frozen] = True
+    for a in (ws.dq, ws.lam_new, ws.kkt, ws.corr):
+        a[...] = np.nan
+    active_in = ws.active.copy()
+    K.kkt_step(arm, ws, rules.METHOD_CODES[method], rho)
+    np.testing.assert_array_equal(ws.M, M)  # M unchanged
+    np.testing.assert_array_equal(ws.active, active_in)  # the held joints unchanged
+    return SimpleNamespace(dq=ws.dq.copy(), lam=ws.lam_new.copy(), info=ws.kkt[:K.INFO_SIZE].copy(),
+                           corr=ws.corr.copy())
 
 
 def check_same(out, ref, rng):
@@ -450,3 +490,31 @@ def test_kkt_step_with_every_joint_frozen():
     out = run_kernel(M, g, c, A, q, robot, "gauss-newton", np.arange(NV))
     check_same(out, ref, rng)
     assert not out.dq.any()
+
+
+def test_kkt_stop_is_solvers():
+    """kkt_stop(ws.kkt, tol) gives solvers._kkt_stop's verdict on the same step: a KKT point, infeasible
+    (contradictory or out of reach), or go on (-1), across the thresholds."""
+    seen = set()
+    for violation in (0.0, 1e-12, 1e-6, 0.5):
+        for grad_l in (0.0, 1e-7, 1e-3):
+            for decrease in (0.0, 1e-11, 1e-6):
+                for gradient_c in (0.0, 1e-9, 1.0):
+                    for inconsistent, rank in ((False, 1), (True, 1), (True, 0)):
+                        for tol in (1e-6, 1e-12):
+                            ref = solvers._KKT(dq=np.zeros(2), lam=np.zeros(1), grad_l=grad_l, decrease=decrease,
+                                               violation=violation, gradient_c=gradient_c,
+                                               inconsistent=inconsistent, far=False, rank=rank, correction=None)
+                            info = np.zeros(K.INFO_SIZE)
+                            info[K.GRAD_L], info[K.DECREASE], info[K.VIOLATION] = grad_l, decrease, violation
+                            info[K.GRADIENT_C], info[K.INCONSISTENT], info[K.RANK] = gradient_c, inconsistent, rank
+                            code = K.kkt_stop(info, tol)
+                            want = solvers._kkt_stop(ref, tol)
+                            if want is None:
+                                assert code == -1
+                            else:
+                                word = {rules.KKT_POINT: "KKT point", rules.CONTRADICTORY: "contradictory",
+                                        rules.OUT_OF_REACH: "out of reach"}[code]
+                                assert word in want[0] and want[1] == (code == rules.KKT_POINT)
+                            seen.add(code)
+    assert seen == {-1, rules.KKT_POINT, rules.CONTRADICTORY, rules.OUT_OF_REACH}

@@ -10,7 +10,7 @@ import pytest
 import kinik
 from kinik.kernel.chain import build_chain
 from kinik.kernel.samples import frame_samples
-from kinik.kernel.solve import best_column, block, column_scores
+from kinik.kernel.starts import _scores, best_column, query
 
 
 @pytest.mark.parametrize("name, ee", [("kinova_j2n6s300", None), ("panda", None), ("kinova", None),
@@ -21,7 +21,7 @@ def test_frame_samples_match_pinocchio(name, ee):
     c = build_chain(robot.model, fid)
     Q = robot.random_configurations(50, np.random.default_rng(3))
     H, log_m = np.full((50, 16), np.nan), np.full(50, np.nan)
-    frame_samples(c.kind, c.axis, c.placement, c.iq, c.iv, c.path, c.tool, robot.nv, Q, H, log_m)
+    frame_samples(c.arm(), Q, H, log_m)
     data = robot.model.createData()
     for s, q in enumerate(Q):
         pin.computeJointJacobians(robot.model, data, q)
@@ -58,13 +58,26 @@ def test_column_scores_and_best_column_match_numpy():
     blocks = [(0, 100), (100, 400), (400, 401), (401, 700)]
     tab = np.concatenate([rows[a:b].T.ravel() for a, b in blocks])
     v = rng.standard_normal(16).astype(np.float32)
-    np.testing.assert_array_equal(block(tab, 100, 400), rows[100:400].T)
-    scores = np.empty(300, dtype=np.float32)
-    column_scores(block(tab, 100, 400), v, scores)
+    scores = np.full(300, np.nan, dtype=np.float32)
+    _scores(tab, 100, 400, v, scores)
     np.testing.assert_allclose(scores, rows[100:400].astype(np.float64) @ v, rtol=1e-5, atol=1e-5)
-    assert best_column(block(tab, 100, 400), v) == int(np.argmax(rows[100:400] @ v))
-    assert best_column(block(tab, 400, 401), v) == 0  # a one-sample block
+    assert best_column(tab, 100, 400, v) == int(np.argmax(rows[100:400] @ v))
+    assert best_column(tab, 400, 401, v) == 0  # a one-sample block
     v0 = v.copy()
     v0[[0, 5, 13, 14]] = 0.0  # rows with v_j = 0 are skipped: the same scores as with them
-    column_scores(block(tab, 100, 400), v0, scores)
+    _scores(tab, 100, 400, v0, scores)
     np.testing.assert_allclose(scores, rows[100:400].astype(np.float64) @ v0, rtol=1e-5, atol=1e-5)
+
+
+def test_the_query_vector():
+    T = np.arange(16, dtype=float).reshape(4, 4)
+    v = np.full(16, np.nan, dtype=np.float32)
+    query(1, T, v)  # a pose: the 4x4 flattened, v[12] = 1
+    want = T.ravel().astype(np.float32)
+    want[12] = 1.0
+    np.testing.assert_array_equal(v, want)
+    query(0, T, v)  # a position: its translation entries and v[15] = 1
+    want = np.zeros(16, dtype=np.float32)
+    want[[3, 7, 11]] = T[:3, 3]
+    want[15] = 1.0
+    np.testing.assert_array_equal(v, want)

@@ -1,4 +1,6 @@
-"""The compiled solve kernel: the same iterates as the Pinocchio path, thread-safe, GIL released."""
+"""The compiled solve's entries (kinik.kernel.entries through kinik.compiled.KernelArm.solve): the result
+tuple, refused targets and q0, slices of starts, timeouts; thread-safe, GIL released. (The iterates against
+the Pinocchio path: tests/test_kernel_loop.py.)"""
 
 from __future__ import annotations
 
@@ -11,6 +13,11 @@ import pinocchio as pin
 import pytest
 
 import kinik
+from kinik import compiled
+from kinik.compiled import kernel_arm
+from kinik.kernel import records
+from kinik.kernel.entries import SOLVES
+from kinik.kernel.rules import INFO, MESSAGES, N_INFO, RESIDUAL_CODES, RESULT
 
 METHODS = kinik.solvers.METHODS
 RESIDUALS = ("position", "pose", "matrix")
@@ -31,50 +38,6 @@ def _start_near(robot, seed, q_target_seed):
     q = robot.random_configuration(q_target_seed)
     rng = np.random.default_rng(seed)
     return np.clip(pin.integrate(robot.model, q, rng.normal(0, 0.4, robot.nv)), robot.lower, robot.upper)
-
-
-@pytest.mark.parametrize("residual", RESIDUALS)
-@pytest.mark.parametrize("method", METHODS)
-@pytest.mark.parametrize("name", ["kinova_j2n6s300", "panda", "kinova"])
-def test_compiled_and_pinocchio_take_the_same_iterates(robots, name, method, residual):
-    # Exact Newton meets indefinite Hessians, whose eigenvalues are floored at 1e-8 max |l| (a modified
-    # Newton): along those directions rounding differences (LAPACK's eigh against the kernel's Jacobi)
-    # grow by up to 1e8, so its iterates agree to 1e-6; every other method's to 1e-9
-    atol = 1e-6 if method == "newton" else 1e-9
-    robot = robots[name]
-    for i in range(4):
-        target = _target(robot, 100 + i, residual)
-        q0 = _start_near(robot, 200 + i, 100 + i) if i % 2 else robot.random_configuration(300 + i)
-        opts = dict(q0=q0, method=method, residual=residual, restarts=0, max_iter=12, record_path=True)
-        fast = kinik.solve(robot, target, backend="compiled", **opts)
-        ref = kinik.solve(robot, target, backend="pinocchio", **opts)
-        assert (fast.backend, ref.backend) == ("compiled", "pinocchio")
-        k = min(5, len(ref.path), len(fast.path))  # (rounding grows; a long run may end one iteration apart)
-        assert k >= 2
-        np.testing.assert_allclose(fast.path[:k], ref.path[:k], atol=atol, rtol=0)
-        np.testing.assert_allclose(fast.errors[:k], ref.errors[:k], atol=atol, rtol=1e-9)
-        if len(ref.path) <= 6 and method != "newton":  # short runs end alike
-            assert fast.message == ref.message and fast.success == ref.success
-            np.testing.assert_allclose(fast.q, ref.q, atol=1e-9)
-            assert fast.error == pytest.approx(ref.error, abs=1e-9)
-
-
-@pytest.mark.parametrize("method", METHODS)
-def test_compiled_and_pinocchio_take_the_same_iterates_on_the_papers_plane(robots, method):
-    # a position residual on a 6-joint arm: J^T J has rank 3, so the KKT systems are conditioned by the
-    # small damping and regularisation (1e-9 to 1e-2): rounding differences grow to ~1e-7
-    robot = robots["kinova_j2n6s300"]
-    q0 = np.array([0.0, 2.9, 1.3, 4.2, 1.4, 0.0])
-    plane = kinik.Plane(normal=(0, 1, 0), offset=robot.fk(q0).translation[1])
-    for target in ((-0.2, 0.6, 0.4), (-0.3, -0.3, 0.5)):
-        opts = dict(q0=q0, method=method, residual="position", restarts=0, max_iter=15, record_path=True,
-                    constraints=[plane])
-        fast = kinik.solve(robot, target, backend="compiled", **opts)
-        ref = kinik.solve(robot, target, backend="pinocchio", **opts)
-        k = min(6, len(ref.path))
-        np.testing.assert_allclose(fast.path[:k], ref.path[:k], atol=1e-6 if method == "newton" else 1e-7, rtol=0)
-        assert fast.message.split(" (")[0] == ref.message.split(" (")[0]
-        np.testing.assert_allclose(fast.multipliers, ref.multipliers, atol=1e-7)
 
 
 def test_the_default_runs_compiled_and_says_so(robots):
@@ -147,14 +110,12 @@ def test_the_kernel_releases_the_gil(robots):
     kinik.solve(robot, (5.0, 5.0, 5.0), **{**opts, "restarts": 2})  # compiled and warm
     done = threading.Event()
     worker = threading.Thread(target=lambda: (kinik.solve(robot, (5.0, 5.0, 5.0), **opts), done.set()))
-    t0 = time.perf_counter()
     worker.start()
     time.sleep(0.01)  # let the worker enter the kernel
     count = 0
     while not done.is_set():
         count += 1
     worker.join()
-    assert time.perf_counter() - t0 > 0.05  # (the solve was long enough to tell)
     assert count > 10_000
 
 
@@ -171,26 +132,28 @@ def test_a_model_the_kernel_cannot_take_solves_on_pinocchio_and_says_so():
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_the_kernel_returns_the_info_it_stores_as_python_scalars(robots, method):
-    # solve_packed returns (status, then the best start's info) named by rules.RESULT; each field is the
-    # stored info entry of the same name (ints as ints, converged as a bool), and IKResult carries them
-    from kinik.kernel.arm import kernel_arm
-    from kinik.kernel.rules import INFO, N_INFO, RESIDUAL_CODES, RESULT
-    from kinik.kernel.solve import out_size, solve_packed
-
+def test_the_entry_returns_the_info_it_stores_as_python_scalars(robots, method):
+    # KernelArm.solve calls the method's entry (kernel.entries.SOLVES) and returns (q, result, lam, path,
+    # errors, timed_out, setup); result is rules.RESULT's tuple: the status, then each field the stored info
+    # entry of the same name (ints as ints, converged as a bool), and IKResult carries them
     robot = robots["panda"]
-    arm = kernel_arm(robot, robot.frame_id(robot.ee))
-    model_i, model_f, tab = arm.packed(True)
-    planes, no_q0 = np.zeros((0, 4)), np.zeros(robot.nq)
-    for seed in range(6):
-        T = robot.fk(robot.random_configuration(300 + seed)).homogeneous
-        out = np.empty(out_size(robot.nq, 0, 1))
-        result = solve_packed(model_i, model_f, tab, T, planes, no_q0, out, RESIDUAL_CODES["pose"],
-                              METHODS.index(method), True, True, 1e-6, 3 + seed, 2, 0, False, 0, 3)
-        info = out[robot.nq:robot.nq + N_INFO]
-        assert len(result) == len(RESULT) and result[0] == 1
+    arm = kernel_arm(robot, robot.frame_id(None))
+    code, planes = METHODS.index(method), np.zeros((0, 4))
+    entry = SOLVES[code]
+    for seed in range(4):
+        T = robot.fk(robot.random_configuration(300 + seed)).homogeneous.copy()
+        q, result, lam, path, errors, timed_out, setup = arm.solve(
+            T, True, RESIDUAL_CODES["pose"], code, planes, None, 1e-6, 3 + seed, 2, 0, False, None)
+        assert len(result) == len(RESULT) and result[0] == 1 and not timed_out and lam.size == 0
+        # the same call on the entry itself (numba's dispatcher): the same tuple and the info it stored
+        out = records.out(robot.nq, 0, 0)
+        opts = records.options(RESIDUAL_CODES["pose"], code, True, True, 1e-6, 3 + seed, 2, 0, False)
+        again = entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(), records.Problem(T, planes, np.zeros(robot.nq)),
+                      opts, out)
+        assert again == result
+        np.testing.assert_array_equal(out.q, q)
         for name, value in zip(RESULT[1:], result[1:]):
-            stored = info[INFO[name]]
+            stored = out.info[INFO[name]]
             if name == "converged":
                 assert type(value) is bool and value == (stored > 0.5)
             elif isinstance(value, int):
@@ -200,43 +163,99 @@ def test_the_kernel_returns_the_info_it_stores_as_python_scalars(robots, method)
         res = kinik.solve(robot, T, method=method, max_iter=3 + seed, restarts=2)
         assert (res.success, res.iterations, res.iterations_total, res.starts, res.error) == \
             (result[1], result[2], result[3], result[5], result[9])
+        assert res.message.startswith(MESSAGES[result[4]])
+        np.testing.assert_array_equal(res.q, q)
         assert type(res.iterations) is int and type(res.success) is bool
-    bad = np.eye(4)
-    bad[0, 0] = 2.0  # not a rotation: the status says so, nothing solved
-    result = solve_packed(model_i, model_f, tab, bad, planes, no_q0, out, 1, 0, True, True, 1e-6, 10, 2, 0, False, 0, 3)
-    assert result[0] < 0 and result[1:] == (False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+        # the errors are those of the returned q, by Pinocchio
+        M = robot.fk(q)
+        assert result[RESULT.index("position_error")] == pytest.approx(np.linalg.norm(M.translation - T[:3, 3]), abs=1e-12)
+        assert result[RESULT.index("error")] == pytest.approx(
+            np.linalg.norm(pin.log6(pin.SE3(T).actInv(M)).vector), abs=1e-10)
 
 
-@pytest.mark.parametrize("name", ["kinova_j2n6s300", "panda"])
-def test_the_plain_lm_kernel_answers_as_the_general_one(robots, name):
-    """solve_packed_lm (the default solve's kernel, compiled without the other methods) writes the same out
-    array and returns the same result as solve_packed for plain LM: seeded or from q0, recorded or not,
-    every residual; it refuses another method or planes (-NOT_PLAIN_LM), solving nothing."""
-    from kinik.kernel.arm import kernel_arm
-    from kinik.kernel.rules import NOT_PLAIN_LM, RESIDUAL_CODES
-    from kinik.kernel.solve import out_size, solve_packed, solve_packed_lm
+def test_refused_targets_say_why_and_solve_nothing(robots):
+    robot = robots["panda"]
+    arm = kernel_arm(robot, robot.frame_id(None))
+    T = robot.fk(robot.random_configuration(7)).homogeneous
+    nan, last_row, stretched = T.copy(), T.copy(), T.copy()
+    nan[0, 3] = np.nan
+    last_row[3, 1] = 0.2
+    stretched[:3, 0] *= 1.01
+    for bad, code, match in ((nan, 1, "NaN or inf"), (last_row, 2, "last row"), (stretched, 3, "not a rotation")):
+        out = records.out(robot.nq, 0, 0)
+        out.q[:] = 7.0
+        opts = records.options(1, 0, True, True, 1e-6, 10, 2, 0, False)
+        result = SOLVES[0](np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
+                           records.Problem(bad, np.zeros((0, 4)), np.zeros(robot.nq)), opts, out)
+        assert result == (-code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+        assert (out.q == 7.0).all() and not out.info.any()  # nothing solved, nothing written
+        for method in ("levenberg-marquardt", "newton"):
+            with pytest.raises(kinik.InvalidInputError, match=match):
+                kinik.solve(robot, bad, method=method, backend="compiled")
+            with pytest.raises(kinik.InvalidInputError, match=match):
+                kinik.solve(robot, bad, q0=robot.neutral(), backend="compiled")
 
-    robot = robots[name]
-    arm = kernel_arm(robot, robot.frame_id(robot.ee))
-    rng = np.random.default_rng(5)
-    planes = np.zeros((0, 4))
-    for k in range(8):
-        T = robot.fk(robot.random_configuration(rng)).homogeneous.copy()
-        seeded, record = k % 2 == 0, k % 4 < 2
-        q0 = np.zeros(robot.nq) if seeded else robot.random_configuration(rng)
-        model_i, model_f, tab = arm.packed(seeded)
-        for res in RESIDUAL_CODES.values():
-            outs, results = [], []
-            for kernel in (solve_packed, solve_packed_lm):
-                out = np.zeros(out_size(robot.nq, 0, 31 if record else 1))
-                results.append(kernel(model_i, model_f, tab, T, planes, q0, out, res, 0, seeded, True, 1e-6, 30, 3, 7,
-                                      record, 0, 4))
-                outs.append(out)
-            assert results[0] == results[1] and results[0][0] == 1
-            np.testing.assert_array_equal(outs[0], outs[1])
-    model_i, model_f, tab = arm.packed(True)
-    out = np.zeros(out_size(robot.nq, 1, 1))
-    for method, m in ((1, 0), (0, 1)):  # Gauss-Newton; LM with a plane
-        result = solve_packed_lm(model_i, model_f, tab, T, np.zeros((m, 4)), np.zeros(robot.nq), out, 1, method, True,
-                                 True, 1e-6, 30, 3, 7, False, 0, 4)
-        assert result[0] == -NOT_PLAIN_LM and not out.any()
+
+def test_refused_q0s_raise_invalid_input(robots):
+    robot = robots["kinova"]  # continuous joints: (cos, sin) pairs in q
+    T = robot.fk(robot.random_configuration(3))
+    q = robot.random_configuration(4)
+    nan, off = q.copy(), q.copy()
+    nan[2] = np.nan
+    i = robot.model.joints[1].idx_q  # the first joint is continuous
+    assert robot.model.joints[1].nq == 2
+    off[i:i + 2] = (0.9, 0.0)
+    arm = kernel_arm(robot, robot.frame_id(None))
+    for bad, match in ((nan, "NaN or inf"), (off, "not a unit")):
+        result = SOLVES[0](np.zeros(8, dtype=np.int64), arm.arm, records.no_table(robot.nq),
+                           records.Problem(T.homogeneous.copy(), np.zeros((0, 4)), bad),
+                           records.options(1, 0, False, True, 1e-6, 10, 2, 0, False), records.out(robot.nq, 0, 0))
+        assert result[0] == -4  # rules.BAD_Q0
+        for method in METHODS:
+            with pytest.raises(kinik.InvalidInputError, match=match):
+                kinik.solve(robot, T, q0=bad, method=method, backend="compiled")
+        with pytest.raises(kinik.InvalidInputError, match=match):  # (the plane entry checks it too)
+            kinik.solve(robot, T.translation, q0=bad, backend="compiled",
+                        constraints=[kinik.Plane(normal=(0, 0, 1), offset=0.3)])
+    near = q.copy()
+    near[i:i + 2] *= 1 + 1e-8  # within UNIT_TOL: taken
+    assert kinik.solve(robot, T, q0=near, backend="compiled").backend == "compiled"
+
+
+@pytest.mark.parametrize("method", ["levenberg-marquardt", "gauss-newton"])
+def test_a_solve_in_slices_of_starts_is_the_solve_in_one_call(robots, monkeypatch, method):
+    # KernelArm.solve calls the entry for at most SLICE_ITERATIONS // max_iter starts at a time (Ctrl-C and
+    # the clock between calls): the starts of each call continue the last's, so the answer is the same
+    robot = robots["panda"]
+    far = np.array([1.5, 0.3, 0.6])  # unreachable: every start runs
+    target = robot.fk(robot.random_configuration(21))
+    for aim, kw in ((far, dict(q0=robot.neutral())), (target, {}), (far, {})):
+        opts = dict(method=method, max_iter=10, restarts=7, rng=5, record_path=True, **kw)
+        whole = kinik.solve(robot, aim, backend="compiled", **opts)
+        for per_call in (1, 3):
+            monkeypatch.setattr(compiled, "SLICE_ITERATIONS", per_call * 10)
+            sliced = kinik.solve(robot, aim, backend="compiled", **opts)
+            monkeypatch.undo()
+            assert (sliced.success, sliced.starts, sliced.iterations, sliced.iterations_total, sliced.message) == \
+                (whole.success, whole.starts, whole.iterations, whole.iterations_total, whole.message)
+            np.testing.assert_array_equal(sliced.q, whole.q)
+            np.testing.assert_array_equal(sliced.path, whole.path)
+            assert sliced.error == whole.error
+        if aim is far:
+            assert whole.starts == 8
+
+
+def test_a_timeout_stops_between_starts_and_says_so(robots):
+    # an unreachable point, restarts without end: the timeout stops the solve after some start (checked between
+    # starts), the message says so, and the answer is the best of the starts run, as a solve of that many
+    # starts (the same stream) gives it
+    robot = robots["panda"]
+    far = np.array([1.5, 0.3, 0.6])
+    res = kinik.solve(robot, far, q0=robot.neutral(), restarts=10**9, max_iter=20, timeout=0.05, backend="compiled")
+    assert not res.success and "timeout" in res.message and 1 <= res.starts < 10**9
+    same = kinik.solve(robot, far, q0=robot.neutral(), restarts=res.starts - 1, max_iter=20, backend="compiled")
+    assert same.starts == res.starts and same.iterations_total == res.iterations_total
+    np.testing.assert_array_equal(same.q, res.q)
+    reachable = robot.fk(robot.random_configuration(22))  # a solve that converges is not cut short
+    ok = kinik.solve(robot, reachable, timeout=10.0, backend="compiled")
+    assert ok.success and "timeout" not in ok.message

@@ -1,4 +1,5 @@
-"""kinik's import graph: no import circles, and the compiled kernel stands on its own.
+"""kinik's import graph: no import circles, and the compiled kernel stands on its own (kinik.errors
+alone from outside it); no compiled function takes more than 10 parameters.
 
 The graph is read from the source with `ast` (nothing is imported): every `import kinik.x`, `from kinik.x
 import y` and relative `from .x import y` / `from . import x`, at module level and inside functions,
@@ -10,10 +11,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 PACKAGE = Path(__file__).resolve().parents[1] / "kinik"
-KERNEL_REWRITE = "kernel rewrite in progress"
 
 
 def module_names(package: Path = PACKAGE) -> dict[str, Path]:
@@ -149,16 +147,8 @@ def test_the_graph_of_kinik_has_its_known_edges():
 
 
 # ----------------------------------------------------------------------------- the layers
-def test_no_import_circle_apart_from_the_kernels_outward_imports():
-    """Checked now: the one circle left runs through kinik.kernel.arm -> kinik.residuals (the next test)."""
-    graph = import_graph()
-    for module, outside in kernel_outward(graph).items():
-        graph[module] = graph[module] - outside
-    assert cycles(graph) == []
-
-
-def test_reachability_does_not_import_the_viewer():
-    assert "kinik.viewer" not in import_graph()["kinik.reachability"]
+def test_reachmap_does_not_import_the_viewer():
+    assert "kinik.viewer" not in import_graph()["kinik.reachmap"]
 
 
 def test_cli_code_lives_in_cli():
@@ -178,11 +168,46 @@ def test_cli_code_lives_in_cli():
         assert not {n for n in defined if n.endswith("_command")}, name
 
 
-@pytest.mark.xfail(strict=False, reason=KERNEL_REWRITE)
 def test_no_import_circle():
     assert cycles(import_graph()) == []
 
 
-@pytest.mark.xfail(strict=False, reason=KERNEL_REWRITE)
-def test_the_kernel_imports_only_the_kernel():
-    assert kernel_outward(import_graph()) == {}
+def test_the_kernel_imports_only_the_kernel_and_the_errors():
+    """Nothing under kinik/kernel/ imports a kinik module outside it but kinik.errors (the base errors)."""
+    outward = kernel_outward(import_graph())
+    assert {m: t - {"kinik.errors"} for m, t in outward.items() if t - {"kinik.errors"}} == {}
+
+
+def test_the_rule_checkers_can_fail():
+    graph = {"kinik.kernel.loop": {"kinik.kernel.steps", "kinik.residuals"}, "kinik.kernel.chain": {"kinik.errors"},
+             "kinik.residuals": {"kinik.kernel.loop"}}
+    assert kernel_outward(graph) == {"kinik.kernel.loop": {"kinik.residuals"}, "kinik.kernel.chain": {"kinik.errors"}}
+    assert cycles(graph) == [["kinik.kernel.loop", "kinik.residuals"]]
+
+
+def kernel_dispatchers():
+    """{module.name: dispatcher} of every numba function defined in a kinik.kernel module."""
+    import importlib
+
+    from numba.core.registry import CPUDispatcher
+
+    found = {}
+    for name in module_names():
+        if not in_kernel(name):
+            continue
+        module = importlib.import_module(name)
+        for attr, value in vars(module).items():
+            if isinstance(value, CPUDispatcher) and value.py_func.__module__ == name:
+                found[f"{name}.{attr}"] = value
+    return found
+
+
+def test_no_kernel_function_takes_more_than_ten_parameters():
+    """The records (kernel.records) carry the arrays: no compiled function takes more than 10 parameters."""
+    import inspect
+
+    found = kernel_dispatchers()
+    assert len(found) > 50 and "kinik.kernel.loop.solve" in found and "kinik.kernel.kkt.kkt_step" in found
+    too_many = {name: len(inspect.signature(f.py_func).parameters) for name, f in found.items()
+                if len(inspect.signature(f.py_func).parameters) > 10}
+    assert too_many == {}

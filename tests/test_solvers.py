@@ -540,12 +540,13 @@ def test_odd_array_layouts_are_copied_not_compiled_for(robots):
     read-only or strided q0 and a transposed or read-only 4x4 target are copied before the call (another
     layout would compile another kernel, a minute, or, unchecked, be read wrongly): the same answers, bit
     for bit, as from plain copies."""
-    from kinik.kernel.handoff import solve_handing_off
+    from kinik.kernel.entries import SOLVES
+    solve_lm = SOLVES[0]
     robot = robots["panda"]
     q = robot.random_configuration(4)
     T = robot.fk(q).homogeneous.copy()
     kinik.solve(robot, T, q0=robot.neutral())
-    versions = len(solve_handing_off.signatures)  # (every method's version and plain LM's)
+    versions = len(solve_lm.signatures)  # (the default entry's compiled versions)
     start = robot.random_configuration(5)
     frozen_q0 = start.copy()
     frozen_q0.flags.writeable = False
@@ -562,34 +563,35 @@ def test_odd_array_layouts_are_copied_not_compiled_for(robots):
         res = kinik.solve(robot, target)
         assert res.success and res.backend == "compiled"
         np.testing.assert_array_equal(res.q, plain.q)
-    assert len(solve_handing_off.signatures) == versions
+    assert len(solve_lm.signatures) == versions
 
 
 def test_the_direct_kernel_call_answers_as_numba_s_dispatcher(robots):
-    """KernelArm calls its compiled solve without numba's type dispatch (kernel.arm.direct_call): the
-    same result and out array as the dispatched call, for a seeded and a started solve, on every method's
-    kernel and plain LM's."""
-    from kinik.kernel.arm import direct_call, kernel_arm
-    from kinik.kernel.handoff import BATON, SPIN, solve_handing_off
-    from kinik.kernel.solve import out_size
+    """KernelArm calls its compiled solve without numba's type dispatch (kinik.compiled.direct_call): the
+    same result and Out as the dispatched call, for a seeded and a started solve, on the LM and the GN entry."""
+    from kinik.compiled import direct_call, kernel_arm
+    from kinik.kernel import records
+    from kinik.kernel.entries import SOLVES
+    from kinik.kernel.handoff import BATON
 
     robot = robots["panda"]
     arm = kernel_arm(robot, robot.frame_id(None))
     T = robot.fk(robot.random_configuration(6)).homogeneous.copy()
-    size = out_size(robot.nq, 0, 1)
-    for (seeded, q0), lm_only in itertools.product(((True, np.zeros(robot.nq)), (False, robot.neutral())), (None, True)):
-        model_i, model_f, tab = arm.packed(seeded)
+    for (seeded, q0), method in itertools.product(((True, np.zeros(robot.nq)), (False, robot.neutral())), (0, 1)):
+        entry = SOLVES[method]
+        table = arm.table() if seeded else records.no_table(robot.nq)
+        problem = records.Problem(T, np.zeros((0, 4)), q0)
+        example = (BATON, arm.arm, table, problem, records.options(1, method, seeded, True, 1e-6, 1, 0, 0, False),
+                   records.out(robot.nq, 0, 0))
         outs, results = [], []
-        for call in (solve_handing_off, direct_call(solve_handing_off, (BATON, SPIN, model_i, model_f, tab, T,
-                                                                       np.zeros((0, 4)), q0, np.empty(size), 1, 0,
-                                                                       True, True, 1e-6, 1, 0, 0, False, 0, 1,
-                                                                       lm_only))):
-            out = np.zeros(size)  # (the recorded paths' part stays unwritten)
-            results.append(call(BATON, SPIN, model_i, model_f, tab, T, np.zeros((0, 4)), q0, out, 1, 0, seeded, True,
-                                1e-6, 100, 20, 0, False, 0, 21, lm_only))
+        for call in (entry, direct_call(entry, example)):
+            out = records.out(robot.nq, 0, 0)
+            results.append(call(BATON, arm.arm, table, problem,
+                                records.options(1, method, seeded, True, 1e-6, 100, 20, 0, False), out))
             outs.append(out)
         assert results[0] == results[1] and results[0][1]  # (converged)
-        np.testing.assert_array_equal(outs[0], outs[1])
+        np.testing.assert_array_equal(outs[0].q, outs[1].q)
+        np.testing.assert_array_equal(outs[0].info, outs[1].info)
 
 
 def test_a_bad_q0_is_refused_before_the_kernel_says_it_cannot_run():
@@ -658,7 +660,7 @@ def test_a_plane_whose_normal_was_changed_to_another_size_is_refused(robots):
 def test_direct_call_without_numba_s_jit_is_the_function_itself():
     """Where numba's JIT is disabled the kernel's functions are plain Python: direct_call gives the
     function back without calling it (an example call could not run there)."""
-    from kinik.kernel.arm import direct_call
+    from kinik.compiled import direct_call
     calls = []
 
     def plain(*args):
