@@ -156,9 +156,9 @@ def direct_call(dispatcher, example: tuple):
     exactly the example's types (array dtypes, dimensions, layouts; namedtuples of them): it does not
     check them. Where numba's JIT is disabled, or its dispatcher lacks what this reads (another numba
     version), the dispatcher itself: the same answers, with the type checks."""
-    call_or_recompile(dispatcher, *example)  # (compiled, or loaded from numba's cache, once)
-    if numba_config.DISABLE_JIT:
+    if numba_config.DISABLE_JIT or not hasattr(dispatcher, "overloads"):  # (not numba's: the function itself)
         return dispatcher
+    call_or_recompile(dispatcher, *example)  # (compiled, or loaded from numba's cache, once)
     try:
         return dispatcher.overloads[tuple(typeof(a) for a in example)].entry_point
     except (AttributeError, KeyError, TypeError):

@@ -22,7 +22,7 @@ import numpy as np
 
 from .jit import kernel_jit
 from . import loop
-from .records import Options, Out, Problem, copy
+from .records import Options, Out, Problem, copy, copy_matrix
 from .starts import row_seed
 from .targets import rigid_transform
 
@@ -44,7 +44,7 @@ def solve_rows(arm, table, batch, options, solved, step):
     for k in range(batch.rows.size):
         r = batch.rows[k]
         if o.pose_target:
-            copy(batch.poses[r], target)
+            copy_matrix(batch.poses[r], target)
         else:
             for a in range(3):
                 target[a, 3] = batch.points[r, a]  # (the rotation block stays the identity)

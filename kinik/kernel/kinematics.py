@@ -58,7 +58,7 @@ def _rotated(A, ax, ay, az, c, s):
             a20 * r00 + a21 * r10 + a22 * r20, a20 * r01 + a21 * r11 + a22 * r21, a20 * r02 + a21 * r12 + a22 * r22, a23)
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def forward(arm, q, cs, zo, T):
     """T (4x4) = the frame's pose at q: T = prod_k placement_k M_k(q) tool over the joints on the path.
 
@@ -66,7 +66,8 @@ def forward(arm, q, cs, zo, T):
     as given) or a translation a x (prismatic, x = q[iq], m). zo[i] = (z, o) of the i-th joint on the path
     (its axis R a and origin in the world); cs (n_path x 2): scratch for the sines and cosines, taken before
     the product (a call inside that loop makes the compiler spill the running pose)."""
-    path, kind, iq, axis = arm.path, arm.kind, arm.iq, arm.axis
+    # (each field read once: a record's field read inside a loop would count a reference at every turn)
+    path, kind, iq, axis, placement, tool = arm.path, arm.kind, arm.iq, arm.axis, arm.placement, arm.tool
     n = path.shape[0]
     for i in range(n):
         k = path[i]
@@ -78,7 +79,7 @@ def forward(arm, q, cs, zo, T):
     P = _WORLD
     for i in range(n):
         k = path[i]
-        A = _joint_frame(P, arm.placement, k)
+        A = _joint_frame(P, placement, k)
         a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23 = A
         ax, ay, az = axis[k, 0], axis[k, 1], axis[k, 2]
         zx = a00 * ax + a01 * ay + a02 * az  # z = R_A a (the joint's own motion keeps its axis and origin)
@@ -91,7 +92,6 @@ def forward(arm, q, cs, zo, T):
         else:  # P = A [R, 0]
             P = _rotated(A, ax, ay, az, cs[i, 0], cs[i, 1])
     p00, p01, p02, p03, p10, p11, p12, p13, p20, p21, p22, p23 = P
-    tool = arm.tool
     for c in range(4):  # T = P tool
         t0, t1, t2 = tool[0, c], tool[1, c], tool[2, c]
         T[0, c] = p00 * t0 + p01 * t1 + p02 * t2
@@ -104,7 +104,7 @@ def forward(arm, q, cs, zo, T):
     T[3, 3] = 1.0
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def jacobian(arm, T, zo, local, J):
     """The frame Jacobian J (6 x nv, rows [v; w]) at the q of the last `forward` (T, zo).
 
@@ -114,17 +114,18 @@ def jacobian(arm, T, zo, local, J):
         for b in range(J.shape[1]):
             J[a, b] = 0.0
     px, py, pz = T[0, 3], T[1, 3], T[2, 3]
-    for i in range(arm.path.shape[0]):
-        k = arm.path[i]
+    path, kind, iv = arm.path, arm.kind, arm.iv
+    for i in range(path.shape[0]):
+        k = path[i]
         zx, zy, zz = zo[i, 0], zo[i, 1], zo[i, 2]
-        if arm.kind[k] == PRISMATIC:
+        if kind[k] == PRISMATIC:
             vx, vy, vz = zx, zy, zz
             wx, wy, wz = 0.0, 0.0, 0.0
         else:
             dx, dy, dz = px - zo[i, 3], py - zo[i, 4], pz - zo[i, 5]  # p - o
             vx, vy, vz = zy * dz - zz * dy, zz * dx - zx * dz, zx * dy - zy * dx  # z x (p - o)
             wx, wy, wz = zx, zy, zz
-        col = arm.iv[k]
+        col = iv[k]
         if local:
             for r in range(3):
                 J[r, col] = T[0, r] * vx + T[1, r] * vy + T[2, r] * vz
@@ -181,13 +182,14 @@ def hessian(arm, T, J_lwa, local, H):
                 H[3, cj, ck], H[4, cj, ck], H[5, cj, ck] = hwx, hwy, hwz
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def integrate(arm, q, dq, out):
     """out = pinocchio.integrate(model, q, dq) (out may be q): revolute and prismatic q + dq (rad, m);
     continuous (c, s) turned by dq then scaled by (3 - |.|^2) / 2, as Pinocchio does."""
-    for k in range(arm.kind.shape[0]):
-        i, v = arm.iq[k], arm.iv[k]
-        if arm.kind[k] == CONTINUOUS:
+    kind, iq, iv = arm.kind, arm.iq, arm.iv
+    for k in range(kind.shape[0]):
+        i, v = iq[k], iv[k]
+        if kind[k] == CONTINUOUS:
             c, s = q[i], q[i + 1]
             cd, sd = math.cos(dq[v]), math.sin(dq[v])
             c2, s2 = c * cd - s * sd, s * cd + c * sd
@@ -197,38 +199,41 @@ def integrate(arm, q, dq, out):
             out[i] = q[i] + dq[v]
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def project(arm, q):
     """Clip q in place to [lower, upper]; True if some entry is on or beyond a limit. (A continuous joint's
     (cos, sin) entries have limits +-1.01 or +-inf, which a unit pair never reaches.)"""
     hit = False
+    lower, upper = arm.lower, arm.upper
     for i in range(q.shape[0]):
-        if q[i] <= arm.lower[i]:
-            q[i] = arm.lower[i]
+        if q[i] <= lower[i]:
+            q[i] = lower[i]
             hit = True
-        elif q[i] >= arm.upper[i]:
-            q[i] = arm.upper[i]
+        elif q[i] >= upper[i]:
+            q[i] = upper[i]
             hit = True
     return hit
 
 
-@kernel_jit(nogil=True)
+@kernel_jit(nogil=True, inline="always")
 def on_a_limit(arm, q):
     """Whether some entry of q is on (or beyond) its limit."""
+    lower, upper = arm.lower, arm.upper
     for k in range(q.shape[0]):
-        if q[k] <= arm.lower[k] or q[k] >= arm.upper[k]:
+        if q[k] <= lower[k] or q[k] >= upper[k]:
             return True
     return False
 
 
-@kernel_jit(nogil=True)
+@kernel_jit(nogil=True, inline="always")
 def pushed_out(arm, q, dq, mask):
     """mask[v] = True for the joints on a limit that the step dq pushes outward (the joints whose q is a
     plain coordinate: arm.vq, arm.vv); returns whether there is one."""
     found = False
-    for t in range(arm.vq.size):
-        i, j = arm.vq[t], arm.vv[t]
-        if (q[i] <= arm.lower[i] and dq[j] < 0.0) or (q[i] >= arm.upper[i] and dq[j] > 0.0):
+    vq, vv, lower, upper = arm.vq, arm.vv, arm.lower, arm.upper
+    for t in range(vq.size):
+        i, j = vq[t], vv[t]
+        if (q[i] <= lower[i] and dq[j] < 0.0) or (q[i] >= upper[i] and dq[j] > 0.0):
             mask[j] = True
             found = True
     return found

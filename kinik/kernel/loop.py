@@ -23,7 +23,7 @@ import math
 
 from .jit import kernel_jit
 from .kinematics import on_a_limit
-from .records import copy, fill, work
+from .records import copy, copy_matrix, fill, work
 from .rules import (BAD_Q0, CONVERGED, CTOL, GO_ON, HAVE_LAM, INFO, KKT_POINT, MAX_ITER, MU, NO_PROGRESS, RHO,
                     ROSE, VIOL_BEST, VIOL_IT, start_rules)
 from .se3 import log6_act_inv
@@ -45,47 +45,51 @@ def run_start(arm, options, ws, patience, rel, abandon, step):
     """One start from ws.q_start with the step rule `step`. Leaves ws.q (the converged or, unconstrained,
     the best iterate), ws.lam and, recorded, ws.path / ws.errors; ws.stats holds the start's fields at
     rules.INFO's indices (converged, f, iterations, message, violation, errors, path length, patience)."""
-    tol, max_iter, planes = options.tol, options.max_iter, ws.planes
+    tol, max_iter, planes, record = options.tol, options.max_iter, ws.planes, options.record
+    # (the fields the loop touches, read once: a record's field read at every turn counts a reference)
+    q, q_new, q_best, T, T_new, r, r_new, J, J_new = ws.q, ws.q_new, ws.q_best, ws.T, ws.T_new, ws.r, ws.r_new, ws.J, \
+        ws.J_new
+    path, errors, kkt, carry = ws.path, ws.errors, ws.kkt, ws.carry
     ctol = min(tol, CTOL)
-    copy(ws.q_start, ws.q)
+    copy(ws.q_start, q)
     fill(ws.lam, 0.0)
-    fill(ws.kkt, 0.0)
-    ws.carry[MU], ws.carry[RHO], ws.carry[VIOL_BEST], ws.carry[VIOL_IT], ws.carry[HAVE_LAM] = 1.0, 0.0, math.inf, 0, 0
-    evaluate(arm, options, ws, ws.q, ws.T, ws.r, ws.J)
-    f = half_sq(ws.r)
-    copy(ws.q, ws.q_best)
+    fill(kkt, 0.0)
+    carry[MU], carry[RHO], carry[VIOL_BEST], carry[VIOL_IT], carry[HAVE_LAM] = 1.0, 0.0, math.inf, 0, 0
+    evaluate(arm, options, ws, q, T, r, J)
+    f = half_sq(r)
+    copy(q, q_best)
     best_seen = f  # the best iterate's f (returned when the start fails)
-    at_bound = on_a_limit(arm, ws.q)
+    at_bound = on_a_limit(arm, q)
     n_path = 0
-    if options.record:
-        copy(ws.q, ws.path[0])
-        ws.errors[0] = math.sqrt(2.0 * f)
+    if record:
+        copy(q, path[0])
+        errors[0] = math.sqrt(2.0 * f)
         n_path = 1
     increases, best_f, best_it = 0, f, 0  # the progress watch
     message, converged, iterations, viol = MAX_ITER, False, max_iter, 0.0
     done = False
     for it in range(1, max_iter + 1):
-        viol = violation(planes, ws.T)
+        viol = violation(planes, T)
         if 2.0 * f < tol * tol and viol < ctol:
             message, converged, iterations, done = CONVERGED, True, it - 1, True
             break
         code, f_new, at_bound_new = step(arm, options, ws, f, at_bound, it)
         if code != GO_ON:  # the rule stops the start; the iterate is unchanged
             message, converged, iterations, done = code, code == KKT_POINT, it - 1, True
-            viol = ws.kkt[VIOLATION]
+            viol = kkt[VIOLATION]
             break
-        copy(ws.q_new, ws.q)  # the next iterate
-        copy(ws.T_new, ws.T)
-        copy(ws.r_new, ws.r)
-        copy(ws.J_new, ws.J)
+        copy(q_new, q)  # the next iterate
+        copy_matrix(T_new, T)
+        copy(r_new, r)
+        copy_matrix(J_new, J)
         rose = f_new > f
         f, at_bound = f_new, at_bound_new
-        if options.record:
-            copy(ws.q, ws.path[n_path])
-            ws.errors[n_path] = math.sqrt(2.0 * f)
+        if record:
+            copy(q, path[n_path])
+            errors[n_path] = math.sqrt(2.0 * f)
             n_path += 1
         if f < best_seen:
-            copy(ws.q, ws.q_best)
+            copy(q, q_best)
             best_seen = f
         if rose:
             increases += 1
@@ -98,13 +102,13 @@ def run_start(arm, options, ws, patience, rel, abandon, step):
             message, iterations, done = NO_PROGRESS, it, True
             break
     if not done:  # max_iter
-        viol = violation(planes, ws.T)
+        viol = violation(planes, T)
         converged = math.sqrt(2.0 * f) < tol and viol < ctol
         message = CONVERGED if converged else MAX_ITER
     if not converged and planes.shape[0] == 0 and best_seen < f:  # a failed start returns its best iterate
-        copy(ws.q_best, ws.q)
+        copy(q_best, q)
         f = best_seen
-        evaluate_value(arm, options, ws, ws.q, ws.T, ws.r)  # (its pose, for the errors below)
+        evaluate_value(arm, options, ws, q, T, r)  # (its pose, for the errors below)
     st = ws.stats
     st[_CONVERGED], st[_F], st[_ITERATIONS], st[_MESSAGE] = 1.0 if converged else 0.0, f, iterations, message
     st[_VIOLATION], st[_PATH], st[_PATIENCE], st[_ERROR] = viol, n_path, patience, math.sqrt(2.0 * f)
@@ -165,7 +169,7 @@ def solve(arm, table, problem, options, out, step):
                     info[k] = st[k]
             n = int(st[_PATH])
             if options.record:
-                copy(ws.path[:n], out.path[:n])
+                copy_matrix(ws.path[:n], out.path[:n])
                 copy(ws.errors[:n], out.errors[:n])
         if info[_CONVERGED] > 0.5 or s + 1 > options.restarts:
             return result_of(1, info)

@@ -19,23 +19,45 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
+from numba import types
+from numba.experimental import structref
 
 from .jit import kernel_jit
 from .residual import size as residual_size
 from .rules import N_CARRY, N_INFO
 
 __all__ = ["Arm", "Table", "Problem", "Options", "Out", "Work", "arm", "table", "no_table", "options", "out",
-           "work", "copy", "fill"]
+           "work", "copy", "copy_matrix", "fill"]
 
-Arm = namedtuple("Arm", "kind axis placement iq iv path tool lower upper vq vv sample_lower sample_span nv")
-Table = namedtuple("Table", "q order bounds columns")
 Problem = namedtuple("Problem", "target planes q0")
 Options = namedtuple("Options", "residual method seeded pose_target tol max_iter restarts seed record first_start "
                                 "last_start")
 Out = namedtuple("Out", "q lam info path errors")
-Work = namedtuple("Work", "target planes cs zo T T_new Jf r r_new J J_new q q_new q_best q_soc q_start g dq scratch soc M L S "
-                          "active c c_new lam lam_new A corr kkt carry twist stats path errors query32 scores32 ranks "
-                          "taken")
+_WORK_FIELDS = ("target planes cs zo T T_new Jf r r_new J J_new q q_new q_best q_soc q_start g dq scratch soc M L S "
+                "active c c_new lam lam_new A corr kkt carry twist stats path errors query32 scores32 ranks taken")
+
+
+class _RecordType(types.StructRef):
+    """The numba type of a record held by reference (fields typed as given, literals widened)."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+def _record(name: str, fields: str, doc: str):
+    """A record held by reference (numba's structref): a compiled call hands on one reference to it, where a
+    namedtuple's arrays would each be passed, and counted, at every call. Its fields read as attributes."""
+    record_type = type(name + "Type", (_RecordType,), {})
+    structref.register(record_type)
+    proxy = type(name, (structref.StructRefProxy,), {"__doc__": doc})
+    structref.define_proxy(proxy, record_type, fields.split())
+    return proxy
+
+
+Arm = _record("Arm", "kind axis placement iq iv path tool lower upper vq vv sample_lower sample_span nv",
+              "A robot's chain to one frame for the kernel (see `arm`).")
+Table = _record("Table", "q order bounds columns", "A seed table's arrays for the kernel (see `table`).")
+Work = _record("Work", _WORK_FIELDS, "One call's scratch (see `work`).")
 
 
 def arm(chain, sample_lower: np.ndarray, sample_span: np.ndarray, vq: np.ndarray, vv: np.ndarray) -> Arm:
@@ -99,15 +121,21 @@ def work(arm, table, problem, options):
 # (a[:] = b in numba compiles numpy's broadcasting and its shape errors; the arrays here always match)
 @kernel_jit(nogil=True, inline="always")
 def copy(src, dst):
-    """dst = src, entry by entry (two C-contiguous arrays of one size)."""
-    d, s = dst.reshape(dst.size), src.reshape(src.size)
-    for i in range(d.size):
-        d[i] = s[i]
+    """dst = src, entry by entry (two 1-D arrays of one size)."""
+    for i in range(dst.shape[0]):
+        dst[i] = src[i]
+
+
+@kernel_jit(nogil=True, inline="always")
+def copy_matrix(src, dst):
+    """dst = src, entry by entry (two 2-D arrays of one shape)."""
+    for i in range(dst.shape[0]):
+        for j in range(dst.shape[1]):
+            dst[i, j] = src[i, j]
 
 
 @kernel_jit(nogil=True, inline="always")
 def fill(dst, value):
-    """Every entry of the C-contiguous array dst = value."""
-    d = dst.reshape(dst.size)
-    for i in range(d.size):
-        d[i] = value
+    """Every entry of the 1-D array dst = value."""
+    for i in range(dst.shape[0]):
+        dst[i] = value

@@ -19,20 +19,20 @@ from .se3 import log6_act_inv, pose_residual
 __all__ = ["size", "local_axes", "value", "residual", "position_second_order", "matrix_second_order"]
 
 
-@kernel_jit(nogil=True)
+@kernel_jit(nogil=True, inline="always")
 def size(res):
     """The number of entries of F."""
     return 3 if res == POSITION else (6 if res == POSE else 12)
 
 
-@kernel_jit(nogil=True)
+@kernel_jit(nogil=True, inline="always")
 def local_axes(res):
     """Whether the residual's Jacobian is built from the LOCAL frame Jacobian (the pose) or the
     LOCAL_WORLD_ALIGNED one (position, matrix)."""
     return res == POSE
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def value(res, T, target, r):
     """r = F at the frame's pose T."""
     if res == POSITION:
@@ -46,7 +46,7 @@ def value(res, T, target, r):
                 r[4 * a + c] = T[a, c] - target[a, c]
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def residual(res, T, target, Jf, exact, r, J):
     """r = F and J = dF/dq from the frame Jacobian Jf (LOCAL for the pose, else LOCAL_WORLD_ALIGNED:
     see local_axes). exact: the pose's Jlog6 factor (without it, J_local: Levenberg-Marquardt's J)."""

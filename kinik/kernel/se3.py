@@ -337,7 +337,7 @@ def jlog6(M: np.ndarray, out6x6: np.ndarray) -> None:
 
 # ------------------------------------------------------------------ the pose residual
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def pose_residual(T: np.ndarray, T_target: np.ndarray, J_local: np.ndarray, exact: bool, r: np.ndarray,
                   Jr: np.ndarray) -> None:
     """r = F = log6(M), M = T_target^-1 T (m, rad); Jr = Jlog6(M) J_local if exact else J_local (6 x nv).

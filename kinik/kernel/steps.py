@@ -35,21 +35,21 @@ __all__ = ["evaluate", "evaluate_value", "half_sq", "violation", "lm_step", "gn_
 
 
 # ----------------------------------------------------------------------------- evaluation
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def evaluate(arm, options, ws, q, T, r, J):
     """T = the frame's pose at q, r = F(q) and J = dF/dq (exact, but for plain LM: J_local)."""
     forward(arm, q, ws.cs, ws.zo, T)
     residual_jacobian(arm, options, ws, T, r, J)
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def evaluate_value(arm, options, ws, q, T, r):
     """T = the frame's pose at q and r = F(q) alone (a line search's trial)."""
     forward(arm, q, ws.cs, ws.zo, T)
     value(options.residual, T, ws.target, r)
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def residual_jacobian(arm, options, ws, T, r, J):
     """r = F and J = dF/dq at the q of the last `forward` (T, ws.zo)."""
     jacobian(arm, T, ws.zo, local_axes(options.residual), ws.Jf)
@@ -90,7 +90,7 @@ def _l1_violation(planes, T):
     return s
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def _trial(arm, q, dq, alpha, out, scratch):
     """out = clip(integrate(q, alpha dq), lower, upper); whether some joint ended on a limit."""
     for k in range(dq.size):
@@ -100,7 +100,7 @@ def _trial(arm, q, dq, alpha, out, scratch):
 
 
 # ----------------------------------------------------------------------------- directions
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def _normal_equations(J, r, M, g):
     """M = J^T J, g = J^T F; returns |g|^2."""
     n_res, nv = J.shape
@@ -120,7 +120,7 @@ def _normal_equations(J, r, M, g):
     return gg
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def _cholesky_step(M, g, frozen, L, dq):
     """dq = -M~^-1 g by Cholesky, M~ = M with the frozen joints' rows and columns those of I (their dq is 0).
     A Cholesky that fails gives NaN (the trial is then not finite)."""
@@ -176,16 +176,17 @@ def _least_squares_step(J, r, frozen, rcond, dq):
         dq[i] = -dq[i]
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def _lm_direction(arm, ws, f):
     """dq = -(J^T J + lambda I)^-1 g with the joints in ws.active frozen."""
     lam = LM_W * (2.0 * f) + LM_MIN  # lambda = 0.01 |F|^2 + 1e-9
+    M = ws.M  # (a field read once, not at every turn of the loop: each read counts a reference)
     for a in range(arm.nv):
-        ws.M[a, a] += lam
+        M[a, a] += lam
     _cholesky_step(ws.M, ws.g, ws.active, ws.L, ws.dq)
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def _freeze_and_retry(arm, ws, at_bound):
     """Whether the step just solved pushes joints on a limit outward: they are then marked in ws.active
     (to be frozen, the step solved again)."""
@@ -217,7 +218,7 @@ def _second_order(arm, options, ws, S):
 
 
 # ----------------------------------------------------------------------------- globalisation
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def _full_step(arm, options, ws, f):
     """The trial q + dq, taken whatever f does; NOT_FINITE when F there is not (a singular step)."""
     nb = _trial(arm, ws.q, ws.dq, 1.0, ws.q_new, ws.scratch)
@@ -234,9 +235,10 @@ def _armijo(arm, options, ws, f):
     alpha g.dq (at most MAX_HALVINGS); LS_FAILED when none is accepted."""
     gdq = 0.0
     big = 1e-300
+    g, dq = ws.g, ws.dq
     for a in range(arm.nv):
-        gdq += ws.g[a] * ws.dq[a]
-        big = max(big, abs(ws.dq[a]))
+        gdq += g[a] * dq[a]
+        big = max(big, abs(dq[a]))
     alpha = min(1.0, MAX_STEP / big)
     for _ in range(MAX_HALVINGS):
         nb = _trial(arm, ws.q, ws.dq, alpha, ws.q_new, ws.scratch)
@@ -295,9 +297,10 @@ def newton_step(arm, options, ws, f, at_bound, it):
     fill(ws.active, False)
     gg = _normal_equations(ws.J, ws.r, ws.M, ws.g)
     _second_order(arm, options, ws, ws.S)
+    M, S = ws.M, ws.S
     for a in range(arm.nv):
         for b in range(arm.nv):
-            ws.M[a, b] += ws.S[a, b]
+            M[a, b] += S[a, b]
     _newton_direction(ws.M, ws.g, ws.active, ws.L, ws.dq)
     if _freeze_and_retry(arm, ws, at_bound):
         _newton_direction(ws.M, ws.g, ws.active, ws.L, ws.dq)
@@ -325,6 +328,10 @@ def constrained_step(arm, options, ws, f, at_bound, it):
     forward(arm, ws.q, ws.cs, ws.zo, ws.T)
     J_lwa = np.empty((6, nv))
     jacobian(arm, ws.T, ws.zo, False, J_lwa)
+    _constraints(ws, J_lwa, ws.T)
+    if carry[HAVE_LAM] == 0.0:  # lambda_0 (the paper's step 1): the least-squares multipliers (before
+        multiplier_estimate(ws.A, ws.g, ws.lam)  # Newton's Lagrangian Hessian, which weighs by them)
+        carry[HAVE_LAM] = 1.0
     if method == NEWTON:
         _second_order(arm, options, ws, ws.S)
         H = np.empty((6, nv, nv))
@@ -336,10 +343,6 @@ def constrained_step(arm, options, ws, f, at_bound, it):
                     for x in range(3):
                         h += ws.lam[i] * ws.planes[i, x] * 0.5 * (H[x, a, b] + H[x, b, a])
                 ws.M[a, b] += ws.S[a, b] + h
-    _constraints(ws, J_lwa, ws.T)
-    if carry[HAVE_LAM] == 0.0:  # lambda_0 (the paper's step 1): the least-squares multipliers
-        multiplier_estimate(ws.A, ws.g, ws.lam)
-        carry[HAVE_LAM] = 1.0
     fill(ws.active, False)
     kkt_step(arm, ws, method, carry[RHO])
     stop = kkt_stop(ws.kkt, options.tol)
