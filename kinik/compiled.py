@@ -40,6 +40,7 @@ __all__ = ["KernelArm", "kernel_arm", "kernel_arm_for", "compile_kernels", "SLIC
 #: the clock between calls
 SLICE_ITERATIONS = 200_000
 _PATH_INDEX = RESULT.index("path_length")
+_new = tuple.__new__
 
 
 class KernelArm:
@@ -111,18 +112,24 @@ class KernelArm:
                 self.table()
             setup = time.perf_counter() - t
         table = self._table if seeded else self._no_table
-        problem = records.Problem(target, planes, self._no_q0 if seeded else q0)
-        rows = max_iter + 1 if record else 0
-        out = records.Out(np.empty(self.nq), np.zeros(m) if m else self._no_lam, np.zeros(N_INFO),
-                          np.zeros((rows, self.nq)) if record else self._no_path, np.zeros(rows))
+        # (the records made with tuple.__new__: what the namedtuples' own constructors do, at less cost)
+        problem = _new(records.Problem, (target, planes, self._no_q0 if seeded else q0))
+        if record:
+            rows = max_iter + 1
+            out = _new(records.Out, (np.empty(self.nq), np.zeros(m), np.zeros(N_INFO), np.zeros((rows, self.nq)),
+                                     np.zeros(rows)))
+        else:
+            out = _new(records.Out, (np.empty(self.nq), np.zeros(m) if m else self._no_lam, np.zeros(N_INFO),
+                                     self._no_path, self._no_lam))
         per_call = restarts + 1 if timeout is None else 1  # (with a timeout: the clock between starts)
-        per_call = max(1, min(per_call, SLICE_ITERATIONS // max(max_iter, 1)))
+        if per_call * max_iter > SLICE_ITERATIONS:
+            per_call = max(1, SLICE_ITERATIONS // max(max_iter, 1))
         deadline = None if timeout is None else time.perf_counter() + timeout  # (after the setup)
         first, timed_out = 0, False
         while True:  # (one call for a usual solve; Ctrl-C and the clock are seen between calls)
             last = min(first + per_call, restarts + 1)
-            opts = records.Options(residual, method, seeded, pose_target, tol, max_iter, restarts, seed, record,
-                                   first, last)
+            opts = _new(records.Options, (residual, method, seeded, pose_target, tol, max_iter, restarts, seed,
+                                          record, first, last))
             result = call(BATON, self.arm, table, problem, opts, out)
             if result[0] != 0:
                 break
@@ -138,7 +145,7 @@ class KernelArm:
                                         "with robot.q_from_angles(angles) where the robot has continuous joints")
             raise transform_error(-result[0], target, "target")
         if not record:
-            return out.q, result, out.lam, self._no_path, out.errors, timed_out, setup
+            return out.q, result, out.lam, self._no_path, self._no_lam, timed_out, setup
         n = result[_PATH_INDEX]
         return out.q, result, out.lam, out.path[:n].copy(), out.errors[:n].copy(), timed_out, setup
 

@@ -152,7 +152,7 @@ def test_newton_converges_quadratically_on_the_papers_case(robot):
     res = solve(robot, TARGET, q0=Q0, method="newton", residual="position", constraints=[plane])
     solution = np.array([-0.2, C, 0.4])
     e = np.array([np.linalg.norm(robot.fk(q).translation - solution) for q in res.path])
-    pairs = [(a, b) for a, b in zip(e[:-1], e[1:]) if 1e-10 < a < 1e-2]
+    pairs = [(a, b) for a, b in zip(e[:-1], e[1:]) if 1e-10 < a < 1e-2 and b > 1e-14]  # (b above rounding)
     assert len(pairs) >= 2
     for a, b in pairs:  # e_{k+1} <= K e_k^2 (K ~ 10 measured; linear convergence would give b ~ a)
         assert b <= 100 * a * a, (a, b)

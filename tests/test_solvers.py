@@ -158,7 +158,7 @@ def test_a_first_solve_does_not_spend_its_timeout_on_building_the_seed_table(mon
     robot = kinik.load("kinova_j2n6s300")  # a fresh robot: no seed table yet (its build takes ~0.5 s)
     T = robot.fk(robot.random_configuration(3))
     res = kinik.solve(robot, T, timeout=0.005)
-    assert res.success and res.message == "converged" and res.time > 0.05
+    assert res.success and res.message == "converged" and res.setup_time > 0.0  # (the build: setup, not time)
 
 
 @pytest.mark.parametrize("method", METHODS)

@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
-from numba import types
+from numba import njit, types
 from numba.experimental import structref
 
 from .jit import kernel_jit
@@ -46,12 +46,28 @@ class _RecordType(types.StructRef):
 
 def _record(name: str, fields: str, doc: str):
     """A record held by reference (numba's structref): a compiled call hands on one reference to it, where a
-    namedtuple's arrays would each be passed, and counted, at every call. Its fields read as attributes."""
+    namedtuple's arrays would each be passed, and counted, at every call. Its fields read as attributes, in
+    compiled code and (for tests and checks: each field's reader compiles on first use) in Python."""
     record_type = type(name + "Type", (_RecordType,), {})
     structref.register(record_type)
-    proxy = type(name, (structref.StructRefProxy,), {"__doc__": doc})
-    structref.define_proxy(proxy, record_type, fields.split())
+    names = fields.split()
+    proxy = type(name, (structref.StructRefProxy,), {"__doc__": doc, **{f: _field(f) for f in names}})
+    structref.define_proxy(proxy, record_type, names)
     return proxy
+
+
+def _field(name: str) -> property:
+    """A Python property reading field `name` of a record (a small compiled reader, made when first read)."""
+    reader = []
+
+    def get(record):
+        if not reader:
+            namespace: dict = {}
+            exec(f"def read(record):\n    return record.{name}\n", namespace)  # (numba reads a field by name only)
+            reader.append(njit(namespace["read"]))
+        return reader[0](record)
+
+    return property(get, doc=f"the record's field {name!r}")
 
 
 Arm = _record("Arm", "kind axis placement iq iv path tool lower upper vq vv sample_lower sample_span nv",
