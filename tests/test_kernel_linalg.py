@@ -387,11 +387,11 @@ def fake_arm(robot):
 
 def run_kernel(M, g, c, A, q, robot, method, frozen=None, rho=0.0):
     """kkt_step(arm, ws, method, rho) on a Work made by records.work, its inputs filled in."""
-    nv, m = g.size, c.size
+    m = c.size
     arm = fake_arm(robot)
     opts = records.options(rules.POSITION, rules.METHOD_CODES[method], False, False, 1e-6, 5, 0, 0, False)
     problem = records.Problem(np.eye(4), np.zeros((m, 4)), q.copy())
-    ws = records.work(arm, records.no_table(NQ), problem, opts)
+    ws = records.work(arm, records.no_table(NQ), problem, opts, records.out(NQ, m, 0))
     ws.M[:], ws.g[:], ws.c[:], ws.A[:], ws.q[:] = M, g, c, A, q
     ws.active[:] = False
     if frozen is not None:

@@ -17,7 +17,7 @@ from kinik import compiled
 from kinik.compiled import kernel_arm
 from kinik.kernel import records
 from kinik.kernel.entries import SOLVES
-from kinik.kernel.rules import INFO, MESSAGES, N_INFO, RESIDUAL_CODES, RESULT
+from kinik.kernel.rules import INFO, MESSAGES, RESIDUAL_CODES, RESULT
 
 METHODS = kinik.solvers.METHODS
 RESIDUALS = ("position", "pose", "matrix")

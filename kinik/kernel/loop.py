@@ -137,7 +137,7 @@ def solve(arm, table, problem, options, out, step):
     one converges or the restarts are spent; the best start so far is kept in `out` (q, lam, info at
     rules.INFO's indices, path, errors). Returns result_of's tuple: the status (1 over, 0 starts remain,
     -code: a refused target (kernel.targets.rigid_transform's codes) or q0 (BAD_Q0)), then the info."""
-    ws = work(arm, table, problem, options)
+    ws = work(arm, table, problem, options, out)
     code = rigid_transform(problem.target, ws.target)  # (its rotation made exactly orthonormal)
     if code != 0:
         return _refused(code)

@@ -112,12 +112,13 @@ def out(nq: int, m: int, rows: int) -> Out:
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def work(arm, table, problem, options):
-    """The scratch of one call (one allocation per shape: a start reuses them)."""
+def work(arm, table, problem, options, out):
+    """The scratch of one call: a few allocations, one per kind of array (a start reuses them; allocating
+    and freeing each array apart cost more than a short solve's iterations). Without a recorded path the
+    current start's path is `out`'s empty one."""
     nq, nv, m = problem.q0.size, arm.nv, problem.planes.shape[0]
     n_res = residual_size(options.residual)
     n_path = max(arm.path.size, 1)
-    rows = options.max_iter + 1 if options.record else 0
     clusters = table.bounds.shape[0] if options.seeded else 0
     Ts = np.zeros((2, 4, 4))
     Rs = np.zeros((2, n_res))
@@ -125,13 +126,21 @@ def work(arm, table, problem, options):
     Qs = np.zeros((5, nq))
     Vs = np.zeros((4, nv))
     Ms = np.zeros((3, nv, nv))
-    Cs = np.zeros((4, m))
-    return Work(np.empty((4, 4)), problem.planes, np.zeros((n_path, 2)), np.zeros((n_path, 6)), Ts[0], Ts[1], np.zeros((6, nv)), Rs[0], Rs[1], Js[0],
-                Js[1], Qs[0], Qs[1], Qs[2], Qs[3], Qs[4], Vs[0], Vs[1], Vs[2], Vs[3], Ms[0], Ms[1], Ms[2],
-                np.zeros(nv, dtype=np.bool_), Cs[0], Cs[1], Cs[2], Cs[3], np.zeros((m, nv)), np.zeros((nv, m)),
-                np.zeros(8), np.zeros(N_CARRY), np.zeros(6), np.zeros(N_INFO), np.zeros((rows, nq)), np.zeros(rows),
-                np.zeros(16, dtype=np.float32), np.zeros(clusters, dtype=np.float32),
-                np.full(clusters, -1, dtype=np.int64), np.zeros(clusters, dtype=np.bool_))
+    # the small vectors, one after the other: target (4x4), kkt (8), carry, twist (6), stats (N_INFO)
+    small = np.zeros(16 + 8 + N_CARRY + 6 + N_INFO)
+    a, b, c = 16 + 8, 16 + 8 + N_CARRY, 16 + 8 + N_CARRY + 6
+    # the constraints' arrays: c, c_new, lam, lam_new (m each), A (m x nv), corr (nv x m)
+    cons = np.zeros(4 * m + 2 * m * nv)
+    Cs, A, corr = cons[:4 * m].reshape((4, m)), cons[4 * m:4 * m + m * nv].reshape((m, nv)), cons[4 * m + m * nv:]
+    scores = np.zeros(16 + clusters, dtype=np.float32)  # the seed table's query, then the clusters' scores
+    path, errors = out.path, out.errors  # (empty, never written, unless recording)
+    if options.record:
+        path, errors = np.zeros((options.max_iter + 1, nq)), np.zeros(options.max_iter + 1)
+    return Work(small[:16].reshape((4, 4)), problem.planes, np.zeros((n_path, 2)), np.zeros((n_path, 6)), Ts[0],
+                Ts[1], np.zeros((6, nv)), Rs[0], Rs[1], Js[0], Js[1], Qs[0], Qs[1], Qs[2], Qs[3], Qs[4], Vs[0],
+                Vs[1], Vs[2], Vs[3], Ms[0], Ms[1], Ms[2], np.zeros(nv, dtype=np.bool_), Cs[0], Cs[1], Cs[2], Cs[3],
+                A, corr.reshape((nv, m)), small[16:a], small[a:b], small[b:c], small[c:], path, errors,
+                scores[:16], scores[16:], np.full(clusters, -1, dtype=np.int64), np.zeros(clusters, dtype=np.bool_))
 
 
 # (a[:] = b in numba compiles numpy's broadcasting and its shape errors; the arrays here always match)
