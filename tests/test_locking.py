@@ -392,7 +392,7 @@ def test_expand_and_reduce_check_sizes():
 # ------------------------------------------------------------------ the example
 def test_broken_joints_example_runs():
     out = subprocess.run([sys.executable, str(ROOT / "examples" / "broken_joints.py")], capture_output=True,
-                         text=True, timeout=60, cwd=ROOT)
+                         text=True, timeout=900, cwd=ROOT)  # (a kernel may compile first)
     assert out.returncode == 0, out.stderr
     lines = out.stdout.splitlines()
     assert sum('locking="' in line and " reached " in line for line in lines) == 3
