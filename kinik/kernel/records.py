@@ -44,14 +44,15 @@ class _RecordType(types.StructRef):
         return tuple((name, types.unliteral(typ)) for name, typ in fields)
 
 
-def _record(name: str, fields: str, doc: str):
-    """A record held by reference (numba's structref): a compiled call hands on one reference to it, where a
-    namedtuple's arrays would each be passed, and counted, at every call. Its fields read as attributes, in
-    compiled code and (for tests and checks: each field's reader compiles on first use) in Python."""
-    record_type = type(name + "Type", (_RecordType,), {})
-    structref.register(record_type)
+def _record(name: str, record_type, fields: str, doc: str):
+    """A record held by reference (numba's structref) of the registered type `record_type`: a compiled call
+    hands on one reference to it, where a namedtuple's arrays would each be passed, and counted, at every
+    call. Its fields read as attributes, in compiled code and (for tests and checks: each field's reader
+    compiles on first use) in Python. (The types are module-level classes: numba's disk cache finds a
+    compiled function again by its argument types, pickled by name.)"""
     names = fields.split()
-    proxy = type(name, (structref.StructRefProxy,), {"__doc__": doc, **{f: _field(f) for f in names}})
+    proxy = type(name, (structref.StructRefProxy,), {"__doc__": doc, "__module__": __name__,
+                                                     **{f: _field(f) for f in names}})
     structref.define_proxy(proxy, record_type, names)
     return proxy
 
@@ -70,10 +71,25 @@ def _field(name: str) -> property:
     return property(get, doc=f"the record's field {name!r}")
 
 
-Arm = _record("Arm", "kind axis placement iq iv path tool lower upper vq vv sample_lower sample_span nv",
+@structref.register
+class ArmType(_RecordType):
+    """The numba type of an Arm."""
+
+
+@structref.register
+class TableType(_RecordType):
+    """The numba type of a Table."""
+
+
+@structref.register
+class WorkType(_RecordType):
+    """The numba type of a Work."""
+
+
+Arm = _record("Arm", ArmType, "kind axis placement iq iv path tool lower upper vq vv sample_lower sample_span nv",
               "A robot's chain to one frame for the kernel (see `arm`).")
-Table = _record("Table", "q order bounds columns", "A seed table's arrays for the kernel (see `table`).")
-Work = _record("Work", _WORK_FIELDS, "One call's scratch (see `work`).")
+Table = _record("Table", TableType, "q order bounds columns", "A seed table's arrays for the kernel (see `table`).")
+Work = _record("Work", WorkType, _WORK_FIELDS, "One call's scratch (see `work`).")
 
 
 def arm(chain, sample_lower: np.ndarray, sample_span: np.ndarray, vq: np.ndarray, vv: np.ndarray) -> Arm:
