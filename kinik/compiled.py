@@ -219,7 +219,7 @@ class _CompileNotice(event.Listener):
             if what in _announced:
                 return
             _announced.add(what)
-        print(f"kinik: compiling {what} (once per machine and kinik version, 10-30 s; "
+        print(f"kinik: compiling {what} (once per machine and kinik version, about half a minute; "
               "`kinik compile` does it ahead)", file=sys.stderr, flush=True)
 
     def on_end(self, ev):
