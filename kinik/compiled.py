@@ -47,6 +47,7 @@ class KernelArm:
     """A robot's chain to one frame as the kernel's records (see kinik.kernel.records)."""
 
     def __init__(self, robot, frame_id: int):
+        start = time.perf_counter()
         self.robot = robot
         self.frame_id = frame_id
         self.chain = build_chain(robot.model, frame_id)  # raises KernelError (unsupported, or a failed check)
@@ -58,6 +59,8 @@ class KernelArm:
         self._no_lam = np.zeros(0)  # (never written: zero entries)
         self._no_path = np.zeros((0, self.nq))
         self._calls: dict = {}  # entry -> its direct call (found on first use, under the robot's lock)
+        #: how long building this took (s): a solve that took at least as long to find it built it (setup)
+        self.build_time = time.perf_counter() - start
 
     def table(self) -> records.Table:
         """The seed table's record (the table is built on first use, about 0.5 s, or read from disk)."""

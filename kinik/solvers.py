@@ -257,11 +257,14 @@ def solve(
         why = (None if plain and not record_path
                else _kernel_refusal(robot, robot.frame_id(frame), constraints, residual, record_path, max_iter))
         if why is None:
+            found = time.perf_counter()
             compiled = kernel_arm_for(robot, frame)
             if type(compiled) is KernelArm:
+                found = time.perf_counter() - found  # (this call built the arm if it took as long: setup)
+                built = found if found >= compiled.build_time else 0.0
                 planes = _NO_PLANES if plain else _planes(robot, constraints, frame)
                 return _solve_compiled(compiled, kind, T, q0, planes, start_time, method, res_name, tol, max_iter,
-                                       restarts, timeout, rng, record_path)
+                                       restarts, timeout, rng, record_path, built)
             why = compiled  # the model cannot be compiled: the reason
         if backend == "compiled":
             if q0 is not None:
@@ -388,12 +391,13 @@ def locked_arm(robot: Robot, locked: Mapping) -> Robot:
 
 # ----------------------------------------------------------------------------- the compiled path
 def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method, residual, tol, max_iter, restarts,
-                    timeout, rng, record_path) -> IKResult:
+                    timeout, rng, record_path, built: float = 0.0) -> IKResult:
     pose = kind == "pose"
-    q, result, multipliers, path, errors, timed_out, setup = compiled.solve(
+    q, result, multipliers, path, errors, timed_out, kernel_setup = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
         max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout)
     # (see kinik.kernel.rules.RESULT)
+    setup = built + kernel_setup  # (building the arm, compiling, the seed table: not the solve's own time)
     _, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, patience = result
     message = rules.MESSAGES[code]
     if not (converged and starts == 1):  # (the usual case needs no rewording)
