@@ -134,8 +134,8 @@ class SeedTable:
         # on the Panda, 16 -> 13 % on the Kinova)
         self.limit_margin = _limit_margin(robot, self.q)
         X[:, 12] += lw * np.log(np.maximum(self.limit_margin, _MARGIN_FLOOR))
-        # float32 rows: half the memory a query reads (from RAM, mostly: a cluster is 25 KB), which showed on
-        # this shared VM: kinik's median over RTB's 0.83 against 0.90 with float64 (mean of six runs each)
+        # float32 rows: half the memory a query reads (from RAM, mostly: a cluster is tens of KB), and the
+        # kernel scores them in float32 too
         X = X.astype(np.float32)
         # clusters: centres are random samples; each sample joins the centre it scores best against
         centres = rng.choice(n, size=min(clusters, n), replace=False)

@@ -1,5 +1,7 @@
 """The records the compiled functions take: the arm, its seed table, the problem, the options, the output,
-and the workspace of one call. Each is a namedtuple (numba types it once and reads fields by name).
+and the workspace of one call. The arm, the table and the workspace are held by reference (numba
+structrefs: a call hands on one reference, not each of their arrays); the problem, the options and the
+output, made by Python at every call, are namedtuples (cheaper to make there).
 
     Arm       the chain (kinik.kernel.chain.Chain's arrays), the limits and the sampling ranges
     Table     the seed table: q (rows x nq), order, bounds (cluster row ranges), columns (its samples, float32)
