@@ -41,7 +41,7 @@ from .kernel import rules
 from .compiled import SLICE_ITERATIONS, kernel_arm
 from .kernel import records
 from .kernel.batch import Rows, Solved, check_poses
-from .kernel.entries import ROWS
+from .kernel.entries import solve_rows
 from .kernel.jit import call_or_recompile
 from .residuals import transform_error
 from .robot import Robot
@@ -419,14 +419,14 @@ def _kernel(robot: Robot, spec: _Spec):
     return arm.arm, table
 
 
-_prepared: set = set()  # (the batch entries this process has compiled or loaded: at most 4 x 2)
+_prepared: set = set()  # (whether this process has compiled or loaded the batch entry, seeded or not)
 _prepared_lock = threading.Lock()
 
 
 def _ready(arm, table, spec: _Spec) -> None:
-    """Compile (or load) the method's batch entry for these records once, on no rows: a corrupt cache entry
+    """Compile (or load) the batch entry for these records once, on no rows: a corrupt cache entry
     is then discarded and compiled again (kernel.jit.call_or_recompile) before any chunk runs."""
-    key = (spec.method, spec.seeded)
+    key = spec.seeded
     if key in _prepared:
         return
     with _prepared_lock:
@@ -436,7 +436,7 @@ def _ready(arm, table, spec: _Spec) -> None:
         rows = Rows(np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros((0, nq)), np.zeros(0, np.int64), 0,
                     np.zeros(0, np.bool_))
         opts = records.options(spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, 1, 0, 0, False)
-        call_or_recompile(ROWS[spec.method], arm.arm, table, rows, opts, Solved(np.zeros((0, nq)), np.zeros((0, rules.N_INFO))))
+        call_or_recompile(solve_rows, arm.arm, table, rows, opts, Solved(np.zeros((0, nq)), np.zeros((0, rules.N_INFO))))
         _prepared.add(key)
 
 
@@ -465,7 +465,7 @@ def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out:
     rows = np.arange(n, dtype=np.int64)
     solved = Solved(out["q"], np.zeros((n, rules.N_INFO)))  # (q written in place: out's rows of the chunk)
     batch = Rows(poses, points, q0s, rows, first_index, np.zeros(n, dtype=np.bool_))
-    entry = ROWS[spec.method]
+    entry = solve_rows
 
     def starts(first, last, rows):
         opts = records.options(spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, spec.max_iter,

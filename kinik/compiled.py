@@ -4,8 +4,8 @@
     q, result, lam, path, errors, timed_out = arm.solve(...)
 
 `KernelArm` holds the `kinik.kernel.records` of one robot's chain to one frame (checked against Pinocchio
-when built) and its seed table's (packed on first use), and calls the kernel's entry for the method
-(kernel.entries.SOLVES), in slices of starts between which Python sees Ctrl-C and the clock.
+when built) and its seed table's (packed on first use), and calls the kernel's solve entry
+(kernel.entries.solve), in slices of starts between which Python sees Ctrl-C and the clock.
 
 Numba compiles each entry on its first use and keeps it in its disk cache: `compile_kernels` compiles them
 all ahead (`kinik compile`), and a line on stderr says when one is about to compile.
@@ -25,7 +25,7 @@ from numba.core import event
 from .errors import InvalidInputError, KernelError
 from .kernel import records
 from .kernel.batch import check_poses
-from .kernel.entries import ROWS, SOLVES
+from .kernel.entries import ENTRIES, solve as solve_entry, solve_rows
 from .kernel.chain import build_chain
 from .kernel.handoff import BATON
 from .kernel.jit import call_or_recompile
@@ -105,7 +105,7 @@ class KernelArm:
         setup the seconds spent compiling the kernel or building the seed table (0.0 after a first solve)."""
         seeded = q0 is None
         m = planes.shape[0]
-        entry = SOLVES["constrained" if m else method]
+        entry = solve_entry
         call = self._calls.get(entry)
         setup = 0.0
         if call is None or (seeded and self._table is None):  # a first solve: compile, build the seed table
@@ -203,10 +203,7 @@ def _build_kernel_arm(robot, frame_id: int) -> "KernelArm | str":
 
 # ----------------------------------------------------------------------------- compiling
 #: what each entry is, for the line that says it compiles
-_WHAT = {**{entry: f"the {METHODS[code]} IK kernel" for code, entry in SOLVES.items() if code != "constrained"},
-         SOLVES["constrained"]: "the constrained (KKT) IK kernel",
-         **{entry: f"the {METHODS[code]} batch kernel" for code, entry in ROWS.items()},
-         frame_samples: "the seed-table sampler", check_poses: "the batch target check"}
+_WHAT = {**ENTRIES, frame_samples: "the seed-table sampler", check_poses: "the batch target check"}
 _announced: set = set()
 _announce_lock = threading.Lock()
 
@@ -233,8 +230,8 @@ event.register("numba:compile", _CompileNotice())
 
 
 def compile_kernels(robot=None, report=None) -> dict[str, float]:
-    """Compile (or load from numba's disk cache) every kernel entry: each method's solve, the constrained
-    solve, each method's batch, the seed-table sampler and the target check, on `robot` (default: the
+    """Compile (or load from numba's disk cache) every kernel entry: the solve (every method, with or
+    without planes), the batch, the seed-table sampler and the target check, on `robot` (default: the
     papers' Kinova j2n6s300; every robot shares the same compiled code). Returns {what: seconds};
     report(what, seconds) is called after each (e.g. print)."""
     robot = load("kinova_j2n6s300") if robot is None else robot
@@ -252,14 +249,11 @@ def compile_kernels(robot=None, report=None) -> dict[str, float]:
 
     timed(_WHAT[frame_samples], lambda: arm.samples(np.zeros((1, arm.nq))))
     timed(_WHAT[check_poses], lambda: check_poses(np.eye(4)[None], np.empty((1, 4, 4))))
-    for entry in SOLVES.values():
-        timed(_WHAT[entry], lambda entry=entry: arm.call(entry))
+    timed(_WHAT[solve_entry], lambda: arm.call(solve_entry))
     from .kernel.batch import Rows, Solved  # (the batch records: one row, for its types)
-    for entry in ROWS.values():
-        rows = Rows(np.eye(4)[None].copy(), np.zeros((0, 3)), np.zeros((0, arm.nq)), np.zeros(1, np.int64), 0,
-                    np.zeros(1, np.bool_))
-        solved = Solved(np.zeros((1, arm.nq)), np.zeros((1, N_INFO)))
-        opts = records.options(1, 0, True, True, 1e-6, 1, 0, 0, False)
-        timed(_WHAT[entry], lambda entry=entry, rows=rows, solved=solved, opts=opts:
-              entry(arm.arm, arm.table(), rows, opts, solved))
+    rows = Rows(np.eye(4)[None].copy(), np.zeros((0, 3)), np.zeros((0, arm.nq)), np.zeros(1, np.int64), 0,
+                np.zeros(1, np.bool_))
+    solved = Solved(np.zeros((1, arm.nq)), np.zeros((1, N_INFO)))
+    opts = records.options(1, 0, True, True, 1e-6, 1, 0, 0, False)
+    timed(_WHAT[solve_rows], lambda: solve_rows(arm.arm, arm.table(), rows, opts, solved))
     return times

@@ -16,7 +16,7 @@ import kinik
 from kinik import compiled
 from kinik.compiled import kernel_arm
 from kinik.kernel import records
-from kinik.kernel.entries import SOLVES
+from kinik.kernel.entries import solve as solve_entry
 from kinik.kernel.rules import INFO, MESSAGES, RESIDUAL_CODES, RESULT
 
 METHODS = kinik.solvers.METHODS
@@ -133,13 +133,13 @@ def test_a_model_the_kernel_cannot_take_solves_on_pinocchio_and_says_so():
 
 @pytest.mark.parametrize("method", METHODS)
 def test_the_entry_returns_the_info_it_stores_as_python_scalars(robots, method):
-    # KernelArm.solve calls the method's entry (kernel.entries.SOLVES) and returns (q, result, lam, path,
+    # KernelArm.solve calls the solve entry (kernel.entries.solve) and returns (q, result, lam, path,
     # errors, timed_out, setup); result is rules.RESULT's tuple: the status, then each field the stored info
     # entry of the same name (ints as ints, converged as a bool), and IKResult carries them
     robot = robots["panda"]
     arm = kernel_arm(robot, robot.frame_id(None))
     code, planes = METHODS.index(method), np.zeros((0, 4))
-    entry = SOLVES[code]
+    entry = solve_entry
     for seed in range(4):
         T = robot.fk(robot.random_configuration(300 + seed)).homogeneous.copy()
         q, result, lam, path, errors, timed_out, setup = arm.solve(
@@ -185,7 +185,7 @@ def test_refused_targets_say_why_and_solve_nothing(robots):
         out = records.out(robot.nq, 0, 0)
         out.q[:] = 7.0
         opts = records.options(1, 0, True, True, 1e-6, 10, 2, 0, False)
-        result = SOLVES[0](np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
+        result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
                            records.Problem(bad, np.zeros((0, 4)), np.zeros(robot.nq)), opts, out)
         assert result == (-code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0)
         assert (out.q == 7.0).all() and not out.info.any()  # nothing solved, nothing written
@@ -207,7 +207,7 @@ def test_refused_q0s_raise_invalid_input(robots):
     off[i:i + 2] = (0.9, 0.0)
     arm = kernel_arm(robot, robot.frame_id(None))
     for bad, match in ((nan, "NaN or inf"), (off, "not a unit")):
-        result = SOLVES[0](np.zeros(8, dtype=np.int64), arm.arm, records.no_table(robot.nq),
+        result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, records.no_table(robot.nq),
                            records.Problem(T.homogeneous.copy(), np.zeros((0, 4)), bad),
                            records.options(1, 0, False, True, 1e-6, 10, 2, 0, False), records.out(robot.nq, 0, 0))
         assert result[0] == -4  # rules.BAD_Q0

@@ -540,13 +540,12 @@ def test_odd_array_layouts_are_copied_not_compiled_for(robots):
     read-only or strided q0 and a transposed or read-only 4x4 target are copied before the call (another
     layout would compile another kernel, a minute, or, unchecked, be read wrongly): the same answers, bit
     for bit, as from plain copies."""
-    from kinik.kernel.entries import SOLVES
-    solve_lm = SOLVES[0]
+    from kinik.kernel.entries import solve as solve_entry
     robot = robots["panda"]
     q = robot.random_configuration(4)
     T = robot.fk(q).homogeneous.copy()
     kinik.solve(robot, T, q0=robot.neutral())
-    versions = len(solve_lm.signatures)  # (the default entry's compiled versions)
+    versions = len(solve_entry.signatures)  # (the default entry's compiled versions)
     start = robot.random_configuration(5)
     frozen_q0 = start.copy()
     frozen_q0.flags.writeable = False
@@ -563,22 +562,22 @@ def test_odd_array_layouts_are_copied_not_compiled_for(robots):
         res = kinik.solve(robot, target)
         assert res.success and res.backend == "compiled"
         np.testing.assert_array_equal(res.q, plain.q)
-    assert len(solve_lm.signatures) == versions
+    assert len(solve_entry.signatures) == versions
 
 
 def test_the_direct_kernel_call_answers_as_numba_s_dispatcher(robots):
     """KernelArm calls its compiled solve without numba's type dispatch (kinik.compiled.direct_call): the
-    same result and Out as the dispatched call, for a seeded and a started solve, on the LM and the GN entry."""
+    same result and Out as the dispatched call, for a seeded and a started solve, with the LM and the GN method."""
     from kinik.compiled import direct_call, kernel_arm
     from kinik.kernel import records
-    from kinik.kernel.entries import SOLVES
+    from kinik.kernel.entries import solve as solve_entry
     from kinik.kernel.handoff import BATON
 
     robot = robots["panda"]
     arm = kernel_arm(robot, robot.frame_id(None))
     T = robot.fk(robot.random_configuration(6)).homogeneous.copy()
     for (seeded, q0), method in itertools.product(((True, np.zeros(robot.nq)), (False, robot.neutral())), (0, 1)):
-        entry = SOLVES[method]
+        entry = solve_entry
         table = arm.table() if seeded else records.no_table(robot.nq)
         problem = records.Problem(T, np.zeros((0, 4)), q0)
         example = (BATON, arm.arm, table, problem, records.options(1, method, seeded, True, 1e-6, 1, 0, 0, False),

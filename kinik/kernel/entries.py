@@ -1,94 +1,66 @@
-"""The entries Python calls: `loop.solve` with one step rule each (`steps`), and `batch.solve_rows` likewise.
+"""The entries Python calls: `solve` (one target) and `solve_rows` (the rows of a batch's chunk).
 
-Numba compiles a function once per argument types, and a step rule is a type of its own: each entry holds
-only its method's code, and compiles on its first use (kinik.compiled says so on stderr). Each solve entry
-releases the GIL for its solve and hands it to the next thread without a sleep (kernel.handoff).
+Both run `loop.solve`, whose step rule options.method chooses at run time (`steps.step`), so the kernel
+compiles once, with every method in it, on its first use (kinik.compiled says so on stderr). `solve`
+releases the GIL for its solve and hands it to the next thread without a sleep (kernel.handoff);
+`solve_rows` calls `solve` for each row, with a baton of its own (its thread stays in the kernel between
+rows: nothing to hand over), so that the two entries share all their compiled code.
 
-(The loop and the step rules are named through their modules, `loop.solve` and `steps.lm_step`: numba
-caches a function that hands on a dispatcher read off a module, but not one named as a global of the
-calling module.)
+Determinism: row i's random restarts draw from the stream `starts.row_seed(seed, first_index + i)`, so a
+row's answer is a function of (robot, target, q0, options, seed, its index in the batch) alone, whatever
+the chunking, the thread or the process that solves it.
 """
 
 from __future__ import annotations
 
-from . import batch, loop, steps
+import numpy as np
+
+from . import loop
 from .handoff import SPIN, enter, leave
 from .jit import kernel_jit
+from .records import Options, Out, Problem, copy, copy_matrix
+from .starts import row_seed
 
-__all__ = ["solve_lm", "solve_gn", "solve_newton", "solve_nr", "solve_constrained", "SOLVES",
-           "rows_lm", "rows_gn", "rows_newton", "rows_nr", "ROWS"]
+__all__ = ["solve", "solve_rows", "ENTRIES"]
 
 
 @kernel_jit(nogil=True)
-def solve_lm(baton, arm, table, problem, options, out):
-    """`loop.solve` with Levenberg-Marquardt steps (the default solve)."""
+def solve(baton, arm, table, problem, options, out):
+    """`loop.solve` between the baton's enter and leave (kernel.handoff)."""
     enter(baton)
-    result = loop.solve(arm, table, problem, options, out, steps.lm_step)
+    result = loop.solve(arm, table, problem, options, out)
     leave(baton, SPIN)
     return result
 
 
-@kernel_jit(nogil=True)
-def solve_gn(baton, arm, table, problem, options, out):
-    """`loop.solve` with Gauss-Newton steps."""
-    enter(baton)
-    result = loop.solve(arm, table, problem, options, out, steps.gn_step)
-    leave(baton, SPIN)
-    return result
+@kernel_jit(nogil=True, error_model="numpy")
+def solve_rows(arm, table, batch, options, solved):
+    """Starts options.first_start ... last_start - 1 of each row in batch.rows (kernel.batch.Rows), into
+    solved (kernel.batch.Solved); batch.done[r]: row r's solve is over."""
+    nq = solved.q.shape[1]
+    target = np.eye(4)
+    q0 = np.zeros(nq)
+    no_planes = np.zeros((0, 4))
+    no_lam, no_path, no_errors = np.zeros(0), np.zeros((0, nq)), np.zeros(0)
+    own_baton = np.zeros(8, dtype=np.int64)
+    o = options
+    for k in range(batch.rows.size):
+        r = batch.rows[k]
+        if o.pose_target:
+            copy_matrix(batch.poses[r], target)
+        else:
+            for a in range(3):
+                target[a, 3] = batch.points[r, a]  # (the rotation block stays the identity)
+        if batch.q0s.shape[0] == 1:
+            copy(batch.q0s[0], q0)
+        elif batch.q0s.shape[0] > 1:
+            copy(batch.q0s[r], q0)
+        row = Options(o.residual, o.method, o.seeded, o.pose_target, o.tol, o.max_iter, o.restarts,
+                      row_seed(o.seed, batch.first_index + r), False, o.first_start, o.last_start)
+        out = Out(solved.q[r], no_lam, solved.info[r], no_path, no_errors)
+        status = solve(own_baton, arm, table, Problem(target, no_planes, q0), row, out)[0]
+        batch.done[r] = status > 0  # (the targets are checked: 0 or 1)
 
 
-@kernel_jit(nogil=True)
-def solve_newton(baton, arm, table, problem, options, out):
-    """`loop.solve` with exact Newton steps."""
-    enter(baton)
-    result = loop.solve(arm, table, problem, options, out, steps.newton_step)
-    leave(baton, SPIN)
-    return result
-
-
-@kernel_jit(nogil=True)
-def solve_nr(baton, arm, table, problem, options, out):
-    """`loop.solve` with Newton-Raphson steps."""
-    enter(baton)
-    result = loop.solve(arm, table, problem, options, out, steps.nr_step)
-    leave(baton, SPIN)
-    return result
-
-
-@kernel_jit(nogil=True)
-def solve_constrained(baton, arm, table, problem, options, out):
-    """`loop.solve` with KKT steps (any method, planes n . p = o)."""
-    enter(baton)
-    result = loop.solve(arm, table, problem, options, out, steps.constrained_step)
-    leave(baton, SPIN)
-    return result
-
-
-@kernel_jit(nogil=True)
-def rows_lm(arm, table, rows, options, solved):
-    """`batch.solve_rows` with Levenberg-Marquardt steps."""
-    batch.solve_rows(arm, table, rows, options, solved, steps.lm_step)
-
-
-@kernel_jit(nogil=True)
-def rows_gn(arm, table, rows, options, solved):
-    """`batch.solve_rows` with Gauss-Newton steps."""
-    batch.solve_rows(arm, table, rows, options, solved, steps.gn_step)
-
-
-@kernel_jit(nogil=True)
-def rows_newton(arm, table, rows, options, solved):
-    """`batch.solve_rows` with exact Newton steps."""
-    batch.solve_rows(arm, table, rows, options, solved, steps.newton_step)
-
-
-@kernel_jit(nogil=True)
-def rows_nr(arm, table, rows, options, solved):
-    """`batch.solve_rows` with Newton-Raphson steps."""
-    batch.solve_rows(arm, table, rows, options, solved, steps.nr_step)
-
-
-#: the solve entry by method code (kernel.rules), and "constrained" for solves with planes
-SOLVES = {0: solve_lm, 1: solve_gn, 2: solve_newton, 3: solve_nr, "constrained": solve_constrained}
-#: the batch entry by method code
-ROWS = {0: rows_lm, 1: rows_gn, 2: rows_newton, 3: rows_nr}
+#: every entry, with what it is (kinik.compiled's compile notice and `kinik compile`)
+ENTRIES = {solve: "the IK kernel", solve_rows: "the batch IK kernel"}

@@ -9,9 +9,9 @@ iterate against this):
     solve        starts until one converges or the restarts are spent (kernel.starts: q0 or the seed
                  table's candidates, then random configurations), the best kept in an Out record, so that
                  a caller may call again for more starts (timeouts; Ctrl-C between calls)
-kernel.entries holds what Python calls: `solve` with one step rule each. Numba compiles a function once
-per argument types, and a step rule is a type of its own, so each entry holds only its method's code and
-compiles on its first use.
+kernel.entries holds what Python calls. The step rule is chosen by options.method (and planes) at run time
+(steps.step), so the loop, every rule with it, compiles once: numba compiles a function once per argument
+types, and rules handed in as functions would compile the loop once per rule.
 
 Nothing here has a clock: the caller bounds the time by calling again for more starts.
 """
@@ -28,7 +28,7 @@ from .rules import (BAD_Q0, CONVERGED, CTOL, GO_ON, HAVE_LAM, INFO, KKT_POINT, M
                     ROSE, VIOL_BEST, VIOL_IT, start_rules)
 from .se3 import log6_act_inv
 from .starts import start_q, valid_start
-from .steps import evaluate, evaluate_value, half_sq, violation
+from .steps import evaluate, evaluate_value, half_sq, step, violation
 from .kkt import VIOLATION
 from .targets import rigid_transform
 
@@ -40,9 +40,9 @@ _VIOLATION, _POSITION, _ORIENTATION, _ERROR, _PATH, _PATIENCE = (
     INFO[k] for k in ("violation", "position_error", "orientation_error", "error", "path_length", "patience"))
 
 
-@kernel_jit(nogil=True, error_model="numpy")
-def run_start(arm, options, ws, patience, rel, abandon, step):
-    """One start from ws.q_start with the step rule `step`. Leaves ws.q (the converged or, unconstrained,
+@kernel_jit(nogil=True, error_model="numpy", inline="always")  # (into solve, its one caller)
+def run_start(arm, options, ws, patience, rel, abandon):
+    """One start from ws.q_start with the method's step rule (steps.step). Leaves ws.q (the converged or, unconstrained,
     the best iterate), ws.lam and, recorded, ws.path / ws.errors; ws.stats holds the start's fields at
     rules.INFO's indices (converged, f, iterations, message, violation, errors, path length, patience)."""
     tol, max_iter, planes, record = options.tol, options.max_iter, ws.planes, options.record
@@ -131,9 +131,9 @@ def _final_errors(options, ws):
         ws.stats[_ORIENTATION] = math.sqrt(tw[3] ** 2 + tw[4] ** 2 + tw[5] ** 2)
 
 
-@kernel_jit(nogil=True, error_model="numpy")
-def solve(arm, table, problem, options, out, step):
-    """Starts options.first_start ... options.last_start - 1 of the solve with the step rule `step`, until
+@kernel_jit(nogil=True, error_model="numpy", inline="always")  # (into kernel.entries.solve, its one caller)
+def solve(arm, table, problem, options, out):
+    """Starts options.first_start ... options.last_start - 1 of the solve with the method's step rule, until
     one converges or the restarts are spent; the best start so far is kept in `out` (q, lam, info at
     rules.INFO's indices, path, errors). Returns result_of's tuple: the status (1 over, 0 starts remain,
     -code: a refused target (kernel.targets.rigid_transform's codes) or q0 (BAD_Q0)), then the info."""
@@ -149,7 +149,7 @@ def solve(arm, table, problem, options, out, step):
     for s in range(options.first_start, options.last_start):
         patient = start_q(arm, table, problem, options, ws, s)
         patience, rel, abandon = start_rules(options.method, m > 0, s + 1 <= options.restarts and not patient)
-        run_start(arm, options, ws, patience, rel, abandon, step)
+        run_start(arm, options, ws, patience, rel, abandon)
         st = ws.stats
         info[_STARTS] = s + 1
         info[_TOTAL] += st[_ITERATIONS]

@@ -24,32 +24,33 @@ from .kkt import VIOLATION, FAR, kkt_correction, kkt_step, kkt_stop, multiplier_
 from .records import copy, fill
 from .linalg import cholesky, cholesky_solve, lstsq, make_positive_definite
 from .residual import local_axes, matrix_second_order, position_second_order, residual, value
-from .rules import (ARMIJO_C, FLAT_G2, GN_RCOND, GO_ON, LM, LM_MIN, LM_W, LOCAL_MIN, LS_FAILED, MAX_HALVINGS,
+from .rules import (ARMIJO_C, FLAT_G2, GN_RCOND, GO_ON, GN, LM, LM_MIN, LM_W, LOCAL_MIN, LS_FAILED, MAX_HALVINGS,
                     MAX_STEP, MU_MARGIN, MU_MIN, NEWTON, NOT_FINITE, POSE, POSITION, RHO_DOWN, RHO_MAX, RHO_MIN,
                     RHO_UP, STALL, STALLED_C)
 from .rules import HAVE_LAM, MU, RHO, VIOL_BEST, VIOL_IT
 from .se3 import act_inv, pose_second_order
 
-__all__ = ["evaluate", "evaluate_value", "half_sq", "violation", "lm_step", "gn_step", "newton_step", "nr_step", "constrained_step",
+__all__ = ["evaluate", "evaluate_value", "half_sq", "violation", "step", "lm_step", "gn_step", "newton_step", "nr_step",
+           "constrained_step",
            "MU", "RHO", "VIOL_BEST", "VIOL_IT", "HAVE_LAM"]
 
 
 # ----------------------------------------------------------------------------- evaluation
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def evaluate(arm, options, ws, q, T, r, J):
     """T = the frame's pose at q, r = F(q) and J = dF/dq (exact, but for plain LM: J_local)."""
     forward(arm, q, ws.cs, ws.zo, T)
     residual_jacobian(arm, options, ws, T, r, J)
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def evaluate_value(arm, options, ws, q, T, r):
     """T = the frame's pose at q and r = F(q) alone (a line search's trial)."""
     forward(arm, q, ws.cs, ws.zo, T)
     value(options.residual, T, ws.target, r)
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def residual_jacobian(arm, options, ws, T, r, J):
     """r = F and J = dF/dq at the q of the last `forward` (T, ws.zo)."""
     jacobian(arm, T, ws.zo, local_axes(options.residual), ws.Jf)
@@ -57,7 +58,7 @@ def residual_jacobian(arm, options, ws, T, r, J):
     residual(options.residual, T, ws.target, ws.Jf, exact, r, J)
 
 
-@kernel_jit(nogil=True, inline="always")
+@kernel_jit(nogil=True)
 def half_sq(r):
     """f = |r|^2 / 2."""
     s = 0.0
@@ -66,13 +67,13 @@ def half_sq(r):
     return 0.5 * s
 
 
-@kernel_jit(nogil=True, inline="always")
+@kernel_jit(nogil=True)
 def _plane(planes, i, T):
     """c_i = n_i . p - o_i: plane i's constraint at the pose T (m)."""
     return planes[i, 0] * T[0, 3] + planes[i, 1] * T[1, 3] + planes[i, 2] * T[2, 3] - planes[i, 3]
 
 
-@kernel_jit(nogil=True, inline="always")
+@kernel_jit(nogil=True)
 def violation(planes, T):
     """max_i |c_i| over the planes (rows n_x n_y n_z o; 0 without): the constraints' violation (m)."""
     v = 0.0
@@ -81,7 +82,7 @@ def violation(planes, T):
     return v
 
 
-@kernel_jit(nogil=True, inline="always")
+@kernel_jit(nogil=True)
 def _l1_violation(planes, T):
     """|c|_1 over the planes (m)."""
     s = 0.0
@@ -90,7 +91,7 @@ def _l1_violation(planes, T):
     return s
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def _trial(arm, q, dq, alpha, out, scratch):
     """out = clip(integrate(q, alpha dq), lower, upper); whether some joint ended on a limit."""
     for k in range(dq.size):
@@ -100,7 +101,7 @@ def _trial(arm, q, dq, alpha, out, scratch):
 
 
 # ----------------------------------------------------------------------------- directions
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def _normal_equations(J, r, M, g):
     """M = J^T J, g = J^T F; returns |g|^2."""
     n_res, nv = J.shape
@@ -120,7 +121,7 @@ def _normal_equations(J, r, M, g):
     return gg
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def _cholesky_step(M, g, frozen, L, dq):
     """dq = -M~^-1 g by Cholesky, M~ = M with the frozen joints' rows and columns those of I (their dq is 0).
     A Cholesky that fails gives NaN (the trial is then not finite)."""
@@ -176,7 +177,7 @@ def _least_squares_step(J, r, frozen, rcond, dq):
         dq[i] = -dq[i]
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def _lm_direction(arm, ws, f):
     """dq = -(J^T J + lambda I)^-1 g with the joints in ws.active frozen."""
     lam = LM_W * (2.0 * f) + LM_MIN  # lambda = 0.01 |F|^2 + 1e-9
@@ -186,7 +187,7 @@ def _lm_direction(arm, ws, f):
     _cholesky_step(ws.M, ws.g, ws.active, ws.L, ws.dq)
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def _freeze_and_retry(arm, ws, at_bound):
     """Whether the step just solved pushes joints on a limit outward: they are then marked in ws.active
     (to be frozen, the step solved again)."""
@@ -218,7 +219,7 @@ def _second_order(arm, options, ws, S):
 
 
 # ----------------------------------------------------------------------------- globalisation
-@kernel_jit(nogil=True, error_model="numpy", inline="always")
+@kernel_jit(nogil=True, error_model="numpy")
 def _full_step(arm, options, ws, f):
     """The trial q + dq, taken whatever f does; NOT_FINITE when F there is not (a singular step)."""
     nb = _trial(arm, ws.q, ws.dq, 1.0, ws.q_new, ws.scratch)
@@ -252,6 +253,23 @@ def _armijo(arm, options, ws, f):
 
 
 # ----------------------------------------------------------------------------- the step rules
+@kernel_jit(nogil=True, error_model="numpy", inline="always")  # (into loop.run_start, its one caller)
+def step(arm, options, ws, f, at_bound, it):
+    """The solve's step rule: constrained_step where there are planes, else options.method's.
+
+    (A branch on a code, not a rule handed in as a function: one loop compiles once, with every rule.)"""
+    if ws.c.size > 0:
+        return constrained_step(arm, options, ws, f, at_bound, it)
+    method = options.method
+    if method == LM:
+        return lm_step(arm, options, ws, f, at_bound, it)
+    if method == GN:
+        return gn_step(arm, options, ws, f, at_bound, it)
+    if method == NEWTON:
+        return newton_step(arm, options, ws, f, at_bound, it)
+    return nr_step(arm, options, ws, f, at_bound, it)
+
+
 @kernel_jit(nogil=True, error_model="numpy")
 def lm_step(arm, options, ws, f, at_bound, it):
     """Levenberg-Marquardt: the damped normal equations' step, taken in full."""
