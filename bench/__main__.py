@@ -5,7 +5,7 @@ python -m bench methods | iterations | spread ...   (kinik's methods x residuals
 python -m bench batch [--robot NAME] [-n N] [--runs R] [--peers rtb,tracik,torch] [--out DIR]
 python -m bench batch --memory [-n 1000000]   (peak RSS of solve_many, in a subprocess)
 python -m bench threads [--robot NAME] [-n N] [--rounds R] [--out DIR]   (1 vs 2 threads on one Robot)
-python -m bench first [--robot NAME] [--runs R] [--caches warm|table|cold] [--python EXE] [--out DIR]   (a fresh process's first solve)
+python -m bench first [--robot NAME] [--runs R] [--caches warm|table|cold] [--compile] [--python EXE] [--out DIR]   (a fresh process's first solve, or kinik compile)
 python -m bench sweep [--robot NAME] [-n N] [--sizes 0,4,32] [--out DIR]   (cold caches between calls, vs RTB)"""
 
 from __future__ import annotations
@@ -95,8 +95,9 @@ def main(argv: list[str] | None = None) -> int:
                        help="warm: kernel and seed table on disk; table: the table built; cold: nothing on disk")
         p.add_argument("--python", default=None, help="the interpreter to time (default: this one)")
         p.add_argument("--out", default="bench/results", help="folder for first_{caches}.json / .md ('' for none)")
+        p.add_argument("--compile", action="store_true", help="time `kinik compile` instead (compile_{caches}.*)")
         a = p.parse_args(argv[1:])
-        run_first(a.robot, runs=a.runs, caches=a.caches, python=a.python, out=a.out or None)
+        run_first(a.robot, runs=a.runs, caches=a.caches, python=a.python, out=a.out or None, compile=a.compile)
         return 0
     if argv[:1] == ["readme"]:
         p = argparse.ArgumentParser(prog="python -m bench readme", description="Quote results/*.md in bench/README.md.")

@@ -9,6 +9,11 @@ when built) and its seed table's (packed on first use), and calls the kernel's s
 
 Numba compiles each entry on its first use and keeps it in its disk cache: `compile_kernels` compiles them
 all ahead (`kinik compile`), and a line on stderr says when one is about to compile.
+
+The solve entry's first compile on a machine takes over a minute, so `kinik.solve` (backend "auto") does not
+wait for it: `KernelArm.ready` loads the entry from numba's cache, or compiles it, in a thread of its own,
+and until that is done a solve runs on the Pinocchio path (the same algorithm and starts; its result says
+backend "pinocchio"). A solve that asks for the kernel (backend "compiled") waits for it.
 """
 
 from __future__ import annotations
@@ -29,12 +34,13 @@ from .kernel.entries import ENTRIES, solve as solve_entry, solve_rows
 from .kernel.chain import build_chain
 from .kernel.handoff import BATON
 from .kernel.jit import call_or_recompile
-from .kernel.rules import BAD_Q0, METHODS, N_INFO, RESULT
+from .kernel.targets import rigid_transform
+from .kernel.rules import BAD_Q0, N_INFO, RESULT, start_rules
 from .kernel.samples import frame_samples
 from .loading import load
 from .residuals import transform_error
 
-__all__ = ["KernelArm", "kernel_arm", "kernel_arm_for", "compile_kernels", "SLICE_ITERATIONS"]
+__all__ = ["KernelArm", "kernel_arm", "kernel_arm_for", "compile_kernels", "wait_for_kernel", "SLICE_ITERATIONS"]
 
 #: at most this many iterations (restarts x max_iter) in one compiled call: Python checks for Ctrl-C and
 #: the clock between calls
@@ -61,6 +67,12 @@ class KernelArm:
         self._calls: dict = {}  # entry -> its direct call (found on first use, under the robot's lock)
         #: how long building this took (s): a solve that took at least as long to find it built it (setup)
         self.build_time = time.perf_counter() - start
+
+    def ready(self) -> bool:
+        """Whether the solve entry is compiled (or loaded from numba's cache) in this process. The first
+        call starts making it ready in the background (`_warm_up`); it returns once the entry is ready or,
+        when it must compile, once the compile has begun (False: solve on the Pinocchio path meanwhile)."""
+        return solve_entry in self._calls or _warm_up.ready(self)
 
     def table(self) -> records.Table:
         """The seed table's record (the table is built on first use, about 0.5 s, or read from disk)."""
@@ -160,6 +172,61 @@ class KernelArm:
         return H, log_m
 
 
+class _WarmUp:
+    """The solve entry made ready once per process, in a background thread (see the module's docstring).
+
+    The small compiled helpers a solve on the Pinocchio path needs (the target check, the start rules, the
+    seed-table sampler) and the arm's seed table are made ready first, in the caller's thread: numba compiles
+    one function at a time, and they would otherwise wait for the kernel's whole compile."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self.done = threading.Event()  # the entry is ready, or failed (error)
+        self.compiling = threading.Event()  # numba found no cache for it: it compiles (set by _CompileNotice)
+        self.error: BaseException | None = None
+
+    def ready(self, arm: "KernelArm") -> bool:
+        if self.done.is_set():
+            return True  # (a failed warm-up too: the caller's own call then raises its error)
+        with self._lock:
+            if self._thread is None:
+                call_or_recompile(rigid_transform, np.eye(4), np.empty((4, 4)))
+                call_or_recompile(start_rules, 0, False, False)
+                arm.samples(np.zeros((1, arm.nq)))
+                arm.table()  # (the seed table: built, or read from disk, before the compile competes for the GIL)
+                example = (np.zeros(8, dtype=np.int64), arm.arm, records.no_table(arm.nq),
+                           records.Problem(np.eye(4), np.zeros((0, 4)), np.zeros(arm.nq)),
+                           records.options(1, 0, False, True, 1e-6, 1, 0, 0, False, 0, 0), records.out(arm.nq, 0, 0))
+                self._thread = threading.Thread(target=self._run, args=example, name=_WARM_UP_THREAD, daemon=True)
+                self._thread.start()
+        while not (self.done.is_set() or self.compiling.is_set()):
+            self.done.wait(0.01)  # (a load from the cache takes about a second: wait for it; a compile: do not)
+        return self.done.is_set()
+
+    def _run(self, *example):
+        try:
+            call_or_recompile(solve_entry, *example)  # (no start runs: first_start = last_start = 0)
+        except BaseException as err:  # (raised again by the first call that waits for the entry)
+            self.error = err
+        finally:
+            self.done.set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait for a started warm-up to end (True), or the timeout (s) to pass (False)."""
+        return self._thread is None or self.done.wait(timeout)
+
+
+_WARM_UP_THREAD = "kinik-warm-up"
+_warm_up = _WarmUp()
+
+
+def wait_for_kernel(timeout: float | None = None) -> bool:
+    """Wait until the solve entry that `kinik.solve` started compiling in the background is ready (True), or
+    the timeout passes (s; False). Returns True at once when no background compile was started."""
+    return _warm_up.wait(timeout)
+
+
 def direct_call(dispatcher, example: tuple):
     """The numba function `dispatcher` compiled for the types of the `example` arguments, as a callable that
     skips numba's type dispatch (which types every argument at every call). Arguments must then have
@@ -204,6 +271,8 @@ def _build_kernel_arm(robot, frame_id: int) -> "KernelArm | str":
 # ----------------------------------------------------------------------------- compiling
 #: what each entry is, for the line that says it compiles
 _WHAT = {**ENTRIES, frame_samples: "the seed-table sampler", check_poses: "the batch target check"}
+#: roughly how long each takes to compile on 2 cores (the rest: seconds)
+_HOW_LONG = {ENTRIES[solve_entry]: "about a minute", ENTRIES[solve_rows]: "about ten seconds"}
 _announced: set = set()
 _announce_lock = threading.Lock()
 
@@ -212,15 +281,20 @@ class _CompileNotice(event.Listener):
     """Says once on stderr, when a kernel entry is about to be compiled (numba found no cache for it)."""
 
     def on_start(self, ev):
-        what = _WHAT.get(ev.data.get("dispatcher"))
+        dispatcher = ev.data.get("dispatcher")
+        what = _WHAT.get(dispatcher)
         if what is None:
             return
+        background = dispatcher is solve_entry and threading.current_thread().name == _WARM_UP_THREAD
+        if background:
+            _warm_up.compiling.set()
         with _announce_lock:
             if what in _announced:
                 return
             _announced.add(what)
-        print(f"kinik: compiling {what} (once per machine and kinik version, about half a minute; "
-              "`kinik compile` does it ahead)", file=sys.stderr, flush=True)
+        meanwhile = "; solves run on the Pinocchio path meanwhile" if background else ""
+        print(f"kinik: compiling {what} (once per machine and kinik version, {_HOW_LONG.get(what, 'seconds')}"
+              f"{meanwhile}; `kinik compile` does it ahead)", file=sys.stderr, flush=True)
 
     def on_end(self, ev):
         pass

@@ -122,7 +122,7 @@ def track_line(c: float, broken: Mapping[str, float] | None = None, steps: int =
 
 def table(runs: Sequence[PaperRun]) -> str:
     """A plain-text table of the runs beside the paper's figures."""
-    head = (f"{'method':<20} {'plane':<6} {'ok':<4} {'iter':>4} {'time ms':>8}  {'final position (m)':<28} "
+    head = (f"{'method':<20} {'plane':<6} {'ok':<4} {'iter':>4} {'time ms':>8} {'on':<9}  {'final position (m)':<28} "
             f"{'to target':>9} {'to optimum':>10} {'|y-c|':>8}  {'paper: iter, time, final position':<}")
     lines = [head, "-" * len(head)]
     for r in runs:
@@ -132,12 +132,15 @@ def table(runs: Sequence[PaperRun]) -> str:
                if paper and r.plane else "")
         lines.append(
             f"{r.method:<20} {'y=c' if r.plane else '-':<6} {'yes' if r.result.success else 'NO':<4} "
-            f"{r.result.iterations:>4} {r.result.time * 1e3:>8.2f}  ({p[0]:+.4f}, {p[1]:+.4f}, {p[2]:+.4f})    "
+            f"{r.result.iterations:>4} {r.result.time * 1e3:>8.2f} {r.result.backend:<9}  ({p[0]:+.4f}, {p[1]:+.4f}, {p[2]:+.4f})    "
             f"{r.distance:>9.2e} {r.to_optimum:>10.2e} {r.plane_error:>8.1e}  {ref}")
     lines.append("")
     lines.append(f"start FK(q0) = ({', '.join(f'{x:.6f}' for x in runs[0].positions[0])}), "
                  f"target = ({', '.join(f'{x:g}' for x in TARGET)}), c = {runs[0].c:.6f} m; "
                  "the optimum on the plane is the target's projection (-0.2, c, 0.4)")
+    if any(r.result.backend == "pinocchio" for r in runs):
+        lines.append("on: the implementation that ran (the Pinocchio path while the compiled kernel compiles, once "
+                     "per machine; the same algorithm and iterates)")
     lines.append("the paper ran in ROS on its own code; its times are for its whole runs, ours per solve. "
                  "Its final positions lie on y = c, so it compares with the plane runs.")
     if runs[0].broken:

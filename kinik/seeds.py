@@ -30,6 +30,7 @@ import math
 import os
 import stat
 import tempfile
+import time
 import warnings
 import zipfile
 from pathlib import Path
@@ -102,7 +103,11 @@ class SeedTable:
         log_manipulability: (n,) log sqrt(det(J J^T)) of each sample's frame Jacobian (-inf: singular).
         limit_margin: (n,) each sample's least distance to a joint limit, over the joint's range (0 to 0.5).
         w, m, l: the orientation, manipulability and limit-margin weights (m^2) of the score.
+        made_in: how long `default_table` took to read or build it (s; 0.0 for a table made directly): a
+            caller whose lookup took at least as long made it (IKResult.setup_time).
     """
+
+    made_in = 0.0
 
     def __init__(self, robot: Robot, frame: str | int | None = None, n: int = 100_000, clusters: int = 256,
                  orientation_weight: float = 0.0625, manipulability_weight: float = 0.01, limit_weight: float = 0.005,
@@ -251,6 +256,13 @@ def default_table(robot: Robot, frame: str | int | None = None) -> SeedTable:
     this very model, limits, frame and kinik source, else built (about 0.5 s) and stored there. The file is checked
     before use (`SeedTable.load`); one that fails a check is rebuilt and replaced, and a cache that cannot be
     written is done without: each with a one-line RuntimeWarning naming the file. Never an error."""
+    start = time.perf_counter()
+    table = _default_table(robot, frame)
+    table.made_in = time.perf_counter() - start
+    return table
+
+
+def _default_table(robot: Robot, frame: str | int | None) -> SeedTable:
     folder = cache_dir()
     fid = robot.frame_id(frame)
     if folder is None:

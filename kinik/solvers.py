@@ -215,8 +215,9 @@ def solve(
         locking: how locked joints are treated: "reduced" (a reduced model, the default),
             "overwrite" (reset after each iteration) or "zero-column" (their J columns zeroed).
         record_path: keep every iterate in `IKResult.path` (off by default: it costs time).
-        backend: "auto" (the compiled kernel where it applies, else Pinocchio), "compiled" (raises
-            KernelError where the kernel does not apply, saying why) or "pinocchio".
+        backend: "auto" (the compiled kernel where it applies, else Pinocchio; while the kernel compiles
+            for the first time on this machine, in the background, Pinocchio), "compiled" (waits for the
+            kernel; raises KernelError where it does not apply, saying why) or "pinocchio".
     """
     start_time = time.perf_counter()
     if not isinstance(robot, Robot):
@@ -252,6 +253,7 @@ def solve(
         q0 = np.array(robot.check_q(q0, "q0"))
     record_path = bool(record_path)
 
+    waited = 0.0
     if not locked and backend != "pinocchio":
         plain = residual is None and constraints is None  # (the usual case: nothing the kernel could refuse)
         why = (None if plain and not record_path
@@ -259,13 +261,17 @@ def solve(
         if why is None:
             found = time.perf_counter()
             compiled = kernel_arm_for(robot, frame)
-            if type(compiled) is KernelArm:
+            if type(compiled) is not KernelArm:
+                why = compiled  # the model cannot be compiled: the reason
+            elif backend == "compiled" or compiled.ready():  # (else it compiles: Pinocchio meanwhile)
                 found = time.perf_counter() - found  # (this call built the arm if it took as long: setup)
                 built = found if found >= compiled.build_time else 0.0
                 planes = _NO_PLANES if plain else _planes(robot, constraints, frame)
                 return _solve_compiled(compiled, kind, T, q0, planes, start_time, method, res_name, tol, max_iter,
                                        restarts, timeout, rng, record_path, built)
-            why = compiled  # the model cannot be compiled: the reason
+            else:  # (this call built the arm, and began the kernel's compile, if it took as long: setup)
+                waited = time.perf_counter() - found
+                waited = waited if waited >= compiled.build_time else 0.0
         if backend == "compiled":
             if q0 is not None:
                 robot.check_q(q0, "q0")  # (a bad q0 is refused as such first, as on every other path)
@@ -291,7 +297,7 @@ def solve(
             raise KernelError(f"locking={locking!r} runs on the Pinocchio path only (the kernel locks joints by "
                               "reduction: locking='reduced')")
         return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, arm=arm, locking=locking, **opts)
-    return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, **opts)
+    return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, setup=waited, **opts)
 
 
 # ----------------------------------------------------------------------------- argument checks
@@ -448,8 +454,9 @@ def _message(text: str, patience: int, violation: float, timed_out: bool, starts
 # ----------------------------------------------------------------------------- the Pinocchio path
 def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, arm: Robot | None = None,
                      locking: str | None = None, *, method, residual, tol, max_iter, restarts, timeout, rng,
-                     record_path) -> IKResult:
-    """The readable implementation: Pinocchio's algorithms, one start at a time (`_run`)."""
+                     record_path, setup: float = 0.0) -> IKResult:
+    """The readable implementation: Pinocchio's algorithms, one start at a time (`_run`). setup: seconds
+    this call spent before, on what later solves reuse (counted in setup_time, not in time)."""
     target = pin.SE3(T) if kind == "pose" else T
     seeded = q0 is None  # no guess: start from the seed table's best sample
     seeds, fixed = None, None
@@ -464,7 +471,9 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
     elif seeded:
         seeds = robot.seed_table(frame)
         q0 = seeds.nearest(target)
-    setup = time.perf_counter() - setup_start if seeded else 0.0
+    if seeded:
+        found = time.perf_counter() - setup_start
+        setup += found if found >= seeds.made_in else 0.0  # (this call made the table if it took as long)
     res = make_residual(robot, target, residual, frame)  # this call's own workspace
     if method == "newton" and type(res).second_order is Residual.second_order:
         raise InvalidInputError(f"method 'newton' needs exact second derivatives, which the {res.name!r} "

@@ -98,15 +98,42 @@ def arm(chain, sample_lower: np.ndarray, sample_span: np.ndarray, vq: np.ndarray
     """The Arm of a checked chain: its arrays, the per-joint sampling ranges of random starts (kernel
     starts.random_configuration) and the q / v indices of the plain-coordinate joints (vq, vv)."""
     f64, i64 = (lambda a: np.ascontiguousarray(a, dtype=np.float64)), (lambda a: np.ascontiguousarray(a, np.int64))
-    return Arm(i64(chain.kind), f64(chain.axis), f64(chain.placement), i64(chain.iq), i64(chain.iv), i64(chain.path),
-               f64(chain.tool), f64(chain.lower), f64(chain.upper), i64(vq), i64(vv), f64(sample_lower),
-               f64(sample_span), int(chain.nv))
+    return _new_arm(i64(chain.kind), f64(chain.axis), f64(chain.placement), i64(chain.iq), i64(chain.iv),
+                    i64(chain.path), f64(chain.tool), (f64(chain.lower), f64(chain.upper)), (i64(vq), i64(vv)),
+                    (f64(sample_lower), f64(sample_span), int(chain.nv)))
 
 
 def table(q: np.ndarray, order: np.ndarray, bounds: np.ndarray, columns: np.ndarray) -> Table:
     """A seed table's arrays (see kinik.seeds and kernel.starts.seed_start)."""
-    return Table(np.ascontiguousarray(q, dtype=np.float64), np.ascontiguousarray(order, dtype=np.int64),
-                 np.ascontiguousarray(bounds, dtype=np.int64), np.ascontiguousarray(columns, dtype=np.float32))
+    return _new_table(np.ascontiguousarray(q, dtype=np.float64), np.ascontiguousarray(order, dtype=np.int64),
+                      np.ascontiguousarray(bounds, dtype=np.int64), np.ascontiguousarray(columns, dtype=np.float32))
+
+
+# The records' types, field by field, and their makers: compiled once and kept in numba's disk cache
+# (Arm(...) and Table(...) called from Python would compile their constructors again in every process).
+_I1, _I2 = types.int64[::1], types.int64[:, ::1]
+_F1, _F2, _F3, _S1 = types.float64[::1], types.float64[:, ::1], types.float64[:, :, ::1], types.float32[::1]
+ARM_TYPE = ArmType([("kind", _I1), ("axis", _F2), ("placement", _F3), ("iq", _I1), ("iv", _I1), ("path", _I1),
+                    ("tool", _F2), ("lower", _F1), ("upper", _F1), ("vq", _I1), ("vv", _I1),
+                    ("sample_lower", _F1), ("sample_span", _F1), ("nv", types.int64)])
+TABLE_TYPE = TableType([("q", _F2), ("order", _I1), ("bounds", _I2), ("columns", _S1)])
+
+
+@kernel_jit()
+def _new_arm(kind, axis, placement, iq, iv, path, tool, limits, indices, sampling):
+    a = structref.new(ARM_TYPE)
+    a.kind, a.axis, a.placement, a.iq, a.iv, a.path, a.tool = kind, axis, placement, iq, iv, path, tool
+    a.lower, a.upper = limits
+    a.vq, a.vv = indices
+    a.sample_lower, a.sample_span, a.nv = sampling
+    return a
+
+
+@kernel_jit()
+def _new_table(q, order, bounds, columns):
+    t = structref.new(TABLE_TYPE)
+    t.q, t.order, t.bounds, t.columns = q, order, bounds, columns
+    return t
 
 
 def no_table(nq: int) -> Table:

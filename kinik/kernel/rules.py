@@ -62,7 +62,7 @@ SEED_RESTARTS, PATIENT_SEEDS = 4, 35  # restarts: the table's next candidates (4
 NEVER = 2**62  # a patience that never runs out
 
 
-@kernel_jit(nogil=True)
+@kernel_jit()  # (the GIL kept: the Pinocchio path calls it from Python, and it is shorter than a hand-over)
 def start_rules(method, constrained, abandonable):
     """(patience, rel, abandon) of a start: it stops after `patience` iterations without a relative decrease
     `rel` of f, or after `abandon` increases of f (0: never). An LM start that may be abandoned (restarts

@@ -15,7 +15,7 @@ __all__ = ["ROTATION_TOL", "rigid_transform"]
 ROTATION_TOL = 1e-6
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+@kernel_jit(error_model="numpy")  # (the GIL kept: called from Python once a solve; shorter than a hand-over)
 def rigid_transform(A, out):
     """out = A with its rotation block R orthonormalised; returns a code: 0 ok, 1 NaN/inf, 2 last row
     not (0, 0, 0, 1), 3 R not a rotation (max |R R^T - I| > ROTATION_TOL, or det R < 0).

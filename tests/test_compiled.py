@@ -1,0 +1,128 @@
+"""kinik.compiled: the kernel made ready in the background. While the solve entry compiles for the first
+time (over a minute on a fresh machine), `kinik.solve` answers on the Pinocchio path; once it is ready,
+on the kernel. A compile is simulated here by holding the warm-up thread before its call (the entry
+itself is compiled once for the whole suite)."""
+
+from __future__ import annotations
+
+import io
+import threading
+from contextlib import redirect_stderr
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import kinik
+from kinik import compiled
+from kinik.kernel.entries import solve as solve_entry
+
+
+@pytest.fixture(scope="module")
+def robots():
+    return {"panda": kinik.load("panda")}
+
+
+@pytest.fixture
+def held(monkeypatch):
+    """A fresh warm-up whose thread says it compiles, then waits for `release` before its real call."""
+    release = threading.Event()
+    warm = compiled._WarmUp()
+    real_run = compiled._WarmUp._run
+
+    def run(self, *example):
+        self.compiling.set()
+        release.wait(60)
+        real_run(self, *example)
+
+    monkeypatch.setattr(compiled._WarmUp, "_run", run)
+    monkeypatch.setattr(compiled, "_warm_up", warm)
+    yield SimpleNamespace(warm=warm, release=release)
+    release.set()
+    warm.wait(60)
+
+
+def _fresh(robots, name="panda"):
+    """A robot of its own (so its KernelArm has found no call yet), and a reachable target of it."""
+    robot = robots[name].with_limits()
+    return robot, robot.fk(robot.random_configuration(7)).homogeneous.copy()
+
+
+def _fk_error(robot, q, T):
+    return np.abs(robot.fk(q).homogeneous - T).max()
+
+
+def test_while_the_kernel_compiles_solves_run_on_the_pinocchio_path(robots, held):
+    robot, T = _fresh(robots)
+    kinik.solve(robots["panda"], T, backend="compiled")  # (the entry compiled in this process already)
+    res = kinik.solve(robot, T)
+    assert res.backend == "pinocchio" and res.success and _fk_error(robot, res.q, T) < 1e-5
+    assert not held.warm.done.is_set()
+    # the same answer the Pinocchio path gives when asked for
+    same = kinik.solve(robot, T, backend="pinocchio")
+    np.testing.assert_allclose(res.q, same.q, atol=1e-12)
+    # a solve that asks for the kernel does not fall back
+    assert kinik.solve(robot, T, backend="compiled").backend == "compiled"
+
+
+def test_once_the_kernel_is_ready_solves_run_on_it(robots, held):
+    robot, T = _fresh(robots)
+    assert kinik.solve(robot, T).backend == "pinocchio"
+    held.release.set()
+    assert compiled.wait_for_kernel(60)
+    res = kinik.solve(robot, T)
+    assert res.backend == "compiled" and res.success and _fk_error(robot, res.q, T) < 1e-5
+
+
+def test_the_wait_and_the_setup_are_not_counted_as_the_solve_s_time(robots, held):
+    robot, T = _fresh(robots)
+    res = kinik.solve(robot, T)  # builds the arm, starts the warm-up, reads or builds the seed table
+    assert res.backend == "pinocchio" and res.setup_time > 0.0
+    assert res.time >= 0.0
+    # a later solve has nothing to set up
+    assert kinik.solve(robot, T).setup_time == 0.0
+
+
+def test_a_failed_warm_up_is_raised_by_the_call_that_needs_the_kernel(robots, monkeypatch):
+    warm = compiled._WarmUp()
+    monkeypatch.setattr(compiled, "_warm_up", warm)
+
+    def run(self, *example):
+        try:
+            raise RuntimeError("simulated compile failure")
+        except RuntimeError as err:
+            self.error = err
+        finally:
+            self.done.set()
+
+    monkeypatch.setattr(compiled._WarmUp, "_run", run)
+    robot, T = _fresh(robots)
+    arm = compiled.kernel_arm(robot, robot.frame_id())
+    assert arm.ready()  # (over: the caller's own call into the entry then compiles or raises)
+    assert warm.error is not None
+    assert kinik.solve(robot, T).backend == "compiled"  # (here the entry is compiled: it runs)
+
+
+def test_the_compile_notice_says_what_compiles_and_that_solves_go_on_meanwhile(monkeypatch):
+    warm = compiled._WarmUp()
+    monkeypatch.setattr(compiled, "_warm_up", warm)
+    monkeypatch.setattr(compiled, "_announced", set())
+    notice, err = compiled._CompileNotice(), io.StringIO()
+
+    def start():
+        with redirect_stderr(err):
+            notice.on_start(SimpleNamespace(data={"dispatcher": solve_entry}))
+
+    thread = threading.Thread(target=start, name=compiled._WARM_UP_THREAD)
+    thread.start()
+    thread.join()
+    assert warm.compiling.is_set()
+    line = err.getvalue()
+    assert "compiling the IK kernel" in line and "Pinocchio path meanwhile" in line and "kinik compile" in line
+    start()  # once only
+    assert err.getvalue() == line
+
+
+def test_wait_for_kernel_returns_at_once_when_nothing_was_started(monkeypatch):
+    monkeypatch.setattr(compiled, "_warm_up", compiled._WarmUp())
+    assert compiled.wait_for_kernel(0.0)
