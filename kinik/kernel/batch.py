@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from collections import namedtuple
 
-import numpy as np
 
 from .jit import kernel_jit
 from .targets import rigid_transform
