@@ -675,7 +675,9 @@ def methods_check(robot_name: str = "kinova_j2n6s300", n: int = 500, seed: int =
     check = Checker(robot)
     robot.seed_table()
     configs = [(m, r) for m in KINIK_METHODS for r in RESIDUALS]
-    for m, r in configs:  # warm-up (compiles on a cold cache), not recorded
+    from kinik.compiled import compile_kernels
+    compile_kernels(robot)  # (compiled or loaded first: else the first solves run on the Pinocchio path meanwhile)
+    for m, r in configs:  # warm-up, not recorded
         kinik.solve(robot, mats[0], method=m, residual=r, timeout=budget, restarts=10**6, backend=backend)
     raw = {c: {"ok": [], "err": [], "ns": [], "it": [], "backend": set(), "fail": {}, "fail_starts": []} for c in configs}
     clock = time.perf_counter_ns

@@ -188,6 +188,10 @@ class KinikPeer(Peer):
                        for k, v in self.kwargs_asked.items()}
         if self.kwargs.get("q0") is None:
             robot.seed_table()  # built once per robot (about 0.5 s) on the first seeded solve: untimed here
+        # the kernel compiled (a cold cache) or loaded before timing: else the first solves run on the
+        # Pinocchio path while it compiles in the background
+        from kinik.compiled import compile_kernels
+        compile_kernels(robot)
         self.settings = {"call": self.call(), "T": "numpy 4x4 (float64, C order)" if self.target == "4x4"
                          else "pinocchio.SE3", "garbage collector": "on" if self.gc else "OFF"}
 

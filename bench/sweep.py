@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import kinik
+from kinik.compiled import compile_kernels
 
 from .peers import PeerUnavailable, RTBPeer
 
@@ -48,6 +49,7 @@ def run_sweep(robot_name: str = "panda", n: int = 300, sizes=SIZES_MB, seed: int
     except PeerUnavailable as err:
         log(f"rtb: {err}")
         rtb = None
+    compile_kernels(robot)  # (compiled or loaded first: else the first solves run on the Pinocchio path meanwhile)
     for T in targets[:20]:  # (compiled, seed table built: the first solve is `python -m bench first`'s)
         kinik.solve(robot, T)
     rows = []

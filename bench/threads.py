@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 import kinik
+from kinik.compiled import compile_kernels
 
 from .ik import make_targets
 from .machine import cpu_ticks, steal_share
@@ -73,6 +74,7 @@ def run_threads(robot_name: str = "kinova_j2n6s300", n: int = 2000, rounds: int 
                 out: str | None = "bench/results", log=print) -> dict:
     robot = kinik.load(robot_name)
     Ts = [np.array(t.T.homogeneous) for t in make_targets(robot, n, seed)]
+    compile_kernels(robot)  # (compiled or loaded first: else the first solves run on the Pinocchio path meanwhile)
     for T in Ts[:20]:  # warm-up: the seed table, the kernel, every cache
         kinik.solve(robot, T)
     everything = np.arange(n)

@@ -23,12 +23,15 @@ broken one. Chunks lost again raise `kinik.BatchError`, which carries the finish
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import shutil
 import sys
+import tempfile
 import threading
 import time
-from concurrent.futures import BrokenExecutor, Executor, ProcessPoolExecutor, ThreadPoolExecutor, as_completed
+from concurrent.futures import BrokenExecutor, Executor, ProcessPoolExecutor, ThreadPoolExecutor, as_completed, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -456,7 +459,7 @@ def _q0_rows(q0s: np.ndarray, lo: int, hi: int) -> np.ndarray:
 
 
 def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out: Mapping,
-                 stop: threading.Event | None = None) -> None:
+                 stop: "threading.Event | _StopFlag | None" = None) -> None:
     """Solve one chunk's rows into `out` (arrays of the chunk's length): its rows in slices of bounded work
     (compiled.SLICE_ITERATIONS), between which Python sees Ctrl-C and `stop` (set: return now); with a
     timeout, one start at a time over the rows still unconverged (see solve_many's `timeout`)."""
@@ -543,12 +546,56 @@ def _solve_here(kernel, spec, poses, points, q0s, out, workers: int, chunk_size,
             raise
 
 
-def solve_chunk_remote(robot: Robot, spec: _Spec, poses, points, q0s, first_index: int) -> dict:
+def solve_chunk_remote(robot: Robot, spec: _Spec, poses, points, q0s, first_index: int,
+                       stop: "_StopFlag | None" = None) -> dict:
     """A chunk solved in a worker process (what an executor runs; module level, so importable there):
-    the robot arrives by value and is rebuilt once per process (kinik.robot._rebuild), with its kernel."""
+    the robot arrives by value and is rebuilt once per process (kinik.robot._rebuild), with its kernel.
+    `stop` set (the caller was interrupted): the chunk ends within a slice, raising _Stopped."""
     out = _allocate(len(poses) if spec.pose_target else len(points), robot.nq)
-    _solve_chunk(_kernel(robot, spec), spec, poses, points, q0s, first_index, out)
+    _solve_chunk(_kernel(robot, spec), spec, poses, points, q0s, first_index, out, stop)
     return out
+
+
+class _StopFlag:
+    """Tells the chunks running on an executor's workers to stop, when solve_many is interrupted: a file in a
+    temporary folder of this machine for a concurrent.futures executor (its workers are processes or
+    threads here), a `distributed.Event` for Dask (workers anywhere). Pickled with each chunk; its
+    worker asks `is_set()` between slices. `close()` removes the folder (or clears the event)."""
+
+    def __init__(self, executor: Executor):
+        self.folder, self.event_name, self._event = None, None, None
+        client = getattr(executor, "_client", None) if type(executor).__module__.startswith("distributed") else None
+        if client is not None:
+            from distributed import Event
+            self.event_name = f"kinik-stop-{os.getpid()}-{id(self)}-{time.time_ns()}"
+            self._event = Event(self.event_name, client=client)
+        else:
+            self.folder = tempfile.mkdtemp(prefix="kinik-stop-")
+
+    def __getstate__(self):
+        return {"folder": self.folder, "event_name": self.event_name, "_event": None}
+
+    def is_set(self) -> bool:
+        if self.folder is not None:
+            return os.path.exists(os.path.join(self.folder, "stop"))
+        if self._event is None:  # (in a Dask worker: the event by its name, through the worker's client)
+            from distributed import Event
+            self._event = Event(self.event_name)
+        return self._event.is_set()
+
+    def set(self) -> None:
+        if self.folder is not None:
+            with contextlib.suppress(OSError):
+                open(os.path.join(self.folder, "stop"), "x").close()
+        else:
+            self._event.set()
+
+    def close(self) -> None:
+        if self.folder is not None:
+            shutil.rmtree(self.folder, ignore_errors=True)
+        elif self._event is not None:
+            with contextlib.suppress(Exception):  # (the cluster may be going away too)
+                self._event.clear()
 
 
 def _solve_remote(executor: Executor, robot, spec, poses, points, q0s, out, chunk_size, bar
@@ -558,33 +605,38 @@ def _solve_remote(executor: Executor, robot, spec, poses, points, q0s, out, chun
     executor made like it (`_fresh_like`). Returns the chunks lost even so, and why the first was lost."""
     n = len(out["success"])
     size = chunk_size or max(256, min(100_000, math.ceil(n / 64)))
-    job = (robot, spec, poses, points, q0s, out, bar)
-    lost, broken, why = _run_chunks(executor, _chunks(n, size), *job)
-    if not lost:
-        return [], ""
-    retry = _fresh_like(executor) if broken else executor
-    if retry is None:
-        return lost, why + "; no executor to retry on (a broken one takes no work, and kinik can remake only a " \
-                           "ProcessPoolExecutor)"
+    stop = _StopFlag(executor)
+    job = (robot, spec, poses, points, q0s, out, bar, stop)
     try:
-        lost, _, why_again = _run_chunks(retry, lost, *job)
+        lost, broken, why = _run_chunks(executor, _chunks(n, size), *job)
+        if not lost:
+            return [], ""
+        retry = _fresh_like(executor) if broken else executor
+        if retry is None:
+            return lost, why + "; no executor to retry on (a broken one takes no work, and kinik can remake only a " \
+                               "ProcessPoolExecutor)"
+        try:
+            lost, _, why_again = _run_chunks(retry, lost, *job)
+        finally:
+            if retry is not executor:
+                retry.shutdown(wait=True, cancel_futures=True)
     finally:
-        if retry is not executor:
-            retry.shutdown(wait=True, cancel_futures=True)
+        stop.close()
     where = "a fresh ProcessPoolExecutor" if retry is not executor else "the executor"
     return lost, f"{why_again or why}, and again when retried once on {where}"
 
 
-def _run_chunks(executor: Executor, chunks, robot, spec, poses, points, q0s, out, bar
+def _run_chunks(executor: Executor, chunks, robot, spec, poses, points, q0s, out, bar, stop: _StopFlag
                 ) -> tuple[list[tuple[int, int]], bool, str]:
     """Submit the chunks and collect them: (the chunks whose worker died, whether the executor is broken,
-    the first such error's text). Any other error of a chunk is raised, the chunks not started cancelled."""
+    the first such error's text). Any other error of a chunk, or an interrupt, is raised, the chunks not
+    started cancelled and the running ones told to stop (they end within a slice: waited for, briefly)."""
     futures = {}
     lost, broken, why = [], False, ""
     for lo, hi in chunks:
         try:
             f = executor.submit(solve_chunk_remote, robot, spec, poses[lo:hi], points[lo:hi], _q0_rows(q0s, lo, hi),
-                                lo)
+                                lo, stop)
         except BrokenExecutor as err:  # (broken before this chunk went in: it never ran)
             lost.append((lo, hi))
             broken, why = True, why or _why(err)
@@ -606,10 +658,16 @@ def _run_chunks(executor: Executor, chunks, robot, spec, poses, points, q0s, out
             if bar is not None:
                 bar.update(hi - lo)
     except BaseException:
+        stop.set()
         for f in futures:
             f.cancel()
+        wait(futures, timeout=_STOP_WAIT)  # (so that no worker still solves when the caller goes on)
         raise
     return sorted(lost), broken, why
+
+
+#: how long an interrupted solve_many waits for the chunks running on an executor to see the stop (s)
+_STOP_WAIT = 5.0
 
 
 def _worker_died(err: BaseException) -> bool:

@@ -1,5 +1,6 @@
 """Ctrl-C stops a long solve: kinik.solve and solve_many run their compiled work in slices, and Python
-sees SIGINT between them (tested in a subprocess, as a user's terminal would send it)."""
+sees SIGINT between them (tested in a subprocess, as a user's terminal would send it). On an executor's
+worker processes, which the signal does not reach, the chunks running see a stop flag between slices."""
 
 from __future__ import annotations
 
@@ -23,17 +24,23 @@ SCRIPT = textwrap.dedent("""
         kinik.solve(robot, far, restarts=1, max_iter=5)  # (the kernel compiled, or loaded, before "ready")
         print("ready", flush=True)
         kinik.solve(robot, far, restarts=10**9)
-    else:
+    elif sys.argv[1] == "solve_many":
         kinik.solve_many(robot, np.tile(far, (4, 1)), restarts=1, max_iter=5, workers=2, chunk_size=2)
         print("ready", flush=True)
         kinik.solve_many(robot, np.tile(far, (200_000, 1)), restarts=100, workers=2, chunk_size=100_000)
+    else:  # solve_many on an executor's worker processes: SIGINT reaches this process alone
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(2) as pool:  # (its exit waits for the chunks still running)
+            kinik.solve_many(robot, np.tile(far, (4, 1)), restarts=1, max_iter=5, executor=pool, chunk_size=2)
+            print("ready", flush=True)
+            kinik.solve_many(robot, np.tile(far, (20_000, 1)), restarts=100, executor=pool, chunk_size=10_000)
     print("finished", flush=True)
 """)
 
 
-@pytest.mark.parametrize("call", ["solve", "solve_many"])
-def test_sigint_stops_a_long_solve_with_keyboard_interrupt(call):
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+@pytest.mark.parametrize("call", ["solve", "solve_many", "solve_many on processes"])
+def test_sigint_stops_a_long_solve_with_keyboard_interrupt(call, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(tmp_path)}
     proc = subprocess.Popen([sys.executable, "-c", SCRIPT, call], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env, cwd=ROOT)
     try:
@@ -52,3 +59,5 @@ def test_sigint_stops_a_long_solve_with_keyboard_interrupt(call):
     out, err = proc.stdout.read(), proc.stderr.read()
     assert "finished" not in out
     assert proc.returncode != 0 and "KeyboardInterrupt" in err, err
+    # the workers were told to stop (the pool's exit waited for them) and the stop flag's folder is gone
+    assert not list(tmp_path.glob("kinik-stop-*"))
