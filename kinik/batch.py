@@ -560,7 +560,7 @@ class _StopFlag:
     """Tells the chunks running on an executor's workers to stop, when solve_many is interrupted: a file in a
     temporary folder of this machine for a concurrent.futures executor (its workers are processes or
     threads here), a `distributed.Event` for Dask (workers anywhere). Pickled with each chunk; its
-    worker asks `is_set()` between slices. `close()` removes the folder (or clears the event)."""
+    worker asks `is_set()` between slices. `close()` removes the folder."""
 
     def __init__(self, executor: Executor):
         self.folder, self.event_name, self._event = None, None, None
@@ -591,11 +591,10 @@ class _StopFlag:
             self._event.set()
 
     def close(self) -> None:
+        # (a Dask event stays as it is: a cancelled task counts as done while its worker still runs it,
+        # and the worker must still see the event set; its name is this call's alone)
         if self.folder is not None:
             shutil.rmtree(self.folder, ignore_errors=True)
-        elif self._event is not None:
-            with contextlib.suppress(Exception):  # (the cluster may be going away too)
-                self._event.clear()
 
 
 def _solve_remote(executor: Executor, robot, spec, poses, points, q0s, out, chunk_size, bar

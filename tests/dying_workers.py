@@ -19,12 +19,12 @@ def poison(first_index: int, once_marker: str | None = None) -> None:
 
     real = kinik.batch.solve_chunk_remote
 
-    def dying(robot, spec, poses, points, q0s, first):
+    def dying(robot, spec, poses, points, q0s, first, *rest):
         if first == first_index and (once_marker is None or not os.path.exists(once_marker)):
             if once_marker is not None:
                 Path(once_marker).touch()
             os._exit(3)
-        return real(robot, spec, poses, points, q0s, first)
+        return real(robot, spec, poses, points, q0s, first, *rest)
 
     kinik.batch.solve_chunk_remote = dying
 
@@ -47,7 +47,7 @@ class LosesOneChunk(ThreadPoolExecutor):
         self.first_index, self.lost = first_index, 0
 
     def submit(self, fn, /, *args, **kwargs):
-        if args[-1] == self.first_index and not self.lost:
+        if args[5] == self.first_index and not self.lost:  # (solve_chunk_remote's first_index)
             self.lost += 1
             future = Future()
             future.set_exception(KilledWorker(f"the worker running rows {self.first_index}- died"))

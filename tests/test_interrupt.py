@@ -28,18 +28,37 @@ SCRIPT = textwrap.dedent("""
         kinik.solve_many(robot, np.tile(far, (4, 1)), restarts=1, max_iter=5, workers=2, chunk_size=2)
         print("ready", flush=True)
         kinik.solve_many(robot, np.tile(far, (200_000, 1)), restarts=100, workers=2, chunk_size=100_000)
+    elif sys.argv[1] == "solve_many on Dask":  # a cluster whose workers go on: the running tasks are told to stop
+        from distributed import Client, LocalCluster
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+                Client(cluster) as client:
+            kinik.solve_many(robot, np.tile(far, (4, 1)), restarts=1, max_iter=5, executor=client, chunk_size=2)
+            print("ready", flush=True)
+            try:
+                kinik.solve_many(robot, np.tile(far, (200_000, 1)), restarts=100, executor=client,
+                                 chunk_size=100_000)
+            finally:  # each worker's one thread is free again: the chunk it ran stopped (else hours)
+                free = []
+                for address in client.scheduler_info()["workers"]:
+                    try:
+                        free.append(client.submit(int, 1, workers=[address], pure=False).result(timeout=15))
+                    except Exception:
+                        free.append(0)
+                print("free workers:", sum(free), file=sys.stderr, flush=True)
     else:  # solve_many on an executor's worker processes: SIGINT reaches this process alone
         from concurrent.futures import ProcessPoolExecutor
         with ProcessPoolExecutor(2) as pool:  # (its exit waits for the chunks still running)
             kinik.solve_many(robot, np.tile(far, (4, 1)), restarts=1, max_iter=5, executor=pool, chunk_size=2)
             print("ready", flush=True)
-            kinik.solve_many(robot, np.tile(far, (20_000, 1)), restarts=100, executor=pool, chunk_size=10_000)
+            kinik.solve_many(robot, np.tile(far, (200_000, 1)), restarts=100, executor=pool, chunk_size=100_000)
     print("finished", flush=True)
 """)
 
 
-@pytest.mark.parametrize("call", ["solve", "solve_many", "solve_many on processes"])
+@pytest.mark.parametrize("call", ["solve", "solve_many", "solve_many on processes", "solve_many on Dask"])
 def test_sigint_stops_a_long_solve_with_keyboard_interrupt(call, tmp_path):
+    if call.endswith("Dask"):
+        pytest.importorskip("distributed")
     env = {**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(tmp_path)}
     proc = subprocess.Popen([sys.executable, "-c", SCRIPT, call], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env, cwd=ROOT)
@@ -61,3 +80,5 @@ def test_sigint_stops_a_long_solve_with_keyboard_interrupt(call, tmp_path):
     assert proc.returncode != 0 and "KeyboardInterrupt" in err, err
     # the workers were told to stop (the pool's exit waited for them) and the stop flag's folder is gone
     assert not list(tmp_path.glob("kinik-stop-*"))
+    if call.endswith("Dask"):
+        assert "free workers: 2" in err, err
