@@ -50,6 +50,25 @@ def test_a_corrupt_cache_entry_is_discarded_and_compiled_again(tmp_path):
     assert third.returncode == 0 and "ok" in third.stdout and "warning" not in third.stdout, third.stdout
 
 
+def test_a_data_file_with_flipped_bytes_is_refused_unloaded_and_compiled_again(tmp_path):
+    # a flipped byte in the machine code inside a .nbc would crash the process when run: kinik's data files
+    # carry their sha256, checked before numba unpickles or loads anything
+    first = _run(SAMPLES, tmp_path)
+    assert first.returncode == 0 and "ok" in first.stdout, first.stderr
+    data = [p for p in tmp_path.rglob("*.nbc") if "frame_samples" in p.name]
+    assert data, sorted(p.name for p in tmp_path.rglob("*"))
+    for path in data:
+        raw = bytearray(path.read_bytes())
+        for k in range(len(raw) // 3, len(raw), max(1, len(raw) // 50)):
+            raw[k] ^= 0x5A  # bytes flipped through the pickled library and its object code
+        path.write_bytes(bytes(raw))
+    second = _run(SAMPLES, tmp_path)
+    assert second.returncode == 0 and "ok" in second.stdout, second.stderr
+    assert "CacheDigestError" in second.stdout and "compiling again" in second.stdout, second.stdout
+    third = _run(SAMPLES, tmp_path)  # written afresh, with its digest: read without a word
+    assert third.returncode == 0 and "ok" in third.stdout and "warning" not in third.stdout, third.stdout
+
+
 def test_no_writable_cache_folder_compiles_in_memory_with_one_warning(tmp_path):
     # numba finds no place for its cache (as for a read-only install and a user without a home)
     no_locator = "import numba.core.caching as c; c.CacheImpl._locator_classes = []\n"

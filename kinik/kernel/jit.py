@@ -3,26 +3,65 @@
 Numba keeps compiled code beside the source (kinik/kernel/__pycache__) or in its user-wide cache
 (NUMBA_CACHE_DIR, else ~/.cache); where neither is writable (a read-only install, a user without a
 home), `njit(cache=True)` raises at import. kinik then compiles in memory, saying so once. A cache
-entry numba cannot read (`call_or_recompile`) is discarded and compiled again.
+entry numba cannot read (`call_or_recompile`) is discarded and compiled again. Every data file kinik's
+functions write carries the sha256 of its content (`_CheckedCacheFile`): a file altered on disk (a flipped
+byte in its machine code would crash the process when run, not raise) is refused before it is loaded.
 """
 
 from __future__ import annotations
 
+import hashlib
+import pickle
 import sys
 import warnings
 
 from numba import njit
+from numba.core.caching import IndexDataCacheFile
 
-__all__ = ["kernel_jit", "call_or_recompile", "discard_caches"]
+__all__ = ["kernel_jit", "call_or_recompile", "discard_caches", "CacheDigestError"]
 
 _warned = []  # (one warning a process)
+
+
+class CacheDigestError(Exception):
+    """A kernel's numba cache data file does not match the digest it was written with."""
+
+
+#: what begins each data file kinik's functions write: a format mark, then the sha256 of the rest
+_MARK = b"kinik-nbc-sha256:"
+
+
+class _CheckedCacheFile(IndexDataCacheFile):
+    """numba's cache files, each data file written as _MARK + sha256(pickle) + pickle and checked so when read."""
+
+    def _save_data(self, name, data):
+        blob = self._dump(data)
+        with self._open_for_write(self._data_path(name)) as f:
+            f.write(_MARK + hashlib.sha256(blob).digest() + blob)
+
+    def _load_data(self, name):
+        path = self._data_path(name)
+        with open(path, "rb") as f:
+            raw = f.read()
+        start = len(_MARK) + 32
+        if not raw.startswith(_MARK) or hashlib.sha256(raw[start:]).digest() != raw[len(_MARK):start]:
+            raise CacheDigestError(f"{path} does not match its digest (altered, truncated or foreign)")
+        return pickle.loads(raw[start:])
+
+
+def _checked(dispatcher):
+    """The dispatcher, its disk cache reading and writing checked data files (where numba's is as expected)."""
+    cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    if type(cache_file) is IndexDataCacheFile:
+        cache_file.__class__ = _CheckedCacheFile
+    return dispatcher
 
 
 def kernel_jit(**options):
     """njit(cache=True, **options), or njit(cache=False, **options) where numba finds no cache location."""
     def decorate(f):
         try:
-            return njit(cache=True, **options)(f)
+            return _checked(njit(cache=True, **options)(f))
         except RuntimeError as err:  # numba: "cannot cache function ...: no locator available for file ..."
             if "no locator available" not in str(err):
                 raise
@@ -42,7 +81,7 @@ def call_or_recompile(dispatcher, *args):
     try:
         return dispatcher(*args)
     except Exception as err:  # (what unpickling, reading or loading a bad cache file raises varies)
-        if not _from_numba_cache(err):
+        if not (isinstance(err, CacheDigestError) or _from_numba_cache(err)):
             raise
         warnings.warn(f"kinik: numba's disk cache for the IK kernels could not be read ({type(err).__name__}: "
                       f"{err}); discarding it and compiling again", RuntimeWarning, stacklevel=2)
