@@ -64,7 +64,7 @@ def test_a_data_file_with_flipped_bytes_is_refused_unloaded_and_compiled_again(t
         path.write_bytes(bytes(raw))
     second = _run(SAMPLES, tmp_path)
     assert second.returncode == 0 and "ok" in second.stdout, second.stderr
-    assert "CacheDigestError" in second.stdout and "compiling again" in second.stdout, second.stdout
+    assert "does not match its digest" in second.stdout and "compiling again" in second.stdout, second.stdout
     third = _run(SAMPLES, tmp_path)  # written afresh, with its digest: read without a word
     assert third.returncode == 0 and "ok" in third.stdout and "warning" not in third.stdout, third.stdout
 

@@ -5,7 +5,8 @@ Numba keeps compiled code beside the source (kinik/kernel/__pycache__) or in its
 home), `njit(cache=True)` raises at import. kinik then compiles in memory, saying so once. A cache
 entry numba cannot read (`call_or_recompile`) is discarded and compiled again. Every data file kinik's
 functions write carries the sha256 of its content (`_CheckedCacheFile`): a file altered on disk (a flipped
-byte in its machine code would crash the process when run, not raise) is refused before it is loaded.
+byte in its machine code would crash the process when run, not raise) is refused before it is loaded, as
+if missing (numba then compiles the function again and rewrites the file), with one warning.
 """
 
 from __future__ import annotations
@@ -21,10 +22,12 @@ from numba.core.caching import IndexDataCacheFile
 __all__ = ["kernel_jit", "call_or_recompile", "discard_caches", "CacheDigestError"]
 
 _warned = []  # (one warning a process)
+_digest_warned = []  # (likewise)
 
 
-class CacheDigestError(Exception):
-    """A kernel's numba cache data file does not match the digest it was written with."""
+class CacheDigestError(OSError):
+    """A kernel's numba cache data file does not match the digest it was written with (an OSError: numba
+    then takes the entry as missing, compiles the function again and writes the file afresh)."""
 
 
 #: what begins each data file kinik's functions write: a format mark, then the sha256 of the rest
@@ -45,7 +48,11 @@ class _CheckedCacheFile(IndexDataCacheFile):
             raw = f.read()
         start = len(_MARK) + 32
         if not raw.startswith(_MARK) or hashlib.sha256(raw[start:]).digest() != raw[len(_MARK):start]:
-            raise CacheDigestError(f"{path} does not match its digest (altered, truncated or foreign)")
+            if not _digest_warned:
+                _digest_warned.append(True)
+                warnings.warn(f"kinik: numba's cache file {path} does not match its digest (altered, truncated or "
+                              "written by another version); compiling again", RuntimeWarning, stacklevel=2)
+            raise CacheDigestError(f"{path} does not match its digest")
         return pickle.loads(raw[start:])
 
 
@@ -81,7 +88,7 @@ def call_or_recompile(dispatcher, *args):
     try:
         return dispatcher(*args)
     except Exception as err:  # (what unpickling, reading or loading a bad cache file raises varies)
-        if not (isinstance(err, CacheDigestError) or _from_numba_cache(err)):
+        if not _from_numba_cache(err):
             raise
         warnings.warn(f"kinik: numba's disk cache for the IK kernels could not be read ({type(err).__name__}: "
                       f"{err}); discarding it and compiling again", RuntimeWarning, stacklevel=2)
