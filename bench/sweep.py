@@ -20,10 +20,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 import kinik
 from kinik.compiled import compile_kernels
 
+from .ik import Checker
 from .peers import PeerUnavailable, RTBPeer
 
 SIZES_MB = (0, 4, 32)
@@ -49,6 +51,8 @@ def run_sweep(robot_name: str = "panda", n: int = 300, sizes=SIZES_MB, seed: int
     except PeerUnavailable as err:
         log(f"rtb: {err}")
         rtb = None
+    check = Checker(robot)
+    prepared = [rtb.prepare(pin.SE3(T)) if rtb is not None else None for T in targets]  # (untimed, as in bench.ik)
     compile_kernels(robot)  # (compiled or loaded first: else the first solves run on the Pinocchio path meanwhile)
     for T in targets[:20]:  # (compiled, seed table built: the first solve is `python -m bench first`'s)
         kinik.solve(robot, T)
@@ -57,17 +61,17 @@ def run_sweep(robot_name: str = "panda", n: int = 300, sizes=SIZES_MB, seed: int
         buf = np.zeros(max(1, int(mb * 2**20) // 8))
         times = {"kinik": [], "kinik q0": [], "rtb": []}
         ok = {"kinik": 0, "kinik q0": 0, "rtb": 0}
-        for T, q_near in zip(targets, near):
+        for T, T_rtb, q_near in zip(targets, prepared, near):
             calls = {"kinik": lambda: kinik.solve(robot, T), "kinik q0": lambda: kinik.solve(robot, T, q0=q_near)}
             if rtb is not None:
-                calls["rtb"] = lambda: rtb.solve(T)
+                calls["rtb"] = lambda: rtb.solve(T_rtb)
             for name, fn in calls.items():
                 if mb:
                     buf += 1.0  # the other work: every cache line of the buffer written
                 t = time.perf_counter()
                 res = fn()
                 times[name].append(time.perf_counter() - t)
-                ok[name] += bool(res.success)
+                ok[name] += check(res.q, pin.SE3(T))[0]  # (the benchmark's own verdict: FK and the limits)
         row = {"sweep MB": mb}
         for name, ts in times.items():
             if ts:
