@@ -47,7 +47,7 @@ class UnknownNameError(KinikError, KeyError):
             shown += f", ... ({len(valid)} in all)"
         message = f"unknown {kind} {name!r}; valid {kind}s: {shown}"
         if hint:
-            message += f". {hint}"
+            message += f"; {hint}"
         super().__init__(message)
         self.kind, self.name, self.valid = kind, name, valid
 
