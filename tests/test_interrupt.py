@@ -28,6 +28,10 @@ SCRIPT = textwrap.dedent("""
         kinik.solve_many(robot, np.tile(far, (4, 1)), restarts=1, max_iter=5, workers=2, chunk_size=2)
         print("ready", flush=True)
         kinik.solve_many(robot, np.tile(far, (200_000, 1)), restarts=100, workers=2, chunk_size=100_000)
+    elif sys.argv[1] == "reachability":
+        kinik.reachability(robot, resolution=0.3)
+        print("ready", flush=True)
+        kinik.reachability(robot, resolution=0.02, orientations=16)  # (about a million solves)
     elif sys.argv[1] == "solve_many on Dask":  # a cluster whose workers go on: the running tasks are told to stop
         from distributed import Client, LocalCluster
         with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
@@ -55,7 +59,8 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("call", ["solve", "solve_many", "solve_many on processes", "solve_many on Dask"])
+@pytest.mark.parametrize("call", ["solve", "solve_many", "reachability", "solve_many on processes",
+                                  "solve_many on Dask"])
 def test_sigint_stops_a_long_solve_with_keyboard_interrupt(call, tmp_path):
     if call.endswith("Dask"):
         pytest.importorskip("distributed")
