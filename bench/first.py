@@ -99,22 +99,19 @@ def run_first(robot: str = "kinova_j2n6s300", runs: int = 5, caches: str = "warm
            "load_average": list(os.getloadavg()), "steal_share": steal_share(start, cpu_ticks())}
     if compile:
         x = np.array([r["compile_s"] for r in rows])
+        name = "compile"
         text = (f"## `kinik compile` in a fresh process, caches {caches}, {runs} runs\n\n"
                 f"median {np.median(x):.1f} s, min–max {x.min():.1f}–{x.max():.1f} s. Load average at the end: "
                 f"{', '.join(f'{v:.2f}' for v in res['load_average'])}.\n")
-        log(text)
-        if out:
-            Path(out).mkdir(parents=True, exist_ok=True)
-            (Path(out) / f"compile_{caches}.json").write_text(json.dumps(res, indent=1) + "\n")
-            (Path(out) / f"compile_{caches}.md").write_text(text)
-        return res
-    res["scipy_loaded"] = sorted({r["scipy_loaded"] for r in rows})
-    text = first_markdown(res)
+    else:
+        name = "first"
+        res["scipy_loaded"] = sorted({r["scipy_loaded"] for r in rows})
+        text = first_markdown(res)
     log(text)
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)
-        (Path(out) / f"first_{caches}.json").write_text(json.dumps(res, indent=1) + "\n")
-        (Path(out) / f"first_{caches}.md").write_text(text)
+        (Path(out) / f"{name}_{caches}.json").write_text(json.dumps(res, indent=1) + "\n")
+        (Path(out) / f"{name}_{caches}.md").write_text(text)
     return res
 
 

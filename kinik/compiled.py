@@ -201,7 +201,7 @@ class _WarmUp:
                 self._thread = threading.Thread(target=self._run, args=example, name=_WARM_UP_THREAD, daemon=True)
                 self._thread.start()
         while not (self.done.is_set() or self.compiling.is_set()):
-            self.done.wait(0.01)  # (a load from the cache takes about a second: wait for it; a compile: do not)
+            self.done.wait(0.01)  # (a load from the cache is quick: wait for it; a compile is not)
         return self.done.is_set()
 
     def _run(self, *example):

@@ -36,37 +36,41 @@ def _run(script: str, cache: Path, extra: str = "") -> subprocess.CompletedProce
                           cwd=ROOT, timeout=600)
 
 
-def test_a_corrupt_cache_entry_is_discarded_and_compiled_again(tmp_path):
+def _spoiled_then_run(tmp_path, suffix: str, spoil) -> str:
+    """SAMPLES run once (writing its cache), every frame_samples cache file ending in `suffix` replaced by
+    spoil(its bytes), then SAMPLES run twice more: both right, the last without a warning (the cache was
+    written afresh). Returns what the second run printed."""
     first = _run(SAMPLES, tmp_path)
     assert first.returncode == 0 and "ok" in first.stdout, first.stderr
-    index = [p for p in tmp_path.rglob("*.nbi") if "frame_samples" in p.name]
-    assert index, sorted(p.name for p in tmp_path.rglob("*"))
-    for path in index:
-        path.write_bytes(path.read_bytes()[:7])  # truncated: unpickling it fails
+    files = [p for p in tmp_path.rglob(f"*{suffix}") if "frame_samples" in p.name]
+    assert files, sorted(p.name for p in tmp_path.rglob("*"))
+    for path in files:
+        path.write_bytes(spoil(path.read_bytes()))
     second = _run(SAMPLES, tmp_path)
     assert second.returncode == 0 and "ok" in second.stdout, second.stderr
-    assert "could not be read" in second.stdout and "compiling again" in second.stdout
-    third = _run(SAMPLES, tmp_path)  # the cache written afresh: read without a word
+    third = _run(SAMPLES, tmp_path)
     assert third.returncode == 0 and "ok" in third.stdout and "warning" not in third.stdout, third.stdout
+    return second.stdout
+
+
+def test_a_corrupt_cache_entry_is_discarded_and_compiled_again(tmp_path):
+    said = _spoiled_then_run(tmp_path, ".nbi", lambda raw: raw[:7])  # a truncated index: unpickling it fails
+    assert "could not be read" in said and "compiling again" in said
+
+
+def _flipped(raw: bytes) -> bytes:
+    """Bytes flipped through the pickled library and its object code."""
+    out = bytearray(raw)
+    for k in range(len(out) // 3, len(out), max(1, len(out) // 50)):
+        out[k] ^= 0x5A
+    return bytes(out)
 
 
 def test_a_data_file_with_flipped_bytes_is_refused_unloaded_and_compiled_again(tmp_path):
     # a flipped byte in the machine code inside a .nbc would crash the process when run: kinik's data files
     # carry their sha256, checked before numba unpickles or loads anything
-    first = _run(SAMPLES, tmp_path)
-    assert first.returncode == 0 and "ok" in first.stdout, first.stderr
-    data = [p for p in tmp_path.rglob("*.nbc") if "frame_samples" in p.name]
-    assert data, sorted(p.name for p in tmp_path.rglob("*"))
-    for path in data:
-        raw = bytearray(path.read_bytes())
-        for k in range(len(raw) // 3, len(raw), max(1, len(raw) // 50)):
-            raw[k] ^= 0x5A  # bytes flipped through the pickled library and its object code
-        path.write_bytes(bytes(raw))
-    second = _run(SAMPLES, tmp_path)
-    assert second.returncode == 0 and "ok" in second.stdout, second.stderr
-    assert "does not match its digest" in second.stdout and "compiling again" in second.stdout, second.stdout
-    third = _run(SAMPLES, tmp_path)  # written afresh, with its digest: read without a word
-    assert third.returncode == 0 and "ok" in third.stdout and "warning" not in third.stdout, third.stdout
+    said = _spoiled_then_run(tmp_path, ".nbc", _flipped)
+    assert "does not match its digest" in said and "compiling again" in said, said
 
 
 def test_no_writable_cache_folder_compiles_in_memory_with_one_warning(tmp_path):
