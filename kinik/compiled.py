@@ -207,7 +207,7 @@ class _WarmUp:
     def _run(self, *example):
         try:
             call_or_recompile(solve_entry, *example)  # (no start runs: first_start = last_start = 0)
-        except BaseException as err:  # (raised again by the first call that waits for the entry)
+        except BaseException as err:  # (kept; the caller's own call into the entry then compiles it, or raises)
             self.error = err
         finally:
             self.done.set()
@@ -222,8 +222,8 @@ _warm_up = _WarmUp()
 
 
 def wait_for_kernel(timeout: float | None = None) -> bool:
-    """Wait until the solve entry that `kinik.solve` started compiling in the background is ready (True), or
-    the timeout passes (s; False). Returns True at once when no background compile was started."""
+    """Wait until the solve entry that `kinik.solve` started loading or compiling in the background is ready
+    (True), or the timeout passes (s; False). Returns True at once when nothing was started."""
     return _warm_up.wait(timeout)
 
 
