@@ -271,7 +271,7 @@ def _build_kernel_arm(robot, frame_id: int) -> "KernelArm | str":
 # ----------------------------------------------------------------------------- compiling
 #: what each entry is, for the line that says it compiles
 _WHAT = {**ENTRIES, frame_samples: "the seed-table sampler", check_poses: "the batch target check"}
-#: roughly how long each takes to compile on 2 cores (the rest: seconds)
+#: roughly how long each takes to compile on 2 cores (the rest: a few seconds)
 _HOW_LONG = {ENTRIES[solve_entry]: "about a minute", ENTRIES[solve_rows]: "about ten seconds"}
 _announced: set = set()
 _announce_lock = threading.Lock()
@@ -293,7 +293,7 @@ class _CompileNotice(event.Listener):
                 return
             _announced.add(what)
         meanwhile = "; solves run on the Pinocchio path meanwhile" if background else ""
-        print(f"kinik: compiling {what} (once per machine and kinik version, {_HOW_LONG.get(what, 'seconds')}"
+        print(f"kinik: compiling {what} (once per machine and kinik version, {_HOW_LONG.get(what, 'a few seconds')}"
               f"{meanwhile}; `kinik compile` does it ahead)", file=sys.stderr, flush=True)
 
     def on_end(self, ev):
