@@ -468,7 +468,6 @@ def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out:
     rows = np.arange(n, dtype=np.int64)
     solved = Solved(out["q"], np.zeros((n, rules.N_INFO)))  # (q written in place: out's rows of the chunk)
     batch = Rows(poses, points, q0s, rows, first_index, np.zeros(n, dtype=np.bool_))
-    entry = solve_rows
 
     def starts(first, last, rows):
         opts = records.options(spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, spec.max_iter,
@@ -477,7 +476,7 @@ def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out:
         for a in range(0, rows.size, per_call):
             if stop is not None and stop.is_set():
                 raise _Stopped
-            entry(arm, table, batch._replace(rows=rows[a:a + per_call]), opts, solved)
+            solve_rows(arm, table, batch._replace(rows=rows[a:a + per_call]), opts, solved)
 
     if spec.timeout is None:
         starts(0, spec.restarts + 1, rows)

@@ -10,10 +10,11 @@ when built) and its seed table's (packed on first use), and calls the kernel's s
 Numba compiles each entry on its first use and keeps it in its disk cache: `compile_kernels` compiles them
 all ahead (`kinik compile`), and a line on stderr says when one is about to compile.
 
-The solve entry's first compile on a machine takes over a minute, so `kinik.solve` (backend "auto") does not
-wait for it: `KernelArm.ready` loads the entry from numba's cache, or compiles it, in a thread of its own,
-and until that is done a solve runs on the Pinocchio path (the same algorithm and starts; its result says
-backend "pinocchio"). A solve that asks for the kernel (backend "compiled") waits for it.
+The solve entry's first compile on a machine is long (bench/results/compile_cold.md), so `kinik.solve`
+(backend "auto") does not wait for it: `KernelArm.ready` loads the entry from numba's cache, or compiles
+it, in a thread of its own, and until that is done a solve runs on the Pinocchio path (the same algorithm
+and starts; its result says backend "pinocchio"). A solve that asks for the kernel (backend "compiled")
+waits for it.
 """
 
 from __future__ import annotations
@@ -117,12 +118,11 @@ class KernelArm:
         setup the seconds spent compiling the kernel or building the seed table (0.0 after a first solve)."""
         seeded = q0 is None
         m = planes.shape[0]
-        entry = solve_entry
-        call = self._calls.get(entry)
+        call = self._calls.get(solve_entry)
         setup = 0.0
         if call is None or (seeded and self._table is None):  # a first solve: compile, build the seed table
             t = time.perf_counter()
-            call = self.call(entry)
+            call = self.call(solve_entry)
             if seeded:
                 self.table()
             setup = time.perf_counter() - t
@@ -271,7 +271,7 @@ def _build_kernel_arm(robot, frame_id: int) -> "KernelArm | str":
 # ----------------------------------------------------------------------------- compiling
 #: what each entry is, for the line that says it compiles
 _WHAT = {**ENTRIES, frame_samples: "the seed-table sampler", check_poses: "the batch target check"}
-#: roughly how long each takes to compile on 2 cores (the rest: a few seconds)
+#: what the compile notice says of how long each takes (bench/results/compile_cold.md; the rest: a few seconds)
 _HOW_LONG = {ENTRIES[solve_entry]: "about a minute", ENTRIES[solve_rows]: "about ten seconds"}
 _announced: set = set()
 _announce_lock = threading.Lock()

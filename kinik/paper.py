@@ -140,7 +140,7 @@ def table(runs: Sequence[PaperRun]) -> str:
                  "the optimum on the plane is the target's projection (-0.2, c, 0.4)")
     if any(r.result.backend == "pinocchio" for r in runs):
         lines.append("on: the implementation that ran (the Pinocchio path while the compiled kernel compiles, once "
-                     "per machine; the same algorithm and iterates)")
+                     "per machine; the same algorithm and starts)")
     lines.append("the paper ran in ROS on its own code; its times are for its whole runs, ours per solve. "
                  "Its final positions lie on y = c, so it compares with the plane runs.")
     if runs[0].broken:

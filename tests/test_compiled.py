@@ -49,6 +49,9 @@ def _fresh(robots, name="panda"):
 
 
 def _fk_error(robot, q, T):
+    """The largest entry of |FK(q) - T|, inf where q leaves the joint limits."""
+    if np.any(q < robot.lower - 1e-12) or np.any(q > robot.upper + 1e-12):
+        return np.inf
     return np.abs(robot.fk(q).homogeneous - T).max()
 
 
@@ -78,7 +81,6 @@ def test_the_wait_and_the_setup_are_not_counted_as_the_solve_s_time(robots, held
     robot, T = _fresh(robots)
     res = kinik.solve(robot, T)  # builds the arm, starts the warm-up, reads or builds the seed table
     assert res.backend == "pinocchio" and res.setup_time > 0.0
-    assert res.time >= 0.0
     # a later solve has nothing to set up
     assert kinik.solve(robot, T).setup_time == 0.0
 
