@@ -89,8 +89,9 @@ def test_cli_paper_table_and_plots(tmp_path, capsys):
     assert (tmp_path / "paths_2d_plane.png").exists()
 
 
-def test_cli_paper_rejects_a_broken_joint_outside_its_limits(capsys):
-    assert main(["paper", "--broken", "joint_3=0.4"]) == 2  # joint 3 turns in [pi - 2.65, pi + 2.65]
+def test_cli_paper_rejects_a_broken_joint_outside_its_limits(capsys, tmp_path):
+    # (an empty --out: a kinik-out/ of an earlier `kinik paper` in the working folder would be refused first)
+    assert main(["paper", "--broken", "joint_3=0.4", "--out", str(tmp_path)]) == 2  # joint 3: [pi - 2.65, pi + 2.65]
     assert "outside its limits" in capsys.readouterr().err
 
 
