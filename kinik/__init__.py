@@ -10,6 +10,7 @@ Hessians, and Newton-family inverse kinematics.
 
 from .errors import (
     BatchError,
+    CollisionError,
     ConstraintError,
     DHError,
     InvalidInputError,
@@ -17,12 +18,14 @@ from .errors import (
     KinikError,
     LockError,
     RobotFileNotFoundError,
+    SceneError,
     SeedTableError,
     UnknownNameError,
     URDFError,
 )
 from .loading import available_robots, load, load_urdf, load_urdf_string
 from .robot import Robot
+from .scene import Box, Capsule, Cylinder, HalfSpace, Mesh, Scene, Sphere
 from .residuals import make_residual
 from .solvers import IKResult, solve
 from .batch import BatchResult, solve_many
@@ -42,6 +45,13 @@ __version__ = "0.1.0"
 __all__ = [
     "Robot",
     "Viewer",
+    "Scene",
+    "Box",
+    "Sphere",
+    "Capsule",
+    "Cylinder",
+    "HalfSpace",
+    "Mesh",
     "solve",
     "solve_many",
     "BatchResult",
@@ -69,6 +79,8 @@ __all__ = [
     "LockError",
     "ConstraintError",
     "SeedTableError",
+    "SceneError",
+    "CollisionError",
 ]
 
 

@@ -46,7 +46,7 @@ from .kernel import records
 from .kernel.batch import Rows, Solved, check_poses
 from .kernel.entries import solve_rows
 from .kernel.jit import call_or_recompile
-from .residuals import transform_error
+from .checks import transform_error
 from .robot import Robot
 from .checks import count, is_int, refuse_bool, solve_options
 from .solvers import METHODS, IKResult, locked_arm, stream_seed

@@ -10,9 +10,11 @@ from types import MappingProxyType
 import numpy as np
 
 from .errors import InvalidInputError, UnknownNameError
+from .kernel.jit import call_or_recompile
+from .kernel.targets import ROTATION_TOL, rigid_transform
 
 __all__ = ["DEFAULT_MAX_ITER", "MAX_COUNT", "is_int", "holds_bool", "refuse_bool", "positive_real", "count",
-           "solve_options"]
+           "solve_options", "checked_transform", "transform_error", "check_margin"]
 
 #: the most iterations or restarts a solve takes: a larger count means the same (no solve gets near it) and is
 #: taken as this one, which the compiled kernel's int64 arithmetic holds with room to spare
@@ -91,3 +93,37 @@ def solve_options(method: str, methods, tol, max_iter, restarts, timeout, rng) -
     if rng is not None and not isinstance(rng, np.random.Generator) and not is_int(rng):
         raise InvalidInputError(f"rng must be an int seed or a numpy.random.Generator, got {type(rng).__name__}")
     return tol, max_iter, restarts, timeout
+
+
+def checked_transform(arr: np.ndarray, what: str = "target") -> np.ndarray:
+    """A 4x4 float array as a rigid transform, its rotation made orthonormal; InvalidInputError naming `what`
+    if it is not one (NaN, a last row other than 0 0 0 1, a 3x3 block that is no rotation)."""
+    out = np.empty((4, 4))
+    code = call_or_recompile(rigid_transform, arr, out)  # compiled: well under a microsecond
+    if code:
+        raise transform_error(code, arr, what)
+    return out
+
+
+def transform_error(code: int, A: np.ndarray, what: str) -> InvalidInputError:
+    """The error for a 4x4 `what` that `kernel.targets.rigid_transform` refused with `code` (1, 2 or 3)."""
+    if code == 1:
+        return InvalidInputError(f"{what} has NaN or inf entries: {A.tolist()}")
+    if code == 2:
+        return InvalidInputError(f"{what} is not a homogeneous transform: its last row must be 0 0 0 1, got "
+                                 f"{A[3].tolist()}")
+    R = A[:3, :3]
+    return InvalidInputError(
+        f"{what} is not a homogeneous transform: its 3x3 block is not a rotation (max |R R^T - I| = "
+        f"{float(np.abs(R @ R.T - np.eye(3)).max()):.3g}, tolerance {ROTATION_TOL:g}; det R = {np.linalg.det(R):.6g}). "
+        "Build it with pinocchio.SE3 or from a quaternion or rpy angles rather than rounded numbers")
+
+
+def check_margin(margin) -> float:
+    """A collision margin (m) as a float: a finite number >= 0."""
+    if type(margin) is float and 0.0 <= margin < math.inf:
+        return margin
+    if holds_bool(margin) or not isinstance(margin, (numbers.Real, np.floating, np.integer)) \
+            or not 0.0 <= float(margin) < math.inf:
+        raise InvalidInputError(f"margin must be a distance >= 0 (m), e.g. margin=0.01; got {margin!r}")
+    return float(margin)

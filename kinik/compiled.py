@@ -39,7 +39,7 @@ from .kernel.targets import rigid_transform
 from .kernel.rules import BAD_Q0, N_INFO, RESULT, start_rules
 from .kernel.samples import frame_samples
 from .loading import load
-from .residuals import transform_error
+from .checks import transform_error
 
 __all__ = ["KernelArm", "kernel_arm", "kernel_arm_for", "compile_kernels", "wait_for_kernel", "SLICE_ITERATIONS"]
 

@@ -821,18 +821,25 @@ class _URDFWriter:
             ET.SubElement(el, "inertia", ixx=inertia, ixy="0.0", ixz="0.0", iyy=inertia, iyz="0.0", izz=inertia)
         return link
 
+    def shape(self, link: ET.Element, xyz, rpy, kind: str, material: str, collision: dict | None = None,
+              **size: float) -> None:
+        """The geometry as a <visual> (with `material`) and a <collision> of `link` (of other sizes if given)."""
+        for tag, sizes in (("visual", size), ("collision", collision or size)):
+            el = ET.SubElement(link, tag)
+            _origin(el, xyz, rpy)
+            ET.SubElement(ET.SubElement(el, "geometry"), kind, **{k: _f(v) for k, v in sizes.items()})
+            if tag == "visual":
+                ET.SubElement(el, "material", name=material)
+
     def sphere(self, link: ET.Element, radius: float, material: str) -> None:
-        visual = ET.SubElement(link, "visual")
-        _origin(visual, (0, 0, 0), (0, 0, 0))
-        ET.SubElement(ET.SubElement(visual, "geometry"), "sphere", radius=_f(radius))
-        ET.SubElement(visual, "material", name=material)
+        # (the joint marker is drawn larger than the links; as a collision body it is as thick as they are)
+        self.shape(link, (0, 0, 0), (0, 0, 0), "sphere", material, collision={"radius": min(radius, self.radius)},
+                   radius=radius)
 
     def pedestal(self, link: ET.Element) -> None:
         """A flat disc just below the link origin (the robot's base)."""
-        visual = ET.SubElement(link, "visual")
-        _origin(visual, (0, 0, -0.5 * self.radius), (0, 0, 0))
-        ET.SubElement(ET.SubElement(visual, "geometry"), "cylinder", radius=_f(3 * self.radius), length=_f(self.radius))
-        ET.SubElement(visual, "material", name="kinik_base")
+        self.shape(link, (0, 0, -0.5 * self.radius), (0, 0, 0), "cylinder", "kinik_base", radius=3 * self.radius,
+                   length=self.radius)
 
     def segment(self, link: ET.Element, start: Sequence[float], end: Sequence[float]) -> None:
         """A cylinder from `start` to `end` (link coordinates, m); none if they coincide."""
@@ -843,10 +850,8 @@ class _URDFWriter:
         # URDF cylinders lie along local z: Rz(yaw) Ry(pitch) e_z = u / |u|
         pitch = math.atan2(math.hypot(u[0], u[1]), u[2])  # pitch = angle between z and u
         yaw = math.atan2(u[1], u[0])  # yaw = azimuth of u
-        visual = ET.SubElement(link, "visual")
-        _origin(visual, (np.add(start, end) / 2).tolist(), (0.0, pitch, yaw))
-        ET.SubElement(ET.SubElement(visual, "geometry"), "cylinder", radius=_f(self.radius), length=_f(length))
-        ET.SubElement(visual, "material", name="kinik_link")
+        self.shape(link, (np.add(start, end) / 2).tolist(), (0.0, pitch, yaw), "cylinder", "kinik_link",
+                   radius=self.radius, length=length)
 
     def joint(self, name: str, jtype: str, parent: str, child: str, origin: Any) -> ET.Element:
         """A <joint>; `origin` is (xyz, rpy) or a 4x4 transform."""
@@ -884,8 +889,9 @@ def dh_to_urdf(table: DHTable) -> str:
     modified: joint i turns about z_i: joint i goes straight from link_{i-1} to link_i with
     origin Rx(alpha) Tx(a) Rz(theta_c) Tz(d_c).
 
-    Visuals: a sphere at each actuated joint, a cylinder along each non-zero offset
-    (the DH a and d segments, and the tool). Every link but ``world`` has a small
+    Geometry, each shape both a visual and a collision element: a sphere at each actuated
+    joint (as a collision element no thicker than the links), a cylinder along each non-zero
+    offset (the DH a and d segments, and the tool). Every link but ``world`` has a small
     inertial. The output is deterministic (floats written with repr).
     """
     _check_table("dh_to_urdf", table)

@@ -23,6 +23,8 @@ __all__ = [
     "KernelError",
     "SeedTableError",
     "BatchError",
+    "SceneError",
+    "CollisionError",
 ]
 
 
@@ -101,3 +103,11 @@ class BatchError(KinikError, RuntimeError):
     def __init__(self, message: str, *, partial=None, lost: Iterable[tuple[int, int]] = (), done=None):
         super().__init__(message)
         self.partial, self.lost, self.done = partial, list(lost), done
+
+
+class SceneError(KinikError, ValueError):
+    """An obstacle or a scene is malformed (a negative size, a pose that is not rigid, a missing mesh, ...)."""
+
+
+class CollisionError(KinikError, ValueError):
+    """A collision query cannot be made: the robot has no collision geometry, an SRDF names unknown links, ..."""

@@ -8,7 +8,6 @@
 from __future__ import annotations
 
 import ctypes
-import importlib.metadata
 import math
 import numbers
 import os
@@ -25,6 +24,7 @@ from typing import TYPE_CHECKING, Callable, Sequence, TypeVar
 import pinocchio as pin
 
 from .errors import InvalidInputError, RobotFileNotFoundError, UnknownNameError, URDFError
+from .packages import default_package_dirs as _default_package_dirs, erd_share_dir
 from .robot import Robot
 
 if TYPE_CHECKING:
@@ -61,18 +61,19 @@ class _ERDRobot:
     urdf: str
     ee: str
     lock: dict = field(default_factory=dict)  # e.g. the Panda's fingers: not part of the arm
+    srdf: str | None = None  # the SRDF whose disable_collisions prune the self-collision pairs
 
 
 #: example-robot-data arms known by name (the grippers' joints are locked open/closed)
 ERD_ROBOTS = {
     "panda": _ERDRobot("panda_description/urdf/panda.urdf", "panda_hand_tcp",
-                       {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}),
-    "kinova": _ERDRobot("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector"),
+                       {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}, srdf="panda_description/srdf/panda.srdf"),
+    "kinova": _ERDRobot("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector", srdf="kinova_description/srdf/kinova.srdf"),
     "ur3": _ERDRobot("ur_description/urdf/ur3_robot.urdf", "tool0"),
-    "ur5": _ERDRobot("ur_description/urdf/ur5_robot.urdf", "tool0"),
+    "ur5": _ERDRobot("ur_description/urdf/ur5_robot.urdf", "tool0", srdf="ur_description/srdf/ur5.srdf"),
     "ur10": _ERDRobot("ur_description/urdf/ur10_robot.urdf", "tool0"),
-    "xarm7": _ERDRobot("xarm_description/urdf/xarm7.urdf", "link_eef"),
-    "z1": _ERDRobot("z1_description/urdf/z1.urdf", "gripperStator", {"jointGripper": 0.0}),
+    "xarm7": _ERDRobot("xarm_description/urdf/xarm7.urdf", "link_eef", srdf="xarm_description/srdf/xarm7.srdf"),
+    "z1": _ERDRobot("z1_description/urdf/z1.urdf", "gripperStator", {"jointGripper": 0.0}, srdf="z1_description/srdf/z1.srdf"),
     "so101": _ERDRobot("so_arm_description/urdf/so101.urdf", "gripper_frame_link", {"gripper": 0.0}),
 }
 
@@ -87,18 +88,6 @@ def robots_dir() -> Path:
         if candidate.is_dir():
             return candidate
     raise RobotFileNotFoundError(f"kinik's robots folder is missing (looked in {here / 'robots'}); reinstall kinik")
-
-
-def erd_share_dir() -> Path:
-    """example-robot-data's share folder (the `package_dirs` entry that resolves `package://example-robot-data/...`)."""
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        raise RobotFileNotFoundError("example-robot-data is not installed: pip install example-robot-data") from None
-    share = Path(dist.locate_file("cmeel.prefix/share"))
-    if not (share / "example-robot-data" / "robots").is_dir():
-        raise RobotFileNotFoundError(f"example-robot-data's robots are not under {share}; reinstall example-robot-data")
-    return share
 
 
 def available_robots() -> list[str]:
@@ -140,8 +129,9 @@ def load(name: "str | os.PathLike | DHTable", ee: str | None = None) -> Robot:
     if name in ERD_ROBOTS:
         spec = ERD_ROBOTS[name]
         share = erd_share_dir()
-        return load_urdf(share / "example-robot-data" / "robots" / spec.urdf, ee=ee or spec.ee,
-                         package_dirs=[share], name=name, lock=spec.lock or None)
+        robots = share / "example-robot-data" / "robots"
+        return load_urdf(robots / spec.urdf, ee=ee or spec.ee, package_dirs=[share], name=name,
+                         lock=spec.lock or None, srdf=robots / spec.srdf if spec.srdf else None)
     raise UnknownNameError("robot", name, available_robots(), "or give a path to a URDF or DH TOML file")
 
 
@@ -175,6 +165,7 @@ def load_urdf(
     package_dirs: Sequence[str | os.PathLike] | str | os.PathLike | None = None,
     name: str | None = None,
     lock: Mapping[str, float] | None = None,
+    srdf: str | os.PathLike | None = None,
 ) -> Robot:
     """A Robot from a URDF file.
 
@@ -184,6 +175,7 @@ def load_urdf(
     lock: {joint name: value (rad or m)} joints fixed at load (`Robot.lock`); the one way
     to load a URDF with mimic joints: lock each follower and its leader, at values that
     satisfy follower = multiplier * leader + offset.
+    srdf: an SRDF file (MoveIt's format) whose `disable_collisions` prune the self-collision pairs.
     Errors say which check failed: no such file, not UTF-8 (the byte offset), not XML, not a
     valid robot (with the reason Pinocchio's URDF parser gives), a kinematic cycle or a second
     parent (naming the joint), a joint missing from the model Pinocchio built, a chain deeper
@@ -204,6 +196,11 @@ def load_urdf(
     path = Path(path)
     if not path.is_file():
         raise RobotFileNotFoundError(f"URDF file {str(path)!r} does not exist" + (" (it is a folder)" if path.is_dir() else ""))
+    srdf_text = None
+    if srdf is not None:
+        if not isinstance(srdf, (str, os.PathLike)) or not Path(srdf).is_file():
+            raise RobotFileNotFoundError(f"load_urdf: SRDF file {srdf!r} does not exist")
+        srdf_text = _decode(Path(srdf).read_bytes(), str(srdf))
     text = _decode(path.read_bytes(), str(path))
     text, joints = _check_urdf_xml(text, str(path), lock)
     # (the model from the text read and checked, not from the file again: the two cannot differ)
@@ -219,7 +216,8 @@ def load_urdf(
             raise URDFError(f"{path}: {err}; pass package_dirs=[the folder that holds the package] to load_urdf") from None
         return visual, collision
 
-    robot = Robot(model, ee=ee, name=name or path.stem, source=str(path), urdf=text, geometry_loader=geometry)
+    robot = Robot(model, ee=ee, name=name or path.stem, source=str(path), urdf=text, geometry_loader=geometry,
+                  srdf=srdf_text, package_dirs=dirs)
     return _locked(robot, lock)
 
 
@@ -359,15 +357,6 @@ def _urdfdom_reasons(messages: str) -> str:
         if line and line not in reasons and line != "joint xml is not initialized correctly":
             reasons.append(line)
     return "; ".join(reasons)
-
-
-def _default_package_dirs(path: Path) -> list[str]:
-    dirs = [str(p) for p in list(path.resolve().parents)[:4]]
-    try:
-        dirs.append(str(erd_share_dir()))
-    except RobotFileNotFoundError:
-        pass
-    return dirs
 
 
 _NV = {"revolute": 1, "continuous": 1, "prismatic": 1, "planar": 3, "floating": 6, "fixed": 0}  # dofs per URDF type

@@ -22,11 +22,9 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
-from .checks import refuse_bool
+from .checks import checked_transform as _checked_transform, refuse_bool, transform_error
 from .errors import InvalidInputError, UnknownNameError
 from .hyperdual import jlog6_derivatives
-from .kernel.jit import call_or_recompile
-from .kernel.targets import ROTATION_TOL, rigid_transform
 from .robot import Robot, frame_hessian
 
 __all__ = ["Residual", "PositionResidual", "PoseResidual", "MatrixResidual", "RESIDUALS", "make_residual", "as_target", "target_matrix", "transform_error"]
@@ -87,28 +85,6 @@ def _as_array(target) -> np.ndarray:
     if arr.shape == (3,) and not np.isfinite(arr).all():
         raise InvalidInputError(f"target has NaN or inf entries: {arr.tolist()}")
     return arr
-
-
-def _checked_transform(arr: np.ndarray) -> np.ndarray:
-    out = np.empty((4, 4))
-    code = call_or_recompile(rigid_transform, arr, out)  # compiled: well under a microsecond
-    if code:
-        raise transform_error(code, arr, "target")
-    return out
-
-
-def transform_error(code: int, A: np.ndarray, what: str) -> InvalidInputError:
-    """The error for a 4x4 `what` that `kernel.targets.rigid_transform` refused with `code` (1, 2 or 3)."""
-    if code == 1:
-        return InvalidInputError(f"{what} has NaN or inf entries: {A.tolist()}")
-    if code == 2:
-        return InvalidInputError(f"{what} is not a homogeneous transform: its last row must be 0 0 0 1, got "
-                                 f"{A[3].tolist()}")
-    R = A[:3, :3]
-    return InvalidInputError(
-        f"{what} is not a homogeneous transform: its 3x3 block is not a rotation (max |R R^T - I| = "
-        f"{float(np.abs(R @ R.T - np.eye(3)).max()):.3g}, tolerance {ROTATION_TOL:g}; det R = {np.linalg.det(R):.6g}). "
-        "Build it with pinocchio.SE3 or from a quaternion or rpy angles rather than rounded numbers")
 
 
 def _pose_target(target, residual: str) -> pin.SE3:

@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import math
 import threading
+from pathlib import Path
 from typing import Callable, Hashable, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from .checks import holds_bool, refuse_bool
+from .checks import check_margin, holds_bool, refuse_bool
 from .errors import InvalidInputError, LockError, UnknownNameError
 from .kernel.chain import sample_range
 from .kernel.rules import UNIT_TOL
@@ -62,6 +63,7 @@ class Robot:
         data: a `pinocchio.Data` for `model`, one per thread (this object's methods use the caller's).
         visual_model, collision_model: `pinocchio.GeometryModel`s, or None.
         name: a short name (the robot's, or the file's).
+        srdf: the SRDF text (MoveIt's format) whose `disable_collisions` prune the self-collision pairs, or None.
         ee: name of the end-effector frame used when ``frame=None``.
         lower, upper: configuration limits (size nq; rad or m per joint), read-only arrays.
 
@@ -79,6 +81,8 @@ class Robot:
         source: str | None = None,
         urdf: str | None = None,
         geometry_loader: Callable[[], tuple[pin.GeometryModel, pin.GeometryModel]] | None = None,
+        srdf: str | None = None,
+        package_dirs: Sequence[str] | None = None,
     ):
         if not isinstance(model, pin.Model):
             raise InvalidInputError(f"model must be a pinocchio.Model, got {type(model).__name__}")
@@ -98,6 +102,9 @@ class Robot:
         self.name = name or model.name
         self.source = source
         self.urdf = urdf  # the URDF text the model was built from (what a pickled Robot carries), if known
+        self.srdf = srdf  # the SRDF text whose disable_collisions prune the self-collision pairs, if any
+        # where the URDF's meshes are found (a pickled Robot rebuilds its geometry from these), if known
+        self.package_dirs = tuple(package_dirs) if package_dirs is not None else None
         # frame name -> index; where a joint and a link share a name, the link (BODY frame) wins
         self._frame_ids: dict[str, int] = {}
         for i, f in enumerate(model.frames):
@@ -179,7 +186,7 @@ class Robot:
         model.lowerPositionLimit = np.array(new_lower)
         model.upperPositionLimit = np.array(new_upper)
         new = Robot(model, ee=self.ee, name=self.name, source=self.source, urdf=self.urdf,
-                    geometry_loader=self._geometry_source())
+                    geometry_loader=self._geometry_source(), srdf=self.srdf, package_dirs=self.package_dirs)
         if self._parent:
             object.__setattr__(new, "_parent", self._parent)
         return new
@@ -422,6 +429,41 @@ class Robot:
         fid = self.frame_id(frame)
         return self.cached(("seed table", fid), default_table, self, fid)
 
+    # ------------------------------------------------------------- collisions
+    def in_collision(self, q: Sequence[float] | np.ndarray, scene=None, *, self_collision: bool = True,
+                     margin: float = 0.0) -> bool:
+        """True if a pair of links (`collision_pairs`), or a link and an obstacle of `scene` (a `kinik.Scene`),
+        is closer than `margin` (m) at q; exact by coal (see `kinik.collision`)."""
+        q = self.check_q(q)
+        return self._collision_model(scene, self_collision).in_collision(q, check_margin(margin))
+
+    def collisions(self, q: Sequence[float] | np.ndarray, scene=None, *, self_collision: bool = True,
+                   margin: float = 0.0) -> list[tuple[str, str]]:
+        """The pairs closer than `margin` (m) at q, each (link, link or obstacle name)."""
+        q = self.check_q(q)
+        return self._collision_model(scene, self_collision).collisions(q, check_margin(margin))
+
+    def distance(self, q: Sequence[float] | np.ndarray, scene=None, *, self_collision: bool = True):
+        """The smallest signed distance (m; negative: penetration) over the pairs at q, with its pair and
+        witness points: a `kinik.collision.Distance`."""
+        q = self.check_q(q)
+        return self._collision_model(scene, self_collision).distance(q)
+
+    def collision_pairs(self):
+        """The self-collision pairs checked, and those dropped with the reason (`kinik.collision.CollisionPairs`)."""
+        from .collision import self_collision_pairs
+
+        return self_collision_pairs(self)
+
+    def _collision_model(self, scene, self_collision):
+        from .collision import collision_model  # (collision is built on Robot; loaded when first asked for)
+
+        if not isinstance(self_collision, (bool, np.bool_)):
+            raise InvalidInputError(f"self_collision must be True or False, got {self_collision!r}")
+        if scene is None and not self_collision:
+            raise InvalidInputError("nothing to check: give a scene (kinik.Scene([...])) or self_collision=True")
+        return collision_model(self, scene, bool(self_collision))
+
     # ---------------------------------------------------------------- locking
     def lock(self, joints: Mapping[str | int, float], name: str | None = None) -> "Robot":
         """A Robot over the reduced model where the given joints are fixed ("broken").
@@ -480,7 +522,7 @@ class Robot:
             return tuple(next(reduced_geoms) if g is not None else None for g in both)
 
         arm = Robot(reduced, ee=self.ee, name=arm_name or f"{self.name} (locked)", source=self.source, urdf=self.urdf,
-                    geometry_loader=geometry)
+                    geometry_loader=geometry, srdf=self.srdf, package_dirs=self.package_dirs)
         # which entries of this robot's q each entry of the reduced q is
         q_map = []
         for j in range(1, reduced.njoints):
@@ -538,7 +580,7 @@ class Robot:
             chain.append((robot.locked_values() if robot._parent else None, robot.lower.tolist(), robot.upper.tolist(),
                           robot.name, robot.ee))
             robot = robot.parent
-        return _rebuild, (self.urdf, tuple(reversed(chain)), self.source)
+        return _rebuild, (self.urdf, tuple(reversed(chain)), self.source, self.srdf, self.package_dirs)
 
     def locked_values(self) -> dict[str, float]:
         """{joint name: value} this robot was locked with by `lock` (empty if none), as `lock` takes them."""
@@ -585,9 +627,25 @@ _REBUILT_LOCK = threading.Lock()
 _FLOAT64 = np.dtype(np.float64)  # (a singleton: `dtype is _FLOAT64` is the cheap test)
 
 
-def _rebuild(urdf: str, chain: tuple, source: str | None) -> "Robot":
-    """The Robot a pickle describes (see Robot.__reduce__), built once per process and then reused."""
-    key = (urdf, repr(chain))
+def _geometry_from_text(model: pin.Model, urdf: str, source: str | None, package_dirs: tuple | None):
+    """A loader of (visual, collision) geometry for a model built from URDF text."""
+    dirs = list(package_dirs or ())
+    if source:  # (relative mesh paths are relative to the file's folder)
+        dirs.append(str(Path(source).resolve().parent))
+
+    def geometry():
+        return (pin.buildGeomFromUrdfString(model, urdf, pin.VISUAL, package_dirs=dirs),
+                pin.buildGeomFromUrdfString(model, urdf, pin.COLLISION, package_dirs=dirs))
+
+    return geometry
+
+
+def _rebuild(urdf: str, chain: tuple, source: str | None, srdf: str | None = None,
+             package_dirs: tuple | None = None) -> "Robot":
+    """The Robot a pickle describes (see Robot.__reduce__), built once per process and then reused; its
+    geometry, on first use, from the URDF text and the package folders (a file's relative mesh paths from
+    its folder, where the file is still there)."""
+    key = (urdf, repr(chain), srdf, package_dirs)
     with _REBUILT_LOCK:
         robot = _REBUILT.get(key)
         if robot is None:
@@ -595,7 +653,9 @@ def _rebuild(urdf: str, chain: tuple, source: str | None) -> "Robot":
             robot = None
             for locks, lower, upper, name, ee in chain:
                 if robot is None:
-                    robot = Robot(model, ee=ee, name=name, source=source, urdf=urdf)
+                    robot = Robot(model, ee=ee, name=name, source=source, urdf=urdf, srdf=srdf,
+                                  package_dirs=package_dirs, geometry_loader=_geometry_from_text(model, urdf, source,
+                                                                                                 package_dirs))
                 else:
                     robot = robot.lock(locks, name=name)
                 if not (np.array_equal(robot.lower, lower) and np.array_equal(robot.upper, upper)):

@@ -58,15 +58,16 @@ import numpy as np
 import pinocchio as pin
 
 from ._compat import keyword_only
-from .checks import DEFAULT_MAX_ITER, MAX_COUNT, solve_options
+from .checks import DEFAULT_MAX_ITER, MAX_COUNT, check_margin, solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
-from .errors import InvalidInputError, KernelError, UnknownNameError
+from .errors import InvalidInputError, KernelError, KinikError, UnknownNameError
 from .compiled import KernelArm, kernel_arm_for
 from .kernel import rules  # the numbers both implementations follow (damping, patience, ...)
 from .kernel.rules import (ARMIJO_C, CTOL, FLAT_G2, GN_RCOND, KKT_CAP, KKT_REG, LM_MIN, LM_W, MAX_HALVINGS, MAX_STEP,
                            MU_MARGIN, MU_MIN, PAPER_EPS, PD_FLOOR, RHO_DOWN, RHO_MAX, RHO_MIN, RHO_UP, STALL)
 from .residuals import RESIDUALS, Residual, make_residual, target_matrix
 from .robot import Robot, as_rng
+from .scene import Scene
 
 __all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS", "locked_arm", "stream_seed"]
 
@@ -117,6 +118,8 @@ class IKResult:
         method: the method's name (one of `METHODS`).
         residual: the residual's name ("position", "pose" or "matrix").
         backend: "compiled" (the numba kernel) or "pinocchio": the implementation that ran.
+        collision: with a scene or self_collision, when q is in collision or closer than the margin (so
+            success is False): the closest pair, a `kinik.collision.Distance`; else None.
     """
 
     q: np.ndarray
@@ -137,6 +140,7 @@ class IKResult:
     constraint_violation: float = 0.0
     backend: str = "pinocchio"
     setup_time: float = 0.0
+    collision: object = None
 
     def __repr__(self) -> str:  # the four groups, one line each
         q = np.array2string(np.asarray(self.q), separator=", ", threshold=12, max_line_width=10**6,
@@ -168,7 +172,7 @@ class _Run:
 
 
 @keyword_only("method", "residual", "tol", "max_iter", "restarts", "timeout", "rng", "frame", "constraints", "locked",
-              "locking", "record_path", "backend")  # (positional until 0.1: deprecated)
+              "locking", "record_path", "backend")  # (positional until 0.1: deprecated; later options never were)
 def solve(
     robot: Robot,
     target,
@@ -187,8 +191,11 @@ def solve(
     locking: str = "reduced",
     record_path: bool = False,
     backend: str = "auto",
+    scene: Scene | None = None,
+    self_collision: bool = False,
+    margin: float = 0.0,
 ) -> IKResult:
-    """Solve F(q) = 0 (or min 1/2 |F(q)|^2) for q, within the joint limits.
+    """Solve F(q) = 0 (or min 1/2 |F(q)|^2) for q, within the joint limits (and clear of collisions).
 
     Args:
         robot: the robot (a locked robot works like any other).
@@ -218,7 +225,18 @@ def solve(
         backend: "auto" (the compiled kernel where it applies, else Pinocchio; while the kernel compiles
             for the first time on this machine, in the background, Pinocchio), "compiled" (waits for the
             kernel; raises KernelError where it does not apply, saying why) or "pinocchio".
+        scene: obstacles (a `kinik.Scene`, robot base frame) the answer must be clear of.
+        self_collision: the answer must be clear of self-collision too (`robot.collision_pairs()`).
+        margin: with a scene or self_collision, every pair checked must be at least this far apart (m).
+            Success then also means coal finds no pair closer than `margin` at q; each start's answer in
+            collision counts as a failed start, and the next start is tried (`IKResult.collision` says
+            which pair was closest when every start failed so).
     """
+    if scene is not None or self_collision is not False or margin != 0.0:
+        return _solve_clear(robot, target, q0, scene, self_collision, margin, method=method, residual=residual,
+                            tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout, rng=rng, frame=frame,
+                            constraints=constraints, locked=locked, locking=locking, record_path=record_path,
+                            backend=backend)
     start_time = time.perf_counter()
     if not isinstance(robot, Robot):
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
@@ -298,6 +316,74 @@ def solve(
                               "reduction: locking='reduced')")
         return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, arm=arm, locking=locking, **opts)
     return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, setup=waited, **opts)
+
+
+# ----------------------------------------------------------------------------- clear of collisions
+def _solve_clear(robot: Robot, target, q0, scene, self_collision, margin, *, restarts, timeout, rng, **options
+                 ) -> IKResult:
+    """`solve` whose success is also clear of collisions: each start's converged answer is checked by coal
+    (`robot.in_collision`), and one in collision is a failed start: the next is tried. The starts: those of a
+    plain solve (q0 or the seed table's nearest sample, and its own restarts while it fails), then the seed
+    table's other clusters (other branches of the arm), then random configurations."""
+    start_time = time.perf_counter()
+    if not isinstance(robot, Robot):
+        raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
+    model = robot._collision_model(scene, self_collision)  # (checks scene and self_collision)
+    margin = check_margin(margin)
+    tol, max_iter, restarts, timeout = solve_options(options["method"], METHODS, options["tol"], options["max_iter"],
+                                                     restarts, timeout, rng)
+    options.update(tol=tol, max_iter=max_iter)
+    deadline = None if timeout is None else start_time + timeout
+    rng_stream = rng  # (one stream over every start, as a plain solve's restarts draw)
+    first = solve(robot, target, q0, restarts=restarts, timeout=timeout, rng=rng_stream, **options)
+    setup, starts, total = first.setup_time, first.starts, first.iterations_total
+    best = first
+    if first.success and not model.in_collision(first.q, margin):
+        return first
+    more = _more_starts(robot, target, options, starts, rng)
+    while starts <= restarts and (deadline is None or time.perf_counter() < deadline):
+        q_start = next(more)
+        left = None if deadline is None else max(deadline - time.perf_counter(), 1e-9)
+        res = solve(robot, target, q_start, restarts=0, timeout=left, rng=None, **options)
+        starts, total, setup = starts + 1, total + res.iterations_total, setup + res.setup_time
+        if res.success and not model.in_collision(res.q, margin):
+            best = res
+            break
+        if (res.success, -res.error) > (best.success, -best.error):  # (a converged answer in collision first)
+            best = res
+    best.starts, best.iterations_total, best.setup_time = starts, total, setup
+    best.time = time.perf_counter() - start_time - setup
+    if best.success and model.in_collision(best.q, margin):  # (every converged answer collides)
+        best.collision = model.distance(best.q)
+        best.success = False
+        d = best.collision
+        where = (f"in collision: {d.pair[0]} - {d.pair[1]}, {-d.distance * 1e3:.3g} mm deep" if d.distance < 0 else
+                 f"closer than the margin: {d.pair[0]} - {d.pair[1]}, {d.distance * 1e3:.3g} mm apart (margin "
+                 f"{margin * 1e3:.3g} mm)")
+        best.message = f"{where} (the best of {starts} start{'s' if starts != 1 else ''})"
+    elif not best.success and starts > 1:
+        best.message = f"{best.message.split(' (the best of')[0]} (the best of {starts} starts)"
+    return best
+
+
+def _more_starts(robot: Robot, target, options, used: int, rng):
+    """The starts after a plain solve's `used` ones: the seed table's clusters it has not tried (with locked
+    joints, the reduced robot's, expanded), then random configurations within the limits, endlessly."""
+    locked = options.get("locked")
+    arm = locked_arm(robot, locked) if locked else robot
+    try:
+        kind, T = target_matrix(target)
+        frame = options.get("frame")
+        table = arm.seed_table(None if frame is None else robot.frame_name(frame))
+        for i, q in enumerate(table.candidates(pin.SE3(T) if kind == "pose" else T, used + 64)):
+            if i >= used:
+                yield arm.expand(q) if locked else q
+    except KinikError:  # (a target the solve refused is refused again there, as such)
+        pass
+    rng = as_rng(stream_seed(rng) + 1 if not isinstance(rng, np.random.Generator) else rng)
+    while True:
+        q = arm.random_configuration(rng)
+        yield arm.expand(q) if locked else q
 
 
 # ----------------------------------------------------------------------------- argument checks

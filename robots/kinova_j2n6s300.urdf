@@ -26,6 +26,12 @@
       </geometry>
       <material name="kinik_base" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 -0.01" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <cylinder radius="0.06" length="0.02" />
+      </geometry>
+    </collision>
   </link>
   <link name="link_1_proximal">
     <inertial>
@@ -40,6 +46,12 @@
       </geometry>
       <material name="kinik_joint" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <sphere radius="0.02" />
+      </geometry>
+    </collision>
     <visual>
       <origin xyz="0.0 0.0 0.13775" rpy="0.0 0.0 0.0" />
       <geometry>
@@ -47,6 +59,12 @@
       </geometry>
       <material name="kinik_link" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.13775" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <cylinder radius="0.02" length="0.2755" />
+      </geometry>
+    </collision>
   </link>
   <joint name="joint_1" type="revolute">
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
@@ -80,6 +98,12 @@
       </geometry>
       <material name="kinik_joint" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <sphere radius="0.02" />
+      </geometry>
+    </collision>
     <visual>
       <origin xyz="0.205 0.0 0.0" rpy="0.0 1.5707963267948966 0.0" />
       <geometry>
@@ -87,6 +111,12 @@
       </geometry>
       <material name="kinik_link" />
     </visual>
+    <collision>
+      <origin xyz="0.205 0.0 0.0" rpy="0.0 1.5707963267948966 0.0" />
+      <geometry>
+        <cylinder radius="0.02" length="0.41" />
+      </geometry>
+    </collision>
   </link>
   <joint name="joint_2" type="revolute">
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 -1.5707963267948966" />
@@ -120,6 +150,12 @@
       </geometry>
       <material name="kinik_joint" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <sphere radius="0.02" />
+      </geometry>
+    </collision>
     <visual>
       <origin xyz="0.0 0.0 -0.0049" rpy="0.0 3.141592653589793 0.0" />
       <geometry>
@@ -127,6 +163,12 @@
       </geometry>
       <material name="kinik_link" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 -0.0049" rpy="0.0 3.141592653589793 0.0" />
+      <geometry>
+        <cylinder radius="0.02" length="0.0098" />
+      </geometry>
+    </collision>
   </link>
   <joint name="joint_3" type="revolute">
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 1.5707963267948966" />
@@ -160,6 +202,12 @@
       </geometry>
       <material name="kinik_joint" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <sphere radius="0.02" />
+      </geometry>
+    </collision>
     <visual>
       <origin xyz="0.0 0.0 -0.12504082747347564" rpy="0.0 3.141592653589793 0.0" />
       <geometry>
@@ -167,6 +215,12 @@
       </geometry>
       <material name="kinik_link" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 -0.12504082747347564" rpy="0.0 3.141592653589793 0.0" />
+      <geometry>
+        <cylinder radius="0.02" length="0.2500816549469513" />
+      </geometry>
+    </collision>
   </link>
   <joint name="joint_4" type="revolute">
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
@@ -200,6 +254,12 @@
       </geometry>
       <material name="kinik_joint" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <sphere radius="0.02" />
+      </geometry>
+    </collision>
     <visual>
       <origin xyz="0.0 0.0 -0.04278165494695126" rpy="0.0 3.141592653589793 0.0" />
       <geometry>
@@ -207,6 +267,12 @@
       </geometry>
       <material name="kinik_link" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 -0.04278165494695126" rpy="0.0 3.141592653589793 0.0" />
+      <geometry>
+        <cylinder radius="0.02" length="0.08556330989390253" />
+      </geometry>
+    </collision>
   </link>
   <joint name="joint_5" type="revolute">
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 3.141592653589793" />
@@ -240,6 +306,12 @@
       </geometry>
       <material name="kinik_joint" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <sphere radius="0.02" />
+      </geometry>
+    </collision>
     <visual>
       <origin xyz="0.0 0.0 -0.10139082747347564" rpy="0.0 3.141592653589793 0.0" />
       <geometry>
@@ -247,6 +319,12 @@
       </geometry>
       <material name="kinik_link" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 -0.10139082747347564" rpy="0.0 3.141592653589793 0.0" />
+      <geometry>
+        <cylinder radius="0.02" length="0.20278165494695127" />
+      </geometry>
+    </collision>
   </link>
   <joint name="joint_6" type="revolute">
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
@@ -280,6 +358,12 @@
       </geometry>
       <material name="kinik_tool" />
     </visual>
+    <collision>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <geometry>
+        <sphere radius="0.02" />
+      </geometry>
+    </collision>
   </link>
   <joint name="end_effector_fixed" type="fixed">
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />

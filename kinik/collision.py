@@ -1,0 +1,285 @@
+"""Collision checks of a robot against itself and a `kinik.Scene`, exact by coal.
+
+    robot.in_collision(q, scene)          # bool: any pair closer than margin (m)
+    robot.collisions(q, scene)            # [(link, link or obstacle), ...]
+    robot.distance(q, scene)              # Distance: the smallest signed distance (m), its pair, witness points
+    robot.collision_pairs()               # which self-collision pairs are checked, which dropped and why
+
+The geometry is the URDF's `<collision>` elements (Pinocchio's GeometryModel, meshes as coal BVH models,
+checked as they are: no convex hull, no inflation). The pairs checked:
+
+- self-collision: every two collision objects on different links, less the pairs of *adjacent* links (a
+  joint between them), less the SRDF's `disable_collisions` where the robot has an SRDF (`kinik.load`
+  ships example-robot-data's for the Panda, the Kinova, UR5, xArm7 and Z1); without one, the pairs found in
+  collision at every one of `ALWAYS_SAMPLES` random configurations (always touching, as MoveIt's setup
+  assistant drops them). Pairs never seen touching are kept: sampling cannot prove they never touch.
+- obstacles: every collision object that moves (not fixed to the base) against every obstacle.
+
+`in_collision` runs Pinocchio's broad phase (a dynamic AABB tree) first, then coal on the pairs whose
+boxes meet; `collisions` and `distance` run coal on every pair. A margin counts a pair closer than it
+(m) as colliding (coal's security margin).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Mapping
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import CollisionError, InvalidInputError
+from .scene import Scene
+
+if TYPE_CHECKING:
+    from .robot import Robot
+
+__all__ = ["CollisionPairs", "Distance", "CollisionModel", "collision_model", "self_collision_pairs",
+           "ALWAYS_SAMPLES", "MAX_MODELS"]
+
+#: random configurations over which a pair must collide at every one to be dropped as always touching
+ALWAYS_SAMPLES = 2000
+
+#: collision models (robot x scene) kept per robot, the least recently used dropped first
+MAX_MODELS = 16
+
+
+@dataclass(frozen=True)
+class CollisionPairs:
+    """The self-collision pairs of a robot, by link name.
+
+    Fields:
+        checked: the pairs checked, each (link, link).
+        dropped: {(link, link): why} for the pairs left out: "adjacent" (a joint between the links),
+            "srdf" (the SRDF's disable_collisions), "always touching" (in collision at every sampled
+            configuration) or "same link" (two collision elements of one link).
+    """
+
+    checked: tuple
+    dropped: Mapping
+
+
+@dataclass(frozen=True)
+class Distance:
+    """The closest pair at a configuration.
+
+    Fields:
+        distance: the smallest signed distance (m) over the pairs checked; negative: the pair
+            penetrates (by about that depth); inf when there is no pair to check.
+        pair: (link, link or obstacle) of that pair; None when there is no pair.
+        points: the witness points on each (world frame, m), a (2, 3) array; NaN when there is no pair.
+    """
+
+    distance: float
+    pair: tuple | None
+    points: np.ndarray
+
+
+def _links(model: pin.Model, geometry: pin.GeometryModel) -> list[str]:
+    """The link name (its frame's) of each collision object."""
+    return [model.frames[g.parentFrame].name for g in geometry.geometryObjects]
+
+
+def self_collision_pairs(robot: "Robot") -> CollisionPairs:
+    """Which pairs of the robot's collision objects are checked for self-collision (built once per robot)."""
+    return _pairs(robot)[0]
+
+
+def _pairs(robot: "Robot") -> tuple[CollisionPairs, list[tuple[int, int]]]:
+    """(the report, the pairs checked as indices of collision objects), built once per robot."""
+    return robot.cached(("collision", "self pairs"), _self_pairs, robot)
+
+
+def _geometry(robot: "Robot") -> pin.GeometryModel:
+    geometry = robot.collision_model
+    if geometry is None or geometry.ngeoms == 0:
+        raise CollisionError(f"robot {robot.name!r} has no collision geometry (no <collision> element in its URDF); "
+                             "add <collision> elements to the links, or check against a scene without "
+                             "self_collision")
+    return geometry
+
+
+def _self_pairs(robot: "Robot") -> tuple[CollisionPairs, list[tuple[int, int]]]:
+    model, geometry = robot.model, _geometry(robot)
+    links = _links(model, geometry)
+    objects = geometry.geometryObjects
+    dropped: dict = {}
+    candidates = []
+    for a in range(geometry.ngeoms):
+        for b in range(a + 1, geometry.ngeoms):
+            ja, jb = objects[a].parentJoint, objects[b].parentJoint
+            key = (links[a], links[b])
+            if links[a] == links[b]:
+                dropped[key] = "same link"
+            elif ja == jb or model.parents[ja] == jb or model.parents[jb] == ja:
+                dropped[key] = "adjacent"  # (one body, or a joint between them: they touch at the joint)
+            else:
+                candidates.append((a, b))
+    if robot.srdf:
+        probe = geometry.copy()
+        probe.removeAllCollisionPairs()
+        for a, b in candidates:
+            probe.addCollisionPair(pin.CollisionPair(a, b))
+        try:
+            pin.removeCollisionPairsFromXML(model, probe, robot.srdf, False)
+        except (RuntimeError, ValueError) as err:
+            raise CollisionError(f"robot {robot.name!r}: its SRDF could not be read: {err}") from None
+        kept = {(p.first, p.second) for p in probe.collisionPairs}
+        for a, b in candidates:
+            if (a, b) not in kept:
+                dropped[(links[a], links[b])] = "srdf"
+        candidates = [p for p in candidates if p in kept]
+    elif candidates:
+        candidates = _drop_always_touching(robot, geometry, candidates, links, dropped)
+    checked = tuple(dict.fromkeys((links[a], links[b]) for a, b in candidates))
+    return CollisionPairs(checked, dict(dropped)), candidates
+
+
+def _drop_always_touching(robot, geometry, candidates, links, dropped):
+    """The candidates less those of the link pairs in collision at every sampled configuration (a link pair
+    touches when any pair of their collision objects does)."""
+    probe = geometry.copy()
+    probe.removeAllCollisionPairs()
+    for a, b in candidates:
+        probe.addCollisionPair(pin.CollisionPair(a, b))
+    link_pairs = list(dict.fromkeys((links[a], links[b]) for a, b in candidates))
+    which = np.array([link_pairs.index((links[a], links[b])) for a, b in candidates])
+    data, gdata = robot.model.createData(), probe.createData()
+    always = np.ones(len(link_pairs), dtype=bool)
+    for q in robot.random_configurations(ALWAYS_SAMPLES, rng=0):
+        pin.computeCollisions(robot.model, data, probe, gdata, q, False)
+        touching = np.zeros(len(link_pairs), dtype=bool)
+        touching[which[[r.isCollision() for r in gdata.collisionResults]]] = True
+        always &= touching
+        if not always.any():
+            break
+    for pair in np.array(link_pairs, dtype=object)[always]:
+        dropped[tuple(pair)] = "always touching"
+    return [p for p, w in zip(candidates, which) if not always[w]]
+
+
+class _ThreadState(threading.local):
+    """Each thread's Pinocchio and coal data (coal's results are written by every query), per margin
+    (a geometry data's requests hold the margin, and its broad phase reads them when it is built)."""
+
+    def __init__(self):
+        self.by_margin: OrderedDict = OrderedDict()
+
+
+_MARGINS_KEPT = 4  # margins whose data a thread keeps (a program uses one or two)
+
+
+class CollisionModel:
+    """A robot's collision objects and a scene's obstacles, with the pairs to check.
+
+    Immutable once built (what changes per query lives in each thread's data); built once per
+    (robot, scene, self_collision) by `collision_model`.
+    """
+
+    def __init__(self, robot: "Robot", scene: Scene | None, self_collision: bool):
+        if scene is None and not self_collision:
+            raise InvalidInputError("a collision check needs a scene or self_collision=True")
+        self.robot = robot
+        self.scene = scene
+        self.self_collision = self_collision
+        base = _geometry(robot) if self_collision or robot.collision_model is not None else pin.GeometryModel()
+        geometry = base.copy()
+        geometry.removeAllCollisionPairs()
+        names = _links(robot.model, geometry) if geometry.ngeoms else []
+        n_robot = geometry.ngeoms
+        pairs = list(_pairs(robot)[1]) if self_collision else []
+        if scene is not None:
+            for obj in scene.geometry_objects():
+                geometry.addGeometryObject(obj.copy())
+            names += list(scene.names)
+            moving = [a for a in range(n_robot) if geometry.geometryObjects[a].parentJoint != 0]
+            pairs += [(a, n_robot + k) for a in moving for k in range(len(scene))]
+        for a, b in pairs:
+            geometry.addCollisionPair(pin.CollisionPair(a, b))
+        self.geometry = geometry
+        self.names = names  # of each collision object: its link, or the obstacle's name
+        self.pairs = [(names[a], names[b]) for a, b in pairs]
+        self._state = _ThreadState()
+
+    def _data(self, margin: float, contacts: bool = False):
+        """(Pinocchio data, geometry data, broad phase) of this thread for this margin; with contacts, a
+        geometry data whose requests compute contacts (penetration depths; slower)."""
+        kept = self._state.by_margin
+        key = (margin, contacts)
+        found = kept.get(key)
+        if found is None:
+            gdata = self.geometry.createData()
+            for request in gdata.collisionRequests:
+                request.security_margin = margin
+                request.enable_contact = contacts
+            broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(self.robot.model, self.geometry, gdata)
+            found = kept[key] = (self.robot.model.createData(), gdata, broad)
+            while len(kept) > _MARGINS_KEPT:
+                kept.popitem(last=False)
+        return found
+
+    def in_collision(self, q: np.ndarray, margin: float = 0.0) -> bool:
+        """True if any pair is closer than margin (m) at q (q checked by the caller)."""
+        if not self.pairs:
+            return False
+        data, _, broad = self._data(margin)
+        return bool(pin.computeCollisions(self.robot.model, data, broad, q, True))
+
+    def collisions(self, q: np.ndarray, margin: float = 0.0) -> list[tuple[str, str]]:
+        """The pairs closer than margin (m) at q, each (link, link or obstacle), in the order checked."""
+        if not self.pairs:
+            return []
+        data, gdata, _ = self._data(margin)
+        pin.computeCollisions(self.robot.model, data, self.geometry, gdata, q, False)
+        return [pair for pair, result in zip(self.pairs, gdata.collisionResults) if result.isCollision()]
+
+    def distance(self, q: np.ndarray) -> Distance:
+        """The smallest signed distance over the pairs at q (m), its pair and witness points."""
+        if not self.pairs:
+            return Distance(np.inf, None, np.full((2, 3), np.nan))
+        data, gdata, _ = self._data(0.0, contacts=True)
+        model = self.robot.model
+        # in collision, the deepest contact (meshes report a distance of 0 then, whatever the depth)
+        pin.computeCollisions(model, data, self.geometry, gdata, q, False)
+        depths = [result.getContact(0).penetration_depth if result.isCollision() and result.numContacts() else 0.0
+                  for result in gdata.collisionResults]
+        k = int(np.argmax(np.abs(depths)))
+        if depths[k] != 0.0:
+            pos = np.array(gdata.collisionResults[k].getContact(0).pos)
+            return Distance(-abs(float(depths[k])), self.pairs[k], np.array([pos, pos]))
+        k = pin.computeDistances(model, data, self.geometry, gdata, q)
+        best = gdata.distanceResults[k]
+        depth, points = best.min_distance, np.array([best.getNearestPoint1(), best.getNearestPoint2()])
+        return Distance(float(depth), self.pairs[k], points)
+
+
+def collision_model(robot: "Robot", scene: Scene | None, self_collision: bool) -> CollisionModel:
+    """The `CollisionModel` of robot x scene, built once (per robot, an LRU of MAX_MODELS scenes)."""
+    if scene is not None and not isinstance(scene, Scene):
+        raise InvalidInputError(f"scene must be a kinik.Scene (kinik.Scene([kinik.Box(...), ...])), got "
+                                f"{type(scene).__name__}")
+    models = robot.cached(("collision", "models"), _Models)
+    return models.get(robot, scene, bool(self_collision))
+
+
+class _Models:
+    """A robot's collision models by (scene, self_collision): bounded, built under a lock."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._models: OrderedDict = OrderedDict()
+
+    def get(self, robot: "Robot", scene: Scene | None, self_collision: bool) -> CollisionModel:
+        key = (scene, self_collision)
+        with self._lock:
+            model = self._models.get(key)
+            if model is None:
+                model = CollisionModel(robot, scene, self_collision)
+                self._models[key] = model
+                while len(self._models) > MAX_MODELS:
+                    self._models.popitem(last=False)
+            else:
+                self._models.move_to_end(key)
+            return model
