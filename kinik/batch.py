@@ -48,8 +48,9 @@ from .kernel.entries import solve_rows
 from .kernel.jit import call_or_recompile
 from .checks import transform_error
 from .robot import Robot
-from .checks import count, is_int, refuse_bool, solve_options
-from .solvers import METHODS, IKResult, locked_arm, stream_seed
+from .checks import check_margin, count, is_int, refuse_bool, solve_options
+from .scene import Scene
+from .solvers import METHODS, IKResult, locked_arm, solve, stream_seed
 
 __all__ = ["solve_many", "BatchResult", "LOST"]
 
@@ -190,6 +191,9 @@ def solve_many(
     chunk_size: int | None = None,
     progress: bool | None = None,
     rng: int | np.random.Generator | None = None,
+    scene: Scene | None = None,
+    self_collision: bool = False,
+    margin: float = 0.0,
 ) -> BatchResult:
     """Solve F(q_i) = 0 for every target i (as `kinik.solve` does, on the compiled kernel).
 
@@ -213,6 +217,10 @@ def solve_many(
             about 64 chunks, 256 to 100,000). It changes no answer.
         progress: a tqdm bar on stderr: True, False, or None (on when stderr is a terminal, shown after 1 s).
         rng: int seed or numpy Generator (one draw from it) for the random restarts; default seed 0.
+        scene, self_collision, margin: as for `kinik.solve`: a row's success is also clear of collisions
+            (coal's check on each converged row, in this process; a row in collision is solved again by
+            `kinik.solve` with the scene, on `workers` threads; one still in collision has status
+            IN_COLLISION, "in collision").
 
     Returns a `BatchResult`. A target that fails is success=False with its best q: no target makes the
     batch raise. Raises KernelError where the compiled kernel cannot take the robot; with an executor,
@@ -223,6 +231,9 @@ def solve_many(
     if not isinstance(robot, Robot):
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
     tol, max_iter, restarts, timeout = solve_options(method, METHODS, tol, max_iter, restarts, timeout, rng)
+    clear = None  # with a scene or self_collision: (the collision model, the margin)
+    if scene is not None or self_collision is not False or margin != 0.0:
+        clear = robot._collision_model(scene, self_collision), check_margin(margin)
     if executor is not None and workers is not None:
         raise InvalidInputError("workers= sets the threads of this process; with executor= the executor's workers "
                                 "run the chunks: give one of the two")
@@ -264,11 +275,40 @@ def solve_many(
     q = out.pop("q")
     if solved is not robot:
         q = _expand(solved, q)
+    if clear is not None:
+        _clear_rows(robot, poses if pose_target else points, q, out, clear, workers, locked=locked or None,
+                    method=method, residual=res_name, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
+                    frame=frame_name)
     result = BatchResult(q=q, **out, time=time.perf_counter() - start_time, method=method, residual=res_name,
                          robot=robot.name, tol=tol, seed=spec.seed)
     if lost:
         raise _lost_error(result, lost, why)
     return result
+
+
+def _clear_rows(robot: Robot, targets, q, out, clear, workers: int, **options) -> None:
+    """The converged rows coal finds in collision, solved again by `kinik.solve` with the scene (on `workers`
+    threads), written back into q and out; a row still in collision gets status IN_COLLISION."""
+    model, margin = clear
+    rows = [i for i in np.flatnonzero(out["success"]) if model.in_collision(q[i], margin)]
+    if not rows:
+        return
+
+    def again(i):
+        return i, solve(robot, targets[i], scene=model.scene, self_collision=model.self_collision, margin=margin,
+                        rng=i, **options)
+
+    with ThreadPoolExecutor(max_workers=max(1, min(workers, len(rows))), thread_name_prefix="kinik-clear") as pool:
+        for i, res in pool.map(again, rows):
+            q[i] = res.q
+            out["success"][i] = res.success
+            out["iterations"][i] = res.iterations
+            out["iterations_total"][i] += res.iterations_total
+            out["starts"][i] += res.starts
+            out["error"][i], out["position_error"][i] = res.error, res.position_error
+            out["orientation_error"][i] = res.orientation_error
+            # (the row's first start converges again, in collision: a failure is the collision's)
+            out["status"][i] = rules.CONVERGED if res.success else rules.IN_COLLISION
 
 
 # ----------------------------------------------------------------------------- checks

@@ -45,10 +45,11 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .checks import refuse_bool
+from .checks import check_margin, refuse_bool
 from ._compat import keyword_only
 from .errors import InvalidInputError
 from .robot import Robot
+from .scene import Scene
 
 __all__ = ["reachability", "ReachabilityMap", "reach_sphere", "so3_grid", "show_reachability",
            "POSITION_TOL", "ORIENTATION_TOL"]
@@ -394,6 +395,9 @@ def reachability(
     executor: Any = None,
     progress: bool | Callable[[int, int], None] | None = None,
     rng: int | np.random.Generator | None = None,
+    scene: Scene | None = None,
+    self_collision: bool = False,
+    margin: float = 0.0,
 ) -> ReachabilityMap:
     """The reachability map of `frame` over a voxel grid (see the module's docstring for the method).
 
@@ -412,6 +416,8 @@ def reachability(
             a Dask client's `get_executor()`).
         progress: True for a progress bar on stderr, or a callable(done, total) called as problems finish.
         rng: seed or Generator of the solver's random restarts (default seed 0: repeatable).
+        scene, self_collision, margin: as for `kinik.solve`: a voxel (or pose) is reached only by a q clear of
+            the scene's obstacles (and of self-collision) by `margin` (m): the map of a work cell.
     """
     start = time.perf_counter()
     if not isinstance(robot, Robot):
@@ -437,10 +443,14 @@ def reachability(
     centres, shape, box = _grid(box, resolution)
     M = len(centres)
     inside = np.linalg.norm(centres - centre, axis=1) <= radius
-    checker = _Checker(robot, fid, locked)
+    clear = None
+    if scene is not None or self_collision is not False or margin != 0.0:
+        clear = dict(scene=scene, self_collision=self_collision, margin=check_margin(margin))
+        robot._collision_model(scene, self_collision)  # (checks them now, before any solve)
+    checker = _Checker(robot, fid, locked, clear)
     bar = _Progress(progress)
     solver = _Solver(robot, checker, frame=robot.frame_name(fid), locked=locked, workers=workers, executor=executor,
-                     rng=rng, bar=bar)
+                     rng=rng, bar=bar, clear=clear or {})
 
     # the position map: one problem per voxel inside the sphere
     ok_in, q_in = solver.sweep(centres[inside], shape, np.flatnonzero(inside))
@@ -470,10 +480,13 @@ def reachability(
 
 
 class _Checker:
-    """The verdict on a returned q, by Pinocchio's FK: within the limits and at the target."""
+    """The verdict on a returned q, by Pinocchio's FK: within the limits and at the target (and, with a scene
+    or self_collision, clear of collisions by coal)."""
 
-    def __init__(self, robot: Robot, fid: int, locked: Mapping | None):
+    def __init__(self, robot: Robot, fid: int, locked: Mapping | None, clear: dict | None = None):
         self.robot, self.fid = robot, fid
+        self.clear = None if clear is None else (robot._collision_model(clear["scene"], clear["self_collision"]),
+                                                 clear["margin"])
         self.model, self.data = robot.model, robot.model.createData()
         free = np.ones(robot.nv, bool)
         for name in (locked or {}):
@@ -499,6 +512,10 @@ class _Checker:
             c = (np.einsum("nij,nij->n", T[:, :3, :3], targets[rows, :3, :3]) - 1.0) / 2.0
             near &= np.arccos(np.clip(c, -1.0, 1.0)) <= ORIENTATION_TOL
         good[rows] = near
+        if self.clear is not None:
+            model, margin = self.clear
+            for i in np.flatnonzero(good):
+                good[i] = not model.in_collision(q[i], margin)
         return good
 
     def manipulability(self, q: np.ndarray) -> np.ndarray:
@@ -524,9 +541,9 @@ _NEIGHBOURS = sorted(((a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in
 class _Solver:
     """Solves a set of problems on the grid: a short first solve each, then waves from solved neighbours."""
 
-    def __init__(self, robot: Robot, checker: _Checker, *, frame, locked, workers, executor, rng, bar):
+    def __init__(self, robot: Robot, checker: _Checker, *, frame, locked, workers, executor, rng, bar, clear):
         self.robot, self.checker, self.bar = robot, checker, bar
-        self.options = dict(frame=frame, locked=locked, workers=workers, executor=executor, rng=rng)
+        self.options = dict(frame=frame, locked=locked, workers=workers, executor=executor, rng=rng, **clear)
         self.solves = 0
 
     def solve(self, targets: np.ndarray, q0: np.ndarray | None, restarts: int) -> tuple[np.ndarray, np.ndarray]:
@@ -600,13 +617,13 @@ def _next_to(slot: np.ndarray, fresh: np.ndarray, done: np.ndarray) -> tuple[np.
 
 
 def _solve_many(robot: Robot, targets: np.ndarray, q0: np.ndarray | None, *, restarts: int, frame, locked, workers,
-                executor, rng):
+                executor, rng, **clear):
     """`kinik.solve_many` with the map's settings (its own progress bar off: the map has one)."""
     from .batch import solve_many
 
     return solve_many(robot, targets, q0, residual="position" if targets.ndim == 2 else "pose", tol=SOLVE_TOL,
                       max_iter=MAX_ITER, restarts=restarts, frame=frame, locked=locked, workers=workers,
-                      executor=executor, progress=False, rng=rng)
+                      executor=executor, progress=False, rng=rng, **clear)
 
 
 class _Progress:

@@ -27,10 +27,11 @@ import pinocchio as pin
 
 from ._compat import keyword_only, warn_deprecated
 from .constraints import Plane, bind_constraints
-from .checks import refuse_bool
+from .checks import check_margin, refuse_bool
 from .errors import InvalidInputError
 from .residuals import as_target
 from .robot import Robot
+from .scene import Scene
 from .solvers import IKResult, solve
 
 __all__ = ["Trajectory", "line", "joint"]
@@ -135,6 +136,9 @@ def line(
     max_joint_step: float | None = 0.5,
     refine: int = 4,
     max_iter: int | None = None,
+    scene: Scene | None = None,
+    self_collision: bool = False,
+    margin: float = 0.0,
 ) -> Trajectory:
     """Track the straight Cartesian line from FK(q0) to the target with warm-started IK.
 
@@ -153,6 +157,9 @@ def line(
         max_joint_step: the largest joint move (rad or m) allowed between two waypoints; a larger one
             is a jump (another IK branch) and counts as a failure. None: no limit.
         refine: how many times a failed or jumping waypoint is retried with halved sub-steps.
+        scene, self_collision, margin: as for `kinik.solve`: every waypoint must be clear of collisions
+            (coal). The line stops at the first waypoint that cannot be: the trajectory ends there, that
+            waypoint failed, its message naming the pair in collision and where on the line it is.
 
     Returns a `Trajectory`; it never raises for an unreachable waypoint (see `failed`).
 
@@ -183,6 +190,15 @@ def line(
         residual = "pose" if pose else "position"
     opts = dict(method=method, residual=residual, tol=tol, frame=fid, constraints=cons or None, max_iter=max_iter,
                 restarts=0)  # warm starts only: a random restart would make the joint path jump
+    clear = scene is not None or self_collision is not False or margin != 0.0
+    if clear:
+        model = robot._collision_model(scene, self_collision)
+        opts.update(scene=scene, self_collision=self_collision, margin=check_margin(margin))
+        if model.in_collision(q0, opts["margin"]):
+            d = model.distance(q0)
+            message = f"in collision at the start: {d.pair[0]} - {d.pair[1]} ({d.distance * 1e3:.3g} mm)"
+            return _trajectory(robot, q0[None], np.array([robot.fk(q0, fid).translation]), np.array([False]), cons,
+                               [message], [None], fid, "line")
 
     T0 = robot.fk(q0, fid)
     p_goal = target.translation if pose else target
@@ -224,6 +240,9 @@ def line(
         else:
             messages.append(res.message)
         results.append(res)
+        if clear and res.collision is not None:  # (the line cannot be followed clear of collisions: it stops)
+            messages[-1] += f"; the line stops here (waypoint {k} of {steps}, s = {s_grid[k]:.3g})"
+            break
     return _trajectory(robot, np.array(qs), np.array(targets), np.array(ok), cons, messages, results, fid, "line")
 
 

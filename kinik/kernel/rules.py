@@ -18,9 +18,10 @@ METHOD_CODES = {name: code for code, name in enumerate(METHODS)}
 MESSAGES = ("converged", "max_iter", "stalled: the residual cannot be reduced further (local minimum)",
             "stalled: the step is not finite", "stalled: error rose twice; restarting", "stalled: no progress",
             "line search failed", "timeout", "infeasible: contradictory", "infeasible: out of reach",
-            "infeasible: stalled", "converged (KKT point)")
+            "infeasible: stalled", "converged (KKT point)", "in collision")
 CONVERGED, MAX_ITER, LOCAL_MIN, NOT_FINITE, ROSE, NO_PROGRESS, LS_FAILED, TIMEOUT = 0, 1, 2, 3, 4, 5, 6, 7
 CONTRADICTORY, OUT_OF_REACH, STALLED_C, KKT_POINT = 8, 9, 10, 11
+IN_COLLISION = 12  # (set by Python, never by the kernel: a converged answer coal found in collision)
 GO_ON = -1  # a step rule's code: an iterate was taken, the loop goes on
 
 #: fields of a solve's info vector (the best start so far), float64
