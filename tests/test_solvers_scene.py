@@ -1,0 +1,191 @@
+"""`kinik.solve` (and solve_many, reachability, trajectory.line) with a scene: a success is at the target,
+within the limits and clear of every obstacle and link pair by the margin, judged here by coal directly.
+
+The verdict on each q is computed independently of kinik's collision module: the robot's collision
+geometry and the scene's obstacles in a Pinocchio GeometryModel built here, every moving object against
+every obstacle, and coal's `distance` per pair.
+"""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import kinik
+from kinik.kernel import rules
+
+MARGIN = 0.01  # m
+
+
+def _box(center, size, name=None):
+    T = np.eye(4)
+    T[:3, 3] = center
+    return kinik.Box(size, T, name=name)
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return kinik.load("panda")
+
+
+@pytest.fixture(scope="module")
+def cell():
+    """A table top and a shelf of two boards in front of the Panda, and a post beside it."""
+    return kinik.Scene([kinik.HalfSpace((0, 0, 1), 0.0, name="table"),
+                        _box((0.55, 0.0, 0.45), (0.3, 0.7, 0.02), "board_top"),
+                        _box((0.55, 0.0, 0.15), (0.3, 0.7, 0.02), "board_low"),
+                        _box((-0.35, 0.35, 0.3), (0.1, 0.1, 0.6), "post")])
+
+
+def smallest_distance(robot, scene, q) -> float:
+    """min over (moving link object, obstacle) of coal's signed distance at q (m), computed here."""
+    geometry = robot.collision_model
+    data, gdata = robot.model.createData(), geometry.createData()
+    pin.updateGeometryPlacements(robot.model, data, geometry, gdata, q)
+    best = np.inf
+    for g, M in zip(geometry.geometryObjects, gdata.oMg):
+        if g.parentJoint == 0:
+            continue  # (fixed to the base: the same at every q)
+        for shape in scene:
+            request, result = coal.DistanceRequest(), coal.DistanceResult()
+            request.enable_signed_distance = True
+            d = coal.distance(g.geometry, coal.Transform3s(M.rotation, M.translation), shape.geometry(),
+                              coal.Transform3s(shape.matrix[:3, :3], shape.matrix[:3, 3]), request, result)
+            if d <= 0.0:  # (a mesh in contact reports 0 or less: collision either way)
+                collide = coal.collide(g.geometry, coal.Transform3s(M.rotation, M.translation), shape.geometry(),
+                                       coal.Transform3s(shape.matrix[:3, :3], shape.matrix[:3, 3]),
+                                       coal.CollisionRequest(), coal.CollisionResult())
+                d = -1.0 if collide else d
+            best = min(best, d)
+    return best
+
+
+def clear_targets(robot, scene, n, seed):
+    """FK poses (4x4) of random configurations clear of the scene by 2 * MARGIN."""
+    qs = [q for q in robot.random_configurations(20 * n, seed)
+          if not robot.in_collision(q, scene, self_collision=True, margin=2 * MARGIN)][:n]
+    return np.array([robot.fk(q).homogeneous for q in qs])
+
+
+def test_a_success_with_a_scene_is_clear_of_it_by_the_margin(panda, cell):
+    targets = clear_targets(panda, cell, 40, 3)
+    plain_hits = 0
+    for T in targets:
+        res = kinik.solve(panda, T, scene=cell, self_collision=True, margin=MARGIN)
+        assert res.success, res.message
+        assert smallest_distance(panda, cell, res.q) >= MARGIN - 1e-9
+        assert not panda.collisions(res.q, cell, self_collision=True, margin=MARGIN)
+        assert panda.within_limits(res.q)
+        assert np.allclose(panda.fk(res.q).homogeneous, T, atol=1e-5)
+        assert res.collision is None
+        plain = kinik.solve(panda, T)
+        plain_hits += smallest_distance(panda, cell, plain.q) < MARGIN
+    assert plain_hits > 0  # (the scene changes answers: without it some are in collision)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_over_random_scenes_no_success_is_in_collision(panda, seed):
+    """A property: random boxes around the arm, random targets (not all reachable clear); every success clear."""
+    rng = np.random.default_rng(seed)
+    scene = kinik.Scene([_box(rng.uniform([-0.7, -0.7, 0.0], [0.7, 0.7, 0.9]), rng.uniform(0.05, 0.3, 3))
+                         for _ in range(rng.integers(3, 8))])
+    for q in panda.random_configurations(8, seed):
+        res = kinik.solve(panda, panda.fk(q).homogeneous, scene=scene, margin=MARGIN, restarts=5)
+        if res.success:
+            assert smallest_distance(panda, scene, res.q) >= MARGIN - 1e-9
+        else:
+            assert res.message
+
+
+def test_when_every_start_collides_the_failure_names_the_closest_pair(panda):
+    q = panda.neutral()
+    T = panda.fk(q).homogeneous
+    around = kinik.Scene([kinik.Sphere(0.3, T[:3, 3], name="ball")])  # the hand is inside it at every answer
+    res = kinik.solve(panda, T, scene=around, restarts=3)
+    assert not res.success
+    assert res.collision is not None and "ball" in res.collision.pair
+    assert res.collision.distance < 0
+    assert "in collision" in res.message and "ball" in res.message and "4 starts" in res.message
+    assert np.allclose(panda.fk(res.q).homogeneous, T, atol=1e-5)  # (the best iterate: at the target)
+    assert res.starts == 4
+
+
+def test_a_margin_larger_than_any_clearance_fails_saying_so(panda, cell):
+    T = clear_targets(panda, cell, 1, 5)[0]
+    res = kinik.solve(panda, T, scene=cell, margin=5.0, restarts=2)
+    assert not res.success and "closer than the margin" in res.message and res.collision.distance >= 0
+
+
+@pytest.mark.parametrize("backend", ["pinocchio", "compiled"])
+def test_both_backends_take_a_scene(panda, cell, backend):
+    for T in clear_targets(panda, cell, 5, 11):
+        res = kinik.solve(panda, T, scene=cell, self_collision=True, margin=MARGIN, backend=backend)
+        assert res.backend == backend
+        assert res.success and smallest_distance(panda, cell, res.q) >= MARGIN - 1e-9
+
+
+def test_locked_joints_and_a_scene(panda, cell):
+    T = clear_targets(panda, cell, 1, 7)[0]
+    res = kinik.solve(panda, T, locked={"panda_joint7": 0.3}, scene=cell, margin=MARGIN)
+    if res.success:
+        assert res.q[6] == pytest.approx(0.3) and smallest_distance(panda, cell, res.q) >= MARGIN - 1e-9
+    else:
+        assert res.message
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(scene="table"), "kinik.Scene"),
+    (dict(margin=-0.1, self_collision=True), "margin"),
+    (dict(margin=True, self_collision=True), "margin"),
+    (dict(self_collision="yes"), "self_collision"),
+    (dict(margin=0.01), "scene"),
+])
+def test_bad_collision_options_are_refused(panda, bad, match):
+    with pytest.raises(kinik.KinikError, match=match):
+        kinik.solve(panda, panda.fk(panda.neutral()).homogeneous, **bad)
+
+
+def test_solve_many_with_a_scene_repairs_the_rows_in_collision(panda, cell):
+    targets = clear_targets(panda, cell, 120, 13)
+    plain = kinik.solve_many(panda, targets, workers=2)
+    clear = kinik.solve_many(panda, targets, scene=cell, self_collision=True, margin=MARGIN, workers=2)
+    hit = [i for i in range(len(targets)) if smallest_distance(panda, cell, plain.q[i]) < MARGIN
+           or panda.in_collision(plain.q[i], margin=MARGIN)]
+    assert hit  # (some plain answers are in collision: the repair has work to do)
+    for i in range(len(targets)):
+        if clear.success[i]:
+            assert smallest_distance(panda, cell, clear.q[i]) >= MARGIN - 1e-9
+            assert np.allclose(panda.fk(clear.q[i]).homogeneous, targets[i], atol=1e-5)
+        else:
+            assert clear.status[i] == rules.IN_COLLISION
+    assert clear.success.mean() >= 0.95
+    untouched = [i for i in range(len(targets)) if i not in hit and plain.success[i]]
+    assert np.array_equal(clear.q[untouched], plain.q[untouched])  # (rows already clear are kept as they are)
+
+
+def test_a_reachability_map_of_a_work_cell_leaves_out_the_obstacles(panda):
+    block = kinik.Scene([_box((0.5, 0.0, 0.4), (0.6, 0.6, 0.6), "block"), kinik.HalfSpace((0, 0, 1), 0.0)])
+    free = kinik.reachability(panda, resolution=0.2)
+    cell = kinik.reachability(panda, resolution=0.2, scene=block)
+    inside = np.all(np.abs(cell.centers - (0.5, 0.0, 0.4)) < 0.3, axis=1) | (cell.centers[:, 2] < 0)
+    assert free.position_index[inside].sum() > 0 and cell.position_index[inside].sum() == 0
+    reached = np.flatnonzero(cell.position_index > 0)
+    assert len(reached) > 0
+    for i in reached[::7]:
+        assert smallest_distance(panda, block, cell.q[i]) >= -1e-9
+    assert cell.position_index.sum() <= free.position_index.sum()
+
+
+def test_a_line_stops_at_its_first_waypoint_in_collision(panda):
+    q0 = panda.neutral()
+    p0 = panda.position(q0)
+    wall = kinik.Scene([_box(p0 + (0.0, 0.25, 0.0), (0.4, 0.02, 0.4), "wall")])
+    through = kinik.trajectory.line(panda, p0 + (0.0, 0.5, 0.0), q0, scene=wall)
+    assert not through.success and len(through.q) < 51
+    assert list(through.failed) == [len(through.q) - 1]
+    assert "wall" in through.messages[-1] and "stops here" in through.messages[-1]
+    assert all(smallest_distance(panda, wall, q) >= -1e-9 for q in through.q[:-1])
+    away = kinik.trajectory.line(panda, p0 + (0.0, -0.2, 0.0), q0, scene=wall)
+    assert away.success and len(away.q) == 51
