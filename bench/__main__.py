@@ -6,7 +6,8 @@ python -m bench batch [--robot NAME] [-n N] [--runs R] [--peers rtb,tracik,torch
 python -m bench batch --memory [-n 1000000]   (peak RSS of solve_many, in a subprocess)
 python -m bench threads [--robot NAME] [-n N] [--rounds R] [--out DIR]   (1 vs 2 threads on one Robot)
 python -m bench first [--robot NAME] [--runs R] [--caches warm|table|cold] [--compile] [--python EXE] [--out DIR]   (a fresh process's first solve, or kinik compile)
-python -m bench sweep [--robot NAME] [-n N] [--sizes 0,4,32] [--out DIR]   (cold caches between calls, vs RTB)"""
+python -m bench sweep [--robot NAME] [-n N] [--sizes 0,4,32] [--out DIR]   (cold caches between calls, vs RTB)
+python -m bench collisions [-n N] [--seed S] [--budget SECONDS] [--out DIR]   (collision-free IK in a work cell)"""
 
 from __future__ import annotations
 
@@ -47,6 +48,20 @@ def main(argv: list[str] | None = None) -> int:
         res = run_sweep(a.robot, n=a.n, sizes=[float(x) for x in a.sizes.split(",")], seed=a.seed,
                         out=a.out or None, command=command)
         print(sweep_markdown(res))
+        return 0
+    if argv[:1] == ["collisions"]:
+        from .collisions import collisions_markdown, run_collisions
+
+        p = argparse.ArgumentParser(prog="python -m bench collisions", description="collision-free IK in a work cell.")
+        p.add_argument("-n", type=int, default=200, help="targets per set (uniform, near) and robot")
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--budget", type=float, default=0.005, help="seconds per target (default 0.005)")
+        p.add_argument("--robot", action="append", help="panda and/or kinova_j2n6s300 (default both)")
+        p.add_argument("--out", default="bench/results", help="folder for collisions.json / .md ('' for none)")
+        a = p.parse_args(argv[1:])
+        res = run_collisions(n=a.n, seed=a.seed, budget=a.budget, out=a.out or None, command=command,
+                             robots=tuple(a.robot or ("panda", "kinova_j2n6s300")), log=lambda s: print(s, flush=True))
+        print(collisions_markdown(res))
         return 0
     if argv[:1] == ["batch"]:
         from .batch import measure_memory, run_batch

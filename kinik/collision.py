@@ -15,9 +15,8 @@ checked as they are: no convex hull, no inflation). The pairs checked:
   assistant drops them). Pairs never seen touching are kept: sampling cannot prove they never touch.
 - obstacles: every collision object that moves (not fixed to the base) against every obstacle.
 
-`in_collision` runs Pinocchio's broad phase (a dynamic AABB tree) first, then coal on the pairs whose
-boxes meet; `collisions` and `distance` run coal on every pair. A margin counts a pair closer than it
-(m) as colliding (coal's security margin).
+Every query runs coal on every pair (`in_collision` stops at the first pair in collision). A margin
+counts a pair closer than it (m) as colliding (coal's security margin).
 """
 
 from __future__ import annotations
@@ -214,8 +213,7 @@ class CollisionModel:
             for request in gdata.collisionRequests:
                 request.security_margin = margin
                 request.enable_contact = contacts
-            broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(self.robot.model, self.geometry, gdata)
-            found = kept[key] = (self.robot.model.createData(), gdata, broad)
+            found = kept[key] = (self.robot.model.createData(), gdata, None)
             while len(kept) > _MARGINS_KEPT:
                 kept.popitem(last=False)
         return found
@@ -224,8 +222,10 @@ class CollisionModel:
         """True if any pair is closer than margin (m) at q (q checked by the caller)."""
         if not self.pairs:
             return False
-        data, _, broad = self._data(margin)
-        return bool(pin.computeCollisions(self.robot.model, data, broad, q, True))
+        data, gdata, _ = self._data(margin)
+        # (every pair, stopping at the first in collision: Pinocchio's broad phase was 3-5x quicker here, but
+        # it missed pairs within the margin, and pairs with a half-space)
+        return bool(pin.computeCollisions(self.robot.model, data, self.geometry, gdata, q, True))
 
     def collisions(self, q: np.ndarray, margin: float = 0.0) -> list[tuple[str, str]]:
         """The pairs closer than margin (m) at q, each (link, link or obstacle), in the order checked."""

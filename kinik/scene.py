@@ -253,7 +253,7 @@ class Scene:
     collision model a solve builds once per robot and scene is found again for an equal scene).
     """
 
-    __slots__ = ("shapes", "names", "_built", "_lock")
+    __slots__ = ("shapes", "names", "_built", "_lock", "_hash")
 
     def __init__(self, shapes: Iterable[Shape] = ()):
         if isinstance(shapes, Shape):
@@ -275,6 +275,7 @@ class Scene:
         object.__setattr__(self, "names", tuple(names))
         object.__setattr__(self, "_built", {})
         object.__setattr__(self, "_lock", threading.Lock())
+        object.__setattr__(self, "_hash", hash((shapes, tuple(names))))  # (a solve looks its scene up by it)
 
     def __setattr__(self, key, value):
         raise AttributeError(f"a Scene is immutable: cannot set {key!r}; make a new one (kinik.Scene([...]))")
@@ -315,10 +316,11 @@ class Scene:
         return self.shapes[key]
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, Scene) and (self.shapes, self.names) == (other.shapes, other.names)
+        return self is other or (isinstance(other, Scene) and self._hash == other._hash
+                                 and (self.shapes, self.names) == (other.shapes, other.names))
 
     def __hash__(self) -> int:
-        return hash((self.shapes, self.names))
+        return self._hash
 
     def __reduce__(self):
         return Scene, (self.shapes,)  # (the coal objects are built again where it is unpickled)

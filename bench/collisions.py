@@ -1,0 +1,286 @@
+"""python -m bench collisions: collision-free IK in a work cell, kinik with the scene against check-and-retry loops.
+
+Two arms: the Panda (self-collision, example-robot-data's SRDF) in a cell of a table, a shelf of two boards
+and random boxes; the papers' Kinova j2n6s300 (its DH URDF's cylinders and spheres) beside a wall and a table.
+Targets: FK poses of random configurations clear of everything by 1 cm, in two sets: "uniform", and "near"
+(some link within 5 cm of an obstacle). Each solver gets BUDGET seconds per target for its restarts.
+
+Success is the benchmark's own verdict on the returned q: FK within 1e-5 of the target (position and angle),
+within the limits, and no pair closer than MARGIN by coal, through a Pinocchio GeometryModel built here (the
+robot's collision objects, the obstacles, the same self-collision pairs as kinik's: the SRDF's, else the
+always-touching rule), each pair checked with a security margin.
+
+Rows (interleaved target by target):
+- kinik.solve(robot, T, scene=, self_collision=True, margin=, timeout=budget, restarts=10**6): the call a user makes;
+- kinik.solve(robot, T, timeout=...) without the scene, in a check-and-retry loop (what users do today);
+- RTB ik_LM and TRAC-IK in a check-and-retry loop (MoveIt's way with TRAC-IK): each attempt from a random
+  start, the returned q checked, until a clear one or the budget;
+- pink (collision barriers): not run here (see bench/README.md).
+"in collision as claimed" counts the first attempts a peer reported as a success that were in collision
+(what a user without the loop would have got).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+BUDGET = 0.005  # s per target
+MARGIN = 0.01  # m
+NEAR = 0.05  # m: a "near" target has a link within this of an obstacle
+TOL = 1e-5
+
+
+def _box(center, size, name):
+    import kinik
+
+    T = np.eye(4)
+    T[:3, 3] = center
+    return kinik.Box(size, T, name=name)
+
+
+def panda_cell(seed: int = 0):
+    """A table top (z <= 0), a shelf of two boards in front, and 6 random boxes away from the base."""
+    import kinik
+
+    rng = np.random.default_rng(seed)
+    shapes = [kinik.HalfSpace((0, 0, 1), 0.0, name="table"),
+              _box((0.6, 0.0, 0.3), (0.3, 0.8, 0.02), "shelf_low"), _box((0.6, 0.0, 0.65), (0.3, 0.8, 0.02), "shelf_high")]
+    while len(shapes) < 9:
+        c = rng.uniform([-0.7, -0.7, 0.05], [0.7, 0.7, 0.9])
+        if np.linalg.norm(c[:2]) > 0.35:  # (clear of the base and the first links)
+            shapes.append(_box(c, rng.uniform(0.05, 0.15, 3), f"box_{len(shapes) - 3}"))
+    return kinik.Scene(shapes)
+
+
+def kinova_cell():
+    """A wall behind the arm (x <= -0.35) and a table top 10 cm below its base (z <= -0.1)."""
+    import kinik
+
+    return kinik.Scene([kinik.HalfSpace((1, 0, 0), -0.35, name="wall"), kinik.HalfSpace((0, 0, 1), -0.1, name="table")])
+
+
+class Verdict:
+    """The benchmark's own check of a q: FK, limits, and coal on every pair with the margin."""
+
+    def __init__(self, robot, scene, margin: float):
+        self.robot, self.margin = robot, margin
+        geometry = robot.collision_model.copy()
+        geometry.removeAllCollisionPairs()
+        n = geometry.ngeoms
+        index = {g.name: i for i, g in enumerate(geometry.geometryObjects)}
+        for obj in scene.geometry_objects():
+            geometry.addGeometryObject(obj.copy())
+        links = [robot.model.frames[g.parentFrame].name for g in robot.collision_model.geometryObjects]
+        checked = set(robot.collision_pairs().checked)
+        for a in range(n):  # self pairs: those kinik's report lists as checked, by link
+            for b in range(a + 1, n):
+                if (links[a], links[b]) in checked or (links[b], links[a]) in checked:
+                    geometry.addCollisionPair(pin.CollisionPair(a, b))
+        for a in range(n):
+            if geometry.geometryObjects[a].parentJoint != 0:
+                for k in range(len(scene)):
+                    geometry.addCollisionPair(pin.CollisionPair(a, n + k))
+        del index
+        self.geometry, self.gdata = geometry, geometry.createData()
+        for request in self.gdata.collisionRequests:
+            request.security_margin = margin
+        self.data = robot.model.createData()
+
+    def clear(self, q) -> bool:
+        return not pin.computeCollisions(self.robot.model, self.data, self.geometry, self.gdata, q, True)
+
+    def success(self, q, T: pin.SE3) -> bool:
+        if q is None or not np.all(np.isfinite(q)) or not self.robot.within_limits(q, 1e-9):
+            return False
+        M = self.robot.fk(q)
+        if np.linalg.norm(pin.log6(M.inverse() * T).vector) > TOL:
+            return False
+        return self.clear(q)
+
+
+def targets(robot, scene, n: int, seed: int):
+    """(uniform, near): n FK poses each, of random configurations clear by MARGIN (near: within NEAR)."""
+    rng = np.random.default_rng(seed)
+    uniform, near = [], []
+    while len(uniform) < n or len(near) < n:
+        q = robot.random_configuration(rng)
+        if robot.in_collision(q, scene, self_collision=True, margin=MARGIN):
+            continue
+        close = robot.in_collision(q, scene, self_collision=False, margin=NEAR)
+        if len(uniform) < n:
+            uniform.append(robot.fk(q))
+        if close and len(near) < n:
+            near.append(robot.fk(q))
+    return uniform, near
+
+
+class KinikScene:
+    name = "kinik.solve(robot, T, scene=, self_collision=True, margin=0.01, timeout=budget, restarts=10**6)"
+
+    def __init__(self, robot, scene, budget):
+        import kinik
+
+        self.robot, self.scene, self.budget, self._solve = robot, scene, budget, kinik.solve
+
+    def run(self, T, verdict, rng):
+        res = self._solve(self.robot, T.homogeneous, scene=self.scene, self_collision=True, margin=MARGIN,
+                          timeout=self.budget, restarts=10**6)
+        return res.q, bool(res.success), None
+
+
+class CheckAndRetry:
+    """attempt(T, q_start, time left) -> (q or None, claimed) in a loop: the first attempt from the peer's
+    default start, then random starts, until a q passes the collision check or the budget is spent."""
+
+    def __init__(self, name, robot, attempt, budget, first_start=None):
+        self.name, self.robot, self.attempt, self.budget, self.first_start = name, robot, attempt, budget, first_start
+
+    def run(self, T, verdict, rng):
+        t0 = time.perf_counter()
+        q_start, first_claim_in_collision = self.first_start, None
+        best = None
+        while True:
+            left = self.budget - (time.perf_counter() - t0)
+            if left <= 0:
+                return best, False, first_claim_in_collision
+            q, claimed = self.attempt(T, q_start, left)
+            clear = claimed and q is not None and verdict.clear(q)
+            if first_claim_in_collision is None:
+                first_claim_in_collision = bool(claimed and q is not None and not clear)
+            if clear:
+                return q, True, first_claim_in_collision
+            best = q if best is None else best
+            q_start = self.robot.random_configuration(rng)
+
+
+def kinik_plain(robot, budget):
+    import kinik
+
+    def attempt(T, q_start, left):
+        res = kinik.solve(robot, T.homogeneous, q_start, timeout=left, restarts=10**6 if q_start is None else 0)
+        return res.q, bool(res.success)
+
+    return CheckAndRetry("kinik.solve(robot, T, timeout=left) + check-and-retry", robot, attempt, budget)
+
+
+def rtb_lm(robot, budget):
+    from .peers import RTBPeer
+
+    peer = RTBPeer("LM")
+    peer.setup(robot, robot.neutral(), budget, 0)
+
+    def attempt(T, q_start, left):
+        q0 = peer.q0 if q_start is None else q_start
+        s = peer._ik(np.ascontiguousarray(T.homogeneous), q0=q0, ilimit=peer.ilimit, slimit=1, tol=peer.tol,
+                     joint_limits=peer.joint_limits)
+        return (np.asarray(s.q, dtype=float), bool(s.success))
+
+    return CheckAndRetry("rtb ik_LM (one search per attempt) + check-and-retry", robot, attempt, budget)
+
+
+def tracik(robot, budget):
+    from .peers import TracIKPeer
+
+    peer = TracIKPeer()
+    peer.setup(robot, robot.neutral(), budget, 0)
+
+    def attempt(T, q_start, left):
+        seed = peer.seed_q if q_start is None else np.ascontiguousarray(q_start, dtype=float)
+        peer._pt.set_timeout(peer.solver, float(left)) if hasattr(peer._pt, "set_timeout") else None
+        r = peer._pt.ik(peer.solver, seed, *peer.prepare(T))
+        ok = r[0] >= 0
+        return (np.asarray(r[1:], dtype=float) if ok else None), bool(ok)
+
+    return CheckAndRetry("tracik + check-and-retry", robot, attempt, budget)
+
+
+def run_collisions(n: int = 200, seed: int = 0, budget: float = BUDGET, out: str | None = "bench/results",
+                   command: str = "", robots=("panda", "kinova_j2n6s300"), log=print) -> dict:
+    import kinik
+    from kinik.compiled import compile_kernels
+
+    from .ik import _kinik_source, _versions
+
+    result = {"command": command, "n": n, "seed": seed, "budget_s": budget, "margin_m": MARGIN, "near_m": NEAR,
+              "tol": TOL, "versions": {**_versions(), **_kinik_source()}, "robots": {}}
+    for name in robots:
+        robot = kinik.load(name)
+        scene = panda_cell(seed) if name == "panda" else kinova_cell()
+        compile_kernels(robot)
+        robot.seed_table()
+        verdict = Verdict(robot, scene, MARGIN)
+        sets = dict(zip(("uniform", "near"), targets(robot, scene, n, seed)))
+        rows = [KinikScene(robot, scene, budget), kinik_plain(robot, budget)]
+        for make in (rtb_lm, tracik):
+            try:
+                rows.append(make(robot, budget))
+            except Exception as err:  # (a peer that is missing or refuses the robot: said in the report)
+                log(f"{name}: {make.__name__} not run: {err}")
+        for row in rows:  # (one warm-up target each: first calls build caches)
+            row.run(sets["uniform"][0], verdict, np.random.default_rng(0))
+        # the in_collision query a user makes, and the time of the benchmark's own check
+        qs = robot.random_configurations(500, seed)
+        t = time.perf_counter()
+        for q in qs:
+            robot.in_collision(q, scene, self_collision=True)
+        in_collision_us = (time.perf_counter() - t) / len(qs) * 1e6
+        per_robot = {"scene": list(scene.names), "in_collision_us": in_collision_us, "sets": {}}
+        for set_name, Ts in sets.items():
+            stats = {row.name: {"ok": 0, "times": [], "claimed_in_collision": 0, "claimed_ok": 0} for row in rows}
+            for i, T in enumerate(Ts):
+                for row in rows:  # interleaved
+                    rng = np.random.default_rng([seed, i])
+                    t = time.perf_counter()
+                    q, claimed, first_bad = row.run(T, verdict, rng)
+                    dt = time.perf_counter() - t
+                    s = stats[row.name]
+                    s["times"].append(dt)
+                    ok = verdict.success(q, T)
+                    s["ok"] += ok
+                    s["claimed_ok"] += bool(claimed)
+                    if claimed and not ok:
+                        s["claimed_in_collision"] += 1
+                    if first_bad:
+                        s.setdefault("first_attempt_claimed_in_collision", 0)
+                        s["first_attempt_claimed_in_collision"] += 1
+            table = {}
+            for row_name, s in stats.items():
+                times = np.array(s["times"]) * 1e3
+                table[row_name] = {"success %": 100.0 * s["ok"] / len(Ts), "median ms": float(np.median(times)),
+                                   "p90 ms": float(np.percentile(times, 90)),
+                                   "claimed success, failing the check": s["claimed_in_collision"],
+                                   "first attempt claimed success in collision": s.get(
+                                       "first_attempt_claimed_in_collision", 0)}
+            per_robot["sets"][set_name] = table
+            log(f"{name} {set_name}: " + "; ".join(f"{k.split('(')[0]}: {v['success %']:.1f} %, "
+                                                    f"{v['median ms']:.3f} ms" for k, v in table.items()))
+        result["robots"][name] = per_robot
+    if out:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        (Path(out) / "collisions.json").write_text(json.dumps(result, indent=1) + "\n")
+        (Path(out) / "collisions.md").write_text(collisions_markdown(result))
+    return result
+
+
+def collisions_markdown(result: dict) -> str:
+    lines = [f"# Collision-free IK: `{result['command'] or 'python -m bench collisions'}`", "",
+             f"{result['n']} targets per set, seed {result['seed']}, {result['budget_s'] * 1e3:g} ms per target, margin "
+             f"{result['margin_m'] * 1e3:g} mm, 'near': a link within {result['near_m'] * 1e3:g} mm of an obstacle; "
+             f"success judged by the benchmark's own coal check. kinik {result['versions'].get('git commit')}.", ""]
+    for name, r in result["robots"].items():
+        lines += [f"## {name}", "", f"Scene: {', '.join(r['scene'])}. `robot.in_collision(q, scene, "
+                  f"self_collision=True)`: {r['in_collision_us']:.1f} us per call.", ""]
+        for set_name, table in r["sets"].items():
+            lines += [f"### {set_name}", "", "| solver | success % | median ms | p90 ms | claimed success, failing "
+                      "the check | first attempt claimed success in collision |", "|---|---|---|---|---|---|"]
+            for row, v in table.items():
+                lines.append(f"| {row} | {v['success %']:.1f} | {v['median ms']:.3f} | {v['p90 ms']:.3f} | "
+                             f"{v['claimed success, failing the check']} | "
+                             f"{v['first attempt claimed success in collision']} |")
+            lines.append("")
+    return "\n".join(lines) + "\n"
