@@ -15,8 +15,10 @@ checked as they are: no convex hull, no inflation). The pairs checked:
   assistant drops them). Pairs never seen touching are kept: sampling cannot prove they never touch.
 - obstacles: every collision object that moves (not fixed to the base) against every obstacle.
 
-Every query runs coal on every pair (`in_collision` stops at the first pair in collision). A margin
-counts a pair closer than it (m) as colliding (coal's security margin).
+`in_collision` first bounds every pair's distance from below in the compiled kernel (`kinik.spheres`:
+each object inside a few spheres; obstacles exact primitives) and runs coal only on the pairs whose bound
+is under the margin, stopping at the first in collision; `collisions` and `distance` run coal on every
+pair. A margin counts a pair closer than it (m) as colliding (coal's security margin).
 """
 
 from __future__ import annotations
@@ -29,8 +31,12 @@ from typing import TYPE_CHECKING, Mapping
 import numpy as np
 import pinocchio as pin
 
-from .errors import CollisionError, InvalidInputError
+from .errors import CollisionError, InvalidInputError, KernelError
+from .kernel.chain import build_chain
+from .kernel.cover import bounds
+from .kernel.jit import call_or_recompile, direct_call
 from .scene import Scene
+from .spheres import robot_cover, scene_obstacles
 
 if TYPE_CHECKING:
     from .robot import Robot
@@ -106,13 +112,20 @@ def _self_pairs(robot: "Robot") -> tuple[CollisionPairs, list[tuple[int, int]]]:
     objects = geometry.geometryObjects
     dropped: dict = {}
     candidates = []
+    # (adjacency is read in the robot before any lock: a locked joint makes its two bodies one, and must not
+    # make that body's neighbours adjacent, e.g. the Panda's link5 and fingers with joint 7 locked)
+    root = robot
+    while root.parent is not None:
+        root = root.parent
+    home = {g.name: g.parentJoint for g in _geometry(root).geometryObjects}
     for a in range(geometry.ngeoms):
         for b in range(a + 1, geometry.ngeoms):
             ja, jb = objects[a].parentJoint, objects[b].parentJoint
+            ra, rb = home[objects[a].name], home[objects[b].name]
             key = (links[a], links[b])
             if links[a] == links[b]:
                 dropped[key] = "same link"
-            elif ja == jb or model.parents[ja] == jb or model.parents[jb] == ja:
+            elif ja == jb or ra == rb or root.model.parents[ra] == rb or root.model.parents[rb] == ra:
                 dropped[key] = "adjacent"  # (one body, or a joint between them: they touch at the joint)
             else:
                 candidates.append((a, b))
@@ -165,6 +178,7 @@ class _ThreadState(threading.local):
 
     def __init__(self):
         self.by_margin: OrderedDict = OrderedDict()
+        self.scratch = None  # the cover's arrays (poses, centres, bounds)
 
 
 _MARGINS_KEPT = 4  # margins whose data a thread keeps (a program uses one or two)
@@ -201,6 +215,7 @@ class CollisionModel:
         self.names = names  # of each collision object: its link, or the obstacle's name
         self.pairs = [(names[a], names[b]) for a, b in pairs]
         self._state = _ThreadState()
+        self._cover = _cover(robot, geometry, n_robot, scene, pairs)  # None: coal on every pair
 
     def _data(self, margin: float, contacts: bool = False):
         """(Pinocchio data, geometry data, broad phase) of this thread for this margin; with contacts, a
@@ -223,9 +238,36 @@ class CollisionModel:
         if not self.pairs:
             return False
         data, gdata, _ = self._data(margin)
-        # (every pair, stopping at the first in collision: Pinocchio's broad phase was 3-5x quicker here, but
-        # it missed pairs within the margin, and pairs with a half-space)
-        return bool(pin.computeCollisions(self.robot.model, data, self.geometry, gdata, q, True))
+        if self._cover is None:  # (Pinocchio's broad phase is no substitute: it missed pairs within the margin)
+            return bool(pin.computeCollisions(self.robot.model, data, self.geometry, gdata, q, True))
+        arm, cover, obstacles, pairs, call = self._cover
+        state = self._state
+        if state.scratch is None:
+            state.scratch = (np.empty((max(len(arm.path), 1), 3, 4)), np.empty((len(cover.radius), 3)),
+                             np.empty(len(pairs)))
+        poses, centres, bound = state.scratch
+        if type(q) is not np.ndarray or q.dtype != np.float64 or not q.flags.c_contiguous:
+            q = np.ascontiguousarray(q, dtype=np.float64)  # (the types the direct call was made for)
+        call(arm, q, cover, obstacles, pairs, poses, centres, bound)
+        maybe = np.flatnonzero(bound < margin)  # (a bound at or over the margin: that pair is clear)
+        if len(maybe) == 0:
+            return False
+        pin.updateGeometryPlacements(self.robot.model, data, self.geometry, gdata, q)
+        for k in maybe.tolist():
+            if pin.computeCollision(self.geometry, gdata, k):
+                return True
+        return False
+
+    def bounds(self, q: np.ndarray) -> np.ndarray | None:
+        """The cover's lower bound on each pair's distance at q (m), in the order of `pairs`; None without a
+        cover (a robot the kernel cannot take)."""
+        if self._cover is None:
+            return None
+        arm, cover, obstacles, pairs, _ = self._cover
+        out = np.empty(len(pairs))
+        call_or_recompile(bounds, arm, np.ascontiguousarray(q, dtype=float), cover, obstacles, pairs,
+                          np.empty((max(len(arm.path), 1), 3, 4)), np.empty((len(cover.radius), 3)), out)
+        return out
 
     def collisions(self, q: np.ndarray, margin: float = 0.0) -> list[tuple[str, str]]:
         """The pairs closer than margin (m) at q, each (link, link or obstacle), in the order checked."""
@@ -253,6 +295,22 @@ class CollisionModel:
         best = gdata.distanceResults[k]
         depth, points = best.min_distance, np.array([best.getNearestPoint1(), best.getNearestPoint2()])
         return Distance(float(depth), self.pairs[k], points)
+
+
+def _cover(robot: "Robot", geometry: pin.GeometryModel, n_robot: int, scene: Scene | None, pairs: list):
+    """(kernel arm, Cover, Obstacles, pairs (p, 2)) for the compiled bounds; None where the kernel cannot
+    take the robot's chain."""
+    if not pairs:
+        return None
+    try:
+        chain = robot.cached(("collision", "chain"), build_chain, robot.model, robot.frame_id(), False)
+    except KernelError:
+        return None
+    cover = robot_cover(robot.model, geometry, chain.path, n_robot)
+    arm, obstacles, pairs = chain.arm(), scene_obstacles(scene), np.array(pairs, dtype=np.int64).reshape(-1, 2)
+    example = (arm, robot.neutral(), cover, obstacles, pairs, np.empty((max(len(arm.path), 1), 3, 4)),
+               np.empty((len(cover.radius), 3)), np.empty(len(pairs)))
+    return arm, cover, obstacles, pairs, direct_call(bounds, example)  # (no type dispatch at each call)
 
 
 def collision_model(robot: "Robot", scene: Scene | None, self_collision: bool) -> CollisionModel:

@@ -25,7 +25,7 @@ import time
 import warnings
 
 import numpy as np
-from numba import config as numba_config, typeof
+
 from numba.core import event
 
 from .errors import InvalidInputError, KernelError
@@ -34,7 +34,7 @@ from .kernel.batch import check_poses
 from .kernel.entries import ENTRIES, solve as solve_entry, solve_rows
 from .kernel.chain import build_chain
 from .kernel.handoff import BATON
-from .kernel.jit import call_or_recompile
+from .kernel.jit import call_or_recompile, direct_call
 from .kernel.targets import rigid_transform
 from .kernel.rules import BAD_Q0, N_INFO, RESULT, start_rules
 from .kernel.samples import frame_samples
@@ -225,21 +225,6 @@ def wait_for_kernel(timeout: float | None = None) -> bool:
     """Wait until the solve entry that `kinik.solve` started loading or compiling in the background is ready
     (True), or the timeout passes (s; False). Returns True at once when nothing was started."""
     return _warm_up.wait(timeout)
-
-
-def direct_call(dispatcher, example: tuple):
-    """The numba function `dispatcher` compiled for the types of the `example` arguments, as a callable that
-    skips numba's type dispatch (which types every argument at every call). Arguments must then have
-    exactly the example's types (array dtypes, dimensions, layouts; namedtuples of them): it does not
-    check them. Where numba's JIT is disabled, or its dispatcher lacks what this reads (another numba
-    version), the dispatcher itself: the same answers, with the type checks."""
-    if numba_config.DISABLE_JIT or not hasattr(dispatcher, "overloads"):  # (not numba's: the function itself)
-        return dispatcher
-    call_or_recompile(dispatcher, *example)  # (compiled, or loaded from numba's cache, once)
-    try:
-        return dispatcher.overloads[tuple(typeof(a) for a in example)].entry_point
-    except (AttributeError, KeyError, TypeError):
-        return dispatcher
 
 
 def kernel_arm(robot, frame_id: int) -> "KernelArm | str":

@@ -16,10 +16,10 @@ import pickle
 import sys
 import warnings
 
-from numba import njit
+from numba import config as numba_config, njit, typeof
 from numba.core.caching import IndexDataCacheFile
 
-__all__ = ["kernel_jit", "call_or_recompile", "discard_caches", "CacheDigestError"]
+__all__ = ["kernel_jit", "call_or_recompile", "direct_call", "discard_caches", "CacheDigestError"]
 
 _warned = []  # (one warning a process)
 _digest_warned = []  # (likewise)
@@ -123,3 +123,18 @@ def discard_caches() -> None:
                     value._cache.flush()
                 except OSError:
                     value._cache = NullCache()
+
+
+def direct_call(dispatcher, example: tuple):
+    """The numba function `dispatcher` compiled for the types of the `example` arguments, as a callable that
+    skips numba's type dispatch (which types every argument at every call). Arguments must then have
+    exactly the example's types (array dtypes, dimensions, layouts; namedtuples of them): it does not
+    check them. Where numba's JIT is disabled, or its dispatcher lacks what this reads (another numba
+    version), the dispatcher itself: the same answers, with the type checks."""
+    if numba_config.DISABLE_JIT or not hasattr(dispatcher, "overloads"):  # (not numba's: the function itself)
+        return dispatcher
+    call_or_recompile(dispatcher, *example)  # (compiled, or loaded from numba's cache, once)
+    try:
+        return dispatcher.overloads[tuple(typeof(a) for a in example)].entry_point
+    except (AttributeError, KeyError, TypeError):
+        return dispatcher

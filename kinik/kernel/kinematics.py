@@ -19,8 +19,8 @@ import math
 from .jit import kernel_jit
 
 
-__all__ = ["REVOLUTE", "PRISMATIC", "CONTINUOUS", "forward", "jacobian", "hessian", "integrate", "project",
-           "on_a_limit", "pushed_out"]
+__all__ = ["REVOLUTE", "PRISMATIC", "CONTINUOUS", "forward", "joint_poses", "jacobian", "hessian", "integrate",
+           "project", "on_a_limit", "pushed_out"]
 
 #: values of ``Arm.kind``
 REVOLUTE, PRISMATIC, CONTINUOUS = 0, 1, 2
@@ -102,6 +102,30 @@ def forward(arm, q, cs, zo, T):
     T[1, 3] += p13
     T[2, 3] += p23
     T[3, 3] = 1.0
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def joint_poses(arm, q, poses):
+    """poses[i] (3x4, row-major [R | o]) = the pose of the i-th joint on the path at q, in the world: the
+    product `forward` takes, kept after each joint (where the links' collision geometry hangs)."""
+    path, kind, iq, axis, placement = arm.path, arm.kind, arm.iq, arm.axis, arm.placement
+    P = _WORLD
+    for i in range(path.shape[0]):
+        k = path[i]
+        A = _joint_frame(P, placement, k)
+        if kind[k] == PRISMATIC:  # P = A [I, a x]
+            a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23 = A
+            x = q[iq[k]]
+            zx = a00 * axis[k, 0] + a01 * axis[k, 1] + a02 * axis[k, 2]
+            zy = a10 * axis[k, 0] + a11 * axis[k, 1] + a12 * axis[k, 2]
+            zz = a20 * axis[k, 0] + a21 * axis[k, 1] + a22 * axis[k, 2]
+            P = (a00, a01, a02, a03 + zx * x, a10, a11, a12, a13 + zy * x, a20, a21, a22, a23 + zz * x)
+        else:  # P = A [R, 0]
+            c, s = (q[iq[k]], q[iq[k] + 1]) if kind[k] == CONTINUOUS else (math.cos(q[iq[k]]), math.sin(q[iq[k]]))
+            P = _rotated(A, axis[k, 0], axis[k, 1], axis[k, 2], c, s)
+        for r in range(3):
+            for c4 in range(4):
+                poses[i, r, c4] = P[4 * r + c4]
 
 
 @kernel_jit(nogil=True, error_model="numpy", inline="always")

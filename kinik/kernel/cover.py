@@ -1,0 +1,92 @@
+"""Lower bounds on the distances of collision pairs, from sphere covers of the links, compiled.
+
+Each collision object of the arm is covered by a few spheres fixed to its joint (every point of the
+object inside one of them: `kinik.spheres` fits them); obstacles are exact primitives. The distance of a
+sphere (centre c, radius rho) to a primitive is exact, so the least of them over an object's spheres is a
+lower bound on the object's distance to the primitive, and the least over two objects' sphere pairs on
+their distance: a pair whose bound is at least the margin is clear, with no exact check.
+
+    Cover(center (s, 3) in the joint's frame, radius (s,), link (s,): the joint's position on the path, or
+          -1 fixed to the world, start (n + 1,): object a's spheres are start[a]:start[a + 1], or none)
+    Obstacles(kind (b,) one of SPHERE BOX HALFSPACE CAPSULE CYLINDER, inverse (b, 3, 4): the world in the
+              obstacle's frame, size (b, 4): radius | half sides | normal and offset | radius, half length)
+    bounds(arm, q, cover, obstacles, pairs, poses, centers, out)
+        out[p] = the bound on pair p = (a, b) (m): b < n an object of the arm, else obstacle b - n;
+        -inf where an object has no spheres (its pairs are always checked exactly)
+
+Units: m.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+from .jit import kernel_jit
+from .kinematics import joint_poses
+
+__all__ = ["Cover", "Obstacles", "SPHERE", "BOX", "HALFSPACE", "CAPSULE", "CYLINDER", "bounds", "sphere_distance"]
+
+Cover = namedtuple("Cover", "center radius link start")
+Obstacles = namedtuple("Obstacles", "kind inverse size")
+
+#: values of ``Obstacles.kind``
+SPHERE, BOX, HALFSPACE, CAPSULE, CYLINDER = 0, 1, 2, 3, 4
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def sphere_distance(obstacles, b, x, y, z, rho):
+    """The signed distance (m) of the sphere (centre (x, y, z), radius rho) to obstacle b: its distance from
+    the centre, less rho."""
+    kind, M, size = obstacles.kind[b], obstacles.inverse[b], obstacles.size[b]
+    if kind == HALFSPACE:  # the solid n . x <= offset: n . c - offset
+        return size[0] * x + size[1] * y + size[2] * z - size[3] - rho
+    # the centre in the obstacle's frame: p = M [c; 1]
+    px = M[0, 0] * x + M[0, 1] * y + M[0, 2] * z + M[0, 3]
+    py = M[1, 0] * x + M[1, 1] * y + M[1, 2] * z + M[1, 3]
+    pz = M[2, 0] * x + M[2, 1] * y + M[2, 2] * z + M[2, 3]
+    if kind == SPHERE:
+        return math.sqrt(px * px + py * py + pz * pz) - size[0] - rho
+    if kind == BOX:  # |max(|p| - h, 0)| + min(max_i(|p_i| - h_i), 0)
+        dx, dy, dz = abs(px) - size[0], abs(py) - size[1], abs(pz) - size[2]
+        ox, oy, oz = max(dx, 0.0), max(dy, 0.0), max(dz, 0.0)
+        return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(dx, max(dy, dz)), 0.0) - rho
+    if kind == CAPSULE:  # the distance to the segment z in [-l, l], less the radius
+        zc = min(max(pz, -size[1]), size[1])
+        return math.sqrt(px * px + py * py + (pz - zc) * (pz - zc)) - size[0] - rho
+    # CYLINDER: radial and axial excesses dr = sqrt(px^2 + py^2) - r, dz = |pz| - l
+    dr, dz = math.sqrt(px * px + py * py) - size[0], abs(pz) - size[1]
+    orr, oz = max(dr, 0.0), max(dz, 0.0)
+    return math.sqrt(orr * orr + oz * oz) + min(max(dr, dz), 0.0) - rho
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def bounds(arm, q, cover, obstacles, pairs, poses, centers, out):
+    """out[p] = a lower bound on the signed distance of pair p at q (m); see the module's docstring.
+    poses (n_path, 3, 4) and centers (s, 3): scratch."""
+    joint_poses(arm, q, poses)
+    center, radius, link, start = cover.center, cover.radius, cover.link, cover.start
+    for s in range(radius.shape[0]):  # c_world = R c + o of the sphere's joint
+        j = link[s]
+        cx, cy, cz = center[s, 0], center[s, 1], center[s, 2]
+        if j < 0:
+            centers[s, 0], centers[s, 1], centers[s, 2] = cx, cy, cz
+        else:
+            for r in range(3):
+                centers[s, r] = poses[j, r, 0] * cx + poses[j, r, 1] * cy + poses[j, r, 2] * cz + poses[j, r, 3]
+    n = start.shape[0] - 1
+    for p in range(pairs.shape[0]):
+        a, b = pairs[p, 0], pairs[p, 1]
+        if start[a] == start[a + 1] or (b < n and start[b] == start[b + 1]):
+            out[p] = -math.inf  # (an object without a cover: checked exactly)
+            continue
+        best = math.inf
+        for s in range(start[a], start[a + 1]):
+            x, y, z = centers[s, 0], centers[s, 1], centers[s, 2]
+            if b < n:  # two spheres: |c_s - c_t| - rho_s - rho_t
+                for t in range(start[b], start[b + 1]):
+                    dx, dy, dz = x - centers[t, 0], y - centers[t, 1], z - centers[t, 2]
+                    best = min(best, math.sqrt(dx * dx + dy * dy + dz * dz) - radius[s] - radius[t])
+            else:
+                best = min(best, sphere_distance(obstacles, b - n, x, y, z, radius[s]))
+        out[p] = best
