@@ -47,7 +47,7 @@ __all__ = ["CollisionPairs", "Distance", "CollisionModel", "collision_model", "s
 #: random configurations over which a pair must collide at every one to be dropped as always touching
 ALWAYS_SAMPLES = 2000
 
-#: collision models (robot x scene) kept per robot, the least recently used dropped first
+#: collision models (robot x scene) kept per robot, the first built dropped first
 MAX_MODELS = 16
 
 
@@ -248,10 +248,9 @@ class CollisionModel:
         poses, centres, bound = state.scratch
         if type(q) is not np.ndarray or q.dtype != np.float64 or not q.flags.c_contiguous:
             q = np.ascontiguousarray(q, dtype=np.float64)  # (the types the direct call was made for)
-        call(arm, q, cover, obstacles, pairs, poses, centres, bound)
-        maybe = np.flatnonzero(bound < margin)  # (a bound at or over the margin: that pair is clear)
-        if len(maybe) == 0:
-            return False
+        if call(arm, q, cover, obstacles, pairs, margin, poses, centres, bound) == 0:
+            return False  # (every bound at or over the margin: every pair is clear)
+        maybe = np.flatnonzero(bound < margin)
         pin.updateGeometryPlacements(self.robot.model, data, self.geometry, gdata, q)
         for k in maybe.tolist():
             if pin.computeCollision(self.geometry, gdata, k):
@@ -265,7 +264,7 @@ class CollisionModel:
             return None
         arm, cover, obstacles, pairs, _ = self._cover
         out = np.empty(len(pairs))
-        call_or_recompile(bounds, arm, np.ascontiguousarray(q, dtype=float), cover, obstacles, pairs,
+        call_or_recompile(bounds, arm, np.ascontiguousarray(q, dtype=float), cover, obstacles, pairs, 0.0,
                           np.empty((max(len(arm.path), 1), 3, 4)), np.empty((len(cover.radius), 3)), out)
         return out
 
@@ -308,18 +307,24 @@ def _cover(robot: "Robot", geometry: pin.GeometryModel, n_robot: int, scene: Sce
         return None
     cover = robot_cover(robot.model, geometry, chain.path, n_robot)
     arm, obstacles, pairs = chain.arm(), scene_obstacles(scene), np.array(pairs, dtype=np.int64).reshape(-1, 2)
-    example = (arm, robot.neutral(), cover, obstacles, pairs, np.empty((max(len(arm.path), 1), 3, 4)),
+    example = (arm, robot.neutral(), cover, obstacles, pairs, 0.0, np.empty((max(len(arm.path), 1), 3, 4)),
                np.empty((len(cover.radius), 3)), np.empty(len(pairs)))
     return arm, cover, obstacles, pairs, direct_call(bounds, example)  # (no type dispatch at each call)
 
 
 def collision_model(robot: "Robot", scene: Scene | None, self_collision: bool) -> CollisionModel:
-    """The `CollisionModel` of robot x scene, built once (per robot, an LRU of MAX_MODELS scenes)."""
-    if scene is not None and not isinstance(scene, Scene):
+    """The `CollisionModel` of robot x scene, built once (per robot, the MAX_MODELS last built kept)."""
+    if scene is not None and type(scene) is not Scene and not isinstance(scene, Scene):
         raise InvalidInputError(f"scene must be a kinik.Scene (kinik.Scene([kinik.Box(...), ...])), got "
                                 f"{type(scene).__name__}")
-    models = robot.cached(("collision", "models"), _Models)
-    return models.get(robot, scene, bool(self_collision))
+    try:
+        models = robot._cache[_MODELS]  # (the usual case: built)
+    except KeyError:
+        models = robot.cached(_MODELS, _Models)
+    return models.get(robot, scene, self_collision is True or bool(self_collision))
+
+
+_MODELS = ("collision", "models")
 
 
 class _Models:
@@ -328,9 +333,23 @@ class _Models:
     def __init__(self):
         self._lock = threading.Lock()
         self._models: OrderedDict = OrderedDict()
+        self._seen: dict = {}  # (id(scene), self_collision) -> (scene, model): the same scene object again
 
     def get(self, robot: "Robot", scene: Scene | None, self_collision: bool) -> CollisionModel:
+        seen = self._seen.get((id(scene), self_collision))  # (a hit needs no lock: a dict read is atomic)
+        if seen is not None and seen[0] is scene:  # (it holds the scene: its id is not reused meanwhile)
+            return seen[1]
         key = (scene, self_collision)
+        model = self._models.get(key)  # (an equal scene)
+        if model is None:
+            model = self._build(robot, key)
+        if len(self._seen) >= MAX_MODELS:
+            self._seen.clear()
+        self._seen[(id(scene), self_collision)] = (scene, model)
+        return model
+
+    def _build(self, robot: "Robot", key: tuple) -> CollisionModel:
+        scene, self_collision = key
         with self._lock:
             model = self._models.get(key)
             if model is None:
@@ -338,6 +357,4 @@ class _Models:
                 self._models[key] = model
                 while len(self._models) > MAX_MODELS:
                     self._models.popitem(last=False)
-            else:
-                self._models.move_to_end(key)
             return model

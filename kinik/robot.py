@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from .checks import check_margin, holds_bool, refuse_bool
+from .collision import collision_model, self_collision_pairs
 from .errors import InvalidInputError, LockError, UnknownNameError
 from .kernel.chain import sample_range
 from .kernel.rules import UNIT_TOL
@@ -451,14 +452,10 @@ class Robot:
 
     def collision_pairs(self):
         """The self-collision pairs checked, and those dropped with the reason (`kinik.collision.CollisionPairs`)."""
-        from .collision import self_collision_pairs
-
         return self_collision_pairs(self)
 
     def _collision_model(self, scene, self_collision):
-        from .collision import collision_model  # (collision is built on Robot; loaded when first asked for)
-
-        if not isinstance(self_collision, (bool, np.bool_)):
+        if self_collision is not True and self_collision is not False and not isinstance(self_collision, np.bool_):
             raise InvalidInputError(f"self_collision must be True or False, got {self_collision!r}")
         if scene is None and not self_collision:
             raise InvalidInputError("nothing to check: give a scene (kinik.Scene([...])) or self_collision=True")

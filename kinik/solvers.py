@@ -330,16 +330,15 @@ def _solve_clear(robot: Robot, target, q0, scene, self_collision, margin, *, res
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
     model = robot._collision_model(scene, self_collision)  # (checks scene and self_collision)
     margin = check_margin(margin)
+    first = solve(robot, target, q0, restarts=restarts, timeout=timeout, rng=rng, **options)
+    if first.success and not model.in_collision(first.q, margin):
+        return first  # (the usual case: the plain solve's answer is clear)
     tol, max_iter, restarts, timeout = solve_options(options["method"], METHODS, options["tol"], options["max_iter"],
                                                      restarts, timeout, rng)
     options.update(tol=tol, max_iter=max_iter)
     deadline = None if timeout is None else start_time + timeout
-    rng_stream = rng  # (one stream over every start, as a plain solve's restarts draw)
-    first = solve(robot, target, q0, restarts=restarts, timeout=timeout, rng=rng_stream, **options)
     setup, starts, total = first.setup_time, first.starts, first.iterations_total
     best = first
-    if first.success and not model.in_collision(first.q, margin):
-        return first
     more = _more_starts(robot, target, options, starts, rng)
     while starts <= restarts and (deadline is None or time.perf_counter() < deadline):
         q_start = next(more)

@@ -2,8 +2,8 @@
 
 A cover is conservative: every point of the object lies inside one of its spheres. A sphere, box,
 cylinder or capsule is cut along its longest axis into pieces, each inside the sphere around it; a mesh
-is cut along its principal axis into slices of triangles, each slice's sphere holding every vertex of
-its triangles (so the triangles: a sphere is convex); any other shape gets the sphere around its
+has its triangles grouped (k-means on their centroids), each group's sphere holding every vertex of its
+triangles (so the triangles: a sphere is convex); any other shape gets the sphere around its
 bounding box. The covers feed `kinik.kernel.cover.bounds`: lower bounds on each pair's distance, so that
 coal's exact check runs only on the pairs that may be closer than the margin.
 """
@@ -19,10 +19,14 @@ import pinocchio as pin
 from .kernel import cover as kc
 from .scene import Box, Capsule, Cylinder, HalfSpace, Mesh, Scene, Sphere
 
-__all__ = ["object_spheres", "robot_cover", "scene_obstacles", "MAX_PIECES"]
+__all__ = ["object_spheres", "robot_cover", "scene_obstacles", "MAX_PIECES", "MESH_SPHERES"]
 
-#: the most spheres per collision object
+#: the most spheres per collision object cut along an axis (a box, a cylinder, a capsule)
 MAX_PIECES = 6
+
+#: the most spheres per mesh (its triangles in as many groups), and the length of mesh one sphere spans (m)
+MESH_SPHERES = 16
+SPHERE_SPAN = 0.04
 
 
 def _pieces(length: float, width: float) -> int:
@@ -66,48 +70,84 @@ def object_spheres(geometry: coal.CollisionGeometry) -> tuple[np.ndarray, np.nda
     return ((lo + hi) / 2)[None], np.array([np.linalg.norm(hi - lo) / 2])
 
 
+def _split(tris: np.ndarray, longest: float) -> np.ndarray:
+    """The triangles (m, 3, 3) cut at the middle of their longest edge until no edge is longer than `longest`
+    (m): the same surface, in pieces small enough for spheres to hug it."""
+    while True:
+        edges = np.linalg.norm(tris - np.roll(tris, -1, axis=1), axis=2)  # edge i: vertex i to vertex i + 1
+        long = edges.max(axis=1) > longest
+        if not long.any():
+            return tris
+        t, e = tris[long], edges[long].argmax(axis=1)
+        rows = np.arange(len(t))
+        a, b, c = t[rows, e], t[rows, (e + 1) % 3], t[rows, (e + 2) % 3]
+        m = (a + b) / 2
+        tris = np.concatenate([tris[~long], np.stack([a, m, c], axis=1), np.stack([m, b, c], axis=1)])
+
+
 def _mesh_spheres(vertices: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Slices of the triangles along the vertices' principal axis (by each triangle's centroid), a sphere
-    around each slice's vertices: centre the middle of their bounding box, radius the farthest of them."""
-    mean = vertices.mean(axis=0)
-    _, _, vt = np.linalg.svd(vertices - mean, full_matrices=False)
-    s = (vertices - mean) @ vt[0]
-    widths = np.ptp((vertices - mean) @ vt[1:].T, axis=0)
-    n = _pieces(float(np.ptp(s)), float(widths.max()))
-    t = s[triangles].mean(axis=1)  # each triangle's centroid along the axis
-    edges = np.linspace(s.min(), s.max(), n + 1)
-    slot = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, n - 1)
-    centres, radii = [], []
-    for k in range(n):
-        used = np.unique(triangles[slot == k])
-        if len(used) == 0:
+    """The triangles cut small (`_split`), grouped by their centroids (k-means, started from farthest
+    points: the same answer every time), a sphere around each group's vertices: centre the middle of their
+    bounding box, radius the farthest of them (so it holds the group's triangles: a sphere is convex)."""
+    extent = float(np.ptp(vertices, axis=0).max())
+    k = int(min(MESH_SPHERES, max(1, math.ceil(extent / SPHERE_SPAN))))
+    tris = _split(vertices[triangles], max(extent / (4 * k), 1e-4))
+    t = tris.mean(axis=1)  # the centroids
+    k = min(k, len(t))
+    seeds = [0]
+    for _ in range(1, k):  # farthest-point start
+        d = np.min(np.linalg.norm(t[:, None] - t[seeds][None], axis=2), axis=1)
+        seeds.append(int(np.argmax(d)))
+    centres = t[seeds]
+    for _ in range(30):
+        group = np.argmin(np.linalg.norm(t[:, None] - centres[None], axis=2), axis=1)
+        moved = np.array([t[group == j].mean(axis=0) if (group == j).any() else centres[j] for j in range(k)])
+        if np.allclose(moved, centres, atol=1e-9):
+            break
+        centres = moved
+    group = np.argmin(np.linalg.norm(t[:, None] - centres[None], axis=2), axis=1)
+    out_c, out_r = [], []
+    for j in range(k):
+        v = tris[group == j].reshape(-1, 3)
+        if len(v) == 0:
             continue
-        v = vertices[used]
         c = (v.min(axis=0) + v.max(axis=0)) / 2
-        centres.append(c)
-        radii.append(float(np.linalg.norm(v - c, axis=1).max()) * (1 + 1e-12) + 1e-12)
-    return np.array(centres), np.array(radii)
+        out_c.append(c)
+        out_r.append(float(np.linalg.norm(v - c, axis=1).max()) * (1 + 1e-12) + 1e-12)
+    return np.array(out_c), np.array(out_r)
 
 
 def robot_cover(model: pin.Model, geometry: pin.GeometryModel, path: np.ndarray, count: int) -> kc.Cover:
     """The kernel's Cover of the first `count` objects of `geometry` (the robot's), each in its joint's frame;
     `path`: the kernel chain's joints (joint id - 1) that the spheres' joints are found on. An object on
-    a joint off the path gets no spheres (its pairs are checked exactly)."""
+    a joint off the path gets no spheres (its pairs are checked exactly). The spheres around each object
+    come after all the covers' (`Cover.around`)."""
     position = {int(k) + 1: i for i, k in enumerate(path)}
-    centres, radii, links, start = [], [], [], [0]
+    centres, radii, links, start, outer = [], [], [], [0], []
     for g in list(geometry.geometryObjects)[:count]:
         joint = g.parentJoint
-        if joint == 0 or joint in position:
-            c, r = object_spheres(g.geometry)
-            M = g.placement  # the object in its joint's frame
-            centres.append(c @ M.rotation.T + M.translation)
-            radii.append(r)
-            links.append(np.full(len(r), -1 if joint == 0 else position[joint], dtype=np.int64))
-        start.append(start[-1] + (len(radii[-1]) if joint == 0 or joint in position else 0))
-    cat = (lambda parts, shape, dtype: np.ascontiguousarray(np.concatenate(parts), dtype=dtype) if parts
-           else np.zeros(shape, dtype=dtype))
-    return kc.Cover(cat(centres, (0, 3), np.float64), cat(radii, (0,), np.float64), cat(links, (0,), np.int64),
-                    np.array(start, dtype=np.int64))
+        if joint != 0 and joint not in position:
+            start.append(start[-1])
+            outer.append((np.zeros(3), 0.0, -1))
+            continue
+        c, r = object_spheres(g.geometry)
+        M = g.placement  # the object in its joint's frame
+        c = c @ M.rotation.T + M.translation
+        link = -1 if joint == 0 else position[joint]
+        centres.append(c)
+        radii.append(r)
+        links.append(np.full(len(r), link, dtype=np.int64))
+        start.append(start[-1] + len(r))
+        mid = (np.min(c - r[:, None], axis=0) + np.max(c + r[:, None], axis=0)) / 2  # (of the spheres' box)
+        outer.append((mid, float(np.max(np.linalg.norm(c - mid, axis=1) + r)) * (1 + 1e-12), link))
+    around = np.arange(start[-1], start[-1] + len(outer), dtype=np.int64)
+    centres.append(np.array([o[0] for o in outer]).reshape(-1, 3))
+    radii.append(np.array([o[1] for o in outer]))
+    links.append(np.array([o[2] for o in outer], dtype=np.int64))
+    return kc.Cover(np.ascontiguousarray(np.concatenate(centres), dtype=np.float64),
+                    np.ascontiguousarray(np.concatenate(radii), dtype=np.float64),
+                    np.ascontiguousarray(np.concatenate(links), dtype=np.int64), np.array(start, dtype=np.int64),
+                    around)
 
 
 def scene_obstacles(scene: Scene | None) -> kc.Obstacles:

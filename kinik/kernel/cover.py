@@ -7,10 +7,11 @@ lower bound on the object's distance to the primitive, and the least over two ob
 their distance: a pair whose bound is at least the margin is clear, with no exact check.
 
     Cover(center (s, 3) in the joint's frame, radius (s,), link (s,): the joint's position on the path, or
-          -1 fixed to the world, start (n + 1,): object a's spheres are start[a]:start[a + 1], or none)
+          -1 fixed to the world, start (n + 1,): object a's spheres are start[a]:start[a + 1], or none;
+          around (n,): the index of a sphere holding all of object a's, first in each pair's test)
     Obstacles(kind (b,) one of SPHERE BOX HALFSPACE CAPSULE CYLINDER, inverse (b, 3, 4): the world in the
               obstacle's frame, size (b, 4): radius | half sides | normal and offset | radius, half length)
-    bounds(arm, q, cover, obstacles, pairs, poses, centers, out)
+    bounds(arm, q, cover, obstacles, pairs, margin, poses, centers, out) -> how many bounds are under margin
         out[p] = the bound on pair p = (a, b) (m): b < n an object of the arm, else obstacle b - n;
         -inf where an object has no spheres (its pairs are always checked exactly)
 
@@ -27,7 +28,7 @@ from .kinematics import joint_poses
 
 __all__ = ["Cover", "Obstacles", "SPHERE", "BOX", "HALFSPACE", "CAPSULE", "CYLINDER", "bounds", "sphere_distance"]
 
-Cover = namedtuple("Cover", "center radius link start")
+Cover = namedtuple("Cover", "center radius link start around")
 Obstacles = namedtuple("Obstacles", "kind inverse size")
 
 #: values of ``Obstacles.kind``
@@ -61,11 +62,12 @@ def sphere_distance(obstacles, b, x, y, z, rho):
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def bounds(arm, q, cover, obstacles, pairs, poses, centers, out):
-    """out[p] = a lower bound on the signed distance of pair p at q (m); see the module's docstring.
-    poses (n_path, 3, 4) and centers (s, 3): scratch."""
+def bounds(arm, q, cover, obstacles, pairs, margin, poses, centers, out):
+    """out[p] = a lower bound on the signed distance of pair p at q (m), see the module's docstring; returns
+    how many are under `margin` (m): the pairs that may be in collision. poses (n_path, 3, 4), centers
+    (s, 3): scratch."""
     joint_poses(arm, q, poses)
-    center, radius, link, start = cover.center, cover.radius, cover.link, cover.start
+    center, radius, link, start, around = cover.center, cover.radius, cover.link, cover.start, cover.around
     for s in range(radius.shape[0]):  # c_world = R c + o of the sphere's joint
         j = link[s]
         cx, cy, cz = center[s, 0], center[s, 1], center[s, 2]
@@ -75,10 +77,23 @@ def bounds(arm, q, cover, obstacles, pairs, poses, centers, out):
             for r in range(3):
                 centers[s, r] = poses[j, r, 0] * cx + poses[j, r, 1] * cy + poses[j, r, 2] * cz + poses[j, r, 3]
     n = start.shape[0] - 1
+    under = 0
     for p in range(pairs.shape[0]):
         a, b = pairs[p, 0], pairs[p, 1]
         if start[a] == start[a + 1] or (b < n and start[b] == start[b + 1]):
             out[p] = -math.inf  # (an object without a cover: checked exactly)
+            under += 1
+            continue
+        # first the spheres around each object: a pair clear by as much as the margin needs no more
+        o = around[a]
+        if b < n:
+            t = around[b]
+            dx, dy, dz = centers[o, 0] - centers[t, 0], centers[o, 1] - centers[t, 1], centers[o, 2] - centers[t, 2]
+            best = math.sqrt(dx * dx + dy * dy + dz * dz) - radius[o] - radius[t]
+        else:
+            best = sphere_distance(obstacles, b - n, centers[o, 0], centers[o, 1], centers[o, 2], radius[o])
+        if best >= margin:
+            out[p] = best
             continue
         best = math.inf
         for s in range(start[a], start[a + 1]):
@@ -90,3 +105,5 @@ def bounds(arm, q, cover, obstacles, pairs, poses, centers, out):
             else:
                 best = min(best, sphere_distance(obstacles, b - n, x, y, z, radius[s]))
         out[p] = best
+        under += best < margin
+    return under
