@@ -2,7 +2,7 @@
 
     kinik paper [--plane | --free] [--broken joint_3=0.4] [--out DIR] [--json] [--force]
     kinik urdf robots/kinova_j2n6s300.toml -o out.urdf [--force]
-    kinik view ROBOT [--paper] [--broken ...] [--plane] [--html FILE] [--force]
+    kinik view ROBOT [--paper] [--broken ...] [--plane] [--scene FILE.urdf] [--html FILE] [--force]
     kinik reach ROBOT [--resolution 0.05] [--orientations K] [--out DIR] [--workers N] [--scheduler ADDRESS] [--force]
     kinik solve ROBOT --targets FILE --out FILE.npz [--workers N] [--scheduler ADDRESS] [--force]
     kinik robots
@@ -294,8 +294,10 @@ def view_command(
     html: str | None = None,
     dt: float = 0.05,
     force: bool = False,
+    scene: str | os.PathLike | None = None,
 ) -> int:
-    """`kinik view ROBOT [--paper] [--broken J=V ...] [--plane] [--html FILE] [--force]`; returns the exit code.
+    """`kinik view ROBOT [--paper] [--broken J=V ...] [--plane] [--scene FILE.urdf] [--html FILE] [--force]`;
+    returns the exit code.
 
     robot: a built-in or example-robot-data name, or a URDF / DH .toml path.
     paper: play the papers' experiment (kinova_j2n6s300 only): the target, the
@@ -303,6 +305,9 @@ def view_command(
     broken: {joint name: angle (rad)} joints to lock (the reduced robot is shown;
         with paper, the solvers run with these joints locked).
     plane: with paper, solve with the plane constraint y = start's y, and draw it.
+    scene: a work cell described as a URDF (`kinik.Scene.from_urdf`): its obstacles are drawn, and the
+        links in collision with them at the configuration shown (the neutral one, or the paper's start)
+        in red; the pairs are printed.
     html: write this self-contained HTML file instead of serving (no server left running);
         an existing file only with force.
     dt: seconds per frame of the playback.
@@ -323,6 +328,13 @@ def view_command(
                                       "overwrite it")
         full = load(robot)
         shown = full.lock(dict(broken)) if broken else full
+        if scene is not None:
+            from .scene import Scene
+
+            where, scene = scene, Scene.from_urdf(scene)
+            if not len(scene):
+                raise InvalidInputError(f"--scene {str(where)!r} has no <collision> element: a work cell's obstacles "
+                                        "are its links' <collision> elements")
         if plane and not paper:
             raise InvalidInputError("--plane is part of the paper experiment: use it with --paper")
         if paper and full.name != "kinova_j2n6s300":
@@ -342,10 +354,16 @@ def view_command(
                 for i, run in enumerate(runs):
                     blue = PATH_BLUES[i % len(PATH_BLUES)]
                     print(f"  {run.method:<22} {run.result.iterations:>3} iterations  (blue #{blue:06x})")
-                viewer.show(q_path[0])
+                q_shown = q_path[0]
             else:
-                q_path = None
-                viewer.show(shown.neutral())
+                q_path, q_shown = None, shown.neutral()
+            if scene is not None:
+                viewer.show_scene(scene)
+                viewer.show(q_shown, scene=scene)
+                touching = ", ".join(f"{a}-{b}" for a, b in viewer.collisions) or "none"
+                print(f"kinik view: {len(scene)} obstacle{'s' * (len(scene) != 1)}; in collision (red): {touching}")
+            else:
+                viewer.show(q_shown)
             if html is not None:
                 t0 = time.perf_counter()
                 out = viewer.save_html(html, q_path=q_path, dt=dt)
@@ -366,7 +384,7 @@ def view_command(
 
 def _cmd_view(args) -> int:
     return view_command(args.robot, paper=args.paper, broken=dict(args.broken or []) or None, plane=args.plane,
-                        html=args.html, dt=args.dt, force=args.force)
+                        html=args.html, dt=args.dt, force=args.force, scene=args.scene)
 
 
 def _cmd_reach(args) -> int:
@@ -496,6 +514,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--paper", action="store_true", help="play the papers' experiment")
     p.add_argument("--broken", type=_joint_value, action="append", metavar="JOINT=ANGLE")
     p.add_argument("--plane", action="store_true", help="with --paper: the runs on the plane y = c")
+    p.add_argument("--scene", metavar="FILE.urdf",
+                   help="a work cell (its <collision> elements) to draw; links touching it are red")
     p.add_argument("--html", help="write a self-contained HTML file instead of serving")
     p.add_argument("--dt", type=float, default=0.05, help="seconds per frame")
     p.add_argument("--force", **force)

@@ -5,6 +5,8 @@
         viewer.show(q)
         viewer.show_target(target)            # a sphere for a position, a triad for a pose
         viewer.show_path(points, color="green")
+        viewer.show_scene(scene)              # the obstacles of a kinik.Scene, translucent
+        viewer.show(q, scene=scene)           # the links that touch an obstacle in red
         viewer.play(q_path, dt=0.05)          # iterates of a solver, or a trajectory
         viewer.save_html("run.html")          # plays the last played path, offline
         html = viewer.static_html()           # the same page, as a string
@@ -55,8 +57,10 @@ import numpy as np
 import pinocchio as pin
 
 from ._compat import keyword_only
+from .checks import check_margin
 from .errors import InvalidInputError, KinikError, UnknownNameError
 from .robot import Robot
+from .scene import Scene
 
 __all__ = ["Viewer", "ViewerError", "frame_camera", "paper_scene", "save_reachability_html", "COLORS", "HOST"]
 
@@ -89,6 +93,13 @@ _FILL = 0.9
 _VIEW_FROM = np.array([1.1, -0.9, 0.5])
 #: at most this many configurations of a played path are used to frame the camera
 _FRAME_SAMPLES = 40
+
+#: the colour of a link in collision (`show(q, scene=...)`)
+_COLLISION_COLOR = COLORS["red"]
+#: a HalfSpace is drawn as a slab this wide (m, square, centred under the base) and this thick (m)
+_HALFSPACE_SIZE, _HALFSPACE_THICKNESS = 4.0, 0.01
+#: top-level scene paths the viewer draws in itself (a scene of obstacles cannot be named so)
+_RESERVED = ("robot", "markers", "paths")
 
 
 class ViewerError(KinikError, RuntimeError):
@@ -547,7 +558,8 @@ class Viewer:
 
     The scene is recorded as well as sent, so that `save_html` can rebuild it on
     a fresh server. Scene paths: the robot under "robot/visuals/<geometry name>",
-    markers under "markers/<name>", polylines under "paths/<name>".
+    markers under "markers/<name>", polylines under "paths/<name>", obstacles
+    (`show_scene`) under "<scene name>/<obstacle name>" (default "scene/...").
 
     The camera frames what is drawn (`frame_camera`): the robot where it stands
     (and along the last played path), its markers and its paths, re-framed as they
@@ -594,6 +606,10 @@ class Viewer:
         self._fixed_camera: tuple[np.ndarray, np.ndarray] | None = None  # set_camera's (position, target)
         self._view_from = _VIEW_FROM  # the default camera's direction, from the scene towards it
         self._extents: dict[str, np.ndarray] = {}  # scene path of a marker or path -> its points (m), for framing
+        self._scenes: dict[str, Scene] = {}  # name -> the kinik.Scene show_scene drew under it
+        self._links = self._visual_links()  # the link of each visual geometry, as Robot.collisions names it
+        self._red: frozenset[str] = frozenset()  # names of the visual geometries drawn red (in collision)
+        self._collisions: list[tuple[str, str]] = []  # the pairs the last show() found in collision
         self.q = robot.neutral()  # the configuration shown now
         self._last_played: tuple[np.ndarray, float] | None = None
         self._server: _Server | None = None
@@ -653,6 +669,9 @@ class Viewer:
         viz = self._MeshcatVisualizer(self.robot.model, None, self._visual_model)
         self._call(viz.initViewer, viewer=vis)
         self._call(viz.loadViewerModel, rootNodeName="robot")
+        for g in self._visual_model.geometryObjects:  # the links in collision at self.q, red
+            if g.name in self._red:
+                self._paint(viz, g, red=True)
         self._call(viz.display, self.q)
         self._send_camera(vis, self._camera())
         return vis, viz
@@ -684,8 +703,8 @@ class Viewer:
         self._call(node.set_transform, np.eye(4) if transform is None else transform)
 
     def delete(self, name: str) -> None:
-        """Remove a marker or path (by the name show_target / show_path returned), or a whole group
-        ("markers", "paths")."""
+        """Remove a marker or path (by the name show_target / show_path returned), a scene of obstacles
+        (by the name show_scene returned), or a whole group ("markers", "paths")."""
         self._require_open()
         if not isinstance(name, str):
             raise InvalidInputError(f"name must be a str (a marker's or path's name), got {name!r}")
@@ -694,14 +713,15 @@ class Viewer:
             raise UnknownNameError("scene node", name, names)
         self._reframe()
 
-    def _remove(self, name: str) -> bool:
+    def _remove(self, name: str, exact: bool = False) -> bool:
         """Delete a node and everything under it from the scene (and its points from the framing);
-        False if there was nothing of that name."""
+        False if there was nothing of that name. A bare name is looked for among the markers and
+        the paths first, unless `exact` (a scene of obstacles: the path as it is)."""
         def under(prefix: str) -> list[str]:
             return [p for p in self._scene if p == prefix or p.startswith(prefix + "/")]
 
         prefix = name.strip("/")
-        if not prefix.startswith(("markers", "paths")):
+        if not exact and not prefix.startswith(("markers", "paths")):
             prefix = next((p for p in ("markers/" + prefix, "paths/" + prefix) if under(p)), prefix)
         gone = under(prefix)
         if not gone:
@@ -710,16 +730,89 @@ class Viewer:
             del self._scene[p]
         for p in [p for p in self._extents if p == prefix or p.startswith(prefix + "/")]:
             del self._extents[p]
+        for n in [n for n in self._scenes if prefix == n or prefix.startswith(n + "/")]:
+            del self._scenes[n]  # (no longer drawn whole: show(q, scene=...) draws it again)
         if self._vis is not None:
             self._call(self._vis[prefix].delete)
         return True
 
-    def show(self, q: Sequence[float] | np.ndarray) -> None:
-        """Place the robot at configuration q (size robot.nq; rad / m)."""
+    def show(self, q: Sequence[float] | np.ndarray, *, scene: Scene | None = None, self_collision: bool = False,
+             margin: float = 0.0) -> None:
+        """Place the robot at configuration q (size robot.nq; rad / m).
+
+        With a `kinik.Scene` and/or self_collision=True, the links in collision at q (closer than
+        `margin`, m: `Robot.collisions`) are drawn red and the others in their own colours; `collisions`
+        lists the pairs found. A scene that is not drawn yet is drawn first (`show_scene(scene)`).
+        Without either, the robot is drawn in its own colours (a link red before is restored).
+        """
         self._require_open()
-        self.q = self.robot.check_q(q).copy()
+        q = self.robot.check_q(q).copy()
+        if scene is not None and not isinstance(scene, Scene):
+            raise InvalidInputError(f"scene must be a kinik.Scene (kinik.Scene([kinik.Box(...), ...])) or None, "
+                                    f"got {type(scene).__name__}")
+        if not isinstance(self_collision, (bool, np.bool_)):
+            raise InvalidInputError(f"self_collision must be True or False, got {self_collision!r}")
+        margin = check_margin(margin)
+        # the link of each pair, and both links of a self-collision pair (asked apart: an obstacle's
+        # name may be a link's)
+        obstacle_pairs = [] if scene is None else self.robot.collisions(q, scene, self_collision=False, margin=margin)
+        self_pairs = self.robot.collisions(q, None, self_collision=True, margin=margin) if self_collision else []
+        links = {a for a, _ in obstacle_pairs} | {link for pair in self_pairs for link in pair}
+        red = frozenset(g.name for g, link in zip(self._visual_model.geometryObjects, self._links) if link in links)
+        if scene is not None and scene not in self._scenes.values():
+            self.show_scene(scene)
+        self.q = q
+        self._collisions = list(dict.fromkeys(obstacle_pairs + self_pairs))  # (a pair once, if two of its bodies touch)
         if self._viz is not None:
             self._call(self._viz.display, self.q)
+        self._repaint(red)
+
+    @property
+    def collisions(self) -> list[tuple[str, str]]:
+        """The pairs (link, link or obstacle) in collision that the last `show` found (with a scene or
+        self_collision=True; else [])."""
+        return list(self._collisions)
+
+    def _visual_links(self) -> list[str]:
+        """The link (frame name, as `Robot.collisions` names it) of each visual geometry."""
+        model = self.robot.model
+        links = []
+        for g in self._visual_model.geometryObjects:
+            if g.parentFrame < model.nframes:
+                links.append(model.frames[g.parentFrame].name)
+            else:  # (the stick figure's geometries name only their joint: the first frame on that joint)
+                links.append(next((f.name for f in model.frames if f.parentJoint == g.parentJoint
+                                   and f.type == pin.FrameType.BODY), model.names[g.parentJoint]))
+        return links
+
+    def _repaint(self, red: frozenset[str]) -> None:
+        """Draw the visual geometries named in `red` red, and those red before in their own colours again."""
+        changed = red ^ self._red
+        self._red = red
+        if self._viz is not None and changed:
+            for g in self._visual_model.geometryObjects:
+                if g.name in changed:
+                    self._paint(self._viz, g, red=g.name in red)
+
+    def _paint(self, viz, g: pin.GeometryObject, red: bool) -> None:
+        """Set one visual geometry's object again: red, or as Pinocchio draws it (its own colours).
+
+        The node's transform (the link's placement, set by `display` and animated in an export) is kept:
+        only its object is replaced. Pinocchio sends a .dae mesh with the file's own materials, which
+        meshcat keeps whatever material comes with it; a red one is sent as meshcat's plain mesh geometry."""
+        if not red:
+            self._call(viz.loadViewerGeometryObject, g, pin.GeometryType.VISUAL)
+            return
+        import coal
+
+        g_ = self._mc.geometry
+        if not isinstance(g.geometry, coal.ShapeBase) and g.meshPath.lower().endswith(".dae"):
+            node = viz.viewer[viz.getViewerNodeName(g, pin.GeometryType.VISUAL)]
+            self._call(node.set_object, g_.Mesh(g_.DaeMeshGeometry.from_file(g.meshPath),
+                                                g_.MeshPhongMaterial(color=_COLLISION_COLOR)))
+        else:
+            rgba = [((_COLLISION_COLOR >> shift) & 255) / 255 for shift in (16, 8, 0)] + [1.0]
+            self._call(viz.loadViewerGeometryObject, g, pin.GeometryType.VISUAL, rgba)
 
     @keyword_only("name", "color", "size")
     def show_target(
@@ -847,6 +940,104 @@ class Viewer:
         self._extents[path] = c[None, :]  # a plane is framed by its centre only: it is the backdrop
         self._reframe()
         return name
+
+    def show_scene(
+        self,
+        scene: Scene,
+        *,
+        name: str = "scene",
+        color: int | str | Sequence[float] = "gray",
+        opacity: float = 0.5,
+    ) -> str:
+        """Draw every obstacle of a `kinik.Scene` (robot base frame, m), each under "name/<obstacle name>".
+
+        A box, sphere or cylinder is drawn as itself, a capsule as a cylinder and two spheres, a
+        HalfSpace as a 4 m x 4 m slab 1 cm thick whose top face lies on its plane (centred where the
+        plane is nearest the base), a Mesh from its file (STL, OBJ, DAE; other formats from the
+        triangles coal read). color, opacity: of every obstacle (translucent by default, so that the
+        robot shows through). Recorded with the scene (`save_html` includes it) and framed by the
+        default camera (a HalfSpace by its centre only). Returns its name (for `delete`); showing
+        the same name again replaces it.
+        """
+        self._require_open()
+        if not isinstance(scene, Scene):
+            raise InvalidInputError(f"show_scene takes a kinik.Scene (kinik.Scene([kinik.Box(...), ...])), got "
+                                    f"{type(scene).__name__}")
+        if not isinstance(name, str) or not name or "/" in name or name in _RESERVED:
+            raise InvalidInputError(f"a scene's name is a non-empty str without '/', not {', '.join(_RESERVED)}; "
+                                    f"got {name!r}")
+        c = color_int(color)
+        opacity = _finite(opacity, "opacity")
+        if not 0 <= opacity <= 1:
+            raise InvalidInputError(f"opacity must be in [0, 1], got {opacity!r}")
+        drawn = [(obstacle, shape, *self._obstacle(shape, c, opacity))  # all built before the old drawing goes
+                 for obstacle, shape in zip(scene.names, scene.shapes)]
+        self._remove(name, exact=True)
+        for obstacle, shape, parts, extent in drawn:
+            root = f"{name}/{obstacle}"
+            for part, obj, local in parts:
+                self._put(f"{root}/{part}", obj, local)
+            self._put(root, None, shape.matrix)
+            self._extents[root] = extent
+        self._scenes[name] = scene
+        self._reframe()
+        return name
+
+    def _obstacle(self, shape, color: int, opacity: float) -> tuple[list, np.ndarray]:
+        """The meshcat objects of one obstacle, each (part name, object, transform in the obstacle's frame),
+        and the world points (m) that frame it."""
+        g = self._mc.geometry
+        T = shape.matrix
+
+        def mesh(geometry):
+            return g.Mesh(geometry, g.MeshLambertMaterial(color=color, opacity=opacity))
+
+        def corners(half) -> np.ndarray:  # the world corners of a box of half-sides `half` in the obstacle's frame
+            signs = np.array(np.meshgrid([-1.0, 1.0], [-1.0, 1.0], [-1.0, 1.0])).reshape(3, -1).T
+            return (signs * np.asarray(half, dtype=float)) @ T[:3, :3].T + T[:3, 3]
+
+        def at(z: float = 0.0, R: np.ndarray | None = None) -> np.ndarray:
+            local = np.eye(4) if R is None else R.copy()
+            local[2, 3] = z
+            return local
+
+        upright = self._mc.transformations.rotation_matrix(np.pi / 2, [1, 0, 0])  # meshcat's cylinder: y onto z
+        kind = shape.kind
+        if kind == "box":
+            return [("box", mesh(g.Box(list(shape.size))), None)], corners(np.array(shape.size) / 2)
+        if kind == "sphere":
+            return [("sphere", mesh(g.Sphere(shape.radius)), None)], corners([shape.radius] * 3)
+        if kind == "cylinder":
+            r, length = shape.radius, shape.length
+            return [("cylinder", mesh(g.Cylinder(length, r)), at(R=upright))], corners([r, r, length / 2])
+        if kind == "capsule":
+            r, length = shape.radius, shape.length
+            parts = [("cylinder", mesh(g.Cylinder(length, r)), at(R=upright)),
+                     ("cap_top", mesh(g.Sphere(r)), at(length / 2)),
+                     ("cap_bottom", mesh(g.Sphere(r)), at(-length / 2))]
+            return parts, corners([r, r, length / 2 + r])
+        if kind == "halfspace":
+            n = np.array(shape.normal)
+            slab = np.eye(4)
+            slab[:3, :3] = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), n).matrix()
+            slab[:3, 3] = (shape.offset - _HALFSPACE_THICKNESS / 2) * n  # its top face on n . x = offset
+            box = g.Box([_HALFSPACE_SIZE, _HALFSPACE_SIZE, _HALFSPACE_THICKNESS])
+            return [("slab", mesh(box), slab)], (shape.offset * n)[None, :]
+        if kind == "mesh":
+            triangles = shape.geometry()  # coal's, scaled (a SceneError if it cannot be read)
+            vertices = np.asarray(triangles.vertices(), dtype=float)
+            loader = {".stl": g.StlMeshGeometry, ".obj": g.ObjMeshGeometry, ".dae": g.DaeMeshGeometry}.get(
+                Path(shape.path).suffix.lower())
+            if loader is not None:
+                obj, local = loader.from_file(shape.path), np.diag([*shape.scale, 1.0])
+            else:  # a format meshcat cannot read: the triangles coal read
+                from pinocchio.visualize.meshcat_visualizer import loadMesh
+
+                obj, local = loadMesh(triangles), None
+            lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+            box = (hi - lo) / 2
+            return [("mesh", mesh(obj), local)], corners(box) + T[:3, :3] @ ((lo + hi) / 2)
+        raise InvalidInputError(f"the viewer cannot draw a {kind!r} obstacle")  # pragma: no cover
 
     @keyword_only("size", "name")
     def show_points(self, points, colors, *, size: float = 0.01, name: str = "points") -> str:

@@ -99,6 +99,21 @@ def test_view_of_a_non_utf8_table_is_one_line(latin1_table, capsys):
     assert "not UTF-8 text" in one_line_error(capsys, prefix="kinik view: ")
 
 
+def test_view_with_a_bad_scene_is_one_line(tmp_path, capsys):
+    """`kinik view ROBOT --scene FILE.urdf`: a missing file, or a URDF with no <collision> element, is one line
+    on stderr and exit code 2, before anything is drawn or written."""
+    pytest.importorskip("meshcat")
+    out = tmp_path / "x.html"
+    assert main(["view", "kinova_j2n6s300", "--scene", str(tmp_path / "cell.urdf"), "--html", str(out)]) == 2
+    assert f"URDF file {str(tmp_path / 'cell.urdf')!r} does not exist" in one_line_error(capsys, "kinik view: ")
+    empty = tmp_path / "empty.urdf"
+    empty.write_text('<robot name="cell"><link name="world"><visual><geometry><box size="1 1 1"/></geometry>'
+                     '</visual></link></robot>')
+    assert main(["view", "kinova_j2n6s300", "--scene", str(empty), "--html", str(out)]) == 2
+    assert f"--scene {str(empty)!r} has no <collision> element" in one_line_error(capsys, "kinik view: ")
+    assert not out.exists()
+
+
 def test_the_installed_command_prints_one_line_and_exits_2(latin1_table):
     """The same through a real process: what a shell user sees."""
     proc = subprocess.run([sys.executable, "-m", "kinik.cli", "urdf", str(latin1_table), "-o", "/nonexistent/x.urdf"],

@@ -407,6 +407,224 @@ def test_urdf_without_visuals_gets_a_stick_figure():
     assert "/meshcat/robot/visuals/stick_joint_2" in objects
 
 
+# ---------------------------------------------------------------------------- obstacles and collisions
+
+RED = 0xE53935  # kinik.viewer.COLORS["red"]: a link in collision
+
+
+def scene_commands(html: str) -> tuple[dict[str, dict], dict[str, np.ndarray]]:
+    """What a page (or a server's scene) holds: {path: the object set there}, {path: its 4x4 transform}."""
+    objects, transforms = {}, {}
+    for c in html_commands(html):
+        if c["type"] == "set_object":
+            objects[c["path"]] = c["object"]
+        elif c["type"] == "set_transform":
+            transforms[c["path"]] = np.array(c["matrix"]).reshape(4, 4, order="F")
+    return objects, transforms
+
+
+def link_colours(objects: dict[str, dict]) -> dict[str, int]:
+    """The colour of each of the robot's visual geometries, by geometry name."""
+    prefix = "/meshcat/robot/visuals/"
+    return {p[len(prefix):]: o["materials"][0]["color"] for p, o in objects.items() if p.startswith(prefix)}
+
+
+def own_colour(g: pin.GeometryObject) -> int:
+    """The colour Pinocchio draws a geometry in (its meshColor, as 0xRRGGBB)."""
+    r, gr, b = (int(c * 255) for c in g.meshColor[:3])
+    return (r << 16) | (gr << 8) | b
+
+
+def geometries_of(viewer: Viewer, links: set[str]) -> set[str]:
+    """The viewer's visual geometries on these links (frame names, as Robot.collisions gives them)."""
+    model = viewer.robot.model
+    return {g.name for g in viewer._visual_model.geometryObjects if model.frames[g.parentFrame].name in links}
+
+
+def cube_stl(path: Path) -> Path:
+    """A binary STL of the unit cube centred on the origin (12 triangles)."""
+    import struct
+
+    v = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float) - 0.5
+    faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
+             (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+    with open(path, "wb") as f:
+        f.write(b"\0" * 80 + struct.pack("<I", len(faces)))
+        for a, b, c in faces:
+            f.write(struct.pack("<12fH", 0, 0, 0, *v[a], *v[b], *v[c], 0))
+    return path
+
+
+def test_show_scene_draws_each_obstacle_with_its_size_where_it_is(viewer, tmp_path):
+    pose = np.eye(4)
+    pose[:3, :3] = pin.rpy.rpyToMatrix(0.3, -0.2, 0.5)
+    pose[:3, 3] = [0.4, -0.2, 0.3]
+    scene = kinik.Scene([
+        kinik.Box((0.4, 0.2, 0.1), pose=pose, name="crate"),
+        kinik.Sphere(0.05, center=(0.5, 0.0, 0.3)),
+        kinik.Cylinder(0.03, 0.5, pose=pose, name="post"),
+        kinik.Capsule(0.04, 0.3, pose=pose, name="pipe"),
+        kinik.HalfSpace((0, 1, 1), offset=0.2, name="ramp"),  # the solid y + z <= 0.2
+        kinik.Mesh(cube_stl(tmp_path / "cube.stl"), pose=pose, scale=(0.1, 0.2, 0.3), name="part"),
+    ])
+    assert viewer.show_scene(scene) == "scene"
+    objects, transforms = scene_commands(viewer._vis.static_html())  # what the server was sent
+    drawn = {p.split("/")[3] for p in objects if p.startswith("/meshcat/scene/")}
+    assert drawn == set(scene.names) == {"crate", "sphere_1", "post", "pipe", "ramp", "part"}
+
+    def world(part: str) -> np.ndarray:  # the part's placement: its obstacle's, then its own in it
+        return transforms["/meshcat/scene/" + part.split("/")[0]] @ transforms[f"/meshcat/scene/{part}"]
+
+    def geometry(part: str) -> dict:
+        (g,) = objects[f"/meshcat/scene/{part}"]["geometries"]
+        return g
+
+    box = geometry("crate/box")
+    assert (box["type"], box["width"], box["height"], box["depth"]) == ("BoxGeometry", 0.4, 0.2, 0.1)
+    np.testing.assert_allclose(world("crate/box"), pose, atol=1e-12)
+    assert geometry("sphere_1/sphere")["radius"] == 0.05
+    np.testing.assert_allclose(world("sphere_1/sphere")[:3, 3], [0.5, 0.0, 0.3], atol=1e-12)
+    for name, radius, length in (("post", 0.03, 0.5), ("pipe", 0.04, 0.3)):
+        cylinder = geometry(f"{name}/cylinder")
+        assert (cylinder["type"], cylinder["radiusTop"], cylinder["height"]) == ("CylinderGeometry", radius, length)
+        W = world(f"{name}/cylinder")
+        np.testing.assert_allclose(W[:3, 1], pose[:3, 2], atol=1e-12)  # meshcat's axis (y) on the shape's z
+        np.testing.assert_allclose(W[:3, 3], pose[:3, 3], atol=1e-12)
+    for cap, side in (("cap_top", 1), ("cap_bottom", -1)):  # the capsule's spheres, at its segment's ends
+        assert geometry(f"pipe/{cap}")["radius"] == 0.04
+        np.testing.assert_allclose(world(f"pipe/{cap}")[:3, 3], pose[:3, 3] + side * 0.15 * pose[:3, 2], atol=1e-12)
+    slab = geometry("ramp/slab")
+    assert (slab["width"], slab["height"], slab["depth"]) == (4.0, 4.0, 0.01)
+    W, n = world("ramp/slab"), np.array([0.0, 1.0, 1.0]) / np.sqrt(2)
+    np.testing.assert_allclose(W[:3, 2], n, atol=1e-12)  # the slab's thin side along the normal ...
+    top = W[:3, 3] + 0.005 * n
+    assert top @ [0.0, 1.0, 1.0] == pytest.approx(0.2)  # ... its top face on the plane, where it is nearest the base
+    np.testing.assert_allclose(top, 0.2 / 2 * np.array([0.0, 1.0, 1.0]), atol=1e-12)
+    assert (geometry("part/mesh")["type"], geometry("part/mesh")["format"]) == ("_meshfile", "stl")
+    np.testing.assert_allclose(world("part/mesh"), pose @ np.diag([0.1, 0.2, 0.3, 1.0]), atol=1e-12)
+    material = objects["/meshcat/scene/crate/box"]["materials"][0]
+    assert (material["color"], material["opacity"], material["transparent"]) == (0x808080, 0.5, True)
+
+    # shown again: the new drawing replaces the old, and the camera frames it
+    far = kinik.Scene([kinik.Sphere(0.1, center=(2.0, 1.0, 1.5), name="ball")])
+    viewer.show_scene(far, color="orange", opacity=1.0)
+    html = viewer._vis.static_html()
+    objects, _ = scene_commands(html)
+    assert {p for p in objects if p.startswith("/meshcat/scene/")} == {"/meshcat/scene/ball/sphere"}
+    assert objects["/meshcat/scene/ball/sphere"]["materials"][0]["color"] == 0xF08A24
+    assert np.abs(image_of([[2.0, 1.0, 1.5]], camera_of(html))).max() <= 1.0
+    viewer.delete("scene")
+    assert not [p for p in scene_commands(viewer._vis.static_html())[0] if p.startswith("/meshcat/scene")]
+
+
+def test_show_scene_and_show_check_their_arguments(kinova):
+    v = Viewer(kinova, serve=False)
+    scene = kinik.Scene([kinik.Sphere(0.1, center=(0.5, 0.0, 0.3))])
+    for call, message in [
+        (lambda: v.show_scene([kinik.Sphere(0.1)]), "kinik.Scene"),
+        (lambda: v.show_scene(None), "kinik.Scene"),
+        (lambda: v.show_scene(scene, name="robot"), "name"),  # the robot's own group
+        (lambda: v.show_scene(scene, name="a/b"), "name"),
+        (lambda: v.show_scene(scene, name=""), "name"),
+        (lambda: v.show_scene(scene, opacity=1.5), "opacity"),
+        (lambda: v.show_scene(scene, color="greenish"), "colour"),
+        (lambda: v.show(Q0, scene="cell.urdf"), "kinik.Scene"),
+        (lambda: v.show(Q0, scene=scene, self_collision="yes"), "self_collision"),
+        (lambda: v.show(Q0, scene=scene, margin=-0.01), "margin"),
+        (lambda: v.show(Q0, self_collision=True, margin=True), "margin"),
+    ]:
+        with pytest.raises(kinik.InvalidInputError, match=message):
+            call()
+    assert v._scene == {} and v.collisions == [] and np.array_equal(v.q, kinova.neutral())  # nothing was drawn
+    bare = kinik.load_urdf_string("""<robot name="bare"><link name="base"/><link name="l1"/>
+      <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.3"/>
+        <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint></robot>""", ee="l1")
+    stick = Viewer(bare, serve=False)  # no geometry at all: a stick figure
+    with pytest.raises(kinik.KinikError, match="no collision geometry"):
+        stick.show([0.5], self_collision=True)
+    assert stick.collisions == [] and stick._red == frozenset() and np.array_equal(stick.q, [0.0])
+
+
+def test_links_in_collision_are_red_and_get_their_own_colours_back(viewer, kinova):
+    def colours() -> dict[str, int]:
+        return link_colours(scene_commands(viewer._vis.static_html())[0])
+
+    own = colours()
+    assert len(own) == 14 and RED not in own.values()
+    crate = kinik.Scene([kinik.Box((0.1, 0.1, 0.1), pose=kinova.fk(Q0), name="crate")])  # around the tool
+    touching = {link for link, _ in kinova.collisions(Q0, crate, self_collision=False)}
+    red = geometries_of(viewer, touching)
+    assert touching and 0 < len(red) < 14, touching
+    viewer.show(Q0, scene=crate)
+    assert sorted(viewer.collisions) == sorted({(link, "crate") for link in touching})
+    objects, transforms = scene_commands(viewer._vis.static_html())
+    assert link_colours(objects) == {name: RED if name in red else c for name, c in own.items()}
+    assert "/meshcat/scene/crate/box" in objects  # a scene not drawn yet is drawn
+    for path, p in geometry_placements(kinova, viewer._visual_model, Q0).items():  # red where the links are
+        np.testing.assert_allclose(transforms[path][:3, 3], p, atol=1e-6)
+
+    viewer.show(Q0)  # no scene: the robot's own colours again
+    assert colours() == own and viewer.collisions == []
+    clear = kinik.Scene([kinik.Sphere(0.05, center=kinova.position(Q0) + [0.0, 0.0, 0.2], name="near")])
+    d = kinova.distance(Q0, clear, self_collision=False).distance
+    assert 0 < d < 0.2, d
+    viewer.show(Q0, scene=clear, margin=d / 2)  # clear of it, by more than the margin
+    assert colours() == own and viewer.collisions == []
+    viewer.show(Q0, scene=clear, margin=d + 0.01)  # within the margin: counted as a collision
+    assert viewer.collisions and RED in colours().values()
+    viewer.show(Q0, scene=clear)
+    assert colours() == own and viewer.collisions == []
+
+    # self-collision: both links of a pair
+    q = next(q for q in (kinova.random_configuration(seed) for seed in range(1000)) if kinova.collisions(q))
+    links = {link for pair in kinova.collisions(q) for link in pair}
+    viewer.show(q, self_collision=True)
+    assert {link for pair in viewer.collisions for link in pair} == links
+    assert {name for name, c in colours().items() if c == RED} == geometries_of(viewer, links)
+    viewer.show(q)
+    assert colours() == own
+
+
+def test_save_html_holds_the_scene_and_the_red_links(kinova, tmp_path):
+    v = Viewer(kinova, serve=False)  # recorded only: the export rebuilds it all on a fresh server
+    crate = kinik.Scene([kinik.Box((0.1, 0.1, 0.1), pose=kinova.fk(Q0), name="crate"),
+                         kinik.HalfSpace((0, 0, 1), -0.05, name="floor")])
+    assert v.show_scene(crate, name="cell") == "cell"
+    v.show(Q0, scene=crate)  # drawn already, under "cell": not drawn again
+    red = geometries_of(v, {link for link, _ in kinova.collisions(Q0, crate, self_collision=False)})
+    assert red
+    objects, transforms = scene_commands(v.save_html(tmp_path / "cell.html").read_text())
+    assert {p for p in objects if not p.startswith("/meshcat/robot/")} == {"/meshcat/cell/crate/box",
+                                                                           "/meshcat/cell/floor/slab"}
+    np.testing.assert_allclose(transforms["/meshcat/cell/crate"] @ transforms["/meshcat/cell/crate/box"],
+                               kinova.fk(Q0).homogeneous, atol=1e-12)
+    own = {g.name: own_colour(g) for g in v._visual_model.geometryObjects}
+    assert link_colours(objects) == {name: RED if name in red else c for name, c in own.items()}
+    v.show(Q0)
+    objects, _ = scene_commands(v.save_html(tmp_path / "clear.html").read_text())
+    assert link_colours(objects) == own and "/meshcat/cell/crate/box" in objects  # the scene stays until deleted
+
+
+def test_a_red_dae_link_is_a_plain_red_mesh(panda):
+    """Pinocchio sends a .dae link with the file's own materials, which meshcat keeps whatever material comes
+    with it: a red one is sent as meshcat's plain mesh geometry with a red material, and back as it was."""
+    v = Viewer(panda, serve=False)
+    T = np.eye(4)
+    T[:3, 3] = panda.position(panda.neutral())
+    crate = kinik.Scene([kinik.Box((0.2, 0.2, 0.2), pose=T, name="crate")])
+    v.show(panda.neutral(), scene=crate)
+    red = geometries_of(v, {link for link, _ in v.collisions})
+    assert red and len(red) < v._visual_model.ngeoms
+    objects, _ = scene_commands(v.static_html())
+    for g in v._visual_model.geometryObjects:
+        obj = objects[f"/meshcat/robot/visuals/{g.name}"]
+        if g.name in red:
+            (geometry,) = obj["geometries"]
+            assert (geometry["type"], geometry["format"], obj["materials"][0]["color"]) == ("_meshfile", "dae", RED)
+        else:
+            assert obj["object"]["type"] == "_meshfile_object" and not obj["materials"]
+
+
 # ---------------------------------------------------------------------------- HTML export
 
 ALLOWED_URLS = {"http://www.w3.org/1999/xhtml", "ws://${location.host}"}  # an XML namespace; a template never used offline
@@ -812,6 +1030,36 @@ def test_view_command_writes_html(tmp_path, capsys):
 def test_view_command_errors(kwargs, message, capsys, tmp_path):
     assert view_command(html=str(tmp_path / "x.html"), **kwargs) == 2
     assert message in capsys.readouterr().err
+
+
+CELL_URDF = """<robot name="cell">
+  <link name="world"/>
+  <link name="table">
+    <collision><origin xyz="0 0.064 1.18"/><geometry><box size="0.1 0.1 0.1"/></geometry></collision>
+    <collision><origin xyz="1 1 0.2"/><geometry><sphere radius="0.1"/></geometry></collision>
+  </link>
+  <joint name="fix" type="fixed"><parent link="world"/><child link="table"/></joint>
+</robot>"""  # a box around the Kinova's tool at its neutral configuration, a sphere far from it
+
+
+def test_view_command_draws_a_scene_and_the_links_touching_it(tmp_path, capsys):
+    """`kinik view kinova_j2n6s300 --scene cell.urdf --html FILE`."""
+    cell = tmp_path / "cell.urdf"
+    cell.write_text(CELL_URDF)
+    out = tmp_path / "cell.html"
+    assert view_command("kinova_j2n6s300", scene=str(cell), html=str(out)) == 0
+    robot, scene = kinik.load("kinova_j2n6s300"), kinik.Scene.from_urdf(cell)
+    pairs = list(dict.fromkeys(robot.collisions(robot.neutral(), scene, self_collision=False)))
+    assert {b for _, b in pairs} == {"table_0"}  # the box, not the sphere
+    printed = capsys.readouterr().out
+    assert f"2 obstacles; in collision (red): {', '.join(f'{a}-{b}' for a, b in pairs)}" in printed
+    objects, _ = scene_commands(out.read_text())
+    assert {"/meshcat/scene/table_0/box", "/meshcat/scene/table_1/sphere"} <= set(objects)
+    model = robot.model
+    red = {g.name for g in robot.visual_model.geometryObjects if model.frames[g.parentFrame].name in {a for a, _ in pairs}}
+    assert {name for name, c in link_colours(objects).items() if c == RED} == red != set()
+    assert view_command("kinova_j2n6s300", html=str(tmp_path / "plain.html")) == 0  # without --scene: no red
+    assert RED not in link_colours(scene_commands((tmp_path / "plain.html").read_text())[0]).values()
 
 
 def test_view_command_serves_until_ctrl_c():
