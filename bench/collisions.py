@@ -10,7 +10,7 @@ within the limits, and no pair closer than MARGIN by coal, through a Pinocchio G
 robot's collision objects, the obstacles, the same self-collision pairs as kinik's: the SRDF's, else the
 always-touching rule), each pair checked with a security margin.
 
-Rows (interleaved target by target):
+Rows (interleaved target by target, their order rotated: a call after another solver's finds cold caches):
 - kinik.solve(robot, T, scene=, self_collision=True, margin=, timeout=budget, restarts=10**6): the call a user makes;
 - kinik.solve(robot, T, timeout=...) without the scene, in a check-and-retry loop (what users do today);
 - RTB ik_LM and TRAC-IK in a check-and-retry loop (MoveIt's way with TRAC-IK): each attempt from a random
@@ -233,7 +233,8 @@ def run_collisions(n: int = 200, seed: int = 0, budget: float = BUDGET, out: str
         for set_name, Ts in sets.items():
             stats = {row.name: {"ok": 0, "times": [], "claimed_in_collision": 0, "claimed_ok": 0} for row in rows}
             for i, T in enumerate(Ts):
-                for row in rows:  # interleaved
+                k = i % len(rows)
+                for row in rows[k:] + rows[:k]:  # interleaved, each row after each other in turn (caches)
                     rng = np.random.default_rng([seed, i])
                     t = time.perf_counter()
                     q, claimed, first_bad = row.run(T, verdict, rng)

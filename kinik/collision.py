@@ -55,7 +55,7 @@ MAX_MODELS = 16
 class CollisionPairs:
     """The self-collision pairs of a robot, by link name.
 
-    Fields:
+    Attributes:
         checked: the pairs checked, each (link, link).
         dropped: {(link, link): why} for the pairs left out: "adjacent" (a joint between the links),
             "srdf" (the SRDF's disable_collisions), "always touching" (in collision at every sampled
@@ -70,7 +70,7 @@ class CollisionPairs:
 class Distance:
     """The closest pair at a configuration.
 
-    Fields:
+    Attributes:
         distance: the smallest signed distance (m) over the pairs checked; negative: the pair
             penetrates (by about that depth); inf when there is no pair to check.
         pair: (link, link or obstacle) of that pair; None when there is no pair.
@@ -197,7 +197,8 @@ class CollisionModel:
         self.robot = robot
         self.scene = scene
         self.self_collision = self_collision
-        base = _geometry(robot) if self_collision or robot.collision_model is not None else pin.GeometryModel()
+        # (a scene alone needs no geometry of the robot's: a robot without any is then clear of everything)
+        base = _geometry(robot) if self_collision else (robot.collision_model or pin.GeometryModel())
         geometry = base.copy()
         geometry.removeAllCollisionPairs()
         names = _links(robot.model, geometry) if geometry.ngeoms else []
@@ -269,12 +270,14 @@ class CollisionModel:
         return out
 
     def collisions(self, q: np.ndarray, margin: float = 0.0) -> list[tuple[str, str]]:
-        """The pairs closer than margin (m) at q, each (link, link or obstacle), in the order checked."""
+        """The pairs closer than margin (m) at q, each (link, link or obstacle) once, in the order checked."""
         if not self.pairs:
             return []
         data, gdata, _ = self._data(margin)
         pin.computeCollisions(self.robot.model, data, self.geometry, gdata, q, False)
-        return [pair for pair, result in zip(self.pairs, gdata.collisionResults) if result.isCollision()]
+        # (each pair of names once: a link may have several collision objects)
+        return list(dict.fromkeys(pair for pair, result in zip(self.pairs, gdata.collisionResults)
+                                  if result.isCollision()))
 
     def distance(self, q: np.ndarray) -> Distance:
         """The smallest signed distance over the pairs at q (m), its pair and witness points."""
