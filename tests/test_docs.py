@@ -19,8 +19,8 @@ import kinik
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
-GUIDES = ["robots", "kinematics", "ik", "locking", "constraints", "batch", "reachability", "viewer", "benchmark",
-          "design"]
+GUIDES = ["robots", "kinematics", "ik", "locking", "constraints", "batch", "reachability", "collisions", "viewer",
+          "benchmark", "design"]
 PAGES = [DOCS / f"{name}.md" for name in GUIDES] + [DOCS / "index.md", ROOT / "README.md"]
 NO_RUN = "# doc: no-run"
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
