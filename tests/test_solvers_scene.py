@@ -189,3 +189,12 @@ def test_a_line_stops_at_its_first_waypoint_in_collision(panda):
     assert all(smallest_distance(panda, wall, q) >= -1e-9 for q in through.q[:-1])
     away = kinik.trajectory.line(panda, p0 + (0.0, -0.2, 0.0), q0, scene=wall)
     assert away.success and len(away.q) == 51
+
+
+def test_the_pinocchio_path_and_the_kernel_give_the_same_answers_with_a_scene(panda, cell):
+    """Both run the same starts, checked the same way: the same q (to the iterates' agreement) and verdict."""
+    for T in clear_targets(panda, cell, 12, 17):
+        a = kinik.solve(panda, T, scene=cell, self_collision=True, margin=MARGIN, backend="pinocchio")
+        b = kinik.solve(panda, T, scene=cell, self_collision=True, margin=MARGIN, backend="compiled")
+        assert (a.success, a.starts) == (b.success, b.starts)
+        assert np.allclose(a.q, b.q, atol=1e-8)
