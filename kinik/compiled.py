@@ -39,6 +39,8 @@ from .kernel.targets import rigid_transform
 from .kernel.rules import BAD_Q0, N_INFO, RESULT, start_rules
 from .kernel.samples import frame_samples
 from .loading import load
+from .kernel.cover import bounds as collision_bounds
+from .scene import Scene, Sphere
 from .checks import transform_error
 
 __all__ = ["KernelArm", "kernel_arm", "kernel_arm_for", "compile_kernels", "wait_for_kernel", "SLICE_ITERATIONS"]
@@ -255,7 +257,8 @@ def _build_kernel_arm(robot, frame_id: int) -> "KernelArm | str":
 
 # ----------------------------------------------------------------------------- compiling
 #: what each entry is, for the line that says it compiles
-_WHAT = {**ENTRIES, frame_samples: "the seed-table sampler", check_poses: "the batch target check"}
+_WHAT = {**ENTRIES, frame_samples: "the seed-table sampler", check_poses: "the batch target check",
+         collision_bounds: "the collision bounds"}
 #: what the compile notice says of how long each takes (bench/results/compile_cold.md; the rest: a few seconds)
 _HOW_LONG = {ENTRIES[solve_entry]: "about a minute", ENTRIES[solve_rows]: "about ten seconds"}
 _announced: set = set()
@@ -290,7 +293,7 @@ event.register("numba:compile", _CompileNotice())
 
 def compile_kernels(robot=None, report=None) -> dict[str, float]:
     """Compile (or load from numba's disk cache) every kernel entry: the solve (every method, with or
-    without planes), the batch, the seed-table sampler and the target check, on `robot` (default: the
+    without planes), the batch, the seed-table sampler, the target check and the collision bounds, on `robot` (default: the
     papers' Kinova j2n6s300; every robot shares the same compiled code). Returns {what: seconds};
     report(what, seconds) is called after each (e.g. print)."""
     robot = load("kinova_j2n6s300") if robot is None else robot
@@ -315,4 +318,7 @@ def compile_kernels(robot=None, report=None) -> dict[str, float]:
     solved = Solved(np.zeros((1, arm.nq)), np.zeros((1, N_INFO)))
     opts = records.options(1, 0, True, True, 1e-6, 1, 0, 0, False)
     timed(_WHAT[solve_rows], lambda: solve_rows(arm.arm, arm.table(), rows, opts, solved))
+    far = Scene([Sphere(0.01, (10.0, 0.0, 0.0))])  # (any scene: one compiled function serves them all)
+    if robot.collision_model is not None and robot.collision_model.ngeoms:
+        timed(_WHAT[collision_bounds], lambda: robot.in_collision(robot.neutral(), far))
     return times
