@@ -15,7 +15,9 @@ Rows (interleaved target by target, their order rotated: a call after another so
 - kinik.solve(robot, T, timeout=...) without the scene, in a check-and-retry loop (what users do today);
 - RTB ik_LM and TRAC-IK in a check-and-retry loop (MoveIt's way with TRAC-IK): each attempt from a random
   start, the returned q checked, until a clear one or the budget;
-- pink (collision barriers): not run here (see bench/README.md).
+- pink with its collision barrier (`SelfCollisionBarrier` over every pair the verdict checks, the obstacles
+  included, d_min = the margin): differential IK steps (QP) from the neutral q, then random starts, each
+  answer checked, until a clear one or the budget.
 "in collision as claimed" counts the first attempts a peer reported as a success that were in collision
 (what a user without the loop would have got).
 """
@@ -199,6 +201,44 @@ def tracik(robot, budget):
     return CheckAndRetry("tracik + check-and-retry", robot, attempt, budget)
 
 
+def pink_barrier(robot, budget, verdict, max_iter: int = 40, tol: float = 1e-6):
+    """pink: a FrameTask and a SelfCollisionBarrier on the verdict's geometry (self pairs and obstacles)."""
+    import pink
+    from pink.barriers import SelfCollisionBarrier
+    from pink.exceptions import NoSolutionFound
+    from pink.limits import ConfigurationLimit
+    from pink.tasks import FrameTask
+
+    task = FrameTask(robot.ee, position_cost=1.0, orientation_cost=1.0)
+    limits = [ConfigurationLimit(robot.model)]
+    geometry = verdict.geometry
+    # (with its default safe_displacement_gain of 1 the QP hardly moves the arm here: no target was reached)
+    barrier = SelfCollisionBarrier(n_collision_pairs=min(len(geometry.collisionPairs), 8), d_min=MARGIN,
+                                   safe_displacement_gain=0.0)
+    data, gdata = robot.model.createData(), geometry.createData()
+
+    def attempt(T, q_start, left):
+        deadline = time.perf_counter() + left
+        task.set_target(T)
+        q = robot.neutral() if q_start is None else q_start
+        conf = pink.Configuration(robot.model, data, q, collision_model=geometry, collision_data=gdata)
+        for _ in range(max_iter):
+            try:
+                v = pink.solve_ik(conf, [task], 1.0, solver="daqp", limits=limits, barriers=[barrier],
+                                  safety_break=False)
+            except (NoSolutionFound, ValueError):
+                break
+            conf.integrate_inplace(v, 1.0)
+            if float(np.linalg.norm(task.compute_error(conf))) < tol:
+                return conf.q.copy(), True
+            if time.perf_counter() > deadline:
+                break
+        return conf.q.copy(), False
+
+    return CheckAndRetry("pink + SelfCollisionBarrier (d_min = margin, safe_displacement_gain 0) + check-and-retry",
+                         robot, attempt, budget)
+
+
 def run_collisions(n: int = 200, seed: int = 0, budget: float = BUDGET, out: str | None = "bench/results",
                    command: str = "", robots=("panda", "kinova_j2n6s300"), log=print) -> dict:
     import kinik
@@ -216,11 +256,11 @@ def run_collisions(n: int = 200, seed: int = 0, budget: float = BUDGET, out: str
         verdict = Verdict(robot, scene, MARGIN)
         sets = dict(zip(("uniform", "near"), targets(robot, scene, n, seed)))
         rows = [KinikScene(robot, scene, budget), kinik_plain(robot, budget)]
-        for make in (rtb_lm, tracik):
+        for make in (rtb_lm, tracik, lambda r, b: pink_barrier(r, b, verdict)):
             try:
                 rows.append(make(robot, budget))
             except Exception as err:  # (a peer that is missing or refuses the robot: said in the report)
-                log(f"{name}: {make.__name__} not run: {err}")
+                log(f"{name}: {getattr(make, '__name__', 'pink')} not run: {err}")
         for row in rows:  # (one warm-up target each: first calls build caches)
             row.run(sets["uniform"][0], verdict, np.random.default_rng(0))
         # the in_collision query a user makes, and the time of the benchmark's own check
