@@ -12,6 +12,7 @@ always-touching rule), each pair checked with a security margin.
 
 Rows (interleaved target by target, their order rotated: a call after another solver's finds cold caches):
 - kinik.solve(robot, T, scene=, self_collision=True, margin=, timeout=budget, restarts=10**6): the call a user makes;
+- the same call without the scene: the reference for what the scene costs (its answers judged alike);
 - kinik.solve(robot, T, timeout=...) without the scene, in a check-and-retry loop (what users do today);
 - RTB ik_LM and TRAC-IK in a check-and-retry loop (MoveIt's way with TRAC-IK): each attempt from a random
   start, the returned q checked, until a clear one or the budget;
@@ -135,6 +136,22 @@ class KinikScene:
         return res.q, bool(res.success), None
 
 
+class KinikPlain:
+    """The same call without the scene: the reference for what the scene costs (its answers are judged by
+    the same verdict, so its success counts the answers that happen to be clear)."""
+
+    name = "kinik.solve(robot, T, timeout=budget, restarts=10**6), no scene (reference)"
+
+    def __init__(self, robot, budget):
+        import kinik
+
+        self.robot, self.budget, self._solve = robot, budget, kinik.solve
+
+    def run(self, T, verdict, rng):
+        res = self._solve(self.robot, T.homogeneous, timeout=self.budget, restarts=10**6)
+        return res.q, bool(res.success), None  # (its claims in collision: counted from the verdict, untimed)
+
+
 class CheckAndRetry:
     """attempt(T, q_start, time left) -> (q or None, claimed) in a loop: the first attempt from the peer's
     default start, then random starts, until a q passes the collision check or the budget is spent."""
@@ -255,7 +272,7 @@ def run_collisions(n: int = 200, seed: int = 0, budget: float = BUDGET, out: str
         robot.seed_table()
         verdict = Verdict(robot, scene, MARGIN)
         sets = dict(zip(("uniform", "near"), targets(robot, scene, n, seed)))
-        rows = [KinikScene(robot, scene, budget), kinik_plain(robot, budget)]
+        rows = [KinikScene(robot, scene, budget), KinikPlain(robot, budget), kinik_plain(robot, budget)]
         for make in (rtb_lm, tracik, lambda r, b: pink_barrier(r, b, verdict)):
             try:
                 rows.append(make(robot, budget))
@@ -286,13 +303,15 @@ def run_collisions(n: int = 200, seed: int = 0, budget: float = BUDGET, out: str
                     s["claimed_ok"] += bool(claimed)
                     if claimed and not ok:
                         s["claimed_in_collision"] += 1
-                    if first_bad:
+                    if first_bad or (first_bad is None and isinstance(row, KinikPlain) and claimed and not ok):
                         s.setdefault("first_attempt_claimed_in_collision", 0)
                         s["first_attempt_claimed_in_collision"] += 1
             table = {}
+            plain = float(np.median(stats[KinikPlain.name]["times"]))
             for row_name, s in stats.items():
                 times = np.array(s["times"]) * 1e3
                 table[row_name] = {"success %": 100.0 * s["ok"] / len(Ts), "median ms": float(np.median(times)),
+                                   "median / no-scene median": float(np.median(times)) / (plain * 1e3),
                                    "p90 ms": float(np.percentile(times, 90)),
                                    "claimed success, failing the check": s["claimed_in_collision"],
                                    "first attempt claimed success in collision": s.get(
@@ -317,10 +336,11 @@ def collisions_markdown(result: dict) -> str:
         lines += [f"## {name}", "", f"Scene: {', '.join(r['scene'])}. `robot.in_collision(q, scene, "
                   f"self_collision=True)`: {r['in_collision_us']:.1f} us per call.", ""]
         for set_name, table in r["sets"].items():
-            lines += [f"### {set_name}", "", "| solver | success % | median ms | p90 ms | claimed success, failing "
-                      "the check | first attempt claimed success in collision |", "|---|---|---|---|---|---|"]
+            lines += [f"### {set_name}", "", "| solver | success % | median ms | (/ no scene) | p90 ms | claimed success, "
+                      "failing the check | first attempt claimed success in collision |", "|---|---|---|---|---|---|---|"]
             for row, v in table.items():
-                lines.append(f"| {row} | {v['success %']:.1f} | {v['median ms']:.3f} | {v['p90 ms']:.3f} | "
+                lines.append(f"| {row} | {v['success %']:.1f} | {v['median ms']:.3f} | "
+                             f"{v['median / no-scene median']:.2f} | {v['p90 ms']:.3f} | "
                              f"{v['claimed success, failing the check']} | "
                              f"{v['first attempt claimed success in collision']} |")
             lines.append("")
