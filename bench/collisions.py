@@ -10,7 +10,7 @@ within the limits, and no pair closer than MARGIN by coal, through a Pinocchio G
 robot's collision objects, the obstacles, the same self-collision pairs as kinik's: the SRDF's, else the
 always-touching rule), each pair checked with a security margin.
 
-Rows (interleaved target by target, their order rotated: a call after another solver's finds cold caches):
+Rows (interleaved target by target in a random order: a call after another solver's finds cold caches):
 - kinik.solve(robot, T, scene=, self_collision=True, margin=, timeout=budget, restarts=10**6): the call a user makes;
 - the same call without the scene: the reference for what the scene costs (its answers judged alike);
 - kinik.solve(robot, T, timeout=...) without the scene, in a check-and-retry loop (what users do today);
@@ -289,10 +289,12 @@ def run_collisions(n: int = 200, seed: int = 0, budget: float = BUDGET, out: str
         per_robot = {"scene": list(scene.names), "in_collision_us": in_collision_us, "sets": {}}
         for set_name, Ts in sets.items():
             stats = {row.name: {"ok": 0, "times": [], "claimed_in_collision": 0, "claimed_ok": 0} for row in rows}
+            order = np.random.default_rng([seed, 7])
             for i, T in enumerate(Ts):
-                k = i % len(rows)
-                for row in rows[k:] + rows[:k]:  # interleaved, each row after each other in turn (caches)
-                    rng = np.random.default_rng([seed, i])
+                # interleaved in a new random order per target: each row follows each other as often (a rotation
+                # would keep the cyclic order, so one row would always follow the same, cache-clearing one)
+                for row in [rows[k] for k in order.permutation(len(rows))]:
+                    rng = np.random.default_rng([seed, i])  # (made before the clock starts)
                     t = time.perf_counter()
                     q, claimed, first_bad = row.run(T, verdict, rng)
                     dt = time.perf_counter() - t
