@@ -331,10 +331,7 @@ def view_command(
         if scene is not None:
             from .scene import Scene
 
-            where, scene = scene, Scene.from_urdf(scene)
-            if not len(scene):
-                raise InvalidInputError(f"--scene {str(where)!r} has no <collision> element: a work cell's obstacles "
-                                        "are its links' <collision> elements")
+            scene = Scene.from_urdf(scene)  # (refuses a file without a <collision> element)
         if plane and not paper:
             raise InvalidInputError("--plane is part of the paper experiment: use it with --paper")
         if paper and full.name != "kinova_j2n6s300":

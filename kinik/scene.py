@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import os
 import threading
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, Sequence
@@ -29,6 +30,7 @@ import pinocchio as pin
 from .checks import checked_transform, holds_bool
 from .errors import InvalidInputError, SceneError
 from .packages import default_package_dirs
+from .urdfdom import with_urdfdom_messages
 
 __all__ = ["Shape", "Box", "Sphere", "Capsule", "Cylinder", "HalfSpace", "Mesh", "Scene"]
 
@@ -287,12 +289,14 @@ class Scene:
         p = Path(path)
         if not p.is_file():
             raise SceneError(f"Scene.from_urdf: URDF file {str(p)!r} does not exist")
+        _check_collision_elements(p)
         dirs = [str(d) for d in (package_dirs or [])] + default_package_dirs(p)
+        where = f"Scene.from_urdf: {p}"
+        model = with_urdfdom_messages(lambda: pin.buildModelFromUrdf(str(p)), where, SceneError)
         try:
-            model = pin.buildModelFromUrdf(str(p))
             geometry = pin.buildGeomFromUrdf(model, str(p), pin.COLLISION, package_dirs=dirs)
         except (ValueError, RuntimeError) as err:
-            raise SceneError(f"Scene.from_urdf: {p}: {err}") from None
+            raise SceneError(f"{where}: {err}; pass package_dirs=[the folder that holds the package]") from None
         data, gdata = model.createData(), geometry.createData()
         pin.updateGeometryPlacements(model, data, geometry, gdata, pin.neutral(model))
         shapes = []
@@ -337,6 +341,41 @@ class Scene:
                         pin.GeometryObject(name, 0, 0, s.placement, s.geometry())
                         for name, s in zip(self.names, self.shapes)]
         return self._built["objects"]
+
+
+_SIZES = {"box": (("size", 3),), "sphere": (("radius", 1),), "cylinder": (("radius", 1), ("length", 1)),
+          "capsule": (("radius", 1), ("length", 1))}
+
+
+def _check_collision_elements(path: Path) -> None:
+    """SceneError unless the URDF is XML whose every <collision> holds one shape of positive sizes (urdfdom
+    would drop a malformed one without a word), and there is at least one."""
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as err:
+        raise SceneError(f"Scene.from_urdf: {path} is not XML: {err}") from None
+    found = 0
+    for link in root.iter("link"):
+        for k, element in enumerate(link.findall("collision")):
+            where = f"Scene.from_urdf: {path}: link {link.get('name')!r}, collision element {k}"
+            shapes = list(element.find("geometry") if element.find("geometry") is not None else [])
+            if len(shapes) != 1:
+                raise SceneError(f"{where} must hold one <geometry> with one shape, e.g. <box size=\"1 1 0.1\"/>")
+            shape = shapes[0]
+            for attribute, count in _SIZES.get(shape.tag, ()):
+                text = shape.get(attribute, "")
+                try:
+                    values = [float(x) for x in text.split()]
+                except ValueError:
+                    values = []
+                if len(values) != count or not all(0 < v < math.inf for v in values):
+                    raise SceneError(f"{where}: <{shape.tag} {attribute}=\"{text}\"> must be {count} positive "
+                                     f"number{'s' if count > 1 else ''} (m)")
+            if shape.tag == "mesh" and not shape.get("filename"):
+                raise SceneError(f"{where}: <mesh> needs a filename")
+            found += 1
+    if not found:
+        raise SceneError(f"Scene.from_urdf: {path} has no <collision> element: no obstacle to take")
 
 
 def _shape_of(g: pin.GeometryObject, M: pin.SE3, where: Path) -> Shape:

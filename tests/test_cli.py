@@ -110,7 +110,7 @@ def test_view_with_a_bad_scene_is_one_line(tmp_path, capsys):
     empty.write_text('<robot name="cell"><link name="world"><visual><geometry><box size="1 1 1"/></geometry>'
                      '</visual></link></robot>')
     assert main(["view", "kinova_j2n6s300", "--scene", str(empty), "--html", str(out)]) == 2
-    assert f"--scene {str(empty)!r} has no <collision> element" in one_line_error(capsys, "kinik view: ")
+    assert f"{empty} has no <collision> element" in one_line_error(capsys, "kinik view: ")
     assert not out.exists()
 
 

@@ -458,3 +458,21 @@ def test_from_urdf_refuses_a_missing_or_broken_file(tmp_path):
     broken.write_text('<robot name="cell"><link name="world"></robot>')
     with pytest.raises(SceneError, match="broken.urdf"):
         kinik.Scene.from_urdf(broken)
+
+
+@pytest.mark.parametrize("body, match", [
+    ('<link name="a"><collision><geometry><box size="1 1 x"/></geometry></collision></link>', "box size"),
+    ('<link name="a"><collision><geometry><box size="1 1"/></geometry></collision></link>', "3 positive"),
+    ('<link name="a"><collision><geometry><sphere radius="-1"/></geometry></collision></link>', "sphere radius"),
+    ('<link name="a"><collision><geometry><cylinder radius="0.1"/></geometry></collision></link>', "length"),
+    ('<link name="a"><collision><geometry></geometry></collision></link>', "one shape"),
+    ('<link name="a"><visual><geometry><box size="1 1 1"/></geometry></visual></link>', "no <collision>"),
+    ('<link name="a"><collision><geometry><box size="1 1 1"/></geometry></collision></link><oops', "not XML"),
+], ids=["box size not a number", "box size of two", "negative radius", "cylinder without length",
+        "empty geometry", "no collision element", "not XML"])
+def test_a_work_cell_urdf_with_a_malformed_collision_element_is_refused_saying_which(tmp_path, capfd, body, match):
+    path = tmp_path / "cell.urdf"
+    path.write_text(f'<?xml version="1.0"?><robot name="cell">{body}</robot>')
+    with pytest.raises(kinik.SceneError, match=match):
+        kinik.Scene.from_urdf(path)
+    assert capfd.readouterr().err == ""  # (no urdfdom lines beside the error)
