@@ -53,13 +53,13 @@ def object_spheres(geometry: coal.CollisionGeometry) -> tuple[np.ndarray, np.nda
         centres[:, axis] = [-h[axis] + (2 * i + 1) * piece[axis] for i in range(n)]
         return centres, np.full(n, float(np.linalg.norm(piece)))  # (the half-diagonal of a piece)
     if isinstance(geometry, coal.Cylinder):
-        r, l = geometry.radius, geometry.halfLength
-        n = _pieces(2 * l, 2 * r)
-        return _along_z(l, n), np.full(n, math.hypot(r, l / n))
+        r, half = geometry.radius, geometry.halfLength
+        n = _pieces(2 * half, 2 * r)
+        return _along_z(half, n), np.full(n, math.hypot(r, half / n))
     if isinstance(geometry, coal.Capsule):
-        r, l = geometry.radius, geometry.halfLength
-        n = _pieces(2 * l + 2 * r, 2 * r)
-        return _along_z(l, n), np.full(n, r + l / n)  # (a piece of the segment is within l/n of its middle)
+        r, half = geometry.radius, geometry.halfLength
+        n = _pieces(2 * half + 2 * r, 2 * r)
+        return _along_z(half, n), np.full(n, r + half / n)  # (a piece of the segment is within half/n of its middle)
     if isinstance(geometry, coal.BVHModelBase) and geometry.num_tris > 0:
         return _mesh_spheres(np.asarray(geometry.vertices(), dtype=float),
                              np.array([[t[0], t[1], t[2]] for t in
