@@ -24,6 +24,7 @@ pair. A margin counts a pair closer than it (m) as colliding (coal's security ma
 from __future__ import annotations
 
 import threading
+import time
 from collections import OrderedDict
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Mapping
@@ -192,6 +193,7 @@ class CollisionModel:
     """
 
     def __init__(self, robot: "Robot", scene: Scene | None, self_collision: bool):
+        start = time.perf_counter()
         if scene is None and not self_collision:
             raise InvalidInputError("a collision check needs a scene or self_collision=True")
         self.robot = robot
@@ -217,6 +219,9 @@ class CollisionModel:
         self.pairs = [(names[a], names[b]) for a, b in pairs]
         self._state = _ThreadState()
         self._cover = _cover(robot, geometry, n_robot, scene, pairs)  # None: coal on every pair
+        #: how long building this took (s), the robot's geometry and pairs included when this built them: a
+        #: solve that took as long to find it built it (its setup_time, not its time)
+        self.build_time = time.perf_counter() - start
 
     def _data(self, margin: float, contacts: bool = False):
         """(Pinocchio data, geometry data, broad phase) of this thread for this margin; with contacts, a
@@ -308,7 +313,8 @@ def _cover(robot: "Robot", geometry: pin.GeometryModel, n_robot: int, scene: Sce
         chain = robot.cached(("collision", "chain"), build_chain, robot.model, robot.frame_id(), False)
     except KernelError:
         return None
-    cover = robot_cover(robot.model, geometry, chain.path, n_robot)
+    # (the robot's spheres are the same in every scene: fitted once per robot)
+    cover = robot.cached(("collision", "cover"), robot_cover, robot.model, geometry, chain.path, n_robot)
     arm, obstacles, pairs = chain.arm(), scene_obstacles(scene), np.array(pairs, dtype=np.int64).reshape(-1, 2)
     example = (arm, robot.neutral(), cover, obstacles, pairs, 0.0, np.empty((max(len(arm.path), 1), 3, 4)),
                np.empty((len(cover.radius), 3)), np.empty(len(pairs)))

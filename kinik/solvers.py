@@ -149,6 +149,8 @@ class IKResult:
                   f"orientation_error={self.orientation_error:.3g} rad")
         if self.constraint_violation or len(self.multipliers):
             errors += f", constraint_violation={self.constraint_violation:.3g}, multipliers={len(self.multipliers)}"
+        if self.collision is not None:
+            errors += f", collision={self.collision.pair[0]} - {self.collision.pair[1]} ({self.collision.distance:.3g} m)"
         return (f"IKResult(success={self.success}, message={self.message!r},\n"
                 f"         q={q},\n"
                 f"         {errors},\n"
@@ -329,15 +331,18 @@ def _solve_clear(robot: Robot, target, q0, scene, self_collision, margin, *, res
     if not isinstance(robot, Robot):
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
     model = robot._collision_model(scene, self_collision)  # (checks scene and self_collision)
+    found = time.perf_counter() - start_time
+    built = found if found >= model.build_time else 0.0  # (this call built the collision model: setup)
     margin = check_margin(margin)
     first = solve(robot, target, q0, restarts=restarts, timeout=timeout, rng=rng, **options)
     if first.success and not model.in_collision(first.q, margin):
+        first.setup_time += built  # (first.time, the inner solve's own, began after the model was built)
         return first  # (the usual case: the plain solve's answer is clear)
     tol, max_iter, restarts, timeout = solve_options(options["method"], METHODS, options["tol"], options["max_iter"],
                                                      restarts, timeout, rng)
     options.update(tol=tol, max_iter=max_iter)
     deadline = None if timeout is None else start_time + timeout
-    setup, starts, total = first.setup_time, first.starts, first.iterations_total
+    setup, starts, total = first.setup_time + built, first.starts, first.iterations_total
     best = first
     more = _more_starts(robot, target, options, starts, rng)
     while starts <= restarts and (deadline is None or time.perf_counter() < deadline):

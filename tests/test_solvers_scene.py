@@ -198,3 +198,22 @@ def test_the_pinocchio_path_and_the_kernel_give_the_same_answers_with_a_scene(pa
         b = kinik.solve(panda, T, scene=cell, self_collision=True, margin=MARGIN, backend="compiled")
         assert (a.success, a.starts) == (b.success, b.starts)
         assert np.allclose(a.q, b.q, atol=1e-8)
+
+
+def test_a_line_from_a_start_in_collision_stops_at_once(panda):
+    q0 = panda.neutral()
+    around = kinik.Scene([kinik.Sphere(0.2, panda.position(q0), name="ball")])
+    tr = kinik.trajectory.line(panda, panda.position(q0) + (0.0, 0.1, 0.0), q0, scene=around)
+    assert not tr.success and len(tr.q) == 1 and list(tr.failed) == [0]
+    assert "in collision at the start" in tr.messages[0] and "ball" in tr.messages[0]
+
+
+def test_threads_sharing_a_robot_and_a_scene_get_the_answers_of_one_thread(panda, cell):
+    from concurrent.futures import ThreadPoolExecutor
+
+    targets = clear_targets(panda, cell, 24, 19)
+    one = [kinik.solve(panda, T, scene=cell, self_collision=True, margin=MARGIN).q for T in targets]
+    with ThreadPoolExecutor(4) as pool:
+        many = list(pool.map(lambda T: kinik.solve(panda, T, scene=cell, self_collision=True, margin=MARGIN).q,
+                             targets))
+    assert all(np.array_equal(a, b) for a, b in zip(one, many))
