@@ -35,6 +35,7 @@ import pinocchio as pin
 from .errors import CollisionError, InvalidInputError, KernelError
 from .kernel.chain import build_chain
 from .kernel.cover import bounds
+from .kernel import records
 from .kernel.jit import call_or_recompile, direct_call
 from .scene import Scene
 from .spheres import robot_cover, scene_obstacles
@@ -218,6 +219,9 @@ class CollisionModel:
         self.names = names  # of each collision object: its link, or the obstacle's name
         self.pairs = [(names[a], names[b]) for a, b in pairs]
         self._state = _ThreadState()
+        self._n_robot, self._pair_array = n_robot, np.array(pairs, dtype=np.int64).reshape(-1, 2)
+        self._clears: dict = {}  # path -> the kernel's Clear for a chain (kernel_clear)
+        self._clear_lock = threading.Lock()
         self._cover = _cover(robot, geometry, n_robot, scene, pairs)  # None: coal on every pair
         #: how long building this took (s), the robot's geometry and pairs included when this built them: a
         #: solve that took as long to find it built it (its setup_time, not its time)
@@ -246,32 +250,54 @@ class CollisionModel:
         data, gdata, _ = self._data(margin)
         if self._cover is None:  # (Pinocchio's broad phase is no substitute: it missed pairs within the margin)
             return bool(pin.computeCollisions(self.robot.model, data, self.geometry, gdata, q, True))
-        arm, cover, obstacles, pairs, call = self._cover
+        arm, clear, call = self._cover
         state = self._state
         if state.scratch is None:
-            state.scratch = (np.empty((max(len(arm.path), 1), 3, 4)), np.empty((len(cover.radius), 3)),
-                             np.empty(len(pairs)))
+            state.scratch = (np.empty((max(len(arm.path), 1), 3, 4)), np.empty((clear.radius.shape[0], 3)),
+                             np.empty(len(self.pairs)))
         poses, centres, bound = state.scratch
         if type(q) is not np.ndarray or q.dtype != np.float64 or not q.flags.c_contiguous:
             q = np.ascontiguousarray(q, dtype=np.float64)  # (the types the direct call was made for)
-        if call(arm, q, cover, obstacles, pairs, margin, poses, centres, bound) == 0:
+        if call(arm, q, clear, margin, poses, centres, bound) == 0:
             return False  # (every bound at or over the margin: every pair is clear)
-        maybe = np.flatnonzero(bound < margin)
+        return self._coal_on(q, bound, margin, data, gdata)
+
+    def collides(self, q: np.ndarray, bound: np.ndarray, margin: float) -> bool:
+        """Coal's verdict at q on the pairs whose cover bound (`bound`, as the kernel left it) is under the
+        margin (m): whether one of them is closer than it."""
+        data, gdata, _ = self._data(margin)
+        return self._coal_on(q, bound, margin, data, gdata)
+
+    def _coal_on(self, q, bound, margin, data, gdata) -> bool:
         pin.updateGeometryPlacements(self.robot.model, data, self.geometry, gdata, q)
-        for k in maybe.tolist():
+        for k in np.flatnonzero(bound < margin).tolist():
             if pin.computeCollision(self.geometry, gdata, k):
                 return True
         return False
+
+    def kernel_clear(self, path: np.ndarray):
+        """The kernel's Clear (records.Clear) of this model for a chain whose joints are `path` (a solve's
+        frame's): the robot's cover on that chain (objects off it: always checked by coal)."""
+        key = tuple(np.asarray(path).tolist())
+        found = self._clears.get(key)
+        if found is None:
+            with self._clear_lock:
+                found = self._clears.get(key)
+                if found is None:
+                    cover = robot_cover(self.robot.model, self.geometry, np.asarray(path, dtype=np.int64),
+                                        self._n_robot)
+                    found = self._clears[key] = records.clear(cover, scene_obstacles(self.scene), self._pair_array)
+        return found
 
     def bounds(self, q: np.ndarray) -> np.ndarray | None:
         """The cover's lower bound on each pair's distance at q (m), in the order of `pairs`; None without a
         cover (a robot the kernel cannot take)."""
         if self._cover is None:
             return None
-        arm, cover, obstacles, pairs, _ = self._cover
-        out = np.empty(len(pairs))
-        call_or_recompile(bounds, arm, np.ascontiguousarray(q, dtype=float), cover, obstacles, pairs, 0.0,
-                          np.empty((max(len(arm.path), 1), 3, 4)), np.empty((len(cover.radius), 3)), out)
+        arm, clear, _ = self._cover
+        out = np.empty(len(self.pairs))
+        call_or_recompile(bounds, arm, np.ascontiguousarray(q, dtype=float), clear, 0.0,
+                          np.empty((max(len(arm.path), 1), 3, 4)), np.empty((clear.radius.shape[0], 3)), out)
         return out
 
     def collisions(self, q: np.ndarray, margin: float = 0.0) -> list[tuple[str, str]]:
@@ -305,8 +331,8 @@ class CollisionModel:
 
 
 def _cover(robot: "Robot", geometry: pin.GeometryModel, n_robot: int, scene: Scene | None, pairs: list):
-    """(kernel arm, Cover, Obstacles, pairs (p, 2)) for the compiled bounds; None where the kernel cannot
-    take the robot's chain."""
+    """(kernel arm, its Clear, the compiled bounds as a direct call) of the robot's end-effector chain; None
+    where there is no pair, or the kernel cannot take the robot's chain."""
     if not pairs:
         return None
     try:
@@ -315,10 +341,11 @@ def _cover(robot: "Robot", geometry: pin.GeometryModel, n_robot: int, scene: Sce
         return None
     # (the robot's spheres are the same in every scene: fitted once per robot)
     cover = robot.cached(("collision", "cover"), robot_cover, robot.model, geometry, chain.path, n_robot)
-    arm, obstacles, pairs = chain.arm(), scene_obstacles(scene), np.array(pairs, dtype=np.int64).reshape(-1, 2)
-    example = (arm, robot.neutral(), cover, obstacles, pairs, 0.0, np.empty((max(len(arm.path), 1), 3, 4)),
-               np.empty((len(cover.radius), 3)), np.empty(len(pairs)))
-    return arm, cover, obstacles, pairs, direct_call(bounds, example)  # (no type dispatch at each call)
+    arm = chain.arm()
+    clear = records.clear(cover, scene_obstacles(scene), np.array(pairs, dtype=np.int64).reshape(-1, 2))
+    example = (arm, robot.neutral(), clear, 0.0, np.empty((max(len(arm.path), 1), 3, 4)),
+               np.empty((clear.radius.shape[0], 3)), np.empty(len(pairs)))
+    return arm, clear, direct_call(bounds, example)  # (no type dispatch at each call)
 
 
 def collision_model(robot: "Robot", scene: Scene | None, self_collision: bool) -> CollisionModel:

@@ -36,7 +36,7 @@ from .kernel.chain import build_chain
 from .kernel.handoff import BATON
 from .kernel.jit import call_or_recompile, direct_call
 from .kernel.targets import rigid_transform
-from .kernel.rules import BAD_Q0, N_INFO, RESULT, start_rules
+from .kernel.rules import BAD_Q0, CHECK, INFO, N_INFO, RESULT, start_rules
 from .kernel.samples import frame_samples
 from .loading import load
 from .kernel.cover import bounds as collision_bounds
@@ -49,6 +49,8 @@ __all__ = ["KernelArm", "kernel_arm", "kernel_arm_for", "compile_kernels", "wait
 #: the clock between calls
 SLICE_ITERATIONS = 200_000
 _PATH_INDEX = RESULT.index("path_length")
+_STARTS_INDEX = RESULT.index("starts")
+_CONVERGED_INDEX = INFO["converged"]
 _new = tuple.__new__
 
 
@@ -67,6 +69,7 @@ class KernelArm:
         self._no_q0 = np.zeros(self.nq)  # the q0 of a seeded solve (read only when not seeded)
         self._no_lam = np.zeros(0)  # (never written: zero entries)
         self._no_path = np.zeros((0, self.nq))
+        self._no_clear = records.no_clear()
         self._calls: dict = {}  # entry -> its direct call (found on first use, under the robot's lock)
         #: how long building this took (s): a solve that took at least as long to find it built it (setup)
         self.build_time = time.perf_counter() - start
@@ -102,13 +105,13 @@ class KernelArm:
         return direct_call(entry, (BATON, self.arm, self.table(), *example))
 
     def _example(self, seeded: bool):
-        problem = records.Problem(np.eye(4), np.zeros((0, 4)), self._no_q0)
+        problem = records.problem(np.eye(4), np.zeros((0, 4)), self._no_q0)
         opts = records.options(1, 0, seeded, True, 1e-6, 1, 0, 0, False)
         return problem, opts, records.out(self.nq, 0, 0)
 
     def solve(self, target: np.ndarray, pose_target: bool, residual: int, method: int, planes: np.ndarray,
               q0: np.ndarray | None, tol: float, max_iter: int, restarts: int, seed: int, record: bool,
-              timeout: float | None) -> tuple:
+              timeout: float | None, clear=None) -> tuple:
         """Starts until one converges, restarts are spent or the timeout (s, checked between starts) passes.
 
         target: 4x4 float64 (a position target: the identity rotation, pose_target False), checked by the
@@ -116,8 +119,12 @@ class KernelArm:
         (finite, unit (cos, sin) pairs: else InvalidInputError) and projected into the limits; planes:
         (m, 4); residual, method: kernel codes. Every array must be a writable C-contiguous float64 numpy
         array (kinik.solvers.solve makes them so): the kernel is called without numba's type checks.
-        Returns (q, result, multipliers, path, errors, timed_out, setup): result is rules.RESULT's tuple,
-        setup the seconds spent compiling the kernel or building the seed table (0.0 after a first solve)."""
+        clear: None, or (a records.Clear, margin (m), collides(q, bound) -> bool): a converged start the
+        sphere covers cannot tell clear by the margin is checked by `collides` (coal, on the pairs whose
+        bound is under the margin); one in collision is a failed start, and the next starts are tried.
+        Returns (q, result, multipliers, path, errors, timed_out, setup, in_collision): result is
+        rules.RESULT's tuple, setup the seconds spent compiling the kernel or building the seed table (0.0
+        after a first solve), in_collision whether the q returned is a converged start found in collision."""
         seeded = q0 is None
         m = planes.shape[0]
         call = self._calls.get(solve_entry)
@@ -129,26 +136,40 @@ class KernelArm:
                 self.table()
             setup = time.perf_counter() - t
         table = self._table if seeded else self._no_table
+        if clear is None:
+            clear_record, margin, collides, bound = self._no_clear, 0.0, None, self._no_lam
+        else:
+            clear_record, margin, collides = clear
+            bound = np.empty(clear_record.pairs.shape[0])
         # (the records made with tuple.__new__: what the namedtuples' own constructors do, at less cost)
-        problem = _new(records.Problem, (target, planes, self._no_q0 if seeded else q0))
+        problem = _new(records.Problem, (target, planes, self._no_q0 if seeded else q0, clear_record, margin))
         if record:
             rows = max_iter + 1
             out = _new(records.Out, (np.empty(self.nq), np.zeros(m), np.zeros(N_INFO), np.zeros((rows, self.nq)),
-                                     np.zeros(rows)))
+                                     np.zeros(rows), bound))
         else:
             out = _new(records.Out, (np.empty(self.nq), np.zeros(m) if m else self._no_lam, np.zeros(N_INFO),
-                                     self._no_path, self._no_lam))
+                                     self._no_path, self._no_lam, bound))
         per_call = restarts + 1 if timeout is None else 1  # (with a timeout: the clock between starts)
         if per_call * max_iter > SLICE_ITERATIONS:
             per_call = max(1, SLICE_ITERATIONS // max(max_iter, 1))
         deadline = None if timeout is None else time.perf_counter() + timeout  # (after the setup)
-        first, timed_out = 0, False
+        first, timed_out, rejected = 0, False, None
         while True:  # (one call for a usual solve; Ctrl-C and the clock are seen between calls)
             last = min(first + per_call, restarts + 1)
             opts = _new(records.Options, (residual, method, seeded, pose_target, tol, max_iter, restarts, seed,
                                           record, first, last))
             result = call(BATON, self.arm, table, problem, opts, out)
-            if result[0] != 0:
+            if result[0] == CHECK:  # a converged start the covers cannot clear: the exact check decides
+                if not collides(out.q, bound):
+                    result = (1,) + result[1:]
+                    break
+                rejected = out.q.copy()  # (a failed start: the next ones compete with its f)
+                out.info[_CONVERGED_INDEX] = 0.0
+                last = result[_STARTS_INDEX]
+                if last > restarts:
+                    break
+            elif result[0] != 0:
                 break
             first = last
             if deadline is not None and time.perf_counter() > deadline:
@@ -161,10 +182,13 @@ class KernelArm:
                                         "(cos, sin) pair off the unit circle; give finite numbers, and build q0 "
                                         "with robot.q_from_angles(angles) where the robot has continuous joints")
             raise transform_error(-result[0], target, "target")
+        in_collision = rejected is not None and np.array_equal(out.q, rejected)
+        if in_collision:  # (the best start, converged, is in collision: no start was clear)
+            result = result[:1] + (False,) + result[2:]
         if not record:
-            return out.q, result, out.lam, self._no_path, self._no_lam, timed_out, setup
+            return out.q, result, out.lam, self._no_path, self._no_lam, timed_out, setup, in_collision
         n = result[_PATH_INDEX]
-        return out.q, result, out.lam, out.path[:n].copy(), out.errors[:n].copy(), timed_out, setup
+        return out.q, result, out.lam, out.path[:n].copy(), out.errors[:n].copy(), timed_out, setup, in_collision
 
     def samples(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(H, log manipulability) of the configurations Q (n x nq): see kernel.samples.frame_samples."""
@@ -198,7 +222,7 @@ class _WarmUp:
                 arm.samples(np.zeros((1, arm.nq)))
                 arm.table()  # (the seed table: built, or read from disk, before the compile competes for the GIL)
                 example = (np.zeros(8, dtype=np.int64), arm.arm, records.no_table(arm.nq),
-                           records.Problem(np.eye(4), np.zeros((0, 4)), np.zeros(arm.nq)),
+                           records.problem(np.eye(4), np.zeros((0, 4)), np.zeros(arm.nq)),
                            records.options(1, 0, False, True, 1e-6, 1, 0, 0, False, 0, 0), records.out(arm.nq, 0, 0))
                 self._thread = threading.Thread(target=self._run, args=example, name=_WARM_UP_THREAD, daemon=True)
                 self._thread.start()

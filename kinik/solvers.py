@@ -60,7 +60,7 @@ import pinocchio as pin
 from ._compat import keyword_only
 from .checks import DEFAULT_MAX_ITER, MAX_COUNT, check_margin, solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
-from .errors import InvalidInputError, KernelError, KinikError, UnknownNameError
+from .errors import InvalidInputError, KernelError, UnknownNameError
 from .compiled import KernelArm, kernel_arm_for
 from .kernel import rules  # the numbers both implementations follow (damping, patience, ...)
 from .kernel.rules import (ARMIJO_C, CTOL, FLAT_G2, GN_RCOND, KKT_CAP, KKT_REG, LM_MIN, LM_W, MAX_HALVINGS, MAX_STEP,
@@ -234,14 +234,14 @@ def solve(
             collision counts as a failed start, and the next start is tried (`IKResult.collision` says
             which pair was closest when every start failed so).
     """
-    if scene is not None or self_collision is not False or margin != 0.0:
-        return _solve_clear(robot, target, q0, scene, self_collision, margin, method=method, residual=residual,
-                            tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout, rng=rng, frame=frame,
-                            constraints=constraints, locked=locked, locking=locking, record_path=record_path,
-                            backend=backend)
     start_time = time.perf_counter()
     if not isinstance(robot, Robot):
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
+    clear, built = None, 0.0  # with a scene or self_collision: (the collision model, the margin)
+    if scene is not None or self_collision is not False or margin != 0.0:
+        clear = (robot._collision_model(scene, self_collision), check_margin(margin))  # (checks them)
+        found = time.perf_counter() - start_time
+        built = found if found >= clear[0].build_time else 0.0  # (this call built the model: setup)
     if locking not in LOCKING:
         raise UnknownNameError("locking mode", locking, LOCKING)
     if backend not in BACKENDS:
@@ -285,10 +285,10 @@ def solve(
                 why = compiled  # the model cannot be compiled: the reason
             elif backend == "compiled" or compiled.ready():  # (else it compiles: Pinocchio meanwhile)
                 found = time.perf_counter() - found  # (this call built the arm if it took as long: setup)
-                built = found if found >= compiled.build_time else 0.0
+                found = found if found >= compiled.build_time else 0.0
                 planes = _NO_PLANES if plain else _planes(robot, constraints, frame)
                 return _solve_compiled(compiled, kind, T, q0, planes, start_time, method, res_name, tol, max_iter,
-                                       restarts, timeout, rng, record_path, built)
+                                       restarts, timeout, rng, record_path, built + found, clear)
             else:  # (this call built the arm, and began the kernel's compile, if it took as long: setup)
                 waited = time.perf_counter() - found
                 waited = waited if waited >= compiled.build_time else 0.0
@@ -296,6 +296,7 @@ def solve(
             if q0 is not None:
                 robot.check_q(q0, "q0")  # (a bad q0 is refused as such first, as on every other path)
             raise KernelError(f"the compiled kernel cannot run this solve: {why}; use backend='auto' or 'pinocchio'")
+    waited += built
     if not checked and kind == "pose":  # (the kernel did not take this solve: check the pose here)
         T = target_matrix(T)[1]
     if q0 is not None:  # (the kernel checks q0 itself: here, for the other paths)
@@ -308,7 +309,7 @@ def solve(
         if locking == "reduced":  # solve over the reduced robot, answer in full q
             q0_arm = None if q0 is None else arm.reduce(_with_locked(robot, q0, arm.locked))
             res = solve(arm, T, q0=q0_arm, frame=frame_name, constraints=rebind_constraints(constraints, arm),
-                        backend=backend, **opts)
+                        backend=backend, scene=scene, self_collision=self_collision, margin=margin, **opts)
             res.q = arm.expand(res.q)
             res.path = np.array([arm.expand(q) for q in res.path]) if len(res.path) else np.zeros((0, robot.nq))
             res.time = time.perf_counter() - start_time - res.setup_time
@@ -316,78 +317,21 @@ def solve(
         if backend == "compiled":
             raise KernelError(f"locking={locking!r} runs on the Pinocchio path only (the kernel locks joints by "
                               "reduction: locking='reduced')")
-        return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, arm=arm, locking=locking, **opts)
-    return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, setup=waited, **opts)
+        return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, arm=arm, locking=locking,
+                                setup=built, clear=clear, **opts)
+    return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, setup=waited, clear=clear, **opts)
 
 
 # ----------------------------------------------------------------------------- clear of collisions
-def _solve_clear(robot: Robot, target, q0, scene, self_collision, margin, *, restarts, timeout, rng, **options
-                 ) -> IKResult:
-    """`solve` whose success is also clear of collisions: each start's converged answer is checked by coal
-    (`robot.in_collision`), and one in collision is a failed start: the next is tried. The starts: those of a
-    plain solve (q0 or the seed table's nearest sample, and its own restarts while it fails), then the seed
-    table's other clusters (other branches of the arm), then random configurations."""
-    start_time = time.perf_counter()
-    if not isinstance(robot, Robot):
-        raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
-    model = robot._collision_model(scene, self_collision)  # (checks scene and self_collision)
-    found = time.perf_counter() - start_time
-    built = found if found >= model.build_time else 0.0  # (this call built the collision model: setup)
-    margin = check_margin(margin)
-    first = solve(robot, target, q0, restarts=restarts, timeout=timeout, rng=rng, **options)
-    if first.success and not model.in_collision(first.q, margin):
-        first.setup_time += built  # (first.time, the inner solve's own, began after the model was built)
-        return first  # (the usual case: the plain solve's answer is clear)
-    tol, max_iter, restarts, timeout = solve_options(options["method"], METHODS, options["tol"], options["max_iter"],
-                                                     restarts, timeout, rng)
-    options.update(tol=tol, max_iter=max_iter)
-    deadline = None if timeout is None else start_time + timeout
-    setup, starts, total = first.setup_time + built, first.starts, first.iterations_total
-    best = first
-    more = _more_starts(robot, target, options, starts, rng)
-    while starts <= restarts and (deadline is None or time.perf_counter() < deadline):
-        q_start = next(more)
-        left = None if deadline is None else max(deadline - time.perf_counter(), 1e-9)
-        res = solve(robot, target, q_start, restarts=0, timeout=left, rng=None, **options)
-        starts, total, setup = starts + 1, total + res.iterations_total, setup + res.setup_time
-        if res.success and not model.in_collision(res.q, margin):
-            best = res
-            break
-        if (res.success, -res.error) > (best.success, -best.error):  # (a converged answer in collision first)
-            best = res
-    best.starts, best.iterations_total, best.setup_time = starts, total, setup
-    best.time = time.perf_counter() - start_time - setup
-    if best.success and model.in_collision(best.q, margin):  # (every converged answer collides)
-        best.collision = model.distance(best.q)
-        best.success = False
-        d = best.collision
-        where = (f"in collision: {d.pair[0]} - {d.pair[1]}, {-d.distance * 1e3:.3g} mm deep" if d.distance < 0 else
-                 f"closer than the margin: {d.pair[0]} - {d.pair[1]}, {d.distance * 1e3:.3g} mm apart (margin "
-                 f"{margin * 1e3:.3g} mm)")
-        best.message = f"{where} (the best of {starts} start{'s' if starts != 1 else ''})"
-    elif not best.success and starts > 1:
-        best.message = f"{best.message.split(' (the best of')[0]} (the best of {starts} starts)"
-    return best
-
-
-def _more_starts(robot: Robot, target, options, used: int, rng):
-    """The starts after a plain solve's `used` ones: the seed table's clusters it has not tried (with locked
-    joints, the reduced robot's, expanded), then random configurations within the limits, endlessly."""
-    locked = options.get("locked")
-    arm = locked_arm(robot, locked) if locked else robot
-    try:
-        kind, T = target_matrix(target)
-        frame = options.get("frame")
-        table = arm.seed_table(None if frame is None else robot.frame_name(frame))
-        for i, q in enumerate(table.candidates(pin.SE3(T) if kind == "pose" else T, used + 64)):
-            if i >= used:
-                yield arm.expand(q) if locked else q
-    except KinikError:  # (a target the solve refused is refused again there, as such)
-        pass
-    rng = as_rng(stream_seed(rng) + 1 if not isinstance(rng, np.random.Generator) else rng)
-    while True:
-        q = arm.random_configuration(rng)
-        yield arm.expand(q) if locked else q
+def _collision_result(res: IKResult, model, margin: float, starts: int) -> IKResult:
+    """The result of a solve whose best answer converged in collision: a failure naming the closest pair."""
+    res.success = False
+    d = res.collision = model.distance(res.q)
+    where = (f"in collision: {d.pair[0]} - {d.pair[1]}, {-d.distance * 1e3:.3g} mm deep" if d.distance < 0 else
+             f"closer than the margin: {d.pair[0]} - {d.pair[1]}, {d.distance * 1e3:.3g} mm apart (margin "
+             f"{margin * 1e3:.3g} mm)")
+    res.message = f"{where} (the best of {starts} start{'s' if starts != 1 else ''})"
+    return res
 
 
 # ----------------------------------------------------------------------------- argument checks
@@ -487,21 +431,30 @@ def locked_arm(robot: Robot, locked: Mapping) -> Robot:
 
 # ----------------------------------------------------------------------------- the compiled path
 def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method, residual, tol, max_iter, restarts,
-                    timeout, rng, record_path, built: float = 0.0) -> IKResult:
+                    timeout, rng, record_path, built: float = 0.0, clear=None) -> IKResult:
     pose = kind == "pose"
-    q, result, multipliers, path, errors, timed_out, kernel_setup = compiled.solve(
+    checked = None  # with a scene: (the kernel's Clear for this chain, margin, the exact check)
+    if clear is not None and clear[0].pairs:
+        model, margin = clear
+        checked = (model.kernel_clear(compiled.chain.path), margin,
+                   lambda q, bound: model.collides(q, bound, margin))
+    q, result, multipliers, path, errors, timed_out, kernel_setup, in_collision = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
-        max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout)
+        max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout, checked)
     # (see kinik.kernel.rules.RESULT)
     setup = built + kernel_setup  # (building the arm, compiling, the seed table: not the solve's own time)
     _, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, patience = result
     message = rules.MESSAGES[code]
     if not (converged and starts == 1):  # (the usual case needs no rewording)
         message = _message(message, patience, violation, timed_out, starts, converged)
-    return IKResult(  # (positional: cheaper than keywords)
+    res = IKResult(  # (positional: cheaper than keywords)
         q, converged, iterations, total, error, position_error, orientation_error, path, errors,
         time.perf_counter() - start_time - setup, method, residual, message, starts, multipliers, violation, "compiled",
         setup)
+    if in_collision:
+        _collision_result(res, *clear, starts)
+        res.time = time.perf_counter() - start_time - setup
+    return res
 
 
 def _point(p: np.ndarray) -> np.ndarray:
@@ -544,9 +497,10 @@ def _message(text: str, patience: int, violation: float, timed_out: bool, starts
 # ----------------------------------------------------------------------------- the Pinocchio path
 def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, arm: Robot | None = None,
                      locking: str | None = None, *, method, residual, tol, max_iter, restarts, timeout, rng,
-                     record_path, setup: float = 0.0) -> IKResult:
+                     record_path, setup: float = 0.0, clear=None) -> IKResult:
     """The readable implementation: Pinocchio's algorithms, one start at a time (`_run`). setup: seconds
-    this call spent before, on what later solves reuse (counted in setup_time, not in time)."""
+    this call spent before, on what later solves reuse (counted in setup_time, not in time). clear: None,
+    or (a collision model, margin): a start that converges in collision (coal) is a failed start."""
     target = pin.SE3(T) if kind == "pose" else T
     seeded = q0 is None  # no guess: start from the seed table's best sample
     seeds, fixed = None, None
@@ -572,7 +526,7 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
     deadline = None if timeout is None else time.perf_counter() + timeout  # (after a first call's table build)
 
     best: _Run | None = None
-    total, starts = 0, 0
+    total, starts, rejected = 0, 0, []
     q_start, patient = q0, False  # patient: this start is never abandoned early
     candidates = None  # with seeds: an iterator over the table's next candidates
     while True:
@@ -582,6 +536,9 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
                    can_abandon=starts <= restarts and not patient, seen=seen)
         if not run.converged and not cons and seen[1] < run.f:
             run.q, run.f = seen[0], seen[1]
+        if run.converged and clear is not None and clear[0].in_collision(run.q, clear[1]):
+            run.converged = False  # (a start that ends in collision: failed; the next starts compete with its f)
+            rejected.append(run)
         total += run.iterations
         if best is None or (run.converged, -run.violation, -run.f) > (best.converged, -best.violation, -best.f):
             best = run
@@ -607,6 +564,8 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
         best.message = f"{best.message.split(';')[0]} (the best of {starts} starts)"
     result = _result(robot, res, target, best, total, starts, method, time.perf_counter() - start_time - setup)
     result.setup_time = setup
+    if any(best is r for r in rejected):  # (the best start converged in collision: none was clear)
+        _collision_result(result, *clear, starts)
     return result
 
 

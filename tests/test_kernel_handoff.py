@@ -75,7 +75,7 @@ def test_solving_through_any_baton_gives_the_same_answer(panda_arm):
     # spinner already waiting, or the process's): the same result tuple and the same Out, bit for bit
     robot, arm = panda_arm
     T = robot.fk(robot.neutral() + 0.3).homogeneous.copy()
-    problem = records.Problem(T, np.zeros((0, 4)), np.zeros(robot.nq))
+    problem = records.problem(T, np.zeros((0, 4)), np.zeros(robot.nq))
     opts = records.options(1, 0, True, True, 1e-6, 100, 20, 0, False)
     busy = fresh_baton()
     busy[0], busy[1] = 1, 1  # (someone spins already: this call does not wait)

@@ -390,7 +390,7 @@ def run_kernel(M, g, c, A, q, robot, method, frozen=None, rho=0.0):
     m = c.size
     arm = fake_arm(robot)
     opts = records.options(rules.POSITION, rules.METHOD_CODES[method], False, False, 1e-6, 5, 0, 0, False)
-    problem = records.Problem(np.eye(4), np.zeros((m, 4)), q.copy())
+    problem = records.problem(np.eye(4), np.zeros((m, 4)), q.copy())
     ws = records.work(arm, records.no_table(NQ), problem, opts, records.out(NQ, m, 0))
     ws.M[:], ws.g[:], ws.c[:], ws.A[:], ws.q[:] = M, g, c, A, q
     ws.active[:] = False

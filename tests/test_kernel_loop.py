@@ -52,7 +52,7 @@ def test_evaluate_is_the_residual_and_jacobian_of_kinik_residuals(robots, name, 
             F, J_ref = RESIDUALS[residual](robot, _aim(robot, target, residual)).evaluate(q, exact=exact)
             opts = records.options(RESIDUAL_CODES[residual], METHOD_CODES[method], False, residual != "position",
                                    1e-6, 5, 0, 0, False)
-            problem = records.Problem(target.homogeneous.copy(), np.zeros((0, 4)), q.copy())
+            problem = records.problem(target.homogeneous.copy(), np.zeros((0, 4)), q.copy())
             ws = records.work(arm, records.no_table(c.nq), problem, opts, records.out(c.nq, 0, 0))
             ws.target[:] = target.homogeneous  # (solve's rigid_transform writes it)
             T, r, J = np.full((4, 4), np.nan), np.full(n_res, np.nan), np.full((n_res, c.nv), np.nan)

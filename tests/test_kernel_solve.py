@@ -142,13 +142,13 @@ def test_the_entry_returns_the_info_it_stores_as_python_scalars(robots, method):
     entry = solve_entry
     for seed in range(4):
         T = robot.fk(robot.random_configuration(300 + seed)).homogeneous.copy()
-        q, result, lam, path, errors, timed_out, setup = arm.solve(
+        q, result, lam, path, errors, timed_out, setup, in_collision = arm.solve(
             T, True, RESIDUAL_CODES["pose"], code, planes, None, 1e-6, 3 + seed, 2, 0, False, None)
-        assert len(result) == len(RESULT) and result[0] == 1 and not timed_out and lam.size == 0
+        assert len(result) == len(RESULT) and result[0] == 1 and not timed_out and lam.size == 0 and not in_collision
         # the same call on the entry itself (numba's dispatcher): the same tuple and the info it stored
         out = records.out(robot.nq, 0, 0)
         opts = records.options(RESIDUAL_CODES["pose"], code, True, True, 1e-6, 3 + seed, 2, 0, False)
-        again = entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(), records.Problem(T, planes, np.zeros(robot.nq)),
+        again = entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(), records.problem(T, planes, np.zeros(robot.nq)),
                       opts, out)
         assert again == result
         np.testing.assert_array_equal(out.q, q)
@@ -186,7 +186,7 @@ def test_refused_targets_say_why_and_solve_nothing(robots):
         out.q[:] = 7.0
         opts = records.options(1, 0, True, True, 1e-6, 10, 2, 0, False)
         result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
-                           records.Problem(bad, np.zeros((0, 4)), np.zeros(robot.nq)), opts, out)
+                           records.problem(bad, np.zeros((0, 4)), np.zeros(robot.nq)), opts, out)
         assert result == (-code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0)
         assert (out.q == 7.0).all() and not out.info.any()  # nothing solved, nothing written
         for method in ("levenberg-marquardt", "newton"):
@@ -208,7 +208,7 @@ def test_refused_q0s_raise_invalid_input(robots):
     arm = kernel_arm(robot, robot.frame_id(None))
     for bad, match in ((nan, "NaN or inf"), (off, "not a unit")):
         result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, records.no_table(robot.nq),
-                           records.Problem(T.homogeneous.copy(), np.zeros((0, 4)), bad),
+                           records.problem(T.homogeneous.copy(), np.zeros((0, 4)), bad),
                            records.options(1, 0, False, True, 1e-6, 10, 2, 0, False), records.out(robot.nq, 0, 0))
         assert result[0] == -4  # rules.BAD_Q0
         for method in METHODS:
@@ -259,3 +259,30 @@ def test_a_timeout_stops_between_starts_and_says_so(robots):
     reachable = robot.fk(robot.random_configuration(22))  # a solve that converges is not cut short
     ok = kinik.solve(robot, reachable, timeout=10.0, backend="compiled")
     assert ok.success and "timeout" not in ok.message
+
+
+@pytest.mark.parametrize("where, status", [((0.0, 0.0, 0.0), "CHECK"), ((5.0, 0.0, 0.0), "over")],
+                         ids=["an obstacle at the answer", "an obstacle far away"])
+def test_a_converged_start_the_covers_cannot_clear_goes_back_for_the_exact_check(where, status):
+    """With a Clear, a converged start is handed back (status CHECK, out.bound the covers' bounds) unless
+    the covers prove every pair clear by the margin; then the solve is over as without one."""
+    from kinik.kernel.rules import CHECK
+
+    robot = kinik.load("panda")
+    arm = kernel_arm(robot, robot.frame_id(None))
+    T = robot.fk(robot.neutral()).homogeneous.copy()
+    centre = T[:3, 3] + np.array(where)
+    scene = kinik.Scene([kinik.Sphere(0.05, centre)])
+    model = robot._collision_model(scene, False)
+    clear = model.kernel_clear(arm.chain.path)
+    out = records.out(robot.nq, 0, 0, len(model.pairs))
+    result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
+                         records.problem(T, np.zeros((0, 4)), np.zeros(robot.nq), clear, 0.01),
+                         records.options(RESIDUAL_CODES["pose"], 0, True, True, 1e-6, 50, 5, 0, False), out)
+    assert result[1]  # (the start converged)
+    exact = min(robot.distance(out.q, scene, self_collision=False).distance, np.inf)
+    if status == "CHECK":
+        assert result[0] == CHECK and out.bound.min() < 0.01 and exact < 0.01
+        assert out.bound.min() <= exact + 1e-9  # (the least bound: below the smallest exact distance)
+    else:
+        assert result[0] == 1 and out.bound.min() >= 0.01 and exact >= 0.01

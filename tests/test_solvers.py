@@ -579,7 +579,7 @@ def test_the_direct_kernel_call_answers_as_numba_s_dispatcher(robots):
     for (seeded, q0), method in itertools.product(((True, np.zeros(robot.nq)), (False, robot.neutral())), (0, 1)):
         entry = solve_entry
         table = arm.table() if seeded else records.no_table(robot.nq)
-        problem = records.Problem(T, np.zeros((0, 4)), q0)
+        problem = records.problem(T, np.zeros((0, 4)), q0)
         example = (BATON, arm.arm, table, problem, records.options(1, method, seeded, True, 1e-6, 1, 0, 0, False),
                    records.out(robot.nq, 0, 0))
         outs, results = [], []

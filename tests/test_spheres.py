@@ -10,6 +10,7 @@ import pinocchio as pin
 import pytest
 
 import kinik
+from kinik.kernel import records
 from kinik.kernel.chain import build_chain
 from kinik.kernel.cover import bounds
 from kinik.kernel.kinematics import joint_poses
@@ -154,6 +155,6 @@ def test_an_object_off_the_chain_gets_no_spheres_and_is_always_checked():
     chain = build_chain(robot.model, robot.frame_id(), check=False)
     arm = build_chain(robot.model, robot.model.getFrameId("panda_link2"), check=False).arm()
     assert chain.path.size == 7 and arm.path.size == 2
-    n = bounds(arm, robot.neutral(), cover, scene_obstacles(None), pairs, 0.0, poses,
+    n = bounds(arm, robot.neutral(), records.clear(cover, scene_obstacles(None), pairs), 0.0, poses,
                np.empty((len(cover.radius), 3)), out)
     assert n == 1 and out[0] == -np.inf

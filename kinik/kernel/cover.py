@@ -11,7 +11,8 @@ their distance: a pair whose bound is at least the margin is clear, with no exac
           around (n,): the index of a sphere holding all of object a's, first in each pair's test)
     Obstacles(kind (b,) one of SPHERE BOX HALFSPACE CAPSULE CYLINDER, inverse (b, 3, 4): the world in the
               obstacle's frame, size (b, 4): radius | half sides | normal and offset | radius, half length)
-    bounds(arm, q, cover, obstacles, pairs, margin, poses, centers, out) -> how many bounds are under margin
+    bounds(arm, q, clear, margin, poses, centers, out) -> how many bounds are under margin (clear: a
+        records.Clear, the cover, the obstacles and the pairs)
         out[p] = the bound on pair p = (a, b) (m): b < n an object of the arm, else obstacle b - n;
         -inf where an object has no spheres (its pairs are always checked exactly)
 
@@ -37,8 +38,8 @@ SPHERE, BOX, HALFSPACE, CAPSULE, CYLINDER = 0, 1, 2, 3, 4
 
 @kernel_jit(nogil=True, error_model="numpy")
 def sphere_distance(obstacles, b, x, y, z, rho):
-    """The signed distance (m) of the sphere (centre (x, y, z), radius rho) to obstacle b: its distance from
-    the centre, less rho."""
+    """The signed distance (m) of the sphere (centre (x, y, z), radius rho) to obstacle b of `obstacles` (an
+    Obstacles or a records.Clear: its kind, inverse and size): its distance from the centre, less rho."""
     kind, M, size = obstacles.kind[b], obstacles.inverse[b], obstacles.size[b]
     if kind == HALFSPACE:  # the solid n . x <= offset: n . c - offset
         return size[0] * x + size[1] * y + size[2] * z - size[3] - rho
@@ -62,12 +63,13 @@ def sphere_distance(obstacles, b, x, y, z, rho):
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def bounds(arm, q, cover, obstacles, pairs, margin, poses, centers, out):
+def bounds(arm, q, clear, margin, poses, centers, out):
     """out[p] = a lower bound on the signed distance of pair p at q (m), see the module's docstring; returns
     how many are under `margin` (m): the pairs that may be in collision. poses (n_path, 3, 4), centers
     (s, 3): scratch."""
     joint_poses(arm, q, poses)
-    center, radius, link, start, around = cover.center, cover.radius, cover.link, cover.start, cover.around
+    center, radius, link, start, around = clear.center, clear.radius, clear.link, clear.start, clear.around
+    pairs = clear.pairs
     for s in range(radius.shape[0]):  # c_world = R c + o of the sphere's joint
         j = link[s]
         cx, cy, cz = center[s, 0], center[s, 1], center[s, 2]
@@ -91,7 +93,7 @@ def bounds(arm, q, cover, obstacles, pairs, margin, poses, centers, out):
             dx, dy, dz = centers[o, 0] - centers[t, 0], centers[o, 1] - centers[t, 1], centers[o, 2] - centers[t, 2]
             best = math.sqrt(dx * dx + dy * dy + dz * dz) - radius[o] - radius[t]
         else:
-            best = sphere_distance(obstacles, b - n, centers[o, 0], centers[o, 1], centers[o, 2], radius[o])
+            best = sphere_distance(clear, b - n, centers[o, 0], centers[o, 1], centers[o, 2], radius[o])
         if best >= margin:
             out[p] = best
             continue
@@ -103,7 +105,7 @@ def bounds(arm, q, cover, obstacles, pairs, margin, poses, centers, out):
                     dx, dy, dz = x - centers[t, 0], y - centers[t, 1], z - centers[t, 2]
                     best = min(best, math.sqrt(dx * dx + dy * dy + dz * dz) - radius[s] - radius[t])
             else:
-                best = min(best, sphere_distance(obstacles, b - n, x, y, z, radius[s]))
+                best = min(best, sphere_distance(clear, b - n, x, y, z, radius[s]))
         out[p] = best
         under += best < margin
     return under

@@ -18,7 +18,7 @@ import numpy as np
 from . import loop
 from .handoff import SPIN, enter, leave
 from .jit import kernel_jit
-from .records import Options, Out, Problem, copy, copy_matrix
+from .records import Options, Out, Problem, copy, copy_matrix, empty_clear
 from .starts import row_seed
 
 __all__ = ["solve", "solve_rows", "ENTRIES"]
@@ -42,6 +42,7 @@ def solve_rows(arm, table, batch, options, solved):
     q0 = np.zeros(nq)
     no_planes = np.zeros((0, 4))
     no_lam, no_path, no_errors = np.zeros(0), np.zeros((0, nq)), np.zeros(0)
+    nothing = empty_clear()  # (a batch's rows are checked for collisions by Python, after)
     own_baton = np.zeros(8, dtype=np.int64)
     o = options
     for k in range(batch.rows.size):
@@ -57,8 +58,8 @@ def solve_rows(arm, table, batch, options, solved):
             copy(batch.q0s[r], q0)
         row = Options(o.residual, o.method, o.seeded, o.pose_target, o.tol, o.max_iter, o.restarts,
                       row_seed(o.seed, batch.first_index + r), False, o.first_start, o.last_start)
-        out = Out(solved.q[r], no_lam, solved.info[r], no_path, no_errors)
-        status = solve(own_baton, arm, table, Problem(target, no_planes, q0), row, out)[0]
+        out = Out(solved.q[r], no_lam, solved.info[r], no_path, no_errors, no_errors)
+        status = solve(own_baton, arm, table, Problem(target, no_planes, q0, nothing, 0.0), row, out)[0]
         batch.done[r] = status > 0  # (the targets are checked: 0 or 1)
 
 

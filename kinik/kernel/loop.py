@@ -24,12 +24,13 @@ import math
 from .jit import kernel_jit
 from .kinematics import on_a_limit
 from .records import copy, copy_matrix, fill, work
-from .rules import (BAD_Q0, CONVERGED, CTOL, GO_ON, HAVE_LAM, INFO, KKT_POINT, MAX_ITER, MU, NO_PROGRESS, RHO,
+from .rules import (BAD_Q0, CHECK, CONVERGED, CTOL, GO_ON, HAVE_LAM, INFO, KKT_POINT, MAX_ITER, MU, NO_PROGRESS, RHO,
                     ROSE, VIOL_BEST, VIOL_IT, start_rules)
 from .se3 import log6_act_inv
 from .starts import start_q, valid_start
 from .steps import evaluate, evaluate_value, half_sq, step, violation
 from .kkt import VIOLATION
+from .cover import bounds
 from .targets import rigid_transform
 
 __all__ = ["run_start", "solve", "result_of"]
@@ -136,7 +137,10 @@ def solve(arm, table, problem, options, out):
     """Starts options.first_start ... options.last_start - 1 of the solve with the method's step rule, until
     one converges or the restarts are spent; the best start so far is kept in `out` (q, lam, info at
     rules.INFO's indices, path, errors). Returns result_of's tuple: the status (1 over, 0 starts remain,
-    -code: a refused target (kernel.targets.rigid_transform's codes) or q0 (BAD_Q0)), then the info."""
+    CHECK: a start converged and the sphere covers (problem.clear) cannot tell it clear of every pair by
+    problem.margin: out.bound holds each pair's bound, the caller checks exactly and calls again for the
+    next starts if it is not; -code: a refused target (kernel.targets.rigid_transform's codes) or q0
+    (BAD_Q0)), then the info."""
     ws = work(arm, table, problem, options, out)
     code = rigid_transform(problem.target, ws.target)  # (its rotation made exactly orthonormal)
     if code != 0:
@@ -171,6 +175,9 @@ def solve(arm, table, problem, options, out):
             if options.record:
                 copy_matrix(ws.path[:n], out.path[:n])
                 copy(ws.errors[:n], out.errors[:n])
+        if st[_CONVERGED] > 0.5 and problem.clear.pairs.shape[0] > 0:  # (it is in out: a convergence is better)
+            if bounds(arm, ws.q, problem.clear, problem.margin, ws.poses, ws.centres, out.bound) > 0:
+                return result_of(CHECK, info)  # some pair may be closer than the margin: the exact check decides
         if info[_CONVERGED] > 0.5 or s + 1 > options.restarts:
             return result_of(1, info)
     return result_of(0, info)

@@ -5,10 +5,14 @@ output, made by Python at every call, are namedtuples (cheaper to make there).
 
     Arm       the chain (kinik.kernel.chain.Chain's arrays), the limits and the sampling ranges
     Table     the seed table: q (rows x nq), order, bounds (cluster row ranges), columns (its samples, float32)
-    Problem   target (4x4), planes (m x 4: n_x n_y n_z offset), q0 (nq)
+    Problem   target (4x4), planes (m x 4: n_x n_y n_z offset), q0 (nq), clear (a Clear: the obstacles and
+              pairs a converged start must be clear of, empty for none), margin (m; see `problem`)
     Options   residual, method, seeded, pose_target, tol, max_iter, restarts, seed, record, first_start,
               last_start (see `options`)
-    Out       q (nq), lam (m), info (rules.N_INFO), path (rows x nq), errors (rows): the best start so far
+    Out       q (nq), lam (m), info (rules.N_INFO), path (rows x nq), errors (rows): the best start so far;
+              bound (pairs): the cover's bound on each pair's distance at a converged start (kernel.cover)
+    Clear     sphere covers of the arm's collision objects and the obstacles as primitives, the pairs to
+              check (kernel.cover)
     Work      one call's scratch, made by `work` inside the kernel
 
 Every array is float64 (int64 for indices, float32 for the table's columns, bool for masks) and
@@ -28,15 +32,16 @@ from .jit import kernel_jit
 from .residual import size as residual_size
 from .rules import N_CARRY, N_INFO
 
-__all__ = ["Arm", "Table", "Problem", "Options", "Out", "Work", "arm", "table", "no_table", "options", "out",
-           "work", "copy", "copy_matrix", "fill"]
+__all__ = ["Arm", "Table", "Problem", "Options", "Out", "Work", "Clear", "arm", "table", "no_table", "clear",
+           "no_clear", "problem", "options", "out", "work", "copy", "copy_matrix", "fill"]
 
-Problem = namedtuple("Problem", "target planes q0")
+Problem = namedtuple("Problem", "target planes q0 clear margin")
 Options = namedtuple("Options", "residual method seeded pose_target tol max_iter restarts seed record first_start "
                                 "last_start")
-Out = namedtuple("Out", "q lam info path errors")
+Out = namedtuple("Out", "q lam info path errors bound")
 _WORK_FIELDS = ("target planes cs zo T T_new Jf r r_new J J_new q q_new q_best q_soc q_start g dq scratch soc M L S "
-                "active c c_new lam lam_new A corr kkt carry twist stats path errors query32 scores32 ranks taken")
+                "active c c_new lam lam_new A corr kkt carry twist stats path errors query32 scores32 ranks taken poses "
+                "centres")
 
 
 class _RecordType(types.StructRef):
@@ -84,6 +89,11 @@ class TableType(_RecordType):
 
 
 @structref.register
+class ClearType(_RecordType):
+    """The numba type of a Clear."""
+
+
+@structref.register
 class WorkType(_RecordType):
     """The numba type of a Work."""
 
@@ -92,6 +102,8 @@ Arm = _record("Arm", ArmType, "kind axis placement iq iv path tool lower upper v
               "A robot's chain to one frame for the kernel (see `arm`).")
 Table = _record("Table", TableType, "q order bounds columns", "A seed table's arrays for the kernel (see `table`).")
 Work = _record("Work", WorkType, _WORK_FIELDS, "One call's scratch (see `work`).")
+Clear = _record("Clear", ClearType, "center radius link start around kind inverse size pairs",
+                "What a converged start must be clear of (see `clear` and kinik.kernel.cover).")
 
 
 def arm(chain, sample_lower: np.ndarray, sample_span: np.ndarray, vq: np.ndarray, vv: np.ndarray) -> Arm:
@@ -117,6 +129,8 @@ ARM_TYPE = ArmType([("kind", _I1), ("axis", _F2), ("placement", _F3), ("iq", _I1
                     ("tool", _F2), ("lower", _F1), ("upper", _F1), ("vq", _I1), ("vv", _I1),
                     ("sample_lower", _F1), ("sample_span", _F1), ("nv", types.int64)])
 TABLE_TYPE = TableType([("q", _F2), ("order", _I1), ("bounds", _I2), ("columns", _S1)])
+CLEAR_TYPE = ClearType([("center", _F2), ("radius", _F1), ("link", _I1), ("start", _I1), ("around", _I1),
+                        ("kind", _I1), ("inverse", _F3), ("size", _F2), ("pairs", _I2)])
 
 
 @kernel_jit()
@@ -136,6 +150,57 @@ def _new_table(q, order, bounds, columns):
     return t
 
 
+@kernel_jit()
+def _new_clear(cover, obstacles, pairs):
+    c = structref.new(CLEAR_TYPE)
+    c.center, c.radius, c.link, c.start, c.around = cover
+    c.kind, c.inverse, c.size = obstacles
+    c.pairs = pairs
+    return c
+
+
+def clear(cover, obstacles, pairs: np.ndarray) -> Clear:
+    """The Clear of a cover (kernel.cover.Cover), obstacles (kernel.cover.Obstacles) and pairs (p x 2)."""
+    f64, i64 = (lambda a: np.ascontiguousarray(a, dtype=np.float64)), (lambda a: np.ascontiguousarray(a, np.int64))
+    return _new_clear((f64(cover.center).reshape(-1, 3), f64(cover.radius), i64(cover.link), i64(cover.start),
+                       i64(cover.around)),
+                      (i64(obstacles.kind), f64(obstacles.inverse).reshape(-1, 3, 4), f64(obstacles.size).reshape(-1, 4)),
+                      i64(pairs).reshape(-1, 2))
+
+
+@kernel_jit(inline="always")
+def empty_clear():
+    """An empty Clear, in compiled code (a batch's rows: nothing to be clear of)."""
+    return _new_clear((np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64), np.zeros(1, np.int64),
+                       np.zeros(0, np.int64)), (np.zeros(0, np.int64), np.zeros((0, 3, 4)), np.zeros((0, 4))),
+                      np.zeros((0, 2), np.int64))
+
+
+_NO_CLEAR: list = []
+
+
+def no_clear() -> Clear:
+    """The Clear of a solve with nothing to be clear of (empty arrays of the same types; made once)."""
+    if not _NO_CLEAR:
+        _NO_CLEAR.append(clear(_EmptyCover, _EmptyObstacles, np.zeros((0, 2))))
+    return _NO_CLEAR[0]
+
+
+class _EmptyCover:
+    center, radius, link, start, around = np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(1), np.zeros(0)
+
+
+class _EmptyObstacles:
+    kind, inverse, size = np.zeros(0), np.zeros((0, 3, 4)), np.zeros((0, 4))
+
+
+def problem(target: np.ndarray, planes: np.ndarray, q0: np.ndarray, clear: Clear | None = None,
+            margin: float = 0.0) -> Problem:
+    """A Problem: the 4x4 target, the planes (m x 4), q0 (nq), and what a converged start must be clear of
+    by `margin` (m) (None: nothing)."""
+    return Problem(target, planes, q0, no_clear() if clear is None else clear, float(margin))
+
+
 def no_table(nq: int) -> Table:
     """The Table of a solve from a given q0 (no seed table: empty arrays of the same types)."""
     return table(np.zeros((0, nq)), np.zeros(0), np.zeros((0, 2)), np.zeros(0))
@@ -151,9 +216,9 @@ def options(residual: int, method: int, seeded: bool, pose_target: bool, tol: fl
                    int(restarts), int(seed), bool(record), int(first_start), int(last))
 
 
-def out(nq: int, m: int, rows: int) -> Out:
-    """An Out for a solve with m constraints, recording `rows` iterates (0: none)."""
-    return Out(np.empty(nq), np.zeros(m), np.zeros(N_INFO), np.zeros((rows, nq)), np.zeros(rows))
+def out(nq: int, m: int, rows: int, pairs: int = 0) -> Out:
+    """An Out for a solve with m constraints, recording `rows` iterates (0: none), checking `pairs` pairs."""
+    return Out(np.empty(nq), np.zeros(m), np.zeros(N_INFO), np.zeros((rows, nq)), np.zeros(rows), np.zeros(pairs))
 
 
 @kernel_jit(nogil=True, error_model="numpy")
@@ -179,13 +244,16 @@ def work(arm, table, problem, options, out):
     Cs, A, corr = cons[:4 * m].reshape((4, m)), cons[4 * m:4 * m + m * nv].reshape((m, nv)), cons[4 * m + m * nv:]
     scores = np.zeros(16 + clusters, dtype=np.float32)  # the seed table's query, then the clusters' scores
     path, errors = out.path, out.errors  # (empty, never written, unless recording)
+    poses = np.zeros((n_path if problem.clear.pairs.shape[0] > 0 else 0, 3, 4))  # (the cover's scratch)
+    centres = np.zeros((problem.clear.radius.shape[0], 3))
     if options.record:
         path, errors = np.zeros((options.max_iter + 1, nq)), np.zeros(options.max_iter + 1)
     return Work(small[:16].reshape((4, 4)), problem.planes, np.zeros((n_path, 2)), np.zeros((n_path, 6)), Ts[0],
                 Ts[1], np.zeros((6, nv)), Rs[0], Rs[1], Js[0], Js[1], Qs[0], Qs[1], Qs[2], Qs[3], Qs[4], Vs[0],
                 Vs[1], Vs[2], Vs[3], Ms[0], Ms[1], Ms[2], np.zeros(nv, dtype=np.bool_), Cs[0], Cs[1], Cs[2], Cs[3],
                 A, corr.reshape((nv, m)), small[16:a], small[a:b], small[b:c], small[c:], path, errors,
-                scores[:16], scores[16:], np.full(clusters, -1, dtype=np.int64), np.zeros(clusters, dtype=np.bool_))
+                scores[:16], scores[16:], np.full(clusters, -1, dtype=np.int64), np.zeros(clusters, dtype=np.bool_),
+                poses, centres)
 
 
 # (a[:] = b in numba compiles numpy's broadcasting and its shape errors; the arrays here always match)
