@@ -6,7 +6,8 @@ home), `njit(cache=True)` raises at import. kinik then compiles in memory, sayin
 entry numba cannot read (`call_or_recompile`) is discarded and compiled again. Every data file kinik's
 functions write carries the sha256 of its content (`_CheckedCacheFile`): a file altered on disk (a flipped
 byte in its machine code would crash the process when run, not raise) is refused before it is loaded, as
-if missing (numba then compiles the function again and rewrites the file), with one warning.
+if missing (numba then compiles the function again and rewrites the file), with one warning. Each entry
+is stamped with a digest of the kernel's sources too: numba's own stamp is the function's file's alone.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import hashlib
 import pickle
 import sys
 import warnings
+from pathlib import Path
 
 from numba import config as numba_config, njit, typeof
 from numba.core.caching import IndexDataCacheFile
@@ -56,11 +58,26 @@ class _CheckedCacheFile(IndexDataCacheFile):
         return pickle.loads(raw[start:])
 
 
+def _kernel_digest() -> str:
+    """The sha256 of every source file of the kernel: part of each cache entry's stamp, because numba keys a
+    function's entry on its own file only, so that an entry compiled with an older version of a function it
+    calls (in another file) would otherwise be loaded as fresh."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
+_DIGEST = _kernel_digest()
+
+
 def _checked(dispatcher):
-    """The dispatcher, its disk cache reading and writing checked data files (where numba's is as expected)."""
+    """The dispatcher, its disk cache reading and writing checked data files (where numba's is as expected),
+    its entries stamped with the kernel's sources (`_kernel_digest`) as well as its own file's."""
     cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
     if type(cache_file) is IndexDataCacheFile:
         cache_file.__class__ = _CheckedCacheFile
+        cache_file._source_stamp = (cache_file._source_stamp, _DIGEST)
     return dispatcher
 
 
