@@ -90,3 +90,30 @@ def test_no_writable_cache_folder_compiles_in_memory_with_one_warning(tmp_path):
     assert run.returncode == 0, run.stderr
     assert run.stdout.split() == ["1", "0", "True"]
     assert not list(tmp_path.rglob("*.nbi"))  # nothing was written to disk
+
+
+def test_every_kernel_cache_entry_is_stamped_with_the_kernel_s_sources(tmp_path):
+    """numba stamps an entry with its own function's file; kinik adds a digest of every kernel source file,
+    so that editing a function in one file (steps.py) makes the entries that call it (entries.py) stale."""
+    import hashlib
+    from pathlib import Path
+
+    from kinik.kernel import jit
+    from kinik.kernel.entries import solve as solve_entry
+
+    folder = Path(jit.__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted(folder.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    assert jit._DIGEST == digest.hexdigest()
+    stamp = solve_entry._cache._cache_file._source_stamp
+    assert stamp[1] == jit._DIGEST and stamp[0] != jit._DIGEST
+    # a kernel file changed: another digest, so every entry's stamp differs from the stored ones
+    copy = tmp_path / "kernel"
+    copy.mkdir()
+    for path in folder.glob("*.py"):
+        (copy / path.name).write_bytes(path.read_bytes() + (b"\n# edited\n" if path.name == "steps.py" else b""))
+    edited = hashlib.sha256()
+    for path in sorted(copy.glob("*.py")):
+        edited.update(path.name.encode() + b"\0" + path.read_bytes())
+    assert edited.hexdigest() != jit._DIGEST
