@@ -286,7 +286,17 @@ def run_collisions(n: int = 200, seed: int = 0, budget: float = BUDGET, out: str
         for q in qs:
             robot.in_collision(q, scene, self_collision=True)
         in_collision_us = (time.perf_counter() - t) / len(qs) * 1e6
-        per_robot = {"scene": list(scene.names), "in_collision_us": in_collision_us, "sets": {}}
+        # the kernel's sphere-cover pass alone (every pair's lower bound), as in_collision calls it
+        model = robot._collision_model(scene, True)
+        arm, clear, call = model._cover
+        poses, centres, bound = (np.empty((max(len(arm.path), 1), 3, 4)), np.empty((clear.radius.shape[0], 3)),
+                                 np.empty(len(model.pairs)))
+        t = time.perf_counter()
+        for q in qs:
+            call(arm, q, clear, MARGIN, poses, centres, bound)
+        cover_us = (time.perf_counter() - t) / len(qs) * 1e6
+        per_robot = {"scene": list(scene.names), "in_collision_us": in_collision_us, "cover_pass_us": cover_us,
+                     "pairs": len(model.pairs), "spheres": int(clear.radius.shape[0]), "sets": {}}
         for set_name, Ts in sets.items():
             stats = {row.name: {"ok": 0, "times": [], "claimed_in_collision": 0, "claimed_ok": 0} for row in rows}
             order = np.random.default_rng([seed, 7])
@@ -336,7 +346,9 @@ def collisions_markdown(result: dict) -> str:
              f"success judged by the benchmark's own coal check. kinik {result['versions'].get('git commit')}.", ""]
     for name, r in result["robots"].items():
         lines += [f"## {name}", "", f"Scene: {', '.join(r['scene'])}. `robot.in_collision(q, scene, "
-                  f"self_collision=True)`: {r['in_collision_us']:.1f} us per call.", ""]
+                  f"self_collision=True)`: {r['in_collision_us']:.1f} us per call (random q); the kernel's "
+                  f"sphere-cover pass alone ({r['pairs']} pairs, {r['spheres']} spheres): "
+                  f"{r['cover_pass_us']:.1f} us.", ""]
         for set_name, table in r["sets"].items():
             lines += [f"### {set_name}", "", "| solver | success % | median ms | (/ no scene) | p90 ms | claimed success, "
                       "failing the check | first attempt claimed success in collision |", "|---|---|---|---|---|---|---|"]
