@@ -278,6 +278,9 @@ class CollisionModel:
     def kernel_clear(self, path: np.ndarray):
         """The kernel's Clear (records.Clear) of this model for a chain whose joints are `path` (a solve's
         frame's): the robot's cover on that chain (objects off it: always checked by coal)."""
+        found = self._clears.get(id(path))  # (a solve's chain keeps its path array: found by identity)
+        if found is not None and found[0] is path:
+            return found[1]
         key = tuple(np.asarray(path).tolist())
         found = self._clears.get(key)
         if found is None:
@@ -287,6 +290,7 @@ class CollisionModel:
                     cover = robot_cover(self.robot.model, self.geometry, np.asarray(path, dtype=np.int64),
                                         self._n_robot)
                     found = self._clears[key] = records.clear(cover, scene_obstacles(self.scene), self._pair_array)
+                self._clears[id(path)] = (path, found)  # (it holds the array: its id is not reused meanwhile)
         return found
 
     def bounds(self, q: np.ndarray) -> np.ndarray | None:
