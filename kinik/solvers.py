@@ -238,7 +238,8 @@ def solve(
     if not isinstance(robot, Robot):
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
     clear, built = None, 0.0  # with a scene or self_collision: (the collision model, the margin)
-    if scene is not None or self_collision is not False or margin != 0.0:
+    if (scene is not None or self_collision is not False or margin != 0.0) and not (locked and locking == "reduced"):
+        # (with joints locked by reduction, the reduced robot's model: the solve below on it builds that)
         clear = (robot._collision_model(scene, self_collision), check_margin(margin))  # (checks them)
         found = time.perf_counter() - start_time
         built = found if found >= clear[0].build_time else 0.0  # (this call built the model: setup)
