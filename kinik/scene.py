@@ -143,40 +143,37 @@ class Sphere(Shape):
 
 
 @dataclass(frozen=True)
-class Capsule(Shape):
-    """A capsule: the points within `radius` (m) of a segment of `length` (m) along the local z axis."""
+class _Axial(Shape):
+    """A shape of a `radius` and a `length` (m) along its local z axis, centred on its pose's origin."""
 
     radius: float
     length: float
     pose: tuple = field(default=None, repr=False)
     name: str | None = None
-    kind = "capsule"
 
     def __init__(self, radius: float, length: float, pose=None, name: str | None = None):
-        object.__setattr__(self, "radius", _positive(radius, "Capsule radius"))
-        object.__setattr__(self, "length", _positive(length, "Capsule length"))
-        object.__setattr__(self, "pose", _pose(pose, "Capsule"))
-        object.__setattr__(self, "name", _name(name, "Capsule"))
+        what = type(self).__name__
+        object.__setattr__(self, "radius", _positive(radius, f"{what} radius"))
+        object.__setattr__(self, "length", _positive(length, f"{what} length"))
+        object.__setattr__(self, "pose", _pose(pose, what))
+        object.__setattr__(self, "name", _name(name, what))
+
+
+@dataclass(frozen=True, init=False)
+class Capsule(_Axial):
+    """A capsule: the points within `radius` (m) of a segment of `length` (m) along the local z axis."""
+
+    kind = "capsule"
 
     def geometry(self) -> coal.CollisionGeometry:
         return coal.Capsule(self.radius, self.length)
 
 
-@dataclass(frozen=True)
-class Cylinder(Shape):
+@dataclass(frozen=True, init=False)
+class Cylinder(_Axial):
     """A solid cylinder of `radius` and `length` (m) along the local z axis."""
 
-    radius: float
-    length: float
-    pose: tuple = field(default=None, repr=False)
-    name: str | None = None
     kind = "cylinder"
-
-    def __init__(self, radius: float, length: float, pose=None, name: str | None = None):
-        object.__setattr__(self, "radius", _positive(radius, "Cylinder radius"))
-        object.__setattr__(self, "length", _positive(length, "Cylinder length"))
-        object.__setattr__(self, "pose", _pose(pose, "Cylinder"))
-        object.__setattr__(self, "name", _name(name, "Cylinder"))
 
     def geometry(self) -> coal.CollisionGeometry:
         return coal.Cylinder(self.radius, self.length)
