@@ -14,6 +14,7 @@ from kinik.kernel import records
 from kinik.kernel.chain import build_chain
 from kinik.kernel.cover import bounds
 from kinik.kernel.kinematics import joint_poses
+from kinik.loading import erd_share_dir
 from kinik.spheres import object_spheres, robot_cover, scene_obstacles
 
 
@@ -86,9 +87,11 @@ def _cell():
     T = np.eye(4)
     T[:3, 3] = (0.5, 0.1, 0.4)
     T[:3, :3] = pin.rpy.rpyToMatrix(0.3, -0.2, 0.5)
+    mesh = erd_share_dir() / "example-robot-data/robots/panda_description/meshes/collision/link4.stl"
     return kinik.Scene([kinik.HalfSpace((0, 0.2, 1), 0.05), kinik.Box((0.3, 0.5, 0.05), T),
                         kinik.Sphere(0.1, (-0.3, 0.4, 0.5)), kinik.Capsule(0.05, 0.4, T @ _shift(0, 0.5, 0)),
-                        kinik.Cylinder(0.08, 0.3, T @ _shift(0.2, -0.6, 0.1))])
+                        kinik.Cylinder(0.08, 0.3, T @ _shift(0.2, -0.6, 0.1)),
+                        kinik.Mesh(mesh, T @ _shift(-0.6, 0.0, 0.2), scale=1.5)])  # (bounded by its box)
 
 
 def _shift(x, y, z):
@@ -120,7 +123,7 @@ def test_the_kernel_s_bounds_never_exceed_coal_s_distances():
 
 
 def test_an_obstacle_s_primitive_distance_is_exact():
-    """sphere_distance against each kind equals coal's sphere-to-shape distance."""
+    """sphere_distance against each primitive equals coal's sphere-to-shape distance (a mesh's: at most it)."""
     scene = _cell()
     obstacles = scene_obstacles(scene)
     from kinik.kernel.cover import sphere_distance
@@ -136,7 +139,9 @@ def test_an_obstacle_s_primitive_distance_is_exact():
             request.enable_signed_distance = True
             theirs = coal.distance(coal.Sphere(rho), coal.Transform3s(np.eye(3), c), geom,
                                    coal.Transform3s(M[:3, :3], M[:3, 3]), request, coal.DistanceResult())
-            if theirs > 0:
+            if shape.kind == "mesh":  # (a mesh is bounded by its box: never farther than the mesh)
+                assert ours <= theirs + 1e-9 or theirs <= 0
+            elif theirs > 0:
                 assert ours == pytest.approx(theirs, abs=1e-6), (shape.kind, c)
             else:
                 assert ours <= 1e-6
