@@ -7,7 +7,8 @@ python -m bench batch --memory [-n 1000000]   (peak RSS of solve_many, in a subp
 python -m bench threads [--robot NAME] [-n N] [--rounds R] [--out DIR]   (1 vs 2 threads on one Robot)
 python -m bench first [--robot NAME] [--runs R] [--caches warm|table|cold] [--compile] [--python EXE] [--out DIR]   (a fresh process's first solve, or kinik compile)
 python -m bench sweep [--robot NAME] [-n N] [--sizes 0,4,32] [--out DIR]   (cold caches between calls, vs RTB)
-python -m bench collisions [-n N] [--seed S] [--budget SECONDS] [--out DIR]   (collision-free IK in a work cell)"""
+python -m bench collisions [-n N] [--seed S] [--budget SECONDS] [--out DIR]   (collision-free IK in a work cell)
+python -m bench branches [-n N] [--seed S] [--out DIR]   (kinik.solve_all against EAIK on the UR5)"""
 
 from __future__ import annotations
 
@@ -48,6 +49,16 @@ def main(argv: list[str] | None = None) -> int:
         res = run_sweep(a.robot, n=a.n, sizes=[float(x) for x in a.sizes.split(",")], seed=a.seed,
                         out=a.out or None, command=command)
         print(sweep_markdown(res))
+        return 0
+    if argv[:1] == ["branches"]:
+        from .branches import branches_markdown, run_branches
+
+        p = argparse.ArgumentParser(prog="python -m bench branches", description="solve_all against EAIK (UR5).")
+        p.add_argument("-n", type=int, default=200)
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--out", default="bench/results", help="folder for branches.json / .md ('' for none)")
+        a = p.parse_args(argv[1:])
+        print(branches_markdown(run_branches(n=a.n, seed=a.seed, out=a.out or None, command=command)))
         return 0
     if argv[:1] == ["collisions"]:
         from .collisions import collisions_markdown, run_collisions

@@ -29,6 +29,7 @@ from .scene import Box, Capsule, Cylinder, HalfSpace, Mesh, Scene, Sphere
 from .residuals import make_residual
 from .solvers import IKResult, solve
 from .batch import BatchResult, solve_many
+from .branches import Solutions, solve_all
 from .constraints import Coordinate, FunctionConstraint, Plane
 from . import trajectory
 from .trajectory import Trajectory
@@ -55,6 +56,8 @@ __all__ = [
     "solve",
     "solve_many",
     "BatchResult",
+    "solve_all",
+    "Solutions",
     "Plane",
     "Coordinate",
     "FunctionConstraint",

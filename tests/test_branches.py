@@ -1,0 +1,115 @@
+"""`kinik.solve_all`: every branch found reaches the pose (checked by Pinocchio's FK here), lies within the
+limits, is distinct from the others modulo whole turns, and (on the UR5, where EAIK solves analytically)
+the search finds every branch EAIK finds within the limits."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import kinik
+from kinik.branches import _branch_distance, _turned_joints
+
+SLOW = dict(timeout=1.0, patience=96)  # (patience decides, not the clock: the same answer on any machine)
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return kinik.load("ur5")
+
+
+def pose_error(robot, q, T) -> float:
+    return float(np.linalg.norm(pin.log6(robot.fk(q).inverse() * pin.SE3(T)).vector))
+
+
+def wrapped(a, b) -> float:
+    """The largest joint difference, every angle modulo 2 pi (the UR5's joints are all revolute)."""
+    d = (np.asarray(a) - np.asarray(b) + math.pi) % (2 * math.pi) - math.pi
+    return float(np.abs(d).max())
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_every_branch_reaches_the_pose_within_the_limits_and_differs_from_the_others(ur5, seed):
+    q_true = ur5.random_configuration(seed)
+    T = ur5.fk(q_true).homogeneous
+    sols = kinik.solve_all(ur5, T, **SLOW)
+    assert 1 <= len(sols) <= 8  # (a 6R arm of this kind has at most 8)
+    for i, q in enumerate(sols.q):
+        assert pose_error(ur5, q, T) < 1e-5 and ur5.within_limits(q)
+        assert sols[i].success and np.array_equal(sols[i].q, q)
+        for other in sols.q[:i]:
+            assert wrapped(q, other) > 1e-3
+    assert min(wrapped(q_true, q) for q in sols.q) < 1e-5  # (the configuration the pose came from is found)
+
+
+def test_each_branch_is_the_copy_nearest_q0_and_the_nearest_comes_first(ur5):
+    T = ur5.fk(ur5.random_configuration(11)).homogeneous
+    q0 = ur5.random_configuration(12)
+    sols = kinik.solve_all(ur5, T, q0=q0, **SLOW)
+    distances = [np.abs(q - q0).max() for q in sols.q]
+    assert distances == sorted(distances)
+    for q in sols.q:
+        for j in range(ur5.nq):  # no whole-turn shift of one angle within the limits is nearer q0
+            for k in (-1, 1):
+                a = q[j] + k * 2 * math.pi
+                if ur5.lower[j] <= a <= ur5.upper[j]:
+                    assert abs(a - q0[j]) >= abs(q[j] - q0[j]) - 1e-12
+
+
+def test_turns_lists_every_copy_within_the_limits(ur5):
+    T = ur5.fk(ur5.random_configuration(13)).homogeneous
+    one = kinik.solve_all(ur5, T, **SLOW)
+    every = kinik.solve_all(ur5, T, turns=True, **SLOW)
+    assert len(every) > len(one)
+    for q in every.q:
+        assert ur5.within_limits(q) and pose_error(ur5, q, T) < 1e-5
+        assert min(wrapped(q, p) for p in one.q) < 1e-9  # (a copy of a branch found)
+    # each branch's copies: every angle's shifts by 2 pi within the limits (+-2 pi joints: 2 copies each,
+    # the elbow's +-pi: 1), so 2^5 per branch where no angle sits exactly on +-pi
+    assert len(every) <= 32 * len(one)
+
+
+def test_max_solutions_stops_the_search(ur5):
+    T = ur5.fk(ur5.random_configuration(14)).homogeneous
+    assert len(kinik.solve_all(ur5, T, max_solutions=2, **SLOW)) == 2
+
+
+def test_the_papers_arm_has_several_branches_though_its_wrist_is_not_spherical():
+    robot = kinik.load("kinova_j2n6s300")
+    T = robot.fk(robot.random_configuration(3)).homogeneous
+    sols = kinik.solve_all(robot, T, **SLOW)
+    assert len(sols) >= 2
+    turn = _turned_joints(robot)
+    for i, q in enumerate(sols.q):
+        assert pose_error(robot, q, T) < 1e-5 and robot.within_limits(q)
+        assert i == 0 or _branch_distance(robot, q, sols.q[:i], turn).min() > 1e-3
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_every_branch_eaik_finds_within_the_limits_is_found(ur5, seed):
+    eaik = pytest.importorskip("eaik.IK_URDF")
+    from kinik.loading import ERD_ROBOTS, erd_share_dir
+
+    bot = eaik.UrdfRobot(str(erd_share_dir() / "example-robot-data" / "robots" / ERD_ROBOTS["ur5"].urdf))
+    q = ur5.random_configuration(1000 + seed)
+    offset = np.linalg.inv(bot.fwdKin(q)) @ ur5.fk(q).homogeneous  # (EAIK's end frame is not tool0)
+    T = ur5.fk(q).homogeneous
+    theirs = [x for x in bot.IK(T @ np.linalg.inv(offset)).Q
+              if ur5.within_limits(x) and pose_error(ur5, x, T) < 1e-6]
+    ours = kinik.solve_all(ur5, T, **SLOW)
+    assert theirs
+    for x in theirs:
+        assert min(wrapped(x, y) for y in ours.q) < 1e-3  # (the separation: near a singularity a pose within
+        #                                                      tol leaves the angles less well pinned)
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(timeout=-1.0), "timeout"), (dict(separation=0.0), "separation"), (dict(max_solutions=0), "max_solutions"),
+    (dict(turns="yes"), "turns"), (dict(patience=True), "patience"), (dict(q0=[0.0] * 3), "q0"),
+])
+def test_bad_options_are_refused(ur5, bad, match):
+    with pytest.raises(kinik.KinikError, match=match):
+        kinik.solve_all(ur5, ur5.fk(ur5.neutral()).homogeneous, **bad)
