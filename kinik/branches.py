@@ -28,7 +28,9 @@ from .checks import count, positive_real, refuse_bool
 from .errors import InvalidInputError
 from .residuals import target_matrix
 from .robot import Robot, as_rng
-from .solvers import IKResult, solve
+from .compiled import KernelArm, kernel_arm_for
+from .kernel.rules import RESIDUAL_CODES
+from .solvers import _NO_PLANES, IKResult, _point, solve
 
 __all__ = ["solve_all", "Solutions", "PATIENCE", "MAX_ITER"]
 
@@ -122,15 +124,20 @@ def solve_all(
     queue: list[np.ndarray] = []  # reflections of the branches found: tried before the other starts
     others = _starts(robot, goal, frame, as_rng(rng))
     starts, misses = 0, 0
+    single = _single_start(robot, kind, T, goal, tol, frame)
     while misses < patience and time.perf_counter() < deadline and (max_solutions is None or len(found) < max_solutions):
         start = queue.pop(0) if queue else next(others)
         starts += 1
-        res = solve(robot, T if kind == "pose" else goal, start, restarts=0, tol=tol, frame=frame, max_iter=MAX_ITER)
-        if not res.success:
+        q = single(start)
+        if q is None:
             misses += 1
             continue
-        q = _nearest_copy(robot, res.q, reference, turn)
         if found and _branch_distance(robot, q, found_q[:len(found)], turn).min() <= separation:
+            misses += 1  # (a branch found already: the distance is modulo whole turns, no copy needed)
+            continue
+        q = _nearest_copy(robot, q, reference, turn)
+        res = solve(robot, T if kind == "pose" else goal, q, restarts=0, tol=tol, frame=frame)  # (its result)
+        if not res.success:  # (a copy shifted by whole turns reaches the same pose: never, but say so)
             misses += 1
             continue
         res.q = q
@@ -147,6 +154,27 @@ def solve_all(
     q = np.array([r.q for r in results]).reshape(-1, robot.nq)
     return Solutions(q=q, errors=np.array([r.error for r in results]), results=results, starts=starts,
                      time=time.perf_counter() - start_time)
+
+
+def _single_start(robot: Robot, kind: str, T: np.ndarray, goal, tol: float, frame):
+    """start -> the converged q of one run from it (None if it fails): on the compiled kernel where it runs
+    (without the argument checks `solve` makes at each call: the search checked them once), else `solve`."""
+    compiled = kernel_arm_for(robot, frame)
+    if type(compiled) is not KernelArm or not compiled.ready():
+        def by_solve(start):
+            res = solve(robot, T if kind == "pose" else goal, start, restarts=0, tol=tol, frame=frame,
+                        max_iter=MAX_ITER)
+            return res.q if res.success else None
+        return by_solve
+    pose = kind == "pose"
+    target = np.ascontiguousarray(T if pose else _point(goal), dtype=np.float64)
+    residual = RESIDUAL_CODES["pose" if pose else "position"]
+
+    def by_kernel(start):
+        q, result = compiled.solve(target, pose, residual, 0, _NO_PLANES, np.ascontiguousarray(start, np.float64),
+                                   tol, MAX_ITER, 0, 0, False, None)[:2]
+        return q.copy() if result[1] else None  # (result[1]: converged)
+    return by_kernel
 
 
 def _turned_joints(robot: Robot) -> np.ndarray:
