@@ -30,7 +30,7 @@ from .residuals import target_matrix
 from .robot import Robot, as_rng
 from .compiled import KernelArm, kernel_arm_for
 from .kernel.rules import RESIDUAL_CODES
-from .solvers import _NO_PLANES, IKResult, _point, solve
+from .solvers import IKResult, solve
 
 __all__ = ["solve_all", "Solutions", "PATIENCE", "MAX_ITER"]
 
@@ -167,11 +167,16 @@ def _single_start(robot: Robot, kind: str, T: np.ndarray, goal, tol: float, fram
             return res.q if res.success else None
         return by_solve
     pose = kind == "pose"
-    target = np.ascontiguousarray(T if pose else _point(goal), dtype=np.float64)
+    if pose:
+        target = np.ascontiguousarray(T, dtype=np.float64)
+    else:  # (a position target: the identity rotation, as the kernel takes it)
+        target = np.eye(4)
+        target[:3, 3] = goal
+    no_planes = np.zeros((0, 4))
     residual = RESIDUAL_CODES["pose" if pose else "position"]
 
     def by_kernel(start):
-        q, result = compiled.solve(target, pose, residual, 0, _NO_PLANES, np.ascontiguousarray(start, np.float64),
+        q, result = compiled.solve(target, pose, residual, 0, no_planes, np.ascontiguousarray(start, np.float64),
                                    tol, MAX_ITER, 0, 0, False, None)[:2]
         return q.copy() if result[1] else None  # (result[1]: converged)
     return by_kernel
