@@ -88,7 +88,7 @@ def solve_all(
     frame: str | int | None = None,
     rng: int | np.random.Generator | None = None,
 ) -> Solutions:
-    """Every distinct branch within the limits that reaches `target` (a pose, SE3 or 4x4; or a position).
+    """Every distinct branch within the limits that reaches `target` (a pose: a pinocchio.SE3 or a 4x4 array).
 
     Args:
         q0: the current configuration: each branch is returned as its copy nearest q0, nearest first.
@@ -105,7 +105,10 @@ def solve_all(
     if not isinstance(robot, Robot):
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
     kind, T = target_matrix(target)
-    goal = pin.SE3(T) if kind == "pose" else T
+    if kind != "pose":
+        raise InvalidInputError("solve_all needs a pose (a 4x4 array or a pinocchio.SE3): a position alone leaves "
+                                "a continuum of configurations, not a finite set of branches; use kinik.solve")
+    goal = pin.SE3(T)
     reference = robot.check_q(q0, "q0") if q0 is not None else 0.5 * (robot.lower + robot.upper)
     reference = np.where(np.isfinite(reference), reference, robot.neutral())
     timeout = positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.02")
@@ -117,14 +120,15 @@ def solve_all(
     if not isinstance(turns, (bool, np.bool_)):
         raise InvalidInputError(f"turns must be True or False, got {turns!r}")
     turn = _turned_joints(robot)
-    deadline = start_time + timeout
+    robot.seed_table(frame)  # (built or read once per robot: before the clock, as solve's timeout does)
+    single = _single_start(robot, T, tol, frame)
+    deadline = time.perf_counter() + timeout
 
     found: list[IKResult] = []
     found_q = np.empty((8, robot.nq))
     queue: list[np.ndarray] = []  # reflections of the branches found: tried before the other starts
     others = _starts(robot, goal, frame, as_rng(rng))
     starts, misses = 0, 0
-    single = _single_start(robot, kind, T, goal, tol, frame)
     while misses < patience and time.perf_counter() < deadline and (max_solutions is None or len(found) < max_solutions):
         start = queue.pop(0) if queue else next(others)
         starts += 1
@@ -136,7 +140,7 @@ def solve_all(
             misses += 1  # (a branch found already: the distance is modulo whole turns, no copy needed)
             continue
         q = _nearest_copy(robot, q, reference, turn)
-        res = solve(robot, T if kind == "pose" else goal, q, restarts=0, tol=tol, frame=frame)  # (its result)
+        res = solve(robot, T, q, restarts=0, tol=tol, frame=frame)  # (its result)
         if not res.success:  # (a copy shifted by whole turns reaches the same pose: never, but say so)
             misses += 1
             continue
@@ -156,27 +160,19 @@ def solve_all(
                      time=time.perf_counter() - start_time)
 
 
-def _single_start(robot: Robot, kind: str, T: np.ndarray, goal, tol: float, frame):
+def _single_start(robot: Robot, T: np.ndarray, tol: float, frame):
     """start -> the converged q of one run from it (None if it fails): on the compiled kernel where it runs
     (without the argument checks `solve` makes at each call: the search checked them once), else `solve`."""
     compiled = kernel_arm_for(robot, frame)
     if type(compiled) is not KernelArm or not compiled.ready():
         def by_solve(start):
-            res = solve(robot, T if kind == "pose" else goal, start, restarts=0, tol=tol, frame=frame,
-                        max_iter=MAX_ITER)
+            res = solve(robot, T, start, restarts=0, tol=tol, frame=frame, max_iter=MAX_ITER)
             return res.q if res.success else None
         return by_solve
-    pose = kind == "pose"
-    if pose:
-        target = np.ascontiguousarray(T, dtype=np.float64)
-    else:  # (a position target: the identity rotation, as the kernel takes it)
-        target = np.eye(4)
-        target[:3, 3] = goal
-    no_planes = np.zeros((0, 4))
-    residual = RESIDUAL_CODES["pose" if pose else "position"]
+    target, residual, no_planes = np.ascontiguousarray(T, dtype=np.float64), RESIDUAL_CODES["pose"], np.zeros((0, 4))
 
     def by_kernel(start):
-        q, result = compiled.solve(target, pose, residual, 0, no_planes, np.ascontiguousarray(start, np.float64),
+        q, result = compiled.solve(target, True, residual, 0, no_planes, np.ascontiguousarray(start, np.float64),
                                    tol, MAX_ITER, 0, 0, False, None)[:2]
         return q.copy() if result[1] else None  # (result[1]: converged)
     return by_kernel

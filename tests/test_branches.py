@@ -113,3 +113,16 @@ def test_every_branch_eaik_finds_within_the_limits_is_found(ur5, seed):
 def test_bad_options_are_refused(ur5, bad, match):
     with pytest.raises(kinik.KinikError, match=match):
         kinik.solve_all(ur5, ur5.fk(ur5.neutral()).homogeneous, **bad)
+
+
+def test_a_position_target_is_refused_saying_why(ur5):
+    with pytest.raises(kinik.InvalidInputError, match="continuum"):
+        kinik.solve_all(ur5, (0.3, 0.1, 0.4))
+
+
+def test_the_first_search_on_a_robot_is_not_cut_short_by_its_seed_table():
+    """The seed table is built (or read) before the clock starts, as solve's timeout does."""
+    robot = kinik.load("ur5").with_limits()  # (a new Robot: its own seed table)
+    T = robot.fk(robot.random_configuration(21)).homogeneous
+    sols = kinik.solve_all(robot, T, timeout=0.5)
+    assert len(sols) >= 1 and sols.starts >= 1
