@@ -188,7 +188,7 @@ def _turned_joints(robot: Robot) -> np.ndarray:
 def _starts(robot: Robot, goal, frame, rng: np.random.Generator) -> Iterator[np.ndarray]:
     """The seed table's clusters, best first, then random configurations within the limits, endlessly."""
     table = robot.seed_table(frame)
-    yield from table.candidates(goal, len(table._clusters))
+    yield from table.candidates(goal, table.n_clusters)
     while True:
         yield robot.random_configuration(rng)
 

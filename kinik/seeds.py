@@ -220,6 +220,11 @@ class SeedTable:
         k = self._centres.dot(v).argmax()  # (ndarray.dot and .argmax: cheaper calls than @ and np.argmax)
         return self.q[self._order[self._clusters[k][0] + self._blocks[k].dot(v).argmax()]].copy()
 
+    @property
+    def n_clusters(self) -> int:
+        """How many clusters the samples are grouped in (what `candidates` can give at most)."""
+        return len(self._clusters)
+
     def candidates(self, target: pin.SE3 | np.ndarray, k: int = 5) -> Iterator[np.ndarray]:
         """The best sample of each of the k best-scoring clusters, best first (the first is `nearest`),
         made one at a time: starts in other regions of the workspace, for restarts when the nearest fails."""
