@@ -75,7 +75,6 @@ class Verdict:
         geometry = robot.collision_model.copy()
         geometry.removeAllCollisionPairs()
         n = geometry.ngeoms
-        index = {g.name: i for i, g in enumerate(geometry.geometryObjects)}
         for obj in scene.geometry_objects():
             geometry.addGeometryObject(obj.copy())
         links = [robot.model.frames[g.parentFrame].name for g in robot.collision_model.geometryObjects]
@@ -88,7 +87,6 @@ class Verdict:
             if geometry.geometryObjects[a].parentJoint != 0:
                 for k in range(len(scene)):
                     geometry.addCollisionPair(pin.CollisionPair(a, n + k))
-        del index
         self.geometry, self.gdata = geometry, geometry.createData()
         for request in self.gdata.collisionRequests:
             request.security_margin = margin

@@ -176,7 +176,7 @@ def _drop_always_touching(robot, geometry, candidates, links, dropped):
 
 class _ThreadState(threading.local):
     """Each thread's Pinocchio and coal data (coal's results are written by every query), per margin
-    (a geometry data's requests hold the margin, and its broad phase reads them when it is built)."""
+    (a geometry data's requests hold the margin)."""
 
     def __init__(self):
         self.by_margin: OrderedDict = OrderedDict()
@@ -228,8 +228,8 @@ class CollisionModel:
         self.build_time = time.perf_counter() - start
 
     def _data(self, margin: float, contacts: bool = False):
-        """(Pinocchio data, geometry data, broad phase) of this thread for this margin; with contacts, a
-        geometry data whose requests compute contacts (penetration depths; slower)."""
+        """(Pinocchio data, geometry data) of this thread for this margin; with contacts, a geometry data
+        whose requests compute contacts (penetration depths; slower)."""
         kept = self._state.by_margin
         key = (margin, contacts)
         found = kept.get(key)
@@ -238,7 +238,7 @@ class CollisionModel:
             for request in gdata.collisionRequests:
                 request.security_margin = margin
                 request.enable_contact = contacts
-            found = kept[key] = (self.robot.model.createData(), gdata, None)
+            found = kept[key] = (self.robot.model.createData(), gdata)
             while len(kept) > _MARGINS_KEPT:
                 kept.popitem(last=False)
         return found
@@ -247,7 +247,7 @@ class CollisionModel:
         """True if any pair is closer than margin (m) at q (q checked by the caller)."""
         if not self.pairs:
             return False
-        data, gdata, _ = self._data(margin)
+        data, gdata = self._data(margin)
         if self._cover is None:  # (Pinocchio's broad phase is no substitute: it missed pairs within the margin)
             return bool(pin.computeCollisions(self.robot.model, data, self.geometry, gdata, q, True))
         arm, clear, call = self._cover
@@ -265,7 +265,7 @@ class CollisionModel:
     def collides(self, q: np.ndarray, bound: np.ndarray, margin: float) -> bool:
         """Coal's verdict at q on the pairs whose cover bound (`bound`, as the kernel left it) is under the
         margin (m): whether one of them is closer than it."""
-        data, gdata, _ = self._data(margin)
+        data, gdata = self._data(margin)
         return self._coal_on(q, bound, margin, data, gdata)
 
     def _coal_on(self, q, bound, margin, data, gdata) -> bool:
@@ -275,23 +275,22 @@ class CollisionModel:
                 return True
         return False
 
-    def kernel_clear(self, path: np.ndarray):
-        """The kernel's Clear (records.Clear) of this model for a chain whose joints are `path` (a solve's
-        frame's): the robot's cover on that chain (objects off it: always checked by coal)."""
+    def kernel_clear(self, path: np.ndarray) -> tuple:
+        """(the kernel's Clear (records.Clear) of this model for a chain whose joints are `path` (a solve's
+        frame's): the robot's cover on that chain, objects off it always checked by coal; the seconds this
+        call spent building it, 0.0 once built)."""
         found = self._clears.get(id(path))  # (a solve's chain keeps its path array: found by identity)
         if found is not None and found[0] is path:
-            return found[1]
+            return found[1], 0.0
+        start = time.perf_counter()
         key = tuple(np.asarray(path).tolist())
-        found = self._clears.get(key)
-        if found is None:
-            with self._clear_lock:
-                found = self._clears.get(key)
-                if found is None:
-                    cover = robot_cover(self.robot.model, self.geometry, np.asarray(path, dtype=np.int64),
-                                        self._n_robot)
-                    found = self._clears[key] = records.clear(cover, scene_obstacles(self.scene), self._pair_array)
-                self._clears[id(path)] = (path, found)  # (it holds the array: its id is not reused meanwhile)
-        return found
+        with self._clear_lock:
+            found = self._clears.get(key)
+            if found is None:
+                cover = _robot_cover(self.robot, self.geometry, np.asarray(path, dtype=np.int64), self._n_robot)
+                found = self._clears[key] = records.clear(cover, scene_obstacles(self.scene), self._pair_array)
+            self._clears[id(path)] = (path, found)  # (it holds the array: its id is not reused meanwhile)
+        return found, time.perf_counter() - start
 
     def bounds(self, q: np.ndarray) -> np.ndarray | None:
         """The cover's lower bound on each pair's distance at q (m), in the order of `pairs`; None without a
@@ -308,7 +307,7 @@ class CollisionModel:
         """The pairs closer than margin (m) at q, each (link, link or obstacle) once, in the order checked."""
         if not self.pairs:
             return []
-        data, gdata, _ = self._data(margin)
+        data, gdata = self._data(margin)
         pin.computeCollisions(self.robot.model, data, self.geometry, gdata, q, False)
         # (each pair of names once: a link may have several collision objects)
         return list(dict.fromkeys(pair for pair, result in zip(self.pairs, gdata.collisionResults)
@@ -318,7 +317,7 @@ class CollisionModel:
         """The smallest signed distance over the pairs at q (m), its pair and witness points."""
         if not self.pairs:
             return Distance(np.inf, None, np.full((2, 3), np.nan))
-        data, gdata, _ = self._data(0.0, contacts=True)
+        data, gdata = self._data(0.0, contacts=True)
         model = self.robot.model
         # in collision, the deepest contact (meshes report a distance of 0 then, whatever the depth)
         pin.computeCollisions(model, data, self.geometry, gdata, q, False)
@@ -343,13 +342,19 @@ def _cover(robot: "Robot", geometry: pin.GeometryModel, n_robot: int, scene: Sce
         chain = robot.cached(("collision", "chain"), build_chain, robot.model, robot.frame_id(), False)
     except KernelError:
         return None
-    # (the robot's spheres are the same in every scene: fitted once per robot)
-    cover = robot.cached(("collision", "cover"), robot_cover, robot.model, geometry, chain.path, n_robot)
+    cover = _robot_cover(robot, geometry, chain.path, n_robot)
     arm = chain.arm()
     clear = records.clear(cover, scene_obstacles(scene), np.array(pairs, dtype=np.int64).reshape(-1, 2))
     example = (arm, robot.neutral(), clear, 0.0, np.empty((max(len(arm.path), 1), 3, 4)),
                np.empty((clear.radius.shape[0], 3)), np.empty(len(pairs)))
     return arm, clear, direct_call(bounds, example)  # (no type dispatch at each call)
+
+
+def _robot_cover(robot: "Robot", geometry: pin.GeometryModel, path: np.ndarray, n_robot: int):
+    """The robot's sphere cover on the chain `path`, fitted once per robot and chain: the robot's objects
+    (the first n_robot of `geometry`) are the same in every scene."""
+    return robot.cached(("collision", "cover", tuple(np.asarray(path).tolist())), robot_cover, robot.model,
+                        geometry, np.asarray(path, dtype=np.int64), n_robot)
 
 
 def collision_model(robot: "Robot", scene: Scene | None, self_collision: bool) -> CollisionModel:

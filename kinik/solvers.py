@@ -437,8 +437,9 @@ def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method
     checked = None  # with a scene: (the kernel's Clear for this chain, margin, the exact check)
     if clear is not None and clear[0].pairs:
         model, margin = clear
-        checked = (model.kernel_clear(compiled.chain.path), margin,
-                   lambda q, bound: model.collides(q, bound, margin))
+        record, covered = model.kernel_clear(compiled.chain.path)  # (covered: the seconds spent fitting it)
+        built += covered
+        checked = (record, margin, lambda q, bound: model.collides(q, bound, margin))
     q, result, multipliers, path, errors, timed_out, kernel_setup, in_collision = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
         max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout, checked)

@@ -274,7 +274,7 @@ def test_a_converged_start_the_covers_cannot_clear_goes_back_for_the_exact_check
     centre = T[:3, 3] + np.array(where)
     scene = kinik.Scene([kinik.Sphere(0.05, centre)])
     model = robot._collision_model(scene, False)
-    clear = model.kernel_clear(arm.chain.path)
+    clear, _ = model.kernel_clear(arm.chain.path)
     out = records.out(robot.nq, 0, 0, len(model.pairs))
     result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
                          records.problem(T, np.zeros((0, 4)), np.zeros(robot.nq), clear, 0.01),
