@@ -8,7 +8,8 @@ python -m bench threads [--robot NAME] [-n N] [--rounds R] [--out DIR]   (1 vs 2
 python -m bench first [--robot NAME] [--runs R] [--caches warm|table|cold] [--compile] [--python EXE] [--out DIR]   (a fresh process's first solve, or kinik compile)
 python -m bench sweep [--robot NAME] [-n N] [--sizes 0,4,32] [--out DIR]   (cold caches between calls, vs RTB)
 python -m bench collisions [-n N] [--seed S] [--budget SECONDS] [--out DIR]   (collision-free IK in a work cell)
-python -m bench branches [-n N] [--seed S] [--out DIR]   (kinik.solve_all against EAIK on the UR5)"""
+python -m bench branches [-n N] [--seed S] [--out DIR]   (kinik.solve_all against EAIK on the UR5)
+python -m bench tasks [--sections 3,4] [--ur5-n N] [--kinova-n N] [--timeouts 0.005,...] [--seed S] [--out DIR]   (issue 26's tasks)"""
 
 from __future__ import annotations
 
@@ -60,6 +61,8 @@ def main(argv: list[str] | None = None) -> int:
         a = p.parse_args(argv[1:])
         print(branches_markdown(run_branches(n=a.n, seed=a.seed, out=a.out or None, command=command)))
         return 0
+    if argv[:1] == ["tasks"]:
+        return tasks_command(argv, command)
     if argv[:1] == ["collisions"]:
         from .collisions import collisions_markdown, run_collisions
 
@@ -157,6 +160,36 @@ def main(argv: list[str] | None = None) -> int:
         for k, v in res["us_per_iteration (time / iterations, whole run)"].items():
             print(f"  one iteration of {k}: {v:.2f} us")
         print(flush=True)
+    return 0
+
+
+def tasks_command(argv: list[str], command: str) -> int:
+    """IK for real tasks (bench/tasks.py): each section a function; the ones asked for run, the others'
+    latest results stay in tasks.json / tasks.md."""
+    from .tasks import SECTIONS, option_default, run_tasks, tasks_markdown
+
+    p = argparse.ArgumentParser(prog="python -m bench tasks", description=tasks_command.__doc__)
+    p.add_argument("--sections", default=",".join(map(str, SECTIONS)),
+                   help="comma-separated, from " + "; ".join(f"{k}: {s.title}" for k, s in SECTIONS.items()))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--ur5-n", type=int, default=None, help=f"section 3's UR5 poses (default {option_default(3, 'n')})")
+    p.add_argument("--kinova-n", type=int, default=None, help=f"section 4's Kinova poses (default {option_default(4, 'n')})")
+    p.add_argument("--timeouts", default=None, help="section 4's timeouts in s, comma-separated (default "
+                   + ",".join(f"{t:g}" for t in option_default(4, "timeouts")) + ")")
+    p.add_argument("--out", default="bench/results", help="folder for tasks.json / tasks.md ('' for none)")
+    a = p.parse_args(argv[1:])
+    try:
+        sections = [int(s) for s in a.sections.split(",") if s.strip()]
+    except ValueError:
+        p.error(f"--sections takes numbers, from {','.join(map(str, SECTIONS))}")
+    if not sections or any(k not in SECTIONS for k in sections):
+        p.error(f"--sections: from {','.join(map(str, SECTIONS))}, got {a.sections!r}")
+    options = {3: {"n": a.ur5_n}, 4: {"n": a.kinova_n,
+                                       "timeouts": a.timeouts and [float(t) for t in a.timeouts.split(",")]}}
+    options = {k: {key: v for key, v in o.items() if v is not None} for k, o in options.items()}
+    res = run_tasks(sections, seed=a.seed, out=a.out or None, command=command, options=options,
+                    log=lambda s: print(s, flush=True))
+    print(tasks_markdown({"sections": {str(k): res["sections"][str(k)] for k in sections}}))
     return 0
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import gc
 import importlib.util
+import inspect
 import json
 
 import numpy as np
@@ -303,3 +304,23 @@ def test_first_command_times_fresh_processes(tmp_path):
     with pytest.raises(ValueError, match="caches must be"):
         from bench.first import run_first
         run_first(caches="hot", out=None)
+
+
+def test_tasks_command_runs_the_sections_asked_for_and_keeps_the_others(tmp_path):
+    """`python -m bench tasks`: each section writes its own entry of tasks.json (a run of one keeps the
+    other's), solve_all's default timeout is always among section 4's, and every branch is checked."""
+    pytest.importorskip("eaik", reason="pip install -e '.[bench]'")
+    assert main(["tasks", "--sections", "3", "--ur5-n", "2", "--out", str(tmp_path)]) == 0
+    assert main(["tasks", "--sections", "4", "--kinova-n", "2", "--timeouts", "0.001,0.002", "--out", str(tmp_path)]) == 0
+    res = json.loads((tmp_path / "tasks.json").read_text())["sections"]
+    assert list(res) == ["3", "4"] and res["3"]["n"] == res["4"]["n"] == 2
+    assert res["3"]["kinik branches failing FK"] == 0 and res["3"]["versions"]["git commit"]
+    assert len(res["3"]["per pose"]["eaik"]) == 2
+    default = inspect.signature(kinik.solve_all).parameters["timeout"].default
+    rows = res["4"]["rows"]
+    assert [r["timeout s"] for r in rows if r["run"] == "default"] == sorted({0.001, 0.002, default})
+    assert all(r["failing FK"] == 0 and r["outside the limits"] == 0 for r in rows)
+    md = (tmp_path / "tasks.md").read_text()
+    assert "## 3." in md and "## 4." in md and "(`kinik.solve_all(robot, T)`)" in md
+    with pytest.raises(SystemExit):
+        main(["tasks", "--sections", "9", "--out", ""])

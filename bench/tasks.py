@@ -1,0 +1,273 @@
+"""python -m bench tasks: IK for real tasks (issue 26's benchmark), one section per question.
+
+Each section is a function `(seed=, log=, **options) -> dict` and a markdown function `(dict) -> lines`,
+registered in SECTIONS under its number; `run_tasks` runs the sections asked for and writes
+bench/results/tasks.json and tasks.md. A run of some sections keeps the others' latest results in those
+files (each section records its own command, date, versions and kinik commit).
+
+- 3, `ur5_against_eaik`: `kinik.solve_all(robot, T)` (its defaults) on example-robot-data's UR5 against
+  EAIK's analytic branches, pose by pose (the measurement is bench/branches.py's `compare_branches`).
+- 4, `kinova_branches_vs_time`: `kinik.solve_all` on the papers' Kinova j2n6s300, which EAIK cannot
+  decompose: the distinct branches found (each checked here by Pinocchio's FK and the limits) as a
+  function of `timeout=`, with the default `patience` and with patience unbounded (the clock alone
+  stops the search); the reference is every branch any of the pose's runs found.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .branches import branches_table, compare_branches, distinct, dumps
+
+#: section 4's timeouts (s); solve_all's default is added when missing
+TIMEOUTS = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
+
+#: section 4's reference run per pose, for the known branches: this times the longest timeout, patience
+#: unbounded, random starts from another seed
+REFERENCE = 2.5
+
+#: section 4's patience when the clock alone is to stop the search
+UNBOUNDED = 10**9
+
+
+# --------------------------------------------------------------------------- 3. the UR5 against EAIK
+def ur5_against_eaik(n: int = 1000, seed: int = 0, log=None) -> dict:
+    """Issue 26's criterion is measured on 1,000 random UR5 poses: at least 99.5 % of EAIK's branches within
+    the limits found, none failing FK, a median of at most 2 ms."""
+    return compare_branches(n=n, seed=seed, log=log)
+
+
+def ur5_markdown(r: dict) -> list[str]:
+    found, bad, median = r["eaik branches kinik found %"], r["kinik branches failing FK"], r["kinik median ms"]
+    lines = [f"{r['n']} poses (FK of random configurations within the limits), seed {r['seed']}; EAIK and kinik "
+             "take turns going first, pose by pose. A branch is found when one of kinik's answers that passes the "
+             "benchmark's FK check (|log6| < 1e-5, within the limits) is within 1e-3 rad of it, every angle "
+             "modulo 2 pi.", "", *branches_table(r),
+             f"Issue 26's criterion (on 1,000 poses): found {found:.2f} % (≥ 99.5 %: {_met(found >= 99.5)}), "
+             f"failing FK {bad} (none: {_met(bad == 0)}), median {median:.2f} ms (≤ 2 ms: {_met(median <= 2.0)})"
+             + ("" if r["n"] >= 1000 else f"; this run has {r['n']} poses") + ".", ""]
+    if r["missed"]:
+        lines += ["EAIK's branches kinik missed (the JSON has each one's q and kinik's answers for the pose):", "",
+                  "| pose | EAIK's / kinik's branches | kinik's starts | nearest kinik answer (rad) | σ_min(J) at EAIK's q |",
+                  "|---|---|---|---|---|"]
+        lines += [f"| {m['pose']} | {m['eaik branches']} / {m['kinik branches']} | {m['kinik starts']} | "
+                  f"{m['nearest kinik branch (rad, modulo 2 pi)']:.2g} | {m['smallest singular value of J at eaik q']:.2g} |"
+                  for m in r["missed"][:20]]
+        lines += ([f"| ... {len(r['missed']) - 20} more | | | | |"] if len(r["missed"]) > 20 else []) + [""]
+    return lines
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "**not met**"
+
+
+# --------------------------------------------------------------------------- 4. the Kinova: branches against time
+def kinova_branches_vs_time(n: int = 50, seed: int = 0, timeouts=TIMEOUTS, log=None) -> dict:
+    """Per pose (FK of a random configuration within the limits), `solve_all` with each timeout, with the
+    default patience and with patience unbounded, and a reference run (REFERENCE x the longest timeout,
+    patience unbounded, another seed for the random starts), the runs in a random order per pose;
+    solve_all's default timeout is run as the call a user writes, `kinik.solve_all(robot, T)`. A pose's
+    known branches: every branch any of its runs found."""
+    import kinik
+    import pinocchio as pin
+    from kinik.compiled import compile_kernels
+
+    from .ik import Checker, machine_probe_ms
+
+    probe = machine_probe_ms()
+    signature = inspect.signature(kinik.solve_all).parameters
+    default_timeout, default_patience = signature["timeout"].default, signature["patience"].default
+    timeouts = sorted({float(t) for t in timeouts} | {default_timeout})
+    robot = kinik.load("kinova_j2n6s300")
+    if robot.nq != robot.nv or not all(j.shortname().startswith("JointModelR") for j in robot.model.joints[1:]):
+        raise ValueError("the modulo-2-pi comparison assumes revolute joints only")  # (the Kinova's are)
+    compile_kernels(robot)
+    robot.seed_table()
+    check = Checker(robot)
+    kinik.solve_all(robot, robot.fk(robot.random_configuration(seed + 12345)).homogeneous)  # (first-use caches)
+    runs = [(p, t) for p in ("default", "unbounded") for t in timeouts] + [("reference", REFERENCE * timeouts[-1])]
+    rng, order_rng = np.random.default_rng(seed), np.random.default_rng(seed + 1)
+    rows = {run: {k: [] for k in ("branches", "returned", "wall ms", "starts", "before timeout")} for run in runs}
+    failing = {run: [0, 0, 0] for run in runs}  # failing FK, outside the limits, equal to another
+    union_sizes = []
+    for i in range(n):
+        T = robot.fk(robot.random_configuration(rng)).homogeneous
+        goal = pin.SE3(T)
+        valid_of = {}
+        for k in order_rng.permutation(len(runs)):
+            patience, t = runs[k]
+            kwargs = {} if t == default_timeout else {"timeout": t}
+            if patience != "default":
+                kwargs["patience"] = UNBOUNDED
+            if patience == "reference":
+                kwargs["rng"] = seed + 7
+            start = time.perf_counter()
+            sols = kinik.solve_all(robot, T, **kwargs)
+            wall = time.perf_counter() - start
+            valid = []
+            for q in sols.q:
+                ok, err, inside = check(q, goal)
+                failing[runs[k]][0] += int(err >= check.tol)
+                failing[runs[k]][1] += int(not inside)
+                if ok:
+                    valid.append(q)
+            failing[runs[k]][2] += len(sols.q) - len(distinct(sols.q))
+            valid_of[runs[k]] = distinct(valid)
+            row = rows[runs[k]]
+            for key, v in zip(row, (len(valid_of[runs[k]]), len(sols.q), round(wall * 1e3, 3), sols.starts, sols.time < t)):
+                row[key].append(v)
+        union_sizes.append(len(distinct([q for qs in valid_of.values() for q in qs])))
+        if log and (i + 1) % 10 == 0:
+            log(f"  {i + 1}/{n} poses")
+    union = np.array(union_sizes)
+    table = []
+    for patience, t in runs:
+        row = rows[(patience, t)]
+        b = np.array(row["branches"])
+        table.append({"run": patience, "patience": default_patience if patience == "default" else UNBOUNDED,
+                      "timeout s": t, "rng": seed + 7 if patience == "reference" else None,
+                      "default call": patience == "default" and t == default_timeout,
+                      "branches mean": float(b.mean()), "branches median": float(np.median(b)),
+                      "branches min": int(b.min()), "branches max": int(b.max()),
+                      "share of the known branches mean %": 100.0 * float(np.mean(b / np.maximum(union, 1))),
+                      "poses with every known branch %": 100.0 * float(np.mean(b == union)),
+                      "wall ms median": float(np.median(row["wall ms"])), "wall ms max": float(np.max(row["wall ms"])),
+                      "starts median": float(np.median(row["starts"])),
+                      "ended before the timeout %": 100.0 * float(np.mean(row["before timeout"])),
+                      "failing FK": failing[(patience, t)][0], "outside the limits": failing[(patience, t)][1],
+                      "equal to another": failing[(patience, t)][2], "per pose": [int(x) for x in b]})
+    base = np.array(rows[("default", default_timeout)]["branches"])
+    longest = {p: np.array(rows[(p, timeouts[-1])]["branches"]) for p in ("default", "unbounded")}
+    return {"n": n, "seed": seed, "timeouts s": timeouts, "default timeout s": default_timeout,
+            "default patience": default_patience, "unbounded patience": UNBOUNDED,
+            "known branches per pose (every run's, merged)": [int(x) for x in union],
+            "known branches mean": float(union.mean()), "known branches median": float(np.median(union)),
+            "known branches histogram": {str(k): int((union == k).sum()) for k in range(int(union.max()) + 1)},
+            **{f"poses where the longest timeout ({timeouts[-1]:g} s, {p} patience) found more than the default call %":
+               100.0 * float(np.mean(longest[p] > base)) for p in ("default", "unbounded")},
+            **{f"poses where the longest timeout ({timeouts[-1]:g} s, {p} patience) found fewer than the default call %":
+               100.0 * float(np.mean(longest[p] < base)) for p in ("default", "unbounded")},
+            "machine_probe_ms_start_end": [probe, machine_probe_ms()], "rows": table}
+
+
+def kinova_markdown(r: dict) -> list[str]:
+    last = r["timeouts s"][-1]
+    lines = [f"{r['n']} poses (FK of random configurations within the limits), seed {r['seed']}. Branches: the "
+             "distinct answers (1e-3 rad apart, modulo 2 pi) that pass the benchmark's FK check (|log6| < 1e-5, "
+             "within the limits). Known: every branch any of the pose's runs found (EAIK cannot decompose this arm: "
+             "there is no analytic count). The runs of a pose are in a random order.", "",
+             f"Known branches per pose: mean {r['known branches mean']:.2f}, median {r['known branches median']:g}; "
+             "poses with k known: " + ", ".join(f"{k}: {v}" for k, v in r["known branches histogram"].items() if v) + ".", ""]
+    for run in ("default", "unbounded"):
+        name = (f"default patience ({r['default patience']} starts in a row finding nothing new)" if run == "default"
+                else "patience unbounded: the timeout alone stops the search")
+        lines += [f"**{name}**", "",
+                  "| timeout | branches mean | median | min–max | share of the known (mean) | poses with every known | "
+                  "median ms | median starts | ended before the timeout | failing FK / outside limits |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for row in r["rows"]:
+            if row["run"] != run and not (run == "unbounded" and row["run"] == "reference"):
+                continue
+            label = f"{row['timeout s'] * 1e3:g} ms" + (" (`kinik.solve_all(robot, T)`)" if row["default call"] else "")
+            if row["run"] == "reference":
+                label += f" (the reference: random starts from seed {row['rng']})"
+            lines.append(f"| {label} | {row['branches mean']:.2f} | {row['branches median']:g} | {row['branches min']}–"
+                         f"{row['branches max']} | {row['share of the known branches mean %']:.1f} % | "
+                         f"{row['poses with every known branch %']:.0f} % | {row['wall ms median']:.2f} | "
+                         f"{row['starts median']:.0f} | {row['ended before the timeout %']:.0f} % | "
+                         f"{row['failing FK']} / {row['outside the limits']} |")
+        lines.append("")
+    for p in ("default", "unbounded"):
+        more = r[f"poses where the longest timeout ({last:g} s, {p} patience) found more than the default call %"]
+        fewer = r[f"poses where the longest timeout ({last:g} s, {p} patience) found fewer than the default call %"]
+        lines.append(f"- {last * 1e3:g} ms with {p} patience against the default call: more branches on {more:.0f} % of "
+                     f"the poses, fewer on {fewer:.0f} %.")
+    return lines + [""]
+
+
+# --------------------------------------------------------------------------- the sections and the files
+@dataclass(frozen=True)
+class Section:
+    title: str
+    run: Callable[..., dict]
+    markdown: Callable[[dict], list[str]]
+
+
+SECTIONS: dict[int, Section] = {
+    3: Section("Every branch of the UR5: `kinik.solve_all` against EAIK", ur5_against_eaik, ur5_markdown),
+    4: Section("Every branch of the Kinova j2n6s300 (no analytic solver): branches found against the time given",
+               kinova_branches_vs_time, kinova_markdown),
+}
+
+
+def run_tasks(sections=None, *, seed: int = 0, out: str | Path | None = "bench/results", command: str = "",
+              options: dict[int, dict] | None = None, log=print) -> dict:
+    """Run the sections asked for (default: every one), options[k] the keywords of section k's function;
+    write out/tasks.json and tasks.md, keeping there the latest results of the sections not run."""
+    import importlib.metadata
+
+    from .ik import _versions
+
+    sections = sorted(SECTIONS) if sections is None else [int(k) for k in sections]
+    unknown = [k for k in sections if k not in SECTIONS]
+    if unknown:
+        raise ValueError(f"unknown section(s) {unknown}: the sections are {sorted(SECTIONS)}")
+    try:
+        eaik = importlib.metadata.version("eaik")
+    except importlib.metadata.PackageNotFoundError:
+        eaik = None
+    results = {}
+    for k in sections:
+        sec = SECTIONS[k]
+        log(f"section {k}: {sec.title}")
+        started = time.time()
+        r = sec.run(seed=seed, log=log, **(options or {}).get(k, {}))
+        results[str(k)] = {"section": k, "title": sec.title, "command": command,
+                           "date": time.strftime("%Y-%m-%d %H:%M", time.localtime(started)),
+                           "wall s": round(time.time() - started, 1), "versions": {**_versions(), "eaik": eaik},
+                           "load_average_1_5_15min_at_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+                           **r}
+    combined = {"sections": results}
+    if out:
+        path = Path(out) / "tasks.json"
+        if path.is_file():
+            try:
+                kept = json.loads(path.read_text()).get("sections", {})
+            except (ValueError, AttributeError):
+                kept = {}
+            combined = {"sections": {**{k: v for k, v in kept.items() if k not in results}, **results}}
+        combined["sections"] = dict(sorted(combined["sections"].items(), key=lambda kv: int(kv[0])))
+        Path(out).mkdir(parents=True, exist_ok=True)
+        path.write_text(dumps(combined))
+        (Path(out) / "tasks.md").write_text(tasks_markdown(combined))
+    return combined
+
+
+def tasks_markdown(combined: dict) -> str:
+    lines = ["# IK for real tasks: `python -m bench tasks`", "",
+             "Each section is the latest run of it: its command, date and kinik commit are under its title; "
+             "every time is the wall time of the call, on a shared 2-core VM unless said otherwise.", ""]
+    for k, r in combined["sections"].items():
+        sec = SECTIONS.get(int(k))
+        v = r.get("versions", {})
+        dirty = " (with uncommitted changes to kinik/)" if v.get("kinik/ uncommitted changes") else ""
+        lines += [f"## {k}. {r.get('title', '')}", "",
+                  f"`{r.get('command') or 'python -m bench tasks'}`, {r.get('date')}, kinik {v.get('git commit')}{dirty}, "
+                  f"EAIK {v.get('eaik')}, Pinocchio {v.get('pin')}; {r.get('wall s')} s; load average at the end "
+                  f"{np.round(r.get('load_average_1_5_15min_at_end') or [], 2).tolist()}.", ""]
+        lines += sec.markdown(r) if sec else ["(a section this version of bench/tasks.py does not know: see tasks.json)", ""]
+    return "\n".join(lines)
+
+
+def option_default(k: int, name: str):
+    """Section k's default for keyword `name` (the function's signature: one place for the CLI's help)."""
+    p = inspect.signature(SECTIONS[k].run).parameters.get(name)
+    return None if p is None else p.default
