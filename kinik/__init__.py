@@ -28,6 +28,7 @@ from .robot import Robot
 from .scene import Box, Capsule, Cylinder, HalfSpace, Mesh, Scene, Sphere
 from .residuals import make_residual
 from .solvers import IKResult, solve
+from .tasks import Pointing, Posture, pointing
 from .batch import BatchResult, solve_many
 from .branches import Solutions, solve_all
 from .constraints import Coordinate, FunctionConstraint, Plane
@@ -58,6 +59,9 @@ __all__ = [
     "BatchResult",
     "solve_all",
     "Solutions",
+    "pointing",
+    "Pointing",
+    "Posture",
     "Plane",
     "Coordinate",
     "FunctionConstraint",

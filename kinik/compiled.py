@@ -52,6 +52,7 @@ _PATH_INDEX = RESULT.index("path_length")
 _STARTS_INDEX = RESULT.index("starts")
 _CONVERGED_INDEX = INFO["converged"]
 _new = tuple.__new__
+_NO_TASK = (records.UNIT_WEIGHTS, records.NO_TOLERANCE, records.UNSHAPED, records.NO_VECTOR, records.NO_VECTOR)
 
 
 class KernelArm:
@@ -111,7 +112,7 @@ class KernelArm:
 
     def solve(self, target: np.ndarray, pose_target: bool, residual: int, method: int, planes: np.ndarray,
               q0: np.ndarray | None, tol: float, max_iter: int, restarts: int, seed: int, record: bool,
-              timeout: float | None, clear=None) -> tuple:
+              timeout: float | None, clear=None, task: tuple | None = None) -> tuple:
         """Starts until one converges, restarts are spent or the timeout (s, checked between starts) passes.
 
         target: 4x4 float64 (a position target: the identity rotation, pose_target False), checked by the
@@ -124,7 +125,8 @@ class KernelArm:
         bound is under the margin); one in collision is a failed start, and the next starts are tried.
         Returns (q, result, multipliers, path, errors, timed_out, setup, in_collision): result is
         rules.RESULT's tuple, setup the seconds spent compiling the kernel or building the seed table (0.0
-        after a first solve), in_collision whether the q returned is a converged start found in collision."""
+        after a first solve), in_collision whether the q returned is a converged start found in collision.
+        task: None, or the Problem's (weights, tolerance, axes, reference, preference) (kernel.records)."""
         seeded = q0 is None
         m = planes.shape[0]
         call = self._calls.get(solve_entry)
@@ -142,7 +144,8 @@ class KernelArm:
             clear_record, margin, collides = clear
             bound = np.empty(clear_record.pairs.shape[0])
         # (the records made with tuple.__new__: what the namedtuples' own constructors do, at less cost)
-        problem = _new(records.Problem, (target, planes, self._no_q0 if seeded else q0, clear_record, margin))
+        problem = _new(records.Problem, (target, planes, self._no_q0 if seeded else q0, clear_record, margin,
+                                         *(_NO_TASK if task is None else task)))
         if record:
             rows = max_iter + 1
             out = _new(records.Out, (np.empty(self.nq), np.zeros(m), np.zeros(N_INFO), np.zeros((rows, self.nq)),
@@ -338,7 +341,7 @@ def compile_kernels(robot=None, report=None) -> dict[str, float]:
     timed(_WHAT[solve_entry], lambda: arm.call(solve_entry))
     from .kernel.batch import Rows, Solved  # (the batch records: one row, for its types)
     rows = Rows(np.eye(4)[None].copy(), np.zeros((0, 3)), np.zeros((0, arm.nq)), np.zeros(1, np.int64), 0,
-                np.zeros(1, np.bool_))
+                np.zeros(1, np.bool_), records.UNIT_WEIGHTS, records.NO_TOLERANCE, 0)
     solved = Solved(np.zeros((1, arm.nq)), np.zeros((1, N_INFO)))
     opts = records.options(1, 0, True, True, 1e-6, 1, 0, 0, False)
     timed(_WHAT[solve_rows], lambda: solve_rows(arm.arm, arm.table(), rows, opts, solved))

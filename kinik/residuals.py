@@ -140,8 +140,9 @@ class Residual:
         """dF/dq (size x nv), a copy."""
         return self.evaluate(self.robot.check_q(q))[1].copy()
 
-    def second_order(self, q: np.ndarray) -> np.ndarray:
-        """S(q) = sum_i F_i(q) d2F_i/dq2 (nv x nv): the exact Newton term beyond J^T J."""
+    def second_order(self, q: np.ndarray, F: np.ndarray | None = None) -> np.ndarray:
+        """S(q) = sum_i F_i(q) d2F_i/dq2 (nv x nv): the exact Newton term beyond J^T J (F given: sum_i F_i
+        d2F_i/dq2 with those weights, what a weighted residual's term is made of)."""
         raise InvalidInputError(f"the {self.name!r} residual has no exact second derivatives")
 
     def _placement(self, q: np.ndarray, jacobian: bool) -> pin.SE3:
@@ -179,10 +180,11 @@ class PositionResidual(Residual):
         if jacobian:
             self.J[:] = self._frame_jacobian(pin.LOCAL_WORLD_ALIGNED)[:3]  # dp/dq
 
-    def second_order(self, q):
+    def second_order(self, q, F=None):
         self._evaluate(q, False)
+        F = self.r if F is None else F
         H = self._frame_hessian(q, pin.LOCAL_WORLD_ALIGNED)
-        return np.einsum("i,ijk->jk", self.r, H[:3])  # S = sum_i F_i d2p_i/dq2
+        return np.einsum("i,ijk->jk", F, H[:3])  # S = sum_i F_i d2p_i/dq2
 
 
 class PoseResidual(Residual):
@@ -214,9 +216,9 @@ class PoseResidual(Residual):
             J_local = self._frame_jacobian(pin.LOCAL)
             self.J[:] = pin.Jlog6(M) @ J_local if exact else J_local  # dF/dq = Jlog6(M) J_local
 
-    def second_order(self, q):
+    def second_order(self, q, F=None):
         M = self.T_target.actInv(self._placement(q, True))
-        F = pin.log6(M).vector
+        F = pin.log6(M).vector if F is None else F
         J_local = self._frame_jacobian(pin.LOCAL).copy()
         H = self._frame_hessian(q, pin.LOCAL)
         S = np.einsum("a,ajk->jk", pin.Jlog6(M).T @ F, H)  # sum_k H[:, :, k]^T Jlog6^T F
@@ -256,11 +258,11 @@ class MatrixResidual(Residual):
             dT[:, 3, :] = V  # dp/dq_j
             self.J[:] = dT.reshape(12, -1)
 
-    def second_order(self, q):
+    def second_order(self, q, F=None):
         self._evaluate(q, False)
         H = self._frame_hessian(q, pin.LOCAL_WORLD_ALIGNED)
         J = self._frame_jacobian(pin.LOCAL_WORLD_ALIGNED)
-        E = self.r.reshape(3, 4)
+        E = (self.r if F is None else F).reshape(3, 4)
         R = self.data.oMf[self.frame_id].rotation
         G = E[:, :3] @ R.T  # <E_R, X R> = <G, X> for any 3x3 X
         w = np.array([G[2, 1] - G[1, 2], G[0, 2] - G[2, 0], G[1, 0] - G[0, 1]])  # <G, [a]x> = w . a

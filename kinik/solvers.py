@@ -68,6 +68,8 @@ from .kernel.rules import (ARMIJO_C, CTOL, FLAT_G2, GN_RCOND, KKT_CAP, KKT_REG, 
 from .residuals import RESIDUALS, Residual, make_residual, target_matrix
 from .robot import Robot, as_rng
 from .scene import Scene
+from .kernel.records import NO_TOLERANCE, NO_VECTOR, UNIT_WEIGHTS
+from .tasks import Pointing, Posture, WeightedResidual, check_shaping, objective_value as refine_value, posture_of, refine
 
 __all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS", "locked_arm", "stream_seed"]
 
@@ -120,6 +122,8 @@ class IKResult:
         backend: "compiled" (the numba kernel) or "pinocchio": the implementation that ran.
         collision: with a scene or self_collision, when q is in collision or closer than the margin (so
             success is False): the closest pair, a `kinik.collision.Distance`; else None.
+        objective: with posture= or objective=, (its value where the task was solved, its value at q):
+            phi = 1/2 sum_k (w_k (q_k - q_ref,k))^2 (rad^2); else None.
     """
 
     q: np.ndarray
@@ -141,6 +145,7 @@ class IKResult:
     backend: str = "pinocchio"
     setup_time: float = 0.0
     collision: object = None
+    objective: tuple[float, float] | None = None
 
     def __repr__(self) -> str:  # the four groups, one line each
         q = np.array2string(np.asarray(self.q), separator=", ", threshold=12, max_line_width=10**6,
@@ -171,6 +176,7 @@ class _Run:
     errors: list
     multipliers: np.ndarray | None = None  # (constraints only)
     violation: float = 0.0
+    objective: list | None = None  # (an objective only: its value at the start of the null-space phase, at the end)
 
 
 @keyword_only("method", "residual", "tol", "max_iter", "restarts", "timeout", "rng", "frame", "constraints", "locked",
@@ -196,12 +202,18 @@ def solve(
     scene: Scene | None = None,
     self_collision: bool = False,
     margin: float = 0.0,
+    weights: Sequence[float] | None = None,
+    tolerance: Sequence[float] | None = None,
+    axes: str = "target",
+    posture: Sequence[float] | np.ndarray | None = None,
+    objective: "str | Posture | None" = None,
 ) -> IKResult:
     """Solve F(q) = 0 (or min 1/2 |F(q)|^2) for q, within the joint limits (and clear of collisions).
 
     Args:
         robot: the robot (a locked robot works like any other).
-        target: `pinocchio.SE3` or 4x4 array (a pose), or a 3-vector (a position, m).
+        target: `pinocchio.SE3` or 4x4 array (a pose), a 3-vector (a position, m), or a target with free
+            axes (`kinik.pointing`).
         q0: initial guess (size nq; what TRAC-IK calls the seed), projected into the limits; default:
             the best sample of `robot.seed_table()` (with `locked`, of the reduced robot's).
         method: one of METHODS.
@@ -233,6 +245,16 @@ def solve(
             Success then also means coal finds no pair closer than `margin` at q; each start's answer in
             collision counts as a failed start, and the next start is tried (`IKResult.collision` says
             which pair was closest when every start failed so).
+        weights: 6 weights >= 0 on the pose error (vx, vy, vz, wx, wy, wz; 3 for a position), in `axes`; a 0
+            frees that axis (`kinik.tasks`). Success is then judged on the weighted error (`error`).
+        tolerance: 6 half-widths (m, rad; 3 for a position): an error component within its half-width
+            counts as zero.
+        axes: "target" (the target's axes, default) or "world": the axes of weights and tolerance.
+        posture: a configuration (nq) to stay near: with the task solved, 1/2 |q - posture|^2 is decreased
+            in the task's null space (`IKResult.objective` reports it); the task's tol still holds. With
+            q0=None the first start is the posture (then random restarts).
+        objective: "limits" (stay near the middle of the joint limits) or a `kinik.Posture(q, weights)`;
+            not with `posture`.
     """
     start_time = time.perf_counter()
     if not isinstance(robot, Robot):
@@ -256,6 +278,11 @@ def solve(
         raise InvalidInputError(f"record_path must be True or False, got {record_path!r}")
     if constraints is not None:
         constraints = _as_list(constraints)  # (once: a generator is read once)
+    if type(target) is Pointing:
+        if weights is not None or axes != "target":
+            raise InvalidInputError("a kinik.pointing target carries its own weights (in the target's axes): "
+                                    "give no weights= or axes= with it")
+        target, weights = target.pose, target.weights
     # ("pose", 4x4) or ("position", 3-vector); a pose is checked here, or by the kernel where it may run (below)
     checked = backend == "pinocchio" or bool(locked) or isinstance(residual, Residual)
     if (not checked and type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)
@@ -267,6 +294,11 @@ def solve(
         res_name = "pose" if kind == "pose" else "position"
     else:
         res_name, frame = _residual_name(robot, kind, T, residual, frame)
+    task = None  # (weights, tolerance, axes code, posture reference, preference): kernel.records.Problem's
+    if weights is not None or tolerance is not None or axes != "target" or posture is not None or objective is not None:
+        task = _task(robot, res_name, weights, tolerance, axes, posture, objective, constraints)
+        if q0 is None and task is not None and task[3].size:
+            q0 = task[3].copy()  # (an objective: the first start is its posture, the answer near it)
     if q0 is not None and not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (robot.nq,)
                                and q0.flags.carray):
         # a list, another dtype or size: made an array, or refused, here; a read-only or strided array: copied
@@ -289,7 +321,7 @@ def solve(
                 found = found if found >= compiled.build_time else 0.0
                 planes = _NO_PLANES if plain else _planes(robot, constraints, frame)
                 return _solve_compiled(compiled, kind, T, q0, planes, start_time, method, res_name, tol, max_iter,
-                                       restarts, timeout, rng, record_path, built + found, clear)
+                                       restarts, timeout, rng, record_path, built + found, clear, task)
             else:  # (this call built the arm, and began the kernel's compile, if it took as long: setup)
                 waited = time.perf_counter() - found
                 waited = waited if waited >= compiled.build_time else 0.0
@@ -309,8 +341,9 @@ def solve(
         frame_name = robot.frame_name(frame)
         if locking == "reduced":  # solve over the reduced robot, answer in full q
             q0_arm = None if q0 is None else arm.reduce(_with_locked(robot, q0, arm.locked))
+            shaped = {} if task is None else _reduced_task(robot, arm, task, weights, tolerance, axes)
             res = solve(arm, T, q0=q0_arm, frame=frame_name, constraints=rebind_constraints(constraints, arm),
-                        backend=backend, scene=scene, self_collision=self_collision, margin=margin, **opts)
+                        backend=backend, scene=scene, self_collision=self_collision, margin=margin, **shaped, **opts)
             res.q = arm.expand(res.q)
             res.path = np.array([arm.expand(q) for q in res.path]) if len(res.path) else np.zeros((0, robot.nq))
             res.time = time.perf_counter() - start_time - res.setup_time
@@ -319,8 +352,34 @@ def solve(
             raise KernelError(f"locking={locking!r} runs on the Pinocchio path only (the kernel locks joints by "
                               "reduction: locking='reduced')")
         return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, arm=arm, locking=locking,
-                                setup=built, clear=clear, **opts)
-    return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, setup=waited, clear=clear, **opts)
+                                setup=built, clear=clear, task=task, **opts)
+    return _solve_pinocchio(robot, kind, T, q0, frame, constraints, start_time, setup=waited, clear=clear, task=task,
+                            **opts)
+
+
+def _task(robot: Robot, residual: str, weights, tolerance, axes, posture, objective, constraints) -> tuple | None:
+    """The Problem's (weights, tolerance, axes code, reference, preference) of a solve's task options
+    (kinik.tasks), checked; None for the plain task."""
+    shaping = check_shaping(residual, weights, tolerance, axes)
+    goal = posture_of(robot, posture, objective)
+    if goal is not None and constraints:
+        raise InvalidInputError("posture= and objective= are decreased in the task's null space, which constraints "
+                                "would change: give constraints or an objective, not both")
+    if shaping is None and goal is None:
+        return None
+    w, t, code = shaping if shaping is not None else (UNIT_WEIGHTS, NO_TOLERANCE, rules.UNSHAPED)
+    reference, preference = goal if goal is not None else (NO_VECTOR, NO_VECTOR)
+    return w, t, code, reference, preference
+
+
+def _reduced_task(robot: Robot, arm: Robot, task: tuple, weights, tolerance, axes) -> dict:
+    """The task options of `solve` on the reduced robot of locked joints (the posture without them)."""
+    options = dict(weights=weights, tolerance=tolerance, axes=axes)
+    reference, preference = task[3], task[4]
+    if reference.size:
+        free = np.setdiff1d(np.arange(robot.nv), _fixed_v(robot, arm.locked))
+        options["objective"] = Posture(arm.reduce(_with_locked(robot, reference, arm.locked)), preference[free])
+    return options
 
 
 # ----------------------------------------------------------------------------- clear of collisions
@@ -432,7 +491,7 @@ def locked_arm(robot: Robot, locked: Mapping) -> Robot:
 
 # ----------------------------------------------------------------------------- the compiled path
 def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method, residual, tol, max_iter, restarts,
-                    timeout, rng, record_path, built: float = 0.0, clear=None) -> IKResult:
+                    timeout, rng, record_path, built: float = 0.0, clear=None, task=None) -> IKResult:
     pose = kind == "pose"
     checked = None  # with a scene: (the kernel's Clear for this chain, margin, the exact check)
     if clear is not None and clear[0].pairs:
@@ -442,10 +501,11 @@ def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method
         checked = (record, margin, lambda q, bound: model.collides(q, bound, margin))
     q, result, multipliers, path, errors, timed_out, kernel_setup, in_collision = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
-        max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout, checked)
+        max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout, checked, task)
     # (see kinik.kernel.rules.RESULT)
     setup = built + kernel_setup  # (building the arm, compiling, the seed table: not the solve's own time)
-    _, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, patience = result
+    (_, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, patience,
+     objective_start, objective_end) = result
     message = rules.MESSAGES[code]
     if not (converged and starts == 1):  # (the usual case needs no rewording)
         message = _message(message, patience, violation, timed_out, starts, converged)
@@ -453,10 +513,20 @@ def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method
         q, converged, iterations, total, error, position_error, orientation_error, path, errors,
         time.perf_counter() - start_time - setup, method, residual, message, starts, multipliers, violation, "compiled",
         setup)
+    if task is not None:
+        _task_result(res, task, objective_start, objective_end)
     if in_collision:
         _collision_result(res, *clear, starts)
         res.time = time.perf_counter() - start_time - setup
     return res
+
+
+def _task_result(res: IKResult, task: tuple, objective_start: float, objective_end: float) -> None:
+    """A weighted or objective solve's result: its objective values, and a message that says what success means."""
+    if task[3].size:
+        res.objective = (objective_start, objective_end)
+    if task[2] != rules.UNSHAPED and res.success:
+        res.message += " (the weighted, tolerated error)"
 
 
 def _point(p: np.ndarray) -> np.ndarray:
@@ -499,7 +569,7 @@ def _message(text: str, patience: int, violation: float, timed_out: bool, starts
 # ----------------------------------------------------------------------------- the Pinocchio path
 def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, arm: Robot | None = None,
                      locking: str | None = None, *, method, residual, tol, max_iter, restarts, timeout, rng,
-                     record_path, setup: float = 0.0, clear=None) -> IKResult:
+                     record_path, setup: float = 0.0, clear=None, task=None) -> IKResult:
     """The readable implementation: Pinocchio's algorithms, one start at a time (`_run`). setup: seconds
     this call spent before, on what later solves reuse (counted in setup_time, not in time). clear: None,
     or (a collision model, margin): a start that converges in collision (coal) is a failed start."""
@@ -521,6 +591,8 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
         found = time.perf_counter() - setup_start
         setup += found if found >= seeds.made_in else 0.0  # (this call made the table if it took as long)
     res = make_residual(robot, target, residual, frame)  # this call's own workspace
+    if task is not None and task[2] != rules.UNSHAPED:
+        res = WeightedResidual(res, task[0], task[1], task[2])
     if method == "newton" and type(res).second_order is Residual.second_order:
         raise InvalidInputError(f"method 'newton' needs exact second derivatives, which the {res.name!r} "
                                 "residual does not provide; use method='gauss-newton' or 'levenberg-marquardt'")
@@ -538,6 +610,14 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
                    can_abandon=starts <= restarts and not patient, seen=seen)
         if not run.converged and not cons and seen[1] < run.f:
             run.q, run.f = seen[0], seen[1]
+        if task is not None and task[3].size:  # the null-space phase (kinik.tasks.refine)
+            if run.converged:
+                exact = not (method == "levenberg-marquardt" and not cons)
+                run.q, *run.objective = refine(robot, res, run.q, tol, exact, task[3], task[4])
+                r = res.evaluate(run.q, jacobian=False)[0]
+                run.f = 0.5 * float(r @ r)
+            else:
+                run.objective = [refine_value(robot, run.q, task[3], task[4])] * 2
         if run.converged and clear is not None and clear[0].in_collision(run.q, clear[1]):
             run.converged = False  # (a start that ends in collision: failed; the next starts compete with its f)
             rejected.append(run)
@@ -566,6 +646,8 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
         best.message = f"{best.message.split(';')[0]} (the best of {starts} starts)"
     result = _result(robot, res, target, best, total, starts, method, time.perf_counter() - start_time - setup)
     result.setup_time = setup
+    if task is not None:
+        _task_result(result, task, *(best.objective or (0.0, 0.0)))
     if any(best is r for r in rejected):  # (the best start converged in collision: none was clear)
         _collision_result(result, *clear, starts)
     return result

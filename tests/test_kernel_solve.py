@@ -187,7 +187,7 @@ def test_refused_targets_say_why_and_solve_nothing(robots):
         opts = records.options(1, 0, True, True, 1e-6, 10, 2, 0, False)
         result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
                            records.problem(bad, np.zeros((0, 4)), np.zeros(robot.nq)), opts, out)
-        assert result == (-code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+        assert result == (-code, False) + (0,) * (len(RESULT) - 2)  # (every field zero: nothing was solved)
         assert (out.q == 7.0).all() and not out.info.any()  # nothing solved, nothing written
         for method in ("levenberg-marquardt", "newton"):
             with pytest.raises(kinik.InvalidInputError, match=match):

@@ -32,6 +32,7 @@ from .steps import evaluate, evaluate_value, half_sq, step, violation
 from .kkt import VIOLATION
 from .cover import bounds
 from .targets import rigid_transform
+from .nullspace import objective, refine
 
 __all__ = ["run_start", "solve", "result_of"]
 
@@ -39,6 +40,7 @@ _CONVERGED, _F, _ITERATIONS, _MESSAGE, _STARTS, _TOTAL = (INFO[k] for k in ("con
                                                                             "message", "starts", "total"))
 _VIOLATION, _POSITION, _ORIENTATION, _ERROR, _PATH, _PATIENCE = (
     INFO[k] for k in ("violation", "position_error", "orientation_error", "error", "path_length", "patience"))
+_OBJECTIVE_START, _OBJECTIVE_END = INFO["objective_start"], INFO["objective_end"]
 
 
 @kernel_jit(nogil=True, error_model="numpy", inline="always")  # (into solve, its one caller)
@@ -117,6 +119,21 @@ def run_start(arm, options, ws, patience, rel, abandon):
 
 
 @kernel_jit(nogil=True, error_model="numpy")
+def _objective_phase(arm, options, ws):
+    """A converged start's null-space phase (nullspace.refine), its errors and objective values in ws.stats;
+    a failed start's objective at its q (start and end alike)."""
+    st = ws.stats
+    if st[_CONVERGED] > 0.5:
+        phi0, phi = refine(arm, options, ws)
+        st[_F] = half_sq(ws.r)
+        st[_ERROR] = math.sqrt(2.0 * st[_F])
+        _final_errors(options, ws)
+    else:
+        phi0 = phi = objective(arm, ws, ws.q)
+    st[_OBJECTIVE_START], st[_OBJECTIVE_END] = phi0, phi
+
+
+@kernel_jit(nogil=True, error_model="numpy")
 def _final_errors(options, ws):
     """The start's position error |p - p*| (m) and, for a pose target, orientation error |log3(R*^T R)|
     (rad; else 0), at its returned q (ws.T)."""
@@ -155,6 +172,8 @@ def solve(arm, table, problem, options, out):
         patience, rel, abandon = start_rules(options.method, m > 0, s + 1 <= options.restarts and not patient)
         run_start(arm, options, ws, patience, rel, abandon)
         st = ws.stats
+        if ws.reference.size > 0:  # a secondary objective: decreased in the task's null space (kernel.nullspace)
+            _objective_phase(arm, options, ws)
         info[_STARTS] = s + 1
         info[_TOTAL] += st[_ITERATIONS]
         better = s == 0
@@ -186,12 +205,13 @@ def solve(arm, table, problem, options, out):
 @kernel_jit(nogil=True, inline="always")
 def result_of(status, info):
     """(status, converged, iterations, total, message, starts, violation, position_error, orientation_error,
-    error, path_length, patience): rules.RESULT, ints as ints (one boxed tuple: no array for Python to read)."""
+    error, path_length, patience, objective_start, objective_end): rules.RESULT, ints as ints (one boxed
+    tuple: no array for Python to read)."""
     return (status, info[_CONVERGED] > 0.5, int(info[_ITERATIONS]), int(info[_TOTAL]), int(info[_MESSAGE]),
             int(info[_STARTS]), info[_VIOLATION], info[_POSITION], info[_ORIENTATION], info[_ERROR],
-            int(info[_PATH]), int(info[_PATIENCE]))
+            int(info[_PATH]), int(info[_PATIENCE]), info[_OBJECTIVE_START], info[_OBJECTIVE_END])
 
 
 @kernel_jit(nogil=True, inline="always")
 def _refused(code):
-    return (-code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+    return (-code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0, 0.0)

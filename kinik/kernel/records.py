@@ -6,7 +6,10 @@ output, made by Python at every call, are namedtuples (cheaper to make there).
     Arm       the chain (kinik.kernel.chain.Chain's arrays), the limits and the sampling ranges
     Table     the seed table: q (rows x nq), order, bounds (cluster row ranges), columns (its samples, float32)
     Problem   target (4x4), planes (m x 4: n_x n_y n_z offset), q0 (nq), clear (a Clear: the obstacles and
-              pairs a converged start must be clear of, empty for none), margin (m; see `problem`)
+              pairs a converged start must be clear of, empty for none), margin (m), weights and tolerance
+              (6 each) on the error's components and axes (rules.UNSHAPED, TARGET_AXES, WORLD_AXES: see
+              kernel.residual.shape), reference (nq) and preference (nv) of the null-space posture
+              objective (empty: none; kernel.nullspace); see `problem`
     Options   residual, method, seeded, pose_target, tol, max_iter, restarts, seed, record, first_start,
               last_start (see `options`)
     Out       q (nq), lam (m), info (rules.N_INFO), path (rows x nq), errors (rows): the best start so far;
@@ -30,18 +33,18 @@ from numba.experimental import structref
 
 from .jit import kernel_jit
 from .residual import size as residual_size
-from .rules import N_CARRY, N_INFO
+from .rules import N_CARRY, N_INFO, UNSHAPED
 
 __all__ = ["Arm", "Table", "Problem", "Options", "Out", "Work", "Clear", "arm", "table", "no_table", "clear",
            "no_clear", "problem", "options", "out", "work", "copy", "copy_matrix", "fill"]
 
-Problem = namedtuple("Problem", "target planes q0 clear margin")
+Problem = namedtuple("Problem", "target planes q0 clear margin weights tolerance axes reference preference")
 Options = namedtuple("Options", "residual method seeded pose_target tol max_iter restarts seed record first_start "
                                 "last_start")
 Out = namedtuple("Out", "q lam info path errors bound")
 _WORK_FIELDS = ("target planes cs zo T T_new Jf r r_new J J_new q q_new q_best q_soc q_start g dq scratch soc M L S "
                 "active c c_new lam lam_new A corr kkt carry twist stats path errors query32 scores32 ranks taken poses "
-                "centres")
+                "centres weights tolerance axes reference preference")
 
 
 class _RecordType(types.StructRef):
@@ -195,10 +198,20 @@ class _EmptyObstacles:
 
 
 def problem(target: np.ndarray, planes: np.ndarray, q0: np.ndarray, clear: Clear | None = None,
-            margin: float = 0.0) -> Problem:
-    """A Problem: the 4x4 target, the planes (m x 4), q0 (nq), and what a converged start must be clear of
-    by `margin` (m) (None: nothing)."""
-    return Problem(target, planes, q0, no_clear() if clear is None else clear, float(margin))
+            margin: float = 0.0, weights: np.ndarray | None = None, tolerance: np.ndarray | None = None,
+            axes: int = UNSHAPED, reference: np.ndarray | None = None,
+            preference: np.ndarray | None = None) -> Problem:
+    """A Problem: the 4x4 target, the planes (m x 4), q0 (nq), what a converged start must be clear of
+    by `margin` (m) (None: nothing), the error's weights and tolerance (6 each; None: 1 and 0) in `axes`,
+    and the null-space posture objective's reference (nq) and per-joint preference (nv) (None: none)."""
+    return Problem(target, planes, q0, no_clear() if clear is None else clear, float(margin),
+                   UNIT_WEIGHTS if weights is None else weights, NO_TOLERANCE if tolerance is None else tolerance,
+                   int(axes), NO_VECTOR if reference is None else reference,
+                   NO_VECTOR if preference is None else preference)
+
+
+#: the Problem fields of a solve without weights, tolerance or objective (never written)
+UNIT_WEIGHTS, NO_TOLERANCE, NO_VECTOR = np.ones(6), np.zeros(6), np.zeros(0)
 
 
 def no_table(nq: int) -> Table:
@@ -253,7 +266,8 @@ def work(arm, table, problem, options, out):
                 Vs[1], Vs[2], Vs[3], Ms[0], Ms[1], Ms[2], np.zeros(nv, dtype=np.bool_), Cs[0], Cs[1], Cs[2], Cs[3],
                 A, corr.reshape((nv, m)), small[16:a], small[a:b], small[b:c], small[c:], path, errors,
                 scores[:16], scores[16:], np.full(clusters, -1, dtype=np.int64), np.zeros(clusters, dtype=np.bool_),
-                poses, centres)
+                poses, centres, problem.weights, problem.tolerance, problem.axes, problem.reference,
+                problem.preference)
 
 
 # (a[:] = b in numba compiles numpy's broadcasting and its shape errors; the arrays here always match)

@@ -6,6 +6,12 @@
 
 `frame_axes(res)` says which Jacobian a residual is built from (local for the pose); the second-order
 terms S = sum_i F_i d2F_i/dq2 are Newton's (kinik.residuals' `second_order`).
+
+`shape` weighs a position or pose residual's components (kinik.tasks.WeightedResidual, the same rule):
+
+    e = A F,   F_w,i = w_i dz(e_i, t_i),   dz(e, t) = e - t sign(e) where |e| >= t, else 0
+    A = I, or the target's rotation R* on each 3-block (a pose in world axes), or R*^T (a position in the
+    target's axes)
 """
 
 from __future__ import annotations
@@ -13,10 +19,10 @@ from __future__ import annotations
 import numpy as np
 
 from .jit import kernel_jit
-from .rules import POSE, POSITION
+from .rules import POSE, POSITION, TARGET_AXES, WORLD_AXES
 from .se3 import log6_act_inv, pose_residual
 
-__all__ = ["size", "local_axes", "value", "residual", "position_second_order", "matrix_second_order"]
+__all__ = ["size", "local_axes", "value", "residual", "shape", "pull_back", "position_second_order", "matrix_second_order"]
 
 
 @kernel_jit(nogil=True, inline="always")
@@ -113,3 +119,52 @@ def matrix_second_order(r, T, J_lwa, H_lwa, S):
             S[j, k] = m
             S[k, j] = m
 
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def _rotate(res, axes, target, X, back):
+    """Each column of X (3 or 6 rows) <- A x (back: A^T x), A on the 3-blocks (see the module's docstring)."""
+    if res == POSE and axes == WORLD_AXES:
+        transpose = back
+    elif res == POSITION and axes == TARGET_AXES:
+        transpose = not back
+    else:
+        return
+    for j in range(X.shape[1]):
+        for b in range(0, X.shape[0], 3):
+            x0, x1, x2 = X[b, j], X[b + 1, j], X[b + 2, j]
+            for a in range(3):
+                if transpose:
+                    X[b + a, j] = target[0, a] * x0 + target[1, a] * x1 + target[2, a] * x2
+                else:
+                    X[b + a, j] = target[a, 0] * x0 + target[a, 1] * x1 + target[a, 2] * x2
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def shape(res, axes, target, weights, tolerance, r, J, jacobian):
+    """r <- F_w = w o dz(A r, t) and, with `jacobian`, J <- dF_w/dq (rows of A J, zero inside the dead
+    zone, times w): the weighted, tolerated residual of the module's docstring (m, rad)."""
+    _rotate(res, axes, target, r.reshape((r.size, 1)), False)
+    if jacobian:
+        _rotate(res, axes, target, J, False)
+    for i in range(r.size):
+        e, t, w = r[i], tolerance[i], weights[i]
+        if abs(e) < t:  # (strictly: with t = 0 the component and its row are F's and J's own)
+            e, w = 0.0, 0.0
+        elif e > 0.0:
+            e -= t
+        else:
+            e += t
+        r[i] = w * e
+        if jacobian:
+            for j in range(J.shape[1]):
+                J[i, j] *= w
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def pull_back(res, axes, target, weights, r, out):
+    """out = A^T (w o F_w): the vector whose sum_k out_k d2F_k/dq2 is the weighted residual's second-order
+    term sum_i F_w,i d2F_w,i/dq2 (the dead zone's F_w,i are 0; e is linear in F)."""
+    for i in range(r.size):
+        out[i] = weights[i] * r[i]
+    _rotate(res, axes, target, out.reshape((out.size, 1)), True)

@@ -26,16 +26,22 @@ GO_ON = -1  # a step rule's code: an iterate was taken, the loop goes on
 
 #: fields of a solve's info vector (the best start so far), float64
 INFO = {"converged": 0, "f": 1, "iterations": 2, "message": 3, "starts": 4, "total": 5, "violation": 6,
-        "position_error": 7, "orientation_error": 8, "error": 9, "path_length": 10, "patience": 11}
-N_INFO = 12
+        "position_error": 7, "orientation_error": 8, "error": 9, "path_length": 10, "patience": 11,
+        "objective_start": 12, "objective_end": 13}
+N_INFO = 14
 #: what a compiled solve returns: the call's status (1 over, 0 starts remain, or -code: a refused target
 #: (codes 1-3 of kernel.targets.rigid_transform) or q0 (BAD_Q0)), then the info as Python takes it
 RESULT = ("status", "converged", "iterations", "total", "message", "starts", "violation", "position_error",
-          "orientation_error", "error", "path_length", "patience")
+          "orientation_error", "error", "path_length", "patience", "objective_start", "objective_end")
 BAD_Q0 = 4  # a q0 with NaN or inf entries, or a continuous joint's (cos, sin) not a unit pair
 CHECK = 2  # a solve's status: a start converged that the sphere covers cannot tell clear (kernel.loop.solve)
 #: how far from 1 a continuous joint's c^2 + s^2 may be in a q0 (the kernel's check and Robot.check_q's)
 UNIT_TOL = 1e-6
+
+#: how the pose error's components are weighed (Problem.axes): not at all (weights 1, tolerance 0), or
+#: weights and tolerance on the error in the target's axes, or in the world's (kernel.residual.shape)
+UNSHAPED, TARGET_AXES, WORLD_AXES = 0, 1, 2
+AXES_CODES = {"target": TARGET_AXES, "world": WORLD_AXES}
 
 #: what a constrained start carries from step to step (kernel Work.carry): the merit's weight mu, the
 #: regularisation rho, the infeasibility watch (best violation, its iteration), whether lambda is set
@@ -58,6 +64,11 @@ CTOL, PAPER_EPS, STALL = 1e-10, 1e-4, 8
 KKT_REG, KKT_CAP = 1.0, 1e-2  # KKT: tangential regularisation delta = min(KKT_REG * KKT error, KKT_CAP)
 MU_MIN, MU_MARGIN = 1e-3, 1.1  # the l1 merit's weight: mu >= MU_MARGIN max |lambda| + MU_MIN
 RHO_DOWN, RHO_UP, RHO_MIN, RHO_MAX = 0.1, 10.0, 1e-6, 1.0  # KKT: the adaptive regularisation's schedule
+# the null-space phase (kernel.nullspace): at most NULL_ITER steps, each brought back onto the task by at most
+# NULL_CORRECTIONS Gauss-Newton steps and halved at most NULL_HALVINGS times until the task is within tol and
+# the objective has decreased; it stops when a step gains less than NULL_REL of the objective; NULL_DAMPING
+# keeps the null-space system definite where the objective is flat in a direction
+NULL_ITER, NULL_CORRECTIONS, NULL_HALVINGS, NULL_REL, NULL_DAMPING = 50, 4, 8, 1e-9, 1e-12
 SEED_RESTARTS, PATIENT_SEEDS = 4, 35  # restarts: the table's next candidates (4 quick, 35 patient), then random
 
 

@@ -23,10 +23,10 @@ from .kinematics import forward, hessian, integrate, jacobian, project, pushed_o
 from .kkt import VIOLATION, FAR, kkt_correction, kkt_step, kkt_stop, multiplier_estimate
 from .records import copy, fill
 from .linalg import cholesky, cholesky_solve, lstsq, make_positive_definite
-from .residual import local_axes, matrix_second_order, position_second_order, residual, value
+from .residual import local_axes, matrix_second_order, position_second_order, pull_back, residual, shape, value
 from .rules import (ARMIJO_C, FLAT_G2, GN_RCOND, GO_ON, GN, LM, LM_MIN, LM_W, LOCAL_MIN, LS_FAILED, MAX_HALVINGS,
                     MAX_STEP, MU_MARGIN, MU_MIN, NEWTON, NOT_FINITE, POSE, POSITION, RHO_DOWN, RHO_MAX, RHO_MIN,
-                    RHO_UP, STALL, STALLED_C)
+                    RHO_UP, STALL, STALLED_C, UNSHAPED)
 from .rules import HAVE_LAM, MU, RHO, VIOL_BEST, VIOL_IT
 from .se3 import act_inv, pose_second_order
 
@@ -48,6 +48,8 @@ def evaluate_value(arm, options, ws, q, T, r):
     """T = the frame's pose at q and r = F(q) alone (a line search's trial)."""
     forward(arm, q, ws.cs, ws.zo, T)
     value(options.residual, T, ws.target, r)
+    if ws.axes != UNSHAPED:
+        shape(options.residual, ws.axes, ws.target, ws.weights, ws.tolerance, r, ws.J, False)
 
 
 @kernel_jit(nogil=True, error_model="numpy")
@@ -56,6 +58,8 @@ def residual_jacobian(arm, options, ws, T, r, J):
     jacobian(arm, T, ws.zo, local_axes(options.residual), ws.Jf)
     exact = options.method != LM or ws.c.size > 0  # plain LM steps with J_lm (pose: J_local, no Jlog6)
     residual(options.residual, T, ws.target, ws.Jf, exact, r, J)
+    if ws.axes != UNSHAPED:  # (the weighted, tolerated residual: kernel.residual.shape)
+        shape(options.residual, ws.axes, ws.target, ws.weights, ws.tolerance, r, J, True)
 
 
 @kernel_jit(nogil=True)
@@ -196,8 +200,13 @@ def _freeze_and_retry(arm, ws, at_bound):
 
 @kernel_jit(nogil=True, error_model="numpy")
 def _second_order(arm, options, ws, S):
-    """S = sum_i F_i d2F_i/dq2 at the current iterate (ws.q, ws.r): its FK again, then kinematic Hessians."""
+    """S = sum_i F_i d2F_i/dq2 at the current iterate (ws.q, ws.r): its FK again, then kinematic Hessians.
+    A weighted residual's S is the plain residual's terms weighed by residual.pull_back of F_w."""
     nv = arm.nv
+    F = ws.r
+    if ws.axes != UNSHAPED:
+        F = np.empty(ws.r.size)
+        pull_back(options.residual, ws.axes, ws.target, ws.weights, ws.r, F)
     forward(arm, ws.q, ws.cs, ws.zo, ws.T)
     J_lwa = np.empty((6, nv))
     jacobian(arm, ws.T, ws.zo, False, J_lwa)
@@ -209,13 +218,13 @@ def _second_order(arm, options, ws, S):
         hessian(arm, ws.T, J_lwa, True, H)
         M = np.empty((4, 4))
         act_inv(ws.target, ws.T, M)
-        pose_second_order(M, ws.r, J_local, H, S)
+        pose_second_order(M, F, J_local, H, S)
     else:
         hessian(arm, ws.T, J_lwa, False, H)
         if res == POSITION:
-            position_second_order(ws.r, H, S)
+            position_second_order(F, H, S)
         else:
-            matrix_second_order(ws.r, ws.T, J_lwa, H, S)
+            matrix_second_order(F, ws.T, J_lwa, H, S)
 
 
 # ----------------------------------------------------------------------------- globalisation

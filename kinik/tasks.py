@@ -1,0 +1,284 @@
+"""IK for real tasks: free axes and tolerances on the pose error, and a posture kept in the null space.
+
+    kinik.solve(robot, T, weights=(1, 1, 1, 1, 1, 0))         # the tool may spin about its own z
+    kinik.solve(robot, T, tolerance=(0, 0, 0, 0.05, 0.05, 0))  # 0.05 rad of play about x and y
+    kinik.solve(robot, kinik.pointing(p, axis=(0, 0, -1)))     # the tool's z along -z at p (any spin)
+    kinik.solve(robot, T, posture=q_home)                      # a redundant arm: as near q_home as the task allows
+
+**Weights and tolerance.** With F the pose residual log6(T*^-1 T) (vx vy vz wx wy wz: m, rad; the target's
+axes) or the position residual p - p* (m; the world's axes), e = A F the error in `axes` ("target": A = I
+for the pose, R*^T for the position; "world": R* on each 3-block of the pose, I for the position), the
+residual solved is
+
+    F_w,i = w_i dz(e_i, t_i),   dz(e, t) = e - t sign(e) where |e| >= t, else 0
+
+so a zero weight frees that axis and a component within its half-width t_i counts as zero (TRAC-IK's
+bounds). Success is |F_w| < tol. Zeroing w_x, w_y of a pose leaves exactly the rotations about the
+target's z free: log3(R*^T R) = theta e_z if and only if R e_z = R* e_z.
+
+**Posture.** With the task solved, phi(q) = 1/2 sum_k (p_k (q_k - q_ref,k))^2 (revolute and prismatic
+joints) is decreased in the task's null space: the second level of a lexicographic least squares
+then Gauss-Newton steps on the task alone bring it back within tol (`refine`, the kernel's
+kernel.nullspace in numpy): every iterate kept solves the task.
+`objective="limits"` is the posture at the middle of the limits, each joint weighed by 1 / its half range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InvalidInputError, UnknownNameError
+from .kernel import rules
+from .kernel.rules import GN_RCOND, NULL_CORRECTIONS, NULL_DAMPING, NULL_HALVINGS, NULL_ITER, NULL_REL
+from .residuals import Residual, as_target
+from .robot import Robot
+
+__all__ = ["AXES", "OBJECTIVES", "Posture", "Pointing", "pointing", "WeightedResidual", "check_shaping",
+           "posture_of", "refine", "objective_value"]
+
+#: the axes weights and tolerance are given in
+AXES = tuple(rules.AXES_CODES)
+#: the named objectives of `solve(..., objective=...)` (or a `Posture`)
+OBJECTIVES = ("limits",)
+_TOOL_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True, eq=False)
+class Posture:
+    """A posture objective: phi(q) = 1/2 sum_k (weights_k (q_k - reference_k))^2 (rad, m).
+
+    Fields:
+        reference: the configuration to stay near (size nq).
+        weights: per joint (size nv), >= 0; None: 1 for every joint. Continuous joints are not weighed.
+    """
+
+    reference: Sequence[float] | np.ndarray
+    weights: Sequence[float] | np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Pointing:
+    """A target with free axes (made by `pointing`): `solve(robot, pointing(...))` solves `pose` with
+    `weights` in the target's axes.
+
+    Fields:
+        pose: the 4x4 target (m).
+        weights: the 6 weights on (vx, vy, vz, wx, wy, wz) in the target's axes.
+    """
+
+    pose: np.ndarray
+    weights: np.ndarray
+
+
+def pointing(position: Sequence[float] | np.ndarray, axis: Sequence[float] | np.ndarray, *,
+             tool_axis: str = "z") -> Pointing:
+    """A target: the frame at `position` (m) with its `tool_axis` ("x", "y" or "z") along `axis` (a
+    direction, normalised here), free to spin about it (a 5-DOF target: that rotation's weight is 0)."""
+    p = _finite_vector(position, 3, "position", "a 3-vector (m)")
+    a = _finite_vector(axis, 3, "axis", "a direction, 3 numbers")
+    norm = float(np.linalg.norm(a))
+    if norm < 1e-12:
+        raise InvalidInputError(f"axis must be a non-zero direction, got {a.tolist()}")
+    if tool_axis not in _TOOL_AXES:
+        raise UnknownNameError("tool axis", tool_axis, tuple(_TOOL_AXES))
+    k = _TOOL_AXES[tool_axis]
+    z = a / norm
+    helper = np.eye(3)[int(np.argmin(np.abs(z)))]  # (the world axis least aligned with z)
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    frame = np.column_stack([x, np.cross(z, x), z])  # a right-handed frame whose third column is z
+    R = np.roll(frame, k - 2, axis=1)  # (its columns rolled so that column k is z: still right-handed)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p
+    weights = np.ones(6)
+    weights[3 + k] = 0.0
+    return Pointing(T, weights)
+
+
+def check_shaping(residual: str, weights, tolerance, axes: str) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """The weights and tolerance of a solve as 6 floats each and the axes' code (kernel.rules), or None
+    when there are none (weights all 1, tolerance all 0). A position residual takes 3 numbers (or 6 with
+    zero angular entries); the matrix residual takes none (it has no axes)."""
+    if axes not in AXES:
+        raise UnknownNameError("axes", axes, AXES)
+    if weights is None and tolerance is None:
+        return None
+    if residual == "matrix":
+        raise InvalidInputError("weights and tolerance weigh the pose or position error's axes; the 12-entry "
+                                "matrix residual has none: use residual='pose' (or 'position')")
+    n = 3 if residual == "position" else 6
+    w = np.ones(6) if weights is None else _components(weights, n, "weights", residual)
+    t = np.zeros(6) if tolerance is None else _components(tolerance, n, "tolerance", residual)
+    if not (w > 0).any():
+        raise InvalidInputError(f"weights must leave some axis weighed (> 0), got {w[:n].tolist()}")
+    return w, t, rules.AXES_CODES[axes]
+
+
+def _components(values, n: int, name: str, residual: str) -> np.ndarray:
+    """6 floats >= 0 from n (or, for a position, 6 with zero angular entries)."""
+    try:
+        v = np.asarray(values, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be {n} numbers >= 0, got {values!r}") from None
+    if n == 3 and v.size == 6:
+        if (v[3:] != 0).any():
+            raise InvalidInputError(f"the position residual has no orientation: give 3 {name} (x, y, z), or 6 with "
+                                    f"the angular ones 0; got {v.tolist()}")
+        v = v[:3]
+    if v.size != n or not np.isfinite(v).all() or (v < 0).any():
+        axes = "(x, y, z)" if n == 3 else "(vx, vy, vz, wx, wy, wz)"
+        raise InvalidInputError(f"{name} must be {n} finite numbers >= 0 {axes} for the {residual!r} residual, "
+                                f"got {np.asarray(values).tolist()}")
+    out = np.zeros(6) if name == "tolerance" else np.ones(6)
+    out[:n] = v
+    return out
+
+
+def posture_of(robot: Robot, posture, objective) -> tuple[np.ndarray, np.ndarray] | None:
+    """(reference (nq), preference (nv)) of a solve's `posture` (a q) or `objective` ("limits" or a
+    Posture), or None for neither."""
+    if posture is not None and objective is not None:
+        raise InvalidInputError("give posture=q_ref or objective=..., not both (objective=kinik.Posture(q_ref, "
+                                "weights) gives both a reference and weights)")
+    if posture is None and objective is None:
+        return None
+    if objective is None or isinstance(objective, Posture):
+        target = Posture(posture) if objective is None else objective
+        reference = np.array(robot.check_q(target.reference, "posture"), dtype=float)
+        if target.weights is None:
+            weights = np.ones(robot.nv)
+        else:
+            weights = _finite_vector(target.weights, robot.nv, "posture weights", f"{robot.nv} numbers >= 0 (one per v)")
+            if (weights < 0).any():
+                raise InvalidInputError(f"posture weights must be >= 0, got {weights.tolist()}")
+        return reference, weights
+    if isinstance(objective, str) and objective == "limits":
+        vq, vv = robot.vector_indices
+        lower, upper = robot.lower[vq], robot.upper[vq]
+        reference = robot.neutral().astype(float)
+        weights = np.zeros(robot.nv)
+        bounded = np.isfinite(lower) & np.isfinite(upper) & (upper > lower)
+        reference[vq[bounded]] = 0.5 * (lower[bounded] + upper[bounded])
+        weights[vv[bounded]] = 2.0 / (upper[bounded] - lower[bounded])  # 1 / the half range
+        return reference, weights
+    raise UnknownNameError("objective", objective, OBJECTIVES + ("a kinik.Posture",))
+
+
+def _finite_vector(values, n: int, name: str, what: str) -> np.ndarray:
+    try:
+        v = np.asarray(values, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be {what}, got {values!r}") from None
+    if v.size != n or not np.isfinite(v).all():
+        raise InvalidInputError(f"{name} must be {what}, got {np.asarray(values).tolist()}")
+    return v
+
+
+class WeightedResidual(Residual):
+    """F_w = w o dz(A F, t) of a position or pose residual `inner` (see the module's docstring), with
+    J_w = the rows of A J, zero in the dead zone, times w; S_w = inner's S weighed by A^T (w o F_w)."""
+
+    def __init__(self, inner: Residual, weights: np.ndarray, tolerance: np.ndarray, axes: int):
+        self.inner, self.name, self.size = inner, inner.name, inner.size
+        self.robot, self.model, self.data, self.frame_id = inner.robot, inner.model, inner.data, inner.frame_id
+        self.target = inner.target
+        n = inner.size
+        self.weights, self.tolerance = weights[:n].copy(), tolerance[:n].copy()
+        R = self.target.rotation if isinstance(self.target, pin.SE3) else np.eye(3)
+        if inner.name == "pose":  # e = (R* v, R* w) in world axes
+            self.A = np.kron(np.eye(2), R) if axes == rules.WORLD_AXES else np.eye(6)
+        else:  # e = R*^T (p - p*) in the target's axes
+            self.A = R.T if axes == rules.TARGET_AXES else np.eye(3)
+        self.r = np.zeros(n)
+        self.J = np.zeros((n, inner.J.shape[1]))
+
+    def _evaluate(self, q, jacobian, exact=True):
+        F, J = self.inner.evaluate(q, jacobian, exact)
+        e = self.A @ F
+        outside = np.abs(e) >= self.tolerance  # (t = 0: every component, its row J's own)
+        self.r[:] = np.where(outside, self.weights * (e - self.tolerance * np.sign(e)), 0.0)  # w dz(e, t)
+        if jacobian:
+            self.J[:] = (np.where(outside, self.weights, 0.0)[:, None] * self.A) @ J
+
+    def second_order(self, q, F=None):
+        self._evaluate(q, False)
+        return self.inner.second_order(q, self.A.T @ (self.weights * (self.r if F is None else F)))
+
+
+def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool, reference: np.ndarray,
+           preference: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """The null-space phase from a q that solves `res` within tol (see the module's docstring):
+    (the last accepted q, phi at q, phi there). exact: the Jacobian the method steps with."""
+    vq, vv = robot.vector_indices
+    lower, upper = robot.lower, robot.upper
+
+    def phi(x):
+        return objective_value(robot, x, reference, preference)
+
+    q = q.copy()
+    value = phi0 = phi(q)
+    for _ in range(NULL_ITER):
+        F, J = (a.copy() for a in res.evaluate(q, True, exact))
+        held = np.zeros(robot.nv, dtype=bool)
+        dq = _null_direction(F, J, q, reference, preference, vq, vv, held)
+        out = (((q[vq] <= lower[vq]) & (dq[vv] < 0)) | ((q[vq] >= upper[vq]) & (dq[vv] > 0)))
+        if out.any():  # joints on a limit the step pushes outward: held, the step solved again
+            held[vv[out]] = True
+            dq = _null_direction(F, J, q, reference, preference, vq, vv, held)
+        alpha, accepted = 1.0, None
+        for _ in range(NULL_HALVINGS):
+            trial = _corrected(robot, res, np.clip(pin.integrate(robot.model, q, alpha * dq), lower, upper), tol,
+                               exact)
+            if trial is not None and phi(trial) < value:
+                accepted = trial
+                break
+            alpha *= 0.5
+        if accepted is None:
+            break
+        gain = value - phi(accepted)
+        q, value = accepted, phi(accepted)
+        if gain <= NULL_REL * value:
+            break
+    return q, phi0, value
+
+
+def _corrected(robot: Robot, res: Residual, x: np.ndarray, tol: float, exact: bool) -> np.ndarray | None:
+    """x after Gauss-Newton steps on the task alone (x <- clip(integrate(x, -J^+ F))), at most
+    NULL_CORRECTIONS, until |F| < tol; None if it does not get there."""
+    for _ in range(NULL_CORRECTIONS):
+        F, J = res.evaluate(x, True, exact)
+        if float(F @ F) < tol * tol:
+            return x
+        dq = np.linalg.lstsq(J, F, rcond=GN_RCOND)[0]
+        x = np.clip(pin.integrate(robot.model, x, -dq), robot.lower, robot.upper)
+    F = res.evaluate(x, False, exact)[0]
+    return x if float(F @ F) < tol * tol else None
+
+
+def objective_value(robot: Robot, q: np.ndarray, reference: np.ndarray, preference: np.ndarray) -> float:
+    """phi(q) = 1/2 sum_k (p_k (q_k - q_ref,k))^2 over the revolute and prismatic joints."""
+    vq, vv = robot.vector_indices
+    return 0.5 * float(np.sum((preference[vv] * (q[vq] - reference[vq])) ** 2))
+
+
+def _null_direction(F, J, q, reference, preference, vq, vv, held) -> np.ndarray:
+    """dq = -J^+ F + Z y, y = argmin |G + P (dq1 + Z y)|^2 + damping |y|^2 (the held joints' columns of J
+    and weights dropped, their dq 0)."""
+    J = np.where(held[None, :], 0.0, J)
+    p = np.where(held, 0.0, preference)
+    U, s, Vt = np.linalg.svd(J)
+    rank = int(np.sum(s > GN_RCOND * s[0])) if s.size else 0
+    dq = -Vt[:rank].T @ ((U[:, :rank].T @ F) / s[:rank])  # dq1 = -J^+ F
+    Z = Vt[rank:].T  # null(J)
+    if Z.shape[1] == 0:
+        return dq
+    b = np.zeros(J.shape[1])
+    b[vv] = p[vv] * (q[vq] - reference[vq] + dq[vv])  # G + P dq1
+    PZ = p[:, None] * Z
+    y = np.linalg.solve(PZ.T @ PZ + NULL_DAMPING * np.eye(Z.shape[1]), -PZ.T @ b)
+    dq += np.where(held, 0.0, Z @ y)
+    return dq

@@ -1,0 +1,245 @@
+"""kinik.tasks: free axes and tolerances on the pose error, pointing targets, and a posture kept in the
+null space; on the kernel and on the Pinocchio path, which take the same iterates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import kinik
+from kinik.errors import InvalidInputError, UnknownNameError
+from kinik.residuals import make_residual
+from kinik.tasks import WeightedResidual, check_shaping
+
+BACKENDS = ("compiled", "pinocchio")
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return kinik.load("panda")
+
+
+@pytest.fixture(scope="module")
+def kinova():
+    return kinik.load("kinova_j2n6s300")
+
+
+def _rot(axis: str, angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]), "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+            "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+
+
+def _turned(T: np.ndarray, R: np.ndarray, world: bool = False) -> np.ndarray:
+    """T with its rotation turned by R, about the target's own axes (T R) or the world's (R T)."""
+    out = T.copy()
+    out[:3, :3] = R @ T[:3, :3] if world else T[:3, :3] @ R
+    return out
+
+
+def _angle(R: np.ndarray) -> float:
+    """The rotation angle of R (rad), from its trace (numpy only)."""
+    return float(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
+
+
+# ----------------------------------------------------------------------------- the weighted residual
+@pytest.mark.parametrize("name, axes", [("pose", "target"), ("pose", "world"), ("position", "target"),
+                                        ("position", "world")])
+def test_the_weighted_residual_s_jacobian_is_its_finite_differences(panda, name, axes):
+    rng = np.random.default_rng(3)
+    q = panda.random_configuration(rng)
+    T = panda.fk(panda.random_configuration(rng)).homogeneous
+    n = 6 if name == "pose" else 3
+    w, t, code = check_shaping(name, rng.uniform(0.2, 2.0, n), np.full(n, 1e-3), axes)
+    res = WeightedResidual(make_residual(panda, T, name), w, t, code)
+    F, J = (a.copy() for a in res.evaluate(q))
+    eps = 1e-6
+    fd = np.column_stack([(res.value(pin.integrate(panda.model, q, eps * e)) -
+                           res.value(pin.integrate(panda.model, q, -eps * e))) / (2 * eps) for e in np.eye(panda.nv)])
+    assert np.abs(F).min() > 0  # (every component outside its dead zone here)
+    np.testing.assert_allclose(J, fd, atol=1e-7)
+
+
+@pytest.mark.parametrize("name", ["pose", "position"])
+def test_the_weighted_residual_s_newton_term_is_the_finite_differences_of_its_gradient(panda, name):
+    """d(J_w^T F_w)/dq = J_w^T J_w + S_w."""
+    rng = np.random.default_rng(4)
+    q = panda.random_configuration(rng)
+    T = panda.fk(panda.random_configuration(rng)).homogeneous
+    n = 6 if name == "pose" else 3
+    w, t, code = check_shaping(name, rng.uniform(0.2, 2.0, n), np.full(n, 1e-3), "world")
+    res = WeightedResidual(make_residual(panda, T, name), w, t, code)
+
+    def gradient(x):
+        F, J = res.evaluate(x)
+        return J.T @ F
+
+    eps = 1e-6
+    fd = np.column_stack([(gradient(pin.integrate(panda.model, q, eps * e)) -
+                           gradient(pin.integrate(panda.model, q, -eps * e))) / (2 * eps) for e in np.eye(panda.nv)])
+    F, J = (a.copy() for a in res.evaluate(q))
+    np.testing.assert_allclose(J.T @ J + res.second_order(q), 0.5 * (fd + fd.T), atol=1e-6)
+
+
+def test_inside_its_half_width_a_component_counts_as_zero(panda):
+    q = panda.random_configuration(5)
+    T = _turned(panda.fk(q).homogeneous, _rot("x", 0.03))
+    w, t, code = check_shaping("pose", None, (0, 0, 0, 0.05, 0.05, 0.05), "target")
+    F, J = WeightedResidual(make_residual(panda, T), w, t, code).evaluate(q)
+    assert np.allclose(F, 0) and np.allclose(J[3:], 0) and not np.allclose(J[:3], 0)
+
+
+# ----------------------------------------------------------------------------- free axes
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("axes", ["target", "world"])
+def test_a_zero_weight_frees_that_rotation(panda, backend, axes):
+    """Targets turned about their z (or the world's): reached with any spin about it, and only so."""
+    rng = np.random.default_rng(6)
+    for _ in range(10):
+        T = panda.fk(panda.random_configuration(rng)).homogeneous
+        T2 = _turned(T, _rot("z", rng.uniform(-3, 3)), world=axes == "world")
+        res = kinik.solve(panda, T2, weights=(1, 1, 1, 1, 1, 0), axes=axes, backend=backend)
+        Tq = panda.fk(res.q).homogeneous
+        assert res.success and res.backend == backend and "weighted" in res.message
+        assert np.linalg.norm(Tq[:3, 3] - T2[:3, 3]) < 1e-6
+        if axes == "target":  # the tool's z axis is the target's
+            assert np.linalg.norm(Tq[:3, 2] - T2[:3, 2]) < 1e-6
+        else:  # R R*^T turns about the world's z: the z row of R is R*'s
+            assert np.linalg.norm(Tq[2, :3] - T2[2, :3]) < 1e-6
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_target_with_play_converges_within_its_tolerance(kinova, backend):
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        T = kinova.fk(kinova.random_configuration(rng)).homogeneous
+        T2 = _turned(T, _rot("x", 0.04) @ _rot("y", -0.03))
+        res = kinik.solve(kinova, T2, tolerance=(0, 0, 0, 0.05, 0.05, 0.05), backend=backend)
+        Tq = kinova.fk(res.q).homogeneous
+        assert res.success and np.linalg.norm(Tq[:3, 3] - T2[:3, 3]) < 1e-6
+        error = pin.log3(T2[:3, :3].T @ Tq[:3, :3])
+        assert np.all(np.abs(error) <= 0.05 + 1e-6)
+        assert _angle(T2[:3, :3].T @ Tq[:3, :3]) == pytest.approx(res.orientation_error, abs=1e-9)
+
+
+@pytest.mark.parametrize("method", kinik.solvers.METHODS)
+@pytest.mark.parametrize("residual, axes", [("pose", "target"), ("pose", "world"), ("position", "target")])
+def test_the_kernel_and_the_pinocchio_path_take_the_same_weighted_iterates(panda, method, residual, axes):
+    rng = np.random.default_rng(8)
+    T = panda.fk(panda.random_configuration(rng)).homogeneous
+    q0 = panda.random_configuration(rng)
+    n = 6 if residual == "pose" else 3
+    options = dict(q0=q0, method=method, residual=residual, weights=rng.uniform(0.5, 1.5, n), tolerance=np.full(n, 1e-4),
+                   axes=axes, restarts=0, record_path=True, max_iter=30)
+    a, b = (kinik.solve(panda, T, backend=backend, **options) for backend in BACKENDS)
+    assert a.backend == "compiled" and b.backend == "pinocchio"
+    assert len(a.path) == len(b.path) > 2
+    np.testing.assert_allclose(a.path, b.path, atol=1e-8)
+    assert a.error == pytest.approx(b.error, abs=1e-9)
+
+
+def test_pointing_puts_the_tool_axis_along_the_direction(panda):
+    rng = np.random.default_rng(9)
+    for tool_axis, k in (("z", 2), ("x", 0)):
+        T = panda.fk(panda.random_configuration(rng)).homogeneous
+        axis = T[:3, k] * 2.0  # (a reachable direction, not normalised)
+        target = kinik.pointing(T[:3, 3], axis, tool_axis=tool_axis)
+        assert np.allclose(target.pose[:3, k], axis / 2.0) and np.allclose(np.linalg.det(target.pose[:3, :3]), 1)
+        res = kinik.solve(panda, target)
+        Tq = panda.fk(res.q).homogeneous
+        assert res.success and np.linalg.norm(Tq[:3, 3] - T[:3, 3]) < 1e-6
+        assert np.linalg.norm(Tq[:3, k] - axis / 2.0) < 1e-6
+
+
+@pytest.mark.parametrize("options, error, words", [
+    (dict(weights=(1, 1, 1)), InvalidInputError, "6 finite numbers"),
+    (dict(weights=(1, 1, 1, 1, 1, -1)), InvalidInputError, ">= 0"),
+    (dict(weights=(0, 0, 0, 0, 0, 0)), InvalidInputError, "some axis"),
+    (dict(weights=(1, 1, 1, 1, 1, np.nan)), InvalidInputError, "finite"),
+    (dict(tolerance="wide"), InvalidInputError, "tolerance"),
+    (dict(weights=(1, 1, 1, 1, 1, 0), axes="tool"), UnknownNameError, "target"),
+    (dict(weights=(1, 1, 1, 1, 1, 0), residual="matrix"), InvalidInputError, "residual='pose'"),
+    (dict(posture=np.zeros(3)), InvalidInputError, "posture"),
+    (dict(posture=np.zeros(7), objective="limits"), InvalidInputError, "not both"),
+    (dict(objective="comfort"), UnknownNameError, "limits"),
+])
+def test_bad_task_options_are_refused_saying_what_to_give(panda, options, error, words):
+    T = panda.fk(panda.neutral()).homogeneous
+    with pytest.raises(error, match=words):
+        kinik.solve(panda, T, **options)
+
+
+def test_a_position_takes_three_weights_or_six_without_orientation(panda):
+    p = panda.fk(panda.random_configuration(10)).translation
+    assert kinik.solve(panda, p, weights=(1, 1, 0)).success
+    with pytest.raises(InvalidInputError, match="no orientation"):
+        kinik.solve(panda, p, weights=(1, 1, 1, 1, 0, 0))
+
+
+def test_a_pointing_target_carries_its_own_weights(panda):
+    target = kinik.pointing((0.4, 0.0, 0.4), (0, 0, -1))
+    with pytest.raises(InvalidInputError, match="its own weights"):
+        kinik.solve(panda, target, weights=(1, 1, 1, 1, 1, 1))
+
+
+# ----------------------------------------------------------------------------- posture
+def _distance(q, ref):
+    return float(np.linalg.norm(q - ref))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_posture_brings_a_redundant_arm_nearer_without_leaving_the_task(panda, backend):
+    rng = np.random.default_rng(11)
+    ref = panda.neutral()
+    plain, kept = [], []
+    for _ in range(8):
+        p = panda.fk(panda.random_configuration(rng)).translation
+        a = kinik.solve(panda, p, backend=backend)
+        b = kinik.solve(panda, p, posture=ref, backend=backend)
+        assert a.success and b.success and b.position_error < 1e-6
+        start, end = b.objective
+        assert end <= start and end == pytest.approx(0.5 * _distance(b.q, ref) ** 2, rel=1e-12)
+        plain.append(_distance(a.q, ref))
+        kept.append(_distance(b.q, ref))
+    assert np.mean(kept) < 0.75 * np.mean(plain)
+
+
+def test_the_kernel_and_the_pinocchio_path_end_the_null_space_phase_at_the_same_q(panda):
+    rng = np.random.default_rng(12)
+    for residual in ("pose", "position"):
+        T = panda.fk(panda.random_configuration(rng)).homogeneous
+        q0 = panda.random_configuration(rng)
+        a, b = (kinik.solve(panda, T, q0=q0, residual=residual, posture=panda.neutral(), backend=backend,
+                            restarts=0) for backend in BACKENDS)
+        if a.success:
+            assert a.objective[1] < a.objective[0]
+        np.testing.assert_allclose(a.q, b.q, atol=1e-8)
+        np.testing.assert_allclose(a.objective, b.objective, rtol=1e-8, atol=1e-12)
+
+
+def test_objective_limits_stays_near_the_middle_of_the_limits_and_a_zero_weight_frees_a_joint(panda):
+    rng = np.random.default_rng(13)
+    mid = 0.5 * (panda.lower + panda.upper)
+    half = 0.5 * (panda.upper - panda.lower)
+    p = panda.fk(panda.random_configuration(rng)).translation
+    res = kinik.solve(panda, p, objective="limits")
+    assert res.success
+    assert res.objective[1] == pytest.approx(0.5 * np.sum(((res.q - mid) / half) ** 2), rel=1e-12)
+    weights = np.ones(panda.nv)
+    weights[0] = 0.0
+    res = kinik.solve(panda, p, objective=kinik.Posture(panda.neutral(), weights))
+    assert res.success
+    assert res.objective[1] == pytest.approx(0.5 * np.sum((res.q - panda.neutral())[1:] ** 2), rel=1e-12)
+
+
+def test_a_posture_with_locked_joints_keeps_them_and_reduces_the_objective(panda):
+    p = panda.fk(panda.random_configuration(14)).translation
+    name = panda.model.names[2]
+    res = kinik.solve(panda, p, posture=panda.neutral(), locked={name: 0.3})
+    assert res.success and res.q[1] == pytest.approx(0.3) and res.objective[1] <= res.objective[0]
+
+
+def test_a_posture_and_constraints_are_refused_together(panda):
+    with pytest.raises(InvalidInputError, match="not both"):
+        kinik.solve(panda, (0.4, 0.0, 0.4), posture=panda.neutral(), constraints=[kinik.Plane((0, 0, 1), 0.4)])
