@@ -172,6 +172,8 @@ def tasks_command(argv: list[str], command: str) -> int:
     p.add_argument("--sections", default=",".join(map(str, SECTIONS)),
                    help="comma-separated, from " + "; ".join(f"{k}: {s.title}" for k, s in SECTIONS.items()))
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n5", type=int, default=None, help=f"section 1's targets per robot (default {option_default(1, 'n')})")
+    p.add_argument("--posture-n", type=int, default=None, help=f"section 2's targets (default {option_default(2, 'n')})")
     p.add_argument("--ur5-n", type=int, default=None, help=f"section 3's UR5 poses (default {option_default(3, 'n')})")
     p.add_argument("--kinova-n", type=int, default=None, help=f"section 4's Kinova poses (default {option_default(4, 'n')})")
     p.add_argument("--timeouts", default=None, help="section 4's timeouts in s, comma-separated (default "
@@ -184,7 +186,7 @@ def tasks_command(argv: list[str], command: str) -> int:
         p.error(f"--sections takes numbers, from {','.join(map(str, SECTIONS))}")
     if not sections or any(k not in SECTIONS for k in sections):
         p.error(f"--sections: from {','.join(map(str, SECTIONS))}, got {a.sections!r}")
-    options = {3: {"n": a.ur5_n}, 4: {"n": a.kinova_n,
+    options = {1: {"n": a.n5}, 2: {"n": a.posture_n}, 3: {"n": a.ur5_n}, 4: {"n": a.kinova_n,
                                        "timeouts": a.timeouts and [float(t) for t in a.timeouts.split(",")]}}
     options = {k: {key: v for key, v in o.items() if v is not None} for k, o in options.items()}
     res = run_tasks(sections, seed=a.seed, out=a.out or None, command=command, options=options,

@@ -5,6 +5,9 @@ registered in SECTIONS under its number; `run_tasks` runs the sections asked for
 bench/results/tasks.json and tasks.md. A run of some sections keeps the others' latest results in those
 files (each section records its own command, date, versions and kinik commit).
 
+- 1, `five_dof`: 5-DOF targets (the rotation about the world's z free) on the Kinova and the Panda,
+  `kinik.solve(..., weights=, axes="world")` against RTB ik_LM with the same `mask`.
+- 2, `posture`: the Panda with `posture=` against plain solves: success, time, the distance to the posture.
 - 3, `ur5_against_eaik`: `kinik.solve_all(robot, T)` (its defaults) on example-robot-data's UR5 against
   EAIK's analytic branches, pose by pose (the measurement is bench/branches.py's `compare_branches`).
 - 4, `kinova_branches_vs_time`: `kinik.solve_all` on the papers' Kinova j2n6s300, which EAIK cannot
@@ -36,6 +39,179 @@ REFERENCE = 2.5
 
 #: section 4's patience when the clock alone is to stop the search
 UNBOUNDED = 10**9
+
+
+# --------------------------------------------------------------------------- 1. 5-DOF targets against RTB's mask
+#: 5-DOF: the rotation about the world's z is free (RTB's `mask`, its error in the world's axes)
+MASK = (1.0, 1.0, 1.0, 1.0, 1.0, 0.0)
+
+
+def _turned_about_z(T: np.ndarray, angle: float, world: bool) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    out = T.copy()
+    out[:3, :3] = Rz @ T[:3, :3] if world else T[:3, :3] @ Rz
+    return out
+
+
+def five_dof(n: int = 300, seed: int = 0, budget: float = 0.005, log=None,
+             robots=("kinova_j2n6s300", "panda")) -> dict:
+    """Per robot, targets: FK of random configurations turned by a random angle about the world's z (so that
+    only the 5-DOF task is reachable). kinik.solve(robot, T, weights=MASK, axes="world") against RTB ik_LM
+    with mask=MASK (its error: the world's axes), target by target in a random order; and kinik with the
+    tool's own z free (weights in the target's axes, targets turned about their z), a row of its own.
+    Success, judged here: the position within 1e-5 m and the free axis's direction within 1e-5."""
+    import kinik
+
+    from .peers import RTBPeer
+
+    class MaskedRTB(RTBPeer):
+        def solve(self, Tep):
+            s = self._ik(Tep, q0=self.q0, ilimit=self.ilimit, slimit=self.slimit, tol=self.tol, mask=MASK,
+                         joint_limits=self.joint_limits)
+            return s.q, bool(s.success)
+
+    out = {"n": n, "seed": seed, "budget s": budget, "mask": MASK, "robots": {}}
+    for name in robots:
+        robot = kinik.load(name)
+        rtb = MaskedRTB()
+        rtb.setup(robot, 0.5 * (robot.lower + robot.upper), budget, seed)
+        rng, order = np.random.default_rng(seed), np.random.default_rng(seed + 1)
+        qs = [robot.random_configuration(rng) for _ in range(n)]
+        angles = rng.uniform(-np.pi, np.pi, n)
+        world = [_turned_about_z(robot.fk(q).homogeneous, a, True) for q, a in zip(qs, angles)]
+        tool = [_turned_about_z(robot.fk(q).homogeneous, a, False) for q, a in zip(qs, angles)]
+        kinik.solve(robot, world[0], weights=MASK, axes="world", backend="compiled")  # (first-use caches)
+        rows = {"kinik weights (world z free)": [], "rtb ik_LM mask (world z free)": [],
+                "kinik weights (tool z free, target axes)": []}
+
+        def ok(q, T, world_axes):
+            M = robot.fk(q).homogeneous
+            free = (M[2, :3] - T[2, :3]) if world_axes else (M[:3, 2] - T[:3, 2])
+            return bool(np.linalg.norm(M[:3, 3] - T[:3, 3]) < 1e-5 and np.linalg.norm(free) < 1e-5)
+
+        for i in range(n):
+            for k in order.permutation(3):
+                t = time.perf_counter()
+                if k == 0:
+                    q = kinik.solve(robot, world[i], weights=MASK, axes="world", timeout=budget).q
+                elif k == 1:
+                    q = rtb.solve(world[i])[0]
+                else:
+                    q = kinik.solve(robot, tool[i], weights=MASK, timeout=budget).q
+                wall = time.perf_counter() - t
+                key = list(rows)[k]
+                rows[key].append((ok(q, world[i] if k < 2 else tool[i], k < 2), wall))
+        table = {}
+        for key, r in rows.items():
+            wall = np.array([w for _, w in r]) * 1e6
+            table[key] = {"success %": 100.0 * float(np.mean([o for o, _ in r])), "median us": float(np.median(wall)),
+                          "p90 us": float(np.percentile(wall, 90))}
+        ratio = table["kinik weights (world z free)"]["median us"] / table["rtb ik_LM mask (world z free)"]["median us"]
+        out["robots"][name] = {"rows": table, "kinik / rtb median": ratio, "rtb settings": rtb.settings}
+        if log:
+            log(f"  {name}: kinik/RTB median {ratio:.2f}x")
+    return out
+
+
+def five_dof_markdown(r: dict) -> list[str]:
+    lines = [f"{r['n']} targets per robot: FK of random configurations turned by a random angle about the world's z "
+             f"(the tool's z for the last row); seed {r['seed']}; {r['budget s'] * 1e3:g} ms of restarts (kinik's "
+             "timeout, RTB's slimit calibrated to it). Success: position within 1e-5 m and the free axis's direction "
+             "within 1e-5, judged by the benchmark. The calls: `kinik.solve(robot, T, weights=(1, 1, 1, 1, 1, 0), "
+             "axes=\"world\")` and RTB `ets.ik_LM(T, mask=(1, 1, 1, 1, 1, 0))`, in a random order per target.", "",
+             "| robot | row | success | median µs | p90 µs |", "|---|---|---|---|---|"]
+    for name, robot in r["robots"].items():
+        for key, row in robot["rows"].items():
+            lines.append(f"| {name} | {key} | {row['success %']:.1f} % | {row['median us']:.1f} | {row['p90 us']:.1f} |")
+    lines.append("")
+    for name, robot in r["robots"].items():
+        kinik_ok = robot["rows"]["kinik weights (world z free)"]["success %"]
+        ratio = robot["kinik / rtb median"]
+        lines.append(f"- {name}: kinik's median / RTB's {ratio:.2f}x (≤ 0.25x: {_met(ratio <= 0.25)}); kinik's success "
+                     f"{kinik_ok:.1f} % (100 %: {_met(kinik_ok == 100.0)}).")
+    return lines + [""]
+
+
+# --------------------------------------------------------------------------- 2. a posture in the null space
+#: section 2's reference: the nearest to the posture of this many answers (the posture's start, random q0s)
+CEILING_STARTS = 8
+
+
+def posture(n: int = 200, seed: int = 0, log=None, robot_name: str = "panda") -> dict:
+    """The Panda near its posture (robot.neutral()): per target, kinik.solve plain and with posture=, in a
+    random order; three kinds of target (FK of random configurations): the pose, the pose with the tool's z
+    free (weights), the position. Success (the task within 1e-6, judged here), median time and the mean
+    joint distance |q - posture| (rad)."""
+    import kinik
+
+    robot = kinik.load(robot_name)
+    ref = robot.neutral()
+    rng, order = np.random.default_rng(seed), np.random.default_rng(seed + 1)
+    kinds = {"pose": {}, "pose, tool z free": {"weights": MASK}, "position": {}}
+    targets = [robot.fk(robot.random_configuration(rng)) for _ in range(n)]
+    kinik.solve(robot, targets[0].homogeneous, posture=ref, backend="compiled")  # (first-use caches)
+    out = {"n": n, "seed": seed, "robot": robot_name, "posture": ref.tolist(), "kinds": {}}
+    rng_ceiling = np.random.default_rng(seed + 2)
+    for kind, options in kinds.items():
+        rows = {"plain": [], "posture=": []}
+        ceiling = []
+        for T in targets:
+            goal = T.translation.copy() if kind == "position" else T.homogeneous
+            for k in order.permutation(2):
+                extra = {"posture": ref} if k == 1 else {}
+                t = time.perf_counter()
+                res = kinik.solve(robot, goal, **options, **extra)
+                wall = time.perf_counter() - t
+                M = robot.fk(res.q)
+                if kind == "position":
+                    ok = np.linalg.norm(M.translation - goal) < 1e-6
+                elif kind == "pose":
+                    ok = np.linalg.norm((M.inverse() * T).homogeneous - np.eye(4)) < 1e-5
+                else:
+                    ok = (np.linalg.norm(M.translation - T.translation) < 1e-6
+                          and np.linalg.norm(M.rotation[:, 2] - T.rotation[:, 2]) < 1e-5)
+                rows["posture=" if k == 1 else "plain"].append((bool(ok and res.success), wall,
+                                                                 float(np.linalg.norm(res.q - ref))))
+            # the reference: the nearest of CEILING_STARTS answers with posture= (its start, then random q0s)
+            near = [kinik.solve(robot, goal, **options, posture=ref, q0=q0, restarts=0)
+                    for q0 in [None] + [robot.random_configuration(rng_ceiling) for _ in range(CEILING_STARTS - 1)]]
+            ceiling.append(min(float(np.linalg.norm(r.q - ref)) for r in near if r.success) if any(r.success for r in near)
+                           else np.nan)
+        table = {key: {"success %": 100.0 * float(np.mean([o for o, _, _ in r])),
+                       "median us": float(np.median([w for _, w, _ in r])) * 1e6,
+                       "mean distance to the posture rad": float(np.mean([d for _, _, d in r]))} for key, r in rows.items()}
+        table["ratio"] = table["plain"]["mean distance to the posture rad"] / table["posture="]["mean distance to the posture rad"]
+        table[f"the nearest of {CEILING_STARTS} starts"] = {"mean distance to the posture rad": float(np.nanmean(ceiling)),
+                                                          "targets without an answer": int(np.isnan(ceiling).sum())}
+        table["ceiling ratio"] = (table["plain"]["mean distance to the posture rad"]
+                                  / table[f"the nearest of {CEILING_STARTS} starts"]["mean distance to the posture rad"])
+        out["kinds"][kind] = table
+        if log:
+            log(f"  {kind}: the posture's distance {table['ratio']:.2f}x smaller")
+    return out
+
+
+def posture_markdown(r: dict) -> list[str]:
+    lines = [f"The {r['robot']}, {r['n']} targets (FK of random configurations), seed {r['seed']}; posture = "
+             f"robot.neutral() = {np.round(r['posture'], 3).tolist()}. `kinik.solve(robot, target)` against "
+             "`kinik.solve(robot, target, posture=q_ref)`, in a random order per target; success: the task within "
+             "1e-6 (pose: |T^-1 T*  - I| < 1e-5), judged by the benchmark.", "",
+             "| target | row | success | median µs | mean |q - posture| (rad) |", "|---|---|---|---|---|"]
+    for kind, t in r["kinds"].items():
+        for key in ("plain", "posture="):
+            row = t[key]
+            lines.append(f"| {kind} | {key} | {row['success %']:.1f} % | {row['median us']:.0f} | "
+                         f"{row['mean distance to the posture rad']:.3f} |")
+        ref = t[f"the nearest of {CEILING_STARTS} starts"]
+        lines.append(f"| {kind} | reference: the nearest of {CEILING_STARTS} answers with posture= (its start, then random "
+                     f"q0s; not a call) | | | {ref['mean distance to the posture rad']:.3f} |")
+    lines.append("")
+    for kind, t in r["kinds"].items():
+        same = t["plain"]["success %"] == t["posture="]["success %"]
+        lines.append(f"- {kind}: {t['ratio']:.2f}x nearer the posture (≥ 2x: {_met(t['ratio'] >= 2.0)}), the same success "
+                     f"rate: {_met(same)}; the nearest of {CEILING_STARTS} answers: {t['ceiling ratio']:.2f}x.")
+    return lines + [""]
 
 
 # --------------------------------------------------------------------------- 3. the UR5 against EAIK
@@ -202,6 +378,8 @@ class Section:
 
 
 SECTIONS: dict[int, Section] = {
+    1: Section("5-DOF targets: `weights` against RTB ik_LM's `mask`", five_dof, five_dof_markdown),
+    2: Section("A posture kept in the null space: the Panda with `posture=`", posture, posture_markdown),
     3: Section("Every branch of the UR5: `kinik.solve_all` against EAIK", ur5_against_eaik, ur5_markdown),
     4: Section("Every branch of the Kinova j2n6s300 (no analytic solver): branches found against the time given",
                kinova_branches_vs_time, kinova_markdown),

@@ -15,7 +15,8 @@ g = J^T F, each method is a step rule:
 | "levenberg-marquardt" | dq = -(J^T J + lambda I)^-1 g, lambda = 0.01 |F|^2 + 1e-9 | full step   |
 
 Unconstrained Levenberg-Marquardt on the pose steps with the frame Jacobian J_local (exact
-up to Jlog6 = I + O(|F|), as in RTB, TRAC-IK and pink); every other case uses the exact Jacobian.
+up to Jlog6 = I + O(|F|), as in RTB, TRAC-IK and pink); every other case, a weighted error's too
+(`weights`, `tolerance`: its free components stay large), uses the exact Jacobian.
 
 Every iterate respects the joint limits: q <- clip(integrate(q, alpha dq), lower, upper)
 (continuous joints stay on their circle: `pinocchio.integrate`); a joint on a limit that the
@@ -612,8 +613,8 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
             run.q, run.f = seen[0], seen[1]
         if task is not None and task[3].size:  # the null-space phase (kinik.tasks.refine)
             if run.converged:
-                exact = not (method == "levenberg-marquardt" and not cons)
-                run.q, *run.objective = refine(robot, res, run.q, tol, exact, task[3], task[4])
+                run.q, *run.objective = refine(robot, res, run.q, tol, exact_jacobian(method, cons, res), task[3],
+                                               task[4])
                 r = res.evaluate(run.q, jacobian=False)[0]
                 run.f = 0.5 * float(r @ r)
             else:
@@ -678,7 +679,7 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
     model, lower, upper, nv = robot.model, robot.lower, robot.upper, robot.nv
     q = q.copy()
     tol2 = tol * tol
-    exact = not (method == "levenberg-marquardt" and not cons)  # LM steps with J_lm (pose: J_local)
+    exact = exact_jacobian(method, cons, res)
 
     def evaluate(q):
         return res.evaluate(q, jacobian=True, exact=exact)
@@ -807,6 +808,12 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
     c_v = float(np.abs(_stack(cons, q, jacobian=False)).max()) if cons else 0.0
     ok = np.sqrt(2 * f) < tol and c_v < (_ctol(tol) if cons else tol)
     return _Run(q, f, max_iter, "converged" if ok else "max_iter", ok, path, errors, lam, c_v)
+
+
+def exact_jacobian(method: str, cons: list, res: Residual) -> bool:
+    """Whether the steps use the exact Jacobian: not plain LM, whose pose steps use J_local (PoseResidual), unless
+    the error is weighted (its free components stay large at the answer, where J_local is no approximation)."""
+    return not (method == "levenberg-marquardt" and not cons and not isinstance(res, WeightedResidual))
 
 
 def _record(path, errors, q, f, record_path):

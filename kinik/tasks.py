@@ -18,7 +18,7 @@ target's z free: log3(R*^T R) = theta e_z if and only if R e_z = R* e_z.
 
 **Posture.** With the task solved, phi(q) = 1/2 sum_k (p_k (q_k - q_ref,k))^2 (revolute and prismatic
 joints) is decreased in the task's null space: the second level of a lexicographic least squares
-then Gauss-Newton steps on the task alone bring it back within tol (`refine`, the kernel's
+then Gauss-Newton steps on the task alone bring it back within tol (steps of at most 1 rad; `refine`, the kernel's
 kernel.nullspace in numpy): every iterate kept solves the task.
 `objective="limits"` is the posture at the middle of the limits, each joint weighed by 1 / its half range.
 """
@@ -33,7 +33,7 @@ import pinocchio as pin
 
 from .errors import InvalidInputError, UnknownNameError
 from .kernel import rules
-from .kernel.rules import GN_RCOND, NULL_CORRECTIONS, NULL_DAMPING, NULL_HALVINGS, NULL_ITER, NULL_REL
+from .kernel.rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_DAMPING, NULL_HALVINGS, NULL_ITER, NULL_REL
 from .residuals import Residual, as_target
 from .robot import Robot
 
@@ -229,7 +229,7 @@ def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool, 
         if out.any():  # joints on a limit the step pushes outward: held, the step solved again
             held[vv[out]] = True
             dq = _null_direction(F, J, q, reference, preference, vq, vv, held)
-        alpha, accepted = 1.0, None
+        alpha, accepted = min(1.0, MAX_STEP / max(float(np.abs(dq).max()), 1e-300)), None  # (at most MAX_STEP rad)
         for _ in range(NULL_HALVINGS):
             trial = _corrected(robot, res, np.clip(pin.integrate(robot.model, q, alpha * dq), lower, upper), tol,
                                exact)

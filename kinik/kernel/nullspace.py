@@ -10,7 +10,7 @@ step is the second level of a lexicographic least squares (kinik.tasks.refine is
     dq  = dq1 + Z y
 
 then brought back onto the task by Gauss-Newton steps on F alone (dq = -J^+ F, at most NULL_CORRECTIONS),
-with halvings of the step until the task is within tol again and phi has decreased (a joint on a limit
+from a step no longer than MAX_STEP rad, with halvings until the task is within tol again and phi has decreased (a joint on a limit
 that dq pushes outward is held: its column of J and its p_k dropped). It stops when a step gains less
 than NULL_REL phi, none is accepted, or after NULL_ITER steps; every iterate it keeps solves the task.
 """
@@ -23,7 +23,7 @@ from .jit import kernel_jit
 from .kinematics import integrate, project, pushed_out
 from .linalg import cholesky, cholesky_solve, lstsq, svd_full_v
 from .records import copy, copy_matrix, fill
-from .rules import GN_RCOND, NULL_CORRECTIONS, NULL_DAMPING, NULL_HALVINGS, NULL_ITER, NULL_REL
+from .rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_DAMPING, NULL_HALVINGS, NULL_ITER, NULL_REL
 from .steps import evaluate, half_sq
 
 __all__ = ["objective", "refine"]
@@ -128,7 +128,10 @@ def refine(arm, options, ws):
         _direction(arm, ws, held, dq)
         if pushed_out(arm, q, dq, held):  # (joints on a limit the step pushes outward: held, solved again)
             _direction(arm, ws, held, dq)
-        alpha, accepted, phi_new = 1.0, False, phi
+        big = 1e-300
+        for j in range(dq.size):
+            big = max(big, abs(dq[j]))
+        alpha, accepted, phi_new = min(1.0, MAX_STEP / big), False, phi  # (no longer than MAX_STEP rad)
         for _ in range(NULL_HALVINGS):
             for j in range(dq.size):
                 ws.scratch[j] = alpha * dq[j]

@@ -56,7 +56,9 @@ def evaluate_value(arm, options, ws, q, T, r):
 def residual_jacobian(arm, options, ws, T, r, J):
     """r = F and J = dF/dq at the q of the last `forward` (T, ws.zo)."""
     jacobian(arm, T, ws.zo, local_axes(options.residual), ws.Jf)
-    exact = options.method != LM or ws.c.size > 0  # plain LM steps with J_lm (pose: J_local, no Jlog6)
+    # plain LM steps with J_lm (pose: J_local, no Jlog6); a weighted error keeps Jlog6, whose free components
+    # stay large at the answer (J_local is Jlog6's O(|F|) approximation only where all of F is small)
+    exact = options.method != LM or ws.c.size > 0 or ws.axes != UNSHAPED
     residual(options.residual, T, ws.target, ws.Jf, exact, r, J)
     if ws.axes != UNSHAPED:  # (the weighted, tolerated residual: kernel.residual.shape)
         shape(options.residual, ws.axes, ws.target, ws.weights, ws.tolerance, r, J, True)
