@@ -110,6 +110,20 @@ def test_a_zero_weight_frees_that_rotation(panda, backend, axes):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+def test_a_free_axis_far_from_the_answer_s_spin_still_converges(kinova, backend):
+    """Targets turned by nearly half a turn about the free axis: the free component stays large at the answer
+    (a weighted error steps with the exact Jacobian, not LM's J_local)."""
+    rng = np.random.default_rng(15)
+    for angle in (2.5, -2.7, 2.9, -3.05, 3.1):
+        T = kinova.fk(kinova.random_configuration(rng)).homogeneous
+        T2 = _turned(T, _rot("z", angle), world=True)
+        res = kinik.solve(kinova, T2, weights=(1, 1, 1, 1, 1, 0), axes="world", backend=backend)
+        Tq = kinova.fk(res.q).homogeneous
+        assert res.success and np.linalg.norm(Tq[:3, 3] - T2[:3, 3]) < 1e-6
+        assert np.linalg.norm(Tq[2, :3] - T2[2, :3]) < 1e-6
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_a_target_with_play_converges_within_its_tolerance(kinova, backend):
     rng = np.random.default_rng(7)
     for _ in range(10):
