@@ -113,9 +113,14 @@ def test_a_zero_weight_frees_that_rotation(panda, backend, axes):
 def test_a_free_axis_far_from_the_answer_s_spin_still_converges(kinova, backend):
     """Targets turned by nearly half a turn about the free axis: the free component stays large at the answer
     (a weighted error steps with the exact Jacobian, not LM's J_local)."""
-    rng = np.random.default_rng(15)
-    for angle in (2.5, -2.7, 2.9, -3.05, 3.1):
-        T = kinova.fk(kinova.random_configuration(rng)).homogeneous
+    # (configurations and turns where every one of 21 starts failed with J_local)
+    cases = [([5.76894, 2.527793, 3.420434, 1.180286, 4.376756, -4.455111], -2.445785),
+             ([0.888251, 1.232665, 2.565909, -5.356528, -0.299495, -0.897998], 2.852583),
+             ([3.141037, 1.562123, 4.144892, -1.814118, 5.216534, 3.160941], 2.132199),
+             ([1.160666, 1.764627, 3.725173, -6.106514, -4.878921, -4.257388], 2.967607),
+             ([5.120782, 4.329036, 3.118391, 4.320122, -6.235171, 2.085482], -2.377085)]
+    for q, angle in cases:
+        T = kinova.fk(np.array(q)).homogeneous
         T2 = _turned(T, _rot("z", angle), world=True)
         res = kinik.solve(kinova, T2, weights=(1, 1, 1, 1, 1, 0), axes="world", backend=backend)
         Tq = kinova.fk(res.q).homogeneous
