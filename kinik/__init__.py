@@ -30,7 +30,7 @@ from .residuals import make_residual
 from .solvers import IKResult, solve
 from .tasks import Pointing, Posture, pointing
 from .batch import BatchResult, solve_many
-from .branches import Solutions, solve_all
+from .solutions import Solutions, solve_all
 from .constraints import Coordinate, FunctionConstraint, Plane
 from . import trajectory
 from .trajectory import Trajectory

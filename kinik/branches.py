@@ -1,38 +1,30 @@
-"""Every solution branch of an arm for one pose: `kinik.solve_all`.
+"""The branch search under `kinik.solve_all` and `kinik.solve(..., prefer="nearest")`.
 
-    sols = kinik.solve_all(robot, T)           # Solutions: sols.q (k x nq), len(sols), sols[i] an IKResult
-    sols = kinik.solve_all(robot, T, q0=q_now) # each branch as the copy nearest q_now, nearest first
+    qs, starts = search(robot, T, single, reference, timeout=0.02, separation=1e-3, patience=48)
 
-Found numerically, so on any arm kinik solves: single starts from the seed table's clusters (best
-first: they lie in different regions of the workspace and of joint space), and from each branch found
-with one joint turned by half a turn (the elbow, shoulder and wrist flips of the usual arms are such
-reflections), then random configurations, until `patience` starts in a row find nothing new, the
-timeout passes or `max_solutions` are found. Two answers are one branch when they are within
-`separation` of each other with every revolute joint's angle taken modulo a whole turn: a configuration
-shifted by whole turns is the same branch, returned once, as the copy nearest `q0` (or, without one, the
-middle of the limits) within the limits; `turns=True` lists every shifted copy within the limits.
+Single starts from the seed table's clusters (best first: they lie in different regions of the workspace
+and of joint space), and from each branch found with one joint turned by half a turn (the elbow, shoulder
+and wrist flips of the usual arms are such reflections), then random configurations, until `patience`
+starts in a row find nothing new, the timeout passes or `max_solutions` are found. Two answers are one
+branch when they are within `separation` of each other with every revolute joint's angle taken modulo a
+whole turn: a configuration shifted by whole turns is the same branch, kept once, as the copy nearest the
+reference within the limits.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
-from dataclasses import dataclass, field
-from typing import Iterator, Sequence
+from typing import Callable, Iterator
 
 import numpy as np
 import pinocchio as pin
 
-from .checks import count, positive_real, refuse_bool
-from .errors import InvalidInputError
-from .residuals import target_matrix
 from .robot import Robot, as_rng
 from .compiled import KernelArm, kernel_arm_for
 from .kernel.rules import RESIDUAL_CODES
-from .solvers import IKResult, solve
 
-__all__ = ["solve_all", "Solutions", "PATIENCE", "MAX_ITER"]
+__all__ = ["search", "kernel_single_start", "turned_joints", "branch_distance", "PATIENCE", "MAX_ITER"]
 
 #: single starts in a row that find no new branch before the search stops
 PATIENCE = 48
@@ -44,87 +36,15 @@ MAX_ITER = 25
 _TURN = 2 * math.pi
 
 
-@dataclass(repr=False)
-class Solutions:
-    """What `solve_all` returns: the distinct branches found, an array-like of configurations.
-
-    Attributes:
-        q: (k, nq) one configuration per branch (within the limits; nearest `q0` first when given).
-        errors: (k,) each one's residual norm |F(q)| (m and rad).
-        results: the `IKResult` of each (its q is the copy in `q`).
-        starts: the single starts tried; time: the search's wall time (s).
-    """
-
-    q: np.ndarray
-    errors: np.ndarray
-    results: list = field(default_factory=list)
-    starts: int = 0
-    time: float = 0.0
-
-    def __len__(self) -> int:
-        return len(self.q)
-
-    def __getitem__(self, i: int) -> IKResult:
-        return self.results[i]
-
-    def __iter__(self) -> Iterator[IKResult]:
-        return iter(self.results)
-
-    def __repr__(self) -> str:
-        return f"Solutions({len(self)} branch{'es' if len(self) != 1 else ''}, {self.starts} starts, {self.time * 1e3:.3g} ms)"
-
-
-def solve_all(
-    robot: Robot,
-    target,
-    *,
-    q0: Sequence[float] | np.ndarray | None = None,
-    max_solutions: int | None = None,
-    timeout: float = 0.02,
-    tol: float = 1e-6,
-    separation: float = 1e-3,
-    turns: bool = False,
-    patience: int = PATIENCE,
-    frame: str | int | None = None,
-    rng: int | np.random.Generator | None = None,
-) -> Solutions:
-    """Every distinct branch within the limits that reaches `target` (a pose: a pinocchio.SE3 or a 4x4 array).
-
-    Args:
-        q0: the current configuration: each branch is returned as its copy nearest q0, nearest first.
-        max_solutions: stop once this many are found (None: no bound).
-        timeout: the search's bound (s).
-        tol: each answer's residual norm below this (as `kinik.solve`'s).
-        separation: answers closer than this (rad or m, the largest joint difference, revolute joints modulo
-            a whole turn) are one branch.
-        turns: also list every copy of each branch shifted by whole turns within the limits.
-        patience: stop after this many single starts in a row find nothing new.
-        frame, rng: as for `kinik.solve` (rng: the random starts).
-    """
-    start_time = time.perf_counter()
-    if not isinstance(robot, Robot):
-        raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
-    kind, T = target_matrix(target)
-    if kind != "pose":
-        raise InvalidInputError("solve_all needs a pose (a 4x4 array or a pinocchio.SE3): a position alone leaves "
-                                "a continuum of configurations, not a finite set of branches; use kinik.solve")
+def search(robot: Robot, T: np.ndarray, single: Callable[[np.ndarray], np.ndarray | None], reference: np.ndarray, *,
+           timeout: float, separation: float, patience: int, max_solutions: int | None = None, frame=None,
+           rng=None) -> tuple[list[np.ndarray], int]:
+    """(each branch's q, its copy nearest `reference`; the single starts tried): `single(start)` is one run's
+    converged q from a start (None if it fails); the arguments are checked by the caller."""
+    turn = turned_joints(robot)
     goal = pin.SE3(T)
-    reference = robot.check_q(q0, "q0") if q0 is not None else 0.5 * (robot.lower + robot.upper)
-    reference = np.where(np.isfinite(reference), reference, robot.neutral())
-    timeout = positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.02")
-    separation = positive_real(separation, "separation", "rad or m, e.g. separation=1e-3")
-    patience = count(patience, "patience", 1)
-    if max_solutions is not None:
-        max_solutions = count(max_solutions, "max_solutions", 1)
-    refuse_bool(tol, "tol", "a positive number")
-    if not isinstance(turns, (bool, np.bool_)):
-        raise InvalidInputError(f"turns must be True or False, got {turns!r}")
-    turn = _turned_joints(robot)
-    robot.seed_table(frame)  # (built or read once per robot: before the clock, as solve's timeout does)
-    single = _single_start(robot, T, tol, frame)
     deadline = time.perf_counter() + timeout
-
-    found: list[IKResult] = []
+    found: list[np.ndarray] = []
     found_q = np.empty((8, robot.nq))
     queue: list[np.ndarray] = []  # reflections of the branches found: tried before the other starts
     others = _starts(robot, goal, frame, as_rng(rng))
@@ -136,39 +56,25 @@ def solve_all(
         if q is None:
             misses += 1
             continue
-        if found and _branch_distance(robot, q, found_q[:len(found)], turn).min() <= separation:
+        if found and branch_distance(robot, q, found_q[:len(found)], turn).min() <= separation:
             misses += 1  # (a branch found already: the distance is modulo whole turns, no copy needed)
             continue
-        q = _nearest_copy(robot, q, reference, turn)
-        res = solve(robot, T, q, restarts=0, tol=tol, frame=frame)  # (its result)
-        if not res.success:  # (a copy shifted by whole turns reaches the same pose: never, but say so)
-            misses += 1
-            continue
-        res.q = q
-        found.append(res)
+        q = nearest_copy(robot, q, reference, turn)
+        found.append(q)
         if len(found) > len(found_q):  # (the branches' q, grown by doubling)
-            found_q = np.vstack([found_q, np.empty_like(found_q)]) if len(found_q) else np.empty((8, robot.nq))
+            found_q = np.vstack([found_q, np.empty_like(found_q)])
         found_q[len(found) - 1] = q
         misses = 0
         queue.extend(_reflections(robot, q, turn))
-
-    if q0 is not None:  # nearest the current configuration first
-        found.sort(key=lambda r: float(np.abs(pin.difference(robot.model, reference, r.q)).max()))
-    results = [c for r in found for c in (_copies(robot, r, turn) if turns else [r])]
-    q = np.array([r.q for r in results]).reshape(-1, robot.nq)
-    return Solutions(q=q, errors=np.array([r.error for r in results]), results=results, starts=starts,
-                     time=time.perf_counter() - start_time)
+    return found, starts
 
 
-def _single_start(robot: Robot, T: np.ndarray, tol: float, frame):
-    """start -> the converged q of one run from it (None if it fails): on the compiled kernel where it runs
-    (without the argument checks `solve` makes at each call: the search checked them once), else `solve`."""
+def kernel_single_start(robot: Robot, T: np.ndarray, tol: float, frame):
+    """start -> the converged q of one kernel run from it (None if it fails), without the argument checks
+    `kinik.solve` makes at each call (the search checked them once); None where the kernel does not run."""
     compiled = kernel_arm_for(robot, frame)
     if type(compiled) is not KernelArm or not compiled.ready():
-        def by_solve(start):
-            res = solve(robot, T, start, restarts=0, tol=tol, frame=frame, max_iter=MAX_ITER)
-            return res.q if res.success else None
-        return by_solve
+        return None
     target, residual, no_planes = np.ascontiguousarray(T, dtype=np.float64), RESIDUAL_CODES["pose"], np.zeros((0, 4))
 
     def by_kernel(start):
@@ -178,7 +84,7 @@ def _single_start(robot: Robot, T: np.ndarray, tol: float, frame):
     return by_kernel
 
 
-def _turned_joints(robot: Robot) -> np.ndarray:
+def turned_joints(robot: Robot) -> np.ndarray:
     """(v index, q index) of the revolute joints (one angle in q): the ones whose angle counts modulo a turn."""
     rows = [(j.idx_v, j.idx_q) for j in robot.model.joints[1:]
             if j.nq == 1 and j.nv == 1 and j.shortname().startswith(("JointModelR", "JointModelRevolute"))]
@@ -208,7 +114,7 @@ def _reflections(robot: Robot, q: np.ndarray, turn: np.ndarray) -> list[np.ndarr
     return out
 
 
-def _nearest_copy(robot: Robot, q: np.ndarray, reference: np.ndarray, turn: np.ndarray) -> np.ndarray:
+def nearest_copy(robot: Robot, q: np.ndarray, reference: np.ndarray, turn: np.ndarray) -> np.ndarray:
     """q with each revolute angle shifted by whole turns to the copy nearest the reference, within the limits."""
     q = q.copy()
     iq = turn[:, 1]
@@ -226,7 +132,7 @@ def _nearest_copy(robot: Robot, q: np.ndarray, reference: np.ndarray, turn: np.n
     return q
 
 
-def _branch_distance(robot: Robot, a: np.ndarray, found: np.ndarray, turn: np.ndarray) -> np.ndarray:
+def branch_distance(robot: Robot, a: np.ndarray, found: np.ndarray, turn: np.ndarray) -> np.ndarray:
     """The largest joint difference (rad or m) of q `a` from each row of `found`, revolute angles modulo a
     whole turn."""
     if len(found) == 0:
@@ -238,23 +144,3 @@ def _branch_distance(robot: Robot, a: np.ndarray, found: np.ndarray, turn: np.nd
     iv = turn[:, 0]
     d[:, iv] = (d[:, iv] + math.pi) % _TURN - math.pi
     return np.abs(d).max(axis=1) if d.shape[1] else np.zeros(len(found))
-
-
-def _copies(robot: Robot, res: IKResult, turn: np.ndarray) -> list[IKResult]:
-    """res and every copy of it shifted by whole turns within the limits (res first)."""
-    options = []
-    for _, iq in turn:
-        a, lo, hi = res.q[iq], robot.lower[iq], robot.upper[iq]
-        span = hi - lo if np.isfinite(hi - lo) else 0.0
-        ks = range(-int(span // _TURN) - 1, int(span // _TURN) + 2)
-        options.append([k for k in ks if lo - 1e-12 <= a + k * _TURN <= hi + 1e-12])
-    out = []
-    for ks in itertools.product(*options):
-        q = res.q.copy()
-        for (_, iq), k in zip(turn, ks):
-            q[iq] = min(max(q[iq] + k * _TURN, robot.lower[iq]), robot.upper[iq])
-        if any(ks):
-            copy = IKResult(**{f: getattr(res, f) for f in res.__dataclass_fields__})
-            copy.q = q
-            out.append(copy)
-    return [res] + out

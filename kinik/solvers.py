@@ -70,6 +70,7 @@ from .residuals import RESIDUALS, Residual, make_residual, target_matrix
 from .robot import Robot, as_rng
 from .scene import Scene
 from .kernel.records import NO_TOLERANCE, NO_VECTOR, UNIT_WEIGHTS
+from .branches import MAX_ITER, PATIENCE, kernel_single_start, nearest_copy, search, turned_joints
 from .tasks import Pointing, Posture, WeightedResidual, check_shaping, objective_value as refine_value, posture_of, refine
 
 __all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS", "locked_arm", "stream_seed"]
@@ -208,6 +209,7 @@ def solve(
     axes: str = "target",
     posture: Sequence[float] | np.ndarray | None = None,
     objective: "str | Posture | None" = None,
+    prefer: str | None = None,
 ) -> IKResult:
     """Solve F(q) = 0 (or min 1/2 |F(q)|^2) for q, within the joint limits (and clear of collisions).
 
@@ -256,10 +258,20 @@ def solve(
             q0=None the first start is the posture (then random restarts).
         objective: "limits" (stay near the middle of the joint limits) or a `kinik.Posture(q, weights)`;
             not with `posture`.
+        prefer: "nearest": of every branch that reaches the pose (the search of `kinik.solve_all`, bounded
+            by `timeout`, default NEAREST_TIMEOUT), the one nearest q0 (the current configuration, needed):
+            what a controller following a path wants. `IKResult.starts` counts the search's single starts.
     """
     start_time = time.perf_counter()
     if not isinstance(robot, Robot):
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
+    if prefer is not None:
+        return _solve_nearest(robot, target, q0, start_time, prefer=prefer, method=method, residual=residual, tol=tol,
+                              timeout=timeout, rng=rng, frame=frame, scene=scene, self_collision=self_collision,
+                              margin=margin, others=dict(max_iter=max_iter, constraints=constraints, locked=locked,
+                                                         record_path=record_path, weights=weights,
+                                                         tolerance=tolerance, posture=posture, objective=objective),
+                              backend=backend, restarts=restarts)
     clear, built = None, 0.0  # with a scene or self_collision: (the collision model, the margin)
     if (scene is not None or self_collision is not False or margin != 0.0) and not (locked and locking == "reduced"):
         # (with joints locked by reduction, the reduced robot's model: the solve below on it builds that)
@@ -381,6 +393,66 @@ def _reduced_task(robot: Robot, arm: Robot, task: tuple, weights, tolerance, axe
         free = np.setdiff1d(np.arange(robot.nv), _fixed_v(robot, arm.locked))
         options["objective"] = Posture(arm.reduce(_with_locked(robot, reference, arm.locked)), preference[free])
     return options
+
+
+# ----------------------------------------------------------------------------- the branch nearest q0
+#: solve(..., prefer="nearest")'s bound on its branch search without a timeout (s)
+NEAREST_TIMEOUT = 0.02
+#: what prefer= takes
+PREFER = ("nearest",)
+
+
+def _solve_nearest(robot: Robot, target, q0, start_time: float, *, prefer, method, residual, tol, timeout, rng,
+                   frame, scene, self_collision, margin, others: dict, backend, restarts) -> IKResult:
+    """solve(..., prefer="nearest"): the branch search (kinik.branches.search) from the seed table and q0's own
+    run, every branch as its copy nearest q0, the nearest one clear of collisions returned as a solve from it;
+    none found: the plain solve from q0."""
+    if prefer not in PREFER:
+        raise UnknownNameError("prefer", prefer, PREFER)
+    if q0 is None:
+        raise InvalidInputError("prefer='nearest' picks the branch nearest q0, the current configuration: give q0")
+    given = [k for k, v in others.items() if v is not None and v is not False]
+    if given or (residual not in (None, "pose")) or method != "levenberg-marquardt":
+        what = ", ".join(given + ([f"residual={residual!r}"] if residual not in (None, "pose") else [])
+                         + ([f"method={method!r}"] if method != "levenberg-marquardt" else []))
+        raise InvalidInputError(f"prefer='nearest' searches the branches of a full pose with the default method; "
+                                f"it does not take {what}")
+    kind, T = target_matrix(target)
+    if kind != "pose":
+        raise InvalidInputError("prefer='nearest' needs a pose (a 4x4 array or a pinocchio.SE3): a position alone "
+                                "leaves a continuum of configurations, not branches")
+    q0 = np.array(robot.check_q(q0, "q0"), dtype=float)
+    tol = solve_options("levenberg-marquardt", METHODS, tol, None, restarts, timeout, rng)[0]
+    setup = time.perf_counter()
+    robot.seed_table(frame)
+    setup = time.perf_counter() - setup
+    single = kernel_single_start(robot, T, tol, frame) or single_by_solve(robot, T, tol, frame)
+    search_time = NEAREST_TIMEOUT if timeout is None else timeout
+    own = single(np.clip(q0, robot.lower, robot.upper))  # (q0's own run first: its branch, if it converges)
+    branches, starts = search(robot, T, single, q0, timeout=search_time, separation=1e-3, patience=PATIENCE,
+                              frame=frame, rng=rng)
+    if own is not None:
+        branches.append(nearest_copy(robot, own, q0, turned_joints(robot)))
+    if scene is not None or self_collision:
+        branches = [q for q in branches if not robot.in_collision(q, scene, self_collision=self_collision, margin=margin)]
+    clear = dict(scene=scene, self_collision=self_collision, margin=margin, frame=frame, tol=tol, backend=backend)
+    if not branches:  # (none found, or none clear: the plain solve from q0 says why)
+        res = solve(robot, T, q0, restarts=restarts, timeout=timeout, rng=rng, **clear)
+    else:
+        nearest = min(branches, key=lambda q: float(np.abs(pin.difference(robot.model, q0, q)).max()))
+        res = solve(robot, T, nearest, restarts=0, **clear)
+        res.starts += starts + 1
+    res.setup_time += setup
+    res.time = time.perf_counter() - start_time - res.setup_time
+    return res
+
+
+def single_by_solve(robot: Robot, T: np.ndarray, tol: float, frame):
+    """start -> the converged q of one `solve` run from it (None if it fails): where the kernel does not run."""
+    def by_solve(start):
+        res = solve(robot, T, start, restarts=0, tol=tol, frame=frame, max_iter=MAX_ITER)
+        return res.q if res.success else None
+    return by_solve
 
 
 # ----------------------------------------------------------------------------- clear of collisions

@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 
 import kinik
-from kinik.branches import _branch_distance, _turned_joints
+from kinik.branches import branch_distance, turned_joints
 
 SLOW = dict(timeout=1.0, patience=96)  # (patience decides, not the clock: the same answer on any machine)
 
@@ -82,10 +82,10 @@ def test_the_papers_arm_has_several_branches_though_its_wrist_is_not_spherical()
     T = robot.fk(robot.random_configuration(3)).homogeneous
     sols = kinik.solve_all(robot, T, **SLOW)
     assert len(sols) >= 2
-    turn = _turned_joints(robot)
+    turn = turned_joints(robot)
     for i, q in enumerate(sols.q):
         assert pose_error(robot, q, T) < 1e-5 and robot.within_limits(q)
-        assert i == 0 or _branch_distance(robot, q, sols.q[:i], turn).min() > 1e-3
+        assert i == 0 or branch_distance(robot, q, sols.q[:i], turn).min() > 1e-3
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -126,3 +126,53 @@ def test_the_first_search_on_a_robot_is_not_cut_short_by_its_seed_table():
     T = robot.fk(robot.random_configuration(21)).homogeneous
     sols = kinik.solve_all(robot, T, timeout=0.5)
     assert len(sols) >= 1 and sols.starts >= 1
+
+
+# ----------------------------------------------------------------------------- solve(..., prefer="nearest")
+def test_prefer_nearest_returns_the_branch_nearest_the_current_configuration(ur5):
+    rng = np.random.default_rng(21)
+    for _ in range(4):
+        q_now = ur5.random_configuration(rng)
+        T = ur5.fk(ur5.random_configuration(rng)).homogeneous  # (another branch's pose: q_now is far from it)
+        res = kinik.solve(ur5, T, q0=q_now, prefer="nearest", timeout=1.0)
+        sols = kinik.solve_all(ur5, T, q0=q_now, **SLOW)
+        assert res.success and pose_error(ur5, res.q, T) < 1e-6 and ur5.within_limits(res.q)
+        nearest = min(float(np.abs(q - q_now).max()) for q in sols.q)
+        assert float(np.abs(res.q - q_now).max()) <= nearest + 1e-6
+        assert res.starts > 1
+
+
+def test_prefer_nearest_follows_a_small_move(ur5):
+    rng = np.random.default_rng(22)
+    q_now = ur5.random_configuration(rng)
+    T = ur5.fk(q_now + rng.normal(0.0, 0.02, ur5.nq)).homogeneous
+    res = kinik.solve(ur5, T, q0=q_now, prefer="nearest")
+    assert res.success and float(np.abs(res.q - q_now).max()) < 0.2
+
+
+@pytest.mark.parametrize("options, words", [
+    (dict(), "give q0"),
+    (dict(q0=np.zeros(6), prefer="closest"), "nearest"),
+    (dict(q0=np.zeros(6), weights=(1, 1, 1, 1, 1, 0)), "does not take weights"),
+    (dict(q0=np.zeros(6), method="newton"), "method='newton'"),
+])
+def test_prefer_nearest_refuses_what_it_cannot_search(ur5, options, words):
+    T = ur5.fk(ur5.random_configuration(23)).homogeneous
+    options = {"prefer": "nearest", **options}
+    with pytest.raises(kinik.KinikError, match=words):
+        kinik.solve(ur5, T, **options)
+    with pytest.raises(kinik.InvalidInputError, match="needs a pose"):
+        kinik.solve(ur5, T[:3, 3], q0=np.zeros(6), prefer="nearest")
+
+
+def test_prefer_nearest_skips_the_branches_in_collision(ur5):
+    rng = np.random.default_rng(24)
+    q_now = ur5.random_configuration(rng)
+    T = ur5.fk(ur5.random_configuration(rng)).homogeneous
+    free = kinik.solve(ur5, T, q0=q_now, prefer="nearest", timeout=1.0)
+    # a ball on the nearest branch's elbow: that branch is now in collision
+    scene = kinik.Scene([kinik.Sphere(0.05, ur5.fk(free.q, frame="forearm_link").translation)])
+    assert ur5.in_collision(free.q, scene)
+    res = kinik.solve(ur5, T, q0=q_now, prefer="nearest", timeout=1.0, scene=scene)
+    assert not res.success or not ur5.in_collision(res.q, scene)
+    assert float(np.abs(res.q - free.q).max()) > 1e-3

@@ -1,0 +1,147 @@
+"""Every solution branch of an arm for one pose: `kinik.solve_all`.
+
+    sols = kinik.solve_all(robot, T)           # Solutions: sols.q (k x nq), len(sols), sols[i] an IKResult
+    sols = kinik.solve_all(robot, T, q0=q_now) # each branch as the copy nearest q_now, nearest first
+
+Found numerically, so on any arm kinik solves (`kinik.branches.search`): single starts from the seed
+table's clusters, from each branch's half-turn and sign reflections, then random configurations, until
+`patience` starts in a row find nothing new, the timeout passes or `max_solutions` are found. A
+configuration shifted by whole turns is the same branch, returned once, as the copy nearest `q0` (or,
+without one, the middle of the limits) within the limits; `turns=True` lists every shifted copy.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Iterator, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .branches import PATIENCE, kernel_single_start, search, turned_joints
+from .checks import count, positive_real, refuse_bool
+from .errors import InvalidInputError
+from .residuals import target_matrix
+from .robot import Robot
+from .solvers import IKResult, single_by_solve, solve
+
+__all__ = ["solve_all", "Solutions"]
+
+_TURN = 2 * math.pi
+
+
+@dataclass(repr=False)
+class Solutions:
+    """What `solve_all` returns: the distinct branches found, an array-like of configurations.
+
+    Attributes:
+        q: (k, nq) one configuration per branch (within the limits; nearest `q0` first when given).
+        errors: (k,) each one's residual norm |F(q)| (m and rad).
+        results: the `IKResult` of each (its q is the copy in `q`).
+        starts: the single starts tried; time: the search's wall time (s).
+    """
+
+    q: np.ndarray
+    errors: np.ndarray
+    results: list = field(default_factory=list)
+    starts: int = 0
+    time: float = 0.0
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+    def __getitem__(self, i: int) -> IKResult:
+        return self.results[i]
+
+    def __iter__(self) -> Iterator[IKResult]:
+        return iter(self.results)
+
+    def __repr__(self) -> str:
+        return f"Solutions({len(self)} branch{'es' if len(self) != 1 else ''}, {self.starts} starts, {self.time * 1e3:.3g} ms)"
+
+
+def solve_all(
+    robot: Robot,
+    target,
+    *,
+    q0: Sequence[float] | np.ndarray | None = None,
+    max_solutions: int | None = None,
+    timeout: float = 0.02,
+    tol: float = 1e-6,
+    separation: float = 1e-3,
+    turns: bool = False,
+    patience: int = PATIENCE,
+    frame: str | int | None = None,
+    rng: int | np.random.Generator | None = None,
+) -> Solutions:
+    """Every distinct branch within the limits that reaches `target` (a pose: a pinocchio.SE3 or a 4x4 array).
+
+    Args:
+        q0: the current configuration: each branch is returned as its copy nearest q0, nearest first.
+        max_solutions: stop once this many are found (None: no bound).
+        timeout: the search's bound (s).
+        tol: each answer's residual norm below this (as `kinik.solve`'s).
+        separation: answers closer than this (rad or m, the largest joint difference, revolute joints modulo
+            a whole turn) are one branch.
+        turns: also list every copy of each branch shifted by whole turns within the limits.
+        patience: stop after this many single starts in a row find nothing new.
+        frame, rng: as for `kinik.solve` (rng: the random starts).
+    """
+    start_time = time.perf_counter()
+    if not isinstance(robot, Robot):
+        raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
+    kind, T = target_matrix(target)
+    if kind != "pose":
+        raise InvalidInputError("solve_all needs a pose (a 4x4 array or a pinocchio.SE3): a position alone leaves "
+                                "a continuum of configurations, not a finite set of branches; use kinik.solve")
+    reference = robot.check_q(q0, "q0") if q0 is not None else 0.5 * (robot.lower + robot.upper)
+    reference = np.where(np.isfinite(reference), reference, robot.neutral())
+    timeout = positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.02")
+    separation = positive_real(separation, "separation", "rad or m, e.g. separation=1e-3")
+    patience = count(patience, "patience", 1)
+    if max_solutions is not None:
+        max_solutions = count(max_solutions, "max_solutions", 1)
+    refuse_bool(tol, "tol", "a positive number")
+    if not isinstance(turns, (bool, np.bool_)):
+        raise InvalidInputError(f"turns must be True or False, got {turns!r}")
+    turn = turned_joints(robot)
+    robot.seed_table(frame)  # (built or read once per robot: before the clock, as solve's timeout does)
+    single = kernel_single_start(robot, T, tol, frame) or single_by_solve(robot, T, tol, frame)
+    branches, starts = search(robot, T, single, reference, timeout=timeout, separation=separation, patience=patience,
+                              max_solutions=max_solutions, frame=frame, rng=rng)
+    found = []
+    for q in branches:
+        res = solve(robot, T, q, restarts=0, tol=tol, frame=frame)  # (its result)
+        if res.success:  # (a copy shifted by whole turns reaches the same pose: always, but check)
+            res.q = q
+            found.append(res)
+
+    if q0 is not None:  # nearest the current configuration first
+        found.sort(key=lambda r: float(np.abs(pin.difference(robot.model, reference, r.q)).max()))
+    results = [c for r in found for c in (_copies(robot, r, turn) if turns else [r])]
+    q = np.array([r.q for r in results]).reshape(-1, robot.nq)
+    return Solutions(q=q, errors=np.array([r.error for r in results]), results=results, starts=starts,
+                     time=time.perf_counter() - start_time)
+
+
+def _copies(robot: Robot, res: IKResult, turn: np.ndarray) -> list[IKResult]:
+    """res and every copy of it shifted by whole turns within the limits (res first)."""
+    options = []
+    for _, iq in turn:
+        a, lo, hi = res.q[iq], robot.lower[iq], robot.upper[iq]
+        span = hi - lo if np.isfinite(hi - lo) else 0.0
+        ks = range(-int(span // _TURN) - 1, int(span // _TURN) + 2)
+        options.append([k for k in ks if lo - 1e-12 <= a + k * _TURN <= hi + 1e-12])
+    out = []
+    for ks in itertools.product(*options):
+        q = res.q.copy()
+        for (_, iq), k in zip(turn, ks):
+            q[iq] = min(max(q[iq] + k * _TURN, robot.lower[iq]), robot.upper[iq])
+        if any(ks):
+            copy = IKResult(**{f: getattr(res, f) for f in res.__dataclass_fields__})
+            copy.q = q
+            out.append(copy)
+    return [res] + out
