@@ -51,6 +51,7 @@ from .robot import Robot
 from .checks import check_margin, count, is_int, refuse_bool, solve_options
 from .scene import Scene
 from .solvers import METHODS, IKResult, locked_arm, solve, stream_seed
+from .tasks import check_shaping
 
 __all__ = ["solve_many", "BatchResult", "LOST"]
 
@@ -171,6 +172,9 @@ class _Spec:
     restarts: int
     seed: int
     timeout: float | None
+    weights: tuple = (1.0,) * 6  # (kinik.tasks: the error's weights, tolerance and axes code)
+    tolerance: tuple = (0.0,) * 6
+    axes: int = rules.UNSHAPED
 
 
 def solve_many(
@@ -194,6 +198,9 @@ def solve_many(
     scene: Scene | None = None,
     self_collision: bool = False,
     margin: float = 0.0,
+    weights: Sequence[float] | None = None,
+    tolerance: Sequence[float] | None = None,
+    axes: str = "target",
 ) -> BatchResult:
     """Solve F(q_i) = 0 for every target i (as `kinik.solve` does, on the compiled kernel).
 
@@ -221,6 +228,8 @@ def solve_many(
             (coal's check on each converged row, in this process; a row in collision is solved again by
             `kinik.solve` with the scene, on `workers` threads; one still in collision has status
             IN_COLLISION, "in collision").
+        weights, tolerance, axes: as for `kinik.solve`, the same for every row (success on the weighted,
+            tolerated error).
 
     Returns a `BatchResult`. A target that fails is success=False with its best q: no target makes the
     batch raise. Raises KernelError where the compiled kernel cannot take the robot; with an executor,
@@ -254,9 +263,12 @@ def solve_many(
         solved = locked_arm(robot, locked)
         if q0s is not None:
             q0s = np.ascontiguousarray(q0s[:, _q_map(solved)])
+    shaping = check_shaping(res_name, weights, tolerance, axes)
     spec = _Spec(frame=frame_name, residual=rules.RESIDUAL_CODES[res_name], method=METHODS.index(method),
                  seeded=q0s is None, pose_target=pose_target, tol=tol, max_iter=max_iter, restarts=restarts,
-                 seed=stream_seed(rng), timeout=timeout)
+                 seed=stream_seed(rng), timeout=timeout,
+                 **({} if shaping is None else dict(weights=tuple(shaping[0]), tolerance=tuple(shaping[1]),
+                                                   axes=shaping[2])))
     arm = _kernel(solved, spec)  # (here too with an executor: a robot the kernel refuses fails now, not remotely)
     if q0s is None:
         q0s = np.zeros((0, solved.nq))
@@ -278,7 +290,7 @@ def solve_many(
     if clear is not None:
         _clear_rows(robot, poses if pose_target else points, q, out, clear, workers, locked=locked or None,
                     method=method, residual=res_name, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
-                    frame=frame_name)
+                    frame=frame_name, weights=weights, tolerance=tolerance, axes=axes)
     result = BatchResult(q=q, **out, time=time.perf_counter() - start_time, method=method, residual=res_name,
                          robot=robot.name, tol=tol, seed=spec.seed)
     if lost:
@@ -507,8 +519,8 @@ def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out:
     n = len(out["success"])
     rows = np.arange(n, dtype=np.int64)
     solved = Solved(out["q"], np.zeros((n, rules.N_INFO)))  # (q written in place: out's rows of the chunk)
-    batch = Rows(poses, points, q0s, rows, first_index, np.zeros(n, dtype=np.bool_), records.UNIT_WEIGHTS,
-                 records.NO_TOLERANCE, rules.UNSHAPED)
+    batch = Rows(poses, points, q0s, rows, first_index, np.zeros(n, dtype=np.bool_), np.array(spec.weights, float),
+                 np.array(spec.tolerance, float), spec.axes)
 
     def starts(first, last, rows):
         opts = records.options(spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, spec.max_iter,

@@ -262,3 +262,16 @@ def test_a_posture_with_locked_joints_keeps_them_and_reduces_the_objective(panda
 def test_a_posture_and_constraints_are_refused_together(panda):
     with pytest.raises(InvalidInputError, match="not both"):
         kinik.solve(panda, (0.4, 0.0, 0.4), posture=panda.neutral(), constraints=[kinik.Plane((0, 0, 1), 0.4)])
+
+
+def test_solve_many_weighs_every_row_alike(kinova):
+    rng = np.random.default_rng(16)
+    targets = np.array([_turned(kinova.fk(kinova.random_configuration(rng)).homogeneous, _rot("z", a), world=True)
+                        for a in rng.uniform(-3, 3, 12)])
+    batch = kinik.solve_many(kinova, targets, weights=(1, 1, 1, 1, 1, 0), axes="world", workers=2)
+    assert batch.success.all()
+    for q, T in zip(batch.q, targets):
+        Tq = kinova.fk(q).homogeneous
+        assert np.linalg.norm(Tq[:3, 3] - T[:3, 3]) < 1e-6 and np.linalg.norm(Tq[2, :3] - T[2, :3]) < 1e-6
+    plain = kinik.solve_many(kinova, targets, workers=2)
+    assert not plain.success.all()  # (the full poses, turned about z: most out of reach)
