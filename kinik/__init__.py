@@ -30,7 +30,7 @@ from .residuals import make_residual
 from .solvers import IKResult, solve
 from .tasks import Pointing, Posture, pointing
 from .batch import BatchResult, solve_many
-from .solutions import Solutions, solve_all
+from .solutions import Solutions, solve_all, solve_all_many
 from .constraints import Coordinate, FunctionConstraint, Plane
 from . import trajectory
 from .trajectory import Trajectory
@@ -58,6 +58,7 @@ __all__ = [
     "solve_many",
     "BatchResult",
     "solve_all",
+    "solve_all_many",
     "Solutions",
     "pointing",
     "Pointing",

@@ -253,11 +253,11 @@ def solve_many(
         raise InvalidInputError(f"progress must be True, False or None, got {progress!r}")
     executor = _as_executor(executor)
 
-    pose_target, poses, points = _batch_targets(targets)
+    pose_target, poses, points = batch_targets(targets)
     n = len(poses) if pose_target else len(points)
     res_name = _residual_name(residual, pose_target)
     frame_name = robot.frame_name(frame)
-    q0s = _batch_q0(robot, q0, n)
+    q0s = batch_q0(robot, q0, n)
     solved = robot
     if locked:  # broken joints: solve on the reduced robot (built once, kept on `robot`), answer in full q
         solved = locked_arm(robot, locked)
@@ -324,7 +324,7 @@ def _clear_rows(robot: Robot, targets, q, out, clear, workers: int, **options) -
 
 
 # ----------------------------------------------------------------------------- checks
-def _batch_targets(targets) -> tuple[bool, np.ndarray, np.ndarray]:
+def batch_targets(targets) -> tuple[bool, np.ndarray, np.ndarray]:
     """(pose_target, poses (N, 4, 4), points (N, 3)), one of the two empty; every row checked (vectorised:
     a compiled pass over the poses, numpy over the points), rotations made exactly orthonormal."""
     if isinstance(targets, pin.SE3):
@@ -404,7 +404,7 @@ def _residual_name(residual, pose_target: bool) -> str:
     return residual
 
 
-def _batch_q0(robot: Robot, q0, n: int) -> np.ndarray | None:
+def batch_q0(robot: Robot, q0, n: int) -> np.ndarray | None:
     """None, or (1, nq) / (n, nq) starts within the limits (each row checked as robot.check_q does)."""
     if q0 is None:
         return None

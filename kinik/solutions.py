@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Iterator, Sequence
 
@@ -26,9 +28,10 @@ from .checks import count, positive_real, refuse_bool
 from .errors import InvalidInputError
 from .residuals import target_matrix
 from .robot import Robot
+from .batch import batch_q0, batch_targets
 from .solvers import IKResult, single_by_solve, solve
 
-__all__ = ["solve_all", "Solutions"]
+__all__ = ["solve_all", "solve_all_many", "Solutions"]
 
 _TURN = 2 * math.pi
 
@@ -125,6 +128,31 @@ def solve_all(
     q = np.array([r.q for r in results]).reshape(-1, robot.nq)
     return Solutions(q=q, errors=np.array([r.error for r in results]), results=results, starts=starts,
                      time=time.perf_counter() - start_time)
+
+
+def solve_all_many(robot: Robot, targets, *, q0: Sequence[float] | np.ndarray | None = None,
+                   workers: int | None = None, **options) -> list[Solutions]:
+    """`solve_all` for each pose of `targets` ((N, 4, 4) or a sequence of pinocchio.SE3), on `workers` threads
+    (default: every core); q0 None, one configuration for all, or one per target (N, nq); the other options
+    as for solve_all. Each pose's answer is solve_all's for it, whatever the threads."""
+    if not isinstance(robot, Robot):
+        raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
+    pose_target, poses, _ = batch_targets(targets)
+    if not pose_target:
+        raise InvalidInputError("solve_all_many needs poses ((N, 4, 4) or pinocchio.SE3): a position alone leaves a "
+                                "continuum of configurations, not branches")
+    starts = batch_q0(robot, q0, len(poses))
+    workers = (os.cpu_count() or 1) if workers is None else count(workers, "workers", 1)
+
+    def one(i: int) -> Solutions:
+        start = None if starts is None else starts[i if len(starts) > 1 else 0]
+        return solve_all(robot, poses[i], q0=start, **options)
+
+    if len(poses) == 0:
+        return []
+    first = one(0)  # (here: the options checked, the seed table and the kernel made, before threads share them)
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="kinik-branches") as pool:
+        return [first, *pool.map(one, range(1, len(poses)))]
 
 
 def _copies(robot: Robot, res: IKResult, turn: np.ndarray) -> list[IKResult]:

@@ -176,3 +176,19 @@ def test_prefer_nearest_skips_the_branches_in_collision(ur5):
     res = kinik.solve(ur5, T, q0=q_now, prefer="nearest", timeout=1.0, scene=scene)
     assert not res.success or not ur5.in_collision(res.q, scene)
     assert float(np.abs(res.q - free.q).max()) > 1e-3
+
+
+def test_solve_all_many_gives_each_pose_solve_all_s_answer(ur5):
+    rng = np.random.default_rng(25)
+    poses = np.array([ur5.fk(ur5.random_configuration(rng)).homogeneous for _ in range(5)])
+    q_now = ur5.random_configuration(rng)
+    many = kinik.solve_all_many(ur5, poses, q0=q_now, workers=2, **SLOW)
+    assert len(many) == len(poses)
+    for sols, T in zip(many, poses):
+        alone = kinik.solve_all(ur5, T, q0=q_now, **SLOW)
+        np.testing.assert_array_equal(sols.q, alone.q)
+        assert all(pose_error(ur5, q, T) < 1e-6 for q in sols.q)
+    with pytest.raises(kinik.InvalidInputError, match="needs poses"):
+        kinik.solve_all_many(ur5, poses[:, :3, 3])
+    with pytest.raises(kinik.InvalidInputError, match="q0"):
+        kinik.solve_all_many(ur5, poses, q0=np.zeros((2, 6)))
