@@ -22,7 +22,7 @@ import pinocchio as pin
 
 from .robot import Robot, as_rng
 from .compiled import KernelArm, kernel_arm_for
-from .kernel.rules import RESIDUAL_CODES
+from .kernel.turns import nearest_gap
 
 __all__ = ["search", "kernel_single_start", "turned_joints", "branch_distance", "PATIENCE", "MAX_ITER"]
 
@@ -32,6 +32,9 @@ PATIENCE = 48
 #: iterations per single start: from a start in a branch's basin LM takes a few; one that needs more is
 #: cut short (another start is cheaper than a slow one)
 MAX_ITER = 25
+
+#: a single start stops early as an abandonable restart does (rules.start_rules): another start is cheap
+ABANDONABLE = False
 
 _TURN = 2 * math.pi
 
@@ -43,6 +46,15 @@ def search(robot: Robot, T: np.ndarray, single: Callable[[np.ndarray], np.ndarra
     converged q from a start (None if it fails); the arguments are checked by the caller."""
     turn = turned_joints(robot)
     goal = pin.SE3(T)
+    if robot.nq == robot.nv:  # (q is its own tangent: the compiled distance)
+        wrapped = np.zeros(robot.nv, dtype=np.bool_)
+        wrapped[turn[:, 0]] = True
+
+        def gap(q, rows, k):
+            return nearest_gap(q, rows, k, wrapped)
+    else:
+        def gap(q, rows, k):
+            return float(branch_distance(robot, q, rows[:k], turn).min())
     deadline = time.perf_counter() + timeout
     found: list[np.ndarray] = []
     found_q = np.empty((8, robot.nq))
@@ -56,7 +68,7 @@ def search(robot: Robot, T: np.ndarray, single: Callable[[np.ndarray], np.ndarra
         if q is None:
             misses += 1
             continue
-        if found and branch_distance(robot, q, found_q[:len(found)], turn).min() <= separation:
+        if found and gap(q, found_q, len(found)) <= separation:
             misses += 1  # (a branch found already: the distance is modulo whole turns, no copy needed)
             continue
         q = nearest_copy(robot, q, reference, turn)
@@ -75,13 +87,7 @@ def kernel_single_start(robot: Robot, T: np.ndarray, tol: float, frame):
     compiled = kernel_arm_for(robot, frame)
     if type(compiled) is not KernelArm or not compiled.ready():
         return None
-    target, residual, no_planes = np.ascontiguousarray(T, dtype=np.float64), RESIDUAL_CODES["pose"], np.zeros((0, 4))
-
-    def by_kernel(start):
-        q, result = compiled.solve(target, True, residual, 0, no_planes, np.ascontiguousarray(start, np.float64),
-                                   tol, MAX_ITER, 0, 0, False, None)[:2]
-        return q.copy() if result[1] else None  # (result[1]: converged)
-    return by_kernel
+    return compiled.single_starts(T, tol, MAX_ITER, ABANDONABLE)
 
 
 def turned_joints(robot: Robot) -> np.ndarray:

@@ -38,6 +38,7 @@ from .kernel.jit import call_or_recompile, direct_call
 from .kernel.targets import rigid_transform
 from .kernel.rules import BAD_Q0, CHECK, INFO, N_INFO, RESULT, start_rules
 from .kernel.samples import frame_samples
+from .kernel.turns import nearest_gap
 from .loading import load
 from .kernel.cover import bounds as collision_bounds
 from .scene import Scene, Sphere
@@ -52,6 +53,7 @@ _PATH_INDEX = RESULT.index("path_length")
 _STARTS_INDEX = RESULT.index("starts")
 _CONVERGED_INDEX = INFO["converged"]
 _new = tuple.__new__
+_NO_PLANES = np.zeros((0, 4))
 _NO_TASK = (records.UNIT_WEIGHTS, records.NO_TOLERANCE, records.UNSHAPED, records.NO_VECTOR, records.NO_VECTOR)
 
 
@@ -193,6 +195,26 @@ class KernelArm:
         n = result[_PATH_INDEX]
         return out.q, result, out.lam, out.path[:n].copy(), out.errors[:n].copy(), timed_out, setup, in_collision
 
+    def single_starts(self, target: np.ndarray, tol: float, max_iter: int, abandonable: bool):
+        """start -> one LM run on the pose `target` (4x4 float64, a rigid transform: checked by the caller) from
+        `start` (nq float64 within the limits), its converged q (a new array) or None: the kernel's solve entry
+        called once per start with records made here once (a branch search's many single starts). abandonable:
+        the run stops early as a restart does (rules.start_rules), where a start is cheap to replace."""
+        call = self.call(solve_entry)
+        q0 = np.zeros(self.nq)
+        problem = _new(records.Problem, (np.ascontiguousarray(target, np.float64), _NO_PLANES, q0, self._no_clear, 0.0,
+                                         *_NO_TASK))
+        # (restarts 1, starts 0 to 1: one start, abandonable as the first of several is)
+        opts = _new(records.Options, (1, 0, False, True, tol, max_iter, 1 if abandonable else 0, 0, False, 0, 1))
+        out = _new(records.Out, (np.empty(self.nq), self._no_lam, np.zeros(N_INFO), self._no_path, self._no_lam,
+                                 self._no_lam))
+
+        def run(start: np.ndarray) -> np.ndarray | None:
+            q0[:] = start
+            result = call(BATON, self.arm, self._no_table, problem, opts, out)
+            return out.q.copy() if result[1] else None  # (result[1]: converged)
+        return run
+
     def samples(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(H, log manipulability) of the configurations Q (n x nq): see kernel.samples.frame_samples."""
         Q = np.ascontiguousarray(Q, dtype=np.float64)
@@ -285,6 +307,7 @@ def _build_kernel_arm(robot, frame_id: int) -> "KernelArm | str":
 # ----------------------------------------------------------------------------- compiling
 #: what each entry is, for the line that says it compiles
 _WHAT = {**ENTRIES, frame_samples: "the seed-table sampler", check_poses: "the batch target check",
+         nearest_gap: "the branch search's distance",
          collision_bounds: "the collision bounds"}
 #: what the compile notice says of how long each takes (bench/results/compile_cold.md; the rest: a few seconds)
 _HOW_LONG = {ENTRIES[solve_entry]: "about a minute", ENTRIES[solve_rows]: "about ten seconds"}
@@ -345,6 +368,8 @@ def compile_kernels(robot=None, report=None) -> dict[str, float]:
     solved = Solved(np.zeros((1, arm.nq)), np.zeros((1, N_INFO)))
     opts = records.options(1, 0, True, True, 1e-6, 1, 0, 0, False)
     timed(_WHAT[solve_rows], lambda: solve_rows(arm.arm, arm.table(), rows, opts, solved))
+    timed(_WHAT[nearest_gap], lambda: nearest_gap(np.zeros(arm.nv), np.zeros((1, arm.nv)), 1,
+                                                  np.zeros(arm.nv, dtype=np.bool_)))
     far = Scene([Sphere(0.01, (10.0, 0.0, 0.0))])  # (any scene: one compiled function serves them all)
     if robot.collision_model is not None and robot.collision_model.ngeoms:
         timed(_WHAT[collision_bounds], lambda: robot.in_collision(robot.neutral(), far))

@@ -192,3 +192,16 @@ def test_solve_all_many_gives_each_pose_solve_all_s_answer(ur5):
         kinik.solve_all_many(ur5, poses[:, :3, 3])
     with pytest.raises(kinik.InvalidInputError, match="q0"):
         kinik.solve_all_many(ur5, poses, q0=np.zeros((2, 6)))
+
+
+def test_the_compiled_gap_is_the_smallest_branch_distance(ur5):
+    from kinik.kernel.turns import nearest_gap
+
+    rng = np.random.default_rng(26)
+    turn = turned_joints(ur5)
+    wrapped = np.zeros(ur5.nv, dtype=np.bool_)
+    wrapped[turn[:, 0]] = True
+    for k in (1, 3, 8):
+        found = rng.uniform(-8, 8, (10, ur5.nq))
+        q = rng.uniform(-8, 8, ur5.nq)
+        assert nearest_gap(q, found, k, wrapped) == pytest.approx(branch_distance(ur5, q, found[:k], turn).min(), abs=1e-12)

@@ -16,6 +16,8 @@ release the GIL (no answer depends on it).
     starts      q0, the seed table's candidates, random configurations (one splitmix64, one rule)
     loop        the one iteration loop, the starts, and one entry per step rule
     batch       the loop over many targets (kinik.solve_many)
+    nullspace   the null-space phase of a converged start (a posture objective)
+    turns       joint-space distances modulo whole turns (the branch search)
     rules       the numbers and codes both implementations follow
 
 Conventions (float64 / int64, C-contiguous):
