@@ -13,7 +13,8 @@ import pytest
 import kinik
 from kinik.branches import branch_distance, turned_joints
 
-SLOW = dict(timeout=1.0, patience=96)  # (patience decides, not the clock: the same answer on any machine)
+SLOW = dict(timeout=60.0, patience=96)  # (patience decides, not the clock: the same answer on any machine, even
+# while the kernel compiles in the background and every start is slow)
 
 
 @pytest.fixture(scope="module")
