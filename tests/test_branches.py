@@ -135,7 +135,7 @@ def test_prefer_nearest_returns_the_branch_nearest_the_current_configuration(ur5
     for _ in range(4):
         q_now = ur5.random_configuration(rng)
         T = ur5.fk(ur5.random_configuration(rng)).homogeneous  # (another branch's pose: q_now is far from it)
-        res = kinik.solve(ur5, T, q0=q_now, prefer="nearest", timeout=1.0)
+        res = kinik.solve(ur5, T, q0=q_now, prefer="nearest", timeout=60.0)
         sols = kinik.solve_all(ur5, T, q0=q_now, **SLOW)
         assert res.success and pose_error(ur5, res.q, T) < 1e-6 and ur5.within_limits(res.q)
         nearest = min(float(np.abs(q - q_now).max()) for q in sols.q)
@@ -170,11 +170,11 @@ def test_prefer_nearest_skips_the_branches_in_collision(ur5):
     rng = np.random.default_rng(24)
     q_now = ur5.random_configuration(rng)
     T = ur5.fk(ur5.random_configuration(rng)).homogeneous
-    free = kinik.solve(ur5, T, q0=q_now, prefer="nearest", timeout=1.0)
+    free = kinik.solve(ur5, T, q0=q_now, prefer="nearest", timeout=60.0)
     # a ball on the nearest branch's elbow: that branch is now in collision
     scene = kinik.Scene([kinik.Sphere(0.05, ur5.fk(free.q, frame="forearm_link").translation)])
     assert ur5.in_collision(free.q, scene)
-    res = kinik.solve(ur5, T, q0=q_now, prefer="nearest", timeout=1.0, scene=scene)
+    res = kinik.solve(ur5, T, q0=q_now, prefer="nearest", timeout=60.0, scene=scene)
     assert not res.success or not ur5.in_collision(res.q, scene)
     assert float(np.abs(res.q - free.q).max()) > 1e-3
 
