@@ -1,10 +1,11 @@
-"""Make the README's pictures in docs/: the viewer's paper scene and the Panda in a work cell (headless
-Chromium), and the convergence plots of `kinik paper` (matplotlib).
+"""Make the README's pictures in docs/: the viewer's paper scene, the Panda in a work cell and every branch
+of a UR5 pose (headless Chromium), and the convergence plots of `kinik paper` (matplotlib).
 
     python docs/make_pictures.py                  # every picture
-    python docs/make_pictures.py workcell         # some of them: paper, plots, workcell
+    python docs/make_pictures.py workcell         # some of them: paper, plots, workcell, ghosts
 
-paper: viewer_paper.png; plots: residuals.png and convergence_order.png; workcell: workcell.png.
+paper: viewer_paper.png; plots: residuals.png and convergence_order.png; workcell: workcell.png;
+ghosts: ghosts.png.
 Needs the plot and viewer extras and Debian's chromium (apt-get install chromium); Chromium
 renders meshcat's WebGL in software (SwiftShader), an exported page over file:// every time.
 """
@@ -126,8 +127,34 @@ def workcell() -> list[Path]:
     return [DOCS / "workcell.png"]
 
 
+#: the ghosts picture's target: the UR5's tool pointing along +x (its columns: the tool's x, y, z), in front of
+#: the base and above it (m)
+GHOSTS_TARGET = np.array([[0.0, 0.0, 1.0, 0.5], [0.0, -1.0, 0.0, -0.1], [1.0, 0.0, 0.0, 0.45], [0.0, 0.0, 0.0, 1.0]])
+
+
+def ghosts() -> list[Path]:
+    """ghosts.png: every branch of one UR5 pose (`kinik.solve_all`), the arm at the one nearest its neutral
+    configuration and the seven others as ghosts (`Viewer.show_ghosts`), the target's triad."""
+    robot = kinik.load("ur5")
+    # a generous bound: on a fresh install the kernel is still compiling and the search runs on the Pinocchio path
+    sols = kinik.solve_all(robot, GHOSTS_TARGET, q0=robot.neutral(), timeout=2.0)
+    if len(sols) != 8:
+        raise RuntimeError(f"the UR5 has 8 branches for this pose, solve_all found {len(sols)}")
+    with tempfile.TemporaryDirectory() as tmp:
+        v = Viewer(robot, serve=False)
+        v.show(sols.q[0])
+        v.show_ghosts(sols.q[1:], opacity=0.5)  # (half opaque: the links behind one another still read as arms)
+        v.show_target(GHOSTS_TARGET, size=0.15)
+        v.show_grid(False)
+        # from the side of the arm's plane (-y), a little behind the base (-x) and above: the branches' upper arms
+        # and forearms draw the edges of a box (a shoulder flip's links just behind those of its pair)
+        v.set_camera(view_from=(-0.35, -1.0, 0.5))
+        screenshot(v.save_html(Path(tmp) / "ghosts.html"), DOCS / "ghosts.png")
+    return [DOCS / "ghosts.png"]
+
+
 #: the pictures by name, each a function that writes its files and returns their paths
-PICTURES = {"paper": viewer_paper, "plots": plots, "workcell": workcell}
+PICTURES = {"paper": viewer_paper, "plots": plots, "workcell": workcell, "ghosts": ghosts}
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -7,6 +7,7 @@
         viewer.show_path(points, color="green")
         viewer.show_scene(scene)              # the obstacles of a kinik.Scene, translucent
         viewer.show(q, scene=scene)           # the links that touch an obstacle in red
+        viewer.show_ghosts(kinik.solve_all(robot, T))   # every branch of a pose, translucent copies of the arm
         viewer.play(q_path, dt=0.05)          # iterates of a solver, or a trajectory
         viewer.save_html("run.html")          # plays the last played path, offline
         html = viewer.static_html()           # the same page, as a string
@@ -100,6 +101,9 @@ _COLLISION_COLOR = COLORS["red"]
 _HALFSPACE_SIZE, _HALFSPACE_THICKNESS = 4.0, 0.01
 #: top-level scene paths the viewer draws in itself (a scene of obstacles cannot be named so)
 _RESERVED = ("robot", "markers", "paths")
+#: the ghosts' colours, one per configuration in turn (matplotlib's tab10 without its red and grey: red marks
+#: collisions and targets, grey is the colour of many robots' own meshes)
+_GHOST_COLORS = (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0x9467BD, 0x8C564B, 0xE377C2, 0x17BECF, 0xBCBD22)
 
 
 class ViewerError(KinikError, RuntimeError):
@@ -358,6 +362,20 @@ def color_int(color: int | str | Sequence[float]) -> int:
     return (r << 16) | (g << 8) | b
 
 
+def _ghost_colors(color: Any, k: int) -> list[int]:
+    """k colours (0xRRGGBB): the default palette in turn (None), one colour k times, or a list of k colours."""
+    if color is None:
+        return [_GHOST_COLORS[i % len(_GHOST_COLORS)] for i in range(k)]
+    try:
+        return [color_int(color)] * k
+    except InvalidInputError:
+        pass
+    if isinstance(color, (list, tuple, np.ndarray)) and len(color) == k:
+        return [color_int(c) for c in color]
+    raise InvalidInputError(f"color is one colour (a name in COLORS, 0xRRGGBB, '#rrggbb' or (r, g, b) in [0, 1]) or a "
+                            f"list of {k}, one per configuration; got {color!r}")
+
+
 def _as_pose(target: Any) -> tuple[str, np.ndarray]:
     """("position" | "pose", 4x4 homogeneous matrix) from a 3-vector, a pinocchio.SE3 or a 4x4 matrix."""
     if isinstance(target, pin.SE3):
@@ -559,7 +577,8 @@ class Viewer:
     The scene is recorded as well as sent, so that `save_html` can rebuild it on
     a fresh server. Scene paths: the robot under "robot/visuals/<geometry name>",
     markers under "markers/<name>", polylines under "paths/<name>", obstacles
-    (`show_scene`) under "<scene name>/<obstacle name>" (default "scene/...").
+    (`show_scene`) under "<scene name>/<obstacle name>" (default "scene/..."), ghosts of the robot
+    (`show_ghosts`) under "<name>/<i>/<geometry name>" (default "ghosts/...").
 
     The camera frames what is drawn (`frame_camera`): the robot where it stands
     (and along the last played path), its markers and its paths, re-framed as they
@@ -607,6 +626,7 @@ class Viewer:
         self._view_from = _VIEW_FROM  # the default camera's direction, from the scene towards it
         self._extents: dict[str, np.ndarray] = {}  # scene path of a marker or path -> its points (m), for framing
         self._scenes: dict[str, Scene] = {}  # name -> the kinik.Scene show_scene drew under it
+        self._ghost_shapes: list[tuple[int, Any, bool, np.ndarray]] | None = None  # show_ghosts' meshes, built once
         self._links = self._visual_links()  # the link of each visual geometry, as Robot.collisions names it
         self._red: frozenset[str] = frozenset()  # names of the visual geometries drawn red (in collision)
         self._collisions: list[tuple[str, str]] = []  # the pairs the last show() found in collision
@@ -1038,6 +1058,126 @@ class Viewer:
             box = (hi - lo) / 2
             return [("mesh", mesh(obj), local)], corners(box) + T[:3, :3] @ ((lo + hi) / 2)
         raise InvalidInputError(f"the viewer cannot draw a {kind!r} obstacle")  # pragma: no cover
+
+    def show_ghosts(
+        self,
+        qs: Any,
+        *,
+        name: str = "ghosts",
+        color: int | str | Sequence[float] | Sequence[int | str | Sequence[float]] | None = None,
+        opacity: float = 0.35,
+        highlight: int | None = None,
+    ) -> str:
+        """Draw each configuration of `qs` as a ghost: a translucent copy of the robot's visual geometry,
+        each geometry at its FK placement oMg(q_i); e.g. every branch `kinik.solve_all` found for one pose.
+
+        Args:
+            qs: (k, nq) configurations (rad / m), one of size nq, or a `kinik.Solutions` (its .q).
+            name: the ghosts' name, for `delete`; showing the same name again replaces them.
+            color: one colour for every ghost, or a list of k, one per configuration (default: a colour
+                each, in turn, from matplotlib's tab10 less its red and grey).
+            opacity: every ghost's, in [0, 1].
+            highlight: the index of one configuration drawn opaque (opacity 1).
+
+        Ghost i is under "name/i/<geometry name>", one node per visual geometry, its transform oMg; the
+        geometry fixed to the world (a base link) is the same in every configuration and is not drawn again.
+        Recorded with the scene (`save_html` includes it) and framed by the default camera. Returns `name`.
+        """
+        self._require_open()
+        qs = self._as_configurations(qs)
+        k = len(qs)
+        if not isinstance(name, str) or not name or "/" in name or name in _RESERVED:
+            raise InvalidInputError(f"the ghosts' name is a non-empty str without '/', not {', '.join(_RESERVED)}; "
+                                    f"got {name!r}")
+        colors = _ghost_colors(color, k)
+        opacity = _finite(opacity, "opacity")
+        if not 0 <= opacity <= 1:
+            raise InvalidInputError(f"opacity must be in [0, 1], got {opacity!r}")
+        if highlight is not None:
+            if isinstance(highlight, (bool, np.bool_)) or not isinstance(highlight, (int, np.integer)) \
+                    or not -k <= highlight < k:
+                raise InvalidInputError(f"highlight is None or the index of one of the {k} configurations "
+                                        f"(an int in 0..{k - 1}), got {highlight!r}")
+            highlight = int(highlight) % k
+        g_ = self._mc.geometry
+        shapes = self._ghost_meshes()
+        model, visual = self.robot.model, self._visual_model
+        data, gdata = self._frame_data
+        placed, points = [], []  # every ghost's geometries' world transforms, before the old drawing goes
+        for q in qs:
+            pin.forwardKinematics(model, data, q)
+            pin.updateGeometryPlacements(model, data, visual, gdata)
+            placed.append([gdata.oMg[j].homogeneous @ (np.diag([*visual.geometryObjects[j].meshScale, 1.0])
+                                                       if scaled else np.eye(4)) for j, _, scaled, _ in shapes])
+            # for the camera: the corners of each geometry's box, where the geometry is
+            points += [box @ T[:3, :3].T + T[:3, 3] for (*_, box), T in zip(shapes, placed[-1])]
+        self._remove(name, exact=True)
+        for i, transforms in enumerate(placed):
+            alpha = 1.0 if i == highlight else opacity
+            for (j, geometry, _, _), T in zip(shapes, transforms):
+                # triangles without normals (coal's, a capsule's) are lit per face (flatShading), not left dark
+                flat = isinstance(geometry, g_.TriangularMeshGeometry)
+                material = g_.MeshPhongMaterial(color=colors[i], opacity=alpha, transparent=alpha < 1,
+                                                flatShading=flat)
+                self._put(f"{name}/{i}/{visual.geometryObjects[j].name}", g_.Mesh(geometry, material), T)
+        self._extents[name] = np.vstack(points or [self._robot_points(q) for q in qs])
+        self._reframe()
+        return name
+
+    def _as_configurations(self, qs: Any) -> np.ndarray:
+        """A (k, nq) array, k >= 1, of finite configurations from an array, one q, or a `kinik.Solutions`."""
+        if hasattr(qs, "q") and not isinstance(qs, np.ndarray):  # a Solutions (or an IKResult: one ghost)
+            qs = qs.q
+        nq = self.robot.nq
+        hint = (f"pass a (k, {nq}) array of configurations of robot {self.robot.name!r} (nq = {nq}) or a "
+                "kinik.Solutions (kinik.solve_all(robot, T))")
+        try:
+            if np.asarray(qs).dtype == bool or np.iscomplexobj(qs):  # (not silently made numbers)
+                raise TypeError
+            arr = np.asarray(qs, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"show_ghosts: {hint}; got {type(qs).__name__}") from None
+        if arr.size == 0:
+            raise InvalidInputError(f"show_ghosts: no configuration to draw (an empty Solutions: no branch within the "
+                                    f"limits?); {hint}")
+        if arr.ndim == 1 and arr.shape == (nq,):
+            arr = arr[None, :]
+        if arr.ndim != 2 or arr.shape[1] != nq:
+            raise InvalidInputError(f"show_ghosts: {hint}; got shape {arr.shape}" + (
+                " (configurations of the unlocked robot? use robot.reduce(q) per row)" if self.robot.locked else ""))
+        for i, q in enumerate(arr):
+            self.robot.check_q(q, name=f"qs[{i}]")
+        return arr
+
+    def _ghost_meshes(self) -> list[tuple[int, Any, bool, np.ndarray]]:
+        """(visual geometry index, meshcat geometry, whether its meshScale is still to be applied, the 8 corners
+        of its box in its frame (m)) of each visual geometry that moves, built once by Pinocchio's meshcat
+        loaders: a primitive as itself, a mesh as the triangles coal read (already scaled; binary, a few times
+        smaller than the DAE files of example-robot-data's meshes)."""
+        if self._ghost_shapes is None:
+            import coal
+            from pinocchio.visualize.meshcat_visualizer import loadMesh, loadPrimitive
+
+            shapes = []
+            for j, g in enumerate(self._visual_model.geometryObjects):
+                if g.parentJoint == 0:  # fixed to the world: where the robot's own is, in every configuration
+                    continue
+                if isinstance(g.geometry, coal.ShapeBase):
+                    obj, scaled = loadPrimitive(g), not isinstance(g.geometry, coal.ConvexBase)
+                    shape = g.geometry.clone()  # (the robot's own geometry is left as it is)
+                    shape.computeLocalAABB()
+                    lo, hi = shape.aabb_local.min_, shape.aabb_local.max_
+                elif isinstance(g.geometry, coal.BVHModelBase) and g.geometry.num_tris > 0:
+                    obj, scaled = loadMesh(g.geometry), False
+                    vertices = np.asarray(g.geometry.vertices(), dtype=float)
+                    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+                else:
+                    obj = None
+                if isinstance(obj, self._mc.geometry.Geometry):  # (what cannot be drawn is left out, as Pinocchio does)
+                    box = np.array([[(lo, hi)[(c >> axis) & 1][axis] for axis in range(3)] for c in range(8)])
+                    shapes.append((j, obj, scaled, box))
+            self._ghost_shapes = shapes
+        return self._ghost_shapes
 
     @keyword_only("size", "name")
     def show_points(self, points, colors, *, size: float = 0.01, name: str = "points") -> str:

@@ -625,6 +625,125 @@ def test_a_red_dae_link_is_a_plain_red_mesh(panda):
             assert obj["object"]["type"] == "_meshfile_object" and not obj["materials"]
 
 
+# ---------------------------------------------------------------------------- ghosts (every branch of a pose)
+
+
+@pytest.fixture(scope="module")
+def ur5() -> kinik.Robot:
+    return kinik.load("ur5")
+
+
+def fk_placements(robot: kinik.Robot, q: np.ndarray) -> dict[str, np.ndarray]:
+    """Pinocchio's world placement (4x4) of each of the robot's visual geometries that moves, at q, by name."""
+    visual = robot.visual_model
+    data, gdata = robot.model.createData(), visual.createData()
+    pin.forwardKinematics(robot.model, data, q)
+    pin.updateGeometryPlacements(robot.model, data, visual, gdata)
+    return {g.name: gdata.oMg[i].homogeneous.copy() for i, g in enumerate(visual.geometryObjects) if g.parentJoint}
+
+
+def test_show_ghosts_draws_each_configuration_where_fk_puts_it_and_save_html_keeps_them(ur5, tmp_path):
+    # a Solutions as solve_all returns it, of configurations chosen here: the viewer's test needs no search
+    k = 4
+    sols = kinik.Solutions(q=np.array([ur5.random_configuration(seed) for seed in range(k)]), errors=np.zeros(k))
+    v = Viewer(ur5, serve=False)
+    assert v.show_ghosts(sols, opacity=0.4, highlight=1) == "ghosts"
+    objects, transforms = scene_commands(v.save_html(tmp_path / "ghosts.html").read_text())  # the exported page
+    moving = {g.name for g in ur5.visual_model.geometryObjects if g.parentJoint}
+    assert 0 < len(moving) < ur5.visual_model.ngeoms  # (the base link is the robot's own: not drawn again)
+    assert {p for p in objects if p.startswith("/meshcat/ghosts/")} == {
+        f"/meshcat/ghosts/{i}/{name}" for i in range(k) for name in moving}  # one ghost per configuration
+    colours = []
+    for i, q in enumerate(sols.q):
+        for name, placement in fk_placements(ur5, q).items():
+            path = f"/meshcat/ghosts/{i}/{name}"
+            np.testing.assert_allclose(transforms[path], placement, atol=1e-9)
+            obj = objects[path]
+            (geometry,) = obj["geometries"]
+            assert geometry["type"] == "BufferGeometry"  # coal's triangles of the link's mesh
+            (material,) = obj["materials"]
+            assert (material["opacity"], material["transparent"]) == ((1.0, False) if i == 1 else (0.4, True))
+        colours.append(material["color"])
+    assert len(set(colours)) == k  # a colour each
+    # the default camera frames them: every ghost's links in view
+    look = camera_of(v.static_html())
+    corners = np.vstack([P[:3, 3] for q in sols.q for P in fk_placements(ur5, q).values()])
+    assert np.abs(image_of(corners, look)).max() <= 1.0
+
+    # one colour for all, a q alone, a list of one colour: as asked
+    v.show_ghosts(sols.q[0], name="one", color="orange")
+    v.show_ghosts([sols.q[1]], name="result", color=[(0.0, 0.5, 1.0)])
+    objects, transforms = scene_commands(v.static_html())
+    assert {p.split("/")[3] for p in objects if p.startswith("/meshcat/one/")} == {"0"}
+    assert {o["materials"][0]["color"] for p, o in objects.items() if p.startswith("/meshcat/one/")} == {0xF08A24}
+    assert {o["materials"][0]["color"] for p, o in objects.items() if p.startswith("/meshcat/result/")} == {0x0080FF}
+    for name, placement in fk_placements(ur5, sols.q[1]).items():
+        np.testing.assert_allclose(transforms[f"/meshcat/result/0/{name}"], placement, atol=1e-9)
+
+
+def test_show_ghosts_of_a_robot_drawn_with_primitives(kinova):
+    qs = np.array([Q0, kinova.neutral(), kinova.random_configuration(4)])
+    v = Viewer(kinova, serve=False)
+    v.show_ghosts(qs, color=["red", "green", "#0000ff"], opacity=0.6)
+    objects, transforms = scene_commands(v.static_html())
+    for i, q in enumerate(qs):
+        placements = fk_placements(kinova, q)
+        assert {p.split("/")[4] for p in objects if p.startswith(f"/meshcat/ghosts/{i}/")} == set(placements)
+        for name, placement in placements.items():
+            np.testing.assert_allclose(transforms[f"/meshcat/ghosts/{i}/{name}"], placement, atol=1e-9)
+            assert objects[f"/meshcat/ghosts/{i}/{name}"]["materials"][0]["color"] == (0xE53935, 0x2E9E3E, 0x0000FF)[i]
+    assert {objects[f"/meshcat/ghosts/0/{g.name}"]["geometries"][0]["type"] for g in kinova.visual_model.geometryObjects
+            if g.parentJoint} == {"SphereGeometry", "CylinderGeometry"}  # the DH URDF's shapes, as they are
+
+
+def test_show_ghosts_refuses_bad_input_with_kinik_errors(kinova):
+    v = Viewer(kinova, serve=False)
+    qs = np.array([Q0, kinova.neutral()])
+    nan = qs.copy()
+    nan[1, 2] = np.nan
+    empty = kinik.Solutions(q=np.zeros((0, kinova.nq)), errors=np.zeros(0))
+    for call, message in [
+        (lambda: v.show_ghosts(np.zeros((3, 5))), r"nq = 6\) or a kinik\.Solutions .*got shape \(3, 5\)"),
+        (lambda: v.show_ghosts(np.zeros(7)), "nq = 6"),
+        (lambda: v.show_ghosts(nan), r"qs\[1\] has NaN"),
+        (lambda: v.show_ghosts(empty), "no configuration to draw"),
+        (lambda: v.show_ghosts([]), "no configuration to draw"),
+        (lambda: v.show_ghosts("ur5"), r"\(k, 6\) array"),
+        (lambda: v.show_ghosts(np.ones((2, 6), dtype=bool)), r"\(k, 6\) array"),
+        (lambda: v.show_ghosts(qs, color="greenish"), "colour"),
+        (lambda: v.show_ghosts(qs, color=["red", "blue", "green"]), "one per configuration"),
+        (lambda: v.show_ghosts(qs, opacity=1.5), "opacity"),
+        (lambda: v.show_ghosts(qs, opacity=True), "opacity"),
+        (lambda: v.show_ghosts(qs, highlight=2), "highlight"),
+        (lambda: v.show_ghosts(qs, highlight=True), "highlight"),
+        (lambda: v.show_ghosts(qs, name="robot"), "name"),
+        (lambda: v.show_ghosts(qs, name="a/b"), "name"),
+    ]:
+        with pytest.raises(kinik.InvalidInputError, match=message):
+            call()
+    assert v._scene == {} and v._extents == {}  # nothing was drawn
+    v.close()
+    with pytest.raises(ViewerError, match="closed"):
+        v.show_ghosts(qs)
+
+
+def test_delete_removes_the_ghosts_and_showing_them_again_replaces_them(viewer, kinova):
+    def ghosts() -> set[str]:  # what the server holds
+        return {p for p in scene_commands(viewer._vis.static_html())[0] if p.startswith("/meshcat/ghosts/")}
+
+    qs = np.array([kinova.random_configuration(seed) for seed in range(3)])
+    viewer.show_ghosts(qs)
+    assert {p.split("/")[3] for p in ghosts()} == {"0", "1", "2"}
+    viewer.show_ghosts(qs[:1])  # the same name: the three replaced by one
+    assert {p.split("/")[3] for p in ghosts()} == {"0"}
+    viewer.show_target([0.1, 0.2, 0.3])
+    viewer.delete("ghosts")
+    assert not ghosts() and not [p for p in viewer._scene if p.startswith("ghosts")] and "ghosts" not in viewer._extents
+    assert "markers/target/sphere" in viewer._scene  # the rest stays
+    with pytest.raises(KeyError):
+        viewer.delete("ghosts")  # gone already
+
+
 # ---------------------------------------------------------------------------- HTML export
 
 ALLOWED_URLS = {"http://www.w3.org/1999/xhtml", "ws://${location.host}"}  # an XML namespace; a template never used offline
@@ -968,6 +1087,28 @@ def test_chromium_shows_the_paper_scene_framed(kinova, tmp_path):
     blank.show_grid(False)
     blank.show(paper.Q0)
     assert red_pixels(screenshot(blank.save_html(tmp_path / "arm.html"), tmp_path / "arm.png", size=(1200, 800))) < 50
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (Debian: apt-get install chromium chromium-driver)")
+def test_chromium_renders_the_ghosts(ur5, tmp_path):
+    """A ghost's mesh (coal's triangles, lit per face) and its opacity reach the rendered page."""
+    green = 0x00FF00
+
+    def drawn(opacity: float) -> tuple[int, np.ndarray]:
+        """The pixels that differ from the background, and their mean colour (RGB, 0-255)."""
+        v = Viewer(ur5, serve=False)
+        v.show_grid(False)
+        v._put_property("/meshcat/robot", "visible", False)  # the ghost alone on meshcat's blue gradient
+        v.show_ghosts(ur5.random_configuration(3), color=green, opacity=opacity)
+        image = screenshot(v.save_html(tmp_path / f"ghost{opacity}.html"), tmp_path / f"ghost{opacity}.png",
+                           size=(600, 400))[30:]  # (below meshcat's menu bar)
+        mask = np.abs(image - image[:, :1, :]).max(axis=2) > 20
+        return int(mask.sum()), image[mask].mean(axis=0)
+
+    (opaque, solid), (ghost, tint) = drawn(1.0), drawn(0.35)
+    print(f"opaque: {opaque} px, mean RGB {solid.round()}; a ghost: {ghost} px, mean RGB {tint.round()}")
+    assert opaque > 3000 and solid[1] > 150 and solid[2] < 60, (opaque, solid)  # the arm drawn, green ...
+    assert ghost > opaque / 2 and tint[2] > solid[2] + 30, (ghost, tint)  # ... and, translucent, the blue through it
 
 
 CHROMEDRIVER = shutil.which("chromedriver")
