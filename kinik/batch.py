@@ -489,7 +489,7 @@ def _ready(arm, table, spec: _Spec) -> None:
             return
         nq = arm.nq
         rows = Rows(np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros((0, nq)), np.zeros(0, np.int64), 0,
-                    np.zeros(0, np.bool_), records.UNIT_WEIGHTS, records.NO_TOLERANCE, rules.UNSHAPED)
+                    np.zeros(0, np.bool_), records.no_task())
         opts = records.options(spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, 1, 0, 0, False)
         call_or_recompile(solve_rows, arm.arm, table, rows, opts, Solved(np.zeros((0, nq)), np.zeros((0, rules.N_INFO))))
         _prepared.add(key)
@@ -519,8 +519,8 @@ def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out:
     n = len(out["success"])
     rows = np.arange(n, dtype=np.int64)
     solved = Solved(out["q"], np.zeros((n, rules.N_INFO)))  # (q written in place: out's rows of the chunk)
-    batch = Rows(poses, points, q0s, rows, first_index, np.zeros(n, dtype=np.bool_), np.array(spec.weights, float),
-                 np.array(spec.tolerance, float), spec.axes)
+    batch = Rows(poses, points, q0s, rows, first_index, np.zeros(n, dtype=np.bool_),
+                 records.no_task() if spec.axes == rules.UNSHAPED else records.task(spec.weights, spec.tolerance, spec.axes))
 
     def starts(first, last, rows):
         opts = records.options(spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, spec.max_iter,

@@ -52,9 +52,9 @@ SLICE_ITERATIONS = 200_000
 _PATH_INDEX = RESULT.index("path_length")
 _STARTS_INDEX = RESULT.index("starts")
 _CONVERGED_INDEX = INFO["converged"]
+_OBJECTIVE_START, _OBJECTIVE_END = INFO["objective_start"], INFO["objective_end"]
 _new = tuple.__new__
 _NO_PLANES = np.zeros((0, 4))
-_NO_TASK = (records.UNIT_WEIGHTS, records.NO_TOLERANCE, records.UNSHAPED, records.NO_VECTOR, records.NO_VECTOR)
 
 
 class KernelArm:
@@ -73,6 +73,7 @@ class KernelArm:
         self._no_lam = np.zeros(0)  # (never written: zero entries)
         self._no_path = np.zeros((0, self.nq))
         self._no_clear = records.no_clear()
+        self._no_task = records.no_task()
         self._calls: dict = {}  # entry -> its direct call (found on first use, under the robot's lock)
         #: how long building this took (s): a solve that took at least as long to find it built it (setup)
         self.build_time = time.perf_counter() - start
@@ -128,7 +129,8 @@ class KernelArm:
         Returns (q, result, multipliers, path, errors, timed_out, setup, in_collision): result is
         rules.RESULT's tuple, setup the seconds spent compiling the kernel or building the seed table (0.0
         after a first solve), in_collision whether the q returned is a converged start found in collision.
-        task: None, or the Problem's (weights, tolerance, axes, reference, preference) (kernel.records)."""
+        task: None, or (weights, tolerance, axes, reference, preference), a kernel.records.Task's fields: result
+        then ends with the objective's values (rules.INFO's objective_start, objective_end)."""
         seeded = q0 is None
         m = planes.shape[0]
         call = self._calls.get(solve_entry)
@@ -147,7 +149,7 @@ class KernelArm:
             bound = np.empty(clear_record.pairs.shape[0])
         # (the records made with tuple.__new__: what the namedtuples' own constructors do, at less cost)
         problem = _new(records.Problem, (target, planes, self._no_q0 if seeded else q0, clear_record, margin,
-                                         *(_NO_TASK if task is None else task)))
+                                         self._no_task if task is None else records.task(*task)))
         if record:
             rows = max_iter + 1
             out = _new(records.Out, (np.empty(self.nq), np.zeros(m), np.zeros(N_INFO), np.zeros((rows, self.nq)),
@@ -188,6 +190,8 @@ class KernelArm:
                                         "with robot.q_from_angles(angles) where the robot has continuous joints")
             raise transform_error(-result[0], target, "target")
         in_collision = rejected is not None and np.array_equal(out.q, rejected)
+        if task is not None:
+            result = result + (out.info[_OBJECTIVE_START], out.info[_OBJECTIVE_END])
         if in_collision:  # (the best start, converged, is in collision: no start was clear)
             result = result[:1] + (False,) + result[2:]
         if not record:
@@ -203,7 +207,7 @@ class KernelArm:
         call = self.call(solve_entry)
         q0 = np.zeros(self.nq)
         problem = _new(records.Problem, (np.ascontiguousarray(target, np.float64), _NO_PLANES, q0, self._no_clear, 0.0,
-                                         *_NO_TASK))
+                                         self._no_task))
         # (restarts 1, starts 0 to 1: one start, abandonable as the first of several is)
         opts = _new(records.Options, (1, 0, False, True, tol, max_iter, 1 if abandonable else 0, 0, False, 0, 1))
         out = _new(records.Out, (np.empty(self.nq), self._no_lam, np.zeros(N_INFO), self._no_path, self._no_lam,
@@ -364,7 +368,7 @@ def compile_kernels(robot=None, report=None) -> dict[str, float]:
     timed(_WHAT[solve_entry], lambda: arm.call(solve_entry))
     from .kernel.batch import Rows, Solved  # (the batch records: one row, for its types)
     rows = Rows(np.eye(4)[None].copy(), np.zeros((0, 3)), np.zeros((0, arm.nq)), np.zeros(1, np.int64), 0,
-                np.zeros(1, np.bool_), records.UNIT_WEIGHTS, records.NO_TOLERANCE, 0)
+                np.zeros(1, np.bool_), records.no_task())
     solved = Solved(np.zeros((1, arm.nq)), np.zeros((1, N_INFO)))
     opts = records.options(1, 0, True, True, 1e-6, 1, 0, 0, False)
     timed(_WHAT[solve_rows], lambda: solve_rows(arm.arm, arm.table(), rows, opts, solved))

@@ -69,8 +69,8 @@ from .kernel.rules import (ARMIJO_C, CTOL, FLAT_G2, GN_RCOND, KKT_CAP, KKT_REG, 
 from .residuals import RESIDUALS, Residual, make_residual, target_matrix
 from .robot import Robot, as_rng
 from .scene import Scene
-from .kernel.records import NO_TOLERANCE, NO_VECTOR, UNIT_WEIGHTS
-from .branches import MAX_ITER, PATIENCE, kernel_single_start, nearest_copy, search, turned_joints
+from . import branches
+from .branches import kernel_single_start, nearest_copy, search, turned_joints
 from .tasks import Pointing, Posture, WeightedResidual, check_shaping, objective_value as refine_value, posture_of, refine
 
 __all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS", "locked_arm", "stream_seed"]
@@ -380,8 +380,8 @@ def _task(robot: Robot, residual: str, weights, tolerance, axes, posture, object
                                 "would change: give constraints or an objective, not both")
     if shaping is None and goal is None:
         return None
-    w, t, code = shaping if shaping is not None else (UNIT_WEIGHTS, NO_TOLERANCE, rules.UNSHAPED)
-    reference, preference = goal if goal is not None else (NO_VECTOR, NO_VECTOR)
+    w, t, code = shaping if shaping is not None else (np.ones(6), np.zeros(6), rules.UNSHAPED)
+    reference, preference = goal if goal is not None else (np.zeros(0), np.zeros(0))
     return w, t, code, reference, preference
 
 
@@ -429,17 +429,17 @@ def _solve_nearest(robot: Robot, target, q0, start_time: float, *, prefer, metho
     single = kernel_single_start(robot, T, tol, frame) or single_by_solve(robot, T, tol, frame)
     search_time = NEAREST_TIMEOUT if timeout is None else timeout
     own = single(np.clip(q0, robot.lower, robot.upper))  # (q0's own run first: its branch, if it converges)
-    branches, starts = search(robot, T, single, q0, timeout=search_time, separation=1e-3, patience=PATIENCE,
+    found, starts = search(robot, T, single, q0, timeout=search_time, separation=1e-3, patience=branches.PATIENCE,
                               frame=frame, rng=rng)
     if own is not None:
-        branches.append(nearest_copy(robot, own, q0, turned_joints(robot)))
+        found.append(nearest_copy(robot, own, q0, turned_joints(robot)))
     if scene is not None or self_collision:
-        branches = [q for q in branches if not robot.in_collision(q, scene, self_collision=self_collision, margin=margin)]
+        found = [q for q in found if not robot.in_collision(q, scene, self_collision=self_collision, margin=margin)]
     clear = dict(scene=scene, self_collision=self_collision, margin=margin, frame=frame, tol=tol, backend=backend)
-    if not branches:  # (none found, or none clear: the plain solve from q0 says why)
+    if not found:  # (none found, or none clear: the plain solve from q0 says why)
         res = solve(robot, T, q0, restarts=restarts, timeout=timeout, rng=rng, **clear)
     else:
-        nearest = min(branches, key=lambda q: float(np.abs(pin.difference(robot.model, q0, q)).max()))
+        nearest = min(found, key=lambda q: float(np.abs(pin.difference(robot.model, q0, q)).max()))
         res = solve(robot, T, nearest, restarts=0, **clear)
         res.starts += starts + 1
     res.setup_time += setup
@@ -450,7 +450,7 @@ def _solve_nearest(robot: Robot, target, q0, start_time: float, *, prefer, metho
 def single_by_solve(robot: Robot, T: np.ndarray, tol: float, frame):
     """start -> the converged q of one `solve` run from it (None if it fails): where the kernel does not run."""
     def by_solve(start):
-        res = solve(robot, T, start, restarts=0, tol=tol, frame=frame, max_iter=MAX_ITER)
+        res = solve(robot, T, start, restarts=0, tol=tol, frame=frame, max_iter=branches.MAX_ITER)
         return res.q if res.success else None
     return by_solve
 
@@ -577,8 +577,8 @@ def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method
         max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout, checked, task)
     # (see kinik.kernel.rules.RESULT)
     setup = built + kernel_setup  # (building the arm, compiling, the seed table: not the solve's own time)
-    (_, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, patience,
-     objective_start, objective_end) = result
+    _, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, patience = \
+        result[:12]
     message = rules.MESSAGES[code]
     if not (converged and starts == 1):  # (the usual case needs no rewording)
         message = _message(message, patience, violation, timed_out, starts, converged)
@@ -587,7 +587,7 @@ def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method
         time.perf_counter() - start_time - setup, method, residual, message, starts, multipliers, violation, "compiled",
         setup)
     if task is not None:
-        _task_result(res, task, objective_start, objective_end)
+        _task_result(res, task, *result[12:])
     if in_collision:
         _collision_result(res, *clear, starts)
         res.time = time.perf_counter() - start_time - setup

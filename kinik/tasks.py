@@ -34,7 +34,7 @@ import pinocchio as pin
 from .errors import InvalidInputError, UnknownNameError
 from .kernel import rules
 from .kernel.rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_DAMPING, NULL_HALVINGS, NULL_ITER, NULL_REL
-from .residuals import Residual, as_target
+from .residuals import Residual
 from .robot import Robot
 
 __all__ = ["AXES", "OBJECTIVES", "Posture", "Pointing", "pointing", "WeightedResidual", "check_shaping",

@@ -59,9 +59,7 @@ def solve_rows(arm, table, batch, options, solved):
         row = Options(o.residual, o.method, o.seeded, o.pose_target, o.tol, o.max_iter, o.restarts,
                       row_seed(o.seed, batch.first_index + r), False, o.first_start, o.last_start)
         out = Out(solved.q[r], no_lam, solved.info[r], no_path, no_errors, no_errors)
-        problem = Problem(target, no_planes, q0, nothing, 0.0, batch.weights, batch.tolerance, batch.axes, no_lam,
-                          no_lam)
-        status = solve(own_baton, arm, table, problem, row, out)[0]
+        status = solve(own_baton, arm, table, Problem(target, no_planes, q0, nothing, 0.0, batch.task), row, out)[0]
         batch.done[r] = status > 0  # (the targets are checked: 0 or 1)
 
 

@@ -172,7 +172,7 @@ def solve(arm, table, problem, options, out):
         patience, rel, abandon = start_rules(options.method, m > 0, s + 1 <= options.restarts and not patient)
         run_start(arm, options, ws, patience, rel, abandon)
         st = ws.stats
-        if ws.reference.size > 0:  # a secondary objective: decreased in the task's null space (kernel.nullspace)
+        if ws.task.reference.size > 0:  # a secondary objective: decreased in the task's null space (kernel.nullspace)
             _objective_phase(arm, options, ws)
         info[_STARTS] = s + 1
         info[_TOTAL] += st[_ITERATIONS]
@@ -205,13 +205,13 @@ def solve(arm, table, problem, options, out):
 @kernel_jit(nogil=True, inline="always")
 def result_of(status, info):
     """(status, converged, iterations, total, message, starts, violation, position_error, orientation_error,
-    error, path_length, patience, objective_start, objective_end): rules.RESULT, ints as ints (one boxed
-    tuple: no array for Python to read)."""
+    error, path_length, patience): rules.RESULT, ints as ints (one boxed tuple: no array for Python to read;
+    the objective's values stay in out.info, read by Python only where there is one)."""
     return (status, info[_CONVERGED] > 0.5, int(info[_ITERATIONS]), int(info[_TOTAL]), int(info[_MESSAGE]),
             int(info[_STARTS]), info[_VIOLATION], info[_POSITION], info[_ORIENTATION], info[_ERROR],
-            int(info[_PATH]), int(info[_PATIENCE]), info[_OBJECTIVE_START], info[_OBJECTIVE_END])
+            int(info[_PATH]), int(info[_PATIENCE]))
 
 
 @kernel_jit(nogil=True, inline="always")
 def _refused(code):
-    return (-code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0, 0.0)
+    return (-code, False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0)

@@ -35,7 +35,7 @@ def objective(arm, ws, q):
     s = 0.0
     for t in range(arm.vq.size):
         i, j = arm.vq[t], arm.vv[t]
-        g = ws.preference[j] * (q[i] - ws.reference[i])
+        g = ws.task.preference[j] * (q[i] - ws.task.reference[i])
         s += g * g
     return 0.5 * s
 
@@ -47,7 +47,7 @@ def _direction(arm, ws, held, dq):
     J = ws.J.copy()
     p = np.empty(nv)
     for j in range(nv):
-        p[j] = 0.0 if held[j] else ws.preference[j]
+        p[j] = 0.0 if held[j] else ws.task.preference[j]
         if held[j]:
             for i in range(n_res):
                 J[i, j] = 0.0
@@ -73,7 +73,7 @@ def _direction(arm, ws, held, dq):
     q = ws.q
     for t in range(arm.vq.size):
         i, j = arm.vq[t], arm.vv[t]
-        b[j] = p[j] * (q[i] - ws.reference[i] + dq[j])
+        b[j] = p[j] * (q[i] - ws.task.reference[i] + dq[j])
     M = np.zeros((n_free, n_free))  # Z^T P^2 Z + damping I
     rhs = np.zeros(n_free)  # -Z^T P b
     for a in range(n_free):

@@ -6,16 +6,17 @@ output, made by Python at every call, are namedtuples (cheaper to make there).
     Arm       the chain (kinik.kernel.chain.Chain's arrays), the limits and the sampling ranges
     Table     the seed table: q (rows x nq), order, bounds (cluster row ranges), columns (its samples, float32)
     Problem   target (4x4), planes (m x 4: n_x n_y n_z offset), q0 (nq), clear (a Clear: the obstacles and
-              pairs a converged start must be clear of, empty for none), margin (m), weights and tolerance
-              (6 each) on the error's components and axes (rules.UNSHAPED, TARGET_AXES, WORLD_AXES: see
-              kernel.residual.shape), reference (nq) and preference (nv) of the null-space posture
-              objective (empty: none; kernel.nullspace); see `problem`
+              pairs a converged start must be clear of, empty for none), margin (m), task (a Task); see
+              `problem`
     Options   residual, method, seeded, pose_target, tol, max_iter, restarts, seed, record, first_start,
               last_start (see `options`)
     Out       q (nq), lam (m), info (rules.N_INFO), path (rows x nq), errors (rows): the best start so far;
               bound (pairs): the cover's bound on each pair's distance at a converged start (kernel.cover)
     Clear     sphere covers of the arm's collision objects and the obstacles as primitives, the pairs to
               check (kernel.cover)
+    Task      weights and tolerance (6 each) on the error's components and their axes (rules.UNSHAPED,
+              TARGET_AXES, WORLD_AXES: kernel.residual.shape), reference (nq) and preference (nv) of the
+              null-space posture objective (empty: none; kernel.nullspace); see `task`
     Work      one call's scratch, made by `work` inside the kernel
 
 Every array is float64 (int64 for indices, float32 for the table's columns, bool for masks) and
@@ -35,16 +36,16 @@ from .jit import kernel_jit
 from .residual import size as residual_size
 from .rules import N_CARRY, N_INFO, UNSHAPED
 
-__all__ = ["Arm", "Table", "Problem", "Options", "Out", "Work", "Clear", "arm", "table", "no_table", "clear",
-           "no_clear", "problem", "options", "out", "work", "copy", "copy_matrix", "fill"]
+__all__ = ["Arm", "Table", "Problem", "Options", "Out", "Work", "Clear", "Task", "arm", "table", "no_table", "clear",
+           "no_clear", "task", "no_task", "problem", "options", "out", "work", "copy", "copy_matrix", "fill"]
 
-Problem = namedtuple("Problem", "target planes q0 clear margin weights tolerance axes reference preference")
+Problem = namedtuple("Problem", "target planes q0 clear margin task")
 Options = namedtuple("Options", "residual method seeded pose_target tol max_iter restarts seed record first_start "
                                 "last_start")
 Out = namedtuple("Out", "q lam info path errors bound")
 _WORK_FIELDS = ("target planes cs zo T T_new Jf r r_new J J_new q q_new q_best q_soc q_start g dq scratch soc M L S "
                 "active c c_new lam lam_new A corr kkt carry twist stats path errors query32 scores32 ranks taken poses "
-                "centres weights tolerance axes reference preference")
+                "centres task")
 
 
 class _RecordType(types.StructRef):
@@ -97,6 +98,11 @@ class ClearType(_RecordType):
 
 
 @structref.register
+class TaskType(_RecordType):
+    """The numba type of a Task."""
+
+
+@structref.register
 class WorkType(_RecordType):
     """The numba type of a Work."""
 
@@ -105,6 +111,8 @@ Arm = _record("Arm", ArmType, "kind axis placement iq iv path tool lower upper v
               "A robot's chain to one frame for the kernel (see `arm`).")
 Table = _record("Table", TableType, "q order bounds columns", "A seed table's arrays for the kernel (see `table`).")
 Work = _record("Work", WorkType, _WORK_FIELDS, "One call's scratch (see `work`).")
+Task = _record("Task", TaskType, "weights tolerance axes reference preference",
+              "How a solve weighs its error and what it decreases in the null space (see `task`).")
 Clear = _record("Clear", ClearType, "center radius link start around kind inverse size pairs",
                 "What a converged start must be clear of (see `clear` and kinik.kernel.cover).")
 
@@ -132,6 +140,8 @@ ARM_TYPE = ArmType([("kind", _I1), ("axis", _F2), ("placement", _F3), ("iq", _I1
                     ("tool", _F2), ("lower", _F1), ("upper", _F1), ("vq", _I1), ("vv", _I1),
                     ("sample_lower", _F1), ("sample_span", _F1), ("nv", types.int64)])
 TABLE_TYPE = TableType([("q", _F2), ("order", _I1), ("bounds", _I2), ("columns", _S1)])
+TASK_TYPE = TaskType([("weights", _F1), ("tolerance", _F1), ("axes", types.int64), ("reference", _F1),
+                      ("preference", _F1)])
 CLEAR_TYPE = ClearType([("center", _F2), ("radius", _F1), ("link", _I1), ("start", _I1), ("around", _I1),
                         ("kind", _I1), ("inverse", _F3), ("size", _F2), ("pairs", _I2)])
 
@@ -151,6 +161,34 @@ def _new_table(q, order, bounds, columns):
     t = structref.new(TABLE_TYPE)
     t.q, t.order, t.bounds, t.columns = q, order, bounds, columns
     return t
+
+
+@kernel_jit()
+def _new_task(weights, tolerance, axes, reference, preference):
+    t = structref.new(TASK_TYPE)
+    t.weights, t.tolerance, t.axes, t.reference, t.preference = weights, tolerance, axes, reference, preference
+    return t
+
+
+def task(weights: np.ndarray | None = None, tolerance: np.ndarray | None = None, axes: int = UNSHAPED,
+         reference: np.ndarray | None = None, preference: np.ndarray | None = None) -> Task:
+    """A Task: the error's weights and tolerance (6 each; None: 1 and 0) in `axes`, and the null-space posture
+    objective's reference (nq) and per-joint preference (nv) (None: none)."""
+    def f64(a, default):
+        return default if a is None else np.ascontiguousarray(a, dtype=np.float64)
+
+    return _new_task(f64(weights, np.ones(6)), f64(tolerance, np.zeros(6)), int(axes), f64(reference, np.zeros(0)),
+                     f64(preference, np.zeros(0)))
+
+
+_NO_TASK: list = []
+
+
+def no_task() -> Task:
+    """The Task of a plain solve (weights 1, tolerance 0, no objective; made once, never written)."""
+    if not _NO_TASK:
+        _NO_TASK.append(task())
+    return _NO_TASK[0]
 
 
 @kernel_jit()
@@ -198,20 +236,11 @@ class _EmptyObstacles:
 
 
 def problem(target: np.ndarray, planes: np.ndarray, q0: np.ndarray, clear: Clear | None = None,
-            margin: float = 0.0, weights: np.ndarray | None = None, tolerance: np.ndarray | None = None,
-            axes: int = UNSHAPED, reference: np.ndarray | None = None,
-            preference: np.ndarray | None = None) -> Problem:
+            margin: float = 0.0, task: Task | None = None) -> Problem:
     """A Problem: the 4x4 target, the planes (m x 4), q0 (nq), what a converged start must be clear of
-    by `margin` (m) (None: nothing), the error's weights and tolerance (6 each; None: 1 and 0) in `axes`,
-    and the null-space posture objective's reference (nq) and per-joint preference (nv) (None: none)."""
+    by `margin` (m) (None: nothing) and its Task (None: the plain one)."""
     return Problem(target, planes, q0, no_clear() if clear is None else clear, float(margin),
-                   UNIT_WEIGHTS if weights is None else weights, NO_TOLERANCE if tolerance is None else tolerance,
-                   int(axes), NO_VECTOR if reference is None else reference,
-                   NO_VECTOR if preference is None else preference)
-
-
-#: the Problem fields of a solve without weights, tolerance or objective (never written)
-UNIT_WEIGHTS, NO_TOLERANCE, NO_VECTOR = np.ones(6), np.zeros(6), np.zeros(0)
+                   no_task() if task is None else task)
 
 
 def no_table(nq: int) -> Table:
@@ -266,8 +295,7 @@ def work(arm, table, problem, options, out):
                 Vs[1], Vs[2], Vs[3], Ms[0], Ms[1], Ms[2], np.zeros(nv, dtype=np.bool_), Cs[0], Cs[1], Cs[2], Cs[3],
                 A, corr.reshape((nv, m)), small[16:a], small[a:b], small[b:c], small[c:], path, errors,
                 scores[:16], scores[16:], np.full(clusters, -1, dtype=np.int64), np.zeros(clusters, dtype=np.bool_),
-                poses, centres, problem.weights, problem.tolerance, problem.axes, problem.reference,
-                problem.preference)
+                poses, centres, problem.task)
 
 
 # (a[:] = b in numba compiles numpy's broadcasting and its shape errors; the arrays here always match)

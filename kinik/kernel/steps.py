@@ -48,8 +48,9 @@ def evaluate_value(arm, options, ws, q, T, r):
     """T = the frame's pose at q and r = F(q) alone (a line search's trial)."""
     forward(arm, q, ws.cs, ws.zo, T)
     value(options.residual, T, ws.target, r)
-    if ws.axes != UNSHAPED:
-        shape(options.residual, ws.axes, ws.target, ws.weights, ws.tolerance, r, ws.J, False)
+    task = ws.task
+    if task.axes != UNSHAPED:
+        shape(options.residual, task.axes, ws.target, task.weights, task.tolerance, r, ws.J, False)
 
 
 @kernel_jit(nogil=True, error_model="numpy")
@@ -58,10 +59,11 @@ def residual_jacobian(arm, options, ws, T, r, J):
     jacobian(arm, T, ws.zo, local_axes(options.residual), ws.Jf)
     # plain LM steps with J_lm (pose: J_local, no Jlog6); a weighted error keeps Jlog6, whose free components
     # stay large at the answer (J_local is Jlog6's O(|F|) approximation only where all of F is small)
-    exact = options.method != LM or ws.c.size > 0 or ws.axes != UNSHAPED
+    task = ws.task
+    exact = options.method != LM or ws.c.size > 0 or task.axes != UNSHAPED
     residual(options.residual, T, ws.target, ws.Jf, exact, r, J)
-    if ws.axes != UNSHAPED:  # (the weighted, tolerated residual: kernel.residual.shape)
-        shape(options.residual, ws.axes, ws.target, ws.weights, ws.tolerance, r, J, True)
+    if task.axes != UNSHAPED:  # (the weighted, tolerated residual: kernel.residual.shape)
+        shape(options.residual, task.axes, ws.target, task.weights, task.tolerance, r, J, True)
 
 
 @kernel_jit(nogil=True)
@@ -206,9 +208,10 @@ def _second_order(arm, options, ws, S):
     A weighted residual's S is the plain residual's terms weighed by residual.pull_back of F_w."""
     nv = arm.nv
     F = ws.r
-    if ws.axes != UNSHAPED:
+    task = ws.task
+    if task.axes != UNSHAPED:
         F = np.empty(ws.r.size)
-        pull_back(options.residual, ws.axes, ws.target, ws.weights, ws.r, F)
+        pull_back(options.residual, task.axes, ws.target, task.weights, ws.r, F)
     forward(arm, ws.q, ws.cs, ws.zo, ws.T)
     J_lwa = np.empty((6, nv))
     jacobian(arm, ws.T, ws.zo, False, J_lwa)
