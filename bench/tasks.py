@@ -134,29 +134,34 @@ def five_dof_markdown(r: dict) -> list[str]:
 
 
 # --------------------------------------------------------------------------- 2. a posture in the null space
+#: section 2's targets near the posture: FK of the posture moved by up to this much per joint (rad)
+NEAR = 0.5
+
 #: section 2's reference: the nearest to the posture of this many answers (the posture's start, random q0s)
 CEILING_STARTS = 8
 
 
 def posture(n: int = 200, seed: int = 0, log=None, robot_name: str = "panda") -> dict:
     """The Panda near its posture (robot.neutral()): per target, kinik.solve plain and with posture=, in a
-    random order; three kinds of target (FK of random configurations): the pose, the pose with the tool's z
-    free (weights), the position. Success (the task within 1e-6, judged here), median time and the mean
-    joint distance |q - posture| (rad)."""
+    random order; four kinds of target: the pose, the pose with the tool's z free (weights), the position
+    (FK of random configurations within the limits), and the pose near the posture (FK of the posture moved
+    by up to NEAR rad per joint: an arm at work around its home). Success (the task within 1e-6, judged
+    here), median time and the mean joint distance |q - posture| (rad)."""
     import kinik
 
     robot = kinik.load(robot_name)
     ref = robot.neutral()
     rng, order = np.random.default_rng(seed), np.random.default_rng(seed + 1)
-    kinds = {"pose": {}, "pose, tool z free": {"weights": MASK}, "position": {}}
+    kinds = {"pose": {}, "pose, tool z free": {"weights": MASK}, "position": {}, "pose near the posture": {}}
     targets = [robot.fk(robot.random_configuration(rng)) for _ in range(n)]
+    near = [robot.fk(np.clip(ref + rng.uniform(-NEAR, NEAR, robot.nq), robot.lower, robot.upper)) for _ in range(n)]
     kinik.solve(robot, targets[0].homogeneous, posture=ref, backend="compiled")  # (first-use caches)
     out = {"n": n, "seed": seed, "robot": robot_name, "posture": ref.tolist(), "kinds": {}}
     rng_ceiling = np.random.default_rng(seed + 2)
     for kind, options in kinds.items():
         rows = {"plain": [], "posture=": []}
         ceiling = []
-        for T in targets:
+        for T in near if kind == "pose near the posture" else targets:
             goal = T.translation.copy() if kind == "position" else T.homogeneous
             for k in order.permutation(2):
                 extra = {"posture": ref} if k == 1 else {}
@@ -166,9 +171,9 @@ def posture(n: int = 200, seed: int = 0, log=None, robot_name: str = "panda") ->
                 M = robot.fk(res.q)
                 if kind == "position":
                     ok = np.linalg.norm(M.translation - goal) < 1e-6
-                elif kind == "pose":
+                elif "weights" not in options:  # a full pose
                     ok = np.linalg.norm((M.inverse() * T).homogeneous - np.eye(4)) < 1e-5
-                else:
+                else:  # the tool's z free
                     ok = (np.linalg.norm(M.translation - T.translation) < 1e-6
                           and np.linalg.norm(M.rotation[:, 2] - T.rotation[:, 2]) < 1e-5)
                 rows["posture=" if k == 1 else "plain"].append((bool(ok and res.success), wall,
@@ -193,7 +198,8 @@ def posture(n: int = 200, seed: int = 0, log=None, robot_name: str = "panda") ->
 
 
 def posture_markdown(r: dict) -> list[str]:
-    lines = [f"The {r['robot']}, {r['n']} targets (FK of random configurations), seed {r['seed']}; posture = "
+    lines = [f"The {r['robot']}, {r['n']} targets of each kind (FK of random configurations within the limits; near "
+             f"the posture: of the posture moved by up to {NEAR} rad per joint), seed {r['seed']}; posture = "
              f"robot.neutral() = {np.round(r['posture'], 3).tolist()}. `kinik.solve(robot, target)` against "
              "`kinik.solve(robot, target, posture=q_ref)`, in a random order per target; success: the task within "
              "1e-6 (pose: |T^-1 T*  - I| < 1e-5), judged by the benchmark.", "",
