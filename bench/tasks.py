@@ -179,10 +179,10 @@ def posture(n: int = 200, seed: int = 0, log=None, robot_name: str = "panda") ->
                 rows["posture=" if k == 1 else "plain"].append((bool(ok and res.success), wall,
                                                                  float(np.linalg.norm(res.q - ref))))
             # the reference: the nearest of CEILING_STARTS answers with posture= (its start, then random q0s)
-            near = [kinik.solve(robot, goal, **options, posture=ref, q0=q0, restarts=0)
-                    for q0 in [None] + [robot.random_configuration(rng_ceiling) for _ in range(CEILING_STARTS - 1)]]
-            ceiling.append(min(float(np.linalg.norm(r.q - ref)) for r in near if r.success) if any(r.success for r in near)
-                           else np.nan)
+            answers = [kinik.solve(robot, goal, **options, posture=ref, q0=q0, restarts=0)
+                       for q0 in [None] + [robot.random_configuration(rng_ceiling) for _ in range(CEILING_STARTS - 1)]]
+            ceiling.append(min(float(np.linalg.norm(r.q - ref)) for r in answers if r.success)
+                           if any(r.success for r in answers) else np.nan)
         table = {key: {"success %": 100.0 * float(np.mean([o for o, _, _ in r])),
                        "median us": float(np.median([w for _, w, _ in r])) * 1e6,
                        "mean distance to the posture rad": float(np.mean([d for _, _, d in r]))} for key, r in rows.items()}

@@ -17,10 +17,11 @@ bounds). Success is |F_w| < tol. Zeroing w_x, w_y of a pose leaves exactly the r
 target's z free: log3(R*^T R) = theta e_z if and only if R e_z = R* e_z.
 
 **Posture.** With the task solved, phi(q) = 1/2 sum_k (p_k (q_k - q_ref,k))^2 (revolute and prismatic
-joints) is decreased in the task's null space: the second level of a lexicographic least squares
-then Gauss-Newton steps on the task alone bring it back within tol (steps of at most 1 rad; `refine`, the kernel's
-kernel.nullspace in numpy): every iterate kept solves the task.
-`objective="limits"` is the posture at the middle of the limits, each joint weighed by 1 / its half range.
+joints) is decreased in the task's null space, each step the second level of a lexicographic least
+squares (at most 1 rad), then brought back within tol by Gauss-Newton steps on the task alone: every
+iterate kept solves the task (`refine`: the kernel's kernel.nullspace, in numpy). With q0=None the first
+start is the posture. `objective="limits"` is the posture at the middle of the limits, each joint weighed
+by 1 / its half range.
 """
 
 from __future__ import annotations
