@@ -214,9 +214,10 @@ class SeedTable:
         out[self._order] = self._X[:, _ROTATION] / self.w
         return out.reshape(-1, 3, 3)
 
-    def nearest(self, target: pin.SE3 | np.ndarray) -> np.ndarray:
-        """The stored q whose pose is nearest the target (SE3), or whose position is nearest (3-vector)."""
-        v = self._query(target)
+    def nearest(self, target: pin.SE3 | np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+        """The stored q whose pose is nearest the target (SE3), or whose position is nearest (3-vector); mask
+        (16 entries of 0 or 1) drops entries of the query (kinik.tasks.seed_mask: the axes a task frees)."""
+        v = self._query(target, mask)
         k = self._centres.dot(v).argmax()  # (ndarray.dot and .argmax: cheaper calls than @ and np.argmax)
         return self.q[self._order[self._clusters[k][0] + self._blocks[k].dot(v).argmax()]].copy()
 
@@ -225,15 +226,20 @@ class SeedTable:
         """How many clusters the samples are grouped in (what `candidates` can give at most)."""
         return len(self._clusters)
 
-    def candidates(self, target: pin.SE3 | np.ndarray, k: int = 5) -> Iterator[np.ndarray]:
+    def candidates(self, target: pin.SE3 | np.ndarray, k: int = 5, mask: np.ndarray | None = None) -> Iterator[np.ndarray]:
         """The best sample of each of the k best-scoring clusters, best first (the first is `nearest`),
         made one at a time: starts in other regions of the workspace, for restarts when the nearest fails."""
-        v = self._query(target)
+        v = self._query(target, mask)
         for c in np.argsort(-self._centres.dot(v), kind="stable")[:k]:  # (ties: the lower index, as the kernel)
             yield self.q[self._order[self._clusters[c][0] + self._blocks[c].dot(v).argmax()]].copy()
 
     @staticmethod
-    def _query(target) -> np.ndarray:
+    def _query(target, mask: np.ndarray | None = None) -> np.ndarray:
+        v = SeedTable._vector(target)
+        return v if mask is None else v * mask.astype(np.float32)
+
+    @staticmethod
+    def _vector(target) -> np.ndarray:
         """vec(T*): the target's homogeneous matrix, flattened, with v[12] = 1 (the manipulability term); for
         a position p*, the translation entries and v[15] = 1 alone (no orientation nor manipulability term)."""
         if type(target) is pin.SE3:

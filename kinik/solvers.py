@@ -50,6 +50,7 @@ False and a message that says so ("infeasible: ...").
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -63,6 +64,7 @@ from .checks import DEFAULT_MAX_ITER, MAX_COUNT, check_margin, solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
 from .compiled import KernelArm, kernel_arm_for
+from .kernel import records
 from .kernel import rules  # the numbers both implementations follow (damping, patience, ...)
 from .kernel.rules import (ARMIJO_C, CTOL, FLAT_G2, GN_RCOND, KKT_CAP, KKT_REG, LM_MIN, LM_W, MAX_HALVINGS, MAX_STEP,
                            MU_MARGIN, MU_MIN, PAPER_EPS, PD_FLOOR, RHO_DOWN, RHO_MAX, RHO_MIN, RHO_UP, STALL)
@@ -71,7 +73,7 @@ from .robot import Robot, as_rng
 from .scene import Scene
 from . import branches
 from .branches import kernel_single_start, nearest_copy, search, turned_joints
-from .tasks import Pointing, Posture, WeightedResidual, check_shaping, objective_value as refine_value, posture_of, refine
+from .tasks import Pointing, Posture, WeightedResidual, check_shaping, seed_mask, objective_value as refine_value, posture_of, refine
 
 __all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS", "locked_arm", "stream_seed"]
 
@@ -371,8 +373,15 @@ def solve(
 
 
 def _task(robot: Robot, residual: str, weights, tolerance, axes, posture, objective, constraints) -> tuple | None:
-    """The Problem's (weights, tolerance, axes code, reference, preference) of a solve's task options
-    (kinik.tasks), checked; None for the plain task."""
+    """A kernel.records.Task's fields (weights, tolerance, axes code, reference, preference, seed mask) of a
+    solve's task options (kinik.tasks), checked, then the Task itself; None for the plain task. Weights
+    without an objective come from a small cache: a program passes the same ones call after call."""
+    if posture is None and objective is None:
+        try:
+            key = (residual, _numbers(weights), _numbers(tolerance), axes)
+            return _shaped_task(*key)
+        except (TypeError, ValueError):  # (not numbers, or not hashable: checked, and refused, below)
+            pass
     shaping = check_shaping(residual, weights, tolerance, axes)
     goal = posture_of(robot, posture, objective)
     if goal is not None and constraints:
@@ -382,7 +391,32 @@ def _task(robot: Robot, residual: str, weights, tolerance, axes, posture, object
         return None
     w, t, code = shaping if shaping is not None else (np.ones(6), np.zeros(6), rules.UNSHAPED)
     reference, preference = goal if goal is not None else (np.zeros(0), np.zeros(0))
-    return w, t, code, reference, preference
+    mask = seed_mask(w, code)
+    return w, t, code, reference, preference, mask, records.task(w, t, code, reference, preference, mask)
+
+
+def _numbers(values) -> tuple | None:
+    """values as a tuple of floats (a cache key), None as None; TypeError or ValueError for anything else."""
+    if values is None:
+        return None
+    if type(values) in (tuple, list):
+        return tuple(map(float, values))
+    if type(values) is np.ndarray:
+        return tuple(values.astype(float).ravel().tolist())
+    raise TypeError(values)  # (anything else: checked, and made an array or refused, by check_shaping)
+
+
+@functools.lru_cache(maxsize=64)
+def _shaped_task(residual: str, weights: tuple | None, tolerance: tuple | None, axes: str) -> tuple | None:
+    """_task's answer for weights and tolerance alone (no objective): made once per distinct options."""
+    shaping = check_shaping(residual, weights, tolerance, axes)
+    if shaping is None:
+        return None
+    w, t, code = shaping
+    empty, mask = np.zeros(0), seed_mask(w, code)
+    for a in (w, t, mask):
+        a.flags.writeable = False  # (shared by every solve with these options)
+    return w, t, code, empty, empty, mask, records.task(w, t, code, seed_mask=mask)
 
 
 def _reduced_task(robot: Robot, arm: Robot, task: tuple, weights, tolerance, axes) -> dict:
@@ -649,17 +683,18 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
     target = pin.SE3(T) if kind == "pose" else T
     seeded = q0 is None  # no guess: start from the seed table's best sample
     seeds, fixed = None, None
+    mask = None if task is None or task[2] == rules.UNSHAPED else task[5]  # (free axes: the query's mask)
     setup_start = time.perf_counter()  # (a first seeded solve reads or builds the seed table: setup_time)
     if arm is not None:  # "overwrite" or "zero-column": the full model, the locked entries held
         if seeded:
             seeds = arm.seed_table(robot.frame_name(frame))
-            q0 = arm.expand(seeds.nearest(target))
+            q0 = arm.expand(seeds.nearest(target, mask))
         else:
             q0 = _with_locked(robot, q0, arm.locked)
         fixed = (_fixed_v(robot, arm.locked), q0.copy(), _fixed_q(robot, arm.locked), locking)
     elif seeded:
         seeds = robot.seed_table(frame)
-        q0 = seeds.nearest(target)
+        q0 = seeds.nearest(target, mask)
     if seeded:
         found = time.perf_counter() - setup_start
         setup += found if found >= seeds.made_in else 0.0  # (this call made the table if it took as long)
@@ -700,7 +735,7 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
         if best.converged or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
             break
         if seeds is not None and candidates is None:  # the first restart: the table's next candidates
-            candidates = seeds.candidates(target, 1 + SEED_RESTARTS + PATIENT_SEEDS)
+            candidates = seeds.candidates(target, 1 + SEED_RESTARTS + PATIENT_SEEDS, mask)
             next(candidates)  # the nearest: start 1
         q_start = next(candidates, None) if candidates is not None else None
         if q_start is not None:

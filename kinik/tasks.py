@@ -39,7 +39,7 @@ from .residuals import Residual
 from .robot import Robot
 
 __all__ = ["AXES", "OBJECTIVES", "Posture", "Pointing", "pointing", "WeightedResidual", "check_shaping",
-           "posture_of", "refine", "objective_value"]
+           "posture_of", "seed_mask", "refine", "objective_value"]
 
 #: the axes weights and tolerance are given in
 AXES = tuple(rules.AXES_CODES)
@@ -137,6 +137,23 @@ def _components(values, n: int, name: str, residual: str) -> np.ndarray:
     out = np.zeros(6) if name == "tolerance" else np.ones(6)
     out[:n] = v
     return out
+
+
+def seed_mask(weights: np.ndarray, axes: int) -> np.ndarray:
+    """The seed table query's mask (16 entries, kinik.seeds: the target's flattened 4x4) for free axes: one
+    free rotation (a zero among wx, wy, wz) keeps the one direction it leaves fixed, the target's column k
+    (the target's axes) or its row k (the world's); two or three free keep no rotation entry; in the world's
+    axes a free position axis drops its entry."""
+    mask = np.ones(16)
+    free = np.flatnonzero(weights[3:6] == 0)
+    for i in range(3):
+        for j in range(3):
+            kept = len(free) == 1 and (j == free[0] if axes == rules.TARGET_AXES else i == free[0])
+            if len(free) and not kept:
+                mask[4 * i + j] = 0.0
+        if axes == rules.WORLD_AXES and weights[i] == 0:
+            mask[4 * i + 3] = 0.0
+    return mask
 
 
 def posture_of(robot: Robot, posture, objective) -> tuple[np.ndarray, np.ndarray] | None:

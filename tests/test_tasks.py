@@ -158,6 +158,31 @@ def test_the_kernel_and_the_pinocchio_path_take_the_same_weighted_iterates(panda
     assert a.error == pytest.approx(b.error, abs=1e-9)
 
 
+@pytest.mark.parametrize("axes", ["target", "world"])
+def test_a_seeded_weighted_solve_starts_from_the_same_sample_on_both_paths(panda, axes):
+    """The seed table is asked about what the free axes leave fixed (kinik.tasks.seed_mask), by both."""
+    rng = np.random.default_rng(17)
+    for _ in range(3):
+        T = _turned(panda.fk(panda.random_configuration(rng)).homogeneous, _rot("z", 2.0), world=axes == "world")
+        a, b = (kinik.solve(panda, T, weights=(1, 1, 1, 1, 1, 0), axes=axes, restarts=3, record_path=True,
+                            backend=backend) for backend in BACKENDS)
+        assert a.success and b.success
+        np.testing.assert_allclose(a.path, b.path, atol=1e-8)
+
+
+def test_the_seed_mask_keeps_what_a_free_rotation_leaves_fixed():
+    from kinik.kernel import rules
+    from kinik.tasks import seed_mask
+
+    R = np.arange(16).reshape(4, 4)  # the query's entries: R[i, j] at 4 i + j
+    tool = seed_mask(np.array([1, 1, 1, 1, 1, 0.0]), rules.TARGET_AXES).reshape(4, 4)
+    assert (tool[:3, :3] == [[0, 0, 1]] * 3).all() and (tool[:, 3] == 1).all() and (tool[3] == 1).all()
+    world = seed_mask(np.array([1, 0, 1, 1, 1, 0.0]), rules.WORLD_AXES).reshape(4, 4)
+    assert (world[:3, :3] == [[0, 0, 0], [0, 0, 0], [1, 1, 1]]).all() and world[1, 3] == 0 and world[0, 3] == 1
+    none = seed_mask(np.array([1, 1, 1, 0, 1, 0.0]), rules.TARGET_AXES).reshape(4, 4)
+    assert not none[:3, :3].any() and R.size == 16
+
+
 def test_pointing_puts_the_tool_axis_along_the_direction(panda):
     rng = np.random.default_rng(9)
     for tool_axis, k in (("z", 2), ("x", 0)):

@@ -20,7 +20,7 @@ import numpy as np
 from .jit import kernel_jit
 from .kinematics import CONTINUOUS, project
 from .records import copy
-from .rules import PATIENT_SEEDS, POSITION, SEED_RESTARTS, UNIT_TOL
+from .rules import PATIENT_SEEDS, POSITION, SEED_RESTARTS, UNIT_TOL, UNSHAPED
 
 __all__ = ["splitmix", "row_seed", "random_configuration", "valid_start", "query", "best_column", "start_q"]
 
@@ -154,6 +154,10 @@ def start_q(arm, table, problem, options, ws, s):
     if options.seeded and s <= SEED_RESTARTS + PATIENT_SEEDS and s < clusters:
         if ws.ranks[0] < 0:  # the centres' scores, once a call (the table's first block)
             query(options.residual, problem.target, ws.query32)
+            if problem.task.axes != UNSHAPED:  # (free axes: the entries they leave free are no guide)
+                mask = problem.task.seed_mask
+                for i in range(16):
+                    ws.query32[i] *= mask[i]
             first = s - s  # (an int64 0, not a literal: one compiled _scores for both calls)
             _scores(table.columns, first, clusters, ws.query32, ws.scores32)
         c = _ranked(ws.scores32, ws.ranks, ws.taken, s)
