@@ -28,7 +28,7 @@ from .robot import Robot
 from .scene import Box, Capsule, Cylinder, HalfSpace, Mesh, Scene, Sphere
 from .residuals import make_residual
 from .solvers import IKResult, solve
-from .tasks import Pointing, Posture, pointing
+from .tasks import Orientation, Pointing, Posture, Preferring, pointing, preferring
 from .batch import BatchResult, solve_many
 from .solutions import Solutions, solve_all, solve_all_many
 from .constraints import Coordinate, FunctionConstraint, Plane
@@ -62,7 +62,10 @@ __all__ = [
     "Solutions",
     "pointing",
     "Pointing",
+    "preferring",
+    "Preferring",
     "Posture",
+    "Orientation",
     "Plane",
     "Coordinate",
     "FunctionConstraint",

@@ -51,7 +51,7 @@ from .robot import Robot
 from .checks import check_margin, count, is_int, refuse_bool, solve_options
 from .scene import Scene
 from .solvers import METHODS, IKResult, locked_arm, solve, stream_seed
-from .tasks import check_shaping, seed_mask
+from .tasks import check_shaping, task_spec
 
 __all__ = ["solve_many", "BatchResult", "LOST"]
 
@@ -521,7 +521,7 @@ def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out:
     solved = Solved(out["q"], np.zeros((n, rules.N_INFO)))  # (q written in place: out's rows of the chunk)
     batch = Rows(poses, points, q0s, rows, first_index, np.zeros(n, dtype=np.bool_),
                  records.no_task() if spec.axes == rules.UNSHAPED else
-                 records.task(spec.weights, spec.tolerance, spec.axes, seed_mask=seed_mask(np.array(spec.weights), spec.axes)))
+                 task_spec(np.array(spec.weights), np.array(spec.tolerance), spec.axes, None).record)
 
     def starts(first, last, rows):
         opts = records.options(spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, spec.max_iter,

@@ -129,8 +129,8 @@ class KernelArm:
         Returns (q, result, multipliers, path, errors, timed_out, setup, in_collision): result is
         rules.RESULT's tuple, setup the seconds spent compiling the kernel or building the seed table (0.0
         after a first solve), in_collision whether the q returned is a converged start found in collision.
-        task: None, or (weights, tolerance, axes, reference, preference, seed_mask, the kernel.records.Task of
-        these): result then ends with the objective's values (rules.INFO's objective_start, objective_end)."""
+        task: None, or a kinik.tasks.TaskSpec (its record, the kernel's Task): result then ends with the
+        objective's values (rules.INFO's objective_start, objective_end)."""
         seeded = q0 is None
         m = planes.shape[0]
         call = self._calls.get(solve_entry)
@@ -149,7 +149,7 @@ class KernelArm:
             bound = np.empty(clear_record.pairs.shape[0])
         # (the records made with tuple.__new__: what the namedtuples' own constructors do, at less cost)
         problem = _new(records.Problem, (target, planes, self._no_q0 if seeded else q0, clear_record, margin,
-                                         self._no_task if task is None else task[6]))
+                                         self._no_task if task is None else task.record))
         if record:
             rows = max_iter + 1
             out = _new(records.Out, (np.empty(self.nq), np.zeros(m), np.zeros(N_INFO), np.zeros((rows, self.nq)),

@@ -64,7 +64,6 @@ from .checks import DEFAULT_MAX_ITER, MAX_COUNT, check_margin, solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
 from .compiled import KernelArm, kernel_arm_for
-from .kernel import records
 from .kernel import rules  # the numbers both implementations follow (damping, patience, ...)
 from .kernel.rules import (ARMIJO_C, CTOL, FLAT_G2, GN_RCOND, KKT_CAP, KKT_REG, LM_MIN, LM_W, MAX_HALVINGS, MAX_STEP,
                            MU_MARGIN, MU_MIN, PAPER_EPS, PD_FLOOR, RHO_DOWN, RHO_MAX, RHO_MIN, RHO_UP, STALL)
@@ -73,7 +72,8 @@ from .robot import Robot, as_rng
 from .scene import Scene
 from . import branches
 from .branches import kernel_single_start, nearest_copy, search, turned_joints
-from .tasks import Pointing, Posture, WeightedResidual, check_shaping, seed_mask, objective_value as refine_value, posture_of, refine
+from .tasks import (Orientation, Pointing, Posture, Preferring, TaskSpec, WeightedResidual, check_shaping,
+                    objective_of, objective_value, refine, task_spec)
 
 __all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS", "locked_arm", "stream_seed"]
 
@@ -258,8 +258,8 @@ def solve(
         posture: a configuration (nq) to stay near: with the task solved, 1/2 |q - posture|^2 is decreased
             in the task's null space (`IKResult.objective` reports it); the task's tol still holds. With
             q0=None the first start is the posture (then random restarts).
-        objective: "limits" (stay near the middle of the joint limits) or a `kinik.Posture(q, weights)`;
-            not with `posture`.
+        objective: "limits" (stay near the middle of the joint limits), a `kinik.Posture(q, weights)` or a
+            `kinik.Orientation(R, weight)` (a position target's rotation near R); not with `posture`.
         prefer: "nearest": of every branch that reaches the pose (the search of `kinik.solve_all`, bounded
             by `timeout`, default NEAREST_TIMEOUT), the one nearest q0 (the current configuration, needed):
             what a controller following a path wants. `IKResult.starts` counts the search's single starts.
@@ -298,6 +298,11 @@ def solve(
             raise InvalidInputError("a kinik.pointing target carries its own weights (in the target's axes): "
                                     "give no weights= or axes= with it")
         target, weights = target.pose, target.weights
+    elif type(target) is Preferring:
+        if posture is not None or objective is not None:
+            raise InvalidInputError("a kinik.preferring target carries its own objective (the orientation): give "
+                                    "no posture= or objective= with it")
+        target, objective = target.position, target.objective
     # ("pose", 4x4) or ("position", 3-vector); a pose is checked here, or by the kernel where it may run (below)
     checked = backend == "pinocchio" or bool(locked) or isinstance(residual, Residual)
     if (not checked and type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)
@@ -312,8 +317,8 @@ def solve(
     task = None  # (weights, tolerance, axes code, posture reference, preference): kernel.records.Problem's
     if weights is not None or tolerance is not None or axes != "target" or posture is not None or objective is not None:
         task = _task(robot, res_name, weights, tolerance, axes, posture, objective, constraints)
-        if q0 is None and task is not None and task[3].size:
-            q0 = task[3].copy()  # (an objective: the first start is its posture, the answer near it)
+        if q0 is None and task is not None and task.reference.size:
+            q0 = task.reference.copy()  # (a posture: the first start is the posture, the answer near it)
     if q0 is not None and not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (robot.nq,)
                                and q0.flags.carray):
         # a list, another dtype or size: made an array, or refused, here; a read-only or strided array: copied
@@ -372,27 +377,23 @@ def solve(
                             **opts)
 
 
-def _task(robot: Robot, residual: str, weights, tolerance, axes, posture, objective, constraints) -> tuple | None:
-    """A kernel.records.Task's fields (weights, tolerance, axes code, reference, preference, seed mask) of a
-    solve's task options (kinik.tasks), checked, then the Task itself; None for the plain task. Weights
+def _task(robot: Robot, residual: str, weights, tolerance, axes, posture, objective, constraints) -> TaskSpec | None:
+    """The TaskSpec (kinik.tasks) of a solve's task options, checked; None for the plain task. Weights
     without an objective come from a small cache: a program passes the same ones call after call."""
     if posture is None and objective is None:
         try:
-            key = (residual, _numbers(weights), _numbers(tolerance), axes)
-            return _shaped_task(*key)
+            return _shaped_task(residual, _numbers(weights), _numbers(tolerance), axes)
         except (TypeError, ValueError):  # (not numbers, or not hashable: checked, and refused, below)
             pass
     shaping = check_shaping(residual, weights, tolerance, axes)
-    goal = posture_of(robot, posture, objective)
+    goal = objective_of(robot, posture, objective)
     if goal is not None and constraints:
         raise InvalidInputError("posture= and objective= are decreased in the task's null space, which constraints "
                                 "would change: give constraints or an objective, not both")
     if shaping is None and goal is None:
         return None
     w, t, code = shaping if shaping is not None else (np.ones(6), np.zeros(6), rules.UNSHAPED)
-    reference, preference = goal if goal is not None else (np.zeros(0), np.zeros(0))
-    mask = seed_mask(w, code)
-    return w, t, code, reference, preference, mask, records.task(w, t, code, reference, preference, mask)
+    return task_spec(w, t, code, goal)
 
 
 def _numbers(values) -> tuple | None:
@@ -407,25 +408,26 @@ def _numbers(values) -> tuple | None:
 
 
 @functools.lru_cache(maxsize=64)
-def _shaped_task(residual: str, weights: tuple | None, tolerance: tuple | None, axes: str) -> tuple | None:
+def _shaped_task(residual: str, weights: tuple | None, tolerance: tuple | None, axes: str) -> TaskSpec | None:
     """_task's answer for weights and tolerance alone (no objective): made once per distinct options."""
     shaping = check_shaping(residual, weights, tolerance, axes)
     if shaping is None:
         return None
-    w, t, code = shaping
-    empty, mask = np.zeros(0), seed_mask(w, code)
-    for a in (w, t, mask):
+    spec = task_spec(*shaping, None)
+    for a in (spec.weights, spec.tolerance, spec.seed_mask):
         a.flags.writeable = False  # (shared by every solve with these options)
-    return w, t, code, empty, empty, mask, records.task(w, t, code, seed_mask=mask)
+    return spec
 
 
-def _reduced_task(robot: Robot, arm: Robot, task: tuple, weights, tolerance, axes) -> dict:
+def _reduced_task(robot: Robot, arm: Robot, task: TaskSpec, weights, tolerance, axes) -> dict:
     """The task options of `solve` on the reduced robot of locked joints (the posture without them)."""
     options = dict(weights=weights, tolerance=tolerance, axes=axes)
-    reference, preference = task[3], task[4]
-    if reference.size:
+    if task.reference.size:
         free = np.setdiff1d(np.arange(robot.nv), _fixed_v(robot, arm.locked))
-        options["objective"] = Posture(arm.reduce(_with_locked(robot, reference, arm.locked)), preference[free])
+        options["objective"] = Posture(arm.reduce(_with_locked(robot, task.reference, arm.locked)),
+                                       task.preference[free])
+    elif task.orientation.shape[0]:
+        options["objective"] = Orientation(task.orientation, task.orientation_weight)
     return options
 
 
@@ -628,11 +630,11 @@ def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method
     return res
 
 
-def _task_result(res: IKResult, task: tuple, objective_start: float, objective_end: float) -> None:
+def _task_result(res: IKResult, task: TaskSpec, objective_start: float, objective_end: float) -> None:
     """A weighted or objective solve's result: its objective values, and a message that says what success means."""
-    if task[3].size:
+    if task.has_objective:
         res.objective = (objective_start, objective_end)
-    if task[2] != rules.UNSHAPED and res.success:
+    if task.shaped and res.success:
         res.message += " (the weighted, tolerated error)"
 
 
@@ -683,7 +685,7 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
     target = pin.SE3(T) if kind == "pose" else T
     seeded = q0 is None  # no guess: start from the seed table's best sample
     seeds, fixed = None, None
-    mask = None if task is None or task[2] == rules.UNSHAPED else task[5]  # (free axes: the query's mask)
+    mask = task.seed_mask if task is not None and task.shaped else None  # (free axes: the query's mask)
     setup_start = time.perf_counter()  # (a first seeded solve reads or builds the seed table: setup_time)
     if arm is not None:  # "overwrite" or "zero-column": the full model, the locked entries held
         if seeded:
@@ -699,8 +701,8 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
         found = time.perf_counter() - setup_start
         setup += found if found >= seeds.made_in else 0.0  # (this call made the table if it took as long)
     res = make_residual(robot, target, residual, frame)  # this call's own workspace
-    if task is not None and task[2] != rules.UNSHAPED:
-        res = WeightedResidual(res, task[0], task[1], task[2])
+    if task is not None and task.shaped:
+        res = WeightedResidual(res, task.weights, task.tolerance, task.axes)
     if method == "newton" and type(res).second_order is Residual.second_order:
         raise InvalidInputError(f"method 'newton' needs exact second derivatives, which the {res.name!r} "
                                 "residual does not provide; use method='gauss-newton' or 'levenberg-marquardt'")
@@ -718,14 +720,14 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
                    can_abandon=starts <= restarts and not patient, seen=seen)
         if not run.converged and not cons and seen[1] < run.f:
             run.q, run.f = seen[0], seen[1]
-        if task is not None and task[3].size:  # the null-space phase (kinik.tasks.refine)
+        if task is not None and task.has_objective:  # the null-space phase (kinik.tasks.refine)
             if run.converged:
-                run.q, *run.objective = refine(robot, res, run.q, tol, exact_jacobian(method, cons, res), task[3],
-                                               task[4])
+                run.q, *run.objective = refine(robot, res, run.q, tol, exact_jacobian(method, cons, res), task)
                 r = res.evaluate(run.q, jacobian=False)[0]
                 run.f = 0.5 * float(r @ r)
             else:
-                run.objective = [refine_value(robot, run.q, task[3], task[4])] * 2
+                res.evaluate(run.q, jacobian=False)  # (its FK)
+                run.objective = [objective_value(robot, run.q, task, res.data.oMf[res.frame_id])] * 2
         if run.converged and clear is not None and clear[0].in_collision(run.q, clear[1]):
             run.converged = False  # (a start that ends in collision: failed; the next starts compete with its f)
             rejected.append(run)

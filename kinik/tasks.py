@@ -27,23 +27,24 @@ by 1 / its half range.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidInputError, UnknownNameError
-from .kernel import rules
-from .kernel.rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_DAMPING, NULL_HALVINGS, NULL_ITER, NULL_REL
+from .kernel import records, rules
+from .kernel.rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER, NULL_REL
 from .residuals import Residual
 from .robot import Robot
 
-__all__ = ["AXES", "OBJECTIVES", "Posture", "Pointing", "pointing", "WeightedResidual", "check_shaping",
-           "posture_of", "seed_mask", "refine", "objective_value"]
+__all__ = ["AXES", "OBJECTIVES", "Posture", "Orientation", "Pointing", "Preferring", "pointing", "preferring",
+           "WeightedResidual", "TaskSpec", "check_shaping", "objective_of", "seed_mask", "task_spec", "refine",
+           "objective_value"]
 
 #: the axes weights and tolerance are given in
 AXES = tuple(rules.AXES_CODES)
-#: the named objectives of `solve(..., objective=...)` (or a `Posture`)
+#: the named objectives of `solve(..., objective=...)` (or a `Posture`, an `Orientation`)
 OBJECTIVES = ("limits",)
 _TOOL_AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -59,6 +60,40 @@ class Posture:
 
     reference: Sequence[float] | np.ndarray
     weights: Sequence[float] | np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Orientation:
+    """An orientation objective: phi(q) = 1/2 (weight |log3(R_o^T R(q))|)^2 (rad^2), the frame's rotation R(q)
+    against a preferred one, decreased in the task's null space (a position target's free rotation).
+
+    Fields:
+        rotation: the preferred rotation R_o (3x3, a 4x4 pose or a pinocchio.SE3: its rotation).
+        weight: > 0 (it matters beside a posture's weights).
+    """
+
+    rotation: object
+    weight: float = 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class Preferring:
+    """A position target with a preferred orientation (made by `preferring`): `solve(robot, preferring(...))`
+    reaches `position` and, in its null space, turns the frame as near `objective.rotation` as it can.
+
+    Fields:
+        position: the 3-vector target (m).
+        objective: the Orientation.
+    """
+
+    position: np.ndarray
+    objective: Orientation
+
+
+def preferring(position: Sequence[float] | np.ndarray, rotation, *, weight: float = 1.0) -> Preferring:
+    """A target: the frame at `position` (m), its rotation as near `rotation` (3x3, 4x4 or SE3) as the
+    position allows (the position first, the orientation in its null space: kinik.tasks)."""
+    return Preferring(_finite_vector(position, 3, "position", "a 3-vector (m)"), Orientation(_rotation(rotation), weight))
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,14 +191,22 @@ def seed_mask(weights: np.ndarray, axes: int) -> np.ndarray:
     return mask
 
 
-def posture_of(robot: Robot, posture, objective) -> tuple[np.ndarray, np.ndarray] | None:
-    """(reference (nq), preference (nv)) of a solve's `posture` (a q) or `objective` ("limits" or a
-    Posture), or None for neither."""
+def objective_of(robot: Robot, posture, objective) -> tuple | None:
+    """(reference (nq), preference (nv), orientation (4x4, or 0 x 4), its weight) of a solve's `posture` (a q)
+    or `objective` ("limits", a Posture or an Orientation), or None for neither."""
     if posture is not None and objective is not None:
         raise InvalidInputError("give posture=q_ref or objective=..., not both (objective=kinik.Posture(q_ref, "
                                 "weights) gives both a reference and weights)")
     if posture is None and objective is None:
         return None
+    if isinstance(objective, Orientation):
+        R = _rotation(objective.rotation)
+        weight = float(objective.weight)
+        if not (np.isfinite(weight) and weight > 0):
+            raise InvalidInputError(f"an Orientation's weight must be a number > 0, got {objective.weight!r}")
+        T = np.eye(4)
+        T[:3, :3] = R
+        return np.zeros(0), np.zeros(0), T, weight
     if objective is None or isinstance(objective, Posture):
         target = Posture(posture) if objective is None else objective
         reference = np.array(robot.check_q(target.reference, "posture"), dtype=float)
@@ -173,7 +216,7 @@ def posture_of(robot: Robot, posture, objective) -> tuple[np.ndarray, np.ndarray
             weights = _finite_vector(target.weights, robot.nv, "posture weights", f"{robot.nv} numbers >= 0 (one per v)")
             if (weights < 0).any():
                 raise InvalidInputError(f"posture weights must be >= 0, got {weights.tolist()}")
-        return reference, weights
+        return reference, weights, _NO_ORIENTATION, 1.0
     if isinstance(objective, str) and objective == "limits":
         vq, vv = robot.vector_indices
         lower, upper = robot.lower[vq], robot.upper[vq]
@@ -182,8 +225,66 @@ def posture_of(robot: Robot, posture, objective) -> tuple[np.ndarray, np.ndarray
         bounded = np.isfinite(lower) & np.isfinite(upper) & (upper > lower)
         reference[vq[bounded]] = 0.5 * (lower[bounded] + upper[bounded])
         weights[vv[bounded]] = 2.0 / (upper[bounded] - lower[bounded])  # 1 / the half range
-        return reference, weights
-    raise UnknownNameError("objective", objective, OBJECTIVES + ("a kinik.Posture",))
+        return reference, weights, _NO_ORIENTATION, 1.0
+    raise UnknownNameError("objective", objective, OBJECTIVES + ("a kinik.Posture", "a kinik.Orientation"))
+
+
+_NO_ORIENTATION = np.zeros((0, 4))
+
+
+def _rotation(rotation) -> np.ndarray:
+    """A rotation matrix from a 3x3 array, a 4x4 pose or a pinocchio.SE3, checked (made exactly orthonormal)."""
+    if isinstance(rotation, pin.SE3):
+        rotation = rotation.rotation
+    try:
+        R = np.array(rotation, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"a rotation must be a 3x3 matrix, a 4x4 pose or a pinocchio.SE3, got {rotation!r}") from None
+    if R.shape == (4, 4):
+        R = R[:3, :3]
+    if R.shape != (3, 3) or not np.isfinite(R).all() or np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+        raise InvalidInputError(f"a rotation must be a 3x3 rotation matrix (orthonormal within 1e-6, det +1), a 4x4 "
+                                f"pose or a pinocchio.SE3; got {np.asarray(rotation).tolist()}")
+    U, _, Vt = np.linalg.svd(R)
+    return U @ Vt
+
+
+class TaskSpec(NamedTuple):
+    """What a solve's task options become (kinik.solvers): a kernel.records.Task's fields and the Task itself.
+
+    Fields: weights, tolerance (6 each), axes (rules' code), reference (nq) and preference (nv) of a posture
+    (empty: none), seed_mask (16, see `seed_mask`), orientation (4x4 preferred pose, or 0 x 4: none) and
+    orientation_weight, record (the kernel's Task of all these).
+    """
+
+    weights: np.ndarray
+    tolerance: np.ndarray
+    axes: int
+    reference: np.ndarray
+    preference: np.ndarray
+    seed_mask: np.ndarray
+    orientation: np.ndarray
+    orientation_weight: float
+    record: object
+
+    @property
+    def shaped(self) -> bool:
+        """Whether the error is weighed (weights or tolerance)."""
+        return self.axes != rules.UNSHAPED
+
+    @property
+    def has_objective(self) -> bool:
+        """Whether there is a null-space objective (a posture, an orientation)."""
+        return self.reference.size > 0 or self.orientation.shape[0] > 0
+
+
+def task_spec(weights: np.ndarray, tolerance: np.ndarray, axes: int, goal: tuple | None) -> TaskSpec:
+    """The TaskSpec of checked weights, tolerance and axes code and an `objective_of` answer (None: none)."""
+    reference, preference, orientation, weight = goal if goal is not None else (np.zeros(0), np.zeros(0),
+                                                                                  _NO_ORIENTATION, 1.0)
+    mask = seed_mask(weights, axes)
+    record = records.task(weights, tolerance, axes, reference, preference, mask, orientation, weight)
+    return TaskSpec(weights, tolerance, axes, reference, preference, mask, orientation, weight, record)
 
 
 def _finite_vector(values, n: int, name: str, what: str) -> np.ndarray:
@@ -227,38 +328,38 @@ class WeightedResidual(Residual):
         return self.inner.second_order(q, self.A.T @ (self.weights * (self.r if F is None else F)))
 
 
-def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool, reference: np.ndarray,
-           preference: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """The null-space phase from a q that solves `res` within tol (see the module's docstring):
-    (the last accepted q, phi at q, phi there). exact: the Jacobian the method steps with."""
+def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool,
+           task: TaskSpec) -> tuple[np.ndarray, float, float]:
+    """The null-space phase from a q that solves `res` within tol (see the module's docstring and
+    kernel.nullspace's): (the last accepted q, phi at q, phi there). exact: the Jacobian the method steps with."""
     vq, vv = robot.vector_indices
     lower, upper = robot.lower, robot.upper
-
-    def phi(x):
-        return objective_value(robot, x, reference, preference)
-
     q = q.copy()
-    value = phi0 = phi(q)
+    res.evaluate(q, True, exact)
+    value = phi0 = objective_value(robot, q, task, res.data.oMf[res.frame_id])
     for _ in range(NULL_ITER):
         F, J = (a.copy() for a in res.evaluate(q, True, exact))
         held = np.zeros(robot.nv, dtype=bool)
-        dq = _null_direction(F, J, q, reference, preference, vq, vv, held)
+        dq = _null_direction(robot, res, F, J, q, task, held)
         out = (((q[vq] <= lower[vq]) & (dq[vv] < 0)) | ((q[vq] >= upper[vq]) & (dq[vv] > 0)))
         if out.any():  # joints on a limit the step pushes outward: held, the step solved again
             held[vv[out]] = True
-            dq = _null_direction(F, J, q, reference, preference, vq, vv, held)
+            res.evaluate(q, True, exact)  # (q's frame Jacobian again, for the orientation's rows)
+            dq = _null_direction(robot, res, F, J, q, task, held)
         alpha, accepted = min(1.0, MAX_STEP / max(float(np.abs(dq).max()), 1e-300)), None  # (at most MAX_STEP rad)
         for _ in range(NULL_HALVINGS):
             trial = _corrected(robot, res, np.clip(pin.integrate(robot.model, q, alpha * dq), lower, upper), tol,
                                exact)
-            if trial is not None and phi(trial) < value:
-                accepted = trial
-                break
+            if trial is not None:
+                phi = objective_value(robot, trial, task, res.data.oMf[res.frame_id])
+                if phi < value:
+                    accepted = trial
+                    break
             alpha *= 0.5
         if accepted is None:
             break
-        gain = value - phi(accepted)
-        q, value = accepted, phi(accepted)
+        gain = value - phi
+        q, value = accepted, phi
         if gain <= NULL_REL * value:
             break
     return q, phi0, value
@@ -266,37 +367,60 @@ def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool, 
 
 def _corrected(robot: Robot, res: Residual, x: np.ndarray, tol: float, exact: bool) -> np.ndarray | None:
     """x after Gauss-Newton steps on the task alone (x <- clip(integrate(x, -J^+ F))), at most
-    NULL_CORRECTIONS, until |F| < tol; None if it does not get there."""
+    NULL_CORRECTIONS, until |F| < tol; None if it does not get there (res's data then holds x's FK)."""
     for _ in range(NULL_CORRECTIONS):
         F, J = res.evaluate(x, True, exact)
         if float(F @ F) < tol * tol:
             return x
         dq = np.linalg.lstsq(J, F, rcond=GN_RCOND)[0]
         x = np.clip(pin.integrate(robot.model, x, -dq), robot.lower, robot.upper)
-    F = res.evaluate(x, False, exact)[0]
+    F = res.evaluate(x, True, exact)[0]
     return x if float(F @ F) < tol * tol else None
 
 
-def objective_value(robot: Robot, q: np.ndarray, reference: np.ndarray, preference: np.ndarray) -> float:
-    """phi(q) = 1/2 sum_k (p_k (q_k - q_ref,k))^2 over the revolute and prismatic joints."""
-    vq, vv = robot.vector_indices
-    return 0.5 * float(np.sum((preference[vv] * (q[vq] - reference[vq])) ** 2))
+def objective_value(robot: Robot, q: np.ndarray, task: TaskSpec, oMf: pin.SE3) -> float:
+    """phi = 1/2 |G|^2 at q, whose frame pose is oMf (see kernel.nullspace)."""
+    phi = 0.0
+    if task.reference.size:
+        vq, vv = robot.vector_indices
+        phi += 0.5 * float(np.sum((task.preference[vv] * (q[vq] - task.reference[vq])) ** 2))
+    if task.orientation.shape[0]:
+        e = pin.log3(task.orientation[:3, :3].T @ oMf.rotation)  # log3(R_o^T R)
+        phi += 0.5 * task.orientation_weight ** 2 * float(e @ e)
+    return phi
 
 
-def _null_direction(F, J, q, reference, preference, vq, vv, held) -> np.ndarray:
-    """dq = -J^+ F + Z y, y = argmin |G + P (dq1 + Z y)|^2 + damping |y|^2 (the held joints' columns of J
-    and weights dropped, their dq 0)."""
+def _secondary(robot: Robot, res: Residual, q: np.ndarray, task: TaskSpec, held: np.ndarray):
+    """(G, G2 = dG/dq) at q (res's data at q, its Jacobians computed), the held joints' columns zero."""
+    nv = robot.nv
+    rows, blocks = [], []
+    if task.reference.size:
+        vq, vv = robot.vector_indices
+        p = np.where(held, 0.0, task.preference)
+        g = np.zeros(nv)
+        g[vv] = p[vv] * (q[vq] - task.reference[vq])  # G = P (q - q_ref)
+        rows.append(g)
+        blocks.append(np.diag(p))
+    if task.orientation.shape[0]:
+        M = task.orientation[:3, :3].T @ res.data.oMf[res.frame_id].rotation  # R_o^T R
+        J_local = pin.getFrameJacobian(res.model, res.data, res.frame_id, pin.LOCAL)
+        w = task.orientation_weight
+        rows.append(w * pin.log3(M))  # G = w log3(R_o^T R)
+        blocks.append(np.where(held[None, :], 0.0, w * pin.Jlog3(M) @ J_local[3:]))  # dG/dq = w Jlog3 J_local,w
+    return np.concatenate(rows), np.vstack(blocks)
+
+
+def _null_direction(robot: Robot, res: Residual, F, J, q, task: TaskSpec, held) -> np.ndarray:
+    """dq = -J^+ F + Z y, y = argmin |G + G2 (dq1 + Z y)|^2 (the minimum-norm one; the held joints' columns of
+    J and G2 dropped, their dq 0)."""
+    G, G2 = _secondary(robot, res, q, task, held)
     J = np.where(held[None, :], 0.0, J)
-    p = np.where(held, 0.0, preference)
     U, s, Vt = np.linalg.svd(J)
     rank = int(np.sum(s > GN_RCOND * s[0])) if s.size else 0
     dq = -Vt[:rank].T @ ((U[:, :rank].T @ F) / s[:rank])  # dq1 = -J^+ F
     Z = Vt[rank:].T  # null(J)
     if Z.shape[1] == 0:
         return dq
-    b = np.zeros(J.shape[1])
-    b[vv] = p[vv] * (q[vq] - reference[vq] + dq[vv])  # G + P dq1
-    PZ = p[:, None] * Z
-    y = np.linalg.solve(PZ.T @ PZ + NULL_DAMPING * np.eye(Z.shape[1]), -PZ.T @ b)
+    y = np.linalg.lstsq(G2 @ Z, -(G + G2 @ dq), rcond=GN_RCOND)[0]
     dq += np.where(held, 0.0, Z @ y)
     return dq

@@ -300,3 +300,58 @@ def test_solve_many_weighs_every_row_alike(kinova):
         assert np.linalg.norm(Tq[:3, 3] - T[:3, 3]) < 1e-6 and np.linalg.norm(Tq[2, :3] - T[2, :3]) < 1e-6
     plain = kinik.solve_many(kinova, targets, workers=2)
     assert not plain.success.all()  # (the full poses, turned about z: most out of reach)
+
+
+# ----------------------------------------------------------------------------- a preferred orientation
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_preferring_reaches_the_position_and_turns_the_frame_to_a_reachable_orientation(panda, backend):
+    rng = np.random.default_rng(18)
+    for _ in range(4):
+        q_true = panda.random_configuration(rng)
+        T = panda.fk(q_true).homogeneous
+        start = np.clip(q_true + rng.uniform(-0.15, 0.15, panda.nq), panda.lower, panda.upper)
+        res = kinik.solve(panda, kinik.preferring(T[:3, 3], T[:3, :3]), q0=start, backend=backend)
+        Tq = panda.fk(res.q).homogeneous
+        assert res.success and np.linalg.norm(Tq[:3, 3] - T[:3, 3]) < 1e-6
+        assert _angle(T[:3, :3].T @ Tq[:3, :3]) < 1e-5 < _angle(T[:3, :3].T @ panda.fk(start).rotation)
+        assert res.objective[1] < res.objective[0]
+
+
+def test_an_unreachable_preferred_orientation_is_approached_on_both_paths_alike(panda):
+    rng = np.random.default_rng(19)
+    for _ in range(4):
+        T = panda.fk(panda.random_configuration(rng))
+        R = T.rotation @ pin.exp3(rng.normal(0.0, 0.6, 3))
+        a, b = (kinik.solve(panda, kinik.preferring(T.translation, R), backend=backend) for backend in BACKENDS)
+        assert a.success and b.success and a.position_error < 1e-6
+        np.testing.assert_allclose(a.q, b.q, atol=1e-8)
+        start, end = a.objective
+        assert end <= start
+        assert end == pytest.approx(0.5 * _angle(R.T @ panda.fk(a.q).rotation) ** 2, rel=1e-9, abs=1e-15)
+
+
+def test_a_free_spin_can_prefer_an_orientation_too(panda):
+    """A pointing target (the tool's z fixed, its spin free) with an Orientation: the spin turns towards it."""
+    rng = np.random.default_rng(20)
+    T = panda.fk(panda.random_configuration(rng)).homogeneous
+    spin = _turned(T, _rot("z", 0.3))  # the preferred rotation: T's turned about the tool's z
+    a, b = (kinik.solve(panda, T, weights=(1, 1, 1, 1, 1, 0), objective=kinik.Orientation(spin), backend=backend)
+            for backend in BACKENDS)
+    np.testing.assert_allclose(a.q, b.q, atol=1e-8)
+    Tq = panda.fk(a.q).homogeneous
+    plain = panda.fk(kinik.solve(panda, T, weights=(1, 1, 1, 1, 1, 0)).q).homogeneous
+    assert a.success and np.linalg.norm(Tq[:3, 2] - T[:3, 2]) < 1e-6
+    assert _angle(spin[:3, :3].T @ Tq[:3, :3]) < 0.5 * _angle(spin[:3, :3].T @ plain[:3, :3])
+    assert a.objective[1] < a.objective[0]
+
+
+@pytest.mark.parametrize("objective, words", [
+    (kinik.Orientation(np.ones((3, 3))), "rotation matrix"),
+    (kinik.Orientation(np.eye(3), weight=0.0), "weight must be"),
+    (kinik.Orientation("up"), "rotation"),
+])
+def test_a_bad_orientation_objective_is_refused(panda, objective, words):
+    with pytest.raises(InvalidInputError, match=words):
+        kinik.solve(panda, (0.4, 0.0, 0.4), objective=objective)
+    with pytest.raises(InvalidInputError, match="its own objective"):
+        kinik.solve(panda, kinik.preferring((0.4, 0.0, 0.4), np.eye(3)), posture=panda.neutral())

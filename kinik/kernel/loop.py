@@ -32,7 +32,7 @@ from .steps import evaluate, evaluate_value, half_sq, step, violation
 from .kkt import VIOLATION
 from .cover import bounds
 from .targets import rigid_transform
-from .nullspace import objective, refine
+from .nullspace import has_objective, objective, refine
 
 __all__ = ["run_start", "solve", "result_of"]
 
@@ -129,7 +129,7 @@ def _objective_phase(arm, options, ws):
         st[_ERROR] = math.sqrt(2.0 * st[_F])
         _final_errors(options, ws)
     else:
-        phi0 = phi = objective(arm, ws, ws.q)
+        phi0 = phi = objective(arm, ws, ws.q, ws.T)
     st[_OBJECTIVE_START], st[_OBJECTIVE_END] = phi0, phi
 
 
@@ -172,7 +172,7 @@ def solve(arm, table, problem, options, out):
         patience, rel, abandon = start_rules(options.method, m > 0, s + 1 <= options.restarts and not patient)
         run_start(arm, options, ws, patience, rel, abandon)
         st = ws.stats
-        if ws.task.reference.size > 0:  # a secondary objective: decreased in the task's null space (kernel.nullspace)
+        if has_objective(ws.task):  # a secondary objective: decreased in the task's null space (kernel.nullspace)
             _objective_phase(arm, options, ws)
         info[_STARTS] = s + 1
         info[_TOTAL] += st[_ITERATIONS]

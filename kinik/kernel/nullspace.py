@@ -1,18 +1,23 @@
 """The null-space phase of a converged start: a secondary objective decreased without leaving the task.
 
-With the task F (solved: |F| < tol), J = dF/dq, and the posture objective
-phi(q) = 1/2 |G|^2, G_k = p_k (q_k - q_ref,k) over the plain-coordinate joints (p: the preference), each
-step is the second level of a lexicographic least squares (kinik.tasks.refine is the same, in numpy):
+With the task F (solved: |F| < tol), J = dF/dq, and the objective phi(q) = 1/2 |G(q)|^2 of a secondary
+residual G, whose rows are the task record's (kernel.records.Task; kinik.tasks.refine is the same, in numpy):
+
+    posture      G_k = p_k (q_k - q_ref,k) over the plain-coordinate joints (p: the preference)   dG = diag(p)
+    orientation  G = w log3(R_o^T R(q)) (the frame's rotation against a preferred one)          dG = w Jlog3 J_local,w
+
+each step is the second level of a lexicographic least squares, with G2 = dG/dq:
 
     dq1 = -J^+ F                              the task's own correction (minimum norm)
     Z   = an orthonormal basis of null(J)     (J's SVD)
-    y   = argmin |G + P (dq1 + Z y)|^2 + NULL_DAMPING |y|^2
+    y   = argmin |G + G2 (dq1 + Z y)|^2, the minimum-norm one (G2 Z may have fewer rows than Z columns)
     dq  = dq1 + Z y
 
 then brought back onto the task by Gauss-Newton steps on F alone (dq = -J^+ F, at most NULL_CORRECTIONS),
-from a step no longer than MAX_STEP rad, with halvings until the task is within tol again and phi has decreased (a joint on a limit
-that dq pushes outward is held: its column of J and its p_k dropped). It stops when a step gains less
-than NULL_REL phi, none is accepted, or after NULL_ITER steps; every iterate it keeps solves the task.
+from a step no longer than MAX_STEP rad, with halvings until the task is within tol again and phi has
+decreased (a joint on a limit that dq pushes outward is held: its columns of J and G2 dropped). It stops
+when a step gains less than NULL_REL phi, none is accepted, or after NULL_ITER steps; every iterate it
+keeps solves the task.
 """
 
 from __future__ import annotations
@@ -20,34 +25,77 @@ from __future__ import annotations
 import numpy as np
 
 from .jit import kernel_jit
-from .kinematics import integrate, project, pushed_out
-from .linalg import cholesky, cholesky_solve, lstsq, svd_full_v
+from .kinematics import integrate, jacobian, project, pushed_out
+from .linalg import lstsq, svd_full_v
 from .records import copy, copy_matrix, fill
-from .rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_DAMPING, NULL_HALVINGS, NULL_ITER, NULL_REL
+from .rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER, NULL_REL
+from .se3 import log6_act_inv, pose_residual
 from .steps import evaluate, half_sq
 
-__all__ = ["objective", "refine"]
+__all__ = ["has_objective", "objective", "refine"]
+
+
+@kernel_jit(nogil=True, inline="always")
+def has_objective(task):
+    """Whether the task has a secondary objective (a posture, a preferred orientation, or both)."""
+    return task.reference.size > 0 or task.orientation.shape[0] > 0
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def objective(arm, ws, q):
-    """phi(q) = 1/2 sum_k (p_k (q_k - q_ref,k))^2 over the plain-coordinate joints (rad^2, m^2)."""
+def objective(arm, ws, q, T):
+    """phi = 1/2 |G|^2 at q, whose frame pose is T (rad^2, m^2; see the module's docstring)."""
+    task = ws.task
     s = 0.0
-    for t in range(arm.vq.size):
-        i, j = arm.vq[t], arm.vv[t]
-        g = ws.task.preference[j] * (q[i] - ws.task.reference[i])
-        s += g * g
+    if task.reference.size > 0:
+        for t in range(arm.vq.size):
+            i, j = arm.vq[t], arm.vv[t]
+            g = task.preference[j] * (q[i] - task.reference[i])
+            s += g * g
+    if task.orientation.shape[0] > 0:
+        tw = np.empty(6)
+        log6_act_inv(task.orientation, T, tw)  # (its angular part: log3(R_o^T R))
+        w = task.orientation_weight
+        s += w * w * (tw[3] * tw[3] + tw[4] * tw[4] + tw[5] * tw[5])
     return 0.5 * s
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def _secondary(arm, ws, held, G, G2):
+    """G and G2 = dG/dq at ws.q (pose ws.T, after its evaluate: ws.zo), the held joints' columns zero."""
+    task, nv = ws.task, arm.nv
+    fill(G, 0.0)
+    for i in range(G2.shape[0]):
+        for j in range(nv):
+            G2[i, j] = 0.0
+    if task.reference.size > 0:  # rows 0 .. nv-1: the posture
+        q = ws.q
+        for t in range(arm.vq.size):
+            i, j = arm.vq[t], arm.vv[t]
+            p = 0.0 if held[j] else task.preference[j]
+            G[j] = p * (q[i] - task.reference[i])
+            G2[j, j] = p
+    if task.orientation.shape[0] > 0:  # the last 3 rows: the orientation (the pose residual's angular rows)
+        J_local = np.empty((6, nv))
+        jacobian(arm, ws.T, ws.zo, True, J_local)
+        r6, J6 = np.empty(6), np.empty((6, nv))
+        pose_residual(ws.T, task.orientation, J_local, True, r6, J6)
+        w, o = task.orientation_weight, G.size - 3
+        for a in range(3):
+            G[o + a] = w * r6[3 + a]
+            for j in range(nv):
+                G2[o + a, j] = 0.0 if held[j] else w * J6[3 + a, j]
 
 
 @kernel_jit(nogil=True, error_model="numpy")
 def _direction(arm, ws, held, dq):
     """dq = dq1 + Z y of the module's docstring at ws.q (ws.r, ws.J), the joints in `held` kept still."""
     n_res, nv = ws.J.shape
+    task = ws.task
+    n2 = (nv if task.reference.size > 0 else 0) + (3 if task.orientation.shape[0] > 0 else 0)
+    G, G2 = np.empty(n2), np.empty((n2, nv))
+    _secondary(arm, ws, held, G, G2)
     J = ws.J.copy()
-    p = np.empty(nv)
     for j in range(nv):
-        p[j] = 0.0 if held[j] else ws.task.preference[j]
         if held[j]:
             for i in range(n_res):
                 J[i, j] = 0.0
@@ -69,28 +117,15 @@ def _direction(arm, ws, held, dq):
     n_free = nv - rank
     if n_free == 0:
         return
-    b = np.zeros(nv)  # b = G + P dq1 (the objective's residual after the task's correction)
-    q = ws.q
-    for t in range(arm.vq.size):
-        i, j = arm.vq[t], arm.vv[t]
-        b[j] = p[j] * (q[i] - ws.task.reference[i] + dq[j])
-    M = np.zeros((n_free, n_free))  # Z^T P^2 Z + damping I
-    rhs = np.zeros(n_free)  # -Z^T P b
-    for a in range(n_free):
+    b = -G  # -(G + G2 dq1): the objective's residual after the task's correction, negated
+    B = np.zeros((n2, n_free))  # G2 Z
+    for i in range(n2):
         for j in range(nv):
-            rhs[a] -= V[j, rank + a] * p[j] * b[j]
-        for c in range(a, n_free):
-            m = 0.0
-            for j in range(nv):
-                m += V[j, rank + a] * p[j] * p[j] * V[j, rank + c]
-            M[a, c] = m
-            M[c, a] = m
-        M[a, a] += NULL_DAMPING
-    L = np.empty((n_free, n_free))
-    if not cholesky(M, L):
-        return
+            b[i] -= G2[i, j] * dq[j]
+            for a in range(n_free):
+                B[i, a] += G2[i, j] * V[j, rank + a]
     y = np.empty(n_free)
-    cholesky_solve(L, rhs, y)
+    lstsq(B, b, GN_RCOND, y)  # y = (G2 Z)^+ b
     for j in range(nv):
         if not held[j]:
             for a in range(n_free):
@@ -121,7 +156,7 @@ def refine(arm, options, ws):
     q, q_new, dq, held = ws.q, ws.q_new, ws.dq, ws.active
     tol2 = options.tol * options.tol
     evaluate(arm, options, ws, q, ws.T, ws.r, ws.J)
-    phi = objective(arm, ws, q)
+    phi = objective(arm, ws, q, ws.T)
     phi0 = phi
     for _ in range(NULL_ITER):
         fill(held, False)
@@ -138,7 +173,7 @@ def refine(arm, options, ws):
             integrate(arm, q, ws.scratch, q_new)
             project(arm, q_new)
             if _corrected(arm, options, ws, q_new, tol2):
-                phi_new = objective(arm, ws, q_new)
+                phi_new = objective(arm, ws, q_new, ws.T_new)
                 if phi_new < phi:
                     accepted = True
                     break
@@ -148,7 +183,7 @@ def refine(arm, options, ws):
         copy(q_new, q)
         copy_matrix(ws.T_new, ws.T)
         copy(ws.r_new, ws.r)
-        copy_matrix(ws.J_new, ws.J)
+        copy_matrix(ws.J_new, ws.J)  # (ws.zo is q's: its FK was _corrected's last)
         gain = phi - phi_new
         phi = phi_new
         if gain <= NULL_REL * phi:
