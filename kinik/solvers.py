@@ -258,7 +258,8 @@ def solve(
         posture: a configuration (nq) to stay near: with the task solved, 1/2 |q - posture|^2 is decreased
             in the task's null space (`IKResult.objective` reports it); the task's tol still holds. With
             q0=None the first start is the posture (then random restarts).
-        objective: "limits" (stay near the middle of the joint limits), a `kinik.Posture(q, weights)` or a
+        objective: "limits" (stay near the middle of the joint limits), "manipulability" (raise
+            sqrt(det(J J^T)): the objective is 1/2 (1 / m)^2), a `kinik.Posture(q, weights)` or a
             `kinik.Orientation(R, weight)` (a position target's rotation near R); not with `posture`.
         prefer: "nearest": of every branch that reaches the pose (the search of `kinik.solve_all`, bounded
             by `timeout`, default NEAREST_TIMEOUT), the one nearest q0 (the current configuration, needed):
@@ -727,7 +728,7 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
                 run.f = 0.5 * float(r @ r)
             else:
                 res.evaluate(run.q, jacobian=False)  # (its FK)
-                run.objective = [objective_value(robot, run.q, task, res.data.oMf[res.frame_id])] * 2
+                run.objective = [objective_value(robot, run.q, task, res.data.oMf[res.frame_id], res.frame_id)] * 2
         if run.converged and clear is not None and clear[0].in_collision(run.q, clear[1]):
             run.converged = False  # (a start that ends in collision: failed; the next starts compete with its f)
             rejected.append(run)

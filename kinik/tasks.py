@@ -21,7 +21,9 @@ joints) is decreased in the task's null space, each step the second level of a l
 squares (at most 1 rad), then brought back within tol by Gauss-Newton steps on the task alone: every
 iterate kept solves the task (`refine`: the kernel's kernel.nullspace, in numpy). With q0=None the first
 start is the posture. `objective="limits"` is the posture at the middle of the limits, each joint weighed
-by 1 / its half range.
+by 1 / its half range; `objective="manipulability"` decreases 1/2 (1 / m)^2, m = sqrt(det(J J^T)) (the
+frame's Jacobian), and `Orientation(R)` the frame's rotation error against R (kernel.nullspace has the
+rows of each).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from .errors import InvalidInputError, UnknownNameError
 from .kernel import records, rules
 from .kernel.rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER, NULL_REL
 from .residuals import Residual
-from .robot import Robot
+from .robot import Robot, frame_hessian
 
 __all__ = ["AXES", "OBJECTIVES", "Posture", "Orientation", "Pointing", "Preferring", "pointing", "preferring",
            "WeightedResidual", "TaskSpec", "check_shaping", "objective_of", "seed_mask", "task_spec", "refine",
@@ -45,7 +47,7 @@ __all__ = ["AXES", "OBJECTIVES", "Posture", "Orientation", "Pointing", "Preferri
 #: the axes weights and tolerance are given in
 AXES = tuple(rules.AXES_CODES)
 #: the named objectives of `solve(..., objective=...)` (or a `Posture`, an `Orientation`)
-OBJECTIVES = ("limits",)
+OBJECTIVES = ("limits", "manipulability")
 _TOOL_AXES = {"x": 0, "y": 1, "z": 2}
 
 
@@ -192,8 +194,9 @@ def seed_mask(weights: np.ndarray, axes: int) -> np.ndarray:
 
 
 def objective_of(robot: Robot, posture, objective) -> tuple | None:
-    """(reference (nq), preference (nv), orientation (4x4, or 0 x 4), its weight) of a solve's `posture` (a q)
-    or `objective` ("limits", a Posture or an Orientation), or None for neither."""
+    """(reference (nq), preference (nv), orientation (4x4, or 0 x 4), its weight, the manipulability's scale)
+    of a solve's `posture` (a q) or `objective` ("limits", "manipulability", a Posture or an Orientation),
+    or None for neither."""
     if posture is not None and objective is not None:
         raise InvalidInputError("give posture=q_ref or objective=..., not both (objective=kinik.Posture(q_ref, "
                                 "weights) gives both a reference and weights)")
@@ -206,7 +209,7 @@ def objective_of(robot: Robot, posture, objective) -> tuple | None:
             raise InvalidInputError(f"an Orientation's weight must be a number > 0, got {objective.weight!r}")
         T = np.eye(4)
         T[:3, :3] = R
-        return np.zeros(0), np.zeros(0), T, weight
+        return np.zeros(0), np.zeros(0), T, weight, 0.0
     if objective is None or isinstance(objective, Posture):
         target = Posture(posture) if objective is None else objective
         reference = np.array(robot.check_q(target.reference, "posture"), dtype=float)
@@ -216,7 +219,9 @@ def objective_of(robot: Robot, posture, objective) -> tuple | None:
             weights = _finite_vector(target.weights, robot.nv, "posture weights", f"{robot.nv} numbers >= 0 (one per v)")
             if (weights < 0).any():
                 raise InvalidInputError(f"posture weights must be >= 0, got {weights.tolist()}")
-        return reference, weights, _NO_ORIENTATION, 1.0
+        return reference, weights, _NO_ORIENTATION, 1.0, 0.0
+    if isinstance(objective, str) and objective == "manipulability":
+        return np.zeros(0), np.zeros(0), _NO_ORIENTATION, 1.0, 1.0
     if isinstance(objective, str) and objective == "limits":
         vq, vv = robot.vector_indices
         lower, upper = robot.lower[vq], robot.upper[vq]
@@ -225,7 +230,7 @@ def objective_of(robot: Robot, posture, objective) -> tuple | None:
         bounded = np.isfinite(lower) & np.isfinite(upper) & (upper > lower)
         reference[vq[bounded]] = 0.5 * (lower[bounded] + upper[bounded])
         weights[vv[bounded]] = 2.0 / (upper[bounded] - lower[bounded])  # 1 / the half range
-        return reference, weights, _NO_ORIENTATION, 1.0
+        return reference, weights, _NO_ORIENTATION, 1.0, 0.0
     raise UnknownNameError("objective", objective, OBJECTIVES + ("a kinik.Posture", "a kinik.Orientation"))
 
 
@@ -254,7 +259,8 @@ class TaskSpec(NamedTuple):
 
     Fields: weights, tolerance (6 each), axes (rules' code), reference (nq) and preference (nv) of a posture
     (empty: none), seed_mask (16, see `seed_mask`), orientation (4x4 preferred pose, or 0 x 4: none) and
-    orientation_weight, record (the kernel's Task of all these).
+    orientation_weight, manipulability (the scale c of its objective 1/2 (c / m)^2; 0: none), record (the
+    kernel's Task of all these).
     """
 
     weights: np.ndarray
@@ -265,6 +271,7 @@ class TaskSpec(NamedTuple):
     seed_mask: np.ndarray
     orientation: np.ndarray
     orientation_weight: float
+    manipulability: float
     record: object
 
     @property
@@ -275,16 +282,16 @@ class TaskSpec(NamedTuple):
     @property
     def has_objective(self) -> bool:
         """Whether there is a null-space objective (a posture, an orientation)."""
-        return self.reference.size > 0 or self.orientation.shape[0] > 0
+        return self.reference.size > 0 or self.orientation.shape[0] > 0 or self.manipulability > 0
 
 
 def task_spec(weights: np.ndarray, tolerance: np.ndarray, axes: int, goal: tuple | None) -> TaskSpec:
     """The TaskSpec of checked weights, tolerance and axes code and an `objective_of` answer (None: none)."""
-    reference, preference, orientation, weight = goal if goal is not None else (np.zeros(0), np.zeros(0),
-                                                                                  _NO_ORIENTATION, 1.0)
+    reference, preference, orientation, weight, scale = goal if goal is not None else (
+        np.zeros(0), np.zeros(0), _NO_ORIENTATION, 1.0, 0.0)
     mask = seed_mask(weights, axes)
-    record = records.task(weights, tolerance, axes, reference, preference, mask, orientation, weight)
-    return TaskSpec(weights, tolerance, axes, reference, preference, mask, orientation, weight, record)
+    record = records.task(weights, tolerance, axes, reference, preference, mask, orientation, weight, scale)
+    return TaskSpec(weights, tolerance, axes, reference, preference, mask, orientation, weight, scale, record)
 
 
 def _finite_vector(values, n: int, name: str, what: str) -> np.ndarray:
@@ -336,7 +343,7 @@ def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool,
     lower, upper = robot.lower, robot.upper
     q = q.copy()
     res.evaluate(q, True, exact)
-    value = phi0 = objective_value(robot, q, task, res.data.oMf[res.frame_id])
+    value = phi0 = objective_value(robot, q, task, res.data.oMf[res.frame_id], res.frame_id)
     for _ in range(NULL_ITER):
         F, J = (a.copy() for a in res.evaluate(q, True, exact))
         held = np.zeros(robot.nv, dtype=bool)
@@ -351,7 +358,7 @@ def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool,
             trial = _corrected(robot, res, np.clip(pin.integrate(robot.model, q, alpha * dq), lower, upper), tol,
                                exact)
             if trial is not None:
-                phi = objective_value(robot, trial, task, res.data.oMf[res.frame_id])
+                phi = objective_value(robot, trial, task, res.data.oMf[res.frame_id], res.frame_id)
                 if phi < value:
                     accepted = trial
                     break
@@ -378,8 +385,8 @@ def _corrected(robot: Robot, res: Residual, x: np.ndarray, tol: float, exact: bo
     return x if float(F @ F) < tol * tol else None
 
 
-def objective_value(robot: Robot, q: np.ndarray, task: TaskSpec, oMf: pin.SE3) -> float:
-    """phi = 1/2 |G|^2 at q, whose frame pose is oMf (see kernel.nullspace)."""
+def objective_value(robot: Robot, q: np.ndarray, task: TaskSpec, oMf: pin.SE3, frame_id: int) -> float:
+    """phi = 1/2 |G|^2 at q, whose pose of the solved frame (frame_id) is oMf (see kernel.nullspace)."""
     phi = 0.0
     if task.reference.size:
         vq, vv = robot.vector_indices
@@ -387,7 +394,33 @@ def objective_value(robot: Robot, q: np.ndarray, task: TaskSpec, oMf: pin.SE3) -
     if task.orientation.shape[0]:
         e = pin.log3(task.orientation[:3, :3].T @ oMf.rotation)  # log3(R_o^T R)
         phi += 0.5 * task.orientation_weight ** 2 * float(e @ e)
+    if task.manipulability > 0:
+        m = _manipulability(robot, q, frame_id)[0]
+        phi += 0.5 * (task.manipulability / m) ** 2 if m > 0 else np.inf
     return phi
+
+
+def _manipulability(robot: Robot, q: np.ndarray, fid: int, gradient: bool = False) -> tuple[float, np.ndarray | None]:
+    """(m, d log m / dq or None): m = sqrt(det(J J^T)) of the end frame's LOCAL_WORLD_ALIGNED Jacobian (J^T J
+    for nv < 6), d log m / dq_k = tr((J J^T)^-1 J H_k^T) (kernel.nullspace); m 0 at a singular q."""
+    model, data = robot.model, robot.model.createData()
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+    A = J @ J.T if robot.nv >= 6 else J.T @ J
+    try:
+        L = np.linalg.cholesky(A)
+    except np.linalg.LinAlgError:
+        return 0.0, (np.zeros(robot.nv) if gradient else None)
+    m = float(np.prod(np.diag(L)))
+    if not gradient:
+        return m, None
+    pin.computeJointKinematicHessians(model, data)
+    H = frame_hessian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+    X = np.linalg.solve(A, J if robot.nv >= 6 else J.T)  # A^-1 J (or A^-1 J^T)
+    if robot.nv >= 6:
+        return m, np.einsum("ij,ijk->k", X, H)  # tr(A^-1 J H_k^T)
+    return m, np.einsum("ji,ijk->k", X, H)  # tr(A^-1 J^T H_k)
 
 
 def _secondary(robot: Robot, res: Residual, q: np.ndarray, task: TaskSpec, held: np.ndarray):
@@ -407,6 +440,11 @@ def _secondary(robot: Robot, res: Residual, q: np.ndarray, task: TaskSpec, held:
         w = task.orientation_weight
         rows.append(w * pin.log3(M))  # G = w log3(R_o^T R)
         blocks.append(np.where(held[None, :], 0.0, w * pin.Jlog3(M) @ J_local[3:]))  # dG/dq = w Jlog3 J_local,w
+    if task.manipulability > 0:
+        m, grad = _manipulability(robot, q, res.frame_id, gradient=True)
+        g = task.manipulability / m if m > 0 else 0.0
+        rows.append(np.array([g]))  # G = c / m
+        blocks.append(np.where(held, 0.0, -g * grad)[None, :])  # dG/dq = -(c / m) d log m
     return np.concatenate(rows), np.vstack(blocks)
 
 

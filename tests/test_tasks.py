@@ -355,3 +355,36 @@ def test_a_bad_orientation_objective_is_refused(panda, objective, words):
         kinik.solve(panda, (0.4, 0.0, 0.4), objective=objective)
     with pytest.raises(InvalidInputError, match="its own objective"):
         kinik.solve(panda, kinik.preferring((0.4, 0.0, 0.4), np.eye(3)), posture=panda.neutral())
+
+
+# ----------------------------------------------------------------------------- the manipulability
+def _yoshikawa(robot, q) -> float:
+    """sqrt(det(J J^T)) of the end frame's Jacobian, from Pinocchio directly."""
+    J = robot.jacobian(q)
+    return float(np.sqrt(np.linalg.det(J @ J.T)))
+
+
+def test_the_manipulability_s_gradient_is_its_finite_differences(panda, kinova):
+    from kinik.tasks import _manipulability
+
+    for robot, seed in ((panda, 1), (kinova, 2)):
+        q = robot.random_configuration(seed)
+        m, grad = _manipulability(robot, q, robot.frame_id(), gradient=True)
+        assert m == pytest.approx(_yoshikawa(robot, q), rel=1e-9)
+        eps = 1e-6
+        fd = [(np.log(_yoshikawa(robot, q + eps * e)) - np.log(_yoshikawa(robot, q - eps * e))) / (2 * eps)
+              for e in np.eye(robot.nv)]
+        np.testing.assert_allclose(grad, fd, atol=1e-6)
+
+
+def test_objective_manipulability_raises_it_without_leaving_the_task(panda):
+    rng = np.random.default_rng(21)
+    raised = []
+    for _ in range(6):
+        p = panda.fk(panda.random_configuration(rng)).translation
+        a, b = (kinik.solve(panda, p, objective="manipulability", backend=backend) for backend in BACKENDS)
+        np.testing.assert_allclose(a.q, b.q, atol=1e-8)
+        assert a.success and a.position_error < 1e-6
+        assert a.objective[1] == pytest.approx(0.5 / _yoshikawa(panda, a.q) ** 2, rel=1e-8)
+        raised.append(_yoshikawa(panda, a.q) / _yoshikawa(panda, kinik.solve(panda, p).q))
+    assert np.median(raised) > 1.2

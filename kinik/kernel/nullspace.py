@@ -5,6 +5,8 @@ residual G, whose rows are the task record's (kernel.records.Task; kinik.tasks.r
 
     posture      G_k = p_k (q_k - q_ref,k) over the plain-coordinate joints (p: the preference)   dG = diag(p)
     orientation  G = w log3(R_o^T R(q)) (the frame's rotation against a preferred one)          dG = w Jlog3 J_local,w
+    manipulability  G = c / m(q), m = sqrt(det(J J^T)) (J^T J for nv < 6; J the frame's 6 x nv)  dG = -G dlog m
+                 with d log m / dq_k = tr((J J^T)^-1 J H_k^T), H_k = dJ/dq_k (the kinematic Hessian)
 
 each step is the second level of a lexicographic least squares, with G2 = dG/dq:
 
@@ -25,8 +27,8 @@ from __future__ import annotations
 import numpy as np
 
 from .jit import kernel_jit
-from .kinematics import integrate, jacobian, project, pushed_out
-from .linalg import lstsq, svd_full_v
+from .kinematics import forward, hessian, integrate, jacobian, project, pushed_out
+from .linalg import cholesky, cholesky_solve, lstsq, svd_full_v
 from .records import copy, copy_matrix, fill
 from .rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER, NULL_REL
 from .se3 import log6_act_inv, pose_residual
@@ -37,8 +39,54 @@ __all__ = ["has_objective", "objective", "refine"]
 
 @kernel_jit(nogil=True, inline="always")
 def has_objective(task):
-    """Whether the task has a secondary objective (a posture, a preferred orientation, or both)."""
-    return task.reference.size > 0 or task.orientation.shape[0] > 0
+    """Whether the task has a secondary objective (a posture, a preferred orientation, the manipulability)."""
+    return task.reference.size > 0 or task.orientation.shape[0] > 0 or task.manipulability > 0.0
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def _manipulability(arm, ws, q, gradient):
+    """m = sqrt(det(J J^T)) of the frame's Jacobian (LOCAL_WORLD_ALIGNED; J^T J for nv < 6) at q and, where
+    `gradient` has nv entries, d log m / dq into it; 0 (and a zero gradient) at a singular configuration."""
+    nv = arm.nv
+    T = np.empty((4, 4))
+    forward(arm, q, ws.cs, ws.zo, T)
+    J = np.empty((6, nv))
+    jacobian(arm, T, ws.zo, False, J)
+    wide = nv >= 6  # (the Gram matrix of the smaller side)
+    n = 6 if wide else nv
+    A, L = np.zeros((n, n)), np.empty((n, n))
+    for a in range(n):
+        for b in range(n):
+            s = 0.0
+            for i in range(nv if wide else 6):
+                s += J[a, i] * J[b, i] if wide else J[i, a] * J[i, b]
+            A[a, b] = s
+    for k in range(gradient.size):
+        gradient[k] = 0.0
+    if not cholesky(A, L):
+        return 0.0
+    m = 1.0
+    for a in range(n):
+        m *= L[a, a]  # sqrt(det A) = prod L_aa
+    if gradient.size == 0:
+        return m
+    H = np.empty((6, nv, nv))
+    hessian(arm, T, J, False, H)
+    X = np.empty((n, nv if wide else 6))  # A^-1 J (wide) or A^-1 J^T
+    col, out = np.empty(n), np.empty(n)
+    for c in range(X.shape[1]):
+        for a in range(n):
+            col[a] = J[a, c] if wide else J[c, a]
+        cholesky_solve(L, col, out)
+        for a in range(n):
+            X[a, c] = out[a]
+    for k in range(nv):  # tr(A^-1 J H_k^T) = sum_ij (A^-1 J)_ij H_k,ij (wide); sum (A^-1 J^T)_ji H_k,ij
+        s = 0.0
+        for i in range(6):
+            for j in range(nv):
+                s += (X[i, j] if wide else X[j, i]) * H[i, j, k]
+        gradient[k] = s
+    return m
 
 
 @kernel_jit(nogil=True, error_model="numpy")
@@ -56,6 +104,10 @@ def objective(arm, ws, q, T):
         log6_act_inv(task.orientation, T, tw)  # (its angular part: log3(R_o^T R))
         w = task.orientation_weight
         s += w * w * (tw[3] * tw[3] + tw[4] * tw[4] + tw[5] * tw[5])
+    if task.manipulability > 0.0:
+        m = _manipulability(arm, ws, q, np.empty(0))
+        g = task.manipulability / m if m > 0.0 else np.inf
+        s += g * g
     return 0.5 * s
 
 
@@ -74,16 +126,25 @@ def _secondary(arm, ws, held, G, G2):
             p = 0.0 if held[j] else task.preference[j]
             G[j] = p * (q[i] - task.reference[i])
             G2[j, j] = p
-    if task.orientation.shape[0] > 0:  # the last 3 rows: the orientation (the pose residual's angular rows)
+    o = nv if task.reference.size > 0 else 0
+    if task.orientation.shape[0] > 0:  # 3 rows: the orientation (the pose residual's angular rows)
         J_local = np.empty((6, nv))
         jacobian(arm, ws.T, ws.zo, True, J_local)
         r6, J6 = np.empty(6), np.empty((6, nv))
         pose_residual(ws.T, task.orientation, J_local, True, r6, J6)
-        w, o = task.orientation_weight, G.size - 3
+        w = task.orientation_weight
         for a in range(3):
             G[o + a] = w * r6[3 + a]
             for j in range(nv):
                 G2[o + a, j] = 0.0 if held[j] else w * J6[3 + a, j]
+        o += 3
+    if task.manipulability > 0.0:  # 1 row: c / m, its gradient -(c / m) d log m
+        grad = np.empty(nv)
+        m = _manipulability(arm, ws, ws.q, grad)
+        if m > 0.0:
+            G[o] = task.manipulability / m
+            for j in range(nv):
+                G2[o, j] = 0.0 if held[j] else -G[o] * grad[j]
 
 
 @kernel_jit(nogil=True, error_model="numpy")
@@ -91,7 +152,8 @@ def _direction(arm, ws, held, dq):
     """dq = dq1 + Z y of the module's docstring at ws.q (ws.r, ws.J), the joints in `held` kept still."""
     n_res, nv = ws.J.shape
     task = ws.task
-    n2 = (nv if task.reference.size > 0 else 0) + (3 if task.orientation.shape[0] > 0 else 0)
+    n2 = ((nv if task.reference.size > 0 else 0) + (3 if task.orientation.shape[0] > 0 else 0)
+          + (1 if task.manipulability > 0.0 else 0))
     G, G2 = np.empty(n2), np.empty((n2, nv))
     _secondary(arm, ws, held, G, G2)
     J = ws.J.copy()

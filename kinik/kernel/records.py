@@ -17,8 +17,8 @@ output, made by Python at every call, are namedtuples (cheaper to make there).
     Task      weights and tolerance (6 each) on the error's components and their axes (rules.UNSHAPED,
               TARGET_AXES, WORLD_AXES: kernel.residual.shape), reference (nq) and preference (nv) of the
               null-space posture objective (empty: none; kernel.nullspace), the seed query's mask (16),
-              the null-space orientation objective's preferred pose (4x4, or 0 x 4: none) and weight; see
-              `task`
+              the null-space orientation objective's preferred pose (4x4, or 0 x 4: none) and weight, the
+              manipulability objective's scale (0: none); see `task`
     Work      one call's scratch, made by `work` inside the kernel
 
 Every array is float64 (int64 for indices, float32 for the table's columns, bool for masks) and
@@ -113,7 +113,8 @@ Arm = _record("Arm", ArmType, "kind axis placement iq iv path tool lower upper v
               "A robot's chain to one frame for the kernel (see `arm`).")
 Table = _record("Table", TableType, "q order bounds columns", "A seed table's arrays for the kernel (see `table`).")
 Work = _record("Work", WorkType, _WORK_FIELDS, "One call's scratch (see `work`).")
-Task = _record("Task", TaskType, "weights tolerance axes reference preference seed_mask orientation orientation_weight",
+Task = _record("Task", TaskType, "weights tolerance axes reference preference seed_mask orientation orientation_weight "
+              "manipulability",
               "How a solve weighs its error and what it decreases in the null space (see `task`).")
 Clear = _record("Clear", ClearType, "center radius link start around kind inverse size pairs",
                 "What a converged start must be clear of (see `clear` and kinik.kernel.cover).")
@@ -143,7 +144,8 @@ ARM_TYPE = ArmType([("kind", _I1), ("axis", _F2), ("placement", _F3), ("iq", _I1
                     ("sample_lower", _F1), ("sample_span", _F1), ("nv", types.int64)])
 TABLE_TYPE = TableType([("q", _F2), ("order", _I1), ("bounds", _I2), ("columns", _S1)])
 TASK_TYPE = TaskType([("weights", _F1), ("tolerance", _F1), ("axes", types.int64), ("reference", _F1),
-                      ("preference", _F1), ("seed_mask", _F1), ("orientation", _F2), ("orientation_weight", types.float64)])
+                      ("preference", _F1), ("seed_mask", _F1), ("orientation", _F2), ("orientation_weight", types.float64),
+                      ("manipulability", types.float64)])
 CLEAR_TYPE = ClearType([("center", _F2), ("radius", _F1), ("link", _I1), ("start", _I1), ("around", _I1),
                         ("kind", _I1), ("inverse", _F3), ("size", _F2), ("pairs", _I2)])
 
@@ -166,29 +168,31 @@ def _new_table(q, order, bounds, columns):
 
 
 @kernel_jit()
-def _new_task(weights, tolerance, axes, posture, seed_mask, orientation):
+def _new_task(weights, tolerance, axes, posture, seed_mask, orientation, manipulability):
     t = structref.new(TASK_TYPE)
     t.weights, t.tolerance, t.axes = weights, tolerance, axes
     t.reference, t.preference = posture
     t.seed_mask = seed_mask
     t.orientation, t.orientation_weight = orientation
+    t.manipulability = manipulability
     return t
 
 
 def task(weights: np.ndarray | None = None, tolerance: np.ndarray | None = None, axes: int = UNSHAPED,
          reference: np.ndarray | None = None, preference: np.ndarray | None = None,
          seed_mask: np.ndarray | None = None, orientation: np.ndarray | None = None,
-         orientation_weight: float = 1.0) -> Task:
+         orientation_weight: float = 1.0, manipulability: float = 0.0) -> Task:
     """A Task: the error's weights and tolerance (6 each; None: 1 and 0) in `axes`, the null-space posture
     objective's reference (nq) and per-joint preference (nv) (None: none), the seed table query's mask
     (16: its entries kept, 1, or dropped, 0; None: every one kept; kinik.tasks.seed_mask), and the null-space
-    orientation objective's preferred pose (4x4: its rotation counts; None: none) and weight."""
+    orientation objective's preferred pose (4x4: its rotation counts; None: none) and weight, and the
+    manipulability objective's scale (0: none; kernel.nullspace)."""
     def f64(a, default):
         return default if a is None else np.ascontiguousarray(a, dtype=np.float64)
 
     return _new_task(f64(weights, np.ones(6)), f64(tolerance, np.zeros(6)), int(axes),
                      (f64(reference, np.zeros(0)), f64(preference, np.zeros(0))), f64(seed_mask, np.ones(16)),
-                     (f64(orientation, np.zeros((0, 4))), float(orientation_weight)))
+                     (f64(orientation, np.zeros((0, 4))), float(orientation_weight)), float(manipulability))
 
 
 _NO_TASK: list = []
