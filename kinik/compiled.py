@@ -31,7 +31,7 @@ from numba.core import event
 from .errors import InvalidInputError, KernelError
 from .kernel import records
 from .kernel.batch import check_poses
-from .kernel.entries import ENTRIES, solve as solve_entry, solve_rows
+from .kernel.entries import ENTRIES, refine_answer, solve as solve_entry, solve_rows
 from .kernel.chain import build_chain
 from .kernel.handoff import BATON
 from .kernel.jit import call_or_recompile, direct_call
@@ -105,8 +105,8 @@ class KernelArm:
         return found
 
     def _find_call(self, entry):
-        example = self._example(seeded=True)
-        return direct_call(entry, (BATON, self.arm, self.table(), *example))
+        example = (self.arm, self.table(), *self._example(seeded=True))
+        return direct_call(entry, (BATON, *example) if entry is solve_entry else example)  # (refine_answer: no baton)
 
     def _example(self, seeded: bool):
         problem = records.problem(np.eye(4), np.zeros((0, 4)), self._no_q0)
@@ -123,14 +123,17 @@ class KernelArm:
         (finite, unit (cos, sin) pairs: else InvalidInputError) and projected into the limits; planes:
         (m, 4); residual, method: kernel codes. Every array must be a writable C-contiguous float64 numpy
         array (kinik.solvers.solve makes them so): the kernel is called without numba's type checks.
-        clear: None, or (a records.Clear, margin (m), collides(q, bound) -> bool): a converged start the
-        sphere covers cannot tell clear by the margin is checked by `collides` (coal, on the pairs whose
-        bound is under the margin); one in collision is a failed start, and the next starts are tried.
+        clear: None, or (a records.Clear, margin (m), collides(q, bound) -> bool, in_collision(q) -> bool): a
+        converged start the sphere covers cannot tell clear by the margin is checked by `collides` (coal, on
+        the pairs whose bound is under the margin); one in collision is a failed start, and the next starts
+        are tried. in_collision (coal, every pair) checks an answer the null-space phase moved: one in
+        collision goes back to the task's first answer.
         Returns (q, result, multipliers, path, errors, timed_out, setup, in_collision): result is
         rules.RESULT's tuple, setup the seconds spent compiling the kernel or building the seed table (0.0
         after a first solve), in_collision whether the q returned is a converged start found in collision.
-        task: None, or a kinik.tasks.TaskSpec (its record, the kernel's Task): result then ends with the
-        objective's values (rules.INFO's objective_start, objective_end)."""
+        task: None, or a kinik.tasks.TaskSpec (its record, the kernel's Task): with an objective, the answer's
+        null-space phase follows (kernel.entries.refine_answer, compiled on first use); result then ends
+        with the objective's values (rules.INFO's objective_start, objective_end)."""
         seeded = q0 is None
         m = planes.shape[0]
         call = self._calls.get(solve_entry)
@@ -145,7 +148,7 @@ class KernelArm:
         if clear is None:
             clear_record, margin, collides, bound = self._no_clear, 0.0, None, self._no_lam
         else:
-            clear_record, margin, collides = clear
+            clear_record, margin, collides, _ = clear
             bound = np.empty(clear_record.pairs.shape[0])
         # (the records made with tuple.__new__: what the namedtuples' own constructors do, at less cost)
         problem = _new(records.Problem, (target, planes, self._no_q0 if seeded else q0, clear_record, margin,
@@ -191,6 +194,12 @@ class KernelArm:
             raise transform_error(-result[0], target, "target")
         in_collision = rejected is not None and np.array_equal(out.q, rejected)
         if task is not None:
+            if task.has_objective:
+                if refine_answer not in self._calls:  # (its first use compiles it, or loads it: setup)
+                    t = time.perf_counter()
+                    self.call(refine_answer)
+                    setup += time.perf_counter() - t
+                result = self._refine(table, problem, opts, out, result[1] and not in_collision, clear, result)
             result = result + (out.info[_OBJECTIVE_START], out.info[_OBJECTIVE_END])
         if in_collision:  # (the best start, converged, is in collision: no start was clear)
             result = result[:1] + (False,) + result[2:]
@@ -198,6 +207,20 @@ class KernelArm:
             return out.q, result, out.lam, self._no_path, self._no_lam, timed_out, setup, in_collision
         n = result[_PATH_INDEX]
         return out.q, result, out.lam, out.path[:n].copy(), out.errors[:n].copy(), timed_out, setup, in_collision
+
+    def _refine(self, table, problem, opts, out, converged: bool, clear, result) -> tuple:
+        """The null-space phase of the answer in out (kernel.entries.refine_answer), result's fields updated;
+        a refined answer that `clear` finds in collision goes back to the task's first answer."""
+        call = self._calls.get(refine_answer) or self.call(refine_answer)
+        out.info[_CONVERGED_INDEX] = 1.0 if converged else 0.0  # (an answer in collision is a failure here)
+        before = (out.q.copy(), out.info.copy()) if clear is not None and converged else None
+        refined = call(self.arm, table, problem, opts, out)
+        if before is not None and clear[3](out.q):  # (moved into collision: back to the task's first answer)
+            start = out.info[_OBJECTIVE_START]
+            out.q[:], out.info[:] = before
+            out.info[_OBJECTIVE_START] = out.info[_OBJECTIVE_END] = start
+            return result
+        return result[:1] + refined[1:] if converged else result
 
     def single_starts(self, target: np.ndarray, tol: float, max_iter: int, abandonable: bool):
         """start -> one LM run on the pose `target` (4x4 float64, a rigid transform: checked by the caller) from
@@ -314,7 +337,8 @@ _WHAT = {**ENTRIES, frame_samples: "the seed-table sampler", check_poses: "the b
          nearest_gap: "the branch search's distance",
          collision_bounds: "the collision bounds"}
 #: what the compile notice says of how long each takes (bench/results/compile_cold.md; the rest: a few seconds)
-_HOW_LONG = {ENTRIES[solve_entry]: "about a minute", ENTRIES[solve_rows]: "about ten seconds"}
+_HOW_LONG = {ENTRIES[solve_entry]: "about a minute", ENTRIES[solve_rows]: "about ten seconds",
+             ENTRIES[refine_answer]: "about twenty seconds"}
 _announced: set = set()
 _announce_lock = threading.Lock()
 
@@ -366,6 +390,7 @@ def compile_kernels(robot=None, report=None) -> dict[str, float]:
     timed(_WHAT[frame_samples], lambda: arm.samples(np.zeros((1, arm.nq))))
     timed(_WHAT[check_poses], lambda: check_poses(np.eye(4)[None], np.empty((1, 4, 4))))
     timed(_WHAT[solve_entry], lambda: arm.call(solve_entry))
+    timed(_WHAT[refine_answer], lambda: arm.call(refine_answer))
     from .kernel.batch import Rows, Solved  # (the batch records: one row, for its types)
     rows = Rows(np.eye(4)[None].copy(), np.zeros((0, 3)), np.zeros((0, arm.nq)), np.zeros(1, np.int64), 0,
                 np.zeros(1, np.bool_), records.no_task())

@@ -608,7 +608,8 @@ def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method
         model, margin = clear
         record, covered = model.kernel_clear(compiled.chain.path)  # (covered: the seconds spent fitting it)
         built += covered
-        checked = (record, margin, lambda q, bound: model.collides(q, bound, margin))
+        checked = (record, margin, lambda q, bound: model.collides(q, bound, margin),
+                   lambda q: model.in_collision(q, margin))
     q, result, multipliers, path, errors, timed_out, kernel_setup, in_collision = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
         max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout, checked, task)
@@ -721,14 +722,6 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
                    can_abandon=starts <= restarts and not patient, seen=seen)
         if not run.converged and not cons and seen[1] < run.f:
             run.q, run.f = seen[0], seen[1]
-        if task is not None and task.has_objective:  # the null-space phase (kinik.tasks.refine)
-            if run.converged:
-                run.q, *run.objective = refine(robot, res, run.q, tol, exact_jacobian(method, cons, res), task)
-                r = res.evaluate(run.q, jacobian=False)[0]
-                run.f = 0.5 * float(r @ r)
-            else:
-                res.evaluate(run.q, jacobian=False)  # (its FK)
-                run.objective = [objective_value(robot, run.q, task, res.data.oMf[res.frame_id], res.frame_id)] * 2
         if run.converged and clear is not None and clear[0].in_collision(run.q, clear[1]):
             run.converged = False  # (a start that ends in collision: failed; the next starts compete with its f)
             rejected.append(run)
@@ -753,6 +746,10 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
         else:  # the reduced robot's draw: every treatment restarts from the same configurations
             q_start = arm.expand(arm.random_configuration(rng))
 
+    if task is not None and task.has_objective:
+        _refine_best(robot, res, best, tol, exact_jacobian(method, cons, res), task,
+                     clear if best.converged and not any(best is r for r in rejected) else None,
+                     best.converged and not any(best is r for r in rejected))
     if not best.converged and starts > 1:
         best.message = f"{best.message.split(';')[0]} (the best of {starts} starts)"
     result = _result(robot, res, target, best, total, starts, method, time.perf_counter() - start_time - setup)
@@ -762,6 +759,23 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
     if any(best is r for r in rejected):  # (the best start converged in collision: none was clear)
         _collision_result(result, *clear, starts)
     return result
+
+
+def _refine_best(robot: Robot, res: Residual, best: _Run, tol: float, exact: bool, task: TaskSpec, clear,
+                 converged: bool) -> None:
+    """The null-space phase of the best start (kinik.tasks.refine) where it converged clear, else its
+    objective's value alone; a refined q `clear` finds in collision goes back to the task's first answer."""
+    if not converged:
+        res.evaluate(best.q, jacobian=False)  # (its FK)
+        best.objective = [objective_value(robot, best.q, task, res.data.oMf[res.frame_id], res.frame_id)] * 2
+        return
+    q, start, end = refine(robot, res, best.q, tol, exact, task)
+    if clear is not None and clear[0].in_collision(q, clear[1]):
+        best.objective = [start, start]
+        return
+    best.q, best.objective = q, [start, end]
+    r = res.evaluate(q, jacobian=False)[0]
+    best.f = 0.5 * float(r @ r)
 
 
 def _result(robot, res: Residual, target, run: _Run, total, starts, method, elapsed) -> IKResult:

@@ -388,3 +388,20 @@ def test_objective_manipulability_raises_it_without_leaving_the_task(panda):
         assert a.objective[1] == pytest.approx(0.5 / _yoshikawa(panda, a.q) ** 2, rel=1e-8)
         raised.append(_yoshikawa(panda, a.q) / _yoshikawa(panda, kinik.solve(panda, p).q))
     assert np.median(raised) > 1.2
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_null_space_phase_never_leaves_an_answer_in_collision(panda, backend):
+    """A posture pulls the arm back towards its home through the table and itself: a refined q that coal
+    finds in collision goes back to the task's first answer (which is clear)."""
+    rng = np.random.default_rng(22)
+    scene = kinik.Scene([kinik.HalfSpace((0, 0, 1), 0.0), kinik.Sphere(0.12, (0.3, 0.0, 0.45))])
+    for _ in range(8):
+        q = panda.random_configuration(rng)
+        if panda.in_collision(q, scene, self_collision=True, margin=0.01):
+            continue
+        res = kinik.solve(panda, panda.fk(q).translation, posture=panda.neutral(), scene=scene, self_collision=True,
+                          margin=0.01, backend=backend)
+        if res.success:
+            assert not panda.in_collision(res.q, scene, self_collision=True, margin=0.01)
+            assert res.objective[1] <= res.objective[0] and res.position_error < 1e-6

@@ -1,4 +1,5 @@
-"""The entries Python calls: `solve` (one target) and `solve_rows` (the rows of a batch's chunk).
+"""The entries Python calls: `solve` (one target), `solve_rows` (the rows of a batch's chunk) and
+`refine_answer` (the null-space phase of an answer, compiled apart: only a solve with an objective needs it).
 
 Both run `loop.solve`, whose step rule options.method chooses at run time (`steps.step`), so the kernel
 compiles once, with every method in it, on its first use (kinik.compiled says so on stderr). `solve`
@@ -15,13 +16,24 @@ from __future__ import annotations
 
 import numpy as np
 
+import math
+
 from . import loop
 from .handoff import SPIN, enter, leave
 from .jit import kernel_jit
-from .records import Options, Out, Problem, copy, copy_matrix, empty_clear
+from .kinematics import forward
+from .nullspace import objective, refine
+from .records import Options, Out, Problem, copy, copy_matrix, empty_clear, work
+from .rules import INFO
 from .starts import row_seed
+from .steps import half_sq
+from .targets import rigid_transform
 
-__all__ = ["solve", "solve_rows", "ENTRIES"]
+__all__ = ["solve", "solve_rows", "refine_answer", "ENTRIES"]
+
+_CONVERGED, _F, _ERROR, _POSITION, _ORIENTATION, _OBJECTIVE_START, _OBJECTIVE_END = (
+    INFO[k] for k in ("converged", "f", "error", "position_error", "orientation_error", "objective_start",
+                      "objective_end"))
 
 
 @kernel_jit(nogil=True)
@@ -63,5 +75,28 @@ def solve_rows(arm, table, batch, options, solved):
         batch.done[r] = status > 0  # (the targets are checked: 0 or 1)
 
 
+@kernel_jit(nogil=True, error_model="numpy")
+def refine_answer(arm, table, problem, options, out):
+    """The null-space phase (kernel.nullspace.refine) of the answer `solve` left in out: a converged out.q
+    refined within the task's tol, its errors in out.info; a failed one's objective value alone. The
+    objective's values go to out.info (objective_start, objective_end). Returns loop.result_of's tuple."""
+    ws = work(arm, table, problem, options, out)
+    rigid_transform(problem.target, ws.target)  # (the target as `solve` took it)
+    copy(out.q, ws.q)
+    info = out.info
+    if info[_CONVERGED] > 0.5:
+        phi0, phi = refine(arm, options, ws)
+        copy(ws.q, out.q)
+        info[_F] = half_sq(ws.r)
+        info[_ERROR] = math.sqrt(2.0 * info[_F])
+        loop.final_errors(options, ws)
+        info[_POSITION], info[_ORIENTATION] = ws.stats[_POSITION], ws.stats[_ORIENTATION]
+    else:
+        forward(arm, ws.q, ws.cs, ws.zo, ws.T)
+        phi0 = phi = objective(arm, ws, ws.q, ws.T)
+    info[_OBJECTIVE_START], info[_OBJECTIVE_END] = phi0, phi
+    return loop.result_of(1, info)
+
+
 #: every entry, with what it is (kinik.compiled's compile notice and `kinik compile`)
-ENTRIES = {solve: "the IK kernel", solve_rows: "the batch IK kernel"}
+ENTRIES = {solve: "the IK kernel", solve_rows: "the batch IK kernel", refine_answer: "the null-space phase"}

@@ -32,15 +32,13 @@ from .steps import evaluate, evaluate_value, half_sq, step, violation
 from .kkt import VIOLATION
 from .cover import bounds
 from .targets import rigid_transform
-from .nullspace import has_objective, objective, refine
 
-__all__ = ["run_start", "solve", "result_of"]
+__all__ = ["run_start", "solve", "result_of", "final_errors"]
 
 _CONVERGED, _F, _ITERATIONS, _MESSAGE, _STARTS, _TOTAL = (INFO[k] for k in ("converged", "f", "iterations",
                                                                             "message", "starts", "total"))
 _VIOLATION, _POSITION, _ORIENTATION, _ERROR, _PATH, _PATIENCE = (
     INFO[k] for k in ("violation", "position_error", "orientation_error", "error", "path_length", "patience"))
-_OBJECTIVE_START, _OBJECTIVE_END = INFO["objective_start"], INFO["objective_end"]
 
 
 @kernel_jit(nogil=True, error_model="numpy", inline="always")  # (into solve, its one caller)
@@ -115,26 +113,11 @@ def run_start(arm, options, ws, patience, rel, abandon):
     st = ws.stats
     st[_CONVERGED], st[_F], st[_ITERATIONS], st[_MESSAGE] = 1.0 if converged else 0.0, f, iterations, message
     st[_VIOLATION], st[_PATH], st[_PATIENCE], st[_ERROR] = viol, n_path, patience, math.sqrt(2.0 * f)
-    _final_errors(options, ws)
+    final_errors(options, ws)
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def _objective_phase(arm, options, ws):
-    """A converged start's null-space phase (nullspace.refine), its errors and objective values in ws.stats;
-    a failed start's objective at its q (start and end alike)."""
-    st = ws.stats
-    if st[_CONVERGED] > 0.5:
-        phi0, phi = refine(arm, options, ws)
-        st[_F] = half_sq(ws.r)
-        st[_ERROR] = math.sqrt(2.0 * st[_F])
-        _final_errors(options, ws)
-    else:
-        phi0 = phi = objective(arm, ws, ws.q, ws.T)
-    st[_OBJECTIVE_START], st[_OBJECTIVE_END] = phi0, phi
-
-
-@kernel_jit(nogil=True, error_model="numpy")
-def _final_errors(options, ws):
+def final_errors(options, ws):
     """The start's position error |p - p*| (m) and, for a pose target, orientation error |log3(R*^T R)|
     (rad; else 0), at its returned q (ws.T)."""
     T, target = ws.T, ws.target
@@ -172,8 +155,6 @@ def solve(arm, table, problem, options, out):
         patience, rel, abandon = start_rules(options.method, m > 0, s + 1 <= options.restarts and not patient)
         run_start(arm, options, ws, patience, rel, abandon)
         st = ws.stats
-        if has_objective(ws.task):  # a secondary objective: decreased in the task's null space (kernel.nullspace)
-            _objective_phase(arm, options, ws)
         info[_STARTS] = s + 1
         info[_TOTAL] += st[_ITERATIONS]
         better = s == 0
