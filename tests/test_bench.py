@@ -287,7 +287,8 @@ def test_threads_command_compares_one_and_two_threads(tmp_path):
         assert ratio == pytest.approx(one / two)
     # the machine's own 2-thread ratio (the control) and solve_many's, measured in the same rounds
     assert len(res["control_ratio"]) == len(res["solve_many_ratio"]) == 2
-    assert all(0.2 < x < 5 for x in res["control_ratio"] + res["solve_many_ratio"])
+    assert all(np.isfinite(x) and x > 0 for x in res["control_ratio"] + res["solve_many_ratio"])  # (their size is
+    # the machine's, which other processes share: the benchmark reports it, a test cannot bound it)
     assert "2 threads / 1 thread" in (tmp_path / "threads_kinova_j2n6s300.md").read_text()
 
 
