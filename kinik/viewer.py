@@ -1343,21 +1343,25 @@ class Viewer:
         return arr
 
     @keyword_only("dt")
-    def play(self, q_path: Any, *, dt: float = 0.05) -> None:
+    def play(self, q_path: Any, *, dt: float = 0.05, scene: Scene | None = None, self_collision: bool = False,
+             margin: float = 0.0) -> None:
         """Show each configuration of a path in turn, dt seconds apart (0: as fast as possible).
 
         q_path: (k, nq) array, or an IKResult (its .path). The path is kept for
         `save_html`. Ctrl-C stops the playback and closes the viewer (its server ends).
+        scene, self_collision, margin: as for `show`, at every configuration (the links in collision red).
         """
         self._require_open()
         path = self._as_q_path(q_path)
         dt = _positive(dt, "dt", zero=True)
+        if path.shape[0]:  # (the options checked once, on the first configuration, before the playback)
+            self.show(path[0], scene=scene, self_collision=self_collision, margin=margin)
         self._last_played = (path, dt)
         self._reframe()  # the camera frames the whole path before it plays
         start = time.monotonic()
         try:
             for i, q in enumerate(path):
-                self.show(q)
+                self.show(q, scene=scene, self_collision=self_collision, margin=margin)
                 if dt > 0 and self._vis is not None:
                     time.sleep(max(0.0, start + (i + 1) * dt - time.monotonic()))
         except KeyboardInterrupt:

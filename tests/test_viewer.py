@@ -1286,3 +1286,18 @@ def test_example_serves_then_stops():
     assert done.returncode == 0, done.stderr
     m = re.search(r"server pid (\d+)", done.stdout)
     assert m and not running(int(m.group(1)))
+
+
+def test_play_with_a_scene_paints_each_configuration_s_collisions(viewer, kinova):
+    v = viewer
+    crate = kinik.Scene([kinik.Box((0.1, 0.1, 0.1), pose=kinova.fk(Q0), name="crate")])  # around the tool at Q0
+    far = next(q for q in (kinova.random_configuration(s) for s in range(100))
+               if not kinova.in_collision(q, crate, self_collision=False))
+    touching = {link for link, _ in kinova.collisions(Q0, crate, self_collision=False)}
+    own = {g.name: own_colour(g) for g in v._visual_model.geometryObjects}
+    v.play(np.array([far, Q0]), dt=0.0, scene=crate)  # ends in collision: its links red
+    assert sorted(v.collisions) == sorted({(link, "crate") for link in touching})
+    red = geometries_of(v, touching)
+    assert link_colours(scene_commands(v._vis.static_html())[0]) == {n: RED if n in red else c for n, c in own.items()}
+    v.play(np.array([Q0, far]), dt=0.0, scene=crate)  # ends clear: its own colours
+    assert v.collisions == [] and link_colours(scene_commands(v._vis.static_html())[0]) == own
