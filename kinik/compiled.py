@@ -19,6 +19,9 @@ waits for it.
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
 import sys
 import threading
 import time
@@ -369,16 +372,18 @@ class _CompileNotice(event.Listener):
 event.register("numba:compile", _CompileNotice())
 
 
-def compile_kernels(robot=None, report=None) -> dict[str, float]:
+def compile_kernels(robot=None, report=None, *, parallel: bool = True) -> dict[str, float]:
     """Compile (or load from numba's disk cache) every kernel entry: the solve (every method, with or
-    without planes), the batch, the seed-table sampler, the target check and the collision bounds, on `robot` (default: the
-    papers' Kinova j2n6s300; every robot shares the same compiled code). Returns {what: seconds};
-    report(what, seconds) is called after each (e.g. print)."""
+    without planes), the null-space phase, the batch, the seed-table sampler, the target check, the branch
+    search's distance and the collision bounds, on `robot` (default: the papers' Kinova j2n6s300; every
+    robot shares the same compiled code). Returns {what: seconds}; report(what, seconds) is called after
+    each (e.g. print). parallel: on a machine of several cores, the solve entry compiles here while a
+    second process compiles the others (numba compiles one function at a time; the disk cache joins them)."""
     robot = load("kinova_j2n6s300") if robot is None else robot
     arm = kernel_arm(robot, robot.frame_id())
     if isinstance(arm, str):
         raise KernelError(f"the kernel cannot take robot {robot.name!r}: {arm}")
-    times = {}
+    times: dict[str, float] = {}
 
     def timed(what, fn):
         t = time.perf_counter()
@@ -387,19 +392,61 @@ def compile_kernels(robot=None, report=None) -> dict[str, float]:
         if report is not None:
             report(what, times[what])
 
+    others = None
+    if parallel and (os.cpu_count() or 1) > 1:
+        try:  # (the rest in a process of its own: it prints its times as JSON)
+            others = subprocess.Popen([sys.executable, "-c", _OTHERS], stdout=subprocess.PIPE, text=True)
+        except OSError:
+            others = None
     timed(_WHAT[frame_samples], lambda: arm.samples(np.zeros((1, arm.nq))))
     timed(_WHAT[check_poses], lambda: check_poses(np.eye(4)[None], np.empty((1, 4, 4))))
     timed(_WHAT[solve_entry], lambda: arm.call(solve_entry))
-    timed(_WHAT[refine_answer], lambda: arm.call(refine_answer))
-    from .kernel.batch import Rows, Solved  # (the batch records: one row, for its types)
+    _compile_batch(arm, timed)  # (after the solve entry, which it calls: here, compiled once)
+    far = Scene([Sphere(0.01, (10.0, 0.0, 0.0))])  # (any scene: one compiled function serves them all)
+    if robot.collision_model is not None and robot.collision_model.ngeoms:
+        timed(_WHAT[collision_bounds], lambda: robot.in_collision(robot.neutral(), far))
+    if others is not None:
+        out, _ = others.communicate()
+        if others.returncode == 0:
+            for what, seconds in json.loads(out.strip().splitlines()[-1]).items():
+                times[what] = seconds
+                if report is not None:
+                    report(what, seconds)
+            others = "done"
+    if others != "done":  # (one process, or the second failed: here)
+        _compile_others(arm, timed)
+    return times
+
+
+def _compile_batch(arm: KernelArm, timed) -> None:
+    """The batch entry, on one row (its records' types)."""
+    from .kernel.batch import Rows, Solved
+
     rows = Rows(np.eye(4)[None].copy(), np.zeros((0, 3)), np.zeros((0, arm.nq)), np.zeros(1, np.int64), 0,
                 np.zeros(1, np.bool_), records.no_task())
     solved = Solved(np.zeros((1, arm.nq)), np.zeros((1, N_INFO)))
     opts = records.options(1, 0, True, True, 1e-6, 1, 0, 0, False)
     timed(_WHAT[solve_rows], lambda: solve_rows(arm.arm, arm.table(), rows, opts, solved))
+
+
+def _compile_others(arm: KernelArm, timed) -> None:
+    """The kernels that call no solve entry: the null-space phase and the branch search's distance."""
+    timed(_WHAT[refine_answer], lambda: arm.call(refine_answer))
     timed(_WHAT[nearest_gap], lambda: nearest_gap(np.zeros(arm.nv), np.zeros((1, arm.nv)), 1,
                                                   np.zeros(arm.nv, dtype=np.bool_)))
-    far = Scene([Sphere(0.01, (10.0, 0.0, 0.0))])  # (any scene: one compiled function serves them all)
-    if robot.collision_model is not None and robot.collision_model.ngeoms:
-        timed(_WHAT[collision_bounds], lambda: robot.in_collision(robot.neutral(), far))
-    return times
+
+
+#: the second process of compile_kernels(parallel=True)
+_OTHERS = """
+import json, time
+from kinik.compiled import _compile_others, kernel_arm
+from kinik.loading import load
+robot = load("kinova_j2n6s300")
+times = {}
+def timed(what, fn):
+    t = time.perf_counter()
+    fn()
+    times[what] = time.perf_counter() - t
+_compile_others(kernel_arm(robot, robot.frame_id()), timed)
+print(json.dumps(times), flush=True)
+"""

@@ -128,3 +128,13 @@ def test_the_compile_notice_says_what_compiles_and_that_solves_go_on_meanwhile(m
 def test_wait_for_kernel_returns_at_once_when_nothing_was_started(monkeypatch):
     monkeypatch.setattr(compiled, "_warm_up", compiled._WarmUp())
     assert compiled.wait_for_kernel(0.0)
+
+
+def test_compile_kernels_makes_every_kernel_ready_in_one_process_or_two():
+    """`kinik compile`: every entry, and the helpers Python calls, compiled or loaded, whether the kernels besides
+    the solve entry compile in a second process (parallel) or here; the same kernels either way."""
+    from kinik.compiled import _WHAT, compile_kernels
+
+    here, two = compile_kernels(parallel=False), compile_kernels(parallel=True)
+    assert set(here) == set(two) == set(_WHAT.values())
+    assert all(s >= 0 for s in [*here.values(), *two.values()])
