@@ -60,7 +60,8 @@ def five_dof(n: int = 300, seed: int = 0, budget: float = 0.005, log=None,
     only the 5-DOF task is reachable). kinik.solve(robot, T, weights=MASK, axes="world") against RTB ik_LM
     with mask=MASK (its error: the world's axes), target by target in a random order; and kinik with the
     tool's own z free (weights in the target's axes, targets turned about their z), a row of its own.
-    Success, judged here: the position within 1e-5 m and the free axis's direction within 1e-5."""
+    Success, judged here: the position within 1e-5 m and the free axis's direction within 1e-5. kinik runs
+    with its defaults (the call a user writes); budget: RTB's searches (s), its slimit calibrated to it."""
     import kinik
 
     from .peers import RTBPeer
@@ -93,12 +94,12 @@ def five_dof(n: int = 300, seed: int = 0, budget: float = 0.005, log=None,
         for i in range(n):
             for k in order.permutation(3):
                 t = time.perf_counter()
-                if k == 0:
-                    q = kinik.solve(robot, world[i], weights=MASK, axes="world", timeout=budget).q
+                if k == 0:  # (the call a user writes: kinik's defaults)
+                    q = kinik.solve(robot, world[i], weights=MASK, axes="world").q
                 elif k == 1:
                     q = rtb.solve(world[i])[0]
                 else:
-                    q = kinik.solve(robot, tool[i], weights=MASK, timeout=budget).q
+                    q = kinik.solve(robot, tool[i], weights=MASK).q
                 wall = time.perf_counter() - t
                 key = list(rows)[k]
                 rows[key].append((ok(q, world[i] if k < 2 else tool[i], k < 2), wall))
@@ -116,8 +117,8 @@ def five_dof(n: int = 300, seed: int = 0, budget: float = 0.005, log=None,
 
 def five_dof_markdown(r: dict) -> list[str]:
     lines = [f"{r['n']} targets per robot: FK of random configurations turned by a random angle about the world's z "
-             f"(the tool's z for the last row); seed {r['seed']}; {r['budget s'] * 1e3:g} ms of restarts (kinik's "
-             "timeout, RTB's slimit calibrated to it). Success: position within 1e-5 m and the free axis's direction "
+             f"(the tool's z for the last row); seed {r['seed']}; kinik with its defaults (20 restarts, no timeout), "
+             f"RTB's slimit calibrated to {r['budget s'] * 1e3:g} ms of searches. Success: position within 1e-5 m and the free axis's direction "
              "within 1e-5, judged by the benchmark. The calls: `kinik.solve(robot, T, weights=(1, 1, 1, 1, 1, 0), "
              "axes=\"world\")` and RTB `ets.ik_LM(T, mask=(1, 1, 1, 1, 1, 0))`, in a random order per target.", "",
              "| robot | row | success | median µs | p90 µs |", "|---|---|---|---|---|"]

@@ -33,8 +33,6 @@ PATIENCE = 48
 #: cut short (another start is cheaper than a slow one)
 MAX_ITER = 25
 
-#: a single start stops early as an abandonable restart does (rules.start_rules): another start is cheap
-ABANDONABLE = False
 
 _TURN = 2 * math.pi
 
@@ -87,7 +85,7 @@ def kernel_single_start(robot: Robot, T: np.ndarray, tol: float, frame):
     compiled = kernel_arm_for(robot, frame)
     if type(compiled) is not KernelArm or not compiled.ready():
         return None
-    return compiled.single_starts(T, tol, MAX_ITER, ABANDONABLE)
+    return compiled.single_starts(T, tol, MAX_ITER)
 
 
 def turned_joints(robot: Robot) -> np.ndarray:

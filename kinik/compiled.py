@@ -225,17 +225,15 @@ class KernelArm:
             return result
         return result[:1] + refined[1:] if converged else result
 
-    def single_starts(self, target: np.ndarray, tol: float, max_iter: int, abandonable: bool):
+    def single_starts(self, target: np.ndarray, tol: float, max_iter: int):
         """start -> one LM run on the pose `target` (4x4 float64, a rigid transform: checked by the caller) from
         `start` (nq float64 within the limits), its converged q (a new array) or None: the kernel's solve entry
-        called once per start with records made here once (a branch search's many single starts). abandonable:
-        the run stops early as a restart does (rules.start_rules), where a start is cheap to replace."""
+        called once per start with records made here once (a branch search's many single starts)."""
         call = self.call(solve_entry)
         q0 = np.zeros(self.nq)
         problem = _new(records.Problem, (np.ascontiguousarray(target, np.float64), _NO_PLANES, q0, self._no_clear, 0.0,
                                          self._no_task))
-        # (restarts 1, starts 0 to 1: one start, abandonable as the first of several is)
-        opts = _new(records.Options, (1, 0, False, True, tol, max_iter, 1 if abandonable else 0, 0, False, 0, 1))
+        opts = _new(records.Options, (1, 0, False, True, tol, max_iter, 0, 0, False, 0, 1))  # (one start, no restart)
         out = _new(records.Out, (np.empty(self.nq), self._no_lam, np.zeros(N_INFO), self._no_path, self._no_lam,
                                  self._no_lam))
 

@@ -17,11 +17,6 @@ Q0 = np.array([0.0, 2.9, 1.3, 4.2, 1.4, 0.0])  # the papers' start (rad)
 TARGET = (-0.2, 0.6, 0.4)  # m
 
 
-@pytest.fixture(scope="module")
-def kinova():
-    return kinik.load("kinova_j2n6s300")
-
-
 def _viewer_methods():
     pytest.importorskip("meshcat", reason="the viewer extra is not installed")
     from kinik.viewer import Viewer

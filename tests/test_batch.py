@@ -30,11 +30,6 @@ def _row_seed_formula(seed: int, index: int) -> int:
 ARRAYS = kinik.BatchResult._ARRAYS
 
 
-@pytest.fixture(scope="module")
-def kinova():
-    return kinik.load("kinova_j2n6s300")
-
-
 def _poses(robot, n, seed):
     Q = robot.random_configurations(n, np.random.default_rng(seed))
     return np.array([robot.fk(q).homogeneous for q in Q])

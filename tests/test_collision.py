@@ -276,16 +276,6 @@ def expected_self_pairs(robot, disabled=frozenset()) -> set:
             if not adjacent(*p) and frozenset(p) not in disabled}
 
 
-@pytest.fixture(scope="module")
-def panda():
-    return kinik.load("panda")
-
-
-@pytest.fixture(scope="module")
-def kinova():
-    return kinik.load("kinova_j2n6s300")
-
-
 def test_every_dropped_pair_of_the_panda_says_why(panda):
     pairs = panda.collision_pairs()
     _, adjacent = linked(panda)

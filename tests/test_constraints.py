@@ -26,11 +26,6 @@ def robot():
     return kinik.load("kinova_j2n6s300")
 
 
-@pytest.fixture(scope="module")
-def panda():
-    return kinik.load("panda")
-
-
 def kkt_gradient(robot, q, target, cons, lam, free=None):
     """g + A^T lambda from the robot's own Jacobian (independent of the solver's arrays)."""
     r = robot.fk(q).translation - target

@@ -26,11 +26,6 @@ def _box(center, size, name=None):
 
 
 @pytest.fixture(scope="module")
-def panda():
-    return kinik.load("panda")
-
-
-@pytest.fixture(scope="module")
 def cell():
     """A table top and a shelf of two boards in front of the Panda, and a post beside it."""
     return kinik.Scene([kinik.HalfSpace((0, 0, 1), 0.0, name="table"),

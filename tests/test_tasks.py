@@ -15,16 +15,6 @@ from kinik.tasks import WeightedResidual, check_shaping
 BACKENDS = ("compiled", "pinocchio")
 
 
-@pytest.fixture(scope="module")
-def panda():
-    return kinik.load("panda")
-
-
-@pytest.fixture(scope="module")
-def kinova():
-    return kinik.load("kinova_j2n6s300")
-
-
 def _rot(axis: str, angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     return {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]), "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
@@ -174,13 +164,13 @@ def test_the_seed_mask_keeps_what_a_free_rotation_leaves_fixed():
     from kinik.kernel import rules
     from kinik.tasks import seed_mask
 
-    R = np.arange(16).reshape(4, 4)  # the query's entries: R[i, j] at 4 i + j
+    # (the query's entries: the target's T[i, j] at 4 i + j)
     tool = seed_mask(np.array([1, 1, 1, 1, 1, 0.0]), rules.TARGET_AXES).reshape(4, 4)
     assert (tool[:3, :3] == [[0, 0, 1]] * 3).all() and (tool[:, 3] == 1).all() and (tool[3] == 1).all()
     world = seed_mask(np.array([1, 0, 1, 1, 1, 0.0]), rules.WORLD_AXES).reshape(4, 4)
     assert (world[:3, :3] == [[0, 0, 0], [0, 0, 0], [1, 1, 1]]).all() and world[1, 3] == 0 and world[0, 3] == 1
     none = seed_mask(np.array([1, 1, 1, 0, 1, 0.0]), rules.TARGET_AXES).reshape(4, 4)
-    assert not none[:3, :3].any() and R.size == 16
+    assert not none[:3, :3].any() and none[:3, 3].all()
 
 
 def test_pointing_puts_the_tool_axis_along_the_direction(panda):
@@ -396,6 +386,7 @@ def test_the_null_space_phase_never_leaves_an_answer_in_collision(panda, backend
     finds in collision goes back to the task's first answer (which is clear)."""
     rng = np.random.default_rng(22)
     scene = kinik.Scene([kinik.HalfSpace((0, 0, 1), 0.0), kinik.Sphere(0.12, (0.3, 0.0, 0.45))])
+    solved = 0
     for _ in range(8):
         q = panda.random_configuration(rng)
         if panda.in_collision(q, scene, self_collision=True, margin=0.01):
@@ -403,5 +394,7 @@ def test_the_null_space_phase_never_leaves_an_answer_in_collision(panda, backend
         res = kinik.solve(panda, panda.fk(q).translation, posture=panda.neutral(), scene=scene, self_collision=True,
                           margin=0.01, backend=backend)
         if res.success:
+            solved += 1
             assert not panda.in_collision(res.q, scene, self_collision=True, margin=0.01)
             assert res.objective[1] <= res.objective[0] and res.position_error < 1e-6
+    assert solved >= 4  # (the check above ran)
