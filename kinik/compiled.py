@@ -211,6 +211,23 @@ class KernelArm:
         n = result[_PATH_INDEX]
         return out.q, result, out.lam, out.path[:n].copy(), out.errors[:n].copy(), timed_out, setup, in_collision
 
+    def solve_plain(self, target: np.ndarray, q0: np.ndarray | None, options: records.Options) -> tuple | None:
+        """`solve` for the usual call, in one kernel call: a pose target (4x4), no planes, scene, task or
+        recorded path, every start in this call (options: a records.Options made once, first_start 0,
+        last_start restarts + 1, no timeout). Returns (q, result) (result: rules.RESULT's tuple), or None
+        where `solve` must run instead: the kernel not compiled or the seed table not built in this process
+        yet (setup to count), or a target or q0 the kernel refused (`solve` says what is wrong)."""
+        call = self._calls.get(solve_entry)
+        seeded = q0 is None
+        if call is None or (seeded and self._table is None):
+            return None
+        out = _new(records.Out, (np.empty(self.nq), self._no_lam, np.zeros(N_INFO), self._no_path, self._no_lam,
+                                 self._no_lam))
+        problem = _new(records.Problem, (target, _NO_PLANES, self._no_q0 if seeded else q0, self._no_clear, 0.0,
+                                         self._no_task))
+        result = call(BATON, self.arm, self._table if seeded else self._no_table, problem, options, out)
+        return (out.q, result) if result[0] == 1 else None
+
     def _refine(self, table, problem, opts, out, converged: bool, clear, result) -> tuple:
         """The null-space phase of the answer in out (kernel.entries.refine_answer), result's fields updated;
         a refined answer that `clear` finds in collision goes back to the task's first answer."""

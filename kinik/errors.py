@@ -47,7 +47,8 @@ class UnknownNameError(KinikError, KeyError):
         shown = ", ".join(repr(v) for v in valid[:40])
         if len(valid) > 40:
             shown += f", ... ({len(valid)} in all)"
-        message = f"unknown {kind} {name!r}; valid {kind}s: {shown}"
+        plural = kind if kind.endswith("s") else f"{kind}s"  # ("axes" stays "axes")
+        message = f"unknown {kind} {name!r}; valid {plural}: {shown}"
         if hint:
             message += f"; {hint}"
         super().__init__(message)

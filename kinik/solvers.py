@@ -51,6 +51,7 @@ False and a message that says so ("infeasible: ...").
 from __future__ import annotations
 
 import functools
+import inspect
 import math
 import time
 from dataclasses import dataclass, field
@@ -64,7 +65,7 @@ from .checks import DEFAULT_MAX_ITER, MAX_COUNT, check_margin, solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
 from .compiled import KernelArm, kernel_arm_for
-from .kernel import rules  # the numbers both implementations follow (damping, patience, ...)
+from .kernel import records, rules  # the kernel's records; the numbers both implementations follow (damping, ...)
 from .kernel.rules import (ARMIJO_C, CTOL, FLAT_G2, GN_RCOND, KKT_CAP, KKT_REG, LM_MIN, LM_W, MAX_HALVINGS, MAX_STEP,
                            MU_MARGIN, MU_MIN, PAPER_EPS, PD_FLOOR, RHO_DOWN, RHO_MAX, RHO_MIN, RHO_UP, STALL)
 from .residuals import RESIDUALS, Residual, make_residual, target_matrix
@@ -268,6 +269,16 @@ def solve(
     start_time = time.perf_counter()
     if not isinstance(robot, Robot):
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
+    try:  # the usual call, every option at its default (`==` on tuples tests identity first): one kernel call
+        plain = (method, residual, tol, max_iter, restarts, timeout, rng, frame, constraints, locked, locking,
+                 record_path, backend, scene, self_collision, margin, weights, tolerance, axes, posture, objective,
+                 prefer) == _DEFAULTS and type(tol) is float and type(restarts) is int
+    except (TypeError, ValueError):  # (an option that cannot be compared so, e.g. an array: checked below)
+        plain = False
+    if plain:
+        res = _solve_plain(robot, target, q0, start_time)
+        if res is not None:
+            return res
     if prefer is not None:
         return _solve_nearest(robot, target, q0, start_time, prefer=prefer, method=method, residual=residual, tol=tol,
                               timeout=timeout, rng=rng, frame=frame, scene=scene, self_collision=self_collision,
@@ -378,6 +389,17 @@ def solve(
                             **opts)
 
 
+#: solve's options at their defaults, in its signature's order: the usual call (see `_solve_plain`)
+_DEFAULTS = tuple(p.default for p in inspect.signature(solve).parameters.values() if p.kind is p.KEYWORD_ONLY)
+_DEFAULT_METHOD = inspect.signature(solve).parameters["method"].default
+#: the kernel's Options of the usual call, without q0 (seeded) and with one: every start in one call
+_PLAIN_OPTIONS = {seeded: records.options(rules.RESIDUAL_CODES["pose"], METHODS.index(_DEFAULT_METHOD), seeded, True,
+                                          inspect.signature(solve).parameters["tol"].default,
+                                          DEFAULT_MAX_ITER[_DEFAULT_METHOD],
+                                          inspect.signature(solve).parameters["restarts"].default, 0, False)
+                  for seeded in (True, False)}
+
+
 def _task(robot: Robot, residual: str, weights, tolerance, axes, posture, objective, constraints) -> TaskSpec | None:
     """The TaskSpec (kinik.tasks) of a solve's task options, checked; None for the plain task. Weights
     without an objective come from a small cache: a program passes the same ones call after call."""
@@ -445,7 +467,7 @@ def _solve_nearest(robot: Robot, target, q0, start_time: float, *, prefer, metho
     run, every branch as its copy nearest q0, the nearest one clear of collisions returned as a solve from it;
     none found: the plain solve from q0."""
     if prefer not in PREFER:
-        raise UnknownNameError("prefer", prefer, PREFER)
+        raise UnknownNameError("prefer value", prefer, PREFER)
     if q0 is None:
         raise InvalidInputError("prefer='nearest' picks the branch nearest q0, the current configuration: give q0")
     given = [k for k, v in others.items() if v is not None and v is not False]
@@ -565,7 +587,11 @@ def _as_list(constraints) -> list:
         return []
     if hasattr(constraints, "evaluate"):
         return [constraints]
-    return list(constraints)
+    try:
+        return list(constraints)
+    except TypeError:
+        raise InvalidInputError(f"constraints must be a constraint (kinik.Plane(...), ...) or a list of them, got "
+                                f"{type(constraints).__name__}") from None
 
 
 def _planes(robot: Robot, constraints, frame) -> np.ndarray:
@@ -613,23 +639,51 @@ def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method
     q, result, multipliers, path, errors, timed_out, kernel_setup, in_collision = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
         max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout, checked, task)
-    # (see kinik.kernel.rules.RESULT)
     setup = built + kernel_setup  # (building the arm, compiling, the seed table: not the solve's own time)
+    res = _kernel_result(q, result, multipliers, path, errors, timed_out, start_time, setup, method, residual)
+    if task is not None:
+        _task_result(res, task, *result[12:])
+    if in_collision:
+        _collision_result(res, *clear, res.starts)
+        res.time = time.perf_counter() - start_time - setup
+    return res
+
+
+def _kernel_result(q, result: tuple, multipliers, path, errors, timed_out: bool, start_time: float, setup: float,
+                   method: str, residual: str) -> IKResult:
+    """The IKResult of a kernel solve: result is rules.RESULT's tuple; its time ends now, less the setup (s)."""
     _, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, patience = \
         result[:12]
     message = rules.MESSAGES[code]
     if not (converged and starts == 1):  # (the usual case needs no rewording)
         message = _message(message, patience, violation, timed_out, starts, converged)
-    res = IKResult(  # (positional: cheaper than keywords)
+    return IKResult(  # (positional: cheaper than keywords)
         q, converged, iterations, total, error, position_error, orientation_error, path, errors,
         time.perf_counter() - start_time - setup, method, residual, message, starts, multipliers, violation, "compiled",
         setup)
-    if task is not None:
-        _task_result(res, task, *result[12:])
-    if in_collision:
-        _collision_result(res, *clear, starts)
-        res.time = time.perf_counter() - start_time - setup
-    return res
+
+
+def _solve_plain(robot: Robot, target, q0, start_time: float) -> IKResult | None:
+    """`solve(robot, target, q0)` with every option at its default, in one kernel call (KernelArm.solve_plain),
+    where the target is a writable C-contiguous float64 4x4 array or an SE3 and q0 None or such an array of
+    size nq; None where the general path must run (anything else, a first solve, a refused input)."""
+    if type(target) is pin.SE3:
+        target = target.homogeneous  # (a new C-contiguous float64 array, checked by the kernel)
+    elif not (type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)
+              and target.flags.carray):
+        return None
+    if q0 is not None and not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (robot.nq,)
+                               and q0.flags.carray):
+        return None
+    compiled = kernel_arm_for(robot, None)
+    if type(compiled) is not KernelArm:
+        return None
+    solved = compiled.solve_plain(target, q0, _PLAIN_OPTIONS[q0 is None])
+    if solved is None:
+        return None
+    q, result = solved
+    return _kernel_result(q, result, compiled._no_lam, compiled._no_path, compiled._no_lam, False, start_time, 0.0,
+                          _DEFAULT_METHOD, "pose")
 
 
 def _task_result(res: IKResult, task: TaskSpec, objective_start: float, objective_end: float) -> None:

@@ -4,6 +4,7 @@ Success is always judged here from the returned q with Pinocchio's FK, never fro
 the solver's own claim.
 """
 
+import inspect
 import itertools
 import numpy as np
 import pinocchio as pin
@@ -429,6 +430,74 @@ def test_bad_solve_arguments_are_kinik_errors_naming_them(robots, kwargs):
     name = next(iter(kwargs))
     with pytest.raises(kinik.KinikError, match=name if name != "backend" else "backend"):
         kinik.solve(robot, robot.fk(robot.neutral()), **kwargs)
+
+
+@pytest.mark.parametrize("name", [p.name for p in inspect.signature(kinik.solve).parameters.values()
+                                  if p.kind is p.KEYWORD_ONLY])
+def test_any_option_off_its_default_is_checked_by_the_general_path(robots, name):
+    """The usual call goes straight to the kernel (solvers._solve_plain); an option given any other value,
+    here a bare object, must not: it reaches the checks, which refuse it with a kinik error naming it."""
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(3)).homogeneous
+    kinik.solve(robot, T)  # (the kernel and the seed table ready: the lean path would take the call)
+    with pytest.raises(kinik.KinikError):
+        kinik.solve(robot, T, **{name: object()})
+
+
+@pytest.mark.parametrize("with_q0", [False, True])
+def test_the_usual_call_answers_as_the_general_path_does(robots, with_q0):
+    """kinik.solve(robot, T[, q0]) with the defaults (one kernel call) against the same solve through the
+    general path (rng=0 is the default stream, given explicitly, so the call is not the usual one): the
+    same q, counts and message, bit for bit; an SE3 target and a list q0 the same again."""
+    robot = robots["panda"]
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        q = robot.random_configuration(rng)
+        T = robot.fk(q).homogeneous
+        q0 = np.clip(q + rng.normal(0, 0.3, robot.nq), robot.lower, robot.upper) if with_q0 else None
+        plain = kinik.solve(robot, T, q0)
+        general = kinik.solve(robot, T, q0, rng=0)
+        se3 = kinik.solve(robot, pin.SE3(T), None if q0 is None else list(q0))
+        assert plain.backend == general.backend == "compiled"
+        for res in (general, se3):
+            np.testing.assert_array_equal(plain.q, res.q)
+            assert (plain.success, plain.iterations, plain.iterations_total, plain.starts, plain.message,
+                    plain.error) == (res.success, res.iterations, res.iterations_total, res.starts, res.message,
+                                     res.error)
+        assert plain.success and distance(robot, plain.q, pin.SE3(T), "pose") < 1e-6
+        assert plain.time > 0 and plain.setup_time == 0.0
+
+
+def test_the_usual_call_is_one_kernel_call_past_the_general_path(robots, monkeypatch):
+    """With every option at its default, neither the general kernel path (KernelArm.solve) nor the Pinocchio
+    path runs; one option given (restarts=20, its default value, compares equal: still the usual call)."""
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(5)).homogeneous
+    kinik.solve(robot, T)
+
+    def general(*args, **kwargs):
+        raise AssertionError("the general path ran")
+    monkeypatch.setattr(kinik.compiled.KernelArm, "solve", general)
+    monkeypatch.setattr(solvers, "_solve_pinocchio", general)
+    for res in (kinik.solve(robot, T), kinik.solve(robot, T, robot.neutral()), kinik.solve(robot, T, restarts=20),
+                kinik.solve(robot, pin.SE3(T))):
+        assert res.success and res.backend == "compiled"
+    with pytest.raises(AssertionError, match="general path"):
+        kinik.solve(robot, T, restarts=3)
+
+
+def test_the_usual_call_refuses_a_bad_target_or_q0_as_the_general_path_does(robots):
+    robot = robots["panda"]
+    T = robot.fk(robot.neutral()).homogeneous
+    kinik.solve(robot, T)
+    bad = T.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(InvalidInputError, match="target"):
+        kinik.solve(robot, bad)
+    q0 = robot.neutral()
+    q0[2] = np.inf
+    with pytest.raises(InvalidInputError, match="q0"):
+        kinik.solve(robot, T, q0)
 
 
 def test_solve_without_a_robot_says_so():
