@@ -408,7 +408,7 @@ def compile_kernels(robot=None, report=None, *, parallel: bool = True) -> dict[s
             report(what, times[what])
 
     others = None
-    if parallel and (os.cpu_count() or 1) > 1:
+    if parallel and (os.cpu_count() or 1) > 1 and not _compiled_once:  # (once done, numba's disk cache has them)
         try:  # (the rest in a process of its own: it prints its times as JSON)
             others = subprocess.Popen([sys.executable, "-c", _OTHERS], stdout=subprocess.PIPE, text=True)
         except OSError:
@@ -428,9 +428,14 @@ def compile_kernels(robot=None, report=None, *, parallel: bool = True) -> dict[s
                 if report is not None:
                     report(what, seconds)
             others = "done"
-    if others != "done":  # (one process, or the second failed: here)
+    if others != "done":  # (one process, the second failed, or a later call: here, loaded from the cache)
         _compile_others(arm, timed)
+    _compiled_once.append(True)
     return times
+
+
+#: whether compile_kernels has run in this process: a later call loads what the second process compiled
+_compiled_once: list = []
 
 
 def _compile_batch(arm: KernelArm, timed) -> None:

@@ -6,6 +6,7 @@ itself is compiled once for the whole suite)."""
 from __future__ import annotations
 
 import io
+import os
 import threading
 from contextlib import redirect_stderr
 from types import SimpleNamespace
@@ -130,11 +131,19 @@ def test_wait_for_kernel_returns_at_once_when_nothing_was_started(monkeypatch):
     assert compiled.wait_for_kernel(0.0)
 
 
-def test_compile_kernels_makes_every_kernel_ready_in_one_process_or_two():
+def test_compile_kernels_makes_every_kernel_ready_in_one_process_or_two(monkeypatch):
     """`kinik compile`: every entry, and the helpers Python calls, compiled or loaded, whether the kernels besides
-    the solve entry compile in a second process (parallel) or here; the same kernels either way."""
+    the solve entry compile in a second process (parallel) or here; the same kernels either way. A process
+    that has run it once starts no second process again (numba's disk cache holds what that one compiled)."""
     from kinik.compiled import _WHAT, compile_kernels
 
-    here, two = compile_kernels(parallel=False), compile_kernels(parallel=True)
-    assert set(here) == set(two) == set(_WHAT.values())
-    assert all(s >= 0 for s in [*here.values(), *two.values()])
+    here = compile_kernels(parallel=False)
+    monkeypatch.setattr(compiled, "_compiled_once", [])  # (as in a fresh process)
+    spawned = []
+    popen = compiled.subprocess.Popen
+    monkeypatch.setattr(compiled.subprocess, "Popen", lambda *a, **k: spawned.append(a) or popen(*a, **k))
+    two = compile_kernels(parallel=True)
+    again = compile_kernels(parallel=True)
+    assert set(here) == set(two) == set(again) == set(_WHAT.values())
+    assert all(s >= 0 for s in [*here.values(), *two.values(), *again.values()])
+    assert len(spawned) == (1 if (os.cpu_count() or 1) > 1 else 0)

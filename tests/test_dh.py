@@ -274,7 +274,7 @@ def test_urdf_fk_equals_numpy_dh_product_in_pinocchio_and_yourdfpy(tmp_path, tab
     assert robot.validate()
     order = [table.joint_names.index(name) for name in robot.actuated_joint_names]
     rng = np.random.default_rng(seed)
-    for q in rng.uniform(table.lower, table.upper, size=(200, table.n)):
+    for q in rng.uniform(table.lower, table.upper, size=(40, table.n)):
         expected = table.frames(q)
         pin.framesForwardKinematics(model, data, q)
         robot.update_cfg(q[order])

@@ -12,20 +12,21 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# the seed-table sampler on 50 configurations, checked against Pinocchio's FK (prints "ok" and the warnings)
-SAMPLES = textwrap.dedent("""
+# the target check (kinik.checks.checked_transform, a small kernel function called as kinik calls its kernels)
+# on 20 rigid transforms (prints "ok" and the warnings): quick to compile in each fresh process
+TARGETS = textwrap.dedent("""
     import warnings
     warnings.simplefilter("always")
-    import numpy as np, pinocchio as pin, kinik
-    from kinik.compiled import kernel_arm
-    robot = kinik.load("kinova_j2n6s300")
-    Q = robot.random_configurations(50, 3)
+    import numpy as np, pinocchio as pin
     with warnings.catch_warnings(record=True) as seen:
-        H, _ = kernel_arm(robot, robot.frame_id()).samples(Q)
+        import kinik
+        from kinik.checks import checked_transform
+        checked_transform(np.eye(4))
     for w in seen:
         print("warning:", w.message)
-    for q, h in zip(Q, H):
-        assert np.allclose(h.reshape(4, 4), robot.fk(q).homogeneous, atol=1e-12)
+    for k in range(20):
+        T = pin.SE3.Random().homogeneous
+        assert np.allclose(checked_transform(T), T, atol=1e-12)
     print("ok")
 """)
 
@@ -37,18 +38,18 @@ def _run(script: str, cache: Path, extra: str = "") -> subprocess.CompletedProce
 
 
 def _spoiled_then_run(tmp_path, suffix: str, spoil) -> str:
-    """SAMPLES run once (writing its cache), every frame_samples cache file ending in `suffix` replaced by
-    spoil(its bytes), then SAMPLES run twice more: both right, the last without a warning (the cache was
+    """TARGETS run once (writing its cache), every rigid_transform cache file ending in `suffix` replaced by
+    spoil(its bytes), then TARGETS run twice more: both right, the last without a warning (the cache was
     written afresh). Returns what the second run printed."""
-    first = _run(SAMPLES, tmp_path)
+    first = _run(TARGETS, tmp_path)
     assert first.returncode == 0 and "ok" in first.stdout, first.stderr
-    files = [p for p in tmp_path.rglob(f"*{suffix}") if "frame_samples" in p.name]
+    files = [p for p in tmp_path.rglob(f"*{suffix}") if "rigid_transform" in p.name]
     assert files, sorted(p.name for p in tmp_path.rglob("*"))
     for path in files:
         path.write_bytes(spoil(path.read_bytes()))
-    second = _run(SAMPLES, tmp_path)
+    second = _run(TARGETS, tmp_path)
     assert second.returncode == 0 and "ok" in second.stdout, second.stderr
-    third = _run(SAMPLES, tmp_path)
+    third = _run(TARGETS, tmp_path)
     assert third.returncode == 0 and "ok" in third.stdout and "warning" not in third.stdout, third.stdout
     return second.stdout
 
