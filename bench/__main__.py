@@ -9,6 +9,7 @@ python -m bench first [--robot NAME] [--runs R] [--caches warm|table|cold] [--co
 python -m bench sweep [--robot NAME] [-n N] [--sizes 0,4,32] [--out DIR]   (cold caches between calls, vs RTB)
 python -m bench collisions [-n N] [--seed S] [--budget SECONDS] [--out DIR]   (collision-free IK in a work cell)
 python -m bench branches [-n N] [--seed S] [--out DIR]   (kinik.solve_all against EAIK on the UR5)
+python -m bench call [--robot NAME ...] [-n N] [--rounds R] [--out DIR]   (where the default call's time goes)
 python -m bench tasks [--sections 3,4] [--ur5-n N] [--kinova-n N] [--timeouts 0.005,...] [--seed S] [--out DIR]   (issue 26's tasks)"""
 
 from __future__ import annotations
@@ -37,6 +38,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if argv[:1] in (["methods"], ["iterations"], ["spread"]):
         return kinik_commands(argv, command)
+    if argv[:1] == ["call"]:
+        from .call import ROBOTS, main as call_main
+
+        p = argparse.ArgumentParser(prog="python -m bench call", description="where the default call's time goes.")
+        p.add_argument("--robot", action="append", help="a kinik.load name (repeatable); default: "
+                       + " and ".join(ROBOTS))
+        p.add_argument("-n", type=int, default=300)
+        p.add_argument("--rounds", type=int, default=9)
+        p.add_argument("--out", default="bench/results", help="folder for call.json / call.md ('' for none)")
+        a = p.parse_args(argv[1:])
+        return call_main(a.robot or ROBOTS, a.n, a.rounds, a.out or None, command)
     if argv[:1] == ["sweep"]:
         from .sweep import run_sweep, sweep_markdown
 

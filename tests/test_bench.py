@@ -325,3 +325,20 @@ def test_tasks_command_runs_the_sections_asked_for_and_keeps_the_others(tmp_path
     assert "## 3." in md and "## 4." in md and "(`kinik.solve_all(robot, T)`)" in md
     with pytest.raises(SystemExit):
         main(["tasks", "--sections", "9", "--out", ""])
+
+
+def test_call_stages_are_differences_of_consecutive_rows():
+    """`python -m bench call`: each stage is its row less the row before (the first is a row itself), its
+    median over rounds, min and max; the stages chain every probe, the entry and the call once."""
+    from bench.call import PROBES, STAGES, stages
+
+    medians = {"boundary": [2.0, 3.0, 2.5], "workspace": [5.0, 5.5, 6.5], "seed query": [8.0, 9.0, 9.5],
+               "evaluation": [9.0, 10.0, 10.0], "errors": [9.5, 10.0, 11.0], "kernel entry": [20.0, 21.0, 25.0],
+               "kinik.solve": [26.0, 27.0, 30.0]}
+    got = {s["stage"]: (s["median_us"], s["min_us"], s["max_us"]) for s in stages(medians)}
+    assert got["boundary (arguments in, result out)"] == (2.5, 2.0, 3.0)
+    assert got["workspace and target check"] == (3.0, 2.5, 4.0)
+    assert got["Python (records, checks, the result)"] == (6.0, 5.0, 6.0)
+    rows = [row for _, row, _ in STAGES]
+    assert rows == [*PROBES, "kernel entry", "kinik.solve"]
+    assert [before for _, _, before in STAGES] == [None, *rows[:-1]]

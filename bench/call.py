@@ -1,0 +1,182 @@
+"""Where the time of the default call goes: `kinik.solve(robot, T)` cut into stages, measured.
+
+python -m bench call [--robot NAME ...] [-n N] [--rounds R] [--out DIR]
+
+Compiled probes take the solve entry's arguments (kernel.entries.solve's) and each does one stage more
+than the one before, with the kernel's own functions:
+
+    boundary     the arguments in, a result tuple out (numba's unboxing and boxing; the GIL released)
+    workspace    + the call's scratch (kernel.records.work) and the target's check (kernel.targets)
+    seed query   + the first start's q (kernel.starts.start_q: the table's cluster centres, then the
+                   best cluster's samples)
+    evaluation   + one evaluation at that start (kernel.steps.evaluate: FK, residual, Jacobian)
+    errors       + the start's final errors (kernel.loop.final_errors)
+
+then the entry itself (every iteration and start) and the whole call. A stage's cost is the difference
+of two probes; "iterations" is the entry's time less the errors probe's, and "Python" the call's less the
+entry's (the records made, the result built). Each probe runs over the same N targets (FK poses of random
+configurations) in its own pass; the passes take turns, R rounds; a row is the median over targets, and
+the spread is over rounds.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+import kinik
+from kinik import solvers
+from kinik.compiled import BATON, N_INFO, compile_kernels, kernel_arm
+from kinik.kernel import records
+from kinik.kernel.entries import solve as solve_entry
+from kinik.kernel.jit import direct_call
+from kinik.kernel.loop import final_errors
+from kinik.kernel.records import work
+from kinik.kernel.starts import start_q
+from kinik.kernel.steps import evaluate
+from kinik.kernel.targets import rigid_transform
+
+ROBOTS = ("kinova_j2n6s300", "panda")
+_NOTHING = (1, True, 0, 0, 0, 1, 0.0, 0.0, 0.0, 0.0, 0, 0)  # (a result tuple of the entry's types)
+
+
+@njit(nogil=True, cache=True)
+def boundary(baton, arm, table, problem, options, out):
+    return _NOTHING
+
+
+@njit(nogil=True, cache=True)
+def workspace(baton, arm, table, problem, options, out):
+    ws = work(arm, table, problem, options, out)
+    rigid_transform(problem.target, ws.target)
+    return _NOTHING
+
+
+@njit(nogil=True, cache=True)
+def seed_query(baton, arm, table, problem, options, out):
+    ws = work(arm, table, problem, options, out)
+    rigid_transform(problem.target, ws.target)
+    start_q(arm, table, problem, options, ws, 0)
+    return _NOTHING
+
+
+@njit(nogil=True, cache=True)
+def evaluation(baton, arm, table, problem, options, out):
+    ws = work(arm, table, problem, options, out)
+    rigid_transform(problem.target, ws.target)
+    start_q(arm, table, problem, options, ws, 0)
+    evaluate(arm, options, ws, ws.q_start, ws.T, ws.r, ws.J)
+    return _NOTHING
+
+
+@njit(nogil=True, cache=True)
+def errors(baton, arm, table, problem, options, out):
+    ws = work(arm, table, problem, options, out)
+    rigid_transform(problem.target, ws.target)
+    start_q(arm, table, problem, options, ws, 0)
+    evaluate(arm, options, ws, ws.q_start, ws.T, ws.r, ws.J)
+    final_errors(options, ws)
+    return _NOTHING
+
+
+PROBES = {"boundary": boundary, "workspace": workspace, "seed query": seed_query, "evaluation": evaluation,
+          "errors": errors}
+#: the stages, each the difference of two measured rows (the first: a row itself)
+STAGES = (("boundary (arguments in, result out)", "boundary", None),
+          ("workspace and target check", "workspace", "boundary"),
+          ("seed-table query", "seed query", "workspace"),
+          ("first evaluation (FK, residual, Jacobian)", "evaluation", "seed query"),
+          ("final errors", "errors", "evaluation"),
+          ("iterations and restarts", "kernel entry", "errors"),
+          ("Python (records, checks, the result)", "kinik.solve", "kernel entry"))
+
+
+def run_call(robot_name: str, n: int = 300, rounds: int = 9, seed: int = 0, log=print) -> dict:
+    """The medians (µs) of every probe, the entry and the call over n targets, per round; the stages."""
+    robot = kinik.load(robot_name)
+    compile_kernels(robot)
+    targets = [robot.fk(q).homogeneous.copy() for q in robot.random_configurations(n, seed)]
+    for T in targets[:20]:
+        kinik.solve(robot, T)  # (the seed table built, everything loaded)
+    arm = kernel_arm(robot, robot.frame_id())
+    table, options = arm.table(), solvers._PLAIN_OPTIONS[True]
+    no_planes = np.zeros((0, 4))
+
+    def arguments(T):  # (as KernelArm.solve_plain makes them)
+        problem = records.Problem(T, no_planes, arm._no_q0, arm._no_clear, 0.0, arm._no_task)
+        out = records.Out(np.empty(arm.nq), arm._no_lam, np.zeros(N_INFO), arm._no_path, arm._no_lam, arm._no_lam)
+        return BATON, arm.arm, table, problem, options, out
+
+    example = arguments(targets[0])
+    calls = {name: direct_call(fn, example) for name, fn in PROBES.items()}
+    calls["kernel entry"] = direct_call(solve_entry, example)
+    iterations = [kinik.solve(robot, T).iterations_total for T in targets]
+    medians: dict[str, list[float]] = {name: [] for name in [*calls, "kinik.solve"]}
+    for _ in range(rounds):
+        for name, call in calls.items():
+            ts = []
+            for T in targets:
+                args = arguments(T)
+                t = time.perf_counter()
+                call(*args)
+                ts.append(time.perf_counter() - t)
+            medians[name].append(float(np.median(ts) * 1e6))
+        ts = []
+        for T in targets:
+            t = time.perf_counter()
+            kinik.solve(robot, T)
+            ts.append(time.perf_counter() - t)
+        medians["kinik.solve"].append(float(np.median(ts) * 1e6))
+    result = {"robot": robot_name, "n": n, "rounds": rounds, "seed": seed, "medians_us": medians,
+              "iterations_mean": float(np.mean(iterations)), "iterations_median": float(np.median(iterations)),
+              "stages": stages(medians)}
+    log(json.dumps({"robot": robot_name, "stages": result["stages"]}))
+    return result
+
+
+def stages(medians: dict[str, list[float]]) -> list[dict]:
+    """Each stage's cost (µs): the median over rounds of (row - previous row), with its min and max."""
+    out = []
+    for label, row, before in STAGES:
+        d = np.array(medians[row]) - (np.array(medians[before]) if before else 0.0)
+        out.append({"stage": label, "median_us": float(np.median(d)), "min_us": float(d.min()),
+                    "max_us": float(d.max())})
+    return out
+
+
+def call_markdown(results: list[dict], command: str, commit: str) -> str:
+    lines = ["## Where the time of the default call goes: `python -m bench call`", "",
+             f"`{command}`, {time.strftime('%Y-%m-%d %H:%M')}, kinik {commit}; the shared 2-core VM. "
+             "`kinik.solve(robot, T)`, T a 4x4 array (FK of random configurations), cut into stages by "
+             "compiled probes (bench/call.py); each stage's median over targets, its spread (min-max) over rounds.",
+             ""]
+    for res in results:
+        whole = float(np.median(res["medians_us"]["kinik.solve"]))
+        lines += [f"### {res['robot']}: {res['n']} targets, {res['rounds']} rounds; the call {whole:.1f} µs, "
+                  f"{res['iterations_mean']:.1f} iterations on average (median {res['iterations_median']:.0f})", "",
+                  "| stage | µs | min-max | share |", "|---|---|---|---|"]
+        for s in res["stages"]:
+            lines.append(f"| {s['stage']} | {s['median_us']:.1f} | {s['min_us']:.1f}-{s['max_us']:.1f} | "
+                         f"{s['median_us'] / whole:.0%} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(robots, n: int, rounds: int, out: str | None, command: str) -> int:
+    import subprocess
+
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=Path(__file__).parent).stdout.strip() or "?"
+    results = [run_call(name, n=n, rounds=rounds) for name in robots]
+    md = call_markdown(results, command, commit)
+    print(md)
+    if out:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        (Path(out) / "call.json").write_text(json.dumps({"command": command, "commit": commit, "results": results},
+                                                        indent=1) + "\n")
+        (Path(out) / "call.md").write_text(md)
+    return 0
