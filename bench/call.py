@@ -2,8 +2,9 @@
 
 python -m bench call [--robot NAME ...] [-n N] [--rounds R] [--out DIR]
 
-Compiled probes take the solve entry's arguments (kernel.entries.solve's) and each does one stage more
-than the one before, with the kernel's own functions:
+A compiled probe takes the solve entry's arguments (kernel.entries.solve's) and a stage count, and runs
+that many of the entry's first stages with the kernel's own functions; each probe below runs one stage more
+than the one before:
 
     boundary     the arguments in, a result tuple out (numba's unboxing and boxing; the GIL released)
     workspace    + the call's scratch (kernel.records.work) and the target's check (kernel.targets)
@@ -45,46 +46,23 @@ _NOTHING = (1, True, 0, 0, 0, 1, 0.0, 0.0, 0.0, 0.0, 0, 0)  # (a result tuple of
 
 
 @njit(nogil=True, cache=True)
-def boundary(baton, arm, table, problem, options, out):
-    return _NOTHING
-
-
-@njit(nogil=True, cache=True)
-def workspace(baton, arm, table, problem, options, out):
+def probe(baton, arm, table, problem, options, out, upto):
+    """The solve entry's first `upto` stages (0: the boundary alone) with the kernel's own functions."""
+    if upto == 0:
+        return _NOTHING
     ws = work(arm, table, problem, options, out)
     rigid_transform(problem.target, ws.target)
+    if upto >= 2:
+        start_q(arm, table, problem, options, ws, 0)
+    if upto >= 3:
+        evaluate(arm, options, ws, ws.q_start, ws.T, ws.r, ws.J)
+    if upto >= 4:
+        final_errors(options, ws)
     return _NOTHING
 
 
-@njit(nogil=True, cache=True)
-def seed_query(baton, arm, table, problem, options, out):
-    ws = work(arm, table, problem, options, out)
-    rigid_transform(problem.target, ws.target)
-    start_q(arm, table, problem, options, ws, 0)
-    return _NOTHING
-
-
-@njit(nogil=True, cache=True)
-def evaluation(baton, arm, table, problem, options, out):
-    ws = work(arm, table, problem, options, out)
-    rigid_transform(problem.target, ws.target)
-    start_q(arm, table, problem, options, ws, 0)
-    evaluate(arm, options, ws, ws.q_start, ws.T, ws.r, ws.J)
-    return _NOTHING
-
-
-@njit(nogil=True, cache=True)
-def errors(baton, arm, table, problem, options, out):
-    ws = work(arm, table, problem, options, out)
-    rigid_transform(problem.target, ws.target)
-    start_q(arm, table, problem, options, ws, 0)
-    evaluate(arm, options, ws, ws.q_start, ws.T, ws.r, ws.J)
-    final_errors(options, ws)
-    return _NOTHING
-
-
-PROBES = {"boundary": boundary, "workspace": workspace, "seed query": seed_query, "evaluation": evaluation,
-          "errors": errors}
+#: the probes, by name: how many stages each runs
+PROBES = {"boundary": 0, "workspace": 1, "seed query": 2, "evaluation": 3, "errors": 4}
 #: the stages, each the difference of two measured rows (the first: a row itself)
 STAGES = (("boundary (arguments in, result out)", "boundary", None),
           ("workspace and target check", "workspace", "boundary"),
@@ -112,17 +90,18 @@ def run_call(robot_name: str, n: int = 300, rounds: int = 9, seed: int = 0, log=
         return BATON, arm.arm, table, problem, options, out
 
     example = arguments(targets[0])
-    calls = {name: direct_call(fn, example) for name, fn in PROBES.items()}
-    calls["kernel entry"] = direct_call(solve_entry, example)
+    probed = direct_call(probe, (*example, 0))
+    calls = {name: (probed, (upto,)) for name, upto in PROBES.items()}  # (the call, what follows the arguments)
+    calls["kernel entry"] = (direct_call(solve_entry, example), ())
     iterations = [kinik.solve(robot, T).iterations_total for T in targets]
     medians: dict[str, list[float]] = {name: [] for name in [*calls, "kinik.solve"]}
     for _ in range(rounds):
-        for name, call in calls.items():
+        for name, (call, tail) in calls.items():
             ts = []
             for T in targets:
                 args = arguments(T)
                 t = time.perf_counter()
-                call(*args)
+                call(*args, *tail)
                 ts.append(time.perf_counter() - t)
             medians[name].append(float(np.median(ts) * 1e6))
         ts = []
