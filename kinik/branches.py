@@ -22,6 +22,7 @@ import pinocchio as pin
 
 from .robot import Robot, as_rng
 from .compiled import KernelArm, kernel_arm_for
+from .kernel.jit import direct_call
 from .kernel.turns import nearest_gap
 
 __all__ = ["search", "kernel_single_start", "turned_joints", "branch_distance", "PATIENCE", "MAX_ITER"]
@@ -48,8 +49,10 @@ def search(robot: Robot, T: np.ndarray, single: Callable[[np.ndarray], np.ndarra
         wrapped = np.zeros(robot.nv, dtype=np.bool_)
         wrapped[turn[:, 0]] = True
 
-        def gap(q, rows, k):
-            return nearest_gap(q, rows, k, wrapped)
+        compiled_gap = direct_call(nearest_gap, (np.zeros(robot.nv), np.zeros((1, robot.nv)), 1, wrapped))
+
+        def gap(q, rows, k):  # (q: the kernel's answer, rows: found_q, both float64 C arrays: as the example)
+            return compiled_gap(q, rows, k, wrapped)
     else:
         def gap(q, rows, k):
             return float(branch_distance(robot, q, rows[:k], turn).min())
@@ -107,33 +110,35 @@ def _reflections(robot: Robot, q: np.ndarray, turn: np.ndarray) -> list[np.ndarr
     """q with one revolute joint turned by half a turn, or its angle negated (kept within the limits):
     starts near the other branches (a shoulder or wrist flip turns a joint by pi, an elbow flip negates one)."""
     out = []
-    for _, iq in turn:
-        for angle in (q[iq] + math.pi, q[iq] - math.pi, -q[iq]):
-            if robot.lower[iq] <= angle <= robot.upper[iq] and abs(angle - q[iq]) > 1e-6:
+    values, lower, upper = q.tolist(), robot.lower.tolist(), robot.upper.tolist()  # (floats: cheap to compare)
+    for iq in turn[:, 1].tolist():
+        a = values[iq]
+        for angle in (a + math.pi, a - math.pi, -a):
+            if lower[iq] <= angle <= upper[iq] and abs(angle - a) > 1e-6:
                 r = q.copy()
                 r[iq] = angle
                 out.append(r)
-                if angle != -q[iq]:
+                if angle != -a:
                     break
     return out
 
 
 def nearest_copy(robot: Robot, q: np.ndarray, reference: np.ndarray, turn: np.ndarray) -> np.ndarray:
-    """q with each revolute angle shifted by whole turns to the copy nearest the reference, within the limits."""
-    q = q.copy()
-    iq = turn[:, 1]
-    if iq.size == 0:
-        return q
-    k = np.round((reference[iq] - q[iq]) / _TURN)
-    shifts = np.stack([k, k - 1, k + 1, np.zeros_like(k)])  # (4, n): the whole turns to try
-    angles = q[iq] + shifts * _TURN
-    lo, hi = robot.lower[iq], robot.upper[iq]
-    inside = (angles >= lo - 1e-12) & (angles <= hi + 1e-12)
-    gap = np.where(inside, np.abs(angles - reference[iq]), np.inf)
-    best = gap.argmin(axis=0)
-    chosen = angles[best, np.arange(iq.size)]
-    q[iq] = np.where(np.isfinite(gap.min(axis=0)), np.clip(chosen, lo, hi), q[iq])  # (none inside: as it was)
-    return q
+    """q with each revolute angle shifted by whole turns to the copy nearest the reference, within the limits
+    (of the shifts k, k - 1, k + 1 and 0 turns, k = round((reference - q) / 2 pi), the first nearest; none
+    within the limits: the angle as it was)."""
+    values, refs, lower, upper = q.tolist(), reference.tolist(), robot.lower.tolist(), robot.upper.tolist()
+    for iq in turn[:, 1].tolist():
+        a, ref, lo, hi = values[iq], refs[iq], lower[iq], upper[iq]
+        k = round((ref - a) / _TURN)
+        best, gap = a, math.inf
+        for shift in (k, k - 1, k + 1, 0):
+            angle = a + shift * _TURN
+            if lo - 1e-12 <= angle <= hi + 1e-12 and abs(angle - ref) < gap:
+                best, gap = angle, abs(angle - ref)
+        if gap < math.inf:
+            values[iq] = min(max(best, lo), hi)
+    return np.array(values)
 
 
 def branch_distance(robot: Robot, a: np.ndarray, found: np.ndarray, turn: np.ndarray) -> np.ndarray:

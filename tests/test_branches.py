@@ -206,3 +206,24 @@ def test_the_compiled_gap_is_the_smallest_branch_distance(ur5):
         found = rng.uniform(-8, 8, (10, ur5.nq))
         q = rng.uniform(-8, 8, ur5.nq)
         assert nearest_gap(q, found, k, wrapped) == pytest.approx(branch_distance(ur5, q, found[:k], turn).min(), abs=1e-12)
+
+
+def test_the_copy_kept_is_the_one_nearest_the_reference_within_the_limits(ur5):
+    """nearest_copy against every whole-turn shift of each angle (brute force, -3..3 turns): the same angle
+    modulo 2 pi, within the limits, and no shift within the limits nearer the reference."""
+    from kinik.branches import nearest_copy
+
+    rng = np.random.default_rng(4)
+    turn = turned_joints(ur5)
+    for _ in range(200):
+        q = ur5.random_configuration(rng)
+        q[turn[:, 1]] += 2 * math.pi * rng.integers(-1, 2, len(turn))  # (some outside the limits: +-2 pi)
+        reference = ur5.random_configuration(rng)
+        got = nearest_copy(ur5, q, reference, turn)
+        assert wrapped(got, q) < 1e-12
+        for iq in turn[:, 1]:
+            lo, hi = ur5.lower[iq], ur5.upper[iq]
+            copies = [q[iq] + k * 2 * math.pi for k in range(-3, 4)]
+            inside = [a for a in copies if lo - 1e-12 <= a <= hi + 1e-12]
+            assert lo <= got[iq] <= hi
+            assert abs(got[iq] - reference[iq]) <= min(abs(a - reference[iq]) for a in inside) + 1e-12
