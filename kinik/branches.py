@@ -92,10 +92,17 @@ def kernel_single_start(robot: Robot, T: np.ndarray, tol: float, frame):
 
 
 def turned_joints(robot: Robot) -> np.ndarray:
-    """(v index, q index) of the revolute joints (one angle in q): the ones whose angle counts modulo a turn."""
+    """(v index, q index) of the revolute joints (one angle in q): the ones whose angle counts modulo a turn
+    (read only: found once per robot)."""
+    return robot.cached(("turned joints",), _turned_joints, robot)
+
+
+def _turned_joints(robot: Robot) -> np.ndarray:
     rows = [(j.idx_v, j.idx_q) for j in robot.model.joints[1:]
             if j.nq == 1 and j.nv == 1 and j.shortname().startswith(("JointModelR", "JointModelRevolute"))]
-    return np.array(rows, dtype=int).reshape(-1, 2)
+    turn = np.array(rows, dtype=int).reshape(-1, 2)
+    turn.flags.writeable = False
+    return turn
 
 
 def _starts(robot: Robot, goal, frame, rng: np.random.Generator) -> Iterator[np.ndarray]:
