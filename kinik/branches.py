@@ -1,6 +1,7 @@
 """The branch search under `kinik.solve_all` and `kinik.solve(..., prefer="nearest")`.
 
     qs, starts = search(robot, T, single, reference, timeout=0.02, separation=1e-3, patience=48)
+    qs, starts = compiled_search(robot, T, tol, reference, timeout=0.02, ...)   # the same, in the kernel
 
 Single starts from the seed table's clusters (best first: they lie in different regions of the workspace
 and of joint space), and from each branch found with one joint turned by half a turn (the elbow, shoulder
@@ -9,6 +10,10 @@ starts in a row find nothing new, the timeout passes or `max_solutions` are foun
 branch when they are within `separation` of each other with every revolute joint's angle taken modulo a
 whole turn: a configuration shifted by whole turns is the same branch, kept once, as the copy nearest the
 reference within the limits.
+
+`compiled_search` runs this loop in the kernel (kernel.entries.search_branches, where the robot's q is its
+own tangent): the same starts in the same order and the same rules, so the same branches (tested); `search`
+is the readable reference, and runs where the kernel does not.
 """
 
 from __future__ import annotations
@@ -22,10 +27,12 @@ import pinocchio as pin
 
 from .robot import Robot, as_rng
 from .compiled import KernelArm, kernel_arm_for
+from .kernel import records
 from .kernel.jit import direct_call
+from .kernel.rules import FOUND, NEXT_RANDOM, SEARCH_FULL, SEARCH_GO_ON, SEARCH_NEED_RANDOMS, TRIED
 from .kernel.turns import nearest_gap
 
-__all__ = ["search", "kernel_single_start", "turned_joints", "branch_distance", "PATIENCE", "MAX_ITER"]
+__all__ = ["search", "compiled_search", "kernel_single_start", "turned_joints", "branch_distance", "PATIENCE", "MAX_ITER"]
 
 #: single starts in a row that find no new branch before the search stops
 PATIENCE = 48
@@ -80,6 +87,44 @@ def search(robot: Robot, T: np.ndarray, single: Callable[[np.ndarray], np.ndarra
         misses = 0
         queue.extend(_reflections(robot, q, turn))
     return found, starts
+
+
+#: how many starts the compiled search takes a call (the clock is read between calls), and how many random
+#: starts it is given at a time once the seed table's clusters are spent
+SEARCH_SLICE, RANDOM_ROWS = 16, 32
+
+
+def compiled_search(robot: Robot, T: np.ndarray, tol: float, reference: np.ndarray, *, timeout: float,
+                    separation: float, patience: int, max_solutions: int | None = None, frame=None,
+                    rng=None) -> tuple[list[np.ndarray], int] | None:
+    """`search` in the kernel (kernel.entries.search_branches: the same starts in the same order, the same
+    rules), or None where it does not run (no kernel, or continuous joints: q is not its own tangent)."""
+    compiled = kernel_arm_for(robot, frame)
+    if type(compiled) is not KernelArm or not compiled.ready() or robot.nq != robot.nv:
+        return None
+    turn = turned_joints(robot)
+    wrapped = np.zeros(robot.nv, dtype=np.bool_)
+    wrapped[turn[:, 0]] = True
+    search = records.search(reference, turn[:, 1], robot.lower, robot.upper, wrapped, separation, patience,
+                            16 if max_solutions is None else max_solutions, robot.seed_table(frame).n_clusters,
+                            SEARCH_SLICE)
+    state, rng = search.state, as_rng(rng)
+    run = compiled.branch_search(T, tol, MAX_ITER)
+    deadline = time.perf_counter() + timeout
+    while True:
+        status = run(search)
+        if status == SEARCH_NEED_RANDOMS:  # (the clusters spent: random configurations, drawn as `search` draws them)
+            search = search._replace(randoms=np.array([robot.random_configuration(rng) for _ in range(RANDOM_ROWS)]))
+            state[NEXT_RANDOM] = 0  # (the new rows from the first)
+            continue
+        if status == SEARCH_FULL and max_solutions is None:  # (room for twice as many branches and reflections)
+            search = search._replace(found=np.vstack([search.found, np.zeros_like(search.found)]),
+                                     queue=np.vstack([search.queue, np.zeros_like(search.queue)]))
+        elif status != SEARCH_GO_ON:
+            break
+        if time.perf_counter() >= deadline:
+            break
+    return [search.found[i].copy() for i in range(state[FOUND])], int(state[TRIED])
 
 
 def kernel_single_start(robot: Robot, T: np.ndarray, tol: float, frame):

@@ -34,7 +34,7 @@ from numba.core import event
 from .errors import InvalidInputError, KernelError
 from .kernel import records
 from .kernel.batch import check_poses
-from .kernel.entries import ENTRIES, refine_answer, solve as solve_entry, solve_rows
+from .kernel.entries import ENTRIES, refine_answer, search_branches, solve as solve_entry, solve_rows
 from .kernel.chain import build_chain
 from .kernel.handoff import BATON
 from .kernel.jit import call_or_recompile, direct_call
@@ -260,6 +260,27 @@ class KernelArm:
             return out.q.copy() if result[1] else None  # (result[1]: converged)
         return run
 
+    def branch_search(self, target: np.ndarray, tol: float, max_iter: int):
+        """search -> one call of the kernel's branch search (kernel.entries.search_branches) on the pose `target`
+        (4x4 float64, checked by the caller) with single LM starts of max_iter iterations, the search's state
+        in the records.Search `search` (made by the caller); returns its SEARCH_ status."""
+        q0 = np.zeros(self.nq)
+        problem = _new(records.Problem, (np.ascontiguousarray(target, np.float64), _NO_PLANES, q0, self._no_clear, 0.0,
+                                         self._no_task))
+        opts = _new(records.Options, (1, 0, False, True, tol, max_iter, 0, 0, False, 0, 1))  # (one start, no restart)
+        out = _new(records.Out, (np.empty(self.nq), self._no_lam, np.zeros(N_INFO), self._no_path, self._no_lam,
+                                 self._no_lam))
+        table = self.table()
+        call = self._calls.get(search_branches)
+
+        def run(search) -> int:
+            nonlocal call
+            if call is None:
+                call = self._calls[search_branches] = direct_call(search_branches, (self.arm, table, problem, opts,
+                                                                                    search, out))
+            return call(self.arm, table, problem, opts, search, out)
+        return run
+
     def samples(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(H, log manipulability) of the configurations Q (n x nq): see kernel.samples.frame_samples."""
         Q = np.ascontiguousarray(Q, dtype=np.float64)
@@ -356,7 +377,7 @@ _WHAT = {**ENTRIES, frame_samples: "the seed-table sampler", check_poses: "the b
          collision_bounds: "the collision bounds"}
 #: what the compile notice says of how long each takes (bench/results/compile_cold.md; the rest: a few seconds)
 _HOW_LONG = {ENTRIES[solve_entry]: "about a minute", ENTRIES[solve_rows]: "about ten seconds",
-             ENTRIES[refine_answer]: "about twenty seconds"}
+             ENTRIES[refine_answer]: "about twenty seconds", ENTRIES[search_branches]: "about ten seconds"}
 _announced: set = set()
 _announce_lock = threading.Lock()
 
@@ -389,11 +410,12 @@ event.register("numba:compile", _CompileNotice())
 
 def compile_kernels(robot=None, report=None, *, parallel: bool = True) -> dict[str, float]:
     """Compile (or load from numba's disk cache) every kernel entry: the solve (every method, with or
-    without planes), the null-space phase, the batch, the seed-table sampler, the target check, the branch
-    search's distance and the collision bounds, on `robot` (default: the papers' Kinova j2n6s300; every
+    without planes), the null-space phase, the batch, the branch search, the seed-table sampler, the target
+    check, the branch search's distance and the collision bounds, on `robot` (default: the papers' Kinova j2n6s300; every
     robot shares the same compiled code). Returns {what: seconds}; report(what, seconds) is called after
-    each (e.g. print). parallel: on a machine of several cores, the solve entry compiles here while a
-    second process compiles the others (numba compiles one function at a time; the disk cache joins them)."""
+    each (e.g. print). parallel: on a machine of several cores, the solve entry and the entries that call it
+    (the batch, the branch search) compile here while a second process compiles the others (numba compiles
+    one function at a time; the disk cache joins them)."""
     robot = load("kinova_j2n6s300") if robot is None else robot
     arm = kernel_arm(robot, robot.frame_id())
     if isinstance(arm, str):
@@ -413,13 +435,10 @@ def compile_kernels(robot=None, report=None, *, parallel: bool = True) -> dict[s
             others = subprocess.Popen([sys.executable, "-c", _OTHERS], stdout=subprocess.PIPE, text=True)
         except OSError:
             others = None
-    timed(_WHAT[frame_samples], lambda: arm.samples(np.zeros((1, arm.nq))))
-    timed(_WHAT[check_poses], lambda: check_poses(np.eye(4)[None], np.empty((1, 4, 4))))
+    timed(_WHAT[frame_samples], lambda: arm.samples(np.zeros((1, arm.nq))))  # (the seed table's, built below)
     timed(_WHAT[solve_entry], lambda: arm.call(solve_entry))
     _compile_batch(arm, timed)  # (after the solve entry, which it calls: here, compiled once)
-    far = Scene([Sphere(0.01, (10.0, 0.0, 0.0))])  # (any scene: one compiled function serves them all)
-    if robot.collision_model is not None and robot.collision_model.ngeoms:
-        timed(_WHAT[collision_bounds], lambda: robot.in_collision(robot.neutral(), far))
+    _compile_search(arm, timed)  # (likewise)
     if others is not None:
         out, _ = others.communicate()
         if others.returncode == 0:
@@ -449,8 +468,23 @@ def _compile_batch(arm: KernelArm, timed) -> None:
     timed(_WHAT[solve_rows], lambda: solve_rows(arm.arm, arm.table(), rows, opts, solved))
 
 
+def _compile_search(arm: KernelArm, timed) -> None:
+    """The branch search's entry, on a search that stops at once (no start: its records' types)."""
+    clusters = arm.table().bounds.shape[0]
+    search = records.search(np.zeros(arm.nq), np.zeros(0, np.int64), np.zeros(arm.nq), np.zeros(arm.nq),
+                            np.zeros(arm.nv, np.bool_), 1e-3, 1, 1, clusters, 0)
+    run = arm.branch_search(np.eye(4), 1e-6, 1)
+    timed(_WHAT[search_branches], lambda: run(search))
+
+
 def _compile_others(arm: KernelArm, timed) -> None:
-    """The kernels that call no solve entry: the null-space phase and the branch search's distance."""
+    """The kernels that call no solve entry: the null-space phase, the batch target check, the branch search's
+    distance and the collision bounds (of the arm's robot, if it has collision geometry)."""
+    timed(_WHAT[check_poses], lambda: check_poses(np.eye(4)[None], np.empty((1, 4, 4))))
+    robot = arm.robot
+    if robot.collision_model is not None and robot.collision_model.ngeoms:
+        far = Scene([Sphere(0.01, (10.0, 0.0, 0.0))])  # (any scene: one compiled function serves them all)
+        timed(_WHAT[collision_bounds], lambda: robot.in_collision(robot.neutral(), far))
     timed(_WHAT[refine_answer], lambda: arm.call(refine_answer))
     timed(_WHAT[nearest_gap], lambda: nearest_gap(np.zeros(arm.nv), np.zeros((1, arm.nv)), 1,
                                                   np.zeros(arm.nv, dtype=np.bool_)))

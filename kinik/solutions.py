@@ -23,7 +23,7 @@ from typing import Iterator, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .branches import PATIENCE, kernel_single_start, search, turned_joints
+from .branches import PATIENCE, compiled_search, kernel_single_start, search, turned_joints
 from .checks import count, positive_real, refuse_bool
 from .errors import InvalidInputError
 from .residuals import target_matrix
@@ -112,9 +112,13 @@ def solve_all(
         raise InvalidInputError(f"turns must be True or False, got {turns!r}")
     turn = turned_joints(robot)
     robot.seed_table(frame)  # (built or read once per robot: before the clock, as solve's timeout does)
-    single = kernel_single_start(robot, T, tol, frame) or single_by_solve(robot, T, tol, frame)
-    branches, starts = search(robot, T, single, reference, timeout=timeout, separation=separation, patience=patience,
-                              max_solutions=max_solutions, frame=frame, rng=rng)
+    searched = compiled_search(robot, T, tol, reference, timeout=timeout, separation=separation, patience=patience,
+                               max_solutions=max_solutions, frame=frame, rng=rng)
+    if searched is None:
+        single = kernel_single_start(robot, T, tol, frame) or single_by_solve(robot, T, tol, frame)
+        searched = search(robot, T, single, reference, timeout=timeout, separation=separation, patience=patience,
+                          max_solutions=max_solutions, frame=frame, rng=rng)
+    branches, starts = searched
     found = []
     for q in branches:
         res = solve(robot, T, q, restarts=0, tol=tol, frame=frame)  # (its result)

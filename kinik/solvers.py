@@ -72,7 +72,7 @@ from .residuals import RESIDUALS, Residual, make_residual, target_matrix
 from .robot import Robot, as_rng
 from .scene import Scene
 from . import branches
-from .branches import kernel_single_start, nearest_copy, search, turned_joints
+from .branches import compiled_search, kernel_single_start, nearest_copy, search, turned_joints
 from .tasks import (Orientation, Pointing, Posture, Preferring, TaskSpec, WeightedResidual, check_shaping,
                     objective_of, objective_value, refine, task_spec)
 
@@ -463,8 +463,8 @@ PREFER = ("nearest",)
 
 def _solve_nearest(robot: Robot, target, q0, start_time: float, *, prefer, method, residual, tol, timeout, rng,
                    frame, scene, self_collision, margin, others: dict, backend, restarts) -> IKResult:
-    """solve(..., prefer="nearest"): the branch search (kinik.branches.search) from the seed table and q0's own
-    run, every branch as its copy nearest q0, the nearest one clear of collisions returned as a solve from it;
+    """solve(..., prefer="nearest"): the branch search (kinik.branches.search, in the kernel where it runs) from
+    the seed table and q0's own run, every branch as its copy nearest q0, the nearest one clear of collisions returned as a solve from it;
     none found: the plain solve from q0."""
     if prefer not in PREFER:
         raise UnknownNameError("prefer value", prefer, PREFER)
@@ -488,8 +488,8 @@ def _solve_nearest(robot: Robot, target, q0, start_time: float, *, prefer, metho
     single = kernel_single_start(robot, T, tol, frame) or single_by_solve(robot, T, tol, frame)
     search_time = NEAREST_TIMEOUT if timeout is None else timeout
     own = single(np.clip(q0, robot.lower, robot.upper))  # (q0's own run first: its branch, if it converges)
-    found, starts = search(robot, T, single, q0, timeout=search_time, separation=1e-3, patience=branches.PATIENCE,
-                              frame=frame, rng=rng)
+    options = dict(timeout=search_time, separation=1e-3, patience=branches.PATIENCE, frame=frame, rng=rng)
+    found, starts = compiled_search(robot, T, tol, q0, **options) or search(robot, T, single, q0, **options)
     if own is not None:
         found.append(nearest_copy(robot, own, q0, turned_joints(robot)))
     if scene is not None or self_collision:

@@ -227,3 +227,52 @@ def test_the_copy_kept_is_the_one_nearest_the_reference_within_the_limits(ur5):
             inside = [a for a in copies if lo - 1e-12 <= a <= hi + 1e-12]
             assert lo <= got[iq] <= hi
             assert abs(got[iq] - reference[iq]) <= min(abs(a - reference[iq]) for a in inside) + 1e-12
+
+
+@pytest.mark.parametrize("name, n, options", [
+    ("ur5", 40, dict(patience=48)),
+    ("ur5", 10, dict(patience=8, max_solutions=3)),
+    ("kinova_j2n6s300", 10, dict(patience=24)),
+    ("panda", 3, dict(patience=3)),  # (a redundant arm: dozens of answers, past the first rows kept for them)
+])
+def test_the_kernel_search_takes_the_python_search_s_starts_and_finds_the_same_branches(name, n, options):
+    """kernel.entries.search_branches against branches.search with the kernel's single starts: the same starts
+    in the same order (reflections, clusters, random draws), so the same branches bit for bit, and as many starts."""
+    from kinik.branches import compiled_search, kernel_single_start, search
+
+    robot = kinik.load(name)
+    kinik.solve(robot, robot.fk(robot.neutral()).homogeneous, backend="compiled")  # (the kernel ready)
+    rng = np.random.default_rng(12)
+    reference = 0.5 * (robot.lower + robot.upper)
+    for _ in range(n):
+        T = robot.fk(robot.random_configuration(rng)).homogeneous
+        single = kernel_single_start(robot, T, 1e-6, None)
+        kernel = compiled_search(robot, T, 1e-6, reference, timeout=60.0, separation=1e-3, rng=5, **options)
+        python = search(robot, T, single, reference, timeout=60.0, separation=1e-3, rng=5, **options)
+        assert kernel is not None and kernel[1] == python[1] and len(kernel[0]) == len(python[0])
+        for a, b in zip(kernel[0], python[0]):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_the_kernel_s_copies_and_reflections_are_the_python_ones(ur5):
+    """kernel.turns.nearest_copy and reflections against kinik.branches' (angles on the limits and at -pi/2,
+    where a half turn is the negation, included)."""
+    from kinik.branches import _reflections, nearest_copy
+    from kinik.kernel import turns
+
+    rng = np.random.default_rng(8)
+    turn = turned_joints(ur5)
+    iq = np.ascontiguousarray(turn[:, 1], np.int64)
+    for k in range(300):
+        q = ur5.random_configuration(rng)
+        if k % 3 == 0:
+            q[rng.integers(0, ur5.nq)] = rng.choice([ur5.lower[0], ur5.upper[0], -math.pi / 2, 3 * math.pi / 2])
+        reference = ur5.random_configuration(rng)
+        out = np.empty(ur5.nq)
+        turns.nearest_copy(q, reference, iq, ur5.lower, ur5.upper, out)
+        np.testing.assert_array_equal(out, nearest_copy(ur5, q, reference, turn))
+        queue = np.zeros((4 * len(iq), ur5.nq))
+        tail = turns.reflections(q, iq, ur5.lower, ur5.upper, queue, 1)  # (appended after a row already there)
+        expected = _reflections(ur5, q, turn)
+        assert tail == 1 + len(expected)
+        np.testing.assert_array_equal(queue[1:tail], np.array(expected).reshape(-1, ur5.nq))

@@ -24,12 +24,14 @@ from .jit import kernel_jit
 from .kinematics import forward
 from .nullspace import objective, refine
 from .records import Options, Out, Problem, copy, copy_matrix, empty_clear, work
-from .rules import INFO
-from .starts import row_seed
+from .rules import (BUDGET, FOUND, HEAD, INFO, MISSES, NEXT_CLUSTER, NEXT_RANDOM, SEARCH_DONE, SEARCH_FULL,
+                    SEARCH_GO_ON, SEARCH_NEED_RANDOMS, TAIL, TRIED)
+from .starts import _ranked, _scores, best_column, query, row_seed
+from .turns import nearest_copy, nearest_gap, reflections
 from .steps import half_sq
 from .targets import rigid_transform
 
-__all__ = ["solve", "solve_rows", "refine_answer", "ENTRIES"]
+__all__ = ["solve", "solve_rows", "refine_answer", "search_branches", "ENTRIES"]
 
 _CONVERGED, _F, _ERROR, _POSITION, _ORIENTATION, _OBJECTIVE_START, _OBJECTIVE_END = (
     INFO[k] for k in ("converged", "f", "error", "position_error", "orientation_error", "objective_start",
@@ -98,5 +100,55 @@ def refine_answer(arm, table, problem, options, out):
     return loop.result_of(1, info)
 
 
+@kernel_jit(nogil=True, error_model="numpy")
+def search_branches(arm, table, problem, options, search, out):
+    """kinik.branches.search's loop for a pose (problem.target): single starts (options: one start from
+    problem.q0, which each start overwrites) from the queue of reflections first, then the seed table's
+    clusters best first (their best samples), then search.randoms, until search.patience starts in a row find
+    nothing new (SEARCH_DONE) or search.found is full (SEARCH_FULL); at most state[BUDGET] starts a call. A converged q farther than
+    search.separation from every branch found (angles modulo a turn: nearest_gap) is a new branch: its copy
+    nearest search.reference goes to search.found, its reflections to the queue. Returns a SEARCH_ status."""
+    st = search.state
+    own_baton = np.zeros(8, dtype=np.int64)
+    clusters = search.scores.size
+    if st[NEXT_CLUSTER] == 0 and st[TRIED] == 0 and clusters > 0:  # (the clusters' scores, once a search)
+        query(options.residual, problem.target, search.query)
+        first = clusters - clusters
+        _scores(table.columns, first, clusters, search.query, search.scores)
+    tried = 0
+    while st[MISSES] < search.patience and st[FOUND] < search.found.shape[0]:
+        if tried >= st[BUDGET]:
+            return SEARCH_GO_ON
+        if st[HEAD] < st[TAIL]:
+            copy(search.queue[st[HEAD]], problem.q0)
+            st[HEAD] += 1
+        elif st[NEXT_CLUSTER] < clusters:
+            c = _ranked(search.scores, search.ranks, search.taken, st[NEXT_CLUSTER])
+            a, b = table.bounds[c, 0], table.bounds[c, 1]
+            row = a + best_column(table.columns, clusters + a, clusters + b, search.query)
+            copy(table.q[table.order[row]], problem.q0)
+            st[NEXT_CLUSTER] += 1
+        elif st[NEXT_RANDOM] < search.randoms.shape[0]:
+            copy(search.randoms[st[NEXT_RANDOM]], problem.q0)
+            st[NEXT_RANDOM] += 1
+        else:
+            return SEARCH_NEED_RANDOMS
+        tried += 1
+        st[TRIED] += 1
+        if not solve(own_baton, arm, table, problem, options, out)[1]:
+            st[MISSES] += 1
+            continue
+        k = st[FOUND]
+        if k > 0 and nearest_gap(out.q, search.found, k, search.wrapped) <= search.separation:
+            st[MISSES] += 1
+            continue
+        nearest_copy(out.q, search.reference, search.turn, search.lower, search.upper, search.found[k])
+        st[FOUND] = k + 1
+        st[MISSES] = 0
+        st[TAIL] = reflections(search.found[k], search.turn, search.lower, search.upper, search.queue, st[TAIL])
+    return SEARCH_DONE if st[MISSES] >= search.patience else SEARCH_FULL
+
+
 #: every entry, with what it is (kinik.compiled's compile notice and `kinik compile`)
-ENTRIES = {solve: "the IK kernel", solve_rows: "the batch IK kernel", refine_answer: "the null-space phase"}
+ENTRIES = {solve: "the IK kernel", solve_rows: "the batch IK kernel", refine_answer: "the null-space phase",
+           search_branches: "the branch search"}

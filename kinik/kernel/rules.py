@@ -73,6 +73,13 @@ SEED_RESTARTS, PATIENT_SEEDS = 4, 35  # restarts: the table's next candidates (4
 
 NEVER = 2**62  # a patience that never runs out
 
+# kernel.entries.search_branches (kinik.branches' search in the kernel): its state's entries (records.Search.state:
+# the next cluster rank, branches found, starts in a row that found nothing new, the reflections queue's head and
+# tail, starts tried, the next random start, the starts a call may take) and what a call returns (its starts spent:
+# call again; the search over, by its patience; the random starts used up: give more; its rows for branches full)
+NEXT_CLUSTER, FOUND, MISSES, HEAD, TAIL, TRIED, NEXT_RANDOM, BUDGET = range(8)
+SEARCH_GO_ON, SEARCH_DONE, SEARCH_NEED_RANDOMS, SEARCH_FULL = 0, 1, 2, 3
+
 
 @kernel_jit()  # (the GIL kept: the Pinocchio path calls it from Python, and it is shorter than a hand-over)
 def start_rules(method, constrained, abandonable):
