@@ -96,9 +96,10 @@ SEARCH_SLICE, RANDOM_ROWS = 16, 32
 
 def compiled_search(robot: Robot, T: np.ndarray, tol: float, reference: np.ndarray, *, timeout: float,
                     separation: float, patience: int, max_solutions: int | None = None, frame=None,
-                    rng=None) -> tuple[list[np.ndarray], int] | None:
+                    rng=None) -> tuple[list[np.ndarray], int, np.ndarray] | None:
     """`search` in the kernel (kernel.entries.search_branches: the same starts in the same order, the same
-    rules), or None where it does not run (no kernel, or continuous joints: q is not its own tangent)."""
+    rules), with each branch's info (rules.INFO: the start that found it); None where it does not run (no
+    kernel, or continuous joints: q is not its own tangent)."""
     compiled = kernel_arm_for(robot, frame)
     if type(compiled) is not KernelArm or not compiled.ready() or robot.nq != robot.nv:
         return None
@@ -119,12 +120,14 @@ def compiled_search(robot: Robot, T: np.ndarray, tol: float, reference: np.ndarr
             continue
         if status == SEARCH_FULL and max_solutions is None:  # (room for twice as many branches and reflections)
             search = search._replace(found=np.vstack([search.found, np.zeros_like(search.found)]),
+                                     info=np.vstack([search.info, np.zeros_like(search.info)]),
                                      queue=np.vstack([search.queue, np.zeros_like(search.queue)]))
         elif status != SEARCH_GO_ON:
             break
         if time.perf_counter() >= deadline:
             break
-    return [search.found[i].copy() for i in range(state[FOUND])], int(state[TRIED])
+    n = int(state[FOUND])
+    return [search.found[i].copy() for i in range(n)], int(state[TRIED]), search.info[:n].copy()
 
 
 def kernel_single_start(robot: Robot, T: np.ndarray, tol: float, frame):

@@ -344,6 +344,15 @@ def wait_for_kernel(timeout: float | None = None) -> bool:
     return _warm_up.wait(timeout)
 
 
+def info_result(info: np.ndarray) -> tuple:
+    """rules.RESULT's tuple (status 1) of a start's info (rules.INFO's entries): what a solve entry returns for it
+    (kernel.loop.result_of)."""
+    return (1, bool(info[INFO["converged"]] > 0.5), *(int(info[INFO[k]]) for k in ("iterations", "total", "message",
+                                                                                    "starts")),
+            *(float(info[INFO[k]]) for k in ("violation", "position_error", "orientation_error", "error")),
+            int(info[INFO["path_length"]]), int(info[INFO["patience"]]))
+
+
 def kernel_arm(robot, frame_id: int) -> "KernelArm | str":
     """The robot's KernelArm for this frame, built once; or, where the kernel cannot take the model or
     its check against Pinocchio fails, the reason (a warning says it once: solves run on Pinocchio)."""

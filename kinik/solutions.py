@@ -29,7 +29,8 @@ from .errors import InvalidInputError
 from .residuals import target_matrix
 from .robot import Robot
 from .batch import batch_q0, batch_targets
-from .solvers import IKResult, single_by_solve, solve
+from .compiled import info_result
+from .solvers import IKResult, _kernel_result as kernel_result, single_by_solve, solve
 
 __all__ = ["solve_all", "solve_all_many", "Solutions"]
 
@@ -43,7 +44,8 @@ class Solutions:
     Attributes:
         q: (k, nq) one configuration per branch (within the limits; nearest `q0` first when given).
         errors: (k,) each one's residual norm |F(q)| (m and rad).
-        results: the `IKResult` of each (its q is the copy in `q`).
+        results: the `IKResult` of each (its q is the copy in `q`; its iterations those of the single start
+            that found it, its time 0.0 where the search ran in the kernel: the search's is `time`).
         starts: the single starts tried; time: the search's wall time (s).
     """
 
@@ -114,17 +116,21 @@ def solve_all(
     robot.seed_table(frame)  # (built or read once per robot: before the clock, as solve's timeout does)
     searched = compiled_search(robot, T, tol, reference, timeout=timeout, separation=separation, patience=patience,
                                max_solutions=max_solutions, frame=frame, rng=rng)
-    if searched is None:
-        single = kernel_single_start(robot, T, tol, frame) or single_by_solve(robot, T, tol, frame)
-        searched = search(robot, T, single, reference, timeout=timeout, separation=separation, patience=patience,
-                          max_solutions=max_solutions, frame=frame, rng=rng)
-    branches, starts = searched
     found = []
-    for q in branches:
-        res = solve(robot, T, q, restarts=0, tol=tol, frame=frame)  # (its result)
-        if res.success:  # (a copy shifted by whole turns reaches the same pose: always, but check)
-            res.q = q
-            found.append(res)
+    if searched is not None:  # (each branch's result: the kernel's, of the start that found it)
+        branches, starts, infos = searched
+        for q, info in zip(branches, infos):
+            found.append(kernel_result(q, info_result(info), np.zeros(0), np.zeros((0, robot.nq)), np.zeros(0), False,
+                                       time.perf_counter(), 0.0, "levenberg-marquardt", "pose"))
+    else:
+        single = kernel_single_start(robot, T, tol, frame) or single_by_solve(robot, T, tol, frame)
+        branches, starts = search(robot, T, single, reference, timeout=timeout, separation=separation,
+                                  patience=patience, max_solutions=max_solutions, frame=frame, rng=rng)
+        for q in branches:
+            res = solve(robot, T, q, restarts=0, tol=tol, frame=frame)  # (its result)
+            if res.success:  # (a copy shifted by whole turns reaches the same pose: always, but check)
+                res.q = q
+                found.append(res)
 
     if q0 is not None:  # nearest the current configuration first
         found.sort(key=lambda r: float(np.abs(pin.difference(robot.model, reference, r.q)).max()))

@@ -489,7 +489,7 @@ def _solve_nearest(robot: Robot, target, q0, start_time: float, *, prefer, metho
     search_time = NEAREST_TIMEOUT if timeout is None else timeout
     own = single(np.clip(q0, robot.lower, robot.upper))  # (q0's own run first: its branch, if it converges)
     options = dict(timeout=search_time, separation=1e-3, patience=branches.PATIENCE, frame=frame, rng=rng)
-    found, starts = compiled_search(robot, T, tol, q0, **options) or search(robot, T, single, q0, **options)
+    found, starts = (compiled_search(robot, T, tol, q0, **options) or search(robot, T, single, q0, **options))[:2]
     if own is not None:
         found.append(nearest_copy(robot, own, q0, turned_joints(robot)))
     if scene is not None or self_collision:

@@ -249,7 +249,7 @@ def test_the_kernel_search_takes_the_python_search_s_starts_and_finds_the_same_b
         single = kernel_single_start(robot, T, 1e-6, None)
         kernel = compiled_search(robot, T, 1e-6, reference, timeout=60.0, separation=1e-3, rng=5, **options)
         python = search(robot, T, single, reference, timeout=60.0, separation=1e-3, rng=5, **options)
-        assert kernel is not None and kernel[1] == python[1] and len(kernel[0]) == len(python[0])
+        assert kernel is not None and kernel[1] == python[1] and len(kernel[0]) == len(python[0]) == len(kernel[2])
         for a, b in zip(kernel[0], python[0]):
             np.testing.assert_array_equal(a, b)
 
@@ -276,3 +276,19 @@ def test_the_kernel_s_copies_and_reflections_are_the_python_ones(ur5):
         expected = _reflections(ur5, q, turn)
         assert tail == 1 + len(expected)
         np.testing.assert_array_equal(queue[1:tail], np.array(expected).reshape(-1, ur5.nq))
+
+
+def test_each_branch_s_result_states_its_own_errors(ur5):
+    """The IKResult of each branch (the kernel's, of the start that found it) against Pinocchio at its q: the
+    position error (m), the orientation error (rad) and |log6| within 1e-9; converged, within tol."""
+    rng = np.random.default_rng(21)
+    for _ in range(10):
+        T = ur5.fk(ur5.random_configuration(rng))
+        sols = kinik.solve_all(ur5, T, **SLOW)
+        for res, q in zip(sols, sols.q):
+            np.testing.assert_array_equal(res.q, q)
+            M = ur5.fk(q)
+            assert res.success and res.backend == "compiled" and res.error < 1e-6
+            assert res.position_error == pytest.approx(np.linalg.norm(M.translation - T.translation), abs=1e-9)
+            assert res.orientation_error == pytest.approx(np.linalg.norm(pin.log3(M.rotation.T @ T.rotation)), abs=1e-9)
+            assert res.error == pytest.approx(pose_error(ur5, q, T.homogeneous), abs=1e-9)

@@ -107,7 +107,7 @@ def search_branches(arm, table, problem, options, search, out):
     clusters best first (their best samples), then search.randoms, until search.patience starts in a row find
     nothing new (SEARCH_DONE) or search.found is full (SEARCH_FULL); at most state[BUDGET] starts a call. A converged q farther than
     search.separation from every branch found (angles modulo a turn: nearest_gap) is a new branch: its copy
-    nearest search.reference goes to search.found, its reflections to the queue. Returns a SEARCH_ status."""
+    nearest search.reference goes to search.found (the start's info to search.info), its reflections to the queue. Returns a SEARCH_ status."""
     st = search.state
     own_baton = np.zeros(8, dtype=np.int64)
     clusters = search.scores.size
@@ -143,6 +143,7 @@ def search_branches(arm, table, problem, options, search, out):
             st[MISSES] += 1
             continue
         nearest_copy(out.q, search.reference, search.turn, search.lower, search.upper, search.found[k])
+        copy(out.info, search.info[k])
         st[FOUND] = k + 1
         st[MISSES] = 0
         st[TAIL] = reflections(search.found[k], search.turn, search.lower, search.upper, search.queue, st[TAIL])

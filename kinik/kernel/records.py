@@ -45,8 +45,8 @@ Problem = namedtuple("Problem", "target planes q0 clear margin task")
 Options = namedtuple("Options", "residual method seeded pose_target tol max_iter restarts seed record first_start "
                                 "last_start")
 Out = namedtuple("Out", "q lam info path errors bound")
-Search = namedtuple("Search", "randoms queue found reference turn lower upper wrapped separation patience state "
-                              "query scores ranks taken")
+Search = namedtuple("Search", "randoms queue found info reference turn lower upper wrapped separation patience "
+                              "state query scores ranks taken")
 _WORK_FIELDS = ("target planes cs zo T T_new Jf r r_new J J_new q q_new q_best q_soc q_start g dq scratch soc M L S "
                 "active c c_new lam lam_new A corr kkt carry twist stats path errors query32 scores32 ranks taken poses "
                 "centres task")
@@ -277,13 +277,13 @@ def options(residual: int, method: int, seeded: bool, pose_target: bool, tol: fl
 def search(reference: np.ndarray, turn: np.ndarray, lower: np.ndarray, upper: np.ndarray, wrapped: np.ndarray,
            separation: float, patience: int, capacity: int, clusters: int, budget: int) -> Search:
     """A Search (kernel.entries.search_branches) from its start: reference, lower, upper (nq), turn (the
-    revolute joints' q indices), wrapped (nv bools: angles modulo a turn); room for `capacity` branches and
-    their reflections, the scores of the table's `clusters`; `budget` starts a call; no random starts yet."""
+    revolute joints' q indices), wrapped (nv bools: angles modulo a turn); room for `capacity` branches (each
+    with the info, rules.INFO, of the start that found it) and their reflections, the scores of the table's `clusters`; `budget` starts a call; no random starts yet."""
     nq = reference.size
     state = np.zeros(8, dtype=np.int64)
     state[BUDGET] = budget
     return Search(np.zeros((0, nq)), np.zeros((2 * capacity * max(turn.size, 1), nq)), np.zeros((capacity, nq)),
-                  np.ascontiguousarray(reference, np.float64), np.ascontiguousarray(turn, np.int64),
+                  np.zeros((capacity, N_INFO)), np.ascontiguousarray(reference, np.float64), np.ascontiguousarray(turn, np.int64),
                   np.ascontiguousarray(lower, np.float64), np.ascontiguousarray(upper, np.float64),
                   np.ascontiguousarray(wrapped, np.bool_), float(separation), int(patience), state,
                   np.zeros(16, np.float32), np.zeros(clusters, np.float32), np.full(clusters, -1, np.int64),
