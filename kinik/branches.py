@@ -29,7 +29,7 @@ from .robot import Robot, as_rng
 from .compiled import KernelArm, kernel_arm_for
 from .kernel import records
 from .kernel.jit import direct_call
-from .kernel.rules import FOUND, NEXT_RANDOM, SEARCH_FULL, SEARCH_GO_ON, SEARCH_NEED_RANDOMS, TRIED
+from .kernel.rules import BUDGET, FOUND, NEXT_RANDOM, SEARCH_FULL, SEARCH_GO_ON, SEARCH_NEED_RANDOMS, TRIED
 from .kernel.turns import nearest_gap
 
 __all__ = ["search", "compiled_search", "kernel_single_start", "turned_joints", "branch_distance", "PATIENCE", "MAX_ITER"]
@@ -89,9 +89,10 @@ def search(robot: Robot, T: np.ndarray, single: Callable[[np.ndarray], np.ndarra
     return found, starts
 
 
-#: how many starts the compiled search takes a call (the clock is read between calls), and how many random
-#: starts it is given at a time once the seed table's clusters are spent
-SEARCH_SLICE, RANDOM_ROWS = 16, 32
+#: how many starts the compiled search takes in its first call and at most in a later one (the clock is read
+#: between calls: near the timeout, fewer), and how many random starts it is given at a time once the seed
+#: table's clusters are spent
+FIRST_SLICE, SEARCH_SLICE, RANDOM_ROWS = 4, 16, 32
 
 
 def compiled_search(robot: Robot, T: np.ndarray, tol: float, reference: np.ndarray, *, timeout: float,
@@ -108,11 +109,15 @@ def compiled_search(robot: Robot, T: np.ndarray, tol: float, reference: np.ndarr
     wrapped[turn[:, 0]] = True
     search = records.search(reference, turn[:, 1], robot.lower, robot.upper, wrapped, separation, patience,
                             16 if max_solutions is None else max_solutions, robot.seed_table(frame).n_clusters,
-                            SEARCH_SLICE)
+                            FIRST_SLICE)
     state, rng = search.state, as_rng(rng)
     run = compiled.branch_search(T, tol, MAX_ITER)
-    deadline = time.perf_counter() + timeout
+    began = time.perf_counter()
+    deadline = began + timeout
     while True:
+        now = time.perf_counter()
+        if state[TRIED]:  # (the starts left to the clock, at the pace so far: the timeout overshot by a start at most)
+            state[BUDGET] = max(1, min(SEARCH_SLICE, int((deadline - now) * state[TRIED] / (now - began))))
         status = run(search)
         if status == SEARCH_NEED_RANDOMS:  # (the clusters spent: random configurations, drawn as `search` draws them)
             search = search._replace(randoms=np.array([robot.random_configuration(rng) for _ in range(RANDOM_ROWS)]))
