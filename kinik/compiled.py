@@ -242,17 +242,23 @@ class KernelArm:
             return result
         return result[:1] + refined[1:] if converged else result
 
+    def _single_start(self, target: np.ndarray, tol: float, max_iter: int) -> tuple:
+        """(q0, problem, options, out): the records of single LM starts (no restart) of max_iter iterations on
+        the pose `target`, each start from q0 (written before it)."""
+        q0 = np.zeros(self.nq)
+        problem = _new(records.Problem, (np.ascontiguousarray(target, np.float64), _NO_PLANES, q0, self._no_clear, 0.0,
+                                         self._no_task))
+        opts = _new(records.Options, (1, 0, False, True, tol, max_iter, 0, 0, False, 0, 1))
+        out = _new(records.Out, (np.empty(self.nq), self._no_lam, np.zeros(N_INFO), self._no_path, self._no_lam,
+                                 self._no_lam))
+        return q0, problem, opts, out
+
     def single_starts(self, target: np.ndarray, tol: float, max_iter: int):
         """start -> one LM run on the pose `target` (4x4 float64, a rigid transform: checked by the caller) from
         `start` (nq float64 within the limits), its converged q (a new array) or None: the kernel's solve entry
         called once per start with records made here once (a branch search's many single starts)."""
         call = self.call(solve_entry)
-        q0 = np.zeros(self.nq)
-        problem = _new(records.Problem, (np.ascontiguousarray(target, np.float64), _NO_PLANES, q0, self._no_clear, 0.0,
-                                         self._no_task))
-        opts = _new(records.Options, (1, 0, False, True, tol, max_iter, 0, 0, False, 0, 1))  # (one start, no restart)
-        out = _new(records.Out, (np.empty(self.nq), self._no_lam, np.zeros(N_INFO), self._no_path, self._no_lam,
-                                 self._no_lam))
+        q0, problem, opts, out = self._single_start(target, tol, max_iter)
 
         def run(start: np.ndarray) -> np.ndarray | None:
             q0[:] = start
@@ -264,20 +270,15 @@ class KernelArm:
         """search -> one call of the kernel's branch search (kernel.entries.search_branches) on the pose `target`
         (4x4 float64, checked by the caller) with single LM starts of max_iter iterations, the search's state
         in the records.Search `search` (made by the caller); returns its SEARCH_ status."""
-        q0 = np.zeros(self.nq)
-        problem = _new(records.Problem, (np.ascontiguousarray(target, np.float64), _NO_PLANES, q0, self._no_clear, 0.0,
-                                         self._no_task))
-        opts = _new(records.Options, (1, 0, False, True, tol, max_iter, 0, 0, False, 0, 1))  # (one start, no restart)
-        out = _new(records.Out, (np.empty(self.nq), self._no_lam, np.zeros(N_INFO), self._no_path, self._no_lam,
-                                 self._no_lam))
+        _, problem, opts, out = self._single_start(target, tol, max_iter)
         table = self.table()
-        call = self._calls.get(search_branches)
 
         def run(search) -> int:
-            nonlocal call
-            if call is None:
-                call = self._calls[search_branches] = direct_call(search_branches, (self.arm, table, problem, opts,
-                                                                                    search, out))
+            call = self._calls.get(search_branches)
+            if call is None:  # (found once, under the robot's lock, as `call` finds the others)
+                call = self._calls[search_branches] = self.robot.cached(
+                    ("direct call", self.frame_id, search_branches.__name__), direct_call, search_branches,
+                    (self.arm, table, problem, opts, search, out))
             return call(self.arm, table, problem, opts, search, out)
         return run
 
