@@ -41,6 +41,8 @@ from kinik.kernel.starts import start_q
 from kinik.kernel.steps import evaluate
 from kinik.kernel.targets import rigid_transform
 
+from .ik import _kinik_source
+
 ROBOTS = ("kinova_j2n6s300", "panda")
 _NOTHING = (1, True, 0, 0, 0, 1, 0.0, 0.0, 0.0, 0.0, 0, 0)  # (a result tuple of the entry's types)
 
@@ -146,10 +148,9 @@ def call_markdown(results: list[dict], command: str, commit: str) -> str:
 
 
 def main(robots, n: int, rounds: int, out: str | None, command: str) -> int:
-    import subprocess
-
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=Path(__file__).parent).stdout.strip() or "?"
+    source = _kinik_source()  # (the commit, and whether kinik/ had uncommitted changes)
+    commit = (source.get("git commit") or "?") + (" (with uncommitted changes to kinik/)"
+                                                  if source.get("kinik/ uncommitted changes") else "")
     results = [run_call(name, n=n, rounds=rounds) for name in robots]
     md = call_markdown(results, command, commit)
     print(md)

@@ -111,7 +111,7 @@ def compiled_search(robot: Robot, T: np.ndarray, tol: float, reference: np.ndarr
                             16 if max_solutions is None else max_solutions, robot.seed_table(frame).n_clusters,
                             FIRST_SLICE)
     state, rng = search.state, as_rng(rng)
-    run = compiled.branch_search(T, tol, MAX_ITER)
+    run = compiled.branch_search(T, tol, MAX_ITER, search)  # (the entry loaded: not on the clock)
     began = time.perf_counter()
     deadline = began + timeout
     while True:

@@ -266,19 +266,20 @@ class KernelArm:
             return out.q.copy() if result[1] else None  # (result[1]: converged)
         return run
 
-    def branch_search(self, target: np.ndarray, tol: float, max_iter: int):
+    def branch_search(self, target: np.ndarray, tol: float, max_iter: int, search):
         """search -> one call of the kernel's branch search (kernel.entries.search_branches) on the pose `target`
         (4x4 float64, checked by the caller) with single LM starts of max_iter iterations, the search's state
-        in the records.Search `search` (made by the caller); returns its SEARCH_ status."""
+        in the records.Search `search` (made by the caller; another with the same types may follow); returns
+        its SEARCH_ status. The entry is loaded (or compiled) here, before the caller starts its clock."""
         _, problem, opts, out = self._single_start(target, tol, max_iter)
         table = self.table()
+        call = self._calls.get(search_branches)
+        if call is None:  # (found once, under the robot's lock, as `call` finds the others)
+            call = self._calls[search_branches] = self.robot.cached(
+                ("direct call", self.frame_id, search_branches.__name__), direct_call, search_branches,
+                (self.arm, table, problem, opts, search, out))
 
         def run(search) -> int:
-            call = self._calls.get(search_branches)
-            if call is None:  # (found once, under the robot's lock, as `call` finds the others)
-                call = self._calls[search_branches] = self.robot.cached(
-                    ("direct call", self.frame_id, search_branches.__name__), direct_call, search_branches,
-                    (self.arm, table, problem, opts, search, out))
             return call(self.arm, table, problem, opts, search, out)
         return run
 
@@ -348,10 +349,12 @@ def wait_for_kernel(timeout: float | None = None) -> bool:
 def info_result(info: np.ndarray) -> tuple:
     """rules.RESULT's tuple (status 1) of a start's info (rules.INFO's entries): what a solve entry returns for it
     (kernel.loop.result_of)."""
-    return (1, bool(info[INFO["converged"]] > 0.5), *(int(info[INFO[k]]) for k in ("iterations", "total", "message",
-                                                                                    "starts")),
-            *(float(info[INFO[k]]) for k in ("violation", "position_error", "orientation_error", "error")),
-            int(info[INFO["path_length"]]), int(info[INFO["patience"]]))
+    return (1, *(bool(info[INFO[k]] > 0.5) if k == "converged" else int(info[INFO[k]]) if k in _COUNTS
+                 else float(info[INFO[k]]) for k in RESULT[1:]))
+
+
+#: the entries of rules.RESULT that are counts (ints; the others are floats, but `converged`)
+_COUNTS = frozenset(("iterations", "total", "message", "starts", "path_length", "patience"))
 
 
 def kernel_arm(robot, frame_id: int) -> "KernelArm | str":
@@ -483,8 +486,7 @@ def _compile_search(arm: KernelArm, timed) -> None:
     clusters = arm.table().bounds.shape[0]
     search = records.search(np.zeros(arm.nq), np.zeros(0, np.int64), np.zeros(arm.nq), np.zeros(arm.nq),
                             np.zeros(arm.nv, np.bool_), 1e-3, 1, 1, clusters, 0)
-    run = arm.branch_search(np.eye(4), 1e-6, 1)
-    timed(_WHAT[search_branches], lambda: run(search))
+    timed(_WHAT[search_branches], lambda: arm.branch_search(np.eye(4), 1e-6, 1, search)(search))
 
 
 def _compile_others(arm: KernelArm, timed) -> None:

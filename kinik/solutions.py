@@ -30,7 +30,7 @@ from .residuals import target_matrix
 from .robot import Robot
 from .batch import batch_q0, batch_targets
 from .compiled import info_result
-from .solvers import IKResult, _kernel_result as kernel_result, single_by_solve, solve
+from .solvers import IKResult, kernel_result, single_by_solve, solve
 
 __all__ = ["solve_all", "solve_all_many", "Solutions"]
 

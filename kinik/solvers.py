@@ -640,7 +640,7 @@ def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
         max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout, checked, task)
     setup = built + kernel_setup  # (building the arm, compiling, the seed table: not the solve's own time)
-    res = _kernel_result(q, result, multipliers, path, errors, timed_out, start_time, setup, method, residual)
+    res = kernel_result(q, result, multipliers, path, errors, timed_out, start_time, setup, method, residual)
     if task is not None:
         _task_result(res, task, *result[12:])
     if in_collision:
@@ -649,7 +649,7 @@ def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method
     return res
 
 
-def _kernel_result(q, result: tuple, multipliers, path, errors, timed_out: bool, start_time: float, setup: float,
+def kernel_result(q, result: tuple, multipliers, path, errors, timed_out: bool, start_time: float, setup: float,
                    method: str, residual: str) -> IKResult:
     """The IKResult of a kernel solve: result is rules.RESULT's tuple; its time ends now, less the setup (s)."""
     _, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, patience = \
@@ -682,7 +682,7 @@ def _solve_plain(robot: Robot, target, q0, start_time: float) -> IKResult | None
     if solved is None:
         return None
     q, result = solved
-    return _kernel_result(q, result, compiled._no_lam, compiled._no_path, compiled._no_lam, False, start_time, 0.0,
+    return kernel_result(q, result, compiled._no_lam, compiled._no_path, compiled._no_lam, False, start_time, 0.0,
                           _DEFAULT_METHOD, "pose")
 
 

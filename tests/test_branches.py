@@ -5,6 +5,7 @@ the search finds every branch EAIK finds within the limits."""
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pinocchio as pin
@@ -292,3 +293,24 @@ def test_each_branch_s_result_states_its_own_errors(ur5):
             assert res.position_error == pytest.approx(np.linalg.norm(M.translation - T.translation), abs=1e-9)
             assert res.orientation_error == pytest.approx(np.linalg.norm(pin.log3(M.rotation.T @ T.rotation)), abs=1e-9)
             assert res.error == pytest.approx(pose_error(ur5, q, T.homogeneous), abs=1e-9)
+
+
+def test_loading_the_search_s_kernel_is_not_on_the_search_s_clock(ur5, monkeypatch):
+    """A process's first solve_all finds (or loads) the kernel search's entry before its timeout starts: a slow
+    load (here 50 ms, more than the default 20 ms timeout) leaves the answer that of a later call."""
+    from kinik import compiled
+
+    T = ur5.fk(ur5.random_configuration(3)).homogeneous
+    kinik.solve_all(ur5, T)
+    later = kinik.solve_all(ur5, T)  # (the entry found: what any later call gives)
+    fresh = kinik.load("ur5")  # (its own caches: the entry found again for it)
+    kinik.solve(fresh, T, backend="compiled")
+    direct = compiled.direct_call
+
+    def slow(*args):
+        time.sleep(0.05)
+        return direct(*args)
+    monkeypatch.setattr(compiled, "direct_call", slow)
+    first = kinik.solve_all(fresh, T)
+    assert first.starts == later.starts and len(first) == len(later)
+    np.testing.assert_array_equal(first.q, later.q)

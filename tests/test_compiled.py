@@ -147,3 +147,18 @@ def test_compile_kernels_makes_every_kernel_ready_in_one_process_or_two(monkeypa
     assert set(here) == set(two) == set(again) == set(_WHAT.values())
     assert all(s >= 0 for s in [*here.values(), *two.values(), *again.values()])
     assert len(spawned) == (1 if (os.cpu_count() or 1) > 1 else 0)
+
+
+def test_a_start_s_info_reads_as_the_result_the_entry_returns():
+    """compiled.info_result(out.info) is the tuple the solve entry returned for the same call (rules.RESULT)."""
+    robot = kinik.load("panda")
+    kinik.solve(robot, robot.fk(robot.neutral()).homogeneous, backend="compiled")
+    arm = compiled.kernel_arm(robot, robot.frame_id())
+    for seed in range(5):
+        T = robot.fk(robot.random_configuration(seed)).homogeneous
+        q0 = robot.random_configuration(seed + 10)
+        _, problem, opts, out = arm._single_start(T, 1e-6, 3 + seed)  # (some converge, some stop at max_iter)
+        problem.q0[:] = q0
+        result = arm.call(solve_entry)(compiled.BATON, arm.arm, arm._no_table, problem, opts, out)
+        assert compiled.info_result(out.info) == result
+        assert [type(v) for v in compiled.info_result(out.info)] == [type(v) for v in result]
