@@ -109,7 +109,8 @@ def search_branches(arm, table, problem, options, search, out):
     search.separation from every branch found (angles modulo a turn: nearest_gap) is a new branch: its copy
     nearest search.reference goes to search.found (the start's info to search.info), its reflections to the queue. Returns a SEARCH_ status."""
     st = search.state
-    own_baton = np.zeros(8, dtype=np.int64)
+    ws = work(arm, table, problem, options, out)  # (one workspace for the call's starts: loop.run_starts)
+    rigid_transform(problem.target, ws.target)  # (checked by the caller: made exactly orthonormal, as `solve` does)
     clusters = search.scores.size
     if st[NEXT_CLUSTER] == 0 and st[TRIED] == 0 and clusters > 0:  # (the clusters' scores, once a search)
         query(options.residual, problem.target, search.query)
@@ -135,7 +136,7 @@ def search_branches(arm, table, problem, options, search, out):
             return SEARCH_NEED_RANDOMS
         tried += 1
         st[TRIED] += 1
-        if not solve(own_baton, arm, table, problem, options, out)[1]:
+        if not loop.run_starts(arm, table, problem, options, out, ws)[1]:
             st[MISSES] += 1
             continue
         k = st[FOUND]

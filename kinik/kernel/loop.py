@@ -6,9 +6,10 @@ iterate against this):
     run_start    one start: iterate the step rule until |F| < tol (and the planes' violation < min(tol,
                  CTOL)), the rule stops, the start stalls (`rules.start_rules`: patience, abandonment) or
                  max_iter; a failed unconstrained start returns its best iterate
-    solve        starts until one converges or the restarts are spent (kernel.starts: q0 or the seed
+    run_starts   starts until one converges or the restarts are spent (kernel.starts: q0 or the seed
                  table's candidates, then random configurations), the best kept in an Out record, so that
                  a caller may call again for more starts (timeouts; Ctrl-C between calls)
+    solve        run_starts in a workspace of its own, once the target and q0 are checked
 kernel.entries holds what Python calls. The step rule is chosen by options.method (and planes) at run time
 (steps.step), so the loop, every rule with it, compiles once: numba compiles a function once per argument
 types, and rules handed in as functions would compile the loop once per rule.
@@ -33,7 +34,7 @@ from .kkt import VIOLATION
 from .cover import bounds
 from .targets import rigid_transform
 
-__all__ = ["run_start", "solve", "result_of", "final_errors"]
+__all__ = ["run_start", "run_starts", "solve", "result_of", "final_errors"]
 
 _CONVERGED, _F, _ITERATIONS, _MESSAGE, _STARTS, _TOTAL = (INFO[k] for k in ("converged", "f", "iterations",
                                                                             "message", "starts", "total"))
@@ -41,7 +42,7 @@ _VIOLATION, _POSITION, _ORIENTATION, _ERROR, _PATH, _PATIENCE = (
     INFO[k] for k in ("violation", "position_error", "orientation_error", "error", "path_length", "patience"))
 
 
-@kernel_jit(nogil=True, error_model="numpy", inline="always")  # (into solve, its one caller)
+@kernel_jit(nogil=True, error_model="numpy", inline="always")  # (into run_starts, its one caller)
 def run_start(arm, options, ws, patience, rel, abandon):
     """One start from ws.q_start with the method's step rule (steps.step). Leaves ws.q (the converged or, unconstrained,
     the best iterate), ws.lam and, recorded, ws.path / ws.errors; ws.stats holds the start's fields at
@@ -134,19 +135,27 @@ def final_errors(options, ws):
 
 @kernel_jit(nogil=True, error_model="numpy", inline="always")  # (into kernel.entries.solve, its one caller)
 def solve(arm, table, problem, options, out):
-    """Starts options.first_start ... options.last_start - 1 of the solve with the method's step rule, until
-    one converges or the restarts are spent; the best start so far is kept in `out` (q, lam, info at
-    rules.INFO's indices, path, errors). Returns result_of's tuple: the status (1 over, 0 starts remain,
-    CHECK: a start converged and the sphere covers (problem.clear) cannot tell it clear of every pair by
-    problem.margin: out.bound holds each pair's bound, the caller checks exactly and calls again for the
-    next starts if it is not; -code: a refused target (kernel.targets.rigid_transform's codes) or q0
-    (BAD_Q0)), then the info."""
+    """Starts options.first_start ... options.last_start - 1 of the solve (run_starts), in a workspace of its
+    own, once the target and q0 are checked. Returns result_of's tuple: run_starts' status, or -code: a
+    refused target (kernel.targets.rigid_transform's codes) or q0 (BAD_Q0)."""
     ws = work(arm, table, problem, options, out)
     code = rigid_transform(problem.target, ws.target)  # (its rotation made exactly orthonormal)
     if code != 0:
         return _refused(code)
     if not options.seeded and not valid_start(arm, problem.q0):
         return _refused(BAD_Q0)
+    return run_starts(arm, table, problem, options, out, ws)
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def run_starts(arm, table, problem, options, out, ws):
+    """Starts options.first_start ... options.last_start - 1 with the method's step rule, until one converges
+    or the restarts are spent; the best start so far is kept in `out` (q, lam, info at rules.INFO's indices,
+    path, errors). ws: the workspace (records.work) with the checked target in ws.target; a caller running
+    many solves of one target (the branch search) reuses it, every field a start reads being written first.
+    Returns result_of's tuple: the status (1 over, 0 starts remain, CHECK: a start converged and the sphere
+    covers (problem.clear) cannot tell it clear of every pair by problem.margin: out.bound holds each pair's
+    bound, the caller checks exactly and calls again for the next starts if it is not), then the info."""
     info, m = out.info, ws.c.size
     if options.first_start == 0:
         fill(info, 0.0)
