@@ -51,28 +51,31 @@ def cholesky(M, L) -> bool:
             return False
         ljj = math.sqrt(d)
         L[j, j] = ljj
+        inv = 1.0 / ljj  # (one division a column, off the products' dependency chain)
         for i in range(j + 1, n):
             t = M[i, j]
             for k in range(j):
                 t -= L[i, k] * L[j, k]
-            L[i, j] = t / ljj  # L_ij = (M_ij - sum_k L_ik L_jk) / L_jj
+            L[i, j] = t * inv  # L_ij = (M_ij - sum_k L_ik L_jk) / L_jj
     return True
 
 
 @kernel_jit(nogil=True, error_model="numpy")
 def cholesky_solve(L, b, out) -> None:
     """out = (L L^T)^-1 b: forward then back substitution (out may be b itself)."""
+    # (t * (1 / L_ii): the reciprocal does not wait for t, so the divisions run beside the substitutions'
+    # dependency chain, not on it; bench/results/call.md has the per-call cost)
     n = L.shape[0]
     for i in range(n):  # L z = b
         t = b[i]
         for k in range(i):
             t -= L[i, k] * out[k]
-        out[i] = t / L[i, i]
+        out[i] = t * (1.0 / L[i, i])
     for i in range(n - 1, -1, -1):  # L^T x = z
         t = out[i]
         for k in range(i + 1, n):
             t -= L[k, i] * out[k]
-        out[i] = t / L[i, i]
+        out[i] = t * (1.0 / L[i, i])
 
 
 @kernel_jit(nogil=True, error_model="numpy")
