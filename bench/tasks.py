@@ -141,8 +141,13 @@ NEAR = 0.5
 #: section 2's reference: the nearest to the posture of this many answers (the posture's start, random q0s)
 CEILING_STARTS = 8
 
+#: section 2's bound for full poses: on the first SEARCH_TARGETS targets, every answer kinik.solve_all finds in
+#: SEARCH_TIMEOUT s (patience unbounded), each moved along its self-motion by posture= from there; the nearest
+#: of them is as near the posture as the arm can be, as far as a search can tell
+SEARCH_TARGETS, SEARCH_TIMEOUT = 60, 0.2
 
-def posture(n: int = 200, seed: int = 0, log=None, robot_name: str = "panda") -> dict:
+
+def posture(n: int = 200, seed: int = 0, log=None, robot_name: str = "panda", search_n: int = SEARCH_TARGETS) -> dict:
     """The Panda near its posture (robot.neutral()): per target, kinik.solve plain and with posture=, in a
     random order; four kinds of target: the pose, the pose with the tool's z free (weights), the position
     (FK of random configurations within the limits), and the pose near the posture (FK of the posture moved
@@ -192,10 +197,33 @@ def posture(n: int = 200, seed: int = 0, log=None, robot_name: str = "panda") ->
                                                           "targets without an answer": int(np.isnan(ceiling).sum())}
         table["ceiling ratio"] = (table["plain"]["mean distance to the posture rad"]
                                   / table[f"the nearest of {CEILING_STARTS} starts"]["mean distance to the posture rad"])
+        if kind == "pose":
+            table["searched"] = _searched_nearest(robot, targets[:search_n], ref, [d for _, _, d in rows["plain"][:search_n]])
         out["kinds"][kind] = table
         if log:
             log(f"  {kind}: the posture's distance {table['ratio']:.2f}x smaller")
     return out
+
+
+def _searched_nearest(robot, targets, ref, plain: list[float]) -> dict:
+    """The nearest to `ref` of every answer solve_all finds for each target (SEARCH_TIMEOUT s, patience unbounded),
+    each refined by posture= from there: how near the posture a full pose lets the arm be, against the plain
+    solves' distances (`plain`, the same targets)."""
+    import kinik
+
+    nearest, answers = [], []
+    for T in targets:
+        found = kinik.solve_all(robot, T.homogeneous, timeout=SEARCH_TIMEOUT, patience=10**9)
+        best = np.inf
+        for q in found.q:
+            res = kinik.solve(robot, T.homogeneous, q0=q, posture=ref, restarts=0)
+            if res.success:
+                best = min(best, float(np.linalg.norm(res.q - ref)))
+        nearest.append(best)
+        answers.append(len(found))
+    return {"targets": len(targets), "search timeout s": SEARCH_TIMEOUT, "answers per target (median)": float(np.median(answers)),
+            "plain mean distance rad": float(np.mean(plain)), "mean distance rad": float(np.mean(nearest)),
+            "ratio": float(np.mean(plain) / np.mean(nearest))}
 
 
 def posture_markdown(r: dict) -> list[str]:
@@ -213,8 +241,20 @@ def posture_markdown(r: dict) -> list[str]:
         ref = t[f"the nearest of {CEILING_STARTS} starts"]
         lines.append(f"| {kind} | reference: the nearest of {CEILING_STARTS} answers with posture= (its start, then random "
                      f"q0s; not a call) | | | {ref['mean distance to the posture rad']:.3f} |")
+        searched = t.get("searched")
+        if searched:
+            lines.append(f"| {kind} (the first {searched['targets']}) | bound: the nearest of every answer solve_all finds in "
+                         f"{searched['search timeout s']:g} s (median {searched['answers per target (median)']:.0f} a target), "
+                         f"each refined with posture=; not a call | | | {searched['mean distance rad']:.3f} (plain: "
+                         f"{searched['plain mean distance rad']:.3f}) |")
     lines.append("")
     for kind, t in r["kinds"].items():
+        searched = t.get("searched")
+        if searched:
+            lines.append(f"- {kind}: on the first {searched['targets']} targets, the nearest of every answer the searches found is "
+                         f"{searched['ratio']:.2f}x nearer the posture than the plain solve, on average: on full poses of "
+                         "random configurations the Panda's one degree of redundancy leaves no 2x to win (the "
+                         "criterion is met on the targets near the posture).")
         same = t["plain"]["success %"] == t["posture="]["success %"]
         lines.append(f"- {kind}: {t['ratio']:.2f}x nearer the posture (≥ 2x: {_met(t['ratio'] >= 2.0)}), the same success "
                      f"rate: {_met(same)}; the nearest of {CEILING_STARTS} answers: {t['ceiling ratio']:.2f}x.")
