@@ -92,7 +92,7 @@ def search(robot: Robot, T: np.ndarray, single: Callable[[np.ndarray], np.ndarra
 #: how many starts the compiled search takes in its first call and at most in a later one (the clock is read
 #: between calls: near the timeout, fewer), and how many random starts it is given at a time once the seed
 #: table's clusters are spent
-FIRST_SLICE, SEARCH_SLICE, RANDOM_ROWS = 4, 16, 32
+FIRST_SLICE, SEARCH_SLICE, RANDOM_ROWS = 4, 64, 32
 
 
 def compiled_search(robot: Robot, T: np.ndarray, tol: float, reference: np.ndarray, *, timeout: float,
@@ -110,7 +110,8 @@ def compiled_search(robot: Robot, T: np.ndarray, tol: float, reference: np.ndarr
     search = records.search(reference, turn[:, 1], robot.lower, robot.upper, wrapped, separation, patience,
                             16 if max_solutions is None else max_solutions, robot.seed_table(frame).n_clusters,
                             FIRST_SLICE)
-    state, rng = search.state, as_rng(rng)
+    # (rng None: seed 0's Generator, made when the clusters are spent, which most searches never are)
+    state, random = search.state, None if rng is None else as_rng(rng)
     run = compiled.branch_search(T, tol, MAX_ITER, search)  # (the entry loaded: not on the clock)
     began = time.perf_counter()
     deadline = began + timeout
@@ -120,7 +121,8 @@ def compiled_search(robot: Robot, T: np.ndarray, tol: float, reference: np.ndarr
             state[BUDGET] = max(1, min(SEARCH_SLICE, int((deadline - now) * state[TRIED] / (now - began))))
         status = run(search)
         if status == SEARCH_NEED_RANDOMS:  # (the clusters spent: random configurations, drawn as `search` draws them)
-            search = search._replace(randoms=np.array([robot.random_configuration(rng) for _ in range(RANDOM_ROWS)]))
+            random = as_rng(None) if random is None else random
+            search = search._replace(randoms=np.array([robot.random_configuration(random) for _ in range(RANDOM_ROWS)]))
             state[NEXT_RANDOM] = 0  # (the new rows from the first)
             continue
         if status == SEARCH_FULL and max_solutions is None:  # (room for twice as many branches and reflections)

@@ -349,12 +349,15 @@ def wait_for_kernel(timeout: float | None = None) -> bool:
 def info_result(info: np.ndarray) -> tuple:
     """rules.RESULT's tuple (status 1) of a start's info (rules.INFO's entries): what a solve entry returns for it
     (kernel.loop.result_of)."""
-    return (1, *(bool(info[INFO[k]] > 0.5) if k == "converged" else int(info[INFO[k]]) if k in _COUNTS
-                 else float(info[INFO[k]]) for k in RESULT[1:]))
+    values = info.tolist()
+    return (1, *(kind(values[i]) for i, kind in _RESULT_FIELDS))
 
 
 #: the entries of rules.RESULT that are counts (ints; the others are floats, but `converged`)
 _COUNTS = frozenset(("iterations", "total", "message", "starts", "path_length", "patience"))
+#: (index in rules.INFO, the Python type) of each of rules.RESULT's fields after the status
+_RESULT_FIELDS = tuple((INFO[k], (lambda x: x > 0.5) if k == "converged" else int if k in _COUNTS else float)
+                       for k in RESULT[1:])
 
 
 def kernel_arm(robot, frame_id: int) -> "KernelArm | str":

@@ -102,8 +102,11 @@ def solve_all(
     if kind != "pose":
         raise InvalidInputError("solve_all needs a pose (a 4x4 array or a pinocchio.SE3): a position alone leaves "
                                 "a continuum of configurations, not a finite set of branches; use kinik.solve")
-    reference = robot.check_q(q0, "q0") if q0 is not None else 0.5 * (robot.lower + robot.upper)
-    reference = np.where(np.isfinite(reference), reference, robot.neutral())
+    if q0 is not None:
+        reference = robot.check_q(q0, "q0")
+        reference = np.where(np.isfinite(reference), reference, robot.neutral())
+    else:  # (the middle of the limits, found once per robot; a copy: the search's record takes it writable)
+        reference = robot.cached(("middle of the limits",), _middle, robot).copy()
     timeout = positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.02")
     separation = positive_real(separation, "separation", "rad or m, e.g. separation=1e-3")
     patience = count(patience, "patience", 1)
@@ -119,9 +122,11 @@ def solve_all(
     found = []
     if searched is not None:  # (each branch's result: the kernel's, of the start that found it)
         branches, starts, infos = searched
+        empty, no_path = _EMPTY, np.zeros((0, robot.nq))  # (read-only empties: what a solve without them returns)
+        no_path.flags.writeable = False
         for q, info in zip(branches, infos):
-            found.append(kernel_result(q, info_result(info), np.zeros(0), np.zeros((0, robot.nq)), np.zeros(0), False,
-                                       time.perf_counter(), 0.0, "levenberg-marquardt", "pose"))
+            found.append(kernel_result(q, info_result(info), empty, no_path, empty, False, time.perf_counter(), 0.0,
+                                       "levenberg-marquardt", "pose"))
     else:
         single = kernel_single_start(robot, T, tol, frame) or single_by_solve(robot, T, tol, frame)
         branches, starts = search(robot, T, single, reference, timeout=timeout, separation=separation,
@@ -138,6 +143,18 @@ def solve_all(
     q = np.array([r.q for r in results]).reshape(-1, robot.nq)
     return Solutions(q=q, errors=np.array([r.error for r in results]), results=results, starts=starts,
                      time=time.perf_counter() - start_time)
+
+
+_EMPTY = np.zeros(0)
+_EMPTY.flags.writeable = False
+
+
+def _middle(robot: Robot) -> np.ndarray:
+    """The middle of the limits, the neutral configuration's entries where a limit is infinite (read-only)."""
+    middle = 0.5 * (robot.lower + robot.upper)
+    middle = np.where(np.isfinite(middle), middle, robot.neutral())
+    middle.flags.writeable = False
+    return middle
 
 
 def solve_all_many(robot: Robot, targets, *, q0: Sequence[float] | np.ndarray | None = None,
