@@ -111,6 +111,7 @@ def test_every_branch_eaik_finds_within_the_limits_is_found(ur5, seed):
 @pytest.mark.parametrize("bad, match", [
     (dict(timeout=-1.0), "timeout"), (dict(separation=0.0), "separation"), (dict(max_solutions=0), "max_solutions"),
     (dict(turns="yes"), "turns"), (dict(patience=True), "patience"), (dict(q0=[0.0] * 3), "q0"),
+    (dict(rng="seven"), "rng"),
 ])
 def test_bad_options_are_refused(ur5, bad, match):
     with pytest.raises(kinik.KinikError, match=match):
@@ -235,6 +236,7 @@ def test_the_copy_kept_is_the_one_nearest_the_reference_within_the_limits(ur5):
     ("ur5", 10, dict(patience=8, max_solutions=3)),
     ("kinova_j2n6s300", 10, dict(patience=24)),
     ("panda", 3, dict(patience=3)),  # (a redundant arm: dozens of answers, past the first rows kept for them)
+    ("ur5", 2, dict(patience=400, rng=None)),  # (past the 256 clusters: random starts, seed 0's by default)
 ])
 def test_the_kernel_search_takes_the_python_search_s_starts_and_finds_the_same_branches(name, n, options):
     """kernel.entries.search_branches against branches.search with the kernel's single starts: the same starts
@@ -245,12 +247,15 @@ def test_the_kernel_search_takes_the_python_search_s_starts_and_finds_the_same_b
     kinik.solve(robot, robot.fk(robot.neutral()).homogeneous, backend="compiled")  # (the kernel ready)
     rng = np.random.default_rng(12)
     reference = 0.5 * (robot.lower + robot.upper)
+    options = {"rng": 5, **options}
     for _ in range(n):
         T = robot.fk(robot.random_configuration(rng)).homogeneous
         single = kernel_single_start(robot, T, 1e-6, None)
-        kernel = compiled_search(robot, T, 1e-6, reference, timeout=60.0, separation=1e-3, rng=5, **options)
-        python = search(robot, T, single, reference, timeout=60.0, separation=1e-3, rng=5, **options)
+        kernel = compiled_search(robot, T, 1e-6, reference, timeout=60.0, separation=1e-3, **options)
+        python = search(robot, T, single, reference, timeout=60.0, separation=1e-3, **options)
         assert kernel is not None and kernel[1] == python[1] and len(kernel[0]) == len(python[0]) == len(kernel[2])
+        if options["patience"] > robot.seed_table().n_clusters:
+            assert kernel[1] > robot.seed_table().n_clusters  # (the random starts were reached)
         for a, b in zip(kernel[0], python[0]):
             np.testing.assert_array_equal(a, b)
 
