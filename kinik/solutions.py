@@ -103,8 +103,7 @@ def solve_all(
         raise InvalidInputError("solve_all needs a pose (a 4x4 array or a pinocchio.SE3): a position alone leaves "
                                 "a continuum of configurations, not a finite set of branches; use kinik.solve")
     if q0 is not None:
-        reference = robot.check_q(q0, "q0")
-        reference = np.where(np.isfinite(reference), reference, robot.neutral())
+        reference = _finite(robot, robot.check_q(q0, "q0"))
     else:  # (the middle of the limits, found once per robot; a copy: the search's record takes it writable)
         reference = robot.cached(("middle of the limits",), _middle, robot).copy()
     timeout = positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.02")
@@ -149,10 +148,14 @@ _EMPTY = np.zeros(0)
 _EMPTY.flags.writeable = False
 
 
+def _finite(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """q with the neutral configuration's entries where q's are not finite (a joint without limits)."""
+    return np.where(np.isfinite(q), q, robot.neutral())
+
+
 def _middle(robot: Robot) -> np.ndarray:
-    """The middle of the limits, the neutral configuration's entries where a limit is infinite (read-only)."""
-    middle = 0.5 * (robot.lower + robot.upper)
-    middle = np.where(np.isfinite(middle), middle, robot.neutral())
+    """The middle of the limits, as `_finite` makes it (read-only)."""
+    middle = _finite(robot, 0.5 * (robot.lower + robot.upper))
     middle.flags.writeable = False
     return middle
 
