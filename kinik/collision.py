@@ -6,7 +6,7 @@
     robot.collision_pairs()               # which self-collision pairs are checked, which dropped and why
 
 The geometry is the URDF's `<collision>` elements (Pinocchio's GeometryModel, meshes as coal BVH models,
-checked as they are: no convex hull, no inflation). The pairs checked:
+checked as they are: no inflation). The pairs checked:
 
 - self-collision: every two collision objects on different links, less the pairs of *adjacent* links (a
   joint between them), less the SRDF's `disable_collisions` where the robot has an SRDF (`kinik.load`
@@ -17,8 +17,11 @@ checked as they are: no convex hull, no inflation). The pairs checked:
 
 `in_collision` first bounds every pair's distance from below in the compiled kernel (`kinik.spheres`:
 each object inside a few spheres; obstacles exact primitives) and runs coal only on the pairs whose bound
-is under the margin, stopping at the first in collision; `collisions` and `distance` run coal on every
-pair. A margin counts a pair closer than it (m) as colliding (coal's security margin).
+is under the margin, stopping at the first in collision: first on the meshes' convex hulls (a hull holds
+its mesh, so a pair whose hulls are clear by the margin is clear; coal's GJK on a hull is a few times faster
+than on the mesh's triangles), then, for a pair whose hulls are not clear, on the meshes themselves, which
+decide. `collisions` and `distance` run coal on every pair, on the meshes. A margin counts a pair closer
+than it (m) as colliding (coal's security margin).
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Mapping
 
+import coal
 import numpy as np
 import pinocchio as pin
 
@@ -174,6 +178,22 @@ def _drop_always_touching(robot, geometry, candidates, links, dropped):
     return [p for p, w in zip(candidates, which) if not always[w]]
 
 
+def _hulls(geometry: pin.GeometryModel) -> pin.GeometryModel | None:
+    """A copy of `geometry` with each mesh (a coal BVH model) replaced by its convex hull, every other
+    object as it is; None without a mesh. A mesh qhull cannot take (flat, too few points) stays a mesh."""
+    hulls, changed = geometry.copy(), False
+    for obj in hulls.geometryObjects:
+        mesh = obj.geometry
+        if isinstance(mesh, coal.BVHModelBase) and mesh.num_vertices >= 4:
+            copy = mesh.clone()
+            try:
+                copy.buildConvexHull(False, "Qt")
+            except Exception:  # (qhull's refusal of a degenerate mesh: the mesh is its own bound)
+                continue
+            obj.geometry, changed = copy.convex, True
+    return hulls if changed else None
+
+
 class _ThreadState(threading.local):
     """Each thread's Pinocchio and coal data (coal's results are written by every query), per margin
     (a geometry data's requests hold the margin)."""
@@ -183,7 +203,11 @@ class _ThreadState(threading.local):
         self.scratch = None  # the cover's arrays (poses, centres, bounds)
 
 
-_MARGINS_KEPT = 4  # margins whose data a thread keeps (a program uses one or two)
+_MARGINS_KEPT = 8  # data a thread keeps: the meshes' and the hulls' for a margin (a program uses one or two)
+
+#: how much farther than the margin a pair's hulls must be for the first stage to call the pair clear (m):
+#: coal's GJK leaves a distance within its tolerance, so a hull's may exceed its mesh's by about that much
+HULL_SLACK = 1e-5
 
 
 class CollisionModel:
@@ -223,20 +247,21 @@ class CollisionModel:
         self._clears: dict = {}  # path -> the kernel's Clear for a chain (kernel_clear)
         self._clear_lock = threading.Lock()
         self._cover = _cover(robot, geometry, n_robot, scene, pairs)  # None: coal on every pair
+        self._hulls = _hulls(geometry)  # the objects with each mesh's convex hull (None: no mesh)
         #: how long building this took (s), the robot's geometry and pairs included when this built them: a
         #: solve that took as long to find it built it (its setup_time, not its time)
         self.build_time = time.perf_counter() - start
 
-    def _data(self, margin: float, contacts: bool = False):
+    def _data(self, margin: float, contacts: bool = False, hulls: bool = False):
         """(Pinocchio data, geometry data) of this thread for this margin; with contacts, a geometry data
-        whose requests compute contacts (penetration depths; slower)."""
+        whose requests compute contacts (penetration depths; slower); with hulls, the hulls' geometry data."""
         kept = self._state.by_margin
-        key = (margin, contacts)
+        key = (margin, contacts, hulls)
         found = kept.get(key)
         if found is None:
-            gdata = self.geometry.createData()
+            gdata = (self._hulls if hulls else self.geometry).createData()
             for request in gdata.collisionRequests:
-                request.security_margin = margin
+                request.security_margin = margin + HULL_SLACK if hulls else margin
                 request.enable_contact = contacts
             found = kept[key] = (self.robot.model.createData(), gdata)
             while len(kept) > _MARGINS_KEPT:
@@ -269,8 +294,22 @@ class CollisionModel:
         return self._coal_on(q, bound, margin, data, gdata)
 
     def _coal_on(self, q, bound, margin, data, gdata) -> bool:
-        pin.updateGeometryPlacements(self.robot.model, data, self.geometry, gdata, q)
-        for k in np.flatnonzero(bound < margin).tolist():
+        """Whether a pair whose bound is under the margin is closer than it at q: the hulls first, the meshes
+        where the hulls are not clear (data, gdata: this thread's for the meshes)."""
+        flagged = np.flatnonzero(bound < margin).tolist()
+        model = self.robot.model
+        if self._hulls is None:
+            pin.updateGeometryPlacements(model, data, self.geometry, gdata, q)
+            return any(pin.computeCollision(self.geometry, gdata, k) for k in flagged)
+        hdata = self._data(margin, hulls=True)[1]
+        pin.updateGeometryPlacements(model, data, self._hulls, hdata, q)
+        placed = False
+        for k in flagged:
+            if not pin.computeCollision(self._hulls, hdata, k):
+                continue  # (the hulls hold the meshes: clear by the margin)
+            if not placed:  # (the meshes placed by the joints' placements just computed)
+                pin.updateGeometryPlacements(model, data, self.geometry, gdata)
+                placed = True
             if pin.computeCollision(self.geometry, gdata, k):
                 return True
         return False

@@ -24,6 +24,7 @@ import pytest
 
 import kinik
 from kinik import CollisionError, InvalidInputError
+from kinik.collision import HULL_SLACK
 from kinik.loading import erd_share_dir
 
 R = 0.05  # m: the probe ball's radius
@@ -460,6 +461,46 @@ def test_when_clear_the_distance_is_coals_smallest_over_the_pairs(panda, cell, r
         assert d.distance == pytest.approx(best, abs=1e-7)
         assert d.pair == pair
         assert np.linalg.norm(d.points[0] - d.points[1]) == pytest.approx(d.distance, abs=1e-6)
+
+
+def test_each_mesh_s_hull_bounds_its_distances_from_below(panda, cell, panda_qs):
+    """The first stage of the exact check: a mesh's convex hull holds the mesh, so a pair's hull distance is at
+    most its mesh distance, and hulls clear by the margin mean meshes clear by it."""
+    model = panda._collision_model(cell, True)
+    assert model._hulls is not None  # (the Panda's links are meshes)
+    data = panda.model.createData()
+    meshes, hulls = model.geometry.createData(), model._hulls.createData()
+    for q in panda_qs[:40]:
+        pin.updateGeometryPlacements(panda.model, data, model.geometry, meshes, q)
+        pin.updateGeometryPlacements(panda.model, data, model._hulls, hulls, q)
+        for k in range(len(model.pairs)):
+            d_mesh = pin.computeDistance(model.geometry, meshes, k).min_distance
+            d_hull = pin.computeDistance(model._hulls, hulls, k).min_distance
+            assert d_hull <= d_mesh + HULL_SLACK / 10  # (GJK's tolerance: the slack the first stage allows for)
+
+
+def test_a_pair_whose_hulls_touch_is_decided_by_its_meshes(panda, cell):
+    """The fingers' meshes are not convex: where their hulls come within the margin and the meshes do not,
+    the meshes decide (the answer is coal's on the meshes, the hulls only skip the pairs they prove clear)."""
+    model = panda._collision_model(cell, True)
+    margin = 0.01
+    data = panda.model.createData()
+    meshes, hulls = model.geometry.createData(), model._hulls.createData()
+    for g in (meshes, hulls):
+        for request in g.collisionRequests:
+            request.security_margin = margin
+    decided = 0
+    for q in panda.random_configurations(400, rng=0):
+        bound = model.bounds(q)
+        flagged = np.flatnonzero(bound < margin).tolist()
+        pin.updateGeometryPlacements(panda.model, data, model.geometry, meshes, q)
+        pin.updateGeometryPlacements(panda.model, data, model._hulls, hulls, q)
+        by_mesh = [k for k in flagged if pin.computeCollision(model.geometry, meshes, k)]
+        by_hull = [k for k in flagged if pin.computeCollision(model._hulls, hulls, k)]
+        assert set(by_mesh) <= set(by_hull)
+        decided += len(set(by_hull) - set(by_mesh))
+        assert model.collides(q, bound, margin) == bool(by_mesh)
+    assert decided > 0  # (some pair's hulls touched where its meshes were clear)
 
 
 # ------------------------------------------------------------------ locked joints
