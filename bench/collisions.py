@@ -25,6 +25,7 @@ Rows (interleaved target by target in a random order: a call after another solve
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 from pathlib import Path
@@ -102,6 +103,28 @@ class Verdict:
         if np.linalg.norm(pin.log6(M.inverse() * T).vector) > TOL:
             return False
         return self.clear(q)
+
+
+def _cover_passes(arm, Q, clear, margin, poses, centres, bound) -> int:
+    """kinik.kernel.cover.bounds at each row of Q, in one compiled loop (the pass as a solve runs it: no call
+    from Python between configurations); the pairs under the margin, summed."""
+    return _compiled_cover_passes()(arm, Q, clear, margin, poses, centres, bound)
+
+
+@functools.cache
+def _compiled_cover_passes():
+    """The compiled loop, made on first use (numba and the kernel imported then, not by `python -m bench --help`)."""
+    from numba import njit
+
+    from kinik.kernel.cover import bounds
+
+    @njit(cache=True, nogil=True)
+    def passes(arm, Q, clear, margin, poses, centres, bound):
+        under = 0
+        for i in range(Q.shape[0]):
+            under += bounds(arm, Q[i], clear, margin, poses, centres, bound)
+        return under
+    return passes
 
 
 def targets(robot, scene, n: int, seed: int):
@@ -284,16 +307,23 @@ def run_collisions(n: int = 200, seed: int = 0, budget: float = BUDGET, out: str
         for q in qs:
             robot.in_collision(q, scene, self_collision=True)
         in_collision_us = (time.perf_counter() - t) / len(qs) * 1e6
-        # the kernel's sphere-cover pass alone (every pair's lower bound), as in_collision calls it
+        # the kernel's sphere-cover pass alone (every pair's lower bound): as a solve runs it, in the kernel (a
+        # compiled loop over the configurations), and as in_collision calls it, from Python
         model = robot._collision_model(scene, True)
         arm, clear, call = model._cover
         poses, centres, bound = (np.empty((max(len(arm.path), 1), 3, 4)), np.empty((clear.radius.shape[0], 3)),
                                  np.empty(len(model.pairs)))
+        Q = np.ascontiguousarray(qs, dtype=np.float64)
+        _cover_passes(arm, Q[:1], clear, MARGIN, poses, centres, bound)  # (compiled or loaded first)
+        t = time.perf_counter()
+        _cover_passes(arm, Q, clear, MARGIN, poses, centres, bound)
+        in_kernel_us = (time.perf_counter() - t) / len(qs) * 1e6
         t = time.perf_counter()
         for q in qs:
             call(arm, q, clear, MARGIN, poses, centres, bound)
         cover_us = (time.perf_counter() - t) / len(qs) * 1e6
         per_robot = {"scene": list(scene.names), "in_collision_us": in_collision_us, "cover_pass_us": cover_us,
+                     "cover_pass_in_kernel_us": in_kernel_us,
                      "pairs": len(model.pairs), "spheres": int(clear.radius.shape[0]), "sets": {}}
         for set_name, Ts in sets.items():
             stats = {row.name: {"ok": 0, "times": [], "claimed_in_collision": 0, "claimed_ok": 0} for row in rows}
@@ -346,7 +376,8 @@ def collisions_markdown(result: dict) -> str:
         lines += [f"## {name}", "", f"Scene: {', '.join(r['scene'])}. `robot.in_collision(q, scene, "
                   f"self_collision=True)`: {r['in_collision_us']:.1f} us per call (random q); the kernel's "
                   f"sphere-cover pass alone ({r['pairs']} pairs, {r['spheres']} spheres): "
-                  f"{r['cover_pass_us']:.1f} us.", ""]
+                  + (f"{r['cover_pass_in_kernel_us']:.1f} us in the kernel (as a solve runs it), " if "cover_pass_in_kernel_us" in r else "")
+                  + f"{r['cover_pass_us']:.1f} us called from Python (as in_collision calls it).", ""]
         for set_name, table in r["sets"].items():
             lines += [f"### {set_name}", "", "| solver | success % | median ms | (/ no scene) | p90 ms | claimed success, "
                       "failing the check | first attempt claimed success in collision |", "|---|---|---|---|---|---|---|"]

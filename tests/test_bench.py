@@ -342,3 +342,19 @@ def test_call_stages_are_differences_of_consecutive_rows():
     rows = [row for _, row, _ in STAGES]
     assert rows == [*PROBES, "kernel entry", "kinik.solve"]
     assert [before for _, _, before in STAGES] == [None, *rows[:-1]]
+
+
+def test_the_collision_benchmark_s_in_kernel_cover_pass_is_the_kernel_s_bounds_row_by_row():
+    """bench collisions times the sphere-cover pass in one compiled loop: the loop runs kernel.cover.bounds at
+    each configuration, as in_collision's bounds do (the pairs under the margin, counted)."""
+    from bench.collisions import MARGIN, _cover_passes, kinova_cell
+
+    robot = kinik.load("kinova_j2n6s300")
+    scene = kinova_cell()
+    model = robot._collision_model(scene, True)
+    arm, clear, call = model._cover
+    Q = np.ascontiguousarray(robot.random_configurations(40, rng=2), dtype=np.float64)
+    scratch = (np.empty((max(len(arm.path), 1), 3, 4)), np.empty((clear.radius.shape[0], 3)), np.empty(len(model.pairs)))
+    expected = sum(call(arm, q, clear, MARGIN, *scratch) for q in Q)  # (one call from Python per configuration)
+    assert expected > 0  # (some pairs are near at some configurations: the count is exercised)
+    assert _cover_passes(arm, Q, clear, MARGIN, *scratch) == expected
