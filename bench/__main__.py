@@ -9,7 +9,7 @@ python -m bench first [--robot NAME] [--runs R] [--caches warm|table|cold] [--co
 python -m bench sweep [--robot NAME] [-n N] [--sizes 0,4,32] [--out DIR]   (cold caches between calls, vs RTB)
 python -m bench collisions [-n N] [--seed S] [--budget SECONDS] [--out DIR]   (collision-free IK in a work cell)
 python -m bench branches [-n N] [--seed S] [--out DIR]   (kinik.solve_all against EAIK on the UR5)
-python -m bench call [--robot NAME ...] [-n N] [--rounds R] [--out DIR]   (where the default call's time goes)
+python -m bench call [--robot NAME ...] [-n N] [--rounds R] [--sweep MB] [--out DIR]   (where the default call's time goes)
 python -m bench tasks [--sections 3,4] [--ur5-n N] [--kinova-n N] [--timeouts 0.005,...] [--seed S] [--out DIR]   (issue 26's tasks)"""
 
 from __future__ import annotations
@@ -46,9 +46,11 @@ def main(argv: list[str] | None = None) -> int:
                        + " and ".join(ROBOTS))
         p.add_argument("-n", type=int, default=300)
         p.add_argument("--rounds", type=int, default=9)
+        p.add_argument("--sweep", type=float, default=0.0, help="MB of other work (a buffer written) before each "
+                       "timed call: the stages with cold caches (written to call_sweepMB.json / .md)")
         p.add_argument("--out", default="bench/results", help="folder for call.json / call.md ('' for none)")
         a = p.parse_args(argv[1:])
-        return call_main(a.robot or ROBOTS, a.n, a.rounds, a.out or None, command)
+        return call_main(a.robot or ROBOTS, a.n, a.rounds, a.out or None, command, a.sweep)
     if argv[:1] == ["sweep"]:
         from .sweep import run_sweep, sweep_markdown
 

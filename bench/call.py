@@ -1,6 +1,6 @@
 """Where the time of the default call goes: `kinik.solve(robot, T)` cut into stages, measured.
 
-python -m bench call [--robot NAME ...] [-n N] [--rounds R] [--out DIR]
+python -m bench call [--robot NAME ...] [-n N] [--rounds R] [--sweep MB] [--out DIR]
 
 A compiled probe takes the solve entry's arguments (kernel.entries.solve's) and a stage count, and runs
 that many of the entry's first stages with the kernel's own functions; each probe below runs one stage more
@@ -17,7 +17,8 @@ then the entry itself (every iteration and start) and the whole call. A stage's 
 of two probes; "iterations" is the entry's time less the errors probe's, and "Python" the call's less the
 entry's (the records made, the result built). Each probe runs over the same N targets (FK poses of random
 configurations) in its own pass; the passes take turns, R rounds; a row is the median over targets, and
-the spread is over rounds.
+the spread is over rounds. With --sweep MB, each timed call follows a sweep of that many MB (as `python -m
+bench sweep`): where the time goes when the caches are cold, as between the calls of a program at work.
 """
 
 from __future__ import annotations
@@ -75,8 +76,10 @@ STAGES = (("boundary (arguments in, result out)", "boundary", None),
           ("Python (records, checks, the result)", "kinik.solve", "kernel entry"))
 
 
-def run_call(robot_name: str, n: int = 300, rounds: int = 9, seed: int = 0, log=print) -> dict:
-    """The medians (µs) of every probe, the entry and the call over n targets, per round; the stages."""
+def run_call(robot_name: str, n: int = 300, rounds: int = 9, seed: int = 0, sweep_mb: float = 0.0, log=print) -> dict:
+    """The medians (µs) of every probe, the entry and the call over n targets, per round; the stages. With
+    sweep_mb, each timed call follows a sweep of that many MB (every cache line of a buffer written, as
+    `python -m bench sweep` does): the stages as a program that does other work between calls meets them."""
     robot = kinik.load(robot_name)
     compile_kernels(robot)
     targets = [robot.fk(q).homogeneous.copy() for q in robot.random_configurations(n, seed)]
@@ -97,22 +100,20 @@ def run_call(robot_name: str, n: int = 300, rounds: int = 9, seed: int = 0, log=
     calls["kernel entry"] = (direct_call(solve_entry, example), ())
     iterations = [kinik.solve(robot, T).iterations_total for T in targets]
     medians: dict[str, list[float]] = {name: [] for name in [*calls, "kinik.solve"]}
+    calls["kinik.solve"] = (lambda *args: kinik.solve(robot, args[3].target), ())  # (args[3]: the Problem)
+    buf = np.zeros(max(1, int(sweep_mb * 2**20) // 8)) if sweep_mb else None
     for _ in range(rounds):
         for name, (call, tail) in calls.items():
             ts = []
             for T in targets:
                 args = arguments(T)
+                if buf is not None:
+                    buf += 1.0  # the other work: every cache line of the buffer written
                 t = time.perf_counter()
                 call(*args, *tail)
                 ts.append(time.perf_counter() - t)
             medians[name].append(float(np.median(ts) * 1e6))
-        ts = []
-        for T in targets:
-            t = time.perf_counter()
-            kinik.solve(robot, T)
-            ts.append(time.perf_counter() - t)
-        medians["kinik.solve"].append(float(np.median(ts) * 1e6))
-    result = {"robot": robot_name, "n": n, "rounds": rounds, "seed": seed, "medians_us": medians,
+    result = {"robot": robot_name, "n": n, "rounds": rounds, "seed": seed, "sweep_mb": sweep_mb, "medians_us": medians,
               "iterations_mean": float(np.mean(iterations)), "iterations_median": float(np.median(iterations)),
               "stages": stages(medians)}
     log(json.dumps({"robot": robot_name, "stages": result["stages"]}))
@@ -137,7 +138,8 @@ def call_markdown(results: list[dict], command: str, commit: str) -> str:
              ""]
     for res in results:
         whole = float(np.median(res["medians_us"]["kinik.solve"]))
-        lines += [f"### {res['robot']}: {res['n']} targets, {res['rounds']} rounds; the call {whole:.1f} µs, "
+        swept = f", each call after a {res['sweep_mb']:g} MB sweep" if res.get("sweep_mb") else ""
+        lines += [f"### {res['robot']}: {res['n']} targets, {res['rounds']} rounds{swept}; the call {whole:.1f} µs, "
                   f"{res['iterations_mean']:.1f} iterations on average (median {res['iterations_median']:.0f})", "",
                   "| stage | µs | min-max | share |", "|---|---|---|---|"]
         for s in res["stages"]:
@@ -147,16 +149,17 @@ def call_markdown(results: list[dict], command: str, commit: str) -> str:
     return "\n".join(lines)
 
 
-def main(robots, n: int, rounds: int, out: str | None, command: str) -> int:
+def main(robots, n: int, rounds: int, out: str | None, command: str, sweep_mb: float = 0.0) -> int:
     source = _kinik_source()  # (the commit, and whether kinik/ had uncommitted changes)
     commit = (source.get("git commit") or "?") + (" (with uncommitted changes to kinik/)"
                                                   if source.get("kinik/ uncommitted changes") else "")
-    results = [run_call(name, n=n, rounds=rounds) for name in robots]
+    results = [run_call(name, n=n, rounds=rounds, sweep_mb=sweep_mb) for name in robots]
     md = call_markdown(results, command, commit)
     print(md)
     if out:
+        name = f"call_sweep{sweep_mb:g}" if sweep_mb else "call"
         Path(out).mkdir(parents=True, exist_ok=True)
-        (Path(out) / "call.json").write_text(json.dumps({"command": command, "commit": commit, "results": results},
-                                                        indent=1) + "\n")
-        (Path(out) / "call.md").write_text(md)
+        (Path(out) / f"{name}.json").write_text(json.dumps({"command": command, "commit": commit, "results": results},
+                                                           indent=1) + "\n")
+        (Path(out) / f"{name}.md").write_text(md)
     return 0

@@ -30,12 +30,14 @@ def warn_deprecated(message: str, stacklevel: int = 3) -> None:
                   stacklevel=stacklevel)
 
 
-def keyword_only(*was_positional: str) -> Callable[[F], F]:
+def keyword_only(*was_positional: str, fast: Callable | None = None) -> Callable[[F], F]:
     """Make the keyword-only options `was_positional` (named in their old positional order) still accept a
     positional value, with a DeprecationWarning naming them.
 
     The decorated function keeps its signature (`inspect.signature` shows the keyword-only parameters); a call
-    that passes no extra positional argument costs one tuple-length test.
+    that passes no extra positional argument costs one tuple-length test. fast: a path for the calls that
+    give no keyword argument (every option at its default), `fast(*args)`, which returns None where the
+    function must run instead.
     """
 
     def decorate(f: F) -> F:
@@ -49,6 +51,10 @@ def keyword_only(*was_positional: str) -> Callable[[F], F]:
         @functools.wraps(f)
         def wrapper(*args, **kwargs):
             if len(args) <= n:  # (the usual call)
+                if fast is not None and not kwargs:
+                    found = fast(*args)
+                    if found is not None:
+                        return found
                 return f(*args, **kwargs)
             extra = args[n:]
             if len(extra) > len(was_positional):

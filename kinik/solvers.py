@@ -184,8 +184,19 @@ class _Run:
     objective: list | None = None  # (an objective only: its value at the start of the null-space phase, at the end)
 
 
+def _solve_fast(*args) -> IKResult | None:
+    """`solve(robot, target)` or `solve(robot, target, q0)` with no keyword option, timed from here: the
+    usual call's kernel call (_solve_plain) without solve's own argument handling; None where solve must
+    run (it then checks the arguments and says what is wrong)."""
+    start_time = time.perf_counter()
+    if not 2 <= len(args) <= 3 or not isinstance(args[0], Robot):
+        return None
+    return _solve_plain(args[0], args[1], args[2] if len(args) == 3 else None, start_time)
+
+
 @keyword_only("method", "residual", "tol", "max_iter", "restarts", "timeout", "rng", "frame", "constraints", "locked",
-              "locking", "record_path", "backend")  # (positional until 0.1: deprecated; later options never were)
+              "locking", "record_path", "backend",  # (positional until 0.1: deprecated; later options never were)
+              fast=_solve_fast)
 def solve(
     robot: Robot,
     target,

@@ -444,6 +444,31 @@ def test_any_option_off_its_default_is_checked_by_the_general_path(robots, name)
         kinik.solve(robot, T, **{name: object()})
 
 
+def test_a_call_without_keywords_skips_solve_s_own_argument_handling(robots, monkeypatch):
+    """kinik.solve(robot, T) and solve(robot, T, q0) go to the kernel before solve's body runs (the
+    keyword_only wrapper's fast path); a keyword, even at its default, goes through the body, whose
+    comparison with the defaults then sends it to the same kernel call."""
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(5)).homogeneous
+    kinik.solve(robot, T)  # (the kernel and the seed table ready)
+    compared = []
+
+    class Defaults(tuple):  # (solve's body compares its options with solvers._DEFAULTS: seen here)
+        def __eq__(self, other):
+            compared.append(other)
+            return tuple.__eq__(self, other)
+
+        __hash__ = tuple.__hash__
+
+    from kinik import solvers
+
+    monkeypatch.setattr(solvers, "_DEFAULTS", Defaults(solvers._DEFAULTS))
+    fast, fast_q0 = kinik.solve(robot, T), kinik.solve(robot, T, robot.neutral())
+    assert not compared and fast.success and fast_q0.success
+    assert kinik.solve(robot, T, tol=1e-6).q.tolist() == fast.q.tolist()
+    assert len(compared) == 1
+
+
 @pytest.mark.parametrize("with_q0", [False, True])
 def test_the_usual_call_answers_as_the_general_path_does(robots, with_q0):
     """kinik.solve(robot, T[, q0]) with the defaults (one kernel call) against the same solve through the
