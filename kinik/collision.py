@@ -18,8 +18,8 @@ checked as they are: no inflation). The pairs checked:
 `in_collision` first bounds every pair's distance from below in the compiled kernel (`kinik.spheres`:
 each object inside a few spheres; obstacles exact primitives) and runs coal only on the pairs whose bound
 is under the margin, stopping at the first in collision: first on the meshes' convex hulls (a hull holds
-its mesh, so a pair whose hulls are clear by the margin is clear; coal's GJK on a hull is a few times faster
-than on the mesh's triangles), then, for a pair whose hulls are not clear, on the meshes themselves, which
+its mesh, so a pair whose hulls are clear by the margin is clear; coal's GJK on a hull costs less than its
+test of the mesh's triangles), then, for a pair whose hulls are not clear, on the meshes themselves, which
 decide. `collisions` and `distance` run coal on every pair, on the meshes. A margin counts a pair closer
 than it (m) as colliding (coal's security margin).
 """
