@@ -146,6 +146,11 @@ CEILING_STARTS = 8
 #: of them is as near the posture as the arm can be, as far as a search can tell
 SEARCH_TARGETS, SEARCH_TIMEOUT = 60, 0.2
 
+#: section 2's bound for positions (a solution set of 4 dimensions, which solve_all does not list): on the
+#: first SEARCH_TARGETS targets, the nearest to the posture of this many answers with posture= (its start, then
+#: random q0s)
+BOUND_STARTS = 64
+
 
 def posture(n: int = 200, seed: int = 0, log=None, robot_name: str = "panda", search_n: int = SEARCH_TARGETS) -> dict:
     """The Panda near its posture (robot.neutral()): per target, kinik.solve plain and with posture=, in a
@@ -197,8 +202,12 @@ def posture(n: int = 200, seed: int = 0, log=None, robot_name: str = "panda", se
                                                           "targets without an answer": int(np.isnan(ceiling).sum())}
         table["ceiling ratio"] = (table["plain"]["mean distance to the posture rad"]
                                   / table[f"the nearest of {CEILING_STARTS} starts"]["mean distance to the posture rad"])
+        plain = [d for _, _, d in rows["plain"][:search_n]]
         if kind == "pose":
-            table["searched"] = _searched_nearest(robot, targets[:search_n], ref, [d for _, _, d in rows["plain"][:search_n]])
+            table["searched"] = _searched_nearest(robot, targets[:search_n], ref, plain)
+        elif kind == "position":
+            table["searched"] = _started_nearest(robot, [T.translation.copy() for T in targets[:search_n]], ref, plain,
+                                                 np.random.default_rng(seed + 3))
         out["kinds"][kind] = table
         if log:
             log(f"  {kind}: the posture's distance {table['ratio']:.2f}x smaller")
@@ -226,6 +235,23 @@ def _searched_nearest(robot, targets, ref, plain: list[float]) -> dict:
             "ratio": float(np.mean(plain) / np.mean(nearest))}
 
 
+def _started_nearest(robot, goals, ref, plain: list[float], rng) -> dict:
+    """The nearest to `ref` of BOUND_STARTS answers with posture= for each goal (its start, then random q0s): how
+    near the posture a position lets the arm be, against the plain solves' distances (`plain`, the same goals)."""
+    import kinik
+
+    nearest = []
+    for goal in goals:
+        best = np.inf
+        for q0 in [None] + [robot.random_configuration(rng) for _ in range(BOUND_STARTS - 1)]:
+            res = kinik.solve(robot, goal, q0=q0, posture=ref, restarts=0)
+            if res.success:
+                best = min(best, float(np.linalg.norm(res.q - ref)))
+        nearest.append(best)
+    return {"targets": len(goals), "starts": BOUND_STARTS, "plain mean distance rad": float(np.mean(plain)),
+            "mean distance rad": float(np.mean(nearest)), "ratio": float(np.mean(plain) / np.mean(nearest))}
+
+
 def posture_markdown(r: dict) -> list[str]:
     lines = [f"The {r['robot']}, {r['n']} targets of each kind (FK of random configurations within the limits; near "
              f"the posture: of the posture moved by up to {NEAR} rad per joint), seed {r['seed']}; posture = "
@@ -243,18 +269,24 @@ def posture_markdown(r: dict) -> list[str]:
                      f"q0s; not a call) | | | {ref['mean distance to the posture rad']:.3f} |")
         searched = t.get("searched")
         if searched:
-            lines.append(f"| {kind} (the first {searched['targets']}) | bound: the nearest of every answer solve_all finds in "
-                         f"{searched['search timeout s']:g} s (median {searched['answers per target (median)']:.0f} a target), "
-                         f"each refined with posture=; not a call | | | {searched['mean distance rad']:.3f} (plain: "
-                         f"{searched['plain mean distance rad']:.3f}) |")
+            how = (f"every answer solve_all finds in {searched['search timeout s']:g} s (median "
+                   f"{searched['answers per target (median)']:.0f} a target), each refined with posture="
+                   if "starts" not in searched else
+                   f"{searched['starts']} answers with posture= (its start, then random q0s)")
+            lines.append(f"| {kind} (the first {searched['targets']}) | bound: the nearest of {how}; not a call | | | "
+                         f"{searched['mean distance rad']:.3f} (plain: {searched['plain mean distance rad']:.3f}) |")
     lines.append("")
     for kind, t in r["kinds"].items():
         searched = t.get("searched")
-        if searched:
+        if searched and "starts" not in searched:
             lines.append(f"- {kind}: on the first {searched['targets']} targets, the nearest of every answer the searches found is "
                          f"{searched['ratio']:.2f}x nearer the posture than the plain solve, on average: on full poses of "
                          "random configurations the Panda's one degree of redundancy leaves no 2x to win (the "
                          "criterion is met on the targets near the posture).")
+        elif searched:
+            lines.append(f"- {kind}: on the first {searched['targets']} targets, the nearest of {searched['starts']} answers is "
+                         f"{searched['ratio']:.2f}x nearer the posture than the plain solve, on average: the most a position "
+                         "of a random configuration leaves to win.")
         same = t["plain"]["success %"] == t["posture="]["success %"]
         lines.append(f"- {kind}: {t['ratio']:.2f}x nearer the posture (≥ 2x: {_met(t['ratio'] >= 2.0)}), the same success "
                      f"rate: {_met(same)}; the nearest of {CEILING_STARTS} answers: {t['ceiling ratio']:.2f}x.")
