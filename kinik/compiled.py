@@ -29,6 +29,7 @@ import warnings
 
 import numpy as np
 
+from numba import typeof, types
 from numba.core import event
 
 from .errors import InvalidInputError, KernelError
@@ -41,6 +42,7 @@ from .kernel.jit import call_or_recompile, direct_call
 from .kernel.targets import rigid_transform
 from .kernel.rules import BAD_Q0, CHECK, INFO, N_INFO, RESULT, start_rules
 from .kernel.samples import frame_samples
+from .kernel.steps import constrained_step, gn_step, lm_step, newton_step, nr_step
 from .kernel.turns import nearest_gap
 from .loading import load
 from .kernel.cover import bounds as collision_bounds
@@ -429,9 +431,10 @@ def compile_kernels(robot=None, report=None, *, parallel: bool = True) -> dict[s
     without planes), the null-space phase, the batch, the branch search, the seed-table sampler, the target
     check, the branch search's distance and the collision bounds, on `robot` (default: the papers' Kinova j2n6s300; every
     robot shares the same compiled code). Returns {what: seconds}; report(what, seconds) is called after
-    each (e.g. print). parallel: on a machine of several cores, the solve entry and the entries that call it
-    (the batch, the branch search) compile here while a second process compiles the others (numba compiles
-    one function at a time; the disk cache joins them)."""
+    each (e.g. print). parallel: on a machine of several cores, a second process (`_helper`) takes part of
+    the work, and numba's disk cache joins the two (numba compiles one function at a time in a process):
+    the step rule of planes (the KKT step), which the solve entry then loads rather than compiles,
+    the kernels that call no solve entry, and the branch search once the solve entry is cached."""
     robot = load("kinova_j2n6s300") if robot is None else robot
     arm = kernel_arm(robot, robot.frame_id())
     if isinstance(arm, str):
@@ -445,25 +448,21 @@ def compile_kernels(robot=None, report=None, *, parallel: bool = True) -> dict[s
         if report is not None:
             report(what, times[what])
 
-    others = None
+    helper = None
     if parallel and (os.cpu_count() or 1) > 1 and not _compiled_once:  # (once done, numba's disk cache has them)
-        try:  # (the rest in a process of its own: it prints its times as JSON)
-            others = subprocess.Popen([sys.executable, "-c", _OTHERS], stdout=subprocess.PIPE, text=True)
-        except OSError:
-            others = None
+        helper = _Helper.start(times, report)
     timed(_WHAT[frame_samples], lambda: arm.samples(np.zeros((1, arm.nq))))  # (the seed table's, built below)
+    if helper is not None:  # (the other step rules meanwhile, then the solve entry once the helper's are cached)
+        timed(_HERE_RULES, lambda: _compile_step_rules(arm, (lm_step, gn_step, nr_step, newton_step)))
+        helper.wait_for(_HELPER_RULES)
     timed(_WHAT[solve_entry], lambda: arm.call(solve_entry))
+    if helper is not None:
+        helper.send("search")  # (the solve entry is in numba's cache: the helper's branch search loads it)
     _compile_batch(arm, timed)  # (after the solve entry, which it calls: here, compiled once)
-    _compile_search(arm, timed)  # (likewise)
-    if others is not None:
-        out, _ = others.communicate()
-        if others.returncode == 0:
-            for what, seconds in json.loads(out.strip().splitlines()[-1]).items():
-                times[what] = seconds
-                if report is not None:
-                    report(what, seconds)
-            others = "done"
-    if others != "done":  # (one process, the second failed, or a later call: here, loaded from the cache)
+    done = helper.finish() if helper is not None else set()
+    if _WHAT[search_branches] not in done:
+        _compile_search(arm, timed)
+    if not {_WHAT[k] for k in (check_poses, refine_answer, nearest_gap)} <= done:  # (loaded where compiled)
         _compile_others(arm, timed)
     _compiled_once.append(True)
     return times
@@ -471,6 +470,100 @@ def compile_kernels(robot=None, report=None, *, parallel: bool = True) -> dict[s
 
 #: whether compile_kernels has run in this process: a later call loads what the second process compiled
 _compiled_once: list = []
+
+#: the step rules each process of compile_kernels compiles before the solve entry (which then loads them)
+_HERE_RULES = "the step rules of LM, Gauss-Newton, Newton and Newton-Raphson"
+_HELPER_RULES = "the step rule of planes"
+
+
+def _step_types(arm: KernelArm) -> tuple:
+    """The argument types the solve entry's loop hands its step rules (kernel.steps: arm, options, the
+    workspace, f, at_bound, it), from the records the entry is called with (the workspace: records.work's)."""
+    problem, opts, out = arm._example(seeded=True)
+    ws = records.work(arm.arm, arm.table(), problem, opts, out)
+    return typeof(arm.arm), typeof(opts), typeof(ws), types.float64, types.boolean, types.int64
+
+
+def _compile_step_rules(arm: KernelArm, rules: tuple) -> None:
+    """Each step rule compiled (or loaded) for the types the solve entry calls it with (`_step_types`)."""
+    signature = _step_types(arm)
+    for rule in rules:
+        rule.compile(signature)
+
+
+class _Helper:
+    """The second process of compile_kernels: it prints each thing it compiled as a JSON line
+    {"what": ..., "seconds": ...} and compiles the branch search when told the solve entry is cached."""
+
+    def __init__(self, process, times: dict, report):
+        self.process, self.times, self.report, self.done = process, times, report, set()
+
+    @classmethod
+    def start(cls, times: dict, report) -> "_Helper | None":
+        try:
+            process = subprocess.Popen([sys.executable, "-c", "from kinik.compiled import _helper_main; _helper_main()"],
+                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        except OSError:
+            return None
+        return cls(process, times, report)
+
+    def _read(self) -> str | None:
+        """The next thing the helper compiled (recorded and reported), or None once it has ended."""
+        line = self.process.stdout.readline()
+        if not line:
+            return None
+        try:
+            item = json.loads(line)
+        except ValueError:
+            return ""  # (a stray line: not ours)
+        what, seconds = item["what"], float(item["seconds"])
+        self.times[what] = seconds
+        self.done.add(what)
+        if self.report is not None:
+            self.report(what, seconds)
+        return what
+
+    def wait_for(self, what: str) -> None:
+        """Until the helper has compiled `what` (or ended: whatever it left is compiled here)."""
+        while what not in self.done:
+            if self._read() is None:
+                return
+
+    def send(self, word: str) -> None:
+        try:
+            self.process.stdin.write(word + "\n")
+            self.process.stdin.flush()
+        except OSError:
+            pass  # (it ended: finish() tells what it compiled)
+
+    def finish(self) -> set:
+        """What the helper compiled, once it has ended."""
+        try:
+            self.process.stdin.close()
+        except OSError:
+            pass
+        while self._read() is not None:
+            pass
+        self.process.wait()
+        return self.done
+
+
+def _helper_main() -> None:
+    """compile_kernels' second process (see _Helper): the step rule of planes first
+    (the solve entry, compiled meanwhile by the first process, then loads them from numba's cache), the
+    kernels that call no solve entry, then, when told so on stdin, the branch search."""
+    robot = load("kinova_j2n6s300")
+    arm = kernel_arm(robot, robot.frame_id())
+
+    def timed(what, fn):
+        t = time.perf_counter()
+        fn()
+        print(json.dumps({"what": what, "seconds": time.perf_counter() - t}), flush=True)
+
+    timed(_HELPER_RULES, lambda: _compile_step_rules(arm, (constrained_step,)))
+    _compile_others(arm, timed)
+    if sys.stdin.readline().strip() == "search":
+        _compile_search(arm, timed)
 
 
 def _compile_batch(arm: KernelArm, timed) -> None:
@@ -503,19 +596,3 @@ def _compile_others(arm: KernelArm, timed) -> None:
     timed(_WHAT[refine_answer], lambda: arm.call(refine_answer))
     timed(_WHAT[nearest_gap], lambda: nearest_gap(np.zeros(arm.nv), np.zeros((1, arm.nv)), 1,
                                                   np.zeros(arm.nv, dtype=np.bool_)))
-
-
-#: the second process of compile_kernels(parallel=True)
-_OTHERS = """
-import json, time
-from kinik.compiled import _compile_others, kernel_arm
-from kinik.loading import load
-robot = load("kinova_j2n6s300")
-times = {}
-def timed(what, fn):
-    t = time.perf_counter()
-    fn()
-    times[what] = time.perf_counter() - t
-_compile_others(kernel_arm(robot, robot.frame_id()), timed)
-print(json.dumps(times), flush=True)
-"""

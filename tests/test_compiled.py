@@ -132,9 +132,10 @@ def test_wait_for_kernel_returns_at_once_when_nothing_was_started(monkeypatch):
 
 
 def test_compile_kernels_makes_every_kernel_ready_in_one_process_or_two(monkeypatch):
-    """`kinik compile`: every entry, and the helpers Python calls, compiled or loaded, whether the kernels besides
-    the solve entry compile in a second process (parallel) or here; the same kernels either way. A process
-    that has run it once starts no second process again (numba's disk cache holds what that one compiled)."""
+    """`kinik compile`: every entry, and the helpers Python calls, compiled or loaded, whether a second process
+    takes part of the work (parallel: the step rules first, each process some, then kernels besides the solve
+    entry) or not; the same kernels either way. A process that has run it once starts no second process
+    again (numba's disk cache holds what that one compiled)."""
     from kinik.compiled import _WHAT, compile_kernels
 
     here = compile_kernels(parallel=False)
@@ -144,7 +145,9 @@ def test_compile_kernels_makes_every_kernel_ready_in_one_process_or_two(monkeypa
     monkeypatch.setattr(compiled.subprocess, "Popen", lambda *a, **k: spawned.append(a) or popen(*a, **k))
     two = compile_kernels(parallel=True)
     again = compile_kernels(parallel=True)
-    assert set(here) == set(two) == set(again) == set(_WHAT.values())
+    rules = {compiled._HERE_RULES, compiled._HELPER_RULES} if spawned else set()
+    assert set(here) == set(again) == set(_WHAT.values())
+    assert set(two) == set(_WHAT.values()) | rules
     assert all(s >= 0 for s in [*here.values(), *two.values(), *again.values()])
     assert len(spawned) == (1 if (os.cpu_count() or 1) > 1 else 0)
 

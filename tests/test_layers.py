@@ -211,3 +211,66 @@ def test_no_kernel_function_takes_more_than_ten_parameters():
     too_many = {name: len(inspect.signature(f.py_func).parameters) for name, f in found.items()
                 if len(inspect.signature(f.py_func).parameters) > 10}
     assert too_many == {}
+
+
+def literal_calls(dispatchers: dict) -> list[str]:
+    """Calls from a kernel function to another (not inlined) that pass a literal int or bool, or leave out
+    a defaulted argument: numba compiles the callee once per literal value (and once for an omitted
+    default), so each such call is a second compile of the same code. Read with `ast` from each
+    function's source; inlined callees (inline="always") are typed in their caller and do not count."""
+    import inspect
+    import textwrap
+
+    from numba.core.registry import CPUDispatcher
+
+    found = []
+    for full, f in dispatchers.items():
+        names = f.py_func.__globals__  # (a call resolves as the function's own module resolves it)
+        tree = ast.parse(textwrap.dedent(inspect.getsource(f.py_func)))
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.Call):
+                continue
+            if isinstance(node.func, ast.Name):
+                name, callee = node.func.id, names.get(node.func.id)
+            elif isinstance(node.func, ast.Attribute) and isinstance(node.func.value, ast.Name):
+                name = f"{node.func.value.id}.{node.func.attr}"
+                callee = getattr(names.get(node.func.value.id), node.func.attr, None)
+            else:
+                continue
+            if isinstance(callee, CPUDispatcher):
+                if callee.targetoptions.get("inline", "never") == "always":
+                    continue
+                literal = [ast.unparse(a) for a in node.args
+                           if isinstance(a, ast.Constant) and type(a.value) in (bool, int)]
+                parameters = inspect.signature(callee.py_func).parameters
+                omitted = len(parameters) - len(node.args) - len(node.keywords)
+                if literal or omitted > 0:
+                    found.append(f"{full} line {node.lineno}: {name}({', '.join(literal)}"
+                                 f"{'; a default left out' if omitted > 0 else ''})")
+    return found
+
+
+def test_no_kernel_call_passes_a_literal():
+    """One compiled version of each kernel function: a constant goes in as bool(True) or int(0)."""
+    assert literal_calls(kernel_dispatchers()) == []
+
+
+def _callee(x, flag, k=0):
+    return x
+
+
+def _caller(x):
+    return _callee(x, True, 2) + _callee(x, bool(True), int(2)) + _callee(x, bool(False))
+
+
+def test_the_literal_reader_can_fail():
+    from numba import njit
+
+    global _callee, _caller
+    plain = (_callee, _caller)
+    _callee, _caller = njit(_callee), njit(_caller)
+    try:
+        assert sorted(literal_calls({"m.callee": _callee, "m.caller": _caller})) == [
+            "m.caller line 2: _callee(; a default left out)", "m.caller line 2: _callee(True, 2)"]
+    finally:
+        _callee, _caller = plain

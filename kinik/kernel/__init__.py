@@ -31,6 +31,9 @@ Conventions (float64 / int64, C-contiguous):
   (kinik.robot.frame_hessian's order), in "local_world_aligned" or "local".
 - Residuals: position F = p - p* (3); pose F = log6(T*^-1 T) (6); matrix F = the upper 3x4 of T - T*,
   row by row (12).
+- A kernel function calls another with no literal int or bool argument and no default left out: numba
+  compiles a function once per literal (``f(x, True)`` and ``f(x, False)`` would compile f twice), so a
+  constant goes in as ``bool(True)`` or ``int(0)``, a run-time value (tests/test_layers.py checks).
 - Linear algebra is written by hand on these small matrices (numba's np.linalg needs scipy, which kinik
   does not depend on).
 """

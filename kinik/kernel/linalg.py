@@ -152,7 +152,7 @@ def sym_eig(M, w, V) -> None:
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def _hestenes(B, R, skip_zero=False) -> None:
+def _hestenes(B, R, skip_zero) -> None:
     """One-sided Jacobi: B (p x k, p >= k) <- B R with R (k x k, from I) orthogonal, until B's
     columns are orthogonal (|b_i.b_j| <= p eps |b_i| |b_j|). Then B = U diag(|b_j|) and B_in = U S R^T."""
     p, k = B.shape
@@ -277,7 +277,7 @@ def svd_full_v(A, U, s, V) -> None:
     # Jacobi on A's columns if m >= n: A R = B, A = (B / s) S R^T; else on A^T's: A^T R = B, A = R S (B / s)^T
     B = _copy_or_transpose(A, m < n)
     R = np.empty((k, k))
-    _hestenes(B, R)
+    _hestenes(B, R, bool(False))
     p = B.shape[0]
     norms = np.empty(k)
     for j in range(k):
@@ -288,7 +288,7 @@ def svd_full_v(A, U, s, V) -> None:
     order = np.argsort(-norms)  # descending
     # W: the normalised columns of B (U if m >= n, else V's first k); R: the other factor
     W = U if m >= n else V
-    nonzero = 0
+    nonzero = int(0)  # (a run-time int from the start: a literal 0 would compile _complete_basis once more)
     for jj in range(k):
         j = order[jj]
         s[jj] = norms[j]
@@ -332,7 +332,7 @@ def lstsq(J, r, rcond, out) -> None:
     # tall: J R = B, x = sum_j R_j (B_j.r) / s_j^2; wide: J^T R = B, J = R S (B/s)^T, x = sum_j B_j (R_j.r) / s_j^2
     B = _copy_or_transpose(J, not tall)
     R = np.empty((min(m, n), min(m, n)))
-    _hestenes(B, R, True)
+    _hestenes(B, R, bool(True))
     p, k = B.shape
     s2 = np.empty(k)
     s2max = 0.0

@@ -71,7 +71,7 @@ def _manipulability(arm, ws, q, gradient):
     if gradient.size == 0:
         return m
     H = np.empty((6, nv, nv))
-    hessian(arm, T, J, False, H)
+    hessian(arm, T, J, bool(False), H)
     X = np.empty((n, nv if wide else 6))  # A^-1 J (wide) or A^-1 J^T
     col, out = np.empty(n), np.empty(n)
     for c in range(X.shape[1]):
@@ -131,7 +131,7 @@ def _secondary(arm, ws, held, G, G2):
         J_local = np.empty((6, nv))
         jacobian(arm, ws.T, ws.zo, True, J_local)
         r6, J6 = np.empty(6), np.empty((6, nv))
-        pose_residual(ws.T, task.orientation, J_local, True, r6, J6)
+        pose_residual(ws.T, task.orientation, J_local, bool(True), r6, J6)
         w = task.orientation_weight
         for a in range(3):
             G[o + a] = w * r6[3 + a]

@@ -144,9 +144,9 @@ def _rotate(res, axes, target, X, back):
 def shape(res, axes, target, weights, tolerance, r, J, jacobian):
     """r <- F_w = w o dz(A r, t) and, with `jacobian`, J <- dF_w/dq (rows of A J, zero inside the dead
     zone, times w): the weighted, tolerated residual of the module's docstring (m, rad)."""
-    _rotate(res, axes, target, r.reshape((r.size, 1)), False)
+    _rotate(res, axes, target, r.reshape((r.size, 1)), bool(False))
     if jacobian:
-        _rotate(res, axes, target, J, False)
+        _rotate(res, axes, target, J, bool(False))
     for i in range(r.size):
         e, t, w = r[i], tolerance[i], weights[i]
         if abs(e) < t:  # (strictly: with t = 0 the component and its row are F's and J's own)
@@ -167,4 +167,4 @@ def pull_back(res, axes, target, weights, r, out):
     term sum_i F_w,i d2F_w,i/dq2 (the dead zone's F_w,i are 0; e is linear in F)."""
     for i in range(r.size):
         out[i] = weights[i] * r[i]
-    _rotate(res, axes, target, out.reshape((out.size, 1)), True)
+    _rotate(res, axes, target, out.reshape((out.size, 1)), bool(True))

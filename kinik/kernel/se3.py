@@ -146,7 +146,7 @@ def _act_inv_rp(A, B):
 def act_inv(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     """out = A^-1 B for 4x4 rigid transforms: [Ra^T Rb, Ra^T (pb - pa); 0 0 0 1] (no general inverse)."""
     R, p = _act_inv_rp(A, B)
-    _put(out, 0, 0, R)
+    _put(out, int(0), int(0), R)
     for i in range(3):
         out[i, 3] = p[i]
         out[3, i] = 0.0
@@ -216,8 +216,8 @@ def _log3(R):
     sign = 1.0 if Rn[3 * i2 + i1] >= Rn[3 * i1 + i2] else -1.0
     s = math.sqrt(val + _EPS + _EPS * _EPS) * sign  # 2 sin(theta/2) a_i0 (never 0; its sign makes cos(theta/2) >= 0)
     inv = 1.0 / (2.0 * s)
-    x = (_theta_axis_entry(Rn, i0, 0, s, inv), _theta_axis_entry(Rn, i0, 1, s, inv),
-         _theta_axis_entry(Rn, i0, 2, s, inv))  # sin(theta/2) a
+    x = (_theta_axis_entry(Rn, i0, int(0), s, inv), _theta_axis_entry(Rn, i0, int(1), s, inv),
+         _theta_axis_entry(Rn, i0, int(2), s, inv))  # sin(theta/2) a
     c = inv * (Rn[3 * i2 + i1] - Rn[3 * i1 + i2])  # (R_i2,i1 - R_i1,i2) / (2 s) = cos(theta/2)
     nx = math.sqrt(_dot(x, x))
     theta = 2.0 * math.atan2(nx, c)  # theta = 2 atan2(sin(theta/2), cos(theta/2))
@@ -319,10 +319,12 @@ def _jlog6_B(theta, st, ct, w, p, A):
 @kernel_jit(nogil=True, error_model="numpy")
 def _put_jlog6(out, A, B):
     """out (6x6) = [[A, B], [0, A]]"""
-    _put(out, 0, 0, A)
-    _put(out, 0, 3, B)
-    _put(out, 3, 0, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
-    _put(out, 3, 3, A)
+    zero = int(0)
+    three = int(3)
+    _put(out, zero, zero, A)
+    _put(out, zero, three, B)
+    _put(out, three, zero, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    _put(out, three, three, A)
 
 
 @kernel_jit(nogil=True, error_model="numpy")

@@ -50,7 +50,7 @@ def evaluate_value(arm, options, ws, q, T, r):
     value(options.residual, T, ws.target, r)
     task = ws.task
     if task.axes != UNSHAPED:
-        shape(options.residual, task.axes, ws.target, task.weights, task.tolerance, r, ws.J, False)
+        shape(options.residual, task.axes, ws.target, task.weights, task.tolerance, r, ws.J, bool(False))
 
 
 @kernel_jit(nogil=True, error_model="numpy")
@@ -63,7 +63,7 @@ def residual_jacobian(arm, options, ws, T, r, J):
     exact = options.method != LM or ws.c.size > 0 or task.axes != UNSHAPED
     residual(options.residual, T, ws.target, ws.Jf, exact, r, J)
     if task.axes != UNSHAPED:  # (the weighted, tolerated residual: kernel.residual.shape)
-        shape(options.residual, task.axes, ws.target, task.weights, task.tolerance, r, J, True)
+        shape(options.residual, task.axes, ws.target, task.weights, task.tolerance, r, J, bool(True))
 
 
 @kernel_jit(nogil=True)
@@ -220,12 +220,12 @@ def _second_order(arm, options, ws, S):
     if res == POSE:
         J_local = np.empty((6, nv))
         jacobian(arm, ws.T, ws.zo, True, J_local)
-        hessian(arm, ws.T, J_lwa, True, H)
+        hessian(arm, ws.T, J_lwa, bool(True), H)
         M = np.empty((4, 4))
         act_inv(ws.target, ws.T, M)
         pose_second_order(M, F, J_local, H, S)
     else:
-        hessian(arm, ws.T, J_lwa, False, H)
+        hessian(arm, ws.T, J_lwa, bool(False), H)
         if res == POSITION:
             position_second_order(F, H, S)
         else:
@@ -367,7 +367,7 @@ def constrained_step(arm, options, ws, f, at_bound, it):
     if method == NEWTON:
         _second_order(arm, options, ws, ws.S)
         H = np.empty((6, nv, nv))
-        hessian(arm, ws.T, J_lwa, False, H)  # (world axes: the planes' normals are)
+        hessian(arm, ws.T, J_lwa, bool(False), H)  # (world axes: the planes' normals are)
         for a in range(nv):
             for b in range(nv):  # + S + sum_i lam_i sym(n_i . d2p/dq2): the Lagrangian's Hessian
                 h = 0.0
