@@ -128,7 +128,8 @@ class KernelArm:
         (finite, unit (cos, sin) pairs: else InvalidInputError) and projected into the limits; planes:
         (m, 4); residual, method: kernel codes. Every array must be a writable C-contiguous float64 numpy
         array (kinik.solvers.solve makes them so): the kernel is called without numba's type checks.
-        clear: None, or (a records.Clear, margin (m), collides(q, bound) -> bool, in_collision(q) -> bool): a
+        clear: None, or (a records.Clear, margin (m), collides(q, bound) -> bool, in_collision(q) -> bool, its
+        number of pairs): a
         converged start the sphere covers cannot tell clear by the margin is checked by `collides` (coal, on
         the pairs whose bound is under the margin); one in collision is a failed start, and the next starts
         are tried. in_collision (coal, every pair) checks an answer the null-space phase moved: one in
@@ -153,8 +154,8 @@ class KernelArm:
         if clear is None:
             clear_record, margin, collides, bound = self._no_clear, 0.0, None, self._no_lam
         else:
-            clear_record, margin, collides, _ = clear
-            bound = np.empty(clear_record.pairs.shape[0])
+            clear_record, margin, collides, _, pairs = clear
+            bound = np.empty(pairs)  # (the count from Python: a record's field read from Python is a compiled call)
         # (the records made with tuple.__new__: what the namedtuples' own constructors do, at less cost)
         problem = _new(records.Problem, (target, planes, self._no_q0 if seeded else q0, clear_record, margin,
                                          self._no_task if task is None else task.record))

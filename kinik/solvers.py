@@ -646,7 +646,7 @@ def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method
         record, covered = model.kernel_clear(compiled.chain.path)  # (covered: the seconds spent fitting it)
         built += covered
         checked = (record, margin, lambda q, bound: model.collides(q, bound, margin),
-                   lambda q: model.in_collision(q, margin))
+                   lambda q: model.in_collision(q, margin), len(model.pairs))
     q, result, multipliers, path, errors, timed_out, kernel_setup, in_collision = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
         max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout, checked, task)
