@@ -122,6 +122,34 @@ def test_the_kernel_s_bounds_never_exceed_coal_s_distances():
     assert checked > 1000
 
 
+def test_a_self_pair_s_bound_is_the_least_over_its_sphere_pairs():
+    """With an infinite margin (every pair past the surrounding spheres' test), the kernel's bound on a pair of
+    links is min over their spheres' pairs of |c_s - c_t| - rho_s - rho_t, every pair tried here in numpy
+    (the spheres placed by Pinocchio's joint placements)."""
+    robot = kinik.load("panda")
+    model = robot._collision_model(None, True)
+    arm, clear, _ = model._cover
+    center, radius, link = np.array(clear.center), np.array(clear.radius), np.array(clear.link)
+    start, pairs, path = np.array(clear.start), np.array(clear.pairs), np.array(arm.path)
+    data = robot.model.createData()
+    compared = 0
+    for q in robot.random_configurations(30, 4):
+        out = np.empty(len(pairs))
+        bounds(arm, q, clear, np.inf, np.empty((len(path), 3, 4)), np.empty((len(radius), 3)), out)
+        pin.forwardKinematics(robot.model, data, q)
+        world = np.array([c if j < 0 else data.oMi[int(path[j]) + 1].act(c) for c, j in zip(center, link)])
+        for k, (a, o) in enumerate(pairs):
+            S, T = np.arange(start[a], start[a + 1]), np.arange(start[o], start[o + 1])
+            if not len(S) or not len(T):
+                assert out[k] == -np.inf  # (an object without spheres: checked exactly)
+                continue
+            d = np.linalg.norm(world[S][:, None] - world[T][None], axis=2)
+            least = (d - radius[S][:, None] - radius[T][None]).min()
+            assert out[k] == pytest.approx(least, abs=1e-12), (model.pairs[k], out[k], least)
+            compared += 1
+    assert compared > 1000
+
+
 def test_an_obstacle_s_primitive_distance_is_exact():
     """sphere_distance against each primitive equals coal's sphere-to-shape distance (a mesh's: at most it)."""
     scene = _cell()
