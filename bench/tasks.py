@@ -286,7 +286,7 @@ def posture_markdown(r: dict) -> list[str]:
         elif searched:
             lines.append(f"- {kind}: on the first {searched['targets']} targets, the nearest of {searched['starts']} answers is "
                          f"{searched['ratio']:.2f}x nearer the posture than the plain solve, on average: the most a position "
-                         "of a random configuration leaves to win.")
+                         "random configurations get a position of a random configuration.")
         same = t["plain"]["success %"] == t["posture="]["success %"]
         lines.append(f"- {kind}: {t['ratio']:.2f}x nearer the posture (≥ 2x: {_met(t['ratio'] >= 2.0)}), the same success "
                      f"rate: {_met(same)}; the nearest of {CEILING_STARTS} answers: {t['ceiling ratio']:.2f}x.")
