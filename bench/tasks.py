@@ -285,8 +285,8 @@ def posture_markdown(r: dict) -> list[str]:
                          "criterion is met on the targets near the posture).")
         elif searched:
             lines.append(f"- {kind}: on the first {searched['targets']} targets, the nearest of {searched['starts']} answers is "
-                         f"{searched['ratio']:.2f}x nearer the posture than the plain solve, on average: the most a position "
-                         "random configurations get a position of a random configuration.")
+                         f"{searched['ratio']:.2f}x nearer the posture than the plain solve, on average: as near as that "
+                         "many starts come, for positions of random configurations.")
         same = t["plain"]["success %"] == t["posture="]["success %"]
         lines.append(f"- {kind}: {t['ratio']:.2f}x nearer the posture (≥ 2x: {_met(t['ratio'] >= 2.0)}), the same success "
                      f"rate: {_met(same)}; the nearest of {CEILING_STARTS} answers: {t['ceiling ratio']:.2f}x.")
