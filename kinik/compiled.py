@@ -214,6 +214,11 @@ class KernelArm:
         n = result[_PATH_INDEX]
         return out.q, result, out.lam, out.path[:n].copy(), out.errors[:n].copy(), timed_out, setup, in_collision
 
+    def needs_setup(self, seeded: bool) -> bool:
+        """Whether a solve here would first compile (or load) the solve entry, or build the seed table (seeded):
+        setup a solve counts apart from its time."""
+        return solve_entry not in self._calls or (seeded and self._table is None)
+
     def solve_plain(self, target: np.ndarray, q0: np.ndarray | None, options: records.Options) -> tuple | None:
         """`solve` for the usual call, in one kernel call: a pose target (4x4), no planes, scene, task or
         recorded path, every start in this call (options: a records.Options made once, first_start 0,
@@ -222,7 +227,7 @@ class KernelArm:
         yet (setup to count), or a target or q0 the kernel refused (`solve` says what is wrong)."""
         call = self._calls.get(solve_entry)
         seeded = q0 is None
-        if call is None or (seeded and self._table is None):
+        if self.needs_setup(seeded):
             return None
         out = _new(records.Out, (np.empty(self.nq), self._no_lam, np.zeros(N_INFO), self._no_path, self._no_lam,
                                  self._no_lam))

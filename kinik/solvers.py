@@ -284,10 +284,18 @@ def solve(
         plain = (method, residual, tol, max_iter, restarts, timeout, rng, frame, constraints, locked, locking,
                  record_path, backend, scene, self_collision, margin, weights, tolerance, axes, posture, objective,
                  prefer) == _DEFAULTS and type(tol) is float and type(restarts) is int
+        # (the usual collision-free call: the same, with a scene or self_collision and a margin)
+        clear_only = not plain and (method, residual, tol, max_iter, restarts, timeout, rng, frame, constraints, locked,
+                                    locking, record_path, backend, weights, tolerance, axes, posture, objective,
+                                    prefer) == _DEFAULTS_BUT_CLEAR and type(tol) is float and type(restarts) is int
     except (TypeError, ValueError):  # (an option that cannot be compared so, e.g. an array: checked below)
-        plain = False
+        plain = clear_only = False
     if plain:
         res = _solve_plain(robot, target, q0, start_time)
+        if res is not None:
+            return res
+    elif clear_only and (scene is not None or self_collision is not False):
+        res = _solve_plain(robot, target, q0, start_time, scene, self_collision, margin)
         if res is not None:
             return res
     if prefer is not None:
@@ -402,12 +410,14 @@ def solve(
 
 #: solve's options at their defaults, in its signature's order: the usual call (see `_solve_plain`)
 _DEFAULTS = tuple(p.default for p in inspect.signature(solve).parameters.values() if p.kind is p.KEYWORD_ONLY)
-_DEFAULT_METHOD = inspect.signature(solve).parameters["method"].default
+#: the defaults of every option but scene, self_collision and margin (the usual collision-free call's)
+_DEFAULTS_BUT_CLEAR = tuple(p.default for p in inspect.signature(solve).parameters.values()
+                            if p.kind is p.KEYWORD_ONLY and p.name not in ("scene", "self_collision", "margin"))
+_DEFAULT_METHOD, _DEFAULT_TOL, _DEFAULT_RESTARTS = (inspect.signature(solve).parameters[name].default
+                                                    for name in ("method", "tol", "restarts"))
 #: the kernel's Options of the usual call, without q0 (seeded) and with one: every start in one call
 _PLAIN_OPTIONS = {seeded: records.options(rules.RESIDUAL_CODES["pose"], METHODS.index(_DEFAULT_METHOD), seeded, True,
-                                          inspect.signature(solve).parameters["tol"].default,
-                                          DEFAULT_MAX_ITER[_DEFAULT_METHOD],
-                                          inspect.signature(solve).parameters["restarts"].default, 0, False)
+                                          _DEFAULT_TOL, DEFAULT_MAX_ITER[_DEFAULT_METHOD], _DEFAULT_RESTARTS, 0, False)
                   for seeded in (True, False)}
 
 
@@ -674,10 +684,13 @@ def kernel_result(q, result: tuple, multipliers, path, errors, timed_out: bool, 
         setup)
 
 
-def _solve_plain(robot: Robot, target, q0, start_time: float) -> IKResult | None:
+def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_collision=False,
+                 margin=0.0) -> IKResult | None:
     """`solve(robot, target, q0)` with every option at its default, in one kernel call (KernelArm.solve_plain),
     where the target is a writable C-contiguous float64 4x4 array or an SE3 and q0 None or such an array of
-    size nq; None where the general path must run (anything else, a first solve, a refused input)."""
+    size nq; None where the general path must run (anything else, a first solve, a refused input). With a
+    scene or self_collision (and a margin): the same solve clear of collisions (KernelArm.solve: the exact
+    check of the converged starts the covers cannot clear), where the kernel is ready."""
     if type(target) is pin.SE3:
         target = target.homogeneous  # (a new C-contiguous float64 array, checked by the kernel)
     elif not (type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)
@@ -689,6 +702,15 @@ def _solve_plain(robot: Robot, target, q0, start_time: float) -> IKResult | None
     compiled = kernel_arm_for(robot, None)
     if type(compiled) is not KernelArm:
         return None
+    if scene is not None or self_collision is not False:
+        if compiled.needs_setup(q0 is None):  # (a first solve: the general path counts its setup)
+            return None
+        clear = (robot._collision_model(scene, self_collision), check_margin(margin))  # (checks them)
+        found = time.perf_counter() - start_time
+        built = found if found >= clear[0].build_time else 0.0  # (this call built the model: setup)
+        return _solve_compiled(compiled, "pose", target, q0, _NO_PLANES, start_time, _DEFAULT_METHOD, "pose",
+                               _DEFAULT_TOL, DEFAULT_MAX_ITER[_DEFAULT_METHOD], _DEFAULT_RESTARTS, None, None, False,
+                               built, clear)
     solved = compiled.solve_plain(target, q0, _PLAIN_OPTIONS[q0 is None])
     if solved is None:
         return None

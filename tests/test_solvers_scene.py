@@ -212,3 +212,25 @@ def test_threads_sharing_a_robot_and_a_scene_get_the_answers_of_one_thread(panda
         many = list(pool.map(lambda T: kinik.solve(panda, T, scene=cell, self_collision=True, margin=MARGIN).q,
                              targets))
     assert all(np.array_equal(a, b) for a, b in zip(one, many))
+
+
+@pytest.mark.parametrize("with_q0", [False, True])
+def test_the_usual_collision_free_call_answers_as_the_general_path_does(panda, cell, with_q0):
+    """solve(robot, T, scene=, self_collision=, margin=) with every other option at its default (a call of its
+    own into the kernel) against the same solve through the general path (rng=0, the default stream, given
+    explicitly): the same q, success, counts and message; an SE3 target the same again."""
+    rng = np.random.default_rng(12)
+    kinik.solve(panda, panda.fk(panda.neutral()), scene=cell, self_collision=True)  # (setup done)
+    for _ in range(12):
+        T = panda.fk(panda.random_configuration(rng))
+        q0 = panda.random_configuration(rng) if with_q0 else None
+        usual = kinik.solve(panda, T.homogeneous, q0, scene=cell, self_collision=True, margin=0.01)
+        general = kinik.solve(panda, T.homogeneous, q0, scene=cell, self_collision=True, margin=0.01, rng=0)
+        se3 = kinik.solve(panda, T, q0, scene=cell, self_collision=True, margin=0.01)
+        for other in (general, se3):
+            assert other.q.tolist() == usual.q.tolist()
+            assert (other.success, other.iterations, other.iterations_total, other.starts, other.message) == \
+                (usual.success, usual.iterations, usual.iterations_total, usual.starts, usual.message)
+        assert usual.backend == "compiled"
+        if usual.success:
+            assert smallest_distance(panda, cell, usual.q) >= 0.01 - 1e-9
