@@ -437,7 +437,7 @@ def compile_kernels(robot=None, report=None, *, parallel: bool = True) -> dict[s
     without planes), the null-space phase, the batch, the branch search, the seed-table sampler, the target
     check, the branch search's distance and the collision bounds, on `robot` (default: the papers' Kinova j2n6s300; every
     robot shares the same compiled code). Returns {what: seconds}; report(what, seconds) is called after
-    each (e.g. print). parallel: on a machine of several cores, a second process (`_helper`) takes part of
+    each (e.g. print). parallel: on a machine of several cores, a second process (`_Helper`) takes part of
     the work, and numba's disk cache joins the two (numba compiles one function at a time in a process):
     the step rule of planes (the KKT step), which the solve entry then loads rather than compiles,
     the kernels that call no solve entry, and the branch search once the solve entry is cached."""
@@ -555,9 +555,9 @@ class _Helper:
 
 
 def _helper_main() -> None:
-    """compile_kernels' second process (see _Helper): the step rule of planes first
-    (the solve entry, compiled meanwhile by the first process, then loads them from numba's cache), the
-    kernels that call no solve entry, then, when told so on stdin, the branch search."""
+    """compile_kernels' second process (see _Helper): the step rule of planes first (the solve entry, whose
+    other parts the first process compiles meanwhile, then loads it from numba's cache), the kernels that
+    call no solve entry, then, when told so on stdin, the branch search."""
     robot = load("kinova_j2n6s300")
     arm = kernel_arm(robot, robot.frame_id())
 
