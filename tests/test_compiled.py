@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import os
+import sys
 import threading
 from contextlib import redirect_stderr
 from types import SimpleNamespace
@@ -150,6 +151,22 @@ def test_compile_kernels_makes_every_kernel_ready_in_one_process_or_two(monkeypa
     assert set(two) == set(_WHAT.values()) | rules
     assert all(s >= 0 for s in [*here.values(), *two.values(), *again.values()])
     assert len(spawned) == (1 if (os.cpu_count() or 1) > 1 else 0)
+
+
+def test_compile_kernels_does_the_helper_s_part_itself_when_the_helper_dies(monkeypatch):
+    """A second process that ends at once (it crashed, or printed nothing of ours) leaves compile_kernels to
+    make every kernel ready itself: the same kernels, none reported twice."""
+    from kinik.compiled import _WHAT, compile_kernels
+
+    monkeypatch.setattr(compiled, "_compiled_once", [])  # (as in a fresh process)
+    popen = compiled.subprocess.Popen
+    monkeypatch.setattr(compiled.subprocess, "Popen",
+                        lambda args, **k: popen([sys.executable, "-c", "print('not json')"], **k))
+    reported = []
+    times = compile_kernels(parallel=True, report=lambda what, seconds: reported.append(what))
+    assert set(_WHAT.values()) <= set(times)
+    assert compiled._HELPER_RULES not in times  # (the helper compiled nothing)
+    assert len(reported) == len(set(reported)) == len(times)
 
 
 def test_a_start_s_info_reads_as_the_result_the_entry_returns():
