@@ -227,7 +227,7 @@ class KernelArm:
         yet (setup to count), or a target or q0 the kernel refused (`solve` says what is wrong)."""
         call = self._calls.get(solve_entry)
         seeded = q0 is None
-        if self.needs_setup(seeded):
+        if call is None or (seeded and self._table is None):  # (needs_setup, inline: the usual call's path)
             return None
         out = _new(records.Out, (np.empty(self.nq), self._no_lam, np.zeros(N_INFO), self._no_path, self._no_lam,
                                  self._no_lam))
