@@ -64,7 +64,7 @@ def test_column_scores_and_best_column_match_numpy():
     assert best_column(tab, 100, 400, v) == int(np.argmax(rows[100:400] @ v))
     assert best_column(tab, 400, 401, v) == 0  # a one-sample block
     v0 = v.copy()
-    v0[[0, 5, 13, 14]] = 0.0  # rows with v_j = 0 are skipped: the same scores as with them
+    v0[[0, 5, 13, 14]] = 0.0  # (zero entries, as a position query has)
     _scores(tab, 100, 400, v0, scores)
     np.testing.assert_allclose(scores, rows[100:400].astype(np.float64) @ v0, rtol=1e-5, atol=1e-5)
 

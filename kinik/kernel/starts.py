@@ -98,19 +98,16 @@ def query(res, target, v):
 
 @kernel_jit(nogil=True, error_model="numpy")
 def _scores(columns, a, b, v, scores):
-    """scores[i] = sample a + i's column . v over the block of samples a..b-1 (rows with v_j = 0 skipped:
-    their terms are exact zeros)."""
+    """scores[i] = sample a + i's column . v over the block of samples a..b-1, summed in the order j = 0..15
+    (float32). One sample's sum at a time: the loop over the samples runs in SIMD lanes, each sum in a
+    register."""
     n = b - a
     blk = columns[16 * a:16 * b].reshape((16, n))
     for i in range(n):
-        scores[i] = 0.0
-    for j in range(16):
-        vj = v[j]
-        if vj == 0.0:
-            continue
-        row = blk[j]
-        for i in range(n):
-            scores[i] += row[i] * vj
+        s = blk[0, i] * v[0]
+        for j in range(1, 16):
+            s += blk[j, i] * v[j]
+        scores[i] = s
 
 
 @kernel_jit(nogil=True, error_model="numpy")
