@@ -308,9 +308,7 @@ def solve(
     clear, built = None, 0.0  # with a scene or self_collision: (the collision model, the margin)
     if (scene is not None or self_collision is not False or margin != 0.0) and not (locked and locking == "reduced"):
         # (with joints locked by reduction, the reduced robot's model: the solve below on it builds that)
-        clear = (robot._collision_model(scene, self_collision), check_margin(margin))  # (checks them)
-        found = time.perf_counter() - start_time
-        built = found if found >= clear[0].build_time else 0.0  # (this call built the model: setup)
+        clear, built = _clear_of(robot, scene, self_collision, margin, start_time)
     if locking not in LOCKING:
         raise UnknownNameError("locking mode", locking, LOCKING)
     if backend not in BACKENDS:
@@ -684,6 +682,14 @@ def kernel_result(q, result: tuple, multipliers, path, errors, timed_out: bool, 
         setup)
 
 
+def _clear_of(robot: Robot, scene, self_collision, margin, start_time: float) -> tuple:
+    """((the collision model, the margin), setup): what a solve must be clear of, its options checked; setup
+    the seconds since start_time if this call built the model (counted apart from the solve's time)."""
+    clear = (robot._collision_model(scene, self_collision), check_margin(margin))
+    found = time.perf_counter() - start_time
+    return clear, (found if found >= clear[0].build_time else 0.0)
+
+
 def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_collision=False,
                  margin=0.0) -> IKResult | None:
     """`solve(robot, target, q0)` with every option at its default, in one kernel call (KernelArm.solve_plain),
@@ -705,9 +711,7 @@ def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_c
     if scene is not None or self_collision is not False:
         if compiled.needs_setup(q0 is None):  # (a first solve: the general path counts its setup)
             return None
-        clear = (robot._collision_model(scene, self_collision), check_margin(margin))  # (checks them)
-        found = time.perf_counter() - start_time
-        built = found if found >= clear[0].build_time else 0.0  # (this call built the model: setup)
+        clear, built = _clear_of(robot, scene, self_collision, margin, start_time)
         return _solve_compiled(compiled, "pose", target, q0, _NO_PLANES, start_time, _DEFAULT_METHOD, "pose",
                                _DEFAULT_TOL, DEFAULT_MAX_ITER[_DEFAULT_METHOD], _DEFAULT_RESTARTS, None, None, False,
                                built, clear)
