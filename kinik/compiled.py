@@ -56,7 +56,7 @@ __all__ = ["KernelArm", "kernel_arm", "kernel_arm_for", "compile_kernels", "wait
 SLICE_ITERATIONS = 200_000
 _PATH_INDEX = RESULT.index("path_length")
 _STARTS_INDEX = RESULT.index("starts")
-_CONVERGED_INDEX = INFO["converged"]
+_CONVERGED_INDEX, _STARTS, _TOTAL = INFO["converged"], INFO["starts"], INFO["total"]
 _OBJECTIVE_START, _OBJECTIVE_END = INFO["objective_start"], INFO["objective_end"]
 _new = tuple.__new__
 _NO_PLANES = np.zeros((0, 4))
@@ -139,7 +139,10 @@ class KernelArm:
         after a first solve), in_collision whether the q returned is a converged start found in collision.
         task: None, or a kinik.tasks.TaskSpec (its record, the kernel's Task): with an objective, the answer's
         null-space phase follows (kernel.entries.refine_answer, compiled on first use); result then ends
-        with the objective's values (rules.INFO's objective_start, objective_end)."""
+        with the objective's values (rules.INFO's objective_start, objective_end). With task.answers > 1,
+        the starts go on past a convergence until that many have converged (each refined) or the restarts
+        are spent, and the refined answer whose objective ends lowest is returned; a start from q0 (the
+        posture's) is then never abandoned early."""
         seeded = q0 is None
         m = planes.shape[0]
         call = self._calls.get(solve_entry)
@@ -169,23 +172,43 @@ class KernelArm:
         per_call = restarts + 1 if timeout is None else 1  # (with a timeout: the clock between starts)
         if per_call * max_iter > SLICE_ITERATIONS:
             per_call = max(1, SLICE_ITERATIONS // max(max_iter, 1))
+        if task is not None and task.has_objective and refine_answer not in self._calls:
+            t = time.perf_counter()  # (its first use compiles it, or loads it: setup)
+            self.call(refine_answer)
+            setup += time.perf_counter() - t
         deadline = None if timeout is None else time.perf_counter() + timeout  # (after the setup)
-        first, timed_out, rejected = 0, False, None
+        answers = 1 if task is None or not task.has_objective else task.answers
+        # (the posture's start, compared with others: never abandoned early, so run alone, as a last start is)
+        alone = answers > 1 and not seeded
+        first, timed_out, rejected, found, refined = 0, False, None, None, 0
         while True:  # (one call for a usual solve; Ctrl-C and the clock are seen between calls)
-            last = min(first + per_call, restarts + 1)
-            opts = _new(records.Options, (residual, method, seeded, pose_target, tol, max_iter, restarts, seed,
-                                          record, first, last))
+            lone = alone and first == 0
+            last = 1 if lone else min(first + per_call, restarts + 1)
+            opts = _new(records.Options, (residual, method, seeded, pose_target, tol, max_iter, 0 if lone else restarts,
+                                          seed, record, first, last))
             result = call(BATON, self.arm, table, problem, opts, out)
             if result[0] == CHECK:  # a converged start the covers cannot clear: the exact check decides
-                if not collides(out.q, bound):
+                if collides(out.q, bound):
+                    rejected = out.q.copy()  # (a failed start: the next ones compete with its f)
+                    out.info[_CONVERGED_INDEX] = 0.0
+                    result = (0,) + result[1:]
+                    last = result[_STARTS_INDEX]
+                    if last > restarts:
+                        break
+                else:
                     result = (1,) + result[1:]
-                    break
-                rejected = out.q.copy()  # (a failed start: the next ones compete with its f)
-                out.info[_CONVERGED_INDEX] = 0.0
+            if result[0] < 0:
+                break
+            if answers > 1 and result[0] == 1 and result[1]:  # an answer to refine and compare with the others
+                result = self._refine(table, problem, opts, out, True, clear, result)
+                refined += 1
+                if found is None or out.info[_OBJECTIVE_END] < found[0]:
+                    found = (out.info[_OBJECTIVE_END], out.q.copy(), out.info.copy(), result)
                 last = result[_STARTS_INDEX]
-                if last > restarts:
+                if refined == answers or last > restarts:
                     break
-            elif result[0] != 0:
+                out.info[_CONVERGED_INDEX] = 0.0  # (the next starts run on, to the next convergence)
+            elif result[0] != 0 and not (lone and restarts > 0):
                 break
             first = last
             if deadline is not None and time.perf_counter() > deadline:
@@ -198,13 +221,15 @@ class KernelArm:
                                         "(cos, sin) pair off the unit circle; give finite numbers, and build q0 "
                                         "with robot.q_from_angles(angles) where the robot has continuous joints")
             raise transform_error(-result[0], target, "target")
+        if found is not None:  # the refined answer whose objective ended lowest, with every start's counts
+            _, q_found, info, result = found
+            starts, total = out.info[_STARTS], out.info[_TOTAL]
+            out.q[:], out.info[:] = q_found, info
+            out.info[_STARTS], out.info[_TOTAL] = starts, total
+            result = result[:3] + (int(total),) + result[4:5] + (int(starts),) + result[6:]
         in_collision = rejected is not None and np.array_equal(out.q, rejected)
         if task is not None:
-            if task.has_objective:
-                if refine_answer not in self._calls:  # (its first use compiles it, or loads it: setup)
-                    t = time.perf_counter()
-                    self.call(refine_answer)
-                    setup += time.perf_counter() - t
+            if task.has_objective and found is None:
                 result = self._refine(table, problem, opts, out, result[1] and not in_collision, clear, result)
             result = result + (out.info[_OBJECTIVE_START], out.info[_OBJECTIVE_END])
         if in_collision:  # (the best start, converged, is in collision: no start was clear)

@@ -89,6 +89,8 @@ BACKENDS = ("auto", "compiled", "pinocchio")
 #: slow), then its next PATIENT_SEEDS (never abandoned early: hard targets, near a limit or a singularity,
 #: need patience), then random draws (patient too)
 SEED_RESTARTS, PATIENT_SEEDS = rules.SEED_RESTARTS, rules.PATIENT_SEEDS
+#: with an objective (posture=, objective=) and q0=None, the refined answers compared (the lowest objective wins)
+OBJECTIVE_ANSWERS = rules.OBJECTIVE_ANSWERS
 
 
 @dataclass(slots=True)
@@ -269,10 +271,13 @@ def solve(
         axes: "target" (the target's axes, default) or "world": the axes of weights and tolerance.
         posture: a configuration (nq) to stay near: with the task solved, 1/2 |q - posture|^2 is decreased
             in the task's null space (`IKResult.objective` reports it); the task's tol still holds. With
-            q0=None the first start is the posture (then random restarts).
+            q0=None the first start is the posture (never abandoned early; then random restarts), and the
+            first OBJECTIVE_ANSWERS starts that converge are refined and compared: the answer is the one
+            nearest the posture (with a q0, the first start that converges: near q0).
         objective: "limits" (stay near the middle of the joint limits), "manipulability" (raise
             sqrt(det(J J^T)): the objective is 1/2 (1 / m)^2), a `kinik.Posture(q, weights)` or a
-            `kinik.Orientation(R, weight)` (a position target's rotation near R); not with `posture`.
+            `kinik.Orientation(R, weight)` (a position target's rotation near R); not with `posture`. With
+            q0=None, as for posture: the lowest objective of OBJECTIVE_ANSWERS refined answers.
         prefer: "nearest": of every branch that reaches the pose (the search of `kinik.solve_all`, bounded
             by `timeout`, default NEAREST_TIMEOUT), the one nearest q0 (the current configuration, needed):
             what a controller following a path wants. `IKResult.starts` counts the search's single starts.
@@ -346,8 +351,10 @@ def solve(
     task = None  # (weights, tolerance, axes code, posture reference, preference): kernel.records.Problem's
     if weights is not None or tolerance is not None or axes != "target" or posture is not None or objective is not None:
         task = _task(robot, res_name, weights, tolerance, axes, posture, objective, constraints)
-        if q0 is None and task is not None and task.reference.size:
-            q0 = task.reference.copy()  # (a posture: the first start is the posture, the answer near it)
+        if q0 is None and task is not None and task.has_objective:  # (no q0: the best of a few answers)
+            task = task._replace(answers=OBJECTIVE_ANSWERS)
+            if task.reference.size:
+                q0 = task.reference.copy()  # (a posture: the first start is the posture, the answer near it)
     if q0 is not None and not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (robot.nq,)
                                and q0.flags.carray):
         # a list, another dtype or size: made an array, or refused, here; a read-only or strided array: copied
@@ -389,7 +396,8 @@ def solve(
         arm = locked_arm(robot, locked)
         frame_name = robot.frame_name(frame)
         if locking == "reduced":  # solve over the reduced robot, answer in full q
-            q0_arm = None if q0 is None else arm.reduce(_with_locked(robot, q0, arm.locked))
+            given = q0 is not None and (task is None or task.answers == 1)  # (not the posture put in for none)
+            q0_arm = arm.reduce(_with_locked(robot, q0, arm.locked)) if given else None
             shaped = {} if task is None else _reduced_task(robot, arm, task, weights, tolerance, axes)
             res = solve(arm, T, q0=q0_arm, frame=frame_name, constraints=rebind_constraints(constraints, arm),
                         backend=backend, scene=scene, self_collision=self_collision, margin=margin, **shaped, **opts)
@@ -804,7 +812,10 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
 
     best: _Run | None = None
     total, starts, rejected = 0, 0, []
-    q_start, patient = q0, False  # patient: this start is never abandoned early
+    answers = task.answers if task is not None and task.has_objective else 1
+    exact = exact_jacobian(method, cons, res)
+    refined = 0  # with answers > 1: the converged starts refined so far (best: the lowest objective of them)
+    q_start, patient = q0, answers > 1 and not seeded  # patient: never abandoned early (the posture's start)
     candidates = None  # with seeds: an iterator over the table's next candidates
     while True:
         starts += 1
@@ -817,9 +828,15 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
             run.converged = False  # (a start that ends in collision: failed; the next starts compete with its f)
             rejected.append(run)
         total += run.iterations
-        if best is None or (run.converged, -run.violation, -run.f) > (best.converged, -best.violation, -best.f):
+        if answers > 1 and run.converged:  # an answer to refine and compare with the others
+            _refine_best(robot, res, run, tol, exact, task, clear, True)
+            refined += 1
+            if best is None or not best.converged or run.objective[1] < best.objective[1]:
+                best = run
+        elif best is None or (run.converged, -run.violation, -run.f) > (best.converged, -best.violation, -best.f):
             best = run
-        if best.converged or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
+        done = refined == answers if answers > 1 else best.converged
+        if done or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
             break
         if seeds is not None and candidates is None:  # the first restart: the table's next candidates
             candidates = seeds.candidates(target, 1 + SEED_RESTARTS + PATIENT_SEEDS, mask)
@@ -837,8 +854,8 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
         else:  # the reduced robot's draw: every treatment restarts from the same configurations
             q_start = arm.expand(arm.random_configuration(rng))
 
-    if task is not None and task.has_objective:
-        _refine_best(robot, res, best, tol, exact_jacobian(method, cons, res), task,
+    if task is not None and task.has_objective and refined == 0:
+        _refine_best(robot, res, best, tol, exact, task,
                      clear if best.converged and not any(best is r for r in rejected) else None,
                      best.converged and not any(best is r for r in rejected))
     if not best.converged and starts > 1:

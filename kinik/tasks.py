@@ -260,7 +260,8 @@ class TaskSpec(NamedTuple):
     Fields: weights, tolerance (6 each), axes (rules' code), reference (nq) and preference (nv) of a posture
     (empty: none), seed_mask (16, see `seed_mask`), orientation (4x4 preferred pose, or 0 x 4: none) and
     orientation_weight, manipulability (the scale c of its objective 1/2 (c / m)^2; 0: none), record (the
-    kernel's Task of all these).
+    kernel's Task of all these), answers (with an objective: how many converged starts are refined and
+    compared, the lowest objective returned; 1: the first; `solve` sets rules.OBJECTIVE_ANSWERS without q0).
     """
 
     weights: np.ndarray
@@ -273,6 +274,7 @@ class TaskSpec(NamedTuple):
     orientation_weight: float
     manipulability: float
     record: object
+    answers: int = 1
 
     @property
     def shaped(self) -> bool:

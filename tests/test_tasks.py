@@ -239,6 +239,44 @@ def test_a_posture_brings_a_redundant_arm_nearer_without_leaving_the_task(panda,
     assert np.mean(kept) < 0.75 * np.mean(plain)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_without_q0_a_posture_returns_the_nearest_of_several_refined_answers(panda, backend):
+    """The posture's own start is one of the answers compared, so the answer is never farther than it; on
+    some targets another start's answer is nearer, and the solve returns that one."""
+    rng = np.random.default_rng(31)
+    ref = panda.neutral()
+    nearer = 0
+    for _ in range(12):
+        p = panda.fk(panda.random_configuration(rng)).translation
+        best = kinik.solve(panda, p, posture=ref, backend=backend)
+        alone = kinik.solve(panda, p, posture=ref, backend=backend, restarts=0)  # (the posture's start only)
+        assert best.success and best.position_error < 1e-6 and alone.starts == 1
+        assert best.starts >= kinik.solvers.OBJECTIVE_ANSWERS  # (it ran on past the first convergence)
+        if alone.success:
+            assert best.objective[1] <= alone.objective[1] * (1 + 1e-9)
+            nearer += best.objective[1] < 0.9 * alone.objective[1]
+        assert best.objective[1] == pytest.approx(0.5 * _distance(best.q, ref) ** 2, rel=1e-12)
+    assert nearer >= 1
+
+
+def test_with_q0_a_posture_refines_the_first_answer_only(panda):
+    """A q0 (a controller's current configuration) keeps the answer near it: no other start is tried."""
+    q = panda.random_configuration(32)
+    p = panda.fk(q).translation
+    res = kinik.solve(panda, p, q0=q + 0.05, posture=panda.neutral())
+    assert res.success and res.starts == 1 and res.objective[1] < res.objective[0]
+
+
+def test_without_q0_both_paths_take_the_same_iterates_from_the_posture(panda):
+    rng = np.random.default_rng(33)
+    for _ in range(4):
+        p = panda.fk(panda.random_configuration(rng)).translation
+        a, b = (kinik.solve(panda, p, posture=panda.neutral(), backend=backend, restarts=0) for backend in BACKENDS)
+        assert a.starts == b.starts == 1
+        np.testing.assert_allclose(a.q, b.q, atol=1e-8)
+        np.testing.assert_allclose(a.objective, b.objective, rtol=1e-8, atol=1e-12)
+
+
 def test_the_kernel_and_the_pinocchio_path_end_the_null_space_phase_at_the_same_q(panda):
     rng = np.random.default_rng(12)
     for residual in ("pose", "position"):
@@ -272,6 +310,7 @@ def test_a_posture_with_locked_joints_keeps_them_and_reduces_the_objective(panda
     name = panda.model.names[2]
     res = kinik.solve(panda, p, posture=panda.neutral(), locked={name: 0.3})
     assert res.success and res.q[1] == pytest.approx(0.3) and res.objective[1] <= res.objective[0]
+    assert res.starts >= kinik.solvers.OBJECTIVE_ANSWERS  # (no q0: the reduced solve compares answers too)
 
 
 def test_a_posture_and_constraints_are_refused_together(panda):
