@@ -40,7 +40,7 @@ from .kernel.chain import build_chain
 from .kernel.handoff import BATON
 from .kernel.jit import call_or_recompile, direct_call
 from .kernel.targets import rigid_transform
-from .kernel.rules import BAD_Q0, CHECK, INFO, N_INFO, RESULT, start_rules
+from .kernel.rules import BAD_Q0, CHECK, INFO, N_INFO, NULL_REL, NULL_REL_COMPARE, RESULT, start_rules
 from .kernel.samples import frame_samples
 from .kernel.steps import constrained_step, gn_step, lm_step, newton_step, nr_step
 from .kernel.turns import nearest_gap
@@ -111,7 +111,11 @@ class KernelArm:
 
     def _find_call(self, entry):
         example = (self.arm, self.table(), *self._example(seeded=True))
-        return direct_call(entry, (BATON, *example) if entry is solve_entry else example)  # (refine_answer: no baton)
+        if entry is solve_entry:
+            example = (BATON, *example)
+        elif entry is refine_answer:  # (no baton; the gain it stops at)
+            example = (*example, NULL_REL)
+        return direct_call(entry, example)
 
     def _example(self, seeded: bool):
         problem = records.problem(np.eye(4), np.zeros((0, 4)), self._no_q0)
@@ -140,9 +144,9 @@ class KernelArm:
         task: None, or a kinik.tasks.TaskSpec (its record, the kernel's Task): with an objective, the answer's
         null-space phase follows (kernel.entries.refine_answer, compiled on first use); result then ends
         with the objective's values (rules.INFO's objective_start, objective_end). With task.answers > 1,
-        the starts go on past a convergence until that many have converged (each refined) or the restarts
-        are spent, and the refined answer whose objective ends lowest is returned; a start from q0 (the
-        posture's) is then never abandoned early."""
+        the starts go on past a convergence until that many have converged (each refined to
+        NULL_REL_COMPARE) or the restarts are spent, and the answer whose objective ends lowest is refined on
+        (to NULL_REL) and returned; a start from q0 (the posture's) is then never abandoned early."""
         seeded = q0 is None
         m = planes.shape[0]
         call = self._calls.get(solve_entry)
@@ -200,7 +204,7 @@ class KernelArm:
             if result[0] < 0:
                 break
             if answers > 1 and result[0] == 1 and result[1]:  # an answer to refine and compare with the others
-                result = self._refine(table, problem, opts, out, True, clear, result)
+                result = self._refine(table, problem, opts, out, True, clear, result, NULL_REL_COMPARE)
                 refined += 1
                 if found is None or out.info[_OBJECTIVE_END] < found[0]:
                     found = (out.info[_OBJECTIVE_END], out.q.copy(), out.info.copy(), result)
@@ -227,6 +231,9 @@ class KernelArm:
             out.q[:], out.info[:] = q_found, info
             out.info[_STARTS], out.info[_TOTAL] = starts, total
             result = result[:3] + (int(total),) + result[4:5] + (int(starts),) + result[6:]
+            start = out.info[_OBJECTIVE_START]  # (its value where the task was solved)
+            result = self._refine(table, problem, opts, out, True, clear, result)  # (refined on, to NULL_REL)
+            out.info[_OBJECTIVE_START] = start
         in_collision = rejected is not None and np.array_equal(out.q, rejected)
         if task is not None:
             if task.has_objective and found is None:
@@ -261,13 +268,13 @@ class KernelArm:
         result = call(BATON, self.arm, self._table if seeded else self._no_table, problem, options, out)
         return (out.q, result) if result[0] == 1 else None
 
-    def _refine(self, table, problem, opts, out, converged: bool, clear, result) -> tuple:
-        """The null-space phase of the answer in out (kernel.entries.refine_answer), result's fields updated;
-        a refined answer that `clear` finds in collision goes back to the task's first answer."""
+    def _refine(self, table, problem, opts, out, converged: bool, clear, result, rel: float = NULL_REL) -> tuple:
+        """The null-space phase of the answer in out (kernel.entries.refine_answer, to a gain of rel), result's
+        fields updated; a refined answer that `clear` finds in collision goes back to the answer it began at."""
         call = self._calls.get(refine_answer) or self.call(refine_answer)
         out.info[_CONVERGED_INDEX] = 1.0 if converged else 0.0  # (an answer in collision is a failure here)
         before = (out.q.copy(), out.info.copy()) if clear is not None and converged else None
-        refined = call(self.arm, table, problem, opts, out)
+        refined = call(self.arm, table, problem, opts, out, rel)
         if before is not None and clear[3](out.q):  # (moved into collision: back to the task's first answer)
             start = out.info[_OBJECTIVE_START]
             out.q[:], out.info[:] = before

@@ -829,7 +829,7 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
             rejected.append(run)
         total += run.iterations
         if answers > 1 and run.converged:  # an answer to refine and compare with the others
-            _refine_best(robot, res, run, tol, exact, task, clear, True)
+            _refine_best(robot, res, run, tol, exact, task, clear, True, rules.NULL_REL_COMPARE)
             refined += 1
             if best is None or not best.converged or run.objective[1] < best.objective[1]:
                 best = run
@@ -858,6 +858,10 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
         _refine_best(robot, res, best, tol, exact, task,
                      clear if best.converged and not any(best is r for r in rejected) else None,
                      best.converged and not any(best is r for r in rejected))
+    elif refined:  # the answer kept, refined on (to NULL_REL); its objective's value where the task was solved
+        start = best.objective[0]
+        _refine_best(robot, res, best, tol, exact, task, clear, True)
+        best.objective[0] = start
     if not best.converged and starts > 1:
         best.message = f"{best.message.split(';')[0]} (the best of {starts} starts)"
     result = _result(robot, res, target, best, total, starts, method, time.perf_counter() - start_time - setup)
@@ -870,14 +874,15 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
 
 
 def _refine_best(robot: Robot, res: Residual, best: _Run, tol: float, exact: bool, task: TaskSpec, clear,
-                 converged: bool) -> None:
-    """The null-space phase of the best start (kinik.tasks.refine) where it converged clear, else its
-    objective's value alone; a refined q `clear` finds in collision goes back to the task's first answer."""
+                 converged: bool, rel: float = rules.NULL_REL) -> None:
+    """The null-space phase of the best start (kinik.tasks.refine, to a gain of rel) where it converged
+    clear, else its objective's value alone; a refined q `clear` finds in collision goes back to the q it
+    began at."""
     if not converged:
         res.evaluate(best.q, jacobian=False)  # (its FK)
         best.objective = [objective_value(robot, best.q, task, res.data.oMf[res.frame_id], res.frame_id)] * 2
         return
-    q, start, end = refine(robot, res, best.q, tol, exact, task)
+    q, start, end = refine(robot, res, best.q, tol, exact, task, rel)
     if clear is not None and clear[0].in_collision(q, clear[1]):
         best.objective = [start, start]
         return

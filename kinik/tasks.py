@@ -337,10 +337,11 @@ class WeightedResidual(Residual):
         return self.inner.second_order(q, self.A.T @ (self.weights * (self.r if F is None else F)))
 
 
-def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool,
-           task: TaskSpec) -> tuple[np.ndarray, float, float]:
-    """The null-space phase from a q that solves `res` within tol (see the module's docstring and
-    kernel.nullspace's): (the last accepted q, phi at q, phi there). exact: the Jacobian the method steps with."""
+def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool, task: TaskSpec,
+           rel: float = NULL_REL) -> tuple[np.ndarray, float, float]:
+    """The null-space phase from a q that solves `res` within tol, until a step gains less than rel phi (see
+    the module's docstring and kernel.nullspace's): (the last accepted q, phi at q, phi there). exact: the
+    Jacobian the method steps with."""
     vq, vv = robot.vector_indices
     lower, upper = robot.lower, robot.upper
     q = q.copy()
@@ -369,7 +370,7 @@ def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool,
             break
         gain = value - phi
         q, value = accepted, phi
-        if gain <= NULL_REL * value:
+        if gain <= rel * value:
             break
     return q, phi0, value
 

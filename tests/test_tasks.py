@@ -253,7 +253,8 @@ def test_without_q0_a_posture_returns_the_nearest_of_several_refined_answers(pan
         assert best.success and best.position_error < 1e-6 and alone.starts == 1
         assert best.starts >= kinik.solvers.OBJECTIVE_ANSWERS  # (it ran on past the first convergence)
         if alone.success:
-            assert best.objective[1] <= alone.objective[1] * (1 + 1e-9)
+            # (answers are compared refined to NULL_REL_COMPARE: two that end in one minimum tie to that)
+            assert best.objective[1] <= alone.objective[1] * (1 + kinik.kernel.rules.NULL_REL_COMPARE)
             nearer += best.objective[1] < 0.9 * alone.objective[1]
         assert best.objective[1] == pytest.approx(0.5 * _distance(best.q, ref) ** 2, rel=1e-12)
     assert nearer >= 1

@@ -78,16 +78,16 @@ def solve_rows(arm, table, batch, options, solved):
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def refine_answer(arm, table, problem, options, out):
-    """The null-space phase (kernel.nullspace.refine) of the answer `solve` left in out: a converged out.q
-    refined within the task's tol, its errors in out.info; a failed one's objective value alone. The
+def refine_answer(arm, table, problem, options, out, rel):
+    """The null-space phase (kernel.nullspace.refine, to a gain of rel) of the answer `solve` left in out: a
+    converged out.q refined within the task's tol, its errors in out.info; a failed one's objective value alone. The
     objective's values go to out.info (objective_start, objective_end). Returns loop.result_of's tuple."""
     ws = work(arm, table, problem, options, out)
     rigid_transform(problem.target, ws.target)  # (the target as `solve` took it)
     copy(out.q, ws.q)
     info = out.info
     if info[_CONVERGED] > 0.5:
-        phi0, phi = refine(arm, options, ws)
+        phi0, phi = refine(arm, options, ws, rel)
         copy(ws.q, out.q)
         info[_F] = half_sq(ws.r)
         info[_ERROR] = math.sqrt(2.0 * info[_F])

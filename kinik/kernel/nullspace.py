@@ -18,8 +18,8 @@ each step is the second level of a lexicographic least squares, with G2 = dG/dq:
 then brought back onto the task by Gauss-Newton steps on F alone (dq = -J^+ F, at most NULL_CORRECTIONS),
 from a step no longer than MAX_STEP rad, with halvings until the task is within tol again and phi has
 decreased (a joint on a limit that dq pushes outward is held: its columns of J and G2 dropped). It stops
-when a step gains less than NULL_REL phi, none is accepted, or after NULL_ITER steps; every iterate it
-keeps solves the task.
+when a step gains less than rel phi (rules.NULL_REL, or NULL_REL_COMPARE for the answers a solve compares),
+none is accepted, or after NULL_ITER steps; every iterate it keeps solves the task.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from .jit import kernel_jit
 from .kinematics import forward, hessian, integrate, jacobian, project, pushed_out
 from .linalg import cholesky, cholesky_solve, lstsq, svd_full_v
 from .records import copy, copy_matrix, fill
-from .rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER, NULL_REL
+from .rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER
 from .se3 import log6_act_inv, pose_residual
 from .steps import evaluate, half_sq
 
@@ -212,9 +212,10 @@ def _corrected(arm, options, ws, x, tol2):
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def refine(arm, options, ws):
-    """The null-space phase from the converged ws.q (see the module's docstring): ws.q, ws.T, ws.r, ws.J
-    end at the last accepted iterate. Returns (phi at the start, phi at the end)."""
+def refine(arm, options, ws, rel):
+    """The null-space phase from the converged ws.q (see the module's docstring), until a step gains less
+    than rel phi: ws.q, ws.T, ws.r, ws.J end at the last accepted iterate. Returns (phi at the start, phi
+    at the end)."""
     q, q_new, dq, held = ws.q, ws.q_new, ws.dq, ws.active
     tol2 = options.tol * options.tol
     evaluate(arm, options, ws, q, ws.T, ws.r, ws.J)
@@ -248,6 +249,6 @@ def refine(arm, options, ws):
         copy_matrix(ws.J_new, ws.J)  # (ws.zo is q's: its FK was _corrected's last)
         gain = phi - phi_new
         phi = phi_new
-        if gain <= NULL_REL * phi:
+        if gain <= rel * phi:
             break
     return phi0, phi

@@ -66,11 +66,13 @@ MU_MIN, MU_MARGIN = 1e-3, 1.1  # the l1 merit's weight: mu >= MU_MARGIN max |lam
 RHO_DOWN, RHO_UP, RHO_MIN, RHO_MAX = 0.1, 10.0, 1e-6, 1.0  # KKT: the adaptive regularisation's schedule
 # the null-space phase (kernel.nullspace): at most NULL_ITER steps, each brought back onto the task by at most
 # NULL_CORRECTIONS Gauss-Newton steps and halved at most NULL_HALVINGS times until the task is within tol and
-# the objective has decreased; it stops when a step gains less than NULL_REL of the objective
-NULL_ITER, NULL_CORRECTIONS, NULL_HALVINGS, NULL_REL = 50, 4, 8, 1e-6
+# the objective has decreased; it stops when a step gains less than NULL_REL of the objective (NULL_REL_COMPARE
+# for the answers a solve compares: the one it keeps then goes on to NULL_REL)
+NULL_ITER, NULL_CORRECTIONS, NULL_HALVINGS, NULL_REL, NULL_REL_COMPARE = 50, 4, 8, 1e-6, 1e-3
 SEED_RESTARTS, PATIENT_SEEDS = 4, 35  # restarts: the table's next candidates (4 quick, 35 patient), then random
-# a solve with a null-space objective and no q0 refines the first OBJECTIVE_ANSWERS starts that converge and
-# returns the one whose objective ends lowest (the objective has local minima: one answer is often not the best)
+# a solve with a null-space objective and no q0 refines the first OBJECTIVE_ANSWERS starts that converge (to
+# NULL_REL_COMPARE) and returns the one whose objective ends lowest, refined on (the objective has local minima:
+# one answer is often not the best)
 OBJECTIVE_ANSWERS = 3
 
 
