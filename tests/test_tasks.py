@@ -260,6 +260,22 @@ def test_without_q0_a_posture_returns_the_nearest_of_several_refined_answers(pan
     assert nearer >= 1
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_answer_kept_is_refined_on_past_the_comparison_s_precision(panda, backend):
+    """The answers are compared refined to NULL_REL_COMPARE; the one kept is refined on to NULL_REL, so that
+    refining it again from there gains next to nothing."""
+    rng = np.random.default_rng(34)
+    ref = panda.neutral()
+    gains = []
+    for _ in range(12):
+        p = panda.fk(panda.random_configuration(rng)).translation
+        res = kinik.solve(panda, p, posture=ref, backend=backend)
+        again = kinik.solve(panda, p, q0=res.q, posture=ref, restarts=0, backend=backend)
+        assert again.objective[0] == pytest.approx(res.objective[1], rel=1e-9)
+        gains.append(1 - again.objective[1] / res.objective[1])
+    assert max(gains) < 0.1 * kinik.kernel.rules.NULL_REL_COMPARE
+
+
 def test_with_q0_a_posture_refines_the_first_answer_only(panda):
     """A q0 (a controller's current configuration) keeps the answer near it: no other start is tried."""
     q = panda.random_configuration(32)
