@@ -516,9 +516,10 @@ _HELPER_RULES = "the step rule of planes"
 
 def _step_types(arm: KernelArm) -> tuple:
     """The argument types the solve entry's loop hands its step rules (kernel.steps: arm, options, the
-    workspace, f, at_bound, it), from the records the entry is called with (the workspace: records.work's)."""
+    workspace, f, at_bound, it), from the records the entry is called with (the workspace: records.work's;
+    an empty seed table has the table's type, and nothing waits for the seed table to be built)."""
     problem, opts, out = arm._example(seeded=True)
-    ws = records.work(arm.arm, arm.table(), problem, opts, out)
+    ws = records.work(arm.arm, records.no_table(arm.nq), problem, opts, out)
     return typeof(arm.arm), typeof(opts), typeof(ws), types.float64, types.boolean, types.int64
 
 

@@ -132,6 +132,21 @@ def test_wait_for_kernel_returns_at_once_when_nothing_was_started(monkeypatch):
     assert compiled.wait_for_kernel(0.0)
 
 
+def test_the_step_rules_are_compiled_ahead_for_the_types_the_solve_entry_hands_them(kinova):
+    """compile_kernels compiles each step rule for `_step_types` (the planes' in the second process), and the
+    solve entry then loads it only if its loop passes the same types: a workspace made on the robot's own
+    seed table (the entry's) must have the type of the one made on an empty table (_step_types')."""
+    from numba import typeof
+
+    from kinik.kernel import records
+
+    arm = compiled.kernel_arm_for(kinova, None)
+    problem, opts, out = arm._example(seeded=True)
+    ws = records.work(arm.arm, arm.table(), problem, opts, out)
+    assert arm.table().q.shape[0] > 0
+    assert compiled._step_types(arm)[:3] == (typeof(arm.arm), typeof(opts), typeof(ws))
+
+
 def test_compile_kernels_makes_every_kernel_ready_in_one_process_or_two(monkeypatch):
     """`kinik compile`: every entry, and the helpers Python calls, compiled or loaded, whether a second process
     takes part of the work (parallel: the step rules first, each process some, then kernels besides the solve
