@@ -275,7 +275,7 @@ class KernelArm:
         out.info[_CONVERGED_INDEX] = 1.0 if converged else 0.0  # (an answer in collision is a failure here)
         before = (out.q.copy(), out.info.copy()) if clear is not None and converged else None
         refined = call(self.arm, table, problem, opts, out, rel)
-        if before is not None and clear[3](out.q):  # (moved into collision: back to the task's first answer)
+        if before is not None and clear[3](out.q):  # (moved into collision: back to the answer it began at)
             start = out.info[_OBJECTIVE_START]
             out.q[:], out.info[:] = before
             out.info[_OBJECTIVE_START] = out.info[_OBJECTIVE_END] = start
