@@ -189,11 +189,7 @@ def posture(n: int = 200, seed: int = 0, log=None, robot_name: str = "panda", se
                           and np.linalg.norm(M.rotation[:, 2] - T.rotation[:, 2]) < 1e-5)
                 rows["posture=" if k == 1 else "plain"].append((bool(ok and res.success), wall,
                                                                  float(np.linalg.norm(res.q - ref))))
-            # the reference: the nearest of CEILING_STARTS answers with posture= (its start, then random q0s)
-            answers = [kinik.solve(robot, goal, **options, posture=ref, q0=q0, restarts=0)
-                       for q0 in [None] + [robot.random_configuration(rng_ceiling) for _ in range(CEILING_STARTS - 1)]]
-            ceiling.append(min(float(np.linalg.norm(r.q - ref)) for r in answers if r.success)
-                           if any(r.success for r in answers) else np.nan)
+            ceiling.append(_nearest_answer(robot, goal, ref, CEILING_STARTS, rng_ceiling, options))  # (the reference)
         table = {key: {"success %": 100.0 * float(np.mean([o for o, _, _ in r])),
                        "median us": float(np.median([w for _, w, _ in r])) * 1e6,
                        "mean distance to the posture rad": float(np.mean([d for _, _, d in r]))} for key, r in rows.items()}
@@ -235,21 +231,22 @@ def _searched_nearest(robot, targets, ref, plain: list[float]) -> dict:
             "ratio": float(np.mean(plain) / np.mean(nearest))}
 
 
-def _started_nearest(robot, goals, ref, plain: list[float], rng) -> dict:
-    """The nearest to `ref` of BOUND_STARTS answers with posture= for each goal (its start, then random q0s): how
-    near the posture a position lets the arm be, against the plain solves' distances (`plain`, the same goals)."""
+def _nearest_answer(robot, goal, ref, starts: int, rng, options: dict) -> float:
+    """The least |q - ref| (rad) of `starts` single-start answers with posture= (its start, then random q0s) that
+    succeed; nan if none does."""
     import kinik
 
-    nearest = []
-    for goal in goals:
-        best = np.inf
-        for q0 in [None] + [robot.random_configuration(rng) for _ in range(BOUND_STARTS - 1)]:
-            res = kinik.solve(robot, goal, q0=q0, posture=ref, restarts=0)
-            if res.success:
-                best = min(best, float(np.linalg.norm(res.q - ref)))
-        nearest.append(best)
+    answers = [kinik.solve(robot, goal, **options, posture=ref, q0=q0, restarts=0)
+               for q0 in [None] + [robot.random_configuration(rng) for _ in range(starts - 1)]]
+    return min((float(np.linalg.norm(r.q - ref)) for r in answers if r.success), default=np.nan)
+
+
+def _started_nearest(robot, goals, ref, plain: list[float], rng) -> dict:
+    """The nearest to `ref` of BOUND_STARTS answers with posture= for each goal (`_nearest_answer`): how near the
+    posture a position lets the arm be, against the plain solves' distances (`plain`, the same goals)."""
+    nearest = [_nearest_answer(robot, goal, ref, BOUND_STARTS, rng, {}) for goal in goals]
     return {"targets": len(goals), "starts": BOUND_STARTS, "plain mean distance rad": float(np.mean(plain)),
-            "mean distance rad": float(np.mean(nearest)), "ratio": float(np.mean(plain) / np.mean(nearest))}
+            "mean distance rad": float(np.nanmean(nearest)), "ratio": float(np.mean(plain) / np.nanmean(nearest))}
 
 
 def posture_markdown(r: dict) -> list[str]:
