@@ -157,6 +157,7 @@ def scene_obstacles(scene: Scene | None) -> kc.Obstacles:
     kind = np.zeros(len(shapes), dtype=np.int64)
     inverse = np.zeros((len(shapes), 3, 4))
     size = np.zeros((len(shapes), 4))
+    ball = np.zeros((len(shapes), 4))  # (a sphere around each: the kernel's first, cheaper test)
     for b, shape in enumerate(shapes):
         T = shape.matrix
         if isinstance(shape, HalfSpace):
@@ -179,4 +180,8 @@ def scene_obstacles(scene: Scene | None) -> kc.Obstacles:
             kind[b], size[b, :3] = kc.BOX, (hi - lo) / 2
         R, p = T[:3, :3], T[:3, 3]
         inverse[b, :, :3], inverse[b, :, 3] = R.T, -R.T @ p
-    return kc.Obstacles(kind, inverse, size)
+        # about the shape's centre: radius r | half diagonal |h| | r + l | sqrt(r^2 + l^2); none for a half-space
+        reach = {kc.HALFSPACE: np.inf, kc.SPHERE: size[b, 0], kc.BOX: np.linalg.norm(size[b, :3]),
+                 kc.CAPSULE: size[b, 0] + size[b, 1], kc.CYLINDER: np.hypot(size[b, 0], size[b, 1])}[kind[b]]
+        ball[b] = (*p, reach)
+    return kc.Obstacles(kind, inverse, size, ball)

@@ -150,8 +150,32 @@ def test_a_self_pair_s_bound_is_the_least_over_its_sphere_pairs():
     assert compared > 1000
 
 
+def test_with_a_margin_a_pair_under_it_gets_its_least_sphere_distance_and_a_clear_one_at_least_the_margin():
+    """With a finite margin (most pairs cleared by the spheres around the objects, distances compared squared),
+    a self pair whose sphere pairs come under the margin is bounded by the least of them, exactly; any other
+    by a bound at least the margin; and the count returned is the pairs under it."""
+    robot = kinik.load("panda")
+    model = robot._collision_model(None, True)
+    arm, clear, _ = model._cover
+    radius, pairs = np.array(clear.radius), np.array(clear.pairs)
+    poses, centres = np.empty((len(arm.path), 3, 4)), np.empty((len(radius), 3))
+    under_seen = 0
+    for margin in (0.0, 0.05):
+        for q in robot.random_configurations(30, 5):
+            exact, out = np.empty(len(pairs)), np.empty(len(pairs))
+            bounds(arm, q, clear, np.inf, poses, centres, exact)  # (every sphere pair tried: the least)
+            n = bounds(arm, q, clear, margin, poses, centres, out)
+            under = exact < margin
+            assert n == under.sum()
+            assert np.allclose(out[under], exact[under], rtol=0, atol=1e-12)
+            assert (out[~under] >= margin).all()
+            under_seen += under.sum()
+    assert under_seen > 20
+
+
 def test_an_obstacle_s_primitive_distance_is_exact():
-    """sphere_distance against each primitive equals coal's sphere-to-shape distance (a mesh's: at most it)."""
+    """sphere_distance against each primitive equals coal's sphere-to-shape distance (a mesh's: at most it),
+    and the ball around the obstacle (the kernel's first test) is never farther than the primitive."""
     scene = _cell()
     obstacles = scene_obstacles(scene)
     from kinik.kernel.cover import sphere_distance
@@ -163,6 +187,8 @@ def test_an_obstacle_s_primitive_distance_is_exact():
         for _ in range(50):
             c, rho = rng.uniform(-1, 1, 3), 0.03
             ours = sphere_distance(obstacles, b, c[0], c[1], c[2], rho)
+            ball = obstacles.ball[b]
+            assert np.linalg.norm(c - ball[:3]) - rho - ball[3] <= ours + 1e-12, (shape.kind, c)
             request = coal.DistanceRequest()
             request.enable_signed_distance = True
             theirs = coal.distance(coal.Sphere(rho), coal.Transform3s(np.eye(3), c), geom,

@@ -4,17 +4,23 @@ Each collision object of the arm is covered by a few spheres fixed to its joint 
 object inside one of them: `kinik.spheres` fits them); obstacles are exact primitives. The distance of a
 sphere (centre c, radius rho) to a primitive is exact, so the least of them over an object's spheres is a
 lower bound on the object's distance to the primitive, and the least over two objects' sphere pairs on
-their distance: a pair whose bound is at least the margin is clear, with no exact check.
+their distance: a pair whose bound is at least the margin is clear, with no exact check. Most pairs are far
+apart: a sphere around each object is tested first, against the other's (a ball around an obstacle, then
+the primitive), and the object's own spheres only where that test is not clear by the margin; distances
+are compared squared, and a root taken only for a sphere pair under the margin.
 
     Cover(center (s, 3) in the joint's frame, radius (s,), link (s,): the joint's position on the path, or
           -1 fixed to the world, start (n + 1,): object a's spheres are start[a]:start[a + 1], or none;
           around (n,): the index of a sphere holding all of object a's, first in each pair's test)
     Obstacles(kind (b,) one of SPHERE BOX HALFSPACE CAPSULE CYLINDER, inverse (b, 3, 4): the world in the
-              obstacle's frame, size (b, 4): radius | half sides | normal and offset | radius, half length)
+              obstacle's frame, size (b, 4): radius | half sides | normal and offset | radius, half length,
+              ball (b, 4): a sphere around the obstacle, its centre (world) and radius (inf for a half-space))
     bounds(arm, q, clear, margin, poses, centers, out) -> how many bounds are under margin (clear: a
         records.Clear, the cover, the obstacles and the pairs)
-        out[p] = the bound on pair p = (a, b) (m): b < n an object of the arm, else obstacle b - n;
-        -inf where an object has no spheres (its pairs are always checked exactly)
+        out[p] = the bound on pair p = (a, b) (m): b < n an object of the arm, else obstacle b - n: the
+        least distance of its sphere pairs where one is under the margin, else a bound at least the margin
+        (the margin itself, or the primitive's distance to the sphere around a); -inf where an object has
+        no spheres (its pairs are always checked exactly). margin >= 0.
 
 Units: m.
 """
@@ -30,13 +36,14 @@ from .kinematics import joint_poses
 __all__ = ["Cover", "Obstacles", "SPHERE", "BOX", "HALFSPACE", "CAPSULE", "CYLINDER", "bounds", "sphere_distance"]
 
 Cover = namedtuple("Cover", "center radius link start around")
-Obstacles = namedtuple("Obstacles", "kind inverse size")
+Obstacles = namedtuple("Obstacles", "kind inverse size ball")
 
 #: values of ``Obstacles.kind``
 SPHERE, BOX, HALFSPACE, CAPSULE, CYLINDER = 0, 1, 2, 3, 4
 
 
-@kernel_jit(nogil=True, error_model="numpy")
+# (inlined into bounds' two loops: a call per pair cost more than the distance itself)
+@kernel_jit(nogil=True, error_model="numpy", inline="always")
 def sphere_distance(obstacles, b, x, y, z, rho):
     """The signed distance (m) of the sphere (centre (x, y, z), radius rho) to obstacle b of `obstacles` (an
     Obstacles or a records.Clear: its kind, inverse and size): its distance from the centre, less rho."""
@@ -69,7 +76,7 @@ def bounds(arm, q, clear, margin, poses, centers, out):
     (s, 3): scratch."""
     joint_poses(arm, q, poses)
     center, radius, link, start, around = clear.center, clear.radius, clear.link, clear.start, clear.around
-    pairs = clear.pairs
+    pairs, ball = clear.pairs, clear.ball
     for s in range(radius.shape[0]):  # c_world = R c + o of the sphere's joint
         j = link[s]
         cx, cy, cz = center[s, 0], center[s, 1], center[s, 2]
@@ -91,19 +98,35 @@ def bounds(arm, q, clear, margin, poses, centers, out):
         if b < n:
             t = around[b]
             dx, dy, dz = centers[o, 0] - centers[t, 0], centers[o, 1] - centers[t, 1], centers[o, 2] - centers[t, 2]
-            best = math.sqrt(dx * dx + dy * dy + dz * dz) - radius[o] - radius[t]
-        else:
+            reach = margin + radius[o] + radius[t]
+            if dx * dx + dy * dy + dz * dz >= reach * reach:  # (squared: no root where the pair is clear)
+                out[p] = margin
+                continue
+        else:  # the ball around the obstacle first (a half-space's is infinite), then the primitive itself
+            dx, dy, dz = centers[o, 0] - ball[b - n, 0], centers[o, 1] - ball[b - n, 1], centers[o, 2] - ball[b - n, 2]
+            reach = margin + radius[o] + ball[b - n, 3]
+            if dx * dx + dy * dy + dz * dz >= reach * reach:
+                out[p] = margin
+                continue
             best = sphere_distance(clear, b - n, centers[o, 0], centers[o, 1], centers[o, 2], radius[o])
-        if best >= margin:
-            out[p] = best
-            continue
-        best = math.inf
+            if best >= margin:
+                out[p] = best
+                continue
+        best = margin  # (the least of the sphere pairs' distances under the margin; the margin if none is)
         for s in range(start[a], start[a + 1]):
             x, y, z = centers[s, 0], centers[s, 1], centers[s, 2]
-            if b < n:  # two spheres: |c_s - c_t| - rho_s - rho_t
+            if b < n:  # two spheres: |c_s - c_t| - rho_s - rho_t; first the one around b's
+                t = around[b]
+                dx, dy, dz = x - centers[t, 0], y - centers[t, 1], z - centers[t, 2]
+                reach = margin + radius[s] + radius[t]
+                if dx * dx + dy * dy + dz * dz >= reach * reach:  # (s is clear of every sphere of b)
+                    continue
                 for t in range(start[b], start[b + 1]):
                     dx, dy, dz = x - centers[t, 0], y - centers[t, 1], z - centers[t, 2]
-                    best = min(best, math.sqrt(dx * dx + dy * dy + dz * dz) - radius[s] - radius[t])
+                    d2 = dx * dx + dy * dy + dz * dz
+                    reach = margin + radius[s] + radius[t]
+                    if d2 < reach * reach:
+                        best = min(best, math.sqrt(d2) - radius[s] - radius[t])
             else:
                 best = min(best, sphere_distance(clear, b - n, x, y, z, radius[s]))
         out[p] = best

@@ -118,7 +118,7 @@ Work = _record("Work", WorkType, _WORK_FIELDS, "One call's scratch (see `work`).
 Task = _record("Task", TaskType, "weights tolerance axes reference preference seed_mask orientation orientation_weight "
               "manipulability",
               "How a solve weighs its error and what it decreases in the null space (see `task`).")
-Clear = _record("Clear", ClearType, "center radius link start around kind inverse size pairs",
+Clear = _record("Clear", ClearType, "center radius link start around kind inverse size ball pairs",
                 "What a converged start must be clear of (see `clear` and kinik.kernel.cover).")
 
 
@@ -149,7 +149,7 @@ TASK_TYPE = TaskType([("weights", _F1), ("tolerance", _F1), ("axes", types.int64
                       ("preference", _F1), ("seed_mask", _F1), ("orientation", _F2), ("orientation_weight", types.float64),
                       ("manipulability", types.float64)])
 CLEAR_TYPE = ClearType([("center", _F2), ("radius", _F1), ("link", _I1), ("start", _I1), ("around", _I1),
-                        ("kind", _I1), ("inverse", _F3), ("size", _F2), ("pairs", _I2)])
+                        ("kind", _I1), ("inverse", _F3), ("size", _F2), ("ball", _F2), ("pairs", _I2)])
 
 
 @kernel_jit()
@@ -211,7 +211,7 @@ def no_task() -> Task:
 def _new_clear(cover, obstacles, pairs):
     c = structref.new(CLEAR_TYPE)
     c.center, c.radius, c.link, c.start, c.around = cover
-    c.kind, c.inverse, c.size = obstacles
+    c.kind, c.inverse, c.size, c.ball = obstacles
     c.pairs = pairs
     return c
 
@@ -221,7 +221,8 @@ def clear(cover, obstacles, pairs: np.ndarray) -> Clear:
     f64, i64 = (lambda a: np.ascontiguousarray(a, dtype=np.float64)), (lambda a: np.ascontiguousarray(a, np.int64))
     return _new_clear((f64(cover.center).reshape(-1, 3), f64(cover.radius), i64(cover.link), i64(cover.start),
                        i64(cover.around)),
-                      (i64(obstacles.kind), f64(obstacles.inverse).reshape(-1, 3, 4), f64(obstacles.size).reshape(-1, 4)),
+                      (i64(obstacles.kind), f64(obstacles.inverse).reshape(-1, 3, 4), f64(obstacles.size).reshape(-1, 4),
+                       f64(obstacles.ball).reshape(-1, 4)),
                       i64(pairs).reshape(-1, 2))
 
 
@@ -229,7 +230,7 @@ def clear(cover, obstacles, pairs: np.ndarray) -> Clear:
 def empty_clear():
     """An empty Clear, in compiled code (a batch's rows: nothing to be clear of)."""
     return _new_clear((np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64), np.zeros(1, np.int64),
-                       np.zeros(0, np.int64)), (np.zeros(0, np.int64), np.zeros((0, 3, 4)), np.zeros((0, 4))),
+                       np.zeros(0, np.int64)), (np.zeros(0, np.int64), np.zeros((0, 3, 4)), np.zeros((0, 4)), np.zeros((0, 4))),
                       np.zeros((0, 2), np.int64))
 
 
@@ -248,7 +249,7 @@ class _EmptyCover:
 
 
 class _EmptyObstacles:
-    kind, inverse, size = np.zeros(0), np.zeros((0, 3, 4)), np.zeros((0, 4))
+    kind, inverse, size, ball = np.zeros(0), np.zeros((0, 3, 4)), np.zeros((0, 4)), np.zeros((0, 4))
 
 
 def problem(target: np.ndarray, planes: np.ndarray, q0: np.ndarray, clear: Clear | None = None,
