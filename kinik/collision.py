@@ -36,6 +36,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from .clearance import Clearance
 from .errors import CollisionError, InvalidInputError, KernelError
 from .kernel.chain import build_chain
 from .kernel.cover import bounds
@@ -297,6 +298,8 @@ class CollisionModel:
         """Whether a pair whose bound is under the margin is closer than it at q: the hulls first, the meshes
         where the hulls are not clear (data, gdata: this thread's for the meshes)."""
         flagged = np.flatnonzero(bound < margin).tolist()
+        if not flagged:
+            return False
         model = self.robot.model
         if self._hulls is None:
             pin.updateGeometryPlacements(model, data, self.geometry, gdata, q)
@@ -330,6 +333,17 @@ class CollisionModel:
                 found = self._clears[key] = records.clear(cover, scene_obstacles(self.scene), self._pair_array)
             self._clears[id(path)] = (path, found)  # (it holds the array: its id is not reused meanwhile)
         return found, time.perf_counter() - start
+
+    def clearance(self, frame_id: int, margin: float):
+        """The clearance goal (kinik.clearance.Clearance) of the covers on the chain of frame `frame_id`, for
+        the Pinocchio path's steering out of collision; None where the kernel's chain cannot take the robot
+        (no covers: coal alone checks it, nothing steers)."""
+        try:
+            chain = self.robot.cached(("collision", "chain", frame_id), build_chain, self.robot.model, frame_id, False)
+        except KernelError:
+            return None
+        cover = _robot_cover(self.robot, self.geometry, chain.path, self._n_robot)
+        return Clearance(self.robot, chain.path, cover, scene_obstacles(self.scene), self._pair_array, margin)
 
     def bounds(self, q: np.ndarray) -> np.ndarray | None:
         """The cover's lower bound on each pair's distance at q (m), in the order of `pairs`; None without a

@@ -40,7 +40,8 @@ from .kernel.chain import build_chain
 from .kernel.handoff import BATON
 from .kernel.jit import call_or_recompile, direct_call
 from .kernel.targets import rigid_transform
-from .kernel.rules import BAD_Q0, CHECK, INFO, N_INFO, NULL_REL, NULL_REL_COMPARE, RESULT, start_rules
+from .kernel.rules import (BAD_Q0, CHECK, GOAL_CLEARANCE, GOAL_OBJECTIVE, INFO, N_INFO, NULL_REL, NULL_REL_COMPARE,
+                           RESULT, start_rules)
 from .kernel.samples import frame_samples
 from .kernel.steps import constrained_step, gn_step, lm_step, newton_step, nr_step
 from .kernel.turns import nearest_gap
@@ -113,8 +114,8 @@ class KernelArm:
         example = (self.arm, self.table(), *self._example(seeded=True))
         if entry is solve_entry:
             example = (BATON, *example)
-        elif entry is refine_answer:  # (no baton; the gain it stops at)
-            example = (*example, NULL_REL)
+        elif entry is refine_answer:  # (no baton; the gain it stops at, the goal)
+            example = (*example, NULL_REL, GOAL_OBJECTIVE)
         return direct_call(entry, example)
 
     def _example(self, seeded: bool):
@@ -135,8 +136,9 @@ class KernelArm:
         clear: None, or (a records.Clear, margin (m), collides(q, bound) -> bool, in_collision(q) -> bool, its
         number of pairs): a
         converged start the sphere covers cannot tell clear by the margin is checked by `collides` (coal, on
-        the pairs whose bound is under the margin); one in collision is a failed start, and the next starts
-        are tried. in_collision (coal, every pair) checks an answer the null-space phase moved: one in
+        the pairs whose bound is under the margin); one in collision is steered out of it within the task
+        (`_steered`: the null-space phase on the clearance, kernel.clearance), and one still in collision is
+        a failed start: the next starts are tried. in_collision (coal, every pair) checks an answer the null-space phase moved: one in
         collision goes back to the task's first answer.
         Returns (q, result, multipliers, path, errors, timed_out, setup, in_collision): result is
         rules.RESULT's tuple, setup the seconds spent compiling the kernel or building the seed table (0.0
@@ -192,15 +194,20 @@ class KernelArm:
                                           seed, record, first, last))
             result = call(BATON, self.arm, table, problem, opts, out)
             if result[0] == CHECK:  # a converged start the covers cannot clear: the exact check decides
-                if collides(out.q, bound):
-                    rejected = out.q.copy()  # (a failed start: the next ones compete with its f)
-                    out.info[_CONVERGED_INDEX] = 0.0
-                    result = (0,) + result[1:]
-                    last = result[_STARTS_INDEX]
-                    if last > restarts:
-                        break
-                else:
+                if not collides(out.q, bound):
                     result = (1,) + result[1:]
+                else:  # in collision: steered out of it within the task, or a failed start
+                    steered, steer_setup = self._steered(table, problem, opts, out, bound, collides)
+                    setup += steer_setup
+                    if steered is not None:
+                        result = steered
+                    else:
+                        rejected = out.q.copy()  # (a failed start: the next ones compete with its f)
+                        out.info[_CONVERGED_INDEX] = 0.0
+                        result = (0,) + result[1:]
+                        last = result[_STARTS_INDEX]
+                        if last > restarts:
+                            break
             if result[0] < 0:
                 break
             if answers > 1 and result[0] == 1 and result[1]:  # an answer to refine and compare with the others
@@ -268,13 +275,32 @@ class KernelArm:
         result = call(BATON, self.arm, self._table if seeded else self._no_table, problem, options, out)
         return (out.q, result) if result[0] == 1 else None
 
+    def _steered(self, table, problem, opts, out, bound, collides) -> tuple:
+        """(result, setup): the converged start in out, found in collision, steered out of it in the task's null
+        space (kernel.entries.refine_answer with GOAL_CLEARANCE, compiled or loaded on first use: setup, s);
+        result its rules.RESULT tuple (status 1) where the covers or coal then find it clear, out holding it,
+        else None, out holding the start as it was. Not with planes (their steps are not the task's)."""
+        if problem.planes.shape[0]:
+            return None, 0.0
+        call, setup = self._calls.get(refine_answer), 0.0
+        if call is None:
+            t = time.perf_counter()
+            call = self.call(refine_answer)
+            setup = time.perf_counter() - t
+        q, info = out.q.copy(), out.info.copy()
+        steered = call(self.arm, table, problem, opts, out, NULL_REL, GOAL_CLEARANCE)
+        if steered[1] and (steered[0] == 0 or not collides(out.q, bound)):  # (status: the pairs left unclear)
+            return (1,) + steered[1:], setup
+        out.q[:], out.info[:] = q, info
+        return None, setup
+
     def _refine(self, table, problem, opts, out, converged: bool, clear, result, rel: float = NULL_REL) -> tuple:
         """The null-space phase of the answer in out (kernel.entries.refine_answer, to a gain of rel), result's
         fields updated; a refined answer that `clear` finds in collision goes back to the answer it began at."""
         call = self._calls.get(refine_answer) or self.call(refine_answer)
         out.info[_CONVERGED_INDEX] = 1.0 if converged else 0.0  # (an answer in collision is a failure here)
         before = (out.q.copy(), out.info.copy()) if clear is not None and converged else None
-        refined = call(self.arm, table, problem, opts, out, rel)
+        refined = call(self.arm, table, problem, opts, out, rel, GOAL_OBJECTIVE)
         if before is not None and clear[3](out.q):  # (moved into collision: back to the answer it began at)
             start = out.info[_OBJECTIVE_START]
             out.q[:], out.info[:] = before

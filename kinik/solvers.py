@@ -824,7 +824,8 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
                    can_abandon=starts <= restarts and not patient, seen=seen)
         if not run.converged and not cons and seen[1] < run.f:
             run.q, run.f = seen[0], seen[1]
-        if run.converged and clear is not None and clear[0].in_collision(run.q, clear[1]):
+        if run.converged and clear is not None and clear[0].in_collision(run.q, clear[1]) \
+                and not (fixed is None and _steered(robot, res, run, tol, exact, clear, cons)):
             run.converged = False  # (a start that ends in collision: failed; the next starts compete with its f)
             rejected.append(run)
         total += run.iterations
@@ -871,6 +872,23 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
     if any(best is r for r in rejected):  # (the best start converged in collision: none was clear)
         _collision_result(result, *clear, starts)
     return result
+
+
+def _steered(robot: Robot, res: Residual, run: _Run, tol: float, exact: bool, clear, constraints) -> bool:
+    """Whether the converged run, found in collision, was steered out of it within the task (the null-space
+    phase on the clearance: kinik.clearance, as the kernel's KernelArm._steered): run.q then holds the q
+    coal finds clear. Not with constraints (their steps are not the task's), nor without covers (nor, by the
+    caller, with locked joints held by overwriting or zeroed columns: the phase would move them)."""
+    model, margin = clear
+    goal = None if constraints else model.clearance(res.frame_id, margin)
+    if goal is None:
+        return False
+    q = refine(robot, res, run.q, tol, exact, goal)[0]
+    if model.in_collision(q, margin):
+        return False
+    r = res.evaluate(q, jacobian=False)[0]
+    run.q, run.f = q, 0.5 * float(r @ r)
+    return True
 
 
 def _refine_best(robot: Robot, res: Residual, best: _Run, tol: float, exact: bool, task: TaskSpec, clear,

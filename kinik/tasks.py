@@ -34,6 +34,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 import pinocchio as pin
 
+from .clearance import Clearance
 from .errors import InvalidInputError, UnknownNameError
 from .kernel import records, rules
 from .kernel.rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER, NULL_REL
@@ -337,16 +338,17 @@ class WeightedResidual(Residual):
         return self.inner.second_order(q, self.A.T @ (self.weights * (self.r if F is None else F)))
 
 
-def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool, task: TaskSpec,
+def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool, task: "TaskSpec | Clearance",
            rel: float = NULL_REL) -> tuple[np.ndarray, float, float]:
-    """The null-space phase from a q that solves `res` within tol, until a step gains less than rel phi (see
-    the module's docstring and kernel.nullspace's): (the last accepted q, phi at q, phi there). exact: the
-    Jacobian the method steps with."""
+    """The null-space phase from a q that solves `res` within tol, until a step gains less than rel phi or
+    phi is 0 (see the module's docstring and kernel.nullspace's): (the last accepted q, phi at q, phi there).
+    exact: the Jacobian the method steps with. task: the TaskSpec whose objective decreases, or a
+    kinik.clearance.Clearance (a start in collision steered out of it)."""
     vq, vv = robot.vector_indices
     lower, upper = robot.lower, robot.upper
     q = q.copy()
     res.evaluate(q, True, exact)
-    value = phi0 = objective_value(robot, q, task, res.data.oMf[res.frame_id], res.frame_id)
+    value = phi0 = _goal_value(robot, q, task, res)
     for _ in range(NULL_ITER):
         F, J = (a.copy() for a in res.evaluate(q, True, exact))
         held = np.zeros(robot.nv, dtype=bool)
@@ -361,7 +363,7 @@ def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool, 
             trial = _corrected(robot, res, np.clip(pin.integrate(robot.model, q, alpha * dq), lower, upper), tol,
                                exact)
             if trial is not None:
-                phi = objective_value(robot, trial, task, res.data.oMf[res.frame_id], res.frame_id)
+                phi = _goal_value(robot, trial, task, res)
                 if phi < value:
                     accepted = trial
                     break
@@ -370,9 +372,17 @@ def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool, 
             break
         gain = value - phi
         q, value = accepted, phi
-        if gain <= rel * value:
+        if gain <= rel * value or value == 0.0:
             break
     return q, phi0, value
+
+
+def _goal_value(robot: Robot, q: np.ndarray, task, res: Residual) -> float:
+    """The null-space phase's phi at q: the task's objective, or a kinik.clearance.Clearance's (res's data
+    holds q's FK)."""
+    if isinstance(task, Clearance):
+        return task.value(q)
+    return objective_value(robot, q, task, res.data.oMf[res.frame_id], res.frame_id)
 
 
 def _corrected(robot: Robot, res: Residual, x: np.ndarray, tol: float, exact: bool) -> np.ndarray | None:
@@ -427,7 +437,10 @@ def _manipulability(robot: Robot, q: np.ndarray, fid: int, gradient: bool = Fals
 
 
 def _secondary(robot: Robot, res: Residual, q: np.ndarray, task: TaskSpec, held: np.ndarray):
-    """(G, G2 = dG/dq) at q (res's data at q, its Jacobians computed), the held joints' columns zero."""
+    """(G, G2 = dG/dq) at q (res's data at q, its Jacobians computed), the held joints' columns zero: the
+    task's objective's, or a Clearance's."""
+    if isinstance(task, Clearance):
+        return task.rows(q, held)
     nv = robot.nv
     rows, blocks = [], []
     if task.reference.size:

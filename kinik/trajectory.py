@@ -159,7 +159,8 @@ def line(
         refine: how many times a failed or jumping waypoint is retried with halved sub-steps.
         scene, self_collision, margin: as for `kinik.solve`: every waypoint must be clear of collisions
             (coal). The line stops at the first waypoint that cannot be: the trajectory ends there, that
-            waypoint failed, its message naming the pair in collision and where on the line it is.
+            waypoint failed, its message naming the pair in collision and where on the line it is. (A
+            waypoint the solve steered clear, moving the joints more than max_joint_step, is a jump.)
 
     Returns a `Trajectory`; it never raises for an unreachable waypoint (see `failed`).
 

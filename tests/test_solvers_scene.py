@@ -179,8 +179,10 @@ def test_a_line_stops_at_its_first_waypoint_in_collision(panda):
     wall = kinik.Scene([_box(p0 + (0.0, 0.25, 0.0), (0.4, 0.02, 0.4), "wall")])
     through = kinik.trajectory.line(panda, p0 + (0.0, 0.5, 0.0), q0, scene=wall)
     assert not through.success and len(through.q) < 51
-    assert list(through.failed) == [len(through.q) - 1]
+    assert through.failed[-1] == len(through.q) - 1
     assert "wall" in through.messages[-1] and "stops here" in through.messages[-1]
+    # (a waypoint steered clear of the wall by a large move is a jump: a failure, the line going on)
+    assert all(through.messages[k].startswith("jump") for k in through.failed[:-1])
     assert all(smallest_distance(panda, wall, q) >= -1e-9 for q in through.q[:-1])
     away = kinik.trajectory.line(panda, p0 + (0.0, -0.2, 0.0), q0, scene=wall)
     assert away.success and len(away.q) == 51
@@ -234,3 +236,55 @@ def test_the_usual_collision_free_call_answers_as_the_general_path_does(panda, c
         assert usual.backend == "compiled"
         if usual.success:
             assert smallest_distance(panda, cell, usual.q) >= 0.01 - 1e-9
+
+
+#: a Panda configuration (rad) and a ball at its elbow: q solves its own pose, in collision with the ball
+ELBOW_Q = np.array([1.767, 1.086, 0.089, -2.214, -2.585, 1.428, -0.53])
+ELBOW_BALL = kinik.Scene([kinik.Sphere(0.06, (-0.069, 0.31, 0.508), name="ball")])
+
+
+@pytest.mark.parametrize("backend", ["compiled", "pinocchio"])
+def test_a_start_in_collision_is_steered_out_of_it_within_the_task(panda, backend):
+    """restarts=0: the one start (q0, which solves the pose) converges in collision with the ball; the null
+    space of the 6-D pose (7 joints) swings the elbow out of it: a success in one start, at the target, clear
+    by the margin. Without the steering the start was a failure (every start in collision)."""
+    T = panda.fk(ELBOW_Q).homogeneous
+    assert panda.in_collision(ELBOW_Q, ELBOW_BALL, self_collision=True, margin=MARGIN)
+    res = kinik.solve(panda, T, ELBOW_Q, restarts=0, scene=ELBOW_BALL, self_collision=True, margin=MARGIN,
+                      backend=backend)
+    assert res.success and res.starts == 1, res.message
+    assert smallest_distance(panda, ELBOW_BALL, res.q) >= MARGIN - 1e-9
+    assert not panda.in_collision(res.q, ELBOW_BALL, self_collision=True, margin=MARGIN)
+    assert np.allclose(panda.fk(res.q).homogeneous, T, atol=1e-6) and panda.within_limits(res.q)
+    assert 0.05 < np.abs(res.q - ELBOW_Q).max() < 1.5  # (moved, along the elbow's circle: not another branch)
+
+
+def test_the_kernel_and_the_pinocchio_path_steer_to_the_same_q(panda):
+    """The two implementations of the clearance (kernel.clearance, kinik.clearance: Pinocchio's placements and
+    joint Jacobians) take the same null-space steps."""
+    T = panda.fk(ELBOW_Q).homogeneous
+    a, b = (kinik.solve(panda, T, ELBOW_Q, restarts=0, scene=ELBOW_BALL, self_collision=True, margin=MARGIN,
+                        backend=backend) for backend in ("compiled", "pinocchio"))
+    assert a.backend == "compiled" and b.backend == "pinocchio"
+    np.testing.assert_allclose(a.q, b.q, atol=1e-8)
+
+
+def test_without_a_null_space_a_start_in_collision_is_not_steered(kinova):
+    """A 6-joint arm on a pose has no null space: the start in collision stays a failure (restarts=0), and
+    restarts find another branch clear of the ball."""
+    data = kinova.model.createData()
+    for q in kinova.random_configurations(60, 2):
+        pin.forwardKinematics(kinova.model, data, q)
+        elbow = data.oMi[3].translation  # (the third joint's origin)
+        ball = kinik.Scene([kinik.Sphere(0.05, elbow, name="ball")])
+        if kinova.in_collision(q, None, self_collision=True, margin=2 * MARGIN) or \
+                not kinova.in_collision(q, ball, self_collision=True, margin=MARGIN):
+            continue
+        T = kinova.fk(q).homogeneous
+        one = kinik.solve(kinova, T, q, restarts=0, scene=ball, self_collision=True, margin=MARGIN)
+        assert not one.success and one.collision is not None and np.allclose(one.q, q, atol=1e-9)
+        more = kinik.solve(kinova, T, q, scene=ball, self_collision=True, margin=MARGIN)
+        if more.success:
+            assert not kinova.in_collision(more.q, ball, self_collision=True, margin=MARGIN)
+            return
+    pytest.fail("no configuration with its elbow in the ball and another branch clear of it")

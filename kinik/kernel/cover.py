@@ -15,6 +15,7 @@ are compared squared, and a root taken only for a sphere pair under the margin.
     Obstacles(kind (b,) one of SPHERE BOX HALFSPACE CAPSULE CYLINDER, inverse (b, 3, 4): the world in the
               obstacle's frame, size (b, 4): radius | half sides | normal and offset | radius, half length,
               ball (b, 4): a sphere around the obstacle, its centre (world) and radius (inf for a half-space))
+    place(arm, q, clear, poses, centers)    centers[s] = sphere s's centre in the world at q
     bounds(arm, q, clear, margin, poses, centers, out) -> how many bounds are under margin (clear: a
         records.Clear, the cover, the obstacles and the pairs)
         out[p] = the bound on pair p = (a, b) (m): b < n an object of the arm, else obstacle b - n: the
@@ -33,7 +34,8 @@ from collections import namedtuple
 from .jit import kernel_jit
 from .kinematics import joint_poses
 
-__all__ = ["Cover", "Obstacles", "SPHERE", "BOX", "HALFSPACE", "CAPSULE", "CYLINDER", "bounds", "sphere_distance"]
+__all__ = ["Cover", "Obstacles", "SPHERE", "BOX", "HALFSPACE", "CAPSULE", "CYLINDER", "place", "bounds",
+           "sphere_distance"]
 
 Cover = namedtuple("Cover", "center radius link start around")
 Obstacles = namedtuple("Obstacles", "kind inverse size ball")
@@ -70,14 +72,12 @@ def sphere_distance(obstacles, b, x, y, z, rho):
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def bounds(arm, q, clear, margin, poses, centers, out):
-    """out[p] = a lower bound on the signed distance of pair p at q (m), see the module's docstring; returns
-    how many are under `margin` (m): the pairs that may be in collision. poses (n_path, 3, 4), centers
-    (s, 3): scratch."""
+def place(arm, q, clear, poses, centers):
+    """centers[s] = sphere s's centre in the world at q, c_world = R c + o of its joint's pose (poses: the
+    joints' poses at q, kernel.kinematics.joint_poses)."""
     joint_poses(arm, q, poses)
-    center, radius, link, start, around = clear.center, clear.radius, clear.link, clear.start, clear.around
-    pairs, ball = clear.pairs, clear.ball
-    for s in range(radius.shape[0]):  # c_world = R c + o of the sphere's joint
+    center, link = clear.center, clear.link
+    for s in range(link.shape[0]):
         j = link[s]
         cx, cy, cz = center[s, 0], center[s, 1], center[s, 2]
         if j < 0:
@@ -85,6 +85,15 @@ def bounds(arm, q, clear, margin, poses, centers, out):
         else:
             for r in range(3):
                 centers[s, r] = poses[j, r, 0] * cx + poses[j, r, 1] * cy + poses[j, r, 2] * cz + poses[j, r, 3]
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def bounds(arm, q, clear, margin, poses, centers, out):
+    """out[p] = a lower bound on the signed distance of pair p at q (m), see the module's docstring; returns
+    how many are under `margin` (m): the pairs that may be in collision. poses (n_path, 3, 4), centers
+    (s, 3): scratch."""
+    place(arm, q, clear, poses, centers)
+    radius, start, around, pairs, ball = clear.radius, clear.start, clear.around, clear.pairs, clear.ball
     n = start.shape[0] - 1
     under = 0
     for p in range(pairs.shape[0]):

@@ -24,7 +24,8 @@ from .jit import kernel_jit
 from .kinematics import forward
 from .nullspace import objective, refine
 from .records import Options, Out, Problem, copy, copy_matrix, empty_clear, work
-from .rules import (BUDGET, FOUND, HEAD, INFO, MISSES, NEXT_CLUSTER, NEXT_RANDOM, SEARCH_DONE, SEARCH_FULL,
+from .cover import bounds
+from .rules import (BUDGET, FOUND, GOAL_CLEARANCE, HEAD, INFO, MISSES, NEXT_CLUSTER, NEXT_RANDOM, SEARCH_DONE, SEARCH_FULL,
                     SEARCH_GO_ON, SEARCH_NEED_RANDOMS, TAIL, TRIED)
 from .starts import _ranked, _scores, best_column, query, row_seed
 from .turns import nearest_copy, nearest_gap, reflections
@@ -78,16 +79,19 @@ def solve_rows(arm, table, batch, options, solved):
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def refine_answer(arm, table, problem, options, out, rel):
+def refine_answer(arm, table, problem, options, out, rel, goal):
     """The null-space phase (kernel.nullspace.refine, to a gain of rel) of the answer `solve` left in out: a
-    converged out.q refined within the task's tol, its errors in out.info; a failed one's objective value alone. The
-    objective's values go to out.info (objective_start, objective_end). Returns loop.result_of's tuple."""
+    converged out.q refined within the task's tol, its errors in out.info; a failed one's objective value alone.
+    goal GOAL_OBJECTIVE: the task's objective, its values to out.info (objective_start, objective_end);
+    GOAL_CLEARANCE: the clearance (kernel.clearance) of a converged out.q, then the covers' bounds at the q
+    it ends at in out.bound (kernel.cover.bounds), the status how many are under problem.margin. Returns
+    loop.result_of's tuple."""
     ws = work(arm, table, problem, options, out)
     rigid_transform(problem.target, ws.target)  # (the target as `solve` took it)
     copy(out.q, ws.q)
     info = out.info
     if info[_CONVERGED] > 0.5:
-        phi0, phi = refine(arm, options, ws, rel)
+        phi0, phi = refine(arm, options, ws, rel, goal)
         copy(ws.q, out.q)
         info[_F] = half_sq(ws.r)
         info[_ERROR] = math.sqrt(2.0 * info[_F])
@@ -95,7 +99,9 @@ def refine_answer(arm, table, problem, options, out, rel):
         info[_POSITION], info[_ORIENTATION] = ws.stats[_POSITION], ws.stats[_ORIENTATION]
     else:
         forward(arm, ws.q, ws.cs, ws.zo, ws.T)
-        phi0 = phi = objective(arm, ws, ws.q, ws.T)
+        phi0 = phi = objective(arm, ws, ws.q, ws.T, goal)
+    if goal == GOAL_CLEARANCE:
+        return loop.result_of(bounds(arm, out.q, problem.clear, problem.margin, ws.poses, ws.centres, out.bound), info)
     info[_OBJECTIVE_START], info[_OBJECTIVE_END] = phi0, phi
     return loop.result_of(1, info)
 

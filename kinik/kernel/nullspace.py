@@ -7,6 +7,8 @@ residual G, whose rows are the task record's (kernel.records.Task; kinik.tasks.r
     orientation  G = w log3(R_o^T R(q)) (the frame's rotation against a preferred one)          dG = w Jlog3 J_local,w
     manipulability  G = c / m(q), m = sqrt(det(J J^T)) (J^T J for nv < 6; J the frame's 6 x nv)  dG = -G dlog m
                  with d log m / dq_k = tr((J J^T)^-1 J H_k^T), H_k = dJ/dq_k (the kinematic Hessian)
+    clearance    G_i = reach - d_i over the sphere pairs inside reach (kernel.clearance: refine's goal
+                 GOAL_CLEARANCE, a start found in collision steered out of it)           dG = -grad d_i
 
 each step is the second level of a lexicographic least squares, with G2 = dG/dq:
 
@@ -19,7 +21,7 @@ then brought back onto the task by Gauss-Newton steps on F alone (dq = -J^+ F, a
 from a step no longer than MAX_STEP rad, with halvings until the task is within tol again and phi has
 decreased (a joint on a limit that dq pushes outward is held: its columns of J and G2 dropped). It stops
 when a step gains less than rel phi (rules.NULL_REL, or NULL_REL_COMPARE for the answers a solve compares),
-none is accepted, or after NULL_ITER steps; every iterate it keeps solves the task.
+phi is 0, none is accepted, or after NULL_ITER steps; every iterate it keeps solves the task.
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ from .jit import kernel_jit
 from .kinematics import forward, hessian, integrate, jacobian, project, pushed_out
 from .linalg import cholesky, cholesky_solve, lstsq, svd_full_v
 from .records import copy, copy_matrix, fill
-from .rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER
+from .clearance import fill_rows, place_and_measure
+from .rules import GN_RCOND, GOAL_CLEARANCE, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER
 from .se3 import log6_act_inv, pose_residual
 from .steps import evaluate, half_sq
 
@@ -90,8 +93,11 @@ def _manipulability(arm, ws, q, gradient):
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def objective(arm, ws, q, T):
-    """phi = 1/2 |G|^2 at q, whose frame pose is T (rad^2, m^2; see the module's docstring)."""
+def objective(arm, ws, q, T, goal):
+    """phi = 1/2 |G|^2 at q, whose frame pose is T (rad^2, m^2; see the module's docstring): the task's
+    objective, or with goal GOAL_CLEARANCE the clearance's (kernel.clearance)."""
+    if goal == GOAL_CLEARANCE:
+        return place_and_measure(arm, ws, q)[0]
     task = ws.task
     s = 0.0
     if task.reference.size > 0:
@@ -112,8 +118,12 @@ def objective(arm, ws, q, T):
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def _secondary(arm, ws, held, G, G2):
-    """G and G2 = dG/dq at ws.q (pose ws.T, after its evaluate: ws.zo), the held joints' columns zero."""
+def _secondary(arm, ws, held, G, G2, goal):
+    """G and G2 = dG/dq at ws.q (pose ws.T, after its evaluate: ws.zo), the held joints' columns zero; with
+    goal GOAL_CLEARANCE the clearance's rows at the q last placed (_direction places ws.q)."""
+    if goal == GOAL_CLEARANCE:
+        fill_rows(arm, ws, ws.zo, held, G, G2)
+        return
     task, nv = ws.task, arm.nv
     fill(G, 0.0)
     for i in range(G2.shape[0]):
@@ -148,14 +158,17 @@ def _secondary(arm, ws, held, G, G2):
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def _direction(arm, ws, held, dq):
+def _direction(arm, ws, held, dq, goal):
     """dq = dq1 + Z y of the module's docstring at ws.q (ws.r, ws.J), the joints in `held` kept still."""
     n_res, nv = ws.J.shape
     task = ws.task
-    n2 = ((nv if task.reference.size > 0 else 0) + (3 if task.orientation.shape[0] > 0 else 0)
-          + (1 if task.manipulability > 0.0 else 0))
+    if goal == GOAL_CLEARANCE:  # (a row per sphere pair under reach at ws.q)
+        n2 = place_and_measure(arm, ws, ws.q)[1]
+    else:
+        n2 = ((nv if task.reference.size > 0 else 0) + (3 if task.orientation.shape[0] > 0 else 0)
+              + (1 if task.manipulability > 0.0 else 0))
     G, G2 = np.empty(n2), np.empty((n2, nv))
-    _secondary(arm, ws, held, G, G2)
+    _secondary(arm, ws, held, G, G2, goal)
     J = ws.J.copy()
     for j in range(nv):
         if held[j]:
@@ -212,20 +225,20 @@ def _corrected(arm, options, ws, x, tol2):
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def refine(arm, options, ws, rel):
+def refine(arm, options, ws, rel, goal):
     """The null-space phase from the converged ws.q (see the module's docstring), until a step gains less
-    than rel phi: ws.q, ws.T, ws.r, ws.J end at the last accepted iterate. Returns (phi at the start, phi
-    at the end)."""
+    than rel phi or phi is 0: ws.q, ws.T, ws.r, ws.J end at the last accepted iterate. goal: GOAL_OBJECTIVE
+    (the task's objective) or GOAL_CLEARANCE (kernel.clearance). Returns (phi at the start, phi at the end)."""
     q, q_new, dq, held = ws.q, ws.q_new, ws.dq, ws.active
     tol2 = options.tol * options.tol
     evaluate(arm, options, ws, q, ws.T, ws.r, ws.J)
-    phi = objective(arm, ws, q, ws.T)
+    phi = objective(arm, ws, q, ws.T, goal)
     phi0 = phi
     for _ in range(NULL_ITER):
         fill(held, False)
-        _direction(arm, ws, held, dq)
+        _direction(arm, ws, held, dq, goal)
         if pushed_out(arm, q, dq, held):  # (joints on a limit the step pushes outward: held, solved again)
-            _direction(arm, ws, held, dq)
+            _direction(arm, ws, held, dq, goal)
         big = 1e-300
         for j in range(dq.size):
             big = max(big, abs(dq[j]))
@@ -236,7 +249,7 @@ def refine(arm, options, ws, rel):
             integrate(arm, q, ws.scratch, q_new)
             project(arm, q_new)
             if _corrected(arm, options, ws, q_new, tol2):
-                phi_new = objective(arm, ws, q_new, ws.T_new)
+                phi_new = objective(arm, ws, q_new, ws.T_new, goal)
                 if phi_new < phi:
                     accepted = True
                     break
@@ -249,6 +262,6 @@ def refine(arm, options, ws, rel):
         copy_matrix(ws.J_new, ws.J)  # (ws.zo is q's: its FK was _corrected's last)
         gain = phi - phi_new
         phi = phi_new
-        if gain <= rel * phi:
+        if gain <= rel * phi or phi == 0.0:
             break
     return phi0, phi

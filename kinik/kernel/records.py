@@ -49,7 +49,7 @@ Search = namedtuple("Search", "randoms queue found info reference turn lower upp
                               "state query scores ranks taken")
 _WORK_FIELDS = ("target planes cs zo T T_new Jf r r_new J J_new q q_new q_best q_soc q_start g dq scratch soc M L S "
                 "active c c_new lam lam_new A corr kkt carry twist stats path errors query32 scores32 ranks taken poses "
-                "centres task")
+                "centres task clear margin")
 
 
 class _RecordType(types.StructRef):
@@ -328,7 +328,7 @@ def work(arm, table, problem, options, out):
                 Vs[1], Vs[2], Vs[3], Ms[0], Ms[1], Ms[2], np.zeros(nv, dtype=np.bool_), Cs[0], Cs[1], Cs[2], Cs[3],
                 A, corr.reshape((nv, m)), small[16:a], small[a:b], small[b:c], small[c:], path, errors,
                 scores[:16], scores[16:], np.full(clusters, -1, dtype=np.int64), np.zeros(clusters, dtype=np.bool_),
-                poses, centres, problem.task)
+                poses, centres, problem.task, problem.clear, problem.margin)
 
 
 # (a[:] = b in numba compiles numpy's broadcasting and its shape errors; the arrays here always match)

@@ -74,6 +74,12 @@ SEED_RESTARTS, PATIENT_SEEDS = 4, 35  # restarts: the table's next candidates (4
 # NULL_REL_COMPARE) and returns the one whose objective ends lowest, refined on (the objective has local minima:
 # one answer is often not the best)
 OBJECTIVE_ANSWERS = 3
+# what the null-space phase decreases (kernel.nullspace.refine's goal): the task's objective, or the clearance
+# (kernel.clearance): a converged start in collision steered out of it within the task, aiming CLEAR_EXTRA (m)
+# past the margin so that its sphere covers, not only coal, find it clear
+GOAL_OBJECTIVE, GOAL_CLEARANCE, CLEAR_EXTRA = 0, 1, 1e-3
+# the clearance's gradient against an obstacle: central differences of its distance, step CLEAR_FD (m)
+CLEAR_FD = 1e-6
 
 
 NEVER = 2**62  # a patience that never runs out

@@ -1,0 +1,146 @@
+"""The clearance goal: how far an arm's sphere covers reach inside the margin, and its gradient, compiled.
+
+A converged start that the exact check finds in collision is steered out of it by the null-space phase
+(kernel.nullspace.refine with rules.GOAL_CLEARANCE): the task stays solved, and
+
+    phi(q) = 1/2 sum_i G_i^2,   G_i = reach - d_i   over the sphere pairs i with d_i < reach,
+
+reach = margin + CLEAR_EXTRA (m), decreases. The sphere pairs are those of kernel.cover's covers (each
+collision pair of the arm: sphere s of its first object against sphere t of its second, or against
+obstacle b), with c_s(q) a sphere's centre (m) and rho_s its radius:
+
+    two spheres   d = |c_s - c_t| - rho_s - rho_t     grad d = u^T (J_s - J_t), u = (c_s - c_t) / |c_s - c_t|
+    an obstacle   d = sd_b(c_s) - rho_s               grad d = n^T J_s, n = grad sd_b (central differences,
+                                                      step CLEAR_FD: sd_b has kinks at a box's edges)
+
+where J_s = d c_s / dq (3 x nv) has a column for each joint on the path up to the sphere's: revolute or
+continuous z x (c - o), prismatic z (z, o: the joint's axis and origin in the world, kernel.kinematics'
+zo), and dG_i = -grad d_i. phi = 0 once every sphere pair is clear of the margin by CLEAR_EXTRA: each
+pair's bound (kernel.cover.bounds, the least of its sphere pairs) is then at least the margin, so the
+covers alone show the pair clear. A pair whose objects' surrounding spheres are clear by reach adds nothing.
+
+    place_and_measure(arm, ws, q) -> (phi, rows)   at q (the centres placed in ws.centres)
+    fill_rows(arm, ws, zo, held, G, G2)            G, G2 = dG/dq of those rows at the q last placed (zo:
+                                                   its joint axes), the held joints' columns zero
+
+ws is the workspace (records.work): ws.clear (the covers, obstacles and pairs), ws.margin, ws.poses and
+ws.centres (scratch). Units: m.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .cover import place, sphere_distance
+from .jit import kernel_jit
+from .kinematics import PRISMATIC
+from .rules import CLEAR_EXTRA, CLEAR_FD
+
+__all__ = ["place_and_measure", "fill_rows"]
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def _visit(arm, ws, zo, held, G, G2, rows):
+    """(phi, the number of rows) of the sphere pairs under reach at the centres in ws.centres; with rows,
+    G[i] and G2[i] of each (see the module's docstring)."""
+    clear, reach = ws.clear, ws.margin + CLEAR_EXTRA
+    centers, radius, link, start, around, pairs = ws.centres, clear.radius, clear.link, clear.start, clear.around, \
+        clear.pairs
+    n = start.shape[0] - 1
+    phi, k = 0.0, 0
+    for p in range(pairs.shape[0]):
+        a, b = pairs[p, 0], pairs[p, 1]
+        if start[a] == start[a + 1] or (b < n and start[b] == start[b + 1]):
+            continue  # (an object without spheres: the exact check alone decides)
+        o = around[a]
+        if b < n:  # (the objects' surrounding spheres clear by reach: every sphere pair is)
+            t = around[b]
+            if _gap(centers, o, t) - radius[o] - radius[t] >= reach:
+                continue
+        elif _distance(clear, b - n, centers[o, 0], centers[o, 1], centers[o, 2], radius[o]) >= reach:
+            continue
+        for s in range(start[a], start[a + 1]):
+            x, y, z = centers[s, 0], centers[s, 1], centers[s, 2]
+            if b < n:
+                for t in range(start[b], start[b + 1]):
+                    gap = _gap(centers, s, t)
+                    d = gap - radius[s] - radius[t]
+                    if d >= reach:
+                        continue
+                    phi += 0.5 * (reach - d) * (reach - d)
+                    if rows:
+                        G[k] = reach - d
+                        for j in range(G2.shape[1]):
+                            G2[k, j] = 0.0
+                        if gap > 0.0:  # -u^T (J_s - J_t), u the unit vector from c_t to c_s
+                            ux, uy, uz = (x - centers[t, 0]) / gap, (y - centers[t, 1]) / gap, (z - centers[t, 2]) / gap
+                            _add_row(arm, zo, link[s], (x, y, z), (-ux, -uy, -uz), G2[k])
+                            _add_row(arm, zo, link[t], (centers[t, 0], centers[t, 1], centers[t, 2]), (ux, uy, uz), G2[k])
+                    k += 1
+            else:
+                d = _distance(clear, b - n, x, y, z, radius[s])
+                if d >= reach:
+                    continue
+                phi += 0.5 * (reach - d) * (reach - d)
+                if rows:
+                    G[k] = reach - d
+                    for j in range(G2.shape[1]):
+                        G2[k, j] = 0.0
+                    h, r = CLEAR_FD, radius[s]  # n = grad sd_b at c_s, by central differences
+                    nx = (_distance(clear, b - n, x + h, y, z, r) - _distance(clear, b - n, x - h, y, z, r))
+                    ny = (_distance(clear, b - n, x, y + h, z, r) - _distance(clear, b - n, x, y - h, z, r))
+                    nz = (_distance(clear, b - n, x, y, z + h, r) - _distance(clear, b - n, x, y, z - h, r))
+                    _add_row(arm, zo, link[s], (x, y, z), (-nx / (2 * h), -ny / (2 * h), -nz / (2 * h)), G2[k])
+                k += 1
+    if rows:
+        for i in range(k):
+            for j in range(G2.shape[1]):
+                if held[j]:
+                    G2[i, j] = 0.0
+    return phi, k
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def _distance(clear, b, x, y, z, rho):
+    """cover.sphere_distance, called rather than inlined (it is inlined where bounds runs it, at every
+    converged start; here, at each of the clearance's eight uses, it would only lengthen the compile)."""
+    return sphere_distance(clear, b, x, y, z, rho)
+
+
+@kernel_jit(nogil=True, inline="always")
+def _gap(centers, s, t):
+    """|c_s - c_t| (m)."""
+    dx, dy, dz = centers[s, 0] - centers[t, 0], centers[s, 1] - centers[t, 1], centers[s, 2] - centers[t, 2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def _add_row(arm, zo, j, c, w, row):
+    """row += w^T J_c for the point c (a 3-tuple, m) carried by the j-th joint on the path (j < 0: fixed to
+    the world, no columns), w a 3-tuple: w . (z_i x (c - o_i)) = z_i . ((c - o_i) x w) for a revolute joint i,
+    w . z_i for a prismatic one."""
+    path, kind, iv = arm.path, arm.kind, arm.iv
+    x, y, z = c
+    wx, wy, wz = w
+    for i in range(j + 1):
+        col = iv[path[i]]
+        zx, zy, zz = zo[i, 0], zo[i, 1], zo[i, 2]
+        if kind[path[i]] == PRISMATIC:
+            row[col] += wx * zx + wy * zy + wz * zz
+        else:
+            rx, ry, rz = x - zo[i, 3], y - zo[i, 4], z - zo[i, 5]
+            row[col] += zx * (ry * wz - rz * wy) + zy * (rz * wx - rx * wz) + zz * (rx * wy - ry * wx)
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def place_and_measure(arm, ws, q):
+    """(phi, the number of sphere pairs under reach) at q; ws.centres then hold q's centres."""
+    place(arm, q, ws.clear, ws.poses, ws.centres)
+    return _visit(arm, ws, ws.zo, ws.active, ws.lam, ws.A, bool(False))  # (no rows written: any arrays of the types)
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def fill_rows(arm, ws, zo, held, G, G2):
+    """G (rows,) and G2 (rows x nv) of the sphere pairs under reach at the q last placed (place_and_measure),
+    zo that q's joint axes and origins; the held joints' columns zero."""
+    _visit(arm, ws, zo, held, G, G2, bool(True))
