@@ -62,6 +62,10 @@ class Clearance:
         """phi at q (m^2)."""
         return 0.5 * sum((self.reach - d) ** 2 for *_, d in self._sphere_pairs(self._centres(q)))
 
+    def clear_of_margin(self, q: np.ndarray) -> bool:
+        """Whether no sphere pair is under the margin at q (the covers then show every pair clear by it)."""
+        return all(d >= self.margin for *_, d in self._sphere_pairs(self._centres(q)))
+
     def rows(self, q: np.ndarray, held: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(G, G2 = dG/dq) at q, a row per sphere pair under reach; the held joints' columns zero."""
         model, data = self.robot.model, self.data

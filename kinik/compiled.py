@@ -40,7 +40,7 @@ from .kernel.chain import build_chain
 from .kernel.handoff import BATON
 from .kernel.jit import call_or_recompile, direct_call
 from .kernel.targets import rigid_transform
-from .kernel.rules import (BAD_Q0, CHECK, GOAL_CLEARANCE, GOAL_OBJECTIVE, INFO, N_INFO, NULL_REL, NULL_REL_COMPARE,
+from .kernel.rules import (BAD_Q0, CHECK, CLEAR_REL, GOAL_CLEARANCE, GOAL_OBJECTIVE, INFO, N_INFO, NULL_REL, NULL_REL_COMPARE,
                            RESULT, start_rules)
 from .kernel.samples import frame_samples
 from .kernel.steps import constrained_step, gn_step, lm_step, newton_step, nr_step
@@ -136,9 +136,9 @@ class KernelArm:
         clear: None, or (a records.Clear, margin (m), collides(q, bound) -> bool, in_collision(q) -> bool, its
         number of pairs): a
         converged start the sphere covers cannot tell clear by the margin is checked by `collides` (coal, on
-        the pairs whose bound is under the margin); one in collision is steered out of it within the task
-        (`_steered`: the null-space phase on the clearance, kernel.clearance), and one still in collision is
-        a failed start: the next starts are tried. in_collision (coal, every pair) checks an answer the null-space phase moved: one in
+        the pairs whose bound is under the margin); one in collision, the start from q0 or the last, is
+        steered out of it within the task (`_steered`: the null-space phase on the clearance,
+        kernel.clearance), and one still in collision is a failed start: the next starts are tried. in_collision (coal, every pair) checks an answer the null-space phase moved: one in
         collision goes back to the task's first answer.
         Returns (q, result, multipliers, path, errors, timed_out, setup, in_collision): result is
         rules.RESULT's tuple, setup the seconds spent compiling the kernel or building the seed table (0.0
@@ -196,8 +196,10 @@ class KernelArm:
             if result[0] == CHECK:  # a converged start the covers cannot clear: the exact check decides
                 if not collides(out.q, bound):
                     result = (1,) + result[1:]
-                else:  # in collision: steered out of it within the task, or a failed start
-                    steered, steer_setup = self._steered(table, problem, opts, out, bound, collides)
+                else:  # in collision: steered out of it within the task (q0's start, a last start), or failed
+                    steered, steer_setup = None, 0.0
+                    if (not seeded and result[_STARTS_INDEX] == 1) or result[_STARTS_INDEX] > restarts:
+                        steered, steer_setup = self._steered(table, problem, opts, out, bound, collides)
                     setup += steer_setup
                     if steered is not None:
                         result = steered
@@ -288,7 +290,7 @@ class KernelArm:
             call = self.call(refine_answer)
             setup = time.perf_counter() - t
         q, info = out.q.copy(), out.info.copy()
-        steered = call(self.arm, table, problem, opts, out, NULL_REL, GOAL_CLEARANCE)
+        steered = call(self.arm, table, problem, opts, out, CLEAR_REL, GOAL_CLEARANCE)
         if steered[1] and (steered[0] == 0 or not collides(out.q, bound)):  # (status: the pairs left unclear)
             return (1,) + steered[1:], setup
         out.q[:], out.info[:] = q, info

@@ -263,7 +263,8 @@ def solve(
         margin: with a scene or self_collision, every pair checked must be at least this far apart (m).
             Success then also means coal finds no pair closer than `margin` at q; each start's answer in
             collision counts as a failed start, and the next start is tried (`IKResult.collision` says
-            which pair was closest when every start failed so).
+            which pair was closest when every start failed so). The start from q0 and a last start are
+            first steered out of collision in the task's null space (docs/collisions.md).
         weights: 6 weights >= 0 on the pose error (vx, vy, vz, wx, wy, wz; 3 for a position), in `axes`; a 0
             frees that axis (`kinik.tasks`). Success is then judged on the weighted error (`error`).
         tolerance: 6 half-widths (m, rad; 3 for a position): an error component within its half-width
@@ -824,8 +825,9 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
                    can_abandon=starts <= restarts and not patient, seen=seen)
         if not run.converged and not cons and seen[1] < run.f:
             run.q, run.f = seen[0], seen[1]
+        steer = fixed is None and ((not seeded and starts == 1) or starts > restarts)  # (q0's start, the last)
         if run.converged and clear is not None and clear[0].in_collision(run.q, clear[1]) \
-                and not (fixed is None and _steered(robot, res, run, tol, exact, clear, cons)):
+                and not (steer and _steered(robot, res, run, tol, exact, clear, cons)):
             run.converged = False  # (a start that ends in collision: failed; the next starts compete with its f)
             rejected.append(run)
         total += run.iterations
@@ -883,7 +885,7 @@ def _steered(robot: Robot, res: Residual, run: _Run, tol: float, exact: bool, cl
     goal = None if constraints else model.clearance(res.frame_id, margin)
     if goal is None:
         return False
-    q = refine(robot, res, run.q, tol, exact, goal)[0]
+    q = refine(robot, res, run.q, tol, exact, goal, rules.CLEAR_REL)[0]
     if model.in_collision(q, margin):
         return False
     r = res.evaluate(q, jacobian=False)[0]

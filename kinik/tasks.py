@@ -37,7 +37,7 @@ import pinocchio as pin
 from .clearance import Clearance
 from .errors import InvalidInputError, UnknownNameError
 from .kernel import records, rules
-from .kernel.rules import GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER, NULL_REL
+from .kernel.rules import CLEAR_HALVINGS, CLEAR_ITER, GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER, NULL_REL
 from .residuals import Residual
 from .robot import Robot, frame_hessian
 
@@ -343,13 +343,15 @@ def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool, 
     """The null-space phase from a q that solves `res` within tol, until a step gains less than rel phi or
     phi is 0 (see the module's docstring and kernel.nullspace's): (the last accepted q, phi at q, phi there).
     exact: the Jacobian the method steps with. task: the TaskSpec whose objective decreases, or a
-    kinik.clearance.Clearance (a start in collision steered out of it)."""
+    kinik.clearance.Clearance (a start in collision steered out of it: at most CLEAR_ITER steps and
+    CLEAR_HALVINGS halvings, and no step once no sphere pair is under the margin)."""
     vq, vv = robot.vector_indices
     lower, upper = robot.lower, robot.upper
     q = q.copy()
     res.evaluate(q, True, exact)
     value = phi0 = _goal_value(robot, q, task, res)
-    for _ in range(NULL_ITER):
+    steering = isinstance(task, Clearance)
+    for _ in range(CLEAR_ITER if steering else NULL_ITER):
         F, J = (a.copy() for a in res.evaluate(q, True, exact))
         held = np.zeros(robot.nv, dtype=bool)
         dq = _null_direction(robot, res, F, J, q, task, held)
@@ -359,7 +361,7 @@ def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool, 
             res.evaluate(q, True, exact)  # (q's frame Jacobian again, for the orientation's rows)
             dq = _null_direction(robot, res, F, J, q, task, held)
         alpha, accepted = min(1.0, MAX_STEP / max(float(np.abs(dq).max()), 1e-300)), None  # (at most MAX_STEP rad)
-        for _ in range(NULL_HALVINGS):
+        for _ in range(CLEAR_HALVINGS if steering else NULL_HALVINGS):
             trial = _corrected(robot, res, np.clip(pin.integrate(robot.model, q, alpha * dq), lower, upper), tol,
                                exact)
             if trial is not None:
@@ -374,6 +376,8 @@ def refine(robot: Robot, res: Residual, q: np.ndarray, tol: float, exact: bool, 
         q, value = accepted, phi
         if gain <= rel * value or value == 0.0:
             break
+        if steering and task.clear_of_margin(q):
+            break  # (the covers show every pair clear by the margin: enough)
     return q, phi0, value
 
 

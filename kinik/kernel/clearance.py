@@ -19,7 +19,9 @@ zo), and dG_i = -grad d_i. phi = 0 once every sphere pair is clear of the margin
 pair's bound (kernel.cover.bounds, the least of its sphere pairs) is then at least the margin, so the
 covers alone show the pair clear. A pair whose objects' surrounding spheres are clear by reach adds nothing.
 
-    place_and_measure(arm, ws, q) -> (phi, rows)   at q (the centres placed in ws.centres)
+    place_and_measure(arm, ws, q) -> (phi, rows, least)  at q (the centres placed in ws.centres); least:
+                                                   the least sphere-pair distance (m), at least the margin
+                                                   once the covers show every pair clear
     fill_rows(arm, ws, zo, held, G, G2)            G, G2 = dG/dq of those rows at the q last placed (zo:
                                                    its joint axes), the held joints' columns zero
 
@@ -41,33 +43,42 @@ __all__ = ["place_and_measure", "fill_rows"]
 
 @kernel_jit(nogil=True, error_model="numpy")
 def _visit(arm, ws, zo, held, G, G2, rows):
-    """(phi, the number of rows) of the sphere pairs under reach at the centres in ws.centres; with rows,
-    G[i] and G2[i] of each (see the module's docstring)."""
+    """(phi, the number of rows, the least distance among them: inf without) of the sphere pairs under reach
+    at the centres in ws.centres; with rows, G[i] and G2[i] of each (see the module's docstring)."""
     clear, reach = ws.clear, ws.margin + CLEAR_EXTRA
+    least = math.inf  # (the least sphere-pair distance under reach)
     centers, radius, link, start, around, pairs = ws.centres, clear.radius, clear.link, clear.start, clear.around, \
         clear.pairs
+    ball = clear.ball
     n = start.shape[0] - 1
     phi, k = 0.0, 0
     for p in range(pairs.shape[0]):
         a, b = pairs[p, 0], pairs[p, 1]
         if start[a] == start[a + 1] or (b < n and start[b] == start[b + 1]):
             continue  # (an object without spheres: the exact check alone decides)
+        # (as kernel.cover.bounds: the spheres around the objects (a ball around an obstacle) clear by reach
+        # mean every sphere pair is; distances compared squared)
         o = around[a]
-        if b < n:  # (the objects' surrounding spheres clear by reach: every sphere pair is)
+        if b < n:
             t = around[b]
-            if _gap(centers, o, t) - radius[o] - radius[t] >= reach:
+            if _gap2(centers, o, centers[t, 0], centers[t, 1], centers[t, 2]) >= (reach + radius[o] + radius[t]) ** 2:
                 continue
-        elif _distance(clear, b - n, centers[o, 0], centers[o, 1], centers[o, 2], radius[o]) >= reach:
-            continue
+        else:
+            if _gap2(centers, o, ball[b - n, 0], ball[b - n, 1], ball[b - n, 2]) >= (reach + radius[o] + ball[b - n, 3]) ** 2:
+                continue
+            if _distance(clear, b - n, centers[o, 0], centers[o, 1], centers[o, 2], radius[o]) >= reach:
+                continue
         for s in range(start[a], start[a + 1]):
             x, y, z = centers[s, 0], centers[s, 1], centers[s, 2]
             if b < n:
                 for t in range(start[b], start[b + 1]):
-                    gap = _gap(centers, s, t)
-                    d = gap - radius[s] - radius[t]
-                    if d >= reach:
+                    gap2 = _gap2(centers, s, centers[t, 0], centers[t, 1], centers[t, 2])
+                    if gap2 >= (reach + radius[s] + radius[t]) ** 2:
                         continue
+                    gap = math.sqrt(gap2)
+                    d = gap - radius[s] - radius[t]
                     phi += 0.5 * (reach - d) * (reach - d)
+                    least = min(least, d)
                     if rows:
                         G[k] = reach - d
                         for j in range(G2.shape[1]):
@@ -82,6 +93,7 @@ def _visit(arm, ws, zo, held, G, G2, rows):
                 if d >= reach:
                     continue
                 phi += 0.5 * (reach - d) * (reach - d)
+                least = min(least, d)
                 if rows:
                     G[k] = reach - d
                     for j in range(G2.shape[1]):
@@ -97,7 +109,7 @@ def _visit(arm, ws, zo, held, G, G2, rows):
             for j in range(G2.shape[1]):
                 if held[j]:
                     G2[i, j] = 0.0
-    return phi, k
+    return phi, k, least
 
 
 @kernel_jit(nogil=True, error_model="numpy")
@@ -108,10 +120,10 @@ def _distance(clear, b, x, y, z, rho):
 
 
 @kernel_jit(nogil=True, inline="always")
-def _gap(centers, s, t):
-    """|c_s - c_t| (m)."""
-    dx, dy, dz = centers[s, 0] - centers[t, 0], centers[s, 1] - centers[t, 1], centers[s, 2] - centers[t, 2]
-    return math.sqrt(dx * dx + dy * dy + dz * dz)
+def _gap2(centers, s, x, y, z):
+    """|c_s - (x, y, z)|^2 (m^2)."""
+    dx, dy, dz = centers[s, 0] - x, centers[s, 1] - y, centers[s, 2] - z
+    return dx * dx + dy * dy + dz * dz
 
 
 @kernel_jit(nogil=True, error_model="numpy")
@@ -134,7 +146,8 @@ def _add_row(arm, zo, j, c, w, row):
 
 @kernel_jit(nogil=True, error_model="numpy")
 def place_and_measure(arm, ws, q):
-    """(phi, the number of sphere pairs under reach) at q; ws.centres then hold q's centres."""
+    """(phi, the number of sphere pairs under reach, the least of their distances: inf without) at q;
+    ws.centres then hold q's centres."""
     place(arm, q, ws.clear, ws.poses, ws.centres)
     return _visit(arm, ws, ws.zo, ws.active, ws.lam, ws.A, bool(False))  # (no rows written: any arrays of the types)
 

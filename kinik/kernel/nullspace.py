@@ -33,7 +33,7 @@ from .kinematics import forward, hessian, integrate, jacobian, project, pushed_o
 from .linalg import cholesky, cholesky_solve, lstsq, svd_full_v
 from .records import copy, copy_matrix, fill
 from .clearance import fill_rows, place_and_measure
-from .rules import GN_RCOND, GOAL_CLEARANCE, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER
+from .rules import CLEAR_HALVINGS, CLEAR_ITER, GN_RCOND, GOAL_CLEARANCE, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER
 from .se3 import log6_act_inv, pose_residual
 from .steps import evaluate, half_sq
 
@@ -228,13 +228,14 @@ def _corrected(arm, options, ws, x, tol2):
 def refine(arm, options, ws, rel, goal):
     """The null-space phase from the converged ws.q (see the module's docstring), until a step gains less
     than rel phi or phi is 0: ws.q, ws.T, ws.r, ws.J end at the last accepted iterate. goal: GOAL_OBJECTIVE
-    (the task's objective) or GOAL_CLEARANCE (kernel.clearance). Returns (phi at the start, phi at the end)."""
+    (the task's objective) or GOAL_CLEARANCE (kernel.clearance: at most CLEAR_ITER steps and CLEAR_HALVINGS
+    halvings, and no step once no sphere pair is under the margin). Returns (phi at the start, phi at the end)."""
     q, q_new, dq, held = ws.q, ws.q_new, ws.dq, ws.active
     tol2 = options.tol * options.tol
     evaluate(arm, options, ws, q, ws.T, ws.r, ws.J)
     phi = objective(arm, ws, q, ws.T, goal)
     phi0 = phi
-    for _ in range(NULL_ITER):
+    for _ in range(NULL_ITER if goal != GOAL_CLEARANCE else CLEAR_ITER):
         fill(held, False)
         _direction(arm, ws, held, dq, goal)
         if pushed_out(arm, q, dq, held):  # (joints on a limit the step pushes outward: held, solved again)
@@ -243,7 +244,7 @@ def refine(arm, options, ws, rel, goal):
         for j in range(dq.size):
             big = max(big, abs(dq[j]))
         alpha, accepted, phi_new = min(1.0, MAX_STEP / big), False, phi  # (no longer than MAX_STEP rad)
-        for _ in range(NULL_HALVINGS):
+        for _ in range(NULL_HALVINGS if goal != GOAL_CLEARANCE else CLEAR_HALVINGS):
             for j in range(dq.size):
                 ws.scratch[j] = alpha * dq[j]
             integrate(arm, q, ws.scratch, q_new)
@@ -264,4 +265,6 @@ def refine(arm, options, ws, rel, goal):
         phi = phi_new
         if gain <= rel * phi or phi == 0.0:
             break
+        if goal == GOAL_CLEARANCE and place_and_measure(arm, ws, q)[2] >= ws.margin:
+            break  # (the covers show every pair clear by the margin: enough)
     return phi0, phi

@@ -78,6 +78,11 @@ OBJECTIVE_ANSWERS = 3
 # (kernel.clearance): a converged start in collision steered out of it within the task, aiming CLEAR_EXTRA (m)
 # past the margin so that its sphere covers, not only coal, find it clear
 GOAL_OBJECTIVE, GOAL_CLEARANCE, CLEAR_EXTRA = 0, 1, 1e-3
+# the steering stops once no sphere pair is under the margin (coal then decides), or when a step gains less
+# than CLEAR_REL of phi, or after CLEAR_ITER steps of at most CLEAR_HALVINGS halvings: a start it cannot clear
+# soon is cheaper restarted. It steers only the start from q0 (restarting would leave the configuration the
+# caller gave) and a last start (none left to try): otherwise the next start is cheaper (bench collisions)
+CLEAR_ITER, CLEAR_REL, CLEAR_HALVINGS = 8, 1e-2, 4
 # the clearance's gradient against an obstacle: central differences of its distance, step CLEAR_FD (m)
 CLEAR_FD = 1e-6
 
