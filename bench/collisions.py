@@ -21,6 +21,14 @@ Rows (interleaved target by target in a random order: a call after another solve
   answer checked, until a clear one or the budget.
 "in collision as claimed" counts the first attempts a peer reported as a success that were in collision
 (what a user without the loop would have got).
+
+A third set, "warm start": the near set's targets, each solved from a q0 whose posture would hit the cell:
+another answer of the same pose (the solve, without the scene, from the target's configuration moved
+WARM_NOISE rad per joint, normal), in collision with an obstacle, moved 0.02 rad (normal) off it, as a
+controller's current q: the answer nearest q0 is in collision, and a clear one exists. kinik with
+the scene and q0 (its start from q0 is steered out of collision within the task), kinik from q0 in a
+check-and-retry loop, and RTB ik_LM likewise; reported with how far the answer is from q0 (max over the
+joints) and how many stay within NEAR_Q0 rad of it.
 """
 
 from __future__ import annotations
@@ -37,6 +45,8 @@ BUDGET = 0.005  # s per target
 MARGIN = 0.01  # m
 NEAR = 0.05  # m: a "near" target has a link within this of an obstacle
 TOL = 1e-5
+WARM_NOISE = 0.6  # rad: how far a warm start's posture is first moved from its target's configuration
+NEAR_Q0 = 0.5  # rad: an answer that stays near q0 (max over the joints)
 
 
 def _box(center, size, name):
@@ -141,6 +151,80 @@ def targets(robot, scene, n: int, seed: int):
         if close and len(near) < n:
             near.append(robot.fk(q))
     return uniform, near
+
+
+def warm_starts(robot, scene, n: int, seed: int, tries: int = 50) -> tuple[list, list]:
+    """(targets, q0s): up to n near-set poses (clear configurations within NEAR of an obstacle), each with a
+    q0 near another answer of the pose that is in collision with the scene (see the module's docstring)."""
+    import kinik
+
+    rng = np.random.default_rng([seed, 3])
+    Ts, q0s = [], []
+    for _ in range(tries * n):
+        if len(Ts) == n:
+            break
+        q = robot.random_configuration(rng)
+        if robot.in_collision(q, scene, self_collision=True, margin=MARGIN) or \
+                not robot.in_collision(q, scene, self_collision=False, margin=NEAR):
+            continue
+        T = robot.fk(q)
+        other = kinik.solve(robot, T, np.clip(q + rng.normal(0.0, WARM_NOISE, q.size), robot.lower, robot.upper),
+                            restarts=0)
+        if other.success and robot.in_collision(other.q, scene) and \
+                not robot.in_collision(other.q, None, self_collision=True):
+            Ts.append(T)
+            q0s.append(np.clip(other.q + rng.normal(0.0, 0.02, q.size), robot.lower, robot.upper))
+    return Ts, q0s
+
+
+def run_warm(robot, scene, verdict, targets, q0s, budget, seed) -> dict:
+    """The warm-start set: each row from q0, interleaved target by target in a random order."""
+    import kinik
+
+    def kinik_scene(T, q0, rng):
+        res = kinik.solve(robot, T.homogeneous, q0, scene=scene, self_collision=True, margin=MARGIN, timeout=budget,
+                          restarts=10**6)
+        return res.q, bool(res.success)
+
+    loops = [kinik_plain(robot, budget)]
+    try:
+        loops.append(rtb_lm(robot, budget))
+    except Exception:  # (a missing peer: its row left out)
+        pass
+
+    def looped(row):
+        def run(T, q0, rng):
+            row.first_start = q0
+            q, claimed, _ = row.run(T, verdict, rng)
+            return q, claimed
+        return run
+
+    rows = {"kinik.solve(robot, T, q0, scene=, self_collision=True, margin=0.01, timeout=budget, restarts=10**6)":
+            kinik_scene, **{row.name.replace("+ check", "from q0 + check"): looped(row) for row in loops}}
+    stats = {name: {"ok": 0, "times": [], "moved": []} for name in rows}
+    order = np.random.default_rng([seed, 9])
+    names = list(rows)
+    for i, (T, q0) in enumerate(zip(targets, q0s)):
+        for name in [names[k] for k in order.permutation(len(names))]:
+            rng = np.random.default_rng([seed, i])
+            t = time.perf_counter()
+            q, claimed = rows[name](T, q0, rng)
+            dt = time.perf_counter() - t
+            s = stats[name]
+            s["times"].append(dt)
+            if verdict.success(q, T):
+                s["ok"] += 1
+                s["moved"].append(float(np.abs(q - q0).max()))
+    table = {}
+    for name, s in stats.items():
+        moved = np.array(s["moved"]) if s["moved"] else np.array([np.inf])
+        if not q0s:
+            continue
+        table[name] = {"success %": 100.0 * s["ok"] / len(q0s), "median ms": float(np.median(s["times"]) * 1e3),
+                       "p90 ms": float(np.percentile(s["times"], 90) * 1e3),
+                       "median |q - q0| rad": float(np.median(moved)),
+                       f"within {NEAR_Q0} rad of q0 %": 100.0 * float(np.sum(moved <= NEAR_Q0)) / len(q0s)}
+    return {"targets": len(q0s), "rows": table}
 
 
 class KinikScene:
@@ -359,6 +443,10 @@ def run_collisions(n: int = 200, seed: int = 0, budget: float = BUDGET, out: str
             per_robot["sets"][set_name] = table
             log(f"{name} {set_name}: " + "; ".join(f"{k.split('(')[0]}: {v['success %']:.1f} %, "
                                                     f"{v['median ms']:.3f} ms" for k, v in table.items()))
+        per_robot["warm start"] = run_warm(robot, scene, verdict, *warm_starts(robot, scene, n, seed), budget, seed)
+        log(f"{name} warm start: " + "; ".join(f"{k.split('(')[0]}: {v['success %']:.1f} %, {v['median ms']:.3f} ms, "
+                                                f"{v[f'within {NEAR_Q0} rad of q0 %']:.1f} % near q0"
+                                                for k, v in per_robot["warm start"]["rows"].items()))
         result["robots"][name] = per_robot
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)
@@ -386,5 +474,19 @@ def collisions_markdown(result: dict) -> str:
                              f"{v['median / no-scene median']:.2f} | {v['p90 ms']:.3f} | "
                              f"{v['claimed success, failing the check']} | "
                              f"{v['first attempt claimed success in collision']} |")
+            lines.append("")
+        if "warm start" in r and not r["warm start"]["targets"]:
+            lines += ["### warm start: the nearest answer in collision", "",
+                      "No target: no other answer of a near-set pose was found in collision (an arm of six joints "
+                      "has a few isolated answers per pose, no posture to swing).", ""]
+        elif "warm start" in r:
+            lines += ["### warm start: the nearest answer in collision", "",
+                      f"{r['warm start']['targets']} of the near set's targets, each from a q0 near another answer "
+                      "of its pose, in collision with an obstacle (the module's docstring).", "",
+                      f"| solver | success % | median ms | p90 ms | median \\|q - q0\\| rad (successes) | "
+                      f"within {NEAR_Q0} rad of q0 % |", "|---|---|---|---|---|---|"]
+            for row, v in r["warm start"]["rows"].items():
+                lines.append(f"| {row} | {v['success %']:.1f} | {v['median ms']:.3f} | {v['p90 ms']:.3f} | "
+                             f"{v['median |q - q0| rad']:.3f} | {v[f'within {NEAR_Q0} rad of q0 %']:.1f} |")
             lines.append("")
     return "\n".join(lines) + "\n"

@@ -358,3 +358,19 @@ def test_the_collision_benchmark_s_in_kernel_cover_pass_is_the_kernel_s_bounds_r
     expected = sum(call(arm, q, clear, MARGIN, *scratch) for q in Q)  # (one call from Python per configuration)
     assert expected > 0  # (some pairs are near at some configurations: the count is exercised)
     assert _cover_passes(arm, Q, clear, MARGIN, *scratch) == expected
+
+
+def test_the_collision_benchmark_s_warm_starts_begin_near_an_answer_in_collision():
+    """bench collisions' warm-start set: each target is the pose of a clear configuration near an obstacle, and
+    its q0 lies near another answer of that pose which is in collision with the cell."""
+    from bench.collisions import MARGIN, NEAR, panda_cell, warm_starts
+
+    robot, scene = kinik.load("panda"), panda_cell(0)
+    Ts, q0s = warm_starts(robot, scene, 2, 0)
+    assert len(Ts) == len(q0s) == 2
+    for T, q0 in zip(Ts, q0s):
+        plain = kinik.solve(robot, T, q0, restarts=0)  # (the answer nearest q0, the scene ignored)
+        assert plain.success and robot.in_collision(plain.q, scene)
+        clear = kinik.solve(robot, T, scene=scene, self_collision=True, margin=MARGIN, restarts=500)
+        assert clear.success  # (a clear answer exists: the pose is a clear configuration's)
+        assert robot.within_limits(q0) and np.abs(q0 - plain.q).max() < 0.2 and NEAR > MARGIN
