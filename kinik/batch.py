@@ -226,8 +226,9 @@ def solve_many(
         rng: int seed or numpy Generator (one draw from it) for the random restarts; default seed 0.
         scene, self_collision, margin: as for `kinik.solve`: a row's success is also clear of collisions
             (coal's check on each converged row, in this process; a row in collision is solved again by
-            `kinik.solve` with the scene, on `workers` threads; one still in collision has status
-            IN_COLLISION, "in collision").
+            `kinik.solve` with the scene and the row's q0, on `workers` threads, its start from q0 steered
+            out of collision where it can be; one still in collision has status IN_COLLISION, "in
+            collision").
         weights, tolerance, axes: as for `kinik.solve`, the same for every row (success on the weighted,
             tolerated error).
 
@@ -257,7 +258,7 @@ def solve_many(
     n = len(poses) if pose_target else len(points)
     res_name = _residual_name(residual, pose_target)
     frame_name = robot.frame_name(frame)
-    q0s = batch_q0(robot, q0, n)
+    q0s = starts = batch_q0(robot, q0, n)  # (starts: the full robot's, for the rows solved again with a scene)
     solved = robot
     if locked:  # broken joints: solve on the reduced robot (built once, kept on `robot`), answer in full q
         solved = locked_arm(robot, locked)
@@ -288,7 +289,7 @@ def solve_many(
     if solved is not robot:
         q = _expand(solved, q)
     if clear is not None:
-        _clear_rows(robot, poses if pose_target else points, q, out, clear, workers, locked=locked or None,
+        _clear_rows(robot, poses if pose_target else points, starts, q, out, clear, workers, locked=locked or None,
                     method=method, residual=res_name, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
                     frame=frame_name, weights=weights, tolerance=tolerance, axes=axes)
     result = BatchResult(q=q, **out, time=time.perf_counter() - start_time, method=method, residual=res_name,
@@ -298,16 +299,19 @@ def solve_many(
     return result
 
 
-def _clear_rows(robot: Robot, targets, q, out, clear, workers: int, **options) -> None:
+def _clear_rows(robot: Robot, targets, starts, q, out, clear, workers: int, **options) -> None:
     """The converged rows coal finds in collision, solved again by `kinik.solve` with the scene (on `workers`
-    threads), written back into q and out; a row still in collision gets status IN_COLLISION."""
+    threads) from the row's q0 (starts: None, or (1 or N, nq); a start from q0 is steered out of collision
+    where it can: the answer stays near it), written back into q and out; a row still in collision gets
+    status IN_COLLISION."""
     model, margin = clear
     rows = [i for i in np.flatnonzero(out["success"]) if model.in_collision(q[i], margin)]
     if not rows:
         return
 
     def again(i):
-        return i, solve(robot, targets[i], scene=model.scene, self_collision=model.self_collision, margin=margin,
+        q0 = None if starts is None else starts[i if len(starts) > 1 else 0]
+        return i, solve(robot, targets[i], q0, scene=model.scene, self_collision=model.self_collision, margin=margin,
                         rng=i, **options)
 
     with ThreadPoolExecutor(max_workers=max(1, min(workers, len(rows))), thread_name_prefix="kinik-clear") as pool:

@@ -288,3 +288,15 @@ def test_without_a_null_space_a_start_in_collision_is_not_steered(kinova):
             assert not kinova.in_collision(more.q, ball, self_collision=True, margin=MARGIN)
             return
     pytest.fail("no configuration with its elbow in the ball and another branch clear of it")
+
+
+def test_solve_many_repairs_a_row_in_collision_from_its_q0(panda):
+    """A row whose q0 solves its pose in collision is solved again from that q0 and steered clear: it stays
+    near q0, as the row's own start was."""
+    T = panda.fk(ELBOW_Q).homogeneous
+    res = kinik.solve_many(panda, np.array([T, T]), q0=np.array([ELBOW_Q, ELBOW_Q]), restarts=0, scene=ELBOW_BALL,
+                           self_collision=True, margin=MARGIN, workers=1)
+    assert res.success.all()
+    for q in res.q:
+        assert smallest_distance(panda, ELBOW_BALL, q) >= MARGIN - 1e-9
+        assert 0.05 < np.abs(q - ELBOW_Q).max() < 1.5  # (steered along the elbow's circle, near q0)
