@@ -25,15 +25,20 @@ def goal(panda):
     return model.clearance(panda.frame_id(), 0.02)
 
 
-def _crowded(robot, goal, n):
-    """Configurations with several sphere pairs inside reach (the rows to check)."""
-    found = [q for q in robot.random_configurations(200, 11) if len(goal.rows(q, np.zeros(robot.nv, bool))[0]) >= 3]
-    assert len(found) >= n
-    return found[:n]
+@pytest.fixture(scope="module")
+def crowded(panda, goal):
+    """Five configurations with several sphere pairs inside reach (the rows to check)."""
+    found = []
+    for q in panda.random_configurations(200, 11):
+        if goal.value(q) > 0 and len(goal.rows(q, np.zeros(panda.nv, bool))[0]) >= 3:
+            found.append(q)
+            if len(found) == 5:
+                return found
+    pytest.fail("fewer than five crowded configurations")
 
 
-def test_phi_is_half_the_squared_rows_and_every_row_is_inside_reach(panda, goal):
-    for q in _crowded(panda, goal, 5):
+def test_phi_is_half_the_squared_rows_and_every_row_is_inside_reach(panda, goal, crowded):
+    for q in crowded:
         G, G2 = goal.rows(q, np.zeros(panda.nv, bool))
         assert G.shape == (G2.shape[0],) and G2.shape[1] == panda.nv
         assert (G > 0).all() and (G <= goal.reach + 1.0).all()
@@ -41,17 +46,17 @@ def test_phi_is_half_the_squared_rows_and_every_row_is_inside_reach(panda, goal)
         assert goal.reach == pytest.approx(0.02 + CLEAR_EXTRA)
 
 
-def test_the_rows_jacobian_is_phi_s_gradient_by_finite_differences(panda, goal):
+def test_the_rows_jacobian_is_phi_s_gradient_by_finite_differences(panda, goal, crowded):
     h = 1e-6
-    for q in _crowded(panda, goal, 5):
+    for q in crowded:
         G, G2 = goal.rows(q, np.zeros(panda.nv, bool))
         fd = np.array([(goal.value(pin.integrate(panda.model, q, h * e)) - goal.value(pin.integrate(panda.model, q, -h * e)))
                        / (2 * h) for e in np.eye(panda.nv)])
         np.testing.assert_allclose(G2.T @ G, fd, atol=1e-6)
 
 
-def test_held_joints_have_no_column(panda, goal):
-    q = _crowded(panda, goal, 1)[0]
+def test_held_joints_have_no_column(panda, goal, crowded):
+    q = crowded[0]
     held = np.zeros(panda.nv, bool)
     held[[1, 3]] = True
     G, G2 = goal.rows(q, held)
