@@ -11,6 +11,7 @@ compile would hold the interpreter past the test's bounds. Tests of the cold sta
 import os
 import sys
 import tempfile
+from pathlib import Path
 
 import pytest
 
@@ -39,3 +40,21 @@ def kinova():
     import kinik
 
     return kinik.load("kinova_j2n6s300")
+
+
+@pytest.fixture(scope="module")
+def odd_arm():
+    """tests/odd_axes.urdf (a continuous joint, a prismatic one, tilted axes, a joint off the chain) with
+    balls on its links and a tip off the last joint's axis: a position target leaves one joint to spare."""
+    import kinik
+
+    src = (Path(__file__).parent / "odd_axes.urdf").read_text()
+
+    def ball(r, xyz):
+        return f'<collision><origin xyz="{xyz}"/><geometry><sphere radius="{r}"/></geometry></collision>'
+    src = src.replace('<link name="l2"/>', f'<link name="l2">{ball(0.04, "0 0 0.1")}</link>')
+    src = src.replace('<link name="l3"/>', f'<link name="l3">{ball(0.035, "0 0.05 0.1")}</link>')
+    src = src.replace('<link name="tool"/>', f'<link name="tool">{ball(0.02, "0 0 0")}</link>')
+    src = src.replace("</robot>", '<link name="tip"/><joint name="tip_joint" type="fixed"><parent link="tool"/>'
+                                  '<child link="tip"/><origin xyz="0.12 0 0.05"/></joint></robot>')
+    return kinik.load_urdf_string(src, ee="tip", name="odd_axes_balls")

@@ -70,3 +70,21 @@ def test_clear_by_the_extra_is_phi_zero(panda):
     goal = model.clearance(panda.frame_id(), 0.0)
     G, G2 = goal.rows(panda.neutral(), np.zeros(panda.nv, bool))
     assert G.size == 0 and G2.shape == (0, panda.nv) and goal.value(panda.neutral()) == 0.0
+
+
+def test_the_rows_jacobian_through_odd_joints_is_phi_s_gradient(odd_arm):
+    """A continuous joint (q holds its cos and sin), a prismatic one, tilted axes: central differences of phi
+    along each velocity direction (pin.integrate) against G2^T G."""
+    robot = odd_arm
+    scene = kinik.Scene([kinik.Sphere(0.08, (0.1, 0.1, 0.5), name="ball"), kinik.HalfSpace((0, 0, 1), 0.3)])
+    goal = robot._collision_model(scene, False).clearance(robot.frame_id(), 0.02)
+    checked, h = 0, 1e-6
+    for q in robot.random_configurations(60, 5):
+        G, G2 = goal.rows(q, np.zeros(robot.nv, bool))
+        if G.size == 0:
+            continue
+        fd = np.array([(goal.value(pin.integrate(robot.model, q, h * e)) - goal.value(pin.integrate(robot.model, q, -h * e)))
+                       / (2 * h) for e in np.eye(robot.nv)])
+        np.testing.assert_allclose(G2.T @ G, fd, atol=1e-6)
+        checked += 1
+    assert checked >= 5

@@ -300,3 +300,27 @@ def test_solve_many_repairs_a_row_in_collision_from_its_q0(panda):
     for q in res.q:
         assert smallest_distance(panda, ELBOW_BALL, q) >= MARGIN - 1e-9
         assert 0.05 < np.abs(q - ELBOW_Q).max() < 1.5  # (steered along the elbow's circle, near q0)
+
+
+def test_odd_joints_steer_alike_on_both_paths(odd_arm):
+    """The clearance's Jacobian through a continuous joint, a prismatic one and a joint off the chain: the
+    kernel (its own chain) and the Pinocchio path (Pinocchio's joint Jacobians) take the same steps."""
+    robot = odd_arm
+    data = robot.model.createData()
+    steered = 0
+    for q in robot.random_configurations(12, 3):
+        pin.forwardKinematics(robot.model, data, q)
+        centre = data.oMi[robot.model.getJointId("j3")].translation + (0.0, 0.03, 0.05)  # (by l3's ball)
+        scene = kinik.Scene([kinik.Sphere(0.05, centre, name="ball")])
+        if not robot.in_collision(q, scene, margin=MARGIN):
+            continue
+        p = robot.position(q)
+        a, b = (kinik.solve(robot, p, q, restarts=0, scene=scene, margin=MARGIN, backend=backend)
+                for backend in ("compiled", "pinocchio"))
+        assert a.backend == "compiled" and a.success == b.success
+        np.testing.assert_allclose(a.q, b.q, atol=1e-8)
+        if a.success:
+            assert not robot.in_collision(a.q, scene, margin=MARGIN)
+            assert np.linalg.norm(robot.position(a.q) - p) < 1e-6
+            steered += np.abs(a.q - q).max() > 1e-3
+    assert steered >= 3
