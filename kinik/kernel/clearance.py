@@ -77,12 +77,9 @@ def _visit(arm, ws, zo, held, G, G2, rows):
                         continue
                     gap = math.sqrt(gap2)
                     d = gap - radius[s] - radius[t]
-                    phi += 0.5 * (reach - d) * (reach - d)
-                    least = min(least, d)
+                    phi, least = phi + 0.5 * (reach - d) * (reach - d), min(least, d)
                     if rows:
-                        G[k] = reach - d
-                        for j in range(G2.shape[1]):
-                            G2[k, j] = 0.0
+                        _open_row(G, G2, k, reach - d)
                         if gap > 0.0:  # -u^T (J_s - J_t), u the unit vector from c_t to c_s
                             ux, uy, uz = (x - centers[t, 0]) / gap, (y - centers[t, 1]) / gap, (z - centers[t, 2]) / gap
                             _add_row(arm, zo, link[s], (x, y, z), (-ux, -uy, -uz), G2[k])
@@ -92,12 +89,9 @@ def _visit(arm, ws, zo, held, G, G2, rows):
                 d = _distance(clear, b - n, x, y, z, radius[s])
                 if d >= reach:
                     continue
-                phi += 0.5 * (reach - d) * (reach - d)
-                least = min(least, d)
+                phi, least = phi + 0.5 * (reach - d) * (reach - d), min(least, d)
                 if rows:
-                    G[k] = reach - d
-                    for j in range(G2.shape[1]):
-                        G2[k, j] = 0.0
+                    _open_row(G, G2, k, reach - d)
                     h, r = CLEAR_FD, radius[s]  # n = grad sd_b at c_s, by central differences
                     nx = (_distance(clear, b - n, x + h, y, z, r) - _distance(clear, b - n, x - h, y, z, r))
                     ny = (_distance(clear, b - n, x, y + h, z, r) - _distance(clear, b - n, x, y - h, z, r))
@@ -117,6 +111,14 @@ def _distance(clear, b, x, y, z, rho):
     """cover.sphere_distance, called rather than inlined (it is inlined where bounds runs it, at every
     converged start; here, at each of the clearance's eight uses, it would only lengthen the compile)."""
     return sphere_distance(clear, b, x, y, z, rho)
+
+
+@kernel_jit(nogil=True, inline="always")
+def _open_row(G, G2, k, g):
+    """G[k] = g, row k of G2 zero (its entries then added by _add_row)."""
+    G[k] = g
+    for j in range(G2.shape[1]):
+        G2[k, j] = 0.0
 
 
 @kernel_jit(nogil=True, inline="always")
