@@ -134,11 +134,11 @@ class KernelArm:
         (m, 4); residual, method: kernel codes. Every array must be a writable C-contiguous float64 numpy
         array (kinik.solvers.solve makes them so): the kernel is called without numba's type checks.
         clear: None, or (a records.Clear, margin (m), collides(q, bound) -> bool, in_collision(q) -> bool, its
-        number of pairs): a
-        converged start the sphere covers cannot tell clear by the margin is checked by `collides` (coal, on
-        the pairs whose bound is under the margin); one in collision, the start from q0 or the last, is
-        steered out of it within the task (`_steered`: the null-space phase on the clearance,
-        kernel.clearance), and one still in collision is a failed start: the next starts are tried. in_collision (coal, every pair) checks an answer the null-space phase moved: one in
+        number of pairs): a converged start the sphere covers cannot tell clear by the margin is checked by
+        `collides` (coal, on the pairs whose bound is under the margin); one in collision, the start from q0
+        or the last, is steered out of it within the task (`_steered`: the null-space phase on the
+        clearance, kernel.clearance), and one still in collision is a failed start: the next starts are
+        tried. in_collision (coal, every pair) checks an answer the null-space phase moved: one in
         collision goes back to the task's first answer.
         Returns (q, result, multipliers, path, errors, timed_out, setup, in_collision): result is
         rules.RESULT's tuple, setup the seconds spent compiling the kernel or building the seed table (0.0
