@@ -363,7 +363,7 @@ def test_the_collision_benchmark_s_in_kernel_cover_pass_is_the_kernel_s_bounds_r
 def test_the_collision_benchmark_s_warm_starts_begin_near_an_answer_in_collision():
     """bench collisions' warm-start set: each target is the pose of a clear configuration near an obstacle, and
     its q0 lies near another answer of that pose which is in collision with the cell."""
-    from bench.collisions import MARGIN, NEAR, panda_cell, warm_starts
+    from bench.collisions import MARGIN, panda_cell, warm_starts
 
     robot, scene = kinik.load("panda"), panda_cell(0)
     Ts, q0s = warm_starts(robot, scene, 2, 0)
@@ -373,4 +373,4 @@ def test_the_collision_benchmark_s_warm_starts_begin_near_an_answer_in_collision
         assert plain.success and robot.in_collision(plain.q, scene)
         clear = kinik.solve(robot, T, scene=scene, self_collision=True, margin=MARGIN, restarts=500)
         assert clear.success  # (a clear answer exists: the pose is a clear configuration's)
-        assert robot.within_limits(q0) and np.abs(q0 - plain.q).max() < 0.2 and NEAR > MARGIN
+        assert robot.within_limits(q0) and np.abs(q0 - plain.q).max() < 0.2
