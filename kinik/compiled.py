@@ -81,6 +81,10 @@ class KernelArm:
         self._no_clear = records.no_clear()
         self._no_task = records.no_task()
         self._calls: dict = {}  # entry -> its direct call (found on first use, under the robot's lock)
+        #: the last collision-free solve's (scene, self_collision, margin, clear, checked): what its next
+        #: call with the same scene object finds without the lookups (kinik.solvers._clear_checked). One
+        #: entry, replaced whole: a pure function of its key, each part built once under its own lock.
+        self.last_clear = None
         #: how long building this took (s): a solve that took at least as long to find it built it (setup)
         self.build_time = time.perf_counter() - start
 

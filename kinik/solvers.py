@@ -290,18 +290,20 @@ def solve(
         plain = (method, residual, tol, max_iter, restarts, timeout, rng, frame, constraints, locked, locking,
                  record_path, backend, scene, self_collision, margin, weights, tolerance, axes, posture, objective,
                  prefer) == _DEFAULTS and type(tol) is float and type(restarts) is int
-        # (the usual collision-free call: the same, with a scene or self_collision and a margin)
-        clear_only = not plain and (method, residual, tol, max_iter, restarts, timeout, rng, frame, constraints, locked,
-                                    locking, record_path, backend, weights, tolerance, axes, posture, objective,
-                                    prefer) == _DEFAULTS_BUT_CLEAR and type(tol) is float and type(restarts) is int
+        # (the usual bounded or collision-free call: the same, with restarts, a timeout, a scene or
+        # self_collision and a margin, each of the type solve_options and check_margin take without a call)
+        quick = not plain and (method, residual, tol, max_iter, rng, frame, constraints, locked, locking, record_path,
+                               backend, weights, tolerance, axes, posture, objective, prefer) == _DEFAULTS_QUICK \
+            and type(tol) is float and type(restarts) is int and 0 <= restarts <= MAX_COUNT \
+            and (timeout is None or (type(timeout) is float and 0.0 < timeout < math.inf))
     except (TypeError, ValueError):  # (an option that cannot be compared so, e.g. an array: checked below)
-        plain = clear_only = False
+        plain = quick = False
     if plain:
         res = _solve_plain(robot, target, q0, start_time)
         if res is not None:
             return res
-    elif clear_only and (scene is not None or self_collision is not False):
-        res = _solve_plain(robot, target, q0, start_time, scene, self_collision, margin)
+    elif quick and (scene is not None or self_collision is not False or margin == 0.0):
+        res = _solve_plain(robot, target, q0, start_time, scene, self_collision, margin, restarts, timeout)
         if res is not None:
             return res
     if prefer is not None:
@@ -417,9 +419,9 @@ def solve(
 
 #: solve's options at their defaults, in its signature's order: the usual call (see `_solve_plain`)
 _DEFAULTS = tuple(p.default for p in inspect.signature(solve).parameters.values() if p.kind is p.KEYWORD_ONLY)
-#: the defaults of every option but scene, self_collision and margin (the usual collision-free call's)
-_DEFAULTS_BUT_CLEAR = tuple(p.default for p in inspect.signature(solve).parameters.values()
-                            if p.kind is p.KEYWORD_ONLY and p.name not in ("scene", "self_collision", "margin"))
+#: the defaults of every option but restarts, timeout, scene, self_collision and margin (see `_solve_plain`)
+_DEFAULTS_QUICK = tuple(p.default for p in inspect.signature(solve).parameters.values() if p.kind is p.KEYWORD_ONLY
+                        and p.name not in ("restarts", "timeout", "scene", "self_collision", "margin"))
 _DEFAULT_METHOD, _DEFAULT_TOL, _DEFAULT_RESTARTS = (inspect.signature(solve).parameters[name].default
                                                     for name in ("method", "tol", "restarts"))
 #: the kernel's Options of the usual call, without q0 (seeded) and with one: every start in one call
@@ -655,15 +657,11 @@ def locked_arm(robot: Robot, locked: Mapping) -> Robot:
 
 # ----------------------------------------------------------------------------- the compiled path
 def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method, residual, tol, max_iter, restarts,
-                    timeout, rng, record_path, built: float = 0.0, clear=None, task=None) -> IKResult:
+                    timeout, rng, record_path, built: float = 0.0, clear=None, task=None, checked=None) -> IKResult:
     pose = kind == "pose"
-    checked = None  # with a scene: (the kernel's Clear for this chain, margin, the exact check)
-    if clear is not None and clear[0].pairs:
-        model, margin = clear
-        record, covered = model.kernel_clear(compiled.chain.path)  # (covered: the seconds spent fitting it)
+    if checked is None and clear is not None:  # (checked: KernelArm.solve's clear, made here unless given)
+        checked, covered = _kernel_check(compiled, clear)
         built += covered
-        checked = (record, margin, lambda q, bound: model.collides(q, bound, margin),
-                   lambda q: model.in_collision(q, margin), len(model.pairs))
     q, result, multipliers, path, errors, timed_out, kernel_setup, in_collision = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
         max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout, checked, task)
@@ -699,13 +697,40 @@ def _clear_of(robot: Robot, scene, self_collision, margin, start_time: float) ->
     return clear, (found if found >= clear[0].build_time else 0.0)
 
 
-def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_collision=False,
-                 margin=0.0) -> IKResult | None:
+def _kernel_check(compiled: KernelArm, clear: tuple) -> tuple:
+    """(KernelArm.solve's clear for clear = (the collision model, the margin): the kernel's Clear of the
+    compiled chain, the margin, the exact checks, the number of pairs; None without pairs), the seconds
+    spent fitting the covers (0.0 once fitted)."""
+    model, margin = clear
+    if not model.pairs:
+        return None, 0.0
+    record, covered = model.kernel_clear(compiled.chain.path)
+    return (record, margin, lambda q, bound: model.collides(q, bound, margin),
+            lambda q: model.in_collision(q, margin), len(model.pairs)), covered
+
+
+def _clear_checked(compiled: KernelArm, robot: Robot, scene, self_collision, margin, start_time: float) -> tuple:
+    """(clear, checked, setup): _clear_of's and _kernel_check's, found with no lookup where the last
+    collision-free solve on `compiled` had the same scene object, self_collision and float margin
+    (KernelArm.last_clear: the lookups touch enough code and data to cost a cold call microseconds)."""
+    last = compiled.last_clear
+    if (last is not None and last[0] is scene and last[1] is self_collision and type(margin) is float
+            and margin == last[2]):
+        return last[3], last[4], 0.0
+    clear, built = _clear_of(robot, scene, self_collision, margin, start_time)
+    checked, covered = _kernel_check(compiled, clear)
+    compiled.last_clear = (scene, self_collision, margin, clear, checked)
+    return clear, checked, built + covered
+
+
+def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_collision=False, margin=0.0,
+                 restarts: int = _DEFAULT_RESTARTS, timeout: float | None = None) -> IKResult | None:
     """`solve(robot, target, q0)` with every option at its default, in one kernel call (KernelArm.solve_plain),
     where the target is a writable C-contiguous float64 4x4 array or an SE3 and q0 None or such an array of
-    size nq; None where the general path must run (anything else, a first solve, a refused input). With a
-    scene or self_collision (and a margin): the same solve clear of collisions (KernelArm.solve: the exact
-    check of the converged starts the covers cannot clear), where the kernel is ready."""
+    size nq; None where the general path must run (anything else, a first solve, a refused input). With
+    other restarts (an int in range), a timeout (a float > 0, s), a scene or self_collision (and a margin):
+    the same solve through KernelArm.solve (the clock between starts; the exact check of the converged
+    starts the covers cannot clear), where the kernel is ready."""
     if type(target) is pin.SE3:
         target = target.homogeneous  # (a new C-contiguous float64 array, checked by the kernel)
     elif not (type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)
@@ -717,13 +742,15 @@ def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_c
     compiled = kernel_arm_for(robot, None)
     if type(compiled) is not KernelArm:
         return None
-    if scene is not None or self_collision is not False:
+    checked = scene is not None or self_collision is not False
+    if checked or timeout is not None or restarts != _DEFAULT_RESTARTS:
         if compiled.needs_setup(q0 is None):  # (a first solve: the general path counts its setup)
             return None
-        clear, built = _clear_of(robot, scene, self_collision, margin, start_time)
+        clear, check, built = (_clear_checked(compiled, robot, scene, self_collision, margin, start_time) if checked
+                               else (None, None, 0.0))
         return _solve_compiled(compiled, "pose", target, q0, _NO_PLANES, start_time, _DEFAULT_METHOD, "pose",
-                               _DEFAULT_TOL, DEFAULT_MAX_ITER[_DEFAULT_METHOD], _DEFAULT_RESTARTS, None, None, False,
-                               built, clear)
+                               _DEFAULT_TOL, DEFAULT_MAX_ITER[_DEFAULT_METHOD], restarts, timeout, None, False,
+                               built, clear, None, check)
     solved = compiled.solve_plain(target, q0, _PLAIN_OPTIONS[q0 is None])
     if solved is None:
         return None

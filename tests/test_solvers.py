@@ -511,6 +511,41 @@ def test_the_usual_call_is_one_kernel_call_past_the_general_path(robots, monkeyp
         kinik.solve(robot, T, restarts=3)
 
 
+@pytest.mark.parametrize("options", [dict(restarts=3), dict(timeout=5.0), dict(timeout=5.0, restarts=10**6)])
+def test_a_call_with_restarts_or_a_timeout_answers_as_the_general_path_does(robots, monkeypatch, options):
+    """solve(robot, T, restarts=, timeout=) with every other option at its default skips solve's general
+    argument handling (solve_options is not called) and answers as the general path (rng=0, the default
+    stream, given explicitly) does: the same q, counts and message."""
+    from kinik import checks, solvers
+
+    robot = robots["panda"]
+    rng = np.random.default_rng(13)
+    kinik.solve(robot, robot.fk(robot.neutral()).homogeneous)  # (the kernel and the seed table ready)
+    called = []
+    monkeypatch.setattr(solvers, "solve_options", lambda *a: called.append(a) or checks.solve_options(*a))
+    for _ in range(10):
+        T = robot.fk(robot.random_configuration(rng)).homogeneous
+        quick = kinik.solve(robot, T, **options)
+        assert not called
+        general = kinik.solve(robot, T, rng=0, **options)
+        assert len(called) == 1
+        called.clear()
+        np.testing.assert_array_equal(quick.q, general.q)
+        assert (quick.success, quick.iterations, quick.iterations_total, quick.starts, quick.message) == \
+            (general.success, general.iterations, general.iterations_total, general.starts, general.message)
+        assert quick.backend == "compiled" and quick.success
+
+
+@pytest.mark.parametrize("options", [dict(restarts=-1), dict(timeout=0.0), dict(timeout=float("nan")),
+                                     dict(timeout=True), dict(restarts=2.0)])
+def test_bad_restarts_or_timeout_are_refused_past_the_quick_path(robots, options):
+    robot = robots["panda"]
+    T = robot.fk(robot.neutral()).homogeneous
+    kinik.solve(robot, T)
+    with pytest.raises(InvalidInputError, match=next(iter(options))):
+        kinik.solve(robot, T, **options)
+
+
 def test_the_usual_call_refuses_a_bad_target_or_q0_as_the_general_path_does(robots):
     robot = robots["panda"]
     T = robot.fk(robot.neutral()).homogeneous

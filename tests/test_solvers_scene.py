@@ -238,6 +238,23 @@ def test_the_usual_collision_free_call_answers_as_the_general_path_does(panda, c
             assert smallest_distance(panda, cell, usual.q) >= 0.01 - 1e-9
 
 
+def test_the_next_call_with_another_margin_or_scene_is_judged_by_it(panda, cell):
+    """The quick path keeps the last collision-free call's checks (KernelArm.last_clear); a call that
+    changes the margin or the scene is judged by its own: a margin no answer can keep fails, the same
+    margin passes again, and from an answer clear of the cell, a ball put at its elbow is avoided."""
+    T = clear_targets(panda, cell, 1, 5)[0]
+    q = kinik.solve(panda, T, scene=cell, margin=MARGIN, restarts=2).q
+    assert smallest_distance(panda, cell, q) >= MARGIN - 1e-9
+    far = kinik.solve(panda, T, scene=cell, margin=5.0, restarts=2)
+    assert not far.success and "closer than the margin" in far.message
+    assert kinik.solve(panda, T, scene=cell, margin=MARGIN, restarts=2).success
+    ball = kinik.Scene([kinik.Sphere(0.08, panda.fk(q, "panda_link4").translation, name="ball")])
+    assert smallest_distance(panda, ball, q) < 0  # (q itself: in collision with the ball)
+    res = kinik.solve(panda, T, q, scene=ball, margin=MARGIN, restarts=40)
+    assert res.q.tolist() != q.tolist()
+    assert not res.success or smallest_distance(panda, ball, res.q) >= MARGIN - 1e-9
+
+
 #: a Panda configuration (rad) and a ball at its elbow: q solves its own pose, in collision with the ball
 ELBOW_Q = np.array([1.767, 1.086, 0.089, -2.214, -2.585, 1.428, -0.53])
 ELBOW_BALL = kinik.Scene([kinik.Sphere(0.06, (-0.069, 0.31, 0.508), name="ball")])
