@@ -2,8 +2,8 @@
 
 A cover is conservative: every point of the object lies inside one of its spheres. A sphere, box,
 cylinder or capsule is cut along its longest axis into pieces, each inside the sphere around it; a mesh
-has its triangles grouped (k-means on their centroids), each group's sphere holding every vertex of its
-triangles (so the triangles: a sphere is convex); any other shape gets the sphere around its
+has its triangles grouped into slabs across its principal axis, each slab's sphere holding every vertex of
+its triangles (so the triangles: a sphere is convex); any other shape gets the sphere around its
 bounding box. The covers feed `kinik.kernel.cover.bounds`: lower bounds on each pair's distance, so that
 coal's exact check runs only on the pairs that may be closer than the margin.
 """
@@ -24,9 +24,9 @@ __all__ = ["object_spheres", "robot_cover", "scene_obstacles", "MAX_PIECES", "ME
 #: the most spheres per collision object cut along an axis (a box, a cylinder, a capsule)
 MAX_PIECES = 6
 
-#: the most spheres per mesh (its triangles in as many groups), and the length of mesh one sphere spans (m)
+#: the most spheres per mesh (its triangles in as many slabs), and the thickness of a slab (m)
 MESH_SPHERES = 16
-SPHERE_SPAN = 0.04
+SPHERE_SPAN = 0.03
 
 
 def _pieces(length: float, width: float) -> int:
@@ -86,29 +86,24 @@ def _split(tris: np.ndarray, longest: float) -> np.ndarray:
 
 
 def _mesh_spheres(vertices: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The triangles cut small (`_split`), grouped by their centroids (k-means, started from farthest
-    points: the same answer every time), a sphere around each group's vertices: centre the middle of their
-    bounding box, radius the farthest of them (so it holds the group's triangles: a sphere is convex)."""
-    extent = float(np.ptp(vertices, axis=0).max())
-    k = int(min(MESH_SPHERES, max(1, math.ceil(extent / SPHERE_SPAN))))
-    tris = _split(vertices[triangles], max(extent / (4 * k), 1e-4))
-    t = tris.mean(axis=1)  # the centroids
-    k = min(k, len(t))
-    seeds = [0]
-    for _ in range(1, k):  # farthest-point start
-        d = np.min(np.linalg.norm(t[:, None] - t[seeds][None], axis=2), axis=1)
-        seeds.append(int(np.argmax(d)))
-    centres = t[seeds]
-    for _ in range(30):
-        group = np.argmin(np.linalg.norm(t[:, None] - centres[None], axis=2), axis=1)
-        moved = np.array([t[group == j].mean(axis=0) if (group == j).any() else centres[j] for j in range(k)])
-        if np.allclose(moved, centres, atol=1e-9):
-            break
-        centres = moved
-    group = np.argmin(np.linalg.norm(t[:, None] - centres[None], axis=2), axis=1)
+    """The triangles cut small (`_split`), grouped into slabs across the mesh's principal axis (the first
+    right singular vector of its centred vertices), as many as SPHERE_SPAN-thick slabs span it (at most
+    MESH_SPHERES), each triangle by its centroid; a sphere around each slab's vertices: centre the middle
+    of their bounding box, radius the farthest of them (so it holds the slab's triangles: a sphere is
+    convex). Slabs rather than clusters of triangles: the sphere of a slab t thick of a tube of radius r is
+    centred on the tube's axis and reaches sqrt(r^2 + t^2 / 4) - r past its surface, where the sphere of a
+    patch of the surface is centred on it and reaches past it by its own radius."""
+    centred = vertices - vertices.mean(axis=0)
+    axis = np.linalg.svd(centred, full_matrices=False)[2][0]
+    along = centred @ axis
+    length = float(np.ptp(along))
+    n = int(min(MESH_SPHERES, max(1, math.ceil(length / SPHERE_SPAN))))
+    tris = _split(vertices[triangles], max(float(np.ptp(vertices, axis=0).max()) / (4 * n), 1e-4))
+    where = (tris.mean(axis=1) - vertices.mean(axis=0)) @ axis  # (each piece's centroid along the axis)
+    slab = np.clip(((where - along.min()) / max(length, 1e-12) * n).astype(np.int64), 0, n - 1)
     out_c, out_r = [], []
-    for j in range(k):
-        v = tris[group == j].reshape(-1, 3)
+    for j in range(n):
+        v = tris[slab == j].reshape(-1, 3)
         if len(v) == 0:
             continue
         c = (v.min(axis=0) + v.max(axis=0)) / 2

@@ -45,6 +45,30 @@ def test_every_point_of_every_mesh_is_inside_its_cover(name):
         assert r.max() < np.ptp(v, axis=0).max()  # (the cover is tighter than one sphere around the mesh)
 
 
+def test_a_tube_s_cover_reaches_little_past_its_surface():
+    """A closed tube mesh (radius 5 cm, 30 cm long) is covered by spheres centred on its axis: beside the
+    tube, no point of any sphere lies more than 5 mm outside it (a sphere around a patch of its surface
+    would reach out by its own radius), and the cover is still conservative."""
+    r, h, k = 0.05, 0.15, 24
+    a = np.linspace(0, 2 * np.pi, k, endpoint=False)
+    ring = np.c_[r * np.cos(a), r * np.sin(a)]
+    v = np.r_[np.c_[ring, np.full(k, -h)], np.c_[ring, np.full(k, h)], [[0, 0, -h], [0, 0, h]]]
+    tris = [t for i in range(k) for t in ((i, (i + 1) % k, k + i), ((i + 1) % k, k + (i + 1) % k, k + i),
+                                           (2 * k, (i + 1) % k, i), (2 * k + 1, k + i, k + (i + 1) % k))]
+    mesh = coal.BVHModelOBBRSS()
+    mesh.beginModel(len(tris), len(v))
+    for t in tris:
+        mesh.addTriangle(*(v[i].astype(float) for i in t))
+    mesh.endModel()
+    c, radii = object_spheres(mesh)
+    assert inside_some(triangle_points(v, np.array(tris), np.random.default_rng(1)), c, radii).all()
+    d = _ball(np.random.default_rng(2), 400)
+    d /= np.linalg.norm(d, axis=1)[:, None]  # (directions: points on each sphere's surface)
+    surface = (c[:, None] + radii[:, None, None] * d[None]).reshape(-1, 3)
+    beside = surface[np.abs(surface[:, 2]) <= h]  # (past the flat ends, any sphere holding a disc bulges out)
+    assert np.hypot(beside[:, 0], beside[:, 1]).max() - r < 0.005
+
+
 @pytest.mark.parametrize("shape, sample", [
     (coal.Box(0.4, 0.1, 0.02), lambda rng, n: np.r_[rng.uniform(-1, 1, (n, 3)),  # and the corners:
                                                     np.array(np.meshgrid(*[[-1, 1]] * 3)).reshape(3, -1).T]
