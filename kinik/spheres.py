@@ -21,8 +21,11 @@ from .scene import Box, Capsule, Cylinder, HalfSpace, Mesh, Scene, Sphere
 
 __all__ = ["object_spheres", "robot_cover", "scene_obstacles", "MAX_PIECES", "MESH_SPHERES"]
 
-#: the most spheres per collision object cut along an axis (a box, a cylinder, a capsule)
-MAX_PIECES = 6
+#: the most spheres per collision object cut along an axis (a box, a cylinder, a capsule), and how many
+#: pieces per width it is cut into (a piece half as long as wide: a cylinder's sphere reaches about 12 % of
+#: its radius past its side, where a piece as long as wide reaches 41 %)
+MAX_PIECES = 12
+PIECES_PER_WIDTH = 2
 
 #: the most spheres per mesh (its triangles in as many slabs), and the thickness of a slab (m)
 MESH_SPHERES = 16
@@ -30,8 +33,8 @@ SPHERE_SPAN = 0.03
 
 
 def _pieces(length: float, width: float) -> int:
-    """How many pieces a shape `length` long and `width` wide is cut into: about one per width."""
-    return int(min(MAX_PIECES, max(1, math.ceil(length / max(width, 1e-9)))))
+    """How many pieces a shape `length` long and `width` wide is cut into: about PIECES_PER_WIDTH per width."""
+    return int(min(MAX_PIECES, max(1, math.ceil(PIECES_PER_WIDTH * length / max(width, 1e-9)))))
 
 
 def _along_z(half_length: float, n: int) -> np.ndarray:

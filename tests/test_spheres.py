@@ -69,6 +69,13 @@ def test_a_tube_s_cover_reaches_little_past_its_surface():
     assert np.hypot(beside[:, 0], beside[:, 1]).max() - r < 0.005
 
 
+def test_a_cylinder_s_cover_reaches_an_eighth_of_its_radius_past_its_side():
+    """A cylinder (radius 3 cm, 30 cm long: two pieces per width) is cut into spheres on its axis, each
+    reaching at most an eighth of its radius past its side."""
+    c, radii = object_spheres(coal.Cylinder(0.03, 0.3))
+    assert np.allclose(c[:, :2], 0.0) and (radii <= 0.03 * 1.125).all()
+
+
 @pytest.mark.parametrize("shape, sample", [
     (coal.Box(0.4, 0.1, 0.02), lambda rng, n: np.r_[rng.uniform(-1, 1, (n, 3)),  # and the corners:
                                                     np.array(np.meshgrid(*[[-1, 1]] * 3)).reshape(3, -1).T]
