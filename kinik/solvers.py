@@ -302,7 +302,7 @@ def solve(
         res = _solve_plain(robot, target, q0, start_time)
         if res is not None:
             return res
-    elif quick and (scene is not None or self_collision is not False or margin == 0.0):
+    elif quick and (scene is not None or self_collision is not False or margin == 0.0):  # (a margin alone: refused below)
         res = _solve_plain(robot, target, q0, start_time, scene, self_collision, margin, restarts, timeout)
         if res is not None:
             return res
@@ -742,15 +742,15 @@ def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_c
     compiled = kernel_arm_for(robot, None)
     if type(compiled) is not KernelArm:
         return None
-    checked = scene is not None or self_collision is not False
-    if checked or timeout is not None or restarts != _DEFAULT_RESTARTS:
+    collision_free = scene is not None or self_collision is not False
+    if collision_free or timeout is not None or restarts != _DEFAULT_RESTARTS:
         if compiled.needs_setup(q0 is None):  # (a first solve: the general path counts its setup)
             return None
-        clear, check, built = (_clear_checked(compiled, robot, scene, self_collision, margin, start_time) if checked
-                               else (None, None, 0.0))
+        clear, checked, built = (_clear_checked(compiled, robot, scene, self_collision, margin, start_time)
+                                 if collision_free else (None, None, 0.0))
         return _solve_compiled(compiled, "pose", target, q0, _NO_PLANES, start_time, _DEFAULT_METHOD, "pose",
                                _DEFAULT_TOL, DEFAULT_MAX_ITER[_DEFAULT_METHOD], restarts, timeout, None, False,
-                               built, clear, None, check)
+                               built, clear, None, checked)
     solved = compiled.solve_plain(target, q0, _PLAIN_OPTIONS[q0 is None])
     if solved is None:
         return None

@@ -19,7 +19,8 @@ import pinocchio as pin
 from .kernel import cover as kc
 from .scene import Box, Capsule, Cylinder, HalfSpace, Mesh, Scene, Sphere
 
-__all__ = ["object_spheres", "robot_cover", "scene_obstacles", "MAX_PIECES", "MESH_SPHERES"]
+__all__ = ["object_spheres", "robot_cover", "scene_obstacles", "MAX_PIECES", "PIECES_PER_WIDTH", "MESH_SPHERES",
+           "SPHERE_SPAN"]
 
 #: the most spheres per collision object cut along an axis (a box, a cylinder, a capsule), and how many
 #: pieces per width it is cut into (a piece half as long as wide: a cylinder's sphere reaches about 12 % of
@@ -96,13 +97,13 @@ def _mesh_spheres(vertices: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarr
     convex). Slabs rather than clusters of triangles: the sphere of a slab t thick of a tube of radius r is
     centred on the tube's axis and reaches sqrt(r^2 + t^2 / 4) - r past its surface, where the sphere of a
     patch of the surface is centred on it and reaches past it by its own radius."""
-    centred = vertices - vertices.mean(axis=0)
-    axis = np.linalg.svd(centred, full_matrices=False)[2][0]
-    along = centred @ axis
+    middle = vertices.mean(axis=0)
+    axis = np.linalg.svd(vertices - middle, full_matrices=False)[2][0]
+    along = (vertices - middle) @ axis
     length = float(np.ptp(along))
     n = int(min(MESH_SPHERES, max(1, math.ceil(length / SPHERE_SPAN))))
     tris = _split(vertices[triangles], max(float(np.ptp(vertices, axis=0).max()) / (4 * n), 1e-4))
-    where = (tris.mean(axis=1) - vertices.mean(axis=0)) @ axis  # (each piece's centroid along the axis)
+    where = (tris.mean(axis=1) - middle) @ axis  # (each piece's centroid along the axis)
     slab = np.clip(((where - along.min()) / max(length, 1e-12) * n).astype(np.int64), 0, n - 1)
     out_c, out_r = [], []
     for j in range(n):

@@ -216,6 +216,30 @@ def test_threads_sharing_a_robot_and_a_scene_get_the_answers_of_one_thread(panda
     assert all(np.array_equal(a, b) for a, b in zip(one, many))
 
 
+def test_threads_with_scenes_and_margins_of_their_own_get_the_answers_of_one_thread(panda, cell):
+    """Threads solving on one robot, each call with one of two scenes and two margins in turn (the quick
+    path's last checks, KernelArm.last_clear, replaced by one thread while another reads them), answer as
+    one thread does."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    other = kinik.Scene([kinik.HalfSpace((0, 0, 1), 0.0, name="table"),
+                         kinik.Sphere(0.1, (0.4, 0.3, 0.4), name="ball")])
+    calls = [(T, (cell, other)[i % 2], (MARGIN, 0.03)[(i // 2) % 2])
+             for i, T in enumerate(clear_targets(panda, cell, 24, 23))]
+
+    def run(call):
+        T, scene, margin = call
+        return kinik.solve(panda, T, scene=scene, self_collision=True, margin=margin, timeout=5.0)
+
+    one = [run(c) for c in calls]
+    with ThreadPoolExecutor(4) as pool:
+        many = list(pool.map(run, calls))
+    assert all(np.array_equal(a.q, b.q) and a.success == b.success for a, b in zip(one, many))
+    assert sum(res.success for res in many) >= 20
+    for (T, scene, margin), res in zip(calls, many):  # (each judged by its own scene and margin, here)
+        assert not res.success or smallest_distance(panda, scene, res.q) >= margin - 1e-9
+
+
 @pytest.mark.parametrize("with_q0", [False, True])
 def test_the_usual_collision_free_call_answers_as_the_general_path_does(panda, cell, with_q0):
     """solve(robot, T, scene=, self_collision=, margin=) with every other option at its default (a call of its
