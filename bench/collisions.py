@@ -18,7 +18,8 @@ Rows (interleaved target by target in a random order: a call after another solve
   start, the returned q checked, until a clear one or the budget;
 - pink with its collision barrier (`SelfCollisionBarrier` over every pair the verdict checks, the obstacles
   included, d_min = the margin): differential IK steps (QP) from the neutral q, then random starts, each
-  answer checked, until a clear one or the budget.
+  answer checked, until a clear one or the budget (what its steps and configuration updates cost is
+  reported: an update computes every pair's distance, so few steps fit in the budget).
 "in collision as claimed" counts the first attempts a peer reported as a success that were in collision
 (what a user without the loop would have got).
 
@@ -339,26 +340,40 @@ def pink_barrier(robot, budget, verdict, max_iter: int = 40, tol: float = 1e-6):
                                    safe_displacement_gain=0.0)
     data, gdata = robot.model.createData(), geometry.createData()
 
+    # (each differential step's time, the QPs with no solution, and each configuration update's time: pink
+    # computes every collision pair's distance when a Configuration is made or integrated)
+    steps = {"seconds": [], "refused": 0, "updates": []}
+
     def attempt(T, q_start, left):
         deadline = time.perf_counter() + left
         task.set_target(T)
         q = robot.neutral() if q_start is None else q_start
+        t = time.perf_counter()
         conf = pink.Configuration(robot.model, data, q, collision_model=geometry, collision_data=gdata)
+        steps["updates"].append(time.perf_counter() - t)
         for _ in range(max_iter):
+            t = time.perf_counter()
             try:
                 v = pink.solve_ik(conf, [task], 1.0, solver="daqp", limits=limits, barriers=[barrier],
                                   safety_break=False)
             except (NoSolutionFound, ValueError):
+                steps["refused"] += 1
                 break
+            finally:
+                steps["seconds"].append(time.perf_counter() - t)
+            t = time.perf_counter()
             conf.integrate_inplace(v, 1.0)
+            steps["updates"].append(time.perf_counter() - t)
             if float(np.linalg.norm(task.compute_error(conf))) < tol:
                 return conf.q.copy(), True
             if time.perf_counter() > deadline:
                 break
         return conf.q.copy(), False
 
-    return CheckAndRetry("pink + SelfCollisionBarrier (d_min = margin, safe_displacement_gain 0) + check-and-retry",
-                         robot, attempt, budget)
+    row = CheckAndRetry("pink + SelfCollisionBarrier (d_min = margin, safe_displacement_gain 0) + check-and-retry",
+                        robot, attempt, budget)
+    row.steps = steps
+    return row
 
 
 def run_collisions(n: int = 200, seed: int = 0, budget: float = BUDGET, out: str | None = "bench/results",
@@ -443,6 +458,12 @@ def run_collisions(n: int = 200, seed: int = 0, budget: float = BUDGET, out: str
             per_robot["sets"][set_name] = table
             log(f"{name} {set_name}: " + "; ".join(f"{k.split('(')[0]}: {v['success %']:.1f} %, "
                                                     f"{v['median ms']:.3f} ms" for k, v in table.items()))
+        for row in rows:  # pink's differential steps: what one costs, and how often its QP has no solution
+            if hasattr(row, "steps") and row.steps["seconds"]:
+                per_robot["pink steps"] = {"steps": len(row.steps["seconds"]),
+                                           "median step ms": float(np.median(row.steps["seconds"])) * 1e3,
+                                           "median update ms": float(np.median(row.steps["updates"])) * 1e3,
+                                           "no solution %": 100.0 * row.steps["refused"] / len(row.steps["seconds"])}
         per_robot["warm start"] = run_warm(robot, scene, verdict, *warm_starts(robot, scene, n, seed), budget, seed)
         log(f"{name} warm start: " + "; ".join(f"{k.split('(')[0]}: {v['success %']:.1f} %, {v['median ms']:.3f} ms, "
                                                 f"{v[f'within {NEAR_Q0} rad of q0 %']:.1f} % near q0"
@@ -475,6 +496,12 @@ def collisions_markdown(result: dict) -> str:
                              f"{v['claimed success, failing the check']} | "
                              f"{v['first attempt claimed success in collision']} |")
             lines.append("")
+        if "pink steps" in r:
+            p = r["pink steps"]
+            lines += [f"pink: {p['steps']} differential steps, a median {p['median step ms']:.2f} ms each (the QP with "
+                      f"the barrier), and {p['median update ms']:.2f} ms for each configuration made or integrated "
+                      f"(pink computes every pair's distance then); {p['no solution %']:.1f} % of the steps found no "
+                      "solution (the attempt then ends). Warm-up included.", ""]
         if "warm start" in r and not r["warm start"]["targets"]:
             lines += ["### warm start: the nearest answer in collision", "",
                       "No target: no other answer of a near-set pose was found in collision (an arm of six joints "

@@ -374,3 +374,25 @@ def test_the_collision_benchmark_s_warm_starts_begin_near_an_answer_in_collision
         clear = kinik.solve(robot, T, scene=scene, self_collision=True, margin=MARGIN, restarts=500)
         assert clear.success  # (a clear answer exists: the pose is a clear configuration's)
         assert robot.within_limits(q0) and np.abs(q0 - plain.q).max() < 0.2
+
+
+def test_the_collision_benchmark_counts_pink_s_steps_and_updates():
+    """The pink row records each differential step's time, each configuration update's (pink computes every
+    pair's distance then) and the steps whose QP found no solution; the report says them."""
+    pytest.importorskip("pink", reason="pip install -e '.[bench]'")
+    from bench.collisions import BUDGET, MARGIN, Verdict, collisions_markdown, kinova_cell, pink_barrier
+
+    robot, scene = kinik.load("kinova_j2n6s300"), kinova_cell()
+    verdict = Verdict(robot, scene, MARGIN)
+    row = pink_barrier(robot, BUDGET, verdict)
+    row.run(robot.fk(robot.random_configuration(4)), verdict, np.random.default_rng(0))
+    steps = row.steps
+    assert len(steps["seconds"]) >= 1 and len(steps["updates"]) >= 1 and 0 <= steps["refused"] <= len(steps["seconds"])
+    assert all(t > 0 for t in steps["seconds"] + steps["updates"])
+    report = {"command": "", "n": 1, "seed": 0, "budget_s": BUDGET, "margin_m": MARGIN, "near_m": 0.05,
+              "versions": {}, "robots": {"kinova": {"scene": ["wall"], "in_collision_us": 1.0, "cover_pass_us": 1.0,
+                                                    "pairs": 1, "spheres": 1, "sets": {},
+                                                    "pink steps": {"steps": 3, "median step ms": 2.5,
+                                                                   "median update ms": 0.25, "no solution %": 33.3}}}}
+    assert "pink: 3 differential steps, a median 2.50 ms each" in collisions_markdown(report)
+    assert "0.25 ms for each configuration made or integrated" in collisions_markdown(report)
