@@ -30,7 +30,7 @@ PIECES_PER_WIDTH = 2
 
 #: the most spheres per mesh (its triangles in as many slabs), and the thickness of a slab (m)
 MESH_SPHERES = 16
-SPHERE_SPAN = 0.03
+SPHERE_SPAN = 0.04
 
 
 def _pieces(length: float, width: float) -> int:
