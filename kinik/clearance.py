@@ -26,7 +26,7 @@ __all__ = ["Clearance"]
 class Clearance:
     """The clearance of `robot`'s sphere covers on a chain (path: its joints, Pinocchio's ids less one)
     against themselves and the obstacles (a kernel.cover.Cover, Obstacles and pairs, as
-    CollisionModel.spheres_on gives them), for a margin (m)."""
+    CollisionModel.clearance makes them), for a margin (m)."""
 
     def __init__(self, robot, path: np.ndarray, cover, obstacles, pairs: np.ndarray, margin: float):
         self.robot, self.margin, self.reach = robot, margin, margin + CLEAR_EXTRA
