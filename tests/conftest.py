@@ -9,6 +9,7 @@ compile would hold the interpreter past the test's bounds. Tests of the cold sta
 """
 
 import os
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -58,3 +59,16 @@ def odd_arm():
     src = src.replace("</robot>", '<link name="tip"/><joint name="tip_joint" type="fixed"><parent link="tool"/>'
                                   '<child link="tip"/><origin xyz="0.12 0 0.05"/></joint></robot>')
     return kinik.load_urdf_string(src, ee="tip", name="odd_axes_balls")
+
+
+def _sigint_default() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.fixture
+def interruptible():
+    """Popen's keywords for a child that Ctrl-C (SIGINT) interrupts, however pytest was started: a shell
+    starts a background job with SIGINT ignored, and an ignored signal stays ignored across exec (Python
+    then installs no KeyboardInterrupt handler). The child's own session keeps its children in one
+    process group, which the test kills if it fails (a pool's workers too)."""
+    return {"preexec_fn": _sigint_default, "start_new_session": True}

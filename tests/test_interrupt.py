@@ -61,12 +61,12 @@ SCRIPT = textwrap.dedent("""
 
 @pytest.mark.parametrize("call", ["solve", "solve_many", "reachability", "solve_many on processes",
                                   "solve_many on Dask"])
-def test_sigint_stops_a_long_solve_with_keyboard_interrupt(call, tmp_path):
+def test_sigint_stops_a_long_solve_with_keyboard_interrupt(call, tmp_path, interruptible):
     if call.endswith("Dask"):
         pytest.importorskip("distributed")
     env = {**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(tmp_path)}
     proc = subprocess.Popen([sys.executable, "-c", SCRIPT, call], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env, cwd=ROOT)
+                            text=True, env=env, cwd=ROOT, **interruptible)
     try:
         assert proc.stdout.readline().strip() == "ready"  # (the kernel may compile first: no bound here)
         try:  # the long call is under way; a second one now would take hours
@@ -78,7 +78,7 @@ def test_sigint_stops_a_long_solve_with_keyboard_interrupt(call, tmp_path):
         proc.wait(timeout=20)  # (far more than a slice; without the slices it would not end for hours)
     finally:
         if proc.poll() is None:
-            proc.kill()
+            os.killpg(proc.pid, signal.SIGKILL)  # (its group: a pool's workers too)
             proc.wait()
     out, err = proc.stdout.read(), proc.stderr.read()
     assert "finished" not in out

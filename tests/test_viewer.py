@@ -12,6 +12,7 @@ import contextlib
 import io
 import os
 import re
+import runpy
 import shutil
 import signal
 import socket
@@ -245,7 +246,7 @@ def test_close_ends_the_server(kinova):
 
 
 @pytest.mark.parametrize("how", ["exit", "ctrl-c", "sigkill"])
-def test_server_ends_with_the_process(how):
+def test_server_ends_with_the_process(how, interruptible):
     """A script that never calls close(): its server ends on exit (atexit), on Ctrl-C during
     play (KeyboardInterrupt), and on SIGKILL of the script (the server's watchdog)."""
     code = textwrap.dedent(f"""
@@ -258,7 +259,8 @@ def test_server_ends_with_the_process(how):
             sys.exit(0)
         v.play(np.tile(robot.neutral(), (10000, 1)), dt=0.05)
     """)
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            **interruptible)
     try:
         line = proc.stdout.readline()
         m = re.search(r"open (http://127\.0\.0\.1:\d+/static/) in a browser \(server pid (\d+)\)", line)
@@ -275,7 +277,7 @@ def test_server_ends_with_the_process(how):
             assert "KeyboardInterrupt" in proc.stderr.read()
     finally:
         if proc.poll() is None:
-            proc.kill()
+            os.killpg(proc.pid, signal.SIGKILL)  # (its group: the server too)
             proc.wait()
 
 
@@ -1203,10 +1205,10 @@ def test_view_command_draws_a_scene_and_the_links_touching_it(tmp_path, capsys):
     assert RED not in link_colours(scene_commands((tmp_path / "plain.html").read_text())[0]).values()
 
 
-def test_view_command_serves_until_ctrl_c():
+def test_view_command_serves_until_ctrl_c(interruptible):
     proc = subprocess.Popen(
         [sys.executable, "-c", "import sys; from kinik.cli import view_command; sys.exit(view_command('kinova_j2n6s300'))"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, **interruptible)
     try:
         m = re.search(r"open (\S+) in a browser \(server pid (\d+)\)", proc.stdout.readline())
         assert m, proc.stderr.read() if proc.poll() is not None else "no URL printed"
@@ -1218,7 +1220,7 @@ def test_view_command_serves_until_ctrl_c():
         assert wait_gone(int(m.group(2)))
     finally:
         if proc.poll() is None:
-            proc.kill()
+            os.killpg(proc.pid, signal.SIGKILL)  # (its group: the server too)
             proc.wait()
 
 
@@ -1255,13 +1257,16 @@ def test_paper_playback(tmp_path, plane, broken, capsys):
     np.testing.assert_allclose(last, robot.position(runs[-1].result.path[-1]), atol=1e-6)
 
 
-def test_paper_example_runs(tmp_path):
+def example_main(script: str):
+    """The example's main(argv) (run as its `if __name__ == "__main__"` block runs it, in this process: the
+    examples are run as scripts, in a process of their own, by test_example_serves_then_stops)."""
+    return runpy.run_path(str(EXAMPLES / script))["main"]
+
+
+def test_paper_example_runs(tmp_path, capsys):
     out = tmp_path / "paper.html"
-    # (no bound but a generous one: a kernel the example needs may compile first)
-    done = subprocess.run([sys.executable, str(EXAMPLES / "view_paper.py"), "--plane", "--html", str(out)],
-                          capture_output=True, text=True, timeout=900, cwd=ROOT)
-    assert done.returncode == 0, done.stderr
-    assert out.stat().st_size > 100_000 and "gauss-newton" in done.stdout
+    assert example_main("view_paper.py")(["--plane", "--html", str(out)]) == 0
+    assert out.stat().st_size > 100_000 and "gauss-newton" in capsys.readouterr().out
 
 
 # ---------------------------------------------------------------------------- the other examples
@@ -1274,9 +1279,7 @@ def test_paper_example_runs(tmp_path):
 ])
 def test_examples_write_html(script, args, tmp_path):
     out = tmp_path / "out.html"
-    done = subprocess.run([sys.executable, str(EXAMPLES / script), *args, "--html", str(out)],
-                          capture_output=True, text=True, timeout=900, cwd=ROOT)  # (a kernel may compile first)
-    assert done.returncode == 0, done.stderr
+    assert example_main(script)([*args, "--html", str(out)]) == 0
     assert [c for c in html_commands(out.read_text()) if c["type"] == "set_animation"]
 
 
