@@ -10,6 +10,7 @@ python -m bench sweep [--robot NAME] [-n N] [--sizes 0,4,32] [--out DIR]   (cold
 python -m bench collisions [-n N] [--seed S] [--budget SECONDS] [--out DIR]   (collision-free IK in a work cell)
 python -m bench branches [-n N] [--seed S] [--out DIR]   (kinik.solve_all against EAIK on the UR5)
 python -m bench call [--robot NAME ...] [-n N] [--rounds R] [--sweep MB] [--out DIR]   (where the default call's time goes)
+python -m bench compile-events [--top K] [--out DIR]   (where a cold compile's time goes, function by function)
 python -m bench tasks [--sections 3,4] [--ur5-n N] [--kinova-n N] [--timeouts 0.005,...] [--seed S] [--out DIR]   (issue 26's tasks)"""
 
 from __future__ import annotations
@@ -51,6 +52,16 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--out", default="bench/results", help="folder for call.json / call.md ('' for none)")
         a = p.parse_args(argv[1:])
         return call_main(a.robot or ROBOTS, a.n, a.rounds, a.out or None, command, a.sweep)
+    if argv[:1] == ["compile-events"]:
+        from .compile_events import run_compile_events
+
+        p = argparse.ArgumentParser(prog="python -m bench compile-events",
+                                    description="where a cold compile's time goes, function by function.")
+        p.add_argument("--top", type=int, default=25, help="functions listed")
+        p.add_argument("--out", default="bench/results", help="folder for compile_events.json / .md ('' for none)")
+        a = p.parse_args(argv[1:])
+        run_compile_events(a.out or None, command, a.top)
+        return 0
     if argv[:1] == ["sweep"]:
         from .sweep import run_sweep, sweep_markdown
 

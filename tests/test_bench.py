@@ -344,6 +344,22 @@ def test_call_stages_are_differences_of_consecutive_rows():
     assert [before for _, _, before in STAGES] == [None, *rows[:-1]]
 
 
+def test_compile_events_time_each_function_less_the_compiles_nested_in_it():
+    """`python -m bench compile-events`: numba compiles a callee inside its caller's compile; a function's
+    exclusive time is its span less its callees' spans, summed over its compiles."""
+    from bench.compile_events import compile_events_markdown, exclusive_times
+
+    events = [(0.0, True, "entry"), (1.0, True, "loop"), (2.0, True, "step"), (5.0, False, "step"),
+              (6.0, False, "loop"), (6.5, True, "step"), (7.0, False, "step"), (10.0, False, "entry")]
+    times = exclusive_times(events)
+    assert times == {"step": (3.5, 3.5, 2), "loop": (2.0, 5.0, 1), "entry": (4.5, 10.0, 1)}
+    result = {"command": "python -m bench compile-events", "date": "d", "total_s": 11.0,
+              "functions": {k: {"exclusive_s": e, "inclusive_s": i, "compiles": c} for k, (e, i, c) in times.items()}}
+    md = compile_events_markdown(result, top=2)
+    assert "10.0 s of it in numba's compiles" in md
+    assert md.index("`entry` | 4.50") < md.index("`step` | 3.50") and "`loop`" not in md
+
+
 def test_the_collision_benchmark_s_in_kernel_cover_pass_is_the_kernel_s_bounds_row_by_row():
     """bench collisions times the sphere-cover pass in one compiled loop: the loop runs kernel.cover.bounds at
     each configuration, as in_collision's bounds do (the pairs under the margin, counted)."""
