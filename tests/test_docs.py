@@ -10,6 +10,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -99,15 +100,18 @@ def _chromium(*args: str) -> subprocess.CompletedProcess:
 def test_chromium_renders_the_index_and_a_guide(site, tmp_path):
     from PIL import Image
 
-    for page, title, content in (("index.html", "kinik", 'href="api.html"'),
-                                 ("ik.html", "Inverse kinematics", 'href="api.html#kinik.IKResult"'),
-                                 ("api.html", "API reference", 'id="kinik.solve"')):
-        dom = _chromium("--dump-dom", (site / page).as_uri()).stdout
+    pages = (("index.html", "kinik", 'href="api.html"'),
+             ("ik.html", "Inverse kinematics", 'href="api.html#kinik.IKResult"'),
+             ("api.html", "API reference", 'id="kinik.solve"'))
+    runs = [("--dump-dom", (site / page).as_uri()) for page, _, _ in pages]
+    runs += [("--window-size=1000,700", f"--screenshot={tmp_path / page}.png", (site / page).as_uri())
+             for page, _, _ in pages]
+    with ThreadPoolExecutor(len(runs)) as pool:  # (browsers at once: a headless Chromium mostly waits)
+        doms = [done.stdout for done in pool.map(lambda args: _chromium(*args), runs)][:len(pages)]
+    for (page, title, content), dom in zip(pages, doms):
         assert re.search(rf"<title>{re.escape(title)}[^<]*</title>", dom), (page, dom[:500])
         assert content in dom, (page, content)
-        png = tmp_path / f"{page}.png"
-        _chromium("--window-size=1000,700", f"--screenshot={png}", (site / page).as_uri())
-        image = np.asarray(Image.open(png).convert("L")).astype(int)
+        image = np.asarray(Image.open(tmp_path / f"{page}.png").convert("L")).astype(int)
         assert image.shape == (700, 1000)
         assert (image < 128).mean() > 0.01 and (image > 200).mean() > 0.3, page  # text on a light page
 

@@ -22,6 +22,7 @@ import tempfile
 import textwrap
 import time
 import urllib.request
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -1029,6 +1030,13 @@ def screenshot(html: Path, png: Path, size: tuple[int, int] = (1024, 768)) -> np
     return np.asarray(Image.open(png).convert("RGB")).astype(int)
 
 
+def screenshots(*shots: tuple) -> list[np.ndarray]:
+    """screenshot(*shot) of each (html, png[, size]) shot, in browsers running at once: a headless Chromium
+    spends most of a screenshot waiting (about a third of its wall time is CPU here)."""
+    with ThreadPoolExecutor(len(shots)) as pool:
+        return list(pool.map(lambda shot: screenshot(*shot), shots))
+
+
 def drawn_pixels(image: np.ndarray) -> int:
     """Pixels that differ from the background: meshcat's background is a vertical gradient,
     so each row's background is its left-most pixel (the top rows hold meshcat's menu)."""
@@ -1038,18 +1046,18 @@ def drawn_pixels(image: np.ndarray) -> int:
 
 @pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (Debian: apt-get install chromium chromium-driver)")
 def test_chromium_renders_the_exported_html(kinova, panda, tmp_path):
-    counts = {}
+    shots = {}
     for robot in (kinova, panda):
         v = Viewer(robot, serve=False)
         v.show_grid(False)  # a plain gradient background, so that what differs from it is the robot
         v.play(straight_path(robot, 20), dt=0.05)
-        html = v.save_html(tmp_path / f"{robot.name}.html")
-        counts[robot.name] = drawn_pixels(screenshot(html, tmp_path / f"{robot.name}.png"))
+        shots[robot.name] = (v.save_html(tmp_path / f"{robot.name}.html"), tmp_path / f"{robot.name}.png")
     # the control: the same page with the robot's geometry hidden is background only
     blank = Viewer(kinova, serve=False)
     blank.show_grid(False)
     blank._put_property("/meshcat/robot", "visible", False)
-    counts["blank"] = drawn_pixels(screenshot(blank.save_html(tmp_path / "blank.html"), tmp_path / "blank.png"))
+    shots["blank"] = (blank.save_html(tmp_path / "blank.html"), tmp_path / "blank.png")
+    counts = dict(zip(shots, map(drawn_pixels, screenshots(*shots.values()))))
     print("pixels that differ from the background:", counts)
     assert counts["blank"] < 100, counts  # measured: 0
     assert counts["kinova_j2n6s300"] > 2000 and counts["panda"] > 15000, counts  # measured: ~3800 and ~34800
@@ -1074,7 +1082,11 @@ def test_chromium_shows_the_paper_scene_framed(kinova, tmp_path):
     q_path = paper_scene(v, runs, paper.Q0, paper.TARGET)
     v.show_grid(False)  # a plain gradient background
     html = v.save_html(tmp_path / "paper.html", q_path=q_path, dt=0.005)  # a short animation: few renders
-    image = screenshot(html, tmp_path / "paper.png", size=(1200, 800))
+    blank = Viewer(kinova, serve=False)  # the control, below: the arm alone has no such red
+    blank.show_grid(False)
+    blank.show(paper.Q0)
+    image, control = screenshots((html, tmp_path / "paper.png", (1200, 800)),
+                                 (blank.save_html(tmp_path / "arm.html"), tmp_path / "arm.png", (1200, 800)))
     drawn = np.abs(image - image[:, :1, :]).max(axis=2)[30:] > 20  # below meshcat's menu bar
     rows, cols = np.nonzero(drawn)
     share = drawn.mean()
@@ -1085,10 +1097,7 @@ def test_chromium_shows_the_paper_scene_framed(kinova, tmp_path):
     # measured: 5.6 %, 68 %, 53 %, 2462 red pixels; before (issue 16): 1.4 %, 47 %, 24 %, 29
     assert share > 0.04 and height > 0.6 and width > 0.45, (share, height, width)
     assert red > 1000, red  # the target sphere (r = 4 cm) ...
-    blank = Viewer(kinova, serve=False)  # ... and the control: the arm alone has no such red
-    blank.show_grid(False)
-    blank.show(paper.Q0)
-    assert red_pixels(screenshot(blank.save_html(tmp_path / "arm.html"), tmp_path / "arm.png", size=(1200, 800))) < 50
+    assert red_pixels(control) < 50  # ... and the control: the arm alone has no such red
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (Debian: apt-get install chromium chromium-driver)")
@@ -1096,18 +1105,21 @@ def test_chromium_renders_the_ghosts(ur5, tmp_path):
     """A ghost's mesh (coal's triangles, lit per face) and its opacity reach the rendered page."""
     green = 0x00FF00
 
-    def drawn(opacity: float) -> tuple[int, np.ndarray]:
-        """The pixels that differ from the background, and their mean colour (RGB, 0-255)."""
+    def page(opacity: float) -> tuple:
+        """The ghost alone on meshcat's blue gradient: the screenshot's (html, png, size)."""
         v = Viewer(ur5, serve=False)
         v.show_grid(False)
-        v._put_property("/meshcat/robot", "visible", False)  # the ghost alone on meshcat's blue gradient
+        v._put_property("/meshcat/robot", "visible", False)
         v.show_ghosts(ur5.random_configuration(3), color=green, opacity=opacity)
-        image = screenshot(v.save_html(tmp_path / f"ghost{opacity}.html"), tmp_path / f"ghost{opacity}.png",
-                           size=(600, 400))[30:]  # (below meshcat's menu bar)
+        return v.save_html(tmp_path / f"ghost{opacity}.html"), tmp_path / f"ghost{opacity}.png", (600, 400)
+
+    def drawn(image: np.ndarray) -> tuple[int, np.ndarray]:
+        """The pixels that differ from the background, and their mean colour (RGB, 0-255)."""
+        image = image[30:]  # (below meshcat's menu bar)
         mask = np.abs(image - image[:, :1, :]).max(axis=2) > 20
         return int(mask.sum()), image[mask].mean(axis=0)
 
-    (opaque, solid), (ghost, tint) = drawn(1.0), drawn(0.35)
+    (opaque, solid), (ghost, tint) = map(drawn, screenshots(page(1.0), page(0.35)))
     print(f"opaque: {opaque} px, mean RGB {solid.round()}; a ghost: {ghost} px, mean RGB {tint.round()}")
     assert opaque > 3000 and solid[1] > 150 and solid[2] < 60, (opaque, solid)  # the arm drawn, green ...
     assert ghost > opaque / 2 and tint[2] > solid[2] + 30, (ghost, tint)  # ... and, translucent, the blue through it
