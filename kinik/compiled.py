@@ -40,7 +40,7 @@ from .kernel.chain import build_chain
 from .kernel.handoff import BATON
 from .kernel.jit import call_or_recompile, direct_call
 from .kernel.targets import rigid_transform
-from .kernel.rules import (BAD_Q0, CHECK, CLEAR_REL, GOAL_CLEARANCE, GOAL_OBJECTIVE, INFO, N_INFO, NULL_REL, NULL_REL_COMPARE,
+from .kernel.rules import (BAD_Q0, CHECK, CLEAR_REL, GOAL_CLEARANCE, GOAL_OBJECTIVE, INFO, LM, N_INFO, NULL_REL, NULL_REL_COMPARE,
                            RESULT, start_rules)
 from .kernel.samples import frame_samples
 from .kernel.steps import constrained_step, gn_step, lm_step, newton_step, nr_step
@@ -194,8 +194,10 @@ class KernelArm:
         while True:  # (one call for a usual solve; Ctrl-C and the clock are seen between calls)
             lone = alone and first == 0
             last = 1 if lone else min(first + per_call, restarts + 1)
+            # (after a start that converged in collision, the LM starts are guarded: kept clear as they go)
+            guard = rejected is not None and method == LM and m == 0
             opts = _new(records.Options, (residual, method, seeded, pose_target, tol, max_iter, 0 if lone else restarts,
-                                          seed, record, first, last))
+                                          seed, record, first, last, guard))
             result = call(BATON, self.arm, table, problem, opts, out)
             if result[0] == CHECK:  # a converged start the covers cannot clear: the exact check decides
                 if not collides(out.q, bound):
@@ -320,7 +322,7 @@ class KernelArm:
         q0 = np.zeros(self.nq)
         problem = _new(records.Problem, (np.ascontiguousarray(target, np.float64), _NO_PLANES, q0, self._no_clear, 0.0,
                                          self._no_task))
-        opts = _new(records.Options, (1, 0, False, True, tol, max_iter, 0, 0, False, 0, 1))
+        opts = _new(records.Options, (1, 0, False, True, tol, max_iter, 0, 0, False, 0, 1, False))
         out = _new(records.Out, (np.empty(self.nq), self._no_lam, np.zeros(N_INFO), self._no_path, self._no_lam,
                                  self._no_lam))
         return q0, problem, opts, out

@@ -844,12 +844,13 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
     exact = exact_jacobian(method, cons, res)
     refined = 0  # with answers > 1: the converged starts refined so far (best: the lowest objective of them)
     q_start, patient = q0, answers > 1 and not seeded  # patient: never abandoned early (the posture's start)
+    guard = None  # after a start that converged in collision: the Clearance its successors' steps keep
     candidates = None  # with seeds: an iterator over the table's next candidates
     while True:
         starts += 1
         seen = [q_start, np.inf]  # the run's best iterate, returned when it fails (unconstrained)
         run = _run(robot, res, cons, method, q_start, tol, max_iter, deadline, fixed, record_path,
-                   can_abandon=starts <= restarts and not patient, seen=seen)
+                   can_abandon=starts <= restarts and not patient, seen=seen, guard=guard)
         if not run.converged and not cons and seen[1] < run.f:
             run.q, run.f = seen[0], seen[1]
         steer = fixed is None and ((not seeded and starts == 1) or starts > restarts)  # (q0's start, the last)
@@ -857,6 +858,8 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
                 and not (steer and _steered(robot, res, run, tol, exact, clear, cons)):
             run.converged = False  # (a start that ends in collision: failed; the next starts compete with its f)
             rejected.append(run)
+            if guard is None and method == "levenberg-marquardt" and not cons and fixed is None:
+                guard = clear[0].clearance(res.frame_id, clear[1])  # (the next starts kept clear as they go)
         total += run.iterations
         if answers > 1 and run.converged:  # an answer to refine and compare with the others
             _refine_best(robot, res, run, tol, exact, task, clear, True, rules.NULL_REL_COMPARE)
@@ -957,9 +960,10 @@ def _result(robot, res: Residual, target, run: _Run, total, starts, method, elap
 
 
 def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, tol: float, max_iter: int,
-         deadline: float | None, fixed, record_path: bool, can_abandon: bool, seen: list) -> _Run:
+         deadline: float | None, fixed, record_path: bool, can_abandon: bool, seen: list, guard=None) -> _Run:
     """One start: iterate the method's step from q until converged, stalled, max_iter or the deadline.
-    `seen` is kept at [best q, its f] over the iterates."""
+    `seen` is kept at [best q, its f] over the iterates. guard: None, or a kinik.clearance.Clearance that
+    keeps each (LM) step clear of its sphere pairs (a guarded start: Clearance.keep_clear)."""
     model, lower, upper, nv = robot.model, robot.lower, robot.upper, robot.nv
     q = q.copy()
     tol2 = tol * tol
@@ -1029,6 +1033,10 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             active = _pushed_out(q, dq, lower, upper, robot) if at_bound else None
             if active is not None:  # the step pushes joints on a limit outward: freeze them, solve again
                 dq = _unconstrained_step(method, M, J, r, g, active)
+            if guard is not None:
+                held = np.zeros(nv, dtype=bool)
+                held[active if active is not None else []] = True
+                dq = guard.keep_clear(q, dq, M, held)
         if fixed is not None:  # broken joints take no step. "zero-column": it is 0 already (up to rounding);
             dq[fixed_v] = 0.0  # "overwrite": the full J's step, its locked entries dropped (= reset after it),
             #                    so that the line search's slope g.dq is that of the step actually taken

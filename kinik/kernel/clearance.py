@@ -33,19 +33,23 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .cover import place, sphere_distance
 from .jit import kernel_jit
 from .kinematics import PRISMATIC
-from .rules import CLEAR_EXTRA, CLEAR_FD
+from .linalg import cholesky, cholesky_solve
+from .records import copy
+from .rules import CLEAR_EXTRA, CLEAR_FD, GUARD_DEPENDENT, GUARD_GAIN, GUARD_SWAPS, GUARD_TOL, GUARD_WINDOW
 
-__all__ = ["place_and_measure", "fill_rows"]
+__all__ = ["place_and_measure", "fill_rows", "keep_clear"]
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def _visit(arm, ws, zo, held, G, G2, rows):
+def _visit(arm, ws, reach, zo, held, G, G2, rows):
     """(phi, the number of rows, the least distance among them: inf without) of the sphere pairs under reach
-    at the centres in ws.centres; with rows, G[i] and G2[i] of each (see the module's docstring)."""
-    clear, reach = ws.clear, ws.margin + CLEAR_EXTRA
+    (m) at the centres in ws.centres; with rows, G[i] and G2[i] of each (see the module's docstring)."""
+    clear = ws.clear
     least = math.inf  # (the least sphere-pair distance under reach)
     centers, radius, link, start, around, pairs = ws.centres, clear.radius, clear.link, clear.start, clear.around, \
         clear.pairs
@@ -151,11 +155,107 @@ def place_and_measure(arm, ws, q):
     """(phi, the number of sphere pairs under reach, the least of their distances: inf without) at q;
     ws.centres then hold q's centres."""
     place(arm, q, ws.clear, ws.poses, ws.centres)
-    return _visit(arm, ws, ws.zo, ws.active, ws.lam, ws.A, bool(False))  # (no rows written: any arrays of the types)
+    # (no rows written: any arrays of the types)
+    return _visit(arm, ws, ws.margin + CLEAR_EXTRA, ws.zo, ws.active, ws.lam, ws.A, bool(False))
 
 
 @kernel_jit(nogil=True, error_model="numpy")
 def fill_rows(arm, ws, zo, held, G, G2):
     """G (rows,) and G2 (rows x nv) of the sphere pairs under reach at the q last placed (place_and_measure),
     zo that q's joint axes and origins; the held joints' columns zero."""
-    _visit(arm, ws, zo, held, G, G2, bool(True))
+    _visit(arm, ws, ws.margin + CLEAR_EXTRA, zo, held, G, G2, bool(True))
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def keep_clear(arm, ws):
+    """The LM step ws.dq of a guarded start kept clear (kinik.clearance.Clearance.keep_clear is the same in
+    numpy). The sphere pairs within reach + GUARD_WINDOW at ws.q (reach = margin + CLEAR_EXTRA, m; G_i =
+    reach + GUARD_WINDOW - d_i, a_i = dG_i/dq: the module's rows) enter as constraints on their linearised
+    distances, d_i + grad d_i . x >= reach, i.e. a_i x <= b_i = GUARD_WINDOW - G_i = d_i - reach (a pair
+    under reach: d_i + GUARD_GAIN (reach - d_i), b_i = -GUARD_GAIN (reach - d_i)), and
+
+        dq <- argmin_x 1/2 (x - dq)^T M (x - dq)   s.t.  a_i x <= b_i
+
+    with M the LM matrix factored in ws.L (so that x is the constrained LM step; a frozen joint has no
+    column). An active set: the most violated constraint joins the working set W, whose multipliers solve
+    (A_W M^-1 A_W^T) mu = A_W dq - b_W; a constraint with mu < 0 leaves W; x = dq - M^-1 A_W^T mu. At most
+    GUARD_SWAPS additions; a constraint dependent on W's (its Schur pivot under GUARD_DEPENDENT of a_i M^-1
+    a_i) ends them."""
+    window = ws.margin + CLEAR_EXTRA + GUARD_WINDOW
+    place(arm, ws.q, ws.clear, ws.poses, ws.centres)
+    n = _visit(arm, ws, window, ws.zo, ws.active, ws.lam, ws.A, bool(False))[1]
+    if n == 0:
+        return
+    nv = arm.nv
+    G, A, K = np.empty(n), np.empty((n, nv)), np.empty((n, nv))
+    _visit(arm, ws, window, ws.zo, ws.active, G, A, bool(True))
+    L, dq = ws.L, ws.dq
+    b = np.empty(n)
+    for i in range(n):
+        cholesky_solve(L, A[i], K[i])  # K_i = M^-1 a_i
+        u = GUARD_WINDOW - G[i]  # d_i - reach
+        b[i] = u if u >= 0.0 else GUARD_GAIN * u
+    x = dq.copy()
+    working = np.empty(min(n, nv), dtype=np.int64)
+    inside = np.zeros(n, dtype=np.bool_)
+    k = 0
+    for _ in range(GUARD_SWAPS):
+        worst, add = GUARD_TOL, -1  # the most violated constraint outside W: a_i x - b_i
+        for i in range(n):
+            if not inside[i]:
+                v = -b[i]
+                for j in range(nv):
+                    v += A[i, j] * x[j]
+                if v > worst:
+                    worst, add = v, i
+        if add < 0 or k == working.size:
+            break
+        working[k], inside[add] = add, True
+        k += 1
+        mu = _multipliers(A, b, K, dq, working[:k])
+        if mu.size < k:  # (dependent on W's rows: left out, and the step kept as it was)
+            k -= 1
+            inside[add] = False
+            break
+        while k > 0:  # (rows with mu < 0 leave W, the most negative first)
+            drop = 0
+            for a in range(k):
+                if mu[a] < mu[drop]:
+                    drop = a
+            if mu[drop] >= 0.0:
+                break
+            inside[working[drop]] = False
+            for a in range(drop, k - 1):
+                working[a] = working[a + 1]
+            k -= 1
+            mu = _multipliers(A, b, K, dq, working[:k])
+            if mu.size < k:  # (a subset of independent rows found dependent, by rounding: no correction)
+                k = 0
+        for j in range(nv):  # x = dq - M^-1 A_W^T mu
+            t = dq[j]
+            for a in range(k):
+                t -= K[working[a], j] * mu[a]
+            x[j] = t
+    copy(x, dq)
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def _multipliers(A, b, K, dq, rows):
+    """mu solving (A_W M^-1 A_W^T) mu = A_W dq - b_W over W = rows (K = M^-1 A^T's rows); fewer entries
+    than rows (none) where the last row depends on the others' (keep_clear)."""
+    k, nv = rows.size, dq.size
+    S, L, rhs, mu = np.empty((k, k)), np.empty((k, k)), np.empty(k), np.empty(k)
+    for a in range(k):
+        t = -b[rows[a]]
+        for j in range(nv):
+            t += A[rows[a], j] * dq[j]
+        rhs[a] = t
+        for b in range(k):
+            t = 0.0
+            for j in range(nv):
+                t += A[rows[a], j] * K[rows[b], j]
+            S[a, b] = t
+    if k > 0 and (not cholesky(S, L) or L[k - 1, k - 1] ** 2 < GUARD_DEPENDENT * S[k - 1, k - 1]):
+        return mu[:0]
+    cholesky_solve(L, rhs, mu)
+    return mu

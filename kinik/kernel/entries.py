@@ -72,7 +72,7 @@ def solve_rows(arm, table, batch, options, solved):
         elif batch.q0s.shape[0] > 1:
             copy(batch.q0s[r], q0)
         row = Options(o.residual, o.method, o.seeded, o.pose_target, o.tol, o.max_iter, o.restarts,
-                      row_seed(o.seed, batch.first_index + r), False, o.first_start, o.last_start)
+                      row_seed(o.seed, batch.first_index + r), False, o.first_start, o.last_start, False)
         out = Out(solved.q[r], no_lam, solved.info[r], no_path, no_errors, no_errors)
         status = solve(own_baton, arm, table, Problem(target, no_planes, q0, nothing, 0.0, batch.task), row, out)[0]
         batch.done[r] = status > 0  # (the targets are checked: 0 or 1)

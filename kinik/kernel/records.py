@@ -9,7 +9,7 @@ output, made by Python at every call, are namedtuples (cheaper to make there).
               pairs a converged start must be clear of, empty for none), margin (m), task (a Task); see
               `problem`
     Options   residual, method, seeded, pose_target, tol, max_iter, restarts, seed, record, first_start,
-              last_start (see `options`)
+              last_start, guard (see `options`)
     Out       q (nq), lam (m), info (rules.N_INFO), path (rows x nq), errors (rows): the best start so far;
               bound (pairs): the cover's bound on each pair's distance at a converged start (kernel.cover)
     Clear     sphere covers of the arm's collision objects and the obstacles as primitives, the pairs to
@@ -43,7 +43,7 @@ __all__ = ["Arm", "Table", "Problem", "Options", "Out", "Search", "Work", "Clear
 
 Problem = namedtuple("Problem", "target planes q0 clear margin task")
 Options = namedtuple("Options", "residual method seeded pose_target tol max_iter restarts seed record first_start "
-                                "last_start")
+                                "last_start guard")
 Out = namedtuple("Out", "q lam info path errors bound")
 Search = namedtuple("Search", "randoms queue found info reference turn lower upper wrapped separation patience "
                               "state query scores ranks taken")
@@ -266,13 +266,15 @@ def no_table(nq: int) -> Table:
 
 
 def options(residual: int, method: int, seeded: bool, pose_target: bool, tol: float, max_iter: int,
-            restarts: int, seed: int, record: bool, first_start: int = 0, last_start: int = -1) -> Options:
+            restarts: int, seed: int, record: bool, first_start: int = 0, last_start: int = -1,
+            guard: bool = False) -> Options:
     """The Options of a solve: residual and method codes (kernel.rules), whether starts come from the seed
     table, whether the target is a pose, tol (|F|), max_iter (per start), restarts, the random stream's
-    seed (int64), whether to record the path, and the starts of this call (last_start -1: every start)."""
+    seed (int64), whether to record the path, the starts of this call (last_start -1: every start), and
+    whether its LM steps are kept clear of the problem's sphere pairs (kernel.clearance.keep_clear)."""
     last = restarts + 1 if last_start < 0 else last_start
     return Options(int(residual), int(method), bool(seeded), bool(pose_target), float(tol), int(max_iter),
-                   int(restarts), int(seed), bool(record), int(first_start), int(last))
+                   int(restarts), int(seed), bool(record), int(first_start), int(last), bool(guard))
 
 
 def search(reference: np.ndarray, turn: np.ndarray, lower: np.ndarray, upper: np.ndarray, wrapped: np.ndarray,

@@ -85,6 +85,17 @@ GOAL_OBJECTIVE, GOAL_CLEARANCE, CLEAR_EXTRA = 0, 1, 1e-3
 CLEAR_ITER, CLEAR_REL, CLEAR_HALVINGS = 8, 1e-2, 4
 # the clearance's gradient against an obstacle: central differences of its distance, step CLEAR_FD (m)
 CLEAR_FD = 1e-6
+# a guarded start (the starts after one that converged in collision; LM): each step is kept clear of the sphere
+# pairs within GUARD_WINDOW (m) of margin + CLEAR_EXTRA, their linearised distances held at least that (kernel.
+# clearance.keep_clear), by an active set of at most GUARD_SWAPS additions; a constraint whose Schur pivot is
+# under GUARD_DEPENDENT of its own curvature depends on the working set's and is left out
+GUARD_WINDOW, GUARD_SWAPS, GUARD_DEPENDENT, GUARD_TOL = 1e-2, 12, 1e-8, 1e-12
+# a pair already under reach is asked for GUARD_GAIN of the way out at a step, not all of it (the task's
+# progress would stall): its linearised distance at least d + GUARD_GAIN (reach - d)
+GUARD_GAIN = 0.2
+# the step's correction is measured in M + GUARD_DAMPING I: M alone, nearly singular along J's null space near
+# an answer, would take the correction there in steps of radians
+GUARD_DAMPING = 0.1
 
 
 NEVER = 2**62  # a patience that never runs out

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 from .jit import kernel_jit
 
+from .clearance import keep_clear
 from .kinematics import forward, hessian, integrate, jacobian, project, pushed_out
 from .kkt import VIOLATION, FAR, kkt_correction, kkt_step, kkt_stop, multiplier_estimate
 from .records import copy, fill
@@ -286,12 +287,15 @@ def step(arm, options, ws, f, at_bound, it):
 
 @kernel_jit(nogil=True, error_model="numpy")
 def lm_step(arm, options, ws, f, at_bound, it):
-    """Levenberg-Marquardt: the damped normal equations' step, taken in full."""
+    """Levenberg-Marquardt: the damped normal equations' step, taken in full; on a guarded start
+    (options.guard), kept clear of the sphere pairs (kernel.clearance.keep_clear)."""
     fill(ws.active, False)
     gg = _normal_equations(ws.J, ws.r, ws.M, ws.g)
     _lm_direction(arm, ws, f)
     if _freeze_and_retry(arm, ws, at_bound):
         _cholesky_step(ws.M, ws.g, ws.active, ws.L, ws.dq)  # (M holds lambda already)
+    if options.guard and ws.clear.pairs.shape[0] > 0:
+        keep_clear(arm, ws)
     if gg < FLAT_G2:
         return LOCAL_MIN, f, at_bound
     return _full_step(arm, options, ws, f)
