@@ -3,8 +3,9 @@
 A fresh process with an empty numba cache runs `kinik.compiled.compile_kernels(parallel=False)` (every kernel,
 one process) under numba's compile-event recorder (`numba.core.event.install_recorder("numba:compile")`).
 numba compiles a callee inside its caller's compile, so the events nest: a function's inclusive time is
-its start-to-end, its exclusive time that less its callees' (type inference, lowering and LLVM's passes on
-its own code, and the inline="always" callees it holds).
+its start-to-end, its exclusive time that less its callees' compiles: its own type inference and lowering
+(with the inline="always" callees it holds), and LLVM's passes over its module, into which numba links
+every callee's code (bench/results/compile_events.md measures how much that is for an entry).
 """
 
 from __future__ import annotations
@@ -52,6 +53,8 @@ def exclusive_times(events: list) -> dict[str, tuple[float, float, int]]:
 
 
 def run_compile_events(out: str | None, command: str, top: int = 25) -> dict:
+    """Run the timed compile in a fresh process (empty caches), print the report of its `top` functions and
+    write compile_events.json / .md to `out` (None: nowhere); returns the result."""
     with tempfile.TemporaryDirectory() as numba_cache, tempfile.TemporaryDirectory() as kinik_cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": numba_cache, "KINIK_CACHE_DIR": kinik_cache}
         done = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, env=env, check=True)
@@ -69,6 +72,7 @@ def run_compile_events(out: str | None, command: str, top: int = 25) -> dict:
 
 
 def compile_events_markdown(result: dict, top: int = 25) -> str:
+    """The report: the total, and the `top` functions by exclusive time."""
     rows = sorted(result["functions"].items(), key=lambda kv: -kv[1]["exclusive_s"])
     total_excl = sum(v["exclusive_s"] for v in result["functions"].values())
     lines = [f"## Where a cold compile's time goes: `{result['command']}`", "",
