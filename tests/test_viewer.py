@@ -1032,7 +1032,7 @@ def screenshot(html: Path, png: Path, size: tuple[int, int] = (1024, 768)) -> np
 
 def screenshots(*shots: tuple) -> list[np.ndarray]:
     """screenshot(*shot) of each (html, png[, size]) shot, in browsers running at once: a headless Chromium
-    spends most of a screenshot waiting (about a third of its wall time is CPU here)."""
+    spends most of a screenshot waiting, not computing."""
     with ThreadPoolExecutor(len(shots)) as pool:
         return list(pool.map(lambda shot: screenshot(*shot), shots))
 
