@@ -302,20 +302,21 @@ def test_each_branch_s_result_states_its_own_errors(ur5):
 
 def test_loading_the_search_s_kernel_is_not_on_the_search_s_clock(ur5, monkeypatch):
     """A process's first solve_all finds (or loads) the kernel search's entry before its timeout starts: a slow
-    load (here 50 ms, more than the default 20 ms timeout) leaves the answer that of a later call."""
+    load (here 0.75 s, more than the call's 0.5 s timeout) leaves the answer that of a later call. (A timeout
+    the search never reaches, busy as the machine may be: it ends by its patience, as the later call does.)"""
     from kinik import compiled
 
     T = ur5.fk(ur5.random_configuration(3)).homogeneous
-    kinik.solve_all(ur5, T)
-    later = kinik.solve_all(ur5, T)  # (the entry found: what any later call gives)
+    kinik.solve_all(ur5, T, timeout=0.5)
+    later = kinik.solve_all(ur5, T, timeout=0.5)  # (the entry found: what any later call gives)
     fresh = kinik.load("ur5")  # (its own caches: the entry found again for it)
     kinik.solve(fresh, T, backend="compiled")
     direct = compiled.direct_call
 
     def slow(*args):
-        time.sleep(0.05)
+        time.sleep(0.75)
         return direct(*args)
     monkeypatch.setattr(compiled, "direct_call", slow)
-    first = kinik.solve_all(fresh, T)
+    first = kinik.solve_all(fresh, T, timeout=0.5)
     assert first.starts == later.starts and len(first) == len(later)
     np.testing.assert_array_equal(first.q, later.q)

@@ -106,7 +106,7 @@ def test_chromium_renders_the_index_and_a_guide(site, tmp_path):
     runs = [("--dump-dom", (site / page).as_uri()) for page, _, _ in pages]
     runs += [("--window-size=1000,700", f"--screenshot={tmp_path / page}.png", (site / page).as_uri())
              for page, _, _ in pages]
-    with ThreadPoolExecutor(len(runs)) as pool:  # (browsers at once: a headless Chromium mostly waits)
+    with ThreadPoolExecutor(3) as pool:  # (three browsers at once: a headless Chromium mostly waits)
         doms = [done.stdout for done in pool.map(lambda args: _chromium(*args), runs)][:len(pages)]
     for (page, title, content), dom in zip(pages, doms):
         assert re.search(rf"<title>{re.escape(title)}[^<]*</title>", dom), (page, dom[:500])
