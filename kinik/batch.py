@@ -48,7 +48,7 @@ from .kernel.entries import solve_rows
 from .kernel.jit import call_or_recompile
 from .checks import transform_error
 from .robot import Robot
-from .checks import check_margin, count, is_int, refuse_bool, solve_options
+from .checks import check_margin, collisions_asked, count, is_int, refuse_bool, solve_options
 from .scene import Scene
 from .solvers import METHODS, IKResult, locked_arm, solve, stream_seed
 from .tasks import check_shaping, task_spec
@@ -242,7 +242,7 @@ def solve_many(
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
     tol, max_iter, restarts, timeout = solve_options(method, METHODS, tol, max_iter, restarts, timeout, rng)
     clear = None  # with a scene or self_collision: (the collision model, the margin)
-    if scene is not None or self_collision is not False or margin != 0.0:
+    if collisions_asked(scene, self_collision, margin):
         clear = robot._collision_model(scene, self_collision), check_margin(margin)
     if executor is not None and workers is not None:
         raise InvalidInputError("workers= sets the threads of this process; with executor= the executor's workers "

@@ -14,7 +14,7 @@ from .kernel.jit import call_or_recompile
 from .kernel.targets import ROTATION_TOL, rigid_transform
 
 __all__ = ["DEFAULT_MAX_ITER", "MAX_COUNT", "is_int", "holds_bool", "refuse_bool", "positive_real", "count",
-           "solve_options", "checked_transform", "transform_error", "check_margin"]
+           "solve_options", "checked_transform", "transform_error", "check_margin", "collisions_asked"]
 
 #: the most iterations or restarts a solve takes: a larger count means the same (no solve gets near it) and is
 #: taken as this one, which the compiled kernel's int64 arithmetic holds with room to spare
@@ -127,3 +127,9 @@ def check_margin(margin) -> float:
             or not 0.0 <= float(margin) < math.inf:
         raise InvalidInputError(f"margin must be a distance >= 0 (m), e.g. margin=0.01; got {margin!r}")
     return float(margin)
+
+
+def collisions_asked(scene, self_collision, margin) -> bool:
+    """Whether a call asks for collision checks: a scene, self_collision, or a margin other than 0 (m; one
+    that is no distance is refused here, saying so)."""
+    return scene is not None or self_collision is not False or check_margin(margin) != 0.0

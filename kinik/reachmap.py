@@ -45,7 +45,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .checks import check_margin, refuse_bool
+from .checks import check_margin, collisions_asked, refuse_bool
 from ._compat import keyword_only
 from .errors import InvalidInputError
 from .robot import Robot
@@ -444,7 +444,7 @@ def reachability(
     M = len(centres)
     inside = np.linalg.norm(centres - centre, axis=1) <= radius
     clear = None
-    if scene is not None or self_collision is not False or margin != 0.0:
+    if collisions_asked(scene, self_collision, margin):
         clear = dict(scene=scene, self_collision=self_collision, margin=check_margin(margin))
         robot._collision_model(scene, self_collision)  # (checks them now, before any solve)
     checker = _Checker(robot, fid, locked, clear)

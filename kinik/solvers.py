@@ -61,7 +61,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._compat import keyword_only
-from .checks import DEFAULT_MAX_ITER, MAX_COUNT, check_margin, solve_options
+from .checks import DEFAULT_MAX_ITER, MAX_COUNT, check_margin, collisions_asked, solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
 from .compiled import KernelArm, kernel_arm_for
@@ -302,7 +302,8 @@ def solve(
         res = _solve_plain(robot, target, q0, start_time)
         if res is not None:
             return res
-    elif quick and (scene is not None or self_collision is not False or margin == 0.0):  # (a margin alone: refused below)
+    elif quick and (scene is not None or self_collision is not False or (type(margin) is float and margin == 0.0)):
+        # (a margin alone, or one of another type: refused or converted below)
         res = _solve_plain(robot, target, q0, start_time, scene, self_collision, margin, restarts, timeout)
         if res is not None:
             return res
@@ -314,7 +315,7 @@ def solve(
                                                          tolerance=tolerance, posture=posture, objective=objective),
                               backend=backend, restarts=restarts)
     clear, built = None, 0.0  # with a scene or self_collision: (the collision model, the margin)
-    if (scene is not None or self_collision is not False or margin != 0.0) and not (locked and locking == "reduced"):
+    if collisions_asked(scene, self_collision, margin) and not (locked and locking == "reduced"):
         # (with joints locked by reduction, the reduced robot's model: the solve below on it builds that)
         clear, built = _clear_of(robot, scene, self_collision, margin, start_time)
     if locking not in LOCKING:

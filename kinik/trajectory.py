@@ -27,7 +27,7 @@ import pinocchio as pin
 
 from ._compat import keyword_only, warn_deprecated
 from .constraints import Plane, bind_constraints
-from .checks import check_margin, refuse_bool
+from .checks import check_margin, collisions_asked, refuse_bool
 from .errors import InvalidInputError
 from .residuals import as_target
 from .robot import Robot
@@ -191,7 +191,7 @@ def line(
         residual = "pose" if pose else "position"
     opts = dict(method=method, residual=residual, tol=tol, frame=fid, constraints=cons or None, max_iter=max_iter,
                 restarts=0)  # warm starts only: a random restart would make the joint path jump
-    clear = scene is not None or self_collision is not False or margin != 0.0
+    clear = collisions_asked(scene, self_collision, margin)
     if clear:
         model = robot._collision_model(scene, self_collision)
         opts.update(scene=scene, self_collision=self_collision, margin=check_margin(margin))

@@ -136,10 +136,23 @@ def test_locked_joints_and_a_scene(panda, cell):
     (dict(margin=True, self_collision=True), "margin"),
     (dict(self_collision="yes"), "self_collision"),
     (dict(margin=0.01), "scene"),
+    (dict(margin=np.array([0.01, 0.02]), self_collision=True), "margin"),
+    (dict(margin=np.array([0.01, 0.02])), "margin"),
 ])
 def test_bad_collision_options_are_refused(panda, bad, match):
     with pytest.raises(kinik.KinikError, match=match):
         kinik.solve(panda, panda.fk(panda.neutral()).homogeneous, **bad)
+
+
+def test_a_margin_that_is_no_distance_is_refused_by_every_call_that_takes_one(panda):
+    """An array margin, with no scene: a kinik error naming the margin (it was numpy's ValueError)."""
+    T = panda.fk(panda.neutral()).homogeneous
+    margin = np.array([0.01, 0.02])
+    for call in (lambda: kinik.solve(panda, T, margin=margin), lambda: kinik.solve_many(panda, T[None], margin=margin),
+                 lambda: kinik.trajectory.line(panda, T, panda.neutral(), margin=margin),
+                 lambda: kinik.reachability(panda, resolution=0.5, margin=margin)):
+        with pytest.raises(kinik.InvalidInputError, match="margin must be a distance"):
+            call()
 
 
 def test_solve_many_with_a_scene_repairs_the_rows_in_collision(panda, cell):
