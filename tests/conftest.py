@@ -9,6 +9,7 @@ compile would hold the interpreter past the test's bounds. Tests of the cold sta
 """
 
 import os
+import shutil
 import signal
 import sys
 import tempfile
@@ -18,13 +19,20 @@ import pytest
 
 
 def pytest_configure(config):
-    os.environ["KINIK_CACHE_DIR"] = tempfile.mkdtemp(prefix="kinik-test-cache-")
-    if hasattr(config, "workerinput"):  # (an xdist worker: the main process compiled them already)
+    if hasattr(config, "workerinput"):  # an xdist worker: it shares the main process's folder and kernels
         return
+    os.environ["KINIK_CACHE_DIR"] = tempfile.mkdtemp(prefix="kinik-test-cache-")
     from kinik.compiled import compile_kernels
 
     compile_kernels(report=lambda what, seconds: print(f"kinik: {what} ready in {seconds:.1f} s", file=sys.stderr)
                     if seconds > 1.0 else None)
+
+
+def pytest_unconfigure(config):
+    # The seed tables the tests wrote are a few hundred MB: a run that left them would fill /tmp in a few
+    # hundred runs.
+    if not hasattr(config, "workerinput"):
+        shutil.rmtree(os.environ.pop("KINIK_CACHE_DIR", ""), ignore_errors=True)
 
 
 @pytest.fixture(scope="module")
