@@ -5,10 +5,13 @@ NUMBA_CACHE_DIR, as a user's machine would."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,12 +40,21 @@ def _run(script: str, cache: Path, extra: str = "") -> subprocess.CompletedProce
                           cwd=ROOT, timeout=600)
 
 
-def _spoiled_then_run(tmp_path, suffix: str, spoil) -> str:
-    """TARGETS run once (writing its cache), every rigid_transform cache file ending in `suffix` replaced by
-    spoil(its bytes), then TARGETS run twice more: both right, the last without a warning (the cache was
-    written afresh). Returns what the second run printed."""
-    first = _run(TARGETS, tmp_path)
+@pytest.fixture(scope="module")
+def written_cache(tmp_path_factory) -> Path:
+    """A numba cache folder that TARGETS, run once, wrote (each test below spoils a copy of it)."""
+    folder = tmp_path_factory.mktemp("written")
+    first = _run(TARGETS, folder)
     assert first.returncode == 0 and "ok" in first.stdout, first.stderr
+    return folder
+
+
+def _spoiled_then_run(written: Path, tmp_path, suffix: str, spoil) -> str:
+    """A copy of the `written` cache, every rigid_transform cache file ending in `suffix` replaced by
+    spoil(its bytes), then TARGETS run twice on it: both right, the last without a warning (the cache was
+    written afresh). Returns what the first of the two printed."""
+    tmp_path = tmp_path / "cache"
+    shutil.copytree(written, tmp_path)
     files = [p for p in tmp_path.rglob(f"*{suffix}") if "rigid_transform" in p.name]
     assert files, sorted(p.name for p in tmp_path.rglob("*"))
     for path in files:
@@ -54,8 +66,8 @@ def _spoiled_then_run(tmp_path, suffix: str, spoil) -> str:
     return second.stdout
 
 
-def test_a_corrupt_cache_entry_is_discarded_and_compiled_again(tmp_path):
-    said = _spoiled_then_run(tmp_path, ".nbi", lambda raw: raw[:7])  # a truncated index: unpickling it fails
+def test_a_corrupt_cache_entry_is_discarded_and_compiled_again(written_cache, tmp_path):
+    said = _spoiled_then_run(written_cache, tmp_path, ".nbi", lambda raw: raw[:7])  # a truncated index: unpickling it fails
     assert "could not be read" in said and "compiling again" in said
 
 
@@ -67,10 +79,10 @@ def _flipped(raw: bytes) -> bytes:
     return bytes(out)
 
 
-def test_a_data_file_with_flipped_bytes_is_refused_unloaded_and_compiled_again(tmp_path):
+def test_a_data_file_with_flipped_bytes_is_refused_unloaded_and_compiled_again(written_cache, tmp_path):
     # a flipped byte in the machine code inside a .nbc would crash the process when run: kinik's data files
     # carry their sha256, checked before numba unpickles or loads anything
-    said = _spoiled_then_run(tmp_path, ".nbc", _flipped)
+    said = _spoiled_then_run(written_cache, tmp_path, ".nbc", _flipped)
     assert "does not match its digest" in said and "compiling again" in said, said
 
 

@@ -9,6 +9,7 @@ is an edge. Imports under `if TYPE_CHECKING:` are left out: they never run.
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "kinik"
@@ -42,11 +43,18 @@ def _imports(tree: ast.AST):
         yield from _imports(node)
 
 
-def imports_of(name: str, source: str, is_package: bool, modules: dict[str, Path]) -> set[str]:
-    """The kinik modules that module `name` imports (`from pkg import sub`: the submodule where it is one)."""
+@functools.lru_cache(maxsize=None)
+def parsed(path: Path) -> ast.Module:
+    """A module's syntax tree, parsed once a test session (the tests here read every module)."""
+    return ast.parse(path.read_text(encoding="utf-8"))
+
+
+def imports_of(name: str, source: str | ast.Module, is_package: bool, modules: dict[str, Path]) -> set[str]:
+    """The kinik modules that module `name` (its source, or its tree) imports (`from pkg import sub`: the
+    submodule where it is one)."""
     package = name if is_package else name.rpartition(".")[0]
     found = set()
-    for node in _imports(ast.parse(source)):
+    for node in _imports(ast.parse(source) if isinstance(source, str) else source):
         if isinstance(node, ast.Import):
             targets = [alias.name for alias in node.names]
         else:
@@ -63,8 +71,7 @@ def imports_of(name: str, source: str, is_package: bool, modules: dict[str, Path
 
 def import_graph(package: Path = PACKAGE) -> dict[str, set[str]]:
     modules = module_names(package)
-    return {name: imports_of(name, path.read_text(encoding="utf-8"), path.name == "__init__.py", modules)
-            for name, path in modules.items()}
+    return {name: imports_of(name, parsed(path), path.name == "__init__.py", modules) for name, path in modules.items()}
 
 
 def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
@@ -160,7 +167,7 @@ def test_cli_code_lives_in_cli():
     for name, path in module_names().items():
         if name == "kinik.cli":
             continue
-        tree = ast.parse(path.read_text(encoding="utf-8"))
+        tree = parsed(path)
         imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         imported |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
         assert "argparse" not in imported, name

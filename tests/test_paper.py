@@ -60,15 +60,6 @@ def test_table_and_json_carry_the_papers_figures(runs):
     assert all(len(r["errors"]) == r["iterations"] + 1 for r in data["runs"])
 
 
-def test_plots_are_written(runs, tmp_path):
-    pytest.importorskip("matplotlib")
-    files = paper.plot(runs, tmp_path)
-    names = {f.name for f in files}
-    assert {"paths_2d_free.png", "paths_3d_free.png", "paths_2d_plane.png", "paths_3d_plane.png",
-            "residuals.png", "convergence_order.png"} <= names
-    assert all(f.stat().st_size > 10_000 for f in files)
-
-
 def test_broken_joint_runs_keep_the_joint(tmp_path):
     runs = paper.run(plane=False, broken={"joint_3": 1.3}, methods=["levenberg-marquardt"])
     assert runs[0].result.q[2] == 1.3 and runs[0].broken == {"joint_3": 1.3}
@@ -81,12 +72,16 @@ def test_cli_paper_json(capsys):
     assert all(not r["plane"] for r in data["runs"])
 
 
-def test_cli_paper_table_and_plots(tmp_path, capsys):
+def test_cli_paper_prints_the_table_and_writes_the_plots(tmp_path, capsys):
+    """(paper.plot, which the command calls, is tested here: drawing the six figures twice costs seconds)"""
     pytest.importorskip("matplotlib")
     assert main(["paper", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "gauss-newton" in out and "plots:" in out
-    assert (tmp_path / "paths_2d_plane.png").exists()
+    files = list(tmp_path.glob("*.png"))
+    assert {"paths_2d_free.png", "paths_3d_free.png", "paths_2d_plane.png", "paths_3d_plane.png",
+            "residuals.png", "convergence_order.png"} <= {f.name for f in files}
+    assert all(f.stat().st_size > 10_000 for f in files)
 
 
 def test_cli_paper_rejects_a_broken_joint_outside_its_limits(capsys, tmp_path):
