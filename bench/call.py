@@ -33,11 +33,10 @@ from numba import njit
 import kinik
 from kinik import solvers
 from kinik.compiled import BATON, N_INFO, compile_kernels, kernel_arm
-from kinik.kernel import records
 from kinik.kernel.entries import solve as solve_entry
 from kinik.kernel.jit import direct_call
 from kinik.kernel.loop import final_errors
-from kinik.kernel.records import work
+from kinik.kernel.records import Out, Problem, work
 from kinik.kernel.starts import start_q
 from kinik.kernel.steps import evaluate
 from kinik.kernel.targets import rigid_transform
@@ -49,10 +48,13 @@ _NOTHING = (1, True, 0, 0, 0, 1, 0.0, 0.0, 0.0, 0.0, 0, 0)  # (a result tuple of
 
 
 @njit(nogil=True, cache=True)
-def probe(baton, arm, table, problem, options, out, upto):
+def probe(baton, arm, table, setup, target, q0, options, q, extra, upto):
     """The solve entry's first `upto` stages (0: the boundary alone) with the kernel's own functions."""
     if upto == 0:
         return _NOTHING
+    info = extra.info if extra.info.size > 0 else np.zeros(N_INFO)  # (as the entry makes its records)
+    problem = Problem(target, setup.planes, q0, setup.clear, setup.margin, setup.task)
+    out = Out(q, extra.lam, info, extra.path, extra.errors, extra.bound)
     ws = work(arm, table, problem, options, out)
     rigid_transform(problem.target, ws.target)
     if upto >= 2:
@@ -87,12 +89,9 @@ def run_call(robot_name: str, n: int = 300, rounds: int = 9, seed: int = 0, swee
         kinik.solve(robot, T)  # (the seed table built, everything loaded)
     arm = kernel_arm(robot, robot.frame_id())
     table, options = arm.table(), solvers._PLAIN_OPTIONS[True]
-    no_planes = np.zeros((0, 4))
 
     def arguments(T):  # (as KernelArm.solve_plain makes them)
-        problem = records.Problem(T, no_planes, arm._no_q0, arm._no_clear, 0.0, arm._no_task)
-        out = records.Out(np.empty(arm.nq), arm._no_lam, np.zeros(N_INFO), arm._no_path, arm._no_lam, arm._no_lam)
-        return BATON, arm.arm, table, problem, options, out
+        return BATON, arm.arm, table, arm._plain, T, arm._no_q0, options, np.empty(arm.nq), arm._no_extra
 
     example = arguments(targets[0])
     probed = direct_call(probe, (*example, 0))
@@ -100,7 +99,7 @@ def run_call(robot_name: str, n: int = 300, rounds: int = 9, seed: int = 0, swee
     calls["kernel entry"] = (direct_call(solve_entry, example), ())
     iterations = [kinik.solve(robot, T).iterations_total for T in targets]
     medians: dict[str, list[float]] = {name: [] for name in [*calls, "kinik.solve"]}
-    calls["kinik.solve"] = (lambda *args: kinik.solve(robot, args[3].target), ())  # (args[3]: the Problem)
+    calls["kinik.solve"] = (lambda *args: kinik.solve(robot, args[4]), ())  # (args[4]: the target)
     buf = np.zeros(max(1, int(sweep_mb * 2**20) // 8)) if sweep_mb else None
     for _ in range(rounds):
         for name, (call, tail) in calls.items():

@@ -80,6 +80,9 @@ class KernelArm:
         self._no_path = np.zeros((0, self.nq))
         self._no_clear = records.no_clear()
         self._no_task = records.no_task()
+        self._plain = records.plain_setup()
+        # (what a usual solve writes besides q, nothing: its info is the kernel's own; never written)
+        self._no_extra = records.Extra(self._no_lam, self._no_lam, self._no_path, self._no_lam, self._no_lam)
         self._calls: dict = {}  # entry -> its direct call (found on first use, under the robot's lock)
         #: the last collision-free solve's (scene, self_collision, margin, clear, checked): what its next
         #: call with the same scene object finds without the lookups (kinik.solvers._clear_checked). One
@@ -117,7 +120,7 @@ class KernelArm:
     def _find_call(self, entry):
         example = (self.arm, self.table(), *self._example(seeded=True))
         if entry is solve_entry:
-            example = (BATON, *example)
+            example = (BATON, self.arm, self.table(), *records.entry_arguments(*example[2:]))
         elif entry is refine_answer:  # (no baton; the gain it stops at, the goal)
             example = (*example, NULL_REL, GOAL_OBJECTIVE)
         return direct_call(entry, example)
@@ -138,7 +141,7 @@ class KernelArm:
         (m, 4); residual, method: kernel codes. Every array must be a writable C-contiguous float64 numpy
         array (kinik.solvers.solve makes them so): the kernel is called without numba's type checks.
         clear: None, or (a records.Clear, margin (m), collides(q, bound) -> bool, in_collision(q) -> bool, its
-        number of pairs): a converged start the sphere covers cannot tell clear by the margin is checked by
+        number of pairs, the records.Setup of the Clear and the margin): a converged start the sphere covers cannot tell clear by the margin is checked by
         `collides` (coal, on the pairs whose bound is under the margin); one in collision, the start from q0
         or the last, is steered out of it within the task (`_steered`: the null-space phase on the
         clearance, kernel.clearance), and one still in collision is a failed start: the next starts are
@@ -165,10 +168,13 @@ class KernelArm:
             setup = time.perf_counter() - t
         table = self._table if seeded else self._no_table
         if clear is None:
-            clear_record, margin, collides, bound = self._no_clear, 0.0, None, self._no_lam
+            clear_record, margin, collides, bound, kept = self._no_clear, 0.0, None, self._no_lam, self._plain
         else:
-            clear_record, margin, collides, _, pairs = clear
+            clear_record, margin, collides, _, pairs, kept = clear
             bound = np.empty(pairs)  # (the count from Python: a record's field read from Python is a compiled call)
+        # (the setup: the one made with the scene's record, or the plain one, unless planes or a task are given)
+        setup_record = kept if m == 0 and task is None else records.setup(
+            planes, clear_record, margin, None if task is None else task.record)
         # (the records made with tuple.__new__: what the namedtuples' own constructors do, at less cost)
         problem = _new(records.Problem, (target, planes, self._no_q0 if seeded else q0, clear_record, margin,
                                          self._no_task if task is None else task.record))
@@ -179,6 +185,7 @@ class KernelArm:
         else:
             out = _new(records.Out, (np.empty(self.nq), np.zeros(m) if m else self._no_lam, np.zeros(N_INFO),
                                      self._no_path, self._no_lam, bound))
+        extra = _new(records.Extra, out[1:])  # (out's arrays: the entry writes them)
         per_call = restarts + 1 if timeout is None else 1  # (with a timeout: the clock between starts)
         if per_call * max_iter > SLICE_ITERATIONS:
             per_call = max(1, SLICE_ITERATIONS // max(max_iter, 1))
@@ -196,7 +203,7 @@ class KernelArm:
             last = 1 if lone else min(first + per_call, restarts + 1)
             opts = _new(records.Options, (residual, method, seeded, pose_target, tol, max_iter, 0 if lone else restarts,
                                           seed, record, first, last))
-            result = call(BATON, self.arm, table, problem, opts, out)
+            result = call(BATON, self.arm, table, setup_record, target, problem.q0, opts, out.q, extra)
             if result[0] == CHECK:  # a converged start the covers cannot clear: the exact check decides
                 if not collides(out.q, bound):
                     result = (1,) + result[1:]
@@ -271,15 +278,17 @@ class KernelArm:
         where `solve` must run instead: the kernel not compiled or the seed table not built in this process
         yet (setup to count), or a target or q0 the kernel refused (`solve` says what is wrong)."""
         call = self._calls.get(solve_entry)
-        seeded = q0 is None
-        if call is None or (seeded and self._table is None):  # (needs_setup, inline: the usual call's path)
-            return None
-        out = _new(records.Out, (np.empty(self.nq), self._no_lam, np.zeros(N_INFO), self._no_path, self._no_lam,
-                                 self._no_lam))
-        problem = _new(records.Problem, (target, _NO_PLANES, self._no_q0 if seeded else q0, self._no_clear, 0.0,
-                                         self._no_task))
-        result = call(BATON, self.arm, self._table if seeded else self._no_table, problem, options, out)
-        return (out.q, result) if result[0] == 1 else None
+        if q0 is None:
+            if call is None or self._table is None:  # (needs_setup, inline: the usual call's path)
+                return None
+            q = np.empty(self.nq)
+            result = call(BATON, self.arm, self._table, self._plain, target, self._no_q0, options, q, self._no_extra)
+        else:
+            if call is None:
+                return None
+            q = np.empty(self.nq)
+            result = call(BATON, self.arm, self._no_table, self._plain, target, q0, options, q, self._no_extra)
+        return (q, result) if result[0] == 1 else None
 
     def _steered(self, table, problem, opts, out, bound, collides) -> tuple:
         """(result, setup): the converged start in out, found in collision, steered out of it in the task's null
@@ -331,10 +340,11 @@ class KernelArm:
         called once per start with records made here once (a branch search's many single starts)."""
         call = self.call(solve_entry)
         q0, problem, opts, out = self._single_start(target, tol, max_iter)
+        arguments = (BATON, self.arm, self._no_table, *records.entry_arguments(problem, opts, out))
 
         def run(start: np.ndarray) -> np.ndarray | None:
             q0[:] = start
-            result = call(BATON, self.arm, self._no_table, problem, opts, out)
+            result = call(*arguments)
             return out.q.copy() if result[1] else None  # (result[1]: converged)
         return run
 
@@ -387,8 +397,9 @@ class _WarmUp:
                 arm.samples(np.zeros((1, arm.nq)))
                 arm.table()  # (the seed table: built, or read from disk, before the compile competes for the GIL)
                 example = (np.zeros(8, dtype=np.int64), arm.arm, records.no_table(arm.nq),
-                           records.problem(np.eye(4), np.zeros((0, 4)), np.zeros(arm.nq)),
-                           records.options(1, 0, False, True, 1e-6, 1, 0, 0, False, 0, 0), records.out(arm.nq, 0, 0))
+                           *records.entry_arguments(records.problem(np.eye(4), np.zeros((0, 4)), np.zeros(arm.nq)),
+                                                    records.options(1, 0, False, True, 1e-6, 1, 0, 0, False, 0, 0),
+                                                    records.out(arm.nq, 0, 0)))
                 self._thread = threading.Thread(target=self._run, args=example, name=_WARM_UP_THREAD, daemon=True)
                 self._thread.start()
         while not (self.done.is_set() or self.compiling.is_set()):

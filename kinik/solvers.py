@@ -700,14 +700,14 @@ def _clear_of(robot: Robot, scene, self_collision, margin, start_time: float) ->
 
 def _kernel_check(compiled: KernelArm, clear: tuple) -> tuple:
     """(KernelArm.solve's clear for clear = (the collision model, the margin): the kernel's Clear of the
-    compiled chain, the margin, the exact checks, the number of pairs; None without pairs), the seconds
-    spent fitting the covers (0.0 once fitted)."""
+    compiled chain, the margin, the exact checks, the number of pairs, the records.Setup of the Clear and
+    the margin; None without pairs), the seconds spent fitting the covers (0.0 once fitted)."""
     model, margin = clear
     if not model.pairs:
         return None, 0.0
     record, covered = model.kernel_clear(compiled.chain.path)
     return (record, margin, lambda q, bound: model.collides(q, bound, margin),
-            lambda q: model.in_collision(q, margin), len(model.pairs)), covered
+            lambda q: model.in_collision(q, margin), len(model.pairs), records.setup(None, record, margin)), covered
 
 
 def _clear_checked(compiled: KernelArm, robot: Robot, scene, self_collision, margin, start_time: float) -> tuple:

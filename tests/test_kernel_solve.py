@@ -148,8 +148,8 @@ def test_the_entry_returns_the_info_it_stores_as_python_scalars(robots, method):
         # the same call on the entry itself (numba's dispatcher): the same tuple and the info it stored
         out = records.out(robot.nq, 0, 0)
         opts = records.options(RESIDUAL_CODES["pose"], code, True, True, 1e-6, 3 + seed, 2, 0, False)
-        again = entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(), records.problem(T, planes, np.zeros(robot.nq)),
-                      opts, out)
+        again = entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
+                      *records.entry_arguments(records.problem(T, planes, np.zeros(robot.nq)), opts, out))
         assert again == result
         np.testing.assert_array_equal(out.q, q)
         for name, value in zip(RESULT[1:], result[1:]):
@@ -186,7 +186,7 @@ def test_refused_targets_say_why_and_solve_nothing(robots):
         out.q[:] = 7.0
         opts = records.options(1, 0, True, True, 1e-6, 10, 2, 0, False)
         result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
-                           records.problem(bad, np.zeros((0, 4)), np.zeros(robot.nq)), opts, out)
+                             *records.entry_arguments(records.problem(bad, np.zeros((0, 4)), np.zeros(robot.nq)), opts, out))
         assert result == (-code, False) + (0,) * (len(RESULT) - 2)  # (every field zero: nothing was solved)
         assert (out.q == 7.0).all() and not out.info.any()  # nothing solved, nothing written
         for method in ("levenberg-marquardt", "newton"):
@@ -208,8 +208,9 @@ def test_refused_q0s_raise_invalid_input(robots):
     arm = kernel_arm(robot, robot.frame_id(None))
     for bad, match in ((nan, "NaN or inf"), (off, "not a unit")):
         result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, records.no_table(robot.nq),
-                           records.problem(T.homogeneous.copy(), np.zeros((0, 4)), bad),
-                           records.options(1, 0, False, True, 1e-6, 10, 2, 0, False), records.out(robot.nq, 0, 0))
+                             *records.entry_arguments(records.problem(T.homogeneous.copy(), np.zeros((0, 4)), bad),
+                                                      records.options(1, 0, False, True, 1e-6, 10, 2, 0, False),
+                                                      records.out(robot.nq, 0, 0)))
         assert result[0] == -4  # rules.BAD_Q0
         for method in METHODS:
             with pytest.raises(kinik.InvalidInputError, match=match):
@@ -277,8 +278,9 @@ def test_a_converged_start_the_covers_cannot_clear_goes_back_for_the_exact_check
     clear, _ = model.kernel_clear(arm.chain.path)
     out = records.out(robot.nq, 0, 0, len(model.pairs))
     result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
-                         records.problem(T, np.zeros((0, 4)), np.zeros(robot.nq), clear, 0.01),
-                         records.options(RESIDUAL_CODES["pose"], 0, True, True, 1e-6, 50, 5, 0, False), out)
+                         *records.entry_arguments(records.problem(T, np.zeros((0, 4)), np.zeros(robot.nq), clear, 0.01),
+                                                  records.options(RESIDUAL_CODES["pose"], 0, True, True, 1e-6, 50, 5, 0,
+                                                                  False), out))
     assert result[1]  # (the start converged)
     exact = min(robot.distance(out.q, scene, self_collision=False).distance, np.inf)
     if status == "CHECK":
