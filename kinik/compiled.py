@@ -50,7 +50,8 @@ from .kernel.cover import bounds as collision_bounds
 from .scene import Scene, Sphere
 from .checks import transform_error
 
-__all__ = ["KernelArm", "kernel_arm", "kernel_arm_for", "compile_kernels", "wait_for_kernel", "SLICE_ITERATIONS"]
+__all__ = ["KernelArm", "kernel_arm", "kernel_arm_for", "compile_kernels", "wait_for_kernel", "SLICE_ITERATIONS",
+           "DEFAULT_KERNEL_KEY"]
 
 #: at most this many iterations (restarts x max_iter) in one compiled call: Python checks for Ctrl-C and
 #: the clock between calls
@@ -84,6 +85,11 @@ class KernelArm:
         # (what a usual solve writes besides q, nothing: its info is the kernel's own; never written)
         self._no_extra = records.Extra(self._no_lam, self._no_lam, self._no_path, self._no_lam, self._no_lam)
         self._calls: dict = {}  # entry -> its direct call (found on first use, under the robot's lock)
+        #: the usual call's kernel call and records, once they exist in this process (see `_ready_direct`):
+        #: (call, arm, no table, setup, extra) for a solve from q0, and (call, arm, table, setup, q0, extra)
+        #: for a seeded one (kinik.solvers._solve_fast)
+        self.direct_q0: tuple | None = None
+        self.direct_seeded: tuple | None = None
         #: the last collision-free solve's (scene, self_collision, margin, clear, checked): what its next
         #: call with the same scene object finds without the lookups (kinik.solvers._clear_checked). One
         #: entry, replaced whole: a pure function of its key, each part built once under its own lock.
@@ -101,7 +107,18 @@ class KernelArm:
         """The seed table's record (the table is built on first use, about 0.5 s, or read from disk)."""
         if self._table is None:
             self._table = self.robot.cached(("kernel seed table", self.frame_id), self._pack_table)
+            self._ready_direct()
         return self._table
+
+    def _ready_direct(self) -> None:
+        """`direct_q0` once the solve entry's direct call is found, `direct_seeded` once the seed table's record
+        is packed too: the same values whichever thread gets here, made of parts never written."""
+        call = self._calls.get(solve_entry)
+        if call is None:
+            return
+        self.direct_q0 = (call, self.arm, self._no_table, self._plain, self._no_extra)
+        if self._table is not None:
+            self.direct_seeded = (call, self.arm, self._table, self._plain, self._no_q0, self._no_extra)
 
     def _pack_table(self) -> records.Table:
         q, order, X, centres, bounds = self.robot.seed_table(self.frame_id).arrays()
@@ -115,6 +132,8 @@ class KernelArm:
         if found is None:
             found = self._calls[entry] = self.robot.cached(("direct call", self.frame_id, entry.__name__),
                                                            self._find_call, entry)
+            if entry is solve_entry:
+                self._ready_direct()
         return found
 
     def _find_call(self, entry):
@@ -270,25 +289,6 @@ class KernelArm:
         """Whether a solve here would first compile (or load) the solve entry, or build the seed table (seeded):
         setup a solve counts apart from its time."""
         return solve_entry not in self._calls or (seeded and self._table is None)
-
-    def solve_plain(self, target: np.ndarray, q0: np.ndarray | None, options: records.Options) -> tuple | None:
-        """`solve` for the usual call, in one kernel call: a pose target (4x4), no planes, scene, task or
-        recorded path, every start in this call (options: a records.Options made once, first_start 0,
-        last_start restarts + 1, no timeout). Returns (q, result) (result: rules.RESULT's tuple), or None
-        where `solve` must run instead: the kernel not compiled or the seed table not built in this process
-        yet (setup to count), or a target or q0 the kernel refused (`solve` says what is wrong)."""
-        call = self._calls.get(solve_entry)
-        if q0 is None:
-            if call is None or self._table is None:  # (needs_setup, inline: the usual call's path)
-                return None
-            q = np.empty(self.nq)
-            result = call(BATON, self.arm, self._table, self._plain, target, self._no_q0, options, q, self._no_extra)
-        else:
-            if call is None:
-                return None
-            q = np.empty(self.nq)
-            result = call(BATON, self.arm, self._no_table, self._plain, target, q0, options, q, self._no_extra)
-        return (q, result) if result[0] == 1 else None
 
     def _steered(self, table, problem, opts, out, bound, collides) -> tuple:
         """(result, setup): the converged start in out, found in collision, steered out of it in the task's null
@@ -449,11 +449,17 @@ def kernel_arm(robot, frame_id: int) -> "KernelArm | str":
     return robot.cached(("kernel", frame_id), _build_kernel_arm, robot, frame_id)
 
 
+#: kernel_arm_for's key in a robot's cache (Robot.cached) for a frame given by name or None
+_KERNEL_FOR = "kernel for"
+#: the key of the end effector's KernelArm, kernel_arm_for(robot, None)
+DEFAULT_KERNEL_KEY = (_KERNEL_FOR, None)
+
+
 def kernel_arm_for(robot, frame) -> "KernelArm | str":
     """kernel_arm(robot, robot.frame_id(frame)) for `frame` as a caller gives it (a name, an index, or None:
     the end effector); a name or None is found by one lookup once it has been met."""
     if frame is None or type(frame) is str:  # (names only: True == 1 as a key, but True is not a frame)
-        return robot.cached(("kernel for", frame), _kernel_arm_for, robot, frame)
+        return robot.cached((_KERNEL_FOR, frame), _kernel_arm_for, robot, frame)
     return _kernel_arm_for(robot, frame)
 
 

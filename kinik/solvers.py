@@ -64,7 +64,8 @@ from ._compat import keyword_only
 from .checks import DEFAULT_MAX_ITER, MAX_COUNT, check_margin, collisions_asked, solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
 from .errors import InvalidInputError, KernelError, UnknownNameError
-from .compiled import KernelArm, kernel_arm_for
+from .compiled import DEFAULT_KERNEL_KEY, KernelArm, kernel_arm_for
+from .kernel.handoff import BATON  # (the usual call hands the kernel the process's baton, as KernelArm does)
 from .kernel import records, rules  # the kernel's records; the numbers both implementations follow (damping, ...)
 from .kernel.rules import (ARMIJO_C, CTOL, FLAT_G2, GN_RCOND, KKT_CAP, KKT_REG, LM_MIN, LM_W, MAX_HALVINGS, MAX_STEP,
                            MU_MARGIN, MU_MIN, PAPER_EPS, PD_FLOOR, RHO_DOWN, RHO_MAX, RHO_MIN, RHO_UP, STALL)
@@ -186,14 +187,45 @@ class _Run:
     objective: list | None = None  # (an objective only: its value at the start of the null-space phase, at the end)
 
 
-def _solve_fast(*args) -> IKResult | None:
-    """`solve(robot, target)` or `solve(robot, target, q0)` with no keyword option, timed from here: the
-    usual call's kernel call (_solve_plain) without solve's own argument handling; None where solve must
-    run (it then checks the arguments and says what is wrong)."""
-    start_time = time.perf_counter()
-    if not 2 <= len(args) <= 3 or not isinstance(args[0], Robot):
+def _solve_fast(robot=None, target=None, q0=None, start_time: float | None = None) -> IKResult | None:
+    """`solve(robot, target)` or `solve(robot, target, q0)`, every option at its default, timed from here
+    (or from start_time): one kernel call and no other kinik function, where the target is a writable
+    C-contiguous float64 4x4 array or an SE3, q0 None or such an array of size nq, and the kernel (and
+    without q0 the seed table) is ready in this process. None otherwise: `solve` then runs, checks the
+    arguments (saying what is wrong), builds what is missing and counts that as setup.
+
+    Flat on purpose: between a program's calls its caches go cold, and each function, record and lookup on
+    the way costs cache misses (`python -m bench call --sweep 32`)."""
+    if start_time is None:
+        start_time = time.perf_counter()
+    if type(target) is pin.SE3:
+        target = target.homogeneous  # (a new C-contiguous float64 array, checked by the kernel)
+    elif not (type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)
+              and target.flags.carray):
         return None
-    return _solve_plain(args[0], args[1], args[2] if len(args) == 3 else None, start_time)
+    # (the lookup kernel_arm_for makes through robot.cached, without its two calls)
+    compiled = robot._cache.get(DEFAULT_KERNEL_KEY) if isinstance(robot, Robot) else None
+    if type(compiled) is not KernelArm:
+        return None
+    if q0 is None:
+        direct = compiled.direct_seeded
+        if direct is None:
+            return None
+        call, arm, table, setup, no_q0, extra = direct
+        q = np.empty(compiled.nq)
+        result = call(BATON, arm, table, setup, target, no_q0, _PLAIN_OPTIONS[True], q, extra)
+    else:
+        direct = compiled.direct_q0
+        if direct is None or not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (compiled.nq,)
+                                  and q0.flags.carray):
+            return None
+        call, arm, table, setup, extra = direct
+        q = np.empty(compiled.nq)
+        result = call(BATON, arm, table, setup, target, q0, _PLAIN_OPTIONS[False], q, extra)
+    if result[0] != 1:  # (a target or q0 the kernel refused: solve says what is wrong)
+        return None
+    return kernel_result(q, result, compiled._no_lam, compiled._no_path, compiled._no_lam, False, start_time, 0.0,
+                         _DEFAULT_METHOD, "pose")
 
 
 @keyword_only("method", "residual", "tol", "max_iter", "restarts", "timeout", "rng", "frame", "constraints", "locked",
@@ -726,12 +758,15 @@ def _clear_checked(compiled: KernelArm, robot: Robot, scene, self_collision, mar
 
 def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_collision=False, margin=0.0,
                  restarts: int = _DEFAULT_RESTARTS, timeout: float | None = None) -> IKResult | None:
-    """`solve(robot, target, q0)` with every option at its default, in one kernel call (KernelArm.solve_plain),
-    where the target is a writable C-contiguous float64 4x4 array or an SE3 and q0 None or such an array of
-    size nq; None where the general path must run (anything else, a first solve, a refused input). With
-    other restarts (an int in range), a timeout (a float > 0, s), a scene or self_collision (and a margin):
-    the same solve through KernelArm.solve (the clock between starts; the exact check of the converged
-    starts the covers cannot clear), where the kernel is ready."""
+    """`solve(robot, target, q0)` with every option at its default, in one kernel call (_solve_fast), where
+    the target is a writable C-contiguous float64 4x4 array or an SE3 and q0 None or such an array of size
+    nq; None where the general path must run (anything else, a first solve, a refused input). With other
+    restarts (an int in range), a timeout (a float > 0, s), a scene or self_collision (and a margin): the
+    same solve through KernelArm.solve (the clock between starts; the exact check of the converged starts
+    the covers cannot clear), where the kernel is ready."""
+    collision_free = scene is not None or self_collision is not False
+    if not (collision_free or timeout is not None or restarts != _DEFAULT_RESTARTS):
+        return _solve_fast(robot, target, q0, start_time)
     if type(target) is pin.SE3:
         target = target.homogeneous  # (a new C-contiguous float64 array, checked by the kernel)
     elif not (type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)
@@ -741,23 +776,13 @@ def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_c
                                and q0.flags.carray):
         return None
     compiled = kernel_arm_for(robot, None)
-    if type(compiled) is not KernelArm:
-        return None
-    collision_free = scene is not None or self_collision is not False
-    if collision_free or timeout is not None or restarts != _DEFAULT_RESTARTS:
-        if compiled.needs_setup(q0 is None):  # (a first solve: the general path counts its setup)
-            return None
-        clear, checked, built = (_clear_checked(compiled, robot, scene, self_collision, margin, start_time)
-                                 if collision_free else (None, None, 0.0))
-        return _solve_compiled(compiled, "pose", target, q0, _NO_PLANES, start_time, _DEFAULT_METHOD, "pose",
-                               _DEFAULT_TOL, DEFAULT_MAX_ITER[_DEFAULT_METHOD], restarts, timeout, None, False,
-                               built, clear, None, checked)
-    solved = compiled.solve_plain(target, q0, _PLAIN_OPTIONS[q0 is None])
-    if solved is None:
-        return None
-    q, result = solved
-    return kernel_result(q, result, compiled._no_lam, compiled._no_path, compiled._no_lam, False, start_time, 0.0,
-                          _DEFAULT_METHOD, "pose")
+    if type(compiled) is not KernelArm or compiled.needs_setup(q0 is None):  # (a first solve: the general path
+        return None                                                           # counts its setup)
+    clear, checked, built = (_clear_checked(compiled, robot, scene, self_collision, margin, start_time)
+                             if collision_free else (None, None, 0.0))
+    return _solve_compiled(compiled, "pose", target, q0, _NO_PLANES, start_time, _DEFAULT_METHOD, "pose",
+                           _DEFAULT_TOL, DEFAULT_MAX_ITER[_DEFAULT_METHOD], restarts, timeout, None, False,
+                           built, clear, None, checked)
 
 
 def _task_result(res: IKResult, task: TaskSpec, objective_start: float, objective_end: float) -> None:

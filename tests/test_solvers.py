@@ -469,6 +469,25 @@ def test_a_call_without_keywords_skips_solve_s_own_argument_handling(robots, mon
     assert len(compared) == 1
 
 
+def test_the_usual_call_refuses_what_the_kernel_refuses_as_the_general_path_does(robots):
+    """A target or q0 the kernel refuses, given without keywords once the kernel and the seed table are
+    ready (the call the fast path takes), raises the general path's kinik error: the kernel's refusal hands
+    the call on, it does not come back as a result."""
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(8)).homogeneous
+    kinik.solve(robot, T)  # (the kernel and the seed table ready)
+    nan, stretched, bad_q0 = T.copy(), T.copy(), robot.neutral()
+    nan[1, 3], bad_q0[2] = np.nan, np.inf
+    stretched[:3, 1] *= 1.05
+    for target, match in ((nan, "NaN or inf"), (stretched, "not a rotation")):
+        with pytest.raises(kinik.InvalidInputError, match=match):
+            kinik.solve(robot, target)
+        with pytest.raises(kinik.InvalidInputError, match=match):
+            kinik.solve(robot, target, robot.neutral())
+    with pytest.raises(kinik.InvalidInputError, match="q0"):
+        kinik.solve(robot, T, bad_q0)
+
+
 @pytest.mark.parametrize("with_q0", [False, True])
 def test_the_usual_call_answers_as_the_general_path_does(robots, with_q0):
     """kinik.solve(robot, T[, q0]) with the defaults (one kernel call) against the same solve through the
