@@ -48,13 +48,14 @@ _NOTHING = (1, True, 0, 0, 0, 1, 0.0, 0.0, 0.0, 0.0, 0, 0)  # (a result tuple of
 
 
 @njit(nogil=True, cache=True)
-def probe(baton, arm, table, setup, target, q0, options, q, extra, upto):
+def probe(baton, plan, target, q0, options, q, extra, upto):
     """The solve entry's first `upto` stages (0: the boundary alone) with the kernel's own functions."""
     if upto == 0:
         return _NOTHING
     info = extra.info if extra.info.size > 0 else np.zeros(N_INFO)  # (as the entry makes its records)
-    problem = Problem(target, setup.planes, q0, setup.clear, setup.margin, setup.task)
+    problem = Problem(target, plan.planes, q0, plan.clear, plan.margin, plan.task)
     out = Out(q, extra.lam, info, extra.path, extra.errors, extra.bound)
+    arm, table = plan.arm, plan.table
     ws = work(arm, table, problem, options, out)
     rigid_transform(problem.target, ws.target)
     if upto >= 2:
@@ -88,10 +89,11 @@ def run_call(robot_name: str, n: int = 300, rounds: int = 9, seed: int = 0, swee
     for T in targets[:20]:
         kinik.solve(robot, T)  # (the seed table built, everything loaded)
     arm = kernel_arm(robot, robot.frame_id())
-    table, options = arm.table(), solvers._PLAIN_OPTIONS[True]
+    arm.table()
+    plan, options = arm.direct_seeded[1], solvers._PLAIN_OPTIONS[True]
 
-    def arguments(T):  # (as KernelArm.solve_plain makes them)
-        return BATON, arm.arm, table, arm._plain, T, arm._no_q0, options, np.empty(arm.nq), arm._no_extra
+    def arguments(T):  # (as kinik.solvers._solve_fast makes them)
+        return BATON, plan, T, arm._no_q0, options, np.empty(arm.nq), arm._no_extra
 
     example = arguments(targets[0])
     probed = direct_call(probe, (*example, 0))
@@ -99,7 +101,7 @@ def run_call(robot_name: str, n: int = 300, rounds: int = 9, seed: int = 0, swee
     calls["kernel entry"] = (direct_call(solve_entry, example), ())
     iterations = [kinik.solve(robot, T).iterations_total for T in targets]
     medians: dict[str, list[float]] = {name: [] for name in [*calls, "kinik.solve"]}
-    calls["kinik.solve"] = (lambda *args: kinik.solve(robot, args[4]), ())  # (args[4]: the target)
+    calls["kinik.solve"] = (lambda *args: kinik.solve(robot, args[2]), ())  # (args[2]: the target)
     buf = np.zeros(max(1, int(sweep_mb * 2**20) // 8)) if sweep_mb else None
     for _ in range(rounds):
         for name, (call, tail) in calls.items():

@@ -81,13 +81,13 @@ class KernelArm:
         self._no_path = np.zeros((0, self.nq))
         self._no_clear = records.no_clear()
         self._no_task = records.no_task()
-        self._plain = records.plain_setup()
         # (what a usual solve writes besides q, nothing: its info is the kernel's own; never written)
         self._no_extra = records.Extra(self._no_lam, self._no_lam, self._no_path, self._no_lam, self._no_lam)
         self._calls: dict = {}  # entry -> its direct call (found on first use, under the robot's lock)
         #: the usual call's kernel call and records, once they exist in this process (see `_ready_direct`):
-        #: (call, arm, no table, setup, extra) for a solve from q0, and (call, arm, table, setup, q0, extra)
-        #: for a seeded one (kinik.solvers._solve_fast)
+        #: (call, plan, extra) for a solve from q0, and (call, plan, q0, extra) for a seeded one, each plan
+        #: a records.Plan of the arm, its table (none, or the seed table's) and nothing else (no planes, no
+        #: scene, the plain task) (kinik.solvers._solve_fast, and KernelArm.solve without those)
         self.direct_q0: tuple | None = None
         self.direct_seeded: tuple | None = None
         #: the last collision-free solve's (scene, self_collision, margin, clear, checked): what its next
@@ -112,13 +112,14 @@ class KernelArm:
 
     def _ready_direct(self) -> None:
         """`direct_q0` once the solve entry's direct call is found, `direct_seeded` once the seed table's record
-        is packed too: the same values whichever thread gets here, made of parts never written."""
+        is packed too: equal values whichever thread gets here first, made of parts never written."""
         call = self._calls.get(solve_entry)
         if call is None:
             return
-        self.direct_q0 = (call, self.arm, self._no_table, self._plain, self._no_extra)
-        if self._table is not None:
-            self.direct_seeded = (call, self.arm, self._table, self._plain, self._no_q0, self._no_extra)
+        if self.direct_q0 is None:
+            self.direct_q0 = (call, records.plan(self.arm, self._no_table), self._no_extra)
+        if self._table is not None and self.direct_seeded is None:
+            self.direct_seeded = (call, records.plan(self.arm, self._table), self._no_q0, self._no_extra)
 
     def _pack_table(self) -> records.Table:
         q, order, X, centres, bounds = self.robot.seed_table(self.frame_id).arrays()
@@ -139,7 +140,7 @@ class KernelArm:
     def _find_call(self, entry):
         example = (self.arm, self.table(), *self._example(seeded=True))
         if entry is solve_entry:
-            example = (BATON, self.arm, self.table(), *records.entry_arguments(*example[2:]))
+            example = (BATON, *records.entry_arguments(*example))
         elif entry is refine_answer:  # (no baton; the gain it stops at, the goal)
             example = (*example, NULL_REL, GOAL_OBJECTIVE)
         return direct_call(entry, example)
@@ -160,7 +161,7 @@ class KernelArm:
         (m, 4); residual, method: kernel codes. Every array must be a writable C-contiguous float64 numpy
         array (kinik.solvers.solve makes them so): the kernel is called without numba's type checks.
         clear: None, or (a records.Clear, margin (m), collides(q, bound) -> bool, in_collision(q) -> bool, its
-        number of pairs, the records.Setup of the Clear and the margin): a converged start the sphere covers cannot tell clear by the margin is checked by
+        number of pairs): a converged start the sphere covers cannot tell clear by the margin is checked by
         `collides` (coal, on the pairs whose bound is under the margin); one in collision, the start from q0
         or the last, is steered out of it within the task (`_steered`: the null-space phase on the
         clearance, kernel.clearance), and one still in collision is a failed start: the next starts are
@@ -187,13 +188,14 @@ class KernelArm:
             setup = time.perf_counter() - t
         table = self._table if seeded else self._no_table
         if clear is None:
-            clear_record, margin, collides, bound, kept = self._no_clear, 0.0, None, self._no_lam, self._plain
+            clear_record, margin, collides, bound = self._no_clear, 0.0, None, self._no_lam
         else:
-            clear_record, margin, collides, _, pairs, kept = clear
+            clear_record, margin, collides, _, pairs = clear
             bound = np.empty(pairs)  # (the count from Python: a record's field read from Python is a compiled call)
-        # (the setup: the one made with the scene's record, or the plain one, unless planes or a task are given)
-        setup_record = kept if m == 0 and task is None else records.setup(
-            planes, clear_record, margin, None if task is None else task.record)
+        if clear is None and m == 0 and task is None:  # (the plan made once: nothing but the arm and its table)
+            plan = self.direct_seeded[1] if seeded else self.direct_q0[1]
+        else:
+            plan = records.plan(self.arm, table, planes, clear_record, margin, None if task is None else task.record)
         # (the records made with tuple.__new__: what the namedtuples' own constructors do, at less cost)
         problem = _new(records.Problem, (target, planes, self._no_q0 if seeded else q0, clear_record, margin,
                                          self._no_task if task is None else task.record))
@@ -222,7 +224,7 @@ class KernelArm:
             last = 1 if lone else min(first + per_call, restarts + 1)
             opts = _new(records.Options, (residual, method, seeded, pose_target, tol, max_iter, 0 if lone else restarts,
                                           seed, record, first, last))
-            result = call(BATON, self.arm, table, setup_record, target, problem.q0, opts, out.q, extra)
+            result = call(BATON, plan, target, problem.q0, opts, out.q, extra)
             if result[0] == CHECK:  # a converged start the covers cannot clear: the exact check decides
                 if not collides(out.q, bound):
                     result = (1,) + result[1:]
@@ -340,7 +342,7 @@ class KernelArm:
         called once per start with records made here once (a branch search's many single starts)."""
         call = self.call(solve_entry)
         q0, problem, opts, out = self._single_start(target, tol, max_iter)
-        arguments = (BATON, self.arm, self._no_table, *records.entry_arguments(problem, opts, out))
+        arguments = (BATON, *records.entry_arguments(self.arm, self._no_table, problem, opts, out))
 
         def run(start: np.ndarray) -> np.ndarray | None:
             q0[:] = start
@@ -396,8 +398,9 @@ class _WarmUp:
                 call_or_recompile(start_rules, 0, False, False)
                 arm.samples(np.zeros((1, arm.nq)))
                 arm.table()  # (the seed table: built, or read from disk, before the compile competes for the GIL)
-                example = (np.zeros(8, dtype=np.int64), arm.arm, records.no_table(arm.nq),
-                           *records.entry_arguments(records.problem(np.eye(4), np.zeros((0, 4)), np.zeros(arm.nq)),
+                example = (np.zeros(8, dtype=np.int64),
+                           *records.entry_arguments(arm.arm, records.no_table(arm.nq),
+                                                    records.problem(np.eye(4), np.zeros((0, 4)), np.zeros(arm.nq)),
                                                     records.options(1, 0, False, True, 1e-6, 1, 0, 0, False, 0, 0),
                                                     records.out(arm.nq, 0, 0)))
                 self._thread = threading.Thread(target=self._run, args=example, name=_WARM_UP_THREAD, daemon=True)

@@ -211,17 +211,17 @@ def _solve_fast(robot=None, target=None, q0=None, start_time: float | None = Non
         direct = compiled.direct_seeded
         if direct is None:
             return None
-        call, arm, table, setup, no_q0, extra = direct
+        call, plan, no_q0, extra = direct
         q = np.empty(compiled.nq)
-        result = call(BATON, arm, table, setup, target, no_q0, _PLAIN_OPTIONS[True], q, extra)
+        result = call(BATON, plan, target, no_q0, _PLAIN_OPTIONS[True], q, extra)
     else:
         direct = compiled.direct_q0
         if direct is None or not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (compiled.nq,)
                                   and q0.flags.carray):
             return None
-        call, arm, table, setup, extra = direct
+        call, plan, extra = direct
         q = np.empty(compiled.nq)
-        result = call(BATON, arm, table, setup, target, q0, _PLAIN_OPTIONS[False], q, extra)
+        result = call(BATON, plan, target, q0, _PLAIN_OPTIONS[False], q, extra)
     if result[0] != 1:  # (a target or q0 the kernel refused: solve says what is wrong)
         return None
     return kernel_result(q, result, compiled._no_lam, compiled._no_path, compiled._no_lam, False, start_time, 0.0,
@@ -732,14 +732,14 @@ def _clear_of(robot: Robot, scene, self_collision, margin, start_time: float) ->
 
 def _kernel_check(compiled: KernelArm, clear: tuple) -> tuple:
     """(KernelArm.solve's clear for clear = (the collision model, the margin): the kernel's Clear of the
-    compiled chain, the margin, the exact checks, the number of pairs, the records.Setup of the Clear and
-    the margin; None without pairs), the seconds spent fitting the covers (0.0 once fitted)."""
+    compiled chain, the margin, the exact checks, the number of pairs; None without pairs), the seconds
+    spent fitting the covers (0.0 once fitted)."""
     model, margin = clear
     if not model.pairs:
         return None, 0.0
     record, covered = model.kernel_clear(compiled.chain.path)
     return (record, margin, lambda q, bound: model.collides(q, bound, margin),
-            lambda q: model.in_collision(q, margin), len(model.pairs), records.setup(None, record, margin)), covered
+            lambda q: model.in_collision(q, margin), len(model.pairs)), covered
 
 
 def _clear_checked(compiled: KernelArm, robot: Robot, scene, self_collision, margin, start_time: float) -> tuple:

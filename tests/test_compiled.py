@@ -196,7 +196,7 @@ def test_a_start_s_info_reads_as_the_result_the_entry_returns():
         q0 = robot.random_configuration(seed + 10)
         _, problem, opts, out = arm._single_start(T, 1e-6, 3 + seed)  # (some converge, some stop at max_iter)
         problem.q0[:] = q0
-        result = arm.call(solve_entry)(compiled.BATON, arm.arm, arm._no_table,
-                                       *records.entry_arguments(problem, opts, out))
+        result = arm.call(solve_entry)(compiled.BATON,
+                                       *records.entry_arguments(arm.arm, arm._no_table, problem, opts, out))
         assert compiled.info_result(out.info) == result
         assert [type(v) for v in compiled.info_result(out.info)] == [type(v) for v in result]

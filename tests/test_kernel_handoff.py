@@ -83,7 +83,7 @@ def test_solving_through_any_baton_gives_the_same_answer(panda_arm):
     for baton in (fresh_baton(), busy, BATON):
         out = records.out(robot.nq, 0, 0)
         out.q[:] = np.nan
-        results.append(solve_entry(baton, arm.arm, arm.table(), *records.entry_arguments(problem, opts, out)))
+        results.append(solve_entry(baton, *records.entry_arguments(arm.arm, arm.table(), problem, opts, out)))
         outs.append(out)
         assert baton[0] == 1  # left "in Python"
     assert results[0] == results[1] == results[2] and results[0][1]  # converged, the same info

@@ -148,8 +148,9 @@ def test_the_entry_returns_the_info_it_stores_as_python_scalars(robots, method):
         # the same call on the entry itself (numba's dispatcher): the same tuple and the info it stored
         out = records.out(robot.nq, 0, 0)
         opts = records.options(RESIDUAL_CODES["pose"], code, True, True, 1e-6, 3 + seed, 2, 0, False)
-        again = entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
-                      *records.entry_arguments(records.problem(T, planes, np.zeros(robot.nq)), opts, out))
+        again = entry(np.zeros(8, dtype=np.int64),
+                      *records.entry_arguments(arm.arm, arm.table(), records.problem(T, planes, np.zeros(robot.nq)),
+                                               opts, out))
         assert again == result
         np.testing.assert_array_equal(out.q, q)
         for name, value in zip(RESULT[1:], result[1:]):
@@ -185,8 +186,10 @@ def test_refused_targets_say_why_and_solve_nothing(robots):
         out = records.out(robot.nq, 0, 0)
         out.q[:] = 7.0
         opts = records.options(1, 0, True, True, 1e-6, 10, 2, 0, False)
-        result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
-                             *records.entry_arguments(records.problem(bad, np.zeros((0, 4)), np.zeros(robot.nq)), opts, out))
+        result = solve_entry(np.zeros(8, dtype=np.int64),
+                             *records.entry_arguments(arm.arm, arm.table(),
+                                                      records.problem(bad, np.zeros((0, 4)), np.zeros(robot.nq)), opts,
+                                                      out))
         assert result == (-code, False) + (0,) * (len(RESULT) - 2)  # (every field zero: nothing was solved)
         assert (out.q == 7.0).all() and not out.info.any()  # nothing solved, nothing written
         for method in ("levenberg-marquardt", "newton"):
@@ -207,8 +210,9 @@ def test_refused_q0s_raise_invalid_input(robots):
     off[i:i + 2] = (0.9, 0.0)
     arm = kernel_arm(robot, robot.frame_id(None))
     for bad, match in ((nan, "NaN or inf"), (off, "not a unit")):
-        result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, records.no_table(robot.nq),
-                             *records.entry_arguments(records.problem(T.homogeneous.copy(), np.zeros((0, 4)), bad),
+        result = solve_entry(np.zeros(8, dtype=np.int64),
+                             *records.entry_arguments(arm.arm, records.no_table(robot.nq),
+                                                      records.problem(T.homogeneous.copy(), np.zeros((0, 4)), bad),
                                                       records.options(1, 0, False, True, 1e-6, 10, 2, 0, False),
                                                       records.out(robot.nq, 0, 0)))
         assert result[0] == -4  # rules.BAD_Q0
@@ -277,8 +281,9 @@ def test_a_converged_start_the_covers_cannot_clear_goes_back_for_the_exact_check
     model = robot._collision_model(scene, False)
     clear, _ = model.kernel_clear(arm.chain.path)
     out = records.out(robot.nq, 0, 0, len(model.pairs))
-    result = solve_entry(np.zeros(8, dtype=np.int64), arm.arm, arm.table(),
-                         *records.entry_arguments(records.problem(T, np.zeros((0, 4)), np.zeros(robot.nq), clear, 0.01),
+    result = solve_entry(np.zeros(8, dtype=np.int64),
+                         *records.entry_arguments(arm.arm, arm.table(),
+                                                  records.problem(T, np.zeros((0, 4)), np.zeros(robot.nq), clear, 0.01),
                                                   records.options(RESIDUAL_CODES["pose"], 0, True, True, 1e-6, 50, 5, 0,
                                                                   False), out))
     assert result[1]  # (the start converged)

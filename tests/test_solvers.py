@@ -728,13 +728,13 @@ def test_the_direct_kernel_call_answers_as_numba_s_dispatcher(robots):
         entry = solve_entry
         table = arm.table() if seeded else records.no_table(robot.nq)
         problem = records.problem(T, np.zeros((0, 4)), q0)
-        example = (BATON, arm.arm, table, *records.entry_arguments(
-            problem, records.options(1, method, seeded, True, 1e-6, 1, 0, 0, False), records.out(robot.nq, 0, 0)))
+        example = (BATON, *records.entry_arguments(
+            arm.arm, table, problem, records.options(1, method, seeded, True, 1e-6, 1, 0, 0, False), records.out(robot.nq, 0, 0)))
         outs, results = [], []
         for call in (entry, direct_call(entry, example)):
             out = records.out(robot.nq, 0, 0)
-            results.append(call(BATON, arm.arm, table, *records.entry_arguments(
-                problem, records.options(1, method, seeded, True, 1e-6, 100, 20, 0, False), out)))
+            results.append(call(BATON, *records.entry_arguments(
+                arm.arm, table, problem, records.options(1, method, seeded, True, 1e-6, 100, 20, 0, False), out)))
             outs.append(out)
         assert results[0] == results[1] and results[0][1]  # (converged)
         np.testing.assert_array_equal(outs[0].q, outs[1].q)

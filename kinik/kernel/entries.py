@@ -23,7 +23,7 @@ from .handoff import SPIN, enter, leave
 from .jit import kernel_jit
 from .kinematics import forward
 from .nullspace import objective, refine
-from .records import Extra, Options, Out, Problem, copy, copy_matrix, empty_clear, new_setup, work
+from .records import Extra, Options, Out, Problem, copy, copy_matrix, empty_clear, new_plan, work
 from .cover import bounds
 from .rules import (BUDGET, FOUND, GOAL_CLEARANCE, HEAD, INFO, MISSES, N_INFO, NEXT_CLUSTER, NEXT_RANDOM, SEARCH_DONE,
                     SEARCH_FULL, SEARCH_GO_ON, SEARCH_NEED_RANDOMS, TAIL, TRIED)
@@ -40,16 +40,17 @@ _CONVERGED, _F, _ERROR, _POSITION, _ORIENTATION, _OBJECTIVE_START, _OBJECTIVE_EN
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def solve(baton, arm, table, setup, target, q0, options, q, extra):
-    """`loop.solve` between the baton's enter and leave (kernel.handoff), on the problem (target, setup.planes,
-    q0, setup.clear, setup.margin, setup.task), its answer written to q and extra (records.Extra; an empty
-    extra.info: one of the call's own). The usual call hands on a setup and an extra made once, and its
-    target, q0 and q: few objects for numba to unbox, and so few for the caches to lose between calls."""
+def solve(baton, plan, target, q0, options, q, extra):
+    """`loop.solve` between the baton's enter and leave (kernel.handoff), on plan's arm and table and the problem
+    (target, plan.planes, q0, plan.clear, plan.margin, plan.task), its answer written to q and extra
+    (records.Extra; an empty extra.info: one of the call's own). The usual call hands on a plan and an extra
+    made once, and its target, q0 and q: few objects for numba to unbox, and so few for the caches to lose
+    between calls."""
     enter(baton)
     info = extra.info if extra.info.size > 0 else np.zeros(N_INFO)
-    problem = Problem(target, setup.planes, q0, setup.clear, setup.margin, setup.task)
+    problem = Problem(target, plan.planes, q0, plan.clear, plan.margin, plan.task)
     out = Out(q, extra.lam, info, extra.path, extra.errors, extra.bound)
-    result = loop.solve(arm, table, problem, options, out)
+    result = loop.solve(plan.arm, plan.table, problem, options, out)
     leave(baton, SPIN)
     return result
 
@@ -63,8 +64,8 @@ def solve_rows(arm, table, batch, options, solved):
     q0 = np.zeros(nq)
     no_planes = np.zeros((0, 4))
     no_lam, no_path, no_errors = np.zeros(0), np.zeros((0, nq)), np.zeros(0)
-    setup = new_setup(no_planes, empty_clear(), 0.0, batch.task)  # (a batch's rows are checked for collisions
-    own_baton = np.zeros(8, dtype=np.int64)                        # by Python, after)
+    plan = new_plan(arm, table, no_planes, empty_clear(), 0.0, batch.task)  # (a batch's rows are checked for
+    own_baton = np.zeros(8, dtype=np.int64)                                 # collisions by Python, after)
     o = options
     for k in range(batch.rows.size):
         r = batch.rows[k]
@@ -80,7 +81,7 @@ def solve_rows(arm, table, batch, options, solved):
         row = Options(o.residual, o.method, o.seeded, o.pose_target, o.tol, o.max_iter, o.restarts,
                       row_seed(o.seed, batch.first_index + r), False, o.first_start, o.last_start)
         extra = Extra(no_lam, solved.info[r], no_path, no_errors, no_errors)
-        status = solve(own_baton, arm, table, setup, target, q0, row, solved.q[r], extra)[0]
+        status = solve(own_baton, plan, target, q0, row, solved.q[r], extra)[0]
         batch.done[r] = status > 0  # (the targets are checked: 0 or 1)
 
 

@@ -1,5 +1,5 @@
 """The records the compiled functions take: the arm, its seed table, the problem, the options, the output,
-and the workspace of one call. The arm, the table, the setup and the workspace are held by
+and the workspace of one call. The arm, the table, the plan and the workspace are held by
 reference (numba structrefs: a call hands on one reference, not each of their arrays); the problem, the
 options and the output, made by Python at every call, are namedtuples (cheaper to make there).
 
@@ -8,9 +8,9 @@ options and the output, made by Python at every call, are namedtuples (cheaper t
     Problem   target (4x4), planes (m x 4: n_x n_y n_z offset), q0 (nq), clear (a Clear: the obstacles and
               pairs a converged start must be clear of, empty for none), margin (m), task (a Task); see
               `problem`
-    Setup     a Problem's parts that stay the same from call to call: planes, clear, margin, task (the
-              solve entry takes it with the target and q0, by reference: a usual call hands on one made
-              once); see `setup`
+    Plan      what a solve keeps from call to call: the arm, the table and the Problem's planes, clear,
+              margin and task (the solve entry takes it with the target and q0, by reference: the usual
+              call hands on one made once); see `plan`
     Options   residual, method, seeded, pose_target, tol, max_iter, restarts, seed, record, first_start,
               last_start (see `options`)
     Out       q (nq), lam (m), info (rules.N_INFO), path (rows x nq), errors (rows): the best start so far;
@@ -43,9 +43,9 @@ from .jit import kernel_jit
 from .residual import size as residual_size
 from .rules import BUDGET, N_CARRY, N_INFO, UNSHAPED
 
-__all__ = ["Arm", "Table", "Problem", "Setup", "Options", "Out", "Extra", "Search", "Work", "Clear", "Task", "arm", "table",
-           "no_table", "clear", "no_clear", "task", "no_task", "problem", "setup", "plain_setup", "entry_arguments",
-           "options", "search", "out", "work", "copy", "copy_matrix", "fill"]
+__all__ = ["Arm", "Table", "Problem", "Plan", "Options", "Out", "Extra", "Search", "Work", "Clear", "Task", "arm", "table",
+           "no_table", "clear", "no_clear", "task", "no_task", "problem", "plan", "new_plan", "entry_arguments", "options",
+           "search", "out", "work", "copy", "copy_matrix", "fill"]
 
 Problem = namedtuple("Problem", "target planes q0 clear margin task")
 Options = namedtuple("Options", "residual method seeded pose_target tol max_iter restarts seed record first_start "
@@ -114,8 +114,8 @@ class TaskType(_RecordType):
 
 
 @structref.register
-class SetupType(_RecordType):
-    """The numba type of a Setup."""
+class PlanType(_RecordType):
+    """The numba type of a Plan."""
 
 
 @structref.register
@@ -132,7 +132,7 @@ Task = _record("Task", TaskType, "weights tolerance axes reference preference se
               "How a solve weighs its error and what it decreases in the null space (see `task`).")
 Clear = _record("Clear", ClearType, "center radius link start around kind inverse size ball pairs",
                 "What a converged start must be clear of (see `clear` and kinik.kernel.cover).")
-Setup = _record("Setup", SetupType, "planes clear margin task", "A problem's parts kept from call to call (see `setup`).")
+Plan = _record("Plan", PlanType, "arm table planes clear margin task", "What a solve keeps from call to call (see `plan`).")
 
 
 def arm(chain, sample_lower: np.ndarray, sample_span: np.ndarray, vq: np.ndarray, vv: np.ndarray) -> Arm:
@@ -163,7 +163,8 @@ TASK_TYPE = TaskType([("weights", _F1), ("tolerance", _F1), ("axes", types.int64
                       ("manipulability", types.float64)])
 CLEAR_TYPE = ClearType([("center", _F2), ("radius", _F1), ("link", _I1), ("start", _I1), ("around", _I1),
                         ("kind", _I1), ("inverse", _F3), ("size", _F2), ("ball", _F2), ("pairs", _I2)])
-SETUP_TYPE = SetupType([("planes", _F2), ("clear", CLEAR_TYPE), ("margin", types.float64), ("task", TASK_TYPE)])
+PLAN_TYPE = PlanType([("arm", ARM_TYPE), ("table", TABLE_TYPE), ("planes", _F2), ("clear", CLEAR_TYPE),
+                      ("margin", types.float64), ("task", TASK_TYPE)])
 
 
 @kernel_jit()
@@ -275,36 +276,26 @@ def problem(target: np.ndarray, planes: np.ndarray, q0: np.ndarray, clear: Clear
 
 
 @kernel_jit()
-def new_setup(planes, clear, margin, task):
-    """A Setup of its parts (made in compiled code too: a batch's rows share one)."""
-    s = structref.new(SETUP_TYPE)
-    s.planes, s.clear, s.margin, s.task = planes, clear, margin, task
-    return s
+def new_plan(arm, table, planes, clear, margin, task):
+    """A Plan of its parts (made in compiled code too: a batch's rows share one)."""
+    p = structref.new(PLAN_TYPE)
+    p.arm, p.table, p.planes, p.clear, p.margin, p.task = arm, table, planes, clear, margin, task
+    return p
 
 
-def setup(planes: np.ndarray | None = None, clear: Clear | None = None, margin: float = 0.0,
-          task: Task | None = None) -> Setup:
-    """A Setup: the planes (m x 4; None: none), what a converged start must be clear of by `margin` (m)
-    (None: nothing) and the Task (None: the plain one)."""
-    return new_setup(np.zeros((0, 4)) if planes is None else np.ascontiguousarray(planes, dtype=np.float64),
-                     no_clear() if clear is None else clear, float(margin), no_task() if task is None else task)
+def plan(arm: Arm, table: Table, planes: np.ndarray | None = None, clear: Clear | None = None, margin: float = 0.0,
+         task: Task | None = None) -> Plan:
+    """A Plan: the arm, the seed table (`no_table` for a solve from q0), the planes (m x 4; None: none), what a
+    converged start must be clear of by `margin` (m) (None: nothing) and the Task (None: the plain one)."""
+    return new_plan(arm, table, np.zeros((0, 4)) if planes is None else np.ascontiguousarray(planes, dtype=np.float64),
+                    no_clear() if clear is None else clear, float(margin), no_task() if task is None else task)
 
 
-_PLAIN_SETUP: list = []
-
-
-def plain_setup() -> Setup:
-    """The Setup of a usual solve: no planes, nothing to be clear of, the plain Task (made once, never written)."""
-    if not _PLAIN_SETUP:
-        _PLAIN_SETUP.append(setup())
-    return _PLAIN_SETUP[0]
-
-
-def entry_arguments(problem: Problem, options: Options, out: Out) -> tuple:
-    """The solve entry's arguments after (baton, arm, table) for a Problem, Options and Out: (setup, target,
-    q0, options, q, extra); out's arrays are the entry's, so that it writes them."""
-    return (setup(problem.planes, problem.clear, problem.margin, problem.task), problem.target, problem.q0, options,
-            out.q, Extra(out.lam, out.info, out.path, out.errors, out.bound))
+def entry_arguments(arm: Arm, table: Table, problem: Problem, options: Options, out: Out) -> tuple:
+    """The solve entry's arguments after the baton for an Arm, a Table, a Problem, Options and an Out: (plan,
+    target, q0, options, q, extra); out's arrays are the entry's, so that it writes them."""
+    return (plan(arm, table, problem.planes, problem.clear, problem.margin, problem.task), problem.target, problem.q0,
+            options, out.q, Extra(out.lam, out.info, out.path, out.errors, out.bound))
 
 
 def no_table(nq: int) -> Table:
