@@ -40,7 +40,7 @@ from .kernel.chain import build_chain
 from .kernel.handoff import BATON
 from .kernel.jit import call_or_recompile, direct_call
 from .kernel.targets import rigid_transform
-from .kernel.rules import (BAD_Q0, CHECK, CLEAR_REL, GOAL_CLEARANCE, GOAL_OBJECTIVE, INFO, N_INFO, NULL_REL, NULL_REL_COMPARE,
+from .kernel.rules import (BAD_Q0, CHECK, LAYOUT, CLEAR_REL, GOAL_CLEARANCE, GOAL_OBJECTIVE, INFO, N_INFO, NULL_REL, NULL_REL_COMPARE,
                            RESULT, start_rules)
 from .kernel.samples import frame_samples
 from .kernel.steps import constrained_step, gn_step, lm_step, newton_step, nr_step
@@ -260,6 +260,9 @@ class KernelArm:
                 timed_out = True
                 break
         if result[0] < 0:
+            if result[0] == -LAYOUT:  # (solve hands this method C-contiguous copies: a caller that did not)
+                raise KernelError("KernelArm.solve takes C-contiguous float64 arrays aligned on 8 bytes (the "
+                                  "kernel reads them as they are); pass np.ascontiguousarray(x, dtype=float)")
             if result[0] == -BAD_Q0:
                 self.robot.check_q(q0, "q0")  # (raises, saying what is wrong)
                 raise InvalidInputError(f"q0 = {q0.tolist()} has a NaN or inf entry, or a continuous joint's "

@@ -189,10 +189,11 @@ class _Run:
 
 def _solve_fast(robot=None, target=None, q0=None, start_time: float | None = None) -> IKResult | None:
     """`solve(robot, target)` or `solve(robot, target, q0)`, every option at its default, timed from here
-    (or from start_time): one kernel call and no other kinik function, where the target is a writable
-    C-contiguous float64 4x4 array or an SE3, q0 None or such an array of size nq, and the kernel (and
-    without q0 the seed table) is ready in this process. None otherwise: `solve` then runs, checks the
-    arguments (saying what is wrong), builds what is missing and counts that as setup.
+    (or from start_time): one kernel call and no other kinik function, where the target is a float64 4x4
+    array or an SE3, q0 None or a float64 array of size nq, and the kernel (and without q0 the seed table)
+    is ready in this process. The kernel reads the arrays as they are, and refuses one that is not
+    C-contiguous (rules.LAYOUT). None otherwise: `solve` then runs, checks the arguments (saying what is
+    wrong, or copying what is laid out otherwise), builds what is missing and counts that as setup.
 
     Flat on purpose: between a program's calls its caches go cold, and each function, record and lookup on
     the way costs cache misses (`python -m bench call --sweep 32`)."""
@@ -200,9 +201,8 @@ def _solve_fast(robot=None, target=None, q0=None, start_time: float | None = Non
         start_time = time.perf_counter()
     if type(target) is pin.SE3:
         target = target.homogeneous  # (a new C-contiguous float64 array, checked by the kernel)
-    elif not (type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)
-              and target.flags.carray):
-        return None
+    elif not (type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)):
+        return None  # (the shape, for numba's unboxing too: it copies as many dimensions as the array has)
     # (the lookup kernel_arm_for makes through robot.cached, without its two calls)
     compiled = robot._cache.get(DEFAULT_KERNEL_KEY) if isinstance(robot, Robot) else None
     if type(compiled) is not KernelArm:
@@ -216,16 +216,22 @@ def _solve_fast(robot=None, target=None, q0=None, start_time: float | None = Non
         result = call(BATON, plan, target, no_q0, _PLAIN_OPTIONS[True], q, extra)
     else:
         direct = compiled.direct_q0
-        if direct is None or not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (compiled.nq,)
-                                  and q0.flags.carray):
+        if direct is None or not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (compiled.nq,)):
             return None
         call, plan, extra = direct
         q = np.empty(compiled.nq)
         result = call(BATON, plan, target, q0, _PLAIN_OPTIONS[False], q, extra)
-    if result[0] != 1:  # (a target or q0 the kernel refused: solve says what is wrong)
+    status, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, \
+        patience = result
+    if status != 1:  # (a target or q0 the kernel refused: solve says what is wrong, or copies it)
         return None
-    return kernel_result(q, result, compiled._no_lam, compiled._no_path, compiled._no_lam, False, start_time, 0.0,
-                         _DEFAULT_METHOD, "pose")
+    message = rules.MESSAGES[code]  # (kernel_result's lines, inline: a call less on the usual call's way)
+    if not (converged and starts == 1):
+        message = _message(message, patience, violation, False, starts, converged)
+    none = compiled._no_lam
+    return IKResult(q, converged, iterations, total, error, position_error, orientation_error, compiled._no_path, none,
+                    time.perf_counter() - start_time, _DEFAULT_METHOD, "pose", message, starts, none, violation,
+                    "compiled", 0.0)
 
 
 @keyword_only("method", "residual", "tol", "max_iter", "restarts", "timeout", "rng", "frame", "constraints", "locked",

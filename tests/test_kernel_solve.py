@@ -199,6 +199,46 @@ def test_refused_targets_say_why_and_solve_nothing(robots):
                 kinik.solve(robot, bad, q0=robot.neutral(), backend="compiled")
 
 
+def misaligned(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous float64 copy of a whose data starts 4 bytes past an 8-byte boundary."""
+    raw = np.zeros(a.size * 8 + 8, dtype=np.uint8)
+    start = (-raw.ctypes.data) % 8 + 4
+    out = raw[start:start + a.size * 8].view(np.float64).reshape(a.shape)
+    out[...] = a
+    return out
+
+
+def test_arrays_laid_out_otherwise_are_refused_unread_and_the_usual_call_copies_them(robots):
+    """The kernel reads a target and a q0 as numba hands them over, with their own strides: one not C-contiguous
+    or not aligned on 8 bytes is refused (rules.LAYOUT) before anything is read or written, and kinik.solve
+    (no keyword: the path that hands the caller's arrays to the kernel) copies it and answers as for a copy."""
+    from kinik.kernel.rules import LAYOUT
+
+    robot = robots["panda"]
+    arm = kernel_arm(robot, robot.frame_id(None))
+    T = robot.fk(robot.random_configuration(12)).homogeneous.copy()
+    q0 = robot.random_configuration(13)
+    odd_targets = [np.asfortranarray(T), np.repeat(T, 2, axis=1)[:, ::2], misaligned(T)]
+    odd_q0s = [np.repeat(q0, 2)[::2], misaligned(q0)]
+    assert not misaligned(T).flags.aligned and misaligned(T).flags.c_contiguous
+    cases = [(t, q0.copy()) for t in odd_targets] + [(T.copy(), q) for q in odd_q0s]
+    for target, start in cases:
+        out = records.out(robot.nq, 0, 0)
+        out.q[:] = 7.0
+        result = solve_entry(np.zeros(8, dtype=np.int64),
+                             *records.entry_arguments(arm.arm, records.no_table(robot.nq),
+                                                      records.problem(target, np.zeros((0, 4)), start),
+                                                      records.options(1, 0, False, True, 1e-6, 10, 2, 0, False), out))
+        assert result == (-LAYOUT, False) + (0,) * (len(RESULT) - 2)
+        assert (out.q == 7.0).all() and not out.info.any()
+        plain = kinik.solve(robot, np.ascontiguousarray(target), np.ascontiguousarray(start))
+        res = kinik.solve(robot, target, start)
+        assert res.success and res.backend == "compiled"
+        np.testing.assert_array_equal(res.q, plain.q)
+    for target in odd_targets:  # (seeded)
+        np.testing.assert_array_equal(kinik.solve(robot, target).q, kinik.solve(robot, T.copy()).q)
+
+
 def test_refused_q0s_raise_invalid_input(robots):
     robot = robots["kinova"]  # continuous joints: (cos, sin) pairs in q
     T = robot.fk(robot.random_configuration(3))

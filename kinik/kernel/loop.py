@@ -24,9 +24,9 @@ import math
 
 from .jit import kernel_jit
 from .kinematics import on_a_limit
-from .records import copy, copy_matrix, fill, work
-from .rules import (BAD_Q0, CHECK, CONVERGED, CTOL, GO_ON, HAVE_LAM, INFO, KKT_POINT, MAX_ITER, MU, NO_PROGRESS, RHO,
-                    ROSE, VIOL_BEST, VIOL_IT, start_rules)
+from .records import copy, copy_matrix, fill, laid_out, work
+from .rules import (BAD_Q0, CHECK, CONVERGED, CTOL, GO_ON, HAVE_LAM, INFO, KKT_POINT, LAYOUT, MAX_ITER, MU, NO_PROGRESS,
+                    RHO, ROSE, VIOL_BEST, VIOL_IT, start_rules)
 from .se3 import log6_act_inv
 from .starts import start_q, valid_start
 from .steps import evaluate, evaluate_value, half_sq, step, violation
@@ -137,7 +137,10 @@ def final_errors(options, ws):
 def solve(arm, table, problem, options, out):
     """Starts options.first_start ... options.last_start - 1 of the solve (run_starts), in a workspace of its
     own, once the target and q0 are checked. Returns result_of's tuple: run_starts' status, or -code: a
-    refused target (kernel.targets.rigid_transform's codes) or q0 (BAD_Q0)."""
+    refused target (kernel.targets.rigid_transform's codes) or q0 (BAD_Q0), or either laid out otherwise
+    (LAYOUT: the usual call hands on the caller's arrays as they are, read only)."""
+    if not (laid_out(problem.target) and laid_out(problem.q0)):
+        return _refused(LAYOUT)
     ws = work(arm, table, problem, options, out)
     code = rigid_transform(problem.target, ws.target)  # (its rotation made exactly orthonormal)
     if code != 0:

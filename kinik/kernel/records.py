@@ -45,7 +45,7 @@ from .rules import BUDGET, N_CARRY, N_INFO, UNSHAPED
 
 __all__ = ["Arm", "Table", "Problem", "Plan", "Options", "Out", "Extra", "Search", "Work", "Clear", "Task", "arm", "table",
            "no_table", "clear", "no_clear", "task", "no_task", "problem", "plan", "new_plan", "entry_arguments", "options",
-           "search", "out", "work", "copy", "copy_matrix", "fill"]
+           "search", "out", "work", "laid_out", "copy", "copy_matrix", "fill"]
 
 Problem = namedtuple("Problem", "target planes q0 clear margin task")
 Options = namedtuple("Options", "residual method seeded pose_target tol max_iter restarts seed record first_start "
@@ -367,6 +367,20 @@ def work(arm, table, problem, options, out):
                 A, corr.reshape((nv, m)), small[16:a], small[a:b], small[b:c], small[c:], path, errors,
                 scores[:16], scores[16:], np.full(clusters, -1, dtype=np.int64), np.zeros(clusters, dtype=np.bool_),
                 poses, centres, problem.task, problem.clear, problem.margin)
+
+
+@kernel_jit(nogil=True, inline="always")
+def laid_out(a):
+    """Whether the array a (1-D or 2-D float64) is C-contiguous and its data aligned on 8 bytes, as the kernel
+    reads it: numba hands over a caller's array with the strides it has, and the compiled code assumes these."""
+    if a.ctypes.data % 8 != 0:
+        return False
+    step = 8
+    for k in range(a.ndim - 1, -1, -1):
+        if a.shape[k] > 1 and a.strides[k] != step:
+            return False
+        step *= a.shape[k]
+    return True
 
 
 # (a[:] = b in numba compiles numpy's broadcasting and its shape errors; the arrays here always match)

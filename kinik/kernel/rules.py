@@ -30,10 +30,12 @@ INFO = {"converged": 0, "f": 1, "iterations": 2, "message": 3, "starts": 4, "tot
         "objective_start": 12, "objective_end": 13}
 N_INFO = 14
 #: what a compiled solve returns: the call's status (1 over, 0 starts remain, or -code: a refused target
-#: (codes 1-3 of kernel.targets.rigid_transform) or q0 (BAD_Q0)), then the info as Python takes it
+#: (codes 1-3 of kernel.targets.rigid_transform) or q0 (BAD_Q0), or a target or q0 laid out otherwise than
+#: the kernel reads it (LAYOUT)), then the info as Python takes it
 RESULT = ("status", "converged", "iterations", "total", "message", "starts", "violation", "position_error",
           "orientation_error", "error", "path_length", "patience")
 BAD_Q0 = 4  # a q0 with NaN or inf entries, or a continuous joint's (cos, sin) not a unit pair
+LAYOUT = 5  # a target or q0 not C-contiguous or not aligned on 8 bytes (the caller hands on a copy)
 CHECK = 2  # a solve's status: a start converged that the sphere covers cannot tell clear (kernel.loop.solve)
 #: how far from 1 a continuous joint's c^2 + s^2 may be in a q0 (the kernel's check and Robot.check_q's)
 UNIT_TOL = 1e-6
