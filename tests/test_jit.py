@@ -130,3 +130,31 @@ def test_every_kernel_cache_entry_is_stamped_with_the_kernel_s_sources(tmp_path)
     for path in sorted(copy.glob("*.py")):
         edited.update(path.name.encode() + b"\0" + path.read_bytes())
     assert edited.hexdigest() != jit._DIGEST
+
+
+def test_a_spoiled_cache_of_a_function_outside_the_kernel_is_discarded_too(tmp_path):
+    """call_or_recompile on a numba function of another module (as the benchmarks' probes, compiled on the
+    kernel's records: an index that pickled a record type kinik has since renamed cannot be read) discards
+    that function's own cache as well as the kernel's, so the call compiles again instead of failing twice."""
+    (tmp_path / "probe_module.py").write_text("from numba import njit\n\n\n@njit(cache=True)\n"
+                                             "def plus_one(x):\n    return x + 1\n")
+    script = textwrap.dedent(f"""
+        import sys, warnings
+        sys.path.insert(0, {str(tmp_path)!r})
+        warnings.simplefilter("always")
+        from kinik.kernel.jit import call_or_recompile
+        import probe_module
+        with warnings.catch_warnings(record=True) as seen:
+            print(call_or_recompile(probe_module.plus_one, 41))
+        print(sum("could not be read" in str(w.message) for w in seen))
+    """)
+    cache = tmp_path / "cache"
+    first = _run(script, cache)
+    assert first.returncode == 0 and first.stdout.split() == ["42", "0"], first.stderr
+    index = [p for p in cache.rglob("*.nbi") if "plus_one" in p.name]
+    assert index, sorted(p.name for p in cache.rglob("*"))
+    for path in index:
+        path.write_bytes(path.read_bytes()[:7])  # (truncated: unpickling it fails)
+    second = _run(script, cache)
+    assert second.returncode == 0, second.stderr
+    assert second.stdout.split() == ["42", "1"]

@@ -109,7 +109,7 @@ def call_or_recompile(dispatcher, *args):
             raise
         warnings.warn(f"kinik: numba's disk cache for the IK kernels could not be read ({type(err).__name__}: "
                       f"{err}); discarding it and compiling again", RuntimeWarning, stacklevel=2)
-        discard_caches()
+        discard_caches(dispatcher)
         return dispatcher(*args)
 
 
@@ -124,22 +124,24 @@ def _from_numba_cache(err: BaseException) -> bool:
     return False
 
 
-def discard_caches() -> None:
-    """Forget numba's disk cache of every kernel function: its index is removed (so the next compile
-    writes a fresh one), or, where it cannot be, the function stops using the disk cache."""
+def discard_caches(*others) -> None:
+    """Forget numba's disk cache of every kernel function, and of the dispatchers `others` (one of kinik's
+    benchmarks, say, compiled on the kernel's records): its index is removed (so the next compile writes a
+    fresh one), or, where it cannot be, the function stops using the disk cache."""
     from numba.core.caching import NullCache
     from numba.core.registry import CPUDispatcher
 
     package = __name__.rpartition(".")[0]
+    found = list(others)
     for name, module in list(sys.modules.items()):
-        if not name.startswith(package + ".") or module is None:
-            continue
-        for value in list(vars(module).values()):
-            if isinstance(value, CPUDispatcher) and getattr(value, "_cache", None) is not None:
-                try:
-                    value._cache.flush()
-                except OSError:
-                    value._cache = NullCache()
+        if name.startswith(package + ".") and module is not None:
+            found += [value for value in list(vars(module).values()) if isinstance(value, CPUDispatcher)]
+    for value in found:
+        if getattr(value, "_cache", None) is not None:
+            try:
+                value._cache.flush()
+            except OSError:
+                value._cache = NullCache()
 
 
 def direct_call(dispatcher, example: tuple):
