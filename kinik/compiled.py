@@ -53,6 +53,8 @@ from .checks import transform_error
 __all__ = ["KernelArm", "kernel_arm", "kernel_arm_for", "compile_kernels", "wait_for_kernel", "SLICE_ITERATIONS",
            "DEFAULT_KERNEL_KEY"]
 
+#: how many scene plans (a scene's Clear and a margin, seeded or not) a KernelArm keeps
+PLANS_KEPT = 8
 #: at most this many iterations (restarts x max_iter) in one compiled call: Python checks for Ctrl-C and
 #: the clock between calls
 SLICE_ITERATIONS = 200_000
@@ -90,6 +92,8 @@ class KernelArm:
         #: scene, the plain task) (kinik.solvers._solve_fast, and KernelArm.solve without those)
         self.direct_q0: tuple | None = None
         self.direct_seeded: tuple | None = None
+        self._plans: dict = {}  # (seeded, a scene's Clear, margin) -> its Plan (see `_scene_plan`)
+        self._plans_lock = threading.Lock()
         #: the last collision-free solve's (scene, self_collision, margin, clear, checked): what its next
         #: call with the same scene object finds without the lookups (kinik.solvers._clear_checked). One
         #: entry, replaced whole: a pure function of its key, each part built once under its own lock.
@@ -192,8 +196,9 @@ class KernelArm:
         else:
             clear_record, margin, collides, _, pairs = clear
             bound = np.empty(pairs)  # (the count from Python: a record's field read from Python is a compiled call)
-        if clear is None and m == 0 and task is None:  # (the plan made once: nothing but the arm and its table)
-            plan = self.direct_seeded[1] if seeded else self.direct_q0[1]
+        if m == 0 and task is None:  # (the plan made once: the arm, its table and the scene's Clear, if any)
+            plan = (self.direct_seeded[1] if seeded else self.direct_q0[1]) if clear is None else \
+                self._scene_plan(seeded, clear_record, margin)
         else:
             plan = records.plan(self.arm, table, planes, clear_record, margin, None if task is None else task.record)
         # (the records made with tuple.__new__: what the namedtuples' own constructors do, at less cost)
@@ -289,6 +294,22 @@ class KernelArm:
             return out.q, result, out.lam, self._no_path, self._no_lam, timed_out, setup, in_collision
         n = result[_PATH_INDEX]
         return out.q, result, out.lam, out.path[:n].copy(), out.errors[:n].copy(), timed_out, setup, in_collision
+
+    def _scene_plan(self, seeded: bool, clear: records.Clear, margin: float) -> records.Plan:
+        """The Plan of a solve clear of `clear` by `margin` (no planes, the plain task), made once (it costs a
+        compiled call, microseconds) and kept for the last PLANS_KEPT such pairs (the Clear itself the key:
+        a record made once per scene and chain, kinik.collision.CollisionModel.kernel_clear)."""
+        key = (seeded, clear, margin)
+        found = self._plans.get(key)
+        if found is None:
+            with self._plans_lock:
+                found = self._plans.get(key)
+                if found is None:
+                    found = records.plan(self.arm, self._table if seeded else self._no_table, None, clear, margin)
+                    if len(self._plans) >= PLANS_KEPT:
+                        self._plans.pop(next(iter(self._plans)))  # (the oldest: dicts keep their order)
+                    self._plans[key] = found
+        return found
 
     def needs_setup(self, seeded: bool) -> bool:
         """Whether a solve here would first compile (or load) the solve entry, or build the seed table (seeded):

@@ -378,3 +378,22 @@ def test_odd_joints_steer_alike_on_both_paths(odd_arm):
             assert np.linalg.norm(robot.position(a.q) - p) < 1e-6
             steered += np.abs(a.q - q).max() > 1e-3
     assert steered >= 3
+
+
+def test_solves_in_many_scenes_keep_a_bounded_set_of_plans_and_answer_as_in_a_fresh_process(panda, cell):
+    """The kernel's record of a scene solve (a records.Plan: the arm, its table, the scene's sphere covers and the
+    margin) is made once per scene and margin and kept for the last PLANS_KEPT of them: solving in more scenes
+    than that keeps no more, and a scene met again, its plan made again, gives the same answer bit for bit;
+    each answer is clear of its own scene by the margin (coal, here)."""
+    from kinik.compiled import PLANS_KEPT, kernel_arm_for
+
+    T = clear_targets(panda, cell, 1, 7)[0]
+    scenes = [kinik.Scene([_box((0.5, -0.4 + 0.08 * k, 0.6), (0.05, 0.05, 0.05), f"cube_{k}")])
+              for k in range(PLANS_KEPT + 3)]
+    first = [kinik.solve(panda, T, scene=s, margin=MARGIN, timeout=0.05) for s in scenes]
+    arm = kernel_arm_for(panda, None)
+    assert 0 < len(arm._plans) <= PLANS_KEPT
+    again = kinik.solve(panda, T, scene=scenes[0], margin=MARGIN, timeout=0.05)  # (its plan was dropped)
+    np.testing.assert_array_equal(again.q, first[0].q)
+    for s, res in zip(scenes, first):
+        assert res.success and smallest_distance(panda, s, res.q) >= MARGIN - 1e-9
