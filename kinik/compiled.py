@@ -40,8 +40,8 @@ from .kernel.chain import build_chain
 from .kernel.handoff import BATON
 from .kernel.jit import call_or_recompile, direct_call
 from .kernel.targets import rigid_transform
-from .kernel.rules import (BAD_Q0, CHECK, LAYOUT, CLEAR_REL, GOAL_CLEARANCE, GOAL_OBJECTIVE, INFO, N_INFO, NULL_REL, NULL_REL_COMPARE,
-                           RESULT, start_rules)
+from .kernel.rules import (BAD_Q0, CHECK, CLEAR_REL, GOAL_CLEARANCE, GOAL_OBJECTIVE, INFO, LAYOUT, N_INFO, NULL_REL,
+                           NULL_REL_COMPARE, RESULT, start_rules)
 from .kernel.samples import frame_samples
 from .kernel.steps import constrained_step, gn_step, lm_step, newton_step, nr_step
 from .kernel.turns import nearest_gap

@@ -764,12 +764,12 @@ def _clear_checked(compiled: KernelArm, robot: Robot, scene, self_collision, mar
 
 def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_collision=False, margin=0.0,
                  restarts: int = _DEFAULT_RESTARTS, timeout: float | None = None) -> IKResult | None:
-    """`solve(robot, target, q0)` with every option at its default, in one kernel call (_solve_fast), where
-    the target is a writable C-contiguous float64 4x4 array or an SE3 and q0 None or such an array of size
-    nq; None where the general path must run (anything else, a first solve, a refused input). With other
-    restarts (an int in range), a timeout (a float > 0, s), a scene or self_collision (and a margin): the
-    same solve through KernelArm.solve (the clock between starts; the exact check of the converged starts
-    the covers cannot clear), where the kernel is ready."""
+    """`solve(robot, target, q0)` with every option at its default, in one kernel call (_solve_fast: a float64
+    4x4 array or an SE3, q0 None or a float64 array of size nq); None where the general path must run
+    (anything else, a first solve, a refused input). With other restarts (an int in range), a timeout (a
+    float > 0, s), a scene or self_collision (and a margin): the same solve through KernelArm.solve (the
+    clock between starts; the exact check of the converged starts the covers cannot clear), where the kernel
+    is ready and the target (and q0) are writable C-contiguous float64 arrays."""
     collision_free = scene is not None or self_collision is not False
     if not (collision_free or timeout is not None or restarts != _DEFAULT_RESTARTS):
         return _solve_fast(robot, target, q0, start_time)
