@@ -29,8 +29,7 @@ def pytest_configure(config):
 
 
 def pytest_unconfigure(config):
-    # The seed tables the tests wrote are a few hundred MB: a run that left them would fill /tmp in a few
-    # hundred runs.
+    # (the seed tables the tests wrote: runs that left them behind would fill the temporary folder)
     if not hasattr(config, "workerinput"):
         shutil.rmtree(os.environ.pop("KINIK_CACHE_DIR", ""), ignore_errors=True)
 

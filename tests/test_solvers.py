@@ -503,13 +503,32 @@ def test_the_usual_call_answers_as_the_general_path_does(robots, with_q0):
         general = kinik.solve(robot, T, q0, rng=0)
         se3 = kinik.solve(robot, pin.SE3(T), None if q0 is None else list(q0))
         assert plain.backend == general.backend == "compiled"
-        for res in (general, se3):
+        for res in (general, se3):  # (the usual call builds its IKResult itself: every field as the general path's)
             np.testing.assert_array_equal(plain.q, res.q)
-            assert (plain.success, plain.iterations, plain.iterations_total, plain.starts, plain.message,
-                    plain.error) == (res.success, res.iterations, res.iterations_total, res.starts, res.message,
-                                     res.error)
+            for name in ("path", "errors", "multipliers"):
+                np.testing.assert_array_equal(getattr(plain, name), getattr(res, name))
+            fields = ("success", "iterations", "iterations_total", "starts", "message", "error", "position_error",
+                      "orientation_error", "constraint_violation", "method", "residual", "backend", "collision",
+                      "objective")
+            assert [getattr(plain, f) for f in fields] == [getattr(res, f) for f in fields]
         assert plain.success and distance(robot, plain.q, pin.SE3(T), "pose") < 1e-6
         assert plain.time > 0 and plain.setup_time == 0.0
+
+
+def test_the_usual_call_s_failure_reads_as_the_general_path_s(robots):
+    """An unreachable pose (10 m away): the usual call's IKResult, failed after every start, says what the
+    general path's says (the best start, its message with the starts counted, its errors)."""
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(9)).homogeneous
+    T[:3, 3] += 10.0
+    kinik.solve(robot, robot.fk(robot.neutral()).homogeneous)  # (the kernel and the seed table ready)
+    plain, general = kinik.solve(robot, T), kinik.solve(robot, T, rng=0)
+    assert not plain.success and plain.starts > 1 and plain.backend == "compiled"
+    np.testing.assert_array_equal(plain.q, general.q)
+    fields = ("success", "iterations", "iterations_total", "starts", "message", "error", "position_error",
+              "orientation_error", "constraint_violation", "backend")
+    assert [getattr(plain, f) for f in fields] == [getattr(general, f) for f in fields]
+    assert "best of" in plain.message
 
 
 def test_the_usual_call_is_one_kernel_call_past_the_general_path(robots, monkeypatch):
