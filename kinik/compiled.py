@@ -116,14 +116,15 @@ class KernelArm:
 
     def _ready_direct(self) -> None:
         """`direct_q0` once the solve entry's direct call is found, `direct_seeded` once the seed table's record
-        is packed too: equal values whichever thread gets here first, made of parts never written."""
+        is packed too: each made once, under the plans' lock, of parts never written."""
         call = self._calls.get(solve_entry)
         if call is None:
             return
-        if self.direct_q0 is None:
-            self.direct_q0 = (call, records.plan(self.arm, self._no_table), self._no_extra)
-        if self._table is not None and self.direct_seeded is None:
-            self.direct_seeded = (call, records.plan(self.arm, self._table), self._no_q0, self._no_extra)
+        with self._plans_lock:
+            if self.direct_q0 is None:
+                self.direct_q0 = (call, records.plan(self.arm, self._no_table), self._no_extra)
+            if self._table is not None and self.direct_seeded is None:
+                self.direct_seeded = (call, records.plan(self.arm, self._table), self._no_q0, self._no_extra)
 
     def _pack_table(self) -> records.Table:
         q, order, X, centres, bounds = self.robot.seed_table(self.frame_id).arrays()

@@ -33,13 +33,14 @@ version of each function.
 
 from __future__ import annotations
 
+import threading
 from collections import namedtuple
 
 import numpy as np
 from numba import njit, types
 from numba.experimental import structref
 
-from .jit import kernel_jit
+from .jit import direct_call, kernel_jit
 from .residual import size as residual_size
 from .rules import BUDGET, N_CARRY, N_INFO, UNSHAPED
 
@@ -204,12 +205,30 @@ def task(weights: np.ndarray | None = None, tolerance: np.ndarray | None = None,
     (16: its entries kept, 1, or dropped, 0; None: every one kept; kinik.tasks.seed_mask), and the null-space
     orientation objective's preferred pose (4x4: its rotation counts; None: none) and weight, and the
     manipulability objective's scale (0: none; kernel.nullspace)."""
-    def f64(a, default):
-        return default if a is None else np.ascontiguousarray(a, dtype=np.float64)
+    def f64(a, default):  # (1-D: the maker is called without numba's type checks)
+        return default if a is None else np.ascontiguousarray(a, dtype=np.float64).reshape(-1)
 
-    return _new_task(f64(weights, np.ones(6)), f64(tolerance, np.zeros(6)), int(axes),
-                     (f64(reference, np.zeros(0)), f64(preference, np.zeros(0))), f64(seed_mask, np.ones(16)),
-                     (f64(orientation, np.zeros((0, 4))), float(orientation_weight)), float(manipulability))
+    rotation = np.zeros((0, 4)) if orientation is None else np.ascontiguousarray(orientation, np.float64).reshape(-1, 4)
+    return _made(_new_task, f64(weights, np.ones(6)), f64(tolerance, np.zeros(6)), int(axes),
+                 (f64(reference, np.zeros(0)), f64(preference, np.zeros(0))), f64(seed_mask, np.ones(16)),
+                 (rotation, float(orientation_weight)), float(manipulability))
+
+
+_MAKERS: dict = {}  # a record's compiled maker -> its direct call (`_made`)
+_MAKERS_LOCK = threading.Lock()
+
+
+def _made(maker, *args):
+    """maker(*args) through its direct call (kernel.jit.direct_call), found once, under a lock: numba's
+    dispatcher types every argument at every call, which costs a record made per solve (a Task, a Plan)
+    about as much again as the call itself. The caller hands on arguments of the maker's types only."""
+    call = _MAKERS.get(maker)
+    if call is None:
+        with _MAKERS_LOCK:
+            call = _MAKERS.get(maker)
+            if call is None:
+                call = _MAKERS[maker] = direct_call(maker, args)
+    return call(*args)
 
 
 _NO_TASK: list = []
@@ -287,8 +306,9 @@ def plan(arm: Arm, table: Table, planes: np.ndarray | None = None, clear: Clear 
          task: Task | None = None) -> Plan:
     """A Plan: the arm, the seed table (`no_table` for a solve from q0), the planes (m x 4; None: none), what a
     converged start must be clear of by `margin` (m) (None: nothing) and the Task (None: the plain one)."""
-    return new_plan(arm, table, np.zeros((0, 4)) if planes is None else np.ascontiguousarray(planes, dtype=np.float64),
-                    no_clear() if clear is None else clear, float(margin), no_task() if task is None else task)
+    rows = np.zeros((0, 4)) if planes is None else np.ascontiguousarray(planes, dtype=np.float64).reshape(-1, 4)
+    return _made(new_plan, arm, table, rows, no_clear() if clear is None else clear, float(margin),
+                 no_task() if task is None else task)
 
 
 def entry_arguments(arm: Arm, table: Table, problem: Problem, options: Options, out: Out) -> tuple:
