@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import time
 from pathlib import Path
@@ -42,6 +43,21 @@ def distinct(qs, same: float = SAME) -> list[np.ndarray]:
     return out
 
 
+def eaik_urdf_robot(urdf_robot, share, urdf: str):
+    """EAIK's `urdf_robot` (eaik.IK_URDF.UrdfRobot) of example-robot-data's `urdf` under `share`. Its URDF names
+    meshes by package:// URIs, which urchin (EAIK's reader) resolves on ROS_PACKAGE_PATH alone: the share
+    folder is put there while it reads."""
+    before = os.environ.get("ROS_PACKAGE_PATH")
+    os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join(p for p in (str(share), before) if p)
+    try:
+        return urdf_robot(str(share / "example-robot-data" / "robots" / urdf))
+    finally:
+        if before is None:
+            del os.environ["ROS_PACKAGE_PATH"]
+        else:
+            os.environ["ROS_PACKAGE_PATH"] = before
+
+
 class EaikUR5:
     """EAIK's analytic IK of example-robot-data's UR5 URDF, in kinik's frames: `self(T)` -> EAIK's raw
     configurations for kinik's tool0 pose T (4x4). EAIK's end frame differs from tool0 by a fixed offset,
@@ -51,7 +67,7 @@ class EaikUR5:
         from eaik.IK_URDF import UrdfRobot
         from kinik.loading import ERD_ROBOTS, erd_share_dir
 
-        self.bot = UrdfRobot(str(erd_share_dir() / "example-robot-data" / "robots" / ERD_ROBOTS["ur5"].urdf))
+        self.bot = eaik_urdf_robot(UrdfRobot, erd_share_dir(), ERD_ROBOTS["ur5"].urdf)
         q = robot.random_configuration(seed + 12345)
         offset = np.linalg.inv(self.bot.fwdKin(q)) @ robot.fk(q).homogeneous
         self.inverse = np.linalg.inv(offset)

@@ -93,9 +93,10 @@ def test_the_papers_arm_has_several_branches_though_its_wrist_is_not_spherical()
 @pytest.mark.parametrize("seed", range(10))
 def test_every_branch_eaik_finds_within_the_limits_is_found(ur5, seed):
     eaik = pytest.importorskip("eaik.IK_URDF")
+    from bench.branches import eaik_urdf_robot
     from kinik.loading import ERD_ROBOTS, erd_share_dir
 
-    bot = eaik.UrdfRobot(str(erd_share_dir() / "example-robot-data" / "robots" / ERD_ROBOTS["ur5"].urdf))
+    bot = eaik_urdf_robot(eaik.UrdfRobot, erd_share_dir(), ERD_ROBOTS["ur5"].urdf)
     q = ur5.random_configuration(1000 + seed)
     offset = np.linalg.inv(bot.fwdKin(q)) @ ur5.fk(q).homogeneous  # (EAIK's end frame is not tool0)
     T = ur5.fk(q).homogeneous

@@ -211,7 +211,10 @@ def misaligned(a: np.ndarray) -> np.ndarray:
 def test_arrays_laid_out_otherwise_are_refused_unread_and_the_usual_call_copies_them(robots):
     """The kernel reads a target and a q0 as numba hands them over, with their own strides: one not C-contiguous
     or not aligned on 8 bytes is refused (rules.LAYOUT) before anything is read or written, and kinik.solve
-    (no keyword: the path that hands the caller's arrays to the kernel) copies it and answers as for a copy."""
+    (no keyword: the path that hands the caller's arrays to the kernel) copies it and answers as for a copy.
+    (The entry is called as that path calls it, compiled for C-contiguous arrays, without numba's type
+    dispatch: through the dispatcher, an array laid out otherwise would compile another version of it.)"""
+    from kinik.kernel.jit import direct_call
     from kinik.kernel.rules import LAYOUT
 
     robot = robots["panda"]
@@ -222,13 +225,18 @@ def test_arrays_laid_out_otherwise_are_refused_unread_and_the_usual_call_copies_
     odd_q0s = [np.repeat(q0, 2)[::2], misaligned(q0)]
     assert not misaligned(T).flags.aligned and misaligned(T).flags.c_contiguous
     cases = [(t, q0.copy()) for t in odd_targets] + [(T.copy(), q) for q in odd_q0s]
+    options = records.options(1, 0, False, True, 1e-6, 10, 2, 0, False)
+
+    def arguments(target, start, out):
+        return (np.zeros(8, dtype=np.int64),
+                *records.entry_arguments(arm.arm, records.no_table(robot.nq),
+                                         records.problem(target, np.zeros((0, 4)), start), options, out))
+
+    call = direct_call(solve_entry, arguments(T.copy(), q0.copy(), records.out(robot.nq, 0, 0)))
     for target, start in cases:
         out = records.out(robot.nq, 0, 0)
         out.q[:] = 7.0
-        result = solve_entry(np.zeros(8, dtype=np.int64),
-                             *records.entry_arguments(arm.arm, records.no_table(robot.nq),
-                                                      records.problem(target, np.zeros((0, 4)), start),
-                                                      records.options(1, 0, False, True, 1e-6, 10, 2, 0, False), out))
+        result = call(*arguments(target, start, out))
         assert result == (-LAYOUT, False) + (0,) * (len(RESULT) - 2)
         assert (out.q == 7.0).all() and not out.info.any()
         plain = kinik.solve(robot, np.ascontiguousarray(target), np.ascontiguousarray(start))
