@@ -99,7 +99,8 @@ def checked_transform(arr: np.ndarray, what: str = "target") -> np.ndarray:
     """A 4x4 float array as a rigid transform, its rotation made orthonormal; InvalidInputError naming `what`
     if it is not one (NaN, a last row other than 0 0 0 1, a 3x3 block that is no rotation)."""
     out = np.empty((4, 4))
-    code = call_or_recompile(rigid_transform, arr, out)  # compiled: well under a microsecond
+    # (C-contiguous float64: one compiled version, whatever the caller's layout)
+    code = call_or_recompile(rigid_transform, np.ascontiguousarray(arr, dtype=np.float64), out)
     if code:
         raise transform_error(code, arr, what)
     return out

@@ -507,7 +507,8 @@ def _build_kernel_arm(robot, frame_id: int) -> "KernelArm | str":
 #: what each entry is, for the line that says it compiles
 _WHAT = {**ENTRIES, frame_samples: "the seed-table sampler", check_poses: "the batch target check",
          nearest_gap: "the branch search's distance",
-         collision_bounds: "the collision bounds"}
+         collision_bounds: "the collision bounds", rigid_transform: "the target check",
+         start_rules: "the start rules"}
 #: what the compile notice says of how long each takes (bench/results/compile_cold.md; the rest: a few seconds)
 _HOW_LONG = {ENTRIES[solve_entry]: "about a minute", ENTRIES[solve_rows]: "about ten seconds",
              ENTRIES[refine_answer]: "about twenty seconds", ENTRIES[search_branches]: "about ten seconds"}
@@ -567,6 +568,8 @@ def compile_kernels(robot=None, report=None, *, parallel: bool = True) -> dict[s
     if parallel and (os.cpu_count() or 1) > 1 and not _compiled_once:  # (once done, numba's disk cache has them)
         helper = _Helper.start(times, report)
     timed(_WHAT[frame_samples], lambda: arm.samples(np.zeros((1, arm.nq))))  # (the seed table's, built below)
+    timed(_WHAT[rigid_transform], lambda: call_or_recompile(rigid_transform, np.eye(4), np.empty((4, 4))))
+    timed(_WHAT[start_rules], lambda: call_or_recompile(start_rules, 0, False, False))  # (the Pinocchio path's)
     if helper is not None:  # (the other step rules meanwhile, then the solve entry once the helper's are cached)
         timed(_HERE_RULES, lambda: _compile_step_rules(arm, (lm_step, gn_step, nr_step, newton_step)))
         helper.wait_for(_HELPER_RULES)

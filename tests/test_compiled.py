@@ -200,3 +200,42 @@ def test_a_start_s_info_reads_as_the_result_the_entry_returns():
                                        *records.entry_arguments(arm.arm, arm._no_table, problem, opts, out))
         assert compiled.info_result(out.info) == result
         assert [type(v) for v in compiled.info_result(out.info)] == [type(v) for v in result]
+
+
+def _kernel_dispatchers() -> dict:
+    """Every compiled function of kinik.kernel, by its qualified name."""
+    from numba.core.registry import CPUDispatcher
+
+    found = {}
+    for name, module in list(sys.modules.items()):
+        if name.startswith("kinik.kernel."):
+            for attr, obj in vars(module).items():
+                if isinstance(obj, CPUDispatcher):
+                    found[f"{obj.py_func.__module__}.{obj.py_func.__qualname__}"] = obj
+    return found
+
+
+def test_the_calls_users_make_run_the_versions_kinik_compile_made(panda):
+    """numba compiles a function once per argument types: the kernels `kinik compile` makes ready (on the
+    Kinova) are the ones the usual calls run on another robot (the Panda), with its read-only limits and seed
+    table, every method and residual, planes, locked joints, a batch, every branch, a scene, an objective and
+    a target laid out otherwise; none compiles a version of its own."""
+    compiled.compile_kernels(parallel=False)
+    before = {name: set(d.overloads) for name, d in _kernel_dispatchers().items()}
+    rng = np.random.default_rng(3)
+    Q = np.array([panda.random_configuration(rng) for _ in range(3)])
+    T = panda.fk(Q[0]).homogeneous
+    answers = [kinik.solve(panda, T), kinik.solve(panda, T, Q[1]), kinik.solve(panda, np.asfortranarray(T)),
+               kinik.solve(panda, T, constraints=[kinik.Plane(normal=(0, 0, 1), offset=float(T[2, 3]))]),
+               kinik.solve(panda, T, locked={"panda_joint7": float(Q[0][6])}),
+               kinik.solve(panda, T, objective="limits"),
+               kinik.solve(panda, T, scene=kinik.Scene([kinik.Sphere(0.05, (2.0, 0.0, 0.0))]), self_collision=True)]
+    answers += [kinik.solve(panda, T if residual != "position" else T[:3, 3], method=method, residual=residual)
+                for method in kinik.solvers.METHODS for residual in ("position", "pose", "matrix")]
+    batch = kinik.solve_many(panda, np.array([panda.fk(q).homogeneous for q in Q]), workers=1)
+    branches = kinik.solve_all(panda, T, timeout=0.05)
+    assert all(res.success for res in answers) and batch.success.all() and len(branches) >= 1
+    assert {res.backend for res in answers} == {"compiled"}
+    added = {name: [str(s) for s in set(d.overloads) - before.get(name, set())]
+             for name, d in _kernel_dispatchers().items()}
+    assert not {name: sigs for name, sigs in added.items() if sigs}

@@ -139,16 +139,25 @@ Plan = _record("Plan", PlanType, "arm table planes clear margin task", "What a s
 def arm(chain, sample_lower: np.ndarray, sample_span: np.ndarray, vq: np.ndarray, vv: np.ndarray) -> Arm:
     """The Arm of a checked chain: its arrays, the per-joint sampling ranges of random starts (kernel
     starts.random_configuration) and the q / v indices of the plain-coordinate joints (vq, vv)."""
-    f64, i64 = (lambda a: np.ascontiguousarray(a, dtype=np.float64)), (lambda a: np.ascontiguousarray(a, np.int64))
+    # (copies: a robot's read-only arrays and writable ones would each compile a version of the maker)
+    f64, i64 = (lambda a: np.array(a, dtype=np.float64)), (lambda a: np.array(a, dtype=np.int64))
     return _new_arm(i64(chain.kind), f64(chain.axis), f64(chain.placement), i64(chain.iq), i64(chain.iv),
                     i64(chain.path), f64(chain.tool), (f64(chain.lower), f64(chain.upper)), (i64(vq), i64(vv)),
                     (f64(sample_lower), f64(sample_span), int(chain.nv)))
 
 
 def table(q: np.ndarray, order: np.ndarray, bounds: np.ndarray, columns: np.ndarray) -> Table:
-    """A seed table's arrays (see kinik.seeds and kernel.starts.seed_start)."""
-    return _new_table(np.ascontiguousarray(q, dtype=np.float64), np.ascontiguousarray(order, dtype=np.int64),
-                      np.ascontiguousarray(bounds, dtype=np.int64), np.ascontiguousarray(columns, dtype=np.float32))
+    """A seed table's arrays (see kinik.seeds and kernel.starts.seed_start), read-only views (the kernel reads
+    them; a seed table's own are read-only, and one version of the maker compiles for both kinds)."""
+    return _new_table(_read_only(q, np.float64), _read_only(order, np.int64), _read_only(bounds, np.int64),
+                      _read_only(columns, np.float32))
+
+
+def _read_only(a, dtype) -> np.ndarray:
+    """A read-only C-contiguous view of a (a copy where its dtype or layout is another)."""
+    view = np.ascontiguousarray(a, dtype=dtype).view()
+    view.flags.writeable = False
+    return view
 
 
 # The records' types, field by field, and their makers: compiled once and kept in numba's disk cache
@@ -339,12 +348,13 @@ def search(reference: np.ndarray, turn: np.ndarray, lower: np.ndarray, upper: np
     revolute joints' q indices), wrapped (nv bools: angles modulo a turn); room for `capacity` branches (each
     with the info, rules.INFO, of the start that found it) and their reflections, the scores of the table's `clusters`; `budget` starts a call; no random starts yet."""
     nq = reference.size
+    # (copies: a robot's read-only limits would compile another version of the branch search than `kinik compile`'s)
+    reference, turn, lower, upper = (np.array(a, dtype=d) for a, d in ((reference, np.float64), (turn, np.int64),
+                                                                         (lower, np.float64), (upper, np.float64)))
     state = np.zeros(8, dtype=np.int64)
     state[BUDGET] = budget
     return Search(np.zeros((0, nq)), np.zeros((2 * capacity * max(turn.size, 1), nq)), np.zeros((capacity, nq)),
-                  np.zeros((capacity, N_INFO)), np.ascontiguousarray(reference, np.float64), np.ascontiguousarray(turn, np.int64),
-                  np.ascontiguousarray(lower, np.float64), np.ascontiguousarray(upper, np.float64),
-                  np.ascontiguousarray(wrapped, np.bool_), float(separation), int(patience), state,
+                  np.zeros((capacity, N_INFO)), reference, turn, lower, upper, np.array(wrapped, dtype=np.bool_), float(separation), int(patience), state,
                   np.zeros(16, np.float32), np.zeros(clusters, np.float32), np.full(clusters, -1, np.int64),
                   np.zeros(clusters, np.bool_))
 
