@@ -30,14 +30,13 @@ def warn_deprecated(message: str, stacklevel: int = 3) -> None:
                   stacklevel=stacklevel)
 
 
-def keyword_only(*was_positional: str, fast: Callable | None = None) -> Callable[[F], F]:
+def keyword_only(*was_positional: str, stacklevel: int = 3) -> Callable[[F], F]:
     """Make the keyword-only options `was_positional` (named in their old positional order) still accept a
-    positional value, with a DeprecationWarning naming them.
+    positional value, with a DeprecationWarning naming them (at the line `stacklevel` - 1 frames above the
+    function's: its caller's by default).
 
     The decorated function keeps its signature (`inspect.signature` shows the keyword-only parameters); a call
-    that passes no extra positional argument costs one tuple-length test. fast: a path for the calls that
-    give no keyword argument (every option at its default), `fast(*args)`, which returns None where the
-    function must run instead.
+    that passes no extra positional argument costs one tuple-length test.
     """
 
     def decorate(f: F) -> F:
@@ -51,10 +50,6 @@ def keyword_only(*was_positional: str, fast: Callable | None = None) -> Callable
         @functools.wraps(f)
         def wrapper(*args, **kwargs):
             if len(args) <= n:  # (the usual call)
-                if fast is not None and not kwargs:
-                    found = fast(*args)
-                    if found is not None:
-                        return found
                 return f(*args, **kwargs)
             extra = args[n:]
             if len(extra) > len(was_positional):
@@ -66,7 +61,7 @@ def keyword_only(*was_positional: str, fast: Callable | None = None) -> Callable
                 raise TypeError(f"{f.__qualname__}() got multiple values for argument {twice[0]!r}")
             warn_deprecated(f"{f.__qualname__}(): passing {', '.join(names)} by position; write "
                             f"{', '.join(name + '=...' for name in names)}: every option after {shown} is "
-                            "keyword-only")
+                            "keyword-only", stacklevel=stacklevel)
             kwargs.update(zip(names, extra))
             return f(*args[:n], **kwargs)
 

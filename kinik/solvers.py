@@ -55,7 +55,7 @@ import inspect
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -187,56 +187,9 @@ class _Run:
     objective: list | None = None  # (an objective only: its value at the start of the null-space phase, at the end)
 
 
-def _solve_fast(robot=None, target=None, q0=None, start_time: float | None = None) -> IKResult | None:
-    """`solve(robot, target)` or `solve(robot, target, q0)`, every option at its default, timed from here
-    (or from start_time): one kernel call and no other kinik function, where the target is a float64 4x4
-    array or an SE3, q0 None or a float64 array of size nq, and the kernel (and without q0 the seed table)
-    is ready in this process. The kernel reads the arrays as they are, and refuses one that is not
-    C-contiguous (rules.LAYOUT). None otherwise: `solve` then runs, checks the arguments (saying what is
-    wrong, or copying what is laid out otherwise), builds what is missing and counts that as setup.
-
-    Flat on purpose: between a program's calls its caches go cold, and each function, record and lookup on
-    the way costs cache misses (`python -m bench call --sweep 32`)."""
-    if start_time is None:
-        start_time = time.perf_counter()
-    if type(target) is pin.SE3:
-        target = target.homogeneous  # (a new C-contiguous float64 array, checked by the kernel)
-    elif not (type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)):
-        return None  # (the shape, for numba's unboxing too: it copies as many dimensions as the array has)
-    # (the lookup kernel_arm_for makes through robot.cached, without its two calls)
-    compiled = robot._cache.get(DEFAULT_KERNEL_KEY) if isinstance(robot, Robot) else None
-    if type(compiled) is not KernelArm:
-        return None
-    if q0 is None:
-        direct = compiled.direct_seeded
-        if direct is None:
-            return None
-        call, plan, no_q0, extra = direct
-        q = np.empty(compiled.nq)
-        result = call(BATON, plan, target, no_q0, _PLAIN_OPTIONS[True], q, extra)
-    else:
-        direct = compiled.direct_q0
-        if direct is None or not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (compiled.nq,)):
-            return None
-        call, plan, extra = direct
-        q = np.empty(compiled.nq)
-        result = call(BATON, plan, target, q0, _PLAIN_OPTIONS[False], q, extra)
-    status, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, \
-        patience = result
-    if status != 1:  # (a target or q0 the kernel refused: solve says what is wrong, or copies it)
-        return None
-    message = rules.MESSAGES[code]  # (kernel_result's lines, inline: a call less on the usual call's way)
-    if not (converged and starts == 1):
-        message = _message(message, patience, violation, False, starts, converged)
-    none = compiled._no_lam
-    return IKResult(q, converged, iterations, total, error, position_error, orientation_error, compiled._no_path, none,
-                    time.perf_counter() - start_time, _DEFAULT_METHOD, "pose", message, starts, none, violation,
-                    "compiled", 0.0)
-
-
 @keyword_only("method", "residual", "tol", "max_iter", "restarts", "timeout", "rng", "frame", "constraints", "locked",
               "locking", "record_path", "backend",  # (positional until 0.1: deprecated; later options never were)
-              fast=_solve_fast)
+              stacklevel=4)  # (the warning points at the user's line, above the public `solve` below)
 def solve(
     robot: Robot,
     target,
@@ -467,6 +420,64 @@ _DEFAULT_METHOD, _DEFAULT_TOL, _DEFAULT_RESTARTS = (inspect.signature(solve).par
 _PLAIN_OPTIONS = {seeded: records.options(rules.RESIDUAL_CODES["pose"], METHODS.index(_DEFAULT_METHOD), seeded, True,
                                           _DEFAULT_TOL, DEFAULT_MAX_ITER[_DEFAULT_METHOD], _DEFAULT_RESTARTS, 0, False)
                   for seeded in (True, False)}
+
+
+_solve = solve  # the general path: every option, checked (`solve` below answers the usual call first)
+
+
+@functools.wraps(_solve)  # (its signature, its docstring)
+def solve(*args, **options):
+    """The usual call, `solve(robot, target)` or `solve(robot, target, q0)` with every option at its default, in
+    one kernel call and no other kinik function, where the target is a float64 4x4 array or an SE3, q0 None or
+    a float64 array of size nq, and the kernel (and without q0 the seed table) is ready in this process. The
+    kernel reads the arrays as they are, and refuses one that is not C-contiguous (rules.LAYOUT). Any other
+    call runs the general path (`_solve`), which checks the arguments (saying what is wrong, or copying what
+    is laid out otherwise), builds what is missing and counts that as setup.
+
+    Flat on purpose, and the function users call itself (no wrapper's frame): between a program's calls its
+    caches go cold, and each function, record and lookup on the way costs cache misses (`python -m bench call
+    --sweep 32`)."""
+    start_time = time.perf_counter()
+    if options or not 2 <= len(args) <= 3:
+        return _solve(*args, **options)
+    robot, target, q0 = args if len(args) == 3 else (*args, None)
+    if type(target) is pin.SE3:
+        target = target.homogeneous  # (a new C-contiguous float64 array, checked by the kernel)
+    elif not (type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)):
+        return _solve(robot, target, q0)  # (the shape for numba's unboxing too: it copies as many dimensions as given)
+    # (the lookup kernel_arm_for makes through robot.cached, without its two calls)
+    compiled = robot._cache.get(DEFAULT_KERNEL_KEY) if isinstance(robot, Robot) else None
+    if type(compiled) is not KernelArm:
+        return _solve(robot, target, q0)
+    if q0 is None:
+        direct = compiled.direct_seeded
+        if direct is None:
+            return _solve(robot, target, q0)
+        call, plan, no_q0, extra = direct
+        q = np.empty(compiled.nq)
+        result = call(BATON, plan, target, no_q0, _PLAIN_OPTIONS[True], q, extra)
+    else:
+        direct = compiled.direct_q0
+        if direct is None or not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (compiled.nq,)):
+            return _solve(robot, target, q0)
+        call, plan, extra = direct
+        q = np.empty(compiled.nq)
+        result = call(BATON, plan, target, q0, _PLAIN_OPTIONS[False], q, extra)
+    status, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, \
+        patience = result
+    if status != 1:  # (a target or q0 the kernel refused: the general path says what is wrong, or copies it)
+        return _solve(robot, target, q0)
+    message = rules.MESSAGES[code]  # (kernel_result's lines, inline: a call less on the usual call's way)
+    if not (converged and starts == 1):
+        message = _message(message, patience, violation, False, starts, converged)
+    none = compiled._no_lam
+    return IKResult(q, converged, iterations, total, error, position_error, orientation_error, compiled._no_path, none,
+                    time.perf_counter() - start_time, _DEFAULT_METHOD, "pose", message, starts, none, violation,
+                    "compiled", 0.0)
+
+
+if TYPE_CHECKING:
+    solve = _solve  # noqa: F811 (type checkers see the general path's signature, which `solve` has)
 
 
 def _task(robot: Robot, residual: str, weights, tolerance, axes, posture, objective, constraints) -> TaskSpec | None:
@@ -764,15 +775,13 @@ def _clear_checked(compiled: KernelArm, robot: Robot, scene, self_collision, mar
 
 def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_collision=False, margin=0.0,
                  restarts: int = _DEFAULT_RESTARTS, timeout: float | None = None) -> IKResult | None:
-    """`solve(robot, target, q0)` with every option at its default, in one kernel call (_solve_fast: a float64
-    4x4 array or an SE3, q0 None or a float64 array of size nq); None where the general path must run
-    (anything else, a first solve, a refused input). With other restarts (an int in range), a timeout (a
-    float > 0, s), a scene or self_collision (and a margin): the same solve through KernelArm.solve (the
-    clock between starts; the exact check of the converged starts the covers cannot clear), where the kernel
-    is ready and the target (and q0) are writable C-contiguous float64 arrays."""
+    """`solve(robot, target, q0)` with every option at its default (given by keyword: the public `solve` answers
+    the call without one), or with other restarts (an int in range), a timeout (a float > 0, s), a scene or
+    self_collision (and a margin): the solve through KernelArm.solve (the clock between starts; the exact check
+    of the converged starts the covers cannot clear), where the kernel is ready and the target (and q0) are
+    writable C-contiguous float64 arrays; None where the rest of the general path must run (anything else, a
+    first solve, a refused input)."""
     collision_free = scene is not None or self_collision is not False
-    if not (collision_free or timeout is not None or restarts != _DEFAULT_RESTARTS):
-        return _solve_fast(robot, target, q0, start_time)
     if type(target) is pin.SE3:
         target = target.homogeneous  # (a new C-contiguous float64 array, checked by the kernel)
     elif not (type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)

@@ -43,22 +43,6 @@ def test_too_many_or_repeated_arguments_are_type_errors():
         f(1, 2, 3, b=4)
 
 
-def test_a_fast_path_answers_the_calls_without_keywords_and_passes_the_others_on():
-    asked = []
-
-    def fast(*args):  # (answers a call whose first argument is 1; None: the function runs)
-        asked.append(args)
-        return ("fast",) + args if args[0] == 1 else None
-
-    g = keyword_only("b", "c", fast=fast)(f.__wrapped__)
-    assert g(1) == ("fast", 1) and g(1, 5) == ("fast", 1, 5)
-    assert g(2) == (2, 0, 1, 2, 3)  # (the fast path declined: the function ran)
-    assert g(1, b=1) == (1, 0, 1, 2, 3)  # (a keyword, even at its default: the function runs, fast is not asked)
-    with pytest.warns(DeprecationWarning):
-        assert g(1, 5, 6) == (1, 5, 6, 2, 3)  # (an old positional option: not the fast path's)
-    assert asked == [(1,), (1, 5), (2,)]
-
-
 def test_only_keyword_only_parameters_can_be_listed():
     with pytest.raises(TypeError, match="'y' is not a keyword-only parameter"):
         keyword_only("y")(f.__wrapped__)
