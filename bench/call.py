@@ -92,7 +92,7 @@ def run_call(robot_name: str, n: int = 300, rounds: int = 9, seed: int = 0, swee
     arm.table()
     plan, options = arm.direct_seeded[1], solvers._PLAIN_OPTIONS[True]
 
-    def arguments(T):  # (as kinik.solvers._solve_fast makes them)
+    def arguments(T):  # (as kinik.solvers.solve makes them for the usual call)
         return BATON, plan, T, arm._no_q0, options, np.empty(arm.nq), arm._no_extra
 
     example = arguments(targets[0])

@@ -89,7 +89,7 @@ class KernelArm:
         #: the usual call's kernel call and records, once they exist in this process (see `_ready_direct`):
         #: (call, plan, extra) for a solve from q0, and (call, plan, q0, extra) for a seeded one, each plan
         #: a records.Plan of the arm, its table (none, or the seed table's) and nothing else (no planes, no
-        #: scene, the plain task) (kinik.solvers._solve_fast, and KernelArm.solve without those)
+        #: scene, the plain task) (kinik.solvers.solve, and KernelArm.solve without those)
         self.direct_q0: tuple | None = None
         self.direct_seeded: tuple | None = None
         self._plans: dict = {}  # (seeded, a scene's Clear, margin) -> its Plan (see `_scene_plan`)
