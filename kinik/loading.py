@@ -45,9 +45,8 @@ __all__ = [
 MAX_DEPTH = 1000
 
 #: Most degrees of freedom accepted (nv: 1 per revolute, continuous or prismatic joint,
-#: 3 per planar, 6 per floating). Pinocchio's Data grows as nv^3: measured 68 MB at
-#: nv = 100, 0.5 GB at 200, 1.7 GB at 300; a 1,000-joint chain is killed for memory.
-#: The largest example-robot-data robots have about 50.
+#: 3 per planar, 6 per floating). Pinocchio's Data grows as nv^3, to gigabytes past a few hundred
+#: (bench/results/design_measurements.md). The largest example-robot-data robots have about 50.
 MAX_DOF = 200
 
 

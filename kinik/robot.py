@@ -298,7 +298,7 @@ class Robot:
                 f"{', '.join(self.joint_names)}), got shape {arr.shape}"
                 + (". Continuous joints take two entries (cos, sin): use robot.q_from_angles(angles)" if self._continuous else "")
             )
-        if not all(map(math.isfinite, arr.tolist())):  # (for a few numbers, 4x quicker than np.isfinite)
+        if not all(map(math.isfinite, arr.tolist())):  # (for a few numbers, quicker than np.isfinite's array)
             raise InvalidInputError(f"{name} has NaN or inf entries: {arr}")
         for j in self._continuous:
             i = self.model.joints[j].idx_q
@@ -319,7 +319,8 @@ class Robot:
         rng: a seed or a `numpy.random.Generator`; the default (None) is seed 0, so calls repeat.
         """
         rng = as_rng(rng)
-        # revolute, prismatic: lower + (upper - lower) u, u uniform in [0, 1) (what rng.uniform computes, 5x faster)
+        # revolute, prismatic: lower + (upper - lower) u, u uniform in [0, 1) (what rng.uniform computes, without
+        # its argument handling)
         values = self._sample_lower + self._sample_span * rng.random(self._sample_span.size)
         if self._plain:  # (q and v indices coincide: values is q)
             return values

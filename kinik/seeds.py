@@ -2,8 +2,8 @@
 
 IK from the nearest sample needs fewer iterations than from a fixed posture;
 when it fails, the best samples of the next clusters (`candidates`) are better
-restarts than random configurations (measured on a 20,000-sample table: 44-61 % of them converge where the
-nearest failed, against 31-33 % of random starts).
+restarts than random configurations: more of them converge where the nearest failed
+(bench/results/design_measurements.md).
 
 The table holds `n` configurations drawn within the joint limits (a fixed
 seed of its own, 0x6B696E696B, so it is the same every run, and is not the
@@ -18,8 +18,8 @@ limit over its range: better-conditioned starts away from the limits converge mo
 sooner (for a position target, the first term alone). All terms are linear in the
 target's homogeneous matrix, so each sample is one row x_s with score(s) = x_s . vec(T*) + const:
 a query is two small matrix-vector products with T*.homogeneous, not a scan of the
-table (about 4 us). 100,000 samples (14 MB, ~0.45 s to build with the compiled kernel) put the median start at 4 LM
-iterations from the target, 20,000 at 5.
+table. The default 100,000 samples (14 MB) put the median start fewer LM iterations from the target than
+20,000 do (bench/results/design_measurements.md; `python -m bench call` has what a query costs).
 """
 
 from __future__ import annotations
@@ -132,11 +132,10 @@ class SeedTable:
         X[:, _POSITION] = 2 * H[:, _POSITION]
         X[:, 15] = -np.einsum("ij,ij->i", H[:, _POSITION], H[:, _POSITION])
         # a pose query (v[12] = 1, see _query) adds m log manipulability: between samples about as near, the
-        # better conditioned (measured on 1,000 benchmark targets: the first start fails for 8-16 % of
-        # targets instead of 14-20 %); a position query does not (there it cost iterations)
+        # better conditioned (fewer first starts fail: bench/results/design_measurements.md); a position query
+        # does not (there it cost iterations)
         X[:, 12] = m * np.maximum(self.log_manipulability, _LOG_MANIPULABILITY_FLOOR)
-        # ... and l log(limit margin): samples away from the joint limits (first-start failures: 8 -> 6 %
-        # on the Panda, 16 -> 13 % on the Kinova)
+        # ... and l log(limit margin): samples away from the joint limits (fewer first-start failures again)
         self.limit_margin = _limit_margin(robot, self.q)
         X[:, 12] += lw * np.log(np.maximum(self.limit_margin, _MARGIN_FLOOR))
         # float32 rows: half the memory a query reads (from RAM, mostly: a cluster is tens of KB), and the

@@ -1,7 +1,7 @@
 """Checking a 4x4 target in compiled code: a rigid transform, its rotation made exactly orthonormal.
 
-`as_target` calls this for every 4x4 numpy target: in numpy the same checks cost ~60 us (two
-`np.allclose`, a determinant, a quaternion); here they cost well under a microsecond.
+`as_target` calls this for every 4x4 numpy target: in numpy the same checks (two `np.allclose`, a
+determinant, a quaternion) would cost many times a short solve; compiled, they are a few hundred flops.
 """
 
 from __future__ import annotations
