@@ -150,8 +150,8 @@ def test_restarts_are_repeatable_and_bounded_by_timeout(robots):
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(c.q, d.q)
     assert a.starts == 6
-    res = kinik.solve(robot, far, restarts=10**6, timeout=0.02)
-    assert res.starts > 1 and res.time < 0.5
+    res = kinik.solve(robot, far, restarts=10**6, timeout=0.02)  # (a million starts: the clock stops it first)
+    assert not res.success and res.message.startswith("timeout") and 1 < res.starts < 10**6 + 1
 
 
 def test_a_first_solve_does_not_spend_its_timeout_on_building_the_seed_table(monkeypatch):

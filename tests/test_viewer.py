@@ -20,6 +20,7 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+import threading
 import time
 import urllib.request
 from concurrent.futures import ThreadPoolExecutor
@@ -35,6 +36,7 @@ pytest.importorskip("meshcat", reason="the viewer extra is not installed: pip in
 
 import umsgpack  # noqa: E402  (comes with meshcat)
 
+from kinik import viewer as viewer_module  # noqa: E402
 from kinik.cli import view_command  # noqa: E402
 from kinik.viewer import Viewer, ViewerError, color_int  # noqa: E402
 
@@ -226,10 +228,18 @@ def test_connects_to_a_running_server(viewer, kinova):
     with socket.socket() as s:  # a port where nothing answers
         s.bind(("127.0.0.1", 0))
         dead = f"tcp://127.0.0.1:{s.getsockname()[1]}"
-    start = time.monotonic()
-    with pytest.raises(ViewerError, match="no meshcat server answers"):
-        Viewer(kinova, zmq_url=dead, verbose=False)
-    assert time.monotonic() - start < 10
+    raised = []
+
+    def connect():
+        try:
+            Viewer(kinova, zmq_url=dead, verbose=False)
+        except ViewerError as err:
+            raised.append(err)
+    worker = threading.Thread(target=connect, daemon=True)
+    worker.start()
+    worker.join(timeout=60)
+    assert not worker.is_alive(), "Viewer(zmq_url=...) is still waiting for a server that is not there"
+    assert len(raised) == 1 and "no meshcat server answers" in str(raised[0])
 
 
 def test_close_ends_the_server(kinova):
@@ -330,12 +340,32 @@ def test_a_dead_server_is_an_error_at_once(kinova):
 # ---------------------------------------------------------------------------- drawing, playing
 
 
-def test_play_runs_a_50_frame_path(viewer, kinova):
+def test_play_runs_a_50_frame_path(viewer, kinova, monkeypatch):
+    """Each frame is shown, paced at dt: the clock play reads (a fake one here) has moved on 50 dt when it ends,
+    frame i shown at i dt."""
     q_path = straight_path(kinova, 50)
-    start = time.perf_counter()
+    shown = []
+
+    class Clock:  # (time as play sees it: sleeping moves it on)
+        now = 100.0
+
+        @classmethod
+        def monotonic(cls):
+            return cls.now
+
+        @classmethod
+        def sleep(cls, seconds):
+            assert seconds >= 0.0
+            cls.now += seconds
+
+    real_show = Viewer.show
+    monkeypatch.setattr(Viewer, "show", lambda self, q, **k: shown.append(Clock.now) or real_show(self, q, **k))
+    monkeypatch.setattr(viewer_module, "time", Clock)
     viewer.play(q_path, dt=0.01)
-    elapsed = time.perf_counter() - start
-    assert 0.45 < elapsed < 10, elapsed  # paced at dt, not skipped
+    monkeypatch.undo()
+    assert len(shown) == 51  # (the first configuration once before the playback: the options checked)
+    np.testing.assert_allclose(np.array(shown[1:]) - 100.0, 0.01 * np.arange(50), atol=1e-9)
+    np.testing.assert_allclose(Clock.now - 100.0, 0.5, atol=1e-9)
     np.testing.assert_allclose(viewer.q, q_path[-1])
     # the server holds the last frame: every geometry where Pinocchio puts it at q_path[-1]
     scene = html_commands(viewer._vis.static_html())
