@@ -9,6 +9,8 @@ import gc
 import importlib.util
 import inspect
 import json
+import os
+import sys
 
 import numpy as np
 import pinocchio as pin
@@ -292,19 +294,35 @@ def test_threads_command_compares_one_and_two_threads(tmp_path):
     assert "2 threads / 1 thread" in (tmp_path / "threads_kinova_j2n6s300.md").read_text()
 
 
-def test_first_command_times_fresh_processes(tmp_path):
-    """`python -m bench first`: each run is a new interpreter; the table-building mode gives every run an
-    empty seed-table cache of its own (so each run builds the table), and the steps add up."""
-    assert main(["first", "--runs", "2", "--caches", "table", "--out", str(tmp_path)]) == 0
-    res = json.loads((tmp_path / "first_table.json").read_text())
-    assert res["caches"] == "table" and len(res["runs"]) == 2
-    for run in res["runs"]:
-        assert run["success"] is True and run["backend"] == "compiled"
-        assert run["import_s"] > 0 and run["first_solve_s"] > run["second_solve_us"] * 1e-6 > 0
-    assert "first `kinik.solve`" in (tmp_path / "first_table.md").read_text()
+def test_first_command_gives_each_timed_process_the_caches_asked_for(tmp_path, monkeypatch, capsys):
+    """`python -m bench first`: the timed script answers (run here, in this process: the suite runs no
+    benchmark in a subprocess), and each run's fresh process gets caches of its own as asked: a seed-table
+    cache ("table"), numba's too ("cold"), or the shared ones, filled by a run not recorded ("warm")."""
+    from bench import first
+
+    monkeypatch.setattr(sys, "argv", ["-c", "kinova_j2n6s300"])
+    exec(first._SCRIPT, {})  # (what each fresh process runs)
+    row = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert row["success"] is True and row["backend_once_ready"] == "compiled"
+    assert row["import_s"] >= 0 and row["first_solve_s"] > 0 and row["second_solve_us"] > 0
+    monkeypatch.undo()
+    envs = []
+    monkeypatch.setattr(first, "_run", lambda python, robot, env, script=first._SCRIPT: envs.append(env) or dict(row))
+    for caches, runs_made in (("table", 2), ("cold", 2), ("warm", 3)):
+        envs.clear()
+        assert main(["first", "--runs", "2", "--caches", caches, "--out", str(tmp_path)]) == 0
+        assert len(envs) == runs_made
+        res = json.loads((tmp_path / f"first_{caches}.json").read_text())
+        assert res["caches"] == caches and len(res["runs"]) == 2
+        own = [{k: env.get(k) for k in ("KINIK_CACHE_DIR", "NUMBA_CACHE_DIR")} for env in envs[-2:]]
+        if caches == "warm":
+            assert all(o == {k: os.environ.get(k) for k in o} for o in own)
+        else:
+            assert own[0]["KINIK_CACHE_DIR"] != own[1]["KINIK_CACHE_DIR"]
+            assert (own[0]["NUMBA_CACHE_DIR"] != own[1]["NUMBA_CACHE_DIR"]) == (caches == "cold")
+        assert "first `kinik.solve`" in (tmp_path / f"first_{caches}.md").read_text()
     with pytest.raises(ValueError, match="caches must be"):
-        from bench.first import run_first
-        run_first(caches="hot", out=None)
+        first.run_first(caches="hot", out=None)
 
 
 def test_tasks_command_runs_the_sections_asked_for_and_keeps_the_others(tmp_path):
