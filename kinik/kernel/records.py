@@ -354,7 +354,8 @@ def search(reference: np.ndarray, turn: np.ndarray, lower: np.ndarray, upper: np
     state = np.zeros(8, dtype=np.int64)
     state[BUDGET] = budget
     return Search(np.zeros((0, nq)), np.zeros((2 * capacity * max(turn.size, 1), nq)), np.zeros((capacity, nq)),
-                  np.zeros((capacity, N_INFO)), reference, turn, lower, upper, np.array(wrapped, dtype=np.bool_), float(separation), int(patience), state,
+                  np.zeros((capacity, N_INFO)), reference, turn, lower, upper, np.array(wrapped, dtype=np.bool_),
+                  float(separation), int(patience), state,
                   np.zeros(16, np.float32), np.zeros(clusters, np.float32), np.full(clusters, -1, np.int64),
                   np.zeros(clusters, np.bool_))
 
