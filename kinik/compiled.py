@@ -509,6 +509,9 @@ _WHAT = {**ENTRIES, frame_samples: "the seed-table sampler", check_poses: "the b
          nearest_gap: "the branch search's distance",
          collision_bounds: "the collision bounds", rigid_transform: "the target check",
          start_rules: "the start rules"}
+#: the kernels `kinik compile` makes ready that the compile notice does not announce (each compiles in about a
+#: second: a line for each would bury the ones that take long)
+_UNANNOUNCED = (rigid_transform, start_rules)
 #: what the compile notice says of how long each takes (bench/results/compile_cold.md; the rest: a few seconds)
 _HOW_LONG = {ENTRIES[solve_entry]: "about a minute", ENTRIES[solve_rows]: "about ten seconds",
              ENTRIES[refine_answer]: "about twenty seconds", ENTRIES[search_branches]: "about ten seconds"}
@@ -522,7 +525,7 @@ class _CompileNotice(event.Listener):
     def on_start(self, ev):
         dispatcher = ev.data.get("dispatcher")
         what = _WHAT.get(dispatcher)
-        if what is None:
+        if what is None or dispatcher in _UNANNOUNCED:
             return
         background = dispatcher is solve_entry and threading.current_thread().name == _WARM_UP_THREAD
         if background:

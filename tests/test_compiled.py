@@ -125,6 +125,11 @@ def test_the_compile_notice_says_what_compiles_and_that_solves_go_on_meanwhile(m
     assert "compiling the IK kernel" in line and "Pinocchio path meanwhile" in line and "kinik compile" in line
     start()  # once only
     assert err.getvalue() == line
+    from kinik.kernel.targets import rigid_transform
+
+    with redirect_stderr(err):  # (a kernel of about a second: kinik compile times it, the notice is silent)
+        notice.on_start(SimpleNamespace(data={"dispatcher": rigid_transform}))
+    assert err.getvalue() == line and rigid_transform in compiled._WHAT
 
 
 def test_wait_for_kernel_returns_at_once_when_nothing_was_started(monkeypatch):
