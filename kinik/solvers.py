@@ -423,6 +423,7 @@ _PLAIN_OPTIONS = {seeded: records.options(rules.RESIDUAL_CODES["pose"], METHODS.
 
 
 _solve = solve  # the general path: every option, checked (`solve` below answers the usual call first)
+_general = _solve.__wrapped__  # (the same without keyword_only's frame: for a call with no option by position)
 
 
 @functools.wraps(_solve)  # (its signature, its docstring)
@@ -438,8 +439,8 @@ def solve(*args, **options):
     caches go cold, and each function, record and lookup on the way costs cache misses (`python -m bench call
     --sweep 32`)."""
     start_time = time.perf_counter()
-    if options or not 2 <= len(args) <= 3:
-        return _solve(*args, **options)
+    if options or not 2 <= len(args) <= 3:  # (options by position, deprecated: keyword_only's wrapper takes them)
+        return (_general if len(args) <= 3 else _solve)(*args, **options)
     robot, target, q0 = args if len(args) == 3 else (*args, None)
     if type(target) is pin.SE3:
         target = target.homogeneous  # (a new C-contiguous float64 array, checked by the kernel)
