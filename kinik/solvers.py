@@ -427,47 +427,51 @@ _general = _solve.__wrapped__  # (the same without keyword_only's frame: for a c
 
 
 @functools.wraps(_solve)  # (its signature, its docstring)
-def solve(*args, **options):
-    """The usual call, `solve(robot, target)` or `solve(robot, target, q0)` with every option at its default, in
-    one kernel call and no other kinik function, where the target is a float64 4x4 array or an SE3, q0 None or
-    a float64 array of size nq, and the kernel (and without q0 the seed table) is ready in this process. The
-    kernel reads the arrays as they are, and refuses one that is not C-contiguous (rules.LAYOUT). Any other
-    call runs the general path (`_solve`), which checks the arguments (saying what is wrong, or copying what
-    is laid out otherwise), builds what is missing and counts that as setup.
+def solve(*args, _fallback: bool = True, **options):
+    """The usual call, `solve(robot, target)` or `solve(robot, target, q0)` (q0 by position or keyword) with
+    every option at its default, in one kernel call and no other kinik function, where the target is a float64
+    4x4 array or an SE3, q0 None or a float64 array of size nq, and the kernel (and without q0 the seed table)
+    is ready in this process. The kernel reads the arrays as they are, and refuses one that is not C-contiguous
+    (rules.LAYOUT). Any other call runs the general path (`_solve`), which checks the arguments (saying what
+    is wrong, or copying what is laid out otherwise), builds what is missing and counts that as setup; it
+    hands a call whose options are all at their defaults back here, with _fallback=False (None, not the
+    general path, where this cannot answer it).
 
     Flat on purpose, and the function users call itself (no wrapper's frame): between a program's calls its
     caches go cold, and each function, record and lookup on the way costs cache misses (`python -m bench call
     --sweep 32`)."""
     start_time = time.perf_counter()
+    if options and len(args) == 2 and len(options) == 1 and "q0" in options:
+        args = (*args, options.pop("q0"))  # (q0 by keyword: still the usual call)
     if options or not 2 <= len(args) <= 3:  # (options by position, deprecated: keyword_only's wrapper takes them)
         return (_general if len(args) <= 3 else _solve)(*args, **options)
     robot, target, q0 = args if len(args) == 3 else (*args, None)
     if type(target) is pin.SE3:
         target = target.homogeneous  # (a new C-contiguous float64 array, checked by the kernel)
     elif not (type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)):
-        return _solve(robot, target, q0)  # (the shape for numba's unboxing too: it copies as many dimensions as given)
+        return _general(robot, target, q0) if _fallback else None  # (the shape for numba's unboxing too)
     # (the lookup kernel_arm_for makes through robot.cached, without its two calls)
     compiled = robot._cache.get(DEFAULT_KERNEL_KEY) if isinstance(robot, Robot) else None
     if type(compiled) is not KernelArm:
-        return _solve(robot, target, q0)
+        return _general(robot, target, q0) if _fallback else None
     if q0 is None:
         direct = compiled.direct_seeded
         if direct is None:
-            return _solve(robot, target, q0)
+            return _general(robot, target, q0) if _fallback else None
         call, plan, no_q0, extra = direct
         q = np.empty(compiled.nq)
         result = call(BATON, plan, target, no_q0, _PLAIN_OPTIONS[True], q, extra)
     else:
         direct = compiled.direct_q0
         if direct is None or not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (compiled.nq,)):
-            return _solve(robot, target, q0)
+            return _general(robot, target, q0) if _fallback else None
         call, plan, extra = direct
         q = np.empty(compiled.nq)
         result = call(BATON, plan, target, q0, _PLAIN_OPTIONS[False], q, extra)
     status, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, \
         patience = result
     if status != 1:  # (a target or q0 the kernel refused: the general path says what is wrong, or copies it)
-        return _solve(robot, target, q0)
+        return _general(robot, target, q0) if _fallback else None
     message = rules.MESSAGES[code]  # (kernel_result's lines, inline: a call less on the usual call's way)
     if not (converged and starts == 1):
         message = _message(message, patience, violation, False, starts, converged)
@@ -776,13 +780,15 @@ def _clear_checked(compiled: KernelArm, robot: Robot, scene, self_collision, mar
 
 def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_collision=False, margin=0.0,
                  restarts: int = _DEFAULT_RESTARTS, timeout: float | None = None) -> IKResult | None:
-    """`solve(robot, target, q0)` with every option at its default (given by keyword: the public `solve` answers
-    the call without one), or with other restarts (an int in range), a timeout (a float > 0, s), a scene or
+    """`solve(robot, target, q0)` with every option at its default (given by keyword), in the public `solve`'s
+    one kernel call; with other restarts (an int in range), a timeout (a float > 0, s), a scene or
     self_collision (and a margin): the solve through KernelArm.solve (the clock between starts; the exact check
     of the converged starts the covers cannot clear), where the kernel is ready and the target (and q0) are
-    writable C-contiguous float64 arrays; None where the rest of the general path must run (anything else, a
+    writable C-contiguous float64 arrays. None where the rest of the general path must run (anything else, a
     first solve, a refused input)."""
     collision_free = scene is not None or self_collision is not False
+    if not (collision_free or timeout is not None or restarts != _DEFAULT_RESTARTS):
+        return solve(robot, target, q0, _fallback=False)  # (the usual call's kernel call, timed from there)
     if type(target) is pin.SE3:
         target = target.homogeneous  # (a new C-contiguous float64 array, checked by the kernel)
     elif not (type(target) is np.ndarray and target.dtype is _FLOAT64 and target.shape == (4, 4)

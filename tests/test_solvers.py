@@ -445,10 +445,9 @@ def test_any_option_off_its_default_is_checked_by_the_general_path(robots, name)
 
 
 def test_a_call_without_keywords_skips_solve_s_own_argument_handling(robots, monkeypatch):
-    """kinik.solve(robot, T) and solve(robot, T, q0) go to the kernel before the general path runs (the public
-    solve answers them itself); a keyword, even at its default, goes through the general path, whose
-    comparison with the defaults then sends it to the same kernel call (KernelArm.solve's), with the same
-    answer."""
+    """kinik.solve(robot, T) and solve(robot, T, q0) (q0 by keyword too) go to the kernel before the general
+    path runs (the public solve answers them itself); an option, even at its default, goes through the
+    general path, whose comparison with the defaults then hands it back to the same kernel call."""
     robot = robots["panda"]
     T = robot.fk(robot.random_configuration(5)).homogeneous
     kinik.solve(robot, T)  # (the kernel and the seed table ready)
@@ -465,7 +464,8 @@ def test_a_call_without_keywords_skips_solve_s_own_argument_handling(robots, mon
 
     monkeypatch.setattr(solvers, "_DEFAULTS", Defaults(solvers._DEFAULTS))
     fast, fast_q0 = kinik.solve(robot, T), kinik.solve(robot, T, robot.neutral())
-    assert not compared and fast.success and fast_q0.success
+    keyword_q0 = kinik.solve(robot, T, q0=robot.neutral())
+    assert not compared and fast.success and fast_q0.success and keyword_q0.q.tolist() == fast_q0.q.tolist()
     assert kinik.solve(robot, T, tol=1e-6).q.tolist() == fast.q.tolist()
     assert len(compared) == 1
 
@@ -533,24 +533,22 @@ def test_the_usual_call_s_failure_reads_as_the_general_path_s(robots):
 
 
 def test_the_usual_call_is_one_kernel_call_past_the_general_path(robots, monkeypatch):
-    """With every option at its default and none given, neither the general kernel path (KernelArm.solve) nor
-    the Pinocchio path runs; an option given, even at its default value, takes the general kernel path, with
-    the same answer."""
+    """With every option at its default, neither the general kernel path (KernelArm.solve) nor the Pinocchio
+    path runs: q0 by keyword, or an option given at its default value (restarts=20 compares equal), is still
+    the usual call."""
     robot = robots["panda"]
     T = robot.fk(robot.random_configuration(5)).homogeneous
-    usual = kinik.solve(robot, T)
-    given = kinik.solve(robot, T, restarts=20)
-    np.testing.assert_array_equal(given.q, usual.q)
+    kinik.solve(robot, T)
 
     def general(*args, **kwargs):
         raise AssertionError("the general path ran")
     monkeypatch.setattr(kinik.compiled.KernelArm, "solve", general)
     monkeypatch.setattr(solvers, "_solve_pinocchio", general)
-    for res in (kinik.solve(robot, T), kinik.solve(robot, T, robot.neutral()), kinik.solve(robot, pin.SE3(T))):
+    for res in (kinik.solve(robot, T), kinik.solve(robot, T, robot.neutral()), kinik.solve(robot, T, q0=robot.neutral()),
+                kinik.solve(robot, T, restarts=20), kinik.solve(robot, pin.SE3(T))):
         assert res.success and res.backend == "compiled"
-    for options in (dict(restarts=20), dict(restarts=3)):
-        with pytest.raises(AssertionError, match="general path"):
-            kinik.solve(robot, T, **options)
+    with pytest.raises(AssertionError, match="general path"):
+        kinik.solve(robot, T, restarts=3)
 
 
 @pytest.mark.parametrize("options", [dict(restarts=3), dict(timeout=5.0), dict(timeout=5.0, restarts=10**6)])
