@@ -509,8 +509,8 @@ _WHAT = {**ENTRIES, frame_samples: "the seed-table sampler", check_poses: "the b
          nearest_gap: "the branch search's distance",
          collision_bounds: "the collision bounds", rigid_transform: "the target check",
          start_rules: "the start rules"}
-#: the kernels `kinik compile` makes ready that the compile notice does not announce (each compiles in about a
-#: second: a line for each would bury the ones that take long)
+#: the kernels `kinik compile` makes ready that the compile notice does not announce (small ones, quick to
+#: compile: a line for each would bury the ones that take long)
 _UNANNOUNCED = (rigid_transform, start_rules)
 #: what the compile notice says of how long each takes (bench/results/compile_cold.md; the rest: a few seconds)
 _HOW_LONG = {ENTRIES[solve_entry]: "about a minute", ENTRIES[solve_rows]: "about ten seconds",

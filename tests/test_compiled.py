@@ -127,7 +127,7 @@ def test_the_compile_notice_says_what_compiles_and_that_solves_go_on_meanwhile(m
     assert err.getvalue() == line
     from kinik.kernel.targets import rigid_transform
 
-    with redirect_stderr(err):  # (a kernel of about a second: kinik compile times it, the notice is silent)
+    with redirect_stderr(err):  # (a small kernel: kinik compile times it, the notice is silent)
         notice.on_start(SimpleNamespace(data={"dispatcher": rigid_transform}))
     assert err.getvalue() == line and rigid_transform in compiled._WHAT
 
