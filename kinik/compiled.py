@@ -575,6 +575,7 @@ def compile_kernels(robot=None, report=None, *, parallel: bool = True) -> dict[s
     timed(_WHAT[start_rules], lambda: call_or_recompile(start_rules, 0, False, False))  # (the Pinocchio path's)
     if helper is not None:  # (the other step rules meanwhile, then the solve entry once the helper's are cached)
         timed(_HERE_RULES, lambda: _compile_step_rules(arm, (lm_step, gn_step, nr_step, newton_step)))
+        _compile_small(arm, timed)  # (while the helper's step rule, the longer, still compiles)
         helper.wait_for(_HELPER_RULES)
     timed(_WHAT[solve_entry], lambda: arm.call(solve_entry))
     if helper is not None:
@@ -583,8 +584,10 @@ def compile_kernels(robot=None, report=None, *, parallel: bool = True) -> dict[s
     done = helper.finish() if helper is not None else set()
     if _WHAT[search_branches] not in done:
         _compile_search(arm, timed)
-    if not {_WHAT[k] for k in (check_poses, refine_answer, nearest_gap)} <= done:  # (loaded where compiled)
-        _compile_others(arm, timed)
+    if helper is None:
+        _compile_small(arm, timed)
+    if _WHAT[refine_answer] not in done:  # (loaded where compiled)
+        timed(_WHAT[refine_answer], lambda: arm.call(refine_answer))
     _compiled_once.append(True)
     return times
 
@@ -672,8 +675,8 @@ class _Helper:
 
 def _helper_main() -> None:
     """compile_kernels' second process (see _Helper): the step rule of planes first (the solve entry, whose
-    other parts the first process compiles meanwhile, then loads it from numba's cache), the kernels that
-    call no solve entry, then, when told so on stdin, the branch search."""
+    other parts the first process compiles meanwhile, then loads it from numba's cache), the null-space
+    phase (it calls no solve entry), then, when told so on stdin, the branch search."""
     robot = load("kinova_j2n6s300")
     arm = kernel_arm(robot, robot.frame_id())
 
@@ -683,7 +686,7 @@ def _helper_main() -> None:
         print(json.dumps({"what": what, "seconds": time.perf_counter() - t}), flush=True)
 
     timed(_HELPER_RULES, lambda: _compile_step_rules(arm, (constrained_step,)))
-    _compile_others(arm, timed)
+    timed(_WHAT[refine_answer], lambda: arm.call(refine_answer))
     if sys.stdin.readline().strip() == "search":
         _compile_search(arm, timed)
 
@@ -707,14 +710,13 @@ def _compile_search(arm: KernelArm, timed) -> None:
     timed(_WHAT[search_branches], lambda: arm.branch_search(np.eye(4), 1e-6, 1, search)(search))
 
 
-def _compile_others(arm: KernelArm, timed) -> None:
-    """The kernels that call no solve entry: the null-space phase, the batch target check, the branch search's
-    distance and the collision bounds (of the arm's robot, if it has collision geometry)."""
+def _compile_small(arm: KernelArm, timed) -> None:
+    """The small kernels that call no solve entry: the batch target check, the branch search's distance and
+    the collision bounds (of the arm's robot, if it has collision geometry)."""
     timed(_WHAT[check_poses], lambda: check_poses(np.eye(4)[None], np.empty((1, 4, 4))))
     robot = arm.robot
     if robot.collision_model is not None and robot.collision_model.ngeoms:
         far = Scene([Sphere(0.01, (10.0, 0.0, 0.0))])  # (any scene: one compiled function serves them all)
         timed(_WHAT[collision_bounds], lambda: robot.in_collision(robot.neutral(), far))
-    timed(_WHAT[refine_answer], lambda: arm.call(refine_answer))
     timed(_WHAT[nearest_gap], lambda: nearest_gap(np.zeros(arm.nv), np.zeros((1, arm.nv)), 1,
                                                   np.zeros(arm.nv, dtype=np.bool_)))

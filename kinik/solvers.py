@@ -444,6 +444,10 @@ def solve(*args, _fallback: bool = True, **options):
     if options and len(args) == 2 and len(options) == 1 and "q0" in options:
         args = (*args, options.pop("q0"))  # (q0 by keyword: still the usual call)
     if options or not 2 <= len(args) <= 3:  # (options by position, deprecated: keyword_only's wrapper takes them)
+        if len(args) <= 3 and options.keys() <= _QUICK_OPTIONS:  # (the bounded or collision-free call)
+            res = _solve_quick(args, options, start_time)
+            if res is not None:
+                return res
         return (_general if len(args) <= 3 else _solve)(*args, **options)
     robot, target, q0 = args if len(args) == 3 else (*args, None)
     if type(target) is pin.SE3:
@@ -479,6 +483,28 @@ def solve(*args, _fallback: bool = True, **options):
     return IKResult(q, converged, iterations, total, error, position_error, orientation_error, compiled._no_path, none,
                     time.perf_counter() - start_time, _DEFAULT_METHOD, "pose", message, starts, none, violation,
                     "compiled", 0.0)
+
+
+#: the options `_solve_quick` takes (the others at their defaults)
+_QUICK_OPTIONS = frozenset(("restarts", "timeout", "scene", "self_collision", "margin"))
+
+
+def _solve_quick(args: tuple, options: dict, start_time: float) -> IKResult | None:
+    """solve(robot, target[, q0], restarts=, timeout=, scene=, self_collision=, margin=), the other options at
+    their defaults, where each given is of the type the general path takes unchanged (restarts an int in
+    range, timeout a float > 0 (s), a margin other than 0.0 only with a scene or self_collision): straight to
+    `_solve_plain`, as the general path hands such a call there after comparing its options. None where the
+    general path must run (it checks, refuses or converts what is given otherwise)."""
+    restarts, timeout = options.get("restarts", _DEFAULT_RESTARTS), options.get("timeout")
+    scene, self_collision, margin = options.get("scene"), options.get("self_collision", False), options.get("margin", 0.0)
+    if not (type(restarts) is int and 0 <= restarts <= MAX_COUNT
+            and (timeout is None or (type(timeout) is float and 0.0 < timeout < math.inf))
+            and (scene is not None or self_collision is not False or (type(margin) is float and margin == 0.0))):
+        return None
+    robot, target, q0 = args if len(args) == 3 else (*args, None)
+    if not isinstance(robot, Robot):
+        return None
+    return _solve_plain(robot, target, q0, start_time, scene, self_collision, margin, restarts, timeout)
 
 
 if TYPE_CHECKING:

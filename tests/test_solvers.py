@@ -496,6 +496,7 @@ def test_the_usual_call_answers_as_the_general_path_does(robots, with_q0):
     same q, counts and message, bit for bit; an SE3 target and a list q0 the same again."""
     robot = robots["panda"]
     rng = np.random.default_rng(11)
+    kinik.solve(robot, robot.fk(robot.neutral()).homogeneous)  # (the seed table built: no setup below)
     for _ in range(20):
         q = robot.random_configuration(rng)
         T = robot.fk(q).homogeneous
@@ -574,6 +575,34 @@ def test_a_call_with_restarts_or_a_timeout_answers_as_the_general_path_does(robo
         assert (quick.success, quick.iterations, quick.iterations_total, quick.starts, quick.message) == \
             (general.success, general.iterations, general.iterations_total, general.starts, general.message)
         assert quick.backend == "compiled" and quick.success
+
+
+def test_restarts_a_timeout_or_a_scene_go_past_the_general_function(robots, monkeypatch):
+    """The public solve hands restarts=, timeout=, scene=, self_collision= and margin= (of the types the
+    general path takes unchanged) straight to the kernel path: the general function is not entered. Any other
+    option, or one of another type, is."""
+    from kinik import solvers
+
+    robot = robots["panda"]
+    T = robot.fk(robot.random_configuration(17)).homogeneous
+    scene = kinik.Scene([kinik.HalfSpace((0, 0, 1), -0.5)])
+    kinik.solve(robot, T, scene=scene, margin=0.01)  # (the kernel, the seed table, the collision model ready)
+    entered = []
+
+    def general(*args, **options):
+        entered.append(sorted(options))
+        return "general"
+
+    monkeypatch.setattr(solvers, "_general", general)
+    for options in (dict(timeout=0.005), dict(restarts=10**6, timeout=0.005), dict(restarts=3),
+                    dict(scene=scene, margin=0.01), dict(scene=scene, self_collision=True, margin=0.01, timeout=0.01)):
+        res = kinik.solve(robot, T, **options)
+        assert res != "general" and res.success and res.backend == "compiled", options
+    assert not entered
+    assert kinik.solve(robot, T, timeout=1) == "general"  # (an int: the general path converts it)
+    assert kinik.solve(robot, T, margin=0.01) == "general"  # (a margin alone: refused or kept there)
+    assert kinik.solve(robot, T, tol=1e-7) == "general"
+    assert entered == [["timeout"], ["margin"], ["tol"]]
 
 
 @pytest.mark.parametrize("options", [dict(restarts=-1), dict(timeout=0.0), dict(timeout=float("nan")),
