@@ -21,6 +21,7 @@ from .errors import (
     SceneError,
     SeedTableError,
     UnknownNameError,
+    UnknownOptionError,
     URDFError,
 )
 from .loading import available_robots, load, load_urdf, load_urdf_string
@@ -84,6 +85,7 @@ __all__ = [
     "BatchError",
     "InvalidInputError",
     "UnknownNameError",
+    "UnknownOptionError",
     "DHError",
     "URDFError",
     "RobotFileNotFoundError",

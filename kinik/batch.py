@@ -76,8 +76,11 @@ class BatchResult:
         position_error: (N,) |p(q) - p*| (m). orientation_error: (N,) angle of R(q)^T R* (rad; 0 for positions).
         starts: (N,) starts tried (1 + restarts used). status: (N,) int8 message code (kinik.kernel.rules.MESSAGES;
             LOST, -1: a row of a chunk lost with its worker, in a BatchError's partial result).
-        time: wall time of the whole call (s). method, residual: the names used. robot: the robot's name.
+        time: the call's own wall time (s): not the one-off setup (setup_time). method, residual: the names
+            used. robot: the robot's name.
         tol: the tolerance. seed: the random streams' seed (row i draws from row_seed(seed, i)).
+        setup_time: the part of the call spent building what later calls reuse (s): compiling or loading the
+            batch kernel, building the seed table; 0.0 once they exist.
     """
 
     q: np.ndarray
@@ -95,10 +98,11 @@ class BatchResult:
     robot: str
     tol: float
     seed: int
+    setup_time: float = 0.0
 
     _ARRAYS = ("q", "success", "iterations", "iterations_total", "error", "position_error", "orientation_error",
                "starts", "status")
-    _SCALARS = ("time", "method", "residual", "robot", "tol", "seed")
+    _SCALARS = ("time", "method", "residual", "robot", "tol", "seed", "setup_time")
 
     def __len__(self) -> int:
         return len(self.success)
@@ -144,7 +148,7 @@ class BatchResult:
         try:
             with np.load(path, allow_pickle=False) as f:
                 arrays = {k: f[k] for k in cls._ARRAYS}
-                scalars = {k: f[k].item() for k in cls._SCALARS}
+                scalars = {k: f[k].item() for k in cls._SCALARS if k != "setup_time" or k in f}  # (older files: none)
         except (OSError, KeyError, ValueError) as err:
             raise InvalidInputError(f"{path} is not a BatchResult .npz file (BatchResult.save writes them): {err}") from None
         return cls(**arrays, **scalars)
@@ -270,7 +274,7 @@ def solve_many(
                  seed=stream_seed(rng), timeout=timeout,
                  **({} if shaping is None else dict(weights=tuple(shaping[0]), tolerance=tuple(shaping[1]),
                                                    axes=shaping[2])))
-    arm = _kernel(solved, spec)  # (here too with an executor: a robot the kernel refuses fails now, not remotely)
+    arm, setup = _kernel(solved, spec)  # (here too with an executor: a robot the kernel refuses fails now, not remotely)
     if q0s is None:
         q0s = np.zeros((0, solved.nq))
     out = _allocate(n, solved.nq)
@@ -292,8 +296,8 @@ def solve_many(
         _clear_rows(robot, poses if pose_target else points, starts, q, out, clear, workers, locked=locked or None,
                     method=method, residual=res_name, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
                     frame=frame_name, weights=weights, tolerance=tolerance, axes=axes)
-    result = BatchResult(q=q, **out, time=time.perf_counter() - start_time, method=method, residual=res_name,
-                         robot=robot.name, tol=tol, seed=spec.seed)
+    result = BatchResult(q=q, **out, time=time.perf_counter() - start_time - setup, method=method, residual=res_name,
+                         robot=robot.name, tol=tol, seed=spec.seed, setup_time=setup)
     if lost:
         raise _lost_error(result, lost, why)
     return result
@@ -467,36 +471,43 @@ def _isatty(stream) -> bool:
 
 
 # ----------------------------------------------------------------------------- the work
-def _kernel(robot: Robot, spec: _Spec):
-    """(arm, table) records of the robot's kernel for this batch (built once per robot and process)."""
-    arm = kernel_arm(robot, robot.frame_id(spec.frame))
+def _kernel(robot: Robot, spec: _Spec) -> tuple:
+    """(arm, table) records of the robot's kernel for this batch (built once per robot and process), and the
+    seconds this call spent building them or compiling (or loading) the batch entry: 0.0 once they exist."""
+    start = time.perf_counter()
+    fid = robot.frame_id(spec.frame)
+    built = ("kernel", fid) not in robot._cache  # (kernel_arm's key: the arm still to build)
+    arm = kernel_arm(robot, fid)
     if isinstance(arm, str):
         raise KernelError(f"solve_many runs on the compiled kernel, which cannot take robot {robot.name!r}: {arm}; "
                           "loop over kinik.solve(..., backend='pinocchio') instead")
+    built |= spec.seeded and arm._table is None  # (the seed table still to build)
     table = arm.table() if spec.seeded else arm._no_table
-    _ready(arm, table, spec)
-    return arm.arm, table
+    built |= _ready(arm, table, spec)
+    return (arm.arm, table), (time.perf_counter() - start if built else 0.0)
 
 
 _prepared: set = set()  # (whether this process has compiled or loaded the batch entry, seeded or not)
 _prepared_lock = threading.Lock()
 
 
-def _ready(arm, table, spec: _Spec) -> None:
+def _ready(arm, table, spec: _Spec) -> bool:
     """Compile (or load) the batch entry for these records once, on no rows: a corrupt cache entry
-    is then discarded and compiled again (kernel.jit.call_or_recompile) before any chunk runs."""
+    is then discarded and compiled again (kernel.jit.call_or_recompile) before any chunk runs. Returns
+    whether this call did."""
     key = spec.seeded
     if key in _prepared:
-        return
+        return False
     with _prepared_lock:
         if key in _prepared:
-            return
+            return False
         nq = arm.nq
         rows = Rows(np.zeros((0, 4, 4)), np.zeros((0, 3)), np.zeros((0, nq)), np.zeros(0, np.int64), 0,
                     np.zeros(0, np.bool_), records.no_task())
         opts = records.options(spec.residual, spec.method, spec.seeded, spec.pose_target, spec.tol, 1, 0, 0, False)
         call_or_recompile(solve_rows, arm.arm, table, rows, opts, Solved(np.zeros((0, nq)), np.zeros((0, rules.N_INFO))))
         _prepared.add(key)
+    return True
 
 
 def _allocate(n: int, nq: int) -> dict:
@@ -609,7 +620,7 @@ def solve_chunk_remote(robot: Robot, spec: _Spec, poses, points, q0s, first_inde
     the robot arrives by value and is rebuilt once per process (kinik.robot._rebuild), with its kernel.
     `stop` set (the caller was interrupted): the chunk ends within a slice, raising _Stopped."""
     out = _allocate(len(poses) if spec.pose_target else len(points), robot.nq)
-    _solve_chunk(_kernel(robot, spec), spec, poses, points, q0s, first_index, out, stop)
+    _solve_chunk(_kernel(robot, spec)[0], spec, poses, points, q0s, first_index, out, stop)
     return out
 
 

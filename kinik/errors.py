@@ -8,12 +8,14 @@
 
 from __future__ import annotations
 
+import difflib
 from typing import Iterable
 
 __all__ = [
     "KinikError",
     "InvalidInputError",
     "UnknownNameError",
+    "UnknownOptionError",
     "DHError",
     "URDFError",
     "RobotFileNotFoundError",
@@ -48,7 +50,9 @@ class UnknownNameError(KinikError, KeyError):
         if len(valid) > 40:
             shown += f", ... ({len(valid)} in all)"
         plural = kind if kind.endswith("s") else f"{kind}s"  # ("axes" stays "axes")
-        message = f"unknown {kind} {name!r}; valid {plural}: {shown}"
+        near = _nearest_name(name, valid)
+        meant = "" if near is None else f" (did you mean {near!r}?)"
+        message = f"unknown {kind} {name!r}{meant}; valid {plural}: {shown}"
         if hint:
             message += f"; {hint}"
         super().__init__(message)
@@ -56,6 +60,23 @@ class UnknownNameError(KinikError, KeyError):
 
     def __str__(self) -> str:  # KeyError would print the message in quotes
         return str(self.args[0])
+
+
+class UnknownOptionError(UnknownNameError, TypeError):
+    """A keyword argument a function does not take (a TypeError too, as Python raises for one)."""
+
+
+def _nearest_name(name: object, valid: list) -> str | None:
+    """The valid name `name` was most likely meant to be: the same but for case, else difflib's closest
+    (None where none is close)."""
+    if not isinstance(name, str):
+        return None
+    names = [v for v in valid if isinstance(v, str)]
+    same = [v for v in names if v.lower() == name.lower()]
+    if same:
+        return same[0]
+    close = difflib.get_close_matches(name, names, n=1, cutoff=0.75)
+    return close[0] if close else None
 
 
 class DHError(KinikError, ValueError):

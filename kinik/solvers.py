@@ -63,7 +63,7 @@ import pinocchio as pin
 from ._compat import keyword_only
 from .checks import DEFAULT_MAX_ITER, MAX_COUNT, check_margin, collisions_asked, solve_options
 from .constraints import Plane, bind_constraints, rebind_constraints
-from .errors import InvalidInputError, KernelError, UnknownNameError
+from .errors import InvalidInputError, KernelError, UnknownNameError, UnknownOptionError
 from .compiled import DEFAULT_KERNEL_KEY, KernelArm, kernel_arm_for
 from .kernel.handoff import BATON  # (the usual call hands the kernel the process's baton, as KernelArm does)
 from .kernel import records, rules  # the kernel's records; the numbers both implementations follow (damping, ...)
@@ -448,6 +448,9 @@ def solve(*args, _fallback: bool = True, **options):
             res = _solve_quick(args, options, start_time)
             if res is not None:
                 return res
+        elif not options.keys() <= _OPTION_NAMES:
+            name = min(options.keys() - _OPTION_NAMES)
+            raise UnknownOptionError("kinik.solve option", name, sorted(_OPTION_NAMES))
         return (_general if len(args) <= 3 else _solve)(*args, **options)
     robot, target, q0 = args if len(args) == 3 else (*args, None)
     if type(target) is pin.SE3:
@@ -485,6 +488,8 @@ def solve(*args, _fallback: bool = True, **options):
                     "compiled", 0.0)
 
 
+#: the keyword arguments solve takes
+_OPTION_NAMES = frozenset(name for name in inspect.signature(_general).parameters if name not in ("robot", "target"))
 #: the options `_solve_quick` takes (the others at their defaults)
 _QUICK_OPTIONS = frozenset(("restarts", "timeout", "scene", "self_collision", "margin"))
 
@@ -836,7 +841,7 @@ def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_c
 def _task_result(res: IKResult, task: TaskSpec, objective_start: float, objective_end: float) -> None:
     """A weighted or objective solve's result: its objective values, and a message that says what success means."""
     if task.has_objective:
-        res.objective = (objective_start, objective_end)
+        res.objective = (float(objective_start), float(objective_end))
     if task.shaped and res.success:
         res.message += " (the weighted, tolerated error)"
 

@@ -203,14 +203,27 @@ def test_timeout_ends_unreachable_rows(kinova):
     np.testing.assert_array_equal(free.q[~far], res.q[~far])
 
 
+def test_the_first_batch_on_a_robot_counts_its_setup_apart():
+    """A robot's first solve_many builds its seed table (and this process's batch entry may load): that goes to
+    setup_time, not time, as for kinik.solve; the next call has none, and its rows' times add up to time."""
+    robot = kinik.load("kinova_j2n6s300")  # (a robot of its own: nothing built on it yet)
+    T = _poses(robot, 4, 3)
+    first = kinik.solve_many(robot, T, workers=1)
+    assert first.success.all() and first.setup_time > 0.0 and first.time > 0.0
+    again = kinik.solve_many(robot, T, workers=1)
+    assert again.setup_time == 0.0 and again.time > 0.0
+    assert sum(again[i].time for i in range(len(again))) == pytest.approx(again.time)
+    np.testing.assert_array_equal(first.q, again.q)
+
+
 def test_batch_result_save_load_repr(kinova, tmp_path):
     res = kinik.solve_many(kinova, _poses(kinova, 5, 10), workers=1)
     path = res.save(tmp_path / "out")
     assert path.name == "out.npz"
     back = kinik.BatchResult.load(path)
     _same(res, back)
-    assert (back.time, back.method, back.residual, back.robot, back.tol, back.seed) == (
-        res.time, res.method, res.residual, res.robot, res.tol, res.seed)
+    assert (back.time, back.method, back.residual, back.robot, back.tol, back.seed, back.setup_time) == (
+        res.time, res.method, res.residual, res.robot, res.tol, res.seed, res.setup_time)
     text = repr(res)
     assert "\n" not in text and "N=5" in text and "success=100.0 %" in text
     with pytest.raises(kinik.InvalidInputError):

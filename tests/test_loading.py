@@ -266,6 +266,16 @@ def test_unknown_robot_name_lists_known_ones():
     assert isinstance(info.value, KeyError)
 
 
+def test_a_misspelt_robot_name_is_answered_with_the_name_it_was_likely_meant_to_be():
+    with pytest.raises(kinik.UnknownNameError, match=r"unknown robot 'UR5' \(did you mean 'ur5'\?\)"):
+        kinik.load("UR5")  # (the case alone differs)
+    with pytest.raises(kinik.UnknownNameError, match=r"unknown robot 'pandaa' \(did you mean 'panda'\?\)"):
+        kinik.load("pandaa")
+    with pytest.raises(kinik.UnknownNameError) as info:
+        kinik.load("no_such_bot")
+    assert "did you mean" not in str(info.value)  # (none near: no guess)
+
+
 def test_robot_name_not_shadowed_by_a_folder(tmp_path, monkeypatch):
     """A folder called 'ur5' in the working directory must not turn load('ur5') into a path."""
     (tmp_path / "ur5").mkdir()

@@ -233,6 +233,7 @@ def test_a_posture_brings_a_redundant_arm_nearer_without_leaving_the_task(panda,
         b = kinik.solve(panda, p, posture=ref, backend=backend)
         assert a.success and b.success and b.position_error < 1e-6
         start, end = b.objective
+        assert type(start) is float and type(end) is float  # (plain floats: they print as numbers)
         assert end <= start and end == pytest.approx(0.5 * _distance(b.q, ref) ** 2, rel=1e-12)
         plain.append(_distance(a.q, ref))
         kept.append(_distance(b.q, ref))
