@@ -441,8 +441,8 @@ def solve(*args, _fallback: bool = True, **options):
     caches go cold, and each function, record and lookup on the way costs cache misses (`python -m bench call
     --sweep 32`)."""
     start_time = time.perf_counter()
-    if options and len(args) == 2 and len(options) == 1 and "q0" in options:
-        args = (*args, options.pop("q0"))  # (q0 by keyword: still the usual call)
+    if len(args) == 2 and "q0" in options:
+        args = (*args, options.pop("q0"))  # (q0 by keyword: as by position)
     if options or not 2 <= len(args) <= 3:  # (options by position, deprecated: keyword_only's wrapper takes them)
         if len(args) <= 3 and options.keys() <= _QUICK_OPTIONS:  # (the bounded or collision-free call)
             res = _solve_quick(args, options, start_time)

@@ -610,7 +610,8 @@ def test_restarts_a_timeout_or_a_scene_go_past_the_general_function(robots, monk
 
     monkeypatch.setattr(solvers, "_general", general)
     for options in (dict(timeout=0.005), dict(restarts=10**6, timeout=0.005), dict(restarts=3),
-                    dict(scene=scene, margin=0.01), dict(scene=scene, self_collision=True, margin=0.01, timeout=0.01)):
+                    dict(scene=scene, margin=0.01), dict(scene=scene, self_collision=True, margin=0.01, timeout=0.01),
+                    dict(q0=robot.neutral(), timeout=0.005)):  # (a controller's call: q0 by keyword too)
         res = kinik.solve(robot, T, **options)
         assert res != "general" and res.success and res.backend == "compiled", options
     assert not entered
