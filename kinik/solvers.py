@@ -285,16 +285,14 @@ def solve(
         # self_collision and a margin, each of the type solve_options and check_margin take without a call)
         quick = not plain and (method, residual, tol, max_iter, rng, frame, constraints, locked, locking, record_path,
                                backend, weights, tolerance, axes, posture, objective, prefer) == _DEFAULTS_QUICK \
-            and type(tol) is float and type(restarts) is int and 0 <= restarts <= MAX_COUNT \
-            and (timeout is None or (type(timeout) is float and 0.0 < timeout < math.inf))
+            and type(tol) is float and _quick_types(restarts, timeout, scene, self_collision, margin)
     except (TypeError, ValueError):  # (an option that cannot be compared so, e.g. an array: checked below)
         plain = quick = False
     if plain:
         res = _solve_plain(robot, target, q0, start_time)
         if res is not None:
             return res
-    elif quick and (scene is not None or self_collision is not False or (type(margin) is float and margin == 0.0)):
-        # (a margin alone, or one of another type: refused or converted below)
+    elif quick:
         res = _solve_plain(robot, target, q0, start_time, scene, self_collision, margin, restarts, timeout)
         if res is not None:
             return res
@@ -494,17 +492,23 @@ _OPTION_NAMES = frozenset(name for name in inspect.signature(_general).parameter
 _QUICK_OPTIONS = frozenset(("restarts", "timeout", "scene", "self_collision", "margin"))
 
 
+def _quick_types(restarts, timeout, scene, self_collision, margin) -> bool:
+    """Whether `_solve_plain` takes these options as they are: restarts an int in range, timeout None or a float
+    > 0 (s), and a margin other than 0.0 only with a scene or self_collision (a margin alone, or one of another
+    type, is refused or converted by the general path's checks)."""
+    return (type(restarts) is int and 0 <= restarts <= MAX_COUNT
+            and (timeout is None or (type(timeout) is float and 0.0 < timeout < math.inf))
+            and (scene is not None or self_collision is not False or (type(margin) is float and margin == 0.0)))
+
+
 def _solve_quick(args: tuple, options: dict, start_time: float) -> IKResult | None:
     """solve(robot, target[, q0], restarts=, timeout=, scene=, self_collision=, margin=), the other options at
-    their defaults, where each given is of the type the general path takes unchanged (restarts an int in
-    range, timeout a float > 0 (s), a margin other than 0.0 only with a scene or self_collision): straight to
-    `_solve_plain`, as the general path hands such a call there after comparing its options. None where the
-    general path must run (it checks, refuses or converts what is given otherwise)."""
+    their defaults, where each given is of a type `_solve_plain` takes (`_quick_types`): straight to it, as the
+    general path hands such a call there after comparing its options. None where the general path must run
+    (it checks, refuses or converts what is given otherwise)."""
     restarts, timeout = options.get("restarts", _DEFAULT_RESTARTS), options.get("timeout")
     scene, self_collision, margin = options.get("scene"), options.get("self_collision", False), options.get("margin", 0.0)
-    if not (type(restarts) is int and 0 <= restarts <= MAX_COUNT
-            and (timeout is None or (type(timeout) is float and 0.0 < timeout < math.inf))
-            and (scene is not None or self_collision is not False or (type(margin) is float and margin == 0.0))):
+    if not _quick_types(restarts, timeout, scene, self_collision, margin):
         return None
     robot, target, q0 = args if len(args) == 3 else (*args, None)
     if not isinstance(robot, Robot):

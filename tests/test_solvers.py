@@ -577,19 +577,19 @@ def test_a_call_with_restarts_or_a_timeout_answers_as_the_general_path_does(robo
         assert quick.backend == "compiled" and quick.success
 
 
-@pytest.mark.parametrize("options", [dict(max_iters=10), dict(timeout=0.1, Method="newton"), dict(seed=3)])
-def test_an_option_solve_does_not_take_is_refused_naming_the_valid_ones(robots, options):
+@pytest.mark.parametrize("options, wrong, meant", [(dict(max_iters=10), "max_iters", "max_iter"),
+                                                   (dict(timeout=0.1, Method="newton"), "Method", "method"),
+                                                   (dict(seed=3), "seed", None)])
+def test_an_option_solve_does_not_take_is_refused_naming_the_valid_ones(robots, options, wrong, meant):
     """A misspelt keyword is a kinik error (and a TypeError, as Python's own for an unexpected keyword) that lists
-    solve's options and the one it was likely meant to be."""
+    solve's options and the one it was likely meant to be (none where no option is near)."""
     robot = robots["panda"]
     T = robot.fk(robot.neutral()).homogeneous
-    wrong = next(k for k in options if k not in ("timeout",))
     with pytest.raises(kinik.UnknownOptionError, match=f"unknown kinik.solve option '{wrong}'") as info:
         kinik.solve(robot, T, **options)
     assert isinstance(info.value, TypeError) and isinstance(info.value, kinik.KinikError)
     assert "'max_iter'" in str(info.value) and "'timeout'" in str(info.value)
-    if wrong != "seed":
-        assert f"did you mean '{wrong.lower().rstrip('s')}'" in str(info.value)
+    assert (f"did you mean '{meant}'" in str(info.value)) if meant else ("did you mean" not in str(info.value))
 
 
 def test_restarts_a_timeout_or_a_scene_go_past_the_general_function(robots, monkeypatch):
