@@ -62,21 +62,28 @@ def test_dask_local_cluster_equals_local(case):
         big = np.concatenate([T] * 12)
         want = kinik.solve_many(robot, big, workers=2, **opts)
         pids = client.run(os.getpid)  # {worker address: its process id}
-        killed = []
+        killed, over = [], threading.Event()
 
         def kill_one():
-            while not any(client.processing().values()):  # the batch's first chunks are running
+            while not over.is_set():  # until a chunk is seen running (one look at a time: tasks end meanwhile)
+                busy = [w for w, tasks in client.processing().items() if tasks]
+                if busy:
+                    os.kill(pids[busy[0]], signal.SIGKILL)  # (the nanny starts a new worker; its tasks go elsewhere)
+                    killed.append(busy[0])
+                    return
                 time.sleep(0.005)
-            busy = next(w for w, tasks in client.processing().items() if tasks)
-            os.kill(pids[busy], signal.SIGKILL)  # (the nanny starts a new worker; its tasks go elsewhere)
-            killed.append(busy)
 
-        killer = threading.Thread(target=kill_one)
-        killer.start()
-        got = kinik.solve_many(robot, big, executor=client, chunk_size=10, **opts)
-        killer.join()
+        for _ in range(3):  # (a batch over before the killer saw a chunk running kills nothing: once more)
+            over.clear()
+            killer = threading.Thread(target=kill_one)
+            killer.start()
+            got = kinik.solve_many(robot, big, executor=client, chunk_size=10, **opts)
+            over.set()
+            killer.join()
+            _same(want, got)
+            if killed:
+                break
         assert killed
-        _same(want, got)
 
 
 # ----------------------------------------------------------------------------- workers that die
