@@ -7,7 +7,7 @@ that many of the entry's first stages with the kernel's own functions; each prob
 than the one before:
 
     boundary     the arguments in, a result tuple out (numba's unboxing and boxing; the GIL released)
-    workspace    + the call's scratch (kernel.records.work) and the target's check (kernel.targets)
+    workspace    + the call's scratch (kernel.records.workspace: the thread's, reset) and the target's check (kernel.targets)
     seed query   + the first start's q (kernel.starts.start_q: the table's cluster centres, then the
                    best cluster's samples)
     evaluation   + one evaluation at that start (kernel.steps.evaluate: FK, residual, Jacobian)
@@ -36,7 +36,7 @@ from kinik.compiled import BATON, N_INFO, compile_kernels, kernel_arm
 from kinik.kernel.entries import solve as solve_entry
 from kinik.kernel.jit import direct_call
 from kinik.kernel.loop import final_errors
-from kinik.kernel.records import Out, Problem, work
+from kinik.kernel.records import Out, Problem, workspace
 from kinik.kernel.starts import start_q
 from kinik.kernel.steps import evaluate
 from kinik.kernel.targets import rigid_transform
@@ -48,7 +48,7 @@ _NOTHING = (1, True, 0, 0, 0, 1, 0.0, 0.0, 0.0, 0.0, 0, 0)  # (a result tuple of
 
 
 @njit(nogil=True, cache=True)
-def probe(baton, plan, target, q0, options, q, extra, upto):
+def probe(baton, plan, target, q0, options, q, extra, ws, upto):
     """The solve entry's first `upto` stages (0: the boundary alone) with the kernel's own functions."""
     if upto == 0:
         return _NOTHING
@@ -56,7 +56,7 @@ def probe(baton, plan, target, q0, options, q, extra, upto):
     problem = Problem(target, plan.planes, q0, plan.clear, plan.margin, plan.task)
     out = Out(q, extra.lam, info, extra.path, extra.errors, extra.bound)
     arm, table = plan.arm, plan.table
-    ws = work(arm, table, problem, options, out)
+    ws = workspace(ws, arm, table, problem, options, out)
     rigid_transform(problem.target, ws.target)
     if upto >= 2:
         start_q(arm, table, problem, options, ws, 0)
@@ -93,7 +93,7 @@ def run_call(robot_name: str, n: int = 300, rounds: int = 9, seed: int = 0, swee
     plan, options = arm.direct_seeded[1], solvers._PLAIN_OPTIONS[True]
 
     def arguments(T):  # (as kinik.solvers.solve makes them for the usual call)
-        return BATON, plan, T, arm._no_q0, options, np.empty(arm.nq), arm._no_extra
+        return BATON, plan, T, arm._no_q0, options, np.empty(arm.nq), arm._no_extra, arm.workspace(True)
 
     example = arguments(targets[0])
     probed = direct_call(probe, (*example, 0))

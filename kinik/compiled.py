@@ -92,6 +92,8 @@ class KernelArm:
         #: scene, the plain task) (kinik.solvers.solve, and KernelArm.solve without those)
         self.direct_q0: tuple | None = None
         self.direct_seeded: tuple | None = None
+        #: this thread's workspaces of the usual call (`workspace`)
+        self.workspaces = _Workspaces()
         self._plans: dict = {}  # (seeded, a scene's Clear, margin) -> its Plan (see `_scene_plan`)
         self._plans_lock = threading.Lock()
         #: the last collision-free solve's (scene, self_collision, margin, clear, checked): what its next
@@ -131,6 +133,17 @@ class KernelArm:
         # the samples' rows as columns, block by block: the centres' (16 x clusters), then each cluster's
         blocks = [centres] + [X[a:b] for a, b in bounds.tolist()]
         return records.table(q, order, bounds, np.concatenate([b.T.ravel() for b in blocks]))
+
+    def workspace(self, seeded: bool) -> records.Work:
+        """This thread's workspace for the usual call's shapes, seeded or from q0, made on its first use in the
+        thread: the solve entry reuses it wherever it fits a call (kernel.records.workspace), the usual call's
+        and any other of the same shapes; a thread's calls never overlap, and another thread has its own."""
+        ws = self.workspaces.seeded if seeded else self.workspaces.q0
+        if ws is None:
+            problem, opts, out = self._example(seeded)
+            ws = records.new_work(self.arm, self.table() if seeded else self._no_table, problem, opts, out)
+            setattr(self.workspaces, "seeded" if seeded else "q0", ws)
+        return ws
 
     def call(self, entry):
         """`entry` (a kernel entry) as a direct call for the records' types (see `direct_call`)."""
@@ -230,7 +243,7 @@ class KernelArm:
             last = 1 if lone else min(first + per_call, restarts + 1)
             opts = _new(records.Options, (residual, method, seeded, pose_target, tol, max_iter, 0 if lone else restarts,
                                           seed, record, first, last))
-            result = call(BATON, plan, target, problem.q0, opts, out.q, extra)
+            result = call(BATON, plan, target, problem.q0, opts, out.q, extra, self.workspace(seeded))
             if result[0] == CHECK:  # a converged start the covers cannot clear: the exact check decides
                 if not collides(out.q, bound):
                     result = (1,) + result[1:]
@@ -398,6 +411,13 @@ class KernelArm:
         H, log_m = np.empty((len(Q), 16)), np.empty(len(Q))
         call_or_recompile(frame_samples, self.arm, Q, H, log_m)
         return H, log_m
+
+
+class _Workspaces(threading.local):
+    """A KernelArm's workspaces (records.Work) in each thread: seeded and from q0, None until made
+    (KernelArm.workspace). Dropped with their thread."""
+
+    seeded = q0 = None
 
 
 class _WarmUp:

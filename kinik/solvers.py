@@ -465,14 +465,16 @@ def solve(*args, _fallback: bool = True, **options):
             return _general(robot, target, q0) if _fallback else None
         call, plan, no_q0, extra = direct
         q = np.empty(compiled.nq)
-        result = call(BATON, plan, target, no_q0, _PLAIN_OPTIONS[True], q, extra)
+        result = call(BATON, plan, target, no_q0, _PLAIN_OPTIONS[True], q, extra,
+                      compiled.workspaces.seeded or compiled.workspace(True))
     else:
         direct = compiled.direct_q0
         if direct is None or not (type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (compiled.nq,)):
             return _general(robot, target, q0) if _fallback else None
         call, plan, extra = direct
         q = np.empty(compiled.nq)
-        result = call(BATON, plan, target, q0, _PLAIN_OPTIONS[False], q, extra)
+        result = call(BATON, plan, target, q0, _PLAIN_OPTIONS[False], q, extra,
+                      compiled.workspaces.q0 or compiled.workspace(False))
     status, converged, iterations, total, code, starts, violation, position_error, orientation_error, error, _, \
         patience = result
     if status != 1:  # (a target or q0 the kernel refused: the general path says what is wrong, or copies it)

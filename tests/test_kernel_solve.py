@@ -86,6 +86,40 @@ def test_threads_sharing_one_robot_get_the_single_thread_answers(robots):
         assert np.abs(robot.fk(res.q).homogeneous - T).max() < 1e-5  # judged from the returned q
 
 
+def test_a_workspace_is_reused_where_it_fits_and_answers_as_a_new_one(robots):
+    """The solve entry reuses the workspace it is handed where it has the call's shapes (records.workspace), and
+    makes one of its own otherwise: every answer is the one a new workspace gives, whatever the calls before
+    it (targets reached or not: the seed table's ranks, random restarts; seeded and from q0; a call of other
+    shapes between). Each thread has its own (KernelArm.workspace), reused from call to call."""
+    robot = robots["panda"]
+    arm = kernel_arm(robot, robot.frame_id(None))
+    far = robot.fk(robot.random_configuration(3)).homogeneous
+    far[:3, 3] += 3.0  # out of reach: every start fails, the table's next candidates, then random ones
+    targets = [robot.fk(robot.random_configuration(seed)).homogeneous for seed in range(6)]
+    targets[2:2] = [far]
+    for seeded in (True, False):
+        shared = arm.workspace(seeded)
+        assert arm.workspace(seeded) is shared
+        table = arm.table() if seeded else records.no_table(robot.nq)
+        for k, T in enumerate(targets + [far]):
+            residual = RESIDUAL_CODES["position" if k == 4 else "pose"]  # (its residual's size: not the shared one's)
+            opts = records.options(residual, 0, seeded, True, 1e-6, 50, 12, k, False)
+            q0 = robot.random_configuration(100 + k)
+
+            def answer(ws=None):
+                out = records.out(robot.nq, 0, 0)
+                args = records.entry_arguments(arm.arm, table, records.problem(T.copy(), np.zeros((0, 4)), q0.copy()),
+                                               opts, out)
+                result = solve_entry(np.zeros(8, dtype=np.int64), *args[:-1], args[-1] if ws is None else ws)
+                return result, out.q.copy(), out.info.copy()
+
+            (result, q, info), (new_result, new_q, new_info) = answer(shared), answer()
+            assert result == new_result and np.array_equal(q, new_q) and np.array_equal(info, new_info)
+            assert result[1] == (T is not far)
+    with ThreadPoolExecutor(1) as pool:
+        assert pool.submit(arm.workspace, True).result() is not arm.workspace(True)
+
+
 def test_threads_with_fk_and_pinocchio_solves_agree(robots):
     robot = robots["panda"]
     qs = [robot.random_configuration(50 + i) for i in range(50)]

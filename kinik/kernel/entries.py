@@ -40,17 +40,17 @@ _CONVERGED, _F, _ERROR, _POSITION, _ORIENTATION, _OBJECTIVE_START, _OBJECTIVE_EN
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def solve(baton, plan, target, q0, options, q, extra):
+def solve(baton, plan, target, q0, options, q, extra, ws):
     """`loop.solve` between the baton's enter and leave (kernel.handoff), on plan's arm and table and the problem
     (target, plan.planes, q0, plan.clear, plan.margin, plan.task), its answer written to q and extra
-    (records.Extra; an empty extra.info: one of the call's own). The usual call hands on a plan and an extra
-    made once, and its target, q0 and q: few objects for numba to unbox, and so few for the caches to lose
-    between calls."""
+    (records.Extra; an empty extra.info: one of the call's own), in the workspace ws where it fits the call
+    (records.workspace). The usual call hands on a plan and an extra made once, its thread's workspace, and
+    its target, q0 and q: few objects for numba to unbox, and so few for the caches to lose between calls."""
     enter(baton)
     info = extra.info if extra.info.size > 0 else np.zeros(N_INFO)
     problem = Problem(target, plan.planes, q0, plan.clear, plan.margin, plan.task)
     out = Out(q, extra.lam, info, extra.path, extra.errors, extra.bound)
-    result = loop.solve(plan.arm, plan.table, problem, options, out)
+    result = loop.solve(plan.arm, plan.table, problem, options, out, ws)
     leave(baton, SPIN)
     return result
 
@@ -67,6 +67,8 @@ def solve_rows(arm, table, batch, options, solved):
     plan = new_plan(arm, table, no_planes, empty_clear(), 0.0, batch.task)  # (a batch's rows are checked for
     own_baton = np.zeros(8, dtype=np.int64)                                 # collisions by Python, after)
     o = options
+    ws = work(arm, table, Problem(target, no_planes, q0, plan.clear, 0.0, batch.task), o,
+              Out(q0, no_lam, no_errors, no_path, no_errors, no_errors))  # (the rows' one workspace)
     for k in range(batch.rows.size):
         r = batch.rows[k]
         if o.pose_target:
@@ -81,7 +83,7 @@ def solve_rows(arm, table, batch, options, solved):
         row = Options(o.residual, o.method, o.seeded, o.pose_target, o.tol, o.max_iter, o.restarts,
                       row_seed(o.seed, batch.first_index + r), False, o.first_start, o.last_start)
         extra = Extra(no_lam, solved.info[r], no_path, no_errors, no_errors)
-        status = solve(own_baton, plan, target, q0, row, solved.q[r], extra)[0]
+        status = solve(own_baton, plan, target, q0, row, solved.q[r], extra, ws)[0]
         batch.done[r] = status > 0  # (the targets are checked: 0 or 1)
 
 

@@ -24,7 +24,7 @@ import math
 
 from .jit import kernel_jit
 from .kinematics import on_a_limit
-from .records import copy, copy_matrix, fill, laid_out, work
+from .records import copy, copy_matrix, fill, laid_out, workspace
 from .rules import (BAD_Q0, CHECK, CONVERGED, CTOL, GO_ON, HAVE_LAM, INFO, KKT_POINT, LAYOUT, MAX_ITER, MU, NO_PROGRESS,
                     RHO, ROSE, VIOL_BEST, VIOL_IT, start_rules)
 from .se3 import log6_act_inv
@@ -134,14 +134,15 @@ def final_errors(options, ws):
 
 
 @kernel_jit(nogil=True, error_model="numpy", inline="always")  # (into kernel.entries.solve, its one caller)
-def solve(arm, table, problem, options, out):
-    """Starts options.first_start ... options.last_start - 1 of the solve (run_starts), in a workspace of its
-    own, once the target and q0 are checked. Returns result_of's tuple: run_starts' status, or -code: a
+def solve(arm, table, problem, options, out, ws):
+    """Starts options.first_start ... options.last_start - 1 of the solve (run_starts), in the workspace ws
+    (records.workspace: the caller's where it fits the call, else one of the call's own), once the target and
+    q0 are checked. Returns result_of's tuple: run_starts' status, or -code: a
     refused target (kernel.targets.rigid_transform's codes) or q0 (BAD_Q0), or either laid out otherwise
     (LAYOUT: the usual call hands on the caller's arrays as they are, read only)."""
     if not (laid_out(problem.target) and laid_out(problem.q0)):
         return _refused(LAYOUT)
-    ws = work(arm, table, problem, options, out)
+    ws = workspace(ws, arm, table, problem, options, out)
     code = rigid_transform(problem.target, ws.target)  # (its rotation made exactly orthonormal)
     if code != 0:
         return _refused(code)

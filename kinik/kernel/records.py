@@ -46,7 +46,7 @@ from .rules import BUDGET, N_CARRY, N_INFO, UNSHAPED
 
 __all__ = ["Arm", "Table", "Problem", "Plan", "Options", "Out", "Extra", "Search", "Work", "Clear", "Task", "arm", "table",
            "no_table", "clear", "no_clear", "task", "no_task", "problem", "plan", "new_plan", "entry_arguments", "options",
-           "search", "out", "work", "laid_out", "copy", "copy_matrix", "fill"]
+           "search", "out", "work", "new_work", "workspace", "laid_out", "copy", "copy_matrix", "fill"]
 
 Problem = namedtuple("Problem", "target planes q0 clear margin task")
 Options = namedtuple("Options", "residual method seeded pose_target tol max_iter restarts seed record first_start "
@@ -322,9 +322,17 @@ def plan(arm: Arm, table: Table, planes: np.ndarray | None = None, clear: Clear 
 
 def entry_arguments(arm: Arm, table: Table, problem: Problem, options: Options, out: Out) -> tuple:
     """The solve entry's arguments after the baton for an Arm, a Table, a Problem, Options and an Out: (plan,
-    target, q0, options, q, extra); out's arrays are the entry's, so that it writes them."""
+    target, q0, options, q, extra, ws); out's arrays are the entry's, so that it writes them, and ws a
+    workspace made for them (`new_work`)."""
     return (plan(arm, table, problem.planes, problem.clear, problem.margin, problem.task), problem.target, problem.q0,
-            options, out.q, Extra(out.lam, out.info, out.path, out.errors, out.bound))
+            options, out.q, Extra(out.lam, out.info, out.path, out.errors, out.bound),
+            new_work(arm, table, problem, options, out))
+
+
+def new_work(arm: Arm, table: Table, problem: Problem, options: Options, out: Out) -> "Work":
+    """`work` called from Python (through its direct call): a workspace for calls of these records' shapes, which
+    the solve entry reuses (`workspace`). Every array of the records writable (read-only ones are other types)."""
+    return _made(work, arm, table, problem, options, out)
 
 
 def no_table(nq: int) -> Table:
@@ -398,6 +406,29 @@ def work(arm, table, problem, options, out):
                 A, corr.reshape((nv, m)), small[16:a], small[a:b], small[b:c], small[c:], path, errors,
                 scores[:16], scores[16:], np.full(clusters, -1, dtype=np.int64), np.zeros(clusters, dtype=np.bool_),
                 poses, centres, problem.task, problem.clear, problem.margin)
+
+
+@kernel_jit(nogil=True, error_model="numpy")
+def workspace(ws, arm, table, problem, options, out):
+    """ws, where it has every shape `work` makes for this call, else a new `work`: a caller reuses one workspace
+    for its calls (each thread its own, kinik.compiled), because making one (its arrays and the record's
+    references) costs as much as a short solve's iterations. A start writes every field it reads first; what a
+    call keeps between its starts, the seed table's ranks, is reset here, and the problem's references
+    (planes, task, clear, margin) are this call's."""
+    nq, nv, m = problem.q0.size, arm.nv, problem.planes.shape[0]
+    clusters = table.bounds.shape[0] if options.seeded else 0
+    pairs = problem.clear.pairs.shape[0] > 0
+    fit = (ws.q.size == nq and ws.dq.size == nv and ws.r.size == residual_size(options.residual) and ws.c.size == m
+           and ws.cs.shape[0] == max(arm.path.size, 1) and ws.ranks.size == clusters
+           and ws.poses.shape[0] == (ws.cs.shape[0] if pairs else 0)
+           and ws.centres.shape[0] == problem.clear.radius.shape[0]
+           and (not options.record or ws.path.shape[0] == options.max_iter + 1))
+    if not fit:
+        return work(arm, table, problem, options, out)
+    ws.planes, ws.task, ws.clear, ws.margin = problem.planes, problem.task, problem.clear, problem.margin
+    fill(ws.ranks, -1)
+    fill(ws.taken, False)
+    return ws
 
 
 @kernel_jit(nogil=True, inline="always")
