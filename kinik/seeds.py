@@ -459,6 +459,8 @@ def _read_table(path: Path, robot: Robot | None, fid: int | None) -> SeedTable:
     for name in ("q", "X", "centres", "limit_margin", "weights"):
         if not np.isfinite(a[name]).all():
             raise _Doubt(f"array {name!r} has NaN or inf entries")
+    if X[:, 13:15].any() or centres[:, 13:15].any():  # (no pose entry there: the kernel does not read them)
+        raise _Doubt("arrays 'X' and 'centres' have entries in columns 13 and 14, which a seed table leaves 0")
     lm = a["log_manipulability"]
     if np.isnan(lm).any() or (lm == np.inf).any():  # (-inf: a singular sample)
         raise _Doubt("array 'log_manipulability' has NaN or +inf entries")

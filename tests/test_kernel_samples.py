@@ -52,21 +52,40 @@ def test_seed_table_rows_are_the_poses_of_its_samples():
         assert log_m == pytest.approx(0.5 * np.linalg.slogdet(J @ J.T)[1], abs=1e-9)
 
 
-def test_column_scores_and_best_column_match_numpy():
+def _sequential(rows: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """rows . v in float32, summed in the order j = 0..15 (each sum rounded, as the kernel's)."""
+    s = rows[:, 0] * v[0]
+    for j in range(1, 16):
+        s = s + rows[:, j] * v[j]
+    return s
+
+
+def test_column_scores_are_the_full_sums_bit_for_bit_and_best_column_the_first_best():
+    """_scores reads the rows a query can hold (a pose's 0..12 and 15, a position's 3, 7, 11 and 15) and gives
+    the full 16-entry sum, summed in order, bit for bit: the entries it skips are zeros of the table's rows
+    (13 and 14) or of the query's; best_column is its first argmax."""
     rng = np.random.default_rng(0)
     rows = rng.standard_normal((700, 16)).astype(np.float32)  # 700 samples, stored block by block
+    rows[:, 13:15] = 0.0  # (as in every seed table: no pose entry there)
+    rows[250] = rows[120]  # a tie for the best, later in the block
     blocks = [(0, 100), (100, 400), (400, 401), (401, 700)]
     tab = np.concatenate([rows[a:b].T.ravel() for a, b in blocks])
-    v = rng.standard_normal(16).astype(np.float32)
-    scores = np.full(300, np.nan, dtype=np.float32)
-    _scores(tab, 100, 400, v, scores)
-    np.testing.assert_allclose(scores, rows[100:400].astype(np.float64) @ v, rtol=1e-5, atol=1e-5)
-    assert best_column(tab, 100, 400, v) == int(np.argmax(rows[100:400] @ v))
-    assert best_column(tab, 400, 401, v) == 0  # a one-sample block
-    v0 = v.copy()
-    v0[[0, 5, 13, 14]] = 0.0  # (zero entries, as a position query has)
-    _scores(tab, 100, 400, v0, scores)
-    np.testing.assert_allclose(scores, rows[100:400].astype(np.float64) @ v0, rtol=1e-5, atol=1e-5)
+    pose = rng.standard_normal(16).astype(np.float32)
+    pose[12:] = (1.0, 0.0, 0.0, 1.0)  # (a pose query's last row: kernel.starts.query)
+    position = np.zeros(16, dtype=np.float32)
+    position[[3, 7, 11, 15]] = (*rng.standard_normal(3), 1.0)
+    rows[120, 12] = 50.0  # (the tie scores best for the pose query)
+    rows[250, 12] = 50.0
+    tab = np.concatenate([rows[a:b].T.ravel() for a, b in blocks])
+    buffer = np.full(300, np.nan, dtype=np.float32)
+    for v, is_position in ((pose, False), (position, True)):
+        scores = np.full(300, np.nan, dtype=np.float32)
+        _scores(tab, 100, 400, v, scores, is_position)
+        np.testing.assert_array_equal(scores, _sequential(rows[100:400], v))
+        want = int(np.argmax(_sequential(rows[100:400], v)))
+        assert best_column(tab, 100, 400, v, is_position, buffer) == want
+        assert best_column(tab, 400, 401, v, is_position, buffer) == 0  # a one-sample block
+    assert best_column(tab, 100, 400, pose, False, buffer) == 20  # the first of the tie (rows 120 and 250)
 
 
 def test_the_query_vector():

@@ -177,6 +177,7 @@ FAULTS = {  # name: (make the fault at path, what the refusal says)
                                "not a permutation"),
     "row order repeated": (lambda p, r: write_table(p, r, lambda a: a["order"].__setitem__(0, a["order"][1])),
                            "not a permutation"),
+    "an entry in column 13": (lambda p, r: write_table(p, r, set_entry("X", (4, 13), 0.5)), "columns 13 and 14"),
     "changed after written": (lambda p, r: write_table(p, r, set_entry("q", (0, 0), 0.5), digest=False),
                               "digest does not match"),
     "another file format": (lambda p, r: write_table(p, r, lambda a: 1), "file format 1"),

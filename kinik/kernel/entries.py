@@ -25,8 +25,8 @@ from .kinematics import forward
 from .nullspace import objective, refine
 from .records import Extra, Options, Out, Problem, copy, copy_matrix, empty_clear, new_plan, work
 from .cover import bounds
-from .rules import (BUDGET, FOUND, GOAL_CLEARANCE, HEAD, INFO, MISSES, N_INFO, NEXT_CLUSTER, NEXT_RANDOM, SEARCH_DONE,
-                    SEARCH_FULL, SEARCH_GO_ON, SEARCH_NEED_RANDOMS, TAIL, TRIED)
+from .rules import (BUDGET, FOUND, GOAL_CLEARANCE, HEAD, INFO, MISSES, N_INFO, NEXT_CLUSTER, NEXT_RANDOM, POSITION,
+                    SEARCH_DONE, SEARCH_FULL, SEARCH_GO_ON, SEARCH_NEED_RANDOMS, TAIL, TRIED)
 from .starts import _ranked, _scores, best_column, query, row_seed
 from .turns import nearest_copy, nearest_gap, reflections
 from .steps import half_sq
@@ -127,10 +127,11 @@ def search_branches(arm, table, problem, options, search, out):
     ws = work(arm, table, problem, options, out)  # (one workspace for the call's starts: loop.run_starts)
     rigid_transform(problem.target, ws.target)  # (checked by the caller: made exactly orthonormal, as `solve` does)
     clusters = search.scores.size
+    block = np.empty(table.largest, dtype=np.float32)  # (a cluster's samples' scores)
     if st[NEXT_CLUSTER] == 0 and st[TRIED] == 0 and clusters > 0:  # (the clusters' scores, once a search)
         query(options.residual, problem.target, search.query)
         first = clusters - clusters
-        _scores(table.columns, first, clusters, search.query, search.scores)
+        _scores(table.columns, first, clusters, search.query, search.scores, options.residual == POSITION)
     tried = 0
     while st[MISSES] < search.patience and st[FOUND] < search.found.shape[0]:
         if tried >= st[BUDGET]:
@@ -141,7 +142,8 @@ def search_branches(arm, table, problem, options, search, out):
         elif st[NEXT_CLUSTER] < clusters:
             c = _ranked(search.scores, search.ranks, search.taken, st[NEXT_CLUSTER])
             a, b = table.bounds[c, 0], table.bounds[c, 1]
-            row = a + best_column(table.columns, clusters + a, clusters + b, search.query)
+            row = a + best_column(table.columns, clusters + a, clusters + b, search.query, options.residual == POSITION,
+                                  block)
             copy(table.q[table.order[row]], problem.q0)
             st[NEXT_CLUSTER] += 1
         elif st[NEXT_RANDOM] < search.randoms.shape[0]:

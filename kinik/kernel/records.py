@@ -4,7 +4,8 @@ reference (numba structrefs: a call hands on one reference, not each of their ar
 options and the output, made by Python at every call, are namedtuples (cheaper to make there).
 
     Arm       the chain (kinik.kernel.chain.Chain's arrays), the limits and the sampling ranges
-    Table     the seed table: q (rows x nq), order, bounds (cluster row ranges), columns (its samples, float32)
+    Table     the seed table: q (rows x nq), order, bounds (cluster row ranges), columns (its samples, float32),
+              largest (the largest cluster's size)
     Problem   target (4x4), planes (m x 4: n_x n_y n_z offset), q0 (nq), clear (a Clear: the obstacles and
               pairs a converged start must be clear of, empty for none), margin (m), task (a Task); see
               `problem`
@@ -56,7 +57,7 @@ Extra = namedtuple("Extra", "lam info path errors bound")
 Search = namedtuple("Search", "randoms queue found info reference turn lower upper wrapped separation patience "
                               "state query scores ranks taken")
 _WORK_FIELDS = ("target planes cs zo T T_new Jf r r_new J J_new q q_new q_best q_soc q_start g dq scratch soc M L S "
-                "active c c_new lam lam_new A corr kkt carry twist stats path errors query32 scores32 ranks taken poses "
+                "active c c_new lam lam_new A corr kkt carry twist stats path errors query32 scores32 block32 ranks taken poses "
                 "centres task clear margin")
 
 
@@ -126,7 +127,7 @@ class WorkType(_RecordType):
 
 Arm = _record("Arm", ArmType, "kind axis placement iq iv path tool lower upper vq vv sample_lower sample_span nv",
               "A robot's chain to one frame for the kernel (see `arm`).")
-Table = _record("Table", TableType, "q order bounds columns", "A seed table's arrays for the kernel (see `table`).")
+Table = _record("Table", TableType, "q order bounds columns largest", "A seed table's arrays for the kernel (see `table`).")
 Work = _record("Work", WorkType, _WORK_FIELDS, "One call's scratch (see `work`).")
 Task = _record("Task", TaskType, "weights tolerance axes reference preference seed_mask orientation orientation_weight "
               "manipulability",
@@ -149,8 +150,10 @@ def arm(chain, sample_lower: np.ndarray, sample_span: np.ndarray, vq: np.ndarray
 def table(q: np.ndarray, order: np.ndarray, bounds: np.ndarray, columns: np.ndarray) -> Table:
     """A seed table's arrays (see kinik.seeds and kernel.starts.seed_start), read-only views (the kernel reads
     them; a seed table's own are read-only, and one version of the maker compiles for both kinds)."""
-    return _new_table(_read_only(q, np.float64), _read_only(order, np.int64), _read_only(bounds, np.int64),
-                      _read_only(columns, np.float32))
+    bounds = _read_only(bounds, np.int64)
+    largest = int((bounds[:, 1] - bounds[:, 0]).max()) if bounds.size else 0
+    return _new_table(_read_only(q, np.float64), _read_only(order, np.int64), bounds, _read_only(columns, np.float32),
+                      largest)
 
 
 def _read_only(a, dtype) -> np.ndarray:
@@ -167,7 +170,7 @@ _F1, _F2, _F3, _S1 = types.float64[::1], types.float64[:, ::1], types.float64[:,
 ARM_TYPE = ArmType([("kind", _I1), ("axis", _F2), ("placement", _F3), ("iq", _I1), ("iv", _I1), ("path", _I1),
                     ("tool", _F2), ("lower", _F1), ("upper", _F1), ("vq", _I1), ("vv", _I1),
                     ("sample_lower", _F1), ("sample_span", _F1), ("nv", types.int64)])
-TABLE_TYPE = TableType([("q", _F2), ("order", _I1), ("bounds", _I2), ("columns", _S1)])
+TABLE_TYPE = TableType([("q", _F2), ("order", _I1), ("bounds", _I2), ("columns", _S1), ("largest", types.int64)])
 TASK_TYPE = TaskType([("weights", _F1), ("tolerance", _F1), ("axes", types.int64), ("reference", _F1),
                       ("preference", _F1), ("seed_mask", _F1), ("orientation", _F2), ("orientation_weight", types.float64),
                       ("manipulability", types.float64)])
@@ -188,9 +191,9 @@ def _new_arm(kind, axis, placement, iq, iv, path, tool, limits, indices, samplin
 
 
 @kernel_jit()
-def _new_table(q, order, bounds, columns):
+def _new_table(q, order, bounds, columns, largest):
     t = structref.new(TABLE_TYPE)
-    t.q, t.order, t.bounds, t.columns = q, order, bounds, columns
+    t.q, t.order, t.bounds, t.columns, t.largest = q, order, bounds, columns, largest
     return t
 
 
@@ -382,6 +385,7 @@ def work(arm, table, problem, options, out):
     n_res = residual_size(options.residual)
     n_path = max(arm.path.size, 1)
     clusters = table.bounds.shape[0] if options.seeded else 0
+    largest = table.largest if options.seeded else 0
     Ts = np.zeros((2, 4, 4))
     Rs = np.zeros((2, n_res))
     Js = np.zeros((2, n_res, nv))
@@ -394,7 +398,8 @@ def work(arm, table, problem, options, out):
     # the constraints' arrays: c, c_new, lam, lam_new (m each), A (m x nv), corr (nv x m)
     cons = np.zeros(4 * m + 2 * m * nv)
     Cs, A, corr = cons[:4 * m].reshape((4, m)), cons[4 * m:4 * m + m * nv].reshape((m, nv)), cons[4 * m + m * nv:]
-    scores = np.zeros(16 + clusters, dtype=np.float32)  # the seed table's query, then the clusters' scores
+    # the seed table's query, the clusters' scores, then a cluster's samples' scores
+    scores = np.zeros(16 + clusters + largest, dtype=np.float32)
     path, errors = out.path, out.errors  # (empty, never written, unless recording)
     poses = np.zeros((n_path if problem.clear.pairs.shape[0] > 0 else 0, 3, 4))  # (the cover's scratch)
     centres = np.zeros((problem.clear.radius.shape[0], 3))
@@ -404,8 +409,8 @@ def work(arm, table, problem, options, out):
                 Ts[1], np.zeros((6, nv)), Rs[0], Rs[1], Js[0], Js[1], Qs[0], Qs[1], Qs[2], Qs[3], Qs[4], Vs[0],
                 Vs[1], Vs[2], Vs[3], Ms[0], Ms[1], Ms[2], np.zeros(nv, dtype=np.bool_), Cs[0], Cs[1], Cs[2], Cs[3],
                 A, corr.reshape((nv, m)), small[16:a], small[a:b], small[b:c], small[c:], path, errors,
-                scores[:16], scores[16:], np.full(clusters, -1, dtype=np.int64), np.zeros(clusters, dtype=np.bool_),
-                poses, centres, problem.task, problem.clear, problem.margin)
+                scores[:16], scores[16:16 + clusters], scores[16 + clusters:], np.full(clusters, -1, dtype=np.int64),
+                np.zeros(clusters, dtype=np.bool_), poses, centres, problem.task, problem.clear, problem.margin)
 
 
 @kernel_jit(nogil=True, error_model="numpy")
@@ -417,9 +422,10 @@ def workspace(ws, arm, table, problem, options, out):
     (planes, task, clear, margin) are this call's."""
     nq, nv, m = problem.q0.size, arm.nv, problem.planes.shape[0]
     clusters = table.bounds.shape[0] if options.seeded else 0
+    largest = table.largest if options.seeded else 0
     pairs = problem.clear.pairs.shape[0] > 0
     fit = (ws.q.size == nq and ws.dq.size == nv and ws.r.size == residual_size(options.residual) and ws.c.size == m
-           and ws.cs.shape[0] == max(arm.path.size, 1) and ws.ranks.size == clusters
+           and ws.cs.shape[0] == max(arm.path.size, 1) and ws.ranks.size == clusters and ws.block32.size >= largest
            and ws.poses.shape[0] == (ws.cs.shape[0] if pairs else 0)
            and ws.centres.shape[0] == problem.clear.radius.shape[0]
            and (not options.record or ws.path.shape[0] == options.max_iter + 1))

@@ -97,29 +97,36 @@ def query(res, target, v):
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def _scores(columns, a, b, v, scores):
-    """scores[i] = sample a + i's column . v over the block of samples a..b-1, summed in the order j = 0..15
-    (float32). One sample's sum at a time: the loop over the samples runs in SIMD lanes, each sum in a
-    register."""
+def _scores(columns, a, b, v, scores, position):
+    """scores[i] = sample a + i's column . v over the block of samples a..b-1 (float32), summed in the order
+    j = 0..15 over the entries a query can hold (`query`: a pose's 0..12 and 15, a position's 3, 7, 11 and
+    15): the others' products are exact zeros, so the sum is the full one's bit for bit, and their rows are not
+    read. One sample's sum at a time: the loop over the samples runs in SIMD lanes, each sum in a register."""
     n = b - a
     blk = columns[16 * a:16 * b].reshape((16, n))
-    for i in range(n):
-        s = blk[0, i] * v[0]
-        for j in range(1, 16):
-            s += blk[j, i] * v[j]
-        scores[i] = s
+    if position:
+        for i in range(n):
+            scores[i] = blk[3, i] * v[3] + blk[7, i] * v[7] + blk[11, i] * v[11] + blk[15, i] * v[15]
+    else:
+        for i in range(n):
+            s = blk[0, i] * v[0]
+            for j in range(1, 13):
+                s += blk[j, i] * v[j]
+            scores[i] = s + blk[15, i] * v[15]
 
 
 @kernel_jit(nogil=True, error_model="numpy")
-def best_column(columns, a, b, v):
-    """The index (from a) of the best-scoring sample of the block a..b-1; the first of ties."""
-    scores = np.empty(b - a, dtype=np.float32)
-    _scores(columns, a, b, v, scores)
-    best = 0
-    for i in range(1, b - a):
-        if scores[i] > scores[best]:
-            best = i
-    return best
+def best_column(columns, a, b, v, position, scores):
+    """The index (from a) of the best-scoring sample of the block a..b-1, the first of ties; scores: room for
+    b - a scores (`_scores`)."""
+    _scores(columns, a, b, v, scores, position)
+    top = scores[0]
+    for i in range(1, b - a):  # (the top score, then its first index: a max runs in SIMD lanes, an argmax not)
+        top = max(top, scores[i])
+    for i in range(b - a):
+        if scores[i] == top:
+            return i
+    return 0
 
 
 @kernel_jit(nogil=True)
@@ -156,10 +163,11 @@ def start_q(arm, table, problem, options, ws, s):
                 for i in range(16):
                     ws.query32[i] *= mask[i]
             first = s - s  # (an int64 0, not a literal: one compiled _scores for both calls)
-            _scores(table.columns, first, clusters, ws.query32, ws.scores32)
+            _scores(table.columns, first, clusters, ws.query32, ws.scores32, options.residual == POSITION)
         c = _ranked(ws.scores32, ws.ranks, ws.taken, s)
         a, b = table.bounds[c, 0], table.bounds[c, 1]
-        row = a + best_column(table.columns, clusters + a, clusters + b, ws.query32)
+        row = a + best_column(table.columns, clusters + a, clusters + b, ws.query32, options.residual == POSITION,
+                              ws.block32)
         copy(table.q[table.order[row]], ws.q_start)
         return s > SEED_RESTARTS
     random_configuration(arm, options.seed, s, ws.q_start)
