@@ -40,8 +40,8 @@ from .kernel.chain import build_chain
 from .kernel.handoff import BATON
 from .kernel.jit import call_or_recompile, direct_call
 from .kernel.targets import rigid_transform
-from .kernel.rules import (BAD_Q0, CHECK, CLEAR_REL, GOAL_CLEARANCE, GOAL_OBJECTIVE, INFO, LAYOUT, N_INFO, NULL_REL,
-                           NULL_REL_COMPARE, RESULT, start_rules)
+from .kernel.rules import (BAD_Q0, CHECK, CLEAR_REL, GOAL_CLEARANCE, GOAL_OBJECTIVE, INFO, LAYOUT, LM, N_INFO, NULL_REL,
+                           NULL_REL_COMPARE, POSE, RESULT, start_rules)
 from .kernel.samples import frame_samples
 from .kernel.steps import constrained_step, gn_step, lm_step, newton_step, nr_step
 from .kernel.turns import nearest_gap
@@ -55,6 +55,8 @@ __all__ = ["KernelArm", "kernel_arm", "kernel_arm_for", "compile_kernels", "wait
 
 #: how many scene plans (a scene's Clear and a margin, seeded or not) a KernelArm keeps
 PLANS_KEPT = 8
+#: how many workspaces of calls other than the usual call's shapes a KernelArm keeps in each thread
+WORKSPACES_KEPT = 8
 #: at most this many iterations (restarts x max_iter) in one compiled call: Python checks for Ctrl-C and
 #: the clock between calls
 SLICE_ITERATIONS = 200_000
@@ -145,6 +147,27 @@ class KernelArm:
             setattr(self.workspaces, "seeded" if seeded else "q0", ws)
         return ws
 
+    def workspace_for(self, seeded: bool, problem: records.Problem, opts: records.Options,
+                      out: records.Out) -> records.Work:
+        """This thread's workspace for a call of these records' shapes: the usual call's (`workspace`), or one made
+        for them and kept for the thread's next calls of the same kind (its last WORKSPACES_KEPT kinds: a scene's
+        solves, say). The entry checks that it fits (kernel.records.workspace), so a key that misleads costs a
+        workspace made for the call, never a wrong answer."""
+        if (problem.planes.shape[0] == 0 and problem.clear is self._no_clear and not opts.record
+                and opts.residual == POSE):
+            return self.workspace(seeded)
+        key = (seeded, opts.residual, problem.planes.shape[0], opts.max_iter if opts.record else -1, id(problem.clear))
+        kept = self.workspaces.kept
+        if kept is None:
+            kept = self.workspaces.kept = {}
+        ws = kept.get(key)
+        if ws is None:
+            ws = records.new_work(self.arm, self._table if seeded else self._no_table, problem, opts, out)
+            if len(kept) >= WORKSPACES_KEPT:
+                kept.pop(next(iter(kept)))  # (the oldest: dicts keep their order)
+            kept[key] = ws
+        return ws
+
     def call(self, entry):
         """`entry` (a kernel entry) as a direct call for the records' types (see `direct_call`)."""
         found = self._calls.get(entry)
@@ -165,7 +188,7 @@ class KernelArm:
 
     def _example(self, seeded: bool):
         problem = records.problem(np.eye(4), np.zeros((0, 4)), self._no_q0)
-        opts = records.options(1, 0, seeded, True, 1e-6, 1, 0, 0, False)
+        opts = records.options(POSE, LM, seeded, True, 1e-6, 1, 0, 0, False)  # (the usual call's shapes)
         return problem, opts, records.out(self.nq, 0, 0)
 
     def solve(self, target: np.ndarray, pose_target: bool, residual: int, method: int, planes: np.ndarray,
@@ -243,7 +266,8 @@ class KernelArm:
             last = 1 if lone else min(first + per_call, restarts + 1)
             opts = _new(records.Options, (residual, method, seeded, pose_target, tol, max_iter, 0 if lone else restarts,
                                           seed, record, first, last))
-            result = call(BATON, plan, target, problem.q0, opts, out.q, extra, self.workspace(seeded))
+            result = call(BATON, plan, target, problem.q0, opts, out.q, extra,
+                          self.workspace_for(seeded, problem, opts, out))
             if result[0] == CHECK:  # a converged start the covers cannot clear: the exact check decides
                 if not collides(out.q, bound):
                     result = (1,) + result[1:]
@@ -418,6 +442,7 @@ class _Workspaces(threading.local):
     (KernelArm.workspace). Dropped with their thread."""
 
     seeded = q0 = None
+    kept = None  # (calls of other shapes: KernelArm.workspace_for's {key: workspace})
 
 
 class _WarmUp:

@@ -120,6 +120,39 @@ def test_a_workspace_is_reused_where_it_fits_and_answers_as_a_new_one(robots):
         assert pool.submit(arm.workspace, True).result() is not arm.workspace(True)
 
 
+def test_calls_of_other_shapes_keep_a_workspace_of_their_kind_in_each_thread(robots):
+    """A solve with a scene (another workspace's shapes than the usual call's) keeps one for the thread's next
+    such solves (KernelArm.workspace_for), at most WORKSPACES_KEPT kinds, and answers as a thread that never
+    solved before (a new workspace)."""
+    robot = robots["panda"]
+    arm = kernel_arm(robot, robot.frame_id(None))
+    scene = kinik.Scene([kinik.Box((0.3, 0.3, 0.3), pose=pin.SE3(np.eye(3), np.array([0.6, 0.0, 0.2])))])
+    targets = [robot.fk(robot.random_configuration(seed)).homogeneous for seed in range(5)]
+
+    def solves():
+        return [kinik.solve(robot, T, scene=scene, self_collision=True) for T in targets]
+
+    with ThreadPoolExecutor(1) as pool:
+        first = pool.submit(solves).result()
+        kept = pool.submit(lambda: dict(arm.workspaces.kept)).result()
+        again = pool.submit(solves).result()
+        assert pool.submit(lambda: arm.workspaces.kept).result() == kept  # (the same workspace, reused)
+    assert len(kept) == 1
+    with ThreadPoolExecutor(1) as pool:
+        fresh = pool.submit(solves).result()
+    for a, b, c in zip(first, again, fresh):
+        assert a.backend == "compiled" and a.success == b.success == c.success
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.q, c.q)
+
+    def many_scenes():
+        for k in range(compiled.WORKSPACES_KEPT + 2):
+            kinik.solve(robot, targets[0], scene=kinik.Scene([kinik.Sphere(0.05 + 0.01 * k, (2.0, 0.0, 0.0))]))
+        return len(arm.workspaces.kept)
+
+    with ThreadPoolExecutor(1) as pool:
+        assert pool.submit(many_scenes).result() == compiled.WORKSPACES_KEPT
+
+
 def test_threads_with_fk_and_pinocchio_solves_agree(robots):
     robot = robots["panda"]
     qs = [robot.random_configuration(50 + i) for i in range(50)]
