@@ -99,9 +99,10 @@ def query(res, target, v):
 @kernel_jit(nogil=True, error_model="numpy")
 def _scores(columns, a, b, v, scores, position):
     """scores[i] = sample a + i's column . v over the block of samples a..b-1 (float32), summed in the order
-    j = 0..15 over the entries a query can hold (`query`: a pose's 0..12 and 15, a position's 3, 7, 11 and
-    15): the others' products are exact zeros, so the sum is the full one's bit for bit, and their rows are not
-    read. One sample's sum at a time: the loop over the samples runs in SIMD lanes, each sum in a register."""
+    j = 0..15 over the rows that can count (a pose's 0..12 and 15; a position's 3, 7, 11 and 15, the query's
+    only entries: `query`): the others' products are exact zeros (rows 13 and 14 hold zeros in every seed
+    table, kinik.seeds), so the sum is the full one's bit for bit, and their rows are not read. One sample's
+    sum at a time: the loop over the samples runs in SIMD lanes, each sum in a register."""
     n = b - a
     blk = columns[16 * a:16 * b].reshape((16, n))
     if position:
