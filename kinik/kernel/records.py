@@ -432,8 +432,12 @@ def workspace(ws, arm, table, problem, options, out):
     if not fit:
         return work(arm, table, problem, options, out)
     ws.planes, ws.task, ws.clear, ws.margin = problem.planes, problem.task, problem.clear, problem.margin
-    fill(ws.ranks, -1)
-    fill(ws.taken, False)
+    ranks, taken = ws.ranks, ws.taken  # (the ranks the last call took: a prefix, kernel.starts._ranked)
+    k = 0
+    while k < ranks.size and ranks[k] >= 0:
+        taken[ranks[k]] = False
+        ranks[k] = -1
+        k += 1
     return ws
 
 

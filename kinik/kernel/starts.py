@@ -121,10 +121,17 @@ def best_column(columns, a, b, v, position, scores):
     """The index (from a) of the best-scoring sample of the block a..b-1, the first of ties; scores: room for
     b - a scores (`_scores`)."""
     _scores(columns, a, b, v, scores, position)
+    return _first_best(scores, b - a)
+
+
+@kernel_jit(nogil=True)
+def _first_best(scores, n):
+    """The index of the largest of scores[:n] (n >= 1), the first of ties: the top score, then its first index
+    (a max runs in SIMD lanes, an argmax's compare-and-keep does not)."""
     top = scores[0]
-    for i in range(1, b - a):  # (the top score, then its first index: a max runs in SIMD lanes, an argmax not)
+    for i in range(1, n):
         top = max(top, scores[i])
-    for i in range(b - a):
+    for i in range(n):
         if scores[i] == top:
             return i
     return 0
@@ -137,10 +144,13 @@ def _ranked(scores, ranks, taken, s):
     for k in range(s + 1):
         if ranks[k] >= 0:
             continue
-        best = -1
-        for i in range(scores.size):
-            if not taken[i] and (best < 0 or scores[i] > scores[best]):
-                best = i
+        if k == 0:  # (nothing taken yet: the first best, the usual call's only rank)
+            best = _first_best(scores, scores.size)
+        else:
+            best = -1
+            for i in range(scores.size):
+                if not taken[i] and (best < 0 or scores[i] > scores[best]):
+                    best = i
         ranks[k] = best
         taken[best] = True
     return ranks[s]
