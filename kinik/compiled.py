@@ -468,19 +468,19 @@ class _WarmUp:
                 call_or_recompile(start_rules, 0, False, False)
                 arm.samples(np.zeros((1, arm.nq)))
                 arm.table()  # (the seed table: built, or read from disk, before the compile competes for the GIL)
-                example = (np.zeros(8, dtype=np.int64),
-                           *records.entry_arguments(arm.arm, records.no_table(arm.nq),
-                                                    records.problem(np.eye(4), np.zeros((0, 4)), np.zeros(arm.nq)),
-                                                    records.options(1, 0, False, True, 1e-6, 1, 0, 0, False, 0, 0),
-                                                    records.out(arm.nq, 0, 0)))
-                self._thread = threading.Thread(target=self._run, args=example, name=_WARM_UP_THREAD, daemon=True)
+                self._thread = threading.Thread(target=self._run, args=(arm,), name=_WARM_UP_THREAD, daemon=True)
                 self._thread.start()
         while not (self.done.is_set() or self.compiling.is_set()):
             self.done.wait(0.01)  # (a load from the cache is quick: wait for it; a compile is not)
         return self.done.is_set()
 
-    def _run(self, *example):
-        try:
+    def _run(self, arm: "KernelArm"):
+        try:  # (the records made here too: their makers, the workspace's among them, may compile)
+            example = (np.zeros(8, dtype=np.int64),
+                       *records.entry_arguments(arm.arm, records.no_table(arm.nq),
+                                                records.problem(np.eye(4), np.zeros((0, 4)), np.zeros(arm.nq)),
+                                                records.options(POSE, LM, False, True, 1e-6, 1, 0, 0, False, 0, 0),
+                                                records.out(arm.nq, 0, 0)))
             call_or_recompile(solve_entry, *example)  # (no start runs: first_start = last_start = 0)
         except BaseException as err:  # (kept; the caller's own call into the entry then compiles it, or raises)
             self.error = err
@@ -569,12 +569,13 @@ class _CompileNotice(event.Listener):
 
     def on_start(self, ev):
         dispatcher = ev.data.get("dispatcher")
+        background = threading.current_thread().name == _WARM_UP_THREAD
+        if background:  # (whatever the warm-up compiles, the entry or a record's maker: solves do not wait)
+            _warm_up.compiling.set()
         what = _WHAT.get(dispatcher)
         if what is None or dispatcher in _UNANNOUNCED:
             return
-        background = dispatcher is solve_entry and threading.current_thread().name == _WARM_UP_THREAD
-        if background:
-            _warm_up.compiling.set()
+        background = background and dispatcher is solve_entry
         with _announce_lock:
             if what in _announced:
                 return

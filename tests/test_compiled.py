@@ -17,6 +17,7 @@ import pytest
 
 import kinik
 from kinik import compiled
+from kinik.kernel import records
 from kinik.kernel.entries import solve as solve_entry
 
 
@@ -130,6 +131,18 @@ def test_the_compile_notice_says_what_compiles_and_that_solves_go_on_meanwhile(m
     with redirect_stderr(err):  # (a small kernel: kinik compile times it, the notice is silent)
         notice.on_start(SimpleNamespace(data={"dispatcher": rigid_transform}))
     assert err.getvalue() == line and rigid_transform in compiled._WHAT
+    # a record's maker the warm-up compiles before the entry (the workspace's): solves do not wait for it either
+    other = compiled._WarmUp()
+    monkeypatch.setattr(compiled, "_warm_up", other)
+
+    def start_maker():
+        with redirect_stderr(err):
+            notice.on_start(SimpleNamespace(data={"dispatcher": records.work}))
+
+    thread = threading.Thread(target=start_maker, name=compiled._WARM_UP_THREAD)
+    thread.start()
+    thread.join()
+    assert other.compiling.is_set() and err.getvalue() == line
 
 
 def test_wait_for_kernel_returns_at_once_when_nothing_was_started(monkeypatch):
@@ -142,8 +155,6 @@ def test_the_step_rules_are_compiled_ahead_for_the_types_the_solve_entry_hands_t
     solve entry then loads it only if its loop passes the same types: a workspace made on the robot's own
     seed table (the entry's) must have the type of the one made on an empty table (_step_types')."""
     from numba import typeof
-
-    from kinik.kernel import records
 
     arm = compiled.kernel_arm_for(kinova, None)
     problem, opts, out = arm._example(seeded=True)
