@@ -68,7 +68,8 @@ class Robot:
         ee: name of the end-effector frame used when ``frame=None``.
         lower, upper: configuration limits (size nq; rad or m per joint), read-only arrays.
 
-    Nothing about a solve is stored here: each `kinik.solve` call makes its own workspace. What is
+    Nothing about a solve is stored here: a solve's state lives in a workspace no other call touches (the
+    kernel's is the calling thread's, reused from call to call: kinik.compiled.KernelArm.workspace). What is
     built lazily (seed tables, compiled kernels, locked arms) is built once, under a lock.
     """
 

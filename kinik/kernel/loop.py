@@ -9,7 +9,8 @@ iterate against this):
     run_starts   starts until one converges or the restarts are spent (kernel.starts: q0 or the seed
                  table's candidates, then random configurations), the best kept in an Out record, so that
                  a caller may call again for more starts (timeouts; Ctrl-C between calls)
-    solve        run_starts in a workspace of its own, once the target and q0 are checked
+    solve        run_starts in the caller's workspace where it fits the call (else one of its own), once the
+                 target and q0 are checked
 kernel.entries holds what Python calls. The step rule is chosen by options.method (and planes) at run time
 (steps.step), so the loop, every rule with it, compiles once: numba compiles a function once per argument
 types, and rules handed in as functions would compile the loop once per rule.

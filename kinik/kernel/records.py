@@ -25,7 +25,7 @@ options and the output, made by Python at every call, are namedtuples (cheaper t
               null-space posture objective (empty: none; kernel.nullspace), the seed query's mask (16),
               the null-space orientation objective's preferred pose (4x4, or 0 x 4: none) and weight, the
               manipulability objective's scale (0: none); see `task`
-    Work      one call's scratch, made by `work` inside the kernel
+    Work      a call's scratch, made by `work`, reused by the next calls of its shapes (`workspace`)
 
 Every array is float64 (int64 for indices, float32 for the table's columns, bool for masks) and
 C-contiguous, and every scalar a Python int, float or bool: one set of types, so numba compiles one
@@ -128,7 +128,7 @@ class WorkType(_RecordType):
 Arm = _record("Arm", ArmType, "kind axis placement iq iv path tool lower upper vq vv sample_lower sample_span nv",
               "A robot's chain to one frame for the kernel (see `arm`).")
 Table = _record("Table", TableType, "q order bounds columns largest", "A seed table's arrays for the kernel (see `table`).")
-Work = _record("Work", WorkType, _WORK_FIELDS, "One call's scratch (see `work`).")
+Work = _record("Work", WorkType, _WORK_FIELDS, "A call's scratch (see `work` and `workspace`).")
 Task = _record("Task", TaskType, "weights tolerance axes reference preference seed_mask orientation orientation_weight "
               "manipulability",
               "How a solve weighs its error and what it decreases in the null space (see `task`).")
