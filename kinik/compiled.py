@@ -157,16 +157,55 @@ class KernelArm:
                 and opts.residual == POSE):
             return self.workspace(seeded)
         key = (seeded, opts.residual, problem.planes.shape[0], opts.max_iter if opts.record else -1, id(problem.clear))
+        return self._kept(key, lambda: (problem, opts, out))
+
+    def _kept(self, key: tuple, example) -> records.Work:
+        """This thread's workspace of kind `key` (workspace_for's), made for the records example() gives where it
+        has none."""
         kept = self.workspaces.kept
         if kept is None:
             kept = self.workspaces.kept = {}
         ws = kept.get(key)
         if ws is None:
-            ws = records.new_work(self.arm, self._table if seeded else self._no_table, problem, opts, out)
+            ws = records.new_work(self.arm, self._table if key[0] else self._no_table, *example())
             if len(kept) >= WORKSPACES_KEPT:
                 kept.pop(next(iter(kept)))  # (the oldest: dicts keep their order)
             kept[key] = ws
         return ws
+
+    def first_start(self, target: np.ndarray, q0: np.ndarray | None, opts: records.Options,
+                    clear: tuple | None) -> tuple:
+        """A bounded or collision-free solve's first start in one kernel call, as `solve`'s first call runs it
+        (opts: the usual call's for the first start alone, pose and LM, no planes, no task; clear: None, or as
+        `solve` takes it), the plan and the thread's workspace found without building the solve's records.
+        Returns (q, result, resume): result, rules.RESULT's tuple, with status 1 where that start ends the solve
+        (converged and, with a scene, clear of every pair by the margin, which the covers or coal say; or the
+        last start) or 0 where it failed, starts to come: resume is then the (q, info) `solve` goes on from.
+        Else (None, None, None): no kernel or seed table ready yet, a refused input, or a start converged in
+        collision (`solve` then runs from the first start: it says why, or steers or rejects that start)."""
+        seeded = q0 is None
+        direct = self.direct_seeded if seeded else self.direct_q0
+        if direct is None:
+            return None, None, None
+        q, info = np.empty(self.nq), np.zeros(N_INFO)
+        if clear is None:
+            plan, ws, extra, collides = direct[1], self.workspace(seeded), _new(records.Extra, (
+                self._no_lam, info, self._no_path, self._no_lam, self._no_lam)), None
+        else:
+            record, margin, collides, _, pairs = clear
+            plan = self._scene_plan(seeded, record, margin)
+            out = _new(records.Out, (q, self._no_lam, info, self._no_path, self._no_lam, np.empty(pairs)))
+            problem = (target, _NO_PLANES, self._no_q0 if seeded else q0, record, margin, self._no_task)
+            ws = self._kept((seeded, POSE, 0, -1, id(record)), lambda: (_new(records.Problem, problem), opts, out))
+            extra = _new(records.Extra, out[1:])
+        result = direct[0](BATON, plan, target, self._no_q0 if seeded else q0, opts, q, extra, ws)
+        if result[0] == CHECK:  # a converged start the covers cannot clear: coal decides
+            if collides(q, extra.bound):
+                return None, None, None  # (in collision)
+            result = (1,) + result[1:]
+        if result[0] < 0:
+            return None, None, None  # (refused)
+        return q, result, ((q, info) if result[0] == 0 else None)
 
     def call(self, entry):
         """`entry` (a kernel entry) as a direct call for the records' types (see `direct_call`)."""
@@ -193,7 +232,7 @@ class KernelArm:
 
     def solve(self, target: np.ndarray, pose_target: bool, residual: int, method: int, planes: np.ndarray,
               q0: np.ndarray | None, tol: float, max_iter: int, restarts: int, seed: int, record: bool,
-              timeout: float | None, clear=None, task: tuple | None = None) -> tuple:
+              timeout: float | None, clear=None, task: tuple | None = None, resume: tuple | None = None) -> tuple:
         """Starts until one converges, restarts are spent or the timeout (s, checked between starts) passes.
 
         target: 4x4 float64 (a position target: the identity rotation, pose_target False), checked by the
@@ -216,7 +255,9 @@ class KernelArm:
         with the objective's values (rules.INFO's objective_start, objective_end). With task.answers > 1,
         the starts go on past a convergence until that many have converged (each refined to
         NULL_REL_COMPARE) or the restarts are spent, and the answer whose objective ends lowest is refined on
-        (to NULL_REL) and returned; a start from q0 (the posture's) is then never abandoned early."""
+        (to NULL_REL) and returned; a start from q0 (the posture's) is then never abandoned early.
+        resume: None, or (q, info) of a first start `first_start` ran (failed, not in collision): the solve goes on
+        from the second start, as its next call would (no task, no record)."""
         seeded = q0 is None
         m = planes.shape[0]
         call = self._calls.get(solve_entry)
@@ -261,6 +302,9 @@ class KernelArm:
         # (the posture's start, compared with others: never abandoned early, so run alone, as a last start is)
         alone = answers > 1 and not seeded
         first, timed_out, rejected, found, refined = 0, False, None, None, 0
+        if resume is not None:  # (the first start's answer and counts: the next starts compete with it)
+            out.q[:], out.info[:] = resume
+            first = 1
         while True:  # (one call for a usual solve; Ctrl-C and the clock are seen between calls)
             lone = alone and first == 0
             last = 1 if lone else min(first + per_call, restarts + 1)

@@ -420,6 +420,16 @@ _PLAIN_OPTIONS = {seeded: records.options(rules.RESIDUAL_CODES["pose"], METHODS.
                   for seeded in (True, False)}
 
 
+@functools.lru_cache(maxsize=16)
+def _first_start_options(restarts: int) -> dict:
+    """The usual call's options (`_PLAIN_OPTIONS`) for its first start alone, with these restarts (the start
+    rules read them): a bounded or collision-free call runs that start in one kernel call (KernelArm.first_start),
+    and goes on through KernelArm.solve only where it does not end the solve (`_solve_plain`)."""
+    return {seeded: records.options(rules.RESIDUAL_CODES["pose"], METHODS.index(_DEFAULT_METHOD), seeded, True,
+                                    _DEFAULT_TOL, DEFAULT_MAX_ITER[_DEFAULT_METHOD], restarts, 0, False, 0, 1)
+            for seeded in (True, False)}
+
+
 _solve = solve  # the general path: every option, checked (`solve` below answers the usual call first)
 _general = _solve.__wrapped__  # (the same without keyword_only's frame: for a call with no option by position)
 
@@ -749,14 +759,15 @@ def locked_arm(robot: Robot, locked: Mapping) -> Robot:
 
 # ----------------------------------------------------------------------------- the compiled path
 def _solve_compiled(compiled: KernelArm, kind, T, q0, planes, start_time, method, residual, tol, max_iter, restarts,
-                    timeout, rng, record_path, built: float = 0.0, clear=None, task=None, checked=None) -> IKResult:
+                    timeout, rng, record_path, built: float = 0.0, clear=None, task=None, checked=None,
+                    resume=None) -> IKResult:
     pose = kind == "pose"
     if checked is None and clear is not None:  # (checked: KernelArm.solve's clear, made here unless given)
         checked, covered = _kernel_check(compiled, clear)
         built += covered
     q, result, multipliers, path, errors, timed_out, kernel_setup, in_collision = compiled.solve(
         T if pose else _point(T), pose, rules.RESIDUAL_CODES[residual], METHODS.index(method), planes, q0, tol,
-        max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout, checked, task)
+        max_iter, restarts, 0 if rng is None else stream_seed(rng), record_path, timeout, checked, task, resume)
     setup = built + kernel_setup  # (building the arm, compiling, the seed table: not the solve's own time)
     res = kernel_result(q, result, multipliers, path, errors, timed_out, start_time, setup, method, residual)
     if task is not None:
@@ -839,9 +850,17 @@ def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_c
         return None                                                           # counts its setup)
     clear, checked, built = (_clear_checked(compiled, robot, scene, self_collision, margin, start_time)
                              if collision_free else (None, None, 0.0))
+    # the first start in one kernel call (KernelArm.first_start); where it does not end the solve, the next ones
+    q, result, resume = compiled.first_start(target, q0, _first_start_options(restarts)[q0 is None], checked)
+    if result is not None:
+        left = None if timeout is None else timeout - (time.perf_counter() - start_time - built)
+        if result[0] == 1 or (left is not None and left <= 0):  # (over, or its time spent: KernelArm.solve stops so)
+            return kernel_result(q, result, compiled._no_lam, compiled._no_path, compiled._no_lam, result[0] != 1,
+                                 start_time, built, _DEFAULT_METHOD, "pose")
+        timeout = left
     return _solve_compiled(compiled, "pose", target, q0, _NO_PLANES, start_time, _DEFAULT_METHOD, "pose",
                            _DEFAULT_TOL, DEFAULT_MAX_ITER[_DEFAULT_METHOD], restarts, timeout, None, False,
-                           built, clear, None, checked)
+                           built, clear, None, checked, resume)
 
 
 def _task_result(res: IKResult, task: TaskSpec, objective_start: float, objective_end: float) -> None:

@@ -13,7 +13,7 @@ import pytest
 import kinik
 import kinik.solvers as solvers
 from kinik.seeds import SeedTable
-from kinik import InvalidInputError, UnknownNameError
+from kinik import InvalidInputError, UnknownNameError, compiled
 
 METHODS = ["levenberg-marquardt", "gauss-newton", "newton", "newton-raphson"]
 RESIDUALS = ["position", "pose", "matrix"]
@@ -515,6 +515,40 @@ def test_the_usual_call_answers_as_the_general_path_does(robots, with_q0):
             assert [getattr(plain, f) for f in fields] == [getattr(res, f) for f in fields]
         assert plain.success and distance(robot, plain.q, pin.SE3(T), "pose") < 1e-6
         assert plain.time > 0 and plain.setup_time == 0.0
+
+
+@pytest.mark.parametrize("bound", [dict(timeout=1.0), dict(restarts=3), dict(timeout=1.0, restarts=0),
+                                   dict(timeout=1e-9)])
+def test_a_bounded_call_runs_its_first_start_as_the_usual_call_and_answers_as_the_general_path(robots, bound,
+                                                                                             monkeypatch):
+    """solve(robot, T[, q0], timeout= / restarts=): the first start in one kernel call (KernelArm.first_start),
+    the next ones through KernelArm.solve where it fails, restarts remain and the timeout is not spent; every
+    field as the general path's (rng=0 given explicitly: the general path), reached targets and an unreachable
+    one alike (a timeout the first start spends: a failure after one start, saying "timeout")."""
+    robot = robots["panda"]
+    rng = np.random.default_rng(12)
+    kinik.solve(robot, robot.fk(robot.neutral()).homogeneous)  # (the kernel and the seed table ready)
+    entered = []
+    real = compiled.KernelArm.solve
+    monkeypatch.setattr(compiled.KernelArm, "solve", lambda self, *a, **k: entered.append(1) or real(self, *a, **k))
+    far = robot.fk(robot.random_configuration(9)).homogeneous
+    far[:3, 3] += 10.0
+    cases = [(robot.fk(q).homogeneous, q0) for q in robot.random_configurations(8, rng)
+             for q0 in (None, np.clip(q + rng.normal(0, 0.3, robot.nq), robot.lower, robot.upper))] + [(far, None)]
+    fields = ("success", "iterations", "iterations_total", "starts", "message", "error", "position_error",
+              "orientation_error", "constraint_violation", "method", "residual", "backend", "collision", "objective")
+    for T, q0 in cases:
+        entered.clear()
+        bounded = kinik.solve(robot, T, q0, **bound)
+        first_start_failed = bounded.starts > 1 or not bounded.success
+        goes_on = first_start_failed and bound.get("restarts", 1) > 0 and bound.get("timeout", 1.0) > 1e-3
+        assert len(entered) == (1 if goes_on else 0)
+        general = kinik.solve(robot, T, q0, rng=0, **bound)
+        np.testing.assert_array_equal(bounded.q, general.q)
+        assert [getattr(bounded, f) for f in fields] == [getattr(general, f) for f in fields]
+        assert bounded.backend == "compiled" and bounded.success == (T is not far)
+        if T is far and bound.get("timeout") == 1e-9:
+            assert bounded.starts == 1 and bounded.message == "timeout"
 
 
 def test_the_usual_call_s_failure_reads_as_the_general_path_s(robots):

@@ -275,6 +275,42 @@ def test_the_usual_collision_free_call_answers_as_the_general_path_does(panda, c
             assert smallest_distance(panda, cell, usual.q) >= 0.01 - 1e-9
 
 
+def test_a_collision_free_call_runs_its_first_start_in_one_kernel_call_and_goes_on_where_it_collides(
+        panda, cell, monkeypatch):
+    """The first start of solve(robot, T[, q0], scene=, ...) runs in one kernel call (KernelArm.first_start);
+    where it does not end the solve (it failed, or it converged in collision: coal says so) the solve runs
+    through KernelArm.solve (which steers or rejects that start and goes on). Either way every field is the
+    general path's (rng=0 given explicitly), with and without a timeout."""
+    from kinik import compiled
+
+    kinik.solve(panda, panda.fk(panda.neutral()), scene=cell, self_collision=True)  # (setup done)
+    entered = []
+    real = compiled.KernelArm.solve
+    monkeypatch.setattr(compiled.KernelArm, "solve", lambda self, *a, **k: entered.append(1) or real(self, *a, **k))
+    rng = np.random.default_rng(13)
+    cases = [(panda.fk(panda.random_configuration(rng)).homogeneous, None, cell) for _ in range(8)]
+    cases.append((panda.fk(ELBOW_Q).homogeneous, ELBOW_Q.copy(), ELBOW_BALL))  # (its first start: q0, in collision)
+    fields = ("success", "iterations", "iterations_total", "starts", "message", "error", "position_error",
+              "orientation_error", "backend")
+    went_on = []
+    for T, q0, scene in cases:
+        for bound in ({}, {"timeout": 1.0}):
+            entered.clear()
+            res = kinik.solve(panda, T, q0, scene=scene, self_collision=True, margin=MARGIN, **bound)
+            went_on.append(bool(entered))
+            assert bool(entered) == (res.starts > 1 or not res.success or q0 is not None)
+            general = kinik.solve(panda, T, q0, scene=scene, self_collision=True, margin=MARGIN, rng=0, **bound)
+            assert res.q.tolist() == general.q.tolist()
+            assert [getattr(res, f) for f in fields] == [getattr(general, f) for f in fields]
+            assert (res.collision is None) == (general.collision is None)
+            if res.collision is not None:  # (coal's distance at the same q, to its last bits or so)
+                assert res.collision.pair == general.collision.pair
+                assert res.collision.distance == pytest.approx(general.collision.distance, abs=1e-12)
+            if res.success:
+                assert smallest_distance(panda, scene, res.q) >= MARGIN - 1e-9
+    assert went_on[-1] and not all(went_on)  # (the elbow's start went on; most first starts ended their solve)
+
+
 def test_the_next_call_with_another_margin_or_scene_is_judged_by_it(panda, cell):
     """The quick path keeps the last collision-free call's checks (KernelArm.last_clear); a call that
     changes the margin or the scene is judged by its own: a margin no answer can keep fails, the same
