@@ -156,7 +156,8 @@ class KernelArm:
         if (problem.planes.shape[0] == 0 and problem.clear is self._no_clear and not opts.record
                 and opts.residual == POSE):
             return self.workspace(seeded)
-        key = (seeded, opts.residual, problem.planes.shape[0], opts.max_iter if opts.record else -1, id(problem.clear))
+        key = _work_key(seeded, opts.residual, problem.planes.shape[0], opts.max_iter if opts.record else -1,
+                        problem.clear)
         return self._kept(key, lambda: (problem, opts, out))
 
     def _kept(self, key: tuple, example) -> records.Work:
@@ -196,7 +197,7 @@ class KernelArm:
             plan = self._scene_plan(seeded, record, margin)
             out = _new(records.Out, (q, self._no_lam, info, self._no_path, self._no_lam, np.empty(pairs)))
             problem = (target, _NO_PLANES, self._no_q0 if seeded else q0, record, margin, self._no_task)
-            ws = self._kept((seeded, POSE, 0, -1, id(record)), lambda: (_new(records.Problem, problem), opts, out))
+            ws = self._kept(_work_key(seeded, POSE, 0, -1, record), lambda: (_new(records.Problem, problem), opts, out))
             extra = _new(records.Extra, out[1:])
         result = direct[0](BATON, plan, target, self._no_q0 if seeded else q0, opts, q, extra, ws)
         if result[0] == CHECK:  # a converged start the covers cannot clear: coal decides
@@ -479,6 +480,12 @@ class KernelArm:
         H, log_m = np.empty((len(Q), 16)), np.empty(len(Q))
         call_or_recompile(frame_samples, self.arm, Q, H, log_m)
         return H, log_m
+
+
+def _work_key(seeded: bool, residual: int, planes: int, recorded: int, clear: records.Clear) -> tuple:
+    """The kind of a call's workspace (KernelArm._kept): seeded, its residual, its number of planes, the rows of its
+    recorded path (-1: none) and its Clear (by identity: made once per scene and chain)."""
+    return seeded, residual, planes, recorded, id(clear)
 
 
 class _Workspaces(threading.local):
