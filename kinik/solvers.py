@@ -830,8 +830,9 @@ def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_c
                  restarts: int = _DEFAULT_RESTARTS, timeout: float | None = None) -> IKResult | None:
     """`solve(robot, target, q0)` with every option at its default (given by keyword), in the public `solve`'s
     one kernel call; with other restarts (an int in range), a timeout (a float > 0, s), a scene or
-    self_collision (and a margin): the solve through KernelArm.solve (the clock between starts; the exact check
-    of the converged starts the covers cannot clear), where the kernel is ready and the target (and q0) are
+    self_collision (and a margin): the first start in one kernel call too (KernelArm.first_start), and where it
+    does not end the solve, the rest through KernelArm.solve (the clock between starts; the exact check of the
+    converged starts the covers cannot clear), where the kernel is ready and the target (and q0) are
     writable C-contiguous float64 arrays. None where the rest of the general path must run (anything else, a
     first solve, a refused input)."""
     collision_free = scene is not None or self_collision is not False
