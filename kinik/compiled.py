@@ -188,7 +188,7 @@ class KernelArm:
         direct = self.direct_seeded if seeded else self.direct_q0
         if direct is None:
             return None, None, None
-        q, info = np.empty(self.nq), np.zeros(N_INFO)
+        q, info, start = np.empty(self.nq), np.zeros(N_INFO), self._no_q0 if seeded else q0
         if clear is None:
             plan, ws, extra, collides = direct[1], self.workspace(seeded), _new(records.Extra, (
                 self._no_lam, info, self._no_path, self._no_lam, self._no_lam)), None
@@ -196,10 +196,10 @@ class KernelArm:
             record, margin, collides, _, pairs = clear
             plan = self._scene_plan(seeded, record, margin)
             out = _new(records.Out, (q, self._no_lam, info, self._no_path, self._no_lam, np.empty(pairs)))
-            problem = (target, _NO_PLANES, self._no_q0 if seeded else q0, record, margin, self._no_task)
+            problem = (target, _NO_PLANES, start, record, margin, self._no_task)
             ws = self._kept(_work_key(seeded, POSE, 0, -1, record), lambda: (_new(records.Problem, problem), opts, out))
             extra = _new(records.Extra, out[1:])
-        result = direct[0](BATON, plan, target, self._no_q0 if seeded else q0, opts, q, extra, ws)
+        result = direct[0](BATON, plan, target, start, opts, q, extra, ws)
         if result[0] == CHECK:  # a converged start the covers cannot clear: coal decides
             if collides(q, extra.bound):
                 return None, None, None  # (in collision)

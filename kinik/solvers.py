@@ -425,9 +425,8 @@ def _first_start_options(restarts: int) -> dict:
     """The usual call's options (`_PLAIN_OPTIONS`) for its first start alone, with these restarts (the start
     rules read them): a bounded or collision-free call runs that start in one kernel call (KernelArm.first_start),
     and goes on through KernelArm.solve only where it does not end the solve (`_solve_plain`)."""
-    return {seeded: records.options(rules.RESIDUAL_CODES["pose"], METHODS.index(_DEFAULT_METHOD), seeded, True,
-                                    _DEFAULT_TOL, DEFAULT_MAX_ITER[_DEFAULT_METHOD], restarts, 0, False, 0, 1)
-            for seeded in (True, False)}
+    return {seeded: options._replace(restarts=restarts, first_start=0, last_start=1)
+            for seeded, options in _PLAIN_OPTIONS.items()}
 
 
 _solve = solve  # the general path: every option, checked (`solve` below answers the usual call first)
