@@ -8,6 +8,9 @@ Hessians, and Newton-family inverse kinematics.
     T = robot.fk([0.0, 2.9, 1.3, 4.2, 1.4, 0.0])     # pinocchio.SE3
 """
 
+import importlib
+import importlib.util
+
 from .errors import (
     BatchError,
     CollisionError,
@@ -97,9 +100,13 @@ __all__ = [
 ]
 
 
-def __getattr__(name):  # kinik.Viewer without importing meshcat at `import kinik`
+def __getattr__(name):
+    """kinik.Viewer, and kinik's modules by attribute (kinik.dh.parse_dh, kinik.paper.run), imported on first
+    use: `import kinik` does not import meshcat, the viewer or the paper's experiment (PEP 562)."""
     if name == "Viewer":
         from .viewer import Viewer
 
         return Viewer
+    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        return importlib.import_module(f"{__name__}.{name}")
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -39,7 +39,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .errors import BatchError, InvalidInputError, KernelError, UnknownNameError
+from .errors import BatchError, InvalidInputError, KernelError, UnknownNameError, known_options
 from .kernel import rules
 from .compiled import SLICE_ITERATIONS, kernel_arm
 from .kernel import records
@@ -181,6 +181,7 @@ class _Spec:
     axes: int = rules.UNSHAPED
 
 
+@known_options("kinik.solve_many option")
 def solve_many(
     robot: Robot,
     targets,

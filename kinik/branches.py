@@ -118,7 +118,7 @@ def compiled_search(robot: Robot, T: np.ndarray, tol: float, reference: np.ndarr
     while True:
         now = time.perf_counter()
         if state[TRIED]:  # (the starts left to the clock, at the pace so far: the timeout overshot by a start at most)
-            state[BUDGET] = max(1, min(SEARCH_SLICE, int((deadline - now) * state[TRIED] / (now - began))))
+            state[BUDGET] = max(1, int(min(SEARCH_SLICE, (deadline - now) * state[TRIED] / (now - began))))
         status = run(search)
         if status == SEARCH_NEED_RANDOMS:  # (the clusters spent: random configurations, drawn as `search` draws them)
             random = as_rng(None) if random is None else random

@@ -76,11 +76,16 @@ DEFAULT_MAX_ITER = MappingProxyType({"levenberg-marquardt": 100, "gauss-newton":
                                      "newton-raphson": 500})
 
 
+#: the methods' short names elsewhere (the Robotics Toolbox's ik_LM, ik_GN, ik_NR), for the message that refuses them
+_ABBREVIATIONS = MappingProxyType({"lm": "levenberg-marquardt", "gn": "gauss-newton", "nr": "newton-raphson"})
+
+
 def solve_options(method: str, methods, tol, max_iter, restarts, timeout, rng) -> tuple[float, int, int, float | None]:
     """(tol, max_iter, restarts, timeout) checked as `solve` and `solve_many` take them; max_iter None is the
     method's default (100; 500 for newton-raphson)."""
     if method not in methods:
-        raise UnknownNameError("method", method, methods)
+        full = _ABBREVIATIONS.get(method.lower()) if isinstance(method, str) else None
+        raise UnknownNameError("method", method, methods, "" if full is None else f"{method!r} is {full!r} in kinik")
     if not (type(tol) is float and 0.0 < tol < math.inf):  # (the usual case checked without a call)
         tol = positive_real(tol, "tol", "e.g. tol=1e-6")
     max_iter = DEFAULT_MAX_ITER[method] if max_iter is None else count(max_iter, "max_iter", 1)

@@ -9,7 +9,9 @@
 from __future__ import annotations
 
 import difflib
-from typing import Iterable
+import functools
+import inspect
+from typing import Callable, Iterable, TypeVar
 
 __all__ = [
     "KinikError",
@@ -27,7 +29,10 @@ __all__ = [
     "BatchError",
     "SceneError",
     "CollisionError",
+    "known_options",
 ]
+
+F = TypeVar("F", bound=Callable)
 
 
 class KinikError(Exception):
@@ -64,6 +69,29 @@ class UnknownNameError(KinikError, KeyError):
 
 class UnknownOptionError(UnknownNameError, TypeError):
     """A keyword argument a function does not take (a TypeError too, as Python raises for one)."""
+
+
+def known_options(what: str) -> Callable[[F], F]:
+    """Make a function refuse a keyword argument it does not take with UnknownOptionError (`what` names its
+    options, e.g. "kinik.solve_many option"; the message lists them and the nearest), not Python's bare
+    TypeError. A call with known keywords costs one set comparison."""
+
+    def decorate(f: F) -> F:
+        params = inspect.signature(f).parameters
+        if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+            raise TypeError(f"known_options: {f.__qualname__} takes **kwargs, which it passes on: check them there")
+        names = frozenset(n for n, p in params.items()
+                          if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and n != "self")
+
+        @functools.wraps(f)
+        def wrapper(*args, **kwargs):
+            if kwargs.keys() <= names:
+                return f(*args, **kwargs)
+            raise UnknownOptionError(what, min(kwargs.keys() - names), sorted(names))
+
+        return wrapper  # type: ignore[return-value]
+
+    return decorate
 
 
 def _nearest_name(name: object, valid: list) -> str | None:

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import pinocchio as pin
 
-from .errors import InvalidInputError, RobotFileNotFoundError, UnknownNameError, URDFError
+from .errors import InvalidInputError, RobotFileNotFoundError, UnknownNameError, URDFError, known_options
 from .packages import default_package_dirs as _default_package_dirs, erd_share_dir
 from .urdfdom import with_urdfdom_messages as _with_urdfdom_messages
 from .robot import Robot
@@ -92,6 +92,7 @@ def available_robots() -> list[str]:
     return own + sorted(ERD_ROBOTS)
 
 
+@known_options("kinik.load option")
 def load(name: "str | os.PathLike | DHTable", ee: str | None = None) -> Robot:
     """A robot by name (see `available_robots`), from a path to a URDF or DH TOML file, or from a `DHTable`.
 
@@ -155,6 +156,7 @@ def _load_dh_table(table: "DHTable", ee: str | None, source: str) -> Robot:
     return load_urdf_string(dh_to_urdf(table), ee=ee or "end_effector", name=table.name, source=source)
 
 
+@known_options("kinik.load_urdf option")
 def load_urdf(
     path: str | os.PathLike,
     ee: str | None = None,
@@ -217,6 +219,7 @@ def load_urdf(
     return _locked(robot, lock)
 
 
+@known_options("kinik.load_urdf_string option")
 def load_urdf_string(
     text: str,
     ee: str | None = None,

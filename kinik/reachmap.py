@@ -47,7 +47,7 @@ import pinocchio as pin
 
 from .checks import check_margin, collisions_asked, refuse_bool
 from ._compat import keyword_only
-from .errors import InvalidInputError
+from .errors import InvalidInputError, known_options
 from .robot import Robot
 from .scene import Scene
 
@@ -382,6 +382,7 @@ class ReachabilityMap:
 
 
 # ----------------------------------------------------------------------------- computing it
+@known_options("kinik.reachability option")
 @keyword_only("resolution", "orientations")
 def reachability(
     robot: Robot,

@@ -25,7 +25,7 @@ import pinocchio as pin
 
 from .branches import PATIENCE, compiled_search, kernel_single_start, search, turned_joints
 from .checks import count, positive_real, refuse_bool
-from .errors import InvalidInputError
+from .errors import InvalidInputError, known_options
 from .residuals import target_matrix
 from .robot import Robot
 from .batch import batch_q0, batch_targets
@@ -68,13 +68,14 @@ class Solutions:
         return f"Solutions({len(self)} branch{'es' if len(self) != 1 else ''}, {self.starts} starts, {self.time * 1e3:.3g} ms)"
 
 
+@known_options("kinik.solve_all option")
 def solve_all(
     robot: Robot,
     target,
-    *,
     q0: Sequence[float] | np.ndarray | None = None,
+    *,
     max_solutions: int | None = None,
-    timeout: float = 0.02,
+    timeout: float | None = 0.02,
     tol: float = 1e-6,
     separation: float = 1e-3,
     turns: bool = False,
@@ -87,7 +88,7 @@ def solve_all(
     Args:
         q0: the current configuration: each branch is returned as its copy nearest q0, nearest first.
         max_solutions: stop once this many are found (None: no bound).
-        timeout: the search's bound (s).
+        timeout: the search's bound (s); None: none (the search then ends by `patience` or `max_solutions`).
         tol: each answer's residual norm below this (as `kinik.solve`'s).
         separation: answers closer than this (rad or m, the largest joint difference, revolute joints modulo
             a whole turn) are one branch.
@@ -106,7 +107,7 @@ def solve_all(
         reference = _finite(robot, robot.check_q(q0, "q0"))
     else:  # (the middle of the limits, found once per robot; a copy: the search's record takes it writable)
         reference = robot.cached(("middle of the limits",), _middle, robot).copy()
-    timeout = positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.02")
+    timeout = math.inf if timeout is None else positive_real(timeout, "timeout", "in seconds, e.g. timeout=0.02, or None")
     separation = positive_real(separation, "separation", "rad or m, e.g. separation=1e-3")
     patience = count(patience, "patience", 1)
     if max_solutions is not None:
@@ -160,7 +161,7 @@ def _middle(robot: Robot) -> np.ndarray:
     return middle
 
 
-def solve_all_many(robot: Robot, targets, *, q0: Sequence[float] | np.ndarray | None = None,
+def solve_all_many(robot: Robot, targets, q0: Sequence[float] | np.ndarray | None = None, *,
                    workers: int | None = None, **options) -> list[Solutions]:
     """`solve_all` for each pose of `targets` ((N, 4, 4) or a sequence of pinocchio.SE3), on `workers` threads
     (default: every core); q0 None, one configuration for all, or one per target (N, nq); the other options

@@ -28,7 +28,7 @@ import pinocchio as pin
 from ._compat import keyword_only, warn_deprecated
 from .constraints import Plane, bind_constraints
 from .checks import check_margin, collisions_asked, refuse_bool
-from .errors import InvalidInputError
+from .errors import InvalidInputError, known_options
 from .residuals import as_target
 from .robot import Robot
 from .scene import Scene
@@ -121,6 +121,7 @@ def _project(cons_raw, p: np.ndarray, frame_name: str, robot: Robot) -> np.ndarr
     return p - np.linalg.pinv(N, rcond=1e-10) @ (N @ p - d)
 
 
+@known_options("kinik.trajectory.line option")
 @keyword_only("steps", "constraints", "method", "residual", "tol", "frame", "max_joint_step", "refine", "max_iter")
 def line(
     robot: Robot,
@@ -313,6 +314,7 @@ def _trajectory(robot, qs, targets, ok, cons, messages, results, fid, kind) -> T
                       frame=robot.frame_name(fid), kind=kind)
 
 
+@known_options("kinik.trajectory.joint option")
 @keyword_only("steps", "constraints", "frame")
 def joint(
     robot: Robot,

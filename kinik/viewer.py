@@ -59,7 +59,7 @@ import pinocchio as pin
 
 from ._compat import keyword_only
 from .checks import check_margin
-from .errors import InvalidInputError, KinikError, UnknownNameError
+from .errors import InvalidInputError, KinikError, UnknownNameError, known_options
 from .robot import Robot
 from .scene import Scene
 
@@ -587,6 +587,7 @@ class Viewer:
     the self-contained scene, which needs no server (for notebooks kept offline).
     """
 
+    @known_options("kinik.Viewer option")
     def __init__(
         self,
         robot: Robot,
@@ -756,6 +757,7 @@ class Viewer:
             self._call(self._vis[prefix].delete)
         return True
 
+    @known_options("Viewer.show option")
     def show(self, q: Sequence[float] | np.ndarray, *, scene: Scene | None = None, self_collision: bool = False,
              margin: float = 0.0) -> None:
         """Place the robot at configuration q (size robot.nq; rad / m).
@@ -834,6 +836,7 @@ class Viewer:
             rgba = [((_COLLISION_COLOR >> shift) & 255) / 255 for shift in (16, 8, 0)] + [1.0]
             self._call(viz.loadViewerGeometryObject, g, pin.GeometryType.VISUAL, rgba)
 
+    @known_options("Viewer.show_target option")
     @keyword_only("name", "color", "size")
     def show_target(
         self,
@@ -878,6 +881,7 @@ class Viewer:
         self._reframe()
         return name
 
+    @known_options("Viewer.show_path option")
     @keyword_only("color", "name", "dots", "width", "dot_size")
     def show_path(
         self,
@@ -923,6 +927,7 @@ class Viewer:
         self._reframe()
         return name
 
+    @known_options("Viewer.show_plane option")
     @keyword_only("center", "size", "color", "opacity", "name")
     def show_plane(
         self,
@@ -961,6 +966,7 @@ class Viewer:
         self._reframe()
         return name
 
+    @known_options("Viewer.show_scene option")
     def show_scene(
         self,
         scene: Scene,
@@ -1059,6 +1065,7 @@ class Viewer:
             return [("mesh", mesh(obj), local)], corners(box) + T[:3, :3] @ ((lo + hi) / 2)
         raise InvalidInputError(f"the viewer cannot draw a {kind!r} obstacle")  # pragma: no cover
 
+    @known_options("Viewer.show_ghosts option")
     def show_ghosts(
         self,
         qs: Any,
@@ -1179,6 +1186,7 @@ class Viewer:
             self._ghost_shapes = shapes
         return self._ghost_shapes
 
+    @known_options("Viewer.show_points option")
     @keyword_only("size", "name")
     def show_points(self, points, colors, *, size: float = 0.01, name: str = "points") -> str:
         """A point cloud: points (N, 3) in m, colors (N, 3) RGB in [0, 1], each a square of edge `size` (m).
@@ -1239,6 +1247,7 @@ class Viewer:
             self._call(self._vis[path].set_property, key, value)
 
     # ------------------------------------------------------------------ the camera
+    @known_options("Viewer.set_camera option")
     @keyword_only("view_from")
     def set_camera(
         self,
@@ -1318,6 +1327,7 @@ class Viewer:
             self._send_camera(self._vis, self._camera())
 
     # ------------------------------------------------------------------ motion
+    @known_options("Viewer.ee_points option")
     @keyword_only("frame")
     def ee_points(self, q_path: Any, *, frame: str | int | None = None) -> np.ndarray:
         """Positions (m) of the end effector (or `frame`) along a path of configurations: (k, 3)."""
@@ -1342,6 +1352,7 @@ class Viewer:
             self.robot.check_q(q, name=f"q_path[{i}]")
         return arr
 
+    @known_options("Viewer.play option")
     @keyword_only("dt")
     def play(self, q_path: Any, *, dt: float = 0.05, scene: Scene | None = None, self_collision: bool = False,
              margin: float = 0.0) -> None:
@@ -1385,6 +1396,7 @@ class Viewer:
             self.close()
 
     # ------------------------------------------------------------------ export
+    @known_options("Viewer.save_html option")
     @keyword_only("dt", "loop")
     def save_html(
         self,
@@ -1407,6 +1419,7 @@ class Viewer:
             raise InvalidInputError(f"cannot write filename {str(out)!r}: {err.strerror or err}") from None
         return out
 
+    @known_options("Viewer.static_html option")
     @keyword_only("dt", "loop")
     def static_html(self, q_path: Any = None, *, dt: float | None = None, loop: bool = False) -> str:
         """The scene as one self-contained HTML page (meshcat's JavaScript and the meshes inline,
@@ -1451,6 +1464,7 @@ class Viewer:
                 vis.window.zmq_socket.close(linger=0)
             server.stop()
 
+    @known_options("Viewer.snapshot option")
     @keyword_only("dt", "loop", "height")
     def snapshot(self, q_path: Any = None, *, dt: float | None = None, loop: bool = False,
                  height: int = 400) -> _Inline:

@@ -39,6 +39,7 @@ def _viewer_methods():
 SOLVE_LIKE = {
     "solve": (kinik.solve, ["robot", "target", "q0"]),
     "solve_many": (kinik.solve_many, ["robot", "targets", "q0"]),
+    "solve_all": (kinik.solve_all, ["robot", "target", "q0"]),
     "trajectory.line": (trajectory.line, ["robot", "target", "q0"]),
     "trajectory.joint": (trajectory.joint, ["robot", "q_start", "q_end"]),
     "reachability": (kinik.reachability, ["robot"]),
@@ -137,3 +138,45 @@ def test_no_public_name_is_a_module_hiding_a_function_or_the_reverse():
             assert module.startswith("kinik"), (name, module)
     assert callable(kinik.reachability) and isinstance(kinik.reachmap, types.ModuleType)
     assert kinik.trajectory.line is trajectory.line and kinik.Trajectory is trajectory.Trajectory
+
+
+def test_an_unknown_option_is_an_unknown_option_error_naming_the_nearest(kinova):
+    """Every function that takes options refuses a misspelt one as kinik.solve does: UnknownOptionError (a
+    KinikError and a TypeError), naming the option meant and listing the valid ones."""
+    T = kinova.fk(Q0)
+    calls = {
+        "solve": lambda **k: kinik.solve(kinova, T, **k),
+        "solve_many": lambda **k: kinik.solve_many(kinova, [T], **k),
+        "solve_all": lambda **k: kinik.solve_all(kinova, T, **k),
+        "solve_all_many": lambda **k: kinik.solve_all_many(kinova, [T], **k),
+        "trajectory.line": lambda **k: trajectory.line(kinova, TARGET, Q0, **k),
+        "trajectory.joint": lambda **k: trajectory.joint(kinova, Q0, Q0, **k),
+        "reachability": lambda **k: kinik.reachability(kinova, **k),
+    }
+    for name, call in calls.items():
+        with pytest.raises(kinik.UnknownOptionError, match="did you mean 'frame'") as err:
+            call(frames=None)
+        assert isinstance(err.value, kinik.KinikError) and isinstance(err.value, TypeError), name
+        assert "'frame'" in str(err.value).split("valid")[1], name  # (the list of valid options)
+    with pytest.raises(kinik.UnknownOptionError, match="unknown kinik.load option 'lock'; valid .*'ee'"):
+        kinik.load("kinova_j2n6s300", lock={})
+    pytest.importorskip("meshcat", reason="the viewer extra is not installed")
+    viewer = kinik.Viewer(kinova, serve=False)
+    with pytest.raises(kinik.UnknownOptionError, match="did you mean 'serve'"):
+        kinik.Viewer(kinova, serv=False)
+    with pytest.raises(kinik.UnknownOptionError, match="Viewer.show_target option 'radius'; valid .*'size'"):
+        viewer.show_target(TARGET, radius=0.1)
+
+
+def test_kinik_modules_are_attributes_of_a_fresh_import():
+    """kinik.dh, kinik.paper, kinik.collision as the docs write them, in a fresh interpreter where nothing has
+    imported them yet; `import kinik` still imports neither the viewer nor meshcat."""
+    import subprocess
+    import sys
+
+    code = ("import sys, kinik; print(kinik.dh.parse_dh.__name__, kinik.paper.run.__name__, "
+            "kinik.collision.Distance.__name__, 'kinik.viewer' in sys.modules, 'meshcat' in sys.modules); "
+            "kinik.not_a_module")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.stdout.split() == ["parse_dh", "run", "Distance", "False", "False"], done.stderr
+    assert "AttributeError: module 'kinik' has no attribute 'not_a_module'" in done.stderr

@@ -109,6 +109,19 @@ def test_every_branch_eaik_finds_within_the_limits_is_found(ur5, seed):
         #                                                      tol leaves the angles less well pinned)
 
 
+def test_q0_by_position_and_no_timeout_search_as_by_keyword_and_patience_alone_ends_it(ur5):
+    """solve_all(robot, T, q0) as solve(robot, T, q0); timeout=None: no clock, the patience ends the search."""
+    T = ur5.fk(ur5.random_configuration(11)).homogeneous
+    q0 = ur5.random_configuration(12)
+    options = {k: v for k, v in SLOW.items() if k != "timeout"}
+    by_position = kinik.solve_all(ur5, T, q0, timeout=None, **options)
+    by_keyword = kinik.solve_all(ur5, T, q0=q0, timeout=None, **options)
+    assert len(by_position) >= 1
+    np.testing.assert_array_equal(by_position.q, by_keyword.q)
+    for q in by_position.q:
+        assert pose_error(ur5, q, T) < 1e-5 and ur5.within_limits(q)
+
+
 @pytest.mark.parametrize("bad, match", [
     (dict(timeout=-1.0), "timeout"), (dict(separation=0.0), "separation"), (dict(max_solutions=0), "max_solutions"),
     (dict(turns="yes"), "turns"), (dict(patience=True), "patience"), (dict(q0=[0.0] * 3), "q0"),

@@ -344,6 +344,11 @@ def test_bad_arguments_are_refused(robots):
         kinik.solve(robot, T, q0=np.zeros(6))
     with pytest.raises(UnknownNameError, match="levenberg-marquardt"):
         kinik.solve(robot, T, method="bfgs")
+    for short, full in (("LM", "levenberg-marquardt"), ("gn", "gauss-newton"), ("NR", "newton-raphson")):
+        with pytest.raises(UnknownNameError, match=f"'{short}' is '{full}' in kinik"):  # (the Robotics Toolbox's names)
+            kinik.solve(robot, T, method=short)
+        with pytest.raises(UnknownNameError, match=f"'{short}' is '{full}' in kinik"):
+            kinik.solve_many(robot, [T], method=short)
     with pytest.raises(UnknownNameError, match="position"):
         kinik.solve(robot, T, residual="angle")
     with pytest.raises(InvalidInputError, match="pose target"):
