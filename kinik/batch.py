@@ -48,10 +48,10 @@ from .kernel.entries import solve_rows
 from .kernel.jit import call_or_recompile
 from .checks import transform_error
 from .robot import Robot
-from .checks import check_margin, collisions_asked, count, is_int, refuse_bool, solve_options
+from .checks import check_margin, collisions_asked, count, is_int, read_npz, refuse_bool, solve_options
 from .scene import Scene
 from .solvers import METHODS, IKResult, locked_arm, solve, stream_seed
-from .tasks import check_shaping, task_spec
+from .tasks import check_shaping, pointing_rows, task_spec
 
 __all__ = ["solve_many", "BatchResult", "LOST"]
 
@@ -145,13 +145,9 @@ class BatchResult:
     @classmethod
     def load(cls, path: str | os.PathLike) -> "BatchResult":
         """A BatchResult read back from `save`'s .npz file."""
-        try:
-            with np.load(path, allow_pickle=False) as f:
-                arrays = {k: f[k] for k in cls._ARRAYS}
-                scalars = {k: f[k].item() for k in cls._SCALARS if k != "setup_time" or k in f}  # (older files: none)
-        except (OSError, KeyError, ValueError) as err:
-            raise InvalidInputError(f"{path} is not a BatchResult .npz file (BatchResult.save writes them): {err}") from None
-        return cls(**arrays, **scalars)
+        scalars = tuple(k for k in cls._SCALARS if k != "setup_time")
+        f = read_npz(path, "BatchResult", (*cls._ARRAYS, *scalars), optional=("setup_time",))  # (older files: none)
+        return cls(**{k: f[k] for k in cls._ARRAYS}, **{k: f[k].item() for k in f if k not in cls._ARRAYS})
 
     def __repr__(self) -> str:
         n = len(self)
@@ -259,6 +255,7 @@ def solve_many(
         raise InvalidInputError(f"progress must be True, False or None, got {progress!r}")
     executor = _as_executor(executor)
 
+    targets, weights = pointing_rows(targets, weights, axes)
     pose_target, poses, points = batch_targets(targets)
     n = len(poses) if pose_target else len(points)
     res_name = _residual_name(residual, pose_target)

@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
+import zipfile
+from pathlib import Path
 from types import MappingProxyType
 
 import numpy as np
@@ -14,7 +17,8 @@ from .kernel.jit import call_or_recompile
 from .kernel.targets import ROTATION_TOL, rigid_transform
 
 __all__ = ["DEFAULT_MAX_ITER", "MAX_COUNT", "is_int", "holds_bool", "refuse_bool", "positive_real", "count",
-           "solve_options", "checked_transform", "transform_error", "check_margin", "collisions_asked"]
+           "solve_options", "checked_transform", "transform_error", "check_margin", "collisions_asked",
+           "read_npz"]
 
 #: the most iterations or restarts a solve takes: a larger count means the same (no solve gets near it) and is
 #: taken as this one, which the compiled kernel's int64 arithmetic holds with room to spare
@@ -139,3 +143,22 @@ def collisions_asked(scene, self_collision, margin) -> bool:
     """Whether a call asks for collision checks: a scene, self_collision, or a margin other than 0 (m; one
     that is no distance is refused here, saying so)."""
     return scene is not None or self_collision is not False or check_margin(margin) != 0.0
+
+
+def read_npz(path: str | os.PathLike, what: str, keys, optional=()) -> dict[str, np.ndarray]:
+    """The arrays `keys` (and those of `optional` the file has) of the .npz file `path` that `what`.save wrote;
+    InvalidInputError saying which: no such file, not an .npz archive of arrays, or one without a key."""
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidInputError(f"no such file {str(path)!r} (a {what} file is written by {what}.save)")
+    if not zipfile.is_zipfile(path):  # (np.load would read other bytes as a pickle, or as an .npy array)
+        raise InvalidInputError(f"{str(path)!r} is not a {what} file: not an .npz archive ({what}.save writes them)")
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            missing = [k for k in keys if k not in f.files]
+            if not missing:
+                return {k: f[k] for k in (*keys, *(k for k in optional if k in f.files))}
+    except (OSError, ValueError, zipfile.BadZipFile) as err:  # (a damaged archive, an array of objects)
+        raise InvalidInputError(f"{str(path)!r} is not a {what} file ({what}.save writes them): {err}") from None
+    raise InvalidInputError(f"{str(path)!r} is not a {what} file: it has no {missing[0]!r} array ({what}.save "
+                            "writes every one)")

@@ -81,7 +81,9 @@ class Distance:
         distance: the smallest signed distance (m) over the pairs checked; negative: the pair
             penetrates (by about that depth); inf when there is no pair to check.
         pair: (link, link or obstacle) of that pair; None when there is no pair.
-        points: the witness points on each (world frame, m), a (2, 3) array; NaN when there is no pair.
+        points: the witness points on each (world frame, m), a (2, 3) array, |points[1] - points[0]| = |distance|:
+            the nearest points when clear, each body's point deepest inside the other when they penetrate;
+            NaN when there is no pair.
     """
 
     distance: float
@@ -377,9 +379,10 @@ class CollisionModel:
         depths = [result.getContact(0).penetration_depth if result.isCollision() and result.numContacts() else 0.0
                   for result in gdata.collisionResults]
         k = int(np.argmax(np.abs(depths)))
-        if depths[k] != 0.0:
-            pos = np.array(gdata.collisionResults[k].getContact(0).pos)
-            return Distance(-abs(float(depths[k])), self.pairs[k], np.array([pos, pos]))
+        if depths[k] != 0.0:  # (the witness points: each body's point deepest inside the other)
+            contact = gdata.collisionResults[k].getContact(0)
+            points = np.array([contact.getNearestPoint1(), contact.getNearestPoint2()])
+            return Distance(-abs(float(depths[k])), self.pairs[k], points)
         k = pin.computeDistances(model, data, self.geometry, gdata, q)
         best = gdata.distanceResults[k]
         depth, points = best.min_distance, np.array([best.getNearestPoint1(), best.getNearestPoint2()])

@@ -51,7 +51,7 @@ class UnknownNameError(KinikError, KeyError):
 
     def __init__(self, kind: str, name: object, valid: Iterable[str], hint: str = ""):
         valid = list(valid)
-        shown = ", ".join(repr(v) for v in valid[:40])
+        shown = ", ".join(repr(v) for v in valid[:40]) or "none"
         if len(valid) > 40:
             shown += f", ... ({len(valid)} in all)"
         plural = kind if kind.endswith("s") else f"{kind}s"  # ("axes" stays "axes")

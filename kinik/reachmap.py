@@ -45,7 +45,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .checks import check_margin, collisions_asked, refuse_bool
+from .checks import check_margin, collisions_asked, read_npz, refuse_bool
 from ._compat import keyword_only
 from .errors import InvalidInputError, known_options
 from .robot import Robot
@@ -305,19 +305,15 @@ class ReachabilityMap:
     @classmethod
     def load(cls, path: str | Path) -> "ReachabilityMap":
         """The map `save` wrote."""
-        path = Path(path)
-        if not path.is_file():
-            raise InvalidInputError(f"path: no such file {str(path)!r}")
-        with np.load(path, allow_pickle=False) as f:
-            try:
-                return cls(centers=f["centers"], index=f["index"], q=f["q"], manipulability=f["manipulability"],
-                           resolution=float(f["resolution"]), orientations=f["orientations"], bounds=f["bounds"],
-                           shape=tuple(f["shape"]), robot=str(f["robot"]), frame=str(f["frame"]),
-                           sphere_center=f["sphere_center"], sphere_radius=float(f["sphere_radius"]),
-                           position_index=f["position_index"], reached=f["reached"], solves=int(f["solves"]),
-                           time=float(f["time"]))
-            except KeyError as err:
-                raise InvalidInputError(f"path: {str(path)!r} is not a ReachabilityMap file (no {err})") from None
+        f = read_npz(path, "ReachabilityMap", ("centers", "index", "q", "manipulability", "resolution", "orientations",
+                                                "bounds", "shape", "robot", "frame", "sphere_center", "sphere_radius",
+                                                "position_index", "reached", "solves", "time"))
+        return cls(centers=f["centers"], index=f["index"], q=f["q"], manipulability=f["manipulability"],
+                   resolution=float(f["resolution"]), orientations=f["orientations"], bounds=f["bounds"],
+                   shape=tuple(f["shape"]), robot=str(f["robot"]), frame=str(f["frame"]),
+                   sphere_center=f["sphere_center"], sphere_radius=float(f["sphere_radius"]),
+                   position_index=f["position_index"], reached=f["reached"], solves=int(f["solves"]),
+                   time=float(f["time"]))
 
     # ------------------------------------------------------------------ pictures
     def plot(self, heights: Sequence[float] | int = 4, field: str = "index", title: str | None = None):

@@ -31,6 +31,7 @@ from .robot import Robot
 from .batch import batch_q0, batch_targets
 from .compiled import info_result
 from .solvers import IKResult, kernel_result, single_by_solve, solve
+from .tasks import refuse_task_target
 
 __all__ = ["solve_all", "solve_all_many", "Solutions"]
 
@@ -99,6 +100,7 @@ def solve_all(
     start_time = time.perf_counter()
     if not isinstance(robot, Robot):
         raise InvalidInputError(f"robot must be a kinik.Robot (kinik.load(...)), got {type(robot).__name__}")
+    refuse_task_target(target, "solve_all")
     kind, T = target_matrix(target)
     if kind != "pose":
         raise InvalidInputError("solve_all needs a pose (a 4x4 array or a pinocchio.SE3): a position alone leaves "

@@ -74,8 +74,8 @@ from .robot import Robot, as_rng
 from .scene import Scene
 from . import branches
 from .branches import compiled_search, kernel_single_start, nearest_copy, search, turned_joints
-from .tasks import (Orientation, Pointing, Posture, Preferring, TaskSpec, WeightedResidual, check_shaping,
-                    objective_of, objective_value, refine, task_spec)
+from .tasks import (Orientation, Pointing, Posture, Preferring, TaskSpec, WeightedResidual, check_shaping, objective_of,
+                    objective_value, refine, refuse_task_target, task_spec)
 
 __all__ = ["solve", "IKResult", "METHODS", "LOCKING", "BACKENDS", "locked_arm", "stream_seed"]
 
@@ -607,6 +607,7 @@ def _solve_nearest(robot: Robot, target, q0, start_time: float, *, prefer, metho
                          + ([f"method={method!r}"] if method != "levenberg-marquardt" else []))
         raise InvalidInputError(f"prefer='nearest' searches the branches of a full pose with the default method; "
                                 f"it does not take {what}")
+    refuse_task_target(target, "prefer='nearest'")
     kind, T = target_matrix(target)
     if kind != "pose":
         raise InvalidInputError("prefer='nearest' needs a pose (a 4x4 array or a pinocchio.SE3): a position alone "

@@ -43,7 +43,7 @@ from .robot import Robot, frame_hessian
 
 __all__ = ["AXES", "OBJECTIVES", "Posture", "Orientation", "Pointing", "Preferring", "pointing", "preferring",
            "WeightedResidual", "TaskSpec", "check_shaping", "objective_of", "seed_mask", "task_spec", "refine",
-           "objective_value"]
+           "objective_value", "refuse_task_target", "pointing_rows"]
 
 #: the axes weights and tolerance are given in
 AXES = tuple(rules.AXES_CODES)
@@ -111,6 +111,46 @@ class Pointing:
 
     pose: np.ndarray
     weights: np.ndarray
+
+
+def refuse_task_target(target, what: str) -> None:
+    """InvalidInputError where `target` was made by kinik.pointing or kinik.preferring, which `what` does not take
+    (kinik.solve does), saying what to give instead."""
+    if type(target) is Pointing:
+        raise InvalidInputError(f"{what} takes a full pose or a position, not a kinik.pointing target (free axes: "
+                                "kinik.solve takes it); give target.pose to reach the full pose")
+    if type(target) is Preferring:
+        raise InvalidInputError(f"{what} takes a full pose or a position, not a kinik.preferring target (an "
+                                "objective: kinik.solve takes it); give target.position to reach the position")
+
+
+def pointing_rows(targets, weights, axes: str):
+    """(targets, weights) for solve_many: rows made by kinik.pointing, all with the same weights, as their poses
+    and those weights (what solve does with one); other targets as they are. InvalidInputError for pointing rows
+    mixed with others, pointing rows with different weights or with weights= or axes=, and preferring rows."""
+    if isinstance(targets, (np.ndarray, pin.SE3)):
+        return targets, weights
+    try:
+        rows = list(targets)
+    except TypeError:
+        return targets, weights  # (batch_targets says what it takes)
+    kinds = {type(t) for t in rows}
+    if Preferring in kinds:
+        raise InvalidInputError("solve_many takes no kinik.preferring targets (an objective per row): solve each with "
+                                "kinik.solve, or give their positions")
+    if Pointing not in kinds:
+        return rows, weights
+    if kinds != {Pointing}:
+        raise InvalidInputError("targets mixes kinik.pointing targets with others: give every row as a pointing "
+                                "target, or every row as a pose with weights=")
+    if weights is not None or axes != "target":
+        raise InvalidInputError("kinik.pointing targets carry their own weights (in the target's axes): give no "
+                                "weights= or axes= with them")
+    w = rows[0].weights
+    if any(not np.array_equal(t.weights, w) for t in rows):
+        raise InvalidInputError("the kinik.pointing targets have different weights: solve_many takes one set for every "
+                                "row; solve each group of equal weights in its own call")
+    return [t.pose for t in rows], w
 
 
 def pointing(position: Sequence[float] | np.ndarray, axis: Sequence[float] | np.ndarray, *,

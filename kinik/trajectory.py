@@ -33,6 +33,7 @@ from .residuals import as_target
 from .robot import Robot
 from .scene import Scene
 from .solvers import IKResult, solve
+from .tasks import refuse_task_target
 
 __all__ = ["Trajectory", "line", "joint"]
 
@@ -175,6 +176,7 @@ def line(
         target, q0 = q0, target
     steps = _check_steps(steps)
     q0 = robot.check_q(q0, "q0")
+    refuse_task_target(target, "trajectory.line")
     target = as_target(target)
     fid = robot.frame_id(frame)
     fname = robot.frame_name(fid)

@@ -731,6 +731,9 @@ class Viewer:
             raise InvalidInputError(f"name must be a str (a marker's or path's name), got {name!r}")
         if not self._remove(name):
             names = sorted({"/".join(p.split("/")[:2]) for p in self._scene})
+            if not names:
+                raise UnknownNameError("scene node", name, names, "nothing is drawn yet (show_target, show_path, "
+                                       "show_scene and the others return the names delete takes)")
             raise UnknownNameError("scene node", name, names)
         self._reframe()
 

@@ -98,3 +98,17 @@ def test_the_numbers_a_bool_would_have_been_still_work(robot):
     res = kinik.solve(robot, T.translation.tolist(), q0=q.tolist(), tol=1, max_iter=1, restarts=0, backend="pinocchio")
     assert res.iterations <= 1
     assert SeedTable(robot, n=1, clusters=1).q.shape == (1, robot.nq)
+
+
+@pytest.mark.parametrize("cls", [kinik.BatchResult, kinik.ReachabilityMap], ids=lambda c: c.__name__)
+def test_a_results_file_that_is_missing_or_not_one_is_refused_saying_which(cls, tmp_path):
+    (tmp_path / "text.npz").write_text("not an archive")
+    np.save(tmp_path / "array.npy", np.zeros(3))
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    name = cls.__name__
+    cases = {"missing.npz": "no such file", "text.npz": "not an .npz archive", "array.npy": "not an .npz archive",
+             "other.npz": "it has no '"}
+    for file, words in cases.items():
+        with pytest.raises(kinik.InvalidInputError, match=words) as err:
+            cls.load(tmp_path / file)
+        assert file in str(err.value) and name in str(err.value), str(err.value)

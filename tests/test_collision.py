@@ -451,6 +451,17 @@ def test_the_distance_is_negative_exactly_when_in_collision(panda, cell, panda_q
             assert d.pair in panda.collisions(q, cell)  # (the deepest pair)
 
 
+@pytest.mark.parametrize("x", [0.5, 0.13, 0.06])
+def test_the_witness_points_are_each_body_s_nearest_or_deepest_point(probe, x):
+    """A ball of radius R at (x, 0, 0) beside a ball of 0.1 m at the origin: clear or penetrating, the points
+    lie on the line of centres, on each ball's surface, |x| - R - 0.1 apart (signed)."""
+    d = probe.distance(np.array([x, 0.0, 0.0]), kinik.Scene([kinik.Sphere(0.1, (0.0, 0.0, 0.0))]),
+                       self_collision=False)
+    assert d.distance == pytest.approx(x - R - 0.1, abs=1e-9)
+    np.testing.assert_allclose(d.points, [[x - R, 0.0, 0.0], [0.1, 0.0, 0.0]], atol=1e-9)
+    assert np.linalg.norm(d.points[1] - d.points[0]) == pytest.approx(abs(d.distance), abs=1e-9)
+
+
 def test_when_clear_the_distance_is_coals_smallest_over_the_pairs(panda, cell, reference, panda_qs):
     clear = [q for q in panda_qs if not panda.in_collision(q, cell)][:6]
     assert len(clear) == 6

@@ -182,7 +182,7 @@ def test_save_load_round_trips_exactly(orientation_map, tmp_path):
         assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True), name
     for name in ("resolution", "shape", "robot", "frame", "sphere_radius", "solves", "time"):
         assert getattr(orientation_map, name) == getattr(back, name), name
-    with pytest.raises(InvalidInputError, match="path"):
+    with pytest.raises(InvalidInputError, match="no such file"):
         ReachabilityMap.load(tmp_path / "missing.npz")
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(InvalidInputError, match="not a ReachabilityMap"):

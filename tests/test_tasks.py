@@ -455,3 +455,36 @@ def test_the_null_space_phase_never_leaves_an_answer_in_collision(panda, backend
             assert not panda.in_collision(res.q, scene, self_collision=True, margin=0.01)
             assert res.objective[1] <= res.objective[0] and res.position_error < 1e-6
     assert solved >= 4  # (the check above ran)
+
+
+def test_solve_many_takes_pointing_targets_as_solve_takes_each(panda):
+    """Rows made by kinik.pointing (the same weights): each row's answer is kinik.solve's for that target."""
+    Ts = [panda.fk(q).homogeneous for q in panda.random_configurations(4, 3)]
+    targets = [kinik.pointing(T[:3, 3], T[:3, 2]) for T in Ts]
+    batch = kinik.solve_many(panda, targets)
+    for i, target in enumerate(targets):
+        alone = kinik.solve(panda, target)
+        assert batch.success[i] and alone.success
+        np.testing.assert_array_equal(batch.q[i], alone.q)
+        np.testing.assert_allclose(panda.fk(batch.q[i]).translation, Ts[i][:3, 3], atol=1e-9)
+        assert panda.fk(batch.q[i]).rotation[:, 2] @ Ts[i][:3, 2] == pytest.approx(1.0, abs=1e-9)  # (the axis)
+
+
+def test_functions_without_free_axes_refuse_pointing_and_preferring_targets_saying_what_to_give(panda):
+    T = panda.fk(panda.neutral()).homogeneous
+    pointed, preferred = kinik.pointing(T[:3, 3], T[:3, 2]), kinik.preferring(T[:3, 3], T[:3, :3])
+    q0 = panda.neutral()
+    for call, what in ((lambda t: kinik.solve_all(panda, t), "solve_all"),
+                       (lambda t: kinik.trajectory.line(panda, t, q0), "trajectory.line"),
+                       (lambda t: kinik.solve(panda, t, q0, prefer="nearest"), "prefer='nearest'")):
+        with pytest.raises(InvalidInputError, match=f"{what} takes .* not a kinik.pointing target.*target.pose"):
+            call(pointed)
+        with pytest.raises(InvalidInputError, match=f"{what} takes .* not a kinik.preferring target.*target.position"):
+            call(preferred)
+    about_x = kinik.pointing(T[:3, 3], T[:3, 0], tool_axis="x")  # (its free rotation: another weight)
+    for targets, words in (([pointed, T], "mixes kinik.pointing targets with others"),
+                           ([preferred], "no kinik.preferring targets"), ([pointed, about_x], "different weights")):
+        with pytest.raises(InvalidInputError, match=words):
+            kinik.solve_many(panda, targets)
+    with pytest.raises(InvalidInputError, match="give no weights= or axes="):
+        kinik.solve_many(panda, [pointed], weights=[1] * 6)

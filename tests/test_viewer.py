@@ -775,6 +775,9 @@ def test_delete_removes_the_ghosts_and_showing_them_again_replaces_them(viewer, 
     assert "markers/target/sphere" in viewer._scene  # the rest stays
     with pytest.raises(KeyError):
         viewer.delete("ghosts")  # gone already
+    fresh = Viewer(kinova, serve=False)
+    with pytest.raises(kinik.UnknownNameError, match="valid scene nodes: none; nothing is drawn yet"):
+        fresh.delete("ghosts")
 
 
 # ---------------------------------------------------------------------------- HTML export
