@@ -50,7 +50,7 @@ from .checks import transform_error
 from .robot import Robot
 from .checks import check_margin, collisions_asked, count, is_int, read_npz, refuse_bool, solve_options
 from .scene import Scene
-from .solvers import METHODS, IKResult, locked_arm, solve, stream_seed
+from .solvers import METHODS, IKResult, _message, locked_arm, solve, stream_seed
 from .tasks import check_shaping, pointing_rows, task_spec
 
 __all__ = ["solve_many", "BatchResult", "LOST"]
@@ -76,6 +76,8 @@ class BatchResult:
         position_error: (N,) |p(q) - p*| (m). orientation_error: (N,) angle of R(q)^T R* (rad; 0 for positions).
         starts: (N,) starts tried (1 + restarts used). status: (N,) int8 message code (kinik.kernel.rules.MESSAGES;
             LOST, -1: a row of a chunk lost with its worker, in a BatchError's partial result).
+        patience: (N,) the iterations without progress after which the winning start stopped (its message says
+            so where it stalled).
         time: the call's own wall time (s): not the one-off setup (setup_time). method, residual: the names
             used. robot: the robot's name.
         tol: the tolerance. seed: the random streams' seed (row i draws from row_seed(seed, i)).
@@ -92,6 +94,7 @@ class BatchResult:
     orientation_error: np.ndarray
     starts: np.ndarray
     status: np.ndarray
+    patience: np.ndarray
     time: float
     method: str
     residual: str
@@ -101,7 +104,7 @@ class BatchResult:
     setup_time: float = 0.0
 
     _ARRAYS = ("q", "success", "iterations", "iterations_total", "error", "position_error", "orientation_error",
-               "starts", "status")
+               "starts", "status", "patience")
     _SCALARS = ("time", "method", "residual", "robot", "tol", "seed", "setup_time")
 
     def __len__(self) -> int:
@@ -117,9 +120,8 @@ class BatchResult:
         i = int(i) % n
         ok, starts = bool(self.success[i]), int(self.starts[i])
         code = int(self.status[i])
-        message = _LOST_MESSAGE if code == LOST else rules.MESSAGES[code]
-        if not ok and starts > 1 and message != "timeout":
-            message = f"{message.split(';')[0]} (the best of {starts} starts)"
+        message = _LOST_MESSAGE if code == LOST else _message(rules.MESSAGES[code], int(self.patience[i]), 0.0,
+                                                                  False, starts, ok)  # (as solve words it)
         nq = self.q.shape[1]
         return IKResult(q=self.q[i].copy(), success=ok, iterations=int(self.iterations[i]),
                         iterations_total=int(self.iterations_total[i]), error=float(self.error[i]),
@@ -145,9 +147,11 @@ class BatchResult:
     @classmethod
     def load(cls, path: str | os.PathLike) -> "BatchResult":
         """A BatchResult read back from `save`'s .npz file."""
+        arrays = tuple(k for k in cls._ARRAYS if k != "patience")
         scalars = tuple(k for k in cls._SCALARS if k != "setup_time")
-        f = read_npz(path, "BatchResult", (*cls._ARRAYS, *scalars), optional=("setup_time",))  # (older files: none)
-        return cls(**{k: f[k] for k in cls._ARRAYS}, **{k: f[k].item() for k in f if k not in cls._ARRAYS})
+        f = read_npz(path, "BatchResult", (*arrays, *scalars), optional=("patience", "setup_time"))  # (older files)
+        patience = f.pop("patience", np.zeros(len(f["success"]), np.int64))
+        return cls(**{k: f[k] for k in arrays}, patience=patience, **{k: f[k].item() for k in f if k not in arrays})
 
     def __repr__(self) -> str:
         n = len(self)
@@ -512,7 +516,8 @@ def _allocate(n: int, nq: int) -> dict:
     """The result arrays (about 90 bytes a target for nq = 6), filled by the kernel."""
     return {"q": np.zeros((n, nq)), "success": np.zeros(n, bool), "iterations": np.zeros(n, _INT),
             "iterations_total": np.zeros(n, _INT), "error": np.zeros(n), "position_error": np.zeros(n),
-            "orientation_error": np.zeros(n), "starts": np.zeros(n, _INT), "status": np.zeros(n, np.int8)}
+            "orientation_error": np.zeros(n), "starts": np.zeros(n, _INT), "status": np.zeros(n, np.int8),
+            "patience": np.zeros(n, _INT)}
 
 
 def _chunks(n: int, size: int) -> list[tuple[int, int]]:
@@ -574,6 +579,7 @@ def _unpack(info: np.ndarray, out: Mapping) -> None:
     out["iterations_total"][:] = info[:, i["total"]]
     out["starts"][:] = info[:, i["starts"]]
     out["status"][:] = info[:, i["message"]]
+    out["patience"][:] = info[:, i["patience"]]
     out["error"][:] = info[:, i["error"]]
     out["position_error"][:] = info[:, i["position_error"]]
     out["orientation_error"][:] = info[:, i["orientation_error"]]

@@ -197,7 +197,7 @@ def test_timeout_ends_unreachable_rows(kinova):
     assert res.success[~far].all() and not res.success[far].any()
     assert (res.status[far] == rules.MESSAGES.index("timeout")).all()
     assert (res.starts[far] < 100_001).all()  # cut short by the clock, not by the restart count
-    assert res[0].message == "timeout"
+    assert res[0].message == f"timeout (the best of {res.starts[0]} starts)"  # (as kinik.solve words it)
     # reachable rows that converge within the time are the rows of an untimed run
     free = kinik.solve_many(kinova, T, restarts=1000, workers=1)
     np.testing.assert_array_equal(free.q[~far], res.q[~far])
@@ -216,6 +216,19 @@ def test_the_first_batch_on_a_robot_counts_its_setup_apart():
     np.testing.assert_array_equal(first.q, again.q)
 
 
+def test_each_row_s_message_is_solve_s_for_its_target(kinova):
+    """A row's IKResult words its end as kinik.solve does: a stall with its window, the starts tried."""
+    points = np.array([[0.41088506, -0.69063986, -1.37707943],  # (out of reach: stalled, no progress)
+                       [2.0, 0.0, 0.5], [-0.2, 0.6, 0.4]])     # (out of reach: rose; within reach)
+    for restarts in (0, 3):
+        batch = kinik.solve_many(kinova, points, restarts=restarts)
+        for i, p in enumerate(points):
+            alone = kinik.solve(kinova, p, restarts=restarts)
+            np.testing.assert_array_equal(batch.q[i], alone.q)
+            assert batch[i].message == alone.message, (i, restarts)
+    assert "no progress in " in kinik.solve(kinova, points[0], restarts=0).message  # (the case this checks)
+
+
 def test_batch_result_save_load_repr(kinova, tmp_path):
     res = kinik.solve_many(kinova, _poses(kinova, 5, 10), workers=1)
     path = res.save(tmp_path / "out")
@@ -228,6 +241,11 @@ def test_batch_result_save_load_repr(kinova, tmp_path):
     assert "\n" not in text and "N=5" in text and "success=100.0 %" in text
     with pytest.raises(kinik.InvalidInputError):
         kinik.BatchResult.load(tmp_path / "missing.npz")
+    with np.load(path) as f:  # a file of kinik before `patience` (and `setup_time`) were kept: still read
+        np.savez(tmp_path / "older.npz", **{k: f[k] for k in f.files if k not in ("patience", "setup_time")})
+    older = kinik.BatchResult.load(tmp_path / "older.npz")
+    np.testing.assert_array_equal(older.q, res.q)
+    assert (older.patience == 0).all() and older.setup_time == 0.0 and older[0].message == res[0].message
 
 
 def test_progress_bar_on_stderr(kinova, capsys):
