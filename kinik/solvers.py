@@ -971,7 +971,8 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
         elif best is None or (run.converged, -run.violation, -run.f) > (best.converged, -best.violation, -best.f):
             best = run
         done = refined == answers if answers > 1 else best.converged
-        if done or starts > restarts or (deadline is not None and time.perf_counter() > deadline):
+        timed_out = deadline is not None and time.perf_counter() > deadline
+        if done or starts > restarts or timed_out:
             break
         if seeds is not None and candidates is None:  # the first restart: the table's next candidates
             candidates = seeds.candidates(target, 1 + SEED_RESTARTS + PATIENT_SEEDS, mask)
@@ -997,6 +998,8 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
         start = best.objective[0]
         _refine_best(robot, res, best, tol, exact, task, clear, True)
         best.objective[0] = start
+    if not best.converged and timed_out:  # (the clock ended the solve, as the kernel's message says)
+        best.message = "timeout"
     if not best.converged and starts > 1:
         best.message = f"{best.message.split(';')[0]} (the best of {starts} starts)"
     result = _result(robot, res, target, best, total, starts, method, time.perf_counter() - start_time - setup)

@@ -932,3 +932,14 @@ def test_a_recorded_path_of_huge_max_iter_runs_on_pinocchio_or_says_why(robots):
     assert kinik.solve(robot, T, record_path=True, max_iter=MAX_RECORDED - 1).backend == "compiled"
     with pytest.raises(kinik.KernelError, match="max_iter < 1,000,000"):
         kinik.solve(robot, T, record_path=True, max_iter=MAX_RECORDED, backend="compiled")
+
+
+@pytest.mark.parametrize("backend", ["compiled", "pinocchio"])
+def test_a_solve_the_clock_ends_says_timeout_on_either_backend(robots, backend):
+    robot = robots["kinova_j2n6s300"]
+    T = np.eye(4)
+    T[:3, 3] = [3.0, 0.0, 0.0]  # out of reach: every start fails, until the clock ends the solve
+    res = kinik.solve(robot, T, timeout=5e-3, restarts=10**6, backend=backend)
+    assert not res.success and res.starts > 1
+    assert res.message == f"timeout (the best of {res.starts} starts)"
+    assert kinik.solve(robot, T, restarts=3, backend=backend).message.endswith("(the best of 4 starts)")
