@@ -55,8 +55,7 @@ from .tasks import check_shaping, pointing_rows, task_spec
 
 __all__ = ["solve_many", "BatchResult", "LOST"]
 
-_RESIDUALS = ("position", "pose", "matrix")
-_TIMEOUT = rules.MESSAGES.index("timeout")
+_RESIDUALS = tuple(rules.RESIDUAL_CODES)
 _INT = np.int32
 #: the status of a row not solved because its chunk was lost (BatchError.partial)
 LOST = -1
@@ -564,7 +563,7 @@ def _solve_chunk(kernel, spec: _Spec, poses, points, q0s, first_index: int, out:
                 break
     _unpack(solved.info, out)
     if spec.timeout is not None and rows.size:
-        out["status"][rows[~out["success"][rows]]] = _TIMEOUT
+        out["status"][rows[~out["success"][rows]]] = rules.TIMEOUT
 
 
 class _Stopped(Exception):

@@ -26,7 +26,7 @@ MAX_COUNT = 2**62
 
 
 def is_int(x) -> bool:
-    if type(x) is int:  # (the usual case first: the abstract-class checks below cost a microsecond)
+    if type(x) is int:  # (the usual case first: the abstract-class checks below are slow)
         return True
     return isinstance(x, (numbers.Integral, np.integer)) and not isinstance(x, (bool, np.bool_))
 

@@ -112,7 +112,7 @@ class KernelArm:
         return solve_entry in self._calls or _warm_up.ready(self)
 
     def table(self) -> records.Table:
-        """The seed table's record (the table is built on first use, about 0.5 s, or read from disk)."""
+        """The seed table's record (the table is built on first use, or read from disk)."""
         if self._table is None:
             self._table = self.robot.cached(("kernel seed table", self.frame_id), self._pack_table)
             self._ready_direct()

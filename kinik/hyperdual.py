@@ -28,6 +28,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from .kernel.se3 import HALF_TURN_TOL
+
 __all__ = ["log6", "jlog6_derivatives"]
 
 
@@ -205,7 +207,7 @@ def log6(R: np.ndarray, p: np.ndarray) -> np.ndarray:
         g = _by_regime((t[0] >= _SMALL_T).astype(int), (t,), np.empty((4, N)), _g)
         wxp = _cross(omega, p)
         v = p - 0.5 * wxp + _mul(_scalar(g), _cross(omega, wxp))  # v = p - 1/2 w x p + g w x (w x p)
-    bad = (cos_theta < 0) & (np.sqrt(1.0 - cos_theta**2) < 1e-6)  # kinik.kernel.se3's HALF_TURN_TOL rule
+    bad = (cos_theta < 0) & (np.sqrt(1.0 - cos_theta**2) < HALF_TURN_TOL)  # (the kernel's rule)
     out = np.concatenate([v, omega], axis=-1)
     out[:, bad] = np.nan
     return out

@@ -39,14 +39,14 @@ __all__ = [
 ]
 
 #: Deepest kinematic chain accepted, in joints from the root link to the farthest leaf.
-#: Pinocchio's URDF parser recurses once per link: with an 8 MB stack a chain of 3,000
-#: links loads and one of 4,000 crashes the process (segfault). 1,000 leaves a margin
-#: of four (threads with a smaller stack than the main thread's have less).
+#: Pinocchio's URDF parser recurses once per link, so a chain deep enough overflows the stack
+#: and crashes the process (bench/results/design_measurements.md: where); this leaves a margin
+#: (threads with a smaller stack than the main thread's have less).
 MAX_DEPTH = 1000
 
 #: Most degrees of freedom accepted (nv: 1 per revolute, continuous or prismatic joint,
-#: 3 per planar, 6 per floating). Pinocchio's Data grows as nv^3, to gigabytes past a few hundred
-#: (bench/results/design_measurements.md). The largest example-robot-data robots have about 50.
+#: 3 per planar, 6 per floating). Pinocchio's Data grows as nv^3 (bench/results/design_measurements.md).
+#: The largest example-robot-data robots have about 50.
 MAX_DOF = 200
 
 

@@ -98,7 +98,7 @@ class Robot:
                                     "upper one; fix the limits in the robot description")
         self.model = model
         self._local = threading.local()  # each thread's pinocchio.Data (see `data`)
-        # geometry is loaded on first use (meshes take ~0.5 s; kinematics need none of it)
+        # geometry is loaded on first use (reading meshes takes time; kinematics need none of it)
         self._geometry = (visual_model, collision_model) if visual_model or collision_model else None
         self._geometry_loader = geometry_loader
         self.name = name or model.name
@@ -425,7 +425,7 @@ class Robot:
     # ------------------------------------------------------------- IK support
     def seed_table(self, frame: str | int | None = None):
         """The `kinik.seeds.SeedTable` of this robot and frame: FK samples for IK starts
-        (100,000 samples, 14 MB, kept on this object; built on first use, about 0.5 s, and kept on disk
+        (100,000 samples, 14 MB, kept on this object; built on first use, under a second, and kept on disk
         for the next process: see `kinik.seeds.default_table`)."""
         from .seeds import default_table  # seeds imports this module
 

@@ -71,7 +71,7 @@ def _limit_margin(robot: Robot, q: np.ndarray) -> np.ndarray:
 def _frame_samples(robot: Robot, fid: int, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(H, log manipulability) of the samples Q (n x nq): H[s] the frame's pose at Q[s], flattened row by
     row; log sqrt(det(J J^T)) of its frame Jacobian (6 x nv; -inf when singular). With the compiled
-    kernel where it takes the robot (about 0.15 s for 100,000 samples), else Pinocchio's FK (about 2 s)."""
+    kernel where it takes the robot, else Pinocchio's FK (an order of magnitude slower)."""
     n, model = len(Q), robot.model
     H = np.empty((n, 16))  # each sample's pose, flattened row by row
     log_m = np.empty(n)  # log sqrt(det(J J^T)), J the frame Jacobian (6 x nv)
@@ -263,7 +263,7 @@ def cache_dir() -> Path | None:
 
 def default_table(robot: Robot, frame: str | int | None = None) -> SeedTable:
     """`SeedTable(robot, frame)` (the defaults): read from the disk cache (`cache_dir`) when it holds the table of
-    this very model, limits, frame and kinik source, else built (about 0.5 s) and stored there. The file is checked
+    this very model, limits, frame and kinik source, else built and stored there. The file is checked
     before use (`SeedTable.load`); one that fails a check is rebuilt and replaced, and a cache that cannot be
     written is done without: each with a one-line RuntimeWarning naming the file. Never an error."""
     start = time.perf_counter()

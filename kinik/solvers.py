@@ -11,7 +11,7 @@ g = J^T F, each method is a step rule:
 | "newton-raphson"      | dq = -J^+ F          (the first paper)       | none: full step      |
 | "gauss-newton"        | dq = -J^+ F (least squares, minimum norm)    | Armijo backtracking  |
 | "newton"              | dq = -(J^T J + S)^-1 g, S = sum F_i d2F_i    | Armijo backtracking  |
-|                       | (not positive definite: eigenvalues -> max(|l_i|, 1e-8 max|l|)) |     |
+|                       | (not positive definite: eigenvalues -> max(|l_i|, 1e-8 max(1, max|l|))) | |
 | "levenberg-marquardt" | dq = -(J^T J + lambda I)^-1 g, lambda = 0.01 |F|^2 + 1e-9 | full step   |
 
 Unconstrained Levenberg-Marquardt on the pose steps with the frame Jacobian J_local (exact
@@ -67,8 +67,9 @@ from .errors import InvalidInputError, KernelError, UnknownNameError, UnknownOpt
 from .compiled import DEFAULT_KERNEL_KEY, KernelArm, kernel_arm_for
 from .kernel.handoff import BATON  # (the usual call hands the kernel the process's baton, as KernelArm does)
 from .kernel import records, rules  # the kernel's records; the numbers both implementations follow (damping, ...)
-from .kernel.rules import (ARMIJO_C, CTOL, FLAT_G2, GN_RCOND, KKT_CAP, KKT_REG, LM_MIN, LM_W, MAX_HALVINGS, MAX_STEP,
-                           MU_MARGIN, MU_MIN, PAPER_EPS, PD_FLOOR, RHO_DOWN, RHO_MAX, RHO_MIN, RHO_UP, STALL)
+from .kernel.rules import (ARMIJO_C, CTOL, FLAT_G2, GN_RCOND, KKT_CAP, KKT_INCONSISTENT_REL, KKT_RANK_REL, KKT_REG,
+                           KKT_STATIONARY_REL, LM_MIN, LM_W, MAX_HALVINGS, MAX_STEP, MU_MARGIN, MU_MIN, MULTIPLIER_RCOND,
+                           PAPER_EPS, PD_FLOOR, PSD_DROP, RHO_DOWN, RHO_MAX, RHO_MIN, RHO_UP, STALL, VIOL_PROGRESS)
 from .residuals import RESIDUALS, Residual, make_residual, target_matrix
 from .robot import Robot, as_rng
 from .scene import Scene
@@ -238,7 +239,7 @@ def solve(
             its next PATIENT_SEEDS, then random configurations within the limits (those two never
             abandoned early).
         timeout: a bound (s) on the time from the first start on, checked between starts (a robot's
-            first solve without q0 builds its seed table, about 0.5 s, before the clock starts).
+            first solve without q0 builds its seed table before the clock starts: `IKResult.setup_time`).
         rng: seed or `numpy.random.Generator` for the restarts' random draws (default seed 0: repeatable).
         frame: the frame to place (default the robot's end effector).
         constraints: equality constraints c(q) = 0 (`kinik.Plane`, ...), solved by KKT steps.
@@ -1124,7 +1125,7 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             dq, lam_new = kkt.dq, kkt.lam
             stop = _kkt_stop(kkt, tol)  # the paper's step 2.3, and more (see _kkt_stop)
             # infeasibility watch: the violation stalls while the linearisation asks for long steps
-            if kkt.violation < viol_best * (1 - 1e-3) or not kkt.far:
+            if kkt.violation < viol_best * (1 - VIOL_PROGRESS) or not kkt.far:
                 viol_best, viol_it = min(viol_best, kkt.violation), it
             elif stop is None and it - viol_it >= STALL:
                 stop = (f"infeasible: the constraints look out of reach (max |c| stalled at {kkt.violation:.3g} "
@@ -1142,7 +1143,7 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             #                    so that the line search's slope g.dq is that of the step actually taken
         if float(g @ g) < FLAT_G2 and not cons:  # (with constraints: _kkt_stop tells)
             return _Run(q, f, it - 1, "stalled: the residual cannot be reduced further (local minimum)",
-                        False, path, errors, *((lam, float(np.abs(c).max())) if cons else ()))
+                        False, path, errors)
 
         # --- globalisation: full step, or backtracking on f (l1 merit with constraints)
         if cons:  # every method: backtracking on the l1 merit, with a second-order correction
@@ -1152,31 +1153,27 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
                 why = "" if kkt.violation < _ctol(tol) else f" (max |c| = {kkt.violation:.3g}: out of reach or contradictory?)"
                 return _Run(q, f, it - 1, "line search failed" + why, False, path, errors, lam, kkt.violation)
             q_new, at_bound, r, J, f_new, alpha, full = ls
-        elif method in ("gauss-newton", "newton"):
-            phi0 = f + mu * np.abs(c).sum() if cons else f
-            slope = g @ dq - (mu * np.abs(c).sum() if cons else 0.0)
+        elif method in ("gauss-newton", "newton"):  # Armijo backtracking on f
+            slope = float(g @ dq)
             alpha = min(1.0, MAX_STEP / max(np.abs(dq).max(), 1e-300))  # start no longer than 1 rad
             for _ in range(MAX_HALVINGS):
                 q_new, at_bound = _step(model, q, alpha * dq, lower, upper, fixed)
                 r, J = evaluate(q_new)
                 f_new = 0.5 * float(r @ r)
-                phi = f_new + mu * np.abs(_stack(cons, q_new, jacobian=False)).sum() if cons else f_new
-                if phi <= phi0 + ARMIJO_C * alpha * min(slope, 0.0):
+                if f_new <= f + ARMIJO_C * alpha * min(slope, 0.0):
                     break
                 alpha *= 0.5
             else:
                 r, J = evaluate(q)
-                return _Run(q, f, it - 1, "line search failed", False, path, errors,
-                            *((lam, float(np.abs(c).max())) if cons else ()))
+                return _Run(q, f, it - 1, "line search failed", False, path, errors)
         else:
             q_new, at_bound = _step(model, q, dq, lower, upper, fixed)
             r, J = evaluate(q_new)
             f_new = 0.5 * float(r @ r)
             if not f_new < np.inf:  # NaN or inf: a singular step
                 r, J = evaluate(q)
-                return _Run(q, f, it - 1, "stalled: the step is not finite", False, path, errors,
-                            *((lam, float(np.abs(c).max())) if cons else ()))
-            if f_new > f and not cons:
+                return _Run(q, f, it - 1, "stalled: the step is not finite", False, path, errors)
+            if f_new > f:
                 increases += 1
                 if abandon > 0 and increases >= abandon:
                     q, f = q_new, f_new
@@ -1312,7 +1309,7 @@ class _KKT:
 
 def _multiplier_estimate(A: np.ndarray, g: np.ndarray) -> np.ndarray:
     """The least-squares multipliers argmin |g + A^T lambda| (lambda_0 of the paper's step 1)."""
-    return -np.linalg.lstsq(A.T, g, rcond=GN_RCOND)[0]
+    return -np.linalg.lstsq(A.T, g, rcond=MULTIPLIER_RCOND)[0]
 
 
 def _kkt_step(M, g, c, A, q, robot, method, frozen=None, rho: float = 0.0) -> _KKT:
@@ -1362,7 +1359,7 @@ def _kkt_step(M, g, c, A, q, robot, method, frozen=None, rho: float = 0.0) -> _K
                         correction=lambda c_new: np.zeros(nv))
         Af, Mf, gf = A[:, free], M[np.ix_(free, free)], g[free]
         U, s, Vt = np.linalg.svd(Af)
-        rank = int((s > 1e-10 * max(1.0, s[0] if s.size else 0.0)).sum())
+        rank = int((s > KKT_RANK_REL * max(1.0, s[0] if s.size else 0.0)).sum())
         Ur, sr, Y, Z = U[:, :rank], s[:rank], Vt[:rank].T, Vt[rank:].T
         dn = -Y @ ((Ur.T @ c) / sr)
         dn_norm = float(np.abs(dn).max(initial=0.0))
@@ -1391,7 +1388,8 @@ def _kkt_step(M, g, c, A, q, robot, method, frozen=None, rho: float = 0.0) -> _K
 
     c_norm = float(np.linalg.norm(c))
     # dependent rows of A whose values disagree (y = 0 and y = 0.1): no step can meet them
-    inconsistent = rank < c.size and float(np.linalg.norm(c - Ur @ (Ur.T @ c))) > max(_ctol(1.0), 1e-6 * c_norm)
+    inconsistent = (rank < c.size and float(np.linalg.norm(c - Ur @ (Ur.T @ c)))
+                    > max(_ctol(1.0), KKT_INCONSISTENT_REL * c_norm))
     return _KKT(dq=dq, lam=lam, grad_l=float(np.abs(grad_l).max()) if grad_l.size else 0.0,
                 decrease=abs(float(g @ dq)) + float(np.abs(lam * c).sum()), violation=float(np.abs(c).max()),
                 gradient_c=float(np.linalg.norm(Af.T @ c)), inconsistent=inconsistent, far=dn_norm > MAX_STEP,
@@ -1400,14 +1398,14 @@ def _kkt_step(M, g, c, A, q, robot, method, frozen=None, rho: float = 0.0) -> _K
 
 def _psd_solve(Mz: np.ndarray, b: np.ndarray, modify: bool, delta: float = 0.0, rho: float = 0.0) -> np.ndarray:
     """(Mz + (delta + rho max eig) I)^+ b by eigenvalues (Mz symmetric); modify: |eigenvalues| (a modified Newton).
-    Eigenvalues below 1e-12 max(1, max) are dropped: the minimum-norm solution where Mz is singular."""
+    Eigenvalues below PSD_DROP max(1, max) are dropped: the minimum-norm solution where Mz is singular."""
     if Mz.size == 0:
         return np.zeros(0)
     w, V = np.linalg.eigh(0.5 * (Mz + Mz.T))
     if modify:
         w = np.abs(w)
-    w = w + (delta + rho * max(float(w.max()), 1e-12))
-    keep = w > 1e-12 * max(1.0, float(w.max()))
+    w = w + (delta + rho * max(float(w.max()), PSD_DROP))
+    keep = w > PSD_DROP * max(1.0, float(w.max()))
     Vk = V[:, keep]
     return Vk @ ((Vk.T @ b) / w[keep])
 
@@ -1416,8 +1414,8 @@ def _kkt_stop(step: _KKT, tol: float):
     """(message, success) when the run is over at this iterate, else None.
 
     Success (a KKT point): max |c_i| < min(tol, 1e-10), the Lagrangian's gradient over the free
-    joints |g + A^T lambda|_inf < tol, and the paper's step 2.3, |g.dq| + sum |lambda_i c_i| < tol^2
-    (stricter than the paper's test alone, which a tiny step with a large M would pass).
+    joints |g + A^T lambda|_inf < tol, and the paper's step 2.3, |g.dq| + sum |lambda_i c_i| < PAPER_EPS tol
+    (with the gradient test: stricter than the paper's test alone, which a tiny step with a large M would pass).
     Failure: the violation is stationary (|A^T c| ~ 0 with c != 0): the constraints cannot be met
     from here (contradictory, or out of reach).
     """
@@ -1426,7 +1424,7 @@ def _kkt_stop(step: _KKT, tol: float):
         if step.grad_l < tol and step.decrease < PAPER_EPS * tol:
             return "converged (KKT point)", True
         return None
-    if step.gradient_c <= 1e-7 * step.violation or step.inconsistent:
+    if step.gradient_c <= KKT_STATIONARY_REL * step.violation or step.inconsistent:
         if step.inconsistent and step.rank > 0:
             why = "the constraints are contradictory (dependent constraints with different values)"
         else:

@@ -38,6 +38,7 @@ from .clearance import Clearance
 from .errors import InvalidInputError, UnknownNameError
 from .kernel import records, rules
 from .kernel.rules import CLEAR_HALVINGS, CLEAR_ITER, GN_RCOND, MAX_STEP, NULL_CORRECTIONS, NULL_HALVINGS, NULL_ITER, NULL_REL
+from .kernel.targets import ROTATION_TOL
 from .residuals import Residual
 from .robot import Robot, frame_hessian
 
@@ -288,8 +289,9 @@ def _rotation(rotation) -> np.ndarray:
         raise InvalidInputError(f"a rotation must be a 3x3 matrix, a 4x4 pose or a pinocchio.SE3, got {rotation!r}") from None
     if R.shape == (4, 4):
         R = R[:3, :3]
-    if R.shape != (3, 3) or not np.isfinite(R).all() or np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
-        raise InvalidInputError(f"a rotation must be a 3x3 rotation matrix (orthonormal within 1e-6, det +1), a 4x4 "
+    if (R.shape != (3, 3) or not np.isfinite(R).all() or np.abs(R @ R.T - np.eye(3)).max() > ROTATION_TOL
+            or np.linalg.det(R) < 0):
+        raise InvalidInputError(f"a rotation must be a 3x3 rotation matrix (orthonormal within {ROTATION_TOL:g}, det +1), a 4x4 "
                                 f"pose or a pinocchio.SE3; got {np.asarray(rotation).tolist()}")
     U, _, Vt = np.linalg.svd(R)
     return U @ Vt

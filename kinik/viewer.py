@@ -111,7 +111,7 @@ class ViewerError(KinikError, RuntimeError):
 
 
 def _meshcat():
-    """Import meshcat and Pinocchio's meshcat visualizer (lazily: ~1.4 s, and an optional extra)."""
+    """Import meshcat and Pinocchio's meshcat visualizer (lazily: slow to import, and an optional extra)."""
     try:
         import meshcat
         import meshcat.animation

@@ -14,10 +14,17 @@ release the GIL (no answer depends on it).
     kkt         the constrained step (the KKT system by the null-space method)
     steps       the step rules: Levenberg-Marquardt, Gauss-Newton, Newton, Newton-Raphson, constrained
     starts      q0, the seed table's candidates, random configurations (one splitmix64, one rule)
-    loop        the one iteration loop, the starts, and one entry per step rule
-    batch       the loop over many targets (kinik.solve_many)
+    loop        the one iteration loop (the step rule chosen at run time) and the starts' loop
+    entries     what Python calls: the solve, the batch's rows, the null-space phase, the branch search
+    records     the records the entries take (arm, table, problem, options, out, workspace) and their makers
+    batch       the records of a batch's rows (kinik.solve_many)
     nullspace   the null-space phase of a converged start (a posture objective)
+    clearance   the null-space objective that steers a start out of collision (the sphere covers' clearance)
+    cover       the sphere covers' distance bounds (kinik.spheres fits them)
+    samples     the seed table's FK samples
+    targets     the target check (a rigid transform, made exactly orthonormal)
     turns       joint-space distances modulo whole turns (the branch search)
+    handoff     the GIL hand-off between threads
     rules       the numbers and codes both implementations follow
 
 Conventions (float64 / int64, C-contiguous):

@@ -1,7 +1,8 @@
-"""The entries Python calls: `solve` (one target), `solve_rows` (the rows of a batch's chunk) and
-`refine_answer` (the null-space phase of an answer, compiled apart: only a solve with an objective needs it).
+"""The entries Python calls: `solve` (one target), `solve_rows` (the rows of a batch's chunk), `refine_answer`
+(the null-space phase of an answer, compiled apart: only a solve with an objective needs it) and
+`search_branches` (kinik.branches' search, start after start through `loop.run_starts`).
 
-Both run `loop.solve`, whose step rule options.method chooses at run time (`steps.step`), so the kernel
+`solve` and `solve_rows` run `loop.solve`, whose step rule options.method chooses at run time (`steps.step`), so the kernel
 compiles once, with every method in it, on its first use (kinik.compiled says so on stderr). `solve`
 releases the GIL for its solve and hands it to the next thread without a sleep (kernel.handoff);
 `solve_rows` calls `solve` for each row, with a baton of its own (its thread stays in the kernel between

@@ -29,8 +29,8 @@ __all__ = ["BATON", "SPIN", "enter", "leave"]
 #: the process's baton: [a thread that left a kernel call runs Python (0/1), a thread spins (0/1), spare]
 BATON = np.zeros(8, dtype=np.int64)
 
-#: the most loads of the baton a thread makes before taking the usual wait for the GIL (tens of
-#: microseconds: longer than the Python half of a default kinik.solve)
+#: the most loads of the baton a thread makes before taking the usual wait for the GIL: long enough to cover
+#: the Python half of a default kinik.solve
 SPIN = 150_000
 
 

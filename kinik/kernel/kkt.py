@@ -23,8 +23,8 @@ import numpy as np
 
 from .jit import kernel_jit
 from .linalg import lstsq, psd_solve, svd_full_v
-from .rules import (CONTRADICTORY, CTOL, KKT_CAP, KKT_POINT, KKT_REG, LM, LM_MIN, LM_W, MAX_STEP, NEWTON,
-                    OUT_OF_REACH, PAPER_EPS)
+from .rules import (CONTRADICTORY, CTOL, KKT_CAP, KKT_INCONSISTENT_REL, KKT_POINT, KKT_RANK_REL, KKT_REG,
+                    KKT_STATIONARY_REL, LM, LM_MIN, LM_W, MAX_STEP, MULTIPLIER_RCOND, NEWTON, OUT_OF_REACH, PAPER_EPS)
 
 __all__ = [
     "kkt_step", "kkt_correction", "kkt_stop", "multiplier_estimate",
@@ -44,14 +44,14 @@ INFO_SIZE = 7
 
 @kernel_jit(nogil=True, error_model="numpy")
 def multiplier_estimate(A, g, out) -> None:
-    """out = argmin_lambda |g + A^T lambda| = -(A^T)^+ g (rcond 1e-10), A m x nv, out m:
+    """out = argmin_lambda |g + A^T lambda| = -(A^T)^+ g (rcond MULTIPLIER_RCOND), A m x nv, out m:
     kinik.solvers._multiplier_estimate."""
     m, nv = A.shape
     At = np.empty((nv, m))
     for i in range(m):
         for j in range(nv):
             At[j, i] = A[i, j]
-    lstsq(At, g, 1e-10, out)
+    lstsq(At, g, MULTIPLIER_RCOND, out)
     for i in range(m):
         out[i] = -out[i]
 
@@ -160,7 +160,7 @@ def kkt_step(arm, ws, method, rho) -> None:
         svd_full_v(Af, U, s, V)  # A_f = U S V^T
         rank = 0
         for i in range(k):
-            if s[i] > 1e-10 * max(1.0, s[0]):
+            if s[i] > KKT_RANK_REL * max(1.0, s[0]):
                 rank += 1
         # C = -Y S_r^-1 U_r^T (nf x m): dn = C c, lambda = C^T (g + M dq), the correction C c_new
         C = np.zeros((nf, m))
@@ -271,7 +271,7 @@ def kkt_step(arm, ws, method, rho) -> None:
         o2 = 0.0
         for i in range(m):
             o2 += (c[i] - proj[i]) ** 2
-        inconsistent = math.sqrt(o2) > max(min(1.0, CTOL), 1e-6 * _norm(c))
+        inconsistent = math.sqrt(o2) > max(min(1.0, CTOL), KKT_INCONSISTENT_REL * _norm(c))
     gdq = 0.0
     for j in range(nv):
         gdq += g[j] * out_dq[j]
@@ -298,7 +298,7 @@ def kkt_stop(info, tol):
             return KKT_POINT
         return -1
     inconsistent = info[INCONSISTENT] > 0.5
-    if info[GRADIENT_C] <= 1e-7 * violation or inconsistent:
+    if info[GRADIENT_C] <= KKT_STATIONARY_REL * violation or inconsistent:
         if inconsistent and info[RANK] > 0:
             return CONTRADICTORY
         return OUT_OF_REACH

@@ -21,15 +21,14 @@ import math
 import numpy as np
 
 from .jit import kernel_jit
-from .rules import PD_FLOOR
+from .rules import EPS, PD_FLOOR, PSD_DROP
 
 __all__ = [
     "cholesky", "cholesky_solve", "spd_solve", "sym_eig", "svd", "svd_full_v", "lstsq",
     "make_positive_definite", "psd_solve",
 ]
 
-_EPS = 2.220446049250313e-16  # float64 machine epsilon
-_MAX_SWEEPS = 60  # Jacobi sweeps; convergence is quadratic, 6-10 sweeps in practice
+_MAX_SWEEPS = 60  # Jacobi sweeps at most (convergence is quadratic: far fewer are taken)
 _TINY_NORM = 1e-150  # a column this short is zero (its squared norm would underflow)
 
 
@@ -108,7 +107,7 @@ def sym_eig(M, w, V) -> None:
             for q in range(p + 1, n):
                 apq = S[p, q]
                 # off-diagonal entries below eps sqrt(|a_pp a_qq|) change no eigenvalue beyond rounding
-                if apq == 0.0 or abs(apq) <= _EPS * math.sqrt(abs(S[p, p] * S[q, q])):
+                if apq == 0.0 or abs(apq) <= EPS * math.sqrt(abs(S[p, p] * S[q, q])):
                     continue
                 rotated = True
                 # the rotation zeroing a_pq: theta = (a_qq - a_pp) / (2 a_pq), t = tan = sgn/(|theta| + sqrt(1 + theta^2))
@@ -162,7 +161,7 @@ def _hestenes(B, R, skip_zero) -> None:
         R[j, j] = 1.0
     # b_i.b_j is a sum of p products, so rounding alone leaves it about p eps |b_i| |b_j|: a bound of eps
     # |b_i| |b_j| is never met by some pairs (a rank-deficient J: every sweep until _MAX_SWEEPS)
-    tol = max(p, 1) * _EPS
+    tol = max(p, 1) * EPS
     # skip_zero (least squares): a column shorter than eps |B|_F is zero to rounding (a rank-deficient B:
     # joints frozen at a limit); rotating it against the others can turn rounding noise for all
     # _MAX_SWEEPS sweeps, and lstsq drops it anyway (its singular value is below rcond s_max). The SVDs
@@ -173,7 +172,7 @@ def _hestenes(B, R, skip_zero) -> None:
         for j in range(k):
             for r in range(p):
                 frob2 += B[r, j] * B[r, j]
-        floor = (_EPS * _EPS) * frob2
+        floor = (EPS * EPS) * frob2
     for _ in range(_MAX_SWEEPS):
         rotated = False
         for i in range(k - 1):
@@ -327,7 +326,7 @@ def lstsq(J, r, rcond, out) -> None:
     rcond=None, eps max(m, n)."""
     m, n = J.shape
     if rcond < 0.0:
-        rcond = _EPS * max(m, n)
+        rcond = EPS * max(m, n)
     tall = m >= n
     # tall: J R = B, x = sum_j R_j (B_j.r) / s_j^2; wide: J^T R = B, J = R S (B/s)^T, x = sum_j B_j (R_j.r) / s_j^2
     B = _copy_or_transpose(J, not tall)
@@ -417,11 +416,11 @@ def psd_solve(Mz, b, modify, delta, rho, out) -> None:
     wmax = w[0]
     for i in range(k):
         wmax = max(wmax, w[i])
-    shift = delta + rho * max(wmax, 1e-12)  # + (delta + rho max eig) I
+    shift = delta + rho * max(wmax, PSD_DROP)  # + (delta + rho max eig) I
     for i in range(k):
         w[i] += shift
     wmax += shift
-    floor = 1e-12 * max(1.0, wmax)
+    floor = PSD_DROP * max(1.0, wmax)
     for i in range(k):
         out[i] = 0.0
     for j in range(k):

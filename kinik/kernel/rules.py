@@ -29,7 +29,7 @@ INFO = {"converged": 0, "f": 1, "iterations": 2, "message": 3, "starts": 4, "tot
         "position_error": 7, "orientation_error": 8, "error": 9, "path_length": 10, "patience": 11,
         "objective_start": 12, "objective_end": 13}
 N_INFO = 14
-#: what a compiled solve returns: the call's status (1 over, 0 starts remain, or -code: a refused target
+#: what a compiled solve returns: the call's status (1 over, 0 starts remain, CHECK, or -code: a refused target
 #: (codes 1-3 of kernel.targets.rigid_transform) or q0 (BAD_Q0), or a target or q0 laid out otherwise than
 #: the kernel reads it (LAYOUT)), then the info as Python takes it
 RESULT = ("status", "converged", "iterations", "total", "message", "starts", "violation", "position_error",
@@ -63,6 +63,14 @@ PATIENCE, PATIENCE_NR, REL = 15, 30, 1e-3  # the other methods
 # constraints: |c| < min(tol, CTOL); the paper's step 2.3, |g.dq| + sum |lambda c| < PAPER_EPS tol; the
 # infeasibility watch (STALL iterations without a 0.1 % lower violation while far)
 CTOL, PAPER_EPS, STALL = 1e-10, 1e-4, 8
+VIOL_PROGRESS = 1e-3  # (the watch's "0.1 % lower": violation < best (1 - VIOL_PROGRESS))
+# the KKT step's numbers (kernel.kkt, kinik.solvers' _kkt_step and _kkt_stop): the multipliers' least squares
+# drop singular values below MULTIPLIER_RCOND s_max; A's rank counts those above KKT_RANK_REL max(1, s_max);
+# dependent rows disagree where c's part off A's range exceeds max(CTOL, KKT_INCONSISTENT_REL |c|); the
+# violation is at a local minimum where |A^T c| <= KKT_STATIONARY_REL max |c|
+MULTIPLIER_RCOND, KKT_RANK_REL, KKT_INCONSISTENT_REL, KKT_STATIONARY_REL = 1e-10, 1e-10, 1e-6, 1e-7
+PSD_DROP = 1e-12  # psd_solve: eigenvalues below PSD_DROP max(1, max) dropped (the minimum-norm solution)
+EPS = 2.220446049250313e-16  # float64's machine epsilon (Eigen's NumTraits<double>::epsilon())
 KKT_REG, KKT_CAP = 1.0, 1e-2  # KKT: tangential regularisation delta = min(KKT_REG * KKT error, KKT_CAP)
 MU_MIN, MU_MARGIN = 1e-3, 1.1  # the l1 merit's weight: mu >= MU_MARGIN max |lambda| + MU_MIN
 RHO_DOWN, RHO_UP, RHO_MIN, RHO_MAX = 0.1, 10.0, 1e-6, 1.0  # KKT: the adaptive regularisation's schedule

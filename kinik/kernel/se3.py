@@ -27,13 +27,13 @@ import math
 
 import numpy as np
 from .jit import kernel_jit
+from .rules import EPS
 
 __all__ = ["HALF_TURN_TOL", "act_inv", "jlog6", "jlog6_derivative", "log3", "log6", "log6_act_inv", "pose_residual",
            "pose_second_order"]
 
-_EPS = 2.220446049250313e-16  # float64 machine epsilon (Eigen's NumTraits<double>::epsilon())
-_PREC2 = _EPS ** (1.0 / 3.0)  # Pinocchio's TaylorSeriesExpansion<double>::precision<2>() = eps^(1/3)
-_PREC3 = _EPS ** (1.0 / 4.0)  # ... precision<3>() = eps^(1/4)
+_PREC2 = EPS ** (1.0 / 3.0)  # Pinocchio's TaylorSeriesExpansion<double>::precision<2>() = eps^(1/3)
+_PREC3 = EPS ** (1.0 / 4.0)  # ... precision<3>() = eps^(1/4)
 #: within this angle (rad) of a half turn the derivative of Jlog6 is not used (log6 is not smooth there)
 HALF_TURN_TOL = 1e-6
 _B_SERIES_MAX = 0.5  # b(s), b'(s), b''(s) from the series below this s = theta^2 (rad^2), closed forms above
@@ -196,7 +196,7 @@ def _log3(R):
         if tr <= 3.0 - _PREC2:
             theta = math.acos(cos_value)
         else:
-            theta = math.sqrt(2.0 * (1.0 - cos_value) + _EPS * _EPS)  # acos(c) ~ sqrt(2 (1 - c)) near c = 1
+            theta = math.sqrt(2.0 * (1.0 - cos_value) + EPS * EPS)  # acos(c) ~ sqrt(2 (1 - c)) near c = 1
         a = _unskew(Rn)
         st = math.sin(theta)
         if theta >= _PREC2:
@@ -214,7 +214,7 @@ def _log3(R):
     val = v0 if i0 == 0 else (v1 if i0 == 1 else v2)
     i1, i2 = (i0 + 1) % 3, (i0 + 2) % 3
     sign = 1.0 if Rn[3 * i2 + i1] >= Rn[3 * i1 + i2] else -1.0
-    s = math.sqrt(val + _EPS + _EPS * _EPS) * sign  # 2 sin(theta/2) a_i0 (never 0; its sign makes cos(theta/2) >= 0)
+    s = math.sqrt(val + EPS + EPS * EPS) * sign  # 2 sin(theta/2) a_i0 (never 0; its sign makes cos(theta/2) >= 0)
     inv = 1.0 / (2.0 * s)
     x = (_theta_axis_entry(Rn, i0, int(0), s, inv), _theta_axis_entry(Rn, i0, int(1), s, inv),
          _theta_axis_entry(Rn, i0, int(2), s, inv))  # sin(theta/2) a

@@ -26,7 +26,7 @@ from .linalg import cholesky, cholesky_solve, lstsq, make_positive_definite
 from .residual import local_axes, matrix_second_order, position_second_order, pull_back, residual, shape, value
 from .rules import (ARMIJO_C, FLAT_G2, GN_RCOND, GO_ON, GN, LM, LM_MIN, LM_W, LOCAL_MIN, LS_FAILED, MAX_HALVINGS,
                     MAX_STEP, MU_MARGIN, MU_MIN, NEWTON, NOT_FINITE, POSE, POSITION, RHO_DOWN, RHO_MAX, RHO_MIN,
-                    RHO_UP, STALL, STALLED_C, UNSHAPED)
+                    RHO_UP, STALL, STALLED_C, UNSHAPED, VIOL_PROGRESS)
 from .rules import HAVE_LAM, MU, RHO, VIOL_BEST, VIOL_IT
 from .se3 import act_inv, pose_second_order
 
@@ -378,7 +378,7 @@ def constrained_step(arm, options, ws, f, at_bound, it):
     fill(ws.active, False)
     kkt_step(arm, ws, method, carry[RHO])
     stop = kkt_stop(ws.kkt, options.tol)
-    if ws.kkt[VIOLATION] < carry[VIOL_BEST] * (1 - 1e-3) or ws.kkt[FAR] < 0.5:
+    if ws.kkt[VIOLATION] < carry[VIOL_BEST] * (1 - VIOL_PROGRESS) or ws.kkt[FAR] < 0.5:
         carry[VIOL_BEST], carry[VIOL_IT] = min(carry[VIOL_BEST], ws.kkt[VIOLATION]), it
     elif stop < 0 and it - carry[VIOL_IT] >= STALL:
         stop = STALLED_C
