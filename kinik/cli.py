@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import inspect
 import io
 import os
 import sys
@@ -26,10 +27,14 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
+from . import batch
 from .errors import BatchError, InvalidInputError, KinikError, OutputPathError
+from .paper import PAPER_TOL
 
 __all__ = ["main", "load_targets", "solve_command", "view_command"]
 
+#: solve_many's defaults, which `kinik solve`'s options take
+_SOLVE_MANY_DEFAULTS = {name: param.default for name, param in inspect.signature(batch.solve_many).parameters.items()}
 #: the columns of a targets CSV, by count: positions (m), or poses with a unit quaternion (scalar last)
 CSV_COLUMNS = {3: ("x", "y", "z"), 7: ("x", "y", "z", "qx", "qy", "qz", "qw")}
 _CSV_SHAPES = "expected N rows of x,y,z (positions, m) or x,y,z,qx,qy,qz,qw (poses)"
@@ -428,7 +433,6 @@ def solve_command(robot: str, targets: str, out: str, *, workers: int | None = N
     """`kinik solve`: targets from a file (`load_targets`), `kinik.solve_many` (a bar on stderr), the
     `BatchResult` to a .npz, one summary line. `options`: solve_many's (method, tol, restarts, ...).
     If chunks are lost (a worker died twice), the finished rows are written and the BatchError raised."""
-    from .batch import solve_many
     from .loading import load
 
     path = Path(out)
@@ -445,7 +449,7 @@ def solve_command(robot: str, targets: str, out: str, *, workers: int | None = N
         print("kinik: no progress bar (pip install tqdm)", file=sys.stderr)
     client = _dask_client(scheduler) if scheduler is not None else None
     try:
-        res = solve_many(arm, rows, workers=workers if client is None else None, executor=client, progress=progress,
+        res = batch.solve_many(arm, rows, workers=workers if client is None else None, executor=client, progress=progress,
                          **options)
     except BatchError as err:
         if err.partial is None:
@@ -494,7 +498,7 @@ def _parser() -> argparse.ArgumentParser:
     group.add_argument("--free", dest="plane", action="store_const", const="free", help="only the unconstrained runs")
     p.add_argument("--broken", type=_joint_value, action="append", metavar="JOINT=ANGLE",
                    help="lock a joint at an angle (rad); repeat for several")
-    p.add_argument("--tol", type=float, default=1e-3, help="tolerance on the distance (m); the paper's: 0.001")
+    p.add_argument("--tol", type=float, default=PAPER_TOL, help=f"tolerance on the distance (m); the paper's: {PAPER_TOL}")
     p.add_argument("--out", default="kinik-out", help="folder for the plots (default: kinik-out)")
     p.add_argument("--json", action="store_true", help="print the results as JSON, no table or plots")
     p.add_argument("--force", **force)
@@ -538,9 +542,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="FILE.npz", help="where to write the BatchResult")
     p.add_argument("--workers", type=int, help="threads (default: every core)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://host:8786 (pip install 'kinik[dask]')")
-    p.add_argument("--method", default="levenberg-marquardt")
-    p.add_argument("--tol", type=float, default=1e-6)
-    p.add_argument("--restarts", type=int, default=20)
+    p.add_argument("--method", default=_SOLVE_MANY_DEFAULTS["method"])
+    p.add_argument("--tol", type=float, default=_SOLVE_MANY_DEFAULTS["tol"])
+    p.add_argument("--restarts", type=int, default=_SOLVE_MANY_DEFAULTS["restarts"])
     p.add_argument("--force", **force)
     p.set_defaults(func=_cmd_solve)
 

@@ -795,7 +795,7 @@ def _compile_batch(arm: KernelArm, timed) -> None:
     rows = Rows(np.eye(4)[None].copy(), np.zeros((0, 3)), np.zeros((0, arm.nq)), np.zeros(1, np.int64), 0,
                 np.zeros(1, np.bool_), records.no_task())
     solved = Solved(np.zeros((1, arm.nq)), np.zeros((1, N_INFO)))
-    opts = records.options(1, 0, True, True, 1e-6, 1, 0, 0, False)
+    opts = records.options(POSE, LM, True, True, 1e-6, 1, 0, 0, False)
     timed(_WHAT[solve_rows], lambda: solve_rows(arm.arm, arm.table(), rows, opts, solved))
 
 
