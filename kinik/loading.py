@@ -93,8 +93,11 @@ def available_robots() -> list[str]:
 
 
 @known_options("kinik.load option")
-def load(name: "str | os.PathLike | DHTable", ee: str | None = None) -> Robot:
+def load(name: "str | os.PathLike | DHTable", ee: str | None = None, *, lock: Mapping[str, float] | None = None) -> Robot:
     """A robot by name (see `available_robots`), from a path to a URDF or DH TOML file, or from a `DHTable`.
+
+    lock: {joint name: value (rad or m)} joints fixed at load, as for `load_urdf` (a named robot's own locks,
+    such as the Panda's fingers, stay; a joint given here takes the value given).
 
     A path is read by its content, whatever its extension (``arm.URDF``, ``K.TOML``, ``arm``):
     text starting with ``<`` (after a byte-order mark and white space) is a URDF, anything
@@ -104,31 +107,32 @@ def load(name: "str | os.PathLike | DHTable", ee: str | None = None) -> Robot:
     from .dh import DHTable
 
     _check_optional_str(ee, "ee")
+    lock = _check_lock(lock)
     if isinstance(name, DHTable):
-        return _load_dh_table(name, ee, source=f"DH table {name.name!r}")
+        return _load_dh_table(name, ee, f"DH table {name.name!r}", lock)
     if not isinstance(name, (str, os.PathLike)):
         raise UnknownNameError(
             "robot", name, available_robots(), "give a robot name, a path to a URDF or DH TOML file, or a DHTable"
         )
     path = Path(name)
     if path.is_file():  # a folder named like a robot is not a path
-        return _load_dh_file(path, ee) if _looks_like_toml(path) else load_urdf(path, ee=ee)
+        return _load_dh_file(path, ee, lock) if _looks_like_toml(path) else load_urdf(path, ee=ee, lock=lock)
     suffix = path.suffix.lower()
     if suffix == ".toml":
-        return _load_dh_file(path, ee)  # says the file does not exist
+        return _load_dh_file(path, ee, lock)  # says the file does not exist
     if suffix in (".urdf", ".xml"):
-        return load_urdf(path, ee=ee)
+        return load_urdf(path, ee=ee, lock=lock)
     if not isinstance(name, str):
         raise UnknownNameError("robot", name, available_robots(), f"and there is no file {str(path)!r}")
     own = robots_dir() / f"{name}.urdf"
     if own.is_file():
-        return load_urdf(own, ee=ee or BUILTIN_EE.get(name), name=name)
+        return load_urdf(own, ee=ee or BUILTIN_EE.get(name), name=name, lock=lock)
     if name in ERD_ROBOTS:
         spec = ERD_ROBOTS[name]
         share = erd_share_dir()
         robots = share / "example-robot-data" / "robots"
         return load_urdf(robots / spec.urdf, ee=ee or spec.ee, package_dirs=[share], name=name,
-                         lock=spec.lock or None, srdf=robots / spec.srdf if spec.srdf else None)
+                         lock={**spec.lock, **lock}, srdf=robots / spec.srdf if spec.srdf else None)
     raise UnknownNameError("robot", name, available_robots(), "or give a path to a URDF or DH TOML file")
 
 
@@ -144,16 +148,16 @@ def _looks_like_toml(path: Path) -> bool:
     return True
 
 
-def _load_dh_file(path: Path, ee: str | None) -> Robot:
+def _load_dh_file(path: Path, ee: str | None, lock: dict[str, float]) -> Robot:
     from .dh import load_dh  # dh is light, but only needed here
 
-    return _load_dh_table(load_dh(path), ee, source=str(path))
+    return _load_dh_table(load_dh(path), ee, str(path), lock)
 
 
-def _load_dh_table(table: "DHTable", ee: str | None, source: str) -> Robot:
+def _load_dh_table(table: "DHTable", ee: str | None, source: str, lock: dict[str, float]) -> Robot:
     from .dh import dh_to_urdf
 
-    return load_urdf_string(dh_to_urdf(table), ee=ee or "end_effector", name=table.name, source=source)
+    return load_urdf_string(dh_to_urdf(table), ee=ee or "end_effector", name=table.name, source=source, lock=lock)
 
 
 @known_options("kinik.load_urdf option")

@@ -158,8 +158,8 @@ def test_an_unknown_option_is_an_unknown_option_error_naming_the_nearest(kinova)
             call(frames=None)
         assert isinstance(err.value, kinik.KinikError) and isinstance(err.value, TypeError), name
         assert "'frame'" in str(err.value).split("valid")[1], name  # (the list of valid options)
-    with pytest.raises(kinik.UnknownOptionError, match="unknown kinik.load option 'lock'; valid .*'ee'"):
-        kinik.load("kinova_j2n6s300", lock={})
+    with pytest.raises(kinik.UnknownOptionError, match="unknown kinik.load option 'locks' .did you mean 'lock'"):
+        kinik.load("kinova_j2n6s300", locks={})
     pytest.importorskip("meshcat", reason="the viewer extra is not installed")
     viewer = kinik.Viewer(kinova, serve=False)
     with pytest.raises(kinik.UnknownOptionError, match="did you mean 'serve'"):

@@ -599,3 +599,17 @@ def test_utf8_names_load_as_written():
     text = tree_urdf(["base", "bras_é"], ("coude_é", "base", "bras_é"))
     robot = kinik.load_urdf_string(text)
     assert robot.joint_names == ["coude_é"] and robot.ee == "bras_é"
+
+
+def test_load_by_name_takes_lock_as_load_urdf_does():
+    """kinik.load(name, lock=...) is the robot locked at load (its own locks kept: the Panda's fingers)."""
+    q = np.array([0.3, 2.9, 1.3, 4.2, 1.4])
+    locked = kinik.load("kinova_j2n6s300", lock={"joint_6": 0.3})
+    reference = kinik.load("kinova_j2n6s300").lock({"joint_6": 0.3})
+    assert locked.nq == 5 and locked.locked == {"joint_6": 0.3} and locked.name == "kinova_j2n6s300"
+    np.testing.assert_allclose(locked.fk(q).homogeneous, reference.fk(q).homogeneous, atol=1e-12)
+    panda = kinik.load("panda", lock={"panda_joint7": 0.2})
+    assert panda.nq == 6 and panda.locked == {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0,
+                                               "panda_joint7": 0.2}
+    with pytest.raises(kinik.LockError, match="unknown joint 'j6'"):
+        kinik.load("kinova_j2n6s300", lock={"j6": 0.3})
