@@ -34,7 +34,7 @@ import time
 from concurrent.futures import BrokenExecutor, Executor, ProcessPoolExecutor, ThreadPoolExecutor, as_completed, wait
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -51,7 +51,8 @@ from .robot import Robot
 from .checks import check_margin, collisions_asked, count, is_int, read_npz, refuse_bool, solve_options
 from .scene import Scene
 from .solvers import METHODS, IKResult, _message, locked_arm, solve, stream_seed
-from .tasks import check_shaping, pointing_rows, task_spec
+from .residuals import Target
+from .tasks import Pointing, check_shaping, pointing_rows, task_spec
 
 __all__ = ["solve_many", "BatchResult", "LOST"]
 
@@ -183,7 +184,7 @@ class _Spec:
 @known_options("kinik.solve_many option")
 def solve_many(
     robot: Robot,
-    targets,
+    targets: np.ndarray | Sequence[Target | Pointing],
     q0: Sequence[float] | np.ndarray | None = None,
     *,
     method: str = "levenberg-marquardt",
@@ -195,7 +196,7 @@ def solve_many(
     locked: Mapping[str | int, float] | None = None,
     frame: str | int | None = None,
     workers: int | None = None,
-    executor=None,
+    executor: Executor | Any | None = None,  # (or a dask.distributed.Client)
     chunk_size: int | None = None,
     progress: bool | None = None,
     rng: int | np.random.Generator | None = None,

@@ -149,8 +149,8 @@ class Plane(Constraint):
 
     size = 1
 
-    def __init__(self, normal=(0.0, 1.0, 0.0), offset: float | None = None, point=None,
-                 frame: str | int | None = None):
+    def __init__(self, normal: Sequence[float] | np.ndarray = (0.0, 1.0, 0.0), offset: float | None = None,
+                 point: Sequence[float] | np.ndarray | None = None, frame: str | int | None = None):
         super().__init__()
         n = _vector3(normal, "Plane normal", "normal=(0, 1, 0)")
         norm = float(np.linalg.norm(n))
@@ -174,7 +174,7 @@ class Plane(Constraint):
         """The plane a x + b y + c z + d = 0 (m)."""
         return cls(normal=(a, b, c), offset=-_scalar(d, "plane coefficient d"), frame=frame)
 
-    def project(self, p) -> np.ndarray:
+    def project(self, p: Sequence[float] | np.ndarray) -> np.ndarray:
         """The orthogonal projection of a point p (m) onto the plane."""
         p = _vector3(p, "point", "(0.1, 0.2, 0.3)")
         return p - (self.normal @ p - self.offset) * self.normal

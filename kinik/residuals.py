@@ -17,7 +17,7 @@ A residual holds its own `pinocchio.Data` and arrays (make one per thread): the 
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Sequence, Union
 
 import numpy as np
 import pinocchio as pin
@@ -27,10 +27,14 @@ from .errors import InvalidInputError, UnknownNameError
 from .hyperdual import jlog6_derivatives
 from .robot import Robot, frame_hessian
 
-__all__ = ["Residual", "PositionResidual", "PoseResidual", "MatrixResidual", "RESIDUALS", "make_residual", "as_target", "target_matrix", "transform_error"]
+__all__ = ["Residual", "PositionResidual", "PoseResidual", "MatrixResidual", "RESIDUALS", "make_residual", "as_target",
+           "target_matrix", "transform_error", "Target"]
+
+#: what a target may be: a pose (a `pinocchio.SE3` or a 4x4 array) or a position (a 3-vector, m)
+Target = Union[pin.SE3, np.ndarray, Sequence[float]]
 
 
-def as_target(target) -> pin.SE3 | np.ndarray:
+def as_target(target: Target) -> pin.SE3 | np.ndarray:
     """A pose (`pinocchio.SE3`) from an SE3 or a 4x4 array, or a position (3-vector, m).
 
     A 4x4 array must be a rigid transform: last row 0 0 0 1, rotation block within 1e-6 of a
@@ -45,7 +49,7 @@ def as_target(target) -> pin.SE3 | np.ndarray:
     return pin.SE3(_checked_transform(arr))
 
 
-def target_matrix(target, check: bool = True) -> tuple[str, np.ndarray]:
+def target_matrix(target: Target, check: bool = True) -> tuple[str, np.ndarray]:
     """("pose", 4x4 float array) for an SE3 or a 4x4 array; ("position", 3-vector) for a point (m).
     The same checks as `as_target`, without building an SE3 (what the compiled path needs).
     check=False leaves a pose's rigid-transform check (`kernel.targets.rigid_transform`) to the caller:
@@ -277,7 +281,7 @@ class MatrixResidual(Residual):
 RESIDUALS = {"position": PositionResidual, "pose": PoseResidual, "matrix": MatrixResidual}
 
 
-def make_residual(robot: Robot, target, residual: str | None = None, frame=None) -> Residual:
+def make_residual(robot: Robot, target: Target, residual: str | None = None, frame: str | int | None = None) -> Residual:
     """The residual of the given name (default: "pose" for a pose target, "position" for a 3-vector),
     aimed at `target`, with its own workspace (one per thread)."""
     if isinstance(residual, Residual):

@@ -17,16 +17,20 @@ from __future__ import annotations
 import math
 import threading
 from pathlib import Path
-from typing import Callable, Hashable, Mapping, Sequence
+from typing import TYPE_CHECKING, Callable, Hashable, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
 
 from .checks import check_margin, holds_bool, refuse_bool
-from .collision import collision_model, self_collision_pairs
+from .collision import CollisionPairs, Distance, collision_model, self_collision_pairs
 from .errors import InvalidInputError, LockError, UnknownNameError
 from .kernel.chain import sample_range
 from .kernel.rules import UNIT_TOL
+
+if TYPE_CHECKING:  # (seeds and scene import this module)
+    from .scene import Scene
+    from .seeds import SeedTable
 
 __all__ = ["Robot", "REFERENCE_FRAMES", "as_rng"]
 
@@ -423,7 +427,7 @@ class Robot:
         return frame_hessian(self.model, self.data, fid, rf)
 
     # ------------------------------------------------------------- IK support
-    def seed_table(self, frame: str | int | None = None):
+    def seed_table(self, frame: str | int | None = None) -> SeedTable:
         """The `kinik.seeds.SeedTable` of this robot and frame: FK samples for IK starts
         (100,000 samples, 14 MB, kept on this object; built on first use, under a second, and kept on disk
         for the next process: see `kinik.seeds.default_table`)."""
@@ -433,26 +437,27 @@ class Robot:
         return self.cached(("seed table", fid), default_table, self, fid)
 
     # ------------------------------------------------------------- collisions
-    def in_collision(self, q: Sequence[float] | np.ndarray, scene=None, *, self_collision: bool = True,
+    def in_collision(self, q: Sequence[float] | np.ndarray, scene: Scene | None = None, *, self_collision: bool = True,
                      margin: float = 0.0) -> bool:
         """True if a pair of links (`collision_pairs`), or a link and an obstacle of `scene` (a `kinik.Scene`),
         is closer than `margin` (m) at q; exact by coal (see `kinik.collision`)."""
         q = self.check_q(q)
         return self._collision_model(scene, self_collision).in_collision(q, check_margin(margin))
 
-    def collisions(self, q: Sequence[float] | np.ndarray, scene=None, *, self_collision: bool = True,
+    def collisions(self, q: Sequence[float] | np.ndarray, scene: Scene | None = None, *, self_collision: bool = True,
                    margin: float = 0.0) -> list[tuple[str, str]]:
         """The pairs closer than `margin` (m) at q, each (link, link or obstacle name)."""
         q = self.check_q(q)
         return self._collision_model(scene, self_collision).collisions(q, check_margin(margin))
 
-    def distance(self, q: Sequence[float] | np.ndarray, scene=None, *, self_collision: bool = True):
+    def distance(self, q: Sequence[float] | np.ndarray, scene: Scene | None = None, *,
+                 self_collision: bool = True) -> Distance:
         """The smallest signed distance (m; negative: penetration) over the pairs at q, with its pair and
         witness points: a `kinik.collision.Distance`."""
         q = self.check_q(q)
         return self._collision_model(scene, self_collision).distance(q)
 
-    def collision_pairs(self):
+    def collision_pairs(self) -> CollisionPairs:
         """The self-collision pairs checked, and those dropped with the reason (`kinik.collision.CollisionPairs`)."""
         return self_collision_pairs(self)
 

@@ -72,7 +72,7 @@ class Solutions:
 @known_options("kinik.solve_all option")
 def solve_all(
     robot: Robot,
-    target,
+    target: pin.SE3 | np.ndarray,
     q0: Sequence[float] | np.ndarray | None = None,
     *,
     max_solutions: int | None = None,

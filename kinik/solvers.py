@@ -70,7 +70,7 @@ from .kernel import records, rules  # the kernel's records; the numbers both imp
 from .kernel.rules import (ARMIJO_C, CTOL, FLAT_G2, GN_RCOND, KKT_CAP, KKT_INCONSISTENT_REL, KKT_RANK_REL, KKT_REG,
                            KKT_STATIONARY_REL, LM_MIN, LM_W, MAX_HALVINGS, MAX_STEP, MU_MARGIN, MU_MIN, MULTIPLIER_RCOND,
                            PAPER_EPS, PD_FLOOR, PSD_DROP, RHO_DOWN, RHO_MAX, RHO_MIN, RHO_UP, STALL, VIOL_PROGRESS)
-from .residuals import RESIDUALS, Residual, make_residual, target_matrix
+from .residuals import RESIDUALS, Residual, Target, make_residual, target_matrix
 from .robot import Robot, as_rng
 from .scene import Scene
 from . import branches
@@ -193,7 +193,7 @@ class _Run:
               stacklevel=4)  # (the warning points at the user's line, above the public `solve` below)
 def solve(
     robot: Robot,
-    target,
+    target: Target | Pointing | Preferring,
     q0: Sequence[float] | np.ndarray | None = None,
     *,
     method: str = "levenberg-marquardt",

@@ -94,7 +94,8 @@ class Preferring:
     objective: Orientation
 
 
-def preferring(position: Sequence[float] | np.ndarray, rotation, *, weight: float = 1.0) -> Preferring:
+def preferring(position: Sequence[float] | np.ndarray, rotation: np.ndarray | pin.SE3, *,
+               weight: float = 1.0) -> Preferring:
     """A target: the frame at `position` (m), its rotation as near `rotation` (3x3, 4x4 or SE3) as the
     position allows (the position first, the orientation in its null space: kinik.tasks)."""
     return Preferring(_finite_vector(position, 3, "position", "a 3-vector (m)"), Orientation(_rotation(rotation), weight))

@@ -29,7 +29,7 @@ from ._compat import keyword_only, warn_deprecated
 from .constraints import Plane, bind_constraints
 from .checks import check_margin, collisions_asked, refuse_bool
 from .errors import InvalidInputError, known_options
-from .residuals import as_target
+from .residuals import Target, as_target
 from .robot import Robot
 from .scene import Scene
 from .solvers import IKResult, solve
@@ -126,7 +126,7 @@ def _project(cons_raw, p: np.ndarray, frame_name: str, robot: Robot) -> np.ndarr
 @keyword_only("steps", "constraints", "method", "residual", "tol", "frame", "max_joint_step", "refine", "max_iter")
 def line(
     robot: Robot,
-    target,
+    target: Target,
     q0: Sequence[float] | np.ndarray,
     *,
     steps: int = 50,

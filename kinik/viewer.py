@@ -52,7 +52,7 @@ import threading
 import time
 from html import escape as html_escape
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -62,6 +62,9 @@ from .checks import check_margin
 from .errors import InvalidInputError, KinikError, UnknownNameError, known_options
 from .robot import Robot
 from .scene import Scene
+
+if TYPE_CHECKING:  # (the viewer draws a map; the map knows no viewer)
+    from .reachmap import ReachabilityMap
 
 __all__ = ["Viewer", "ViewerError", "frame_camera", "paper_scene", "save_reachability_html", "COLORS", "HOST"]
 
@@ -1191,7 +1194,7 @@ class Viewer:
 
     @known_options("Viewer.show_points option")
     @keyword_only("size", "name")
-    def show_points(self, points, colors, *, size: float = 0.01, name: str = "points") -> str:
+    def show_points(self, points: np.ndarray, colors: np.ndarray, *, size: float = 0.01, name: str = "points") -> str:
         """A point cloud: points (N, 3) in m, colors (N, 3) RGB in [0, 1], each a square of edge `size` (m).
         Recorded with the scene (so `save_html` includes it) and framed by the default camera. Returns its name."""
         self._require_open()
@@ -1213,7 +1216,7 @@ class Viewer:
             self._reframe()
         return name
 
-    def show_reachability(self, m, *, size: float | None = None, name: str = "reachability",
+    def show_reachability(self, m: ReachabilityMap, *, size: float | None = None, name: str = "reachability",
                           cmap: str = "viridis", where: np.ndarray | None = None) -> str:
         """Draw a `kinik.ReachabilityMap`'s reachable voxels as a point cloud coloured by the index
         (matplotlib's `cmap`, 0 to 1). size: the points' edge (m; default 0.4 x the resolution, so that the
