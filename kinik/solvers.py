@@ -889,19 +889,27 @@ def stream_seed(rng) -> int:
     return int(rng) % 2**63  # (the kernel takes an int64)
 
 
+def _said(code: int, patience: int = 0, violation: float = 0.0) -> str:
+    """How one start's end is worded: rules.MESSAGES[code] as `_message` says it (the Pinocchio path's stops)."""
+    return _message(rules.MESSAGES[code], patience, violation, False, 1, False)
+
+
+_CONVERGED = rules.MESSAGES[rules.CONVERGED]
+
+
 def _message(text: str, patience: int, violation: float, timed_out: bool, starts: int, converged: bool) -> str:
     """The kernel's message code as the Pinocchio path words it."""
-    if text == "stalled: no progress":
+    if text == rules.MESSAGES[rules.NO_PROGRESS]:
         text = f"stalled: no progress in {patience} iterations"
-    elif text == "infeasible: contradictory":
+    elif text == rules.MESSAGES[rules.CONTRADICTORY]:
         text = ("infeasible: the constraints are contradictory (dependent constraints with different values); "
                 f"max |c| = {violation:.3g}")
-    elif text == "infeasible: out of reach":
+    elif text == rules.MESSAGES[rules.OUT_OF_REACH]:
         text = f"infeasible: the constraints are out of reach (the violation is at a local minimum); max |c| = {violation:.3g}"
-    elif text == "infeasible: stalled":
+    elif text == rules.MESSAGES[rules.STALLED_C]:
         text = (f"infeasible: the constraints look out of reach (max |c| stalled at {violation:.3g} for {rules.STALL} "
                 f"iterations, and meeting them would take steps over {MAX_STEP} rad)")
-    elif text == "line search failed" and violation >= 1e-10:
+    elif text == rules.MESSAGES[rules.LS_FAILED] and violation >= CTOL:
         text += f" (max |c| = {violation:.3g}: out of reach or contradictory?)"
     if not converged and timed_out:
         text = "timeout"
@@ -1000,7 +1008,7 @@ def _solve_pinocchio(robot: Robot, kind, T, q0, frame, constraints, start_time, 
         _refine_best(robot, res, best, tol, exact, task, clear, True)
         best.objective[0] = start
     if not best.converged and timed_out:  # (the clock ended the solve, as the kernel's message says)
-        best.message = "timeout"
+        best.message = _said(rules.TIMEOUT)
     if not best.converged and starts > 1:
         best.message = f"{best.message.split(';')[0]} (the best of {starts} starts)"
     result = _result(robot, res, target, best, total, starts, method, time.perf_counter() - start_time - setup)
@@ -1100,9 +1108,9 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
                 lam = _multiplier_estimate(A, g)
                 rho, viol_best, viol_it = 0.0, np.inf, 0  # adaptive regularisation; infeasibility watch
             if 2 * f < tol2 and np.abs(c).max() < _ctol(tol):
-                return _Run(q, f, it - 1, "converged", True, path, errors, lam, float(np.abs(c).max()))
+                return _Run(q, f, it - 1, _CONVERGED, True, path, errors, lam, float(np.abs(c).max()))
         elif 2 * f < tol2:
-            return _Run(q, f, it - 1, "converged", True, path, errors)
+            return _Run(q, f, it - 1, _CONVERGED, True, path, errors)
 
         # --- the step: dq from the method's model of f
         if method == "newton-raphson":
@@ -1128,8 +1136,7 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             if kkt.violation < viol_best * (1 - VIOL_PROGRESS) or not kkt.far:
                 viol_best, viol_it = min(viol_best, kkt.violation), it
             elif stop is None and it - viol_it >= STALL:
-                stop = (f"infeasible: the constraints look out of reach (max |c| stalled at {kkt.violation:.3g} "
-                        f"for {STALL} iterations, and meeting them would take steps over {MAX_STEP} rad)", False)
+                stop = (_said(rules.STALLED_C, violation=kkt.violation), False)
             if stop is not None:
                 return _Run(q, f, it - 1, stop[0], stop[1], path, errors, lam_new, kkt.violation)
             mu = max(mu, MU_MARGIN * float(np.abs(lam_new).max(initial=0.0)) + MU_MIN)
@@ -1142,16 +1149,15 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
             dq[fixed_v] = 0.0  # "overwrite": the full J's step, its locked entries dropped (= reset after it),
             #                    so that the line search's slope g.dq is that of the step actually taken
         if float(g @ g) < FLAT_G2 and not cons:  # (with constraints: _kkt_stop tells)
-            return _Run(q, f, it - 1, "stalled: the residual cannot be reduced further (local minimum)",
-                        False, path, errors)
+            return _Run(q, f, it - 1, _said(rules.LOCAL_MIN), False, path, errors)
 
         # --- globalisation: full step, or backtracking on f (l1 merit with constraints)
         if cons:  # every method: backtracking on the l1 merit, with a second-order correction
             ls = _merit_line_search(model, res, cons, q, dq, f, c, A, g, mu, kkt, lower, upper, fixed)
             if ls is None:
                 r, J = evaluate(q)
-                why = "" if kkt.violation < _ctol(tol) else f" (max |c| = {kkt.violation:.3g}: out of reach or contradictory?)"
-                return _Run(q, f, it - 1, "line search failed" + why, False, path, errors, lam, kkt.violation)
+                return _Run(q, f, it - 1, _said(rules.LS_FAILED, violation=kkt.violation), False, path, errors, lam,
+                            kkt.violation)
             q_new, at_bound, r, J, f_new, alpha, full = ls
         elif method in ("gauss-newton", "newton"):  # Armijo backtracking on f
             slope = float(g @ dq)
@@ -1165,20 +1171,20 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
                 alpha *= 0.5
             else:
                 r, J = evaluate(q)
-                return _Run(q, f, it - 1, "line search failed", False, path, errors)
+                return _Run(q, f, it - 1, _said(rules.LS_FAILED), False, path, errors)
         else:
             q_new, at_bound = _step(model, q, dq, lower, upper, fixed)
             r, J = evaluate(q_new)
             f_new = 0.5 * float(r @ r)
             if not f_new < np.inf:  # NaN or inf: a singular step
                 r, J = evaluate(q)
-                return _Run(q, f, it - 1, "stalled: the step is not finite", False, path, errors)
+                return _Run(q, f, it - 1, _said(rules.NOT_FINITE), False, path, errors)
             if f_new > f:
                 increases += 1
                 if abandon > 0 and increases >= abandon:
                     q, f = q_new, f_new
                     _record(path, errors, q, f, record_path)
-                    return _Run(q, f, it, "stalled: error rose twice; restarting", False, path, errors)
+                    return _Run(q, f, it, _said(rules.ROSE), False, path, errors)
         if cons:  # the paper's step 2.4: lambda_{k+1} = lambda_k + alpha (lambda~ - lambda_k)
             lam = lam + alpha * (lam_new - lam)
             rho = rho * RHO_DOWN if full else min(max(RHO_UP * rho, RHO_MIN), RHO_MAX)  # a refused full step: regularise more
@@ -1189,14 +1195,14 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
         if f < best_f * (1 - rel):
             best_f, best_it = f, it
         elif it - best_it >= patience and not cons:
-            return _Run(q, f, it, f"stalled: no progress in {patience} iterations", False, path, errors)
+            return _Run(q, f, it, _said(rules.NO_PROGRESS, patience), False, path, errors)
         if deadline is not None and time.perf_counter() > deadline:
             c_v = float(np.abs(_stack(cons, q, jacobian=False)).max()) if cons else 0.0
             ok = np.sqrt(2 * f) < tol and c_v < _ctol(tol) if cons else np.sqrt(2 * f) < tol
-            return _Run(q, f, it, "converged" if ok else "timeout", ok, path, errors, lam, c_v)
+            return _Run(q, f, it, _CONVERGED if ok else _said(rules.TIMEOUT), ok, path, errors, lam, c_v)
     c_v = float(np.abs(_stack(cons, q, jacobian=False)).max()) if cons else 0.0
     ok = np.sqrt(2 * f) < tol and c_v < (_ctol(tol) if cons else tol)
-    return _Run(q, f, max_iter, "converged" if ok else "max_iter", ok, path, errors, lam, c_v)
+    return _Run(q, f, max_iter, _CONVERGED if ok else _said(rules.MAX_ITER), ok, path, errors, lam, c_v)
 
 
 def exact_jacobian(method: str, cons: list, res: Residual) -> bool:
@@ -1422,14 +1428,11 @@ def _kkt_stop(step: _KKT, tol: float):
     ctol = _ctol(tol)
     if step.violation < ctol:
         if step.grad_l < tol and step.decrease < PAPER_EPS * tol:
-            return "converged (KKT point)", True
+            return _said(rules.KKT_POINT), True
         return None
     if step.gradient_c <= KKT_STATIONARY_REL * step.violation or step.inconsistent:
-        if step.inconsistent and step.rank > 0:
-            why = "the constraints are contradictory (dependent constraints with different values)"
-        else:
-            why = "the constraints are out of reach (the violation is at a local minimum)"
-        return f"infeasible: {why}; max |c| = {step.violation:.3g}", False
+        code = rules.CONTRADICTORY if step.inconsistent and step.rank > 0 else rules.OUT_OF_REACH
+        return _said(code, violation=step.violation), False
     return None
 
 
