@@ -46,7 +46,7 @@ from ._compat import moved_module
 # kinik.reachability until 0.1, a name its function kept: `from kinik.reachability import ...` still works.
 moved_module("kinik.reachability", "kinik.reachmap")
 
-__version__ = "0.1.0"
+__version__ = "0.2.0.dev0"
 
 __all__ = [
     "Robot",

@@ -16,17 +16,17 @@ import types
 import warnings
 from typing import Callable, TypeVar
 
-__all__ = ["keyword_only", "warn_deprecated", "moved_module", "REMOVED_IN"]
+__all__ = ["keyword_only", "warn_deprecated", "moved_module", "DEPRECATED_IN", "REMOVED_IN"]
 
-#: the release that drops the deprecated spellings
-REMOVED_IN = "0.3"
+#: the release that deprecates the old spellings (this one, kinik.__version__'s major.minor) and the one that drops them
+DEPRECATED_IN, REMOVED_IN = "0.2", "0.3"
 
 F = TypeVar("F", bound=Callable)
 
 
 def warn_deprecated(message: str, stacklevel: int = 3) -> None:
     """A DeprecationWarning pointing at the caller's caller (the user's line, from a kinik function)."""
-    warnings.warn(f"{message} (deprecated in kinik 0.2, removed in {REMOVED_IN})", DeprecationWarning,
+    warnings.warn(f"{message} (deprecated in kinik {DEPRECATED_IN}, removed in {REMOVED_IN})", DeprecationWarning,
                   stacklevel=stacklevel)
 
 

@@ -62,3 +62,17 @@ def test_a_moved_module_reads_from_its_new_home_with_a_warning():
     assert sys.modules["kinik.reachability"] is not kinik.reachmap
     with pytest.raises(AttributeError):
         sys.modules["kinik.reachability"].no_such_name
+
+
+def test_the_version_is_the_package_s_and_the_deprecations_name_its_release():
+    """pyproject's version is kinik.__version__, and the deprecation warnings name its release (major.minor)."""
+    import tomllib
+    from pathlib import Path
+
+    import kinik
+    from kinik import _compat
+
+    project = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"]
+    assert project["version"] == kinik.__version__
+    assert ".".join(kinik.__version__.split(".")[:2]) == _compat.DEPRECATED_IN
+    assert float(_compat.REMOVED_IN) > float(_compat.DEPRECATED_IN)
