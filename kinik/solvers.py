@@ -894,7 +894,7 @@ def _said(code: int, patience: int = 0, violation: float = 0.0) -> str:
     return _message(rules.MESSAGES[code], patience, violation, False, 1, False)
 
 
-_CONVERGED = rules.MESSAGES[rules.CONVERGED]
+_CONVERGED_TEXT = rules.MESSAGES[rules.CONVERGED]
 
 
 def _message(text: str, patience: int, violation: float, timed_out: bool, starts: int, converged: bool) -> str:
@@ -1108,9 +1108,9 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
                 lam = _multiplier_estimate(A, g)
                 rho, viol_best, viol_it = 0.0, np.inf, 0  # adaptive regularisation; infeasibility watch
             if 2 * f < tol2 and np.abs(c).max() < _ctol(tol):
-                return _Run(q, f, it - 1, _CONVERGED, True, path, errors, lam, float(np.abs(c).max()))
+                return _Run(q, f, it - 1, _CONVERGED_TEXT, True, path, errors, lam, float(np.abs(c).max()))
         elif 2 * f < tol2:
-            return _Run(q, f, it - 1, _CONVERGED, True, path, errors)
+            return _Run(q, f, it - 1, _CONVERGED_TEXT, True, path, errors)
 
         # --- the step: dq from the method's model of f
         if method == "newton-raphson":
@@ -1199,10 +1199,10 @@ def _run(robot: Robot, res: Residual, cons: list, method: str, q: np.ndarray, to
         if deadline is not None and time.perf_counter() > deadline:
             c_v = float(np.abs(_stack(cons, q, jacobian=False)).max()) if cons else 0.0
             ok = np.sqrt(2 * f) < tol and c_v < _ctol(tol) if cons else np.sqrt(2 * f) < tol
-            return _Run(q, f, it, _CONVERGED if ok else _said(rules.TIMEOUT), ok, path, errors, lam, c_v)
+            return _Run(q, f, it, _CONVERGED_TEXT if ok else _said(rules.TIMEOUT), ok, path, errors, lam, c_v)
     c_v = float(np.abs(_stack(cons, q, jacobian=False)).max()) if cons else 0.0
     ok = np.sqrt(2 * f) < tol and c_v < (_ctol(tol) if cons else tol)
-    return _Run(q, f, max_iter, _CONVERGED if ok else _said(rules.MAX_ITER), ok, path, errors, lam, c_v)
+    return _Run(q, f, max_iter, _CONVERGED_TEXT if ok else _said(rules.MAX_ITER), ok, path, errors, lam, c_v)
 
 
 def exact_jacobian(method: str, cons: list, res: Residual) -> bool:
