@@ -449,8 +449,8 @@ def solve_command(robot: str, targets: str, out: str, *, workers: int | None = N
         print("kinik: no progress bar (pip install tqdm)", file=sys.stderr)
     client = _dask_client(scheduler) if scheduler is not None else None
     try:
-        res = batch.solve_many(arm, rows, workers=workers if client is None else None, executor=client, progress=progress,
-                         **options)
+        res = batch.solve_many(arm, rows, workers=workers if client is None else None, executor=client,
+                               progress=progress, **options)
     except BatchError as err:
         if err.partial is None:
             raise
