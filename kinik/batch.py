@@ -50,7 +50,7 @@ from .checks import transform_error
 from .robot import Robot
 from .checks import check_margin, collisions_asked, count, is_int, read_npz, refuse_bool, solve_options
 from .scene import Scene
-from .solvers import METHODS, IKResult, _message, locked_arm, solve, stream_seed
+from .solvers import METHODS, SHAPED_NOTE, IKResult, _message, locked_arm, solve, stream_seed
 from .residuals import Target
 from .tasks import Pointing, check_shaping, pointing_rows, task_spec
 
@@ -83,6 +83,7 @@ class BatchResult:
         tol: the tolerance. seed: the random streams' seed (row i draws from row_seed(seed, i)).
         setup_time: the part of the call spent building what later calls reuse (s): compiling or loading the
             batch kernel, building the seed table; 0.0 once they exist.
+        shaped: whether the error was weighted (weights=, tolerance=): success was judged on the weighted error.
     """
 
     q: np.ndarray
@@ -102,10 +103,11 @@ class BatchResult:
     tol: float
     seed: int
     setup_time: float = 0.0
+    shaped: bool = False
 
     _ARRAYS = ("q", "success", "iterations", "iterations_total", "error", "position_error", "orientation_error",
                "starts", "status", "patience")
-    _SCALARS = ("time", "method", "residual", "robot", "tol", "seed", "setup_time")
+    _SCALARS = ("time", "method", "residual", "robot", "tol", "seed", "setup_time", "shaped")
 
     def __len__(self) -> int:
         return len(self.success)
@@ -122,6 +124,8 @@ class BatchResult:
         code = int(self.status[i])
         message = _LOST_MESSAGE if code == LOST else _message(rules.MESSAGES[code], int(self.patience[i]), 0.0,
                                                                   False, starts, ok)  # (as solve words it)
+        if ok and self.shaped:
+            message += SHAPED_NOTE
         nq = self.q.shape[1]
         return IKResult(q=self.q[i].copy(), success=ok, iterations=int(self.iterations[i]),
                         iterations_total=int(self.iterations_total[i]), error=float(self.error[i]),
@@ -148,8 +152,8 @@ class BatchResult:
     def load(cls, path: str | os.PathLike) -> "BatchResult":
         """A BatchResult read back from `save`'s .npz file."""
         arrays = tuple(k for k in cls._ARRAYS if k != "patience")
-        scalars = tuple(k for k in cls._SCALARS if k != "setup_time")
-        f = read_npz(path, "BatchResult", (*arrays, *scalars), optional=("patience", "setup_time"))  # (older files)
+        scalars = tuple(k for k in cls._SCALARS if k not in ("setup_time", "shaped"))
+        f = read_npz(path, "BatchResult", (*arrays, *scalars), optional=("patience", "setup_time", "shaped"))  # (older)
         patience = f.pop("patience", np.zeros(len(f["success"]), np.int64))
         return cls(**{k: f[k] for k in arrays}, patience=patience, **{k: f[k].item() for k in f if k not in arrays})
 
@@ -299,7 +303,7 @@ def solve_many(
                     method=method, residual=res_name, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
                     frame=frame_name, weights=weights, tolerance=tolerance, axes=axes)
     result = BatchResult(q=q, **out, time=time.perf_counter() - start_time - setup, method=method, residual=res_name,
-                         robot=robot.name, tol=tol, seed=spec.seed, setup_time=setup)
+                         robot=robot.name, tol=tol, seed=spec.seed, setup_time=setup, shaped=shaping is not None)
     if lost:
         raise _lost_error(result, lost, why)
     return result

@@ -865,12 +865,16 @@ def _solve_plain(robot: Robot, target, q0, start_time: float, scene=None, self_c
                            built, clear, None, checked, resume)
 
 
+#: what a weighted solve's message adds where it succeeded: success was judged on the weighted error
+SHAPED_NOTE = " (the weighted, tolerated error)"
+
+
 def _task_result(res: IKResult, task: TaskSpec, objective_start: float, objective_end: float) -> None:
     """A weighted or objective solve's result: its objective values, and a message that says what success means."""
     if task.has_objective:
         res.objective = (float(objective_start), float(objective_end))
     if task.shaped and res.success:
-        res.message += " (the weighted, tolerated error)"
+        res.message += SHAPED_NOTE
 
 
 def _point(p: np.ndarray) -> np.ndarray:

@@ -227,6 +227,11 @@ def test_each_row_s_message_is_solve_s_for_its_target(kinova):
             np.testing.assert_array_equal(batch.q[i], alone.q)
             assert batch[i].message == alone.message, (i, restarts)
     assert "no progress in " in kinik.solve(kinova, points[0], restarts=0).message  # (the case this checks)
+    poses = _poses(kinova, 3, 4)
+    weighted = kinik.solve_many(kinova, poses, weights=[1, 1, 1, 1, 1, 0])  # (success on the weighted error)
+    for i, T in enumerate(poses):
+        assert weighted[i].message == kinik.solve(kinova, T, weights=[1, 1, 1, 1, 1, 0]).message
+    assert weighted.shaped and weighted[0].message.endswith("(the weighted, tolerated error)")
 
 
 def test_batch_result_save_load_repr(kinova, tmp_path):
@@ -242,10 +247,11 @@ def test_batch_result_save_load_repr(kinova, tmp_path):
     with pytest.raises(kinik.InvalidInputError):
         kinik.BatchResult.load(tmp_path / "missing.npz")
     with np.load(path) as f:  # a file of kinik before `patience` (and `setup_time`) were kept: still read
-        np.savez(tmp_path / "older.npz", **{k: f[k] for k in f.files if k not in ("patience", "setup_time")})
+        np.savez(tmp_path / "older.npz", **{k: f[k] for k in f.files if k not in ("patience", "setup_time", "shaped")})
     older = kinik.BatchResult.load(tmp_path / "older.npz")
     np.testing.assert_array_equal(older.q, res.q)
-    assert (older.patience == 0).all() and older.setup_time == 0.0 and older[0].message == res[0].message
+    assert (older.patience == 0).all() and older.setup_time == 0.0 and not older.shaped
+    assert older[0].message == res[0].message
 
 
 def test_progress_bar_on_stderr(kinova, capsys):
