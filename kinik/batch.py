@@ -32,7 +32,7 @@ import tempfile
 import threading
 import time
 from concurrent.futures import BrokenExecutor, Executor, ProcessPoolExecutor, ThreadPoolExecutor, as_completed, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -50,7 +50,7 @@ from .checks import transform_error
 from .robot import Robot
 from .checks import check_margin, collisions_asked, count, is_int, read_npz, refuse_bool, solve_options
 from .scene import Scene
-from .solvers import METHODS, SHAPED_NOTE, IKResult, _message, locked_arm, solve, stream_seed
+from .solvers import METHODS, SHAPED_NOTE, IKResult, _message, collision_message, locked_arm, solve, stream_seed
 from .residuals import Target
 from .tasks import Pointing, check_shaping, pointing_rows, task_spec
 
@@ -84,6 +84,8 @@ class BatchResult:
         setup_time: the part of the call spent building what later calls reuse (s): compiling or loading the
             batch kernel, building the seed table; 0.0 once they exist.
         shaped: whether the error was weighted (weights=, tolerance=): success was judged on the weighted error.
+        collisions: {row: (its closest pair, a `kinik.collision.Distance`; the margin, m)} of the rows that
+            failed in collision or nearer than the margin (with a scene or self_collision); `save` does not keep it.
     """
 
     q: np.ndarray
@@ -104,6 +106,7 @@ class BatchResult:
     seed: int
     setup_time: float = 0.0
     shaped: bool = False
+    collisions: dict = field(default_factory=dict)
 
     _ARRAYS = ("q", "success", "iterations", "iterations_total", "error", "position_error", "orientation_error",
                "starts", "status", "patience")
@@ -126,13 +129,17 @@ class BatchResult:
                                                                   False, starts, ok)  # (as solve words it)
         if ok and self.shaped:
             message += SHAPED_NOTE
+        collision = None
+        if i in self.collisions:  # (as solve says it: the closest pair, how deep or near)
+            collision, margin = self.collisions[i]
+            message = collision_message(collision, margin, starts)
         nq = self.q.shape[1]
         return IKResult(q=self.q[i].copy(), success=ok, iterations=int(self.iterations[i]),
                         iterations_total=int(self.iterations_total[i]), error=float(self.error[i]),
                         position_error=float(self.position_error[i]),
                         orientation_error=float(self.orientation_error[i]), path=np.zeros((0, nq)),
                         errors=np.zeros(0), time=self.time / max(n, 1), method=self.method, residual=self.residual,
-                        message=message, starts=starts, backend="compiled")
+                        message=message, starts=starts, backend="compiled", collision=collision)
 
     @property
     def success_rate(self) -> float:
@@ -298,26 +305,29 @@ def solve_many(
     q = out.pop("q")
     if solved is not robot:
         q = _expand(solved, q)
+    collisions = {}
     if clear is not None:
-        _clear_rows(robot, poses if pose_target else points, starts, q, out, clear, workers, locked=locked or None,
+        collisions = _clear_rows(robot, poses if pose_target else points, starts, q, out, clear, workers, locked=locked or None,
                     method=method, residual=res_name, tol=tol, max_iter=max_iter, restarts=restarts, timeout=timeout,
                     frame=frame_name, weights=weights, tolerance=tolerance, axes=axes)
     result = BatchResult(q=q, **out, time=time.perf_counter() - start_time - setup, method=method, residual=res_name,
-                         robot=robot.name, tol=tol, seed=spec.seed, setup_time=setup, shaped=shaping is not None)
+                         robot=robot.name, tol=tol, seed=spec.seed, setup_time=setup, shaped=shaping is not None,
+                         collisions=collisions)
     if lost:
         raise _lost_error(result, lost, why)
     return result
 
 
-def _clear_rows(robot: Robot, targets, starts, q, out, clear, workers: int, **options) -> None:
+def _clear_rows(robot: Robot, targets, starts, q, out, clear, workers: int, **options) -> dict:
     """The converged rows coal finds in collision, solved again by `kinik.solve` with the scene (on `workers`
     threads) from the row's q0 (starts: None, or (1 or N, nq); a start from q0 is steered out of collision
     where it can: the answer stays near it), written back into q and out; a row still in collision gets
-    status IN_COLLISION."""
+    status IN_COLLISION. Returns {row: (closest pair, margin)} of the rows still in collision (BatchResult.collisions)."""
     model, margin = clear
     rows = [i for i in np.flatnonzero(out["success"]) if model.in_collision(q[i], margin)]
+    collisions = {}
     if not rows:
-        return
+        return collisions
 
     def again(i):
         q0 = None if starts is None else starts[i if len(starts) > 1 else 0]
@@ -335,6 +345,9 @@ def _clear_rows(robot: Robot, targets, starts, q, out, clear, workers: int, **op
             out["orientation_error"][i] = res.orientation_error
             # (the row's first start converges again, in collision: a failure is the collision's)
             out["status"][i] = rules.CONVERGED if res.success else rules.IN_COLLISION
+            if not res.success and res.collision is not None:
+                collisions[int(i)] = (res.collision, margin)
+    return collisions
 
 
 # ----------------------------------------------------------------------------- checks

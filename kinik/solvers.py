@@ -652,11 +652,16 @@ def _collision_result(res: IKResult, model, margin: float, starts: int) -> IKRes
     """The result of a solve whose best answer converged in collision: a failure naming the closest pair."""
     res.success = False
     d = res.collision = model.distance(res.q)
+    res.message = collision_message(d, margin, starts)
+    return res
+
+
+def collision_message(d, margin: float, starts: int) -> str:
+    """How a failure in collision is worded: the closest pair (a kinik.collision.Distance) and how deep or near."""
     where = (f"in collision: {d.pair[0]} - {d.pair[1]}, {-d.distance * 1e3:.3g} mm deep" if d.distance < 0 else
              f"closer than the margin: {d.pair[0]} - {d.pair[1]}, {d.distance * 1e3:.3g} mm apart (margin "
              f"{margin * 1e3:.3g} mm)")
-    res.message = f"{where} (the best of {starts} start{'s' if starts != 1 else ''})"
-    return res
+    return f"{where} (the best of {starts} start{'s' if starts != 1 else ''})"
 
 
 # ----------------------------------------------------------------------------- argument checks

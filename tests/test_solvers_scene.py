@@ -104,6 +104,10 @@ def test_when_every_start_collides_the_failure_names_the_closest_pair(panda):
     assert res.collision.distance < 0
     assert "in collision" in res.message and "ball" in res.message and "4 starts" in res.message
     assert np.allclose(panda.fk(res.q).homogeneous, T, atol=1e-5)  # (the best iterate: at the target)
+    row = kinik.solve_many(panda, T[None], scene=around, restarts=3)[0]  # (a batch's row says the same)
+    assert not row.success and row.collision is not None and "ball" in row.collision.pair
+    assert row.collision.distance == pytest.approx(panda.distance(row.q, around, self_collision=False).distance)
+    assert row.message.startswith("in collision: ") and f"(the best of {row.starts} starts)" in row.message
     assert res.starts == 4
 
 
