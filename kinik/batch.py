@@ -50,7 +50,7 @@ from .checks import transform_error
 from .robot import Robot
 from .checks import check_margin, collisions_asked, count, is_int, read_npz, refuse_bool, solve_options
 from .scene import Scene
-from .solvers import METHODS, SHAPED_NOTE, IKResult, _message, collision_message, locked_arm, solve, stream_seed
+from .solvers import METHODS, SHAPED_NOTE, IKResult, collision_message, locked_arm, solve, stream_seed, worded
 from .residuals import Target
 from .tasks import Pointing, check_shaping, pointing_rows, task_spec
 
@@ -125,8 +125,8 @@ class BatchResult:
         i = int(i) % n
         ok, starts = bool(self.success[i]), int(self.starts[i])
         code = int(self.status[i])
-        message = _LOST_MESSAGE if code == LOST else _message(rules.MESSAGES[code], int(self.patience[i]), 0.0,
-                                                                  False, starts, ok)  # (as solve words it)
+        message = _LOST_MESSAGE if code == LOST else worded(rules.MESSAGES[code], int(self.patience[i]), 0.0, False,
+                                                            starts, ok)  # (as solve words it)
         if ok and self.shaped:
             message += SHAPED_NOTE
         collision = None

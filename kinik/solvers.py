@@ -491,7 +491,7 @@ def solve(*args, _fallback: bool = True, **options):
         return _general(robot, target, q0) if _fallback else None
     message = rules.MESSAGES[code]  # (kernel_result's lines, inline: a call less on the usual call's way)
     if not (converged and starts == 1):
-        message = _message(message, patience, violation, False, starts, converged)
+        message = worded(message, patience, violation, False, starts, converged)
     none = compiled._no_lam
     return IKResult(q, converged, iterations, total, error, position_error, orientation_error, compiled._no_path, none,
                     time.perf_counter() - start_time, _DEFAULT_METHOD, "pose", message, starts, none, violation,
@@ -791,7 +791,7 @@ def kernel_result(q, result: tuple, multipliers, path, errors, timed_out: bool, 
         result[:12]
     message = rules.MESSAGES[code]
     if not (converged and starts == 1):  # (the usual case needs no rewording)
-        message = _message(message, patience, violation, timed_out, starts, converged)
+        message = worded(message, patience, violation, timed_out, starts, converged)
     return IKResult(  # (positional: cheaper than keywords)
         q, converged, iterations, total, error, position_error, orientation_error, path, errors,
         time.perf_counter() - start_time - setup, method, residual, message, starts, multipliers, violation, "compiled",
@@ -899,15 +899,16 @@ def stream_seed(rng) -> int:
 
 
 def _said(code: int, patience: int = 0, violation: float = 0.0) -> str:
-    """How one start's end is worded: rules.MESSAGES[code] as `_message` says it (the Pinocchio path's stops)."""
-    return _message(rules.MESSAGES[code], patience, violation, False, 1, False)
+    """How one start's end is worded: rules.MESSAGES[code] as `worded` says it (the Pinocchio path's stops)."""
+    return worded(rules.MESSAGES[code], patience, violation, False, 1, False)
 
 
 _CONVERGED_TEXT = rules.MESSAGES[rules.CONVERGED]
 
 
-def _message(text: str, patience: int, violation: float, timed_out: bool, starts: int, converged: bool) -> str:
-    """The kernel's message code as the Pinocchio path words it."""
+def worded(text: str, patience: int, violation: float, timed_out: bool, starts: int, converged: bool) -> str:
+    """How a solve's end is said: a message of rules.MESSAGES (text) with what it stands for (the stall window, the
+    violation, m), "timeout" where the clock ended a failed solve, and the starts tried where several failed."""
     if text == rules.MESSAGES[rules.NO_PROGRESS]:
         text = f"stalled: no progress in {patience} iterations"
     elif text == rules.MESSAGES[rules.CONTRADICTORY]:
