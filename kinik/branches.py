@@ -29,7 +29,8 @@ from .robot import Robot, as_rng
 from .compiled import KernelArm, kernel_arm_for
 from .kernel import records
 from .kernel.jit import direct_call
-from .kernel.rules import BUDGET, FOUND, NEXT_RANDOM, SEARCH_FULL, SEARCH_GO_ON, SEARCH_NEED_RANDOMS, TRIED
+from .kernel.rules import (BUDGET, FOUND, LIMIT_SLACK, NEXT_RANDOM, REFLECTION_MIN, SEARCH_FULL, SEARCH_GO_ON,
+                           SEARCH_NEED_RANDOMS, TRIED, TURN as _TURN)
 from .kernel.turns import nearest_gap
 
 __all__ = ["search", "compiled_search", "kernel_single_start", "turned_joints", "branch_distance", "PATIENCE", "MAX_ITER"]
@@ -42,7 +43,6 @@ PATIENCE = 48
 MAX_ITER = 25
 
 
-_TURN = 2 * math.pi
 
 
 def search(robot: Robot, T: np.ndarray, single: Callable[[np.ndarray], np.ndarray | None], reference: np.ndarray, *,
@@ -176,7 +176,7 @@ def _reflections(robot: Robot, q: np.ndarray, turn: np.ndarray) -> list[np.ndarr
     for iq in turn[:, 1].tolist():
         a = values[iq]
         for angle in (a + math.pi, a - math.pi, -a):
-            if lower[iq] <= angle <= upper[iq] and abs(angle - a) > 1e-6:
+            if lower[iq] <= angle <= upper[iq] and abs(angle - a) > REFLECTION_MIN:
                 r = q.copy()
                 r[iq] = angle
                 out.append(r)
@@ -196,7 +196,7 @@ def nearest_copy(robot: Robot, q: np.ndarray, reference: np.ndarray, turn: np.nd
         best, gap = a, math.inf
         for shift in (k, k - 1, k + 1, 0):
             angle = a + shift * _TURN
-            if lo - 1e-12 <= angle <= hi + 1e-12 and abs(angle - ref) < gap:
+            if lo - LIMIT_SLACK <= angle <= hi + LIMIT_SLACK and abs(angle - ref) < gap:
                 best, gap = angle, abs(angle - ref)
         if gap < math.inf:
             values[iq] = min(max(best, lo), hi)

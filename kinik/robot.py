@@ -26,7 +26,7 @@ from .checks import check_margin, holds_bool, refuse_bool
 from .collision import CollisionPairs, Distance, collision_model, self_collision_pairs
 from .errors import InvalidInputError, LockError, UnknownNameError
 from .kernel.chain import sample_range
-from .kernel.rules import UNIT_TOL
+from .kernel.rules import LIMIT_SLACK, UNIT_TOL
 
 if TYPE_CHECKING:  # (seeds and scene import this module)
     from .scene import Scene
@@ -507,7 +507,7 @@ class Robot:
             iq = joint.idx_q
             if joint.nq == 1:
                 lo, hi = self.lower[iq], self.upper[iq]
-                if not lo - 1e-12 <= value <= hi + 1e-12:
+                if not lo - LIMIT_SLACK <= value <= hi + LIMIT_SLACK:
                     raise LockError(f"locked value {value} of joint {name!r} is outside its limits [{lo}, {hi}]")
                 q_ref[iq] = value
             else:  # continuous: the angle becomes (cos, sin)

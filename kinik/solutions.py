@@ -24,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from .branches import PATIENCE, compiled_search, kernel_single_start, search, turned_joints
+from .kernel.rules import LIMIT_SLACK, TURN as _TURN
 from .checks import count, positive_real, refuse_bool
 from .errors import InvalidInputError, known_options
 from .residuals import target_matrix
@@ -35,7 +36,6 @@ from .tasks import refuse_task_target
 
 __all__ = ["solve_all", "solve_all_many", "Solutions"]
 
-_TURN = 2 * math.pi
 
 
 @dataclass(repr=False)
@@ -195,7 +195,7 @@ def _copies(robot: Robot, res: IKResult, turn: np.ndarray) -> list[IKResult]:
         a, lo, hi = res.q[iq], robot.lower[iq], robot.upper[iq]
         span = hi - lo if np.isfinite(hi - lo) else 0.0
         ks = range(-int(span // _TURN) - 1, int(span // _TURN) + 2)
-        options.append([k for k in ks if lo - 1e-12 <= a + k * _TURN <= hi + 1e-12])
+        options.append([k for k in ks if lo - LIMIT_SLACK <= a + k * _TURN <= hi + LIMIT_SLACK])
     out = []
     for ks in itertools.product(*options):
         q = res.q.copy()

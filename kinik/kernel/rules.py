@@ -4,6 +4,8 @@ kinik.solvers (the Pinocchio path) imports them from here, as the compiled loop 
 re-declares them.
 """
 
+import math
+
 from .jit import kernel_jit
 
 # ----------------------------------------------------------------------------- codes
@@ -39,6 +41,10 @@ LAYOUT = 5  # a target or q0 not C-contiguous or not aligned on 8 bytes (the cal
 CHECK = 2  # a solve's status: a start converged that the sphere covers cannot tell clear (kernel.loop.solve)
 #: how far from 1 a continuous joint's c^2 + s^2 may be in a q0 (the kernel's check and Robot.check_q's)
 UNIT_TOL = 1e-6
+#: whole turns (rad); an angle within LIMIT_SLACK (rad or m) past a limit is on it (a value shifted by whole turns,
+#: or given at a limit, off it by a rounding); a reflection of an angle nearer it than REFLECTION_MIN (rad) is no
+#: other start (kernel.turns and kinik.branches)
+TURN, LIMIT_SLACK, REFLECTION_MIN = 2.0 * math.pi, 1e-12, 1e-6
 
 #: how the pose error's components are weighed (Problem.axes): not at all (weights 1, tolerance 0), or
 #: weights and tolerance on the error in the target's axes, or in the world's (kernel.residual.shape)

@@ -11,10 +11,10 @@ from __future__ import annotations
 import math
 
 from .jit import kernel_jit
+from .rules import LIMIT_SLACK, REFLECTION_MIN, TURN as _TURN
 
 __all__ = ["nearest_gap", "nearest_copy", "reflections"]
 
-_TURN = 2.0 * math.pi
 
 
 @kernel_jit(nogil=True, error_model="numpy")
@@ -48,7 +48,7 @@ def nearest_copy(q, reference, turn_q, lower, upper, out):
         best, gap = a, math.inf
         for shift in (k, k - 1.0, k + 1.0, 0.0):
             angle = a + shift * _TURN
-            if lo - 1e-12 <= angle <= hi + 1e-12 and abs(angle - ref) < gap:
+            if lo - LIMIT_SLACK <= angle <= hi + LIMIT_SLACK and abs(angle - ref) < gap:
                 best, gap = angle, abs(angle - ref)
         if gap < math.inf:
             out[i] = min(max(best, lo), hi)
@@ -64,7 +64,7 @@ def reflections(q, turn_q, lower, upper, queue, tail):
         a = q[i]
         for c in range(3):
             angle = a + math.pi if c == 0 else (a - math.pi if c == 1 else -a)
-            if lower[i] <= angle <= upper[i] and abs(angle - a) > 1e-6:
+            if lower[i] <= angle <= upper[i] and abs(angle - a) > REFLECTION_MIN:
                 if tail < queue.shape[0]:
                     for j in range(q.size):
                         queue[tail, j] = q[j]
